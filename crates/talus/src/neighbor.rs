@@ -1,0 +1,260 @@
+//! Broad phase: a uniform cell grid filled by a counting sort, and a half Verlet neighbour
+//! list with a skin (Verlet, Phys. Rev. 159 (1967) 98; Allen & Tildesley 2017, §5.3).
+//!
+//! The list holds every pair i < j with |xᵢ − xⱼ| < rᵢ + rⱼ + skin, and every particle within
+//! `skin` of a wall. It stays valid while no particle has moved more than skin/2 since the
+//! build (two particles then close by at most `skin`), so it is rebuilt only then.
+//! Cells are at least the largest diameter plus the skin, which covers every pair of a
+//! polydisperse system; the cost is that small grains in a wide size distribution see more
+//! candidates per cell (about (2r_max/(2r_min))³ times more for size ratio r_max/r_min).
+//!
+//! Contact history lives beside the list (one entry per listed pair) and is carried over at
+//! each rebuild through a map keyed by the pair of stable ids, never by array index.
+
+use std::collections::HashMap;
+
+use glam::DVec3;
+
+use crate::particles::Particles;
+use crate::wall::Wall;
+
+/// One particle–wall candidate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct WallPair {
+    pub particle: u32,
+    pub wall: u32,
+    pub hist: DVec3,
+}
+
+/// The neighbour list and its contact history.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct NeighborList {
+    pub skin: f64,
+    /// CSR offsets: the partners of i are `partner[start[i]..start[i+1]]`, all > i.
+    pub start: Vec<u32>,
+    pub partner: Vec<u32>,
+    /// Tangential history of each listed pair, oriented as body i relative to body j.
+    pub hist: Vec<DVec3>,
+    pub wall_pairs: Vec<WallPair>,
+    /// Number of builds so far.
+    pub rebuilds: u64,
+    x_ref: Vec<DVec3>,
+    valid: bool,
+    cell_start: Vec<u32>,
+    cell_items: Vec<u32>,
+    cell_of: Vec<u32>,
+    carry: HashMap<(u64, u64), DVec3>,
+    wall_carry: HashMap<(u64, u32), DVec3>,
+}
+
+/// Cell grid geometry.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
+    origin: DVec3,
+    inv_cell: f64,
+    dims: [usize; 3],
+}
+
+impl Grid {
+    fn new(p: &Particles, cell_min: f64) -> Grid {
+        let n = p.len();
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for x in &p.position {
+            lo = lo.min(*x);
+            hi = hi.max(*x);
+        }
+        let extent = (hi - lo).max(DVec3::ZERO);
+        // Cap the number of cells near 8 per particle, so that one stray grain far away
+        // cannot make the grid huge: widen the cells instead.
+        let limit = (8 * n + 1000) as f64;
+        let mut cell = cell_min;
+        loop {
+            let d = (extent / cell).floor() + DVec3::ONE;
+            if d.x * d.y * d.z <= limit {
+                let dims = [d.x as usize, d.y as usize, d.z as usize];
+                return Grid {
+                    origin: lo,
+                    inv_cell: 1.0 / cell,
+                    dims,
+                };
+            }
+            cell *= 1.5;
+        }
+    }
+
+    #[inline]
+    fn coords(&self, x: DVec3) -> [usize; 3] {
+        let c = (x - self.origin) * self.inv_cell;
+        [
+            (c.x as usize).min(self.dims[0] - 1),
+            (c.y as usize).min(self.dims[1] - 1),
+            (c.z as usize).min(self.dims[2] - 1),
+        ]
+    }
+
+    #[inline]
+    fn linear(&self, c: [usize; 3]) -> usize {
+        c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])
+    }
+}
+
+impl NeighborList {
+    pub fn new(skin: f64) -> Self {
+        NeighborList {
+            skin,
+            ..Default::default()
+        }
+    }
+
+    /// Marks the list stale (particles were added, or the skin changed).
+    pub fn invalidate(&mut self) {
+        self.valid = false;
+    }
+
+    /// True when some particle has moved more than half the skin since the last build.
+    pub fn needs_rebuild(&self, p: &Particles) -> bool {
+        if !self.valid || self.x_ref.len() != p.len() {
+            return true;
+        }
+        let lim2 = 0.25 * self.skin * self.skin;
+        p.position
+            .iter()
+            .zip(&self.x_ref)
+            .any(|(x, x0)| (*x - *x0).length_squared() > lim2)
+    }
+
+    /// Moves every non-zero history into the id-keyed maps. Must be called while the list's
+    /// indices still refer to the current particle order (particles only appended since).
+    fn stash_history(&mut self, p: &Particles) {
+        self.carry.clear();
+        self.wall_carry.clear();
+        let old_n = self.start.len().saturating_sub(1);
+        for i in 0..old_n {
+            let (a, b) = (self.start[i] as usize, self.start[i + 1] as usize);
+            for k in a..b {
+                let h = self.hist[k];
+                if h != DVec3::ZERO {
+                    let (ii, jj) = (p.id[i], p.id[self.partner[k] as usize]);
+                    if ii < jj {
+                        self.carry.insert((ii, jj), h);
+                    } else {
+                        self.carry.insert((jj, ii), -h);
+                    }
+                }
+            }
+        }
+        for wp in &self.wall_pairs {
+            if wp.hist != DVec3::ZERO {
+                self.wall_carry
+                    .insert((p.id[wp.particle as usize], wp.wall), wp.hist);
+            }
+        }
+    }
+
+    /// Builds the list from scratch, carrying contact history over by stable id.
+    pub fn rebuild(&mut self, p: &Particles, walls: &[Wall]) {
+        self.stash_history(p);
+        let n = p.len();
+        self.start.clear();
+        self.partner.clear();
+        self.hist.clear();
+        self.wall_pairs.clear();
+        self.start.push(0);
+        if n > 0 {
+            self.build_pairs(p);
+        }
+        for (w, wall) in walls.iter().enumerate() {
+            for i in 0..n {
+                if p.fixed[i] {
+                    continue;
+                }
+                let (d, _) = wall.distance(p.position[i]);
+                if d < p.radius[i] + self.skin {
+                    let hist = self
+                        .wall_carry
+                        .get(&(p.id[i], w as u32))
+                        .copied()
+                        .unwrap_or(DVec3::ZERO);
+                    self.wall_pairs.push(WallPair {
+                        particle: i as u32,
+                        wall: w as u32,
+                        hist,
+                    });
+                }
+            }
+        }
+        self.x_ref.clear();
+        self.x_ref.extend_from_slice(&p.position);
+        self.valid = true;
+        self.rebuilds += 1;
+    }
+
+    fn build_pairs(&mut self, p: &Particles) {
+        let n = p.len();
+        let grid = Grid::new(p, 2.0 * p.max_radius() + self.skin);
+        let ncell = grid.dims[0] * grid.dims[1] * grid.dims[2];
+        // Counting sort of particle indices by cell.
+        self.cell_of.clear();
+        self.cell_of.extend(
+            p.position
+                .iter()
+                .map(|x| grid.linear(grid.coords(*x)) as u32),
+        );
+        self.cell_start.clear();
+        self.cell_start.resize(ncell + 1, 0);
+        for &c in &self.cell_of {
+            self.cell_start[c as usize + 1] += 1;
+        }
+        for c in 0..ncell {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.cell_items.clear();
+        self.cell_items.resize(n, 0);
+        let mut fill: Vec<u32> = self.cell_start[..ncell].to_vec();
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            self.cell_items[fill[c as usize] as usize] = i as u32;
+            fill[c as usize] += 1;
+        }
+        let skin = self.skin;
+        let with_carry = !self.carry.is_empty();
+        for i in 0..n {
+            let xi = p.position[i];
+            let ri = p.radius[i];
+            let c = grid.coords(xi);
+            for cz in c[2].saturating_sub(1)..=(c[2] + 1).min(grid.dims[2] - 1) {
+                for cy in c[1].saturating_sub(1)..=(c[1] + 1).min(grid.dims[1] - 1) {
+                    for cx in c[0].saturating_sub(1)..=(c[0] + 1).min(grid.dims[0] - 1) {
+                        let cell = grid.linear([cx, cy, cz]);
+                        let (a, b) = (
+                            self.cell_start[cell] as usize,
+                            self.cell_start[cell + 1] as usize,
+                        );
+                        for &j in &self.cell_items[a..b] {
+                            let j = j as usize;
+                            if j <= i || (p.fixed[i] && p.fixed[j]) {
+                                continue;
+                            }
+                            let cut = ri + p.radius[j] + skin;
+                            if (xi - p.position[j]).length_squared() < cut * cut {
+                                self.partner.push(j as u32);
+                                let h = if with_carry {
+                                    let (ii, jj) = (p.id[i], p.id[j]);
+                                    if ii < jj {
+                                        self.carry.get(&(ii, jj)).copied().unwrap_or(DVec3::ZERO)
+                                    } else {
+                                        -self.carry.get(&(jj, ii)).copied().unwrap_or(DVec3::ZERO)
+                                    }
+                                } else {
+                                    DVec3::ZERO
+                                };
+                                self.hist.push(h);
+                            }
+                        }
+                    }
+                }
+            }
+            self.start.push(self.partner.len() as u32);
+        }
+    }
+}

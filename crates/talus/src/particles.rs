@@ -1,0 +1,120 @@
+//! Particle storage: structure of arrays with dense indices `0..n` and a stable id per grain.
+//!
+//! Indices may change (reordering for locality, deletion); the stable `id` does not, and is
+//! what outputs and contact history key on.
+
+use glam::{DQuat, DVec3};
+
+/// Moment of inertia factor of a solid sphere, I = 2/5 m r².
+pub const SPHERE_INERTIA_FACTOR: f64 = 0.4;
+
+/// All particles of a simulation, one array per field.
+#[derive(Debug, Clone, Default)]
+pub struct Particles {
+    pub(crate) id: Vec<u64>,
+    pub(crate) position: Vec<DVec3>,
+    pub(crate) velocity: Vec<DVec3>,
+    pub(crate) omega: Vec<DVec3>,
+    pub(crate) orientation: Vec<DQuat>,
+    pub(crate) force: Vec<DVec3>,
+    pub(crate) torque: Vec<DVec3>,
+    pub(crate) radius: Vec<f64>,
+    pub(crate) mass: Vec<f64>,
+    pub(crate) inv_mass: Vec<f64>,
+    pub(crate) inv_inertia: Vec<f64>,
+    pub(crate) material: Vec<u32>,
+    pub(crate) fixed: Vec<bool>,
+}
+
+impl Particles {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+    /// True when there are none.
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+    /// Stable ids.
+    pub fn ids(&self) -> &[u64] {
+        &self.id
+    }
+    /// Centres (m).
+    pub fn positions(&self) -> &[DVec3] {
+        &self.position
+    }
+    /// Velocities (m/s).
+    pub fn velocities(&self) -> &[DVec3] {
+        &self.velocity
+    }
+    /// Angular velocities (rad/s).
+    pub fn angular_velocities(&self) -> &[DVec3] {
+        &self.omega
+    }
+    /// Orientations as unit quaternions (body to world).
+    pub fn orientations(&self) -> &[DQuat] {
+        &self.orientation
+    }
+    /// Forces of the last force evaluation, gravity included (N).
+    pub fn forces(&self) -> &[DVec3] {
+        &self.force
+    }
+    /// Torques of the last force evaluation (N m).
+    pub fn torques(&self) -> &[DVec3] {
+        &self.torque
+    }
+    /// Radii (m).
+    pub fn radii(&self) -> &[f64] {
+        &self.radius
+    }
+    /// Masses (kg).
+    pub fn masses(&self) -> &[f64] {
+        &self.mass
+    }
+    /// Material indices.
+    pub fn materials(&self) -> &[u32] {
+        &self.material
+    }
+    /// Fixed (frozen) flags: a fixed particle is never moved by forces.
+    pub fn fixed(&self) -> &[bool] {
+        &self.fixed
+    }
+    /// Index of the particle with stable id `id` (linear search).
+    pub fn index_of(&self, id: u64) -> Option<usize> {
+        self.id.iter().position(|&x| x == id)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn push(
+        &mut self,
+        id: u64,
+        x: DVec3,
+        v: DVec3,
+        w: DVec3,
+        r: f64,
+        density: f64,
+        material: u32,
+        fixed: bool,
+    ) {
+        let mass = density * 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+        self.id.push(id);
+        self.position.push(x);
+        self.velocity.push(v);
+        self.omega.push(w);
+        self.orientation.push(DQuat::IDENTITY);
+        self.force.push(DVec3::ZERO);
+        self.torque.push(DVec3::ZERO);
+        self.radius.push(r);
+        self.mass.push(mass);
+        self.inv_mass.push(1.0 / mass);
+        self.inv_inertia
+            .push(1.0 / (SPHERE_INERTIA_FACTOR * mass * r * r));
+        self.material.push(material);
+        self.fixed.push(fixed);
+    }
+
+    /// Largest radius, 0 when empty.
+    pub fn max_radius(&self) -> f64 {
+        self.radius.iter().copied().fold(0.0, f64::max)
+    }
+}

@@ -1,0 +1,774 @@
+//! The simulation: persistent state (materials, particles, walls, contact history, time) plus
+//! scratch (pair table, timers), and the step loop.
+
+use std::time::{Duration, Instant};
+
+use glam::DVec3;
+
+use crate::contact::{contact_force, elastic_energy, ContactLaw, PairProps};
+use crate::error::{positive, Result, TalusError};
+use crate::integrate;
+use crate::material::{Material, MaterialId, PairOverride, PairTable};
+use crate::neighbor::NeighborList;
+use crate::particles::Particles;
+use crate::timestep::{critical_step, CriticalStep, SAFETY_FRACTION};
+use crate::wall::Wall;
+
+/// Global settings of a simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    /// Time step Δt (s).
+    pub dt: f64,
+    /// Gravitational acceleration (m/s²).
+    pub gravity: DVec3,
+    /// Verlet skin (m); `None` picks a quarter of the largest radius at the first step.
+    pub skin: Option<f64>,
+    /// Contact law of every material pair without an override.
+    pub contact_law: ContactLaw,
+    /// Run even when Δt exceeds the safety fraction of the critical step.
+    pub allow_unstable_dt: bool,
+    /// An overlap above this fraction of the smaller radius is reported as a blow-up.
+    pub max_overlap_fraction: f64,
+}
+
+impl SimConfig {
+    /// Defaults: no gravity, Hertz–Mindlin, automatic skin, blow-up at an overlap of 30 % of
+    /// the radius.
+    pub fn new(dt: f64) -> Self {
+        SimConfig {
+            dt,
+            gravity: DVec3::ZERO,
+            skin: None,
+            contact_law: ContactLaw::hertz_mindlin(),
+            allow_unstable_dt: false,
+            max_overlap_fraction: 0.3,
+        }
+    }
+    /// Sets gravity.
+    pub fn gravity(mut self, g: DVec3) -> Self {
+        self.gravity = g;
+        self
+    }
+    /// Sets the default contact law.
+    pub fn contact_law(mut self, law: ContactLaw) -> Self {
+        self.contact_law = law;
+        self
+    }
+    /// Sets the Verlet skin (m).
+    pub fn skin(mut self, skin: f64) -> Self {
+        self.skin = Some(skin);
+        self
+    }
+    /// Allows a time step above the safety fraction of the critical one.
+    pub fn allow_unstable_dt(mut self, allow: bool) -> Self {
+        self.allow_unstable_dt = allow;
+        self
+    }
+}
+
+/// What a new particle looks like.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParticleSpec {
+    /// Centre (m).
+    pub position: DVec3,
+    /// Velocity (m/s).
+    pub velocity: DVec3,
+    /// Angular velocity (rad/s).
+    pub angular_velocity: DVec3,
+    /// Radius (m).
+    pub radius: f64,
+    /// Material.
+    pub material: MaterialId,
+    /// Frozen in place: not integrated, but felt by others as an immovable body.
+    pub fixed: bool,
+}
+
+impl ParticleSpec {
+    /// A particle at rest.
+    pub fn new(position: DVec3, radius: f64, material: MaterialId) -> Self {
+        ParticleSpec {
+            position,
+            velocity: DVec3::ZERO,
+            angular_velocity: DVec3::ZERO,
+            radius,
+            material,
+            fixed: false,
+        }
+    }
+    /// Sets the velocity.
+    pub fn velocity(mut self, v: DVec3) -> Self {
+        self.velocity = v;
+        self
+    }
+    /// Sets the angular velocity.
+    pub fn angular_velocity(mut self, w: DVec3) -> Self {
+        self.angular_velocity = w;
+        self
+    }
+    /// Makes the particle fixed.
+    pub fn fixed(mut self) -> Self {
+        self.fixed = true;
+        self
+    }
+}
+
+/// The other side of a contact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Body {
+    /// A particle, by stable id.
+    Particle(u64),
+    /// A wall, by index.
+    Wall(usize),
+}
+
+/// One contact as seen now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactInfo {
+    /// Stable id of the first particle.
+    pub a: u64,
+    /// The other body.
+    pub b: Body,
+    /// Contact point (m), midway through the overlap.
+    pub point: DVec3,
+    /// Unit normal from `b` to `a`.
+    pub normal: DVec3,
+    /// Overlap δ (m).
+    pub overlap: f64,
+    /// Normal force on `a` (N, positive repulsive).
+    pub normal_force: f64,
+    /// Tangential force on `a` (N).
+    pub tangential_force: DVec3,
+}
+
+/// Wall-clock time spent in each stage of the step since the simulation was built.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimers {
+    /// Neighbour-list builds.
+    pub neighbor: Duration,
+    /// Particle–particle forces.
+    pub pair_forces: Duration,
+    /// Particle–wall forces.
+    pub wall_forces: Duration,
+    /// Kicks and drifts.
+    pub integrate: Duration,
+}
+
+/// A DEM simulation of spheres and walls.
+///
+/// ```
+/// use talus::{Material, ParticleSpec, SimConfig, Simulation, Wall};
+/// use glam::DVec3;
+/// let mut sim = Simulation::new(SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81))).unwrap();
+/// let glass = sim.add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.9, 0.4)).unwrap();
+/// sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, glass).unwrap()).unwrap();
+/// sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, 0.0011), 1e-3, glass)).unwrap();
+/// sim.run(100).unwrap();
+/// assert!(sim.particles().positions()[0].z < 0.0011);
+/// ```
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    config: SimConfig,
+    materials: Vec<Material>,
+    overrides: Vec<((MaterialId, MaterialId), PairOverride)>,
+    particles: Particles,
+    walls: Vec<Wall>,
+    neighbors: NeighborList,
+    table: Option<PairTable>,
+    ready: bool,
+    time: f64,
+    step: u64,
+    next_id: u64,
+    wall_force: Vec<DVec3>,
+    contact_count: usize,
+    max_overlap_ratio: f64,
+    timers: StageTimers,
+    failed: Option<TalusError>,
+}
+
+impl Simulation {
+    /// An empty simulation.
+    pub fn new(config: SimConfig) -> Result<Self> {
+        positive("simulation", "dt", config.dt)?;
+        if !config.gravity.is_finite() {
+            return Err(TalusError::InvalidParameter {
+                object: "simulation".into(),
+                field: "gravity",
+                value: config.gravity.length(),
+                problem: "must be finite".into(),
+            });
+        }
+        if let Some(s) = config.skin {
+            if !(s.is_finite() && s >= 0.0) {
+                return Err(TalusError::InvalidParameter {
+                    object: "simulation".into(),
+                    field: "skin",
+                    value: s,
+                    problem: "must be finite and >= 0".into(),
+                });
+            }
+        }
+        crate::error::in_closed(
+            "simulation",
+            "max_overlap_fraction",
+            config.max_overlap_fraction,
+            1e-6,
+            1.0,
+        )?;
+        config.contact_law.validate("default contact law")?;
+        Ok(Simulation {
+            config,
+            materials: Vec::new(),
+            overrides: Vec::new(),
+            particles: Particles::default(),
+            walls: Vec::new(),
+            neighbors: NeighborList::new(0.0),
+            table: None,
+            ready: false,
+            time: 0.0,
+            step: 0,
+            next_id: 0,
+            wall_force: Vec::new(),
+            contact_count: 0,
+            max_overlap_ratio: 0.0,
+            timers: StageTimers::default(),
+            failed: None,
+        })
+    }
+
+    /// Adds a material and returns its index.
+    pub fn add_material(&mut self, m: Material) -> Result<MaterialId> {
+        m.validate()?;
+        self.materials.push(m);
+        self.table = None;
+        Ok(MaterialId(self.materials.len() as u32 - 1))
+    }
+
+    /// Gives the pair (a, b) its own law, restitution or friction instead of the mixing rules.
+    pub fn set_pair(&mut self, a: MaterialId, b: MaterialId, ov: PairOverride) -> Result<()> {
+        for m in [a, b] {
+            self.check_material("pair override", m)?;
+        }
+        self.overrides
+            .retain(|((x, y), _)| !((*x == a && *y == b) || (*x == b && *y == a)));
+        self.overrides.push(((a, b), ov));
+        self.table = None;
+        Ok(())
+    }
+
+    fn check_material(&self, object: &str, m: MaterialId) -> Result<()> {
+        if (m.0 as usize) < self.materials.len() {
+            Ok(())
+        } else {
+            Err(TalusError::UnknownMaterial {
+                object: object.into(),
+                index: m.0 as usize,
+                count: self.materials.len(),
+            })
+        }
+    }
+
+    /// Adds a particle and returns its stable id.
+    pub fn add_particle(&mut self, s: ParticleSpec) -> Result<u64> {
+        let id = self.next_id;
+        let obj = format!("particle {id}");
+        self.check_material(&obj, s.material)?;
+        positive(&obj, "radius", s.radius)?;
+        for (field, v) in [
+            ("position", s.position),
+            ("velocity", s.velocity),
+            ("angular_velocity", s.angular_velocity),
+        ] {
+            if !v.is_finite() {
+                return Err(TalusError::InvalidParameter {
+                    object: obj,
+                    field,
+                    value: f64::NAN,
+                    problem: "every component must be finite".into(),
+                });
+            }
+        }
+        let density = self.materials[s.material.0 as usize].density;
+        let (v, w) = if s.fixed {
+            (DVec3::ZERO, DVec3::ZERO)
+        } else {
+            (s.velocity, s.angular_velocity)
+        };
+        self.particles.push(
+            id,
+            s.position,
+            v,
+            w,
+            s.radius,
+            density,
+            s.material.0,
+            s.fixed,
+        );
+        self.next_id += 1;
+        // The next step re-checks the time step and re-evaluates forces (history untouched).
+        self.neighbors.invalidate();
+        self.ready = false;
+        Ok(id)
+    }
+
+    /// Adds a wall and returns its index.
+    pub fn add_wall(&mut self, w: Wall) -> Result<usize> {
+        self.check_material("wall", w.material)?;
+        self.walls.push(w);
+        self.wall_force.push(DVec3::ZERO);
+        self.table = None;
+        self.ready = false;
+        Ok(self.walls.len() - 1)
+    }
+
+    /// Sets the velocity of the particle at index `i`.
+    pub fn set_velocity(&mut self, i: usize, v: DVec3) {
+        self.particles.velocity[i] = v;
+    }
+
+    /// Sets the angular velocity of the particle at index `i`.
+    pub fn set_angular_velocity(&mut self, i: usize, w: DVec3) {
+        self.particles.omega[i] = w;
+    }
+
+    /// The particles.
+    pub fn particles(&self) -> &Particles {
+        &self.particles
+    }
+    /// The walls.
+    pub fn walls(&self) -> &[Wall] {
+        &self.walls
+    }
+    /// The materials.
+    pub fn materials(&self) -> &[Material] {
+        &self.materials
+    }
+    /// The settings.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    /// Steps taken.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+    /// Neighbour-list builds so far.
+    pub fn neighbor_rebuilds(&self) -> u64 {
+        self.neighbors.rebuilds
+    }
+    /// The Verlet skin in use (m), once the first step has fixed it.
+    pub fn skin(&self) -> f64 {
+        self.neighbors.skin
+    }
+    /// Force exerted by the particles on each wall at the last force evaluation (N).
+    pub fn wall_forces(&self) -> &[DVec3] {
+        &self.wall_force
+    }
+    /// Number of contacts (particle–particle and particle–wall) at the last force evaluation.
+    pub fn contact_count(&self) -> usize {
+        self.contact_count
+    }
+    /// Largest overlap divided by the smaller radius at the last force evaluation.
+    pub fn max_overlap_ratio(&self) -> f64 {
+        self.max_overlap_ratio
+    }
+    /// Time spent per stage.
+    pub fn timers(&self) -> &StageTimers {
+        &self.timers
+    }
+
+    /// The pair properties of two materials as the engine uses them.
+    pub fn pair_props(&mut self, a: MaterialId, b: MaterialId) -> Result<PairProps> {
+        self.check_material("pair", a)?;
+        self.check_material("pair", b)?;
+        self.ensure_table()?;
+        Ok(*self.table.as_ref().expect("table built").particle(a.0, b.0))
+    }
+
+    fn ensure_table(&mut self) -> Result<()> {
+        if self.table.is_none() {
+            let walls: Vec<_> = self.walls.iter().map(|w| (w.material, w.rigid)).collect();
+            self.table = Some(PairTable::build(
+                &self.materials,
+                &walls,
+                &self.config.contact_law,
+                &self.overrides,
+            )?);
+            self.ready = false;
+        }
+        Ok(())
+    }
+
+    /// The critical time step over all particles and laws in use.
+    pub fn critical_step(&mut self) -> Result<Option<CriticalStep>> {
+        self.ensure_table()?;
+        let table = self.table.as_ref().expect("table built");
+        Ok(critical_step(
+            &self.particles,
+            &self.materials,
+            table,
+            self.walls.len(),
+        ))
+    }
+
+    /// Builds the pair table, checks the time step and evaluates the initial forces.
+    fn prepare(&mut self) -> Result<()> {
+        self.ensure_table()?;
+        if self.ready {
+            return Ok(());
+        }
+        if let Some(c) = self.critical_step()? {
+            let max = SAFETY_FRACTION * c.dt;
+            if self.config.dt > max && !self.config.allow_unstable_dt {
+                return Err(TalusError::UnstableTimestep {
+                    dt: self.config.dt,
+                    critical: c.dt,
+                    fraction: SAFETY_FRACTION,
+                    max,
+                    limiter: c.limiter,
+                });
+            }
+        }
+        if self.neighbors.rebuilds == 0 {
+            self.neighbors.skin = self
+                .config
+                .skin
+                .unwrap_or(0.25 * self.particles.max_radius());
+        }
+        self.neighbors.invalidate();
+        self.rebuild_neighbors();
+        // Initial forces: like LAMMPS's setup, evaluate without advancing the history.
+        self.compute_forces(false)?;
+        self.ready = true;
+        Ok(())
+    }
+
+    fn rebuild_neighbors(&mut self) {
+        let t0 = Instant::now();
+        self.neighbors.rebuild(&self.particles, &self.walls);
+        self.timers.neighbor += t0.elapsed();
+    }
+
+    /// Advances one time step with velocity Verlet.
+    pub fn step(&mut self) -> Result<()> {
+        if let Some(e) = &self.failed {
+            return Err(e.clone());
+        }
+        self.prepare()?;
+        let dt = self.config.dt;
+        let t0 = Instant::now();
+        let bad_v = integrate::kick(&mut self.particles, 0.5 * dt);
+        let bad_x = integrate::drift(&mut self.particles, dt);
+        self.timers.integrate += t0.elapsed();
+        self.time += dt;
+        self.step += 1;
+        if let Some(i) = bad_v.or(bad_x) {
+            return self.fail(i, "position or velocity is not finite".into());
+        }
+        if self.neighbors.needs_rebuild(&self.particles) {
+            self.rebuild_neighbors();
+        }
+        self.compute_forces(true)?;
+        let t0 = Instant::now();
+        let bad = integrate::kick(&mut self.particles, 0.5 * dt);
+        self.timers.integrate += t0.elapsed();
+        if let Some(i) = bad {
+            return self.fail(i, "velocity is not finite".into());
+        }
+        Ok(())
+    }
+
+    /// Advances `n` steps, stopping at the first error.
+    pub fn run(&mut self, n: u64) -> Result<()> {
+        for _ in 0..n {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    fn fail<T>(&mut self, i: usize, reason: String) -> Result<T> {
+        let e = TalusError::BlowUp {
+            step: self.step,
+            time: self.time,
+            particle_id: self.particles.id[i],
+            reason,
+        };
+        self.failed = Some(e.clone());
+        Err(e)
+    }
+
+    /// Zeroes forces, adds gravity, then every particle–particle and particle–wall contact.
+    /// The summation order is fixed by the neighbour list, so results are deterministic.
+    fn compute_forces(&mut self, update_history: bool) -> Result<()> {
+        let t0 = Instant::now();
+        let dt_hist = if update_history { self.config.dt } else { 0.0 };
+        let table = self.table.as_ref().expect("table built before forces");
+        let p = &mut self.particles;
+        let g = self.config.gravity;
+        for i in 0..p.len() {
+            p.force[i] = if p.fixed[i] {
+                DVec3::ZERO
+            } else {
+                p.mass[i] * g
+            };
+            p.torque[i] = DVec3::ZERO;
+        }
+        let nl = &mut self.neighbors;
+        let mut contacts = 0usize;
+        let mut worst = (0.0_f64, 0usize);
+        for i in 0..p.len() {
+            let (xi, vi, wi, ri, mi) = (
+                p.position[i],
+                p.velocity[i],
+                p.omega[i],
+                p.radius[i],
+                p.material[i],
+            );
+            let (a, b) = (nl.start[i] as usize, nl.start[i + 1] as usize);
+            for k in a..b {
+                let j = nl.partner[k] as usize;
+                let d = xi - p.position[j];
+                let rj = p.radius[j];
+                let rs = ri + rj;
+                let dist2 = d.length_squared();
+                if dist2 >= rs * rs {
+                    nl.hist[k] = DVec3::ZERO;
+                    continue;
+                }
+                let dist = dist2.sqrt();
+                let n = d / dist;
+                let overlap = rs - dist;
+                let ratio = overlap / ri.min(rj);
+                if ratio > worst.0 {
+                    worst = (ratio, if ri <= rj { i } else { j });
+                }
+                let m_eff = effective_mass(p.mass[i], p.fixed[i], p.mass[j], p.fixed[j]);
+                // Both forces act at one contact point, the middle of the overlap, at
+                // −aᵢn from i and +aⱼn from j: torques then conserve angular momentum exactly.
+                let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
+                let v_rel = vi - p.velocity[j] - (ai * wi + aj * p.omega[j]).cross(n);
+                let props = table.particle(mi, p.material[j]);
+                let mut h = nl.hist[k];
+                let cf = contact_force(
+                    props,
+                    n,
+                    overlap,
+                    ri * rj / rs,
+                    m_eff,
+                    v_rel,
+                    &mut h,
+                    dt_hist,
+                );
+                if update_history {
+                    nl.hist[k] = h;
+                }
+                p.force[i] += cf.force;
+                p.force[j] -= cf.force;
+                let nxt = n.cross(cf.tangential);
+                p.torque[i] -= ai * nxt;
+                p.torque[j] -= aj * nxt;
+                contacts += 1;
+            }
+        }
+        let t1 = Instant::now();
+        self.timers.pair_forces += t1 - t0;
+        for f in &mut self.wall_force {
+            *f = DVec3::ZERO;
+        }
+        for wp in &mut nl.wall_pairs {
+            let i = wp.particle as usize;
+            let wall = &self.walls[wp.wall as usize];
+            let ri = p.radius[i];
+            let (d, n) = wall.distance(p.position[i]);
+            let overlap = ri - d;
+            if overlap <= 0.0 {
+                wp.hist = DVec3::ZERO;
+                continue;
+            }
+            let ratio = overlap / ri;
+            if ratio > worst.0 {
+                worst = (ratio, i);
+            }
+            let ai = ri - 0.5 * overlap;
+            let v_rel = p.velocity[i] - (ai * p.omega[i]).cross(n);
+            let props = table.wall(wp.wall as usize, p.material[i]);
+            let mut h = wp.hist;
+            let cf = contact_force(props, n, overlap, ri, p.mass[i], v_rel, &mut h, dt_hist);
+            if update_history {
+                wp.hist = h;
+            }
+            p.force[i] += cf.force;
+            p.torque[i] -= ai * n.cross(cf.tangential);
+            self.wall_force[wp.wall as usize] -= cf.force;
+            contacts += 1;
+        }
+        for i in 0..p.len() {
+            if p.fixed[i] {
+                p.force[i] = DVec3::ZERO;
+                p.torque[i] = DVec3::ZERO;
+            }
+        }
+        self.timers.wall_forces += t1.elapsed();
+        self.contact_count = contacts;
+        self.max_overlap_ratio = worst.0;
+        if worst.0 > self.config.max_overlap_fraction {
+            let reason = format!(
+                "overlap reached {:.3} of its radius (limit {})",
+                worst.0, self.config.max_overlap_fraction
+            );
+            return self.fail(worst.1, reason);
+        }
+        Ok(())
+    }
+
+    /// Translational and rotational kinetic energy (J).
+    pub fn kinetic_energy(&self) -> (f64, f64) {
+        let p = &self.particles;
+        let mut t = 0.0;
+        let mut r = 0.0;
+        for i in 0..p.len() {
+            t += 0.5 * p.mass[i] * p.velocity[i].length_squared();
+            r += 0.5 * p.omega[i].length_squared() / p.inv_inertia[i];
+        }
+        (t, r)
+    }
+
+    /// Gravitational potential energy −Σ m g·x (J), zero at the origin.
+    pub fn gravitational_energy(&self) -> f64 {
+        let p = &self.particles;
+        (0..p.len())
+            .filter(|&i| !p.fixed[i])
+            .map(|i| -p.mass[i] * self.config.gravity.dot(p.position[i]))
+            .sum()
+    }
+
+    /// Linear momentum Σ m v (kg m/s).
+    pub fn momentum(&self) -> DVec3 {
+        let p = &self.particles;
+        (0..p.len()).map(|i| p.mass[i] * p.velocity[i]).sum()
+    }
+
+    /// Angular momentum about the origin Σ (x × m v + I ω) (kg m²/s).
+    pub fn angular_momentum(&self) -> DVec3 {
+        let p = &self.particles;
+        (0..p.len())
+            .map(|i| p.mass[i] * p.position[i].cross(p.velocity[i]) + p.omega[i] / p.inv_inertia[i])
+            .sum()
+    }
+
+    /// Elastic energy stored in all contacts (normal and tangential springs, J).
+    pub fn elastic_energy(&self) -> f64 {
+        let Some(table) = self.table.as_ref() else {
+            return 0.0;
+        };
+        if !self.ready {
+            return 0.0;
+        }
+        let (p, nl) = (&self.particles, &self.neighbors);
+        let mut e = 0.0;
+        for i in 0..p.len() {
+            for k in nl.start[i] as usize..nl.start[i + 1] as usize {
+                let j = nl.partner[k] as usize;
+                let (ri, rj) = (p.radius[i], p.radius[j]);
+                let overlap = ri + rj - (p.position[i] - p.position[j]).length();
+                let props = table.particle(p.material[i], p.material[j]);
+                e += elastic_energy(props, overlap, ri * rj / (ri + rj), nl.hist[k]);
+            }
+        }
+        for wp in &nl.wall_pairs {
+            let i = wp.particle as usize;
+            let (d, _) = self.walls[wp.wall as usize].distance(p.position[i]);
+            let props = table.wall(wp.wall as usize, p.material[i]);
+            e += elastic_energy(props, p.radius[i] - d, p.radius[i], wp.hist);
+        }
+        e
+    }
+
+    /// Every current contact with its force, evaluated from the present state (positions,
+    /// full-step velocities and stored history; the history is not advanced).
+    pub fn contacts(&self) -> Vec<ContactInfo> {
+        let mut out = Vec::new();
+        let Some(table) = self.table.as_ref() else {
+            return out;
+        };
+        if !self.ready {
+            return out;
+        }
+        let (p, nl) = (&self.particles, &self.neighbors);
+        for i in 0..p.len() {
+            let (xi, ri) = (p.position[i], p.radius[i]);
+            for k in nl.start[i] as usize..nl.start[i + 1] as usize {
+                let j = nl.partner[k] as usize;
+                let rj = p.radius[j];
+                let d = xi - p.position[j];
+                let dist = d.length();
+                let overlap = ri + rj - dist;
+                if overlap <= 0.0 {
+                    continue;
+                }
+                let n = d / dist;
+                let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
+                let v_rel =
+                    p.velocity[i] - p.velocity[j] - (ai * p.omega[i] + aj * p.omega[j]).cross(n);
+                let m_eff = effective_mass(p.mass[i], p.fixed[i], p.mass[j], p.fixed[j]);
+                let mut h = nl.hist[k];
+                let props = table.particle(p.material[i], p.material[j]);
+                let cf = contact_force(
+                    props,
+                    n,
+                    overlap,
+                    ri * rj / (ri + rj),
+                    m_eff,
+                    v_rel,
+                    &mut h,
+                    0.0,
+                );
+                out.push(ContactInfo {
+                    a: p.id[i],
+                    b: Body::Particle(p.id[j]),
+                    point: xi - (ri - 0.5 * overlap) * n,
+                    normal: n,
+                    overlap,
+                    normal_force: cf.normal,
+                    tangential_force: cf.tangential,
+                });
+            }
+        }
+        for wp in &nl.wall_pairs {
+            let i = wp.particle as usize;
+            let ri = p.radius[i];
+            let (d, n) = self.walls[wp.wall as usize].distance(p.position[i]);
+            let overlap = ri - d;
+            if overlap <= 0.0 {
+                continue;
+            }
+            let v_rel = p.velocity[i] - ((ri - 0.5 * overlap) * p.omega[i]).cross(n);
+            let mut h = wp.hist;
+            let props = table.wall(wp.wall as usize, p.material[i]);
+            let cf = contact_force(props, n, overlap, ri, p.mass[i], v_rel, &mut h, 0.0);
+            out.push(ContactInfo {
+                a: p.id[i],
+                b: Body::Wall(wp.wall as usize),
+                point: p.position[i] - (ri - 0.5 * overlap) * n,
+                normal: n,
+                overlap,
+                normal_force: cf.normal,
+                tangential_force: cf.tangential,
+            });
+        }
+        out
+    }
+}
+
+/// m* = m₁m₂/(m₁+m₂); against a fixed body, the moving body's own mass (as LAMMPS
+/// `fix freeze` with `gran/*` pair styles).
+#[inline]
+fn effective_mass(m1: f64, fixed1: bool, m2: f64, fixed2: bool) -> f64 {
+    match (fixed1, fixed2) {
+        (true, false) => m2,
+        (false, true) => m1,
+        _ => m1 * m2 / (m1 + m2),
+    }
+}

@@ -1,0 +1,89 @@
+//! Every validation case of `talus::validation`, one test each: the same definitions that
+//! `talus validate` runs.
+
+fn run_case(name: &str) {
+    let case = talus::validation::case(name).unwrap_or_else(|| panic!("no case {name}"));
+    let checks = (case.run)().unwrap_or_else(|e| panic!("{name} failed to run: {e}"));
+    assert!(!checks.is_empty(), "{name} produced no checks");
+    let mut failed = Vec::new();
+    for c in &checks {
+        println!(
+            "{:<45} {:<42} expected {:>14.6e} measured {:>14.6e} error {:>10.3e} {}",
+            c.case,
+            c.quantity,
+            c.expected,
+            c.measured,
+            c.error(),
+            if c.passed() { "ok" } else { "FAIL" }
+        );
+        if !c.passed() {
+            failed.push(format!(
+                "{} / {}: expected {} measured {}",
+                c.case, c.quantity, c.expected, c.measured
+            ));
+        }
+    }
+    assert!(
+        failed.is_empty(),
+        "{name}: {} checks failed:\n{}",
+        failed.len(),
+        failed.join("\n")
+    );
+}
+
+#[test]
+fn chung_ooi_hertz_impact() {
+    run_case("hertz-impact");
+}
+
+#[test]
+fn chung_ooi_restitution() {
+    run_case("restitution");
+}
+
+#[test]
+fn linear_spring_dashpot() {
+    run_case("linear-dashpot");
+}
+
+#[test]
+fn chung_ooi_oblique_impact() {
+    run_case("oblique-impact");
+}
+
+#[test]
+fn chung_ooi_counter_rotating() {
+    run_case("counter-rotating");
+}
+
+#[test]
+fn sliding_sphere_starts_rolling() {
+    run_case("sliding-to-rolling");
+}
+
+#[test]
+fn sphere_on_incline() {
+    run_case("incline");
+}
+
+#[test]
+fn elastic_gas_conserves_energy() {
+    run_case("elastic-gas");
+}
+
+#[test]
+fn cloud_conserves_momentum() {
+    run_case("momentum");
+}
+
+#[test]
+fn every_case_has_a_test() {
+    let names: Vec<_> = talus::validation::cases().iter().map(|c| c.name).collect();
+    let this_file = include_str!("validation.rs");
+    for n in names {
+        assert!(
+            this_file.contains(&format!("run_case(\"{n}\")")),
+            "case {n} is not tested"
+        );
+    }
+}
