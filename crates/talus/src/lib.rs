@@ -9,7 +9,7 @@
 //! use talus::{ContactLaw, Material, ParticleSpec, SimConfig, Simulation, Wall};
 //! use glam::DVec3;
 //!
-//! let cfg = SimConfig::new(2e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
+//! let cfg = SimConfig::new(2e-7).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
 //! let mut sim = Simulation::new(cfg)?;
 //! let glass = sim.add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.9, 0.4))?;
 //! sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, glass)?.rigid())?;

@@ -258,3 +258,63 @@ impl NeighborList {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn particles(ids: &[u64], xs: &[DVec3]) -> Particles {
+        let mut p = Particles::default();
+        for (&id, &x) in ids.iter().zip(xs) {
+            p.push(id, x, DVec3::ZERO, DVec3::ZERO, 1.0, 1.0, 0, false);
+        }
+        p
+    }
+
+    #[test]
+    fn history_follows_ids_with_the_right_sign() {
+        // Index order and id order disagree (id 9 at index 0, id 3 at index 1).
+        let xs = [
+            DVec3::ZERO,
+            DVec3::new(1.9, 0.0, 0.0),
+            DVec3::new(10.0, 0.0, 0.0),
+        ];
+        let p = particles(&[9, 3, 4], &xs);
+        let mut nl = NeighborList::new(0.5);
+        nl.rebuild(&p, &[]);
+        assert_eq!(nl.partner.len(), 1);
+        let h = DVec3::new(0.0, 1e-3, -2e-3);
+        nl.hist[0] = h;
+        nl.rebuild(&p, &[]);
+        assert_eq!(nl.hist, vec![h], "carried unchanged across a rebuild");
+        // The same pair with the indices swapped (as after a reorder) sees the opposite sign:
+        // the history of body 3 relative to body 9.
+        let q = particles(&[3, 9, 4], &[xs[1], xs[0], xs[2]]);
+        nl.stash_history(&p);
+        let swapped = nl.carry.get(&(3, 9)).copied().unwrap();
+        assert_eq!(swapped, -h);
+        let mut fresh = NeighborList {
+            carry: nl.carry.clone(),
+            skin: 0.5,
+            ..Default::default()
+        };
+        fresh.start.push(0);
+        fresh.build_pairs(&q);
+        assert_eq!(fresh.hist, vec![-h]);
+        assert_eq!(nl.rebuilds, 2);
+    }
+
+    #[test]
+    fn stray_particle_does_not_blow_up_the_grid() {
+        let xs = [
+            DVec3::ZERO,
+            DVec3::new(1.5, 0.0, 0.0),
+            DVec3::new(1e9, 1e9, 1e9),
+        ];
+        let p = particles(&[0, 1, 2], &xs);
+        let mut nl = NeighborList::new(0.1);
+        nl.rebuild(&p, &[]);
+        assert_eq!(nl.partner, vec![1]);
+        assert!(nl.cell_start.len() < 10_000);
+    }
+}

@@ -27,7 +27,8 @@ pub struct SimConfig {
     pub contact_law: ContactLaw,
     /// Run even when Δt exceeds the safety fraction of the critical step.
     pub allow_unstable_dt: bool,
-    /// An overlap above this fraction of the smaller radius is reported as a blow-up.
+    /// An overlap above this fraction of the smaller radius is reported as a blow-up
+    /// (`f64::INFINITY` switches the check off).
     pub max_overlap_fraction: f64,
 }
 
@@ -158,7 +159,7 @@ pub struct StageTimers {
 /// ```
 /// use talus::{Material, ParticleSpec, SimConfig, Simulation, Wall};
 /// use glam::DVec3;
-/// let mut sim = Simulation::new(SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81))).unwrap();
+/// let mut sim = Simulation::new(SimConfig::new(2e-7).gravity(DVec3::new(0.0, 0.0, -9.81))).unwrap();
 /// let glass = sim.add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.9, 0.4)).unwrap();
 /// sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, glass).unwrap()).unwrap();
 /// sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, 0.0011), 1e-3, glass)).unwrap();
@@ -207,13 +208,14 @@ impl Simulation {
                 });
             }
         }
-        crate::error::in_closed(
-            "simulation",
-            "max_overlap_fraction",
-            config.max_overlap_fraction,
-            1e-6,
-            1.0,
-        )?;
+        if config.max_overlap_fraction.is_nan() || config.max_overlap_fraction <= 0.0 {
+            return Err(TalusError::InvalidParameter {
+                object: "simulation".into(),
+                field: "max_overlap_fraction",
+                value: config.max_overlap_fraction,
+                problem: "must be > 0 (infinity switches the check off)".into(),
+            });
+        }
         config.contact_law.validate("default contact law")?;
         Ok(Simulation {
             config,
@@ -413,8 +415,10 @@ impl Simulation {
         ))
     }
 
-    /// Builds the pair table, checks the time step and evaluates the initial forces.
-    fn prepare(&mut self) -> Result<()> {
+    /// Builds the pair table, checks the time step and evaluates the initial forces. Called
+    /// by the first [`Simulation::step`] (and again after particles or walls are added); call
+    /// it directly to inspect contacts or the time-step check before stepping.
+    pub fn setup(&mut self) -> Result<()> {
         self.ensure_table()?;
         if self.ready {
             return Ok(());
@@ -456,7 +460,7 @@ impl Simulation {
         if let Some(e) = &self.failed {
             return Err(e.clone());
         }
-        self.prepare()?;
+        self.setup()?;
         let dt = self.config.dt;
         let t0 = Instant::now();
         let bad_v = integrate::kick(&mut self.particles, 0.5 * dt);

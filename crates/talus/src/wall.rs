@@ -35,7 +35,7 @@ impl Wall {
     /// An infinite plane; `normal` need not be unit length but must not be zero.
     pub fn plane(point: DVec3, normal: DVec3, material: MaterialId) -> Result<Self> {
         let len = normal.length();
-        if !(len.is_finite() && len > 0.0) || !point.is_finite() {
+        if !(len.is_finite() && len > 0.0 && point.is_finite()) {
             return Err(TalusError::InvalidParameter {
                 object: "plane wall".into(),
                 field: "normal",
