@@ -22,12 +22,13 @@
 //! ```
 //!
 //! Module map: [`particles`] (storage), [`material`] (materials, pair table), [`contact`]
-//! (laws), [`wall`], [`neighbor`] (broad phase, history carry-over), [`integrate`],
+//! (laws), [`wall`], [`insert`] (lattices, random packs, pouring, size distributions), [`neighbor`] (broad phase, history carry-over), [`integrate`],
 //! [`timestep`], [`sim`] (the step loop), [`validation`] (published benchmark cases).
 #![warn(missing_docs)]
 
 pub mod contact;
 pub mod error;
+pub mod insert;
 pub mod integrate;
 pub mod material;
 pub mod neighbor;
@@ -39,6 +40,7 @@ pub mod wall;
 
 pub use contact::{ContactLaw, Damping, NormalModel, PairProps, TangentialModel};
 pub use error::{Result, TalusError};
+pub use insert::{NewParticle, PackTarget, Pour, Region, SizeDistribution};
 pub use material::{Material, MaterialId, PairOverride};
 pub use particles::Particles;
 pub use sim::{Body, ContactInfo, ParticleSpec, SimConfig, Simulation, StageTimers};

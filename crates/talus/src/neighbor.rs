@@ -125,8 +125,9 @@ impl NeighborList {
     }
 
     /// Moves every non-zero history into the id-keyed maps. Must be called while the list's
-    /// indices still refer to the current particle order (particles only appended since).
-    fn stash_history(&mut self, p: &Particles) {
+    /// indices still refer to the current particle order (particles only appended since),
+    /// that is, before particles are removed or reordered.
+    pub fn stash_history(&mut self, p: &Particles) {
         self.carry.clear();
         self.wall_carry.clear();
         let old_n = self.start.len().saturating_sub(1);
@@ -153,8 +154,15 @@ impl NeighborList {
     }
 
     /// Builds the list from scratch, carrying contact history over by stable id.
+    #[cfg(test)]
     pub fn rebuild(&mut self, p: &Particles, walls: &[Wall]) {
         self.stash_history(p);
+        self.build(p, walls);
+    }
+
+    /// Builds the list from scratch, taking history from the maps filled by the last
+    /// [`NeighborList::stash_history`].
+    pub fn build(&mut self, p: &Particles, walls: &[Wall]) {
         let n = p.len();
         self.start.clear();
         self.partner.clear();

@@ -113,6 +113,35 @@ impl Particles {
         self.fixed.push(fixed);
     }
 
+    /// Keeps the particles for which `keep(i)` is true, in their order; returns how many went.
+    pub(crate) fn retain(&mut self, keep: &[bool]) -> usize {
+        fn compact<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
+            let mut k = 0;
+            for i in 0..v.len() {
+                if keep[i] {
+                    v[k] = v[i];
+                    k += 1;
+                }
+            }
+            v.truncate(k);
+        }
+        let before = self.len();
+        compact(&mut self.id, keep);
+        compact(&mut self.position, keep);
+        compact(&mut self.velocity, keep);
+        compact(&mut self.omega, keep);
+        compact(&mut self.orientation, keep);
+        compact(&mut self.force, keep);
+        compact(&mut self.torque, keep);
+        compact(&mut self.radius, keep);
+        compact(&mut self.mass, keep);
+        compact(&mut self.inv_mass, keep);
+        compact(&mut self.inv_inertia, keep);
+        compact(&mut self.material, keep);
+        compact(&mut self.fixed, keep);
+        before - self.len()
+    }
+
     /// Largest radius, 0 when empty.
     pub fn max_radius(&self) -> f64 {
         self.radius.iter().copied().fold(0.0, f64::max)

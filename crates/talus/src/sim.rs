@@ -7,6 +7,7 @@ use glam::DVec3;
 
 use crate::contact::{contact_force, elastic_energy, ContactLaw, PairProps};
 use crate::error::{positive, Result, TalusError};
+use crate::insert::{NewParticle, Pour, Region};
 use crate::integrate;
 use crate::material::{Material, MaterialId, PairOverride, PairTable};
 use crate::neighbor::NeighborList;
@@ -27,6 +28,9 @@ pub struct SimConfig {
     pub contact_law: ContactLaw,
     /// Run even when Δt exceeds the safety fraction of the critical step.
     pub allow_unstable_dt: bool,
+    /// Particles whose centre leaves this box are removed (and counted) at the next
+    /// neighbour-list build; `None` keeps every particle.
+    pub domain: Option<Region>,
     /// An overlap above this fraction of the smaller radius is reported as a blow-up
     /// (`f64::INFINITY` switches the check off).
     pub max_overlap_fraction: f64,
@@ -43,6 +47,7 @@ impl SimConfig {
             contact_law: ContactLaw::hertz_mindlin(),
             allow_unstable_dt: false,
             max_overlap_fraction: 0.3,
+            domain: None,
         }
     }
     /// Sets gravity.
@@ -181,9 +186,12 @@ pub struct Simulation {
     next_id: u64,
     wall_force: Vec<DVec3>,
     contact_count: usize,
+    pair_contact_count: usize,
     max_overlap_ratio: f64,
     timers: StageTimers,
     failed: Option<TalusError>,
+    pours: Vec<Pour>,
+    lost: u64,
 }
 
 impl Simulation {
@@ -231,9 +239,12 @@ impl Simulation {
             next_id: 0,
             wall_force: Vec::new(),
             contact_count: 0,
+            pair_contact_count: 0,
             max_overlap_ratio: 0.0,
             timers: StageTimers::default(),
             failed: None,
+            pours: Vec::new(),
+            lost: 0,
         })
     }
 
@@ -372,6 +383,19 @@ impl Simulation {
     pub fn contact_count(&self) -> usize {
         self.contact_count
     }
+    /// Number of particle–particle contacts at the last force evaluation.
+    pub fn pair_contact_count(&self) -> usize {
+        self.pair_contact_count
+    }
+    /// Mean coordination number: particle–particle contacts per free particle, 2C/N.
+    pub fn coordination_number(&self) -> f64 {
+        let free = self.particles.fixed.iter().filter(|f| !**f).count();
+        if free == 0 {
+            0.0
+        } else {
+            2.0 * self.pair_contact_count as f64 / free as f64
+        }
+    }
     /// Largest overlap divided by the smaller radius at the last force evaluation.
     pub fn max_overlap_ratio(&self) -> f64 {
         self.max_overlap_ratio
@@ -406,13 +430,55 @@ impl Simulation {
     /// The critical time step over all particles and laws in use.
     pub fn critical_step(&mut self) -> Result<Option<CriticalStep>> {
         self.ensure_table()?;
+        let nm = self.materials.len();
+        let (mut r_min, mut m_min) = (vec![f64::INFINITY; nm], vec![f64::INFINITY; nm]);
+        let p = &self.particles;
+        for i in 0..p.len() {
+            let m = p.material[i] as usize;
+            r_min[m] = r_min[m].min(p.radius[i]);
+            m_min[m] = m_min[m].min(p.mass[i]);
+        }
+        for pour in &self.pours {
+            let m = pour.material.0 as usize;
+            let r = pour.sizes.min_radius();
+            r_min[m] = r_min[m].min(r);
+            m_min[m] = m_min[m]
+                .min(self.materials[m].density * 4.0 / 3.0 * std::f64::consts::PI * r * r * r);
+        }
         let table = self.table.as_ref().expect("table built");
         Ok(critical_step(
-            &self.particles,
+            &r_min,
+            &m_min,
             &self.materials,
             table,
             self.walls.len(),
         ))
+    }
+
+    /// Changes the time step (s); checked against the critical step at the next step.
+    pub fn set_dt(&mut self, dt: f64) -> Result<()> {
+        positive("simulation", "dt", dt)?;
+        self.config.dt = dt;
+        self.ready = false;
+        Ok(())
+    }
+
+    /// Adds a pour, run by [`Simulation::step`] on its schedule.
+    pub fn add_pour(&mut self, pour: Pour) -> Result<()> {
+        self.check_material("pour", pour.material)?;
+        self.pours.push(pour);
+        self.ready = false;
+        Ok(())
+    }
+
+    /// The pours.
+    pub fn pours(&self) -> &[Pour] {
+        &self.pours
+    }
+
+    /// Particles removed so far for leaving the domain.
+    pub fn lost_particles(&self) -> u64 {
+        self.lost
     }
 
     /// Builds the pair table, checks the time step and evaluates the initial forces. Called
@@ -435,11 +501,14 @@ impl Simulation {
                 });
             }
         }
-        if self.neighbors.rebuilds == 0 {
-            self.neighbors.skin = self
-                .config
-                .skin
-                .unwrap_or(0.25 * self.particles.max_radius());
+        if self.neighbors.skin == 0.0 {
+            // Automatic skin: a quarter of the largest radius, counting grains still to pour.
+            let r_max = self
+                .pours
+                .iter()
+                .map(|p| p.sizes.max_radius())
+                .fold(self.particles.max_radius(), f64::max);
+            self.neighbors.skin = self.config.skin.unwrap_or(0.25 * r_max);
         }
         self.neighbors.invalidate();
         self.rebuild_neighbors();
@@ -451,8 +520,48 @@ impl Simulation {
 
     fn rebuild_neighbors(&mut self) {
         let t0 = Instant::now();
-        self.neighbors.rebuild(&self.particles, &self.walls);
+        self.neighbors.stash_history(&self.particles);
+        if let Some(domain) = self.config.domain {
+            let keep: Vec<bool> = self
+                .particles
+                .position
+                .iter()
+                .map(|x| domain_contains(&domain, *x))
+                .collect();
+            if keep.iter().any(|k| !k) {
+                self.lost += self.particles.retain(&keep) as u64;
+            }
+        }
+        self.neighbors.build(&self.particles, &self.walls);
         self.timers.neighbor += t0.elapsed();
+    }
+
+    /// Runs the pours whose batch is due; the new particles are felt from the next step on.
+    fn run_pours(&mut self) -> Result<()> {
+        for k in 0..self.pours.len() {
+            let pour = &self.pours[k];
+            if self.time + 1e-12 < pour.next_batch || pour.inserted >= pour.total() {
+                continue;
+            }
+            let reach = DVec3::splat(pour.sizes.max_radius() + self.particles.max_radius());
+            let (lo, hi) = (pour.region.min - reach, pour.region.max + reach);
+            let p = &self.particles;
+            let nearby: Vec<NewParticle> = (0..p.len())
+                .filter(|&i| p.position[i].cmpge(lo).all() && p.position[i].cmple(hi).all())
+                .map(|i| NewParticle {
+                    position: p.position[i],
+                    radius: p.radius[i],
+                })
+                .collect();
+            let batch = self.pours[k].batch(self.time, &nearby);
+            let (material, velocity) = (self.pours[k].material, self.pours[k].velocity);
+            for np in batch {
+                self.add_particle(
+                    ParticleSpec::new(np.position, np.radius, material).velocity(velocity),
+                )?;
+            }
+        }
+        Ok(())
     }
 
     /// Advances one time step with velocity Verlet.
@@ -480,6 +589,9 @@ impl Simulation {
         self.timers.integrate += t0.elapsed();
         if let Some(i) = bad {
             return self.fail(i, "velocity is not finite".into());
+        }
+        if !self.pours.is_empty() {
+            self.run_pours()?;
         }
         Ok(())
     }
@@ -578,6 +690,7 @@ impl Simulation {
         }
         let t1 = Instant::now();
         self.timers.pair_forces += t1 - t0;
+        self.pair_contact_count = contacts;
         for f in &mut self.wall_force {
             *f = DVec3::ZERO;
         }
@@ -764,6 +877,10 @@ impl Simulation {
         }
         out
     }
+}
+
+fn domain_contains(d: &Region, x: DVec3) -> bool {
+    x.cmpge(d.min).all() && x.cmple(d.max).all()
 }
 
 /// m* = m₁m₂/(m₁+m₂); against a fixed body, the moving body's own mass (as LAMMPS

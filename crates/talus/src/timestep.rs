@@ -14,7 +14,6 @@
 
 use crate::contact::{NormalModel, TangentialModel};
 use crate::material::{Material, PairTable};
-use crate::particles::Particles;
 
 /// Largest admissible fraction of the critical step.
 pub const SAFETY_FRACTION: f64 = 0.2;
@@ -34,21 +33,17 @@ pub fn rayleigh_time(r: f64, m: &Material) -> f64 {
         / (0.1631 * m.poisson + 0.8766)
 }
 
-/// The smallest critical step over all materials in use; `None` without particles.
+/// The smallest critical step over all materials in use. `r_min[m]` and `m_min[m]` are the
+/// smallest radius and mass of material `m` among the particles (present or to be inserted),
+/// infinite for a material not in use; `None` when no material is in use.
 pub(crate) fn critical_step(
-    p: &Particles,
+    r_min: &[f64],
+    m_min: &[f64],
     materials: &[Material],
     table: &PairTable,
     n_walls: usize,
 ) -> Option<CriticalStep> {
     let nm = materials.len();
-    let mut r_min = vec![f64::INFINITY; nm];
-    let mut m_min = vec![f64::INFINITY; nm];
-    for i in 0..p.len() {
-        let m = p.material[i] as usize;
-        r_min[m] = r_min[m].min(p.radius[i]);
-        m_min[m] = m_min[m].min(p.mass[i]);
-    }
     let mut best: Option<CriticalStep> = None;
     let mut consider = |dt: f64, limiter: String| {
         if best.as_ref().is_none_or(|b| dt < b.dt) {

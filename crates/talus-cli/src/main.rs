@@ -1,0 +1,358 @@
+//! `talus`: run, check and validate discrete element simulations of granular materials.
+
+mod output;
+mod run;
+mod scenario;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+use talus::{ContactLaw, Damping, MaterialId, NormalModel, TangentialModel};
+
+use scenario::{Built, DEFAULT_SCENARIO};
+
+const ABOUT: &str = "Talus: discrete element simulation of granular materials.
+
+Every grain is a sphere; contacts follow linear spring-dashpot or Hertz-Mindlin laws with
+friction; a scenario file (TOML, SI units) says what to simulate.
+
+Start here:
+  talus run                      run the built-in demo (glass beads poured into a box)
+  talus run my.toml --out res    run a scenario of your own
+  talus check my.toml            check a scenario and see what it would do
+  talus validate                 reproduce the published benchmark cases
+
+Scenario fields are documented in docs/scenario.md; examples are in scenarios/.";
+
+#[derive(Parser)]
+#[command(name = "talus", version, about = "Talus: discrete element simulation of granular materials", long_about = ABOUT)]
+struct Cli {
+    /// Print nothing but errors
+    #[arg(long, short, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario; without a file, the built-in demo
+    Run {
+        /// Scenario file (TOML); omit it to run the built-in default scenario
+        scenario: Option<PathBuf>,
+        /// Output folder (default: out/<scenario name>)
+        #[arg(long, short)]
+        out: Option<PathBuf>,
+        /// Stop after this many steps (for a quick look at a long scenario)
+        #[arg(long)]
+        steps: Option<u64>,
+    },
+    /// Check a scenario file and print what it would do, without running it
+    Check {
+        /// Scenario file (TOML); omit it to check the built-in default
+        scenario: Option<PathBuf>,
+    },
+    /// Run the validation cases against their analytical or published values
+    Validate {
+        /// Run only these cases (see --list)
+        #[arg(long)]
+        case: Vec<String>,
+        /// List the cases and exit
+        #[arg(long)]
+        list: bool,
+    },
+}
+
+fn load(path: Option<&Path>) -> Result<(String, String, Built), String> {
+    let (name, text) = match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| format!("{}: cannot read the file: {e}", p.display()))?;
+            (p.display().to_string(), text)
+        }
+        None => (
+            "default (built in)".to_string(),
+            DEFAULT_SCENARIO.to_string(),
+        ),
+    };
+    let built = scenario::build(&name, &text).map_err(|e| e.to_string())?;
+    Ok((name, text, built))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run {
+            scenario,
+            out,
+            steps,
+        } => cmd_run(scenario.as_deref(), out, steps, cli.quiet),
+        Command::Check { scenario } => cmd_check(scenario.as_deref()),
+        Command::Validate { case, list } => cmd_validate(&case, list, cli.quiet),
+    }
+}
+
+fn cmd_run(path: Option<&Path>, out: Option<PathBuf>, steps: Option<u64>, quiet: bool) -> ExitCode {
+    let (name, text, built) = match load(path) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let stem = path
+        .and_then(|p| p.file_stem())
+        .map_or("default".into(), |s| s.to_string_lossy().to_string());
+    let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
+    if !quiet {
+        println!(
+            "Running {name}: {} particles now, {} to pour, {} steps of {:.3e} s.",
+            built.sim.particles().len(),
+            built.pending_pour,
+            steps.map_or(built.steps, |s| s.min(built.steps)),
+            built.sim.config().dt
+        );
+    }
+    run::install_signal_handler();
+    let opts = run::RunOptions {
+        out,
+        quiet,
+        max_steps: steps,
+        scenario_name: name,
+        scenario_text: text,
+    };
+    match run::run(built, &opts) {
+        Ok(outcome) => {
+            if let Some(e) = outcome.error {
+                eprintln!("error: {e}");
+                eprintln!(
+                    "The state up to step {} is in {}.",
+                    outcome.steps,
+                    opts.out.display()
+                );
+                ExitCode::from(1)
+            } else if outcome.interrupted {
+                ExitCode::from(130)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn damping_name(d: Damping) -> String {
+    match d {
+        Damping::None => "undamped".into(),
+        Damping::Restitution => "damping from restitution".into(),
+        Damping::PerMass(g) => format!("damping {g} 1/s per unit mass"),
+    }
+}
+
+fn describe(law: &ContactLaw) -> String {
+    let n = match law.normal {
+        NormalModel::Hertz { damping } => format!("Hertz, {}", damping_name(damping)),
+        NormalModel::Linear { stiffness, damping } => {
+            format!("linear kn = {stiffness:.4e} N/m, {}", damping_name(damping))
+        }
+    };
+    let t = match law.tangential {
+        TangentialModel::Frictionless => "frictionless".to_string(),
+        TangentialModel::Mindlin { damping } => format!("Mindlin, {}", damping_name(damping)),
+        TangentialModel::Linear { stiffness, damping } => {
+            format!("linear kt = {stiffness:.4e} N/m, {}", damping_name(damping))
+        }
+    };
+    format!(
+        "normal {n}; tangential {t}{}",
+        if law.clip_attractive {
+            "; attractive force clipped"
+        } else {
+            ""
+        }
+    )
+}
+
+/// Bytes per particle: the particle arrays (197 B), the neighbour list at about 8 partners
+/// per particle with their history (8 × 28 B), the reference positions and the cell arrays.
+const BYTES_PER_PARTICLE: f64 = 197.0 + 8.0 * 28.0 + 24.0 + 48.0;
+/// Single-thread speed of the default scenario on the 2-core development machine
+/// (`talus run`, 7.6e6 particle-steps/s measured).
+const PARTICLE_STEPS_PER_SECOND: f64 = 7.5e6;
+
+fn cmd_check(path: Option<&Path>) -> ExitCode {
+    let (name, _, mut built) = match load(path) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let sim = &mut built.sim;
+    let dt = sim.config().dt;
+    let n0 = sim.particles().len() as u64;
+    let total = n0 + built.pending_pour;
+    println!(
+        "Scenario {name}{}",
+        built
+            .scenario
+            .title
+            .as_ref()
+            .map_or(String::new(), |t| format!(": {t}"))
+    );
+    println!(
+        "Particles: {n0} placed at the start, {} to pour, {total} in all",
+        built.pending_pour
+    );
+    println!("Materials:");
+    for m in sim.materials() {
+        println!(
+            "  {:<12} E = {:.3e} Pa, nu = {}, rho = {} kg/m3, e = {}, mu = {}",
+            m.name, m.youngs_modulus, m.poisson, m.density, m.restitution, m.friction
+        );
+    }
+    println!("Contact laws by material pair:");
+    let nm = sim.materials().len();
+    for a in 0..nm {
+        for b in a..nm {
+            match sim.pair_props(MaterialId(a as u32), MaterialId(b as u32)) {
+                Ok(p) => println!(
+                    "  {}-{}: {}; e = {:.3}, mu = {:.3}, E* = {:.3e} Pa, G* = {:.3e} Pa",
+                    sim.materials()[a].name,
+                    sim.materials()[b].name,
+                    describe(&p.law),
+                    p.restitution,
+                    p.friction,
+                    p.e_star,
+                    p.g_star
+                ),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            }
+        }
+    }
+    println!("Walls: {}", sim.walls().len());
+    match &built.critical {
+        Some(c) => println!("Time step: critical {:.4e} s, set by {}", c.dt, c.limiter),
+        None => println!("Time step: no particles, no critical step"),
+    }
+    println!(
+        "           chosen {dt:.4e} s ({}; {:.3} of critical)",
+        if built.dt_auto {
+            "auto"
+        } else {
+            "from the file"
+        },
+        built.critical.as_ref().map_or(f64::NAN, |c| dt / c.dt)
+    );
+    println!(
+        "Steps: {} ({:.4} s simulated); a VTK frame every {} steps ({} frames), a series row every {} steps",
+        built.steps,
+        built.steps as f64 * dt,
+        built.frame_every,
+        built.steps / built.frame_every + 1,
+        built.series_every
+    );
+    let mem = total as f64 * BYTES_PER_PARTICLE;
+    println!(
+        "Estimated memory: {:.1} MB ({BYTES_PER_PARTICLE:.0} B per particle)",
+        mem / 1e6
+    );
+    // A poured particle is present, on average, from the middle of its pour window on.
+    let t_end = built.steps as f64 * dt;
+    let poured: f64 = sim
+        .pours()
+        .iter()
+        .map(|p| p.total() as f64 * (t_end - 0.5 * (p.start + p.end.min(t_end))).max(0.0) / dt)
+        .sum();
+    let particle_steps = n0 as f64 * built.steps as f64 + poured;
+    println!(
+        "Estimated run time: {:.0} s on one core (at {PARTICLE_STEPS_PER_SECOND:.1e} particle-steps/s)",
+        particle_steps / PARTICLE_STEPS_PER_SECOND
+    );
+    println!("OK");
+    ExitCode::SUCCESS
+}
+
+fn cmd_validate(only: &[String], list: bool, quiet: bool) -> ExitCode {
+    let cases = talus::validation::cases();
+    if list {
+        for c in &cases {
+            println!("{:<20} {}", c.name, c.description);
+        }
+        return ExitCode::SUCCESS;
+    }
+    for name in only {
+        if !cases.iter().any(|c| c.name == name) {
+            eprintln!("error: no validation case '{name}'; `talus validate --list` shows them");
+            return ExitCode::from(2);
+        }
+    }
+    let mut failed = 0;
+    let mut total = 0;
+    if !quiet {
+        println!(
+            "{:<44} {:<40} {:>13} {:>13} {:>10} {:>10}  result",
+            "case", "quantity", "expected", "measured", "error", "tolerance"
+        );
+    }
+    for case in cases
+        .iter()
+        .filter(|c| only.is_empty() || only.iter().any(|o| o == c.name))
+    {
+        let t0 = Instant::now();
+        match (case.run)() {
+            Ok(checks) => {
+                for c in &checks {
+                    total += 1;
+                    let ok = c.passed();
+                    if !ok {
+                        failed += 1;
+                    }
+                    if !quiet || !ok {
+                        let (kind, tol) = match c.tolerance {
+                            talus::validation::Tolerance::Relative(t) => ("rel", t),
+                            talus::validation::Tolerance::Absolute(t) => ("abs", t),
+                        };
+                        println!(
+                            "{:<44} {:<40} {:>13.6e} {:>13.6e} {:>10.3e} {kind} {:>6.0e}  {}",
+                            c.case,
+                            c.quantity,
+                            c.expected,
+                            c.measured,
+                            c.error(),
+                            tol,
+                            if ok { "pass" } else { "FAIL" }
+                        );
+                    }
+                }
+            }
+            Err(e) => {
+                total += 1;
+                failed += 1;
+                println!("{:<44} could not run: {e}", case.name);
+            }
+        }
+        if !quiet {
+            println!(
+                "  ({} took {:.1} s: {})",
+                case.name,
+                t0.elapsed().as_secs_f64(),
+                case.description
+            );
+        }
+    }
+    println!("{} passed, {} failed", total - failed, failed);
+    if failed == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}

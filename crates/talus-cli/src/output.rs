@@ -1,0 +1,348 @@
+//! Output writers (`docs/output.md`): VTK XML frames with a `.pvd` collection, the contact
+//! network, the time series, the final state and the run summary.
+//!
+//! Every file except the time series is written atomically: to a temporary name in the same
+//! folder, then renamed, so that a run killed at any moment leaves complete files only. The
+//! time series is appended a line at a time and flushed after each line.
+
+use std::fs::{self, File};
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use talus::{Body, Simulation};
+
+/// Writes `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    ));
+    {
+        let mut f = File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_data()?;
+    }
+    fs::rename(&tmp, path)
+}
+
+/// One data array of a VTK XML file: name, VTK type, components and raw little-endian bytes.
+struct Array {
+    name: &'static str,
+    vtk_type: &'static str,
+    components: usize,
+    bytes: Vec<u8>,
+}
+
+fn f64s(name: &'static str, components: usize, values: impl Iterator<Item = f64>) -> Array {
+    Array {
+        name,
+        vtk_type: "Float64",
+        components,
+        bytes: values.flat_map(f64::to_le_bytes).collect(),
+    }
+}
+
+fn vec3s<'a>(name: &'static str, v: impl Iterator<Item = &'a talus::glam::DVec3>) -> Array {
+    f64s(name, 3, v.flat_map(|x| x.to_array()))
+}
+
+/// An unstructured grid in VTK XML with raw appended binary data and UInt64 block headers
+/// (VTK file formats, "XML File Formats", VTK User's Guide 11th ed., §19.3).
+fn unstructured_grid(
+    points: Vec<f64>,
+    cells: &[(u8, Vec<i64>)],
+    point_data: Vec<Array>,
+    cell_data: Vec<Array>,
+) -> Vec<u8> {
+    let n_points = points.len() / 3;
+    let mut connectivity = Vec::new();
+    let mut offsets = Vec::new();
+    let mut types = Vec::new();
+    for (t, ids) in cells {
+        connectivity.extend_from_slice(ids);
+        offsets.push(connectivity.len() as i64);
+        types.push(*t);
+    }
+    let point_arr = Array {
+        name: "Points",
+        vtk_type: "Float64",
+        components: 3,
+        bytes: points.iter().flat_map(|x| x.to_le_bytes()).collect(),
+    };
+    let conn = Array {
+        name: "connectivity",
+        vtk_type: "Int64",
+        components: 1,
+        bytes: connectivity.iter().flat_map(|x| x.to_le_bytes()).collect(),
+    };
+    let offs = Array {
+        name: "offsets",
+        vtk_type: "Int64",
+        components: 1,
+        bytes: offsets.iter().flat_map(|x| x.to_le_bytes()).collect(),
+    };
+    let typs = Array {
+        name: "types",
+        vtk_type: "UInt8",
+        components: 1,
+        bytes: types,
+    };
+
+    // Every array is declared with its offset into the appended block, in file order.
+    let mut xml = String::new();
+    let mut order: Vec<&Array> = Vec::new();
+    let mut offset = 0usize;
+    let mut decl = |xml: &mut String, a: &Array| {
+        xml.push_str(&format!(
+            "        <DataArray type=\"{}\" Name=\"{}\" NumberOfComponents=\"{}\" format=\"appended\" offset=\"{}\"/>\n",
+            a.vtk_type, a.name, a.components, offset
+        ));
+        offset += 8 + a.bytes.len();
+    };
+    xml.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <UnstructuredGrid>\n");
+    xml.push_str(&format!(
+        "    <Piece NumberOfPoints=\"{}\" NumberOfCells=\"{}\">\n",
+        n_points,
+        cells.len()
+    ));
+    xml.push_str("      <PointData>\n");
+    for a in &point_data {
+        decl(&mut xml, a);
+        order.push(a);
+    }
+    xml.push_str("      </PointData>\n      <CellData>\n");
+    for a in &cell_data {
+        decl(&mut xml, a);
+        order.push(a);
+    }
+    xml.push_str("      </CellData>\n      <Points>\n");
+    decl(&mut xml, &point_arr);
+    order.push(&point_arr);
+    xml.push_str("      </Points>\n      <Cells>\n");
+    for a in [&conn, &offs, &typs] {
+        decl(&mut xml, a);
+        order.push(a);
+    }
+    xml.push_str("      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n  <AppendedData encoding=\"raw\">\n   _");
+    let mut out = xml.into_bytes();
+    for a in order {
+        out.extend_from_slice(&(a.bytes.len() as u64).to_le_bytes());
+        out.extend_from_slice(&a.bytes);
+    }
+    out.extend_from_slice(b"\n  </AppendedData>\n</VTKFile>\n");
+    out
+}
+
+/// The particles as a `.vtu`: vertex cells, with id, radius, material, velocity, angular
+/// velocity and force.
+pub fn particles_vtu(sim: &Simulation) -> Vec<u8> {
+    let p = sim.particles();
+    let n = p.len();
+    let points: Vec<f64> = p.positions().iter().flat_map(|x| x.to_array()).collect();
+    let cells: Vec<(u8, Vec<i64>)> = (0..n as i64).map(|i| (1u8, vec![i])).collect(); // VTK_VERTEX
+    let data = vec![
+        Array {
+            name: "id",
+            vtk_type: "UInt64",
+            components: 1,
+            bytes: p.ids().iter().flat_map(|x| x.to_le_bytes()).collect(),
+        },
+        f64s("radius", 1, p.radii().iter().copied()),
+        Array {
+            name: "material",
+            vtk_type: "Int32",
+            components: 1,
+            bytes: p
+                .materials()
+                .iter()
+                .flat_map(|m| (*m as i32).to_le_bytes())
+                .collect(),
+        },
+        vec3s("velocity", p.velocities().iter()),
+        vec3s("angular_velocity", p.angular_velocities().iter()),
+        vec3s("force", p.forces().iter()),
+    ];
+    unstructured_grid(points, &cells, data, Vec::new())
+}
+
+/// The contact network as a `.vtu`: one line cell per contact from the particle's centre to
+/// the other particle's centre (or to the contact point on a wall), with the normal force
+/// magnitude, the tangential force vector, the overlap and the wall index (−1 for pairs).
+pub fn contacts_vtu(sim: &Simulation) -> Vec<u8> {
+    let p = sim.particles();
+    let contacts = sim.contacts();
+    let index_of: std::collections::HashMap<u64, usize> =
+        p.ids().iter().enumerate().map(|(i, id)| (*id, i)).collect();
+    let mut points = Vec::with_capacity(contacts.len() * 6);
+    let mut cells = Vec::with_capacity(contacts.len());
+    for (k, c) in contacts.iter().enumerate() {
+        let a = p.positions()[index_of[&c.a]];
+        let b = match c.b {
+            Body::Particle(id) => p.positions()[index_of[&id]],
+            Body::Wall(_) => c.point,
+        };
+        points.extend_from_slice(&a.to_array());
+        points.extend_from_slice(&b.to_array());
+        cells.push((3u8, vec![2 * k as i64, 2 * k as i64 + 1])); // VTK_LINE
+    }
+    let data = vec![
+        f64s("normal_force", 1, contacts.iter().map(|c| c.normal_force)),
+        vec3s(
+            "tangential_force",
+            contacts.iter().map(|c| &c.tangential_force),
+        ),
+        f64s("overlap", 1, contacts.iter().map(|c| c.overlap)),
+        Array {
+            name: "wall",
+            vtk_type: "Int32",
+            components: 1,
+            bytes: contacts
+                .iter()
+                .flat_map(|c| {
+                    match c.b {
+                        Body::Wall(w) => w as i32,
+                        Body::Particle(_) => -1,
+                    }
+                    .to_le_bytes()
+                })
+                .collect(),
+        },
+    ];
+    unstructured_grid(points, &cells, Vec::new(), data)
+}
+
+/// A ParaView collection of frames with their times.
+pub fn pvd(frames: &[(f64, String)]) -> Vec<u8> {
+    let mut s = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\">\n  <Collection>\n");
+    for (t, file) in frames {
+        s.push_str(&format!(
+            "    <DataSet timestep=\"{t:.9e}\" part=\"0\" file=\"{file}\"/>\n"
+        ));
+    }
+    s.push_str("  </Collection>\n</VTKFile>\n");
+    s.into_bytes()
+}
+
+/// VTK frames of one run: particles and, optionally, contacts, each with its `.pvd`.
+pub struct FrameWriter {
+    dir: PathBuf,
+    contacts: bool,
+    particle_frames: Vec<(f64, String)>,
+    contact_frames: Vec<(f64, String)>,
+}
+
+impl FrameWriter {
+    /// Writes into `dir/particles_NNNNN.vtu` and `dir/contacts_NNNNN.vtu`.
+    pub fn new(dir: &Path, contacts: bool) -> Self {
+        FrameWriter {
+            dir: dir.to_path_buf(),
+            contacts,
+            particle_frames: Vec::new(),
+            contact_frames: Vec::new(),
+        }
+    }
+
+    /// Writes one frame and rewrites the collections.
+    pub fn write(&mut self, sim: &Simulation) -> io::Result<()> {
+        let k = self.particle_frames.len();
+        let name = format!("particles_{k:05}.vtu");
+        write_atomic(&self.dir.join(&name), &particles_vtu(sim))?;
+        self.particle_frames.push((sim.time(), name));
+        write_atomic(&self.dir.join("particles.pvd"), &pvd(&self.particle_frames))?;
+        if self.contacts {
+            let name = format!("contacts_{k:05}.vtu");
+            write_atomic(&self.dir.join(&name), &contacts_vtu(sim))?;
+            self.contact_frames.push((sim.time(), name));
+            write_atomic(&self.dir.join("contacts.pvd"), &pvd(&self.contact_frames))?;
+        }
+        Ok(())
+    }
+
+    /// Frames written so far.
+    pub fn frames(&self) -> usize {
+        self.particle_frames.len()
+    }
+
+    /// Time of the last frame written.
+    pub fn last_time(&self) -> Option<f64> {
+        self.particle_frames.last().map(|f| f.0)
+    }
+}
+
+/// The time series CSV, one row per sample.
+pub struct Series {
+    out: BufWriter<File>,
+    walls: usize,
+}
+
+impl Series {
+    /// Creates `path` with its header.
+    pub fn create(path: &Path, walls: usize) -> io::Result<Self> {
+        let mut out = BufWriter::new(File::create(path)?);
+        write!(
+            out,
+            "time,step,particles,kinetic_translational,kinetic_rotational,potential_gravity,elastic,contacts,coordination,max_overlap_ratio,lost"
+        )?;
+        for w in 0..walls {
+            write!(out, ",wall{w}_fx,wall{w}_fy,wall{w}_fz")?;
+        }
+        writeln!(out)?;
+        out.flush()?;
+        Ok(Series { out, walls })
+    }
+
+    /// Appends the current state.
+    pub fn row(&mut self, sim: &Simulation) -> io::Result<()> {
+        let (kt, kr) = sim.kinetic_energy();
+        write!(
+            self.out,
+            "{:.9e},{},{},{:.9e},{:.9e},{:.9e},{:.9e},{},{:.6},{:.6e},{}",
+            sim.time(),
+            sim.step_count(),
+            sim.particles().len(),
+            kt,
+            kr,
+            sim.gravitational_energy(),
+            sim.elastic_energy(),
+            sim.contact_count(),
+            sim.coordination_number(),
+            sim.max_overlap_ratio(),
+            sim.lost_particles()
+        )?;
+        for w in 0..self.walls {
+            let f = sim.wall_forces()[w];
+            write!(self.out, ",{:.9e},{:.9e},{:.9e}", f.x, f.y, f.z)?;
+        }
+        writeln!(self.out)?;
+        self.out.flush()
+    }
+}
+
+/// The final state of every particle as CSV.
+pub fn final_state_csv(sim: &Simulation) -> Vec<u8> {
+    let p = sim.particles();
+    let mut s = String::from("id,radius,material,x,y,z,vx,vy,vz,wx,wy,wz\n");
+    for i in 0..p.len() {
+        let (x, v, w) = (
+            p.positions()[i],
+            p.velocities()[i],
+            p.angular_velocities()[i],
+        );
+        s.push_str(&format!(
+            "{},{:.9e},{},{:.12e},{:.12e},{:.12e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e}\n",
+            p.ids()[i],
+            p.radii()[i],
+            p.materials()[i],
+            x.x,
+            x.y,
+            x.z,
+            v.x,
+            v.y,
+            v.z,
+            w.x,
+            w.y,
+            w.z
+        ));
+    }
+    s.into_bytes()
+}

@@ -1,0 +1,1209 @@
+//! Scenario files: TOML, every field documented in `docs/scenario.md`, SI units.
+//!
+//! Loading happens in two passes. Serde with `deny_unknown_fields` catches misspelt keys,
+//! wrong types and missing fields (toml's errors carry the byte span); then every value is
+//! checked for physical sense, and an error is reported at the line of the offending field,
+//! found through `toml_edit`'s spans.
+
+use std::fmt;
+
+use serde::Deserialize;
+use talus::glam::DVec3;
+use talus::insert::{self, PackTarget, Pour, Region, SizeDistribution};
+use talus::{
+    ContactLaw, Damping, Material, MaterialId, NormalModel, PairOverride, ParticleSpec, SimConfig,
+    Simulation, TalusError, TangentialModel, Wall,
+};
+
+/// The scenario built into the binary, run by `talus run` without a file.
+pub const DEFAULT_SCENARIO: &str = include_str!("../../../scenarios/default.toml");
+
+/// An error in a scenario file, located at a line where possible.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioError {
+    /// The file.
+    pub file: String,
+    /// 1-based line and column, when known.
+    pub location: Option<(usize, usize)>,
+    /// Dotted path of the field, e.g. `material[0].poisson`, when known.
+    pub field: Option<String>,
+    /// What is wrong.
+    pub message: String,
+    /// The source line, for display.
+    pub source_line: Option<String>,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file)?;
+        if let Some((l, c)) = self.location {
+            write!(f, ":{l}:{c}")?;
+        }
+        write!(f, ": ")?;
+        if let Some(field) = &self.field {
+            write!(f, "field `{field}`: ")?;
+        }
+        write!(f, "{}", self.message)?;
+        if let (Some(src), Some((l, c))) = (&self.source_line, self.location) {
+            write!(
+                f,
+                "\n  {l:>4} | {src}\n       | {}^",
+                " ".repeat(c.saturating_sub(1))
+            )?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+/// 1-based line and column of byte offset `at` in `text`.
+fn line_col(text: &str, at: usize) -> (usize, usize) {
+    let at = at.min(text.len());
+    let before = &text[..at];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rfind('\n').map_or(at, |nl| at - nl - 1) + 1;
+    (line, col)
+}
+
+fn source_line(text: &str, line: usize) -> Option<String> {
+    text.lines().nth(line - 1).map(str::to_string)
+}
+
+/// Finds the span of a dotted path such as `insert[1].radius.min` in the document: the
+/// deepest key that exists along the path.
+fn find_span(text: &str, path: &str) -> Option<std::ops::Range<usize>> {
+    use toml_edit::{Item, Value};
+    let doc = toml_edit::Document::parse(text).ok()?;
+    let mut table_like: Option<&dyn toml_edit::TableLike> = doc.as_item().as_table_like();
+    let mut best = None;
+    for part in path.split('.') {
+        let (key, index) = match part.find('[') {
+            Some(b) => (
+                &part[..b],
+                part[b + 1..part.len().saturating_sub(1)]
+                    .parse::<usize>()
+                    .ok(),
+            ),
+            None => (part, None),
+        };
+        let Some((k, item)) = table_like.and_then(|t| t.get_key_value(key)) else {
+            return best;
+        };
+        best = k.span().or(best);
+        table_like = match (index, item) {
+            (Some(i), Item::ArrayOfTables(a)) => match a.get(i) {
+                Some(t) => {
+                    best = t.span().or(best);
+                    Some(t as &dyn toml_edit::TableLike)
+                }
+                None => return best,
+            },
+            (Some(i), Item::Value(Value::Array(a))) => a
+                .get(i)
+                .and_then(|v| v.as_inline_table())
+                .map(|t| t as &dyn toml_edit::TableLike),
+            (_, item) => item.as_table_like(),
+        };
+    }
+    best
+}
+
+/// Context for turning problems into located errors.
+pub struct Source<'a> {
+    /// File name as shown to the user.
+    pub file: &'a str,
+    /// Its text.
+    pub text: &'a str,
+}
+
+impl Source<'_> {
+    /// An error at the field `path`.
+    pub fn error(&self, path: &str, message: impl Into<String>) -> ScenarioError {
+        let location = find_span(self.text, path).map(|s| line_col(self.text, s.start));
+        ScenarioError {
+            file: self.file.to_string(),
+            location,
+            field: Some(path.to_string()),
+            message: message.into(),
+            source_line: location.and_then(|(l, _)| source_line(self.text, l)),
+        }
+    }
+
+    /// Turns an engine error about the object at `prefix` into a located error.
+    fn engine(&self, prefix: &str, e: TalusError) -> ScenarioError {
+        match e {
+            TalusError::InvalidParameter {
+                field,
+                value,
+                problem,
+                ..
+            } => self.error(
+                &format!("{prefix}.{field}"),
+                format!("{value} is invalid: {problem}"),
+            ),
+            other => self.error(prefix, other.to_string()),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The file format.
+
+/// A scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Free text shown in summaries.
+    #[serde(default)]
+    pub title: Option<String>,
+    /// Seed of every random choice (insertion).
+    #[serde(default)]
+    pub seed: u64,
+    /// The simulated box.
+    pub domain: DomainDef,
+    /// Materials.
+    #[serde(rename = "material")]
+    pub materials: Vec<MaterialDef>,
+    /// The default contact law and per-pair laws.
+    #[serde(default)]
+    pub contact: ContactDef,
+    /// Walls.
+    #[serde(default, rename = "wall")]
+    pub walls: Vec<WallDef>,
+    /// Insertion commands, applied in order.
+    #[serde(default, rename = "insert")]
+    pub inserts: Vec<InsertDef>,
+    /// Time stepping.
+    pub run: RunDef,
+    /// Outputs.
+    #[serde(default)]
+    pub output: OutputDef,
+}
+
+/// `[domain]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainDef {
+    /// Lower corner (m).
+    pub min: [f64; 3],
+    /// Upper corner (m).
+    pub max: [f64; 3],
+}
+
+/// `[[material]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialDef {
+    /// Name, referred to by walls, insertions and pairs.
+    pub name: String,
+    /// Young's modulus (Pa).
+    pub youngs_modulus: f64,
+    /// Poisson ratio.
+    pub poisson: f64,
+    /// Density (kg/m³).
+    pub density: f64,
+    /// Coefficient of restitution.
+    pub restitution: f64,
+    /// Sliding friction coefficient.
+    pub friction: f64,
+}
+
+/// Normal law names.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum NormalKind {
+    /// Hertz.
+    Hertz,
+    /// Linear spring.
+    Linear,
+}
+
+/// Tangential law names.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum TangentialKind {
+    /// Mindlin spring.
+    Mindlin,
+    /// Linear spring.
+    Linear,
+    /// No tangential force.
+    None,
+}
+
+/// A damping choice: `"restitution"`, `"none"`, or a number γ (1/s, force m*γv).
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum DampingDef {
+    /// By name.
+    Named(DampingName),
+    /// Per unit effective mass (1/s).
+    PerMass(f64),
+}
+
+/// Damping names.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum DampingName {
+    /// From the restitution.
+    Restitution,
+    /// None.
+    None,
+}
+
+/// `[contact]`: the default law.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactDef {
+    /// Normal law.
+    #[serde(default = "default_normal")]
+    pub normal: NormalKind,
+    /// kₙ for the linear law (N/m).
+    #[serde(default)]
+    pub normal_stiffness: Option<f64>,
+    /// Normal damping.
+    #[serde(default = "default_damping")]
+    pub normal_damping: DampingDef,
+    /// Tangential law.
+    #[serde(default = "default_tangential")]
+    pub tangential: TangentialKind,
+    /// kₜ for the linear tangential law (N/m).
+    #[serde(default)]
+    pub tangential_stiffness: Option<f64>,
+    /// Tangential damping.
+    #[serde(default = "default_damping")]
+    pub tangential_damping: DampingDef,
+    /// Clip attractive normal forces.
+    #[serde(default)]
+    pub clip_attractive: bool,
+    /// Per-pair overrides.
+    #[serde(default, rename = "pair")]
+    pub pairs: Vec<PairDef>,
+}
+
+impl Default for ContactDef {
+    fn default() -> Self {
+        ContactDef {
+            normal: default_normal(),
+            normal_stiffness: None,
+            normal_damping: default_damping(),
+            tangential: default_tangential(),
+            tangential_stiffness: None,
+            tangential_damping: default_damping(),
+            clip_attractive: false,
+            pairs: Vec::new(),
+        }
+    }
+}
+
+fn default_normal() -> NormalKind {
+    NormalKind::Hertz
+}
+fn default_tangential() -> TangentialKind {
+    TangentialKind::Mindlin
+}
+fn default_damping() -> DampingDef {
+    DampingDef::Named(DampingName::Restitution)
+}
+
+/// `[[contact.pair]]`: values for one material pair.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PairDef {
+    /// The two material names.
+    pub materials: [String; 2],
+    /// Restitution of the pair.
+    #[serde(default)]
+    pub restitution: Option<f64>,
+    /// Friction of the pair.
+    #[serde(default)]
+    pub friction: Option<f64>,
+    /// Normal law of the pair (the other law fields then default as in `[contact]`).
+    #[serde(default)]
+    pub normal: Option<NormalKind>,
+    /// kₙ (N/m).
+    #[serde(default)]
+    pub normal_stiffness: Option<f64>,
+    /// Normal damping.
+    #[serde(default)]
+    pub normal_damping: Option<DampingDef>,
+    /// Tangential law.
+    #[serde(default)]
+    pub tangential: Option<TangentialKind>,
+    /// kₜ (N/m).
+    #[serde(default)]
+    pub tangential_stiffness: Option<f64>,
+    /// Tangential damping.
+    #[serde(default)]
+    pub tangential_damping: Option<DampingDef>,
+    /// Clip attractive normal forces.
+    #[serde(default)]
+    pub clip_attractive: Option<bool>,
+}
+
+/// `[[wall]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum WallDef {
+    /// An infinite plane.
+    Plane {
+        /// A point on it (m).
+        point: [f64; 3],
+        /// Normal towards the particles.
+        normal: [f64; 3],
+        /// Material name.
+        material: String,
+        /// Rigid wall.
+        #[serde(default)]
+        rigid: bool,
+    },
+}
+
+/// An axis-aligned box, `{ min = [...], max = [...] }`.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegionDef {
+    /// Lower corner (m).
+    pub min: [f64; 3],
+    /// Upper corner (m).
+    pub max: [f64; 3],
+}
+
+impl RegionDef {
+    fn region(&self) -> Region {
+        Region {
+            min: DVec3::from_array(self.min),
+            max: DVec3::from_array(self.max),
+        }
+    }
+}
+
+/// A radius: a number (m) or a distribution table.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum RadiusDef {
+    /// One radius (m).
+    Value(f64),
+    /// A distribution.
+    Dist(DistDef),
+}
+
+/// Radius distributions, `{ dist = "...", ... }`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "dist", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum DistDef {
+    /// Uniform in [min, max].
+    Uniform {
+        /// m.
+        min: f64,
+        /// m.
+        max: f64,
+    },
+    /// Truncated normal.
+    Normal {
+        /// m.
+        mean: f64,
+        /// m.
+        std: f64,
+        /// m, default mean − 3 std (at least mean/100).
+        min: Option<f64>,
+        /// m, default mean + 3 std.
+        max: Option<f64>,
+    },
+    /// Truncated log-normal.
+    Lognormal {
+        /// m.
+        median: f64,
+        /// Standard deviation of ln r.
+        sigma: f64,
+        /// m, default median·e^(−3σ).
+        min: Option<f64>,
+        /// m, default median·e^(3σ).
+        max: Option<f64>,
+    },
+    /// A discrete mixture.
+    Discrete {
+        /// Radii (m).
+        values: Vec<f64>,
+        /// Fractions summing to 1.
+        fractions: Vec<f64>,
+        /// `"number"` (default) or `"mass"` fractions.
+        #[serde(default)]
+        by: FractionBasis,
+    },
+}
+
+/// What discrete fractions count.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum FractionBasis {
+    /// Number fractions.
+    #[default]
+    Number,
+    /// Mass fractions.
+    Mass,
+}
+
+impl RadiusDef {
+    fn distribution(&self) -> SizeDistribution {
+        match self {
+            RadiusDef::Value(r) => SizeDistribution::Constant(*r),
+            RadiusDef::Dist(DistDef::Uniform { min, max }) => SizeDistribution::Uniform {
+                min: *min,
+                max: *max,
+            },
+            RadiusDef::Dist(DistDef::Normal {
+                mean,
+                std,
+                min,
+                max,
+            }) => SizeDistribution::Normal {
+                mean: *mean,
+                std: *std,
+                min: min.unwrap_or((mean - 3.0 * std).max(0.01 * mean)),
+                max: max.unwrap_or(mean + 3.0 * std),
+            },
+            RadiusDef::Dist(DistDef::Lognormal {
+                median,
+                sigma,
+                min,
+                max,
+            }) => SizeDistribution::LogNormal {
+                median: *median,
+                sigma: *sigma,
+                min: min.unwrap_or(median * (-3.0 * sigma).exp()),
+                max: max.unwrap_or(median * (3.0 * sigma).exp()),
+            },
+            RadiusDef::Dist(DistDef::Discrete {
+                values,
+                fractions,
+                by,
+            }) => match by {
+                FractionBasis::Number => SizeDistribution::Discrete {
+                    radii: values.clone(),
+                    fractions: fractions.clone(),
+                },
+                FractionBasis::Mass => {
+                    SizeDistribution::discrete_by_mass(values.clone(), fractions)
+                }
+            },
+        }
+    }
+}
+
+/// `[[insert]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum InsertDef {
+    /// A simple cubic lattice.
+    Lattice {
+        /// Material name.
+        material: String,
+        /// Radius or distribution.
+        radius: RadiusDef,
+        /// Where.
+        region: RegionDef,
+        /// Lattice spacing (m); default 2.02 × the largest radius.
+        #[serde(default)]
+        spacing: Option<f64>,
+        /// How many; default all sites.
+        #[serde(default)]
+        count: Option<usize>,
+        /// Initial velocity (m/s).
+        #[serde(default)]
+        velocity: Option<[f64; 3]>,
+    },
+    /// A random non-overlapping pack.
+    Random {
+        /// Material name.
+        material: String,
+        /// Radius or distribution.
+        radius: RadiusDef,
+        /// Where.
+        region: RegionDef,
+        /// How many (this or `solid_fraction`).
+        #[serde(default)]
+        count: Option<usize>,
+        /// Target solid fraction (this or `count`).
+        #[serde(default)]
+        solid_fraction: Option<f64>,
+        /// Initial velocity (m/s).
+        #[serde(default)]
+        velocity: Option<[f64; 3]>,
+    },
+    /// Pouring over a time window.
+    Pour {
+        /// Material name.
+        material: String,
+        /// Radius or distribution.
+        radius: RadiusDef,
+        /// Where particles appear.
+        region: RegionDef,
+        /// Particles per second (this or `mass_rate`).
+        #[serde(default)]
+        rate: Option<f64>,
+        /// Kilograms per second (this or `rate`).
+        #[serde(default)]
+        mass_rate: Option<f64>,
+        /// Start (s).
+        #[serde(default)]
+        start: f64,
+        /// End (s).
+        end: f64,
+        /// Initial velocity (m/s).
+        #[serde(default)]
+        velocity: Option<[f64; 3]>,
+        /// Time between batches (s).
+        #[serde(default)]
+        interval: Option<f64>,
+    },
+}
+
+/// `dt = "auto"` or a number of seconds.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum DtDef {
+    /// Seconds.
+    Seconds(f64),
+    /// `"auto"`.
+    Auto(AutoWord),
+}
+
+/// The word `auto`.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum AutoWord {
+    /// auto.
+    Auto,
+}
+
+/// `[run]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunDef {
+    /// Time step.
+    #[serde(default = "default_dt")]
+    pub dt: DtDef,
+    /// With `dt = "auto"`: Δt as a fraction of the critical step (default 0.1).
+    #[serde(default)]
+    pub dt_fraction: Option<f64>,
+    /// Simulated time (s) (this or `steps`).
+    #[serde(default)]
+    pub duration: Option<f64>,
+    /// Number of steps (this or `duration`).
+    #[serde(default)]
+    pub steps: Option<u64>,
+    /// Gravity (m/s²).
+    #[serde(default = "default_gravity")]
+    pub gravity: [f64; 3],
+    /// Verlet skin (m).
+    #[serde(default)]
+    pub skin: Option<f64>,
+    /// Run above the safety fraction of the critical step.
+    #[serde(default)]
+    pub allow_unstable_dt: bool,
+    /// Overlap fraction that counts as a blow-up.
+    #[serde(default)]
+    pub max_overlap_fraction: Option<f64>,
+}
+
+fn default_dt() -> DtDef {
+    DtDef::Auto(AutoWord::Auto)
+}
+fn default_gravity() -> [f64; 3] {
+    [0.0, 0.0, -9.81]
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputDef {
+    /// Seconds between VTK frames (default: 50 frames per run).
+    #[serde(default)]
+    pub every: Option<f64>,
+    /// Write VTK frames.
+    #[serde(default = "yes")]
+    pub vtk: bool,
+    /// Write the contact network with each frame.
+    #[serde(default = "yes")]
+    pub contacts: bool,
+    /// Seconds between time-series rows (default: a tenth of `every`).
+    #[serde(default)]
+    pub series_every: Option<f64>,
+    /// Write the final state of every particle.
+    #[serde(default = "yes")]
+    pub final_state: bool,
+}
+
+impl Default for OutputDef {
+    fn default() -> Self {
+        OutputDef {
+            every: None,
+            vtk: true,
+            contacts: true,
+            series_every: None,
+            final_state: true,
+        }
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+// ---------------------------------------------------------------------------------------
+// Building a simulation.
+
+/// A scenario turned into a ready simulation and its schedule.
+pub struct Built {
+    /// The parsed file.
+    pub scenario: Scenario,
+    /// The simulation, with every initial particle added.
+    pub sim: Simulation,
+    /// Steps to run.
+    pub steps: u64,
+    /// Steps between VTK frames.
+    pub frame_every: u64,
+    /// Steps between time-series rows.
+    pub series_every: u64,
+    /// The critical step and its cause.
+    pub critical: Option<talus::CriticalStep>,
+    /// Whether dt was chosen automatically.
+    pub dt_auto: bool,
+    /// Particles still to come from pours.
+    pub pending_pour: u64,
+}
+
+/// Parses `text` (the file `file`) and checks every field.
+pub fn parse(file: &str, text: &str) -> Result<Scenario, ScenarioError> {
+    toml::from_str::<Scenario>(text).map_err(|e| {
+        let location = e.span().map(|s| line_col(text, s.start));
+        ScenarioError {
+            file: file.to_string(),
+            location,
+            field: None,
+            message: e.message().trim().to_string(),
+            source_line: location.and_then(|(l, _)| source_line(text, l)),
+        }
+    })
+}
+
+fn vec3(a: [f64; 3]) -> DVec3 {
+    DVec3::from_array(a)
+}
+
+fn finite3(src: &Source, path: &str, a: [f64; 3]) -> Result<DVec3, ScenarioError> {
+    if a.iter().all(|x| x.is_finite()) {
+        Ok(vec3(a))
+    } else {
+        Err(src.error(path, "every component must be a finite number"))
+    }
+}
+
+fn damping(d: DampingDef) -> Damping {
+    match d {
+        DampingDef::Named(DampingName::Restitution) => Damping::Restitution,
+        DampingDef::Named(DampingName::None) => Damping::None,
+        DampingDef::PerMass(g) => Damping::PerMass(g),
+    }
+}
+
+/// The law fields of `[contact]` or of one `[[contact.pair]]`, defaults filled in.
+struct LawFields {
+    normal: NormalKind,
+    kn: Option<f64>,
+    nd: DampingDef,
+    tangential: TangentialKind,
+    kt: Option<f64>,
+    td: DampingDef,
+    clip: bool,
+}
+
+/// The contact law described by `f`, found at `path` in the file.
+fn law(src: &Source, path: &str, f: LawFields) -> Result<ContactLaw, ScenarioError> {
+    let LawFields {
+        normal,
+        kn,
+        nd,
+        tangential,
+        kt,
+        td,
+        clip,
+    } = f;
+    let normal = match normal {
+        NormalKind::Hertz => {
+            if kn.is_some() {
+                return Err(src.error(&format!("{path}.normal_stiffness"), "only the linear normal law takes a stiffness (Hertz uses the materials' moduli)"));
+            }
+            NormalModel::Hertz {
+                damping: damping(nd),
+            }
+        }
+        NormalKind::Linear => {
+            let k = kn.ok_or_else(|| {
+                src.error(
+                    &format!("{path}.normal"),
+                    "the linear normal law needs `normal_stiffness` (N/m)",
+                )
+            })?;
+            NormalModel::Linear {
+                stiffness: k,
+                damping: damping(nd),
+            }
+        }
+    };
+    let tangential = match tangential {
+        TangentialKind::None => TangentialModel::Frictionless,
+        TangentialKind::Mindlin => {
+            if kt.is_some() {
+                return Err(src.error(&format!("{path}.tangential_stiffness"), "only the linear tangential law takes a stiffness (Mindlin uses the shear moduli)"));
+            }
+            TangentialModel::Mindlin {
+                damping: damping(td),
+            }
+        }
+        TangentialKind::Linear => {
+            let k = match (kt, normal) {
+                (Some(k), _) => k,
+                // The usual choice kₜ = 2/7 kₙ (equal normal and tangential oscillation
+                // periods for a sphere; LAMMPS gran/hooke default).
+                (None, NormalModel::Linear { stiffness, .. }) => 2.0 / 7.0 * stiffness,
+                (None, _) => {
+                    return Err(src.error(
+                        &format!("{path}.tangential"),
+                        "the linear tangential law needs `tangential_stiffness` (N/m)",
+                    ))
+                }
+            };
+            TangentialModel::Linear {
+                stiffness: k,
+                damping: damping(td),
+            }
+        }
+    };
+    let law = ContactLaw {
+        normal,
+        tangential,
+        clip_attractive: clip,
+    };
+    law.validate(path).map_err(|e| src.engine(path, e))?;
+    Ok(law)
+}
+
+/// Builds the simulation of a scenario text.
+pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
+    let scn = parse(file, text)?;
+    let src = Source { file, text };
+
+    let domain = Region {
+        min: vec3(scn.domain.min),
+        max: vec3(scn.domain.max),
+    };
+    domain.validate("domain").map_err(|_| {
+        src.error(
+            "domain.max",
+            "the domain must be finite with max > min along every axis",
+        )
+    })?;
+
+    let c = &scn.contact;
+    let default_law = law(
+        &src,
+        "contact",
+        LawFields {
+            normal: c.normal,
+            kn: c.normal_stiffness,
+            nd: c.normal_damping,
+            tangential: c.tangential,
+            kt: c.tangential_stiffness,
+            td: c.tangential_damping,
+            clip: c.clip_attractive,
+        },
+    )?;
+
+    let gravity = finite3(&src, "run.gravity", scn.run.gravity)?;
+    let mut cfg = SimConfig::new(1.0)
+        .gravity(gravity)
+        .contact_law(default_law);
+    cfg.domain = Some(domain);
+    cfg.allow_unstable_dt = scn.run.allow_unstable_dt;
+    if let Some(s) = scn.run.skin {
+        if !(s.is_finite() && s >= 0.0) {
+            return Err(src.error(
+                "run.skin",
+                format!("{s} is invalid: must be a finite length >= 0 (m)"),
+            ));
+        }
+        cfg.skin = Some(s);
+    }
+    if let Some(f) = scn.run.max_overlap_fraction {
+        if !(f > 0.0) {
+            return Err(src.error(
+                "run.max_overlap_fraction",
+                format!("{f} is invalid: must be > 0"),
+            ));
+        }
+        cfg.max_overlap_fraction = f;
+    }
+    let mut sim = Simulation::new(cfg).map_err(|e| src.engine("run", e))?;
+
+    if scn.materials.is_empty() {
+        return Err(src.error("material", "at least one [[material]] is needed"));
+    }
+    let mut names: Vec<&str> = Vec::new();
+    for (i, m) in scn.materials.iter().enumerate() {
+        if names.contains(&m.name.as_str()) {
+            return Err(src.error(
+                &format!("material[{i}].name"),
+                format!("material '{}' is defined twice", m.name),
+            ));
+        }
+        names.push(&m.name);
+        let mat = Material::new(
+            &m.name,
+            m.youngs_modulus,
+            m.poisson,
+            m.density,
+            m.restitution,
+            m.friction,
+        );
+        sim.add_material(mat)
+            .map_err(|e| src.engine(&format!("material[{i}]"), e))?;
+    }
+    let material = |path: &str, name: &str| -> Result<MaterialId, ScenarioError> {
+        names
+            .iter()
+            .position(|n| *n == name)
+            .map(|i| MaterialId(i as u32))
+            .ok_or_else(|| {
+                src.error(
+                    path,
+                    format!("unknown material '{name}'; defined: {}", names.join(", ")),
+                )
+            })
+    };
+
+    for (k, p) in c.pairs.iter().enumerate() {
+        let path = format!("contact.pair[{k}]");
+        let a = material(&format!("{path}.materials"), &p.materials[0])?;
+        let b = material(&format!("{path}.materials"), &p.materials[1])?;
+        let any_law = p.normal.is_some()
+            || p.normal_stiffness.is_some()
+            || p.normal_damping.is_some()
+            || p.tangential.is_some()
+            || p.tangential_stiffness.is_some()
+            || p.tangential_damping.is_some()
+            || p.clip_attractive.is_some();
+        let pair_law = if any_law {
+            Some(law(
+                &src,
+                &path,
+                LawFields {
+                    normal: p.normal.unwrap_or(c.normal),
+                    // A pair that names its own law does not inherit the default's stiffness.
+                    kn: p.normal_stiffness.or(if p.normal.is_none() {
+                        c.normal_stiffness
+                    } else {
+                        None
+                    }),
+                    nd: p.normal_damping.unwrap_or(c.normal_damping),
+                    tangential: p.tangential.unwrap_or(c.tangential),
+                    kt: p.tangential_stiffness.or(if p.tangential.is_none() {
+                        c.tangential_stiffness
+                    } else {
+                        None
+                    }),
+                    td: p.tangential_damping.unwrap_or(c.tangential_damping),
+                    clip: p.clip_attractive.unwrap_or(c.clip_attractive),
+                },
+            )?)
+        } else {
+            None
+        };
+        for (field, v, hi) in [
+            ("restitution", p.restitution, 1.0),
+            ("friction", p.friction, f64::MAX),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= 0.0 && v <= hi) {
+                    return Err(src.error(
+                        &format!("{path}.{field}"),
+                        format!("{v} is invalid: must be in [0, {hi}]"),
+                    ));
+                }
+            }
+        }
+        let ov = PairOverride {
+            law: pair_law,
+            restitution: p.restitution,
+            friction: p.friction,
+        };
+        sim.set_pair(a, b, ov).map_err(|e| src.engine(&path, e))?;
+    }
+
+    for (k, w) in scn.walls.iter().enumerate() {
+        let path = format!("wall[{k}]");
+        match w {
+            WallDef::Plane {
+                point,
+                normal,
+                material: m,
+                rigid,
+            } => {
+                let point = finite3(&src, &format!("{path}.point"), *point)?;
+                let normal = finite3(&src, &format!("{path}.normal"), *normal)?;
+                if normal.length() == 0.0 {
+                    return Err(src.error(&format!("{path}.normal"), "the normal must not be zero"));
+                }
+                let mid = material(&format!("{path}.material"), m)?;
+                let mut wall = Wall::plane(point, normal, mid).map_err(|e| src.engine(&path, e))?;
+                wall.rigid = *rigid;
+                sim.add_wall(wall).map_err(|e| src.engine(&path, e))?;
+            }
+        }
+    }
+
+    let mut placed: Vec<insert::NewParticle> = Vec::new();
+    let mut pending_pour = 0;
+    for (k, ins) in scn.inserts.iter().enumerate() {
+        let path = format!("insert[{k}]");
+        let object = path.as_str();
+        let (m, radius, region, velocity) = match ins {
+            InsertDef::Lattice {
+                material: m,
+                radius,
+                region,
+                velocity,
+                ..
+            }
+            | InsertDef::Random {
+                material: m,
+                radius,
+                region,
+                velocity,
+                ..
+            }
+            | InsertDef::Pour {
+                material: m,
+                radius,
+                region,
+                velocity,
+                ..
+            } => (m, radius, region, velocity),
+        };
+        let mid = material(&format!("{path}.material"), m)?;
+        let sizes = radius.distribution();
+        sizes.validate(object).map_err(|e| src.engine(&path, e))?;
+        let region = region.region();
+        region.validate(object).map_err(|_| {
+            src.error(
+                &format!("{path}.region"),
+                "the region must be finite with max > min along every axis",
+            )
+        })?;
+        if region.min.cmplt(domain.min).any() || region.max.cmpgt(domain.max).any() {
+            return Err(src.error(
+                &format!("{path}.region"),
+                "the region must lie inside the domain",
+            ));
+        }
+        let v = finite3(
+            &src,
+            &format!("{path}.velocity"),
+            velocity.unwrap_or([0.0; 3]),
+        )?;
+        let seed = scn
+            .seed
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(k as u64);
+        let mut rng = insert::rng(seed);
+        let new = match ins {
+            InsertDef::Lattice { spacing, count, .. } => {
+                insert::lattice(&region, &sizes, *spacing, *count, &mut rng, object)
+            }
+            InsertDef::Random {
+                count,
+                solid_fraction,
+                ..
+            } => {
+                let target = match (count, solid_fraction) {
+                    (Some(n), None) => PackTarget::Count(*n),
+                    (None, Some(f)) => PackTarget::SolidFraction(*f),
+                    _ => {
+                        return Err(src.error(
+                            &format!("{path}.count"),
+                            "give exactly one of `count` and `solid_fraction`",
+                        ))
+                    }
+                };
+                insert::random_pack(&region, &sizes, target, &placed, &mut rng, object)
+            }
+            InsertDef::Pour {
+                rate,
+                mass_rate,
+                start,
+                end,
+                interval,
+                ..
+            } => {
+                let density = scn.materials[mid.0 as usize].density;
+                let rate = match (rate, mass_rate) {
+                    (Some(r), None) => *r,
+                    (None, Some(q)) => {
+                        if !(q.is_finite() && *q > 0.0) {
+                            return Err(src.error(
+                                &format!("{path}.mass_rate"),
+                                format!("{q} is invalid: must be > 0 (kg/s)"),
+                            ));
+                        }
+                        q / (density * sizes.mean_volume())
+                    }
+                    _ => {
+                        return Err(src.error(
+                            &format!("{path}.rate"),
+                            "give exactly one of `rate` (particles/s) and `mass_rate` (kg/s)",
+                        ))
+                    }
+                };
+                let pour = Pour::new(
+                    region, sizes, mid, rate, *start, *end, v, *interval, seed, object,
+                )
+                .map_err(|e| src.engine(&path, e))?;
+                pending_pour += pour.total();
+                sim.add_pour(pour).map_err(|e| src.engine(&path, e))?;
+                continue;
+            }
+        }
+        .map_err(|e| src.engine(&path, e))?;
+        for p in &new {
+            sim.add_particle(ParticleSpec::new(p.position, p.radius, mid).velocity(v))
+                .map_err(|e| src.engine(&path, e))?;
+        }
+        placed.extend(new);
+    }
+
+    // Time step.
+    let critical = sim.critical_step().map_err(|e| src.engine("contact", e))?;
+    let (dt, dt_auto) = match scn.run.dt {
+        DtDef::Seconds(dt) => {
+            if !(dt.is_finite() && dt > 0.0) {
+                return Err(src.error(
+                    "run.dt",
+                    format!("{dt} is invalid: must be > 0 (s) or \"auto\""),
+                ));
+            }
+            if scn.run.dt_fraction.is_some() {
+                return Err(src.error("run.dt_fraction", "only used with dt = \"auto\""));
+            }
+            (dt, false)
+        }
+        DtDef::Auto(_) => {
+            let f = scn.run.dt_fraction.unwrap_or(0.1);
+            if !(f > 0.0 && f <= talus::timestep::SAFETY_FRACTION) {
+                return Err(src.error(
+                    "run.dt_fraction",
+                    format!(
+                        "{f} is invalid: must be in (0, {}]",
+                        talus::timestep::SAFETY_FRACTION
+                    ),
+                ));
+            }
+            let c = critical.as_ref().ok_or_else(|| {
+                src.error("insert", "dt = \"auto\" needs particles to size the step")
+            })?;
+            (f * c.dt, true)
+        }
+    };
+    if let Some(c) = &critical {
+        let max = talus::timestep::SAFETY_FRACTION * c.dt;
+        if dt > max && !scn.run.allow_unstable_dt {
+            return Err(src.error(
+                "run.dt",
+                format!(
+                    "{dt:.4e} s exceeds {} x the critical step {:.4e} s set by {}; use at most {max:.4e} s, \"auto\", or allow_unstable_dt = true",
+                    talus::timestep::SAFETY_FRACTION,
+                    c.dt,
+                    c.limiter
+                ),
+            ));
+        }
+    }
+    sim.set_dt(dt).map_err(|e| src.engine("run", e))?;
+
+    let steps = match (scn.run.duration, scn.run.steps) {
+        (Some(d), None) => {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(src.error("run.duration", format!("{d} is invalid: must be > 0 (s)")));
+            }
+            (d / dt).ceil() as u64
+        }
+        (None, Some(n)) => {
+            if n == 0 {
+                return Err(src.error("run.steps", "must be at least 1"));
+            }
+            n
+        }
+        _ => return Err(src.error("run", "give exactly one of `duration` (s) and `steps`")),
+    };
+    let total_time = steps as f64 * dt;
+    let to_steps = |path: &str, secs: Option<f64>, default: f64| -> Result<u64, ScenarioError> {
+        let s = secs.unwrap_or(default);
+        if !(s.is_finite() && s > 0.0) {
+            return Err(src.error(path, format!("{s} is invalid: must be > 0 (s)")));
+        }
+        Ok(((s / dt).round() as u64).max(1))
+    };
+    let frame_every = to_steps("output.every", scn.output.every, total_time / 50.0)?;
+    let series_every = to_steps(
+        "output.series_every",
+        scn.output.series_every,
+        frame_every as f64 * dt / 10.0,
+    )?;
+    Ok(Built {
+        scenario: scn,
+        sim,
+        steps,
+        frame_every,
+        series_every,
+        critical,
+        dt_auto,
+        pending_pour,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_scenario_builds() {
+        let b = build("default.toml", DEFAULT_SCENARIO).unwrap();
+        assert!(b.steps > 0 && b.pending_pour > 1000);
+    }
+
+    #[test]
+    fn misspelt_key_names_line_and_key() {
+        let text = DEFAULT_SCENARIO.replacen("youngs_modulus", "youngs_modulis", 1);
+        let e = build("s.toml", &text).err().unwrap();
+        let line = text
+            .lines()
+            .position(|l| l.contains("youngs_modulis"))
+            .unwrap()
+            + 1;
+        assert_eq!(e.location.map(|l| l.0), Some(line), "{e}");
+        assert!(e.to_string().contains("youngs_modulis"), "{e}");
+    }
+
+    #[test]
+    fn bad_value_names_line_and_field() {
+        let text = DEFAULT_SCENARIO.replacen("poisson = 0.24", "poisson = 0.7", 1);
+        let e = build("s.toml", &text).err().unwrap();
+        let line = text
+            .lines()
+            .position(|l| l.contains("poisson = 0.7"))
+            .unwrap()
+            + 1;
+        assert_eq!(e.location.map(|l| l.0), Some(line), "{e}");
+        assert_eq!(e.field.as_deref(), Some("material[0].poisson"));
+    }
+}
