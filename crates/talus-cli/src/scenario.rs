@@ -837,7 +837,7 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
         cfg.skin = Some(s);
     }
     if let Some(f) = scn.run.max_overlap_fraction {
-        if !(f > 0.0) {
+        if f.is_nan() || f <= 0.0 {
             return Err(src.error(
                 "run.max_overlap_fraction",
                 format!("{f} is invalid: must be > 0"),
