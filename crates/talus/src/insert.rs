@@ -532,7 +532,7 @@ pub fn random_pack(
 
 /// Pouring: particles appear at random non-overlapping places in `region` at `rate`
 /// particles per second from `start` to `end` (s), with `velocity`, inserted in batches every
-/// `interval` seconds. A batch that does not fit (the region is still crowded with the last
+/// `interval` seconds, each batch bringing the particles of the interval it opens. A batch that does not fit (the region is still crowded with the last
 /// one) leaves the rest for the next batch; [`Pour::deferred`] counts them.
 #[derive(Debug, Clone)]
 pub struct Pour {
@@ -562,7 +562,8 @@ pub struct Pour {
 }
 
 impl Pour {
-    /// A pour; `interval` `None` picks batches of at most 10 % solid fraction of the region.
+    /// A pour; `interval` `None` picks batches of at most 10 % solid fraction of the region
+    /// and at most a fiftieth of the window.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         region: Region,
@@ -603,8 +604,10 @@ impl Pour {
                 problem: "must be finite".into(),
             });
         }
+        // Default batches: at most a 10 % solid fraction of the region, and at least 50 of them
+        // over the window so that the stream looks continuous.
         let per_batch = (0.1 * region.volume() / sizes.mean_volume()).max(1.0);
-        let interval = interval.unwrap_or(per_batch / rate);
+        let interval = interval.unwrap_or((per_batch / rate).min((end - start) / 50.0));
         positive(object, "interval", interval)?;
         Ok(Pour {
             region,
@@ -634,7 +637,8 @@ impl Pour {
             return Vec::new();
         }
         self.next_batch += self.interval;
-        let due_by = ((t.min(self.end) - self.start) * self.rate).round() as u64;
+        let due_by = ((t - self.start + self.interval).min(self.end - self.start) * self.rate)
+            .round() as u64;
         let due = due_by.min(self.total()).saturating_sub(self.inserted);
         let mut grid = OverlapGrid::new(2.0 * self.sizes.max_radius());
         for p in nearby {

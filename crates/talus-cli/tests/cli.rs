@@ -1,0 +1,382 @@
+//! The `talus` command as a user meets it: help, checks, errors, runs and their files, read
+//! back by an independent VTK reader (PyPI `meshio`, installed by `.ci/run`).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+fn talus() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_talus"))
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// Runs `script` with python3 and meshio; `None` (with a message) when they are missing
+/// outside CI. In CI (`CI` set) a missing meshio is a failure, since `.ci/run` installs it.
+fn meshio(script: &str) -> Option<String> {
+    let ok = Command::new("python3")
+        .args(["-c", "import meshio"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !ok {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "python3 with meshio is required in CI (pip install meshio)"
+        );
+        eprintln!("SKIPPED the independent VTK check: python3 -m pip install meshio to run it");
+        return None;
+    }
+    let o = Command::new("python3")
+        .args(["-c", script])
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "meshio script failed:\n{}", text(&o));
+    Some(String::from_utf8_lossy(&o.stdout).trim().to_string())
+}
+
+#[test]
+fn help_and_version_speak_to_a_newcomer() {
+    let o = talus().arg("--help").output().unwrap();
+    assert!(o.status.success());
+    let t = text(&o);
+    for word in [
+        "talus run",
+        "talus check",
+        "talus validate",
+        "docs/scenario.md",
+        "--quiet",
+    ] {
+        assert!(t.contains(word), "--help lacks {word}:\n{t}");
+    }
+    let o = talus().arg("--version").output().unwrap();
+    assert!(o.status.success() && text(&o).contains(env!("CARGO_PKG_VERSION")));
+}
+
+#[test]
+fn every_example_scenario_checks() {
+    let mut n = 0;
+    for entry in std::fs::read_dir(repo().join("scenarios")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let o = talus().arg("check").arg(&path).output().unwrap();
+            assert!(
+                o.status.success(),
+                "talus check {} failed:\n{}",
+                path.display(),
+                text(&o)
+            );
+            let t = text(&o);
+            assert!(
+                t.contains("critical") && t.contains("Estimated memory") && t.ends_with("OK\n"),
+                "{t}"
+            );
+            n += 1;
+        }
+    }
+    assert!(n >= 4, "only {n} scenarios found");
+    // The built-in default checks too.
+    assert!(talus().arg("check").output().unwrap().status.success());
+}
+
+/// Writes the default scenario with one textual change and returns `talus check`'s output.
+fn check_modified(dir: &Path, from: &str, to: &str) -> (Output, usize) {
+    let base = std::fs::read_to_string(repo().join("scenarios/default.toml")).unwrap();
+    assert!(
+        base.contains(from),
+        "default.toml no longer contains {from:?}"
+    );
+    let changed = base.replacen(from, to, 1);
+    let line = changed
+        .lines()
+        .position(|l| l.contains(to.lines().next().unwrap()))
+        .unwrap()
+        + 1;
+    let path = dir.join("bad.toml");
+    std::fs::write(&path, changed).unwrap();
+    (talus().arg("check").arg(&path).output().unwrap(), line)
+}
+
+#[test]
+fn misspelt_key_is_rejected_with_its_line_and_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let (o, line) = check_modified(
+        dir.path(),
+        "restitution = 0.8\nfriction = 0.4",
+        "restitution = 0.8\nfricton = 0.4",
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let t = text(&o);
+    assert!(
+        t.contains(&format!("bad.toml:{}:", line + 1)) && t.contains("fricton"),
+        "{t}"
+    );
+}
+
+#[test]
+fn bad_values_are_rejected_with_file_line_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        ("poisson = 0.24", "poisson = 0.5", "material[0].poisson"),
+        (
+            "restitution = 0.8",
+            "restitution = 1.2",
+            "material[0].restitution",
+        ),
+        ("min = 1.1e-3", "min = -1.1e-3", "insert[0].radius.min"),
+        ("density = 2500.0", "density = nan", "material[0].density"),
+        ("duration = 0.8", "duration = 0.0", "run.duration"),
+        (
+            "material = \"glass\"",
+            "material = \"glas\"",
+            "insert[0].material",
+        ),
+        ("dt = \"auto\"", "dt = 1e-3", "run.dt"),
+        (
+            "normal = [0.0, 0.0, 1.0]",
+            "normal = [0.0, 0.0, 0.0]",
+            "wall[0].normal",
+        ),
+    ];
+    for (from, to, field) in cases {
+        let (o, line) = check_modified(dir.path(), from, to);
+        let t = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{to}: {t}");
+        assert!(!t.contains("panicked"), "{t}");
+        assert!(
+            t.contains(&format!("bad.toml:{line}:")),
+            "{to}: no line {line}: {t}"
+        );
+        assert!(t.contains(field), "{to}: no field {field}: {t}");
+    }
+    // A wrong type and a missing section are caught by the parser, with the line.
+    let (o, line) = check_modified(dir.path(), "density = 2500.0", "density = \"heavy\"");
+    assert!(
+        o.status.code() == Some(2) && text(&o).contains(&format!("bad.toml:{line}:")),
+        "{}",
+        text(&o)
+    );
+    let (o, _) = check_modified(dir.path(), "[run]", "[runn]");
+    assert!(
+        o.status.code() == Some(2) && text(&o).contains("runn"),
+        "{}",
+        text(&o)
+    );
+}
+
+const TINY: &str = r#"
+title = "tiny"
+seed = 5
+[domain]
+min = [0.0, 0.0, 0.0]
+max = [0.01, 0.01, 0.02]
+[[material]]
+name = "m"
+youngs_modulus = 1e7
+poisson = 0.3
+density = 2500.0
+restitution = 0.5
+friction = 0.5
+[[wall]]
+kind = "plane"
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 0.0, 1.0]
+material = "m"
+[[insert]]
+kind = "lattice"
+material = "m"
+radius = 1e-3
+region = { min = [0.0, 0.0, 0.0], max = [0.01, 0.01, 0.01] }
+count = 27
+[run]
+steps = 3000
+[output]
+every = 0.002
+"#;
+
+#[test]
+fn a_run_writes_files_an_independent_reader_opens() {
+    let dir = tempfile::tempdir().unwrap();
+    let scn = dir.path().join("tiny.toml");
+    std::fs::write(&scn, TINY).unwrap();
+    let out = dir.path().join("out");
+    let o = talus()
+        .arg("run")
+        .arg(&scn)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("particles.pvd"),
+        "the run says what it wrote: {}",
+        text(&o)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["particles"], 27);
+    assert_eq!(summary["steps"], 3000);
+    assert!(summary["particle_steps_per_second"].as_f64().unwrap() > 0.0);
+    let series = std::fs::read_to_string(out.join("series.csv")).unwrap();
+    assert!(series
+        .lines()
+        .next()
+        .unwrap()
+        .starts_with("time,step,particles,kinetic_translational"));
+    assert!(series.lines().count() > 10);
+    let finals = std::fs::read_to_string(out.join("final_state.csv")).unwrap();
+    assert_eq!(finals.lines().count(), 28);
+    let pvd = std::fs::read_to_string(out.join("particles.pvd")).unwrap();
+    let frames = pvd.matches("<DataSet").count();
+    assert!(frames >= 2, "{pvd}");
+    let last = format!("particles_{:05}.vtu", frames - 1);
+    let script = format!(
+        "import meshio\nm = meshio.read({p:?})\nc = meshio.read({c:?})\n\
+         assert m.cells[0].type == 'vertex'\n\
+         print(len(m.points), sorted(m.point_data), float(m.point_data['radius'].min()), len(c.cells[0].data), float(c.cell_data['normal_force'][0].max()))",
+        p = out.join(&last).display().to_string(),
+        c = out.join(format!("contacts_{:05}.vtu", frames - 1)).display().to_string()
+    );
+    if let Some(res) = meshio(&script) {
+        let parts: Vec<&str> = res.split_whitespace().collect();
+        assert_eq!(parts[0], "27", "{res}");
+        assert!(
+            res.contains("'angular_velocity'")
+                && res.contains("'force'")
+                && res.contains("'id'")
+                && res.contains("'velocity'"),
+            "{res}"
+        );
+        assert_eq!(
+            parts.iter().rev().nth(2).unwrap().parse::<f64>().unwrap(),
+            1e-3
+        );
+        assert!(
+            parts[parts.len() - 2].parse::<usize>().unwrap() >= 9,
+            "the bed touches the floor: {res}"
+        );
+        assert!(
+            parts[parts.len() - 1].parse::<f64>().unwrap() > 0.0,
+            "{res}"
+        );
+    }
+}
+
+#[test]
+fn default_scenario_starts_and_writes_a_collection() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("default");
+    let o = talus()
+        .args(["run", "--steps", "15000", "--quiet", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let n = summary["particles"].as_u64().unwrap();
+    assert!(n > 100, "particles poured by then: {n}");
+    let pvd = std::fs::read_to_string(out.join("particles.pvd")).unwrap();
+    let frames = pvd.matches("<DataSet").count();
+    let script = format!(
+        "import meshio\nprint(len(meshio.read({:?}).points))",
+        out.join(format!("particles_{:05}.vtu", frames - 1))
+            .display()
+            .to_string()
+    );
+    if let Some(res) = meshio(&script) {
+        assert_eq!(res.parse::<u64>().unwrap(), n);
+    }
+}
+
+#[test]
+fn sigterm_stops_after_the_current_step_and_keeps_everything() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("interrupted");
+    let mut child = talus()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the run is under way (its first frame exists), then ask it to stop.
+    for _ in 0..200 {
+        if out.join("particles.pvd").exists() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    let st = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["interrupted"], true);
+    let steps = summary["steps"].as_u64().unwrap();
+    assert!(steps > 0 && steps < summary["steps_planned"].as_u64().unwrap());
+    // The last frame is the state at the stop.
+    let pvd = std::fs::read_to_string(out.join("particles.pvd")).unwrap();
+    let t_last: f64 = pvd
+        .rsplit("timestep=\"")
+        .next()
+        .unwrap()
+        .split('"')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let t_sim = summary["simulated_time"].as_f64().unwrap();
+    assert!(
+        (t_last - t_sim).abs() < 1e-9 * t_sim.max(1.0),
+        "{t_last} vs {t_sim}"
+    );
+    assert!(out.join("final_state.csv").exists());
+}
+
+#[test]
+fn validate_prints_a_table_and_passes() {
+    let o = talus()
+        .args([
+            "validate",
+            "--case",
+            "counter-rotating",
+            "--case",
+            "hertz-impact",
+        ])
+        .output()
+        .unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(
+        t.contains("expected")
+            && t.contains("measured")
+            && t.contains("pass")
+            && !t.contains("FAIL"),
+        "{t}"
+    );
+    assert!(t.contains("glass-glass") && t.contains("F_max"), "{t}");
+    let o = talus()
+        .args(["validate", "--case", "no-such-case"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let o = talus().args(["validate", "--list"]).output().unwrap();
+    assert!(text(&o).contains("elastic-gas"));
+}
