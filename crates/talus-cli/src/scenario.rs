@@ -66,6 +66,27 @@ fn line_col(text: &str, at: usize) -> (usize, usize) {
     (line, col)
 }
 
+/// Byte offset of the key `name` written as `name =` in the table that starts at `span` of
+/// `text` (up to the next table header).
+fn find_key(text: &str, span: std::ops::Range<usize>, name: &str) -> Option<usize> {
+    let end = span.end.min(text.len());
+    let stop = text[end..].find("\n[").map_or(text.len(), |i| end + i);
+    let region = text.get(span.start..stop)?;
+    let mut from = 0;
+    while let Some(i) = region[from..].find(name) {
+        let k = from + i;
+        let before_ok = k == 0
+            || !region.as_bytes()[k - 1].is_ascii_alphanumeric()
+                && region.as_bytes()[k - 1] != b'_';
+        let after = region[k + name.len()..].trim_start();
+        if before_ok && after.starts_with('=') {
+            return Some(span.start + k);
+        }
+        from = k + name.len();
+    }
+    None
+}
+
 fn source_line(text: &str, line: usize) -> Option<String> {
     text.lines().nth(line - 1).map(str::to_string)
 }
@@ -233,7 +254,10 @@ pub enum TangentialKind {
 
 /// A damping choice: `"restitution"`, `"none"`, or a number γ (1/s, force m*γv).
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "\"restitution\", \"none\", or a damping rate in 1/s"
+)]
 pub enum DampingDef {
     /// By name.
     Named(DampingName),
@@ -379,13 +403,43 @@ impl RegionDef {
 }
 
 /// A radius: a number (m) or a distribution table.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(untagged)]
+#[derive(Debug, Clone)]
 pub enum RadiusDef {
     /// One radius (m).
     Value(f64),
     /// A distribution.
     Dist(DistDef),
+}
+
+impl<'de> Deserialize<'de> for RadiusDef {
+    /// A number, or a table deserialised as [`DistDef`] so that its own errors (a misspelt
+    /// field inside the table) reach the user instead of a vague "no variant matched".
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = RadiusDef;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a radius in metres, or a table such as { dist = \"uniform\", min = 1e-3, max = 2e-3 }")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<RadiusDef, E> {
+                Ok(RadiusDef::Value(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<RadiusDef, E> {
+                Ok(RadiusDef::Value(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<RadiusDef, E> {
+                Ok(RadiusDef::Value(v as f64))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<RadiusDef, A::Error> {
+                DistDef::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+                    .map(RadiusDef::Dist)
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 /// Radius distributions, `{ dist = "...", ... }`.
@@ -561,7 +615,7 @@ pub enum InsertDef {
 
 /// `dt = "auto"` or a number of seconds.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "a time step in seconds, or \"auto\"")]
 pub enum DtDef {
     /// Seconds.
     Seconds(f64),
@@ -627,9 +681,15 @@ pub struct OutputDef {
     /// Write the contact network with each frame.
     #[serde(default = "yes")]
     pub contacts: bool,
+    /// Steps between VTK frames (instead of `every`).
+    #[serde(default)]
+    pub every_steps: Option<u64>,
     /// Seconds between time-series rows (default: a tenth of `every`).
     #[serde(default)]
     pub series_every: Option<f64>,
+    /// Steps between time-series rows (instead of `series_every`).
+    #[serde(default)]
+    pub series_every_steps: Option<u64>,
     /// Write the final state of every particle.
     #[serde(default = "yes")]
     pub final_state: bool,
@@ -639,9 +699,11 @@ impl Default for OutputDef {
     fn default() -> Self {
         OutputDef {
             every: None,
+            every_steps: None,
             vtk: true,
             contacts: true,
             series_every: None,
+            series_every_steps: None,
             final_state: true,
         }
     }
@@ -677,7 +739,18 @@ pub struct Built {
 /// Parses `text` (the file `file`) and checks every field.
 pub fn parse(file: &str, text: &str) -> Result<Scenario, ScenarioError> {
     toml::from_str::<Scenario>(text).map_err(|e| {
-        let location = e.span().map(|s| line_col(text, s.start));
+        let mut at = e.span().map(|s| s.start);
+        // Inside an internally tagged table serde reports the table's span; point at the
+        // misspelt key itself when it can be found there.
+        if let (Some(span), Some(name)) = (
+            e.span(),
+            e.message()
+                .strip_prefix("unknown field `")
+                .and_then(|m| m.split('`').next()),
+        ) {
+            at = find_key(text, span, name).or(at);
+        }
+        let location = at.map(|s| line_col(text, s));
         ScenarioError {
             file: file.to_string(),
             location,
@@ -1153,10 +1226,31 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
         }
         Ok(((s / dt).round() as u64).max(1))
     };
-    let frame_every = to_steps("output.every", scn.output.every, total_time / 50.0)?;
-    let series_every = to_steps(
+    let o = &scn.output;
+    let interval =
+        |secs_path: &str, secs: Option<f64>, steps_path: &str, steps: Option<u64>, default: f64| {
+            match (secs, steps) {
+                (Some(_), Some(_)) => Err(src.error(
+                    steps_path,
+                    format!("give either `{secs_path}` (s) or `{steps_path}`, not both"),
+                )),
+                (None, Some(0)) => Err(src.error(steps_path, "must be at least 1")),
+                (None, Some(n)) => Ok(n),
+                (secs, None) => to_steps(secs_path, secs, default),
+            }
+        };
+    let frame_every = interval(
+        "output.every",
+        o.every,
+        "output.every_steps",
+        o.every_steps,
+        total_time / 50.0,
+    )?;
+    let series_every = interval(
         "output.series_every",
-        scn.output.series_every,
+        o.series_every,
+        "output.series_every_steps",
+        o.series_every_steps,
         frame_every as f64 * dt / 10.0,
     )?;
     Ok(Built {
@@ -1192,6 +1286,29 @@ mod tests {
             + 1;
         assert_eq!(e.location.map(|l| l.0), Some(line), "{e}");
         assert!(e.to_string().contains("youngs_modulis"), "{e}");
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 256, failure_persistence: None, ..Default::default() })]
+
+        /// Any value swapped into any `key = value` line of the default scenario, or any
+        /// line dropped, gives a scenario or an error; never a panic.
+        #[test]
+        fn mutated_scenarios_never_panic(line in 0usize..200, pick in 0usize..12, drop in proptest::bool::ANY) {
+            let values = ["-1.0", "0", "nan", "inf", "-inf", "1e308", "\"x\"", "[]", "[1, 2]", "{ }", "true", "1e-300"];
+            let lines: Vec<&str> = DEFAULT_SCENARIO.lines().collect();
+            let k = line % lines.len();
+            let mut out: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+            if drop {
+                out.remove(k);
+            } else if let Some(eq) = lines[k].find('=') {
+                out[k] = format!("{}= {}", &lines[k][..eq], values[pick]);
+            }
+            let text = out.join("\n");
+            if let Err(e) = build("m.toml", &text) {
+                proptest::prop_assert!(e.to_string().starts_with("m.toml"), "{}", e);
+            }
+        }
     }
 
     #[test]
