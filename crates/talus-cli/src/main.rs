@@ -9,6 +9,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
+use talus::contact::{CohesionModel, RollingModel};
 use talus::{ContactLaw, Damping, MaterialId, NormalModel, TangentialModel};
 
 use scenario::{Built, DEFAULT_SCENARIO};
@@ -68,14 +69,10 @@ enum Command {
 fn load(path: Option<&Path>) -> Result<(String, String, Built), String> {
     let (name, text) = match path {
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .map_err(|e| format!("{}: cannot read the file: {e}", p.display()))?;
+            let text = std::fs::read_to_string(p).map_err(|e| format!("{}: cannot read the file: {e}", p.display()))?;
             (p.display().to_string(), text)
         }
-        None => (
-            "default (built in)".to_string(),
-            DEFAULT_SCENARIO.to_string(),
-        ),
+        None => ("default (built in)".to_string(), DEFAULT_SCENARIO.to_string()),
     };
     let built = scenario::build(&name, &text).map_err(|e| e.to_string())?;
     Ok((name, text, built))
@@ -84,11 +81,7 @@ fn load(path: Option<&Path>) -> Result<(String, String, Built), String> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run {
-            scenario,
-            out,
-            steps,
-        } => cmd_run(scenario.as_deref(), out, steps, cli.quiet),
+        Command::Run { scenario, out, steps } => cmd_run(scenario.as_deref(), out, steps, cli.quiet),
         Command::Check { scenario } => cmd_check(scenario.as_deref()),
         Command::Validate { case, list } => cmd_validate(&case, list, cli.quiet),
     }
@@ -102,9 +95,7 @@ fn cmd_run(path: Option<&Path>, out: Option<PathBuf>, steps: Option<u64>, quiet:
             return ExitCode::from(2);
         }
     };
-    let stem = path
-        .and_then(|p| p.file_stem())
-        .map_or("default".into(), |s| s.to_string_lossy().to_string());
+    let stem = path.and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
     let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
     if !quiet {
         println!(
@@ -116,22 +107,12 @@ fn cmd_run(path: Option<&Path>, out: Option<PathBuf>, steps: Option<u64>, quiet:
         );
     }
     run::install_signal_handler();
-    let opts = run::RunOptions {
-        out,
-        quiet,
-        max_steps: steps,
-        scenario_name: name,
-        scenario_text: text,
-    };
+    let opts = run::RunOptions { out, quiet, max_steps: steps, scenario_name: name, scenario_text: text };
     match run::run(built, &opts) {
         Ok(outcome) => {
             if let Some(e) = outcome.error {
                 eprintln!("error: {e}");
-                eprintln!(
-                    "The state up to step {} is in {}.",
-                    outcome.steps,
-                    opts.out.display()
-                );
+                eprintln!("The state up to step {} is in {}.", outcome.steps, opts.out.display());
                 ExitCode::from(1)
             } else if outcome.interrupted {
                 ExitCode::from(130)
@@ -168,13 +149,25 @@ fn describe(law: &ContactLaw) -> String {
             format!("linear kt = {stiffness:.4e} N/m, {}", damping_name(damping))
         }
     };
+    let r = match law.rolling {
+        RollingModel::None => String::new(),
+        RollingModel::ConstantTorque => "; rolling: constant torque".into(),
+        RollingModel::Epsd { damping_ratio } => format!("; rolling: EPSD (damping ratio {damping_ratio})"),
+    };
+    let c = match law.cohesion {
+        CohesionModel::None => String::new(),
+        CohesionModel::Sjkr { energy_density } => format!("; cohesion: SJKR {energy_density:.3e} J/m3"),
+        CohesionModel::Jkr { work_of_adhesion } => format!("; cohesion: JKR {work_of_adhesion} J/m2"),
+        CohesionModel::Dmt { work_of_adhesion } => format!("; cohesion: DMT {work_of_adhesion} J/m2"),
+        CohesionModel::Capillary { surface_tension, contact_angle, volume } => format!(
+            "; cohesion: liquid bridge gamma {surface_tension} N/m, angle {:.1} deg, volume {volume:.3e} m3",
+            contact_angle.to_degrees()
+        ),
+    };
     format!(
-        "normal {n}; tangential {t}{}",
-        if law.clip_attractive {
-            "; attractive force clipped"
-        } else {
-            ""
-        }
+        "normal {n}; tangential {t}{r}{}{c}{}",
+        if law.twisting { "; twisting resistance" } else { "" },
+        if law.clip_attractive { "; attractive force clipped" } else { "" }
     )
 }
 
@@ -197,18 +190,8 @@ fn cmd_check(path: Option<&Path>) -> ExitCode {
     let dt = sim.config().dt;
     let n0 = sim.particles().len() as u64;
     let total = n0 + built.pending_pour;
-    println!(
-        "Scenario {name}{}",
-        built
-            .scenario
-            .title
-            .as_ref()
-            .map_or(String::new(), |t| format!(": {t}"))
-    );
-    println!(
-        "Particles: {n0} placed at the start, {} to pour, {total} in all",
-        built.pending_pour
-    );
+    println!("Scenario {name}{}", built.scenario.title.as_ref().map_or(String::new(), |t| format!(": {t}")));
+    println!("Particles: {n0} placed at the start, {} to pour, {total} in all", built.pending_pour);
     println!("Materials:");
     for m in sim.materials() {
         println!(
@@ -222,12 +205,13 @@ fn cmd_check(path: Option<&Path>) -> ExitCode {
         for b in a..nm {
             match sim.pair_props(MaterialId(a as u32), MaterialId(b as u32)) {
                 Ok(p) => println!(
-                    "  {}-{}: {}; e = {:.3}, mu = {:.3}, E* = {:.3e} Pa, G* = {:.3e} Pa",
+                    "  {}-{}: {}; e = {:.3}, mu = {:.3}, mu_r = {:.3}, E* = {:.3e} Pa, G* = {:.3e} Pa",
                     sim.materials()[a].name,
                     sim.materials()[b].name,
                     describe(&p.law),
                     p.restitution,
                     p.friction,
+                    p.rolling_friction,
                     p.e_star,
                     p.g_star
                 ),
@@ -245,11 +229,7 @@ fn cmd_check(path: Option<&Path>) -> ExitCode {
     }
     println!(
         "           chosen {dt:.4e} s ({}; {:.3} of critical)",
-        if built.dt_auto {
-            "auto"
-        } else {
-            "from the file"
-        },
+        if built.dt_auto { "auto" } else { "from the file" },
         built.critical.as_ref().map_or(f64::NAN, |c| dt / c.dt)
     );
     println!(
@@ -261,17 +241,11 @@ fn cmd_check(path: Option<&Path>) -> ExitCode {
         built.series_every
     );
     let mem = total as f64 * BYTES_PER_PARTICLE;
-    println!(
-        "Estimated memory: {:.1} MB ({BYTES_PER_PARTICLE:.0} B per particle)",
-        mem / 1e6
-    );
+    println!("Estimated memory: {:.1} MB ({BYTES_PER_PARTICLE:.0} B per particle)", mem / 1e6);
     // A poured particle is present, on average, from the middle of its pour window on.
     let t_end = built.steps as f64 * dt;
-    let poured: f64 = sim
-        .pours()
-        .iter()
-        .map(|p| p.total() as f64 * (t_end - 0.5 * (p.start + p.end.min(t_end))).max(0.0) / dt)
-        .sum();
+    let poured: f64 =
+        sim.pours().iter().map(|p| p.total() as f64 * (t_end - 0.5 * (p.start + p.end.min(t_end))).max(0.0) / dt).sum();
     let particle_steps = n0 as f64 * built.steps as f64 + poured;
     println!(
         "Estimated run time: {:.0} s on one core (at {PARTICLE_STEPS_PER_SECOND:.1e} particle-steps/s)",
@@ -303,10 +277,7 @@ fn cmd_validate(only: &[String], list: bool, quiet: bool) -> ExitCode {
             "case", "quantity", "expected", "measured", "error", "tolerance"
         );
     }
-    for case in cases
-        .iter()
-        .filter(|c| only.is_empty() || only.iter().any(|o| o == c.name))
-    {
+    for case in cases.iter().filter(|c| only.is_empty() || only.iter().any(|o| o == c.name)) {
         let t0 = Instant::now();
         match (case.run)() {
             Ok(checks) => {
@@ -320,6 +291,7 @@ fn cmd_validate(only: &[String], list: bool, quiet: bool) -> ExitCode {
                         let (kind, tol) = match c.tolerance {
                             talus::validation::Tolerance::Relative(t) => ("rel", t),
                             talus::validation::Tolerance::Absolute(t) => ("abs", t),
+                            talus::validation::Tolerance::AtLeast => ("min", 0.0),
                         };
                         println!(
                             "{:<44} {:<40} {:>13.6e} {:>13.6e} {:>10.3e} {kind} {:>6.0e}  {}",
@@ -341,12 +313,7 @@ fn cmd_validate(only: &[String], list: bool, quiet: bool) -> ExitCode {
             }
         }
         if !quiet {
-            println!(
-                "  ({} took {:.1} s: {})",
-                case.name,
-                t0.elapsed().as_secs_f64(),
-                case.description
-            );
+            println!("  ({} took {:.1} s: {})", case.name, t0.elapsed().as_secs_f64(), case.description);
         }
     }
     println!("{} passed, {} failed", total - failed, failed);

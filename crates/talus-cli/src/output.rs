@@ -13,10 +13,7 @@ use talus::{Body, Simulation};
 
 /// Writes `bytes` to `path` through a temporary file and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
+    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
     {
         let mut f = File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -34,12 +31,7 @@ struct Array {
 }
 
 fn f64s(name: &'static str, components: usize, values: impl Iterator<Item = f64>) -> Array {
-    Array {
-        name,
-        vtk_type: "Float64",
-        components,
-        bytes: values.flat_map(f64::to_le_bytes).collect(),
-    }
+    Array { name, vtk_type: "Float64", components, bytes: values.flat_map(f64::to_le_bytes).collect() }
 }
 
 fn vec3s<'a>(name: &'static str, v: impl Iterator<Item = &'a talus::glam::DVec3>) -> Array {
@@ -81,12 +73,7 @@ fn unstructured_grid(
         components: 1,
         bytes: offsets.iter().flat_map(|x| x.to_le_bytes()).collect(),
     };
-    let typs = Array {
-        name: "types",
-        vtk_type: "UInt8",
-        components: 1,
-        bytes: types,
-    };
+    let typs = Array { name: "types", vtk_type: "UInt8", components: 1, bytes: types };
 
     // Every array is declared with its offset into the appended block, in file order.
     let mut xml = String::new();
@@ -100,11 +87,7 @@ fn unstructured_grid(
         offset += 8 + a.bytes.len();
     };
     xml.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <UnstructuredGrid>\n");
-    xml.push_str(&format!(
-        "    <Piece NumberOfPoints=\"{}\" NumberOfCells=\"{}\">\n",
-        n_points,
-        cells.len()
-    ));
+    xml.push_str(&format!("    <Piece NumberOfPoints=\"{}\" NumberOfCells=\"{}\">\n", n_points, cells.len()));
     xml.push_str("      <PointData>\n");
     for a in &point_data {
         decl(&mut xml, a);
@@ -152,11 +135,7 @@ pub fn particles_vtu(sim: &Simulation) -> Vec<u8> {
             name: "material",
             vtk_type: "Int32",
             components: 1,
-            bytes: p
-                .materials()
-                .iter()
-                .flat_map(|m| (*m as i32).to_le_bytes())
-                .collect(),
+            bytes: p.materials().iter().flat_map(|m| (*m as i32).to_le_bytes()).collect(),
         },
         vec3s("velocity", p.velocities().iter()),
         vec3s("angular_velocity", p.angular_velocities().iter()),
@@ -171,8 +150,7 @@ pub fn particles_vtu(sim: &Simulation) -> Vec<u8> {
 pub fn contacts_vtu(sim: &Simulation) -> Vec<u8> {
     let p = sim.particles();
     let contacts = sim.contacts();
-    let index_of: std::collections::HashMap<u64, usize> =
-        p.ids().iter().enumerate().map(|(i, id)| (*id, i)).collect();
+    let index_of: std::collections::HashMap<u64, usize> = p.ids().iter().enumerate().map(|(i, id)| (*id, i)).collect();
     let mut points = Vec::with_capacity(contacts.len() * 6);
     let mut cells = Vec::with_capacity(contacts.len());
     for (k, c) in contacts.iter().enumerate() {
@@ -187,10 +165,7 @@ pub fn contacts_vtu(sim: &Simulation) -> Vec<u8> {
     }
     let data = vec![
         f64s("normal_force", 1, contacts.iter().map(|c| c.normal_force)),
-        vec3s(
-            "tangential_force",
-            contacts.iter().map(|c| &c.tangential_force),
-        ),
+        vec3s("tangential_force", contacts.iter().map(|c| &c.tangential_force)),
         f64s("overlap", 1, contacts.iter().map(|c| c.overlap)),
         Array {
             name: "wall",
@@ -215,9 +190,7 @@ pub fn contacts_vtu(sim: &Simulation) -> Vec<u8> {
 pub fn pvd(frames: &[(f64, String)]) -> Vec<u8> {
     let mut s = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\">\n  <Collection>\n");
     for (t, file) in frames {
-        s.push_str(&format!(
-            "    <DataSet timestep=\"{t:.9e}\" part=\"0\" file=\"{file}\"/>\n"
-        ));
+        s.push_str(&format!("    <DataSet timestep=\"{t:.9e}\" part=\"0\" file=\"{file}\"/>\n"));
     }
     s.push_str("  </Collection>\n</VTKFile>\n");
     s.into_bytes()
@@ -234,12 +207,7 @@ pub struct FrameWriter {
 impl FrameWriter {
     /// Writes into `dir/particles_NNNNN.vtu` and `dir/contacts_NNNNN.vtu`.
     pub fn new(dir: &Path, contacts: bool) -> Self {
-        FrameWriter {
-            dir: dir.to_path_buf(),
-            contacts,
-            particle_frames: Vec::new(),
-            contact_frames: Vec::new(),
-        }
+        FrameWriter { dir: dir.to_path_buf(), contacts, particle_frames: Vec::new(), contact_frames: Vec::new() }
     }
 
     /// Writes one frame and rewrites the collections.
@@ -323,11 +291,7 @@ pub fn final_state_csv(sim: &Simulation) -> Vec<u8> {
     let p = sim.particles();
     let mut s = String::from("id,radius,material,x,y,z,vx,vy,vz,wx,wy,wz\n");
     for i in 0..p.len() {
-        let (x, v, w) = (
-            p.positions()[i],
-            p.velocities()[i],
-            p.angular_velocities()[i],
-        );
+        let (x, v, w) = (p.positions()[i], p.velocities()[i], p.angular_velocities()[i]);
         s.push_str(&format!(
             "{},{:.9e},{},{:.12e},{:.12e},{:.12e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e}\n",
             p.ids()[i],

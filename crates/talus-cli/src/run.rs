@@ -54,11 +54,7 @@ struct Progress {
 impl Progress {
     fn new(steps: u64, quiet: bool) -> Self {
         if quiet {
-            return Progress {
-                bar: None,
-                plain: false,
-                last: Instant::now(),
-            };
+            return Progress { bar: None, plain: false, last: Instant::now() };
         }
         if std::io::stderr().is_terminal() {
             let bar = ProgressBar::new(steps);
@@ -67,17 +63,9 @@ impl Progress {
                     .expect("valid template")
                     .progress_chars("=> "),
             );
-            Progress {
-                bar: Some(bar),
-                plain: false,
-                last: Instant::now(),
-            }
+            Progress { bar: Some(bar), plain: false, last: Instant::now() }
         } else {
-            Progress {
-                bar: None,
-                plain: true,
-                last: Instant::now(),
-            }
+            Progress { bar: None, plain: true, last: Instant::now() }
         }
     }
 
@@ -104,27 +92,16 @@ impl Progress {
 
 /// Runs a built scenario, writing its outputs into `opts.out`.
 pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
-    let Built {
-        scenario,
-        mut sim,
-        steps,
-        frame_every,
-        series_every,
-        critical,
-        dt_auto,
-        pending_pour,
-    } = built;
+    let Built { scenario, mut sim, steps, frame_every, series_every, critical, dt_auto, pending_pour } = built;
     let steps = opts.max_steps.map_or(steps, |m| m.min(steps));
     let out = &opts.out;
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("cannot create the output folder {}", out.display()))?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create the output folder {}", out.display()))?;
     write_atomic(&out.join("scenario.toml"), opts.scenario_text.as_bytes())
         .with_context(|| format!("cannot write into {}", out.display()))?;
 
     sim.setup().context("the simulation cannot start")?;
     let mut frames = FrameWriter::new(out, scenario.output.contacts);
-    let mut series = Series::create(&out.join("series.csv"), sim.walls().len())
-        .context("cannot create series.csv")?;
+    let mut series = Series::create(&out.join("series.csv"), sim.walls().len()).context("cannot create series.csv")?;
     let mut output_time = Duration::ZERO;
     let t_out = Instant::now();
     if scenario.output.vtk {
@@ -172,17 +149,14 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     let t_out = Instant::now();
     if error.is_none() {
         if scenario.output.vtk && frames.last_time() != Some(sim.time()) {
-            frames
-                .write(&sim)
-                .context("cannot write the last VTK frame")?;
+            frames.write(&sim).context("cannot write the last VTK frame")?;
         }
         if done % series_every != 0 {
             series.row(&sim).context("cannot write series.csv")?;
         }
     }
     if scenario.output.final_state {
-        write_atomic(&out.join("final_state.csv"), &final_state_csv(&sim))
-            .context("cannot write final_state.csv")?;
+        write_atomic(&out.join("final_state.csv"), &final_state_csv(&sim)).context("cannot write final_state.csv")?;
     }
     output_time += t_out.elapsed();
 
@@ -217,30 +191,13 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         "interrupted": interrupted,
         "error": error.as_ref().map(|e| e.to_string()),
     });
-    write_atomic(
-        &out.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )
-    .context("cannot write summary.json")?;
+    write_atomic(&out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())
+        .context("cannot write summary.json")?;
 
     if !opts.quiet {
-        print_report(
-            out,
-            &sim,
-            done,
-            steps,
-            wall,
-            particle_steps,
-            frames.frames(),
-            interrupted,
-            output_time,
-        );
+        print_report(out, &sim, done, steps, wall, particle_steps, frames.frames(), interrupted, output_time);
     }
-    Ok(Outcome {
-        steps: done,
-        interrupted,
-        error,
-    })
+    Ok(Outcome { steps: done, interrupted, error })
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -8,11 +8,12 @@
 use std::fmt;
 
 use serde::Deserialize;
+use talus::contact::{CohesionModel, RollingModel};
 use talus::glam::DVec3;
 use talus::insert::{self, PackTarget, Pour, Region, SizeDistribution};
 use talus::{
-    ContactLaw, Damping, Material, MaterialId, NormalModel, PairOverride, ParticleSpec, SimConfig,
-    Simulation, TalusError, TangentialModel, Wall,
+    ContactLaw, Damping, Material, MaterialId, NormalModel, PairOverride, ParticleSpec, SimConfig, Simulation,
+    TalusError, TangentialModel, Wall,
 };
 
 /// The scenario built into the binary, run by `talus run` without a file.
@@ -45,11 +46,7 @@ impl fmt::Display for ScenarioError {
         }
         write!(f, "{}", self.message)?;
         if let (Some(src), Some((l, c))) = (&self.source_line, self.location) {
-            write!(
-                f,
-                "\n  {l:>4} | {src}\n       | {}^",
-                " ".repeat(c.saturating_sub(1))
-            )?;
+            write!(f, "\n  {l:>4} | {src}\n       | {}^", " ".repeat(c.saturating_sub(1)))?;
         }
         Ok(())
     }
@@ -75,9 +72,7 @@ fn find_key(text: &str, span: std::ops::Range<usize>, name: &str) -> Option<usiz
     let mut from = 0;
     while let Some(i) = region[from..].find(name) {
         let k = from + i;
-        let before_ok = k == 0
-            || !region.as_bytes()[k - 1].is_ascii_alphanumeric()
-                && region.as_bytes()[k - 1] != b'_';
+        let before_ok = k == 0 || !region.as_bytes()[k - 1].is_ascii_alphanumeric() && region.as_bytes()[k - 1] != b'_';
         let after = region[k + name.len()..].trim_start();
         if before_ok && after.starts_with('=') {
             return Some(span.start + k);
@@ -100,12 +95,7 @@ fn find_span(text: &str, path: &str) -> Option<std::ops::Range<usize>> {
     let mut best = None;
     for part in path.split('.') {
         let (key, index) = match part.find('[') {
-            Some(b) => (
-                &part[..b],
-                part[b + 1..part.len().saturating_sub(1)]
-                    .parse::<usize>()
-                    .ok(),
-            ),
+            Some(b) => (&part[..b], part[b + 1..part.len().saturating_sub(1)].parse::<usize>().ok()),
             None => (part, None),
         };
         let Some((k, item)) = table_like.and_then(|t| t.get_key_value(key)) else {
@@ -120,10 +110,9 @@ fn find_span(text: &str, path: &str) -> Option<std::ops::Range<usize>> {
                 }
                 None => return best,
             },
-            (Some(i), Item::Value(Value::Array(a))) => a
-                .get(i)
-                .and_then(|v| v.as_inline_table())
-                .map(|t| t as &dyn toml_edit::TableLike),
+            (Some(i), Item::Value(Value::Array(a))) => {
+                a.get(i).and_then(|v| v.as_inline_table()).map(|t| t as &dyn toml_edit::TableLike)
+            }
             (_, item) => item.as_table_like(),
         };
     }
@@ -154,15 +143,9 @@ impl Source<'_> {
     /// Turns an engine error about the object at `prefix` into a located error.
     fn engine(&self, prefix: &str, e: TalusError) -> ScenarioError {
         match e {
-            TalusError::InvalidParameter {
-                field,
-                value,
-                problem,
-                ..
-            } => self.error(
-                &format!("{prefix}.{field}"),
-                format!("{value} is invalid: {problem}"),
-            ),
+            TalusError::InvalidParameter { field, value, problem, .. } => {
+                self.error(&format!("{prefix}.{field}"), format!("{value} is invalid: {problem}"))
+            }
             other => self.error(prefix, other.to_string()),
         }
     }
@@ -228,6 +211,9 @@ pub struct MaterialDef {
     pub restitution: f64,
     /// Sliding friction coefficient.
     pub friction: f64,
+    /// Rolling friction coefficient μ_r (default 0).
+    #[serde(default)]
+    pub rolling_friction: f64,
 }
 
 /// Normal law names.
@@ -252,12 +238,39 @@ pub enum TangentialKind {
     None,
 }
 
+/// Rolling resistance names.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum RollingKind {
+    /// None.
+    #[default]
+    None,
+    /// Constant directional torque.
+    ConstantTorque,
+    /// Elastic–plastic spring–dashpot.
+    Epsd,
+}
+
+/// Cohesion names.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum CohesionKind {
+    /// None.
+    #[default]
+    None,
+    /// Simplified JKR.
+    Sjkr,
+    /// JKR.
+    Jkr,
+    /// DMT.
+    Dmt,
+    /// Capillary bridge.
+    Capillary,
+}
+
 /// A damping choice: `"restitution"`, `"none"`, or a number γ (1/s, force m*γv).
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(
-    untagged,
-    expecting = "\"restitution\", \"none\", or a damping rate in 1/s"
-)]
+#[serde(untagged, expecting = "\"restitution\", \"none\", or a damping rate in 1/s")]
 pub enum DampingDef {
     /// By name.
     Named(DampingName),
@@ -300,6 +313,33 @@ pub struct ContactDef {
     /// Clip attractive normal forces.
     #[serde(default)]
     pub clip_attractive: bool,
+    /// Rolling resistance model.
+    #[serde(default)]
+    pub rolling: RollingKind,
+    /// EPSD rolling damping ratio η_r (default 0.3).
+    #[serde(default)]
+    pub rolling_damping: Option<f64>,
+    /// Twisting resistance (Marshall 2009).
+    #[serde(default)]
+    pub twisting: bool,
+    /// Cohesion model.
+    #[serde(default)]
+    pub cohesion: CohesionKind,
+    /// SJKR cohesion energy density (J/m³).
+    #[serde(default)]
+    pub cohesion_energy_density: Option<f64>,
+    /// JKR / DMT work of adhesion (J/m²).
+    #[serde(default)]
+    pub work_of_adhesion: Option<f64>,
+    /// Capillary surface tension (N/m).
+    #[serde(default)]
+    pub surface_tension: Option<f64>,
+    /// Capillary contact angle (degrees).
+    #[serde(default)]
+    pub contact_angle_deg: Option<f64>,
+    /// Capillary liquid volume per bridge (m³).
+    #[serde(default)]
+    pub liquid_volume: Option<f64>,
     /// Per-pair overrides.
     #[serde(default, rename = "pair")]
     pub pairs: Vec<PairDef>,
@@ -315,6 +355,15 @@ impl Default for ContactDef {
             tangential_stiffness: None,
             tangential_damping: default_damping(),
             clip_attractive: false,
+            rolling: RollingKind::None,
+            rolling_damping: None,
+            twisting: false,
+            cohesion: CohesionKind::None,
+            cohesion_energy_density: None,
+            work_of_adhesion: None,
+            surface_tension: None,
+            contact_angle_deg: None,
+            liquid_volume: None,
             pairs: Vec::new(),
         }
     }
@@ -342,6 +391,36 @@ pub struct PairDef {
     /// Friction of the pair.
     #[serde(default)]
     pub friction: Option<f64>,
+    /// Rolling friction of the pair.
+    #[serde(default)]
+    pub rolling_friction: Option<f64>,
+    /// Rolling model of the pair.
+    #[serde(default)]
+    pub rolling: Option<RollingKind>,
+    /// EPSD damping ratio.
+    #[serde(default)]
+    pub rolling_damping: Option<f64>,
+    /// Twisting resistance.
+    #[serde(default)]
+    pub twisting: Option<bool>,
+    /// Cohesion model of the pair.
+    #[serde(default)]
+    pub cohesion: Option<CohesionKind>,
+    /// SJKR cohesion energy density (J/m³).
+    #[serde(default)]
+    pub cohesion_energy_density: Option<f64>,
+    /// Work of adhesion (J/m²).
+    #[serde(default)]
+    pub work_of_adhesion: Option<f64>,
+    /// Surface tension (N/m).
+    #[serde(default)]
+    pub surface_tension: Option<f64>,
+    /// Contact angle (degrees).
+    #[serde(default)]
+    pub contact_angle_deg: Option<f64>,
+    /// Liquid volume per bridge (m³).
+    #[serde(default)]
+    pub liquid_volume: Option<f64>,
     /// Normal law of the pair (the other law fields then default as in `[contact]`).
     #[serde(default)]
     pub normal: Option<NormalKind>,
@@ -395,10 +474,7 @@ pub struct RegionDef {
 
 impl RegionDef {
     fn region(&self) -> Region {
-        Region {
-            min: DVec3::from_array(self.min),
-            max: DVec3::from_array(self.max),
-        }
+        Region { min: DVec3::from_array(self.min), max: DVec3::from_array(self.max) }
     }
 }
 
@@ -430,12 +506,8 @@ impl<'de> Deserialize<'de> for RadiusDef {
             fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<RadiusDef, E> {
                 Ok(RadiusDef::Value(v as f64))
             }
-            fn visit_map<A: serde::de::MapAccess<'de>>(
-                self,
-                map: A,
-            ) -> Result<RadiusDef, A::Error> {
-                DistDef::deserialize(serde::de::value::MapAccessDeserializer::new(map))
-                    .map(RadiusDef::Dist)
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<RadiusDef, A::Error> {
+                DistDef::deserialize(serde::de::value::MapAccessDeserializer::new(map)).map(RadiusDef::Dist)
             }
         }
         d.deserialize_any(V)
@@ -502,44 +574,24 @@ impl RadiusDef {
     fn distribution(&self) -> SizeDistribution {
         match self {
             RadiusDef::Value(r) => SizeDistribution::Constant(*r),
-            RadiusDef::Dist(DistDef::Uniform { min, max }) => SizeDistribution::Uniform {
-                min: *min,
-                max: *max,
-            },
-            RadiusDef::Dist(DistDef::Normal {
-                mean,
-                std,
-                min,
-                max,
-            }) => SizeDistribution::Normal {
+            RadiusDef::Dist(DistDef::Uniform { min, max }) => SizeDistribution::Uniform { min: *min, max: *max },
+            RadiusDef::Dist(DistDef::Normal { mean, std, min, max }) => SizeDistribution::Normal {
                 mean: *mean,
                 std: *std,
                 min: min.unwrap_or((mean - 3.0 * std).max(0.01 * mean)),
                 max: max.unwrap_or(mean + 3.0 * std),
             },
-            RadiusDef::Dist(DistDef::Lognormal {
-                median,
-                sigma,
-                min,
-                max,
-            }) => SizeDistribution::LogNormal {
+            RadiusDef::Dist(DistDef::Lognormal { median, sigma, min, max }) => SizeDistribution::LogNormal {
                 median: *median,
                 sigma: *sigma,
                 min: min.unwrap_or(median * (-3.0 * sigma).exp()),
                 max: max.unwrap_or(median * (3.0 * sigma).exp()),
             },
-            RadiusDef::Dist(DistDef::Discrete {
-                values,
-                fractions,
-                by,
-            }) => match by {
-                FractionBasis::Number => SizeDistribution::Discrete {
-                    radii: values.clone(),
-                    fractions: fractions.clone(),
-                },
-                FractionBasis::Mass => {
-                    SizeDistribution::discrete_by_mass(values.clone(), fractions)
+            RadiusDef::Dist(DistDef::Discrete { values, fractions, by }) => match by {
+                FractionBasis::Number => {
+                    SizeDistribution::Discrete { radii: values.clone(), fractions: fractions.clone() }
                 }
+                FractionBasis::Mass => SizeDistribution::discrete_by_mass(values.clone(), fractions),
             },
         }
     }
@@ -742,12 +794,9 @@ pub fn parse(file: &str, text: &str) -> Result<Scenario, ScenarioError> {
         let mut at = e.span().map(|s| s.start);
         // Inside an internally tagged table serde reports the table's span; point at the
         // misspelt key itself when it can be found there.
-        if let (Some(span), Some(name)) = (
-            e.span(),
-            e.message()
-                .strip_prefix("unknown field `")
-                .and_then(|m| m.split('`').next()),
-        ) {
+        if let (Some(span), Some(name)) =
+            (e.span(), e.message().strip_prefix("unknown field `").and_then(|m| m.split('`').next()))
+        {
             at = find_key(text, span, name).or(at);
         }
         let location = at.map(|s| line_col(text, s));
@@ -790,50 +839,47 @@ struct LawFields {
     kt: Option<f64>,
     td: DampingDef,
     clip: bool,
+    rolling: RollingKind,
+    rolling_damping: Option<f64>,
+    twisting: bool,
+    cohesion: CohesionKind,
+    cohesion_energy_density: Option<f64>,
+    work_of_adhesion: Option<f64>,
+    surface_tension: Option<f64>,
+    contact_angle_deg: Option<f64>,
+    liquid_volume: Option<f64>,
 }
 
 /// The contact law described by `f`, found at `path` in the file.
 fn law(src: &Source, path: &str, f: LawFields) -> Result<ContactLaw, ScenarioError> {
-    let LawFields {
-        normal,
-        kn,
-        nd,
-        tangential,
-        kt,
-        td,
-        clip,
-    } = f;
+    let LawFields { normal, kn, nd, tangential, kt, td, clip, .. } = f;
     let normal = match normal {
         NormalKind::Hertz => {
             if kn.is_some() {
-                return Err(src.error(&format!("{path}.normal_stiffness"), "only the linear normal law takes a stiffness (Hertz uses the materials' moduli)"));
+                return Err(src.error(
+                    &format!("{path}.normal_stiffness"),
+                    "only the linear normal law takes a stiffness (Hertz uses the materials' moduli)",
+                ));
             }
-            NormalModel::Hertz {
-                damping: damping(nd),
-            }
+            NormalModel::Hertz { damping: damping(nd) }
         }
         NormalKind::Linear => {
             let k = kn.ok_or_else(|| {
-                src.error(
-                    &format!("{path}.normal"),
-                    "the linear normal law needs `normal_stiffness` (N/m)",
-                )
+                src.error(&format!("{path}.normal"), "the linear normal law needs `normal_stiffness` (N/m)")
             })?;
-            NormalModel::Linear {
-                stiffness: k,
-                damping: damping(nd),
-            }
+            NormalModel::Linear { stiffness: k, damping: damping(nd) }
         }
     };
     let tangential = match tangential {
         TangentialKind::None => TangentialModel::Frictionless,
         TangentialKind::Mindlin => {
             if kt.is_some() {
-                return Err(src.error(&format!("{path}.tangential_stiffness"), "only the linear tangential law takes a stiffness (Mindlin uses the shear moduli)"));
+                return Err(src.error(
+                    &format!("{path}.tangential_stiffness"),
+                    "only the linear tangential law takes a stiffness (Mindlin uses the shear moduli)",
+                ));
             }
-            TangentialModel::Mindlin {
-                damping: damping(td),
-            }
+            TangentialModel::Mindlin { damping: damping(td) }
         }
         TangentialKind::Linear => {
             let k = match (kt, normal) {
@@ -848,17 +894,40 @@ fn law(src: &Source, path: &str, f: LawFields) -> Result<ContactLaw, ScenarioErr
                     ))
                 }
             };
-            TangentialModel::Linear {
-                stiffness: k,
-                damping: damping(td),
-            }
+            TangentialModel::Linear { stiffness: k, damping: damping(td) }
         }
     };
-    let law = ContactLaw {
-        normal,
-        tangential,
-        clip_attractive: clip,
+    let rolling = match f.rolling {
+        RollingKind::None => {
+            if f.rolling_damping.is_some() {
+                return Err(src.error(&format!("{path}.rolling_damping"), "only used with rolling = \"epsd\""));
+            }
+            RollingModel::None
+        }
+        RollingKind::ConstantTorque => RollingModel::ConstantTorque,
+        RollingKind::Epsd => RollingModel::Epsd { damping_ratio: f.rolling_damping.unwrap_or(0.3) },
     };
+    let need = |field: &str, v: Option<f64>, unit: &str| {
+        v.ok_or_else(|| src.error(&format!("{path}.cohesion"), format!("this cohesion model needs `{field}` ({unit})")))
+    };
+    let cohesion = match f.cohesion {
+        CohesionKind::None => CohesionModel::None,
+        CohesionKind::Sjkr => {
+            CohesionModel::Sjkr { energy_density: need("cohesion_energy_density", f.cohesion_energy_density, "J/m3")? }
+        }
+        CohesionKind::Jkr => {
+            CohesionModel::Jkr { work_of_adhesion: need("work_of_adhesion", f.work_of_adhesion, "J/m2")? }
+        }
+        CohesionKind::Dmt => {
+            CohesionModel::Dmt { work_of_adhesion: need("work_of_adhesion", f.work_of_adhesion, "J/m2")? }
+        }
+        CohesionKind::Capillary => CohesionModel::Capillary {
+            surface_tension: need("surface_tension", f.surface_tension, "N/m")?,
+            contact_angle: need("contact_angle_deg", f.contact_angle_deg, "degrees")?.to_radians(),
+            volume: need("liquid_volume", f.liquid_volume, "m3")?,
+        },
+    };
+    let law = ContactLaw { normal, tangential, rolling, twisting: f.twisting, cohesion, clip_attractive: clip };
     law.validate(path).map_err(|e| src.engine(path, e))?;
     Ok(law)
 }
@@ -868,16 +937,10 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
     let scn = parse(file, text)?;
     let src = Source { file, text };
 
-    let domain = Region {
-        min: vec3(scn.domain.min),
-        max: vec3(scn.domain.max),
-    };
-    domain.validate("domain").map_err(|_| {
-        src.error(
-            "domain.max",
-            "the domain must be finite with max > min along every axis",
-        )
-    })?;
+    let domain = Region { min: vec3(scn.domain.min), max: vec3(scn.domain.max) };
+    domain
+        .validate("domain")
+        .map_err(|_| src.error("domain.max", "the domain must be finite with max > min along every axis"))?;
 
     let c = &scn.contact;
     let default_law = law(
@@ -891,30 +954,31 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
             kt: c.tangential_stiffness,
             td: c.tangential_damping,
             clip: c.clip_attractive,
+            rolling: c.rolling,
+            rolling_damping: c.rolling_damping,
+            twisting: c.twisting,
+            cohesion: c.cohesion,
+            cohesion_energy_density: c.cohesion_energy_density,
+            work_of_adhesion: c.work_of_adhesion,
+            surface_tension: c.surface_tension,
+            contact_angle_deg: c.contact_angle_deg,
+            liquid_volume: c.liquid_volume,
         },
     )?;
 
     let gravity = finite3(&src, "run.gravity", scn.run.gravity)?;
-    let mut cfg = SimConfig::new(1.0)
-        .gravity(gravity)
-        .contact_law(default_law);
+    let mut cfg = SimConfig::new(1.0).gravity(gravity).contact_law(default_law);
     cfg.domain = Some(domain);
     cfg.allow_unstable_dt = scn.run.allow_unstable_dt;
     if let Some(s) = scn.run.skin {
         if !(s.is_finite() && s >= 0.0) {
-            return Err(src.error(
-                "run.skin",
-                format!("{s} is invalid: must be a finite length >= 0 (m)"),
-            ));
+            return Err(src.error("run.skin", format!("{s} is invalid: must be a finite length >= 0 (m)")));
         }
         cfg.skin = Some(s);
     }
     if let Some(f) = scn.run.max_overlap_fraction {
         if f.is_nan() || f <= 0.0 {
-            return Err(src.error(
-                "run.max_overlap_fraction",
-                format!("{f} is invalid: must be > 0"),
-            ));
+            return Err(src.error("run.max_overlap_fraction", format!("{f} is invalid: must be > 0")));
         }
         cfg.max_overlap_fraction = f;
     }
@@ -926,34 +990,19 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
     let mut names: Vec<&str> = Vec::new();
     for (i, m) in scn.materials.iter().enumerate() {
         if names.contains(&m.name.as_str()) {
-            return Err(src.error(
-                &format!("material[{i}].name"),
-                format!("material '{}' is defined twice", m.name),
-            ));
+            return Err(src.error(&format!("material[{i}].name"), format!("material '{}' is defined twice", m.name)));
         }
         names.push(&m.name);
-        let mat = Material::new(
-            &m.name,
-            m.youngs_modulus,
-            m.poisson,
-            m.density,
-            m.restitution,
-            m.friction,
-        );
-        sim.add_material(mat)
-            .map_err(|e| src.engine(&format!("material[{i}]"), e))?;
+        let mat = Material::new(&m.name, m.youngs_modulus, m.poisson, m.density, m.restitution, m.friction)
+            .with_rolling_friction(m.rolling_friction);
+        sim.add_material(mat).map_err(|e| src.engine(&format!("material[{i}]"), e))?;
     }
     let material = |path: &str, name: &str| -> Result<MaterialId, ScenarioError> {
         names
             .iter()
             .position(|n| *n == name)
             .map(|i| MaterialId(i as u32))
-            .ok_or_else(|| {
-                src.error(
-                    path,
-                    format!("unknown material '{name}'; defined: {}", names.join(", ")),
-                )
-            })
+            .ok_or_else(|| src.error(path, format!("unknown material '{name}'; defined: {}", names.join(", "))))
     };
 
     for (k, p) in c.pairs.iter().enumerate() {
@@ -966,7 +1015,16 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
             || p.tangential.is_some()
             || p.tangential_stiffness.is_some()
             || p.tangential_damping.is_some()
-            || p.clip_attractive.is_some();
+            || p.clip_attractive.is_some()
+            || p.rolling.is_some()
+            || p.rolling_damping.is_some()
+            || p.twisting.is_some()
+            || p.cohesion.is_some()
+            || p.cohesion_energy_density.is_some()
+            || p.work_of_adhesion.is_some()
+            || p.surface_tension.is_some()
+            || p.contact_angle_deg.is_some()
+            || p.liquid_volume.is_some();
         let pair_law = if any_law {
             Some(law(
                 &src,
@@ -974,20 +1032,21 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
                 LawFields {
                     normal: p.normal.unwrap_or(c.normal),
                     // A pair that names its own law does not inherit the default's stiffness.
-                    kn: p.normal_stiffness.or(if p.normal.is_none() {
-                        c.normal_stiffness
-                    } else {
-                        None
-                    }),
+                    kn: p.normal_stiffness.or(if p.normal.is_none() { c.normal_stiffness } else { None }),
                     nd: p.normal_damping.unwrap_or(c.normal_damping),
                     tangential: p.tangential.unwrap_or(c.tangential),
-                    kt: p.tangential_stiffness.or(if p.tangential.is_none() {
-                        c.tangential_stiffness
-                    } else {
-                        None
-                    }),
+                    kt: p.tangential_stiffness.or(if p.tangential.is_none() { c.tangential_stiffness } else { None }),
                     td: p.tangential_damping.unwrap_or(c.tangential_damping),
                     clip: p.clip_attractive.unwrap_or(c.clip_attractive),
+                    rolling: p.rolling.unwrap_or(c.rolling),
+                    rolling_damping: p.rolling_damping.or(c.rolling_damping),
+                    twisting: p.twisting.unwrap_or(c.twisting),
+                    cohesion: p.cohesion.unwrap_or(c.cohesion),
+                    cohesion_energy_density: p.cohesion_energy_density.or(c.cohesion_energy_density),
+                    work_of_adhesion: p.work_of_adhesion.or(c.work_of_adhesion),
+                    surface_tension: p.surface_tension.or(c.surface_tension),
+                    contact_angle_deg: p.contact_angle_deg.or(c.contact_angle_deg),
+                    liquid_volume: p.liquid_volume.or(c.liquid_volume),
                 },
             )?)
         } else {
@@ -996,13 +1055,11 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
         for (field, v, hi) in [
             ("restitution", p.restitution, 1.0),
             ("friction", p.friction, f64::MAX),
+            ("rolling_friction", p.rolling_friction, f64::MAX),
         ] {
             if let Some(v) = v {
                 if !(v.is_finite() && v >= 0.0 && v <= hi) {
-                    return Err(src.error(
-                        &format!("{path}.{field}"),
-                        format!("{v} is invalid: must be in [0, {hi}]"),
-                    ));
+                    return Err(src.error(&format!("{path}.{field}"), format!("{v} is invalid: must be in [0, {hi}]")));
                 }
             }
         }
@@ -1010,6 +1067,7 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
             law: pair_law,
             restitution: p.restitution,
             friction: p.friction,
+            rolling_friction: p.rolling_friction,
         };
         sim.set_pair(a, b, ov).map_err(|e| src.engine(&path, e))?;
     }
@@ -1017,12 +1075,7 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
     for (k, w) in scn.walls.iter().enumerate() {
         let path = format!("wall[{k}]");
         match w {
-            WallDef::Plane {
-                point,
-                normal,
-                material: m,
-                rigid,
-            } => {
+            WallDef::Plane { point, normal, material: m, rigid } => {
                 let point = finite3(&src, &format!("{path}.point"), *point)?;
                 let normal = finite3(&src, &format!("{path}.normal"), *normal)?;
                 if normal.length() == 0.0 {
@@ -1042,92 +1095,48 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
         let path = format!("insert[{k}]");
         let object = path.as_str();
         let (m, radius, region, velocity) = match ins {
-            InsertDef::Lattice {
-                material: m,
-                radius,
-                region,
-                velocity,
-                ..
-            }
-            | InsertDef::Random {
-                material: m,
-                radius,
-                region,
-                velocity,
-                ..
-            }
-            | InsertDef::Pour {
-                material: m,
-                radius,
-                region,
-                velocity,
-                ..
-            } => (m, radius, region, velocity),
+            InsertDef::Lattice { material: m, radius, region, velocity, .. }
+            | InsertDef::Random { material: m, radius, region, velocity, .. }
+            | InsertDef::Pour { material: m, radius, region, velocity, .. } => (m, radius, region, velocity),
         };
         let mid = material(&format!("{path}.material"), m)?;
         let sizes = radius.distribution();
         sizes.validate(object).map_err(|e| src.engine(&path, e))?;
         let region = region.region();
         region.validate(object).map_err(|_| {
-            src.error(
-                &format!("{path}.region"),
-                "the region must be finite with max > min along every axis",
-            )
+            src.error(&format!("{path}.region"), "the region must be finite with max > min along every axis")
         })?;
         if region.min.cmplt(domain.min).any() || region.max.cmpgt(domain.max).any() {
-            return Err(src.error(
-                &format!("{path}.region"),
-                "the region must lie inside the domain",
-            ));
+            return Err(src.error(&format!("{path}.region"), "the region must lie inside the domain"));
         }
-        let v = finite3(
-            &src,
-            &format!("{path}.velocity"),
-            velocity.unwrap_or([0.0; 3]),
-        )?;
-        let seed = scn
-            .seed
-            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-            .wrapping_add(k as u64);
+        let v = finite3(&src, &format!("{path}.velocity"), velocity.unwrap_or([0.0; 3]))?;
+        let seed = scn.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(k as u64);
         let mut rng = insert::rng(seed);
         let new = match ins {
             InsertDef::Lattice { spacing, count, .. } => {
                 insert::lattice(&region, &sizes, *spacing, *count, &mut rng, object)
             }
-            InsertDef::Random {
-                count,
-                solid_fraction,
-                ..
-            } => {
+            InsertDef::Random { count, solid_fraction, .. } => {
                 let target = match (count, solid_fraction) {
                     (Some(n), None) => PackTarget::Count(*n),
                     (None, Some(f)) => PackTarget::SolidFraction(*f),
                     _ => {
-                        return Err(src.error(
-                            &format!("{path}.count"),
-                            "give exactly one of `count` and `solid_fraction`",
-                        ))
+                        return Err(
+                            src.error(&format!("{path}.count"), "give exactly one of `count` and `solid_fraction`")
+                        )
                     }
                 };
                 insert::random_pack(&region, &sizes, target, &placed, &mut rng, object)
             }
-            InsertDef::Pour {
-                rate,
-                mass_rate,
-                start,
-                end,
-                interval,
-                ..
-            } => {
+            InsertDef::Pour { rate, mass_rate, start, end, interval, .. } => {
                 let density = scn.materials[mid.0 as usize].density;
                 let rate = match (rate, mass_rate) {
                     (Some(r), None) => *r,
                     (None, Some(q)) => {
                         if !(q.is_finite() && *q > 0.0) {
-                            return Err(src.error(
-                                &format!("{path}.mass_rate"),
-                                format!("{q} is invalid: must be > 0 (kg/s)"),
-                            ));
+                            return Err(
+                                src.error(&format!("{path}.mass_rate"), format!("{q} is invalid: must be > 0 (kg/s)"))
+                            );
                         }
                         q / (density * sizes.mean_volume())
                     }
@@ -1138,10 +1147,8 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
                         ))
                     }
                 };
-                let pour = Pour::new(
-                    region, sizes, mid, rate, *start, *end, v, *interval, seed, object,
-                )
-                .map_err(|e| src.engine(&path, e))?;
+                let pour = Pour::new(region, sizes, mid, rate, *start, *end, v, *interval, seed, object)
+                    .map_err(|e| src.engine(&path, e))?;
                 pending_pour += pour.total();
                 sim.add_pour(pour).map_err(|e| src.engine(&path, e))?;
                 continue;
@@ -1160,10 +1167,7 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
     let (dt, dt_auto) = match scn.run.dt {
         DtDef::Seconds(dt) => {
             if !(dt.is_finite() && dt > 0.0) {
-                return Err(src.error(
-                    "run.dt",
-                    format!("{dt} is invalid: must be > 0 (s) or \"auto\""),
-                ));
+                return Err(src.error("run.dt", format!("{dt} is invalid: must be > 0 (s) or \"auto\"")));
             }
             if scn.run.dt_fraction.is_some() {
                 return Err(src.error("run.dt_fraction", "only used with dt = \"auto\""));
@@ -1175,15 +1179,12 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
             if !(f > 0.0 && f <= talus::timestep::SAFETY_FRACTION) {
                 return Err(src.error(
                     "run.dt_fraction",
-                    format!(
-                        "{f} is invalid: must be in (0, {}]",
-                        talus::timestep::SAFETY_FRACTION
-                    ),
+                    format!("{f} is invalid: must be in (0, {}]", talus::timestep::SAFETY_FRACTION),
                 ));
             }
-            let c = critical.as_ref().ok_or_else(|| {
-                src.error("insert", "dt = \"auto\" needs particles to size the step")
-            })?;
+            let c = critical
+                .as_ref()
+                .ok_or_else(|| src.error("insert", "dt = \"auto\" needs particles to size the step"))?;
             (f * c.dt, true)
         }
     };
@@ -1228,24 +1229,15 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
     };
     let o = &scn.output;
     let interval =
-        |secs_path: &str, secs: Option<f64>, steps_path: &str, steps: Option<u64>, default: f64| {
-            match (secs, steps) {
-                (Some(_), Some(_)) => Err(src.error(
-                    steps_path,
-                    format!("give either `{secs_path}` (s) or `{steps_path}`, not both"),
-                )),
-                (None, Some(0)) => Err(src.error(steps_path, "must be at least 1")),
-                (None, Some(n)) => Ok(n),
-                (secs, None) => to_steps(secs_path, secs, default),
+        |secs_path: &str, secs: Option<f64>, steps_path: &str, steps: Option<u64>, default: f64| match (secs, steps) {
+            (Some(_), Some(_)) => {
+                Err(src.error(steps_path, format!("give either `{secs_path}` (s) or `{steps_path}`, not both")))
             }
+            (None, Some(0)) => Err(src.error(steps_path, "must be at least 1")),
+            (None, Some(n)) => Ok(n),
+            (secs, None) => to_steps(secs_path, secs, default),
         };
-    let frame_every = interval(
-        "output.every",
-        o.every,
-        "output.every_steps",
-        o.every_steps,
-        total_time / 50.0,
-    )?;
+    let frame_every = interval("output.every", o.every, "output.every_steps", o.every_steps, total_time / 50.0)?;
     let series_every = interval(
         "output.series_every",
         o.series_every,
@@ -1253,16 +1245,7 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
         o.series_every_steps,
         frame_every as f64 * dt / 10.0,
     )?;
-    Ok(Built {
-        scenario: scn,
-        sim,
-        steps,
-        frame_every,
-        series_every,
-        critical,
-        dt_auto,
-        pending_pour,
-    })
+    Ok(Built { scenario: scn, sim, steps, frame_every, series_every, critical, dt_auto, pending_pour })
 }
 
 #[cfg(test)]
@@ -1279,11 +1262,7 @@ mod tests {
     fn misspelt_key_names_line_and_key() {
         let text = DEFAULT_SCENARIO.replacen("youngs_modulus", "youngs_modulis", 1);
         let e = build("s.toml", &text).err().unwrap();
-        let line = text
-            .lines()
-            .position(|l| l.contains("youngs_modulis"))
-            .unwrap()
-            + 1;
+        let line = text.lines().position(|l| l.contains("youngs_modulis")).unwrap() + 1;
         assert_eq!(e.location.map(|l| l.0), Some(line), "{e}");
         assert!(e.to_string().contains("youngs_modulis"), "{e}");
     }
@@ -1315,11 +1294,7 @@ mod tests {
     fn bad_value_names_line_and_field() {
         let text = DEFAULT_SCENARIO.replacen("poisson = 0.24", "poisson = 0.7", 1);
         let e = build("s.toml", &text).err().unwrap();
-        let line = text
-            .lines()
-            .position(|l| l.contains("poisson = 0.7"))
-            .unwrap()
-            + 1;
+        let line = text.lines().position(|l| l.contains("poisson = 0.7")).unwrap() + 1;
         assert_eq!(e.location.map(|l| l.0), Some(line), "{e}");
         assert_eq!(e.field.as_deref(), Some("material[0].poisson"));
     }

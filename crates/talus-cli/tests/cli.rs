@@ -14,33 +14,20 @@ fn repo() -> PathBuf {
 }
 
 fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
 }
 
 /// Runs `script` with python3 and meshio; `None` (with a message) when they are missing
 /// outside CI. In CI (`CI` set) a missing meshio is a failure, since `.ci/run` installs it.
 fn meshio(script: &str) -> Option<String> {
-    let ok = Command::new("python3")
-        .args(["-c", "import meshio"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
+    let ok =
+        Command::new("python3").args(["-c", "import meshio"]).output().map(|o| o.status.success()).unwrap_or(false);
     if !ok {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "python3 with meshio is required in CI (pip install meshio)"
-        );
+        assert!(std::env::var_os("CI").is_none(), "python3 with meshio is required in CI (pip install meshio)");
         eprintln!("SKIPPED the independent VTK check: python3 -m pip install meshio to run it");
         return None;
     }
-    let o = Command::new("python3")
-        .args(["-c", script])
-        .output()
-        .expect("python3 runs");
+    let o = Command::new("python3").args(["-c", script]).output().expect("python3 runs");
     assert!(o.status.success(), "meshio script failed:\n{}", text(&o));
     Some(String::from_utf8_lossy(&o.stdout).trim().to_string())
 }
@@ -50,13 +37,7 @@ fn help_and_version_speak_to_a_newcomer() {
     let o = talus().arg("--help").output().unwrap();
     assert!(o.status.success());
     let t = text(&o);
-    for word in [
-        "talus run",
-        "talus check",
-        "talus validate",
-        "docs/scenario.md",
-        "--quiet",
-    ] {
+    for word in ["talus run", "talus check", "talus validate", "docs/scenario.md", "--quiet"] {
         assert!(t.contains(word), "--help lacks {word}:\n{t}");
     }
     let o = talus().arg("--version").output().unwrap();
@@ -70,17 +51,9 @@ fn every_example_scenario_checks() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") {
             let o = talus().arg("check").arg(&path).output().unwrap();
-            assert!(
-                o.status.success(),
-                "talus check {} failed:\n{}",
-                path.display(),
-                text(&o)
-            );
+            assert!(o.status.success(), "talus check {} failed:\n{}", path.display(), text(&o));
             let t = text(&o);
-            assert!(
-                t.contains("critical") && t.contains("Estimated memory") && t.ends_with("OK\n"),
-                "{t}"
-            );
+            assert!(t.contains("critical") && t.contains("Estimated memory") && t.ends_with("OK\n"), "{t}");
             n += 1;
         }
     }
@@ -92,16 +65,9 @@ fn every_example_scenario_checks() {
 /// Writes the default scenario with one textual change and returns `talus check`'s output.
 fn check_modified(dir: &Path, from: &str, to: &str) -> (Output, usize) {
     let base = std::fs::read_to_string(repo().join("scenarios/default.toml")).unwrap();
-    assert!(
-        base.contains(from),
-        "default.toml no longer contains {from:?}"
-    );
+    assert!(base.contains(from), "default.toml no longer contains {from:?}");
     let changed = base.replacen(from, to, 1);
-    let line = changed
-        .lines()
-        .position(|l| l.contains(to.lines().next().unwrap()))
-        .unwrap()
-        + 1;
+    let line = changed.lines().position(|l| l.contains(to.lines().next().unwrap())).unwrap() + 1;
     let path = dir.join("bad.toml");
     std::fs::write(&path, changed).unwrap();
     (talus().arg("check").arg(&path).output().unwrap(), line)
@@ -110,17 +76,10 @@ fn check_modified(dir: &Path, from: &str, to: &str) -> (Output, usize) {
 #[test]
 fn misspelt_key_is_rejected_with_its_line_and_name() {
     let dir = tempfile::tempdir().unwrap();
-    let (o, line) = check_modified(
-        dir.path(),
-        "restitution = 0.8\nfriction = 0.4",
-        "restitution = 0.8\nfricton = 0.4",
-    );
+    let (o, line) = check_modified(dir.path(), "restitution = 0.8\nfriction = 0.4", "restitution = 0.8\nfricton = 0.4");
     assert_eq!(o.status.code(), Some(2));
     let t = text(&o);
-    assert!(
-        t.contains(&format!("bad.toml:{}:", line + 1)) && t.contains("fricton"),
-        "{t}"
-    );
+    assert!(t.contains(&format!("bad.toml:{}:", line + 1)) && t.contains("fricton"), "{t}");
 }
 
 #[test]
@@ -128,50 +87,27 @@ fn bad_values_are_rejected_with_file_line_and_field() {
     let dir = tempfile::tempdir().unwrap();
     let cases = [
         ("poisson = 0.24", "poisson = 0.5", "material[0].poisson"),
-        (
-            "restitution = 0.8",
-            "restitution = 1.2",
-            "material[0].restitution",
-        ),
+        ("restitution = 0.8", "restitution = 1.2", "material[0].restitution"),
         ("min = 1.1e-3", "min = -1.1e-3", "insert[0].radius.min"),
         ("density = 2500.0", "density = nan", "material[0].density"),
         ("duration = 0.8", "duration = 0.0", "run.duration"),
-        (
-            "material = \"glass\"",
-            "material = \"glas\"",
-            "insert[0].material",
-        ),
+        ("material = \"glass\"", "material = \"glas\"", "insert[0].material"),
         ("dt = \"auto\"", "dt = 1e-3", "run.dt"),
-        (
-            "normal = [0.0, 0.0, 1.0]",
-            "normal = [0.0, 0.0, 0.0]",
-            "wall[0].normal",
-        ),
+        ("normal = [0.0, 0.0, 1.0]", "normal = [0.0, 0.0, 0.0]", "wall[0].normal"),
     ];
     for (from, to, field) in cases {
         let (o, line) = check_modified(dir.path(), from, to);
         let t = text(&o);
         assert_eq!(o.status.code(), Some(2), "{to}: {t}");
         assert!(!t.contains("panicked"), "{t}");
-        assert!(
-            t.contains(&format!("bad.toml:{line}:")),
-            "{to}: no line {line}: {t}"
-        );
+        assert!(t.contains(&format!("bad.toml:{line}:")), "{to}: no line {line}: {t}");
         assert!(t.contains(field), "{to}: no field {field}: {t}");
     }
     // A wrong type and a missing section are caught by the parser, with the line.
     let (o, line) = check_modified(dir.path(), "density = 2500.0", "density = \"heavy\"");
-    assert!(
-        o.status.code() == Some(2) && text(&o).contains(&format!("bad.toml:{line}:")),
-        "{}",
-        text(&o)
-    );
+    assert!(o.status.code() == Some(2) && text(&o).contains(&format!("bad.toml:{line}:")), "{}", text(&o));
     let (o, _) = check_modified(dir.path(), "[run]", "[runn]");
-    assert!(
-        o.status.code() == Some(2) && text(&o).contains("runn"),
-        "{}",
-        text(&o)
-    );
+    assert!(o.status.code() == Some(2) && text(&o).contains("runn"), "{}", text(&o));
 }
 
 const TINY: &str = r#"
@@ -210,30 +146,16 @@ fn a_run_writes_files_an_independent_reader_opens() {
     let scn = dir.path().join("tiny.toml");
     std::fs::write(&scn, TINY).unwrap();
     let out = dir.path().join("out");
-    let o = talus()
-        .arg("run")
-        .arg(&scn)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = talus().arg("run").arg(&scn).arg("--out").arg(&out).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
-    assert!(
-        text(&o).contains("particles.pvd"),
-        "the run says what it wrote: {}",
-        text(&o)
-    );
+    assert!(text(&o).contains("particles.pvd"), "the run says what it wrote: {}", text(&o));
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["particles"], 27);
     assert_eq!(summary["steps"], 3000);
     assert!(summary["particle_steps_per_second"].as_f64().unwrap() > 0.0);
     let series = std::fs::read_to_string(out.join("series.csv")).unwrap();
-    assert!(series
-        .lines()
-        .next()
-        .unwrap()
-        .starts_with("time,step,particles,kinetic_translational"));
+    assert!(series.lines().next().unwrap().starts_with("time,step,particles,kinetic_translational"));
     assert!(series.lines().count() > 10);
     let finals = std::fs::read_to_string(out.join("final_state.csv")).unwrap();
     assert_eq!(finals.lines().count(), 28);
@@ -258,18 +180,9 @@ fn a_run_writes_files_an_independent_reader_opens() {
                 && res.contains("'velocity'"),
             "{res}"
         );
-        assert_eq!(
-            parts.iter().rev().nth(2).unwrap().parse::<f64>().unwrap(),
-            1e-3
-        );
-        assert!(
-            parts[parts.len() - 2].parse::<usize>().unwrap() >= 9,
-            "the bed touches the floor: {res}"
-        );
-        assert!(
-            parts[parts.len() - 1].parse::<f64>().unwrap() > 0.0,
-            "{res}"
-        );
+        assert_eq!(parts.iter().rev().nth(2).unwrap().parse::<f64>().unwrap(), 1e-3);
+        assert!(parts[parts.len() - 2].parse::<usize>().unwrap() >= 9, "the bed touches the floor: {res}");
+        assert!(parts[parts.len() - 1].parse::<f64>().unwrap() > 0.0, "{res}");
     }
 }
 
@@ -277,11 +190,7 @@ fn a_run_writes_files_an_independent_reader_opens() {
 fn default_scenario_starts_and_writes_a_collection() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("default");
-    let o = talus()
-        .args(["run", "--steps", "15000", "--quiet", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = talus().args(["run", "--steps", "15000", "--quiet", "--out"]).arg(&out).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
@@ -291,9 +200,7 @@ fn default_scenario_starts_and_writes_a_collection() {
     let frames = pvd.matches("<DataSet").count();
     let script = format!(
         "import meshio\nprint(len(meshio.read({:?}).points))",
-        out.join(format!("particles_{:05}.vtu", frames - 1))
-            .display()
-            .to_string()
+        out.join(format!("particles_{:05}.vtu", frames - 1)).display().to_string()
     );
     if let Some(res) = meshio(&script) {
         assert_eq!(res.parse::<u64>().unwrap(), n);
@@ -319,10 +226,7 @@ fn sigterm_stops_after_the_current_step_and_keeps_everything() {
         std::thread::sleep(Duration::from_millis(50));
     }
     std::thread::sleep(Duration::from_millis(1500));
-    let st = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
+    let st = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
     assert!(st.success());
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(130));
@@ -333,49 +237,20 @@ fn sigterm_stops_after_the_current_step_and_keeps_everything() {
     assert!(steps > 0 && steps < summary["steps_planned"].as_u64().unwrap());
     // The last frame is the state at the stop.
     let pvd = std::fs::read_to_string(out.join("particles.pvd")).unwrap();
-    let t_last: f64 = pvd
-        .rsplit("timestep=\"")
-        .next()
-        .unwrap()
-        .split('"')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    let t_last: f64 = pvd.rsplit("timestep=\"").next().unwrap().split('"').next().unwrap().parse().unwrap();
     let t_sim = summary["simulated_time"].as_f64().unwrap();
-    assert!(
-        (t_last - t_sim).abs() < 1e-9 * t_sim.max(1.0),
-        "{t_last} vs {t_sim}"
-    );
+    assert!((t_last - t_sim).abs() < 1e-9 * t_sim.max(1.0), "{t_last} vs {t_sim}");
     assert!(out.join("final_state.csv").exists());
 }
 
 #[test]
 fn validate_prints_a_table_and_passes() {
-    let o = talus()
-        .args([
-            "validate",
-            "--case",
-            "counter-rotating",
-            "--case",
-            "hertz-impact",
-        ])
-        .output()
-        .unwrap();
+    let o = talus().args(["validate", "--case", "counter-rotating", "--case", "hertz-impact"]).output().unwrap();
     let t = text(&o);
     assert!(o.status.success(), "{t}");
-    assert!(
-        t.contains("expected")
-            && t.contains("measured")
-            && t.contains("pass")
-            && !t.contains("FAIL"),
-        "{t}"
-    );
+    assert!(t.contains("expected") && t.contains("measured") && t.contains("pass") && !t.contains("FAIL"), "{t}");
     assert!(t.contains("glass-glass") && t.contains("F_max"), "{t}");
-    let o = talus()
-        .args(["validate", "--case", "no-such-case"])
-        .output()
-        .unwrap();
+    let o = talus().args(["validate", "--case", "no-such-case"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     let o = talus().args(["validate", "--list"]).output().unwrap();
     assert!(text(&o).contains("elastic-gas"));

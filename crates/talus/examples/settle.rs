@@ -7,25 +7,17 @@ use talus::{ContactLaw, Material, ParticleSpec, SimConfig, Simulation, Wall};
 
 fn main() -> Result<(), talus::TalusError> {
     let r = 1e-3;
-    let cfg = SimConfig::new(4e-6)
-        .gravity(DVec3::new(0.0, 0.0, -9.81))
-        .contact_law(ContactLaw::hertz_mindlin());
+    let cfg = SimConfig::new(4e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
     let mut sim = Simulation::new(cfg)?;
     // Glass beads with the stiffness lowered from 6.3e10 Pa to 1e8 Pa, the usual DEM trade
     // (25x larger stable step; bulk behaviour barely changes), on a steel floor.
     let glass = sim.add_material(Material::new("glass", 1e8, 0.24, 2500.0, 0.9, 0.4))?;
     let steel = sim.add_material(Material::new("steel", 2.0e11, 0.29, 7800.0, 0.8, 0.3))?;
     sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, steel)?)?;
-    for (p, n) in [
-        (DVec3::new(-0.006, 0.0, 0.0), DVec3::X),
-        (DVec3::new(0.006, 0.0, 0.0), -DVec3::X),
-    ] {
+    for (p, n) in [(DVec3::new(-0.006, 0.0, 0.0), DVec3::X), (DVec3::new(0.006, 0.0, 0.0), -DVec3::X)] {
         sim.add_wall(Wall::plane(p, n, steel)?)?;
     }
-    for (p, n) in [
-        (DVec3::new(0.0, -0.006, 0.0), DVec3::Y),
-        (DVec3::new(0.0, 0.006, 0.0), -DVec3::Y),
-    ] {
+    for (p, n) in [(DVec3::new(0.0, -0.006, 0.0), DVec3::Y), (DVec3::new(0.0, 0.006, 0.0), -DVec3::Y)] {
         sim.add_wall(Wall::plane(p, n, steel)?)?;
     }
     let mut k = 0.0_f64;
@@ -39,11 +31,7 @@ fn main() -> Result<(), talus::TalusError> {
                     -0.0045 + iy as f64 * 2.2 * r,
                     0.002 + iz as f64 * 2.2 * r,
                 );
-                sim.add_particle(ParticleSpec::new(
-                    x,
-                    r * (0.9 + 0.2 * (k * 0.377).fract()),
-                    glass,
-                ))?;
+                sim.add_particle(ParticleSpec::new(x, r * (0.9 + 0.2 * (k * 0.377).fract()), glass))?;
             }
         }
     }
@@ -68,10 +56,6 @@ fn main() -> Result<(), talus::TalusError> {
         );
     }
     let weight: f64 = sim.particles().masses().iter().sum::<f64>() * 9.81;
-    println!(
-        "weight {weight:.4} N; neighbour rebuilds {}; timers {:?}",
-        sim.neighbor_rebuilds(),
-        sim.timers()
-    );
+    println!("weight {weight:.4} N; neighbour rebuilds {}; timers {:?}", sim.neighbor_rebuilds(), sim.timers());
     Ok(())
 }

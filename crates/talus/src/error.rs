@@ -92,13 +92,7 @@ pub(crate) fn positive(object: &str, field: &'static str, value: f64) -> Result<
 }
 
 /// Checks that `value` is finite and in the closed interval `[lo, hi]`.
-pub(crate) fn in_closed(
-    object: &str,
-    field: &'static str,
-    value: f64,
-    lo: f64,
-    hi: f64,
-) -> Result<()> {
+pub(crate) fn in_closed(object: &str, field: &'static str, value: f64, lo: f64, hi: f64) -> Result<()> {
     if value.is_finite() && value >= lo && value <= hi {
         Ok(())
     } else {

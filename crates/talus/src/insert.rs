@@ -67,27 +67,15 @@ pub enum SizeDistribution {
 impl SizeDistribution {
     /// A discrete mixture given by mass (equivalently volume) fractions.
     pub fn discrete_by_mass(radii: Vec<f64>, mass_fractions: &[f64]) -> Self {
-        let w: Vec<f64> = radii
-            .iter()
-            .zip(mass_fractions)
-            .map(|(r, f)| f / (r * r * r))
-            .collect();
+        let w: Vec<f64> = radii.iter().zip(mass_fractions).map(|(r, f)| f / (r * r * r)).collect();
         let s: f64 = w.iter().sum();
-        SizeDistribution::Discrete {
-            radii,
-            fractions: w.iter().map(|x| x / s).collect(),
-        }
+        SizeDistribution::Discrete { radii, fractions: w.iter().map(|x| x / s).collect() }
     }
 
     /// Checks the parameters; `object` names the owner in messages.
     pub fn validate(&self, object: &str) -> Result<()> {
         let bad = |field: &'static str, value: f64, problem: &str| {
-            Err(TalusError::InvalidParameter {
-                object: object.into(),
-                field,
-                value,
-                problem: problem.into(),
-            })
+            Err(TalusError::InvalidParameter { object: object.into(), field, value, problem: problem.into() })
         };
         match self {
             SizeDistribution::Constant(r) => positive(object, "radius", *r),
@@ -99,12 +87,7 @@ impl SizeDistribution {
                 }
                 Ok(())
             }
-            SizeDistribution::Normal {
-                mean,
-                std,
-                min,
-                max,
-            } => {
+            SizeDistribution::Normal { mean, std, min, max } => {
                 positive(object, "radius.mean", *mean)?;
                 positive(object, "radius.std", *std)?;
                 positive(object, "radius.min", *min)?;
@@ -118,32 +101,24 @@ impl SizeDistribution {
                 }
                 Ok(())
             }
-            SizeDistribution::LogNormal {
-                median,
-                sigma,
-                min,
-                max,
-            } => {
+            SizeDistribution::LogNormal { median, sigma, min, max } => {
                 positive(object, "radius.median", *median)?;
                 positive(object, "radius.sigma", *sigma)?;
                 positive(object, "radius.min", *min)?;
                 positive(object, "radius.max", *max)?;
-                let (lo, hi) = (
-                    (median.ln() - 3.0 * sigma).exp(),
-                    (median.ln() + 3.0 * sigma).exp(),
-                );
+                let (lo, hi) = ((median.ln() - 3.0 * sigma).exp(), (median.ln() + 3.0 * sigma).exp());
                 if !(min < max && *min <= hi && *max >= lo) {
-                    return bad("radius.max", *max, "[min, max] must be a non-empty interval reaching within 3 sigma of the median");
+                    return bad(
+                        "radius.max",
+                        *max,
+                        "[min, max] must be a non-empty interval reaching within 3 sigma of the median",
+                    );
                 }
                 Ok(())
             }
             SizeDistribution::Discrete { radii, fractions } => {
                 if radii.is_empty() || radii.len() != fractions.len() {
-                    return bad(
-                        "radius.values",
-                        radii.len() as f64,
-                        "needs as many fractions as radii, at least one",
-                    );
+                    return bad("radius.values", radii.len() as f64, "needs as many fractions as radii, at least one");
                 }
                 for r in radii {
                     positive(object, "radius.values", *r)?;
@@ -169,12 +144,9 @@ impl SizeDistribution {
             SizeDistribution::Uniform { min, .. }
             | SizeDistribution::Normal { min, .. }
             | SizeDistribution::LogNormal { min, .. } => *min,
-            SizeDistribution::Discrete { radii, fractions } => radii
-                .iter()
-                .zip(fractions)
-                .filter(|(_, f)| **f > 0.0)
-                .map(|(r, _)| *r)
-                .fold(f64::INFINITY, f64::min),
+            SizeDistribution::Discrete { radii, fractions } => {
+                radii.iter().zip(fractions).filter(|(_, f)| **f > 0.0).map(|(r, _)| *r).fold(f64::INFINITY, f64::min)
+            }
         }
     }
 
@@ -185,12 +157,9 @@ impl SizeDistribution {
             SizeDistribution::Uniform { max, .. }
             | SizeDistribution::Normal { max, .. }
             | SizeDistribution::LogNormal { max, .. } => *max,
-            SizeDistribution::Discrete { radii, fractions } => radii
-                .iter()
-                .zip(fractions)
-                .filter(|(_, f)| **f > 0.0)
-                .map(|(r, _)| *r)
-                .fold(0.0, f64::max),
+            SizeDistribution::Discrete { radii, fractions } => {
+                radii.iter().zip(fractions).filter(|(_, f)| **f > 0.0).map(|(r, _)| *r).fold(0.0, f64::max)
+            }
         }
     }
 
@@ -203,8 +172,7 @@ impl SizeDistribution {
             SizeDistribution::Uniform { min, max } => {
                 // ∫ r³ dr / (max − min) = (max⁴ − min⁴) / (4 (max − min)).
                 if max > min {
-                    4.0 / 3.0 * std::f64::consts::PI * (max.powi(4) - min.powi(4))
-                        / (4.0 * (max - min))
+                    4.0 / 3.0 * std::f64::consts::PI * (max.powi(4) - min.powi(4)) / (4.0 * (max - min))
                 } else {
                     v(*min)
                 }
@@ -230,21 +198,11 @@ impl SizeDistribution {
                     *min
                 }
             }
-            SizeDistribution::Normal {
-                mean,
-                std,
-                min,
-                max,
-            } => {
+            SizeDistribution::Normal { mean, std, min, max } => {
                 let d = Normal::new(*mean, *std).expect("validated");
                 truncated(|| d.sample(g), *min, *max)
             }
-            SizeDistribution::LogNormal {
-                median,
-                sigma,
-                min,
-                max,
-            } => {
+            SizeDistribution::LogNormal { median, sigma, min, max } => {
                 let d = LogNormal::new(median.ln(), *sigma).expect("validated");
                 truncated(|| d.sample(g), *min, *max)
             }
@@ -347,10 +305,7 @@ pub fn lattice(
             object: object.into(),
             field: "region",
             value: (region.max - region.min).min_element(),
-            problem: format!(
-                "is narrower than one particle diameter {:.4e} m",
-                2.0 * rmax
-            ),
+            problem: format!("is narrower than one particle diameter {:.4e} m", 2.0 * rmax),
         });
     }
     let n = (span / a).floor().as_uvec3() + glam::UVec3::ONE;
@@ -373,10 +328,7 @@ pub fn lattice(
                     break 'fill;
                 }
                 let x = start + DVec3::new(ix as f64, iy as f64, iz as f64) * a;
-                out.push(NewParticle {
-                    position: x,
-                    radius: sizes.sample(g),
-                });
+                out.push(NewParticle { position: x, radius: sizes.sample(g) });
             }
         }
     }
@@ -392,11 +344,7 @@ struct OverlapGrid {
 
 impl OverlapGrid {
     fn new(cell: f64) -> Self {
-        OverlapGrid {
-            cell,
-            cells: HashMap::new(),
-            r_max: 0.0,
-        }
+        OverlapGrid { cell, cells: HashMap::new(), r_max: 0.0 }
     }
     fn key(&self, x: DVec3) -> [i64; 3] {
         let c = (x / self.cell).floor();
@@ -488,28 +436,19 @@ pub fn random_pack(
         let mut placed = false;
         if hi.cmpge(lo).all() {
             for _ in 0..attempts {
-                let x = DVec3::new(
-                    g.random_range(lo.x..=hi.x),
-                    g.random_range(lo.y..=hi.y),
-                    g.random_range(lo.z..=hi.z),
-                );
+                let x =
+                    DVec3::new(g.random_range(lo.x..=hi.x), g.random_range(lo.y..=hi.y), g.random_range(lo.z..=hi.z));
                 if !grid.overlaps(x, r) {
                     grid.insert(x, r);
-                    out.push(NewParticle {
-                        position: x,
-                        radius: r,
-                    });
+                    out.push(NewParticle { position: x, radius: r });
                     placed = true;
                     break;
                 }
             }
         }
         if !placed {
-            let reached: f64 = out
-                .iter()
-                .map(|p| 4.0 / 3.0 * std::f64::consts::PI * p.radius.powi(3))
-                .sum::<f64>()
-                / region_volume;
+            let reached: f64 =
+                out.iter().map(|p| 4.0 / 3.0 * std::f64::consts::PI * p.radius.powi(3)).sum::<f64>() / region_volume;
             let (field, value) = match target {
                 PackTarget::Count(n) => ("count", n as f64),
                 PackTarget::SolidFraction(phi) => ("solid_fraction", phi),
@@ -637,8 +576,7 @@ impl Pour {
             return Vec::new();
         }
         self.next_batch += self.interval;
-        let due_by = ((t - self.start + self.interval).min(self.end - self.start) * self.rate)
-            .round() as u64;
+        let due_by = ((t - self.start + self.interval).min(self.end - self.start) * self.rate).round() as u64;
         let due = due_by.min(self.total()).saturating_sub(self.inserted);
         let mut grid = OverlapGrid::new(2.0 * self.sizes.max_radius());
         for p in nearby {
@@ -658,10 +596,7 @@ impl Pour {
                 );
                 if !grid.overlaps(x, r) {
                     grid.insert(x, r);
-                    out.push(NewParticle {
-                        position: x,
-                        radius: r,
-                    });
+                    out.push(NewParticle { position: x, radius: r });
                     ok = true;
                     break;
                 }
@@ -681,54 +616,24 @@ mod tests {
     use super::*;
 
     fn unit_box() -> Region {
-        Region {
-            min: DVec3::ZERO,
-            max: DVec3::splat(0.01),
-        }
+        Region { min: DVec3::ZERO, max: DVec3::splat(0.01) }
     }
 
     fn no_overlap(ps: &[NewParticle]) -> bool {
-        ps.iter().enumerate().all(|(i, a)| {
-            ps[i + 1..]
-                .iter()
-                .all(|b| (a.position - b.position).length() >= a.radius + b.radius)
-        })
+        ps.iter()
+            .enumerate()
+            .all(|(i, a)| ps[i + 1..].iter().all(|b| (a.position - b.position).length() >= a.radius + b.radius))
     }
 
     #[test]
     fn random_pack_is_reproducible_and_non_overlapping() {
-        let sizes = SizeDistribution::Uniform {
-            min: 2e-4,
-            max: 4e-4,
-        };
-        let a = random_pack(
-            &unit_box(),
-            &sizes,
-            PackTarget::SolidFraction(0.25),
-            &[],
-            &mut rng(3),
-            "t",
-        )
-        .unwrap();
-        let b = random_pack(
-            &unit_box(),
-            &sizes,
-            PackTarget::SolidFraction(0.25),
-            &[],
-            &mut rng(3),
-            "t",
-        )
-        .unwrap();
+        let sizes = SizeDistribution::Uniform { min: 2e-4, max: 4e-4 };
+        let a = random_pack(&unit_box(), &sizes, PackTarget::SolidFraction(0.25), &[], &mut rng(3), "t").unwrap();
+        let b = random_pack(&unit_box(), &sizes, PackTarget::SolidFraction(0.25), &[], &mut rng(3), "t").unwrap();
         assert_eq!(a, b);
         assert!(no_overlap(&a));
-        assert!(a
-            .iter()
-            .all(|p| unit_box().contains_sphere(p.position, p.radius)));
-        let phi: f64 = a
-            .iter()
-            .map(|p| 4.0 / 3.0 * std::f64::consts::PI * p.radius.powi(3))
-            .sum::<f64>()
-            / 1e-6;
+        assert!(a.iter().all(|p| unit_box().contains_sphere(p.position, p.radius)));
+        let phi: f64 = a.iter().map(|p| 4.0 / 3.0 * std::f64::consts::PI * p.radius.powi(3)).sum::<f64>() / 1e-6;
         assert!((0.25..0.26).contains(&phi), "phi {phi}");
     }
 
@@ -744,83 +649,40 @@ mod tests {
         )
         .unwrap_err()
         .to_string();
-        assert!(
-            e.contains("insert[0]") && e.contains("solid_fraction") && e.contains("0.38"),
-            "{e}"
-        );
+        assert!(e.contains("insert[0]") && e.contains("solid_fraction") && e.contains("0.38"), "{e}");
     }
 
     #[test]
     fn lattice_fills_and_counts() {
-        let l = lattice(
-            &unit_box(),
-            &SizeDistribution::Constant(1e-3),
-            None,
-            None,
-            &mut rng(0),
-            "t",
-        )
-        .unwrap();
+        let l = lattice(&unit_box(), &SizeDistribution::Constant(1e-3), None, None, &mut rng(0), "t").unwrap();
         assert_eq!(l.len(), 4 * 4 * 4); // (10 mm − 2 mm)/2.02 mm → 4 sites per axis
         assert!(no_overlap(&l));
-        assert!(lattice(
-            &unit_box(),
-            &SizeDistribution::Constant(1e-3),
-            None,
-            Some(100),
-            &mut rng(0),
-            "t"
-        )
-        .is_err());
+        assert!(lattice(&unit_box(), &SizeDistribution::Constant(1e-3), None, Some(100), &mut rng(0), "t").is_err());
     }
 
     #[test]
     fn distributions_stay_in_bounds_and_match_moments() {
         let mut g = rng(9);
-        let n = SizeDistribution::Normal {
-            mean: 1e-3,
-            std: 1e-4,
-            min: 8e-4,
-            max: 1.2e-3,
-        };
+        let n = SizeDistribution::Normal { mean: 1e-3, std: 1e-4, min: 8e-4, max: 1.2e-3 };
         let xs: Vec<f64> = (0..20000).map(|_| n.sample(&mut g)).collect();
         assert!(xs.iter().all(|x| (8e-4..=1.2e-3).contains(x)));
         let mean = xs.iter().sum::<f64>() / xs.len() as f64;
         assert!((mean - 1e-3).abs() < 5e-6, "{mean}");
-        let ln = SizeDistribution::LogNormal {
-            median: 1e-3,
-            sigma: 0.2,
-            min: 1e-4,
-            max: 1e-2,
-        };
+        let ln = SizeDistribution::LogNormal { median: 1e-3, sigma: 0.2, min: 1e-4, max: 1e-2 };
         let mut ys: Vec<f64> = (0..20001).map(|_| ln.sample(&mut g)).collect();
         ys.sort_by(f64::total_cmp);
-        assert!(
-            (ys[10000] / 1e-3 - 1.0).abs() < 0.02,
-            "median {}",
-            ys[10000]
-        );
+        assert!((ys[10000] / 1e-3 - 1.0).abs() < 0.02, "median {}", ys[10000]);
         // By mass: equal masses of 1 mm and 2 mm grains means 8 small per large one.
         let d = SizeDistribution::discrete_by_mass(vec![1e-3, 2e-3], &[0.5, 0.5]);
         let small = (0..90000).filter(|_| d.sample(&mut g) < 1.5e-3).count() as f64 / 90000.0;
         assert!((small - 8.0 / 9.0).abs() < 0.01, "{small}");
-        assert!(SizeDistribution::Uniform { min: 2.0, max: 1.0 }
-            .validate("t")
-            .is_err());
-        assert!(SizeDistribution::Discrete {
-            radii: vec![1.0],
-            fractions: vec![0.5]
-        }
-        .validate("t")
-        .is_err());
+        assert!(SizeDistribution::Uniform { min: 2.0, max: 1.0 }.validate("t").is_err());
+        assert!(SizeDistribution::Discrete { radii: vec![1.0], fractions: vec![0.5] }.validate("t").is_err());
     }
 
     #[test]
     fn pour_inserts_its_total_on_schedule() {
-        let region = Region {
-            min: DVec3::ZERO,
-            max: DVec3::new(0.02, 0.02, 0.005),
-        };
+        let region = Region { min: DVec3::ZERO, max: DVec3::new(0.02, 0.02, 0.005) };
         let mut p = Pour::new(
             region,
             SizeDistribution::Constant(5e-4),

@@ -5,7 +5,7 @@
 //!   (Johnson, Contact Mechanics, 1985, eq. 4.22);
 //! * G* = [2(2−ν₁)(1+ν₁)/E₁ + 2(2−ν₂)(1+ν₂)/E₂]⁻¹, the particle's term alone against a rigid
 //!   wall (Mindlin 1949; Di Renzo & Di Maio 2004, eq. 7);
-//! * restitution and friction: geometric mean √(a₁a₂) (as LAMMPS `granular` mixes its
+//! * restitution, friction and rolling friction: geometric mean √(a₁a₂) (as LAMMPS `granular` mixes its
 //!   coefficients), unless the pair is given explicit values with
 //!   [`crate::Simulation::set_pair`].
 
@@ -31,18 +31,14 @@ pub struct Material {
     pub restitution: f64,
     /// Sliding friction coefficient μ ≥ 0.
     pub friction: f64,
+    /// Rolling friction coefficient μ_r ≥ 0 (0 unless set with
+    /// [`Material::with_rolling_friction`]).
+    pub rolling_friction: f64,
 }
 
 impl Material {
     /// A material from its SI properties.
-    pub fn new(
-        name: &str,
-        youngs_modulus: f64,
-        poisson: f64,
-        density: f64,
-        restitution: f64,
-        friction: f64,
-    ) -> Self {
+    pub fn new(name: &str, youngs_modulus: f64, poisson: f64, density: f64, restitution: f64, friction: f64) -> Self {
         Material {
             name: name.to_string(),
             youngs_modulus,
@@ -50,7 +46,14 @@ impl Material {
             density,
             restitution,
             friction,
+            rolling_friction: 0.0,
         }
+    }
+
+    /// The same material with rolling friction coefficient μ_r.
+    pub fn with_rolling_friction(mut self, mu_r: f64) -> Self {
+        self.rolling_friction = mu_r;
+        self
     }
 
     /// Checks every property's range.
@@ -68,6 +71,7 @@ impl Material {
         }
         in_closed(&obj, "restitution", self.restitution, 0.0, 1.0)?;
         in_closed(&obj, "friction", self.friction, 0.0, f64::MAX)?;
+        in_closed(&obj, "rolling_friction", self.rolling_friction, 0.0, f64::MAX)?;
         Ok(())
     }
 
@@ -96,6 +100,8 @@ pub struct PairOverride {
     pub restitution: Option<f64>,
     /// Friction for this pair.
     pub friction: Option<f64>,
+    /// Rolling friction for this pair.
+    pub rolling_friction: Option<f64>,
 }
 
 /// Pair properties of two materials; `rigid_second` makes the second body a rigid wall.
@@ -110,30 +116,19 @@ pub(crate) fn pair_props(
     let (e_star, g_star) = if rigid_second {
         (1.0 / a.e_term(), 1.0 / a.g_term())
     } else {
-        (
-            1.0 / (a.e_term() + b.e_term()),
-            1.0 / (a.g_term() + b.g_term()),
-        )
+        (1.0 / (a.e_term() + b.e_term()), 1.0 / (a.g_term() + b.g_term()))
     };
     let pair = format!("material pair '{}'-'{}'", a.name, b.name);
-    let restitution = ov
-        .and_then(|o| o.restitution)
-        .unwrap_or((a.restitution * b.restitution).sqrt());
-    let friction = ov
-        .and_then(|o| o.friction)
-        .unwrap_or((a.friction * b.friction).sqrt());
+    let restitution = ov.and_then(|o| o.restitution).unwrap_or((a.restitution * b.restitution).sqrt());
+    let friction = ov.and_then(|o| o.friction).unwrap_or((a.friction * b.friction).sqrt());
+    let rolling_friction =
+        ov.and_then(|o| o.rolling_friction).unwrap_or((a.rolling_friction * b.rolling_friction).sqrt());
     in_closed(&pair, "restitution", restitution, 0.0, 1.0)?;
     in_closed(&pair, "friction", friction, 0.0, f64::MAX)?;
+    in_closed(&pair, "rolling_friction", rolling_friction, 0.0, f64::MAX)?;
     law.validate(&pair)?;
     let damping_ratio = calibrate_damping_ratio(&law, restitution, &pair)?;
-    Ok(PairProps {
-        law,
-        e_star,
-        g_star,
-        restitution,
-        friction,
-        damping_ratio,
-    })
+    Ok(PairProps { law, e_star, g_star, restitution, friction, rolling_friction, damping_ratio })
 }
 
 /// Pair properties for every pair of materials, and for every wall against every material.
@@ -154,35 +149,20 @@ impl PairTable {
     ) -> Result<Self> {
         let n = materials.len();
         let find = |a: MaterialId, b: MaterialId| {
-            overrides
-                .iter()
-                .find(|((x, y), _)| (*x == a && *y == b) || (*x == b && *y == a))
-                .map(|(_, o)| o)
+            overrides.iter().find(|((x, y), _)| (*x == a && *y == b) || (*x == b && *y == a)).map(|(_, o)| o)
         };
         let mut particle = Vec::with_capacity(n * n);
         for i in 0..n {
             for j in 0..n {
                 let ov = find(MaterialId(i as u32), MaterialId(j as u32));
-                particle.push(pair_props(
-                    &materials[i],
-                    &materials[j],
-                    false,
-                    default_law,
-                    ov,
-                )?);
+                particle.push(pair_props(&materials[i], &materials[j], false, default_law, ov)?);
             }
         }
         let mut wall = Vec::with_capacity(walls.len() * n);
         for &(wm, rigid) in walls {
             for (m, mat) in materials.iter().enumerate() {
                 let ov = find(MaterialId(m as u32), wm);
-                wall.push(pair_props(
-                    mat,
-                    &materials[wm.0 as usize],
-                    rigid,
-                    default_law,
-                    ov,
-                )?);
+                wall.push(pair_props(mat, &materials[wm.0 as usize], rigid, default_law, ov)?);
             }
         }
         Ok(PairTable { n, particle, wall })
@@ -196,6 +176,12 @@ impl PairTable {
     #[inline]
     pub(crate) fn wall(&self, w: usize, m: u32) -> &PairProps {
         &self.wall[w * self.n + m as usize]
+    }
+
+    /// The largest distance beyond contact at which any pair can still interact, for
+    /// effective radii up to `r_max` (m).
+    pub(crate) fn max_reach(&self, r_max: f64) -> f64 {
+        self.particle.iter().chain(&self.wall).map(|p| p.reach(r_max)).fold(0.0, f64::max)
     }
 }
 
@@ -220,16 +206,8 @@ mod tests {
         let err = m.validate().unwrap_err().to_string();
         assert!(err.contains("poisson") && err.contains("sand"), "{err}");
         let m = Material::new("sand", 1e7, 0.3, 2600.0, 1.5, 0.5);
-        assert!(m
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("restitution"));
+        assert!(m.validate().unwrap_err().to_string().contains("restitution"));
         let m = Material::new("sand", f64::NAN, 0.3, 2600.0, 0.5, 0.5);
-        assert!(m
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("youngs_modulus"));
+        assert!(m.validate().unwrap_err().to_string().contains("youngs_modulus"));
     }
 }

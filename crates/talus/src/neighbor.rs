@@ -1,8 +1,9 @@
 //! Broad phase: a uniform cell grid filled by a counting sort, and a half Verlet neighbour
 //! list with a skin (Verlet, Phys. Rev. 159 (1967) 98; Allen & Tildesley 2017, §5.3).
 //!
-//! The list holds every pair i < j with |xᵢ − xⱼ| < rᵢ + rⱼ + skin, and every particle within
-//! `skin` of a wall. It stays valid while no particle has moved more than skin/2 since the
+//! The list holds every pair i < j with |xᵢ − xⱼ| < rᵢ + rⱼ + skin + range, and every particle
+//! within `skin + range` of a wall; `range` is the reach of cohesion beyond contact (0 without
+//! JKR or liquid bridges). It stays valid while no particle has moved more than skin/2 since the
 //! build (two particles then close by at most `skin`), so it is rebuilt only then.
 //! Cells are at least the largest diameter plus the skin, which covers every pair of a
 //! polydisperse system; the cost is that small grains in a wide size distribution see more
@@ -15,6 +16,7 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
+use crate::contact::History;
 use crate::particles::Particles;
 use crate::wall::Wall;
 
@@ -23,7 +25,7 @@ use crate::wall::Wall;
 pub(crate) struct WallPair {
     pub particle: u32,
     pub wall: u32,
-    pub hist: DVec3,
+    pub hist: History,
 }
 
 /// The neighbour list and its contact history.
@@ -33,8 +35,10 @@ pub(crate) struct NeighborList {
     /// CSR offsets: the partners of i are `partner[start[i]..start[i+1]]`, all > i.
     pub start: Vec<u32>,
     pub partner: Vec<u32>,
-    /// Tangential history of each listed pair, oriented as body i relative to body j.
-    pub hist: Vec<DVec3>,
+    /// History of each listed pair, oriented as body i relative to body j.
+    pub hist: Vec<History>,
+    /// Extra reach beyond contact (m): cohesion that acts across a gap (JKR, liquid bridges).
+    pub range: f64,
     pub wall_pairs: Vec<WallPair>,
     /// Number of builds so far.
     pub rebuilds: u64,
@@ -43,8 +47,8 @@ pub(crate) struct NeighborList {
     cell_start: Vec<u32>,
     cell_items: Vec<u32>,
     cell_of: Vec<u32>,
-    carry: HashMap<(u64, u64), DVec3>,
-    wall_carry: HashMap<(u64, u32), DVec3>,
+    carry: HashMap<(u64, u64), History>,
+    wall_carry: HashMap<(u64, u32), History>,
 }
 
 /// Cell grid geometry.
@@ -73,11 +77,7 @@ impl Grid {
             let d = (extent / cell).floor() + DVec3::ONE;
             if d.x * d.y * d.z <= limit {
                 let dims = [d.x as usize, d.y as usize, d.z as usize];
-                return Grid {
-                    origin: lo,
-                    inv_cell: 1.0 / cell,
-                    dims,
-                };
+                return Grid { origin: lo, inv_cell: 1.0 / cell, dims };
             }
             cell *= 1.5;
         }
@@ -101,10 +101,7 @@ impl Grid {
 
 impl NeighborList {
     pub fn new(skin: f64) -> Self {
-        NeighborList {
-            skin,
-            ..Default::default()
-        }
+        NeighborList { skin, ..Default::default() }
     }
 
     /// Marks the list stale (particles were added, or the skin changed).
@@ -118,10 +115,7 @@ impl NeighborList {
             return true;
         }
         let lim2 = 0.25 * self.skin * self.skin;
-        p.position
-            .iter()
-            .zip(&self.x_ref)
-            .any(|(x, x0)| (*x - *x0).length_squared() > lim2)
+        p.position.iter().zip(&self.x_ref).any(|(x, x0)| (*x - *x0).length_squared() > lim2)
     }
 
     /// Moves every non-zero history into the id-keyed maps. Must be called while the list's
@@ -135,20 +129,19 @@ impl NeighborList {
             let (a, b) = (self.start[i] as usize, self.start[i + 1] as usize);
             for k in a..b {
                 let h = self.hist[k];
-                if h != DVec3::ZERO {
+                if !h.is_empty() {
                     let (ii, jj) = (p.id[i], p.id[self.partner[k] as usize]);
                     if ii < jj {
                         self.carry.insert((ii, jj), h);
                     } else {
-                        self.carry.insert((jj, ii), -h);
+                        self.carry.insert((jj, ii), h.reversed());
                     }
                 }
             }
         }
         for wp in &self.wall_pairs {
-            if wp.hist != DVec3::ZERO {
-                self.wall_carry
-                    .insert((p.id[wp.particle as usize], wp.wall), wp.hist);
+            if !wp.hist.is_empty() {
+                self.wall_carry.insert((p.id[wp.particle as usize], wp.wall), wp.hist);
             }
         }
     }
@@ -178,17 +171,9 @@ impl NeighborList {
                     continue;
                 }
                 let (d, _) = wall.distance(p.position[i]);
-                if d < p.radius[i] + self.skin {
-                    let hist = self
-                        .wall_carry
-                        .get(&(p.id[i], w as u32))
-                        .copied()
-                        .unwrap_or(DVec3::ZERO);
-                    self.wall_pairs.push(WallPair {
-                        particle: i as u32,
-                        wall: w as u32,
-                        hist,
-                    });
+                if d < p.radius[i] + self.skin + self.range {
+                    let hist = self.wall_carry.get(&(p.id[i], w as u32)).copied().unwrap_or_default();
+                    self.wall_pairs.push(WallPair { particle: i as u32, wall: w as u32, hist });
                 }
             }
         }
@@ -200,15 +185,11 @@ impl NeighborList {
 
     fn build_pairs(&mut self, p: &Particles) {
         let n = p.len();
-        let grid = Grid::new(p, 2.0 * p.max_radius() + self.skin);
+        let grid = Grid::new(p, 2.0 * p.max_radius() + self.skin + self.range);
         let ncell = grid.dims[0] * grid.dims[1] * grid.dims[2];
         // Counting sort of particle indices by cell.
         self.cell_of.clear();
-        self.cell_of.extend(
-            p.position
-                .iter()
-                .map(|x| grid.linear(grid.coords(*x)) as u32),
-        );
+        self.cell_of.extend(p.position.iter().map(|x| grid.linear(grid.coords(*x)) as u32));
         self.cell_start.clear();
         self.cell_start.resize(ncell + 1, 0);
         for &c in &self.cell_of {
@@ -224,7 +205,7 @@ impl NeighborList {
             self.cell_items[fill[c as usize] as usize] = i as u32;
             fill[c as usize] += 1;
         }
-        let skin = self.skin;
+        let skin = self.skin + self.range;
         let with_carry = !self.carry.is_empty();
         for i in 0..n {
             let xi = p.position[i];
@@ -234,10 +215,7 @@ impl NeighborList {
                 for cy in c[1].saturating_sub(1)..=(c[1] + 1).min(grid.dims[1] - 1) {
                     for cx in c[0].saturating_sub(1)..=(c[0] + 1).min(grid.dims[0] - 1) {
                         let cell = grid.linear([cx, cy, cz]);
-                        let (a, b) = (
-                            self.cell_start[cell] as usize,
-                            self.cell_start[cell + 1] as usize,
-                        );
+                        let (a, b) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
                         for &j in &self.cell_items[a..b] {
                             let j = j as usize;
                             if j <= i || (p.fixed[i] && p.fixed[j]) {
@@ -249,12 +227,12 @@ impl NeighborList {
                                 let h = if with_carry {
                                     let (ii, jj) = (p.id[i], p.id[j]);
                                     if ii < jj {
-                                        self.carry.get(&(ii, jj)).copied().unwrap_or(DVec3::ZERO)
+                                        self.carry.get(&(ii, jj)).copied().unwrap_or_default()
                                     } else {
-                                        -self.carry.get(&(jj, ii)).copied().unwrap_or(DVec3::ZERO)
+                                        self.carry.get(&(jj, ii)).map_or(History::default(), |h| h.reversed())
                                     }
                                 } else {
-                                    DVec3::ZERO
+                                    History::default()
                                 };
                                 self.hist.push(h);
                             }
@@ -282,16 +260,12 @@ mod tests {
     #[test]
     fn history_follows_ids_with_the_right_sign() {
         // Index order and id order disagree (id 9 at index 0, id 3 at index 1).
-        let xs = [
-            DVec3::ZERO,
-            DVec3::new(1.9, 0.0, 0.0),
-            DVec3::new(10.0, 0.0, 0.0),
-        ];
+        let xs = [DVec3::ZERO, DVec3::new(1.9, 0.0, 0.0), DVec3::new(10.0, 0.0, 0.0)];
         let p = particles(&[9, 3, 4], &xs);
         let mut nl = NeighborList::new(0.5);
         nl.rebuild(&p, &[]);
         assert_eq!(nl.partner.len(), 1);
-        let h = DVec3::new(0.0, 1e-3, -2e-3);
+        let h = History { tangential: DVec3::new(0.0, 1e-3, -2e-3), rolling: DVec3::X, twist: 0.1, bonded: true };
         nl.hist[0] = h;
         nl.rebuild(&p, &[]);
         assert_eq!(nl.hist, vec![h], "carried unchanged across a rebuild");
@@ -300,25 +274,17 @@ mod tests {
         let q = particles(&[3, 9, 4], &[xs[1], xs[0], xs[2]]);
         nl.stash_history(&p);
         let swapped = nl.carry.get(&(3, 9)).copied().unwrap();
-        assert_eq!(swapped, -h);
-        let mut fresh = NeighborList {
-            carry: nl.carry.clone(),
-            skin: 0.5,
-            ..Default::default()
-        };
+        assert_eq!(swapped, h.reversed());
+        let mut fresh = NeighborList { carry: nl.carry.clone(), skin: 0.5, ..Default::default() };
         fresh.start.push(0);
         fresh.build_pairs(&q);
-        assert_eq!(fresh.hist, vec![-h]);
+        assert_eq!(fresh.hist, vec![h.reversed()]);
         assert_eq!(nl.rebuilds, 2);
     }
 
     #[test]
     fn stray_particle_does_not_blow_up_the_grid() {
-        let xs = [
-            DVec3::ZERO,
-            DVec3::new(1.5, 0.0, 0.0),
-            DVec3::new(1e9, 1e9, 1e9),
-        ];
+        let xs = [DVec3::ZERO, DVec3::new(1.5, 0.0, 0.0), DVec3::new(1e9, 1e9, 1e9)];
         let p = particles(&[0, 1, 2], &xs);
         let mut nl = NeighborList::new(0.1);
         nl.rebuild(&p, &[]);

@@ -107,8 +107,7 @@ impl Particles {
         self.radius.push(r);
         self.mass.push(mass);
         self.inv_mass.push(1.0 / mass);
-        self.inv_inertia
-            .push(1.0 / (SPHERE_INERTIA_FACTOR * mass * r * r));
+        self.inv_inertia.push(1.0 / (SPHERE_INERTIA_FACTOR * mass * r * r));
         self.material.push(material);
         self.fixed.push(fixed);
     }

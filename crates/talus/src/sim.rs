@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use glam::DVec3;
 
-use crate::contact::{contact_force, elastic_energy, ContactLaw, PairProps};
+use crate::contact::{contact_force, elastic_energy, ContactInput, ContactLaw, History, PairProps};
 use crate::error::{positive, Result, TalusError};
 use crate::insert::{NewParticle, Pour, Region};
 use crate::integrate;
@@ -92,14 +92,7 @@ pub struct ParticleSpec {
 impl ParticleSpec {
     /// A particle at rest.
     pub fn new(position: DVec3, radius: f64, material: MaterialId) -> Self {
-        ParticleSpec {
-            position,
-            velocity: DVec3::ZERO,
-            angular_velocity: DVec3::ZERO,
-            radius,
-            material,
-            fixed: false,
-        }
+        ParticleSpec { position, velocity: DVec3::ZERO, angular_velocity: DVec3::ZERO, radius, material, fixed: false }
     }
     /// Sets the velocity.
     pub fn velocity(mut self, v: DVec3) -> Self {
@@ -261,8 +254,7 @@ impl Simulation {
         for m in [a, b] {
             self.check_material("pair override", m)?;
         }
-        self.overrides
-            .retain(|((x, y), _)| !((*x == a && *y == b) || (*x == b && *y == a)));
+        self.overrides.retain(|((x, y), _)| !((*x == a && *y == b) || (*x == b && *y == a)));
         self.overrides.push(((a, b), ov));
         self.table = None;
         Ok(())
@@ -272,11 +264,7 @@ impl Simulation {
         if (m.0 as usize) < self.materials.len() {
             Ok(())
         } else {
-            Err(TalusError::UnknownMaterial {
-                object: object.into(),
-                index: m.0 as usize,
-                count: self.materials.len(),
-            })
+            Err(TalusError::UnknownMaterial { object: object.into(), index: m.0 as usize, count: self.materials.len() })
         }
     }
 
@@ -286,11 +274,8 @@ impl Simulation {
         let obj = format!("particle {id}");
         self.check_material(&obj, s.material)?;
         positive(&obj, "radius", s.radius)?;
-        for (field, v) in [
-            ("position", s.position),
-            ("velocity", s.velocity),
-            ("angular_velocity", s.angular_velocity),
-        ] {
+        for (field, v) in [("position", s.position), ("velocity", s.velocity), ("angular_velocity", s.angular_velocity)]
+        {
             if !v.is_finite() {
                 return Err(TalusError::InvalidParameter {
                     object: obj,
@@ -301,21 +286,8 @@ impl Simulation {
             }
         }
         let density = self.materials[s.material.0 as usize].density;
-        let (v, w) = if s.fixed {
-            (DVec3::ZERO, DVec3::ZERO)
-        } else {
-            (s.velocity, s.angular_velocity)
-        };
-        self.particles.push(
-            id,
-            s.position,
-            v,
-            w,
-            s.radius,
-            density,
-            s.material.0,
-            s.fixed,
-        );
+        let (v, w) = if s.fixed { (DVec3::ZERO, DVec3::ZERO) } else { (s.velocity, s.angular_velocity) };
+        self.particles.push(id, s.position, v, w, s.radius, density, s.material.0, s.fixed);
         self.next_id += 1;
         // The next step re-checks the time step and re-evaluates forces (history untouched).
         self.neighbors.invalidate();
@@ -416,12 +388,7 @@ impl Simulation {
     fn ensure_table(&mut self) -> Result<()> {
         if self.table.is_none() {
             let walls: Vec<_> = self.walls.iter().map(|w| (w.material, w.rigid)).collect();
-            self.table = Some(PairTable::build(
-                &self.materials,
-                &walls,
-                &self.config.contact_law,
-                &self.overrides,
-            )?);
+            self.table = Some(PairTable::build(&self.materials, &walls, &self.config.contact_law, &self.overrides)?);
             self.ready = false;
         }
         Ok(())
@@ -442,17 +409,10 @@ impl Simulation {
             let m = pour.material.0 as usize;
             let r = pour.sizes.min_radius();
             r_min[m] = r_min[m].min(r);
-            m_min[m] = m_min[m]
-                .min(self.materials[m].density * 4.0 / 3.0 * std::f64::consts::PI * r * r * r);
+            m_min[m] = m_min[m].min(self.materials[m].density * 4.0 / 3.0 * std::f64::consts::PI * r * r * r);
         }
         let table = self.table.as_ref().expect("table built");
-        Ok(critical_step(
-            &r_min,
-            &m_min,
-            &self.materials,
-            table,
-            self.walls.len(),
-        ))
+        Ok(critical_step(&r_min, &m_min, &self.materials, table, self.walls.len()))
     }
 
     /// Changes the time step (s); checked against the critical step at the next step.
@@ -460,6 +420,20 @@ impl Simulation {
         positive("simulation", "dt", dt)?;
         self.config.dt = dt;
         self.ready = false;
+        Ok(())
+    }
+
+    /// Changes gravity (m/s²) from the next step on (for loading ramps).
+    pub fn set_gravity(&mut self, g: DVec3) -> Result<()> {
+        if !g.is_finite() {
+            return Err(TalusError::InvalidParameter {
+                object: "simulation".into(),
+                field: "gravity",
+                value: g.length(),
+                problem: "must be finite".into(),
+            });
+        }
+        self.config.gravity = g;
         Ok(())
     }
 
@@ -501,15 +475,13 @@ impl Simulation {
                 });
             }
         }
+        // Grains still to pour count for the automatic skin and the cohesion range.
+        let r_max = self.pours.iter().map(|p| p.sizes.max_radius()).fold(self.particles.max_radius(), f64::max);
         if self.neighbors.skin == 0.0 {
-            // Automatic skin: a quarter of the largest radius, counting grains still to pour.
-            let r_max = self
-                .pours
-                .iter()
-                .map(|p| p.sizes.max_radius())
-                .fold(self.particles.max_radius(), f64::max);
+            // Automatic skin: a quarter of the largest radius.
             self.neighbors.skin = self.config.skin.unwrap_or(0.25 * r_max);
         }
+        self.neighbors.range = self.table.as_ref().expect("table built").max_reach(r_max);
         self.neighbors.invalidate();
         self.rebuild_neighbors();
         // Initial forces: like LAMMPS's setup, evaluate without advancing the history.
@@ -522,12 +494,7 @@ impl Simulation {
         let t0 = Instant::now();
         self.neighbors.stash_history(&self.particles);
         if let Some(domain) = self.config.domain {
-            let keep: Vec<bool> = self
-                .particles
-                .position
-                .iter()
-                .map(|x| domain_contains(&domain, *x))
-                .collect();
+            let keep: Vec<bool> = self.particles.position.iter().map(|x| domain_contains(&domain, *x)).collect();
             if keep.iter().any(|k| !k) {
                 self.lost += self.particles.retain(&keep) as u64;
             }
@@ -548,17 +515,12 @@ impl Simulation {
             let p = &self.particles;
             let nearby: Vec<NewParticle> = (0..p.len())
                 .filter(|&i| p.position[i].cmpge(lo).all() && p.position[i].cmple(hi).all())
-                .map(|i| NewParticle {
-                    position: p.position[i],
-                    radius: p.radius[i],
-                })
+                .map(|i| NewParticle { position: p.position[i], radius: p.radius[i] })
                 .collect();
             let batch = self.pours[k].batch(self.time, &nearby);
             let (material, velocity) = (self.pours[k].material, self.pours[k].velocity);
             for np in batch {
-                self.add_particle(
-                    ParticleSpec::new(np.position, np.radius, material).velocity(velocity),
-                )?;
+                self.add_particle(ParticleSpec::new(np.position, np.radius, material).velocity(velocity))?;
             }
         }
         Ok(())
@@ -605,12 +567,7 @@ impl Simulation {
     }
 
     fn fail<T>(&mut self, i: usize, reason: String) -> Result<T> {
-        let e = TalusError::BlowUp {
-            step: self.step,
-            time: self.time,
-            particle_id: self.particles.id[i],
-            reason,
-        };
+        let e = TalusError::BlowUp { step: self.step, time: self.time, particle_id: self.particles.id[i], reason };
         self.failed = Some(e.clone());
         Err(e)
     }
@@ -624,67 +581,47 @@ impl Simulation {
         let p = &mut self.particles;
         let g = self.config.gravity;
         for i in 0..p.len() {
-            p.force[i] = if p.fixed[i] {
-                DVec3::ZERO
-            } else {
-                p.mass[i] * g
-            };
+            p.force[i] = if p.fixed[i] { DVec3::ZERO } else { p.mass[i] * g };
             p.torque[i] = DVec3::ZERO;
         }
         let nl = &mut self.neighbors;
         let mut contacts = 0usize;
         let mut worst = (0.0_f64, 0usize);
         for i in 0..p.len() {
-            let (xi, vi, wi, ri, mi) = (
-                p.position[i],
-                p.velocity[i],
-                p.omega[i],
-                p.radius[i],
-                p.material[i],
-            );
             let (a, b) = (nl.start[i] as usize, nl.start[i + 1] as usize);
             for k in a..b {
                 let j = nl.partner[k] as usize;
-                let d = xi - p.position[j];
-                let rj = p.radius[j];
-                let rs = ri + rj;
+                let d = p.position[i] - p.position[j];
+                let rs = p.radius[i] + p.radius[j];
                 let dist2 = d.length_squared();
-                if dist2 >= rs * rs {
-                    nl.hist[k] = DVec3::ZERO;
+                let hist = &mut nl.hist[k];
+                if dist2 >= rs * rs && !hist.bonded {
+                    *hist = History::default();
                     continue;
                 }
                 let dist = dist2.sqrt();
-                let n = d / dist;
                 let overlap = rs - dist;
-                let ratio = overlap / ri.min(rj);
+                // Coincident centres (only a broken input makes them): push apart along x.
+                let n = if dist > 0.0 { d / dist } else { DVec3::X };
+                let ratio = overlap / p.radius[i].min(p.radius[j]);
                 if ratio > worst.0 {
-                    worst = (ratio, if ri <= rj { i } else { j });
+                    worst = (ratio, if p.radius[i] <= p.radius[j] { i } else { j });
                 }
-                let m_eff = effective_mass(p.mass[i], p.fixed[i], p.mass[j], p.fixed[j]);
-                // Both forces act at one contact point, the middle of the overlap, at
-                // −aᵢn from i and +aⱼn from j: torques then conserve angular momentum exactly.
-                let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
-                let v_rel = vi - p.velocity[j] - (ai * wi + aj * p.omega[j]).cross(n);
-                let props = table.particle(mi, p.material[j]);
-                let mut h = nl.hist[k];
-                let cf = contact_force(
-                    props,
-                    n,
-                    overlap,
-                    ri * rj / rs,
-                    m_eff,
-                    v_rel,
-                    &mut h,
-                    dt_hist,
-                );
-                if update_history {
-                    nl.hist[k] = h;
+                let (c, ai, aj) = pair_input(p, i, j, n, overlap);
+                let props = table.particle(p.material[i], p.material[j]);
+                let mut h = *hist;
+                let cf = contact_force(props, &c, &mut h, dt_hist);
+                if update_history || cf.broken {
+                    *hist = h;
                 }
+                if cf.broken {
+                    continue;
+                }
+                let nxt = c.n.cross(cf.tangential);
                 p.force[i] += cf.force;
                 p.force[j] -= cf.force;
-                let nxt = n.cross(cf.tangential);
-                p.torque[i] -= ai * nxt;
-                p.torque[j] -= aj * nxt;
+                p.torque[i] += cf.torque - ai * nxt;
+                p.torque[j] -= cf.torque + aj * nxt;
                 contacts += 1;
             }
         }
@@ -696,28 +633,28 @@ impl Simulation {
         }
         for wp in &mut nl.wall_pairs {
             let i = wp.particle as usize;
-            let wall = &self.walls[wp.wall as usize];
-            let ri = p.radius[i];
-            let (d, n) = wall.distance(p.position[i]);
-            let overlap = ri - d;
-            if overlap <= 0.0 {
-                wp.hist = DVec3::ZERO;
+            let (d, n) = self.walls[wp.wall as usize].distance(p.position[i]);
+            let overlap = p.radius[i] - d;
+            if overlap <= 0.0 && !wp.hist.bonded {
+                wp.hist = History::default();
                 continue;
             }
-            let ratio = overlap / ri;
+            let ratio = overlap / p.radius[i];
             if ratio > worst.0 {
                 worst = (ratio, i);
             }
-            let ai = ri - 0.5 * overlap;
-            let v_rel = p.velocity[i] - (ai * p.omega[i]).cross(n);
+            let (c, ai) = wall_input(p, i, n, overlap);
             let props = table.wall(wp.wall as usize, p.material[i]);
             let mut h = wp.hist;
-            let cf = contact_force(props, n, overlap, ri, p.mass[i], v_rel, &mut h, dt_hist);
-            if update_history {
+            let cf = contact_force(props, &c, &mut h, dt_hist);
+            if update_history || cf.broken {
                 wp.hist = h;
             }
+            if cf.broken {
+                continue;
+            }
             p.force[i] += cf.force;
-            p.torque[i] -= ai * n.cross(cf.tangential);
+            p.torque[i] += cf.torque - ai * n.cross(cf.tangential);
             self.wall_force[wp.wall as usize] -= cf.force;
             contacts += 1;
         }
@@ -731,10 +668,8 @@ impl Simulation {
         self.contact_count = contacts;
         self.max_overlap_ratio = worst.0;
         if worst.0 > self.config.max_overlap_fraction {
-            let reason = format!(
-                "overlap reached {:.3} of its radius (limit {})",
-                worst.0, self.config.max_overlap_fraction
-            );
+            let reason =
+                format!("overlap reached {:.3} of its radius (limit {})", worst.0, self.config.max_overlap_fraction);
             return self.fail(worst.1, reason);
         }
         Ok(())
@@ -755,10 +690,7 @@ impl Simulation {
     /// Gravitational potential energy −Σ m g·x (J), zero at the origin.
     pub fn gravitational_energy(&self) -> f64 {
         let p = &self.particles;
-        (0..p.len())
-            .filter(|&i| !p.fixed[i])
-            .map(|i| -p.mass[i] * self.config.gravity.dot(p.position[i]))
-            .sum()
+        (0..p.len()).filter(|&i| !p.fixed[i]).map(|i| -p.mass[i] * self.config.gravity.dot(p.position[i])).sum()
     }
 
     /// Linear momentum Σ m v (kg m/s).
@@ -770,9 +702,7 @@ impl Simulation {
     /// Angular momentum about the origin Σ (x × m v + I ω) (kg m²/s).
     pub fn angular_momentum(&self) -> DVec3 {
         let p = &self.particles;
-        (0..p.len())
-            .map(|i| p.mass[i] * p.position[i].cross(p.velocity[i]) + p.omega[i] / p.inv_inertia[i])
-            .sum()
+        (0..p.len()).map(|i| p.mass[i] * p.position[i].cross(p.velocity[i]) + p.omega[i] / p.inv_inertia[i]).sum()
     }
 
     /// Elastic energy stored in all contacts (normal and tangential springs, J).
@@ -791,14 +721,14 @@ impl Simulation {
                 let (ri, rj) = (p.radius[i], p.radius[j]);
                 let overlap = ri + rj - (p.position[i] - p.position[j]).length();
                 let props = table.particle(p.material[i], p.material[j]);
-                e += elastic_energy(props, overlap, ri * rj / (ri + rj), nl.hist[k]);
+                e += elastic_energy(props, overlap, ri * rj / (ri + rj), &nl.hist[k]);
             }
         }
         for wp in &nl.wall_pairs {
             let i = wp.particle as usize;
             let (d, _) = self.walls[wp.wall as usize].distance(p.position[i]);
             let props = table.wall(wp.wall as usize, p.material[i]);
-            e += elastic_energy(props, p.radius[i] - d, p.radius[i], wp.hist);
+            e += elastic_energy(props, p.radius[i] - d, p.radius[i], &wp.hist);
         }
         e
     }
@@ -815,37 +745,46 @@ impl Simulation {
         }
         let (p, nl) = (&self.particles, &self.neighbors);
         for i in 0..p.len() {
-            let (xi, ri) = (p.position[i], p.radius[i]);
             for k in nl.start[i] as usize..nl.start[i + 1] as usize {
                 let j = nl.partner[k] as usize;
-                let rj = p.radius[j];
-                let d = xi - p.position[j];
+                let d = p.position[i] - p.position[j];
                 let dist = d.length();
-                let overlap = ri + rj - dist;
-                if overlap <= 0.0 {
+                let overlap = p.radius[i] + p.radius[j] - dist;
+                if overlap <= 0.0 && !nl.hist[k].bonded {
                     continue;
                 }
-                let n = d / dist;
-                let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
-                let v_rel =
-                    p.velocity[i] - p.velocity[j] - (ai * p.omega[i] + aj * p.omega[j]).cross(n);
-                let m_eff = effective_mass(p.mass[i], p.fixed[i], p.mass[j], p.fixed[j]);
+                let n = if dist > 0.0 { d / dist } else { DVec3::X };
+                let (c, ai, _) = pair_input(p, i, j, n, overlap);
                 let mut h = nl.hist[k];
-                let props = table.particle(p.material[i], p.material[j]);
-                let cf = contact_force(
-                    props,
-                    n,
-                    overlap,
-                    ri * rj / (ri + rj),
-                    m_eff,
-                    v_rel,
-                    &mut h,
-                    0.0,
-                );
+                let cf = contact_force(table.particle(p.material[i], p.material[j]), &c, &mut h, 0.0);
+                if !cf.broken {
+                    out.push(ContactInfo {
+                        a: p.id[i],
+                        b: Body::Particle(p.id[j]),
+                        point: p.position[i] - ai * c.n,
+                        normal: c.n,
+                        overlap,
+                        normal_force: cf.normal,
+                        tangential_force: cf.tangential,
+                    });
+                }
+            }
+        }
+        for wp in &nl.wall_pairs {
+            let i = wp.particle as usize;
+            let (d, n) = self.walls[wp.wall as usize].distance(p.position[i]);
+            let overlap = p.radius[i] - d;
+            if overlap <= 0.0 && !wp.hist.bonded {
+                continue;
+            }
+            let (c, ai) = wall_input(p, i, n, overlap);
+            let mut h = wp.hist;
+            let cf = contact_force(table.wall(wp.wall as usize, p.material[i]), &c, &mut h, 0.0);
+            if !cf.broken {
                 out.push(ContactInfo {
                     a: p.id[i],
-                    b: Body::Particle(p.id[j]),
-                    point: xi - (ri - 0.5 * overlap) * n,
+                    b: Body::Wall(wp.wall as usize),
+                    point: p.position[i] - ai * n,
                     normal: n,
                     overlap,
                     normal_force: cf.normal,
@@ -853,29 +792,66 @@ impl Simulation {
                 });
             }
         }
-        for wp in &nl.wall_pairs {
-            let i = wp.particle as usize;
-            let ri = p.radius[i];
-            let (d, n) = self.walls[wp.wall as usize].distance(p.position[i]);
-            let overlap = ri - d;
-            if overlap <= 0.0 {
-                continue;
-            }
-            let v_rel = p.velocity[i] - ((ri - 0.5 * overlap) * p.omega[i]).cross(n);
-            let mut h = wp.hist;
-            let props = table.wall(wp.wall as usize, p.material[i]);
-            let cf = contact_force(props, n, overlap, ri, p.mass[i], v_rel, &mut h, 0.0);
-            out.push(ContactInfo {
-                a: p.id[i],
-                b: Body::Wall(wp.wall as usize),
-                point: p.position[i] - (ri - 0.5 * overlap) * n,
-                normal: n,
-                overlap,
-                normal_force: cf.normal,
-                tangential_force: cf.tangential,
-            });
-        }
         out
+    }
+}
+
+/// The contact input of pair (i, j) with unit normal `n` (from j to i) and `overlap`, and the
+/// lever arms aᵢ, aⱼ. Both forces act at one point, the middle of the overlap (or gap), at −aᵢn
+/// from i and +aⱼn from j, so that the torques conserve angular momentum exactly.
+#[inline]
+fn pair_input(p: &Particles, i: usize, j: usize, n: DVec3, overlap: f64) -> (ContactInput, f64, f64) {
+    let (ri, rj) = (p.radius[i], p.radius[j]);
+    let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
+    let c = ContactInput {
+        n,
+        overlap,
+        r1: ri,
+        r2: rj,
+        r_eff: ri * rj / (ri + rj),
+        m_eff: effective_mass(p.mass[i], p.fixed[i], p.mass[j], p.fixed[j]),
+        v_rel: p.velocity[i] - p.velocity[j] - (ai * p.omega[i] + aj * p.omega[j]).cross(n),
+        w_rel: p.omega[i] - p.omega[j],
+        rolling_inertia: rolling_inertia(p, i, Some(j)),
+    };
+    (c, ai, aj)
+}
+
+/// The contact input of particle i against a wall with normal `n` (towards i), and the lever arm.
+#[inline]
+fn wall_input(p: &Particles, i: usize, n: DVec3, overlap: f64) -> (ContactInput, f64) {
+    let ri = p.radius[i];
+    let ai = ri - 0.5 * overlap;
+    let c = ContactInput {
+        n,
+        overlap,
+        r1: ri,
+        r2: f64::INFINITY,
+        r_eff: ri,
+        m_eff: p.mass[i],
+        v_rel: p.velocity[i] - (ai * p.omega[i]).cross(n),
+        w_rel: p.omega[i],
+        rolling_inertia: rolling_inertia(p, i, None),
+    };
+    (c, ai)
+}
+
+/// I_r = [1/(I₁ + m₁r₁²) + 1/(I₂ + m₂r₂²)]⁻¹ (Ai et al., Powder Technol. 206 (2011) 269), the
+/// inertia of rolling without slip; a fixed body or a wall contributes nothing.
+#[inline]
+fn rolling_inertia(p: &Particles, i: usize, j: Option<usize>) -> f64 {
+    let inv = |k: usize| {
+        if p.fixed[k] {
+            0.0
+        } else {
+            1.0 / (1.0 / p.inv_inertia[k] + p.mass[k] * p.radius[k] * p.radius[k])
+        }
+    };
+    let s = inv(i) + j.map_or(0.0, inv);
+    if s > 0.0 {
+        1.0 / s
+    } else {
+        f64::INFINITY
     }
 }
 

@@ -29,8 +29,7 @@ pub struct CriticalStep {
 
 /// Rayleigh time of a sphere of radius `r` of material `m` (s).
 pub fn rayleigh_time(r: f64, m: &Material) -> f64 {
-    std::f64::consts::PI * r * (m.density / m.shear_modulus()).sqrt()
-        / (0.1631 * m.poisson + 0.8766)
+    std::f64::consts::PI * r * (m.density / m.shear_modulus()).sqrt() / (0.1631 * m.poisson + 0.8766)
 }
 
 /// The smallest critical step over all materials in use. `r_min[m]` and `m_min[m]` are the

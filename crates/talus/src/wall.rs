@@ -43,14 +43,7 @@ impl Wall {
                 problem: "normal must be finite and non-zero, point finite".into(),
             });
         }
-        Ok(Wall {
-            shape: WallShape::Plane {
-                point,
-                normal: normal / len,
-            },
-            material,
-            rigid: false,
-        })
+        Ok(Wall { shape: WallShape::Plane { point, normal: normal / len }, material, rigid: false })
     }
 
     /// The same wall, declared rigid.

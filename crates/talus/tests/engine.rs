@@ -7,21 +7,15 @@ use std::collections::BTreeSet;
 use proptest::prelude::*;
 use talus::glam::DVec3;
 use talus::{
-    Body, ContactLaw, Damping, Material, NormalModel, ParticleSpec, SimConfig, Simulation,
-    TalusError, TangentialModel, Wall,
+    Body, ContactLaw, Damping, Material, NormalModel, ParticleSpec, SimConfig, Simulation, TalusError, TangentialModel,
+    Wall,
 };
 
 fn soft_linear() -> ContactLaw {
     ContactLaw {
-        normal: NormalModel::Linear {
-            stiffness: 10.0,
-            damping: Damping::Restitution,
-        },
-        tangential: TangentialModel::Linear {
-            stiffness: 10.0 * 2.0 / 7.0,
-            damping: Damping::None,
-        },
-        clip_attractive: false,
+        normal: NormalModel::Linear { stiffness: 10.0, damping: Damping::Restitution },
+        tangential: TangentialModel::Linear { stiffness: 10.0 * 2.0 / 7.0, damping: Damping::None },
+        ..ContactLaw::hertz_mindlin()
     }
 }
 
@@ -83,15 +77,10 @@ proptest! {
 
 /// A small pile poured onto a floor: friction, damping, walls, polydisperse sizes.
 fn small_pile(skin: f64, n_side: usize) -> Simulation {
-    let cfg = SimConfig::new(1e-5)
-        .gravity(DVec3::new(0.0, 0.0, -9.81))
-        .skin(skin);
+    let cfg = SimConfig::new(1e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).skin(skin);
     let mut sim = Simulation::new(cfg).unwrap();
-    let m = sim
-        .add_material(Material::new("sand", 1e7, 0.3, 2600.0, 0.5, 0.5))
-        .unwrap();
-    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap())
-        .unwrap();
+    let m = sim.add_material(Material::new("sand", 1e7, 0.3, 2600.0, 0.5, 0.5)).unwrap();
+    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap()).unwrap();
     let (lo, hi) = (-1.5e-3, n_side as f64 * 3.2e-3 - 1.0e-3);
     for (p, nrm) in [
         (DVec3::splat(lo), DVec3::X),
@@ -108,11 +97,7 @@ fn small_pile(skin: f64, n_side: usize) -> Simulation {
                 k += 1;
                 let jitter = ((k * 2654435761) % 1000) as f64 / 1000.0;
                 let r = 1e-3 * (1.0 + 0.5 * jitter);
-                let x = DVec3::new(
-                    ix as f64 * 3.2e-3 + 0.3e-3 * jitter,
-                    iy as f64 * 3.2e-3,
-                    2e-3 + iz as f64 * 3.2e-3,
-                );
+                let x = DVec3::new(ix as f64 * 3.2e-3 + 0.3e-3 * jitter, iy as f64 * 3.2e-3, 2e-3 + iz as f64 * 3.2e-3);
                 sim.add_particle(ParticleSpec::new(x, r, m)).unwrap();
             }
         }
@@ -126,11 +111,7 @@ fn two_runs_are_bitwise_identical() {
     let mut b = small_pile(2.5e-4, 5);
     a.run(10_000).unwrap();
     b.run(10_000).unwrap();
-    assert!(
-        a.contact_count() > 100,
-        "the pile should be in contact: {}",
-        a.contact_count()
-    );
+    assert!(a.contact_count() > 100, "the pile should be in contact: {}", a.contact_count());
     let pa = a.particles();
     let pb = b.particles();
     for i in 0..pa.len() {
@@ -139,11 +120,7 @@ fn two_runs_are_bitwise_identical() {
             (pa.velocities()[i], pb.velocities()[i]),
             (pa.angular_velocities()[i], pb.angular_velocities()[i]),
         ] {
-            assert_eq!(
-                u.to_array().map(f64::to_bits),
-                v.to_array().map(f64::to_bits),
-                "particle {i}"
-            );
+            assert_eq!(u.to_array().map(f64::to_bits), v.to_array().map(f64::to_bits), "particle {i}");
         }
     }
 }
@@ -151,26 +128,18 @@ fn two_runs_are_bitwise_identical() {
 #[test]
 fn rebuilds_only_when_half_skin_is_exceeded() {
     let skin = 1e-3;
-    let mut sim =
-        Simulation::new(SimConfig::new(1e-4).skin(skin).contact_law(soft_linear())).unwrap();
-    let m = sim
-        .add_material(Material::new("m", 1e7, 0.3, 2500.0, 0.5, 0.5))
-        .unwrap();
+    let mut sim = Simulation::new(SimConfig::new(1e-4).skin(skin).contact_law(soft_linear())).unwrap();
+    let m = sim.add_material(Material::new("m", 1e7, 0.3, 2500.0, 0.5, 0.5)).unwrap();
     let (v, dt, steps) = (0.7, 1e-4, 1000u64);
-    sim.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m).velocity(DVec3::X * v))
-        .unwrap();
-    sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.1, 0.0), 1e-3, m))
-        .unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m).velocity(DVec3::X * v)).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.1, 0.0), 1e-3, m)).unwrap();
     sim.run(steps).unwrap();
     // One build at setup, then one each time the mover has gone more than skin/2 = 0.5 mm,
     // which takes ceil(0.5 mm / 70 µm) = 8 steps.
     let per_build = (0.5 * skin / (v * dt)).ceil() as u64;
     let expected = 1 + steps / per_build;
     let got = sim.neighbor_rebuilds();
-    assert!(
-        got.abs_diff(expected) <= 1,
-        "rebuilds {got}, expected about {expected}"
-    );
+    assert!(got.abs_diff(expected) <= 1, "rebuilds {got}, expected about {expected}");
 }
 
 #[test]
@@ -181,14 +150,10 @@ fn history_survives_many_rebuilds() {
     let gv = DVec3::new(g * th.sin(), 0.0, -g * th.cos());
     let cfg = SimConfig::new(1e-5).gravity(gv).skin(1e-6);
     let mut sim = Simulation::new(cfg).unwrap();
-    let m = sim
-        .add_material(Material::new("soft", 1e7, 0.3, 2500.0, 0.3, 0.3))
-        .unwrap();
-    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().rigid())
-        .unwrap();
+    let m = sim.add_material(Material::new("soft", 1e7, 0.3, 2500.0, 0.3, 0.3)).unwrap();
+    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().rigid()).unwrap();
     let r = 5e-3;
-    sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, r - 5.6e-6), r, m))
-        .unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, r - 5.6e-6), r, m)).unwrap();
     sim.run(5000).unwrap();
     let (t1, v1) = (sim.time(), sim.particles().velocities()[0].x);
     sim.run(10000).unwrap();
@@ -200,15 +165,8 @@ fn history_survives_many_rebuilds() {
     let overlap = r - p.positions()[0].z;
     let slip = p.velocities()[0].x - (r - 0.5 * overlap) * p.angular_velocities()[0].y;
     assert!(slip.abs() < 1e-5, "slip velocity {slip} m/s");
-    assert!(
-        sim.neighbor_rebuilds() > 1000,
-        "rebuilds: {}",
-        sim.neighbor_rebuilds()
-    );
-    assert!(
-        (a - expected).abs() < 0.01 * expected,
-        "a = {a}, expected {expected}"
-    );
+    assert!(sim.neighbor_rebuilds() > 1000, "rebuilds: {}", sim.neighbor_rebuilds());
+    assert!((a - expected).abs() < 0.01 * expected, "a = {a}, expected {expected}");
 }
 
 #[test]
@@ -217,25 +175,13 @@ fn pair_history_survives_rebuilds() {
     // tilt: their contact carries tangential history. Compare a run with one list build and
     // a run with a build every step: the trajectories agree to round-off.
     let make = |skin: f64| {
-        let cfg = SimConfig::new(1e-5)
-            .gravity(DVec3::new(-0.5, 0.2, -9.81))
-            .skin(skin);
+        let cfg = SimConfig::new(1e-5).gravity(DVec3::new(-0.5, 0.2, -9.81)).skin(skin);
         let mut sim = Simulation::new(cfg).unwrap();
-        let m = sim
-            .add_material(Material::new("soft", 1e7, 0.3, 2500.0, 0.3, 0.8))
-            .unwrap();
-        sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().rigid())
-            .unwrap();
-        sim.add_wall(
-            Wall::plane(DVec3::new(0.0, 0.0, 0.0), DVec3::X, m)
-                .unwrap()
-                .rigid(),
-        )
-        .unwrap();
-        sim.add_particle(ParticleSpec::new(DVec3::new(1e-3, 0.0, 1e-3), 1e-3, m))
-            .unwrap();
-        sim.add_particle(ParticleSpec::new(DVec3::new(2.999e-3, 0.0, 1e-3), 1e-3, m))
-            .unwrap();
+        let m = sim.add_material(Material::new("soft", 1e7, 0.3, 2500.0, 0.3, 0.8)).unwrap();
+        sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().rigid()).unwrap();
+        sim.add_wall(Wall::plane(DVec3::new(0.0, 0.0, 0.0), DVec3::X, m).unwrap().rigid()).unwrap();
+        sim.add_particle(ParticleSpec::new(DVec3::new(1e-3, 0.0, 1e-3), 1e-3, m)).unwrap();
+        sim.add_particle(ParticleSpec::new(DVec3::new(2.999e-3, 0.0, 1e-3), 1e-3, m)).unwrap();
         sim
     };
     let mut a = make(1e-2);
@@ -245,59 +191,37 @@ fn pair_history_survives_rebuilds() {
     let (ra, rb) = (a.neighbor_rebuilds(), b.neighbor_rebuilds());
     assert!(rb > 1000 && ra < 3, "rebuilds {ra} and {rb}");
     let ca = a.contacts();
-    assert!(ca
-        .iter()
-        .any(|c| matches!(c.b, Body::Particle(_)) && c.tangential_force.length() > 1e-9));
+    assert!(ca.iter().any(|c| matches!(c.b, Body::Particle(_)) && c.tangential_force.length() > 1e-9));
     for i in 0..2 {
         let (xa, xb) = (a.particles().positions()[i], b.particles().positions()[i]);
         assert!((xa - xb).length() < 1e-12, "particle {i}: {xa} vs {xb}");
-        let (wa, wb) = (
-            a.particles().angular_velocities()[i],
-            b.particles().angular_velocities()[i],
-        );
-        assert!(
-            (wa - wb).length() < 1e-7 * wa.length().max(1e-3),
-            "spin {i}: {wa} vs {wb}"
-        );
+        let (wa, wb) = (a.particles().angular_velocities()[i], b.particles().angular_velocities()[i]);
+        assert!((wa - wb).length() < 1e-7 * wa.length().max(1e-3), "spin {i}: {wa} vs {wb}");
     }
 }
 
 #[test]
 fn too_large_time_step_is_refused_with_its_cause() {
     let mut sim = Simulation::new(SimConfig::new(1e-4)).unwrap();
-    let m = sim
-        .add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.9, 0.4))
-        .unwrap();
-    sim.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m))
-        .unwrap();
-    sim.add_particle(ParticleSpec::new(DVec3::X * 0.01, 4e-4, m))
-        .unwrap();
+    let m = sim.add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.9, 0.4)).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m)).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::X * 0.01, 4e-4, m)).unwrap();
     let err = sim.step().unwrap_err();
     let msg = err.to_string();
     assert!(matches!(err, TalusError::UnstableTimestep { .. }), "{msg}");
-    assert!(
-        msg.contains("glass") && msg.contains("4.0000e-4") && msg.contains("Rayleigh"),
-        "{msg}"
-    );
+    assert!(msg.contains("glass") && msg.contains("4.0000e-4") && msg.contains("Rayleigh"), "{msg}");
     // The explicit override runs.
     let mut ok = Simulation::new(SimConfig::new(1e-4).allow_unstable_dt(true)).unwrap();
-    let m = ok
-        .add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.9, 0.4))
-        .unwrap();
-    ok.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m))
-        .unwrap();
+    let m = ok.add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.9, 0.4)).unwrap();
+    ok.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m)).unwrap();
     ok.step().unwrap();
 }
 
 #[test]
 fn linear_critical_step_names_the_spring() {
-    let mut sim =
-        Simulation::new(SimConfig::new(1e-2).contact_law(ContactLaw::linear(1e3, 5e3))).unwrap();
-    let m = sim
-        .add_material(Material::new("beads", 1e7, 0.3, 1000.0, 0.9, 0.4))
-        .unwrap();
-    sim.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m))
-        .unwrap();
+    let mut sim = Simulation::new(SimConfig::new(1e-2).contact_law(ContactLaw::linear(1e3, 5e3))).unwrap();
+    let m = sim.add_material(Material::new("beads", 1e7, 0.3, 1000.0, 0.9, 0.4)).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m)).unwrap();
     let c = sim.critical_step().unwrap().unwrap();
     let mass = 1000.0 * 4.0 / 3.0 * std::f64::consts::PI * 1e-9;
     assert!((c.dt - std::f64::consts::PI * (mass / 5e3).sqrt()).abs() < 1e-15);
@@ -306,26 +230,14 @@ fn linear_critical_step_names_the_spring() {
 
 #[test]
 fn blow_up_is_reported_with_step_and_particle() {
-    let cfg = SimConfig::new(2e-5)
-        .contact_law(ContactLaw::hertz_mindlin())
-        .allow_unstable_dt(true);
+    let cfg = SimConfig::new(2e-5).contact_law(ContactLaw::hertz_mindlin()).allow_unstable_dt(true);
     let mut sim = Simulation::new(cfg).unwrap();
-    let m = sim
-        .add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.9, 0.4))
-        .unwrap();
-    sim.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m).velocity(DVec3::X * 30.0))
-        .unwrap();
-    let id = sim
-        .add_particle(ParticleSpec::new(DVec3::X * 3e-3, 5e-4, m).velocity(-DVec3::X * 30.0))
-        .unwrap();
+    let m = sim.add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.9, 0.4)).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m).velocity(DVec3::X * 30.0)).unwrap();
+    let id = sim.add_particle(ParticleSpec::new(DVec3::X * 3e-3, 5e-4, m).velocity(-DVec3::X * 30.0)).unwrap();
     let err = sim.run(1000).unwrap_err();
     match &err {
-        TalusError::BlowUp {
-            step,
-            particle_id,
-            reason,
-            ..
-        } => {
+        TalusError::BlowUp { step, particle_id, reason, .. } => {
             assert!(*step > 0 && *step < 1000);
             assert_eq!(*particle_id, id, "the smaller sphere is named");
             assert!(reason.contains("overlap"), "{reason}");
@@ -340,13 +252,9 @@ fn blow_up_is_reported_with_step_and_particle() {
 fn fixed_particles_do_not_move_and_stop_others() {
     let cfg = SimConfig::new(2e-7).gravity(DVec3::new(0.0, 0.0, -9.81));
     let mut sim = Simulation::new(cfg).unwrap();
-    let m = sim
-        .add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.5, 0.4))
-        .unwrap();
-    sim.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m).fixed())
-        .unwrap();
-    sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, 2.01e-3), 1e-3, m))
-        .unwrap();
+    let m = sim.add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.5, 0.4)).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::ZERO, 1e-3, m).fixed()).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, 2.01e-3), 1e-3, m)).unwrap();
     sim.run(50_000).unwrap();
     let p = sim.particles();
     assert_eq!(p.positions()[0], DVec3::ZERO);
@@ -360,43 +268,19 @@ fn fixed_particles_do_not_move_and_stop_others() {
 #[test]
 fn bad_input_is_rejected_with_the_field() {
     let mut sim = Simulation::new(SimConfig::new(1e-6)).unwrap();
-    let m = sim
-        .add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.5, 0.4))
-        .unwrap();
-    let e = sim
-        .add_particle(ParticleSpec::new(DVec3::ZERO, -1.0, m))
-        .unwrap_err()
-        .to_string();
+    let m = sim.add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.5, 0.4)).unwrap();
+    let e = sim.add_particle(ParticleSpec::new(DVec3::ZERO, -1.0, m)).unwrap_err().to_string();
     assert!(e.contains("radius"), "{e}");
-    let e = sim
-        .add_particle(ParticleSpec::new(DVec3::new(f64::NAN, 0.0, 0.0), 1.0, m))
-        .unwrap_err()
-        .to_string();
+    let e = sim.add_particle(ParticleSpec::new(DVec3::new(f64::NAN, 0.0, 0.0), 1.0, m)).unwrap_err().to_string();
     assert!(e.contains("position"), "{e}");
-    let e = sim
-        .add_particle(ParticleSpec::new(DVec3::ZERO, 1.0, talus::MaterialId(3)))
-        .unwrap_err()
-        .to_string();
+    let e = sim.add_particle(ParticleSpec::new(DVec3::ZERO, 1.0, talus::MaterialId(3))).unwrap_err().to_string();
     assert!(e.contains("material index 3"), "{e}");
-    let e = sim
-        .add_material(Material::new("x", 1e9, 0.7, 1000.0, 0.5, 0.5))
-        .unwrap_err()
-        .to_string();
+    let e = sim.add_material(Material::new("x", 1e9, 0.7, 1000.0, 0.5, 0.5)).unwrap_err().to_string();
     assert!(e.contains("poisson"), "{e}");
-    assert!(Simulation::new(SimConfig::new(0.0))
-        .unwrap_err()
-        .to_string()
-        .contains("dt"));
+    assert!(Simulation::new(SimConfig::new(0.0)).unwrap_err().to_string().contains("dt"));
     assert!(Wall::plane(DVec3::ZERO, DVec3::ZERO, m).is_err());
     let e = sim
-        .set_pair(
-            m,
-            m,
-            talus::PairOverride {
-                restitution: Some(1.5),
-                ..Default::default()
-            },
-        )
+        .set_pair(m, m, talus::PairOverride { restitution: Some(1.5), ..Default::default() })
         .and_then(|_| sim.setup())
         .unwrap_err()
         .to_string();

@@ -17,18 +17,10 @@ fn run_case(name: &str) {
             if c.passed() { "ok" } else { "FAIL" }
         );
         if !c.passed() {
-            failed.push(format!(
-                "{} / {}: expected {} measured {}",
-                c.case, c.quantity, c.expected, c.measured
-            ));
+            failed.push(format!("{} / {}: expected {} measured {}", c.case, c.quantity, c.expected, c.measured));
         }
     }
-    assert!(
-        failed.is_empty(),
-        "{name}: {} checks failed:\n{}",
-        failed.len(),
-        failed.join("\n")
-    );
+    assert!(failed.is_empty(), "{name}: {} checks failed:\n{}", failed.len(), failed.join("\n"));
 }
 
 #[test]
@@ -81,9 +73,26 @@ fn every_case_has_a_test() {
     let names: Vec<_> = talus::validation::cases().iter().map(|c| c.name).collect();
     let this_file = include_str!("validation.rs");
     for n in names {
-        assert!(
-            this_file.contains(&format!("run_case(\"{n}\")")),
-            "case {n} is not tested"
-        );
+        assert!(this_file.contains(&format!("run_case(\"{n}\")")), "case {n} is not tested");
     }
+}
+
+#[test]
+fn rolling_resistance_stops_and_holds() {
+    run_case("rolling-resistance");
+}
+
+#[test]
+fn adhesion_pull_off_and_hysteresis() {
+    run_case("adhesion");
+}
+
+#[test]
+fn liquid_bridge_force_and_rupture() {
+    run_case("liquid-bridge");
+}
+
+#[test]
+fn rolling_and_cohesion_steepen_a_pile() {
+    run_case("pile-steepness");
 }

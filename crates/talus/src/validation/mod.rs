@@ -6,6 +6,10 @@
 //! (Johnson, Contact Mechanics, 1985, §4.2 and §11.4); Schwager & Pöschel, Phys. Rev. E 78
 //! (2008) 051304 for the linear spring–dashpot.
 
+mod cohesion;
+mod piles;
+mod rolling;
+
 use glam::DVec3;
 
 use crate::contact::{ContactLaw, Damping, NormalModel, TangentialModel};
@@ -21,6 +25,9 @@ pub enum Tolerance {
     Relative(f64),
     /// |measured − expected| ≤ tol.
     Absolute(f64),
+    /// measured ≥ expected: a floor (for effects whose direction and size are checked, such
+    /// as a pile standing steeper).
+    AtLeast,
 }
 
 /// One measured quantity against its expected value.
@@ -39,20 +46,8 @@ pub struct Check {
 }
 
 impl Check {
-    fn new(
-        case: impl Into<String>,
-        quantity: &str,
-        expected: f64,
-        measured: f64,
-        tolerance: Tolerance,
-    ) -> Self {
-        Check {
-            case: case.into(),
-            quantity: quantity.into(),
-            expected,
-            measured,
-            tolerance,
-        }
+    fn new(case: impl Into<String>, quantity: &str, expected: f64, measured: f64, tolerance: Tolerance) -> Self {
+        Check { case: case.into(), quantity: quantity.into(), expected, measured, tolerance }
     }
 
     /// The error in the tolerance's own terms (relative or absolute).
@@ -61,15 +56,16 @@ impl Check {
         match self.tolerance {
             Tolerance::Relative(_) => d / self.expected.abs(),
             Tolerance::Absolute(_) => d,
+            Tolerance::AtLeast => (self.expected - self.measured).max(0.0),
         }
     }
 
     /// Whether the measurement is inside the tolerance (a NaN never passes).
     pub fn passed(&self) -> bool {
-        let tol = match self.tolerance {
-            Tolerance::Relative(t) | Tolerance::Absolute(t) => t,
-        };
-        self.error() <= tol
+        match self.tolerance {
+            Tolerance::Relative(t) | Tolerance::Absolute(t) => self.error() <= t,
+            Tolerance::AtLeast => self.measured >= self.expected,
+        }
     }
 }
 
@@ -104,7 +100,8 @@ pub fn cases() -> Vec<Case> {
         },
         Case {
             name: "oblique-impact",
-            description: "Chung & Ooi test 4: oblique impact with gross sliding, rebound spin and tangential restitution",
+            description:
+                "Chung & Ooi test 4: oblique impact with gross sliding, rebound spin and tangential restitution",
             run: oblique_impact,
         },
         Case {
@@ -131,6 +128,28 @@ pub fn cases() -> Vec<Case> {
             name: "momentum",
             description: "A colliding frictional cloud without walls: linear and angular momentum conserved",
             run: momentum_cloud,
+        },
+        Case {
+            name: "rolling-resistance",
+            description:
+                "Rolling resistance: stopping distance 7v0^2/(10 mu_r g) and time 7v0/(5 mu_r g); rest on an incline",
+            run: rolling::rolling_resistance,
+        },
+        Case {
+            name: "adhesion",
+            description:
+                "JKR pull-off (3/2) pi G R* and DMT pull-off 2 pi G R* under a gravity ramp; JKR hysteresis; SJKR k*A",
+            run: cohesion::adhesion,
+        },
+        Case {
+            name: "liquid-bridge",
+            description: "Capillary bridge: Willett et al. (2000) force and rupture at (1 + theta/2) V^(1/3)",
+            run: cohesion::liquid_bridge,
+        },
+        Case {
+            name: "pile-steepness",
+            description: "A collapsing column of 300 grains: rolling resistance and cohesion both steepen the heap",
+            run: piles::pile_steepness,
         },
     ]
 }
@@ -161,11 +180,7 @@ struct ImpactRecord {
 /// Steps `sim` until the contact measured by `overlap` ends (or `t_max`), recording the
 /// duration (the end interpolated linearly between steps), peak overlap and peak |force| on
 /// particle 0. The contact must begin at t = 0 with zero overlap.
-fn record_impact(
-    sim: &mut Simulation,
-    t_max: f64,
-    overlap: impl Fn(&Simulation) -> f64,
-) -> Result<ImpactRecord> {
+fn record_impact(sim: &mut Simulation, t_max: f64, overlap: impl Fn(&Simulation) -> f64) -> Result<ImpactRecord> {
     let (mut max_overlap, mut max_force) = (0.0_f64, 0.0_f64);
     let mut prev = overlap(sim);
     while sim.time() < t_max {
@@ -176,21 +191,11 @@ fn record_impact(
         if d <= 0.0 && sim.time() > sim.config().dt * 1.5 {
             let dt = sim.config().dt;
             let duration = sim.time() - dt + dt * prev / (prev - d);
-            return Ok(ImpactRecord {
-                duration,
-                max_overlap,
-                max_force,
-                ended: true,
-            });
+            return Ok(ImpactRecord { duration, max_overlap, max_force, ended: true });
         }
         prev = d;
     }
-    Ok(ImpactRecord {
-        duration: f64::NAN,
-        max_overlap,
-        max_force,
-        ended: false,
-    })
+    Ok(ImpactRecord { duration: f64::NAN, max_overlap, max_force, ended: false })
 }
 
 fn sphere_sphere_overlap(sim: &Simulation) -> f64 {
@@ -204,12 +209,7 @@ fn sphere_wall_overlap(sim: &Simulation) -> f64 {
 }
 
 /// A simulation with one material and, when `wall`, a rigid floor z = 0 of the same material.
-fn single_material(
-    dt: f64,
-    law: ContactLaw,
-    mat: Material,
-    wall: bool,
-) -> Result<(Simulation, MaterialId)> {
+fn single_material(dt: f64, law: ContactLaw, mat: Material, wall: bool) -> Result<(Simulation, MaterialId)> {
     let mut sim = Simulation::new(SimConfig::new(dt).contact_law(law))?;
     let m = sim.add_material(mat)?;
     if wall {
@@ -226,54 +226,10 @@ fn hertz_impact() -> Result<Vec<Check>> {
     // Chung & Ooi (2011) tables 1-2 as quoted in VALIDATION.md: (name, E, ν, ρ, R, v, wall,
     // t_c µs, δ_max µm, F_max kN). Sphere pairs approach at ±v/2.
     let rows = [
-        (
-            "glass-glass",
-            4.8e10,
-            0.20,
-            2800.0,
-            0.010,
-            20.0,
-            false,
-            40.34,
-            274.11,
-            10.697,
-        ),
-        (
-            "limestone-limestone",
-            2.0e10,
-            0.25,
-            2500.0,
-            0.010,
-            20.0,
-            false,
-            54.20,
-            368.30,
-            7.108,
-        ),
-        (
-            "Al alloy-rigid plane",
-            7.0e10,
-            0.30,
-            2699.0,
-            0.10,
-            0.2,
-            true,
-            731.7,
-            49.72,
-            11.370,
-        ),
-        (
-            "Mg alloy-rigid plane",
-            4.0e10,
-            0.35,
-            1800.0,
-            0.10,
-            0.2,
-            true,
-            767.1,
-            52.12,
-            7.233,
-        ),
+        ("glass-glass", 4.8e10, 0.20, 2800.0, 0.010, 20.0, false, 40.34, 274.11, 10.697),
+        ("limestone-limestone", 2.0e10, 0.25, 2500.0, 0.010, 20.0, false, 54.20, 368.30, 7.108),
+        ("Al alloy-rigid plane", 7.0e10, 0.30, 2699.0, 0.10, 0.2, true, 731.7, 49.72, 11.370),
+        ("Mg alloy-rigid plane", 4.0e10, 0.35, 1800.0, 0.10, 0.2, true, 767.1, 52.12, 7.233),
     ];
     let mut checks = Vec::new();
     let law = ContactLaw::hertz_mindlin();
@@ -282,54 +238,25 @@ fn hertz_impact() -> Result<Vec<Check>> {
         let dt = tc * 1e-6 / 2000.0;
         let (mut sim, m) = single_material(dt, law, mat, wall)?;
         let rec = if wall {
-            sim.add_particle(
-                ParticleSpec::new(DVec3::new(0.0, 0.0, r), r, m).velocity(DVec3::new(0.0, 0.0, -v)),
-            )?;
+            sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, r), r, m).velocity(DVec3::new(0.0, 0.0, -v)))?;
             record_impact(&mut sim, 3.0 * tc * 1e-6, sphere_wall_overlap)?
         } else {
             let half = 0.5 * v;
-            sim.add_particle(
-                ParticleSpec::new(DVec3::new(-r, 0.0, 0.0), r, m)
-                    .velocity(DVec3::new(half, 0.0, 0.0)),
-            )?;
-            sim.add_particle(
-                ParticleSpec::new(DVec3::new(r, 0.0, 0.0), r, m)
-                    .velocity(DVec3::new(-half, 0.0, 0.0)),
-            )?;
+            sim.add_particle(ParticleSpec::new(DVec3::new(-r, 0.0, 0.0), r, m).velocity(DVec3::new(half, 0.0, 0.0)))?;
+            sim.add_particle(ParticleSpec::new(DVec3::new(r, 0.0, 0.0), r, m).velocity(DVec3::new(-half, 0.0, 0.0)))?;
             record_impact(&mut sim, 3.0 * tc * 1e-6, sphere_sphere_overlap)?
         };
         let case = format!("hertz impact / {name}");
-        checks.push(Check::new(
-            &case,
-            "t_c (us)",
-            tc,
-            rec.duration * 1e6,
-            Tolerance::Relative(0.01),
-        ));
-        checks.push(Check::new(
-            &case,
-            "delta_max (um)",
-            dmax,
-            rec.max_overlap * 1e6,
-            Tolerance::Relative(0.005),
-        ));
-        checks.push(Check::new(
-            &case,
-            "F_max (kN)",
-            fmax,
-            rec.max_force * 1e-3,
-            Tolerance::Relative(0.005),
-        ));
+        checks.push(Check::new(&case, "t_c (us)", tc, rec.duration * 1e6, Tolerance::Relative(0.01)));
+        checks.push(Check::new(&case, "delta_max (um)", dmax, rec.max_overlap * 1e6, Tolerance::Relative(0.005)));
+        checks.push(Check::new(&case, "F_max (kN)", fmax, rec.max_force * 1e-3, Tolerance::Relative(0.005)));
     }
     Ok(checks)
 }
 
 fn restitution_sweep() -> Result<Vec<Check>> {
     // Chung & Ooi test 3: R = 2.5 mm onto a rigid plane at 3.9 m/s, e swept 0..1.
-    let mats = [
-        ("Al oxide", 3.8e11, 0.23, 4000.0),
-        ("cast iron", 1.0e11, 0.25, 7000.0),
-    ];
+    let mats = [("Al oxide", 3.8e11, 0.23, 4000.0), ("cast iron", 1.0e11, 0.25, 7000.0)];
     let (r, v) = (2.5e-3, 3.9);
     let mut checks = Vec::new();
     for (name, e_mod, nu, rho) in mats {
@@ -344,16 +271,10 @@ fn restitution_sweep() -> Result<Vec<Check>> {
                 let (tc, _, _) = hertz_impact_theory(sphere_mass(rho, r), r, e_star, v);
                 let law = ContactLaw::hertz_mindlin().with_clipping(clip);
                 let (mut sim, m) = single_material(tc / 1000.0, law, mat, true)?;
-                sim.add_particle(
-                    ParticleSpec::new(DVec3::new(0.0, 0.0, r), r, m)
-                        .velocity(DVec3::new(0.0, 0.0, -v)),
-                )?;
+                sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, r), r, m).velocity(DVec3::new(0.0, 0.0, -v)))?;
                 record_impact(&mut sim, 30.0 * tc, sphere_wall_overlap)?;
                 let measured = sim.particles().velocities()[0].z.max(0.0) / v;
-                let case = format!(
-                    "restitution / {name}{}",
-                    if clip { " (clipped)" } else { "" }
-                );
+                let case = format!("restitution / {name}{}", if clip { " (clipped)" } else { "" });
                 checks.push(Check::new(
                     case,
                     &format!("e for requested {e:.1}"),
@@ -377,47 +298,23 @@ fn linear_dashpot() -> Result<Vec<Check>> {
     for clip in [false, true] {
         for &e in &[0.3, 0.5, 0.7, 0.9, 1.0] {
             let law = ContactLaw {
-                normal: NormalModel::Linear {
-                    stiffness: kn,
-                    damping: Damping::Restitution,
-                },
+                normal: NormalModel::Linear { stiffness: kn, damping: Damping::Restitution },
                 tangential: TangentialModel::Frictionless,
                 clip_attractive: clip,
+                ..ContactLaw::hertz_mindlin()
             };
             let zeta = crate::contact::damping_ratio(e);
             let tc = std::f64::consts::PI / (w0 * (1.0 - zeta * zeta).sqrt());
-            let (mut sim, mid) = single_material(
-                tc / 1000.0,
-                law,
-                Material::new("glass", 6e10, 0.25, rho, e, 0.0),
-                true,
-            )?;
-            sim.add_particle(
-                ParticleSpec::new(DVec3::new(0.0, 0.0, r), r, mid)
-                    .velocity(DVec3::new(0.0, 0.0, -v)),
-            )?;
+            let (mut sim, mid) =
+                single_material(tc / 1000.0, law, Material::new("glass", 6e10, 0.25, rho, e, 0.0), true)?;
+            sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, r), r, mid).velocity(DVec3::new(0.0, 0.0, -v)))?;
             let rec = record_impact(&mut sim, 5.0 * tc, sphere_wall_overlap)?;
             let measured = sim.particles().velocities()[0].z / v;
-            let case = format!(
-                "linear dashpot{} / e = {e}",
-                if clip { " (clipped, calibrated)" } else { "" }
-            );
-            checks.push(Check::new(
-                &case,
-                "restitution",
-                e,
-                measured,
-                Tolerance::Relative(0.005),
-            ));
+            let case = format!("linear dashpot{} / e = {e}", if clip { " (clipped, calibrated)" } else { "" });
+            checks.push(Check::new(&case, "restitution", e, measured, Tolerance::Relative(0.005)));
             if !clip {
                 let duration = if rec.ended { rec.duration } else { f64::NAN };
-                checks.push(Check::new(
-                    &case,
-                    "t_c (ms)",
-                    tc * 1e3,
-                    duration * 1e3,
-                    Tolerance::Relative(0.005),
-                ));
+                checks.push(Check::new(&case, "t_c (ms)", tc * 1e3, duration * 1e3, Tolerance::Relative(0.005)));
             }
         }
     }
@@ -434,21 +331,11 @@ fn oblique_impact() -> Result<Vec<Check>> {
     // ω' = (5/2) μ (1+e) v cos θ / R and e_t = 1 − μ(1+e)/tan θ.
     let (r, v, mu, e) = (2.5e-3, 3.9, 0.092, 0.98);
     // Longest contact: the slowest normal approach, v cos 85° ≈ 0.1 v.
-    let (tc, _, _) = hertz_impact_theory(
-        sphere_mass(4000.0, r),
-        r,
-        3.8e11 / (1.0 - 0.23 * 0.23),
-        v * 0.1,
-    );
+    let (tc, _, _) = hertz_impact_theory(sphere_mass(4000.0, r), r, 3.8e11 / (1.0 - 0.23 * 0.23), v * 0.1);
     let mut checks = Vec::new();
     for deg in [35.0_f64, 45.0, 55.0, 65.0, 75.0, 85.0] {
         let th = deg.to_radians();
-        let (mut sim, m) = single_material(
-            tc / 2000.0,
-            ContactLaw::hertz_mindlin(),
-            al_oxide(e, mu),
-            true,
-        )?;
+        let (mut sim, m) = single_material(tc / 2000.0, ContactLaw::hertz_mindlin(), al_oxide(e, mu), true)?;
         let v0 = DVec3::new(v * th.sin(), 0.0, -v * th.cos());
         sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, r), r, m).velocity(v0))?;
         record_impact(&mut sim, 10.0 * tc, sphere_wall_overlap)?;
@@ -464,13 +351,7 @@ fn oblique_impact() -> Result<Vec<Check>> {
         ));
         let et_exp = 1.0 - mu * (1.0 + e) / th.tan();
         let et = p.velocities()[0].x / v0.x;
-        checks.push(Check::new(
-            &case,
-            "tangential restitution",
-            et_exp,
-            et,
-            Tolerance::Relative(0.01),
-        ));
+        checks.push(Check::new(&case, "tangential restitution", et_exp, et, Tolerance::Relative(0.01)));
     }
     Ok(checks)
 }
@@ -482,25 +363,16 @@ fn counter_rotating() -> Result<Vec<Check>> {
     let mat = Material::new("glass", 4.8e10, 0.20, 2800.0, 0.5, 0.35);
     let (mut sim, m) = single_material(2e-8 * 10.0, ContactLaw::hertz_mindlin(), mat, false)?;
     sim.add_particle(
-        ParticleSpec::new(DVec3::new(-r, 0.0, 0.0), r, m)
-            .velocity(DVec3::X * v)
-            .angular_velocity(DVec3::Z * w),
+        ParticleSpec::new(DVec3::new(-r, 0.0, 0.0), r, m).velocity(DVec3::X * v).angular_velocity(DVec3::Z * w),
     )?;
     sim.add_particle(
-        ParticleSpec::new(DVec3::new(r, 0.0, 0.0), r, m)
-            .velocity(-DVec3::X * v)
-            .angular_velocity(-DVec3::Z * w),
+        ParticleSpec::new(DVec3::new(r, 0.0, 0.0), r, m).velocity(-DVec3::X * v).angular_velocity(-DVec3::Z * w),
     )?;
     let rec = record_impact(&mut sim, 1e-3, sphere_sphere_overlap)?;
     let p = sim.particles();
     let case = "counter-rotating spheres";
-    let mut checks = vec![Check::new(
-        case,
-        "contact ended (1 = yes)",
-        1.0,
-        rec.ended as u8 as f64,
-        Tolerance::Absolute(0.0),
-    )];
+    let mut checks =
+        vec![Check::new(case, "contact ended (1 = yes)", 1.0, rec.ended as u8 as f64, Tolerance::Absolute(0.0))];
     for i in 0..2 {
         let sign = if i == 0 { 1.0 } else { -1.0 };
         let w_now = p.angular_velocities()[i];
@@ -511,8 +383,7 @@ fn counter_rotating() -> Result<Vec<Check>> {
             w_now.z,
             Tolerance::Relative(1e-12),
         ));
-        let lateral =
-            p.velocities()[i].y.abs() + p.velocities()[i].z.abs() + w_now.x.abs() + w_now.y.abs();
+        let lateral = p.velocities()[i].y.abs() + p.velocities()[i].z.abs() + w_now.x.abs() + w_now.y.abs();
         checks.push(Check::new(
             case,
             &format!("lateral velocity + other spins of sphere {i}"),
@@ -527,13 +398,16 @@ fn counter_rotating() -> Result<Vec<Check>> {
 /// A soft Hertz–Mindlin sphere (R = 5 mm, E = 1e7 Pa) resting on a rigid floor under gravity
 /// `g_vec`, placed at its static overlap so that it starts at equilibrium.
 fn resting_sphere(mu: f64, g_vec: DVec3, dt: f64) -> Result<Simulation> {
-    let (r, rho, e_mod, nu) = (5e-3, 2500.0, 1e7, 0.3);
-    let mut sim = Simulation::new(
-        SimConfig::new(dt)
-            .gravity(g_vec)
-            .contact_law(ContactLaw::hertz_mindlin()),
-    )?;
-    let m = sim.add_material(Material::new("soft", e_mod, nu, rho, 0.3, mu))?;
+    resting_sphere_with(ContactLaw::hertz_mindlin(), Material::new("soft", 1e7, 0.3, 2500.0, 0.3, mu), g_vec, dt)
+}
+
+/// A sphere of radius 5 mm of `mat` resting on a rigid floor of the same material under `law`,
+/// placed at its Hertz static overlap.
+fn resting_sphere_with(law: ContactLaw, mat: Material, g_vec: DVec3, dt: f64) -> Result<Simulation> {
+    let r = 5e-3;
+    let (rho, e_mod, nu) = (mat.density, mat.youngs_modulus, mat.poisson);
+    let mut sim = Simulation::new(SimConfig::new(dt).gravity(g_vec).contact_law(law))?;
+    let m = sim.add_material(mat)?;
     sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m)?.rigid())?;
     let e_star = e_mod / (1.0 - nu * nu);
     let weight = sphere_mass(rho, r) * (-g_vec.z);
@@ -547,9 +421,7 @@ fn sliding_to_rolling() -> Result<Vec<Check>> {
     let mut sim = resting_sphere(mu, DVec3::new(0.0, 0.0, -g), 1e-5)?;
     sim.set_velocity(0, DVec3::new(v0, 0.0, 0.0));
     let r = sim.particles().radii()[0];
-    let slip = |s: &Simulation| {
-        s.particles().velocities()[0].x - r * s.particles().angular_velocities()[0].y
-    };
+    let slip = |s: &Simulation| s.particles().velocities()[0].x - r * s.particles().angular_velocities()[0].y;
     let mut prev = (0.0, slip(&sim));
     let mut t_stop = f64::NAN;
     while sim.time() < 0.25 {
@@ -562,13 +434,7 @@ fn sliding_to_rolling() -> Result<Vec<Check>> {
     }
     let case = "sliding to rolling";
     Ok(vec![
-        Check::new(
-            case,
-            "slip end time (s)",
-            2.0 * v0 / (7.0 * mu * g),
-            t_stop,
-            Tolerance::Relative(0.01),
-        ),
+        Check::new(case, "slip end time (s)", 2.0 * v0 / (7.0 * mu * g), t_stop, Tolerance::Relative(0.01)),
         Check::new(
             case,
             "rolling speed (m/s)",
@@ -588,11 +454,7 @@ fn incline() -> Result<Vec<Check>> {
         let g_vec = DVec3::new(g * th.sin(), 0.0, -g * th.cos());
         let mut sim = resting_sphere(mu, g_vec, 1e-5)?;
         let rolls = th.tan() <= 3.5 * mu;
-        let expected = if rolls {
-            5.0 / 7.0 * g * th.sin()
-        } else {
-            g * (th.sin() - mu * th.cos())
-        };
+        let expected = if rolls { 5.0 / 7.0 * g * th.sin() } else { g * (th.sin() - mu * th.cos()) };
         let mut v1 = None;
         while sim.time() < 0.2 {
             sim.step()?;
@@ -626,11 +488,7 @@ impl SplitMix {
         ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
     }
     fn unit(&mut self) -> DVec3 {
-        DVec3::new(
-            self.next_f64() - 0.5,
-            self.next_f64() - 0.5,
-            self.next_f64() - 0.5,
-        ) * 2.0
+        DVec3::new(self.next_f64() - 0.5, self.next_f64() - 0.5, self.next_f64() - 0.5) * 2.0
     }
 }
 
@@ -642,11 +500,7 @@ fn elastic_gas() -> Result<Vec<Check>> {
     let mut sim = Simulation::new(SimConfig::new(2e-6).contact_law(law))?;
     let m = sim.add_material(Material::new("elastic", 1e7, 0.3, 2500.0, 1.0, 0.0))?;
     let l = spacing * n_side as f64;
-    for (p, nrm) in [
-        (DVec3::ZERO, DVec3::X),
-        (DVec3::ZERO, DVec3::Y),
-        (DVec3::ZERO, DVec3::Z),
-    ] {
+    for (p, nrm) in [(DVec3::ZERO, DVec3::X), (DVec3::ZERO, DVec3::Y), (DVec3::ZERO, DVec3::Z)] {
         sim.add_wall(Wall::plane(p, nrm, m)?.rigid())?;
         sim.add_wall(Wall::plane(DVec3::splat(l), -nrm, m)?.rigid())?;
     }
@@ -702,9 +556,7 @@ fn momentum_cloud() -> Result<Vec<Check>> {
                 let r = 1e-3 * (1.0 + 0.9 * rng.next_f64());
                 let v = -x.normalize_or_zero() * 0.3 + rng.unit() * 0.3;
                 sim.add_particle(
-                    ParticleSpec::new(x - DVec3::splat(12.6e-3), r, m)
-                        .velocity(v)
-                        .angular_velocity(rng.unit() * 50.0),
+                    ParticleSpec::new(x - DVec3::splat(12.6e-3), r, m).velocity(v).angular_velocity(rng.unit() * 50.0),
                 )?;
             }
         }
