@@ -20,12 +20,55 @@ use crate::contact::History;
 use crate::particles::Particles;
 use crate::wall::Wall;
 
-/// One particle–wall candidate.
+/// Most contacts one particle can have with one wall (a mesh corner holds several).
+pub(crate) const MAX_WALL_CONTACTS: usize = 4;
+
+/// The histories of one particle's contacts with one wall, each tagged with the contact's
+/// normal so that it follows the same surface patch from step to step (and from triangle to
+/// triangle of a mesh).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(crate) struct WallSlots {
+    pub normal: [DVec3; MAX_WALL_CONTACTS],
+    pub hist: [History; MAX_WALL_CONTACTS],
+    pub n: u8,
+}
+
+impl WallSlots {
+    /// The history of the stored contact whose normal is closest to `n` (within 45°), if any.
+    pub fn matching(&self, n: DVec3) -> History {
+        let mut best = (std::f64::consts::FRAC_1_SQRT_2, None);
+        for k in 0..self.n as usize {
+            let c = self.normal[k].dot(n);
+            if c > best.0 {
+                best = (c, Some(k));
+            }
+        }
+        best.1.map_or(History::default(), |k| self.hist[k])
+    }
+
+    /// Adds a contact (ignored beyond the capacity).
+    pub fn push(&mut self, n: DVec3, h: History) {
+        let k = self.n as usize;
+        if k < MAX_WALL_CONTACTS {
+            self.normal[k] = n;
+            self.hist[k] = h;
+            self.n += 1;
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.hist[..self.n as usize].iter().all(|h| h.is_empty())
+    }
+}
+
+/// One particle–wall candidate: the particle, the wall, the mesh triangles that may touch
+/// (`mesh_cands[cands.0..cands.1]`) and the contact histories.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct WallPair {
     pub particle: u32,
     pub wall: u32,
-    pub hist: History,
+    pub cands: (u32, u32),
+    pub slots: WallSlots,
 }
 
 /// The neighbour list and its contact history.
@@ -40,6 +83,10 @@ pub(crate) struct NeighborList {
     /// Extra reach beyond contact (m): cohesion that acts across a gap (JKR, liquid bridges).
     pub range: f64,
     pub wall_pairs: Vec<WallPair>,
+    /// Candidate triangles of mesh walls, referred to by [`WallPair::cands`].
+    pub mesh_cands: Vec<u32>,
+    /// Simulated time of the last build (s), for moving walls.
+    pub t_build: f64,
     /// Number of builds so far.
     pub rebuilds: u64,
     x_ref: Vec<DVec3>,
@@ -48,7 +95,7 @@ pub(crate) struct NeighborList {
     cell_items: Vec<u32>,
     cell_of: Vec<u32>,
     carry: HashMap<(u64, u64), History>,
-    wall_carry: HashMap<(u64, u32), History>,
+    wall_carry: HashMap<(u64, u32), WallSlots>,
 }
 
 /// Cell grid geometry.
@@ -109,12 +156,17 @@ impl NeighborList {
         self.valid = false;
     }
 
-    /// True when some particle has moved more than half the skin since the last build.
-    pub fn needs_rebuild(&self, p: &Particles) -> bool {
+    /// True when some particle, or some wall, has moved more than half the skin since the
+    /// last build (a particle and a wall then close by at most `skin`).
+    pub fn needs_rebuild(&self, p: &Particles, walls: &[Wall], t: f64) -> bool {
         if !self.valid || self.x_ref.len() != p.len() {
             return true;
         }
-        let lim2 = 0.25 * self.skin * self.skin;
+        let half = 0.5 * self.skin;
+        if walls.iter().any(|w| w.displacement_bound(self.t_build, t) > half) {
+            return true;
+        }
+        let lim2 = half * half;
         p.position.iter().zip(&self.x_ref).any(|(x, x0)| (*x - *x0).length_squared() > lim2)
     }
 
@@ -140,8 +192,8 @@ impl NeighborList {
             }
         }
         for wp in &self.wall_pairs {
-            if !wp.hist.is_empty() {
-                self.wall_carry.insert((p.id[wp.particle as usize], wp.wall), wp.hist);
+            if !wp.slots.is_empty() {
+                self.wall_carry.insert((p.id[wp.particle as usize], wp.wall), wp.slots);
             }
         }
     }
@@ -150,17 +202,18 @@ impl NeighborList {
     #[cfg(test)]
     pub fn rebuild(&mut self, p: &Particles, walls: &[Wall]) {
         self.stash_history(p);
-        self.build(p, walls);
+        self.build(p, walls, 0.0);
     }
 
     /// Builds the list from scratch, taking history from the maps filled by the last
     /// [`NeighborList::stash_history`].
-    pub fn build(&mut self, p: &Particles, walls: &[Wall]) {
+    pub fn build(&mut self, p: &Particles, walls: &[Wall], t: f64) {
         let n = p.len();
         self.start.clear();
         self.partner.clear();
         self.hist.clear();
         self.wall_pairs.clear();
+        self.mesh_cands.clear();
         self.start.push(0);
         if n > 0 {
             self.build_pairs(p);
@@ -170,15 +223,24 @@ impl NeighborList {
                 if p.fixed[i] {
                     continue;
                 }
-                let (d, _) = wall.distance(p.position[i]);
-                if d < p.radius[i] + self.skin + self.range {
-                    let hist = self.wall_carry.get(&(p.id[i], w as u32)).copied().unwrap_or_default();
-                    self.wall_pairs.push(WallPair { particle: i as u32, wall: w as u32, hist });
+                let reach = p.radius[i] + self.skin + self.range;
+                let first = self.mesh_cands.len();
+                let near = if wall.is_mesh() {
+                    wall.candidates(p.position[i], t, reach, &mut self.mesh_cands);
+                    self.mesh_cands.len() > first
+                } else {
+                    wall.distance(p.position[i], t, &[]) < reach
+                };
+                if near {
+                    let slots = self.wall_carry.get(&(p.id[i], w as u32)).copied().unwrap_or_default();
+                    let cands = (first as u32, self.mesh_cands.len() as u32);
+                    self.wall_pairs.push(WallPair { particle: i as u32, wall: w as u32, cands, slots });
                 }
             }
         }
         self.x_ref.clear();
         self.x_ref.extend_from_slice(&p.position);
+        self.t_build = t;
         self.valid = true;
         self.rebuilds += 1;
     }

@@ -11,9 +11,10 @@ use crate::insert::{NewParticle, Pour, Region};
 use crate::integrate;
 use crate::material::{Material, MaterialId, PairOverride, PairTable};
 use crate::neighbor::NeighborList;
+use crate::neighbor::WallSlots;
 use crate::particles::Particles;
 use crate::timestep::{critical_step, CriticalStep, SAFETY_FRACTION};
-use crate::wall::Wall;
+use crate::wall::{Wall, WallContact};
 
 /// Global settings of a simulation.
 #[derive(Debug, Clone, PartialEq)]
@@ -178,6 +179,8 @@ pub struct Simulation {
     step: u64,
     next_id: u64,
     wall_force: Vec<DVec3>,
+    wall_torque: Vec<DVec3>,
+    wall_buf: Vec<WallContact>,
     contact_count: usize,
     pair_contact_count: usize,
     max_overlap_ratio: f64,
@@ -231,6 +234,8 @@ impl Simulation {
             step: 0,
             next_id: 0,
             wall_force: Vec::new(),
+            wall_torque: Vec::new(),
+            wall_buf: Vec::new(),
             contact_count: 0,
             pair_contact_count: 0,
             max_overlap_ratio: 0.0,
@@ -300,6 +305,7 @@ impl Simulation {
         self.check_material("wall", w.material)?;
         self.walls.push(w);
         self.wall_force.push(DVec3::ZERO);
+        self.wall_torque.push(DVec3::ZERO);
         self.table = None;
         self.ready = false;
         Ok(self.walls.len() - 1)
@@ -350,6 +356,11 @@ impl Simulation {
     /// Force exerted by the particles on each wall at the last force evaluation (N).
     pub fn wall_forces(&self) -> &[DVec3] {
         &self.wall_force
+    }
+    /// Torque exerted by the particles on each wall about its centre of motion at the last
+    /// force evaluation (N m).
+    pub fn wall_torques(&self) -> &[DVec3] {
+        &self.wall_torque
     }
     /// Number of contacts (particle–particle and particle–wall) at the last force evaluation.
     pub fn contact_count(&self) -> usize {
@@ -499,7 +510,7 @@ impl Simulation {
                 self.lost += self.particles.retain(&keep) as u64;
             }
         }
-        self.neighbors.build(&self.particles, &self.walls);
+        self.neighbors.build(&self.particles, &self.walls, self.time);
         self.timers.neighbor += t0.elapsed();
     }
 
@@ -542,7 +553,7 @@ impl Simulation {
         if let Some(i) = bad_v.or(bad_x) {
             return self.fail(i, "position or velocity is not finite".into());
         }
-        if self.neighbors.needs_rebuild(&self.particles) {
+        if self.neighbors.needs_rebuild(&self.particles, &self.walls, self.time) {
             self.rebuild_neighbors();
         }
         self.compute_forces(true)?;
@@ -631,33 +642,48 @@ impl Simulation {
         for f in &mut self.wall_force {
             *f = DVec3::ZERO;
         }
+        for t in &mut self.wall_torque {
+            *t = DVec3::ZERO;
+        }
+        let time = self.time;
+        let mut buf = std::mem::take(&mut self.wall_buf);
         for wp in &mut nl.wall_pairs {
             let i = wp.particle as usize;
-            let (d, n) = self.walls[wp.wall as usize].distance(p.position[i]);
-            let overlap = p.radius[i] - d;
-            if overlap <= 0.0 && !wp.hist.bonded {
-                wp.hist = History::default();
-                continue;
+            let wall = &self.walls[wp.wall as usize];
+            let w_center = wall.motion.center + wall.motion.shift(time);
+            buf.clear();
+            let cands = &nl.mesh_cands[wp.cands.0 as usize..wp.cands.1 as usize];
+            wall.contacts(p.position[i], time, p.radius[i] + nl.range, cands, &mut buf);
+            let mut slots = WallSlots::default();
+            for wc in &buf {
+                let overlap = p.radius[i] - wc.distance;
+                let mut h = wp.slots.matching(wc.normal);
+                if overlap <= 0.0 && !h.bonded {
+                    continue;
+                }
+                let ratio = overlap / p.radius[i];
+                if ratio > worst.0 {
+                    worst = (ratio, i);
+                }
+                let (c, ai) = wall_input(p, i, wc, wall.angular_velocity(), overlap);
+                let cf = contact_force(table.wall(wp.wall as usize, p.material[i]), &c, &mut h, dt_hist);
+                if cf.broken {
+                    continue;
+                }
+                slots.push(wc.normal, h);
+                p.force[i] += cf.force;
+                p.torque[i] += cf.torque - ai * wc.normal.cross(cf.tangential);
+                // The wall feels −F at the contact point and the opposite rolling torque.
+                let w = wp.wall as usize;
+                self.wall_force[w] -= cf.force;
+                self.wall_torque[w] -= (wc.point - w_center).cross(cf.force) + cf.torque;
+                contacts += 1;
             }
-            let ratio = overlap / p.radius[i];
-            if ratio > worst.0 {
-                worst = (ratio, i);
+            if update_history {
+                wp.slots = slots;
             }
-            let (c, ai) = wall_input(p, i, n, overlap);
-            let props = table.wall(wp.wall as usize, p.material[i]);
-            let mut h = wp.hist;
-            let cf = contact_force(props, &c, &mut h, dt_hist);
-            if update_history || cf.broken {
-                wp.hist = h;
-            }
-            if cf.broken {
-                continue;
-            }
-            p.force[i] += cf.force;
-            p.torque[i] += cf.torque - ai * n.cross(cf.tangential);
-            self.wall_force[wp.wall as usize] -= cf.force;
-            contacts += 1;
         }
+        self.wall_buf = buf;
         for i in 0..p.len() {
             if p.fixed[i] {
                 p.force[i] = DVec3::ZERO;
@@ -724,12 +750,10 @@ impl Simulation {
                 e += elastic_energy(props, overlap, ri * rj / (ri + rj), &nl.hist[k]);
             }
         }
-        for wp in &nl.wall_pairs {
-            let i = wp.particle as usize;
-            let (d, _) = self.walls[wp.wall as usize].distance(p.position[i]);
-            let props = table.wall(wp.wall as usize, p.material[i]);
-            e += elastic_energy(props, p.radius[i] - d, p.radius[i], &wp.hist);
-        }
+        self.for_each_wall_contact(|i, w, wc, h| {
+            let props = table.wall(w, p.material[i]);
+            e += elastic_energy(props, p.radius[i] - wc.distance, p.radius[i], h);
+        });
         e
     }
 
@@ -770,29 +794,46 @@ impl Simulation {
                 }
             }
         }
-        for wp in &nl.wall_pairs {
-            let i = wp.particle as usize;
-            let (d, n) = self.walls[wp.wall as usize].distance(p.position[i]);
-            let overlap = p.radius[i] - d;
-            if overlap <= 0.0 && !wp.hist.bonded {
-                continue;
-            }
-            let (c, ai) = wall_input(p, i, n, overlap);
-            let mut h = wp.hist;
-            let cf = contact_force(table.wall(wp.wall as usize, p.material[i]), &c, &mut h, 0.0);
+        self.for_each_wall_contact(|i, w, wc, h| {
+            let overlap = p.radius[i] - wc.distance;
+            let (c, ai) = wall_input(p, i, wc, self.walls[w].angular_velocity(), overlap);
+            let mut h = *h;
+            let cf = contact_force(table.wall(w, p.material[i]), &c, &mut h, 0.0);
             if !cf.broken {
                 out.push(ContactInfo {
                     a: p.id[i],
-                    b: Body::Wall(wp.wall as usize),
-                    point: p.position[i] - ai * n,
-                    normal: n,
+                    b: Body::Wall(w),
+                    point: p.position[i] - ai * wc.normal,
+                    normal: wc.normal,
                     overlap,
                     normal_force: cf.normal,
                     tangential_force: cf.tangential,
                 });
             }
-        }
+        });
         out
+    }
+}
+
+impl Simulation {
+    /// Calls `f(particle index, wall index, contact, history)` for every current wall contact
+    /// (touching, or bonded across a gap), with its stored history; nothing is advanced.
+    fn for_each_wall_contact(&self, mut f: impl FnMut(usize, usize, &WallContact, &History)) {
+        let (p, nl) = (&self.particles, &self.neighbors);
+        let mut buf = Vec::new();
+        for wp in &nl.wall_pairs {
+            let i = wp.particle as usize;
+            let w = wp.wall as usize;
+            buf.clear();
+            let cands = &nl.mesh_cands[wp.cands.0 as usize..wp.cands.1 as usize];
+            self.walls[w].contacts(p.position[i], self.time, p.radius[i] + nl.range, cands, &mut buf);
+            for wc in &buf {
+                let h = wp.slots.matching(wc.normal);
+                if p.radius[i] - wc.distance > 0.0 || h.bonded {
+                    f(i, w, wc, &h);
+                }
+            }
+        }
     }
 }
 
@@ -817,11 +858,13 @@ fn pair_input(p: &Particles, i: usize, j: usize, n: DVec3, overlap: f64) -> (Con
     (c, ai, aj)
 }
 
-/// The contact input of particle i against a wall with normal `n` (towards i), and the lever arm.
+/// The contact input of particle i against the wall contact `wc` (a wall spinning at
+/// `wall_omega`), and the lever arm.
 #[inline]
-fn wall_input(p: &Particles, i: usize, n: DVec3, overlap: f64) -> (ContactInput, f64) {
+fn wall_input(p: &Particles, i: usize, wc: &WallContact, wall_omega: DVec3, overlap: f64) -> (ContactInput, f64) {
     let ri = p.radius[i];
     let ai = ri - 0.5 * overlap;
+    let n = wc.normal;
     let c = ContactInput {
         n,
         overlap,
@@ -829,8 +872,8 @@ fn wall_input(p: &Particles, i: usize, n: DVec3, overlap: f64) -> (ContactInput,
         r2: f64::INFINITY,
         r_eff: ri,
         m_eff: p.mass[i],
-        v_rel: p.velocity[i] - (ai * p.omega[i]).cross(n),
-        w_rel: p.omega[i],
+        v_rel: p.velocity[i] - (ai * p.omega[i]).cross(n) - wc.velocity,
+        w_rel: p.omega[i] - wall_omega,
         rolling_inertia: rolling_inertia(p, i, None),
     };
     (c, ai)

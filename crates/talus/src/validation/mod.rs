@@ -205,7 +205,7 @@ fn sphere_sphere_overlap(sim: &Simulation) -> f64 {
 
 fn sphere_wall_overlap(sim: &Simulation) -> f64 {
     let p = sim.particles();
-    p.radii()[0] - sim.walls()[0].distance(p.positions()[0]).0
+    p.radii()[0] - sim.walls()[0].distance(p.positions()[0], sim.time(), &[])
 }
 
 /// A simulation with one material and, when `wall`, a rigid floor z = 0 of the same material.

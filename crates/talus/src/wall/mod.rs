@@ -1,0 +1,514 @@
+//! Walls. A wall answers one question for a sphere centre: the closest point of its surface,
+//! the distance to it and the normal there (the MercuryDPM interface); the contact law does
+//! the rest, with the wall as the second body of infinite mass and radius.
+//!
+//! Shapes are defined in the wall's body frame; a [`WallMotion`] (translation, rotation about
+//! an axis, sinusoidal vibration, or all three) places that frame in the world at time t and
+//! gives the surface velocity that enters the contact's relative velocity.
+
+pub mod mesh;
+
+use std::sync::Arc;
+
+use glam::{DQuat, DVec3};
+
+use crate::error::{Result, TalusError};
+use crate::material::MaterialId;
+pub use mesh::TriMesh;
+
+/// The shape of a wall, in its body frame.
+#[derive(Debug, Clone, PartialEq)]
+pub enum WallShape {
+    /// An infinite plane through `point` with unit `normal` pointing into the region where the
+    /// particles live. Particles behind it are pushed out (it is a half-space).
+    Plane {
+        /// A point on the plane (m).
+        point: DVec3,
+        /// Unit normal towards the particles.
+        normal: DVec3,
+    },
+    /// A bounded plane: the rectangle `center ± a u ± b v` (v = normal × u), touched from
+    /// either side and at its edges.
+    Rect {
+        /// Centre (m).
+        center: DVec3,
+        /// Unit normal.
+        normal: DVec3,
+        /// Unit in-plane axis, perpendicular to `normal`.
+        u: DVec3,
+        /// Half-lengths along u and along normal × u (m).
+        half: [f64; 2],
+    },
+    /// A surface of revolution segment about the axis through `base` along unit `axis`:
+    /// radius `r0` at axial coordinate `h0` to `r1` at `h1` (h measured from `base`). Equal
+    /// radii make a cylinder, unequal ones a cone (a hopper section). `inside`: the particles
+    /// live inside it. Open at both ends: beyond [h0, h1] the closest point is the rim.
+    Revolution {
+        /// A point on the axis (m).
+        base: DVec3,
+        /// Unit axis.
+        axis: DVec3,
+        /// Radius at h0 (m).
+        r0: f64,
+        /// Axial coordinate of the first end (m).
+        h0: f64,
+        /// Radius at h1 (m).
+        r1: f64,
+        /// Axial coordinate of the second end (m), > h0.
+        h1: f64,
+        /// Particles inside.
+        inside: bool,
+    },
+    /// A triangle mesh (from an STL file), touched from either side.
+    Mesh(Arc<TriMesh>),
+}
+
+/// How a wall moves: x_world(t) = c + s(t) + R(t)(x_body − c), with c = `center`,
+/// s(t) = `velocity` t + `amplitude` sin(2π `frequency` t) `direction` and R(t) the rotation by
+/// `angular_velocity` t about c.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct WallMotion {
+    /// Translation velocity (m/s).
+    pub velocity: DVec3,
+    /// Angular velocity (rad/s); its direction is the axis.
+    pub angular_velocity: DVec3,
+    /// Centre of rotation in the body frame at t = 0 (m).
+    pub center: DVec3,
+    /// Vibration amplitude (m).
+    pub amplitude: f64,
+    /// Vibration frequency (Hz).
+    pub frequency: f64,
+    /// Unit vibration direction.
+    pub direction: DVec3,
+}
+
+impl WallMotion {
+    /// True when the wall never moves.
+    pub fn is_static(&self) -> bool {
+        self.velocity == DVec3::ZERO
+            && self.angular_velocity == DVec3::ZERO
+            && (self.amplitude == 0.0 || self.frequency == 0.0)
+    }
+
+    fn omega_t(&self) -> f64 {
+        2.0 * std::f64::consts::PI * self.frequency
+    }
+
+    /// Translation s(t) (m).
+    pub fn shift(&self, t: f64) -> DVec3 {
+        self.velocity * t + self.direction * (self.amplitude * (self.omega_t() * t).sin())
+    }
+
+    /// Translational velocity ṡ(t) (m/s).
+    pub fn shift_velocity(&self, t: f64) -> DVec3 {
+        self.velocity + self.direction * (self.amplitude * self.omega_t() * (self.omega_t() * t).cos())
+    }
+
+    /// Rotation R(t).
+    pub fn rotation(&self, t: f64) -> DQuat {
+        if self.angular_velocity == DVec3::ZERO {
+            DQuat::IDENTITY
+        } else {
+            DQuat::from_scaled_axis(self.angular_velocity * t)
+        }
+    }
+}
+
+/// One contact of a sphere with a wall, in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WallContact {
+    /// Signed distance from the sphere centre to the surface (negative: behind a half-space).
+    pub distance: f64,
+    /// Unit normal from the wall towards the sphere centre.
+    pub normal: DVec3,
+    /// Closest point of the surface (m).
+    pub point: DVec3,
+    /// Velocity of the surface at `point` (m/s).
+    pub velocity: DVec3,
+}
+
+/// A wall: a shape, its motion, a material and whether it is rigid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Wall {
+    /// Geometry, in the body frame.
+    pub shape: WallShape,
+    /// Motion of the body frame.
+    pub motion: WallMotion,
+    /// Wall material.
+    pub material: MaterialId,
+    /// A rigid wall does not deform: E* and G* come from the particle's material alone.
+    pub rigid: bool,
+}
+
+fn invalid(object: &str, field: &'static str, value: f64, problem: &str) -> TalusError {
+    TalusError::InvalidParameter { object: object.into(), field, value, problem: problem.into() }
+}
+
+fn unit(object: &str, field: &'static str, v: DVec3) -> Result<DVec3> {
+    let l = v.length();
+    if l.is_finite() && l > 0.0 {
+        Ok(v / l)
+    } else {
+        Err(invalid(object, field, l, "must be a finite, non-zero vector"))
+    }
+}
+
+fn finite(object: &str, field: &'static str, v: DVec3) -> Result<DVec3> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(invalid(object, field, f64::NAN, "every component must be finite"))
+    }
+}
+
+impl Wall {
+    fn new(shape: WallShape, material: MaterialId) -> Self {
+        Wall { shape, motion: WallMotion::default(), material, rigid: false }
+    }
+
+    /// An infinite plane; `normal` need not be unit length but must not be zero.
+    pub fn plane(point: DVec3, normal: DVec3, material: MaterialId) -> Result<Self> {
+        let normal = unit("plane wall", "normal", normal)?;
+        Ok(Wall::new(WallShape::Plane { point: finite("plane wall", "point", point)?, normal }, material))
+    }
+
+    /// A rectangle `center ± a u ± b (normal × u)` with half-lengths `half = [a, b]`.
+    pub fn rect(center: DVec3, normal: DVec3, u: DVec3, half: [f64; 2], material: MaterialId) -> Result<Self> {
+        let obj = "rect wall";
+        let normal = unit(obj, "normal", normal)?;
+        let u = unit(obj, "u", u - u.dot(normal) * normal)?;
+        for h in half {
+            crate::error::positive(obj, "half_size", h)?;
+        }
+        Ok(Wall::new(WallShape::Rect { center: finite(obj, "center", center)?, normal, u, half }, material))
+    }
+
+    /// A cylinder of `radius` about the axis through `base` along `axis`, from axial
+    /// coordinate `h0` to `h1` (use ±infinity for an infinite one).
+    pub fn cylinder(
+        base: DVec3,
+        axis: DVec3,
+        radius: f64,
+        h: [f64; 2],
+        inside: bool,
+        material: MaterialId,
+    ) -> Result<Self> {
+        Wall::revolution("cylinder wall", base, axis, [radius, radius], h, inside, material)
+    }
+
+    /// A cone section (a hopper): radius `r[0]` at axial coordinate `h[0]` to `r[1]` at `h[1]`.
+    pub fn cone(
+        base: DVec3,
+        axis: DVec3,
+        r: [f64; 2],
+        h: [f64; 2],
+        inside: bool,
+        material: MaterialId,
+    ) -> Result<Self> {
+        Wall::revolution("cone wall", base, axis, r, h, inside, material)
+    }
+
+    fn revolution(
+        obj: &str,
+        base: DVec3,
+        axis: DVec3,
+        r: [f64; 2],
+        h: [f64; 2],
+        inside: bool,
+        material: MaterialId,
+    ) -> Result<Self> {
+        let axis = unit(obj, "axis", axis)?;
+        for rr in r {
+            if !(rr.is_finite() && rr >= 0.0) {
+                return Err(invalid(obj, "radius", rr, "must be finite and >= 0"));
+            }
+        }
+        if r[0] == 0.0 && r[1] == 0.0 {
+            return Err(invalid(obj, "radius", 0.0, "at least one radius must be > 0"));
+        }
+        if h[0].is_nan() || h[1].is_nan() || h[1] <= h[0] {
+            return Err(invalid(obj, "height", h[1], "the second axial end must lie beyond the first"));
+        }
+        if (h[0].is_infinite() || h[1].is_infinite()) && r[0] != r[1] {
+            return Err(invalid(obj, "height", h[1], "a cone must have finite ends"));
+        }
+        let shape = WallShape::Revolution {
+            base: finite(obj, "base", base)?,
+            axis,
+            r0: r[0],
+            h0: h[0],
+            r1: r[1],
+            h1: h[1],
+            inside,
+        };
+        Ok(Wall::new(shape, material))
+    }
+
+    /// A triangle mesh wall.
+    pub fn mesh(mesh: TriMesh, material: MaterialId) -> Self {
+        Wall::new(WallShape::Mesh(Arc::new(mesh)), material)
+    }
+
+    /// The same wall, declared rigid.
+    pub fn rigid(mut self) -> Self {
+        self.rigid = true;
+        self
+    }
+
+    /// The same wall with a motion. An infinite plane may only rotate about its normal, and
+    /// an infinite cylinder only about its own axis (their shapes would sweep all space).
+    pub fn with_motion(mut self, m: WallMotion) -> Result<Self> {
+        let obj = "wall motion";
+        finite(obj, "velocity", m.velocity)?;
+        finite(obj, "angular_velocity", m.angular_velocity)?;
+        finite(obj, "center", m.center)?;
+        if !(m.amplitude.is_finite() && m.amplitude >= 0.0) {
+            return Err(invalid(obj, "amplitude", m.amplitude, "must be finite and >= 0"));
+        }
+        if !(m.frequency.is_finite() && m.frequency >= 0.0) {
+            return Err(invalid(obj, "frequency", m.frequency, "must be finite and >= 0"));
+        }
+        let mut m = m;
+        if m.amplitude > 0.0 {
+            m.direction = unit(obj, "direction", m.direction)?;
+        }
+        let w = m.angular_velocity;
+        if w != DVec3::ZERO {
+            let about_own_axis = |axis: DVec3, p: DVec3| {
+                w.cross(axis).length() <= 1e-12 * w.length()
+                    && (m.center - p).cross(axis).length() <= 1e-12 * (1.0 + p.length())
+            };
+            let ok = match &self.shape {
+                WallShape::Plane { normal, .. } => w.cross(*normal).length() <= 1e-12 * w.length(),
+                WallShape::Revolution { base, axis, h0, h1, .. } if h0.is_infinite() || h1.is_infinite() => {
+                    about_own_axis(*axis, *base)
+                }
+                _ => true,
+            };
+            if !ok {
+                return Err(invalid(
+                    obj,
+                    "angular_velocity",
+                    w.length(),
+                    "an unbounded wall can only rotate about its own normal or axis",
+                ));
+            }
+        }
+        self.motion = m;
+        Ok(self)
+    }
+
+    /// Largest displacement of any point of the wall that can matter between times `t0` and
+    /// `t1` (m): the translation plus the rotation swept at the shape's bounding radius about
+    /// the centre (zero for rotation of a surface of revolution about its own axis).
+    pub(crate) fn displacement_bound(&self, t0: f64, t1: f64) -> f64 {
+        if self.motion.is_static() {
+            return 0.0;
+        }
+        let m = &self.motion;
+        let shift = (m.shift(t1) - m.shift(t0)).length();
+        let w = m.angular_velocity.length();
+        if w == 0.0 {
+            return shift;
+        }
+        let radius = match &self.shape {
+            WallShape::Plane { .. } => 0.0,
+            WallShape::Rect { center, half, .. } => (*center - m.center).length() + half[0].hypot(half[1]),
+            WallShape::Revolution { base, axis, r0, h0, r1, h1, .. } => {
+                let on_axis = m.angular_velocity.cross(*axis).length() <= 1e-12 * w
+                    && (m.center - *base).cross(*axis).length() <= 1e-12 * (1.0 + base.length());
+                if on_axis {
+                    0.0
+                } else {
+                    (*base - m.center).length() + r0.max(*r1) + h0.abs().max(h1.abs())
+                }
+            }
+            WallShape::Mesh(mesh) => m.center.length() + mesh.bounding_radius,
+        };
+        shift + (w * (t1 - t0)).min(2.0) * radius
+    }
+
+    fn to_body(&self, x: DVec3, t: f64) -> (DVec3, DQuat) {
+        if self.motion.is_static() {
+            return (x, DQuat::IDENTITY);
+        }
+        let m = &self.motion;
+        let q = m.rotation(t);
+        (m.center + q.inverse() * (x - m.center - m.shift(t)), q)
+    }
+
+    fn surface_velocity(&self, point: DVec3, t: f64) -> DVec3 {
+        if self.motion.is_static() {
+            return DVec3::ZERO;
+        }
+        let m = &self.motion;
+        m.shift_velocity(t) + m.angular_velocity.cross(point - m.center - m.shift(t))
+    }
+
+    /// Angular velocity of the wall (rad/s).
+    pub fn angular_velocity(&self) -> DVec3 {
+        self.motion.angular_velocity
+    }
+
+    /// The contacts of a sphere centred at `x` at time `t`: for analytic shapes exactly one
+    /// (whatever the distance), for meshes every surface patch closer than `reach` among the
+    /// triangles `cands` (see [`TriMesh::contacts`]).
+    pub fn contacts(&self, x: DVec3, t: f64, reach: f64, cands: &[u32], out: &mut Vec<WallContact>) {
+        let (xb, q) = self.to_body(x, t);
+        let start = out.len();
+        let push = |d: f64, nb: DVec3, pb: DVec3, out: &mut Vec<WallContact>| {
+            out.push(WallContact { distance: d, normal: nb, point: pb, velocity: DVec3::ZERO });
+        };
+        match &self.shape {
+            WallShape::Plane { point, normal } => {
+                let d = (xb - *point).dot(*normal);
+                push(d, *normal, xb - d * *normal, out);
+            }
+            WallShape::Rect { center, normal, u, half } => {
+                let v = normal.cross(*u);
+                let r = xb - *center;
+                let (a, b) = (r.dot(*u).clamp(-half[0], half[0]), r.dot(v).clamp(-half[1], half[1]));
+                let p = *center + a * *u + b * v;
+                let d = (xb - p).length();
+                let n = if d > 1e-15 { (xb - p) / d } else { *normal };
+                push(d, n, p, out);
+            }
+            WallShape::Revolution { base, axis, r0, h0, r1, h1, inside } => {
+                let rel = xb - *base;
+                let h = rel.dot(*axis);
+                let radial = rel - h * *axis;
+                let rho = radial.length();
+                let e_r = if rho > 1e-15 { radial / rho } else { axis.any_orthonormal_vector() };
+                // Closest point of the generator segment (r0, h0)–(r1, h1) in the (ρ, h) plane.
+                let (ar, ah, br, bh) = (*r0, *h0, *r1, *h1);
+                let (gr, gh) = if ah.is_infinite() || bh.is_infinite() { (0.0, 1.0) } else { (br - ar, bh - ah) };
+                let s = if ah.is_infinite() || bh.is_infinite() {
+                    h.clamp(ah, bh)
+                } else {
+                    let len2 = gr * gr + gh * gh;
+                    let t = (((rho - ar) * gr + (h - ah) * gh) / len2).clamp(0.0, 1.0);
+                    ah + t * gh
+                };
+                let cr = if ah.is_infinite() || bh.is_infinite() { ar } else { ar + (s - ah) / gh * gr };
+                let (dr, dh) = (rho - cr, h - s);
+                let dist = dr.hypot(dh);
+                // Inward normal of the generator (towards the axis for an inner wall).
+                let (nr, nh) = {
+                    let l = gr.hypot(gh);
+                    let (pr, ph) = (gh / l, -gr / l); // outward (increasing ρ) perpendicular
+                    if *inside {
+                        (-pr, -ph)
+                    } else {
+                        (pr, ph)
+                    }
+                };
+                let side = dr * nr + dh * nh;
+                let (n2r, n2h) = if dist > 1e-15 { (dr / dist, dh / dist) } else { (nr, nh) };
+                // Past the surface (the centre on the wrong side): push back towards the inside.
+                let (n2r, n2h, d) = if side < 0.0 { (-n2r, -n2h, -dist) } else { (n2r, n2h, dist) };
+                let n = n2r * e_r + n2h * *axis;
+                let p = *base + s * *axis + cr * e_r;
+                push(d, n, p, out);
+            }
+            WallShape::Mesh(mesh) => {
+                let mut found = Vec::new();
+                mesh.contacts(xb, reach, cands, &mut found);
+                for c in found {
+                    push(c.distance, c.normal, c.point, out);
+                }
+            }
+        }
+        if !self.motion.is_static() {
+            let m = self.motion;
+            for c in &mut out[start..] {
+                c.normal = q * c.normal;
+                c.point = m.center + m.shift(t) + q * (c.point - m.center);
+                c.velocity = self.surface_velocity(c.point, t);
+            }
+        }
+    }
+
+    /// Mesh triangles that may come within `reach` of `x` at time `t` (empty for other shapes).
+    pub(crate) fn candidates(&self, x: DVec3, t: f64, reach: f64, out: &mut Vec<u32>) {
+        if let WallShape::Mesh(mesh) = &self.shape {
+            let (xb, _) = self.to_body(x, t);
+            mesh.candidates(xb, reach, out);
+        }
+    }
+
+    /// True for a mesh wall.
+    pub fn is_mesh(&self) -> bool {
+        matches!(self.shape, WallShape::Mesh(_))
+    }
+
+    /// Signed distance from `x` to the nearest point of the surface at time `t` (analytic
+    /// shapes; for a mesh, the nearest of the given candidates, infinity without any).
+    pub fn distance(&self, x: DVec3, t: f64, cands: &[u32]) -> f64 {
+        let mut out = Vec::new();
+        self.contacts(x, t, f64::INFINITY, cands, &mut out);
+        out.iter().map(|c| c.distance).fold(f64::INFINITY, f64::min)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn one(w: &Wall, x: DVec3, t: f64) -> WallContact {
+        let mut v = Vec::new();
+        w.contacts(x, t, 1.0, &[], &mut v);
+        v[0]
+    }
+
+    #[test]
+    fn cylinder_inside_and_outside() {
+        let m = MaterialId(0);
+        let c = Wall::cylinder(DVec3::ZERO, DVec3::Z, 1.0, [f64::NEG_INFINITY, f64::INFINITY], true, m).unwrap();
+        let k = one(&c, DVec3::new(0.8, 0.0, 5.0), 0.0);
+        assert!((k.distance - 0.2).abs() < 1e-12 && (k.normal + DVec3::X).length() < 1e-12);
+        let k = one(&c, DVec3::new(1.1, 0.0, 0.0), 0.0);
+        assert!((k.distance + 0.1).abs() < 1e-12 && (k.normal + DVec3::X).length() < 1e-12, "behind the wall: {k:?}");
+        let o = Wall::cylinder(DVec3::ZERO, DVec3::Z, 1.0, [0.0, 2.0], false, m).unwrap();
+        let k = one(&o, DVec3::new(0.0, 1.5, 1.0), 0.0);
+        assert!((k.distance - 0.5).abs() < 1e-12 && (k.normal - DVec3::Y).length() < 1e-12);
+    }
+
+    #[test]
+    fn cone_distance_is_perpendicular_to_its_generator() {
+        // A 45° hopper: radius 1 at h = 1 down to 0 at h = 0 (apex at the origin).
+        let w = Wall::cone(DVec3::ZERO, DVec3::Z, [0.0, 1.0], [0.0, 1.0], true, MaterialId(0)).unwrap();
+        let k = one(&w, DVec3::new(0.0, 0.0, 0.5), 0.0);
+        assert!((k.distance - 0.5 / 2f64.sqrt()).abs() < 1e-12, "{k:?}");
+        let n = DVec3::new(-1.0, 0.0, 1.0).normalize();
+        let k = one(&w, DVec3::new(0.2, 0.0, 0.5), 0.0);
+        assert!((k.normal - n).length() < 1e-12, "{k:?}");
+    }
+
+    #[test]
+    fn moving_plane_reports_its_surface_velocity() {
+        let motion = WallMotion { amplitude: 0.01, frequency: 5.0, direction: DVec3::Z, ..Default::default() };
+        let w = Wall::plane(DVec3::ZERO, DVec3::Z, MaterialId(0)).unwrap().with_motion(motion).unwrap();
+        let t = 0.01;
+        let k = one(&w, DVec3::new(0.0, 0.0, 0.1), t);
+        let z = 0.01 * (2.0 * std::f64::consts::PI * 5.0 * t).sin();
+        assert!((k.distance - (0.1 - z)).abs() < 1e-15);
+        let vz = 0.01 * 2.0 * std::f64::consts::PI * 5.0 * (2.0 * std::f64::consts::PI * 5.0 * t).cos();
+        assert!((k.velocity.z - vz).abs() < 1e-12);
+        // Rotation of an infinite plane about an in-plane axis is refused.
+        let spin = WallMotion { angular_velocity: DVec3::X, ..Default::default() };
+        assert!(Wall::plane(DVec3::ZERO, DVec3::Z, MaterialId(0)).unwrap().with_motion(spin).is_err());
+    }
+
+    #[test]
+    fn rotating_drum_surface_moves_tangentially() {
+        let motion = WallMotion { angular_velocity: DVec3::Y * 2.0, ..Default::default() };
+        let w = Wall::cylinder(DVec3::ZERO, DVec3::Y, 0.1, [f64::NEG_INFINITY, f64::INFINITY], true, MaterialId(0))
+            .unwrap()
+            .with_motion(motion)
+            .unwrap();
+        let k = one(&w, DVec3::new(0.0, 0.0, -0.09), 0.3);
+        assert!((k.distance - 0.01).abs() < 1e-12);
+        assert!((k.velocity - DVec3::new(-0.2, 0.0, 0.0)).length() < 1e-12, "{:?}", k.velocity);
+        assert_eq!(w.displacement_bound(0.0, 1.0), 0.0);
+    }
+}
