@@ -16,6 +16,7 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
+use crate::boundary::Periodic;
 use crate::contact::History;
 use crate::particles::Particles;
 use crate::wall::Wall;
@@ -87,6 +88,8 @@ pub(crate) struct NeighborList {
     pub mesh_cands: Vec<u32>,
     /// Simulated time of the last build (s), for moving walls.
     pub t_build: f64,
+    /// Periodic axes of the domain.
+    pub periodic: Periodic,
     /// Number of builds so far.
     pub rebuilds: u64,
     x_ref: Vec<DVec3>,
@@ -98,16 +101,18 @@ pub(crate) struct NeighborList {
     wall_carry: HashMap<(u64, u32), WallSlots>,
 }
 
-/// Cell grid geometry.
+/// Cell grid geometry: cells of at least the requested size; along periodic axes they tile
+/// the box exactly and neighbouring cells wrap around.
 #[derive(Debug, Clone, Copy)]
 struct Grid {
     origin: DVec3,
-    inv_cell: f64,
+    inv_cell: DVec3,
     dims: [usize; 3],
+    periodic: [bool; 3],
 }
 
 impl Grid {
-    fn new(p: &Particles, cell_min: f64) -> Grid {
+    fn new(p: &Particles, cell_min: f64, per: &Periodic) -> Grid {
         let n = p.len();
         let mut lo = DVec3::splat(f64::INFINITY);
         let mut hi = DVec3::splat(f64::NEG_INFINITY);
@@ -115,16 +120,31 @@ impl Grid {
             lo = lo.min(*x);
             hi = hi.max(*x);
         }
+        for k in 0..3 {
+            if per.axes[k] {
+                lo[k] = per.min[k];
+                hi[k] = per.min[k] + per.len[k];
+            }
+        }
         let extent = (hi - lo).max(DVec3::ZERO);
         // Cap the number of cells near 8 per particle, so that one stray grain far away
         // cannot make the grid huge: widen the cells instead.
         let limit = (8 * n + 1000) as f64;
         let mut cell = cell_min;
         loop {
-            let d = (extent / cell).floor() + DVec3::ONE;
-            if d.x * d.y * d.z <= limit {
-                let dims = [d.x as usize, d.y as usize, d.z as usize];
-                return Grid { origin: lo, inv_cell: 1.0 / cell, dims };
+            let mut d = [0usize; 3];
+            let mut inv = DVec3::ZERO;
+            for k in 0..3 {
+                if per.axes[k] {
+                    d[k] = ((extent[k] / cell).floor() as usize).max(1);
+                    inv[k] = d[k] as f64 / extent[k];
+                } else {
+                    d[k] = (extent[k] / cell).floor() as usize + 1;
+                    inv[k] = 1.0 / cell;
+                }
+            }
+            if (d[0] * d[1] * d[2]) as f64 <= limit {
+                return Grid { origin: lo, inv_cell: inv, dims: d, periodic: per.axes };
             }
             cell *= 1.5;
         }
@@ -134,15 +154,41 @@ impl Grid {
     fn coords(&self, x: DVec3) -> [usize; 3] {
         let c = (x - self.origin) * self.inv_cell;
         [
-            (c.x as usize).min(self.dims[0] - 1),
-            (c.y as usize).min(self.dims[1] - 1),
-            (c.z as usize).min(self.dims[2] - 1),
+            (c.x.max(0.0) as usize).min(self.dims[0] - 1),
+            (c.y.max(0.0) as usize).min(self.dims[1] - 1),
+            (c.z.max(0.0) as usize).min(self.dims[2] - 1),
         ]
     }
 
     #[inline]
     fn linear(&self, c: [usize; 3]) -> usize {
         c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])
+    }
+
+    /// The cells next to `c` along axis `k` (itself included), each once.
+    #[inline]
+    fn around(&self, c: usize, k: usize) -> ([usize; 3], usize) {
+        let d = self.dims[k];
+        let mut out = [c; 3];
+        let mut n = 1;
+        let mut add = |v: usize, out: &mut [usize; 3]| {
+            if !out[..n].contains(&v) {
+                out[n] = v;
+                n += 1;
+            }
+        };
+        if self.periodic[k] {
+            add((c + d - 1) % d, &mut out);
+            add((c + 1) % d, &mut out);
+        } else {
+            if c > 0 {
+                add(c - 1, &mut out);
+            }
+            if c + 1 < d {
+                add(c + 1, &mut out);
+            }
+        }
+        (out, n)
     }
 }
 
@@ -247,7 +293,7 @@ impl NeighborList {
 
     fn build_pairs(&mut self, p: &Particles) {
         let n = p.len();
-        let grid = Grid::new(p, 2.0 * p.max_radius() + self.skin + self.range);
+        let grid = Grid::new(p, 2.0 * p.max_radius() + self.skin + self.range, &self.periodic);
         let ncell = grid.dims[0] * grid.dims[1] * grid.dims[2];
         // Counting sort of particle indices by cell.
         self.cell_of.clear();
@@ -269,13 +315,15 @@ impl NeighborList {
         }
         let skin = self.skin + self.range;
         let with_carry = !self.carry.is_empty();
+        let per = self.periodic;
         for i in 0..n {
             let xi = p.position[i];
             let ri = p.radius[i];
             let c = grid.coords(xi);
-            for cz in c[2].saturating_sub(1)..=(c[2] + 1).min(grid.dims[2] - 1) {
-                for cy in c[1].saturating_sub(1)..=(c[1] + 1).min(grid.dims[1] - 1) {
-                    for cx in c[0].saturating_sub(1)..=(c[0] + 1).min(grid.dims[0] - 1) {
+            let ((zs, nz), (ys, ny), (xs, nx)) = (grid.around(c[2], 2), grid.around(c[1], 1), grid.around(c[0], 0));
+            for &cz in &zs[..nz] {
+                for &cy in &ys[..ny] {
+                    for &cx in &xs[..nx] {
                         let cell = grid.linear([cx, cy, cz]);
                         let (a, b) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
                         for &j in &self.cell_items[a..b] {
@@ -284,7 +332,7 @@ impl NeighborList {
                                 continue;
                             }
                             let cut = ri + p.radius[j] + skin;
-                            if (xi - p.position[j]).length_squared() < cut * cut {
+                            if per.image(xi - p.position[j]).length_squared() < cut * cut {
                                 self.partner.push(j as u32);
                                 let h = if with_carry {
                                     let (ii, jj) = (p.id[i], p.id[j]);

@@ -5,6 +5,7 @@ use std::time::{Duration, Instant};
 
 use glam::DVec3;
 
+use crate::boundary::Periodic;
 use crate::contact::{contact_force, elastic_energy, ContactInput, ContactLaw, History, PairProps};
 use crate::error::{positive, Result, TalusError};
 use crate::insert::{NewParticle, Pour, Region};
@@ -32,6 +33,9 @@ pub struct SimConfig {
     /// Particles whose centre leaves this box are removed (and counted) at the next
     /// neighbour-list build; `None` keeps every particle.
     pub domain: Option<Region>,
+    /// Periodic axes (x, y, z) of the domain, which is then required: positions wrap around
+    /// and particles interact across the faces.
+    pub periodic: [bool; 3],
     /// An overlap above this fraction of the smaller radius is reported as a blow-up
     /// (`f64::INFINITY` switches the check off).
     pub max_overlap_fraction: f64,
@@ -49,6 +53,7 @@ impl SimConfig {
             allow_unstable_dt: false,
             max_overlap_fraction: 0.3,
             domain: None,
+            periodic: [false; 3],
         }
     }
     /// Sets gravity.
@@ -188,6 +193,8 @@ pub struct Simulation {
     failed: Option<TalusError>,
     pours: Vec<Pour>,
     lost: u64,
+    outlets: Vec<Region>,
+    removed: Vec<(u64, f64)>,
 }
 
 impl Simulation {
@@ -243,6 +250,8 @@ impl Simulation {
             failed: None,
             pours: Vec::new(),
             lost: 0,
+            outlets: Vec::new(),
+            removed: Vec::new(),
         })
     }
 
@@ -426,6 +435,31 @@ impl Simulation {
         Ok(critical_step(&r_min, &m_min, &self.materials, table, self.walls.len()))
     }
 
+    /// The periodic box, checked: each periodic length must exceed twice the interaction
+    /// cut-off so that the nearest image is the only one that can touch.
+    fn periodic_box(&self, r_max: f64) -> Result<Periodic> {
+        let axes = self.config.periodic;
+        if !axes.iter().any(|a| *a) {
+            return Ok(Periodic::default());
+        }
+        let d = self.config.domain.ok_or_else(|| TalusError::Setup("periodic boundaries need a domain".into()))?;
+        let len = d.max - d.min;
+        let cut = 2.0 * r_max + self.neighbors.skin + self.neighbors.range;
+        for k in 0..3 {
+            if axes[k] && len[k] <= 2.0 * cut {
+                return Err(TalusError::InvalidParameter {
+                    object: "domain".into(),
+                    field: "periodic",
+                    value: len[k],
+                    problem: format!(
+                        "a periodic length must exceed twice the interaction cut-off (2 r_max + skin + range = {cut:.4e} m)"
+                    ),
+                });
+            }
+        }
+        Ok(Periodic { min: d.min, len, axes })
+    }
+
     /// Changes the time step (s); checked against the critical step at the next step.
     pub fn set_dt(&mut self, dt: f64) -> Result<()> {
         positive("simulation", "dt", dt)?;
@@ -466,6 +500,53 @@ impl Simulation {
         self.lost
     }
 
+    /// Adds an outlet: particles whose centre enters `region` are removed (at the next
+    /// neighbour-list build) and their mass counted. Returns its index.
+    pub fn add_outlet(&mut self, region: Region) -> Result<usize> {
+        region.validate("outlet")?;
+        self.outlets.push(region);
+        self.removed.push((0, 0.0));
+        Ok(self.outlets.len() - 1)
+    }
+
+    /// Particles and mass (kg) removed by each outlet so far.
+    pub fn outlet_removed(&self) -> &[(u64, f64)] {
+        &self.removed
+    }
+
+    /// Drops particles that left the domain (along its non-periodic axes) or entered an
+    /// outlet. Called between stashing the history and building the list.
+    fn remove_escaped(&mut self) {
+        let per = self.neighbors.periodic.axes;
+        let p = &self.particles;
+        let mut keep = vec![true; p.len()];
+        let mut any = false;
+        for i in 0..p.len() {
+            let x = p.position[i];
+            if let Some(d) = &self.config.domain {
+                let inside = (0..3).all(|k| per[k] || (x[k] >= d.min[k] && x[k] <= d.max[k]));
+                if !inside {
+                    keep[i] = false;
+                    any = true;
+                    self.lost += 1;
+                    continue;
+                }
+            }
+            for (o, r) in self.outlets.iter().enumerate() {
+                if x.cmpge(r.min).all() && x.cmple(r.max).all() {
+                    keep[i] = false;
+                    any = true;
+                    self.removed[o].0 += 1;
+                    self.removed[o].1 += p.mass[i];
+                    break;
+                }
+            }
+        }
+        if any {
+            self.particles.retain(&keep);
+        }
+    }
+
     /// Builds the pair table, checks the time step and evaluates the initial forces. Called
     /// by the first [`Simulation::step`] (and again after particles or walls are added); call
     /// it directly to inspect contacts or the time-step check before stepping.
@@ -493,6 +574,7 @@ impl Simulation {
             self.neighbors.skin = self.config.skin.unwrap_or(0.25 * r_max);
         }
         self.neighbors.range = self.table.as_ref().expect("table built").max_reach(r_max);
+        self.neighbors.periodic = self.periodic_box(r_max)?;
         self.neighbors.invalidate();
         self.rebuild_neighbors();
         // Initial forces: like LAMMPS's setup, evaluate without advancing the history.
@@ -504,11 +586,14 @@ impl Simulation {
     fn rebuild_neighbors(&mut self) {
         let t0 = Instant::now();
         self.neighbors.stash_history(&self.particles);
-        if let Some(domain) = self.config.domain {
-            let keep: Vec<bool> = self.particles.position.iter().map(|x| domain_contains(&domain, *x)).collect();
-            if keep.iter().any(|k| !k) {
-                self.lost += self.particles.retain(&keep) as u64;
+        let per = self.neighbors.periodic;
+        if per.any() {
+            for x in &mut self.particles.position {
+                *x = per.wrap(*x);
             }
+        }
+        if self.config.domain.is_some() || !self.outlets.is_empty() {
+            self.remove_escaped();
         }
         self.neighbors.build(&self.particles, &self.walls, self.time);
         self.timers.neighbor += t0.elapsed();
@@ -602,7 +687,7 @@ impl Simulation {
             let (a, b) = (nl.start[i] as usize, nl.start[i + 1] as usize);
             for k in a..b {
                 let j = nl.partner[k] as usize;
-                let d = p.position[i] - p.position[j];
+                let d = nl.periodic.image(p.position[i] - p.position[j]);
                 let rs = p.radius[i] + p.radius[j];
                 let dist2 = d.length_squared();
                 let hist = &mut nl.hist[k];
@@ -745,7 +830,7 @@ impl Simulation {
             for k in nl.start[i] as usize..nl.start[i + 1] as usize {
                 let j = nl.partner[k] as usize;
                 let (ri, rj) = (p.radius[i], p.radius[j]);
-                let overlap = ri + rj - (p.position[i] - p.position[j]).length();
+                let overlap = ri + rj - nl.periodic.image(p.position[i] - p.position[j]).length();
                 let props = table.particle(p.material[i], p.material[j]);
                 e += elastic_energy(props, overlap, ri * rj / (ri + rj), &nl.hist[k]);
             }
@@ -771,7 +856,7 @@ impl Simulation {
         for i in 0..p.len() {
             for k in nl.start[i] as usize..nl.start[i + 1] as usize {
                 let j = nl.partner[k] as usize;
-                let d = p.position[i] - p.position[j];
+                let d = nl.periodic.image(p.position[i] - p.position[j]);
                 let dist = d.length();
                 let overlap = p.radius[i] + p.radius[j] - dist;
                 if overlap <= 0.0 && !nl.hist[k].bonded {
@@ -896,10 +981,6 @@ fn rolling_inertia(p: &Particles, i: usize, j: Option<usize>) -> f64 {
     } else {
         f64::INFINITY
     }
-}
-
-fn domain_contains(d: &Region, x: DVec3) -> bool {
-    x.cmpge(d.min).all() && x.cmple(d.max).all()
 }
 
 /// m* = m₁m₂/(m₁+m₂); against a fixed body, the moving body's own mass (as LAMMPS

@@ -1,0 +1,62 @@
+//! Periodic boundaries: the minimum-image convention (Allen & Tildesley 2017, §1.6.2) along
+//! the periodic axes of the domain.
+
+use glam::DVec3;
+
+/// Which axes of the box [min, min + len] are periodic.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Periodic {
+    /// Lower corner of the box (m).
+    pub min: DVec3,
+    /// Edge lengths of the box (m).
+    pub len: DVec3,
+    /// Periodic along x, y, z.
+    pub axes: [bool; 3],
+}
+
+impl Periodic {
+    /// True when some axis is periodic.
+    #[inline]
+    pub fn any(&self) -> bool {
+        self.axes[0] || self.axes[1] || self.axes[2]
+    }
+
+    /// The shortest image of the separation `d`.
+    #[inline]
+    pub fn image(&self, d: DVec3) -> DVec3 {
+        if !self.any() {
+            return d;
+        }
+        let mut d = d;
+        for k in 0..3 {
+            if self.axes[k] {
+                d[k] -= self.len[k] * (d[k] / self.len[k]).round();
+            }
+        }
+        d
+    }
+
+    /// `x` moved into the box along the periodic axes.
+    #[inline]
+    pub fn wrap(&self, x: DVec3) -> DVec3 {
+        let mut x = x;
+        for k in 0..3 {
+            if self.axes[k] {
+                x[k] = self.min[k] + (x[k] - self.min[k]).rem_euclid(self.len[k]);
+            }
+        }
+        x
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn image_and_wrap() {
+        let p = Periodic { min: DVec3::ZERO, len: DVec3::new(10.0, 10.0, 10.0), axes: [true, false, true] };
+        assert_eq!(p.image(DVec3::new(9.0, 9.0, -6.0)), DVec3::new(-1.0, 9.0, 4.0));
+        assert_eq!(p.wrap(DVec3::new(10.5, 12.0, -0.5)), DVec3::new(0.5, 12.0, 9.5));
+    }
+}
