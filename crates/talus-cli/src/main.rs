@@ -223,6 +223,29 @@ fn cmd_check(path: Option<&Path>) -> ExitCode {
         }
     }
     println!("Walls: {}", sim.walls().len());
+    for (k, w) in sim.walls().iter().enumerate() {
+        let kind = match &w.shape {
+            talus::WallShape::Plane { .. } => "plane".to_string(),
+            talus::WallShape::Rect { .. } => "rectangle".to_string(),
+            talus::WallShape::Revolution { r0, r1, inside, .. } => {
+                format!(
+                    "{} {}",
+                    if r0 == r1 { "cylinder" } else { "cone" },
+                    if *inside { "(inside)" } else { "(outside)" }
+                )
+            }
+            talus::WallShape::Mesh(m) => format!("mesh of {} triangles", m.triangles.len()),
+        };
+        let moving = if w.motion.is_static() { "" } else { ", moving" };
+        println!(
+            "  wall[{k}]: {kind}, material '{}'{}{moving}",
+            sim.materials()[w.material.0 as usize].name,
+            if w.rigid { ", rigid" } else { "" }
+        );
+    }
+    if !sim.outlet_removed().is_empty() {
+        println!("Outlets: {}", sim.outlet_removed().len());
+    }
     match &built.critical {
         Some(c) => println!("Time step: critical {:.4e} s, set by {}", c.dt, c.limiter),
         None => println!("Time step: no particles, no critical step"),

@@ -155,8 +155,9 @@ pub fn contacts_vtu(sim: &Simulation) -> Vec<u8> {
     let mut cells = Vec::with_capacity(contacts.len());
     for (k, c) in contacts.iter().enumerate() {
         let a = p.positions()[index_of[&c.a]];
+        // The other centre as seen from `a` (its nearest periodic image).
         let b = match c.b {
-            Body::Particle(id) => p.positions()[index_of[&id]],
+            Body::Particle(id) => a - c.normal * (p.radii()[index_of[&c.a]] + p.radii()[index_of[&id]] - c.overlap),
             Body::Wall(_) => c.point,
         };
         points.extend_from_slice(&a.to_array());
@@ -241,22 +242,26 @@ impl FrameWriter {
 pub struct Series {
     out: BufWriter<File>,
     walls: usize,
+    outlets: usize,
 }
 
 impl Series {
     /// Creates `path` with its header.
-    pub fn create(path: &Path, walls: usize) -> io::Result<Self> {
+    pub fn create(path: &Path, walls: usize, outlets: usize) -> io::Result<Self> {
         let mut out = BufWriter::new(File::create(path)?);
         write!(
             out,
             "time,step,particles,kinetic_translational,kinetic_rotational,potential_gravity,elastic,contacts,coordination,max_overlap_ratio,lost"
         )?;
         for w in 0..walls {
-            write!(out, ",wall{w}_fx,wall{w}_fy,wall{w}_fz")?;
+            write!(out, ",wall{w}_fx,wall{w}_fy,wall{w}_fz,wall{w}_tx,wall{w}_ty,wall{w}_tz")?;
+        }
+        for o in 0..outlets {
+            write!(out, ",outlet{o}_count,outlet{o}_mass")?;
         }
         writeln!(out)?;
         out.flush()?;
-        Ok(Series { out, walls })
+        Ok(Series { out, walls, outlets })
     }
 
     /// Appends the current state.
@@ -278,8 +283,12 @@ impl Series {
             sim.lost_particles()
         )?;
         for w in 0..self.walls {
-            let f = sim.wall_forces()[w];
-            write!(self.out, ",{:.9e},{:.9e},{:.9e}", f.x, f.y, f.z)?;
+            let (f, t) = (sim.wall_forces()[w], sim.wall_torques()[w]);
+            write!(self.out, ",{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e}", f.x, f.y, f.z, t.x, t.y, t.z)?;
+        }
+        for o in 0..self.outlets {
+            let (n, kg) = sim.outlet_removed()[o];
+            write!(self.out, ",{n},{kg:.9e}")?;
         }
         writeln!(self.out)?;
         self.out.flush()

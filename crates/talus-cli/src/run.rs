@@ -101,7 +101,8 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
 
     sim.setup().context("the simulation cannot start")?;
     let mut frames = FrameWriter::new(out, scenario.output.contacts);
-    let mut series = Series::create(&out.join("series.csv"), sim.walls().len()).context("cannot create series.csv")?;
+    let mut series = Series::create(&out.join("series.csv"), sim.walls().len(), sim.outlet_removed().len())
+        .context("cannot create series.csv")?;
     let mut output_time = Duration::ZERO;
     let t_out = Instant::now();
     if scenario.output.vtk {

@@ -180,6 +180,9 @@ pub struct Scenario {
     pub inserts: Vec<InsertDef>,
     /// Time stepping.
     pub run: RunDef,
+    /// Outlets.
+    #[serde(default, rename = "outlet")]
+    pub outlets: Vec<OutletDef>,
     /// Outputs.
     #[serde(default)]
     pub output: OutputDef,
@@ -193,6 +196,9 @@ pub struct DomainDef {
     pub min: [f64; 3],
     /// Upper corner (m).
     pub max: [f64; 3],
+    /// Periodic along x, y, z.
+    #[serde(default)]
+    pub periodic: [bool; 3],
 }
 
 /// `[[material]]`.
@@ -459,7 +465,129 @@ pub enum WallDef {
         /// Rigid wall.
         #[serde(default)]
         rigid: bool,
+        /// Motion.
+        #[serde(default)]
+        motion: Option<MotionDef>,
     },
+    /// A rectangle.
+    Rect {
+        /// Centre (m).
+        center: [f64; 3],
+        /// Normal.
+        normal: [f64; 3],
+        /// In-plane axis.
+        u: [f64; 3],
+        /// Half-lengths along u and normal × u (m).
+        half_size: [f64; 2],
+        /// Material name.
+        material: String,
+        /// Rigid wall.
+        #[serde(default)]
+        rigid: bool,
+        /// Motion.
+        #[serde(default)]
+        motion: Option<MotionDef>,
+    },
+    /// A cylinder.
+    Cylinder {
+        /// A point on the axis (m).
+        axis_point: [f64; 3],
+        /// Axis direction.
+        axis: [f64; 3],
+        /// Radius (m).
+        radius: f64,
+        /// Axial extent [h0, h1] from `axis_point` (m); infinite when absent.
+        #[serde(default)]
+        height: Option<[f64; 2]>,
+        /// Particles inside (default true).
+        #[serde(default = "yes")]
+        inside: bool,
+        /// Material name.
+        material: String,
+        /// Rigid wall.
+        #[serde(default)]
+        rigid: bool,
+        /// Motion.
+        #[serde(default)]
+        motion: Option<MotionDef>,
+    },
+    /// A cone section.
+    Cone {
+        /// A point on the axis (m).
+        axis_point: [f64; 3],
+        /// Axis direction.
+        axis: [f64; 3],
+        /// Radii at the two ends (m).
+        radius: [f64; 2],
+        /// Axial coordinates of the two ends (m).
+        height: [f64; 2],
+        /// Particles inside (default true).
+        #[serde(default = "yes")]
+        inside: bool,
+        /// Material name.
+        material: String,
+        /// Rigid wall.
+        #[serde(default)]
+        rigid: bool,
+        /// Motion.
+        #[serde(default)]
+        motion: Option<MotionDef>,
+    },
+    /// A triangle mesh from an STL file.
+    Mesh {
+        /// STL file, relative to the scenario file.
+        file: String,
+        /// Factor applied to the file's coordinates (e.g. 0.001 for millimetres).
+        #[serde(default = "one")]
+        scale: f64,
+        /// Offset added after scaling (m).
+        #[serde(default)]
+        offset: Option<[f64; 3]>,
+        /// Material name.
+        material: String,
+        /// Rigid wall.
+        #[serde(default)]
+        rigid: bool,
+        /// Motion.
+        #[serde(default)]
+        motion: Option<MotionDef>,
+    },
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// `motion = { ... }` of a wall.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionDef {
+    /// Translation velocity (m/s).
+    #[serde(default)]
+    pub velocity: Option<[f64; 3]>,
+    /// Angular velocity (rad/s), about `center`.
+    #[serde(default)]
+    pub angular_velocity: Option<[f64; 3]>,
+    /// Centre of rotation (m).
+    #[serde(default)]
+    pub center: Option<[f64; 3]>,
+    /// Vibration amplitude (m).
+    #[serde(default)]
+    pub amplitude: Option<f64>,
+    /// Vibration frequency (Hz).
+    #[serde(default)]
+    pub frequency: Option<f64>,
+    /// Vibration direction.
+    #[serde(default)]
+    pub direction: Option<[f64; 3]>,
+}
+
+/// `[[outlet]]`: a region that removes particles.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutletDef {
+    /// The region.
+    pub region: RegionDef,
 }
 
 /// An axis-aligned box, `{ min = [...], max = [...] }`.
@@ -969,6 +1097,7 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
     let gravity = finite3(&src, "run.gravity", scn.run.gravity)?;
     let mut cfg = SimConfig::new(1.0).gravity(gravity).contact_law(default_law);
     cfg.domain = Some(domain);
+    cfg.periodic = scn.domain.periodic;
     cfg.allow_unstable_dt = scn.run.allow_unstable_dt;
     if let Some(s) = scn.run.skin {
         if !(s.is_finite() && s >= 0.0) {
@@ -1072,21 +1201,75 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
         sim.set_pair(a, b, ov).map_err(|e| src.engine(&path, e))?;
     }
 
+    let base_dir = std::path::Path::new(file).parent().map(|p| p.to_path_buf()).unwrap_or_default();
     for (k, w) in scn.walls.iter().enumerate() {
         let path = format!("wall[{k}]");
-        match w {
-            WallDef::Plane { point, normal, material: m, rigid } => {
-                let point = finite3(&src, &format!("{path}.point"), *point)?;
-                let normal = finite3(&src, &format!("{path}.normal"), *normal)?;
-                if normal.length() == 0.0 {
-                    return Err(src.error(&format!("{path}.normal"), "the normal must not be zero"));
+        let p = |f: &str| format!("{path}.{f}");
+        let (m, rigid, motion) = match w {
+            WallDef::Plane { material, rigid, motion, .. }
+            | WallDef::Rect { material, rigid, motion, .. }
+            | WallDef::Cylinder { material, rigid, motion, .. }
+            | WallDef::Cone { material, rigid, motion, .. }
+            | WallDef::Mesh { material, rigid, motion, .. } => (material, *rigid, motion),
+        };
+        let mid = material(&p("material"), m)?;
+        let mut wall = match w {
+            WallDef::Plane { point, normal, .. } => {
+                Wall::plane(finite3(&src, &p("point"), *point)?, finite3(&src, &p("normal"), *normal)?, mid)
+            }
+            WallDef::Rect { center, normal, u, half_size, .. } => Wall::rect(
+                finite3(&src, &p("center"), *center)?,
+                finite3(&src, &p("normal"), *normal)?,
+                finite3(&src, &p("u"), *u)?,
+                *half_size,
+                mid,
+            ),
+            WallDef::Cylinder { axis_point, axis, radius, height, inside, .. } => Wall::cylinder(
+                finite3(&src, &p("axis_point"), *axis_point)?,
+                finite3(&src, &p("axis"), *axis)?,
+                *radius,
+                height.unwrap_or([f64::NEG_INFINITY, f64::INFINITY]),
+                *inside,
+                mid,
+            ),
+            WallDef::Cone { axis_point, axis, radius, height, inside, .. } => Wall::cone(
+                finite3(&src, &p("axis_point"), *axis_point)?,
+                finite3(&src, &p("axis"), *axis)?,
+                *radius,
+                *height,
+                *inside,
+                mid,
+            ),
+            WallDef::Mesh { file: mesh_file, scale, offset, .. } => {
+                if !(scale.is_finite() && *scale > 0.0) {
+                    return Err(src.error(&p("scale"), format!("{scale} is invalid: must be > 0")));
                 }
-                let mid = material(&format!("{path}.material"), m)?;
-                let mut wall = Wall::plane(point, normal, mid).map_err(|e| src.engine(&path, e))?;
-                wall.rigid = *rigid;
-                sim.add_wall(wall).map_err(|e| src.engine(&path, e))?;
+                let offset = finite3(&src, &p("offset"), offset.unwrap_or([0.0; 3]))?;
+                let mesh = talus::wall::TriMesh::from_stl(&base_dir.join(mesh_file), *scale, offset)
+                    .map_err(|e| src.error(&p("file"), e.to_string()))?;
+                Ok(Wall::mesh(mesh, mid))
             }
         }
+        .map_err(|e| src.engine(&path, e))?;
+        wall.rigid = rigid;
+        if let Some(mo) = motion {
+            let v = |f: &str, a: Option<[f64; 3]>| finite3(&src, &format!("{path}.motion.{f}"), a.unwrap_or([0.0; 3]));
+            let wm = talus::wall::WallMotion {
+                velocity: v("velocity", mo.velocity)?,
+                angular_velocity: v("angular_velocity", mo.angular_velocity)?,
+                center: v("center", mo.center)?,
+                amplitude: mo.amplitude.unwrap_or(0.0),
+                frequency: mo.frequency.unwrap_or(0.0),
+                direction: v("direction", mo.direction)?,
+            };
+            wall = wall.with_motion(wm).map_err(|e| src.engine(&format!("{path}.motion"), e))?;
+        }
+        sim.add_wall(wall).map_err(|e| src.engine(&path, e))?;
+    }
+    for (k, o) in scn.outlets.iter().enumerate() {
+        let path = format!("outlet[{k}].region");
+        sim.add_outlet(o.region.region())
+            .map_err(|_| src.error(&path, "the region must be finite with max > min along every axis"))?;
     }
 
     let mut placed: Vec<insert::NewParticle> = Vec::new();
@@ -1203,6 +1386,12 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
         }
     }
     sim.set_dt(dt).map_err(|e| src.engine("run", e))?;
+    // Everything the engine checks at start (periodic lengths, cohesion calibration, the
+    // first neighbour list and forces) fails here, before any output is written.
+    sim.setup().map_err(|e| match &e {
+        TalusError::InvalidParameter { object, .. } if object == "domain" => src.engine("domain", e),
+        _ => src.engine("run", e),
+    })?;
 
     let steps = match (scn.run.duration, scn.run.steps) {
         (Some(d), None) => {

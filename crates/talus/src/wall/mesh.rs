@@ -193,7 +193,8 @@ impl TriMesh {
     /// union of triangles), so a sphere over a shared edge or vertex gets one contact, while
     /// the two faces of a concave corner, or a face and a step's convex edge, keep one each.
     pub fn contacts(&self, x: DVec3, reach: f64, cands: &[u32], out: &mut Vec<MeshContact>) {
-        let mut found: Vec<MeshContact> = Vec::new();
+        // Candidates are appended after `start`, sorted nearest first, then filtered in place.
+        let start = out.len();
         for &k in cands {
             let t = &self.triangles[k as usize];
             let (p, _) = closest_point_on_triangle(x, t[0], t[1], t[2]);
@@ -209,17 +210,33 @@ impl TriMesh {
             } else {
                 -face_n
             };
-            found.push(MeshContact { point: p, normal, distance: d });
+            out.push(MeshContact { point: p, normal, distance: d });
         }
-        found.sort_by(|a, b| a.distance.total_cmp(&b.distance));
+        out[start..].sort_by(|a, b| a.distance.total_cmp(&b.distance));
         let tol = 1e-9 * reach;
-        let start = out.len();
-        for c in found {
-            let same_patch = out[start..].iter().any(|k| (c.point - k.point).dot(k.normal).abs() <= tol);
-            if !same_patch {
-                out.push(c);
+        let mut kept = start;
+        for i in start..out.len() {
+            let c = out[i];
+            if !out[start..kept].iter().any(|k| (c.point - k.point).dot(k.normal).abs() <= tol) {
+                out[kept] = c;
+                kept += 1;
             }
         }
+        out.truncate(kept);
+    }
+
+    /// Drops from `cands[from..]` the triangles farther than `reach` from `x`.
+    pub fn prune(&self, x: DVec3, reach: f64, cands: &mut Vec<u32>, from: usize) {
+        let mut k = from;
+        for i in from..cands.len() {
+            let t = &self.triangles[cands[i] as usize];
+            let (p, _) = closest_point_on_triangle(x, t[0], t[1], t[2]);
+            if (x - p).length_squared() < reach * reach {
+                cands[k] = cands[i];
+                k += 1;
+            }
+        }
+        cands.truncate(k);
     }
 }
 

@@ -16,6 +16,11 @@ use crate::error::{Result, TalusError};
 use crate::material::MaterialId;
 pub use mesh::TriMesh;
 
+thread_local! {
+    /// Scratch for mesh contacts, so that the per-contact path allocates nothing.
+    static MESH_SCRATCH: std::cell::RefCell<Vec<mesh::MeshContact>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// The shape of a wall, in its body frame.
 #[derive(Debug, Clone, PartialEq)]
 pub enum WallShape {
@@ -382,12 +387,14 @@ impl Wall {
                 // Closest point of the generator segment (r0, h0)–(r1, h1) in the (ρ, h) plane.
                 let (ar, ah, br, bh) = (*r0, *h0, *r1, *h1);
                 let (gr, gh) = if ah.is_infinite() || bh.is_infinite() { (0.0, 1.0) } else { (br - ar, bh - ah) };
-                let s = if ah.is_infinite() || bh.is_infinite() {
-                    h.clamp(ah, bh)
+                // `on_rim`: the closest point is an end circle, where the surface is open: the
+                // distance to it is unsigned, like a mesh edge.
+                let (s, on_rim) = if ah.is_infinite() || bh.is_infinite() {
+                    (h.clamp(ah, bh), h < ah || h > bh)
                 } else {
                     let len2 = gr * gr + gh * gh;
-                    let t = (((rho - ar) * gr + (h - ah) * gh) / len2).clamp(0.0, 1.0);
-                    ah + t * gh
+                    let t = ((rho - ar) * gr + (h - ah) * gh) / len2;
+                    (ah + t.clamp(0.0, 1.0) * gh, !(0.0..=1.0).contains(&t))
                 };
                 let cr = if ah.is_infinite() || bh.is_infinite() { ar } else { ar + (s - ah) / gh * gr };
                 let (dr, dh) = (rho - cr, h - s);
@@ -405,18 +412,19 @@ impl Wall {
                 let side = dr * nr + dh * nh;
                 let (n2r, n2h) = if dist > 1e-15 { (dr / dist, dh / dist) } else { (nr, nh) };
                 // Past the surface (the centre on the wrong side): push back towards the inside.
-                let (n2r, n2h, d) = if side < 0.0 { (-n2r, -n2h, -dist) } else { (n2r, n2h, dist) };
+                let (n2r, n2h, d) = if side < 0.0 && !on_rim { (-n2r, -n2h, -dist) } else { (n2r, n2h, dist) };
                 let n = n2r * e_r + n2h * *axis;
                 let p = *base + s * *axis + cr * e_r;
                 push(d, n, p, out);
             }
-            WallShape::Mesh(mesh) => {
-                let mut found = Vec::new();
+            WallShape::Mesh(mesh) => MESH_SCRATCH.with(|buf| {
+                let mut found = buf.borrow_mut();
+                found.clear();
                 mesh.contacts(xb, reach, cands, &mut found);
-                for c in found {
+                for c in found.iter() {
                     push(c.distance, c.normal, c.point, out);
                 }
-            }
+            }),
         }
         if !self.motion.is_static() {
             let m = self.motion;
@@ -432,7 +440,9 @@ impl Wall {
     pub(crate) fn candidates(&self, x: DVec3, t: f64, reach: f64, out: &mut Vec<u32>) {
         if let WallShape::Mesh(mesh) = &self.shape {
             let (xb, _) = self.to_body(x, t);
+            let from = out.len();
             mesh.candidates(xb, reach, out);
+            mesh.prune(xb, reach, out, from);
         }
     }
 
@@ -471,6 +481,14 @@ mod tests {
         let o = Wall::cylinder(DVec3::ZERO, DVec3::Z, 1.0, [0.0, 2.0], false, m).unwrap();
         let k = one(&o, DVec3::new(0.0, 1.5, 1.0), 0.0);
         assert!((k.distance - 0.5).abs() < 1e-12 && (k.normal - DVec3::Y).length() < 1e-12);
+    }
+
+    #[test]
+    fn open_ends_are_rims_not_half_spaces() {
+        // Falling out through a hopper's orifice (radius 12 mm at h = 0): no contact.
+        let w = Wall::cone(DVec3::ZERO, DVec3::Z, [0.012, 0.03], [0.0, 0.018], true, MaterialId(0)).unwrap();
+        let k = one(&w, DVec3::new(0.0073, 0.0, -0.0048), 0.0);
+        assert!(k.distance > 0.006, "{k:?}");
     }
 
     #[test]
