@@ -143,7 +143,7 @@ impl Grid {
                     inv[k] = 1.0 / cell;
                 }
             }
-            if (d[0] * d[1] * d[2]) as f64 <= limit {
+            if d[0] as f64 * d[1] as f64 * d[2] as f64 <= limit {
                 return Grid { origin: lo, inv_cell: inv, dims: d, periodic: per.axes };
             }
             cell *= 1.5;

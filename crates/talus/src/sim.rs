@@ -521,12 +521,12 @@ impl Simulation {
         let p = &self.particles;
         let mut keep = vec![true; p.len()];
         let mut any = false;
-        for i in 0..p.len() {
+        for (i, k) in keep.iter_mut().enumerate() {
             let x = p.position[i];
             if let Some(d) = &self.config.domain {
                 let inside = (0..3).all(|k| per[k] || (x[k] >= d.min[k] && x[k] <= d.max[k]));
                 if !inside {
-                    keep[i] = false;
+                    *k = false;
                     any = true;
                     self.lost += 1;
                     continue;
@@ -534,7 +534,7 @@ impl Simulation {
             }
             for (o, r) in self.outlets.iter().enumerate() {
                 if x.cmpge(r.min).all() && x.cmple(r.max).all() {
-                    keep[i] = false;
+                    *k = false;
                     any = true;
                     self.removed[o].0 += 1;
                     self.removed[o].1 += p.mass[i];

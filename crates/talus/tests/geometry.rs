@@ -121,7 +121,7 @@ fn sphere_rebounds_from_a_triangle_corner_as_from_the_analytic_box() {
     assert!(
         (pa.angular_velocities()[0] - pb.angular_velocities()[0]).length() < 1e-9 * pa.angular_velocities()[0].length()
     );
-    assert!(max_contacts >= 2 && max_contacts <= 3, "one contact per face touched, got {max_contacts}");
+    assert!((2..=3).contains(&max_contacts), "one contact per face touched, got {max_contacts}");
 }
 
 /// A half-filled drum of radius 5 cm turning at `omega` about y; returns the bed's tilt
