@@ -497,7 +497,11 @@ pub struct Pour {
     pub deferred: u64,
     /// Time of the next batch (s).
     pub next_batch: f64,
-    pub(crate) rng: InsertRng,
+    /// Batches run so far.
+    pub batches: u64,
+    /// Seed; batch k draws from a generator seeded with (seed, k), so the pour's whole
+    /// random state is `batches` (what a checkpoint stores).
+    pub seed: u64,
 }
 
 impl Pour {
@@ -560,7 +564,8 @@ impl Pour {
             inserted: 0,
             deferred: 0,
             next_batch: start,
-            rng: rng(seed),
+            batches: 0,
+            seed,
         })
     }
 
@@ -576,6 +581,8 @@ impl Pour {
             return Vec::new();
         }
         self.next_batch += self.interval;
+        let mut g = rng(self.seed ^ self.batches.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        self.batches += 1;
         let due_by = ((t - self.start + self.interval).min(self.end - self.start) * self.rate).round() as u64;
         let due = due_by.min(self.total()).saturating_sub(self.inserted);
         let mut grid = OverlapGrid::new(2.0 * self.sizes.max_radius());
@@ -584,16 +591,13 @@ impl Pour {
         }
         let mut out = Vec::new();
         for _ in 0..due {
-            let r = self.sizes.sample(&mut self.rng);
+            let r = self.sizes.sample(&mut g);
             let lo = self.region.min + DVec3::splat(r);
             let hi = (self.region.max - DVec3::splat(r)).max(lo);
             let mut ok = false;
             for _ in 0..200 {
-                let x = DVec3::new(
-                    self.rng.random_range(lo.x..=hi.x),
-                    self.rng.random_range(lo.y..=hi.y),
-                    self.rng.random_range(lo.z..=hi.z),
-                );
+                let x =
+                    DVec3::new(g.random_range(lo.x..=hi.x), g.random_range(lo.y..=hi.y), g.random_range(lo.z..=hi.z));
                 if !grid.overlaps(x, r) {
                     grid.insert(x, r);
                     out.push(NewParticle { position: x, radius: r });

@@ -27,6 +27,7 @@
 #![warn(missing_docs)]
 
 pub mod boundary;
+pub mod checkpoint;
 pub mod contact;
 pub mod error;
 pub mod insert;
@@ -39,6 +40,7 @@ pub mod timestep;
 pub mod validation;
 pub mod wall;
 
+pub use checkpoint::CheckpointError;
 pub use contact::{ContactLaw, Damping, NormalModel, PairProps, TangentialModel};
 pub use error::{Result, TalusError};
 pub use insert::{NewParticle, PackTarget, Pour, Region, SizeDistribution};

@@ -92,13 +92,13 @@ pub(crate) struct NeighborList {
     pub periodic: Periodic,
     /// Number of builds so far.
     pub rebuilds: u64,
-    x_ref: Vec<DVec3>,
+    pub x_ref: Vec<DVec3>,
     valid: bool,
     cell_start: Vec<u32>,
     cell_items: Vec<u32>,
     cell_of: Vec<u32>,
-    carry: HashMap<(u64, u64), History>,
-    wall_carry: HashMap<(u64, u32), WallSlots>,
+    pub carry: HashMap<(u64, u64), History>,
+    pub wall_carry: HashMap<(u64, u32), WallSlots>,
 }
 
 /// Cell grid geometry: cells of at least the requested size; along periodic axes they tile
@@ -136,10 +136,11 @@ impl Grid {
             let mut inv = DVec3::ZERO;
             for k in 0..3 {
                 if per.axes[k] {
-                    d[k] = ((extent[k] / cell).floor() as usize).max(1);
+                    d[k] = ((extent[k] / cell).floor().min(1e9) as usize).max(1);
                     inv[k] = d[k] as f64 / extent[k];
                 } else {
-                    d[k] = (extent[k] / cell).floor() as usize + 1;
+                    // Capped before the conversion: a particle far away cannot overflow it.
+                    d[k] = (extent[k] / cell).floor().min(1e9) as usize + 1;
                     inv[k] = 1.0 / cell;
                 }
             }
@@ -242,6 +243,18 @@ impl NeighborList {
                 self.wall_carry.insert((p.id[wp.particle as usize], wp.wall), wp.slots);
             }
         }
+    }
+
+    /// Every non-empty history keyed by stable ids (pairs as smaller id first, oriented as
+    /// the smaller relative to the larger), sorted by key.
+    #[allow(clippy::type_complexity)]
+    pub fn histories(&mut self, p: &Particles) -> (Vec<((u64, u64), History)>, Vec<((u64, u32), WallSlots)>) {
+        self.stash_history(p);
+        let mut pairs: Vec<_> = self.carry.iter().map(|(k, h)| (*k, *h)).collect();
+        let mut walls: Vec<_> = self.wall_carry.iter().map(|(k, h)| (*k, *h)).collect();
+        pairs.sort_by_key(|(k, _)| *k);
+        walls.sort_by_key(|(k, _)| *k);
+        (pairs, walls)
     }
 
     /// Builds the list from scratch, carrying contact history over by stable id.
@@ -350,7 +363,24 @@ impl NeighborList {
                     }
                 }
             }
+            // Partners in increasing index: with the outer loop over i, every particle then
+            // sums its pair forces in an order fixed by the set of contacts alone, whatever
+            // the grid, the skin or the moment of the build (restarts are bitwise exact).
+            let from = *self.start.last().expect("start has its first entry") as usize;
+            sort_segment(&mut self.partner[from..], &mut self.hist[from..]);
             self.start.push(self.partner.len() as u32);
+        }
+    }
+}
+
+/// Sorts `partner` ascending and permutes `hist` alongside (a handful of entries: insertion sort).
+fn sort_segment(partner: &mut [u32], hist: &mut [History]) {
+    for i in 1..partner.len() {
+        let mut k = i;
+        while k > 0 && partner[k - 1] > partner[k] {
+            partner.swap(k - 1, k);
+            hist.swap(k - 1, k);
+            k -= 1;
         }
     }
 }

@@ -1,0 +1,385 @@
+//! Checkpoints: the complete persistent state of a simulation in a versioned binary format
+//! (documented in `docs/output.md`), and its exact restoration.
+//!
+//! A checkpoint holds what cannot be rebuilt: particles (with the forces of the last
+//! evaluation, which the next half kick uses), contact histories keyed by stable ids, pour
+//! progress, outlet counters, time and step, and the neighbour-list schedule (reference
+//! positions and build time, so that the next rebuild happens at the same step as in an
+//! uninterrupted run). The neighbour list itself is scratch: it is rebuilt on restore. Since
+//! every particle sums its forces in an order fixed by the set of contacts alone, a restored
+//! run continues bitwise identically.
+//!
+//! Layout (little endian): magic `TALUSCKP`, format version u32, payload length u64, scenario
+//! hash u64, the payload, then an FNV-1a 64 checksum of everything before it.
+
+use glam::{DQuat, DVec3};
+
+use crate::contact::History;
+use crate::neighbor::{WallSlots, MAX_WALL_CONTACTS};
+use crate::sim::Simulation;
+
+/// First bytes of every checkpoint.
+pub const MAGIC: &[u8; 8] = b"TALUSCKP";
+/// The format version this build writes and reads.
+pub const VERSION: u32 = 1;
+
+/// Why a checkpoint was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CheckpointError {
+    /// Not a checkpoint at all.
+    #[error("not a Talus checkpoint (the file does not start with TALUSCKP)")]
+    NotACheckpoint,
+    /// Another format version.
+    #[error("written in checkpoint format version {found}; this build of Talus reads version {expected}")]
+    Version {
+        /// Version in the file.
+        found: u32,
+        /// Version this build reads.
+        expected: u32,
+    },
+    /// Shorter than it says.
+    #[error("truncated: {have} of {need} bytes")]
+    Truncated {
+        /// Bytes present.
+        have: usize,
+        /// Bytes needed.
+        need: usize,
+    },
+    /// Checksum mismatch.
+    #[error("corrupted: the checksum does not match (a bit was flipped or the file was altered)")]
+    Corrupted,
+    /// Written for a different scenario.
+    #[error("written for another scenario (hash {found:016x}, this scenario {expected:016x})")]
+    OtherScenario {
+        /// Hash in the file.
+        found: u64,
+        /// Hash of the scenario given.
+        expected: u64,
+    },
+    /// The simulation it is restored into is built differently.
+    #[error("does not match this simulation: {0}")]
+    Mismatch(String),
+}
+
+/// FNV-1a 64-bit hash (Fowler, Noll & Vo), used for the checksum and for scenario hashes.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+#[derive(Default)]
+struct Writer(Vec<u8>);
+
+impl Writer {
+    fn u8(&mut self, v: u8) {
+        self.0.push(v);
+    }
+    fn u32(&mut self, v: u32) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn u64(&mut self, v: u64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f64(&mut self, v: f64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn vec3(&mut self, v: DVec3) {
+        for x in v.to_array() {
+            self.f64(x);
+        }
+    }
+    fn hist(&mut self, h: &History) {
+        self.vec3(h.tangential);
+        self.vec3(h.rolling);
+        self.f64(h.twist);
+        self.u8(h.bonded as u8);
+    }
+}
+
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl Reader<'_> {
+    fn take(&mut self, n: usize) -> Result<&[u8], CheckpointError> {
+        if self.at + n > self.b.len() {
+            return Err(CheckpointError::Truncated { have: self.b.len(), need: self.at + n });
+        }
+        let s = &self.b[self.at..self.at + n];
+        self.at += n;
+        Ok(s)
+    }
+    fn u8(&mut self) -> Result<u8, CheckpointError> {
+        Ok(self.take(1)?[0])
+    }
+    fn u32(&mut self) -> Result<u32, CheckpointError> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+    }
+    fn u64(&mut self) -> Result<u64, CheckpointError> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+    fn f64(&mut self) -> Result<f64, CheckpointError> {
+        Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+    fn vec3(&mut self) -> Result<DVec3, CheckpointError> {
+        Ok(DVec3::new(self.f64()?, self.f64()?, self.f64()?))
+    }
+    fn hist(&mut self) -> Result<History, CheckpointError> {
+        Ok(History { tangential: self.vec3()?, rolling: self.vec3()?, twist: self.f64()?, bonded: self.u8()? != 0 })
+    }
+    /// A count of items of at least `size` bytes each, checked against what is left.
+    fn count(&mut self, size: usize) -> Result<usize, CheckpointError> {
+        let n = self.u64()? as usize;
+        let left = self.b.len() - self.at;
+        if n.checked_mul(size).is_none_or(|need| need > left) {
+            return Err(CheckpointError::Truncated {
+                have: self.b.len(),
+                need: self.at.saturating_add(n.saturating_mul(size)),
+            });
+        }
+        Ok(n)
+    }
+}
+
+/// The state read from a checkpoint, before it is applied.
+pub(crate) struct Saved {
+    pub time: f64,
+    pub step: u64,
+    pub next_id: u64,
+    pub lost: u64,
+    pub rebuilds: u64,
+    pub dt: f64,
+    pub gravity: DVec3,
+    pub particles: Vec<SavedParticle>,
+    pub skin: f64,
+    pub t_build: f64,
+    pub x_ref: Vec<DVec3>,
+    pub pair_hist: Vec<((u64, u64), History)>,
+    pub wall_hist: Vec<((u64, u32), WallSlots)>,
+    pub pours: Vec<(u64, u64, f64, u64)>,
+    pub outlets: Vec<(u64, f64)>,
+    pub n_walls: usize,
+    pub n_materials: usize,
+}
+
+pub(crate) struct SavedParticle {
+    pub id: u64,
+    pub x: DVec3,
+    pub v: DVec3,
+    pub w: DVec3,
+    pub q: DQuat,
+    pub f: DVec3,
+    pub t: DVec3,
+    pub r: f64,
+    pub material: u32,
+    pub fixed: bool,
+}
+
+pub(crate) fn encode(s: &Saved, scenario_hash: u64) -> Vec<u8> {
+    let mut w = Writer::default();
+    w.f64(s.time);
+    w.u64(s.step);
+    w.u64(s.next_id);
+    w.u64(s.lost);
+    w.u64(s.rebuilds);
+    w.f64(s.dt);
+    w.vec3(s.gravity);
+    w.u64(s.n_materials as u64);
+    w.u64(s.n_walls as u64);
+    w.u64(s.particles.len() as u64);
+    for p in &s.particles {
+        w.u64(p.id);
+        w.vec3(p.x);
+        w.vec3(p.v);
+        w.vec3(p.w);
+        for c in p.q.to_array() {
+            w.f64(c);
+        }
+        w.vec3(p.f);
+        w.vec3(p.t);
+        w.f64(p.r);
+        w.u32(p.material);
+        w.u8(p.fixed as u8);
+    }
+    w.f64(s.skin);
+    w.f64(s.t_build);
+    w.u64(s.x_ref.len() as u64);
+    for x in &s.x_ref {
+        w.vec3(*x);
+    }
+    w.u64(s.pair_hist.len() as u64);
+    for ((a, b), h) in &s.pair_hist {
+        w.u64(*a);
+        w.u64(*b);
+        w.hist(h);
+    }
+    w.u64(s.wall_hist.len() as u64);
+    for ((id, wall), slots) in &s.wall_hist {
+        w.u64(*id);
+        w.u32(*wall);
+        w.u8(slots.n);
+        for k in 0..slots.n as usize {
+            w.vec3(slots.normal[k]);
+            w.hist(&slots.hist[k]);
+        }
+    }
+    w.u64(s.pours.len() as u64);
+    for (inserted, deferred, next, batches) in &s.pours {
+        w.u64(*inserted);
+        w.u64(*deferred);
+        w.f64(*next);
+        w.u64(*batches);
+    }
+    w.u64(s.outlets.len() as u64);
+    for (n, kg) in &s.outlets {
+        w.u64(*n);
+        w.f64(*kg);
+    }
+    let payload = w.0;
+    let mut out = Vec::with_capacity(payload.len() + 36);
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&scenario_hash.to_le_bytes());
+    out.extend_from_slice(&payload);
+    let sum = fnv1a(&out);
+    out.extend_from_slice(&sum.to_le_bytes());
+    out
+}
+
+pub(crate) fn decode(bytes: &[u8], scenario_hash: u64) -> Result<Saved, CheckpointError> {
+    if bytes.len() < 8 || &bytes[..8] != MAGIC {
+        return Err(CheckpointError::NotACheckpoint);
+    }
+    let mut r = Reader { b: bytes, at: 8 };
+    let version = r.u32()?;
+    if version != VERSION {
+        return Err(CheckpointError::Version { found: version, expected: VERSION });
+    }
+    let len = r.u64()? as usize;
+    let need = 28usize.saturating_add(len).saturating_add(8);
+    if bytes.len() < need {
+        return Err(CheckpointError::Truncated { have: bytes.len(), need });
+    }
+    if bytes.len() > need
+        || fnv1a(&bytes[..need - 8]) != u64::from_le_bytes(bytes[need - 8..need].try_into().expect("8 bytes"))
+    {
+        return Err(CheckpointError::Corrupted);
+    }
+    let found = r.u64()?;
+    if found != scenario_hash {
+        return Err(CheckpointError::OtherScenario { found, expected: scenario_hash });
+    }
+    let mut r = Reader { b: &bytes[..need - 8], at: 28 };
+    let time = r.f64()?;
+    let step = r.u64()?;
+    let next_id = r.u64()?;
+    let lost = r.u64()?;
+    let rebuilds = r.u64()?;
+    let dt = r.f64()?;
+    let gravity = r.vec3()?;
+    let n_materials = r.u64()? as usize;
+    let n_walls = r.u64()? as usize;
+    let n = r.count(8 + 8 * 20 + 4 + 1)?;
+    let mut particles = Vec::with_capacity(n);
+    for _ in 0..n {
+        let id = r.u64()?;
+        let (x, v, w) = (r.vec3()?, r.vec3()?, r.vec3()?);
+        let q = DQuat::from_array([r.f64()?, r.f64()?, r.f64()?, r.f64()?]);
+        let (f, t) = (r.vec3()?, r.vec3()?);
+        let radius = r.f64()?;
+        let material = r.u32()?;
+        let fixed = r.u8()? != 0;
+        particles.push(SavedParticle { id, x, v, w, q, f, t, r: radius, material, fixed });
+    }
+    let skin = r.f64()?;
+    let t_build = r.f64()?;
+    let nx = r.count(24)?;
+    let x_ref = (0..nx).map(|_| r.vec3()).collect::<Result<_, _>>()?;
+    let np = r.count(16 + 57)?;
+    let mut pair_hist = Vec::with_capacity(np);
+    for _ in 0..np {
+        let key = (r.u64()?, r.u64()?);
+        pair_hist.push((key, r.hist()?));
+    }
+    let nw = r.count(13)?;
+    let mut wall_hist = Vec::with_capacity(nw);
+    for _ in 0..nw {
+        let key = (r.u64()?, r.u32()?);
+        let k = r.u8()? as usize;
+        if k > MAX_WALL_CONTACTS {
+            return Err(CheckpointError::Corrupted);
+        }
+        let mut slots = WallSlots::default();
+        for _ in 0..k {
+            let nrm = r.vec3()?;
+            let h = r.hist()?;
+            slots.push(nrm, h);
+        }
+        wall_hist.push((key, slots));
+    }
+    let npour = r.count(32)?;
+    let mut pours = Vec::with_capacity(npour);
+    for _ in 0..npour {
+        pours.push((r.u64()?, r.u64()?, r.f64()?, r.u64()?));
+    }
+    let nout = r.count(16)?;
+    let mut outlets = Vec::with_capacity(nout);
+    for _ in 0..nout {
+        outlets.push((r.u64()?, r.f64()?));
+    }
+    if r.at != r.b.len() {
+        return Err(CheckpointError::Corrupted);
+    }
+    Ok(Saved {
+        time,
+        step,
+        next_id,
+        lost,
+        rebuilds,
+        dt,
+        gravity,
+        particles,
+        skin,
+        t_build,
+        x_ref,
+        pair_hist,
+        wall_hist,
+        pours,
+        outlets,
+        n_walls,
+        n_materials,
+    })
+}
+
+impl Simulation {
+    /// The complete persistent state as checkpoint bytes, tagged with `scenario_hash` (any
+    /// hash of what built the simulation; the CLI uses [`fnv1a`] of the scenario text).
+    pub fn checkpoint(&self, scenario_hash: u64) -> Vec<u8> {
+        encode(&self.saved_state(), scenario_hash)
+    }
+
+    /// Replaces the state of this simulation, built the same way as the one that wrote the
+    /// checkpoint (same materials, walls, pours, outlets and settings), by the checkpoint's.
+    pub fn restore(&mut self, bytes: &[u8], scenario_hash: u64) -> Result<(), CheckpointError> {
+        let saved = decode(bytes, scenario_hash)?;
+        self.apply_saved(saved)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fnv_reference_values() {
+        // FNV-1a 64 test vectors (Fowler, Noll & Vo).
+        assert_eq!(fnv1a(b""), 0xcbf29ce484222325);
+        assert_eq!(fnv1a(b"a"), 0xaf63dc4c8601ec8c);
+    }
+}

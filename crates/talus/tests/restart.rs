@@ -1,0 +1,170 @@
+//! Checkpoints: a restart continues bitwise identically, and damaged or foreign checkpoints
+//! are refused with a message that says which.
+
+use proptest::prelude::*;
+use talus::contact::RollingModel;
+use talus::glam::DVec3;
+use talus::wall::WallMotion;
+use talus::{CheckpointError, ContactLaw, Material, Pour, Region, SimConfig, Simulation, SizeDistribution, Wall};
+
+const HASH: u64 = 0x1234_5678;
+
+/// Grains with EPSD rolling poured onto a vibrating floor in a box: tangential and rolling
+/// history, a pour in progress and a moving wall, all at once.
+fn build() -> Simulation {
+    let law = ContactLaw::hertz_mindlin().with_rolling(RollingModel::Epsd { damping_ratio: 0.3 });
+    let mut cfg = SimConfig::new(1e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law);
+    cfg.domain = Some(Region { min: DVec3::splat(-0.001), max: DVec3::new(0.03, 0.03, 0.06) });
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("grain", 5e6, 0.3, 2500.0, 0.4, 0.5).with_rolling_friction(0.2)).unwrap();
+    let shake = WallMotion { amplitude: 2e-4, frequency: 30.0, direction: DVec3::Z, ..Default::default() };
+    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().with_motion(shake).unwrap()).unwrap();
+    for (p, n) in [
+        (DVec3::ZERO, DVec3::X),
+        (DVec3::ZERO, DVec3::Y),
+        (DVec3::splat(0.03), -DVec3::X),
+        (DVec3::splat(0.03), -DVec3::Y),
+    ] {
+        sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
+    }
+    let region = Region { min: DVec3::new(0.002, 0.002, 0.02), max: DVec3::new(0.028, 0.028, 0.05) };
+    let sizes = SizeDistribution::Uniform { min: 1.4e-3, max: 1.6e-3 };
+    sim.add_pour(Pour::new(region, sizes, m, 4000.0, 0.0, 0.15, DVec3::new(0.0, 0.0, -0.3), None, 9, "pour").unwrap())
+        .unwrap();
+    sim
+}
+
+fn assert_same(a: &Simulation, b: &Simulation) {
+    assert_eq!(a.step_count(), b.step_count());
+    assert_eq!(a.time().to_bits(), b.time().to_bits());
+    let (pa, pb) = (a.particles(), b.particles());
+    assert_eq!(pa.ids(), pb.ids());
+    for i in 0..pa.len() {
+        for (u, v) in [
+            (pa.positions()[i], pb.positions()[i]),
+            (pa.velocities()[i], pb.velocities()[i]),
+            (pa.angular_velocities()[i], pb.angular_velocities()[i]),
+            (pa.forces()[i], pb.forces()[i]),
+        ] {
+            assert_eq!(u.to_array().map(f64::to_bits), v.to_array().map(f64::to_bits), "particle id {}", pa.ids()[i]);
+        }
+    }
+}
+
+#[test]
+fn restart_is_bitwise_exact() {
+    let n = 8000;
+    let mut whole = build();
+    whole.run(2 * n).unwrap();
+
+    let mut first = build();
+    first.run(n).unwrap();
+    // The checkpoint is taken mid-pour, with sliding and rolling contacts.
+    let pour = &first.pours()[0];
+    assert!(
+        pour.inserted > 0 && pour.inserted < pour.total(),
+        "pour in progress: {} of {}",
+        pour.inserted,
+        pour.total()
+    );
+    assert!(first.pair_contact_count() > 20, "contacts at the checkpoint: {}", first.pair_contact_count());
+    let bytes = first.checkpoint(HASH);
+
+    let mut resumed = build();
+    resumed.restore(&bytes, HASH).unwrap();
+    assert_same(&first, &resumed);
+    resumed.run(n).unwrap();
+    assert_same(&whole, &resumed);
+    assert_eq!(whole.neighbor_rebuilds(), resumed.neighbor_rebuilds());
+}
+
+#[test]
+fn damaged_and_foreign_checkpoints_are_refused_with_the_reason() {
+    let mut sim = build();
+    sim.run(3000).unwrap();
+    let good = sim.checkpoint(HASH);
+    let fresh = || build();
+
+    let mut s = fresh();
+    let e = s.restore(&good[..good.len() / 2], HASH).unwrap_err();
+    assert!(matches!(e, CheckpointError::Truncated { .. }), "{e}");
+    assert!(e.to_string().contains("truncated"));
+
+    let mut flipped = good.clone();
+    let k = flipped.len() / 3;
+    flipped[k] ^= 0x10;
+    let e = fresh().restore(&flipped, HASH).unwrap_err();
+    assert_eq!(e, CheckpointError::Corrupted, "{e}");
+
+    let mut other_version = good.clone();
+    other_version[8..12].copy_from_slice(&2u32.to_le_bytes());
+    let e = fresh().restore(&other_version, HASH).unwrap_err();
+    assert!(matches!(e, CheckpointError::Version { found: 2, expected: 1 }), "{e}");
+
+    let e = fresh().restore(&good, HASH + 1).unwrap_err();
+    assert!(matches!(e, CheckpointError::OtherScenario { .. }), "{e}");
+    assert!(e.to_string().contains("another scenario"));
+
+    let e = fresh().restore(b"a text file, not a checkpoint", HASH).unwrap_err();
+    assert_eq!(e, CheckpointError::NotACheckpoint);
+
+    // Built differently (one wall more): refused, naming what differs.
+    let mut other = build();
+    let m = talus::MaterialId(0);
+    other.add_wall(Wall::plane(DVec3::Z * 0.05, -DVec3::Z, m).unwrap()).unwrap();
+    let e = other.restore(&good, HASH).unwrap_err();
+    assert!(e.to_string().contains("walls"), "{e}");
+
+    // The good one still restores.
+    fresh().restore(&good, HASH).unwrap();
+}
+
+/// Found by the fuzz test below: a resealed checkpoint with a particle 1e300 m away made the
+/// cell grid's size overflow. It must restore (the state is finite) and step or fail cleanly.
+#[test]
+fn regression_far_away_particle_in_a_checkpoint() {
+    let mut sim = build();
+    sim.run(1500).unwrap();
+    let mut bytes = sim.checkpoint(HASH);
+    // The first particle's x coordinate: after the 28-byte header, 6 scalars (48 bytes), the
+    // 3 vector gravity (24), 2 counts (16), the particle count (8) and its id (8).
+    let at = 28 + 48 + 24 + 16 + 8 + 8;
+    bytes[at..at + 8].copy_from_slice(&1e300f64.to_le_bytes());
+    reseal(&mut bytes);
+    let mut target = build();
+    target.restore(&bytes, HASH).unwrap();
+    let _ = target.run(10);
+}
+
+/// The checkpoint's checksum, recomputed after editing the payload (to fuzz the parser).
+fn reseal(bytes: &mut [u8]) {
+    let n = bytes.len();
+    let sum = talus::checkpoint::fnv1a(&bytes[..n - 8]);
+    bytes[n - 8..].copy_from_slice(&sum.to_le_bytes());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    /// Any edit of a checkpoint, resealed or not, is refused or restored: never a panic.
+    #[test]
+    fn checkpoint_reader_never_panics(edits in prop::collection::vec((0usize..100_000, any::<u8>()), 1..8), cut in 0usize..100_000, reseal_it in any::<bool>()) {
+        let mut sim = build();
+        sim.run(1500).unwrap();
+        let mut bytes = sim.checkpoint(HASH);
+        for (at, v) in edits {
+            let k = 28 + at % (bytes.len() - 36);
+            bytes[k] = v;
+        }
+        if reseal_it {
+            reseal(&mut bytes);
+        } else {
+            bytes.truncate(cut % (bytes.len() + 1));
+        }
+        let mut target = build();
+        if target.restore(&bytes, HASH).is_ok() {
+            // Whatever was restored must still step or fail cleanly.
+            let _ = target.run(10);
+        }
+    }
+}
