@@ -12,7 +12,7 @@ use clap::{Parser, Subcommand};
 use talus::contact::{CohesionModel, RollingModel};
 use talus::{ContactLaw, Damping, MaterialId, NormalModel, TangentialModel};
 
-use scenario::{Built, DEFAULT_SCENARIO};
+use scenario::{Built, BYTES_PER_PARTICLE, DEFAULT_SCENARIO};
 
 const ABOUT: &str = "Talus: discrete element simulation of granular materials.
 
@@ -49,6 +49,9 @@ enum Command {
         /// Stop after this many steps (for a quick look at a long scenario)
         #[arg(long)]
         steps: Option<u64>,
+        /// Continue from a checkpoint written by an earlier run of the same scenario
+        #[arg(long, value_name = "CHECKPOINT")]
+        resume: Option<PathBuf>,
     },
     /// Check a scenario file and print what it would do, without running it
     Check {
@@ -81,13 +84,19 @@ fn load(path: Option<&Path>) -> Result<(String, String, Built), String> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scenario, out, steps } => cmd_run(scenario.as_deref(), out, steps, cli.quiet),
+        Command::Run { scenario, out, steps, resume } => cmd_run(scenario.as_deref(), out, steps, resume, cli.quiet),
         Command::Check { scenario } => cmd_check(scenario.as_deref()),
         Command::Validate { case, list } => cmd_validate(&case, list, cli.quiet),
     }
 }
 
-fn cmd_run(path: Option<&Path>, out: Option<PathBuf>, steps: Option<u64>, quiet: bool) -> ExitCode {
+fn cmd_run(
+    path: Option<&Path>,
+    out: Option<PathBuf>,
+    steps: Option<u64>,
+    resume: Option<PathBuf>,
+    quiet: bool,
+) -> ExitCode {
     let (name, text, built) = match load(path) {
         Ok(x) => x,
         Err(e) => {
@@ -107,12 +116,19 @@ fn cmd_run(path: Option<&Path>, out: Option<PathBuf>, steps: Option<u64>, quiet:
         );
     }
     run::install_signal_handler();
-    let opts = run::RunOptions { out, quiet, max_steps: steps, scenario_name: name, scenario_text: text };
+    let opts = run::RunOptions { out, quiet, max_steps: steps, scenario_name: name, scenario_text: text, resume };
     match run::run(built, &opts) {
         Ok(outcome) => {
             if let Some(e) = outcome.error {
                 eprintln!("error: {e}");
-                eprintln!("The state up to step {} is in {}.", outcome.steps, opts.out.display());
+                let frame = outcome.frame_time.map_or("none".to_string(), |t| format!("t = {t:.6} s"));
+                eprintln!(
+                    "Kept in {}: the frames up to the last one ({frame}), series.csv, and the last good checkpoint \
+                     (step {}, t = {:.6} s, checkpoint.bin).",
+                    opts.out.display(),
+                    outcome.checkpoint.0,
+                    outcome.checkpoint.1
+                );
                 ExitCode::from(1)
             } else if outcome.interrupted {
                 ExitCode::from(130)
@@ -171,9 +187,6 @@ fn describe(law: &ContactLaw) -> String {
     )
 }
 
-/// Bytes per particle: the particle arrays (197 B), the neighbour list at about 8 partners
-/// per particle with their history (8 × 28 B), the reference positions and the cell arrays.
-const BYTES_PER_PARTICLE: f64 = 197.0 + 8.0 * 28.0 + 24.0 + 48.0;
 /// Single-thread speed of the default scenario on the 2-core development machine
 /// (`talus run`, 7.6e6 particle-steps/s measured).
 const PARTICLE_STEPS_PER_SECOND: f64 = 7.5e6;

@@ -191,10 +191,21 @@ pub fn contacts_vtu(sim: &Simulation) -> Vec<u8> {
 pub fn pvd(frames: &[(f64, String)]) -> Vec<u8> {
     let mut s = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\">\n  <Collection>\n");
     for (t, file) in frames {
-        s.push_str(&format!("    <DataSet timestep=\"{t:.9e}\" part=\"0\" file=\"{file}\"/>\n"));
+        s.push_str(&format!("    <DataSet timestep=\"{t:.15e}\" part=\"0\" file=\"{file}\"/>\n"));
     }
     s.push_str("  </Collection>\n</VTKFile>\n");
     s.into_bytes()
+}
+
+/// The (time, file) entries of a `.pvd` collection written by [`pvd`].
+pub fn read_pvd(text: &str) -> Vec<(f64, String)> {
+    text.lines()
+        .filter_map(|l| {
+            let t = l.split("timestep=\"").nth(1)?.split('"').next()?.parse().ok()?;
+            let f = l.split("file=\"").nth(1)?.split('"').next()?.to_string();
+            Some((t, f))
+        })
+        .collect()
 }
 
 /// VTK frames of one run: particles and, optionally, contacts, each with its `.pvd`.
@@ -209,6 +220,26 @@ impl FrameWriter {
     /// Writes into `dir/particles_NNNNN.vtu` and `dir/contacts_NNNNN.vtu`.
     pub fn new(dir: &Path, contacts: bool) -> Self {
         FrameWriter { dir: dir.to_path_buf(), contacts, particle_frames: Vec::new(), contact_frames: Vec::new() }
+    }
+
+    /// Continues the collections in `dir`, keeping the frames up to time `t` (s).
+    pub fn resume(dir: &Path, contacts: bool, t: f64) -> io::Result<Self> {
+        let keep = |name: &str| -> io::Result<Vec<(f64, String)>> {
+            let path = dir.join(name);
+            if !path.exists() {
+                return Ok(Vec::new());
+            }
+            Ok(read_pvd(&std::fs::read_to_string(path)?)
+                .into_iter()
+                .filter(|(ft, _)| *ft <= t * (1.0 + 1e-9))
+                .collect())
+        };
+        let mut w = FrameWriter::new(dir, contacts);
+        w.particle_frames = keep("particles.pvd")?;
+        if contacts {
+            w.contact_frames = keep("contacts.pvd")?;
+        }
+        Ok(w)
     }
 
     /// Writes one frame and rewrites the collections.
@@ -261,6 +292,25 @@ impl Series {
         }
         writeln!(out)?;
         out.flush()?;
+        Ok(Series { out, walls, outlets })
+    }
+
+    /// Continues `path`, dropping the rows later than time `t` (s).
+    pub fn resume(path: &Path, walls: usize, outlets: usize, t: f64) -> io::Result<Self> {
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        let mut kept = String::new();
+        for (k, line) in text.lines().enumerate() {
+            let time: Option<f64> = line.split(',').next().and_then(|v| v.parse().ok());
+            if k == 0 || time.is_some_and(|x| x <= t * (1.0 + 1e-9)) {
+                kept.push_str(line);
+                kept.push('\n');
+            }
+        }
+        if kept.is_empty() {
+            return Series::create(path, walls, outlets);
+        }
+        write_atomic(path, kept.as_bytes())?;
+        let out = BufWriter::new(std::fs::OpenOptions::new().append(true).open(path)?);
         Ok(Series { out, walls, outlets })
     }
 

@@ -32,16 +32,20 @@ pub struct RunOptions {
     pub scenario_name: String,
     /// Scenario text, echoed into the output folder.
     pub scenario_text: String,
+    /// Continue from this checkpoint.
+    pub resume: Option<PathBuf>,
 }
 
 /// How the run ended.
 pub struct Outcome {
-    /// Steps completed.
-    pub steps: u64,
     /// True when stopped by a signal.
     pub interrupted: bool,
     /// The engine error that stopped it, if any.
     pub error: Option<talus::TalusError>,
+    /// Time of the last VTK frame written.
+    pub frame_time: Option<f64>,
+    /// Step and time of the last checkpoint written.
+    pub checkpoint: (u64, f64),
 }
 
 /// Prints progress: a bar on a terminal, a line every few seconds otherwise.
@@ -92,75 +96,127 @@ impl Progress {
 
 /// Runs a built scenario, writing its outputs into `opts.out`.
 pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
-    let Built { scenario, mut sim, steps, frame_every, series_every, critical, dt_auto, pending_pour } = built;
-    let steps = opts.max_steps.map_or(steps, |m| m.min(steps));
+    let Built {
+        scenario,
+        mut sim,
+        steps,
+        frame_every,
+        series_every,
+        critical,
+        dt_auto,
+        pending_pour,
+        checkpoint_every,
+        checkpoint_wall_seconds,
+        scenario_hash,
+    } = built;
     let out = &opts.out;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create the output folder {}", out.display()))?;
     write_atomic(&out.join("scenario.toml"), opts.scenario_text.as_bytes())
         .with_context(|| format!("cannot write into {}", out.display()))?;
 
     sim.setup().context("the simulation cannot start")?;
-    let mut frames = FrameWriter::new(out, scenario.output.contacts);
-    let mut series = Series::create(&out.join("series.csv"), sim.walls().len(), sim.outlet_removed().len())
-        .context("cannot create series.csv")?;
+    let walls = sim.walls().len();
+    let outlets = sim.outlet_removed().len();
+    let (mut frames, mut series) = match &opts.resume {
+        Some(ck) => {
+            let bytes = std::fs::read(ck).with_context(|| format!("cannot read the checkpoint {}", ck.display()))?;
+            sim.restore(&bytes, scenario_hash).map_err(|e| anyhow::anyhow!("{}: refused: {e}", ck.display()))?;
+            if !opts.quiet {
+                println!("Resuming from {} at step {} (t = {:.6} s).", ck.display(), sim.step_count(), sim.time());
+            }
+            // Outputs later than the checkpoint (written before the stop) are dropped.
+            let frames = FrameWriter::resume(out, scenario.output.contacts, sim.time())
+                .context("cannot resume the VTK collections")?;
+            let series = Series::resume(&out.join("series.csv"), walls, outlets, sim.time())
+                .context("cannot resume series.csv")?;
+            (frames, series)
+        }
+        None => (
+            FrameWriter::new(out, scenario.output.contacts),
+            Series::create(&out.join("series.csv"), walls, outlets).context("cannot create series.csv")?,
+        ),
+    };
+    let checkpoint_path = out.join("checkpoint.bin");
+    let write_checkpoint = |sim: &talus::Simulation| {
+        write_atomic(&checkpoint_path, &sim.checkpoint(scenario_hash))
+            .with_context(|| format!("cannot write {}", checkpoint_path.display()))
+    };
     let mut output_time = Duration::ZERO;
     let t_out = Instant::now();
-    if scenario.output.vtk {
-        frames.write(&sim).context("cannot write a VTK frame")?;
+    if opts.resume.is_none() {
+        if scenario.output.vtk {
+            frames.write(&sim).context("cannot write a VTK frame")?;
+        }
+        series.row(&sim).context("cannot write series.csv")?;
+        write_checkpoint(&sim)?;
     }
-    series.row(&sim).context("cannot write series.csv")?;
+    let mut last_checkpoint = (sim.step_count(), sim.time());
     output_time += t_out.elapsed();
 
-    let mut progress = Progress::new(steps, opts.quiet);
+    let first = sim.step_count();
+    let last = opts.max_steps.map_or(steps, |m| (first + m).min(steps)).max(first);
+    let mut progress = Progress::new(last - first, opts.quiet);
     let started = Instant::now();
+    let mut wall_checkpoint = Instant::now();
     let mut particle_steps: u64 = 0;
-    let mut done = 0;
     let mut error = None;
     STOP.store(false, Ordering::SeqCst);
-    while done < steps {
+    while sim.step_count() < last {
         particle_steps += sim.particles().len() as u64;
         if let Err(e) = sim.step() {
             error = Some(e);
             break;
         }
-        done += 1;
+        let step = sim.step_count();
         let t_out = Instant::now();
-        if done % series_every == 0 {
+        if step % series_every == 0 {
             series.row(&sim).context("cannot write series.csv")?;
         }
-        if scenario.output.vtk && done % frame_every == 0 {
+        if scenario.output.vtk && step % frame_every == 0 {
             frames.write(&sim).context("cannot write a VTK frame")?;
         }
+        if step % checkpoint_every == 0 || wall_checkpoint.elapsed().as_secs_f64() >= checkpoint_wall_seconds {
+            write_checkpoint(&sim)?;
+            last_checkpoint = (step, sim.time());
+            wall_checkpoint = Instant::now();
+        }
         output_time += t_out.elapsed();
+        let done = step - first;
         if done % 64 == 0 {
             let elapsed = started.elapsed().as_secs_f64();
             let rate = particle_steps as f64 / elapsed.max(1e-9);
-            let eta = Duration::from_secs_f64(elapsed / done as f64 * (steps - done) as f64);
-            progress.update(done, steps, sim.time(), rate, eta);
+            let eta = Duration::from_secs_f64(elapsed / done as f64 * (last - step) as f64);
+            progress.update(done, last - first, sim.time(), rate, eta);
         }
         if STOP.load(Ordering::SeqCst) {
             break;
         }
     }
     progress.finish();
-    let interrupted = STOP.load(Ordering::SeqCst) && done < steps;
+    let done = sim.step_count() - first;
+    let interrupted = STOP.load(Ordering::SeqCst) && sim.step_count() < last;
     let wall = started.elapsed();
 
-    // The last state always reaches the disk, whatever stopped the run.
+    // The last good state always reaches the disk, whatever stopped the run; after a blow-up
+    // the state is broken, and the frames and checkpoint already written are the last good ones.
     let t_out = Instant::now();
     if error.is_none() {
         if scenario.output.vtk && frames.last_time() != Some(sim.time()) {
             frames.write(&sim).context("cannot write the last VTK frame")?;
         }
-        if done % series_every != 0 {
+        if sim.step_count() % series_every != 0 {
             series.row(&sim).context("cannot write series.csv")?;
         }
-    }
-    if scenario.output.final_state {
-        write_atomic(&out.join("final_state.csv"), &final_state_csv(&sim)).context("cannot write final_state.csv")?;
+        if last_checkpoint.0 != sim.step_count() {
+            write_checkpoint(&sim)?;
+            last_checkpoint = (sim.step_count(), sim.time());
+        }
+        if scenario.output.final_state {
+            write_atomic(&out.join("final_state.csv"), &final_state_csv(&sim))
+                .context("cannot write final_state.csv")?;
+        }
     }
     output_time += t_out.elapsed();
-
     let timers = sim.timers();
     let summary = serde_json::json!({
         "talus_version": env!("CARGO_PKG_VERSION"),
@@ -170,8 +226,11 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         "particles": sim.particles().len(),
         "particles_still_to_pour": pending_pour.saturating_sub(sim.pours().iter().map(|p| p.inserted).sum::<u64>()),
         "lost_particles": sim.lost_particles(),
-        "steps": done,
+        "steps": sim.step_count(),
+        "steps_this_run": done,
         "steps_planned": steps,
+        "resumed_from": opts.resume.as_ref().map(|p| p.display().to_string()),
+        "checkpoint": { "file": "checkpoint.bin", "step": last_checkpoint.0, "time": last_checkpoint.1 },
         "dt": sim.config().dt,
         "dt_auto": dt_auto,
         "critical_dt": critical.as_ref().map(|c| c.dt),
@@ -198,7 +257,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     if !opts.quiet {
         print_report(out, &sim, done, steps, wall, particle_steps, frames.frames(), interrupted, output_time);
     }
-    Ok(Outcome { steps: done, interrupted, error })
+    Ok(Outcome { interrupted, error, frame_time: frames.last_time(), checkpoint: last_checkpoint })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -246,6 +305,7 @@ fn print_report(
     if out.join("final_state.csv").exists() {
         println!("  final_state.csv   every particle at the end");
     }
+    println!("  checkpoint.bin    the state to continue from: talus run SCENARIO --resume checkpoint.bin");
     println!("  summary.json      the run in numbers");
     println!(
         "Open it with:  paraview {}   (then Filters > Glyph, Glyph Type Sphere, Scale Array radius, Scale Factor 2)",

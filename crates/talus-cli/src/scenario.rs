@@ -873,6 +873,15 @@ pub struct OutputDef {
     /// Write the final state of every particle.
     #[serde(default = "yes")]
     pub final_state: bool,
+    /// Simulated seconds between checkpoints.
+    #[serde(default)]
+    pub checkpoint_every: Option<f64>,
+    /// Steps between checkpoints (instead of `checkpoint_every`).
+    #[serde(default)]
+    pub checkpoint_every_steps: Option<u64>,
+    /// Wall-clock seconds between checkpoints (default 600).
+    #[serde(default)]
+    pub checkpoint_wall_seconds: Option<f64>,
 }
 
 impl Default for OutputDef {
@@ -885,6 +894,9 @@ impl Default for OutputDef {
             series_every: None,
             series_every_steps: None,
             final_state: true,
+            checkpoint_every: None,
+            checkpoint_every_steps: None,
+            checkpoint_wall_seconds: None,
         }
     }
 }
@@ -914,6 +926,28 @@ pub struct Built {
     pub dt_auto: bool,
     /// Particles still to come from pours.
     pub pending_pour: u64,
+    /// Steps between checkpoints (`u64::MAX`: only at the start, the end and on a stop).
+    pub checkpoint_every: u64,
+    /// Wall-clock seconds between checkpoints.
+    pub checkpoint_wall_seconds: f64,
+    /// Hash of the scenario text, stored in checkpoints.
+    pub scenario_hash: u64,
+}
+
+/// Bytes per particle: the particle arrays (197 B), the neighbour list at about 8 partners
+/// per particle with their history (8 × 68 B), the reference positions and the cell arrays.
+pub const BYTES_PER_PARTICLE: f64 = 197.0 + 8.0 * 68.0 + 24.0 + 48.0;
+
+/// Memory this machine has available (bytes), from /proc/meminfo; 8 GiB where unknown.
+fn available_memory() -> f64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|m| {
+            m.lines()
+                .find(|l| l.starts_with("MemAvailable:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or(8.0 * 1024.0 * 1024.0 * 1024.0, |kb| kb * 1024.0)
 }
 
 /// Parses `text` (the file `file`) and checks every field.
@@ -1272,6 +1306,50 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
             .map_err(|_| src.error(&path, "the region must be finite with max > min along every axis"))?;
     }
 
+    // Refuse, before allocating anything, a scenario that would not fit in memory.
+    let mut expected = 0.0_f64;
+    for (k, ins) in scn.inserts.iter().enumerate() {
+        let (field, n) = match ins {
+            InsertDef::Lattice { radius, region, spacing, count, .. } => {
+                let rmax = radius.distribution().max_radius();
+                let a = spacing.unwrap_or(2.02 * rmax);
+                let span = region.region().max - region.region().min - DVec3::splat(2.0 * rmax);
+                let sites = if a > 0.0 && span.min_element() >= 0.0 {
+                    ((span / a).floor() + DVec3::ONE).element_product()
+                } else {
+                    0.0
+                };
+                ("count", count.map_or(sites, |c| c as f64))
+            }
+            InsertDef::Random { radius, region, count, solid_fraction, .. } => {
+                let v = radius.distribution().mean_volume();
+                (
+                    "count",
+                    count.map_or_else(|| solid_fraction.unwrap_or(0.0) * region.region().volume() / v, |c| c as f64),
+                )
+            }
+            InsertDef::Pour { rate, mass_rate, radius, material: m, start, end, .. } => {
+                let density = scn.materials.iter().find(|x| &x.name == m).map_or(1.0, |x| x.density);
+                let r = rate.or(mass_rate.map(|q| q / (density * radius.distribution().mean_volume()))).unwrap_or(0.0);
+                ("rate", r * (end - start))
+            }
+        };
+        let n = if n.is_finite() { n.max(0.0) } else { f64::INFINITY };
+        expected += n;
+        let need = expected * BYTES_PER_PARTICLE;
+        let have = available_memory();
+        if need > 0.8 * have {
+            return Err(src.error(
+                &format!("insert[{k}].{field}"),
+                format!(
+                    "the scenario would hold about {expected:.3e} particles, needing {:.1} GB; this machine has {:.1} GB available",
+                    need / 1e9,
+                    have / 1e9
+                ),
+            ));
+        }
+    }
+
     let mut placed: Vec<insert::NewParticle> = Vec::new();
     let mut pending_pour = 0;
     for (k, ins) in scn.inserts.iter().enumerate() {
@@ -1390,7 +1468,15 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
     // first neighbour list and forces) fails here, before any output is written.
     sim.setup().map_err(|e| match &e {
         TalusError::InvalidParameter { object, .. } if object == "domain" => src.engine("domain", e),
-        _ => src.engine("run", e),
+        // The first force evaluation found overlaps beyond the blow-up limit: an input error.
+        TalusError::BlowUp { particle_id, reason, .. } => src.error(
+            "insert",
+            format!(
+                "particles overlap at the start: particle id {particle_id}: {reason}; initial overlaps above \
+                 run.max_overlap_fraction are refused (place the insertions apart)"
+            ),
+        ),
+        _ => src.error("run", e.to_string()),
     })?;
 
     let steps = match (scn.run.duration, scn.run.steps) {
@@ -1408,6 +1494,12 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
         }
         _ => return Err(src.error("run", "give exactly one of `duration` (s) and `steps`")),
     };
+    if steps > 1_000_000_000_000 {
+        return Err(src.error(
+            "run.duration",
+            format!("the run would need {steps} steps of {dt:.3e} s; more than 10^12 steps is refused (check the particle sizes)"),
+        ));
+    }
     let total_time = steps as f64 * dt;
     let to_steps = |path: &str, secs: Option<f64>, default: f64| -> Result<u64, ScenarioError> {
         let s = secs.unwrap_or(default);
@@ -1434,7 +1526,36 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
         o.series_every_steps,
         frame_every as f64 * dt / 10.0,
     )?;
-    Ok(Built { scenario: scn, sim, steps, frame_every, series_every, critical, dt_auto, pending_pour })
+    let checkpoint_every = match (o.checkpoint_every, o.checkpoint_every_steps) {
+        (None, None) => u64::MAX,
+        _ => interval(
+            "output.checkpoint_every",
+            o.checkpoint_every,
+            "output.checkpoint_every_steps",
+            o.checkpoint_every_steps,
+            1.0,
+        )?,
+    };
+    let checkpoint_wall_seconds = o.checkpoint_wall_seconds.unwrap_or(600.0);
+    if checkpoint_wall_seconds.is_nan() || checkpoint_wall_seconds <= 0.0 {
+        return Err(src.error(
+            "output.checkpoint_wall_seconds",
+            format!("{checkpoint_wall_seconds} is invalid: must be > 0 (s)"),
+        ));
+    }
+    Ok(Built {
+        scenario: scn,
+        sim,
+        steps,
+        frame_every,
+        series_every,
+        critical,
+        dt_auto,
+        pending_pour,
+        checkpoint_every,
+        checkpoint_wall_seconds,
+        scenario_hash: talus::checkpoint::fnv1a(text.as_bytes()),
+    })
 }
 
 #[cfg(test)]

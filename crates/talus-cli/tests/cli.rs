@@ -255,3 +255,175 @@ fn validate_prints_a_table_and_passes() {
     let o = talus().args(["validate", "--list"]).output().unwrap();
     assert!(text(&o).contains("elastic-gas"));
 }
+
+#[test]
+fn resume_continues_exactly_where_the_run_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, split) = (dir.path().join("whole"), dir.path().join("split"));
+    let ok = |args: &[&str], out: &Path| {
+        let o = talus().args(args).arg("--out").arg(out).arg("--quiet").output().unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+    };
+    ok(&["run", "--steps", "4000"], &whole);
+    ok(&["run", "--steps", "2000"], &split);
+    let ck = split.join("checkpoint.bin");
+    ok(&["run", "--steps", "2000", "--resume", ck.to_str().unwrap()], &split);
+    // The states after 4000 steps are bitwise the same: their checkpoints are byte for byte.
+    assert_eq!(std::fs::read(whole.join("checkpoint.bin")).unwrap(), std::fs::read(&ck).unwrap());
+    assert_eq!(
+        std::fs::read(whole.join("final_state.csv")).unwrap(),
+        std::fs::read(split.join("final_state.csv")).unwrap()
+    );
+    // The series is the same, plus the row the first part wrote when it stopped at step 2000.
+    let (a, b) = (
+        std::fs::read_to_string(whole.join("series.csv")).unwrap(),
+        std::fs::read_to_string(split.join("series.csv")).unwrap(),
+    );
+    let extra: Vec<&str> = b.lines().filter(|l| !a.lines().any(|m| m == *l)).collect();
+    assert_eq!(extra.len(), 1, "{extra:?}");
+    assert_eq!(extra[0].split(',').nth(1), Some("2000"));
+    assert!(a.lines().all(|l| b.lines().any(|m| m == l)));
+    // A damaged or foreign checkpoint is refused with the reason.
+    let bytes = std::fs::read(&ck).unwrap();
+    let cut = dir.path().join("cut.bin");
+    std::fs::write(&cut, &bytes[..bytes.len() - 100]).unwrap();
+    let o =
+        talus().args(["run", "--quiet", "--resume"]).arg(&cut).arg("--out").arg(dir.path().join("x")).output().unwrap();
+    assert!(!o.status.success() && text(&o).contains("truncated"), "{}", text(&o));
+    let scn = dir.path().join("tiny.toml");
+    std::fs::write(&scn, TINY).unwrap();
+    let o = talus()
+        .args(["run", "--quiet"])
+        .arg(&scn)
+        .arg("--resume")
+        .arg(&ck)
+        .arg("--out")
+        .arg(dir.path().join("y"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && text(&o).contains("another scenario"), "{}", text(&o));
+}
+
+#[test]
+fn sigkill_leaves_every_written_frame_and_row_readable() {
+    let dir = tempfile::tempdir().unwrap();
+    let scn = dir.path().join("often.toml");
+    // The default scenario with a frame every 200 steps.
+    let text_in = std::fs::read_to_string(repo().join("scenarios/default.toml"))
+        .unwrap()
+        .replace("every = 0.02 ", "every_steps = 200 ");
+    assert!(text_in.contains("every_steps = 200"));
+    std::fs::write(&scn, text_in).unwrap();
+    let out = dir.path().join("killed");
+    let mut child = talus()
+        .arg("run")
+        .arg(&scn)
+        .args(["--quiet", "--out"])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    for _ in 0..400 {
+        let n = std::fs::read_to_string(out.join("particles.pvd")).map(|t| t.matches("<DataSet").count()).unwrap_or(0);
+        if n >= 6 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let pvd = std::fs::read_to_string(out.join("particles.pvd")).unwrap();
+    let files: Vec<String> =
+        pvd.lines().filter_map(|l| Some(l.split("file=\"").nth(1)?.split('"').next()?.to_string())).collect();
+    assert!(files.len() >= 6, "{pvd}");
+    for f in &files {
+        let bytes = std::fs::read(out.join(f)).unwrap();
+        assert!(bytes.ends_with(b"</VTKFile>\n"), "{f} is complete");
+    }
+    let series = std::fs::read_to_string(out.join("series.csv")).unwrap();
+    let cols = series.lines().next().unwrap().split(',').count();
+    for line in series.lines().filter(|l| !l.is_empty()) {
+        assert_eq!(line.split(',').count(), cols, "a complete row: {line}");
+    }
+    // meshio cannot read a grid without cells (the first frames, before the pour starts,
+    // hold no particle), so the independent reader checks the frames that have some.
+    let full: Vec<&String> = files
+        .iter()
+        .filter(|f| {
+            !String::from_utf8_lossy(&std::fs::read(out.join(f)).unwrap()[..400]).contains("NumberOfPoints=\"0\"")
+        })
+        .collect();
+    assert!(!full.is_empty());
+    let names = full.iter().map(|f| format!("{:?}", out.join(f).display().to_string())).collect::<Vec<_>>().join(",");
+    if let Some(res) =
+        meshio(&format!("import meshio\nprint(sum(1 for f in [{names}] if len(meshio.read(f).points) > 0))"))
+    {
+        assert_eq!(res.parse::<usize>().unwrap(), full.len());
+    }
+}
+
+#[test]
+fn blow_up_names_step_particle_and_what_to_try_and_keeps_the_last_good_state() {
+    let dir = tempfile::tempdir().unwrap();
+    let scn = dir.path().join("unstable.toml");
+    // A time step 60 times the critical one, allowed: the run must fail loudly, not drift on.
+    let t = TINY.replace(
+        "[run]\nsteps = 3000",
+        "[run]\nsteps = 3000\ndt = 5e-3\nallow_unstable_dt = true\ngravity = [0.0, 0.0, -500.0]",
+    );
+    std::fs::write(&scn, t).unwrap();
+    let out = dir.path().join("out");
+    let o = talus().arg("run").arg(&scn).arg("--out").arg(&out).arg("--quiet").output().unwrap();
+    let msg = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{msg}");
+    for word in ["blew up at step", "particle id", "smaller time step", "checkpoint.bin"] {
+        assert!(msg.contains(word), "missing {word:?}: {msg}");
+    }
+    assert!(out.join("checkpoint.bin").exists() && out.join("particles.pvd").exists());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["error"].as_str().unwrap().contains("blew up"));
+}
+
+#[test]
+fn bad_input_catalogue_is_refused_without_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    // (change to the default scenario, field the error must name)
+    let cases = [
+        ("youngs_modulus = 5.0e7", "youngs_modulus = inf", "material[0].youngs_modulus"),
+        ("youngs_modulus = 5.0e7", "youngs_modulus = -1.0", "material[0].youngs_modulus"),
+        ("friction = 0.4", "friction = -0.1", "material[0].friction"),
+        ("friction = 0.4", "friction = nan", "material[0].friction"),
+        ("max = [0.06, 0.06, 0.12]", "max = [0.06, 0.06, -0.12]", "domain.max"),
+        ("max = [0.06, 0.06, 0.12]", "max = [0.0, 0.0, 0.0]", "domain.max"),
+        ("max = [0.06, 0.06, 0.12]", "max = [0.06, 0.06, nan]", "domain.max"),
+        (
+            "region = { min = [0.002, 0.002, 0.06], max = [0.058, 0.058, 0.11] }",
+            "region = { min = [0.002, 0.002, 0.06], max = [0.058, 0.058, 0.5] }",
+            "insert[0].region",
+        ),
+        ("rate = 10000.0", "rate = 1e30", "insert[0].rate"),
+        ("rate = 10000.0", "rate = -5.0", "insert[0].rate"),
+        ("end = 0.3", "end = inf", "insert[0]"),
+        ("velocity = [0.0, 0.0, -0.5]", "velocity = [0.0, inf, -0.5]", "insert[0].velocity"),
+        ("gravity = [0.0, 0.0, -9.81]", "gravity = [0.0, 0.0, nan]", "run.gravity"),
+        ("every = 0.02", "every = -1.0", "output.every"),
+        ("point = [0.06, 0.0, 0.0]", "point = [inf, 0.0, 0.0]", "wall[2].point"),
+    ];
+    for (from, to, field) in cases {
+        let (o, _) = check_modified(dir.path(), from, to);
+        let t = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{to}: {t}");
+        assert!(!t.contains("panicked"), "{t}");
+        assert!(t.contains(field), "{to}: no field {field}: {t}");
+    }
+    // The corpus of inputs that once broke something, or nearly: each refused cleanly.
+    for entry in std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/corpus")).unwrap() {
+        let path = entry.unwrap().path();
+        let o = talus().arg("check").arg(&path).output().unwrap();
+        let t = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{}: {t}", path.display());
+        assert!(t.contains(path.file_name().unwrap().to_str().unwrap()) && !t.contains("panicked"), "{t}");
+    }
+}

@@ -15,7 +15,7 @@ use crate::neighbor::NeighborList;
 use crate::neighbor::WallSlots;
 use crate::particles::Particles;
 use crate::timestep::{critical_step, CriticalStep, SAFETY_FRACTION};
-use crate::wall::{Wall, WallContact};
+use crate::wall::{Wall, WallContact, WallShape};
 
 /// Global settings of a simulation.
 #[derive(Debug, Clone, PartialEq)]
@@ -516,16 +516,29 @@ impl Simulation {
 
     /// Drops particles that left the domain (along its non-periodic axes) or entered an
     /// outlet. Called between stashing the history and building the list.
-    fn remove_escaped(&mut self) {
+    ///
+    /// A particle that left the domain by tunnelling through a wall (its centre behind a
+    /// plane, or outside a closed cylinder or cone it belongs in) is not lost quietly: that
+    /// is a blow-up, reported with its id.
+    fn remove_escaped(&mut self) -> Result<()> {
         let per = self.neighbors.periodic.axes;
         let p = &self.particles;
         let mut keep = vec![true; p.len()];
         let mut any = false;
+        let mut tunnelled = None;
         for (i, k) in keep.iter_mut().enumerate() {
             let x = p.position[i];
             if let Some(d) = &self.config.domain {
                 let inside = (0..3).all(|k| per[k] || (x[k] >= d.min[k] && x[k] <= d.max[k]));
                 if !inside {
+                    let behind = self.walls.iter().enumerate().find_map(|(w, wall)| {
+                        let signed = !matches!(wall.shape, WallShape::Rect { .. } | WallShape::Mesh(_));
+                        let dist = if signed { wall.distance(x, self.time, &[]) } else { f64::INFINITY };
+                        (dist < 0.0).then_some((w, -dist))
+                    });
+                    if let (Some((w, depth)), None) = (behind, tunnelled) {
+                        tunnelled = Some((i, w, depth));
+                    }
                     *k = false;
                     any = true;
                     self.lost += 1;
@@ -542,9 +555,14 @@ impl Simulation {
                 }
             }
         }
+        if let Some((i, w, depth)) = tunnelled {
+            let reason = format!("it passed through wall {w} (its centre is {depth:.3e} m behind it)");
+            return self.fail(i, reason);
+        }
         if any {
             self.particles.retain(&keep);
         }
+        Ok(())
     }
 
     /// Builds the pair table, checks the time step and evaluates the initial forces. Called
@@ -576,14 +594,14 @@ impl Simulation {
         self.neighbors.range = self.table.as_ref().expect("table built").max_reach(r_max);
         self.neighbors.periodic = self.periodic_box(r_max)?;
         self.neighbors.invalidate();
-        self.rebuild_neighbors();
+        self.rebuild_neighbors()?;
         // Initial forces: like LAMMPS's setup, evaluate without advancing the history.
         self.compute_forces(false)?;
         self.ready = true;
         Ok(())
     }
 
-    fn rebuild_neighbors(&mut self) {
+    fn rebuild_neighbors(&mut self) -> Result<()> {
         let t0 = Instant::now();
         self.neighbors.stash_history(&self.particles);
         let per = self.neighbors.periodic;
@@ -593,10 +611,11 @@ impl Simulation {
             }
         }
         if self.config.domain.is_some() || !self.outlets.is_empty() {
-            self.remove_escaped();
+            self.remove_escaped()?;
         }
         self.neighbors.build(&self.particles, &self.walls, self.time);
         self.timers.neighbor += t0.elapsed();
+        Ok(())
     }
 
     /// Runs the pours whose batch is due; the new particles are felt from the next step on.
@@ -639,7 +658,7 @@ impl Simulation {
             return self.fail(i, "position or velocity is not finite".into());
         }
         if self.neighbors.needs_rebuild(&self.particles, &self.walls, self.time) {
-            self.rebuild_neighbors();
+            self.rebuild_neighbors()?;
         }
         self.compute_forces(true)?;
         let t0 = Instant::now();
@@ -957,7 +976,7 @@ impl Simulation {
                 return Err(Mismatch(format!("it has {a} {what}, this simulation {b}")));
             }
         }
-        if !(s.dt.is_finite() && s.dt > 0.0) || !s.gravity.is_finite() || !(s.skin.is_finite() && s.skin >= 0.0) {
+        if !(s.dt.is_finite() && s.dt > 0.0 && s.gravity.is_finite() && s.skin.is_finite() && s.skin >= 0.0) {
             return Err(Mismatch("its time step, gravity or skin is not valid".into()));
         }
         if (!s.x_ref.is_empty() && s.x_ref.len() != s.particles.len())
