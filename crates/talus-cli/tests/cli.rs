@@ -241,6 +241,9 @@ fn sigterm_stops_after_the_current_step_and_keeps_everything() {
     let t_sim = summary["simulated_time"].as_f64().unwrap();
     assert!((t_last - t_sim).abs() < 1e-9 * t_sim.max(1.0), "{t_last} vs {t_sim}");
     assert!(out.join("final_state.csv").exists());
+    // A checkpoint of the stopped state, to resume from.
+    assert_eq!(summary["checkpoint"]["step"].as_u64(), Some(steps));
+    assert!(out.join("checkpoint.bin").exists());
 }
 
 #[test]
