@@ -58,6 +58,20 @@ enum Command {
         /// Scenario file (TOML); omit it to check the built-in default
         scenario: Option<PathBuf>,
     },
+    /// Measure speed on a benchmark deck (particle-steps per second, time per stage)
+    Bench {
+        /// The deck: `chute` (LAMMPS bench/in.chute, 32,000 spheres)
+        name: String,
+        /// Contact model: `hooke` (the LAMMPS deck) or `hertz` (Hertz-Mindlin variant)
+        #[arg(long, default_value = "hooke")]
+        model: String,
+        /// Steps to time
+        #[arg(long, default_value_t = 2000)]
+        steps: u64,
+        /// The LAMMPS data file of the deck
+        #[arg(long, default_value = "../shared/bench/chute/data.chute")]
+        data: PathBuf,
+    },
     /// Run the validation cases against their analytical or published values
     Validate {
         /// Run only these cases (see --list)
@@ -87,6 +101,7 @@ fn main() -> ExitCode {
         Command::Run { scenario, out, steps, resume } => cmd_run(scenario.as_deref(), out, steps, resume, cli.quiet),
         Command::Check { scenario } => cmd_check(scenario.as_deref()),
         Command::Validate { case, list } => cmd_validate(&case, list, cli.quiet),
+        Command::Bench { name, model, steps, data } => cmd_bench(&name, &model, steps, &data),
     }
 }
 
@@ -288,6 +303,63 @@ fn cmd_check(path: Option<&Path>) -> ExitCode {
         particle_steps / PARTICLE_STEPS_PER_SECOND
     );
     println!("OK");
+    ExitCode::SUCCESS
+}
+
+fn cmd_bench(name: &str, model: &str, steps: u64, data: &Path) -> ExitCode {
+    use talus::benchmarks::{chute, ChuteModel};
+    if name != "chute" {
+        eprintln!("error: no benchmark '{name}'; available: chute");
+        return ExitCode::from(2);
+    }
+    let model = match model {
+        "hooke" => ChuteModel::Hooke,
+        "hertz" => ChuteModel::HertzMindlin,
+        other => {
+            eprintln!("error: --model {other}: use hooke or hertz");
+            return ExitCode::from(2);
+        }
+    };
+    let deck = match std::fs::read_to_string(data)
+        .map_err(|e| e.to_string())
+        .and_then(|t| talus::lammps::parse(&t).map_err(|e| e.to_string()))
+    {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("error: {}: {e}", data.display());
+            return ExitCode::from(2);
+        }
+    };
+    let mut sim = match chute(&deck, model).and_then(|mut s| s.setup().map(|_| s)) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let (t0, r0) = sim.kinetic_energy();
+    let before = *sim.timers();
+    let start = Instant::now();
+    if let Err(e) = sim.run(steps) {
+        eprintln!("error: {e}");
+        return ExitCode::from(1);
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let (t1, r1) = sim.kinetic_energy();
+    let after = *sim.timers();
+    let n = sim.particles().len() as f64;
+    println!("chute ({:?}): {} spheres, {steps} steps in {secs:.2} s on one thread", model, sim.particles().len());
+    println!("  {:.3e} particle-steps/s", n * steps as f64 / secs);
+    let share = |a: std::time::Duration, b: std::time::Duration| 100.0 * (a - b).as_secs_f64() / secs;
+    println!(
+        "  pair forces {:.0} %, integration {:.0} %, neighbour builds {:.0} % ({} builds), walls {:.0} %",
+        share(after.pair_forces, before.pair_forces),
+        share(after.integrate, before.integrate),
+        share(after.neighbor, before.neighbor),
+        sim.neighbor_rebuilds(),
+        share(after.wall_forces, before.wall_forces)
+    );
+    println!("  kinetic energy: translational {t0:.6e} -> {t1:.6e}, rotational {r0:.6e} -> {r1:.6e}");
     ExitCode::SUCCESS
 }
 

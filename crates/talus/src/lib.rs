@@ -26,12 +26,14 @@
 //! [`timestep`], [`sim`] (the step loop), [`validation`] (published benchmark cases).
 #![warn(missing_docs)]
 
+pub mod benchmarks;
 pub mod boundary;
 pub mod checkpoint;
 pub mod contact;
 pub mod error;
 pub mod insert;
 pub mod integrate;
+pub mod lammps;
 pub mod material;
 pub mod neighbor;
 pub mod particles;

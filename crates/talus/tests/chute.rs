@@ -1,0 +1,42 @@
+//! LAMMPS's chute-flow benchmark (`bench/in.chute`) reproduced from its data file
+//! (`shared/bench/chute/data.chute`). LAMMPS reports, summed over all atoms, translational
+//! kinetic energy 784139.13 and rotational 1601.1263 at step 0, and 784292.08 and 1571.0968
+//! at step 100: matching the change of the first within 1 % and the second within 0.2 % needs
+//! the normal, tangential and rotational parts all right.
+
+use std::path::PathBuf;
+
+use talus::benchmarks::{chute, ChuteModel};
+
+fn data() -> Option<talus::lammps::DataFile> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/bench/chute/data.chute");
+    match std::fs::read_to_string(&path) {
+        Ok(t) => Some(talus::lammps::parse(&t).expect("the chute data file parses")),
+        Err(_) => {
+            assert!(std::env::var_os("CI").is_none(), "{} is needed in CI", path.display());
+            eprintln!("SKIPPED: {} not found", path.display());
+            None
+        }
+    }
+}
+
+#[test]
+fn chute_energies_match_lammps() {
+    let Some(d) = data() else { return };
+    assert_eq!(d.atoms.len(), 32_000);
+    assert_eq!(d.atoms.iter().filter(|a| a.kind == 2).count(), 912);
+    let mut sim = chute(&d, ChuteModel::Hooke).unwrap();
+    sim.setup().unwrap();
+    let (t0, r0) = sim.kinetic_energy();
+    assert!((t0 / 784139.13 - 1.0).abs() < 1e-6, "step 0 translational {t0}");
+    assert!((r0 / 1601.1263 - 1.0).abs() < 1e-5, "step 0 rotational {r0}");
+    sim.run(100).unwrap();
+    let (t1, r1) = sim.kinetic_energy();
+    let (d_lammps, d_talus) = (784292.08 - 784139.13, t1 - t0);
+    eprintln!(
+        "after 100 steps: translational {t1} (change {d_talus}, LAMMPS {d_lammps}), rotational {r1} (LAMMPS 1571.0968)"
+    );
+    assert!((d_talus / d_lammps - 1.0).abs() < 0.01, "change of translational energy {d_talus} vs {d_lammps}");
+    assert!((r1 / 1571.0968 - 1.0).abs() < 0.002, "rotational energy {r1} vs 1571.0968");
+    assert_eq!(sim.particles().len(), 32_000);
+}
