@@ -283,3 +283,39 @@ fn outlet_removes_particles_and_counts_their_mass() {
     assert_eq!(n, 10);
     assert!((kg - mass).abs() < 1e-15);
 }
+
+/// A sphere spinning about the vertical on a floor: with twisting resistance the spin stops,
+/// at the rate set by the limit torque (2/3) a μ m g (a = √(Rδ) the contact radius) while the
+/// contact slips; without it the spin is untouched (a point contact has no twisting torque).
+fn spin_down(twisting: bool) -> (f64, f64) {
+    let law = ContactLaw::hertz_mindlin().with_twisting(twisting);
+    let mut sim = Simulation::new(SimConfig::new(1e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law)).unwrap();
+    let m = sim.add_material(soft(0.5)).unwrap();
+    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().rigid()).unwrap();
+    let r = 5e-3;
+    sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, r - 5.6e-6), r, m).angular_velocity(DVec3::Z * 2.0))
+        .unwrap();
+    sim.run(2000).unwrap(); // settle the contact
+    let w0 = sim.particles().angular_velocities()[0].z;
+    let t0 = sim.time();
+    while sim.time() < 2.0 && sim.particles().angular_velocities()[0].z > 1e-3 * w0 {
+        sim.step().unwrap();
+    }
+    (w0, sim.time() - t0)
+}
+
+#[test]
+fn twisting_resistance_stops_a_spinning_sphere_at_the_coulomb_rate() {
+    let (w_free, t_free) = spin_down(false);
+    assert!(t_free >= 1.9 && w_free > 1.99, "no twisting: spin kept ({w_free} rad/s for {t_free} s)");
+    let (w0, t_stop) = spin_down(true);
+    // Expected stop time: I ω / ((2/3) a μ m g), I = 2/5 m r², a = √(r δ), δ the static overlap.
+    let (r, mu, g) = (5e-3, 0.5, 9.81);
+    let e_star = 1e7 / (1.0 - 0.09);
+    let mass = 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+    let delta = (mass * g / (4.0 / 3.0 * e_star * r.sqrt())).powf(2.0 / 3.0);
+    let a = (r * delta).sqrt();
+    let expected = 0.4 * mass * r * r * w0 / (2.0 / 3.0 * a * mu * mass * g);
+    eprintln!("twisting: stopped in {t_stop} s, expected {expected} s; free spin {w_free} rad/s after {t_free} s");
+    assert!((t_stop / expected - 1.0).abs() < 0.03, "stopped in {t_stop} s, expected {expected} s");
+}

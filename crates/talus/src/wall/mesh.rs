@@ -315,3 +315,29 @@ mod tests {
         std::fs::remove_dir_all(&dir).ok();
     }
 }
+
+#[cfg(test)]
+mod binary_tests {
+    use super::*;
+
+    #[test]
+    fn binary_stl_is_read() {
+        // 80-byte header, triangle count, then per triangle: normal, three vertices (f32 × 12)
+        // and a 2-byte attribute.
+        let mut b = vec![0u8; 80];
+        b.extend_from_slice(&1u32.to_le_bytes());
+        for v in [0.0f32, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b.extend_from_slice(&[0, 0]);
+        let dir = std::env::temp_dir().join(format!("talus-bstl-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("b.stl");
+        std::fs::write(&p, &b).unwrap();
+        let m = TriMesh::from_stl(&p, 0.5, DVec3::ZERO).unwrap();
+        assert_eq!(m.triangles.len(), 1);
+        assert_eq!(m.triangles[0][2], DVec3::new(0.0, 0.5, 0.0));
+        assert_eq!(m.normals[0], DVec3::Z);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
