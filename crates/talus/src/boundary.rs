@@ -21,16 +21,23 @@ impl Periodic {
         self.axes[0] || self.axes[1] || self.axes[2]
     }
 
-    /// The shortest image of the separation `d`.
+    /// The shortest image of the separation `d`, for |d| < 1.5 L along periodic axes.
     #[inline]
     pub fn image(&self, d: DVec3) -> DVec3 {
         if !self.any() {
             return d;
         }
+        // Positions are wrapped at every neighbour build and move less than a skin between
+        // builds, so |d| < 1.5 L and one shift by L suffices (no call to `round`).
         let mut d = d;
         for k in 0..3 {
             if self.axes[k] {
-                d[k] -= self.len[k] * (d[k] / self.len[k]).round();
+                let (l, h) = (self.len[k], 0.5 * self.len[k]);
+                if d[k] > h {
+                    d[k] -= l;
+                } else if d[k] < -h {
+                    d[k] += l;
+                }
             }
         }
         d
@@ -57,6 +64,7 @@ mod tests {
     fn image_and_wrap() {
         let p = Periodic { min: DVec3::ZERO, len: DVec3::new(10.0, 10.0, 10.0), axes: [true, false, true] };
         assert_eq!(p.image(DVec3::new(9.0, 9.0, -6.0)), DVec3::new(-1.0, 9.0, 4.0));
+        assert_eq!(p.image(DVec3::new(-12.0, 0.0, 14.0)), DVec3::new(-2.0, 0.0, 4.0));
         assert_eq!(p.wrap(DVec3::new(10.5, 12.0, -0.5)), DVec3::new(0.5, 12.0, 9.5));
     }
 }

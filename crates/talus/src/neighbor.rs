@@ -257,6 +257,46 @@ impl NeighborList {
         (pairs, walls)
     }
 
+    /// Builds the list from scratch when no particle was removed or reordered since the last
+    /// build (some may have been appended): histories are carried over by index, merging the
+    /// old and new partner lists (both sorted), with no map.
+    pub fn rebuild_keeping_indices(&mut self, p: &Particles, walls: &[Wall], t: f64) {
+        let prev_start = std::mem::take(&mut self.start);
+        let prev_partner = std::mem::take(&mut self.partner);
+        let prev_hist = std::mem::take(&mut self.hist);
+        let prev_walls = std::mem::take(&mut self.wall_pairs);
+        self.carry.clear();
+        self.wall_carry.clear();
+        self.build(p, walls, t);
+        let n_old = prev_start.len().saturating_sub(1).min(p.len());
+        for i in 0..n_old {
+            let (mut a, b) = (prev_start[i] as usize, prev_start[i + 1] as usize);
+            let (mut c, d) = (self.start[i] as usize, self.start[i + 1] as usize);
+            while a < b && c < d {
+                match prev_partner[a].cmp(&self.partner[c]) {
+                    std::cmp::Ordering::Equal => {
+                        self.hist[c] = prev_hist[a];
+                        a += 1;
+                        c += 1;
+                    }
+                    std::cmp::Ordering::Less => a += 1,
+                    std::cmp::Ordering::Greater => c += 1,
+                }
+            }
+        }
+        // Wall pairs are ordered by (wall, particle) in both lists.
+        let key = |w: &WallPair| (w.wall, w.particle);
+        let mut a = 0;
+        for wp in &mut self.wall_pairs {
+            while a < prev_walls.len() && key(&prev_walls[a]) < key(wp) {
+                a += 1;
+            }
+            if a < prev_walls.len() && key(&prev_walls[a]) == key(wp) {
+                wp.slots = prev_walls[a].slots;
+            }
+        }
+    }
+
     /// Builds the list from scratch, carrying contact history over by stable id.
     #[cfg(test)]
     pub fn rebuild(&mut self, p: &Particles, walls: &[Wall]) {

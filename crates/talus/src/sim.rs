@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use glam::DVec3;
 
 use crate::boundary::Periodic;
-use crate::contact::{contact_force, elastic_energy, ContactInput, ContactLaw, History, PairProps};
+use crate::contact::{contact_force, elastic_energy, ContactInput, ContactLaw, History, PairProps, RollingModel};
 use crate::error::{positive, Result, TalusError};
 use crate::insert::{NewParticle, Pour, Region};
 use crate::integrate;
@@ -514,13 +514,13 @@ impl Simulation {
         &self.removed
     }
 
-    /// Drops particles that left the domain (along its non-periodic axes) or entered an
-    /// outlet. Called between stashing the history and building the list.
+    /// Which particles stay: `None` when all do; otherwise those that left the domain (along
+    /// its non-periodic axes) or entered an outlet are marked, and counted.
     ///
     /// A particle that left the domain by tunnelling through a wall (its centre behind a
     /// plane, or outside a closed cylinder or cone it belongs in) is not lost quietly: that
     /// is a blow-up, reported with its id.
-    fn remove_escaped(&mut self) -> Result<()> {
+    fn escaped(&mut self) -> Result<Option<Vec<bool>>> {
         let per = self.neighbors.periodic.axes;
         let p = &self.particles;
         let mut keep = vec![true; p.len()];
@@ -559,10 +559,7 @@ impl Simulation {
             let reason = format!("it passed through wall {w} (its centre is {depth:.3e} m behind it)");
             return self.fail(i, reason);
         }
-        if any {
-            self.particles.retain(&keep);
-        }
-        Ok(())
+        Ok(any.then_some(keep))
     }
 
     /// Builds the pair table, checks the time step and evaluates the initial forces. Called
@@ -603,17 +600,23 @@ impl Simulation {
 
     fn rebuild_neighbors(&mut self) -> Result<()> {
         let t0 = Instant::now();
-        self.neighbors.stash_history(&self.particles);
         let per = self.neighbors.periodic;
         if per.any() {
             for x in &mut self.particles.position {
                 *x = per.wrap(*x);
             }
         }
-        if self.config.domain.is_some() || !self.outlets.is_empty() {
-            self.remove_escaped()?;
+        let keep = if self.config.domain.is_some() || !self.outlets.is_empty() { self.escaped()? } else { None };
+        match keep {
+            // Indices change: carry the history over by stable id.
+            Some(keep) => {
+                self.neighbors.stash_history(&self.particles);
+                self.particles.retain(&keep);
+                self.neighbors.build(&self.particles, &self.walls, self.time);
+            }
+            // Indices unchanged (particles at most appended): carry it over by index.
+            None => self.neighbors.rebuild_keeping_indices(&self.particles, &self.walls, self.time),
         }
-        self.neighbors.build(&self.particles, &self.walls, self.time);
         self.timers.neighbor += t0.elapsed();
         Ok(())
     }
@@ -722,8 +725,8 @@ impl Simulation {
                 if ratio > worst.0 {
                     worst = (ratio, if p.radius[i] <= p.radius[j] { i } else { j });
                 }
-                let (c, ai, aj) = pair_input(p, i, j, n, overlap);
                 let props = table.particle(p.material[i], p.material[j]);
+                let (c, ai, aj) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
                 let mut h = *hist;
                 let cf = contact_force(props, &c, &mut h, dt_hist);
                 if update_history || cf.broken {
@@ -882,9 +885,10 @@ impl Simulation {
                     continue;
                 }
                 let n = if dist > 0.0 { d / dist } else { DVec3::X };
-                let (c, ai, _) = pair_input(p, i, j, n, overlap);
+                let props = table.particle(p.material[i], p.material[j]);
+                let (c, ai, _) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
                 let mut h = nl.hist[k];
-                let cf = contact_force(table.particle(p.material[i], p.material[j]), &c, &mut h, 0.0);
+                let cf = contact_force(props, &c, &mut h, 0.0);
                 if !cf.broken {
                     out.push(ContactInfo {
                         a: p.id[i],
@@ -1069,7 +1073,7 @@ impl Simulation {
 /// lever arms aᵢ, aⱼ. Both forces act at one point, the middle of the overlap (or gap), at −aᵢn
 /// from i and +aⱼn from j, so that the torques conserve angular momentum exactly.
 #[inline]
-fn pair_input(p: &Particles, i: usize, j: usize, n: DVec3, overlap: f64) -> (ContactInput, f64, f64) {
+fn pair_input(p: &Particles, i: usize, j: usize, n: DVec3, overlap: f64, rolling: bool) -> (ContactInput, f64, f64) {
     let (ri, rj) = (p.radius[i], p.radius[j]);
     let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
     let c = ContactInput {
@@ -1081,7 +1085,7 @@ fn pair_input(p: &Particles, i: usize, j: usize, n: DVec3, overlap: f64) -> (Con
         m_eff: effective_mass(p.mass[i], p.fixed[i], p.mass[j], p.fixed[j]),
         v_rel: p.velocity[i] - p.velocity[j] - (ai * p.omega[i] + aj * p.omega[j]).cross(n),
         w_rel: p.omega[i] - p.omega[j],
-        rolling_inertia: rolling_inertia(p, i, Some(j)),
+        rolling_inertia: if rolling { rolling_inertia(p, i, Some(j)) } else { 0.0 },
     };
     (c, ai, aj)
 }
