@@ -40,3 +40,21 @@ fn chute_energies_match_lammps() {
     assert!((r1 / 1571.0968 - 1.0).abs() < 0.002, "rotational energy {r1} vs 1571.0968");
     assert_eq!(sim.particles().len(), 32_000);
 }
+
+/// The Hertz–Mindlin variant against LAMMPS `pair_style granular hertz/material 1e5 0.9 0.3
+/// tangential mindlin NULL 0.0 0.5 damping coeff_restitution` on the same state
+/// (`bench/in.chute.hertz`, LAMMPS 2025.7.22 from PyPI): translational 784675.82 and rotational
+/// 1575.6617 at step 100.
+#[test]
+fn hertz_chute_energies_match_lammps_granular() {
+    let Some(d) = data() else { return };
+    let mut sim = chute(&d, ChuteModel::HertzMindlin).unwrap();
+    sim.setup().unwrap();
+    let (t0, _) = sim.kinetic_energy();
+    sim.run(100).unwrap();
+    let (t1, r1) = sim.kinetic_energy();
+    let (d_lammps, d_talus) = (784675.82 - 784139.13, t1 - t0);
+    eprintln!("Hertz, after 100 steps: change {d_talus} (LAMMPS {d_lammps}), rotational {r1} (LAMMPS 1575.6617)");
+    assert!((d_talus / d_lammps - 1.0).abs() < 0.01, "{d_talus} vs {d_lammps}");
+    assert!((r1 / 1575.6617 - 1.0).abs() < 0.002, "{r1}");
+}
