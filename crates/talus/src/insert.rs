@@ -355,6 +355,24 @@ impl OverlapGrid {
         let k = self.key(x);
         self.cells.entry(k).or_default().push((x, r));
     }
+    /// Tries up to `attempts` random centres for a sphere of radius `r` wholly inside
+    /// `region` and clear of the spheres in the grid; inserts and returns the first that fits.
+    fn place(&mut self, region: &Region, r: f64, attempts: usize, g: &mut InsertRng) -> Option<DVec3> {
+        let lo = region.min + DVec3::splat(r);
+        let hi = region.max - DVec3::splat(r);
+        if !hi.cmpge(lo).all() {
+            return None;
+        }
+        for _ in 0..attempts {
+            let x = DVec3::new(g.random_range(lo.x..=hi.x), g.random_range(lo.y..=hi.y), g.random_range(lo.z..=hi.z));
+            if !self.overlaps(x, r) {
+                self.insert(x, r);
+                return Some(x);
+            }
+        }
+        None
+    }
+
     fn overlaps(&self, x: DVec3, r: f64) -> bool {
         let reach = ((r + self.r_max) / self.cell).ceil() as i64;
         let k = self.key(x);
@@ -431,22 +449,10 @@ pub fn random_pack(
     let mut out = Vec::with_capacity(radii.len());
     let region_volume = region.volume();
     for &r in &radii {
-        let lo = region.min + DVec3::splat(r);
-        let hi = region.max - DVec3::splat(r);
-        let mut placed = false;
-        if hi.cmpge(lo).all() {
-            for _ in 0..attempts {
-                let x =
-                    DVec3::new(g.random_range(lo.x..=hi.x), g.random_range(lo.y..=hi.y), g.random_range(lo.z..=hi.z));
-                if !grid.overlaps(x, r) {
-                    grid.insert(x, r);
-                    out.push(NewParticle { position: x, radius: r });
-                    placed = true;
-                    break;
-                }
-            }
-        }
-        if !placed {
+        let placed = grid.place(region, r, attempts, g);
+        if let Some(x) = placed {
+            out.push(NewParticle { position: x, radius: r });
+        } else {
             let reached: f64 =
                 out.iter().map(|p| 4.0 / 3.0 * std::f64::consts::PI * p.radius.powi(3)).sum::<f64>() / region_volume;
             let (field, value) = match target {
@@ -549,6 +555,14 @@ impl Pour {
         }
         // Default batches: at most a 10 % solid fraction of the region, and at least 50 of them
         // over the window so that the stream looks continuous.
+        if (region.max - region.min).min_element() < 2.0 * sizes.max_radius() {
+            return Err(TalusError::InvalidParameter {
+                object: object.into(),
+                field: "region",
+                value: (region.max - region.min).min_element(),
+                problem: format!("is narrower than the largest particle diameter {:.4e} m", 2.0 * sizes.max_radius()),
+            });
+        }
         let per_batch = (0.1 * region.volume() / sizes.mean_volume()).max(1.0);
         let interval = interval.unwrap_or((per_batch / rate).min((end - start) / 50.0));
         positive(object, "interval", interval)?;
@@ -592,21 +606,9 @@ impl Pour {
         let mut out = Vec::new();
         for _ in 0..due {
             let r = self.sizes.sample(&mut g);
-            let lo = self.region.min + DVec3::splat(r);
-            let hi = (self.region.max - DVec3::splat(r)).max(lo);
-            let mut ok = false;
-            for _ in 0..200 {
-                let x =
-                    DVec3::new(g.random_range(lo.x..=hi.x), g.random_range(lo.y..=hi.y), g.random_range(lo.z..=hi.z));
-                if !grid.overlaps(x, r) {
-                    grid.insert(x, r);
-                    out.push(NewParticle { position: x, radius: r });
-                    ok = true;
-                    break;
-                }
-            }
-            if !ok {
-                break;
+            match grid.place(&self.region, r, 200, &mut g) {
+                Some(x) => out.push(NewParticle { position: x, radius: r }),
+                None => break,
             }
         }
         self.inserted += out.len() as u64;
