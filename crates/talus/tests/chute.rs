@@ -13,6 +13,7 @@ use talus::benchmarks::{chute, ChuteModel};
 /// and skip.
 fn data() -> Option<talus::lammps::DataFile> {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = root.canonicalize().unwrap_or(root);
     let mut candidates: Vec<PathBuf> = std::env::var_os("TALUS_CHUTE_DATA").map(PathBuf::from).into_iter().collect();
     let mut dir = Some(root.as_path());
     while let Some(d) = dir {
