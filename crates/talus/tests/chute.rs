@@ -22,7 +22,9 @@ fn data() -> Option<talus::lammps::DataFile> {
         dir = d.parent();
     }
     match candidates.iter().find(|p| p.is_file()) {
-        Some(path) => Some(talus::lammps::parse(&std::fs::read_to_string(path).unwrap()).expect("the chute data file parses")),
+        Some(path) => {
+            Some(talus::lammps::parse(&std::fs::read_to_string(path).unwrap()).expect("the chute data file parses"))
+        }
         None => {
             eprintln!("SKIPPED: shared/bench/chute/data.chute not found beside the repository (set TALUS_CHUTE_DATA)");
             None
