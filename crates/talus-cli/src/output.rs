@@ -349,7 +349,10 @@ impl Series {
 pub fn final_state_csv(sim: &Simulation) -> Vec<u8> {
     let p = sim.particles();
     let mut s = String::from("id,radius,material,x,y,z,vx,vy,vz,wx,wy,wz\n");
-    for i in 0..p.len() {
+    // By id: large systems are reordered in memory for locality.
+    let mut by_id: Vec<usize> = (0..p.len()).collect();
+    by_id.sort_by_key(|&i| p.ids()[i]);
+    for i in by_id {
         let (x, v, w) = (p.positions()[i], p.velocities()[i], p.angular_velocities()[i]);
         s.push_str(&format!(
             "{},{:.9e},{},{:.12e},{:.12e},{:.12e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e}\n",

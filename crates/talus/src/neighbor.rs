@@ -413,6 +413,16 @@ impl NeighborList {
     }
 }
 
+/// An order of the particles cell by cell (z, then y, then x slabs of the neighbour grid),
+/// stable within a cell, so that particles near in space are near in memory. Deterministic.
+pub(crate) fn spatial_order(p: &Particles, cell: f64, per: &Periodic) -> Vec<u32> {
+    let grid = Grid::new(p, cell, per);
+    let keys: Vec<usize> = p.position.iter().map(|x| grid.linear(grid.coords(*x))).collect();
+    let mut order: Vec<u32> = (0..p.len() as u32).collect();
+    order.sort_by_key(|&i| keys[i as usize]);
+    order
+}
+
 /// Sorts `partner` ascending and permutes `hist` alongside (a handful of entries: insertion sort).
 fn sort_segment(partner: &mut [u32], hist: &mut [History]) {
     for i in 1..partner.len() {

@@ -112,6 +112,27 @@ impl Particles {
         self.fixed.push(fixed);
     }
 
+    /// Reorders the particles: the new particle k is the old particle `order[k]`.
+    pub(crate) fn permute(&mut self, order: &[u32]) {
+        fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
+            let new: Vec<T> = order.iter().map(|&i| v[i as usize]).collect();
+            *v = new;
+        }
+        apply(&mut self.id, order);
+        apply(&mut self.position, order);
+        apply(&mut self.velocity, order);
+        apply(&mut self.omega, order);
+        apply(&mut self.orientation, order);
+        apply(&mut self.force, order);
+        apply(&mut self.torque, order);
+        apply(&mut self.radius, order);
+        apply(&mut self.mass, order);
+        apply(&mut self.inv_mass, order);
+        apply(&mut self.inv_inertia, order);
+        apply(&mut self.material, order);
+        apply(&mut self.fixed, order);
+    }
+
     /// Keeps the particles for which `keep(i)` is true, in their order; returns how many went.
     pub(crate) fn retain(&mut self, keep: &[bool]) -> usize {
         fn compact<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {

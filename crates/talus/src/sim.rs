@@ -607,15 +607,25 @@ impl Simulation {
             }
         }
         let keep = if self.config.domain.is_some() || !self.outlets.is_empty() { self.escaped()? } else { None };
-        match keep {
+        // Every REORDER_EVERY-th build of a large system sorts the particles by cell, for cache
+        // locality; the schedule depends only on the build count, so it is the same in a
+        // restarted run.
+        let reorder = self.particles.len() >= REORDER_MIN && self.neighbors.rebuilds % REORDER_EVERY == 0;
+        if keep.is_some() || reorder {
             // Indices change: carry the history over by stable id.
-            Some(keep) => {
-                self.neighbors.stash_history(&self.particles);
+            self.neighbors.stash_history(&self.particles);
+            if let Some(keep) = keep {
                 self.particles.retain(&keep);
-                self.neighbors.build(&self.particles, &self.walls, self.time);
             }
+            if reorder {
+                let cell = 2.0 * self.particles.max_radius() + self.neighbors.skin + self.neighbors.range;
+                let order = crate::neighbor::spatial_order(&self.particles, cell, &self.neighbors.periodic);
+                self.particles.permute(&order);
+            }
+            self.neighbors.build(&self.particles, &self.walls, self.time);
+        } else {
             // Indices unchanged (particles at most appended): carry it over by index.
-            None => self.neighbors.rebuild_keeping_indices(&self.particles, &self.walls, self.time),
+            self.neighbors.rebuild_keeping_indices(&self.particles, &self.walls, self.time);
         }
         self.timers.neighbor += t0.elapsed();
         Ok(())
@@ -1129,6 +1139,12 @@ fn rolling_inertia(p: &Particles, i: usize, j: Option<usize>) -> f64 {
         f64::INFINITY
     }
 }
+
+/// Systems of at least this many particles are reordered by cell every [`REORDER_EVERY`]-th
+/// neighbour build (particle indices then change; stable ids never do).
+pub const REORDER_MIN: usize = 1024;
+/// See [`REORDER_MIN`].
+pub const REORDER_EVERY: u64 = 16;
 
 /// m* = m₁m₂/(m₁+m₂); against a fixed body, the moving body's own mass (as LAMMPS
 /// `fix freeze` with `gran/*` pair styles).

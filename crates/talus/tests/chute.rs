@@ -51,6 +51,20 @@ fn chute_energies_match_lammps() {
     assert!((d_talus / d_lammps - 1.0).abs() < 0.01, "change of translational energy {d_talus} vs {d_lammps}");
     assert!((r1 / 1571.0968 - 1.0).abs() < 0.002, "rotational energy {r1} vs 1571.0968");
     assert_eq!(sim.particles().len(), 32_000);
+    // The system was reordered in memory for locality (ids no longer in index order), and the
+    // frozen base still is the 912 atoms of type 2, by id, exactly where they started.
+    let p = sim.particles();
+    assert!(p.ids().windows(2).any(|w| w[0] > w[1]), "reordered");
+    let mut frozen = 0;
+    for i in 0..p.len() {
+        let atom = &d.atoms[(p.ids()[i]) as usize];
+        assert_eq!(p.fixed()[i], atom.kind == 2);
+        if atom.kind == 2 {
+            frozen += 1;
+            assert_eq!(p.positions()[i], atom.position);
+        }
+    }
+    assert_eq!(frozen, 912);
 }
 
 /// The Hertz–Mindlin variant against LAMMPS `pair_style granular hertz/material 1e5 0.9 0.3
