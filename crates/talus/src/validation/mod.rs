@@ -476,20 +476,10 @@ fn incline() -> Result<Vec<Check>> {
     Ok(checks)
 }
 
-/// A tiny deterministic generator (SplitMix64; Steele, Lea & Flood, OOPSLA 2014) so that the
-/// validation cases need no dependency.
-struct SplitMix(u64);
-impl SplitMix {
-    fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn unit(&mut self) -> DVec3 {
-        DVec3::new(self.next_f64() - 0.5, self.next_f64() - 0.5, self.next_f64() - 0.5) * 2.0
-    }
+/// A random vector uniform in [−1, 1]³ from the insertion generator.
+fn unit(g: &mut crate::insert::InsertRng) -> DVec3 {
+    use rand::RngExt;
+    DVec3::new(g.random_range(-1.0..1.0), g.random_range(-1.0..1.0), g.random_range(-1.0..1.0))
 }
 
 fn elastic_gas() -> Result<Vec<Check>> {
@@ -504,12 +494,12 @@ fn elastic_gas() -> Result<Vec<Check>> {
         sim.add_wall(Wall::plane(p, nrm, m)?.rigid())?;
         sim.add_wall(Wall::plane(DVec3::splat(l), -nrm, m)?.rigid())?;
     }
-    let mut rng = SplitMix(7);
+    let mut rng = crate::insert::rng(7);
     for ix in 0..n_side {
         for iy in 0..n_side {
             for iz in 0..n_side {
                 let x = (DVec3::new(ix as f64, iy as f64, iz as f64) + 0.5) * spacing;
-                sim.add_particle(ParticleSpec::new(x, r, m).velocity(rng.unit() * 0.577))?;
+                sim.add_particle(ParticleSpec::new(x, r, m).velocity(unit(&mut rng) * 0.577))?;
             }
         }
     }
@@ -548,15 +538,17 @@ fn momentum_cloud() -> Result<Vec<Check>> {
     // 343 frictional, damped, polydisperse spheres converging on a point: many collisions.
     let mut sim = Simulation::new(SimConfig::new(2e-6).contact_law(ContactLaw::hertz_mindlin()))?;
     let m = sim.add_material(Material::new("sand", 1e7, 0.3, 2600.0, 0.5, 0.5))?;
-    let mut rng = SplitMix(11);
+    let mut rng = crate::insert::rng(11);
     for ix in 0..7 {
         for iy in 0..7 {
             for iz in 0..7 {
-                let x = DVec3::new(ix as f64, iy as f64, iz as f64) * 4.2e-3 + rng.unit() * 2e-4;
-                let r = 1e-3 * (1.0 + 0.9 * rng.next_f64());
-                let v = -x.normalize_or_zero() * 0.3 + rng.unit() * 0.3;
+                let x = DVec3::new(ix as f64, iy as f64, iz as f64) * 4.2e-3 + unit(&mut rng) * 2e-4;
+                let r = 1e-3 * (1.0 + 0.9 * rand::RngExt::random::<f64>(&mut rng));
+                let v = -x.normalize_or_zero() * 0.3 + unit(&mut rng) * 0.3;
                 sim.add_particle(
-                    ParticleSpec::new(x - DVec3::splat(12.6e-3), r, m).velocity(v).angular_velocity(rng.unit() * 50.0),
+                    ParticleSpec::new(x - DVec3::splat(12.6e-3), r, m)
+                        .velocity(v)
+                        .angular_velocity(unit(&mut rng) * 50.0),
                 )?;
             }
         }

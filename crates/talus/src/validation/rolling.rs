@@ -93,10 +93,13 @@ pub(super) fn rolling_resistance() -> Result<Vec<Check>> {
     // removes, a mean creep of about that speed (6 µm/s here, vanishing with Δt). EPSD's
     // spring holds it exactly.
     let creep = 2.0 * 5.0 / 7.0 * G * th.sin() * DT * 0.1;
-    for (name, model, tol, hold) in [
-        ("constant torque", RollingModel::ConstantTorque, 0.01, creep),
+    // (model, tolerance on stopping, slope drift bound, after-stop speed and drift bounds):
+    // the constant torque leaves a micro-rocking of the contact springs (~1e-6 m/s); EPSD's
+    // spring and dashpot damp it out.
+    for (name, model, tol, hold, still) in [
+        ("constant torque", RollingModel::ConstantTorque, 0.01, creep, (1e-5, 1e-6)),
         // EPSD builds its spring up first, then rolls like the constant torque.
-        ("EPSD", RollingModel::Epsd { damping_ratio: 0.3 }, 0.02, 1e-7),
+        ("EPSD", RollingModel::Epsd { damping_ratio: 0.3 }, 0.02, 1e-7, (1e-8, 1e-9)),
     ] {
         let (t, x, v_after, dx_after) = roll_to_rest(model, v0)?;
         let case = format!("rolling resistance / {name}");
@@ -107,9 +110,15 @@ pub(super) fn rolling_resistance() -> Result<Vec<Check>> {
             "largest speed 0.3-0.5 s after the stop (m/s)",
             0.0,
             v_after,
-            Tolerance::Absolute(1e-5),
+            Tolerance::Absolute(still.0),
         ));
-        checks.push(Check::new(&case, "drift 0.3-0.5 s after the stop (m)", 0.0, dx_after, Tolerance::Absolute(1e-6)));
+        checks.push(Check::new(
+            &case,
+            "drift 0.3-0.5 s after the stop (m)",
+            0.0,
+            dx_after,
+            Tolerance::Absolute(still.1),
+        ));
         // tan θ = 0.08 < μ_r: at rest after the contact springs take the load (EPSD's rolling
         // spring deflects by about M/k_r). A free sphere rolls 11 mm in 0.2 s.
         let (_, drift) = incline_drift(model, th.to_degrees(), 0.1, 0.2)?;
