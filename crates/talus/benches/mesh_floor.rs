@@ -11,17 +11,7 @@ use talus::wall::TriMesh;
 use talus::{Material, ParticleSpec, SimConfig, Simulation, Wall};
 
 fn floor_mesh(n: usize, side: f64) -> TriMesh {
-    let h = side / n as f64;
-    let o = -0.5 * side;
-    let p = |a: usize, b: usize| DVec3::new(o + a as f64 * h, o + b as f64 * h, 0.0);
-    let mut tris = Vec::with_capacity(2 * n * n);
-    for i in 0..n {
-        for j in 0..n {
-            tris.push([p(i, j), p(i + 1, j), p(i + 1, j + 1)]);
-            tris.push([p(i, j), p(i + 1, j + 1), p(i, j + 1)]);
-        }
-    }
-    TriMesh::new(tris).expect("valid mesh")
+    TriMesh::flat_square(DVec3::ZERO, side, n).expect("valid mesh")
 }
 
 fn bed(mesh: Option<&TriMesh>) -> Simulation {

@@ -217,41 +217,61 @@ impl NeighborList {
         p.position.iter().zip(&self.x_ref).any(|(x, x0)| (*x - *x0).length_squared() > lim2)
     }
 
-    /// Moves every non-zero history into the id-keyed maps. Must be called while the list's
-    /// indices still refer to the current particle order (particles only appended since),
-    /// that is, before particles are removed or reordered.
-    pub fn stash_history(&mut self, p: &Particles) {
-        self.carry.clear();
-        self.wall_carry.clear();
+    /// Calls `pair(key, history)` for every non-empty pair history, keyed by ids (smaller
+    /// first, oriented as the smaller relative to the larger), then `wall(key, slots)` for every
+    /// non-empty wall history. The list's indices must still refer to the current particle
+    /// order (particles only appended since the build).
+    fn for_each_history(
+        &self,
+        p: &Particles,
+        mut pair: impl FnMut((u64, u64), History),
+        mut wall: impl FnMut((u64, u32), WallSlots),
+    ) {
         let old_n = self.start.len().saturating_sub(1);
         for i in 0..old_n {
-            let (a, b) = (self.start[i] as usize, self.start[i + 1] as usize);
-            for k in a..b {
+            for k in self.start[i] as usize..self.start[i + 1] as usize {
                 let h = self.hist[k];
                 if !h.is_empty() {
                     let (ii, jj) = (p.id[i], p.id[self.partner[k] as usize]);
                     if ii < jj {
-                        self.carry.insert((ii, jj), h);
+                        pair((ii, jj), h);
                     } else {
-                        self.carry.insert((jj, ii), h.reversed());
+                        pair((jj, ii), h.reversed());
                     }
                 }
             }
         }
         for wp in &self.wall_pairs {
             if !wp.slots.is_empty() {
-                self.wall_carry.insert((p.id[wp.particle as usize], wp.wall), wp.slots);
+                wall((p.id[wp.particle as usize], wp.wall), wp.slots);
             }
         }
     }
 
-    /// Every non-empty history keyed by stable ids (pairs as smaller id first, oriented as
-    /// the smaller relative to the larger), sorted by key.
+    /// Moves every non-zero history into the id-keyed maps; call it before particles are
+    /// removed or reordered.
+    pub fn stash_history(&mut self, p: &Particles) {
+        let (mut carry, mut wall_carry) = (std::mem::take(&mut self.carry), std::mem::take(&mut self.wall_carry));
+        carry.clear();
+        wall_carry.clear();
+        self.for_each_history(
+            p,
+            |k, h| {
+                carry.insert(k, h);
+            },
+            |k, s| {
+                wall_carry.insert(k, s);
+            },
+        );
+        (self.carry, self.wall_carry) = (carry, wall_carry);
+    }
+
+    /// Every non-empty history keyed by stable ids (see [`NeighborList::for_each_history`]),
+    /// sorted by key.
     #[allow(clippy::type_complexity)]
-    pub fn histories(&mut self, p: &Particles) -> (Vec<((u64, u64), History)>, Vec<((u64, u32), WallSlots)>) {
-        self.stash_history(p);
-        let mut pairs: Vec<_> = self.carry.iter().map(|(k, h)| (*k, *h)).collect();
-        let mut walls: Vec<_> = self.wall_carry.iter().map(|(k, h)| (*k, *h)).collect();
+    pub fn histories(&self, p: &Particles) -> (Vec<((u64, u64), History)>, Vec<((u64, u32), WallSlots)>) {
+        let (mut pairs, mut walls) = (Vec::new(), Vec::new());
+        self.for_each_history(p, |k, h| pairs.push((k, h)), |k, s| walls.push((k, s)));
         pairs.sort_by_key(|(k, _)| *k);
         walls.sort_by_key(|(k, _)| *k);
         (pairs, walls)

@@ -767,7 +767,8 @@ impl Simulation {
         for wp in &mut nl.wall_pairs {
             let i = wp.particle as usize;
             let wall = &self.walls[wp.wall as usize];
-            let w_center = wall.motion.center + wall.motion.shift(time);
+            let w_center =
+                if wall.motion.is_static() { wall.motion.center } else { wall.motion.center + wall.motion.shift(time) };
             buf.clear();
             let cands = &nl.mesh_cands[wp.cands.0 as usize..wp.cands.1 as usize];
             wall.contacts(p.position[i], time, p.radius[i] + nl.range, cands, &mut buf);
@@ -937,8 +938,7 @@ impl Simulation {
     /// The persistent state, for a checkpoint.
     pub(crate) fn saved_state(&self) -> crate::checkpoint::Saved {
         let p = &self.particles;
-        let mut nl = self.neighbors.clone();
-        let (pair_hist, wall_hist) = if self.ready { nl.histories(p) } else { (Vec::new(), Vec::new()) };
+        let (pair_hist, wall_hist) = if self.ready { self.neighbors.histories(p) } else { (Vec::new(), Vec::new()) };
         crate::checkpoint::Saved {
             time: self.time,
             step: self.step,

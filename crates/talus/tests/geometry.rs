@@ -11,16 +11,7 @@ fn soft(mu: f64) -> Material {
 
 /// A flat square of side n·h at height z made of 2n² triangles, centred at the origin.
 fn floor_mesh(n: usize, h: f64, z: f64) -> TriMesh {
-    let o = -0.5 * n as f64 * h;
-    let p = |a: usize, b: usize| DVec3::new(o + a as f64 * h, o + b as f64 * h, z);
-    let mut tris = Vec::new();
-    for i in 0..n {
-        for j in 0..n {
-            tris.push([p(i, j), p(i + 1, j), p(i + 1, j + 1)]);
-            tris.push([p(i, j), p(i + 1, j + 1), p(i, j + 1)]);
-        }
-    }
-    TriMesh::new(tris).unwrap()
+    TriMesh::flat_square(DVec3::new(0.0, 0.0, z), n as f64 * h, n).unwrap()
 }
 
 /// A sphere launched sliding over a floor: the mesh and the analytic plane must agree.

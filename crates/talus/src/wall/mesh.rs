@@ -8,59 +8,48 @@ use glam::DVec3;
 
 use crate::error::{Result, TalusError};
 
-/// Which feature of a triangle holds the closest point.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Feature {
-    /// The interior of the face.
-    Face,
-    /// An edge.
-    Edge,
-    /// A vertex.
-    Vertex,
-}
-
-/// Closest point of triangle (a, b, c) to p, and the feature it lies on (Ericson, Real-Time
-/// Collision Detection, 2005, §5.1.5).
-pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> (DVec3, Feature) {
+/// Closest point of triangle (a, b, c) to p (Ericson, Real-Time Collision Detection, 2005,
+/// §5.1.5: by the Voronoi region of p among the vertices, edges and face).
+pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
     let ab = b - a;
     let ac = c - a;
     let ap = p - a;
     let d1 = ab.dot(ap);
     let d2 = ac.dot(ap);
     if d1 <= 0.0 && d2 <= 0.0 {
-        return (a, Feature::Vertex);
+        return a;
     }
     let bp = p - b;
     let d3 = ab.dot(bp);
     let d4 = ac.dot(bp);
     if d3 >= 0.0 && d4 <= d3 {
-        return (b, Feature::Vertex);
+        return b;
     }
     let vc = d1 * d4 - d3 * d2;
     if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
         let v = d1 / (d1 - d3);
-        return (a + v * ab, Feature::Edge);
+        return a + v * ab;
     }
     let cp = p - c;
     let d5 = ab.dot(cp);
     let d6 = ac.dot(cp);
     if d6 >= 0.0 && d5 <= d6 {
-        return (c, Feature::Vertex);
+        return c;
     }
     let vb = d5 * d2 - d1 * d6;
     if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
         let w = d2 / (d2 - d6);
-        return (a + w * ac, Feature::Edge);
+        return a + w * ac;
     }
     let va = d3 * d6 - d5 * d4;
     if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
         let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return (b + w * (c - b), Feature::Edge);
+        return b + w * (c - b);
     }
     let denom = 1.0 / (va + vb + vc);
     let v = vb * denom;
     let w = vc * denom;
-    (a + ab * v + ac * w, Feature::Face)
+    a + ab * v + ac * w
 }
 
 /// A triangle mesh in its own (body) frame, with a uniform grid of triangles.
@@ -110,6 +99,22 @@ impl TriMesh {
         let mut mesh = TriMesh { triangles: tris, normals, cell: 0.0, grid: HashMap::new(), bounding_radius };
         mesh.build_grid(mesh.mean_edge());
         Ok(mesh)
+    }
+
+    /// A flat square of side `side` in the plane z = `center.z`, centred on `center`, made of
+    /// n × n squares cut into 2n² triangles with normals +z.
+    pub fn flat_square(center: DVec3, side: f64, n: usize) -> Result<Self> {
+        let h = side / n as f64;
+        let o = center - DVec3::new(0.5 * side, 0.5 * side, 0.0);
+        let p = |a: usize, b: usize| o + DVec3::new(a as f64 * h, b as f64 * h, 0.0);
+        let mut tris = Vec::with_capacity(2 * n * n);
+        for i in 0..n {
+            for j in 0..n {
+                tris.push([p(i, j), p(i + 1, j), p(i + 1, j + 1)]);
+                tris.push([p(i, j), p(i + 1, j + 1), p(i, j + 1)]);
+            }
+        }
+        TriMesh::new(tris)
     }
 
     /// Reads an ASCII or binary STL file (vertices are f32 there), scaling every coordinate
@@ -197,7 +202,7 @@ impl TriMesh {
         let start = out.len();
         for &k in cands {
             let t = &self.triangles[k as usize];
-            let (p, _) = closest_point_on_triangle(x, t[0], t[1], t[2]);
+            let p = closest_point_on_triangle(x, t[0], t[1], t[2]);
             let d = (x - p).length();
             if d >= reach {
                 continue;
@@ -230,7 +235,7 @@ impl TriMesh {
         let mut k = from;
         for i in from..cands.len() {
             let t = &self.triangles[cands[i] as usize];
-            let (p, _) = closest_point_on_triangle(x, t[0], t[1], t[2]);
+            let p = closest_point_on_triangle(x, t[0], t[1], t[2]);
             if (x - p).length_squared() < reach * reach {
                 cands[k] = cands[i];
                 k += 1;
@@ -246,15 +251,8 @@ mod tests {
 
     /// A flat square [0, n·h]² at z = 0 made of 2n² triangles.
     pub(crate) fn floor(n: usize, h: f64) -> TriMesh {
-        let mut tris = Vec::new();
-        for i in 0..n {
-            for j in 0..n {
-                let p = |a: usize, b: usize| DVec3::new(a as f64 * h, b as f64 * h, 0.0);
-                tris.push([p(i, j), p(i + 1, j), p(i + 1, j + 1)]);
-                tris.push([p(i, j), p(i + 1, j + 1), p(i, j + 1)]);
-            }
-        }
-        TriMesh::new(tris).unwrap()
+        let side = n as f64 * h;
+        TriMesh::flat_square(DVec3::new(0.5 * side, 0.5 * side, 0.0), side, n).unwrap()
     }
 
     #[test]

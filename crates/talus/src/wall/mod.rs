@@ -99,13 +99,23 @@ impl WallMotion {
         2.0 * std::f64::consts::PI * self.frequency
     }
 
+    fn vibrates(&self) -> bool {
+        self.amplitude != 0.0 && self.frequency != 0.0
+    }
+
     /// Translation s(t) (m).
     pub fn shift(&self, t: f64) -> DVec3 {
+        if !self.vibrates() {
+            return self.velocity * t;
+        }
         self.velocity * t + self.direction * (self.amplitude * (self.omega_t() * t).sin())
     }
 
     /// Translational velocity ṡ(t) (m/s).
     pub fn shift_velocity(&self, t: f64) -> DVec3 {
+        if !self.vibrates() {
+            return self.velocity;
+        }
         self.velocity + self.direction * (self.amplitude * self.omega_t() * (self.omega_t() * t).cos())
     }
 
@@ -355,19 +365,13 @@ impl Wall {
         self.motion.angular_velocity
     }
 
-    /// The contacts of a sphere centred at `x` at time `t`: for analytic shapes exactly one
-    /// (whatever the distance), for meshes every surface patch closer than `reach` among the
-    /// triangles `cands` (see [`TriMesh::contacts`]).
-    pub fn contacts(&self, x: DVec3, t: f64, reach: f64, cands: &[u32], out: &mut Vec<WallContact>) {
-        let (xb, q) = self.to_body(x, t);
-        let start = out.len();
-        let push = |d: f64, nb: DVec3, pb: DVec3, out: &mut Vec<WallContact>| {
-            out.push(WallContact { distance: d, normal: nb, point: pb, velocity: DVec3::ZERO });
-        };
-        match &self.shape {
+    /// Signed distance, unit normal and closest point (body frame) of the analytic shapes;
+    /// `None` for a mesh.
+    fn analytic(&self, xb: DVec3) -> Option<(f64, DVec3, DVec3)> {
+        Some(match &self.shape {
             WallShape::Plane { point, normal } => {
                 let d = (xb - *point).dot(*normal);
-                push(d, *normal, xb - d * *normal, out);
+                (d, *normal, xb - d * *normal)
             }
             WallShape::Rect { center, normal, u, half } => {
                 let v = normal.cross(*u);
@@ -375,8 +379,7 @@ impl Wall {
                 let (a, b) = (r.dot(*u).clamp(-half[0], half[0]), r.dot(v).clamp(-half[1], half[1]));
                 let p = *center + a * *u + b * v;
                 let d = (xb - p).length();
-                let n = if d > 1e-15 { (xb - p) / d } else { *normal };
-                push(d, n, p, out);
+                (d, if d > 1e-15 { (xb - p) / d } else { *normal }, p)
             }
             WallShape::Revolution { base, axis, r0, h0, r1, h1, inside } => {
                 let rel = xb - *base;
@@ -384,47 +387,54 @@ impl Wall {
                 let radial = rel - h * *axis;
                 let rho = radial.length();
                 let e_r = if rho > 1e-15 { radial / rho } else { axis.any_orthonormal_vector() };
-                // Closest point of the generator segment (r0, h0)–(r1, h1) in the (ρ, h) plane.
-                let (ar, ah, br, bh) = (*r0, *h0, *r1, *h1);
-                let (gr, gh) = if ah.is_infinite() || bh.is_infinite() { (0.0, 1.0) } else { (br - ar, bh - ah) };
-                // `on_rim`: the closest point is an end circle, where the surface is open: the
-                // distance to it is unsigned, like a mesh edge.
-                let (s, on_rim) = if ah.is_infinite() || bh.is_infinite() {
-                    (h.clamp(ah, bh), h < ah || h > bh)
+                // Closest point of the generator segment (r0, h0)–(r1, h1) in the (ρ, h) plane;
+                // an unbounded cylinder's generator is the line ρ = r0. `on_rim`: the closest
+                // point is an end circle, where the surface is open: the distance to it is
+                // unsigned, like a mesh edge.
+                let unbounded = h0.is_infinite() || h1.is_infinite();
+                let (gr, gh) = if unbounded { (0.0, 1.0) } else { (r1 - r0, h1 - h0) };
+                let (s, cr, on_rim) = if unbounded {
+                    (h.clamp(*h0, *h1), *r0, h < *h0 || h > *h1)
                 } else {
-                    let len2 = gr * gr + gh * gh;
-                    let t = ((rho - ar) * gr + (h - ah) * gh) / len2;
-                    (ah + t.clamp(0.0, 1.0) * gh, !(0.0..=1.0).contains(&t))
+                    let t = ((rho - r0) * gr + (h - h0) * gh) / (gr * gr + gh * gh);
+                    let tc = t.clamp(0.0, 1.0);
+                    (h0 + tc * gh, r0 + tc * gr, !(0.0..=1.0).contains(&t))
                 };
-                let cr = if ah.is_infinite() || bh.is_infinite() { ar } else { ar + (s - ah) / gh * gr };
                 let (dr, dh) = (rho - cr, h - s);
                 let dist = dr.hypot(dh);
-                // Inward normal of the generator (towards the axis for an inner wall).
-                let (nr, nh) = {
-                    let l = gr.hypot(gh);
-                    let (pr, ph) = (gh / l, -gr / l); // outward (increasing ρ) perpendicular
-                    if *inside {
-                        (-pr, -ph)
-                    } else {
-                        (pr, ph)
-                    }
-                };
+                // Normal of the generator towards the particles' side.
+                let l = gr.hypot(gh);
+                let (pr, ph) = (gh / l, -gr / l); // outward (increasing ρ) perpendicular
+                let (nr, nh) = if *inside { (-pr, -ph) } else { (pr, ph) };
                 let side = dr * nr + dh * nh;
                 let (n2r, n2h) = if dist > 1e-15 { (dr / dist, dh / dist) } else { (nr, nh) };
                 // Past the surface (the centre on the wrong side): push back towards the inside.
                 let (n2r, n2h, d) = if side < 0.0 && !on_rim { (-n2r, -n2h, -dist) } else { (n2r, n2h, dist) };
-                let n = n2r * e_r + n2h * *axis;
-                let p = *base + s * *axis + cr * e_r;
-                push(d, n, p, out);
+                (d, n2r * e_r + n2h * *axis, *base + s * *axis + cr * e_r)
             }
+            WallShape::Mesh(_) => return None,
+        })
+    }
+
+    /// The contacts of a sphere centred at `x` at time `t`: for analytic shapes exactly one
+    /// (whatever the distance), for meshes every surface patch closer than `reach` among the
+    /// triangles `cands` (see [`TriMesh::contacts`]).
+    pub fn contacts(&self, x: DVec3, t: f64, reach: f64, cands: &[u32], out: &mut Vec<WallContact>) {
+        let (xb, q) = self.to_body(x, t);
+        let start = out.len();
+        let push = |(d, nb, pb): (f64, DVec3, DVec3), out: &mut Vec<WallContact>| {
+            out.push(WallContact { distance: d, normal: nb, point: pb, velocity: DVec3::ZERO });
+        };
+        match &self.shape {
             WallShape::Mesh(mesh) => MESH_SCRATCH.with(|buf| {
                 let mut found = buf.borrow_mut();
                 found.clear();
                 mesh.contacts(xb, reach, cands, &mut found);
                 for c in found.iter() {
-                    push(c.distance, c.normal, c.point, out);
+                    push((c.distance, c.normal, c.point), out);
                 }
             }),
+            _ => push(self.analytic(xb).expect("an analytic shape"), out),
         }
         if !self.motion.is_static() {
             let m = self.motion;
@@ -454,6 +464,10 @@ impl Wall {
     /// Signed distance from `x` to the nearest point of the surface at time `t` (analytic
     /// shapes; for a mesh, the nearest of the given candidates, infinity without any).
     pub fn distance(&self, x: DVec3, t: f64, cands: &[u32]) -> f64 {
+        let (xb, _) = self.to_body(x, t);
+        if let Some((d, _, _)) = self.analytic(xb) {
+            return d;
+        }
         let mut out = Vec::new();
         self.contacts(x, t, f64::INFINITY, cands, &mut out);
         out.iter().map(|c| c.distance).fold(f64::INFINITY, f64::min)
