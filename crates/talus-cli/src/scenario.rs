@@ -468,6 +468,9 @@ pub enum WallDef {
         /// Motion.
         #[serde(default)]
         motion: Option<MotionDef>,
+        /// Time (s) at which the wall is removed (a gate or orifice opening).
+        #[serde(default)]
+        until: Option<f64>,
     },
     /// A rectangle.
     Rect {
@@ -487,6 +490,9 @@ pub enum WallDef {
         /// Motion.
         #[serde(default)]
         motion: Option<MotionDef>,
+        /// Time (s) at which the wall is removed (a gate or orifice opening).
+        #[serde(default)]
+        until: Option<f64>,
     },
     /// A cylinder.
     Cylinder {
@@ -510,6 +516,9 @@ pub enum WallDef {
         /// Motion.
         #[serde(default)]
         motion: Option<MotionDef>,
+        /// Time (s) at which the wall is removed (a gate or orifice opening).
+        #[serde(default)]
+        until: Option<f64>,
     },
     /// A cone section.
     Cone {
@@ -532,6 +541,9 @@ pub enum WallDef {
         /// Motion.
         #[serde(default)]
         motion: Option<MotionDef>,
+        /// Time (s) at which the wall is removed (a gate or orifice opening).
+        #[serde(default)]
+        until: Option<f64>,
     },
     /// A triangle mesh from an STL file.
     Mesh {
@@ -551,6 +563,9 @@ pub enum WallDef {
         /// Motion.
         #[serde(default)]
         motion: Option<MotionDef>,
+        /// Time (s) at which the wall is removed (a gate or orifice opening).
+        #[serde(default)]
+        until: Option<f64>,
     },
 }
 
@@ -743,6 +758,9 @@ pub enum InsertDef {
         /// How many; default all sites.
         #[serde(default)]
         count: Option<usize>,
+        /// Frozen grains (a rough base): never moved, forces on them ignored.
+        #[serde(default)]
+        fixed: bool,
         /// Initial velocity (m/s).
         #[serde(default)]
         velocity: Option<[f64; 3]>,
@@ -761,6 +779,9 @@ pub enum InsertDef {
         /// Target solid fraction (this or `count`).
         #[serde(default)]
         solid_fraction: Option<f64>,
+        /// Frozen grains (a rough base): never moved, forces on them ignored.
+        #[serde(default)]
+        fixed: bool,
         /// Initial velocity (m/s).
         #[serde(default)]
         velocity: Option<[f64; 3]>,
@@ -1239,12 +1260,12 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
     for (k, w) in scn.walls.iter().enumerate() {
         let path = format!("wall[{k}]");
         let p = |f: &str| format!("{path}.{f}");
-        let (m, rigid, motion) = match w {
-            WallDef::Plane { material, rigid, motion, .. }
-            | WallDef::Rect { material, rigid, motion, .. }
-            | WallDef::Cylinder { material, rigid, motion, .. }
-            | WallDef::Cone { material, rigid, motion, .. }
-            | WallDef::Mesh { material, rigid, motion, .. } => (material, *rigid, motion),
+        let (m, rigid, motion, until) = match w {
+            WallDef::Plane { material, rigid, motion, until, .. }
+            | WallDef::Rect { material, rigid, motion, until, .. }
+            | WallDef::Cylinder { material, rigid, motion, until, .. }
+            | WallDef::Cone { material, rigid, motion, until, .. }
+            | WallDef::Mesh { material, rigid, motion, until, .. } => (material, *rigid, motion, *until),
         };
         let mid = material(&p("material"), m)?;
         let mut wall = match w {
@@ -1286,6 +1307,9 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
         }
         .map_err(|e| src.engine(&path, e))?;
         wall.rigid = rigid;
+        if let Some(t) = until {
+            wall = wall.until(t).map_err(|e| src.engine(&format!("{path}.until"), e))?;
+        }
         if let Some(mo) = motion {
             let v = |f: &str, a: Option<[f64; 3]>| finite3(&src, &format!("{path}.motion.{f}"), a.unwrap_or([0.0; 3]));
             let wm = talus::wall::WallMotion {
@@ -1416,9 +1440,10 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
             }
         }
         .map_err(|e| src.engine(&path, e))?;
+        let fixed = matches!(ins, InsertDef::Lattice { fixed: true, .. } | InsertDef::Random { fixed: true, .. });
         for p in &new {
-            sim.add_particle(ParticleSpec::new(p.position, p.radius, mid).velocity(v))
-                .map_err(|e| src.engine(&path, e))?;
+            let spec = ParticleSpec::new(p.position, p.radius, mid).velocity(v);
+            sim.add_particle(if fixed { spec.fixed() } else { spec }).map_err(|e| src.engine(&path, e))?;
         }
         placed.extend(new);
     }

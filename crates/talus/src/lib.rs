@@ -26,6 +26,7 @@
 //! [`timestep`], [`sim`] (the step loop), [`validation`] (published benchmark cases).
 #![warn(missing_docs)]
 
+pub mod analysis;
 pub mod benchmarks;
 pub mod boundary;
 pub mod checkpoint;

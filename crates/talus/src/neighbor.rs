@@ -210,7 +210,8 @@ impl NeighborList {
             return true;
         }
         let half = 0.5 * self.skin;
-        if walls.iter().any(|w| w.displacement_bound(self.t_build, t) > half) {
+        if walls.iter().any(|w| w.displacement_bound(self.t_build, t) > half || w.present(self.t_build) != w.present(t))
+        {
             return true;
         }
         let lim2 = half * half;
@@ -338,6 +339,9 @@ impl NeighborList {
             self.build_pairs(p);
         }
         for (w, wall) in walls.iter().enumerate() {
+            if !wall.present(t) {
+                continue;
+            }
             for i in 0..n {
                 if p.fixed[i] {
                     continue;

@@ -532,6 +532,9 @@ impl Simulation {
                 let inside = (0..3).all(|k| per[k] || (x[k] >= d.min[k] && x[k] <= d.max[k]));
                 if !inside {
                     let behind = self.walls.iter().enumerate().find_map(|(w, wall)| {
+                        if !wall.present(self.time) {
+                            return None;
+                        }
                         let signed = !matches!(wall.shape, WallShape::Rect { .. } | WallShape::Mesh(_));
                         let dist = if signed { wall.distance(x, self.time, &[]) } else { f64::INFINITY };
                         (dist < 0.0).then_some((w, -dist))

@@ -153,6 +153,9 @@ pub struct Wall {
     pub material: MaterialId,
     /// A rigid wall does not deform: E* and G* come from the particle's material alone.
     pub rigid: bool,
+    /// Time (s) from which the wall is gone (a gate opened, a silo orifice uncovered); `None`:
+    /// always there.
+    pub until: Option<f64>,
 }
 
 fn invalid(object: &str, field: &'static str, value: f64, problem: &str) -> TalusError {
@@ -178,7 +181,7 @@ fn finite(object: &str, field: &'static str, v: DVec3) -> Result<DVec3> {
 
 impl Wall {
     fn new(shape: WallShape, material: MaterialId) -> Self {
-        Wall { shape, motion: WallMotion::default(), material, rigid: false }
+        Wall { shape, motion: WallMotion::default(), material, rigid: false, until: None }
     }
 
     /// An infinite plane; `normal` need not be unit length but must not be zero.
@@ -268,6 +271,20 @@ impl Wall {
     pub fn rigid(mut self) -> Self {
         self.rigid = true;
         self
+    }
+
+    /// Removes the wall at time `t` (s): from then on it touches nothing.
+    pub fn until(mut self, t: f64) -> Result<Self> {
+        if !t.is_finite() {
+            return Err(invalid("wall", "until", t, "must be a finite time"));
+        }
+        self.until = Some(t);
+        Ok(self)
+    }
+
+    /// True while the wall exists (before its `until` time).
+    pub fn present(&self, t: f64) -> bool {
+        self.until.is_none_or(|u| t < u)
     }
 
     /// The same wall with a motion. An infinite plane may only rotate about its normal, and
