@@ -1,8 +1,12 @@
 //! `talus`: run, check and validate discrete element simulations of granular materials.
 
 mod output;
+mod render;
+mod report;
 mod run;
 mod scenario;
+mod sweep;
+mod vtu;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -52,6 +56,17 @@ enum Command {
         /// Continue from a checkpoint written by an earlier run of the same scenario
         #[arg(long, value_name = "CHECKPOINT")]
         resume: Option<PathBuf>,
+        /// In a sweep ([[variant]] tables), run only this variant
+        #[arg(long)]
+        variant: Option<String>,
+        /// In a sweep, how many variants run at once (each on one thread)
+        #[arg(long, short, default_value_t = 1)]
+        jobs: usize,
+    },
+    /// Analyse a finished run: report, pictures and plots from its frames and time series
+    Render {
+        /// The run's output folder
+        dir: PathBuf,
     },
     /// Check a scenario file and print what it would do, without running it
     Check {
@@ -98,29 +113,61 @@ fn load(path: Option<&Path>) -> Result<(String, String, Built), String> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scenario, out, steps, resume } => cmd_run(scenario.as_deref(), out, steps, resume, cli.quiet),
+        Command::Run { scenario, out, steps, resume, variant, jobs } => {
+            cmd_run(scenario.as_deref(), out, steps, resume, variant, jobs, cli.quiet)
+        }
+        Command::Render { dir } => cmd_render(&dir, cli.quiet),
         Command::Check { scenario } => cmd_check(scenario.as_deref()),
         Command::Validate { case, list } => cmd_validate(&case, list, cli.quiet),
         Command::Bench { name, model, steps, data } => cmd_bench(&name, &model, steps, &data),
     }
 }
 
-fn cmd_run(
-    path: Option<&Path>,
-    out: Option<PathBuf>,
+fn cmd_render(dir: &Path, quiet: bool) -> ExitCode {
+    match report::render(dir) {
+        Ok(r) => {
+            if !quiet {
+                print!("{}", report::text(&r, None));
+                println!("Written to {}: analysis.json, report.md and the pictures.", dir.display());
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn read_scenario(path: Option<&Path>) -> Result<(String, String), String> {
+    match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| format!("{}: cannot read the file: {e}", p.display()))?;
+            Ok((p.display().to_string(), text))
+        }
+        None => Ok(("default (built in)".to_string(), DEFAULT_SCENARIO.to_string())),
+    }
+}
+
+/// Runs one scenario text into `out`; returns the exit code and, when the run finished and
+/// the scenario has an `[analysis]` table, its report.
+fn run_one(
+    name: String,
+    base_dir: &Path,
+    text: String,
+    out: PathBuf,
     steps: Option<u64>,
     resume: Option<PathBuf>,
     quiet: bool,
-) -> ExitCode {
-    let (name, text, built) = match load(path) {
-        Ok(x) => x,
+) -> (ExitCode, Option<report::Report>) {
+    let built = match scenario::build_in(&name, base_dir, &text) {
+        Ok(b) => b,
         Err(e) => {
             eprintln!("error: {e}");
-            return ExitCode::from(2);
+            return (ExitCode::from(2), None);
         }
     };
-    let stem = path.and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
-    let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
+    let analyse = built.scenario.analysis.is_some();
     if !quiet {
         println!(
             "Running {name}: {} particles now, {} to pour, {} steps of {:.3e} s.",
@@ -130,7 +177,6 @@ fn cmd_run(
             built.sim.config().dt
         );
     }
-    run::install_signal_handler();
     let opts = run::RunOptions { out, quiet, max_steps: steps, scenario_name: name, scenario_text: text, resume };
     match run::run(built, &opts) {
         Ok(outcome) => {
@@ -144,18 +190,146 @@ fn cmd_run(
                     outcome.checkpoint.0,
                     outcome.checkpoint.1
                 );
-                ExitCode::from(1)
-            } else if outcome.interrupted {
-                ExitCode::from(130)
-            } else {
-                ExitCode::SUCCESS
+                return (ExitCode::from(1), None);
+            }
+            let code = if outcome.interrupted { ExitCode::from(130) } else { ExitCode::SUCCESS };
+            if !analyse {
+                return (code, None);
+            }
+            match report::render(&opts.out) {
+                Ok(r) => {
+                    if !quiet {
+                        println!();
+                        print!("{}", report::text(&r, None));
+                    }
+                    (code, Some(r))
+                }
+                Err(e) => {
+                    eprintln!("error: the run finished but its analysis failed: {e:#}");
+                    (ExitCode::from(1), None)
+                }
             }
         }
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(1)
+            (ExitCode::from(1), None)
         }
     }
+}
+
+fn cmd_run(
+    path: Option<&Path>,
+    out: Option<PathBuf>,
+    steps: Option<u64>,
+    resume: Option<PathBuf>,
+    variant: Option<String>,
+    jobs: usize,
+    quiet: bool,
+) -> ExitCode {
+    let (name, text) = match read_scenario(path) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let stem = path.and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
+    let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
+    run::install_signal_handler();
+    let vars = match sweep::variants(&name, &text) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if vars.is_empty() {
+        if let Some(v) = variant {
+            eprintln!("error: {name} has no [[variant]] tables, so --variant {v} means nothing");
+            return ExitCode::from(2);
+        }
+        let base = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
+        return run_one(name, base, text, out, steps, resume, quiet).0;
+    }
+    // A sweep: check every variant before running any.
+    let chosen: Vec<(String, String)> = match &variant {
+        Some(v) => match vars.iter().find(|(n, _)| n == v) {
+            Some(x) => vec![x.clone()],
+            None => {
+                let names: Vec<&str> = vars.iter().map(|(n, _)| n.as_str()).collect();
+                eprintln!("error: {name} has no variant `{v}`; it has {}", names.join(", "));
+                return ExitCode::from(2);
+            }
+        },
+        None => vars.clone(),
+    };
+    if resume.is_some() && chosen.len() != 1 {
+        eprintln!("error: --resume continues one run: name it with --variant");
+        return ExitCode::from(2);
+    }
+    for (v, t) in &chosen {
+        if let Err(e) = scenario::parse(&format!("{name} (variant {v}, as rewritten)"), t) {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    }
+    if !quiet {
+        println!("Sweep of {} variants from {name} into {}.", chosen.len(), out.display());
+    }
+    let jobs = jobs.max(1);
+    let results: Vec<(ExitCode, Option<report::Report>)> = {
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let slots: Vec<std::sync::Mutex<Option<(ExitCode, Option<report::Report>)>>> =
+            chosen.iter().map(|_| std::sync::Mutex::new(None)).collect();
+        std::thread::scope(|s| {
+            for _ in 0..jobs.min(chosen.len()) {
+                s.spawn(|| loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let Some((v, t)) = chosen.get(k) else { break };
+                    let q = quiet || jobs > 1;
+                    if jobs > 1 && !quiet {
+                        println!("  variant {v}: started");
+                    }
+                    let base = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
+                    let label = format!("{name} (variant {v}, as rewritten)");
+                    let r = run_one(label, base, t.clone(), out.join(v), steps, resume.clone(), q);
+                    if jobs > 1 && !quiet {
+                        println!("  variant {v}: finished");
+                    }
+                    *slots[k].lock().expect("no panic") = Some(r);
+                });
+            }
+        });
+        slots.into_iter().map(|m| m.into_inner().expect("no panic").expect("every variant ran")).collect()
+    };
+    let mut code = ExitCode::SUCCESS;
+    let mut done = Vec::new();
+    for ((v, t), (c, r)) in chosen.iter().zip(results) {
+        if c != ExitCode::SUCCESS {
+            code = c;
+        }
+        if let Some(r) = r {
+            let set = t.lines().next().and_then(|l| l.split(", with ").nth(1)).unwrap_or("").to_string();
+            done.push((v.clone(), set, r));
+        }
+    }
+    if !done.is_empty() {
+        let title = scenario::parse(&name, &text).ok().and_then(|s| s.title).unwrap_or_else(|| name.clone());
+        match sweep::summarise(&out, &title, &done) {
+            Ok(s) => {
+                if !quiet {
+                    println!();
+                    print!("{s}");
+                    println!("Written to {}: sweep.md, sweep.json and one folder per variant.", out.display());
+                }
+            }
+            Err(e) => {
+                eprintln!("error: cannot summarise the sweep: {e:#}");
+                code = ExitCode::from(1);
+            }
+        }
+    }
+    code
 }
 
 fn damping_name(d: Damping) -> String {

@@ -165,6 +165,27 @@ pub fn contacts_vtu(sim: &Simulation) -> Vec<u8> {
         cells.push((3u8, vec![2 * k as i64, 2 * k as i64 + 1])); // VTK_LINE
     }
     let data = vec![
+        Array {
+            name: "a",
+            vtk_type: "UInt64",
+            components: 1,
+            bytes: contacts.iter().flat_map(|c| c.a.to_le_bytes()).collect(),
+        },
+        Array {
+            name: "b",
+            vtk_type: "Int64",
+            components: 1,
+            bytes: contacts
+                .iter()
+                .flat_map(|c| {
+                    match c.b {
+                        Body::Particle(id) => id as i64,
+                        Body::Wall(_) => -1,
+                    }
+                    .to_le_bytes()
+                })
+                .collect(),
+        },
         f64s("normal_force", 1, contacts.iter().map(|c| c.normal_force)),
         vec3s("tangential_force", contacts.iter().map(|c| &c.tangential_force)),
         f64s("overlap", 1, contacts.iter().map(|c| c.overlap)),

@@ -186,6 +186,13 @@ pub struct Scenario {
     /// Outputs.
     #[serde(default)]
     pub output: OutputDef,
+    /// Analyses and pictures made at the end of the run (`docs/analysis.md`).
+    #[serde(default)]
+    pub analysis: Option<crate::report::AnalysisDef>,
+    /// A sweep: each variant is the scenario with some fields replaced, run in its own folder.
+    #[serde(default, rename = "variant")]
+    #[allow(dead_code)]
+    pub variants: Vec<crate::report::VariantDef>,
 }
 
 /// `[domain]`.
@@ -1117,6 +1124,13 @@ fn law(src: &Source, path: &str, f: LawFields) -> Result<ContactLaw, ScenarioErr
 
 /// Builds the simulation of a scenario text.
 pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
+    let base_dir = std::path::Path::new(file).parent().map(|p| p.to_path_buf()).unwrap_or_default();
+    build_in(file, &base_dir, text)
+}
+
+/// [`build`] with mesh files resolved against `base_dir` (for generated texts such as sweep
+/// variants, whose `file` label is not a path).
+pub fn build_in(file: &str, base_dir: &std::path::Path, text: &str) -> Result<Built, ScenarioError> {
     let scn = parse(file, text)?;
     let src = Source { file, text };
 
@@ -1256,7 +1270,6 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
         sim.set_pair(a, b, ov).map_err(|e| src.engine(&path, e))?;
     }
 
-    let base_dir = std::path::Path::new(file).parent().map(|p| p.to_path_buf()).unwrap_or_default();
     for (k, w) in scn.walls.iter().enumerate() {
         let path = format!("wall[{k}]");
         let p = |f: &str| format!("{path}.{f}");

@@ -42,7 +42,8 @@ fn local_rates(t: &[f64], m: &[f64], w: usize) -> Vec<(f64, f64)> {
 /// Finds the steady part of a discharge given the cumulative discharged mass `m` (kg) at times
 /// `t` (s). The reference rate is the median of the local rates between 20 % and 80 % of the
 /// final mass; the steady part is the longest run of consecutive local rates within
-/// `tolerance` (relative) of it, and the rate is refitted over that run. `None` when fewer than
+/// `tolerance` (relative) of it (a lone window outside the band between two inside it does not
+/// break the run), and the rate is refitted over that run. `None` when fewer than
 /// ten samples show flow.
 pub fn steady_rate(t: &[f64], m: &[f64], tolerance: f64) -> Option<SteadyRate> {
     let n = t.len().min(m.len());
@@ -57,7 +58,9 @@ pub fn steady_rate(t: &[f64], m: &[f64], tolerance: f64) -> Option<SteadyRate> {
         return None;
     }
     let (t, m) = (&t[first..=last], &m[first..=last]);
-    let w = (t.len() / 20).max(5);
+    // Windows of a tenth of the discharge: short windows see the grain-by-grain noise
+    // (√N of the N grains passing).
+    let w = (t.len() / 10).max(5);
     let local = local_rates(t, m, w);
     // Local rate k covers samples [k·w/2, k·w/2 + w).
     let stride = (w / 2).max(1);
@@ -68,7 +71,12 @@ pub fn steady_rate(t: &[f64], m: &[f64], tolerance: f64) -> Option<SteadyRate> {
         return None;
     }
     let reference = super::quantile(&mid, 0.5);
-    let ok: Vec<bool> = local.iter().map(|&(_, r)| (r - reference).abs() <= tolerance * reference.abs()).collect();
+    let within: Vec<bool> = local.iter().map(|&(_, r)| (r - reference).abs() <= tolerance * reference.abs()).collect();
+    // A single window outside the band between two inside it is intermittency, not the end of
+    // the steady part.
+    let ok: Vec<bool> = (0..within.len())
+        .map(|k| within[k] || (k > 0 && k + 1 < within.len() && within[k - 1] && within[k + 1]))
+        .collect();
     let (mut best, mut run_start) = ((0, 0), 0);
     for k in 0..=ok.len() {
         if k == ok.len() || !ok[k] {

@@ -244,8 +244,15 @@ impl Wall {
         if r[0] == 0.0 && r[1] == 0.0 {
             return Err(invalid(obj, "radius", 0.0, "at least one radius must be > 0"));
         }
-        if h[0].is_nan() || h[1].is_nan() || h[1] <= h[0] {
-            return Err(invalid(obj, "height", h[1], "the second axial end must lie beyond the first"));
+        // Equal ends with different radii make a flat ring (an annulus: a silo floor with an
+        // orifice).
+        if h[0].is_nan() || h[1].is_nan() || h[1] < h[0] || (h[1] == h[0] && r[0] == r[1]) {
+            return Err(invalid(
+                obj,
+                "height",
+                h[1],
+                "the second axial end must lie beyond the first (or equal it, with two different radii, for a flat ring)",
+            ));
         }
         if (h[0].is_infinite() || h[1].is_infinite()) && r[0] != r[1] {
             return Err(invalid(obj, "height", h[1], "a cone must have finite ends"));
@@ -426,7 +433,11 @@ impl Wall {
                 let side = dr * nr + dh * nh;
                 let (n2r, n2h) = if dist > 1e-15 { (dr / dist, dh / dist) } else { (nr, nh) };
                 // Past the surface (the centre on the wrong side): push back towards the inside.
-                let (n2r, n2h, d) = if side < 0.0 && !on_rim { (-n2r, -n2h, -dist) } else { (n2r, n2h, dist) };
+                // A flat ring (gh = 0) is a thin plate with grains on both sides (a silo floor
+                // with the jet under its orifice): unsigned, like a mesh.
+                let two_sided = gh == 0.0;
+                let (n2r, n2h, d) =
+                    if side < 0.0 && !on_rim && !two_sided { (-n2r, -n2h, -dist) } else { (n2r, n2h, dist) };
                 (d, n2r * e_r + n2h * *axis, *base + s * *axis + cr * e_r)
             }
             WallShape::Mesh(_) => return None,

@@ -1,0 +1,286 @@
+//! Sweeps: a scenario with `[[variant]]` tables runs once per variant, each with some fields
+//! replaced, into `OUT/<variant name>/`; the reports are then gathered into `sweep.md`,
+//! `sweep.json` and comparison plots (intruder heights, Beverloo's law).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use talus::analysis::discharge;
+
+use crate::render::plot::{Plot, Series, Style};
+use crate::report::Report;
+
+/// One segment of a field path: a key, optionally indexed (`material[0]`).
+fn segments(path: &str) -> Option<Vec<(String, Option<usize>)>> {
+    path.split('.')
+        .map(|seg| match seg.split_once('[') {
+            Some((k, rest)) => {
+                let idx = rest.strip_suffix(']')?.parse().ok()?;
+                (!k.is_empty()).then(|| (k.to_string(), Some(idx)))
+            }
+            None => (!seg.is_empty()).then(|| (seg.to_string(), None)),
+        })
+        .collect()
+}
+
+/// Replaces the field at `path` (e.g. `material[0].friction`) of `doc` by `value`. The parent
+/// must exist; the last key may be new.
+pub fn set(doc: &mut toml::Table, path: &str, value: &toml::Value) -> Result<(), String> {
+    let segs = segments(path).ok_or_else(|| format!("`{path}` is not a field path such as material[0].friction"))?;
+    let mut table = doc;
+    let mut walked = String::new();
+    for (n, (key, idx)) in segs.iter().enumerate() {
+        let last = n + 1 == segs.len();
+        if !walked.is_empty() {
+            walked.push('.');
+        }
+        walked.push_str(key);
+        if last && idx.is_none() {
+            table.insert(key.clone(), value.clone());
+            return Ok(());
+        }
+        let mut item = table.get_mut(key).ok_or_else(|| format!("`{walked}` does not exist"))?;
+        if let Some(i) = idx {
+            let toml::Value::Array(a) = item else {
+                return Err(format!("`{walked}` is not a list"));
+            };
+            let len = a.len();
+            item = a.get_mut(*i).ok_or_else(|| format!("`{walked}` has {len} entries, so [{i}] does not exist"))?;
+            walked.push_str(&format!("[{i}]"));
+            if last {
+                *item = value.clone();
+                return Ok(());
+            }
+        }
+        table = item.as_table_mut().ok_or_else(|| format!("`{walked}` is a value, not a table"))?;
+    }
+    Err(format!("`{path}` is empty"))
+}
+
+/// The scenario text of each variant: (name, text). Empty when the scenario has no variants.
+pub fn variants(file: &str, text: &str) -> Result<Vec<(String, String)>, String> {
+    let doc: toml::Table = text.parse().map_err(|e| format!("{file}: not valid TOML: {e}"))?;
+    let Some(list) = doc.get("variant") else {
+        return Ok(Vec::new());
+    };
+    let Some(list) = list.as_array() else {
+        return Err(format!("{file}: `variant` must be a list of tables, [[variant]]"));
+    };
+    let mut out = Vec::new();
+    let mut names = std::collections::HashSet::new();
+    for (k, v) in list.iter().enumerate() {
+        let name = v
+            .get("name")
+            .and_then(|n| n.as_str())
+            .ok_or_else(|| format!("{file}: variant[{k}].name: missing (a folder name for this variant)"))?
+            .to_string();
+        if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
+            return Err(format!("{file}: variant[{k}].name: `{name}` cannot be a folder name"));
+        }
+        if !names.insert(name.clone()) {
+            return Err(format!("{file}: variant[{k}].name: `{name}` is used twice"));
+        }
+        let sets = v.get("set").and_then(|s| s.as_table()).ok_or_else(|| {
+            format!("{file}: variant[{k}].set: must be a table such as {{ \"material[0].friction\" = 0.3 }}")
+        })?;
+        let mut d = doc.clone();
+        d.remove("variant");
+        for (path, value) in sets {
+            set(&mut d, path, value).map_err(|e| format!("{file}: variant[{k}].set: {e}"))?;
+        }
+        let body = toml::to_string(&d).map_err(|e| format!("{file}: variant[{k}]: cannot be written back: {e}"))?;
+        out.push((name.clone(), format!("# Variant `{name}` of {file}, with {}\n{body}", describe(sets))));
+    }
+    Ok(out)
+}
+
+/// `a = 1, b = 2` for a table of replaced fields.
+pub fn describe(sets: &toml::Table) -> String {
+    sets.iter().map(|(k, v)| format!("{k} = {v}")).collect::<Vec<_>>().join(", ")
+}
+
+/// Writes `sweep.md`, `sweep.json` and the comparison plots for finished variants.
+pub fn summarise(out: &Path, title: &str, runs: &[(String, String, Report)]) -> Result<String> {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Sweep: {title}\n");
+    let any = |f: fn(&Report) -> bool| runs.iter().any(|r| f(&r.2));
+    let mut head = vec!["variant".to_string(), "set".to_string()];
+    if any(|r| r.repose.is_some()) {
+        head.push("angle of repose (°)".into());
+    }
+    if any(|r| r.forces.is_some()) {
+        head.push("β".into());
+        head.push("above mean".into());
+    }
+    if any(|r| r.intruder.is_some()) {
+        head.push("intruder rise (mm)".into());
+        head.push("rise speed (mm/s)".into());
+    }
+    if any(|r| r.discharge.is_some()) {
+        head.push("D (mm)".into());
+        head.push("W (g/s)".into());
+        head.push("steady within".into());
+    }
+    if any(|r| r.bulk.is_some()) {
+        head.push("solid fraction".into());
+        head.push("Z".into());
+    }
+    let _ = writeln!(s, "| {} |", head.join(" | "));
+    let _ = writeln!(s, "|{}", " --- |".repeat(head.len()));
+    for (name, set, r) in runs {
+        let mut row = vec![name.clone(), set.clone()];
+        if any(|r| r.repose.is_some()) {
+            row.push(
+                r.repose.as_ref().map_or("—".into(), |h| format!("{:.1} ± {:.1}", h.angle_deg, h.uncertainty_deg)),
+            );
+        }
+        if any(|r| r.forces.is_some()) {
+            row.push(r.forces.as_ref().map_or("—".into(), |f| format!("{:.2} ± {:.2}", f.beta, f.beta_stderr)));
+            row.push(r.forces.as_ref().map_or("—".into(), |f| format!("{:.1} %", 100.0 * f.fraction_above_mean)));
+        }
+        if any(|r| r.intruder.is_some()) {
+            row.push(r.intruder.as_ref().map_or("—".into(), |i| format!("{:.1}", i.gain * 1e3)));
+            row.push(r.intruder.as_ref().map_or("—".into(), |i| format!("{:.2}", i.speed * 1e3)));
+        }
+        if any(|r| r.discharge.is_some()) {
+            let d = r.discharge.as_ref();
+            row.push(d.and_then(|d| d.orifice_diameter).map_or("—".into(), |o| format!("{:.1}", o * 1e3)));
+            row.push(d.and_then(|d| d.rate).map_or("—".into(), |w| format!("{:.3}", w * 1e3)));
+            row.push(d.and_then(|d| d.max_deviation).map_or("—".into(), |m| format!("{:.1} %", 100.0 * m)));
+        }
+        if any(|r| r.bulk.is_some()) {
+            row.push(r.bulk.as_ref().map_or("—".into(), |b| format!("{:.3}", b.solid_fraction)));
+            row.push(r.bulk.as_ref().map_or("—".into(), |b| format!("{:.2}", b.coordination)));
+        }
+        let _ = writeln!(s, "| {} |", row.join(" | "));
+    }
+    // Intruder heights together.
+    if any(|r| r.intruder.is_some()) {
+        let mut p = Plot::new("Intruder rise", "t (s)", "height gained (mm)");
+        for (name, _, r) in runs {
+            if let Some(i) = &r.intruder {
+                let h0 = i.height.first().copied().unwrap_or(0.0);
+                p.series.push(Series::new(
+                    name.clone(),
+                    i.time.iter().zip(&i.height).map(|(&t, &h)| (t, (h - h0) * 1e3)).collect(),
+                    Style::Line,
+                ));
+            }
+        }
+        p.save(&out.join("intruder_sweep.png"))?;
+        let _ = writeln!(s, "\nIntruder heights: intruder_sweep.png.");
+    }
+    // Beverloo over the orifice sizes.
+    let bev: Vec<(f64, f64, f64, f64)> = runs
+        .iter()
+        .filter_map(|(_, _, r)| {
+            let d = r.discharge.as_ref()?;
+            Some((d.orifice_diameter?, d.rate?, d.bulk_density?, d.grain_diameter))
+        })
+        .collect();
+    let mut beverloo = None;
+    if bev.len() >= 3 {
+        let g = 9.81;
+        let rho = bev.iter().map(|b| b.2).sum::<f64>() / bev.len() as f64;
+        let d = bev.iter().map(|b| b.3).sum::<f64>() / bev.len() as f64;
+        // Each rate rescaled to the mean bulk density (W ∝ ρ_b).
+        let ds: Vec<f64> = bev.iter().map(|b| b.0).collect();
+        let ws: Vec<f64> = bev.iter().map(|b| b.1 * rho / b.2).collect();
+        if let Some(f) = discharge::beverloo_fit(&ds, &ws, d, rho, g) {
+            let _ = writeln!(
+                s,
+                "\nBeverloo fit over {} orifices (grain diameter {:.2} mm, bulk density {:.0} kg/m³, g = {g} m/s²): \
+                 C = {:.3} ± {:.3}, k = {:.2} ± {:.2} (published: C ≈ 0.58, k ≈ 1.4–1.6).",
+                bev.len(),
+                d * 1e3,
+                rho,
+                f.c,
+                f.c_stderr,
+                f.k,
+                f.k_stderr
+            );
+            let mut p = Plot::new("Beverloo's law", "orifice diameter D (mm)", "mass flow rate W (g/s)");
+            p.series.push(Series::new(
+                "measured",
+                ds.iter().zip(&ws).map(|(&a, &b)| (a * 1e3, b * 1e3)).collect(),
+                Style::Points,
+            ));
+            let (lo, hi) = (ds.iter().copied().fold(f64::INFINITY, f64::min), ds.iter().copied().fold(0.0, f64::max));
+            let curve: Vec<(f64, f64)> = (0..=50)
+                .map(|k| f.k * d + (hi * 1.1 - f.k * d) * k as f64 / 50.0)
+                .filter(|&x| x >= lo * 0.5)
+                .map(|x| (x * 1e3, discharge::beverloo_rate(f.c, f.k, x, d, rho, g) * 1e3))
+                .collect();
+            p.series.push(Series::new(format!("C = {:.3}, k = {:.2}", f.c, f.k), curve, Style::Dashed));
+            p.save(&out.join("beverloo.png"))?;
+            let _ = writeln!(s, "Plot: beverloo.png.");
+            beverloo = Some(serde_json::json!({ "c": f.c, "k": f.k, "c_stderr": f.c_stderr, "k_stderr": f.k_stderr,
+                "grain_diameter": d, "bulk_density": rho }));
+        }
+    }
+    let json = serde_json::json!({
+        "variants": runs.iter().map(|(n, set, r)| serde_json::json!({ "name": n, "set": set, "report": r })).collect::<Vec<_>>(),
+        "beverloo": beverloo,
+    });
+    crate::output::write_atomic(&out.join("sweep.json"), serde_json::to_string_pretty(&json)?.as_bytes())
+        .with_context(|| format!("cannot write into {}", out.display()))?;
+    crate::output::write_atomic(&out.join("sweep.md"), s.as_bytes())
+        .with_context(|| format!("cannot write into {}", out.display()))?;
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TEXT: &str = r#"
+title = "t"
+[[material]]
+name = "a"
+friction = 0.5
+[[material]]
+name = "b"
+friction = 0.2
+[run]
+duration = 1.0
+[analysis]
+discharge = { outlet = 0, orifice_diameter = 0.01 }
+[[wall]]
+kind = "cone"
+radius = [0.01, 0.03]
+[[variant]]
+name = "v1"
+set = { "material[1].friction" = 0.7, "run.duration" = 2.5, "analysis.discharge.orifice_diameter" = 0.02, "wall[0].radius[0]" = 0.02 }
+[[variant]]
+name = "v2"
+set = { "run.dt" = 1e-5 }
+"#;
+
+    #[test]
+    fn variants_replace_fields() {
+        let v = variants("f.toml", TEXT).unwrap();
+        assert_eq!(v.len(), 2);
+        let t: toml::Table = v[0].1.parse().unwrap();
+        assert_eq!(t["material"][1]["friction"].as_float(), Some(0.7));
+        assert_eq!(t["material"][0]["friction"].as_float(), Some(0.5));
+        assert_eq!(t["run"]["duration"].as_float(), Some(2.5));
+        assert_eq!(t["analysis"]["discharge"]["orifice_diameter"].as_float(), Some(0.02));
+        assert_eq!(t["wall"][0]["radius"][0].as_float(), Some(0.02));
+        assert!(!t.contains_key("variant"));
+        let t2: toml::Table = v[1].1.parse().unwrap();
+        assert_eq!(t2["run"]["dt"].as_float(), Some(1e-5));
+    }
+
+    #[test]
+    fn bad_paths_are_named() {
+        let bad = TEXT.replace("\"material[1].friction\"", "\"material[5].friction\"");
+        let e = variants("f.toml", &bad).unwrap_err();
+        assert!(e.contains("variant[0].set") && e.contains("material") && e.contains("2 entries"), "{e}");
+        let bad = TEXT.replace("\"run.dt\"", "\"nothing.dt\"");
+        let e = variants("f.toml", &bad).unwrap_err();
+        assert!(e.contains("variant[1].set") && e.contains("`nothing` does not exist"), "{e}");
+        let dup = TEXT.replace("name = \"v2\"", "name = \"v1\"");
+        assert!(variants("f.toml", &dup).unwrap_err().contains("used twice"));
+    }
+}
