@@ -277,9 +277,10 @@ fn cmd_run(
         println!("Sweep of {} variants from {name} into {}.", chosen.len(), out.display());
     }
     let jobs = jobs.max(1);
-    let results: Vec<(ExitCode, Option<report::Report>)> = {
+    type Outcome = (ExitCode, Option<report::Report>);
+    let results: Vec<Outcome> = {
         let next = std::sync::atomic::AtomicUsize::new(0);
-        let slots: Vec<std::sync::Mutex<Option<(ExitCode, Option<report::Report>)>>> =
+        let slots: Vec<std::sync::Mutex<Option<Outcome>>> =
             chosen.iter().map(|_| std::sync::Mutex::new(None)).collect();
         std::thread::scope(|s| {
             for _ in 0..jobs.min(chosen.len()) {
@@ -381,19 +382,38 @@ fn describe(law: &ContactLaw) -> String {
 const PARTICLE_STEPS_PER_SECOND: f64 = 7.5e6;
 
 fn cmd_check(path: Option<&Path>) -> ExitCode {
-    let (name, _, mut built) = match load(path) {
+    let (name, text, mut built) = match load(path) {
         Ok(x) => x,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(2);
         }
     };
+    // Every variant of a sweep is built too: a bad `set` is found before any run.
+    let vars = match sweep::variants(&name, &text) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let base = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
+    for (v, t) in &vars {
+        if let Err(e) = scenario::build_in(&format!("{name} (variant {v}, as rewritten)"), base, t) {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    }
     let sim = &mut built.sim;
     let dt = sim.config().dt;
     let n0 = sim.particles().len() as u64;
     let total = n0 + built.pending_pour;
     println!("Scenario {name}{}", built.scenario.title.as_ref().map_or(String::new(), |t| format!(": {t}")));
     println!("Particles: {n0} placed at the start, {} to pour, {total} in all", built.pending_pour);
+    if !vars.is_empty() {
+        let names: Vec<&str> = vars.iter().map(|(n, _)| n.as_str()).collect();
+        println!("Sweep: {} variants, each checked: {}", vars.len(), names.join(", "));
+    }
     println!("Materials:");
     for m in sim.materials() {
         println!(

@@ -413,6 +413,17 @@ fn bad_input_catalogue_is_refused_without_a_panic() {
         ("gravity = [0.0, 0.0, -9.81]", "gravity = [0.0, 0.0, nan]", "run.gravity"),
         ("every = 0.02", "every = -1.0", "output.every"),
         ("point = [0.06, 0.0, 0.0]", "point = [inf, 0.0, 0.0]", "wall[2].point"),
+        ("[output]", "[analysis]\npicture = { color = \"sped\" }\n[output]", "analysis.picture.color"),
+        ("[output]", "[analysis]\ndischarge = { outlet = 0 }\n[output]", "analysis.discharge.outlet"),
+        ("[output]", "[analysis]\nrepose = { flank = [0.9, 0.2] }\n[output]", "analysis.repose.flank"),
+        (
+            "[output]",
+            "[analysis]\nbulk = { region = { min = [0.0, 0.0, 0.0], max = [0.0, 1.0, 1.0] } }\n[output]",
+            "analysis.bulk.region",
+        ),
+        ("[output]", "[analysis]\nforces = { lairs = 3 }\n[output]", "lairs"),
+        ("[output]", "[[variant]]\nname = \"a\"\nset = { \"material[3].friction\" = 0.1 }\n[output]", "variant[0].set"),
+        ("[output]", "[[variant]]\nname = \"a\"\nset = { \"run.dt\" = -1.0 }\n[output]", "run.dt"),
     ];
     for (from, to, field) in cases {
         let (o, _) = check_modified(dir.path(), from, to);
@@ -429,4 +440,28 @@ fn bad_input_catalogue_is_refused_without_a_panic() {
         assert_eq!(o.status.code(), Some(2), "{}: {t}", path.display());
         assert!(t.contains(path.file_name().unwrap().to_str().unwrap()) && !t.contains("panicked"), "{t}");
     }
+}
+
+#[test]
+fn render_draws_any_finished_run_and_refuses_other_folders() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let scn = repo().join("scenarios/lattice-drop.toml");
+    let o =
+        talus().args(["--quiet", "run"]).arg(&scn).arg("--out").arg(&out).args(["--steps", "300"]).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let o = talus().arg("render").arg(&out).output().unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("snapshot.png"), "{t}");
+    let png = std::fs::read(out.join("snapshot.png")).unwrap();
+    assert_eq!(&png[..4], b"\x89PNG");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("analysis.json")).unwrap()).unwrap();
+    assert!(report["particles"].as_u64().unwrap() > 0);
+    // Not a run folder: a clear error, no panic.
+    let o = talus().arg("render").arg(dir.path()).output().unwrap();
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    assert!(t.contains("not a run folder") && !t.contains("panicked"), "{t}");
 }

@@ -310,3 +310,42 @@ fn twisting_resistance_stops_a_spinning_sphere_at_the_coulomb_rate() {
     eprintln!("twisting: stopped in {t_stop} s, expected {expected} s; free spin {w_free} rad/s after {t_free} s");
     assert!((t_stop / expected - 1.0).abs() < 0.03, "stopped in {t_stop} s, expected {expected} s");
 }
+
+/// A gate (`Wall::until`) holds a sphere until its time, then the sphere falls freely; a flat
+/// ring (a silo floor) holds a sphere resting on it, lets one over its orifice through, and
+/// pushes a sphere under it downwards instead of pulling it through (two-sided).
+#[test]
+fn gate_opens_at_its_time_and_a_flat_ring_is_a_two_sided_floor() {
+    let g = 9.81;
+    let mut sim = Simulation::new(SimConfig::new(2e-6).gravity(DVec3::new(0.0, 0.0, -g))).unwrap();
+    let m = sim.add_material(soft(0.3)).unwrap();
+    let r = 1e-3;
+    let ring = Wall::cone(DVec3::ZERO, DVec3::Z, [5e-3, 20e-3], [0.0, 0.0], true, m).unwrap();
+    sim.add_wall(ring).unwrap();
+    let gate = Wall::rect(DVec3::ZERO, DVec3::Z, DVec3::X, [6e-3, 6e-3], m).unwrap().until(0.05).unwrap();
+    sim.add_wall(gate).unwrap();
+    // On the ring; over the orifice (held by the gate); under the ring, thrown up at it.
+    sim.add_particle(ParticleSpec::new(DVec3::new(10e-3, 0.0, r), r, m)).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, r), r, m)).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 12e-3, -3.0 * r), r, m).velocity(DVec3::new(0.0, 0.0, 0.3)))
+        .unwrap();
+    let z = |s: &Simulation, id: u64| {
+        let p = s.particles();
+        p.positions()[p.ids().iter().position(|&i| i == id).unwrap()].z
+    };
+    let mut highest = f64::NEG_INFINITY;
+    for _ in 0..200 {
+        sim.run(100).unwrap(); // to 0.04 s: the gate still there
+        highest = highest.max(z(&sim, 2));
+    }
+    // Free flight would have taken it to −3r + v²/2g = +1.6 mm; the ring's underside stops it.
+    assert!(highest < -0.95 * r && highest > -1.1 * r, "highest {highest}");
+    assert!((z(&sim, 1) - r).abs() < 2e-5, "held by the gate: {}", z(&sim, 1));
+    let t_open = 0.05;
+    sim.run(40_000).unwrap(); // to 0.12 s
+    let t = sim.time() - t_open;
+    // Free fall from rest at the gate's time (the small elastic rebound at release aside).
+    let expect = r - 0.5 * g * t * t;
+    assert!((z(&sim, 1) - expect).abs() < 5e-5, "falls through the orifice: {} vs {expect}", z(&sim, 1));
+    assert!((z(&sim, 0) - r).abs() < 2e-5, "rests on the ring: {}", z(&sim, 0));
+}

@@ -269,7 +269,7 @@ fn fmt_tick(v: f64, all: &[f64], log: bool) -> String {
     if v.abs() < 1e-12 * mag.max(1e-300) {
         return "0".into();
     }
-    if mag >= 1e5 || mag < 1e-3 {
+    if !(1e-3..1e5).contains(&mag) {
         let digits = ((mag.log10().floor() - step.log10().floor()).max(0.0) as usize).min(6);
         return format!("{:.*e}", digits, v);
     }

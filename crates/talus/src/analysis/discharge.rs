@@ -127,7 +127,7 @@ pub fn beverloo_fit(d_orifice: &[f64], w: &[f64], d: f64, rho_b: f64, g: f64) ->
     let y: Vec<f64> = w.iter().map(|w| w.max(0.0).powf(0.4)).collect();
     let f = fit_line(d_orifice, &y, None, false)?;
     let (a, b) = (f.slope, f.intercept);
-    if !(a > 0.0) {
+    if a.is_nan() || a <= 0.0 {
         return None;
     }
     let c = a.powf(2.5) / (rho_b * g.sqrt());

@@ -59,7 +59,7 @@ pub struct ForceStats {
 /// mean. Returns `None` for fewer than 20 contacts.
 pub fn force_statistics(f: &[f64], normalised: Option<&[f64]>, opts: &ForceOptions) -> Option<ForceStats> {
     let f: Vec<f64> = f.iter().copied().filter(|v| v.is_finite() && *v > 0.0).collect();
-    if f.len() < 20 || !(opts.bin > 0.0) {
+    if f.len() < 20 || opts.bin.is_nan() || opts.bin <= 0.0 {
         return None;
     }
     let mean = f.iter().sum::<f64>() / f.len() as f64;

@@ -77,7 +77,7 @@ pub fn heap_angle(positions: &[DVec3], radii: &[f64], opts: &HeapOptions) -> Opt
     });
     let base = opts.base.unwrap_or_else(|| (0..n).map(|i| positions[i].z - radii[i]).fold(f64::INFINITY, f64::min));
     let bin = opts.bin.unwrap_or(2.0 * radii[..n].iter().sum::<f64>() / n as f64);
-    if !(bin > 0.0) {
+    if bin.is_nan() || bin <= 0.0 {
         return None;
     }
     let r_max = (0..n)
@@ -96,10 +96,10 @@ pub fn heap_angle(positions: &[DVec3], radii: &[f64], opts: &HeapOptions) -> Opt
         let b = ((r / bin) as usize).min(bins - 1);
         let h = positions[i].z + radii[i] - base;
         let cell = &mut top[s * bins + b];
-        if !(h <= *cell) {
+        if cell.is_nan() || h > *cell {
             *cell = h;
         }
-        if !(h <= top_all[b]) {
+        if top_all[b].is_nan() || h > top_all[b] {
             top_all[b] = h;
         }
     }
