@@ -62,6 +62,10 @@ enum Command {
         /// In a sweep, how many variants run at once (each on one thread)
         #[arg(long, short, default_value_t = 1)]
         jobs: usize,
+        /// Threads of one run (default: every core; 1 with --jobs above 1). Results are bitwise
+        /// the same for any number
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Analyse a finished run: report, pictures and plots from its frames and time series
     Render {
@@ -73,19 +77,29 @@ enum Command {
         /// Scenario file (TOML); omit it to check the built-in default
         scenario: Option<PathBuf>,
     },
-    /// Measure speed on a benchmark deck (particle-steps per second, time per stage)
+    /// Measure speed on a benchmark deck (particle-steps per second, time per stage, memory)
     Bench {
-        /// The deck: `chute` (LAMMPS bench/in.chute, 32,000 spheres)
+        /// The deck: `chute` (LAMMPS bench/in.chute, 32,000 spheres), `bed` (a settled
+        /// polydisperse Hertz-Mindlin bed), `gas` (a dilute granular gas)
         name: String,
-        /// Contact model: `hooke` (the LAMMPS deck) or `hertz` (Hertz-Mindlin variant)
+        /// Chute contact model: `hooke` (the LAMMPS deck) or `hertz` (Hertz-Mindlin variant)
         #[arg(long, default_value = "hooke")]
         model: String,
         /// Steps to time
         #[arg(long, default_value_t = 2000)]
         steps: u64,
-        /// The LAMMPS data file of the deck
+        /// The LAMMPS data file of the chute deck
         #[arg(long, default_value = "../shared/bench/chute/data.chute")]
         data: PathBuf,
+        /// Chute: tile the deck NXxNY times in x and y (4x2: 256,000 spheres)
+        #[arg(long, default_value = "1x1")]
+        replicate: String,
+        /// Bed and gas: number of spheres
+        #[arg(long, default_value_t = 100_000)]
+        particles: usize,
+        /// Threads (results are bitwise the same for any number)
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
     },
     /// Run the validation cases against their analytical or published values
     Validate {
@@ -113,13 +127,15 @@ fn load(path: Option<&Path>) -> Result<(String, String, Built), String> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scenario, out, steps, resume, variant, jobs } => {
-            cmd_run(scenario.as_deref(), out, steps, resume, variant, jobs, cli.quiet)
+        Command::Run { scenario, out, steps, resume, variant, jobs, threads } => {
+            cmd_run(scenario.as_deref(), out, steps, resume, variant, jobs, threads, cli.quiet)
         }
         Command::Render { dir } => cmd_render(&dir, cli.quiet),
         Command::Check { scenario } => cmd_check(scenario.as_deref()),
         Command::Validate { case, list } => cmd_validate(&case, list, cli.quiet),
-        Command::Bench { name, model, steps, data } => cmd_bench(&name, &model, steps, &data),
+        Command::Bench { name, model, steps, data, replicate, particles, threads } => {
+            cmd_bench(&name, &model, steps, &data, &replicate, particles, threads)
+        }
     }
 }
 
@@ -151,6 +167,7 @@ fn read_scenario(path: Option<&Path>) -> Result<(String, String), String> {
 
 /// Runs one scenario text into `out`; returns the exit code and, when the run finished and
 /// the scenario has an `[analysis]` table, its report.
+#[allow(clippy::too_many_arguments)]
 fn run_one(
     name: String,
     base_dir: &Path,
@@ -158,15 +175,20 @@ fn run_one(
     out: PathBuf,
     steps: Option<u64>,
     resume: Option<PathBuf>,
+    threads: usize,
     quiet: bool,
 ) -> (ExitCode, Option<report::Report>) {
-    let built = match scenario::build_in(&name, base_dir, &text) {
+    let mut built = match scenario::build_in(&name, base_dir, &text) {
         Ok(b) => b,
         Err(e) => {
             eprintln!("error: {e}");
             return (ExitCode::from(2), None);
         }
     };
+    if let Err(e) = built.sim.set_threads(threads) {
+        eprintln!("error: --threads: {e}");
+        return (ExitCode::from(2), None);
+    }
     let analyse = built.scenario.analysis.is_some();
     if !quiet {
         println!(
@@ -217,6 +239,7 @@ fn run_one(
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cmd_run(
     path: Option<&Path>,
     out: Option<PathBuf>,
@@ -224,8 +247,11 @@ fn cmd_run(
     resume: Option<PathBuf>,
     variant: Option<String>,
     jobs: usize,
+    threads: Option<usize>,
     quiet: bool,
 ) -> ExitCode {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = threads.unwrap_or(if jobs > 1 { 1 } else { cores });
     let (name, text) = match read_scenario(path) {
         Ok(x) => x,
         Err(e) => {
@@ -249,7 +275,7 @@ fn cmd_run(
             return ExitCode::from(2);
         }
         let base = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
-        return run_one(name, base, text, out, steps, resume, quiet).0;
+        return run_one(name, base, text, out, steps, resume, threads, quiet).0;
     }
     // A sweep: check every variant before running any.
     let chosen: Vec<(String, String)> = match &variant {
@@ -293,7 +319,7 @@ fn cmd_run(
                     }
                     let base = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
                     let label = format!("{name} (variant {v}, as rewritten)");
-                    let r = run_one(label, base, t.clone(), out.join(v), steps, resume.clone(), q);
+                    let r = run_one(label, base, t.clone(), out.join(v), steps, resume.clone(), threads, q);
                     if jobs > 1 && !quiet {
                         println!("  variant {v}: finished");
                     }
@@ -500,32 +526,68 @@ fn cmd_check(path: Option<&Path>) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-fn cmd_bench(name: &str, model: &str, steps: u64, data: &Path) -> ExitCode {
-    use talus::benchmarks::{chute, ChuteModel};
-    if name != "chute" {
-        eprintln!("error: no benchmark '{name}'; available: chute");
-        return ExitCode::from(2);
+fn cmd_bench(
+    name: &str,
+    model: &str,
+    steps: u64,
+    data: &Path,
+    replicate: &str,
+    particles: usize,
+    threads: usize,
+) -> ExitCode {
+    use talus::benchmarks::{bed, chute, gas, replicate as tile, resident_memory, settle as settle_bed, ChuteModel};
+    let fail = |e: String| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    };
+    let mem0 = resident_memory();
+    let built = match name {
+        "chute" => {
+            let model = match model {
+                "hooke" => ChuteModel::Hooke,
+                "hertz" => ChuteModel::HertzMindlin,
+                other => return fail(format!("--model {other}: use hooke or hertz")),
+            };
+            let Some((nx, ny)) = replicate.split_once('x').and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)))
+            else {
+                return fail(format!("--replicate {replicate}: write it as NXxNY, e.g. 4x2"));
+            };
+            if nx == 0 || ny == 0 || nx * ny > 1024 {
+                return fail(format!(
+                    "--replicate {replicate}: each factor must be 1 or more, the product at most 1024"
+                ));
+            }
+            let deck = match std::fs::read_to_string(data)
+                .map_err(|e| e.to_string())
+                .and_then(|t| talus::lammps::parse(&t).map_err(|e| e.to_string()))
+            {
+                Ok(d) => tile(&d, nx, ny),
+                Err(e) => return fail(format!("{}: {e}", data.display())),
+            };
+            chute(&deck, model).map(|s| (s, 0, format!("chute {model:?} {replicate}")))
+        }
+        "bed" | "gas" => {
+            if !(1000..=50_000_000).contains(&particles) {
+                return fail(format!("--particles {particles}: use 1000 to 50,000,000"));
+            }
+            if name == "bed" {
+                bed(particles, 1).map(|s| (s, 1, "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()))
+            } else {
+                gas(particles, 1).map(|s| (s, 0, "gas (5 % solid fraction, periodic)".to_string()))
+            }
+        }
+        other => return fail(format!("no benchmark '{other}'; available: chute, bed, gas")),
+    };
+    let (mut sim, settle, label) = match built {
+        Ok(x) => x,
+        Err(e) => return fail(e.to_string()),
+    };
+    if let Err(e) = sim.set_threads(threads) {
+        return fail(format!("--threads: {e}"));
     }
-    let model = match model {
-        "hooke" => ChuteModel::Hooke,
-        "hertz" => ChuteModel::HertzMindlin,
-        other => {
-            eprintln!("error: --model {other}: use hooke or hertz");
-            return ExitCode::from(2);
-        }
-    };
-    let deck = match std::fs::read_to_string(data)
-        .map_err(|e| e.to_string())
-        .and_then(|t| talus::lammps::parse(&t).map_err(|e| e.to_string()))
-    {
-        Ok(d) => d,
-        Err(e) => {
-            eprintln!("error: {}: {e}", data.display());
-            return ExitCode::from(2);
-        }
-    };
-    let mut sim = match chute(&deck, model).and_then(|mut s| s.setup().map(|_| s)) {
-        Ok(s) => s,
+    let settle = if settle > 0 { settle_bed(&mut sim) } else { sim.setup().map(|_| 0) };
+    let settle = match settle {
+        Ok(n) => n,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(1);
@@ -533,6 +595,7 @@ fn cmd_bench(name: &str, model: &str, steps: u64, data: &Path) -> ExitCode {
     };
     let (t0, r0) = sim.kinetic_energy();
     let before = *sim.timers();
+    let builds0 = sim.neighbor_rebuilds();
     let start = Instant::now();
     if let Err(e) = sim.run(steps) {
         eprintln!("error: {e}");
@@ -541,18 +604,31 @@ fn cmd_bench(name: &str, model: &str, steps: u64, data: &Path) -> ExitCode {
     let secs = start.elapsed().as_secs_f64();
     let (t1, r1) = sim.kinetic_energy();
     let after = *sim.timers();
-    let n = sim.particles().len() as f64;
-    println!("chute ({:?}): {} spheres, {steps} steps in {secs:.2} s on one thread", model, sim.particles().len());
-    println!("  {:.3e} particle-steps/s", n * steps as f64 / secs);
+    let n = sim.particles().len();
+    println!(
+        "{label}: {n} spheres, {steps} steps timed{} in {secs:.2} s on {threads} thread{}",
+        if settle > 0 { format!(" after {settle} settling steps") } else { String::new() },
+        if threads == 1 { "" } else { "s" }
+    );
+    println!("  {:.3e} particle-steps/s", n as f64 * steps as f64 / secs);
     let share = |a: std::time::Duration, b: std::time::Duration| 100.0 * (a - b).as_secs_f64() / secs;
     println!(
-        "  pair forces {:.0} %, integration {:.0} %, neighbour builds {:.0} % ({} builds), walls {:.0} %",
+        "  pair forces {:.0} %, integration {:.0} %, neighbour builds {:.0} % ({} builds), walls {:.0} %, contacts {}",
         share(after.pair_forces, before.pair_forces),
         share(after.integrate, before.integrate),
         share(after.neighbor, before.neighbor),
-        sim.neighbor_rebuilds(),
-        share(after.wall_forces, before.wall_forces)
+        sim.neighbor_rebuilds() - builds0,
+        share(after.wall_forces, before.wall_forces),
+        sim.contact_count()
     );
+    if let (Some((rss0, _)), Some((rss, peak))) = (mem0, resident_memory()) {
+        println!(
+            "  resident memory {:.1} MB ({:.0} B per sphere above the empty process), peak {:.1} MB",
+            rss as f64 / 1e6,
+            rss.saturating_sub(rss0) as f64 / n as f64,
+            peak as f64 / 1e6
+        );
+    }
     println!("  kinetic energy: translational {t0:.6e} -> {t1:.6e}, rotational {r0:.6e} -> {r1:.6e}");
     ExitCode::SUCCESS
 }

@@ -129,7 +129,13 @@ pub fn summarise(out: &Path, title: &str, runs: &[(String, String, Report)]) -> 
     let _ = writeln!(s, "| {} |", head.join(" | "));
     let _ = writeln!(s, "|{}", " --- |".repeat(head.len()));
     for (name, set, r) in runs {
-        let mut row = vec![name.clone(), set.clone()];
+        // Long lists of replaced fields (the same amplitude on five walls) are cut short.
+        let set = if set.chars().count() > 70 {
+            format!("{}…", set.chars().take(70).collect::<String>())
+        } else {
+            set.clone()
+        };
+        let mut row = vec![name.clone(), set];
         if any(|r| r.repose.is_some()) {
             row.push(
                 r.repose.as_ref().map_or("—".into(), |h| format!("{:.1} ± {:.1}", h.angle_deg, h.uncertainty_deg)),

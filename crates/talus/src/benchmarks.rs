@@ -61,3 +61,122 @@ pub fn chute(data: &DataFile, model: ChuteModel) -> Result<Simulation> {
     }
     Ok(sim)
 }
+
+/// The data file tiled `nx` × `ny` times in x and y (LAMMPS `replicate nx ny 1`): the chute
+/// of 32,000 spheres becomes 256,000 with 4 × 2. Ids are renumbered copy after copy.
+pub fn replicate(data: &DataFile, nx: usize, ny: usize) -> DataFile {
+    let len = data.hi - data.lo;
+    let mut atoms = Vec::with_capacity(data.atoms.len() * nx * ny);
+    let per = data.atoms.len() as u64;
+    for cy in 0..ny {
+        for cx in 0..nx {
+            let shift = DVec3::new(cx as f64 * len.x, cy as f64 * len.y, 0.0);
+            let copy = (cy * nx + cx) as u64;
+            atoms.extend(data.atoms.iter().map(|a| crate::lammps::Atom {
+                id: a.id + copy * per,
+                position: a.position + shift,
+                ..*a
+            }));
+        }
+    }
+    DataFile {
+        lo: data.lo,
+        hi: DVec3::new(data.lo.x + nx as f64 * len.x, data.lo.y + ny as f64 * len.y, data.hi.z),
+        atoms,
+    }
+}
+
+/// A bed of `n` polydisperse glass-like spheres (radii uniform in [0.5, 1] mm: size ratio 2),
+/// Hertz–Mindlin with Coulomb friction 0.5 and restitution 0.5 (E = 10⁷ Pa, ν = 0.3,
+/// ρ = 2500 kg/m³), under gravity in a square box with walls, about as tall as it is wide
+/// once settled. The grains start as a random loose pack (solid fraction 0.33); call
+/// [`settle`] before timing. Δt is a tenth of the critical step.
+pub fn bed(n: usize, seed: u64) -> Result<Simulation> {
+    use crate::insert::{random_pack, rng, PackTarget, SizeDistribution};
+    let sizes = SizeDistribution::Uniform { min: 0.5e-3, max: 1e-3 };
+    // Settled at φ ≈ 0.6 in a cube: side³ · 0.6 = n ⟨V⟩.
+    let volume = n as f64 * sizes.mean_volume();
+    let width = (volume / 0.6).cbrt();
+    let height = volume / 0.33 / (width * width);
+    let region = Region { min: DVec3::ZERO, max: DVec3::new(width, width, height) };
+    let grains = random_pack(&region, &sizes, PackTarget::Count(n), &[], &mut rng(seed), "bed")?;
+    let mut cfg = SimConfig::new(1.0).gravity(DVec3::new(0.0, 0.0, -9.81));
+    cfg.domain = Some(Region { min: DVec3::splat(-0.01), max: DVec3::new(width + 0.01, width + 0.01, height + 0.01) });
+    let mut sim = Simulation::new(cfg)?;
+    let m = sim.add_material(Material::new("glass", 1e7, 0.3, 2500.0, 0.5, 0.5))?;
+    sim.add_wall(crate::Wall::plane(DVec3::ZERO, DVec3::Z, m)?)?;
+    for (p, nrm) in [
+        (DVec3::ZERO, DVec3::X),
+        (DVec3::ZERO, DVec3::Y),
+        (DVec3::new(width, width, 0.0), -DVec3::X),
+        (DVec3::new(width, width, 0.0), -DVec3::Y),
+    ] {
+        sim.add_wall(crate::Wall::plane(p, nrm, m)?)?;
+    }
+    for g in grains {
+        sim.add_particle(ParticleSpec::new(g.position, g.radius, m))?;
+    }
+    let c = sim.critical_step()?.expect("particles present");
+    sim.set_dt(0.1 * c.dt)?;
+    Ok(sim)
+}
+
+/// Settles a [`bed`]: 40 ms under four times gravity (the loose pack collapses in half the
+/// time it takes under 1 g), gravity eased back to 1 g over 30 ms in ten stages (a sudden
+/// release would make the compressed bed jump), then 10 ms under 1 g. Returns the steps taken.
+pub fn settle(sim: &mut Simulation) -> Result<u64> {
+    let g = sim.config().gravity;
+    let steps = |t: f64, sim: &Simulation| (t / sim.config().dt).ceil() as u64;
+    let mut total = 0;
+    sim.set_gravity(4.0 * g)?;
+    let n = steps(0.04, sim);
+    sim.run(n)?;
+    total += n;
+    for k in 1..=10 {
+        sim.set_gravity((4.0 - 3.0 * k as f64 / 10.0) * g)?;
+        let n = steps(0.003, sim);
+        sim.run(n)?;
+        total += n;
+    }
+    let n = steps(0.01, sim);
+    sim.run(n)?;
+    Ok(total + n)
+}
+
+/// A dilute granular gas: `n` equal spheres (radius 1 mm, Hertz–Mindlin, e = 0.9, μ = 0.3) at
+/// a solid fraction of 5 % in a periodic cube, no gravity, random velocities of 1 m/s rms
+/// per component.
+pub fn gas(n: usize, seed: u64) -> Result<Simulation> {
+    use crate::insert::{random_pack, rng, PackTarget, SizeDistribution};
+    use rand_distr::{Distribution, Normal};
+    let r = 1e-3;
+    let volume = n as f64 * 4.0 / 3.0 * std::f64::consts::PI * r * r * r / 0.05;
+    let l = volume.cbrt();
+    let region = Region { min: DVec3::ZERO, max: DVec3::splat(l) };
+    let mut g = rng(seed);
+    let placed = random_pack(&region, &SizeDistribution::Constant(r), PackTarget::Count(n), &[], &mut g, "gas")?;
+    let mut cfg = SimConfig::new(1.0);
+    cfg.domain = Some(region);
+    cfg.periodic = [true, true, true];
+    let mut sim = Simulation::new(cfg)?;
+    let m = sim.add_material(Material::new("glass", 1e7, 0.3, 2500.0, 0.9, 0.3))?;
+    let normal = Normal::new(0.0, 1.0).expect("valid");
+    for p in placed {
+        let v = DVec3::new(normal.sample(&mut g), normal.sample(&mut g), normal.sample(&mut g));
+        sim.add_particle(ParticleSpec::new(p.position, p.radius, m).velocity(v))?;
+    }
+    let c = sim.critical_step()?.expect("particles present");
+    sim.set_dt(0.1 * c.dt)?;
+    Ok(sim)
+}
+
+/// Resident memory of this process (bytes) and its peak, from /proc/self/status; `None`
+/// where that file does not exist.
+pub fn resident_memory() -> Option<(u64, u64)> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let field = |name: &str| -> Option<u64> {
+        let l = s.lines().find(|l| l.starts_with(name))?;
+        Some(l.split_whitespace().nth(1)?.parse::<u64>().ok()? * 1024)
+    };
+    Some((field("VmRSS:")?, field("VmHWM:")?))
+}

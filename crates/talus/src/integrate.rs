@@ -3,7 +3,7 @@
 //! Spheres have an isotropic inertia tensor, so ω̇ = T/I exactly; the orientation quaternion
 //! is advanced by the exact rotation exp(ω Δt) of the half-step angular velocity.
 
-use glam::DQuat;
+use glam::{DQuat, DVec3};
 
 use crate::particles::Particles;
 
@@ -15,20 +15,63 @@ pub(crate) fn kick(p: &mut Particles, h: f64) -> Option<usize> {
         if p.fixed[i] {
             continue;
         }
-        p.velocity[i] += p.force[i] * (h * p.inv_mass[i]);
-        p.omega[i] += p.torque[i] * (h * p.inv_inertia[i]);
-        if bad.is_none() && !(p.velocity[i].is_finite() && p.omega[i].is_finite()) {
+        if !kick_one(
+            &mut p.velocity[i],
+            &mut p.omega[i],
+            p.force[i],
+            p.torque[i],
+            h * p.inv_mass[i],
+            h * p.inv_inertia[i],
+        ) && bad.is_none()
+        {
             bad = Some(i);
         }
     }
     bad
 }
 
+/// One particle's kick; false when the result is not finite.
+#[inline(always)]
+fn kick_one(v: &mut DVec3, w: &mut DVec3, f: DVec3, t: DVec3, h_inv_m: f64, h_inv_i: f64) -> bool {
+    *v += f * h_inv_m;
+    *w += t * h_inv_i;
+    v.is_finite() && w.is_finite()
+}
+
+/// Chunk of particles per task in the threaded stages (fixed, so that work splits the same
+/// way whatever the thread count; results do not depend on it anyway).
+const CHUNK: usize = 1024;
+
+/// [`kick`] on the current rayon pool: the same arithmetic per particle.
+pub(crate) fn kick_par(p: &mut Particles, h: f64) -> Option<usize> {
+    use rayon::prelude::*;
+    let Particles { velocity, omega, force, torque, inv_mass, inv_inertia, fixed, .. } = p;
+    velocity
+        .par_chunks_mut(CHUNK)
+        .zip(omega.par_chunks_mut(CHUNK))
+        .enumerate()
+        .filter_map(|(c, (vs, ws))| {
+            let base = c * CHUNK;
+            let mut bad = None;
+            for (o, (v, w)) in vs.iter_mut().zip(ws.iter_mut()).enumerate() {
+                let i = base + o;
+                if fixed[i] {
+                    continue;
+                }
+                if !kick_one(v, w, force[i], torque[i], h * inv_mass[i], h * inv_inertia[i]) && bad.is_none() {
+                    bad = Some(i);
+                }
+            }
+            bad
+        })
+        .min()
+}
+
 /// The unit quaternion of the rotation by the vector `theta` (angle |θ| about θ/|θ|):
 /// (cos(|θ|/2), sin(|θ|/2) θ/|θ|). For the small angles of a time step the sine and cosine are
 /// their Taylor series to h⁶ (h = |θ|/2 < 10⁻², error below 10⁻¹⁸), which avoids calling them.
 #[inline]
-fn rotation(theta: glam::DVec3) -> DQuat {
+fn rotation(theta: DVec3) -> DQuat {
     let h2 = 0.25 * theta.length_squared();
     if h2 < 1e-4 {
         let s = 1.0 - h2 * (1.0 / 6.0) * (1.0 - h2 * (1.0 / 20.0) * (1.0 - h2 * (1.0 / 42.0))); // sin(h)/h
@@ -47,20 +90,50 @@ pub(crate) fn drift(p: &mut Particles, dt: f64) -> Option<usize> {
         if p.fixed[i] {
             continue;
         }
-        p.position[i] += p.velocity[i] * dt;
-        let w = p.omega[i];
-        if w != glam::DVec3::ZERO {
-            let q = rotation(w * dt) * p.orientation[i];
-            // A product of unit quaternions stays unit to round-off; renormalise (a square
-            // root) only once it has drifted by 10⁻¹².
-            let n2 = q.length_squared();
-            p.orientation[i] = if (n2 - 1.0).abs() > 1e-12 { q / n2.sqrt() } else { q };
-        }
-        if bad.is_none() && !p.position[i].is_finite() {
+        if !drift_one(&mut p.position[i], &mut p.orientation[i], p.velocity[i], p.omega[i], dt) && bad.is_none() {
             bad = Some(i);
         }
     }
     bad
+}
+
+/// One particle's drift; false when the position is not finite.
+#[inline(always)]
+fn drift_one(x: &mut DVec3, q: &mut DQuat, v: DVec3, w: DVec3, dt: f64) -> bool {
+    *x += v * dt;
+    if w != DVec3::ZERO {
+        let r = rotation(w * dt) * *q;
+        // A product of unit quaternions stays unit to round-off; renormalise (a square
+        // root) only once it has drifted by 10⁻¹².
+        let n2 = r.length_squared();
+        *q = if (n2 - 1.0).abs() > 1e-12 { r / n2.sqrt() } else { r };
+    }
+    x.is_finite()
+}
+
+/// [`drift`] on the current rayon pool: the same arithmetic per particle.
+pub(crate) fn drift_par(p: &mut Particles, dt: f64) -> Option<usize> {
+    use rayon::prelude::*;
+    let Particles { position, orientation, velocity, omega, fixed, .. } = p;
+    position
+        .par_chunks_mut(CHUNK)
+        .zip(orientation.par_chunks_mut(CHUNK))
+        .enumerate()
+        .filter_map(|(c, (xs, qs))| {
+            let base = c * CHUNK;
+            let mut bad = None;
+            for (o, (x, q)) in xs.iter_mut().zip(qs.iter_mut()).enumerate() {
+                let i = base + o;
+                if fixed[i] {
+                    continue;
+                }
+                if !drift_one(x, q, velocity[i], omega[i], dt) && bad.is_none() {
+                    bad = Some(i);
+                }
+            }
+            bad
+        })
+        .min()
 }
 
 #[cfg(test)]

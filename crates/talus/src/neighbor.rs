@@ -99,6 +99,13 @@ pub(crate) struct NeighborList {
     cell_of: Vec<u32>,
     pub carry: HashMap<(u64, u64), History>,
     pub wall_carry: HashMap<(u64, u32), WallSlots>,
+    /// Reverse index for the threaded force gather: the pairs (i, j) with partner j are
+    /// `rev_k[rev_start[j]..rev_start[j+1]]`, in increasing i. Built on demand.
+    pub rev_start: Vec<u32>,
+    pub rev_k: Vec<u32>,
+    rev_valid: bool,
+    /// Build the pair list on the current rayon pool.
+    pub parallel: bool,
 }
 
 /// Cell grid geometry: cells of at least the requested size; along periodic axes they tile
@@ -365,7 +372,33 @@ impl NeighborList {
         self.x_ref.extend_from_slice(&p.position);
         self.t_build = t;
         self.valid = true;
+        self.rev_valid = false;
         self.rebuilds += 1;
+    }
+
+    /// Builds the reverse index if the list changed since (a counting sort of the pairs by
+    /// partner, stable in i).
+    pub fn ensure_reverse(&mut self) {
+        if self.rev_valid && self.rev_start.len() == self.start.len() {
+            return;
+        }
+        let n = self.start.len().saturating_sub(1);
+        self.rev_start.clear();
+        self.rev_start.resize(n + 1, 0);
+        for &j in &self.partner {
+            self.rev_start[j as usize + 1] += 1;
+        }
+        for j in 0..n {
+            self.rev_start[j + 1] += self.rev_start[j];
+        }
+        self.rev_k.clear();
+        self.rev_k.resize(self.partner.len(), 0);
+        let mut fill: Vec<u32> = self.rev_start[..n].to_vec();
+        for (k, &j) in self.partner.iter().enumerate() {
+            self.rev_k[fill[j as usize] as usize] = k as u32;
+            fill[j as usize] += 1;
+        }
+        self.rev_valid = true;
     }
 
     fn build_pairs(&mut self, p: &Particles) {
@@ -390,50 +423,84 @@ impl NeighborList {
             self.cell_items[fill[c as usize] as usize] = i as u32;
             fill[c as usize] += 1;
         }
+        if self.parallel && n > 4096 {
+            use rayon::prelude::*;
+            const CHUNK: usize = 1024;
+            let this = &*self;
+            let pieces: Vec<(Vec<u32>, Vec<History>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+                .into_par_iter()
+                .map(|c| {
+                    let (mut partner, mut hist, mut count) = (Vec::new(), Vec::new(), Vec::with_capacity(CHUNK));
+                    for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                        let from = partner.len();
+                        this.partners_of(p, &grid, i, &mut partner, &mut hist);
+                        count.push((partner.len() - from) as u32);
+                    }
+                    (partner, hist, count)
+                })
+                .collect();
+            for (partner, hist, count) in pieces {
+                self.partner.extend_from_slice(&partner);
+                self.hist.extend_from_slice(&hist);
+                for c in count {
+                    let last = *self.start.last().expect("start has its first entry");
+                    self.start.push(last + c);
+                }
+            }
+        } else {
+            let (mut partner, mut hist) = (std::mem::take(&mut self.partner), std::mem::take(&mut self.hist));
+            for i in 0..n {
+                self.partners_of(p, &grid, i, &mut partner, &mut hist);
+                self.start.push(partner.len() as u32);
+            }
+            (self.partner, self.hist) = (partner, hist);
+        }
+    }
+
+    /// Appends the partners j > i of particle i within the cut-off (ascending, with their
+    /// carried histories). Partners in increasing index: with the outer loop over i, every
+    /// particle then sums its pair forces in an order fixed by the set of contacts alone,
+    /// whatever the grid, the skin or the moment of the build (restarts are bitwise exact).
+    #[inline]
+    fn partners_of(&self, p: &Particles, grid: &Grid, i: usize, partner: &mut Vec<u32>, hist: &mut Vec<History>) {
         let skin = self.skin + self.range;
         let with_carry = !self.carry.is_empty();
         let per = self.periodic;
-        for i in 0..n {
-            let xi = p.position[i];
-            let ri = p.radius[i];
-            let c = grid.coords(xi);
-            let ((zs, nz), (ys, ny), (xs, nx)) = (grid.around(c[2], 2), grid.around(c[1], 1), grid.around(c[0], 0));
-            for &cz in &zs[..nz] {
-                for &cy in &ys[..ny] {
-                    for &cx in &xs[..nx] {
-                        let cell = grid.linear([cx, cy, cz]);
-                        let (a, b) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
-                        for &j in &self.cell_items[a..b] {
-                            let j = j as usize;
-                            if j <= i || (p.fixed[i] && p.fixed[j]) {
-                                continue;
-                            }
-                            let cut = ri + p.radius[j] + skin;
-                            if per.image(xi - p.position[j]).length_squared() < cut * cut {
-                                self.partner.push(j as u32);
-                                let h = if with_carry {
-                                    let (ii, jj) = (p.id[i], p.id[j]);
-                                    if ii < jj {
-                                        self.carry.get(&(ii, jj)).copied().unwrap_or_default()
-                                    } else {
-                                        self.carry.get(&(jj, ii)).map_or(History::default(), |h| h.reversed())
-                                    }
+        let from = partner.len();
+        let xi = p.position[i];
+        let ri = p.radius[i];
+        let c = grid.coords(xi);
+        let ((zs, nz), (ys, ny), (xs, nx)) = (grid.around(c[2], 2), grid.around(c[1], 1), grid.around(c[0], 0));
+        for &cz in &zs[..nz] {
+            for &cy in &ys[..ny] {
+                for &cx in &xs[..nx] {
+                    let cell = grid.linear([cx, cy, cz]);
+                    let (a, b) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
+                    for &j in &self.cell_items[a..b] {
+                        let j = j as usize;
+                        if j <= i || (p.fixed[i] && p.fixed[j]) {
+                            continue;
+                        }
+                        let cut = ri + p.radius[j] + skin;
+                        if per.image(xi - p.position[j]).length_squared() < cut * cut {
+                            partner.push(j as u32);
+                            let h = if with_carry {
+                                let (ii, jj) = (p.id[i], p.id[j]);
+                                if ii < jj {
+                                    self.carry.get(&(ii, jj)).copied().unwrap_or_default()
                                 } else {
-                                    History::default()
-                                };
-                                self.hist.push(h);
-                            }
+                                    self.carry.get(&(jj, ii)).map_or(History::default(), |h| h.reversed())
+                                }
+                            } else {
+                                History::default()
+                            };
+                            hist.push(h);
                         }
                     }
                 }
             }
-            // Partners in increasing index: with the outer loop over i, every particle then
-            // sums its pair forces in an order fixed by the set of contacts alone, whatever
-            // the grid, the skin or the moment of the build (restarts are bitwise exact).
-            let from = *self.start.last().expect("start has its first entry") as usize;
-            sort_segment(&mut self.partner[from..], &mut self.hist[from..]);
-            self.start.push(self.partner.len() as u32);
         }
+        sort_segment(&mut partner[from..], &mut hist[from..]);
     }
 }
 

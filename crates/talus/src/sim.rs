@@ -39,6 +39,9 @@ pub struct SimConfig {
     /// An overlap above this fraction of the smaller radius is reported as a blow-up
     /// (`f64::INFINITY` switches the check off).
     pub max_overlap_fraction: f64,
+    /// Threads of the force and integration stages (1: serial). Results are bitwise the same
+    /// for any number.
+    pub threads: usize,
 }
 
 impl SimConfig {
@@ -52,6 +55,7 @@ impl SimConfig {
             contact_law: ContactLaw::hertz_mindlin(),
             allow_unstable_dt: false,
             max_overlap_fraction: 0.3,
+            threads: 1,
             domain: None,
             periodic: [false; 3],
         }
@@ -71,6 +75,13 @@ impl SimConfig {
         self.skin = Some(skin);
         self
     }
+    /// Runs the force and integration stages on `n` threads (results are bitwise the same
+    /// for any number).
+    pub fn threads(mut self, n: usize) -> Self {
+        self.threads = n;
+        self
+    }
+
     /// Allows a time step above the safety fraction of the critical one.
     pub fn allow_unstable_dt(mut self, allow: bool) -> Self {
         self.allow_unstable_dt = allow;
@@ -195,6 +206,10 @@ pub struct Simulation {
     lost: u64,
     outlets: Vec<Region>,
     removed: Vec<(u64, f64)>,
+    /// Worker threads (`None`: serial).
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+    /// Per-pair results of the threaded force stage.
+    pair_out: Vec<PairOut>,
 }
 
 impl Simulation {
@@ -228,6 +243,7 @@ impl Simulation {
             });
         }
         config.contact_law.validate("default contact law")?;
+        let pool = thread_pool(config.threads)?;
         Ok(Simulation {
             config,
             materials: Vec::new(),
@@ -252,7 +268,16 @@ impl Simulation {
             lost: 0,
             outlets: Vec::new(),
             removed: Vec::new(),
+            pool,
+            pair_out: Vec::new(),
         })
+    }
+
+    /// Runs on `n` threads from now on (1: serial); the trajectory is bitwise the same.
+    pub fn set_threads(&mut self, n: usize) -> Result<()> {
+        self.pool = thread_pool(n)?;
+        self.config.threads = n;
+        Ok(())
     }
 
     /// Adds a material and returns its index.
@@ -625,10 +650,20 @@ impl Simulation {
                 let order = crate::neighbor::spatial_order(&self.particles, cell, &self.neighbors.periodic);
                 self.particles.permute(&order);
             }
-            self.neighbors.build(&self.particles, &self.walls, self.time);
+            self.neighbors.parallel = self.pool.is_some();
+            let (nl, p, w, t) = (&mut self.neighbors, &self.particles, &self.walls, self.time);
+            match &self.pool {
+                Some(pool) => pool.install(|| nl.build(p, w, t)),
+                None => nl.build(p, w, t),
+            }
         } else {
             // Indices unchanged (particles at most appended): carry it over by index.
-            self.neighbors.rebuild_keeping_indices(&self.particles, &self.walls, self.time);
+            self.neighbors.parallel = self.pool.is_some();
+            let (nl, p, w, t) = (&mut self.neighbors, &self.particles, &self.walls, self.time);
+            match &self.pool {
+                Some(pool) => pool.install(|| nl.rebuild_keeping_indices(p, w, t)),
+                None => nl.rebuild_keeping_indices(p, w, t),
+            }
         }
         self.timers.neighbor += t0.elapsed();
         Ok(())
@@ -665,8 +700,12 @@ impl Simulation {
         self.setup()?;
         let dt = self.config.dt;
         let t0 = Instant::now();
-        let bad_v = integrate::kick(&mut self.particles, 0.5 * dt);
-        let bad_x = integrate::drift(&mut self.particles, dt);
+        let (bad_v, bad_x) = match &self.pool {
+            Some(pool) => pool.install(|| {
+                (integrate::kick_par(&mut self.particles, 0.5 * dt), integrate::drift_par(&mut self.particles, dt))
+            }),
+            None => (integrate::kick(&mut self.particles, 0.5 * dt), integrate::drift(&mut self.particles, dt)),
+        };
         self.timers.integrate += t0.elapsed();
         self.time += dt;
         self.step += 1;
@@ -678,7 +717,10 @@ impl Simulation {
         }
         self.compute_forces(true)?;
         let t0 = Instant::now();
-        let bad = integrate::kick(&mut self.particles, 0.5 * dt);
+        let bad = match &self.pool {
+            Some(pool) => pool.install(|| integrate::kick_par(&mut self.particles, 0.5 * dt)),
+            None => integrate::kick(&mut self.particles, 0.5 * dt),
+        };
         self.timers.integrate += t0.elapsed();
         if let Some(i) = bad {
             return self.fail(i, "velocity is not finite".into());
@@ -711,51 +753,52 @@ impl Simulation {
         let table = self.table.as_ref().expect("table built before forces");
         let p = &mut self.particles;
         let g = self.config.gravity;
-        for i in 0..p.len() {
-            p.force[i] = if p.fixed[i] { DVec3::ZERO } else { p.mass[i] * g };
-            p.torque[i] = DVec3::ZERO;
-        }
         let nl = &mut self.neighbors;
-        let mut contacts = 0usize;
-        let mut worst = (0.0_f64, 0usize);
-        for i in 0..p.len() {
-            let (a, b) = (nl.start[i] as usize, nl.start[i + 1] as usize);
-            for k in a..b {
-                let j = nl.partner[k] as usize;
-                let d = nl.periodic.image(p.position[i] - p.position[j]);
-                let rs = p.radius[i] + p.radius[j];
-                let dist2 = d.length_squared();
-                let hist = &mut nl.hist[k];
-                if dist2 >= rs * rs && !hist.bonded {
-                    *hist = History::default();
-                    continue;
-                }
-                let dist = dist2.sqrt();
-                let overlap = rs - dist;
-                // Coincident centres (only a broken input makes them): push apart along x.
-                let n = if dist > 0.0 { d / dist } else { DVec3::X };
-                let ratio = overlap / p.radius[i].min(p.radius[j]);
-                if ratio > worst.0 {
-                    worst = (ratio, if p.radius[i] <= p.radius[j] { i } else { j });
-                }
-                let props = table.particle(p.material[i], p.material[j]);
-                let (c, ai, aj) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
-                let mut h = *hist;
-                let cf = contact_force(props, &c, &mut h, dt_hist);
-                if update_history || cf.broken {
-                    *hist = h;
-                }
-                if cf.broken {
-                    continue;
-                }
-                let nxt = c.n.cross(cf.tangential);
-                p.force[i] += cf.force;
-                p.force[j] -= cf.force;
-                p.torque[i] += cf.torque - ai * nxt;
-                p.torque[j] -= cf.torque + aj * nxt;
-                contacts += 1;
+        let (mut contacts, mut worst) = match &self.pool {
+            // Threads: every pair's force into its slot, in parallel, then every particle
+            // gathers its sum in the order the serial loop adds it (bitwise the same result).
+            Some(pool) => {
+                let parts = 4 * pool.current_num_threads();
+                let out = &mut self.pair_out;
+                let r = pool.install(|| pair_forces_parallel(p, nl, table, dt_hist, update_history, out, parts));
+                nl.ensure_reverse();
+                pool.install(|| gather_pair_forces(p, nl, out, g));
+                r
             }
-        }
+            None => {
+                for i in 0..p.len() {
+                    p.force[i] = if p.fixed[i] { DVec3::ZERO } else { p.mass[i] * g };
+                    p.torque[i] = DVec3::ZERO;
+                }
+                let mut contacts = 0usize;
+                let mut worst = (0.0_f64, 0usize);
+                for i in 0..p.len() {
+                    let (a, b) = (nl.start[i] as usize, nl.start[i + 1] as usize);
+                    for k in a..b {
+                        let j = nl.partner[k] as usize;
+                        let Some(q) = pair_kernel(
+                            p,
+                            table,
+                            &nl.periodic,
+                            i,
+                            j,
+                            &mut nl.hist[k],
+                            dt_hist,
+                            update_history,
+                            &mut worst,
+                        ) else {
+                            continue;
+                        };
+                        p.force[i] += q.force;
+                        p.force[j] -= q.force;
+                        p.torque[i] += q.ti;
+                        p.torque[j] -= q.tj;
+                        contacts += 1;
+                    }
+                }
+                (contacts, worst)
+            }
+        };
         let t1 = Instant::now();
         self.timers.pair_forces += t1 - t0;
         self.pair_contact_count = contacts;
@@ -1080,6 +1123,194 @@ impl Simulation {
             }
         }
     }
+}
+
+/// A rayon pool of `n` threads, or `None` for 1 (the serial loops).
+fn thread_pool(n: usize) -> Result<Option<std::sync::Arc<rayon::ThreadPool>>> {
+    let bad = |problem: String| TalusError::InvalidParameter {
+        object: "simulation".into(),
+        field: "threads",
+        value: n as f64,
+        problem,
+    };
+    if n == 0 || n > 4096 {
+        return Err(bad("must be 1 to 4096".into()));
+    }
+    if n == 1 {
+        return Ok(None);
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .map_err(|e| bad(format!("cannot start the threads: {e}")))?;
+    Ok(Some(std::sync::Arc::new(pool)))
+}
+
+/// What one pair contributes: the force on i (j feels −force), the torque added to i and the
+/// torque subtracted from j.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct PairOut {
+    force: DVec3,
+    ti: DVec3,
+    tj: DVec3,
+    active: bool,
+}
+
+/// The contact of listed pair (i, j): updates its history and the worst overlap ratio; `None`
+/// when the pair is apart (history reset) or its bond broke. Shared by the serial and the
+/// threaded force loops, so that both do the same arithmetic.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn pair_kernel(
+    p: &Particles,
+    table: &PairTable,
+    periodic: &Periodic,
+    i: usize,
+    j: usize,
+    hist: &mut History,
+    dt_hist: f64,
+    update_history: bool,
+    worst: &mut (f64, usize),
+) -> Option<PairOut> {
+    let d = periodic.image(p.position[i] - p.position[j]);
+    let rs = p.radius[i] + p.radius[j];
+    let dist2 = d.length_squared();
+    if dist2 >= rs * rs && !hist.bonded {
+        *hist = History::default();
+        return None;
+    }
+    let dist = dist2.sqrt();
+    let overlap = rs - dist;
+    // Coincident centres (only a broken input makes them): push apart along x.
+    let n = if dist > 0.0 { d / dist } else { DVec3::X };
+    let ratio = overlap / p.radius[i].min(p.radius[j]);
+    if ratio > worst.0 {
+        *worst = (ratio, if p.radius[i] <= p.radius[j] { i } else { j });
+    }
+    let props = table.particle(p.material[i], p.material[j]);
+    let (c, ai, aj) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
+    let mut h = *hist;
+    let cf = contact_force(props, &c, &mut h, dt_hist);
+    if update_history || cf.broken {
+        *hist = h;
+    }
+    if cf.broken {
+        return None;
+    }
+    let nxt = c.n.cross(cf.tangential);
+    Some(PairOut { force: cf.force, ti: cf.torque - ai * nxt, tj: cf.torque + aj * nxt, active: true })
+}
+
+/// Particle-index boundaries that cut the pair list into about `parts` pieces of equal size.
+fn split_points(start: &[u32], parts: usize) -> Vec<usize> {
+    let n = start.len() - 1;
+    let total = start[n] as usize;
+    let mut b = vec![0];
+    for k in 1..parts {
+        let target = (total * k / parts) as u32;
+        let i = start.partition_point(|&s| s < target).min(n);
+        if i > *b.last().expect("non-empty") {
+            b.push(i);
+        }
+    }
+    if *b.last().expect("non-empty") < n {
+        b.push(n);
+    }
+    b
+}
+
+/// The pair stage on threads: each piece of the list evaluates its pairs into `out` (slot k
+/// for pair k) and its histories; the counts and the worst overlap are reduced in list
+/// order, so that they equal the serial loop's.
+fn pair_forces_parallel(
+    p: &Particles,
+    nl: &mut NeighborList,
+    table: &PairTable,
+    dt_hist: f64,
+    update_history: bool,
+    out: &mut Vec<PairOut>,
+    parts: usize,
+) -> (usize, (f64, usize)) {
+    use rayon::prelude::*;
+    out.clear();
+    out.resize(nl.partner.len(), PairOut::default());
+    if p.is_empty() {
+        return (0, (0.0, 0));
+    }
+    let bounds = split_points(&nl.start, parts);
+    let (start, partner, periodic) = (&nl.start, &nl.partner, &nl.periodic);
+    let mut pieces = Vec::with_capacity(bounds.len());
+    let (mut hist_rest, mut out_rest) = (&mut nl.hist[..], &mut out[..]);
+    for w in bounds.windows(2) {
+        let len = (start[w[1]] - start[w[0]]) as usize;
+        let (h, hr) = std::mem::take(&mut hist_rest).split_at_mut(len);
+        let (o, or) = std::mem::take(&mut out_rest).split_at_mut(len);
+        (hist_rest, out_rest) = (hr, or);
+        pieces.push((w[0], w[1], h, o));
+    }
+    let results: Vec<(usize, (f64, usize))> = pieces
+        .into_par_iter()
+        .map(|(a, b, hist, out)| {
+            let base = start[a] as usize;
+            let mut contacts = 0;
+            let mut worst = (0.0_f64, 0usize);
+            for i in a..b {
+                for k in start[i] as usize..start[i + 1] as usize {
+                    let j = partner[k] as usize;
+                    let kk = k - base;
+                    match pair_kernel(p, table, periodic, i, j, &mut hist[kk], dt_hist, update_history, &mut worst) {
+                        Some(q) => {
+                            out[kk] = q;
+                            contacts += 1;
+                        }
+                        None => out[kk].active = false,
+                    }
+                }
+            }
+            (contacts, worst)
+        })
+        .collect();
+    let mut contacts = 0;
+    let mut worst = (0.0_f64, 0usize);
+    for (c, w) in results {
+        contacts += c;
+        if w.0 > worst.0 {
+            worst = w;
+        }
+    }
+    (contacts, worst)
+}
+
+/// Every particle's force and torque: gravity, then its pairs with lower-indexed partners
+/// (ascending, through the reverse index) and with higher ones (ascending): the order in which
+/// the serial loop adds them, so the sums are bitwise those of the serial loop.
+fn gather_pair_forces(p: &mut Particles, nl: &NeighborList, out: &[PairOut], g: DVec3) {
+    use rayon::prelude::*;
+    const CHUNK: usize = 512;
+    let Particles { force, torque, mass, fixed, .. } = p;
+    let (mass, fixed) = (&*mass, &*fixed);
+    force.par_chunks_mut(CHUNK).zip(torque.par_chunks_mut(CHUNK)).enumerate().for_each(|(c, (fs, ts))| {
+        for (o, (f, t)) in fs.iter_mut().zip(ts.iter_mut()).enumerate() {
+            let i = c * CHUNK + o;
+            let mut fi = if fixed[i] { DVec3::ZERO } else { mass[i] * g };
+            let mut ti = DVec3::ZERO;
+            for &k in &nl.rev_k[nl.rev_start[i] as usize..nl.rev_start[i + 1] as usize] {
+                let q = &out[k as usize];
+                if q.active {
+                    fi -= q.force;
+                    ti -= q.tj;
+                }
+            }
+            for q in &out[nl.start[i] as usize..nl.start[i + 1] as usize] {
+                if q.active {
+                    fi += q.force;
+                    ti += q.ti;
+                }
+            }
+            *f = fi;
+            *t = ti;
+        }
+    });
 }
 
 /// The contact input of pair (i, j) with unit normal `n` (from j to i) and `overlap`, and the

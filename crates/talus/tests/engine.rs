@@ -286,3 +286,91 @@ fn bad_input_is_rejected_with_the_field() {
         .to_string();
     assert!(e.contains("restitution"), "{e}");
 }
+
+/// A bed of 6000 polydisperse Hertz–Mindlin grains with rolling resistance, a frozen base,
+/// walls and gravity, settling with neighbour rebuilds on `threads` threads.
+fn threaded_bed(threads: usize) -> Simulation {
+    use talus::insert::{random_pack, rng, PackTarget, SizeDistribution};
+    use talus::Region;
+    let law = ContactLaw {
+        rolling: talus::contact::RollingModel::Epsd { damping_ratio: 0.3 },
+        ..ContactLaw::hertz_mindlin()
+    };
+    let cfg = SimConfig::new(2e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law).threads(threads);
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("g", 1e7, 0.3, 2500.0, 0.5, 0.5).with_rolling_friction(0.1)).unwrap();
+    for (p, n) in [(DVec3::ZERO, DVec3::Z), (DVec3::ZERO, DVec3::X), (DVec3::new(0.04, 0.0, 0.0), -DVec3::X)] {
+        sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
+    }
+    let region = Region { min: DVec3::new(0.0, 0.0, 0.0), max: DVec3::new(0.04, 0.03, 0.045) };
+    let sizes = SizeDistribution::Uniform { min: 0.6e-3, max: 1.2e-3 };
+    let placed = random_pack(&region, &sizes, PackTarget::Count(6000), &[], &mut rng(7), "bed").unwrap();
+    for (k, q) in placed.iter().enumerate() {
+        let spec = ParticleSpec::new(q.position, q.radius, m).velocity(DVec3::new(
+            0.1 * ((k % 7) as f64 - 3.0),
+            0.1 * ((k % 5) as f64 - 2.0),
+            -0.2,
+        ));
+        sim.add_particle(if q.position.z < 2e-3 { spec.fixed() } else { spec }).unwrap();
+    }
+    sim
+}
+
+/// The same trajectory, bit for bit, on 1, 2 and 4 threads: every particle's state, the
+/// contact count, the rebuilds and the energy.
+#[test]
+fn threads_give_bitwise_the_same_trajectory() {
+    let mut runs: Vec<Simulation> = [1, 2, 4].into_iter().map(threaded_bed).collect();
+    for sim in &mut runs {
+        sim.run(3000).unwrap();
+    }
+    let key = |s: &Simulation| {
+        let p = s.particles();
+        let mut v: Vec<(u64, [u64; 16])> = (0..p.len())
+            .map(|i| {
+                let (x, v, w, f) = (p.positions()[i], p.velocities()[i], p.angular_velocities()[i], p.forces()[i]);
+                let q = p.orientations()[i];
+                let b = |a: f64| a.to_bits();
+                (
+                    p.ids()[i],
+                    [
+                        b(x.x),
+                        b(x.y),
+                        b(x.z),
+                        b(v.x),
+                        b(v.y),
+                        b(v.z),
+                        b(w.x),
+                        b(w.y),
+                        b(w.z),
+                        b(f.x),
+                        b(f.y),
+                        b(f.z),
+                        b(q.x),
+                        b(q.y),
+                        b(q.z),
+                        b(q.w),
+                    ],
+                )
+            })
+            .collect();
+        v.sort_by_key(|e| e.0);
+        v
+    };
+    let reference = key(&runs[0]);
+    assert!(runs[0].neighbor_rebuilds() > 3, "rebuilt {} times", runs[0].neighbor_rebuilds());
+    assert!(runs[0].contact_count() > 500, "{} contacts", runs[0].contact_count());
+    for (sim, threads) in runs.iter().zip([1, 2, 4]).skip(1) {
+        assert_eq!(sim.neighbor_rebuilds(), runs[0].neighbor_rebuilds(), "{threads} threads");
+        assert_eq!(sim.contact_count(), runs[0].contact_count(), "{threads} threads");
+        assert_eq!(sim.kinetic_energy().0.to_bits(), runs[0].kinetic_energy().0.to_bits(), "{threads} threads");
+        let k = key(sim);
+        let first = reference.iter().zip(&k).position(|(a, b)| a != b);
+        assert_eq!(
+            first,
+            None,
+            "{threads} threads differ from 1 first at particle {:?}",
+            first.map(|i| reference[i].0)
+        );
+    }
+}
