@@ -1255,8 +1255,9 @@ fn pair_forces_parallel(
             let mut contacts = 0;
             let mut worst = (0.0_f64, 0usize);
             for i in a..b {
-                for k in start[i] as usize..start[i + 1] as usize {
-                    let j = partner[k] as usize;
+                let (lo, hi) = (start[i] as usize, start[i + 1] as usize);
+                for (k, &j) in (lo..hi).zip(&partner[lo..hi]) {
+                    let j = j as usize;
                     let kk = k - base;
                     match pair_kernel(p, table, periodic, i, j, &mut hist[kk], dt_hist, update_history, &mut worst) {
                         Some(q) => {
