@@ -210,6 +210,8 @@ pub struct Simulation {
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
     /// Per-pair results of the threaded force stage.
     pair_out: Vec<PairOut>,
+    /// Per-wall-pair results of the threaded wall stage.
+    wall_out: Vec<WallOut>,
 }
 
 impl Simulation {
@@ -270,6 +272,7 @@ impl Simulation {
             removed: Vec::new(),
             pool,
             pair_out: Vec::new(),
+            wall_out: Vec::new(),
         })
     }
 
@@ -809,45 +812,73 @@ impl Simulation {
             *t = DVec3::ZERO;
         }
         let time = self.time;
-        let mut buf = std::mem::take(&mut self.wall_buf);
-        for wp in &mut nl.wall_pairs {
-            let i = wp.particle as usize;
-            let wall = &self.walls[wp.wall as usize];
-            let w_center =
-                if wall.motion.is_static() { wall.motion.center } else { wall.motion.center + wall.motion.shift(time) };
-            buf.clear();
-            let cands = &nl.mesh_cands[wp.cands.0 as usize..wp.cands.1 as usize];
-            wall.contacts(p.position[i], time, p.radius[i] + nl.range, cands, &mut buf);
-            let mut slots = WallSlots::default();
-            for wc in &buf {
-                let overlap = p.radius[i] - wc.distance;
-                let mut h = wp.slots.matching(wc.normal);
-                if overlap <= 0.0 && !h.bonded {
-                    continue;
+        let walls = &self.walls;
+        let mesh_cands = &nl.mesh_cands;
+        let range = nl.range;
+        match &self.pool {
+            // Threads: each wall pair's contacts into its slot, then applied in list order.
+            Some(pool) if nl.wall_pairs.len() >= 256 => {
+                use rayon::prelude::*;
+                let out = &mut self.wall_out;
+                out.clear();
+                out.resize(nl.wall_pairs.len(), WallOut::default());
+                let pp = &*p;
+                let worsts: Vec<(f64, usize)> = pool.install(|| {
+                    nl.wall_pairs
+                        .par_chunks_mut(256)
+                        .zip(out.par_chunks_mut(256))
+                        .map(|(wps, outs)| {
+                            let mut buf = Vec::new();
+                            let mut worst = (0.0_f64, 0usize);
+                            for (wp, o) in wps.iter_mut().zip(outs.iter_mut()) {
+                                *o = wall_kernel(
+                                    pp,
+                                    walls,
+                                    table,
+                                    wp,
+                                    mesh_cands,
+                                    range,
+                                    time,
+                                    &mut buf,
+                                    dt_hist,
+                                    update_history,
+                                    &mut worst,
+                                );
+                            }
+                            worst
+                        })
+                        .collect()
+                });
+                for w in worsts {
+                    if w.0 > worst.0 {
+                        worst = w;
+                    }
                 }
-                let ratio = overlap / p.radius[i];
-                if ratio > worst.0 {
-                    worst = (ratio, i);
+                for (wp, o) in nl.wall_pairs.iter().zip(out.iter()) {
+                    contacts += apply_wall(p, &mut self.wall_force, &mut self.wall_torque, wp, o);
                 }
-                let (c, ai) = wall_input(p, i, wc, wall.angular_velocity(), overlap);
-                let cf = contact_force(table.wall(wp.wall as usize, p.material[i]), &c, &mut h, dt_hist);
-                if cf.broken {
-                    continue;
-                }
-                slots.push(wc.normal, h);
-                p.force[i] += cf.force;
-                p.torque[i] += cf.torque - ai * wc.normal.cross(cf.tangential);
-                // The wall feels −F at the contact point and the opposite rolling torque.
-                let w = wp.wall as usize;
-                self.wall_force[w] -= cf.force;
-                self.wall_torque[w] -= (wc.point - w_center).cross(cf.force) + cf.torque;
-                contacts += 1;
             }
-            if update_history {
-                wp.slots = slots;
+            _ => {
+                let mut buf = std::mem::take(&mut self.wall_buf);
+                for wp in &mut nl.wall_pairs {
+                    let o = wall_kernel(
+                        p,
+                        walls,
+                        table,
+                        wp,
+                        mesh_cands,
+                        range,
+                        time,
+                        &mut buf,
+                        dt_hist,
+                        update_history,
+                        &mut worst,
+                    );
+                    contacts += apply_wall(p, &mut self.wall_force, &mut self.wall_torque, wp, &o);
+                }
+                self.wall_buf = buf;
             }
         }
-        self.wall_buf = buf;
         for i in 0..p.len() {
             if p.fixed[i] {
                 p.force[i] = DVec3::ZERO;
@@ -1123,6 +1154,96 @@ impl Simulation {
             }
         }
     }
+}
+
+/// The contacts of one particle–wall pair: up to four (one per surface patch), each the force
+/// on the particle, the torque on it, and the force and torque the wall feels.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct WallOut {
+    n: u8,
+    c: [(DVec3, DVec3, DVec3); 4],
+    /// Beyond four contacts (a sphere in a mesh crevice): rare, allocated only then.
+    extra: Vec<(DVec3, DVec3, DVec3)>,
+}
+
+/// Evaluates the contacts of wall pair `wp` (and stores their histories in it when
+/// `update_history`); shared by the serial and threaded wall loops.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn wall_kernel(
+    p: &Particles,
+    walls: &[Wall],
+    table: &PairTable,
+    wp: &mut crate::neighbor::WallPair,
+    mesh_cands: &[u32],
+    range: f64,
+    time: f64,
+    buf: &mut Vec<WallContact>,
+    dt_hist: f64,
+    update_history: bool,
+    worst: &mut (f64, usize),
+) -> WallOut {
+    let i = wp.particle as usize;
+    let wall = &walls[wp.wall as usize];
+    let w_center =
+        if wall.motion.is_static() { wall.motion.center } else { wall.motion.center + wall.motion.shift(time) };
+    buf.clear();
+    let cands = &mesh_cands[wp.cands.0 as usize..wp.cands.1 as usize];
+    wall.contacts(p.position[i], time, p.radius[i] + range, cands, buf);
+    let mut slots = WallSlots::default();
+    let mut out = WallOut::default();
+    for wc in buf.iter() {
+        let overlap = p.radius[i] - wc.distance;
+        let mut h = wp.slots.matching(wc.normal);
+        if overlap <= 0.0 && !h.bonded {
+            continue;
+        }
+        let ratio = overlap / p.radius[i];
+        if ratio > worst.0 {
+            *worst = (ratio, i);
+        }
+        let (c, ai) = wall_input(p, i, wc, wall.angular_velocity(), overlap);
+        let cf = contact_force(table.wall(wp.wall as usize, p.material[i]), &c, &mut h, dt_hist);
+        if cf.broken {
+            continue;
+        }
+        slots.push(wc.normal, h);
+        // The wall feels −F at the contact point and the opposite rolling torque.
+        let e = (
+            cf.force,
+            cf.torque - ai * wc.normal.cross(cf.tangential),
+            (wc.point - w_center).cross(cf.force) + cf.torque,
+        );
+        if (out.n as usize) < out.c.len() {
+            out.c[out.n as usize] = e;
+            out.n += 1;
+        } else {
+            out.extra.push(e);
+        }
+    }
+    if update_history {
+        wp.slots = slots;
+    }
+    out
+}
+
+/// Adds one wall pair's contacts to its particle and its wall; returns how many there were.
+#[inline]
+fn apply_wall(
+    p: &mut Particles,
+    wall_force: &mut [DVec3],
+    wall_torque: &mut [DVec3],
+    wp: &crate::neighbor::WallPair,
+    o: &WallOut,
+) -> usize {
+    let (i, w) = (wp.particle as usize, wp.wall as usize);
+    for &(f, t, wt) in o.c[..o.n as usize].iter().chain(&o.extra) {
+        p.force[i] += f;
+        p.torque[i] += t;
+        wall_force[w] -= f;
+        wall_torque[w] -= wt;
+    }
+    o.n as usize + o.extra.len()
 }
 
 /// A rayon pool of `n` threads, or `None` for 1 (the serial loops).

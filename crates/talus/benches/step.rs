@@ -1,0 +1,57 @@
+//! Criterion benchmarks of one time step (`cargo bench -p talus --bench step`): a settled
+//! polydisperse Hertz–Mindlin bed, a dilute gas and, when its data file is found, LAMMPS's
+//! chute deck, each on 1 and 2 threads. Criterion reports time per step; particle-steps per
+//! second = particles / that time (printed with each group's name). Whole-run figures with
+//! stage times and memory come from `talus bench`.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use talus::benchmarks::{bed, chute, gas, settle, ChuteModel};
+use talus::Simulation;
+
+fn chute_data() -> Option<talus::lammps::DataFile> {
+    let rel = std::path::Path::new("shared/bench/chute/data.chute");
+    let mut dir = std::env::current_dir().ok()?;
+    loop {
+        let p = dir.join(rel);
+        if p.exists() {
+            return talus::lammps::parse(&std::fs::read_to_string(p).ok()?).ok();
+        }
+        if !dir.pop() {
+            return None;
+        }
+    }
+}
+
+fn bench_sim(c: &mut Criterion, name: &str, make: &dyn Fn() -> Simulation) {
+    let mut group = c.benchmark_group(name);
+    group.sample_size(10);
+    group.measurement_time(std::time::Duration::from_secs(5));
+    for threads in [1, 2] {
+        let mut sim = make();
+        sim.set_threads(threads).unwrap();
+        sim.setup().unwrap();
+        group.throughput(Throughput::Elements(sim.particles().len() as u64));
+        group.bench_function(format!("{threads} thread{}", if threads > 1 { "s" } else { "" }), |b| {
+            b.iter(|| sim.step().unwrap())
+        });
+    }
+    group.finish();
+}
+
+fn steps(c: &mut Criterion) {
+    bench_sim(c, "bed 20k (settled)", &|| {
+        let mut s = bed(20_000, 1).unwrap();
+        settle(&mut s).unwrap();
+        s
+    });
+    bench_sim(c, "gas 20k", &|| gas(20_000, 1).unwrap());
+    if let Some(d) = chute_data() {
+        bench_sim(c, "chute 32k hooke", &|| chute(&d, ChuteModel::Hooke).unwrap());
+        bench_sim(c, "chute 32k hertz", &|| chute(&d, ChuteModel::HertzMindlin).unwrap());
+    } else {
+        eprintln!("chute data (shared/bench/chute/data.chute) not found: chute benchmarks skipped");
+    }
+}
+
+criterion_group!(benches, steps);
+criterion_main!(benches);
