@@ -19,6 +19,8 @@ fn run(name: &str, dir: &Path) {
         .arg(scenario(name))
         .arg("--out")
         .arg(dir)
+        // The tests already run side by side: one thread each.
+        .args(["--threads", "1"])
         .output()
         .expect("talus runs");
     assert!(out.status.success(), "talus run {name} failed: {}", String::from_utf8_lossy(&out.stderr));
