@@ -62,8 +62,8 @@ enum Command {
         /// In a sweep, how many variants run at once (each on one thread)
         #[arg(long, short, default_value_t = 1)]
         jobs: usize,
-        /// Threads of one run (default: every core; 1 with --jobs above 1). Results are bitwise
-        /// the same for any number
+        /// Threads of one run (default 1: on the 2-core development machine more threads are
+        /// slower, see docs/benchmarks.md). Results are bitwise the same for any number
         #[arg(long)]
         threads: Option<usize>,
     },
@@ -250,8 +250,7 @@ fn cmd_run(
     threads: Option<usize>,
     quiet: bool,
 ) -> ExitCode {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let threads = threads.unwrap_or(if jobs > 1 { 1 } else { cores });
+    let threads = threads.unwrap_or(1);
     let (name, text) = match read_scenario(path) {
         Ok(x) => x,
         Err(e) => {

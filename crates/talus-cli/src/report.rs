@@ -66,6 +66,10 @@ pub struct ReposeDef {
     /// Only grains whose centre is above this height (m) count (to leave out a frozen base).
     #[serde(default)]
     pub above: Option<f64>,
+    /// Only grains slower than this (m/s) count: the heap at rest, not the stream still
+    /// falling onto it.
+    #[serde(default)]
+    pub max_speed: Option<f64>,
 }
 
 /// `forces = { ... }`.
@@ -565,7 +569,9 @@ pub fn render(dir: &Path) -> Result<Report> {
 
     // Angle of repose.
     if let Some(rd) = &def.repose {
-        let sel: Vec<usize> = (0..g.id.len()).filter(|&i| rd.above.is_none_or(|z| g.x[i].z > z)).collect();
+        let sel: Vec<usize> = (0..g.id.len())
+            .filter(|&i| rd.above.is_none_or(|z| g.x[i].z > z) && rd.max_speed.is_none_or(|v| g.v[i].length() < v))
+            .collect();
         let xs: Vec<DVec3> = sel.iter().map(|&i| g.x[i]).collect();
         let rs: Vec<f64> = sel.iter().map(|&i| g.r[i]).collect();
         let opts = repose::HeapOptions {

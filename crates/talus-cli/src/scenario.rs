@@ -1019,6 +1019,9 @@ fn check_analysis(src: &Source, a: &crate::report::AnalysisDef, outlets: usize) 
         if r.sectors == Some(0) {
             return Err(src.error("analysis.repose.sectors", "must be at least 1"));
         }
+        if r.max_speed.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
+            return Err(src.error("analysis.repose.max_speed", "must be > 0 (m/s)"));
+        }
     }
     if let Some(f) = &a.forces {
         if let Some(r) = &f.region {

@@ -143,9 +143,9 @@ pub fn settle(sim: &mut Simulation) -> Result<u64> {
     Ok(total + n)
 }
 
-/// A dilute granular gas: `n` equal spheres (radius 1 mm, Hertz–Mindlin, e = 0.9, μ = 0.3) at
-/// a solid fraction of 5 % in a periodic cube, no gravity, random velocities of 1 m/s rms
-/// per component.
+/// A dilute granular gas: `n` equal spheres (radius 1 mm, Hertz–Mindlin, E = 5×10⁷ Pa,
+/// e = 0.9, μ = 0.3) at a solid fraction of 5 % in a periodic cube, no gravity, random
+/// velocities of 0.5 m/s rms per component.
 pub fn gas(n: usize, seed: u64) -> Result<Simulation> {
     use crate::insert::{random_pack, rng, PackTarget, SizeDistribution};
     use rand_distr::{Distribution, Normal};
@@ -159,8 +159,8 @@ pub fn gas(n: usize, seed: u64) -> Result<Simulation> {
     cfg.domain = Some(region);
     cfg.periodic = [true, true, true];
     let mut sim = Simulation::new(cfg)?;
-    let m = sim.add_material(Material::new("glass", 1e7, 0.3, 2500.0, 0.9, 0.3))?;
-    let normal = Normal::new(0.0, 1.0).expect("valid");
+    let m = sim.add_material(Material::new("glass", 5e7, 0.3, 2500.0, 0.9, 0.3))?;
+    let normal = Normal::new(0.0, 0.5).expect("valid");
     for p in placed {
         let v = DVec3::new(normal.sample(&mut g), normal.sample(&mut g), normal.sample(&mut g));
         sim.add_particle(ParticleSpec::new(p.position, p.radius, m).velocity(v))?;

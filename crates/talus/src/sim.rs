@@ -209,7 +209,7 @@ pub struct Simulation {
     /// Worker threads (`None`: serial).
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
     /// Per-pair results of the threaded force stage.
-    pair_out: Vec<PairOut>,
+    pair_out: PairSlots,
     /// Per-wall-pair results of the threaded wall stage.
     wall_out: Vec<WallOut>,
 }
@@ -271,7 +271,7 @@ impl Simulation {
             outlets: Vec::new(),
             removed: Vec::new(),
             pool,
-            pair_out: Vec::new(),
+            pair_out: PairSlots::default(),
             wall_out: Vec::new(),
         })
     }
@@ -736,10 +736,23 @@ impl Simulation {
 
     /// Advances `n` steps, stopping at the first error.
     pub fn run(&mut self, n: u64) -> Result<()> {
-        for _ in 0..n {
-            self.step()?;
+        self.in_pool(|sim| {
+            for _ in 0..n {
+                sim.step()?;
+            }
+            Ok(())
+        })
+    }
+
+    /// Runs `f` on one of the simulation's worker threads (directly when serial). A loop of
+    /// steps inside it hands no work between threads at every stage: the thread that runs
+    /// the loop takes its share of each parallel stage at once, the others join as they wake
+    /// (a sleeping core can take a long time to wake on a virtual machine).
+    pub fn in_pool<R: Send>(&mut self, f: impl FnOnce(&mut Simulation) -> R + Send) -> R {
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| f(self)),
+            None => f(self),
         }
-        Ok(())
     }
 
     fn fail<T>(&mut self, i: usize, reason: String) -> Result<T> {
@@ -1274,7 +1287,15 @@ pub(crate) struct PairOut {
     force: DVec3,
     ti: DVec3,
     tj: DVec3,
-    active: bool,
+}
+
+/// The threaded pair stage's results, one slot per listed pair: whether the pair touches
+/// (a compact byte array: most listed pairs are within the skin only, and the gather reads
+/// their flag without touching their values) and what it contributes.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct PairSlots {
+    active: Vec<bool>,
+    val: Vec<PairOut>,
 }
 
 /// The contact of listed pair (i, j): updates its history and the worst overlap ratio; `None`
@@ -1319,7 +1340,7 @@ fn pair_kernel(
         return None;
     }
     let nxt = c.n.cross(cf.tangential);
-    Some(PairOut { force: cf.force, ti: cf.torque - ai * nxt, tj: cf.torque + aj * nxt, active: true })
+    Some(PairOut { force: cf.force, ti: cf.torque - ai * nxt, tj: cf.torque + aj * nxt })
 }
 
 /// Particle-index boundaries that cut the pair list into about `parts` pieces of equal size.
@@ -1349,29 +1370,32 @@ fn pair_forces_parallel(
     table: &PairTable,
     dt_hist: f64,
     update_history: bool,
-    out: &mut Vec<PairOut>,
+    out: &mut PairSlots,
     parts: usize,
 ) -> (usize, (f64, usize)) {
     use rayon::prelude::*;
-    out.clear();
-    out.resize(nl.partner.len(), PairOut::default());
+    // Every slot is written below (a value or a cleared flag): no clearing, resized only
+    // when the list changes length.
+    out.active.resize(nl.partner.len(), false);
+    out.val.resize(nl.partner.len(), PairOut::default());
     if p.is_empty() {
         return (0, (0.0, 0));
     }
     let bounds = split_points(&nl.start, parts);
     let (start, partner, periodic) = (&nl.start, &nl.partner, &nl.periodic);
     let mut pieces = Vec::with_capacity(bounds.len());
-    let (mut hist_rest, mut out_rest) = (&mut nl.hist[..], &mut out[..]);
+    let (mut hist_rest, mut act_rest, mut val_rest) = (&mut nl.hist[..], &mut out.active[..], &mut out.val[..]);
     for w in bounds.windows(2) {
         let len = (start[w[1]] - start[w[0]]) as usize;
         let (h, hr) = std::mem::take(&mut hist_rest).split_at_mut(len);
-        let (o, or) = std::mem::take(&mut out_rest).split_at_mut(len);
-        (hist_rest, out_rest) = (hr, or);
-        pieces.push((w[0], w[1], h, o));
+        let (a, ar) = std::mem::take(&mut act_rest).split_at_mut(len);
+        let (v, vr) = std::mem::take(&mut val_rest).split_at_mut(len);
+        (hist_rest, act_rest, val_rest) = (hr, ar, vr);
+        pieces.push((w[0], w[1], h, (a, v)));
     }
     let results: Vec<(usize, (f64, usize))> = pieces
         .into_par_iter()
-        .map(|(a, b, hist, out)| {
+        .map(|(a, b, hist, (act, val))| {
             let base = start[a] as usize;
             let mut contacts = 0;
             let mut worst = (0.0_f64, 0usize);
@@ -1382,10 +1406,11 @@ fn pair_forces_parallel(
                     let kk = k - base;
                     match pair_kernel(p, table, periodic, i, j, &mut hist[kk], dt_hist, update_history, &mut worst) {
                         Some(q) => {
-                            out[kk] = q;
+                            act[kk] = true;
+                            val[kk] = q;
                             contacts += 1;
                         }
-                        None => out[kk].active = false,
+                        None => act[kk] = false,
                     }
                 }
             }
@@ -1406,25 +1431,27 @@ fn pair_forces_parallel(
 /// Every particle's force and torque: gravity, then its pairs with lower-indexed partners
 /// (ascending, through the reverse index) and with higher ones (ascending): the order in which
 /// the serial loop adds them, so the sums are bitwise those of the serial loop.
-fn gather_pair_forces(p: &mut Particles, nl: &NeighborList, out: &[PairOut], g: DVec3) {
+fn gather_pair_forces(p: &mut Particles, nl: &NeighborList, out: &PairSlots, g: DVec3) {
     use rayon::prelude::*;
     const CHUNK: usize = 512;
     let Particles { force, torque, mass, fixed, .. } = p;
     let (mass, fixed) = (&*mass, &*fixed);
+    let (active, val) = (&out.active, &out.val);
     force.par_chunks_mut(CHUNK).zip(torque.par_chunks_mut(CHUNK)).enumerate().for_each(|(c, (fs, ts))| {
         for (o, (f, t)) in fs.iter_mut().zip(ts.iter_mut()).enumerate() {
             let i = c * CHUNK + o;
             let mut fi = if fixed[i] { DVec3::ZERO } else { mass[i] * g };
             let mut ti = DVec3::ZERO;
             for &k in &nl.rev_k[nl.rev_start[i] as usize..nl.rev_start[i + 1] as usize] {
-                let q = &out[k as usize];
-                if q.active {
+                if active[k as usize] {
+                    let q = &val[k as usize];
                     fi -= q.force;
                     ti -= q.tj;
                 }
             }
-            for q in &out[nl.start[i] as usize..nl.start[i + 1] as usize] {
-                if q.active {
+            let (lo, hi) = (nl.start[i] as usize, nl.start[i + 1] as usize);
+            for (&on, q) in active[lo..hi].iter().zip(&val[lo..hi]) {
+                if on {
                     fi += q.force;
                     ti += q.ti;
                 }
