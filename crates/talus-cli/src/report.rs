@@ -199,7 +199,7 @@ pub struct Report {
     /// Particles in it.
     pub particles: usize,
     /// Angle of repose.
-    pub repose: Option<ReposeOut>,
+    pub repose: Option<repose::HeapFit>,
     /// Force statistics.
     pub forces: Option<ForcesOut>,
     /// Intruder.
@@ -209,55 +209,19 @@ pub struct Report {
     /// Discharge.
     pub discharge: Option<DischargeOut>,
     /// Bulk.
-    pub bulk: Option<BulkOut>,
+    pub bulk: Option<bulk::Bulk>,
     /// Pictures written.
     pub pictures: Vec<String>,
 }
 
-/// Angle of repose.
-#[derive(Debug, Clone, Serialize)]
-pub struct ReposeOut {
-    /// Degrees.
-    pub angle_deg: f64,
-    /// Degrees.
-    pub uncertainty_deg: f64,
-    /// Per wedge (degrees).
-    pub sector_angles_deg: Vec<f64>,
-    /// Heap height (m).
-    pub height: f64,
-    /// Averaged profile (r, h) (m).
-    pub profile: Vec<(f64, f64)>,
-    /// Flank line of the averaged profile (a, b), h = a + b r.
-    pub line: (f64, f64),
-    /// Its r range (m).
-    pub flank_r: (f64, f64),
-}
-
-/// Force statistics.
+/// Force statistics, with the layer normalisation used.
 #[derive(Debug, Clone, Serialize)]
 pub struct ForcesOut {
-    /// Contacts counted.
-    pub contacts: usize,
-    /// Mean normal force (N).
-    pub mean_force: f64,
-    /// Fraction above the mean.
-    pub fraction_above_mean: f64,
-    /// Share of force in the strong network.
-    pub strong_force_share: f64,
-    /// β of the exponential tail.
-    pub beta: f64,
-    /// Its standard error.
-    pub beta_stderr: f64,
-    /// Fit range in f/⟨f⟩.
-    pub fit_range: (f64, f64),
-    /// Mean density below the mean over the density at the mean.
-    pub head_ratio: f64,
-    /// Histogram (x, P, count).
-    pub pdf: Vec<(f64, f64, usize)>,
-    /// Prefactor of the fitted tail.
-    pub tail_prefactor: f64,
-    /// Layers used for the normalisation.
+    /// Layers whose mean each force was divided by.
     pub layers: usize,
+    /// The statistics.
+    #[serde(flatten)]
+    pub stats: forces::ForceStats,
 }
 
 /// Intruder track.
@@ -317,23 +281,6 @@ pub struct DischargeOut {
     pub bulk_density: Option<f64>,
     /// Mean grain diameter (m) of the analysed frame.
     pub grain_diameter: f64,
-}
-
-/// Bulk.
-#[derive(Debug, Clone, Serialize)]
-pub struct BulkOut {
-    /// Solid fraction.
-    pub solid_fraction: f64,
-    /// Its sampling error.
-    pub solid_fraction_stderr: f64,
-    /// Contacts per grain.
-    pub coordination: f64,
-    /// Without rattlers.
-    pub coordination_no_rattlers: f64,
-    /// Rattler fraction.
-    pub rattlers: f64,
-    /// Grains in the box.
-    pub grains: usize,
 }
 
 // ---------------------------------------------------------------------------------------
@@ -551,19 +498,7 @@ pub fn render(dir: &Path) -> Result<Report> {
             raster::chains(&mut pix, &frame, view, &mut lines, 3.0);
             raster::save(&pix, &dir.join("force_network.png"))?;
             rep.pictures.push("force_network.png".into());
-            rep.forces = Some(ForcesOut {
-                contacts: s.contacts,
-                mean_force: s.mean,
-                fraction_above_mean: s.fraction_above_mean,
-                strong_force_share: s.strong_force_share,
-                beta: s.beta,
-                beta_stderr: s.beta_stderr,
-                fit_range: s.fit_range,
-                head_ratio: s.head_ratio,
-                pdf: s.pdf,
-                tail_prefactor: s.tail_prefactor,
-                layers,
-            });
+            rep.forces = Some(ForcesOut { layers, stats: s });
         }
     }
 
@@ -602,15 +537,7 @@ pub fn render(dir: &Path) -> Result<Report> {
             p.notes.push(format!("height {:.1} mm", h.height * 1e3));
             p.save(&dir.join("heap_profile.png"))?;
             rep.pictures.push("heap_profile.png".into());
-            rep.repose = Some(ReposeOut {
-                angle_deg: h.angle_deg,
-                uncertainty_deg: h.uncertainty_deg,
-                sector_angles_deg: h.sector_angles_deg,
-                height: h.height,
-                profile: h.profile,
-                line: h.line,
-                flank_r: h.flank_r,
-            });
+            rep.repose = Some(h);
         }
     }
 
@@ -748,14 +675,7 @@ pub fn render(dir: &Path) -> Result<Report> {
             None => Vec::new(),
         };
         let b = bulk::bulk(&g.x, &g.r, &pairs, &region_box(&bd.region), 80);
-        rep.bulk = Some(BulkOut {
-            solid_fraction: b.solid_fraction,
-            solid_fraction_stderr: b.solid_fraction_stderr,
-            coordination: b.coordination,
-            coordination_no_rattlers: b.coordination_no_rattlers,
-            rattlers: b.rattlers,
-            grains: b.grains,
-        });
+        rep.bulk = Some(b);
     }
 
     crate::output::write_atomic(&dir.join("analysis.json"), serde_json::to_string_pretty(&rep)?.as_bytes())
@@ -806,16 +726,16 @@ pub fn text(r: &Report, title: Option<&str>) -> String {
             s,
             "- Contact forces: {} contacts, ⟨f⟩ = {:.3e} N{}; {:.1} % above the mean carry {:.1} % of the force; \
              tail P ∝ exp(−β f/⟨f⟩) with β = {:.2} ± {:.2} over f/⟨f⟩ = {:.1}–{:.1}; below the mean P is {:.2}× its value at the mean.",
-            f.contacts,
-            f.mean_force,
+            f.stats.contacts,
+            f.stats.mean,
             if f.layers > 1 { format!(" (normalised by the mean of {} layers)", f.layers) } else { String::new() },
-            100.0 * f.fraction_above_mean,
-            100.0 * f.strong_force_share,
-            f.beta,
-            f.beta_stderr,
-            f.fit_range.0,
-            f.fit_range.1,
-            f.head_ratio
+            100.0 * f.stats.fraction_above_mean,
+            100.0 * f.stats.strong_force_share,
+            f.stats.beta,
+            f.stats.beta_stderr,
+            f.stats.fit_range.0,
+            f.stats.fit_range.1,
+            f.stats.head_ratio
         );
     }
     if let Some(i) = &r.intruder {

@@ -142,8 +142,10 @@ pub fn summarise(out: &Path, title: &str, runs: &[(String, String, Report)]) -> 
             );
         }
         if any(|r| r.forces.is_some()) {
-            row.push(r.forces.as_ref().map_or("—".into(), |f| format!("{:.2} ± {:.2}", f.beta, f.beta_stderr)));
-            row.push(r.forces.as_ref().map_or("—".into(), |f| format!("{:.1} %", 100.0 * f.fraction_above_mean)));
+            row.push(
+                r.forces.as_ref().map_or("—".into(), |f| format!("{:.2} ± {:.2}", f.stats.beta, f.stats.beta_stderr)),
+            );
+            row.push(r.forces.as_ref().map_or("—".into(), |f| format!("{:.1} %", 100.0 * f.stats.fraction_above_mean)));
         }
         if any(|r| r.intruder.is_some()) {
             row.push(r.intruder.as_ref().map_or("—".into(), |i| format!("{:.1}", i.gain * 1e3)));

@@ -232,21 +232,15 @@ pub fn save(pix: &Pixmap, path: &Path) -> anyhow::Result<()> {
 mod tests {
     use super::*;
 
+    /// A side view of the given spheres, 220 px wide, no title or colour bar.
+    fn side<'a>(x: &'a [DVec3], r: &'a [f64], c: &'a [[u8; 3]]) -> Scene<'a> {
+        Scene { positions: x, radii: r, colors: c, view: View::Xz, width: 220, title: String::new(), colorbar: None }
+    }
+
     #[test]
     fn a_sphere_is_round_and_shaded() {
-        let x = [DVec3::ZERO];
-        let r = [1.0];
-        let c = [[200, 40, 40]];
-        let scene = Scene {
-            positions: &x,
-            radii: &r,
-            colors: &c,
-            view: View::Xz,
-            width: 220,
-            title: String::new(),
-            colorbar: None,
-        };
-        let (pix, frame) = spheres(&scene);
+        let (x, r, c) = ([DVec3::ZERO], [1.0], [[200, 40, 40]]);
+        let (pix, frame) = spheres(&side(&x, &r, &c));
         let at = |u: f64, v: f64| {
             let (x, y) = frame.px(u, v);
             let k = 4 * (y as usize * pix.width() as usize + x as usize);
@@ -265,16 +259,7 @@ mod tests {
         let x = [DVec3::new(0.0, 1.0, 0.0), DVec3::new(0.0, -1.0, 0.0)];
         let r = [1.0, 0.5];
         let c = [[0, 0, 255], [0, 255, 0]];
-        let scene = Scene {
-            positions: &x,
-            radii: &r,
-            colors: &c,
-            view: View::Xz,
-            width: 220,
-            title: String::new(),
-            colorbar: None,
-        };
-        let (pix, frame) = spheres(&scene);
+        let (pix, frame) = spheres(&side(&x, &r, &c));
         let (px, py) = frame.px(0.0, 0.0);
         let k = 4 * (py as usize * pix.width() as usize + px as usize);
         assert!(pix.data()[k + 1] > pix.data()[k + 2], "the green (front) sphere is seen");

@@ -13,6 +13,7 @@ pub struct Sample {
 
 /// Solid fraction and coordination in a region.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Bulk {
     /// Volume fraction of the box occupied by grains.
     pub solid_fraction: f64,

@@ -11,6 +11,7 @@ use super::{fit_line, mean_std};
 
 /// The steady part of a discharge.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct SteadyRate {
     /// Mass flow rate over the steady part (kg/s): the least-squares slope of m(t).
     pub rate: f64,
@@ -108,6 +109,7 @@ pub fn steady_rate(t: &[f64], m: &[f64], tolerance: f64) -> Option<SteadyRate> {
 
 /// Beverloo's constants fitted to rates `w` (kg/s) through orifices `d_orifice` (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct BeverlooFit {
     /// C of W = C ρ_b √g (D − k d)^(5/2).
     pub c: f64,

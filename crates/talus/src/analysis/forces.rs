@@ -31,6 +31,7 @@ impl Default for ForceOptions {
 
 /// Statistics of normal-force magnitudes.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct ForceStats {
     /// Contacts counted.
     pub contacts: usize,

@@ -41,6 +41,7 @@ impl Default for HeapOptions {
 
 /// The fitted heap.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct HeapFit {
     /// Angle of repose (degrees), mean over wedges.
     pub angle_deg: f64,

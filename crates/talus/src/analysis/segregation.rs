@@ -57,6 +57,7 @@ pub struct IntruderTrack {
 
 /// Summary of an intruder's rise.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Rise {
     /// Height gained from the first to the mean of the last tenth of samples (m).
     pub gain: f64,
