@@ -1465,7 +1465,7 @@ fn gather_pair_forces(p: &mut Particles, nl: &NeighborList, out: &PairSlots, g: 
 /// The contact input of pair (i, j) with unit normal `n` (from j to i) and `overlap`, and the
 /// lever arms aᵢ, aⱼ. Both forces act at one point, the middle of the overlap (or gap), at −aᵢn
 /// from i and +aⱼn from j, so that the torques conserve angular momentum exactly.
-#[inline]
+#[inline(always)]
 fn pair_input(p: &Particles, i: usize, j: usize, n: DVec3, overlap: f64, rolling: bool) -> (ContactInput, f64, f64) {
     let (ri, rj) = (p.radius[i], p.radius[j]);
     let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);

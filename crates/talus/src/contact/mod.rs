@@ -398,7 +398,7 @@ pub struct ContactForce {
 ///
 /// Out of contact (δ ≤ 0) only a bonded JKR contact or a liquid bridge acts; beyond its range
 /// the bond breaks and the history is reset. `dt = 0` evaluates without advancing history.
-#[inline]
+#[inline(always)]
 pub fn contact_force(p: &PairProps, c: &ContactInput, hist: &mut History, dt: f64) -> ContactForce {
     let law = &p.law;
     let overlap = c.overlap;
