@@ -1324,10 +1324,14 @@ fn pair_kernel(
     let dist = dist2.sqrt();
     let overlap = rs - dist;
     // Coincident centres (only a broken input makes them): push apart along x.
-    let n = if dist > 0.0 { d / dist } else { DVec3::X };
-    let ratio = overlap / p.radius[i].min(p.radius[j]);
-    if ratio > worst.0 {
-        *worst = (ratio, if p.radius[i] <= p.radius[j] { i } else { j });
+    // One division for the normal, and none for the overlap check unless it sets a new worst.
+    let n = if dist > 0.0 { d * (1.0 / dist) } else { DVec3::X };
+    let r_min = p.radius[i].min(p.radius[j]);
+    if overlap > worst.0 * r_min {
+        let ratio = overlap / r_min;
+        if ratio > worst.0 {
+            *worst = (ratio, if p.radius[i] <= p.radius[j] { i } else { j });
+        }
     }
     let props = table.particle(p.material[i], p.material[j]);
     let (c, ai, aj) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
