@@ -159,20 +159,28 @@ fn drum(omega: f64) -> (f64, f64, f64) {
         // Angle of the major principal axis from the x axis.
         (0.5 * (2.0 * sxz).atan2(sxx - szz)).to_degrees()
     };
-    while sim.time() < 1.0 {
-        sim.step().unwrap();
-    }
-    let t1 = tilt(&sim);
-    while sim.time() < 1.5 {
-        sim.step().unwrap();
-    }
-    (t1, tilt(&sim), sim.wall_torques()[0].y)
+    // The surface of a turning bed fluctuates (avalanches): average the tilt over ten samples
+    // in each of two windows, 1.0–1.5 s and 1.5–2.0 s.
+    let mut window = |from: f64, to: f64| {
+        let mut sum = 0.0;
+        for k in 1..=10 {
+            while sim.time() < from + (to - from) * k as f64 / 10.0 {
+                sim.step().unwrap();
+            }
+            sum += tilt(&sim);
+        }
+        sum / 10.0
+    };
+    let t1 = window(1.0, 1.5);
+    let t2 = window(1.5, 2.0);
+    (t1, t2, sim.wall_torques()[0].y)
 }
 
 #[test]
 fn rotating_drum_tilts_its_bed_to_a_steady_angle() {
     let (a1, a2, torque) = drum(3.0);
     let (s1, s2, _) = drum(0.0);
+    eprintln!("drum tilt {a1:.1}° then {a2:.1}°, at rest {s1:.1}° then {s2:.1}°, torque {torque:.3e}");
     // Turning about +y carries the bed up on the −x side: the surface tilts (x up to the left),
     // the major axis rotates to a negative angle from +x; at rest it stays level.
     assert!(a2.abs() > 15.0, "tilt {a2}°");
