@@ -190,6 +190,7 @@ fn run_one(
         return (ExitCode::from(2), None);
     }
     let analyse = built.scenario.analysis.is_some();
+    let title = built.scenario.title.clone();
     if !quiet {
         println!(
             "Running {name}: {} particles now, {} to pour, {} steps of {:.3e} s.",
@@ -222,7 +223,7 @@ fn run_one(
                 Ok(r) => {
                     if !quiet {
                         println!();
-                        print!("{}", report::text(&r, None));
+                        print!("{}", report::text(&r, title.as_deref()));
                     }
                     (code, Some(r))
                 }
