@@ -828,69 +828,52 @@ impl Simulation {
         let walls = &self.walls;
         let mesh_cands = &nl.mesh_cands;
         let range = nl.range;
+        // Each wall pair's contacts into its slot (in parallel with threads), then the slots
+        // applied in list order: the same sums whatever the number of threads.
+        let out = &mut self.wall_out;
+        out.clear();
+        out.resize(nl.wall_pairs.len(), WallOut::default());
+        let pp = &*p;
+        let eval = |wps: &mut [crate::neighbor::WallPair], outs: &mut [WallOut], buf: &mut Vec<WallContact>| {
+            let mut worst = (0.0_f64, 0usize);
+            for (wp, o) in wps.iter_mut().zip(outs.iter_mut()) {
+                *o = wall_kernel(
+                    pp,
+                    walls,
+                    table,
+                    wp,
+                    mesh_cands,
+                    range,
+                    time,
+                    buf,
+                    dt_hist,
+                    update_history,
+                    &mut worst,
+                );
+            }
+            worst
+        };
+        let mut merge = |w: (f64, usize)| {
+            if w.0 > worst.0 {
+                worst = w;
+            }
+        };
         match &self.pool {
-            // Threads: each wall pair's contacts into its slot, then applied in list order.
             Some(pool) if nl.wall_pairs.len() >= 256 => {
-                use rayon::prelude::*;
-                let out = &mut self.wall_out;
-                out.clear();
-                out.resize(nl.wall_pairs.len(), WallOut::default());
-                let pp = &*p;
                 let worsts: Vec<(f64, usize)> = pool.install(|| {
+                    use rayon::prelude::*;
                     nl.wall_pairs
                         .par_chunks_mut(256)
                         .zip(out.par_chunks_mut(256))
-                        .map(|(wps, outs)| {
-                            let mut buf = Vec::new();
-                            let mut worst = (0.0_f64, 0usize);
-                            for (wp, o) in wps.iter_mut().zip(outs.iter_mut()) {
-                                *o = wall_kernel(
-                                    pp,
-                                    walls,
-                                    table,
-                                    wp,
-                                    mesh_cands,
-                                    range,
-                                    time,
-                                    &mut buf,
-                                    dt_hist,
-                                    update_history,
-                                    &mut worst,
-                                );
-                            }
-                            worst
-                        })
+                        .map(|(wps, outs)| eval(wps, outs, &mut Vec::new()))
                         .collect()
                 });
-                for w in worsts {
-                    if w.0 > worst.0 {
-                        worst = w;
-                    }
-                }
-                for (wp, o) in nl.wall_pairs.iter().zip(out.iter()) {
-                    contacts += apply_wall(p, &mut self.wall_force, &mut self.wall_torque, wp, o);
-                }
+                worsts.into_iter().for_each(&mut merge);
             }
-            _ => {
-                let mut buf = std::mem::take(&mut self.wall_buf);
-                for wp in &mut nl.wall_pairs {
-                    let o = wall_kernel(
-                        p,
-                        walls,
-                        table,
-                        wp,
-                        mesh_cands,
-                        range,
-                        time,
-                        &mut buf,
-                        dt_hist,
-                        update_history,
-                        &mut worst,
-                    );
-                    contacts += apply_wall(p, &mut self.wall_force, &mut self.wall_torque, wp, &o);
-                }
-                self.wall_buf = buf;
-            }
+            _ => merge(eval(&mut nl.wall_pairs, out, &mut self.wall_buf)),
+        }
+        for (wp, o) in nl.wall_pairs.iter().zip(self.wall_out.iter()) {
+            contacts += apply_wall(p, &mut self.wall_force, &mut self.wall_torque, wp, o);
         }
         for i in 0..p.len() {
             if p.fixed[i] {
