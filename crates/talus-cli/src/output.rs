@@ -208,6 +208,14 @@ pub fn contacts_vtu(sim: &Simulation) -> Vec<u8> {
     unstructured_grid(points, &cells, Vec::new(), data)
 }
 
+/// Line segments as a `.vtu` (one `VTK_LINE` cell each) with one scalar per line: used for the
+/// strong force network exported by `talus render`.
+pub fn lines_vtu(lines: &[([f64; 3], [f64; 3])], name: &'static str, values: &[f64]) -> Vec<u8> {
+    let points: Vec<f64> = lines.iter().flat_map(|(a, b)| a.iter().chain(b.iter()).copied()).collect();
+    let cells: Vec<(u8, Vec<i64>)> = (0..lines.len() as i64).map(|k| (3u8, vec![2 * k, 2 * k + 1])).collect();
+    unstructured_grid(points, &cells, Vec::new(), vec![f64s(name, 1, values.iter().copied())])
+}
+
 /// A ParaView collection of frames with their times.
 pub fn pvd(frames: &[(f64, String)]) -> Vec<u8> {
     let mut s = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\">\n  <Collection>\n");

@@ -498,6 +498,17 @@ pub fn render(dir: &Path) -> Result<Report> {
             raster::chains(&mut pix, &frame, view, &mut lines, 3.0);
             raster::save(&pix, &dir.join("force_network.png"))?;
             rep.pictures.push("force_network.png".into());
+            // The strong network (contacts above the mean), whole sample, for ParaView.
+            let strong: Vec<usize> = (0..sel.len()).filter(|&q| x[q] > 1.0).collect();
+            let segs: Vec<([f64; 3], [f64; 3])> =
+                strong.iter().map(|&q| (c.ends[sel[q]].0.to_array(), c.ends[sel[q]].1.to_array())).collect();
+            let xs_strong: Vec<f64> = strong.iter().map(|&q| x[q]).collect();
+            crate::output::write_atomic(
+                &dir.join("strong_network.vtu"),
+                &crate::output::lines_vtu(&segs, "f_over_mean", &xs_strong),
+            )
+            .with_context(|| format!("cannot write {}", dir.join("strong_network.vtu").display()))?;
+            rep.pictures.push("strong_network.vtu".into());
             rep.forces = Some(ForcesOut { layers, stats: s });
         }
     }
@@ -517,17 +528,24 @@ pub fn render(dir: &Path) -> Result<Report> {
             bin: None,
         };
         if let Some(h) = repose::heap_angle(&xs, &rs, &opts) {
-            let mut p = Plot::new("Heap profile", "r (mm)", "h (mm)");
-            p.series.push(Series::new("free surface (mean over wedges)", scale(&h.profile, 1e3), Style::LinePoints));
+            // The wedge-averaged profile drawn on both sides of the axis, with the fitted flanks.
+            let mut p = Plot::new("Heap profile (mean over wedges, both sides of the axis)", "r (mm)", "h (mm)");
+            let mut both: Vec<(f64, f64)> = h.profile.iter().rev().map(|&(r, z)| (-r * 1e3, z * 1e3)).collect();
+            both.extend(h.profile.iter().map(|&(r, z)| (r * 1e3, z * 1e3)));
+            p.series.push(Series::new("free surface", both, Style::LinePoints));
             let (a, b) = h.line;
-            p.series.push(Series::new(
-                format!("flank fit, {:.1} deg", (-b).atan().to_degrees()),
+            let flank = |sign: f64| {
                 vec![
-                    (h.flank_r.0 * 1e3, (a + b * h.flank_r.0) * 1e3),
-                    (h.flank_r.1 * 1e3, (a + b * h.flank_r.1) * 1e3),
-                ],
-                Style::Dashed,
-            ));
+                    (sign * h.flank_r.0 * 1e3, (a + b * h.flank_r.0) * 1e3),
+                    (sign * h.flank_r.1 * 1e3, (a + b * h.flank_r.1) * 1e3),
+                ]
+            };
+            let c_fit = [214, 39, 40];
+            p.series.push(Series {
+                color: Some(c_fit),
+                ..Series::new(format!("flank fit, {:.1} deg", (-b).atan().to_degrees()), flank(1.0), Style::Dashed)
+            });
+            p.series.push(Series { color: Some(c_fit), ..Series::new("", flank(-1.0), Style::Dashed) });
             p.notes.push(format!(
                 "angle of repose {:.1} +/- {:.1} deg ({} wedges)",
                 h.angle_deg,
@@ -646,6 +664,15 @@ pub fn render(dir: &Path) -> Result<Report> {
                 Style::Dashed,
             ));
             p.notes.push(format!("W = {:.3} g/s, local rates within {:.1} %", f.rate * 1e3, 100.0 * f.max_deviation));
+            // Beverloo's rate with the published constants, from the same start.
+            if let (Some(d_o), Some(rho_b)) = (dd.orifice_diameter, bulk_density) {
+                let w_b = discharge::beverloo_rate(0.58, 1.5, d_o, mean_d, rho_b, 9.81);
+                p.series.push(Series::new(
+                    format!("Beverloo, C = 0.58, k = 1.5: {:.2} g/s", w_b * 1e3),
+                    vec![(f.window.0, m0 * 1e3), (f.window.1, (m0 + w_b * (f.window.1 - f.window.0)) * 1e3)],
+                    Style::Dashed,
+                ));
+            }
         }
         p.save(&dir.join("discharge.png"))?;
         rep.pictures.push("discharge.png".into());
@@ -692,10 +719,6 @@ fn depth_coord(view: View, x: DVec3) -> f64 {
         View::Yz => x.x,
         View::Xy => x.z,
     }
-}
-
-fn scale(p: &[(f64, f64)], s: f64) -> Vec<(f64, f64)> {
-    p.iter().map(|&(a, b)| (a * s, b * s)).collect()
 }
 
 fn zip(t: &[f64], v: &[f64], s: f64) -> Vec<(f64, f64)> {

@@ -139,4 +139,11 @@ fn force_chains_have_an_exponential_tail() {
     assert!((0.55..=0.66).contains(&phi), "solid fraction {phi}");
     png(&dir.path().join("force_network.png"));
     png(&dir.path().join("force_pdf.png"));
+    // The strong network exported for ParaView: one line per contact above the mean.
+    let vtu = std::fs::read(dir.path().join("strong_network.vtu")).unwrap();
+    let head = String::from_utf8_lossy(&vtu[..vtu.len().min(600)]).to_string();
+    let cells: usize =
+        head.split("NumberOfCells=\"").nth(1).and_then(|s| s.split('"').next()).unwrap().parse().unwrap();
+    let contacts = f(fo, &["contacts"]);
+    assert!((cells as f64 - frac * contacts).abs() < 1.5, "{cells} strong lines of {contacts} contacts");
 }
