@@ -278,11 +278,11 @@ fn cmd_run(
         return run_one(name, base, text, out, steps, resume, threads, quiet).0;
     }
     // A sweep: check every variant before running any.
-    let chosen: Vec<(String, String)> = match &variant {
-        Some(v) => match vars.iter().find(|(n, _)| n == v) {
+    let chosen: Vec<sweep::Variant> = match &variant {
+        Some(v) => match vars.iter().find(|x| &x.name == v) {
             Some(x) => vec![x.clone()],
             None => {
-                let names: Vec<&str> = vars.iter().map(|(n, _)| n.as_str()).collect();
+                let names: Vec<&str> = vars.iter().map(|x| x.name.as_str()).collect();
                 eprintln!("error: {name} has no variant `{v}`; it has {}", names.join(", "));
                 return ExitCode::from(2);
             }
@@ -293,8 +293,8 @@ fn cmd_run(
         eprintln!("error: --resume continues one run: name it with --variant");
         return ExitCode::from(2);
     }
-    for (v, t) in &chosen {
-        if let Err(e) = scenario::parse(&format!("{name} (variant {v}, as rewritten)"), t) {
+    for x in &chosen {
+        if let Err(e) = scenario::parse(&format!("{name} (variant {}, as rewritten)", x.name), &x.text) {
             eprintln!("error: {e}");
             return ExitCode::from(2);
         }
@@ -312,7 +312,7 @@ fn cmd_run(
             for _ in 0..jobs.min(chosen.len()) {
                 s.spawn(|| loop {
                     let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                    let Some((v, t)) = chosen.get(k) else { break };
+                    let Some(sweep::Variant { name: v, text: t, .. }) = chosen.get(k) else { break };
                     let q = quiet || jobs > 1;
                     if jobs > 1 && !quiet {
                         println!("  variant {v}: started");
@@ -331,13 +331,12 @@ fn cmd_run(
     };
     let mut code = ExitCode::SUCCESS;
     let mut done = Vec::new();
-    for ((v, t), (c, r)) in chosen.iter().zip(results) {
+    for (x, (c, r)) in chosen.iter().zip(results) {
         if c != ExitCode::SUCCESS {
             code = c;
         }
         if let Some(r) = r {
-            let set = t.lines().next().and_then(|l| l.split(", with ").nth(1)).unwrap_or("").to_string();
-            done.push((v.clone(), set, r));
+            done.push((x.name.clone(), x.set.clone(), r));
         }
     }
     if !done.is_empty() {
@@ -424,8 +423,8 @@ fn cmd_check(path: Option<&Path>) -> ExitCode {
         }
     };
     let base = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
-    for (v, t) in &vars {
-        if let Err(e) = scenario::build_in(&format!("{name} (variant {v}, as rewritten)"), base, t) {
+    for x in &vars {
+        if let Err(e) = scenario::build_in(&format!("{name} (variant {}, as rewritten)", x.name), base, &x.text) {
             eprintln!("error: {e}");
             return ExitCode::from(2);
         }
@@ -437,7 +436,7 @@ fn cmd_check(path: Option<&Path>) -> ExitCode {
     println!("Scenario {name}{}", built.scenario.title.as_ref().map_or(String::new(), |t| format!(": {t}")));
     println!("Particles: {n0} placed at the start, {} to pour, {total} in all", built.pending_pour);
     if !vars.is_empty() {
-        let names: Vec<&str> = vars.iter().map(|(n, _)| n.as_str()).collect();
+        let names: Vec<&str> = vars.iter().map(|x| x.name.as_str()).collect();
         println!("Sweep: {} variants, each checked: {}", vars.len(), names.join(", "));
     }
     println!("Materials:");

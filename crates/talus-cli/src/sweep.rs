@@ -58,8 +58,19 @@ pub fn set(doc: &mut toml::Table, path: &str, value: &toml::Value) -> Result<(),
     Err(format!("`{path}` is empty"))
 }
 
-/// The scenario text of each variant: (name, text). Empty when the scenario has no variants.
-pub fn variants(file: &str, text: &str) -> Result<Vec<(String, String)>, String> {
+/// One member of a sweep.
+#[derive(Debug, Clone)]
+pub struct Variant {
+    /// Its name, also its output folder.
+    pub name: String,
+    /// The replaced fields, as `path = value, ...`.
+    pub set: String,
+    /// The scenario text with the fields replaced.
+    pub text: String,
+}
+
+/// Every variant of the scenario; empty when it has none.
+pub fn variants(file: &str, text: &str) -> Result<Vec<Variant>, String> {
     let doc: toml::Table = text.parse().map_err(|e| format!("{file}: not valid TOML: {e}"))?;
     let Some(list) = doc.get("variant") else {
         return Ok(Vec::new());
@@ -90,7 +101,8 @@ pub fn variants(file: &str, text: &str) -> Result<Vec<(String, String)>, String>
             set(&mut d, path, value).map_err(|e| format!("{file}: variant[{k}].set: {e}"))?;
         }
         let body = toml::to_string(&d).map_err(|e| format!("{file}: variant[{k}]: cannot be written back: {e}"))?;
-        out.push((name.clone(), format!("# Variant `{name}` of {file}, with {}\n{body}", describe(sets))));
+        let set = describe(sets);
+        out.push(Variant { text: format!("# Variant `{name}` of {file}, with {set}\n{body}"), name, set });
     }
     Ok(out)
 }
@@ -269,14 +281,15 @@ set = { "run.dt" = 1e-5 }
     fn variants_replace_fields() {
         let v = variants("f.toml", TEXT).unwrap();
         assert_eq!(v.len(), 2);
-        let t: toml::Table = v[0].1.parse().unwrap();
+        let t: toml::Table = v[0].text.parse().unwrap();
+        assert!(v[0].set.contains("material[1].friction = 0.7"), "{}", v[0].set);
         assert_eq!(t["material"][1]["friction"].as_float(), Some(0.7));
         assert_eq!(t["material"][0]["friction"].as_float(), Some(0.5));
         assert_eq!(t["run"]["duration"].as_float(), Some(2.5));
         assert_eq!(t["analysis"]["discharge"]["orifice_diameter"].as_float(), Some(0.02));
         assert_eq!(t["wall"][0]["radius"][0].as_float(), Some(0.02));
         assert!(!t.contains_key("variant"));
-        let t2: toml::Table = v[1].1.parse().unwrap();
+        let t2: toml::Table = v[1].text.parse().unwrap();
         assert_eq!(t2["run"]["dt"].as_float(), Some(1e-5));
     }
 
