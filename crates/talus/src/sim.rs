@@ -830,8 +830,8 @@ impl Simulation {
         let range = nl.range;
         // Each wall pair's contacts into its slot (in parallel with threads), then the slots
         // applied in list order: the same sums whatever the number of threads.
+        // Every slot is overwritten below: resized only when the list changes length.
         let out = &mut self.wall_out;
-        out.clear();
         out.resize(nl.wall_pairs.len(), WallOut::default());
         let pp = &*p;
         let eval = |wps: &mut [crate::neighbor::WallPair], outs: &mut [WallOut], buf: &mut Vec<WallContact>| {
