@@ -32,6 +32,16 @@ impl View {
         }
     }
 
+    /// The world coordinate along the viewing axis (y for xz, x for yz, z for xy): what a cut
+    /// through the sample selects on.
+    pub fn depth(self, p: DVec3) -> f64 {
+        match self {
+            View::Xz => p.y,
+            View::Yz => p.x,
+            View::Xy => p.z,
+        }
+    }
+
     /// (screen right, screen up, toward the viewer) of a point.
     pub fn project(self, p: DVec3) -> (f64, f64, f64) {
         match self {
