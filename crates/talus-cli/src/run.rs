@@ -161,37 +161,43 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     let mut particle_steps: u64 = 0;
     let mut error = None;
     STOP.store(false, Ordering::SeqCst);
-    while sim.step_count() < last {
-        particle_steps += sim.particles().len() as u64;
-        if let Err(e) = sim.step() {
-            error = Some(e);
-            break;
+    // The loop runs on the simulation's own worker thread (`in_pool`), so that with threads
+    // no stage hands its work from this thread to the pool at every step.
+    let vtk = scenario.output.vtk;
+    sim.in_pool(|sim| -> Result<()> {
+        while sim.step_count() < last {
+            particle_steps += sim.particles().len() as u64;
+            if let Err(e) = sim.step() {
+                error = Some(e);
+                break;
+            }
+            let step = sim.step_count();
+            let t_out = Instant::now();
+            if step % series_every == 0 {
+                series.row(sim).context("cannot write series.csv")?;
+            }
+            if vtk && step % frame_every == 0 {
+                frames.write(sim).context("cannot write a VTK frame")?;
+            }
+            if step % checkpoint_every == 0 || wall_checkpoint.elapsed().as_secs_f64() >= checkpoint_wall_seconds {
+                write_checkpoint(sim)?;
+                last_checkpoint = (step, sim.time());
+                wall_checkpoint = Instant::now();
+            }
+            output_time += t_out.elapsed();
+            let done = step - first;
+            if done % 64 == 0 {
+                let elapsed = started.elapsed().as_secs_f64();
+                let rate = particle_steps as f64 / elapsed.max(1e-9);
+                let eta = Duration::from_secs_f64(elapsed / done as f64 * (last - step) as f64);
+                progress.update(done, last - first, sim.time(), rate, eta);
+            }
+            if STOP.load(Ordering::SeqCst) {
+                break;
+            }
         }
-        let step = sim.step_count();
-        let t_out = Instant::now();
-        if step % series_every == 0 {
-            series.row(&sim).context("cannot write series.csv")?;
-        }
-        if scenario.output.vtk && step % frame_every == 0 {
-            frames.write(&sim).context("cannot write a VTK frame")?;
-        }
-        if step % checkpoint_every == 0 || wall_checkpoint.elapsed().as_secs_f64() >= checkpoint_wall_seconds {
-            write_checkpoint(&sim)?;
-            last_checkpoint = (step, sim.time());
-            wall_checkpoint = Instant::now();
-        }
-        output_time += t_out.elapsed();
-        let done = step - first;
-        if done % 64 == 0 {
-            let elapsed = started.elapsed().as_secs_f64();
-            let rate = particle_steps as f64 / elapsed.max(1e-9);
-            let eta = Duration::from_secs_f64(elapsed / done as f64 * (last - step) as f64);
-            progress.update(done, last - first, sim.time(), rate, eta);
-        }
-        if STOP.load(Ordering::SeqCst) {
-            break;
-        }
-    }
+        Ok(())
+    })?;
     progress.finish();
     let done = sim.step_count() - first;
     let interrupted = STOP.load(Ordering::SeqCst) && sim.step_count() < last;
