@@ -61,8 +61,8 @@ fn repose_angle_grows_with_rolling_friction() {
     let (t1, u1) = (f(a1, &["repose", "angle_deg"]), f(a1, &["repose", "uncertainty_deg"]));
     eprintln!("angle of repose: {t0:.1} ± {u0:.1} without, {t1:.1} ± {u1:.1} with rolling resistance");
     assert!((10.0..=30.0).contains(&t0), "without rolling resistance: {t0}");
-    // Steeper by at least 4°, and by more than 1.5 times the combined uncertainty.
-    assert!(t1 - t0 > 4.0_f64.max(1.5 * (u0 * u0 + u1 * u1).sqrt()), "{t1} vs {t0}");
+    // Steeper by at least 4°, and by more than twice the combined uncertainty.
+    assert!(t1 - t0 > 4.0_f64.max(2.0 * (u0 * u0 + u1 * u1).sqrt()), "{t1} vs {t0}");
     png(&dir.path().join("rolling-0.2/heap_profile.png"));
     png(&dir.path().join("rolling-0.2/snapshot.png"));
 }
