@@ -167,16 +167,28 @@ pub(crate) struct Saved {
     pub n_materials: usize,
 }
 
-pub(crate) struct SavedParticle {
+/// One particle's persistent state (checkpoints, and the exchange with a device backend).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SavedParticle {
+    /// Stable id.
     pub id: u64,
+    /// Position (m).
     pub x: DVec3,
+    /// Velocity (m/s).
     pub v: DVec3,
+    /// Angular velocity (rad/s).
     pub w: DVec3,
+    /// Orientation.
     pub q: DQuat,
+    /// Force of the last evaluation (N).
     pub f: DVec3,
+    /// Torque of the last evaluation (N m).
     pub t: DVec3,
+    /// Radius (m).
     pub r: f64,
+    /// Material index.
     pub material: u32,
+    /// Frozen (not integrated).
     pub fixed: bool,
 }
 

@@ -27,6 +27,7 @@
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod backend;
 pub mod benchmarks;
 pub mod boundary;
 pub mod checkpoint;

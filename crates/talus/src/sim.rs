@@ -442,6 +442,29 @@ impl Simulation {
         Ok(())
     }
 
+    /// The pair table (built).
+    pub(crate) fn table_ref(&self) -> &PairTable {
+        self.table.as_ref().expect("table built by setup")
+    }
+
+    /// The reach of the longest-range pair beyond contact (m), known after setup.
+    pub fn neighbor_range(&self) -> f64 {
+        self.neighbors.range
+    }
+
+    /// The outlet regions.
+    pub fn outlets(&self) -> &[Region] {
+        &self.outlets
+    }
+
+    /// Runs the pours whose batch is due now.
+    pub(crate) fn run_due_pours(&mut self) -> Result<()> {
+        if self.pours.is_empty() {
+            return Ok(());
+        }
+        self.run_pours()
+    }
+
     /// The critical time step over all particles and laws in use.
     pub fn critical_step(&mut self) -> Result<Option<CriticalStep>> {
         self.ensure_table()?;

@@ -1,0 +1,207 @@
+//! Shader modules and the split of large arrays across bindings.
+//!
+//! One WGSL module per kernel: constants, the common code (`shaders/common.wgsl`), the
+//! declarations of exactly the buffers the kernel uses (listed in its `//! kernel NAME uses …`
+//! line of `shaders/kernels.wgsl`), accessor functions, and the kernel.
+//!
+//! Per-particle arrays can be larger than one binding may be (`max_storage_buffer_binding_size`:
+//! 128 MiB on lavapipe, about 4 GiB on NVIDIA), so each is cut into pieces of `ppp` particles
+//! (the same for every array), each piece its own binding; the accessors pick the piece with
+//! one division by a constant. A system of 10⁸ spheres with 16 history slots needs about 20
+//! pieces of each array on a 4 GiB binding limit.
+
+/// Threads per workgroup of the per-particle and per-cell kernels.
+pub const WG: u32 = 128;
+/// Threads per workgroup of the prefix sum (each scans four elements).
+pub const WG_SCAN: u32 = 256;
+/// Elements one prefix-sum workgroup scans.
+pub const SCAN_BLOCK: u32 = 4 * WG_SCAN;
+/// New contacts one body can open in one step before they wait for a freed slot.
+pub const PENDING: u32 = 4;
+/// Workgroups along x of every dispatch; larger dispatches use y too.
+pub const GROUPS_X: u32 = 65535;
+
+const COMMON: &str = include_str!("shaders/common.wgsl");
+const KERNELS: &str = include_str!("shaders/kernels.wgsl");
+
+/// A per-particle array cut into pieces.
+#[derive(Debug, Clone, Copy)]
+pub struct SplitArray {
+    /// Name in the shaders.
+    pub name: &'static str,
+    /// WGSL element type.
+    pub ty: &'static str,
+    /// Bytes per element.
+    pub elem: u64,
+}
+
+/// Elements per particle of a split array, given the slot and neighbour capacities.
+pub fn stride(name: &str, slots: u32, max_nbr: u32) -> u32 {
+    match name {
+        "nbr" => max_nbr,
+        "skey" | "shist" => slots,
+        _ => 1,
+    }
+}
+
+/// Every per-particle array.
+pub const SPLIT: [SplitArray; 10] = [
+    SplitArray { name: "body", ty: "Body", elem: 80 },
+    SplitArray { name: "frc", ty: "vec4<f32>", elem: 16 },
+    SplitArray { name: "trq", ty: "vec4<f32>", elem: 16 },
+    SplitArray { name: "disp", ty: "vec4<f32>", elem: 16 },
+    SplitArray { name: "rank", ty: "u32", elem: 4 },
+    SplitArray { name: "sorted", ty: "u32", elem: 4 },
+    SplitArray { name: "nbr", ty: "u32", elem: 4 },
+    SplitArray { name: "nbrn", ty: "u32", elem: 4 },
+    SplitArray { name: "skey", ty: "u32", elem: 4 },
+    SplitArray { name: "shist", ty: "SlotH", elem: 32 },
+];
+
+/// Bytes per particle of all per-particle arrays.
+pub fn bytes_per_particle(slots: u32, max_nbr: u32) -> u64 {
+    SPLIT.iter().map(|a| a.elem * stride(a.name, slots, max_nbr) as u64).sum()
+}
+
+/// Particles per piece so that no piece of any array exceeds `max_binding` bytes.
+pub fn particles_per_piece(max_binding: u64, slots: u32, max_nbr: u32) -> u32 {
+    let widest = SPLIT.iter().map(|a| a.elem * stride(a.name, slots, max_nbr) as u64).max().unwrap_or(1);
+    (max_binding / widest).clamp(1, u32::MAX as u64) as u32
+}
+
+/// A binding of a kernel, in binding order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Binding {
+    /// A whole buffer.
+    Whole(&'static str),
+    /// Piece `k` of a split array.
+    Piece(&'static str, u32),
+}
+
+/// A kernel's source and bindings.
+pub struct Kernel {
+    /// Kernel name.
+    pub name: &'static str,
+    /// Generated WGSL.
+    pub source: String,
+    /// Bindings of group 0, in order.
+    pub bindings: Vec<Binding>,
+}
+
+/// The constants a module is generated with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shape {
+    /// History slots per body.
+    pub slots: u32,
+    /// Neighbours per body.
+    pub max_nbr: u32,
+    /// Particles per piece.
+    pub ppp: u32,
+    /// Pieces of every split array.
+    pub pieces: u32,
+}
+
+fn split(name: &str) -> Option<&'static SplitArray> {
+    SPLIT.iter().find(|a| a.name == name)
+}
+
+fn whole_decl(kernel: &str, name: &str) -> String {
+    let atomic_count = kernel == "grid_clear" || kernel == "grid_count";
+    match name {
+        "params" => "var<uniform> params: Params;".into(),
+        "scan" => "var<uniform> scan: ScanP;".into(),
+        "ctrl" => "var<storage, read_write> ctrl: array<atomic<u32>, 16>;".into(),
+        "gcount" if atomic_count => "var<storage, read_write> gcount: array<atomic<u32>>;".into(),
+        "laws" => "var<storage, read> laws: array<Law>;".into(),
+        "walls" => "var<storage, read> walls: array<Wall>;".into(),
+        other => format!("var<storage, read_write> {other}: array<u32>;"),
+    }
+}
+
+fn accessors(a: &SplitArray, stride: u32, shape: &Shape) -> String {
+    let (args, index) = if stride == 1 { ("i: u32", "o") } else { ("i: u32, e: u32", "o") };
+    let offset = if stride == 1 { "(i - p * PPP)".to_string() } else { format!("(i - p * PPP) * {stride}u + e") };
+    let mut get = String::new();
+    let mut set = String::new();
+    for k in 0..shape.pieces {
+        get.push_str(&format!("        case {k}u: {{ return {n}_{k}[{index}]; }}\n", n = a.name));
+        set.push_str(&format!("        case {k}u: {{ {n}_{k}[{index}] = v; }}\n", n = a.name));
+    }
+    format!(
+        "fn {n}_get({args}) -> {ty} {{\n    let p = i / PPP;\n    let o = {offset};\n    switch p {{\n{get}        default: {{ return {n}_0[{index}]; }}\n    }}\n}}\n\
+         fn {n}_set({args}, v: {ty}) {{\n    let p = i / PPP;\n    let o = {offset};\n    switch p {{\n{set}        default: {{ {n}_0[{index}] = v; }}\n    }}\n}}\n",
+        n = a.name,
+        ty = a.ty,
+    )
+}
+
+/// Every kernel of the step, generated for `shape`.
+pub fn kernels(shape: &Shape) -> Vec<Kernel> {
+    let header = format!(
+        "const WG: u32 = {WG}u;\nconst WG_SCAN: u32 = {WG_SCAN}u;\nconst MAX_NBR: u32 = {}u;\nconst SLOTS: u32 = {}u;\n\
+         const PENDING: u32 = {PENDING}u;\nconst PPP: u32 = {}u;\nstruct ScanP {{ m: u32, blocks: u32, groups_x: u32, pad: u32 }}\n",
+        shape.max_nbr, shape.slots, shape.ppp
+    );
+    let mut out = Vec::new();
+    for chunk in KERNELS.split("//! kernel ").skip(1) {
+        let (first, body) = chunk.split_once('\n').expect("a kernel header line");
+        let (name, uses) = first.split_once(" uses ").expect("'NAME uses A B C'");
+        let name: &'static str = Box::leak(name.trim().to_string().into_boxed_str());
+        let mut src = header.clone();
+        src.push_str(COMMON);
+        let mut bindings = Vec::new();
+        let mut acc = String::new();
+        for u in uses.split_whitespace() {
+            let u: &'static str = Box::leak(u.to_string().into_boxed_str());
+            match split(u) {
+                Some(a) => {
+                    for k in 0..shape.pieces {
+                        src.push_str(&format!(
+                            "@group(0) @binding({}) var<storage, read_write> {}_{k}: array<{}>;\n",
+                            bindings.len(),
+                            a.name,
+                            a.ty
+                        ));
+                        bindings.push(Binding::Piece(a.name, k));
+                    }
+                    acc.push_str(&accessors(a, stride(u, shape.slots, shape.max_nbr), shape));
+                }
+                None => {
+                    src.push_str(&format!("@group(0) @binding({}) {}\n", bindings.len(), whole_decl(name, u)));
+                    bindings.push(Binding::Whole(u));
+                }
+            }
+        }
+        src.push_str(&acc);
+        src.push_str(body);
+        out.push(Kernel { name, source: src, bindings });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pieces_respect_the_binding_limit() {
+        let ppp = particles_per_piece(128 << 20, 16, 48);
+        for a in &SPLIT {
+            assert!(a.elem * stride(a.name, 16, 48) as u64 * ppp as u64 <= 128 << 20, "{}", a.name);
+        }
+        // 16 slots of 32 bytes are the widest: 512 B per particle.
+        assert_eq!(ppp, (128 << 20) / 512);
+    }
+
+    #[test]
+    fn every_kernel_parses_with_naga() {
+        for pieces in [1, 3] {
+            let shape = Shape { slots: 16, max_nbr: 48, ppp: 1000, pieces };
+            for k in kernels(&shape) {
+                if let Err(e) = wgpu::naga::front::wgsl::parse_str(&k.source) {
+                    panic!("kernel {} ({} pieces): {}", k.name, pieces, e.emit_to_string(&k.source));
+                }
+            }
+        }
+    }
+}

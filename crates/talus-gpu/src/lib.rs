@@ -1,0 +1,244 @@
+//! # talus-gpu — the Talus engine on a GPU, through wgpu compute shaders
+//!
+//! The host [`talus::Simulation`] stays the owner of everything that is not a step: insertion,
+//! outlets, outputs, analyses and checkpoints. A [`GpuSim`] mirrors its setup (material-pair
+//! laws, walls, gravity, periodic box), takes its state ([`GpuSim::upload`]), advances it on
+//! the device for many steps without the host ([`GpuSim::run`]) and gives it back
+//! ([`GpuSim::download`]). [`drive`] runs that loop with the host's events in between.
+//!
+//! On the device, in f32 (see `docs/gpu.md` for the error this causes against the f64 engine):
+//! * positions are an integer cell plus an offset within the cell, so that the round-off of a
+//!   distance is relative to the cell, not to the domain;
+//! * the Verlet list is rebuilt when a body has moved half the skin: bodies are binned by a
+//!   counting sort (atomic counts, a multi-level prefix sum, a scatter), then each body
+//!   gathers its neighbours from the 27 cells around its own and sorts them by index;
+//! * forces: one thread per body sums over its own list in list order, so no float atomics
+//!   are needed and a run is the same run to run; each pair is evaluated from both sides;
+//! * contact history lives in a fixed number of slots per body keyed by the partner's stable
+//!   id, carried across rebuilds untouched; a body that needs more slots stops the run with
+//!   [`GpuError::SlotOverflow`] naming it, never silently.
+
+pub mod layout;
+mod state;
+
+use std::collections::HashMap;
+
+pub use state::GpuSim;
+
+/// Why the GPU backend cannot run, or stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GpuError {
+    /// No adapter (no GPU driver, no Vulkan ICD such as lavapipe).
+    #[error("no GPU adapter found ({0}); install a Vulkan driver (on Debian, mesa-vulkan-drivers gives lavapipe, a CPU device) or run with --backend cpu")]
+    NoAdapter(String),
+    /// The adapter refused the device or a buffer.
+    #[error("GPU device error: {0}")]
+    Device(String),
+    /// A scenario feature the GPU backend does not have.
+    #[error("the GPU backend does not support {0}; run this scenario with --backend cpu")]
+    Unsupported(String),
+    /// A body had more contacts than history slots.
+    #[error("particle {id} has more than {slots} contacts (history slots per particle on the GPU): raise [gpu] slots")]
+    SlotOverflow {
+        /// Stable id of the first such particle.
+        id: u64,
+        /// Slots per particle.
+        slots: u32,
+    },
+    /// A body had more neighbours within the cut-off than its list holds.
+    #[error("particle {id} has more than {max} neighbours within the cut-off on the GPU: raise [gpu] max_neighbors")]
+    NeighborOverflow {
+        /// Stable id of the first such particle.
+        id: u64,
+        /// List capacity.
+        max: u32,
+    },
+    /// Non-finite motion or too deep an overlap.
+    #[error("blow-up on the GPU at step {step}: particle {id}: {reason}")]
+    BlowUp {
+        /// Step (of the host's count) by which it was seen.
+        step: u64,
+        /// Stable id of the particle.
+        id: u64,
+        /// What went wrong.
+        reason: String,
+    },
+    /// More memory than the device has.
+    #[error("the system needs about {need} MB of GPU memory; the device allows {have} MB per buffer set")]
+    TooLarge {
+        /// Estimated need (MB).
+        need: u64,
+        /// Limit (MB).
+        have: u64,
+    },
+    /// The host engine refused the state.
+    #[error(transparent)]
+    Host(#[from] talus::TalusError),
+}
+
+/// Capacities and limits of the device backend.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpuOptions {
+    /// Contact-history slots per body (at most 32).
+    pub slots: u32,
+    /// Verlet-list capacity per body.
+    pub max_neighbors: u32,
+    /// Largest binding in bytes (`None`: the adapter's limit); tests set it small to exercise
+    /// the split of arrays across bindings.
+    pub max_binding: Option<u64>,
+    /// Steps recorded per submission (the host checks the error flags after each).
+    pub steps_per_submit: u32,
+}
+
+impl Default for GpuOptions {
+    fn default() -> Self {
+        GpuOptions { slots: 16, max_neighbors: 48, max_binding: None, steps_per_submit: 200 }
+    }
+}
+
+/// A GPU: adapter, device and queue.
+pub struct Gpu {
+    /// The device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// Adapter description (name, backend, driver).
+    pub info: wgpu::AdapterInfo,
+    /// Limits granted (the adapter's own).
+    pub limits: wgpu::Limits,
+}
+
+impl Gpu {
+    /// The first adapter of the system (a discrete GPU preferred), with its own limits, so
+    /// that large buffers are allowed.
+    pub fn new() -> Result<Gpu, GpuError> {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        }))
+        .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("talus"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| GpuError::Device(e.to_string()))?;
+        Ok(Gpu { device, queue, info, limits })
+    }
+
+    /// "name (backend, driver)".
+    pub fn describe(&self) -> String {
+        format!("{} ({:?}, {} {})", self.info.name, self.info.backend, self.info.driver, self.info.driver_info)
+    }
+}
+
+/// Estimated device memory (bytes) of a system of `particles` bodies in `cells` grid cells.
+pub fn device_memory(particles: u64, cells: u64, opts: &GpuOptions) -> u64 {
+    particles * layout::bytes_per_particle(opts.slots, opts.max_neighbors) + cells * 8 + cells / 256 + 4096
+}
+
+/// What a [`drive`] did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DriveStats {
+    /// Steps advanced on the device.
+    pub steps: u64,
+    /// Uploads of the state (first one, and after every host change).
+    pub uploads: u64,
+    /// Neighbour-list builds on the device.
+    pub rebuilds: u64,
+    /// Most neighbours one body had.
+    pub max_neighbors: u32,
+    /// Most history slots one body used.
+    pub max_slots: u32,
+    /// Seconds spent on device steps (including submission and the flag read-backs).
+    pub device_seconds: f64,
+    /// Seconds spent moving the state between host and device and on host events.
+    pub host_seconds: f64,
+}
+
+/// Advances `sim` by `steps` steps on the GPU: uploads its state, runs on the device until
+/// the next host event (a pour batch, or every `sync_every` steps for outlets and domain
+/// losses), brings the state back, runs the host's events, and uploads again if they changed
+/// the particles. The state is in `sim` when it returns.
+pub fn drive(
+    gpu: &Gpu,
+    dev: &mut Option<GpuSim>,
+    sim: &mut talus::Simulation,
+    steps: u64,
+    opts: &GpuOptions,
+    stats: &mut DriveStats,
+) -> Result<(), GpuError> {
+    let setup = sim.device_setup()?;
+    let needs_host = !setup.outlets.is_empty() || setup.domain.is_some_and(|_| !setup.periodic.iter().all(|p| *p));
+    let sync_every: u64 = if needs_host { 100 } else { u64::MAX };
+    let mut done = 0;
+    while done < steps {
+        if dev.is_none() {
+            let t0 = std::time::Instant::now();
+            *dev = Some(GpuSim::new(gpu, sim, opts)?);
+            stats.uploads += 1;
+            stats.host_seconds += t0.elapsed().as_secs_f64();
+        }
+        let g = dev.as_mut().expect("uploaded");
+        // Steps until the next pour batch is due (the CPU engine inserts at the end of the
+        // step whose time first reaches it).
+        let mut n = (steps - done).min(sync_every);
+        if let Some(t) = sim.next_pour_time() {
+            let mut time = sim.time();
+            let mut k = 0;
+            while k < n {
+                time += setup.dt;
+                k += 1;
+                if time + 1e-12 >= t {
+                    break;
+                }
+            }
+            n = k.max(1);
+        }
+        let t0 = std::time::Instant::now();
+        g.run(n, sim.step_count())?;
+        stats.device_seconds += t0.elapsed().as_secs_f64();
+        done += n;
+        stats.steps += n;
+        let t0 = std::time::Instant::now();
+        let (rebuilds, nmax, smax) = g.counters();
+        stats.rebuilds += rebuilds;
+        stats.max_neighbors = stats.max_neighbors.max(nmax);
+        stats.max_slots = stats.max_slots.max(smax);
+        let state = g.download(sim)?;
+        sim.set_device_state(state, n)?;
+        if sim.host_events()? {
+            *dev = None;
+        } else {
+            g.reset_counters(sim);
+        }
+        stats.host_seconds += t0.elapsed().as_secs_f64();
+    }
+    Ok(())
+}
+
+/// Contact histories of a state, per body, as the device stores them: (key, history).
+pub(crate) fn histories_by_body(state: &talus::backend::DeviceState) -> HashMap<u64, Vec<(u32, talus::contact::History)>> {
+    let fixed: HashMap<u64, bool> = state.particles.iter().map(|p| (p.id, p.fixed)).collect();
+    let mut out: HashMap<u64, Vec<(u32, talus::contact::History)>> = HashMap::new();
+    for ((a, b), h) in &state.pair_hist {
+        if !fixed.get(a).copied().unwrap_or(true) {
+            out.entry(*a).or_default().push((*b as u32, *h));
+        }
+        if !fixed.get(b).copied().unwrap_or(true) {
+            out.entry(*b).or_default().push((*a as u32, h.reversed()));
+        }
+    }
+    for ((id, w), h) in &state.wall_hist {
+        out.entry(*id).or_default().push((state::WALL_KEY + *w, *h));
+    }
+    out
+}

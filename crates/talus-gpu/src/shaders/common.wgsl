@@ -1,0 +1,370 @@
+// Types, parameters and the contact law shared by every kernel of the Talus GPU backend.
+// The physics is the CPU engine's (crates/talus/src/contact/mod.rs, whose doc comments cite
+// the sources), in f32. Positions are an integer cell plus an offset inside the cell, so that
+// the round-off of a distance is relative to the cell size, not to the domain size.
+
+struct Params {
+    n: u32,
+    n_cells: u32,
+    n_walls: u32,
+    n_mat: u32,
+    dims: vec3<i32>,
+    per_mask: u32,
+    h: vec3<f32>,
+    dt: f32,
+    g: vec3<f32>,
+    half_skin2: f32,
+    cut_extra: f32,
+    t0: f32,
+    max_overlap: f32,
+    row: u32,
+}
+
+struct Body {
+    o: vec3<f32>,
+    r: f32,
+    c: vec3<i32>,
+    mat: u32,
+    v: vec3<f32>,
+    m: f32,
+    w: vec3<f32>,
+    inv_i: f32,
+    inv_m: f32,
+    fixed: u32,
+    id: u32,
+    pad: u32,
+}
+
+// History of one contact: tangential spring (t.xyz), rolling spring (t.w, r.x, r.y), twist (r.z).
+struct SlotH {
+    t: vec4<f32>,
+    r: vec4<f32>,
+}
+
+// One material pair (or wall-material pair): the sub-models as codes, their constants.
+struct Law {
+    normal: u32,     // 0 linear, 1 Hertz
+    n_damp: u32,     // 0 none, 1 restitution, 2 per unit mass
+    tang: u32,       // 0 frictionless, 1 linear, 2 Mindlin
+    t_damp: u32,
+    kn: f32,
+    gn: f32,
+    kt: f32,
+    gt: f32,
+    e_star: f32,
+    g_star: f32,
+    beta: f32,
+    mu: f32,
+    mu_r: f32,
+    rolling: u32,    // 0 none, 1 constant torque, 2 elastic-plastic spring-dashpot
+    eta_r: f32,
+    twisting: u32,
+    sjkr: f32,       // cohesion energy density (J/m^3), 0: none
+    clip: u32,
+    pad0: u32,
+    pad1: u32,
+}
+
+struct Wall {
+    kind: u32,       // 0 plane, 1 surface of revolution
+    inside: u32,
+    until: f32,      // removal time (s), a huge value for never
+    row: u32,        // first row of this wall in the wall law table
+    mc: vec3<i32>,   // the wall's reference point: cell mc, offset a
+    pad0: u32,
+    a: vec3<f32>,
+    pad1: u32,
+    nrm: vec3<f32>,  // plane normal or revolution axis
+    pad2: u32,
+    r0: f32,
+    h0: f32,
+    r1: f32,
+    h1: f32,
+    vel: vec3<f32>,
+    amp: f32,
+    dir: vec3<f32>,
+    omega_t: f32,    // 2 pi f of the vibration
+    omega: vec3<f32>,
+    pad3: u32,
+    center: vec3<f32>, // rotation centre relative to the reference point
+    pad4: u32,
+}
+
+struct Hist {
+    t: vec3<f32>,
+    r: vec3<f32>,
+    tw: f32,
+}
+
+struct Out {
+    force: vec3<f32>,
+    torque: vec3<f32>,
+    ft: vec3<f32>,
+}
+
+// Control words (atomics in the kernels that write them).
+const C_REBUILD: u32 = 0u;
+const C_STEP: u32 = 1u;
+const C_REBUILDS: u32 = 2u;
+const C_NBR_OVER: u32 = 3u;
+const C_NBR_ID: u32 = 4u;
+const C_SLOT_OVER: u32 = 5u;
+const C_SLOT_ID: u32 = 6u;
+const C_BAD: u32 = 7u;
+const C_BAD_ID: u32 = 8u;
+const C_DEEP: u32 = 9u;
+const C_DEEP_ID: u32 = 10u;
+const C_NBR_MAX: u32 = 11u;
+const C_SLOT_MAX: u32 = 12u;
+
+const EMPTY: u32 = 0xffffffffu;
+const WALL_KEY: u32 = 0xffffff00u;
+const SQRT_5_6: f32 = 0.9128709291752769;
+const PI: f32 = 3.141592653589793;
+
+fn is_periodic(p: Params, k: u32) -> bool {
+    return (p.per_mask & (1u << k)) != 0u;
+}
+
+// Vector from body j to body i: integer cell difference (nearest periodic image) times the
+// cell size, plus the offset difference.
+fn rel(p: Params, ci: vec3<i32>, oi: vec3<f32>, cj: vec3<i32>, oj: vec3<f32>) -> vec3<f32> {
+    var dc = ci - cj;
+    var d = vec3<f32>(0.0);
+    for (var k = 0u; k < 3u; k++) {
+        var x: f32;
+        if (is_periodic(p, k)) {
+            let n = p.dims[k];
+            var e = dc[k];
+            if (2 * e > n) { e -= n; }
+            if (2 * e < -n) { e += n; }
+            x = f32(e) * p.h[k] + (oi[k] - oj[k]);
+            let len = f32(n) * p.h[k];
+            if (x > 0.5 * len) { x -= len; }
+            if (x < -0.5 * len) { x += len; }
+        } else {
+            x = f32(dc[k]) * p.h[k] + (oi[k] - oj[k]);
+        }
+        d[k] = x;
+    }
+    return d;
+}
+
+// Bin of a cell (cells outside the grid go to its border cells: still correct, as the
+// clamp never brings two cells further apart).
+fn bin_of(p: Params, c: vec3<i32>) -> vec3<i32> {
+    return clamp(c, vec3<i32>(0), p.dims - vec3<i32>(1));
+}
+
+fn flat(p: Params, b: vec3<i32>) -> u32 {
+    return u32(b.x + p.dims.x * (b.y + p.dims.y * b.z));
+}
+
+fn dashpot(kind: u32, gamma: f32, beta: f32, m_eff: f32, k: f32, factor: f32) -> f32 {
+    if (kind == 1u) { return 2.0 * factor * beta * sqrt(m_eff * k); }
+    if (kind == 2u) { return m_eff * gamma; }
+    return 0.0;
+}
+
+// Drops the normal part of h and restores its length (first-order rotation into the plane).
+fn into_plane(h: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    let hn = dot(h, n);
+    if (hn == 0.0) { return h; }
+    let mag2 = dot(h, h);
+    let proj = h - hn * n;
+    let pl2 = dot(proj, proj);
+    if (pl2 > 0.0) { return proj * sqrt(mag2 / pl2); }
+    return vec3<f32>(0.0);
+}
+
+// Area of the intersection circle of two spheres (r2 < 0: a plane), LIGGGHTS sjkr; the
+// factors are written so that f32 does not cancel: s^2 - d^2 = delta (2s - delta).
+fn intersection_area(r1: f32, r2: f32, overlap: f32) -> f32 {
+    if (overlap <= 0.0) { return 0.0; }
+    if (r2 < 0.0) { return max(PI * overlap * (2.0 * r1 - overlap), 0.0); }
+    let s = r1 + r2;
+    let d = s - overlap;
+    let dr = r1 - r2;
+    return max(PI * (d - dr) * (d + dr) * overlap * (2.0 * s - overlap) / (4.0 * d * d), 0.0);
+}
+
+// The contact law of the CPU engine's `contact_force` for the models the device supports
+// (the host refuses the others): normal linear/Hertz with dashpot, SJKR cohesion, linear or
+// Mindlin tangential spring with history and the Coulomb limit, rolling resistance
+// (constant torque or EPSD), twisting. `r2 < 0` marks a wall.
+fn contact(L: Law, overlap: f32, n: vec3<f32>, r1: f32, r2: f32, r_eff: f32, m_eff: f32,
+           v_rel: vec3<f32>, w_rel: vec3<f32>, i_r: f32, h: ptr<function, Hist>, dt: f32) -> Out {
+    var out: Out;
+    let hertz = L.normal == 1u;
+    var s = 0.0;
+    if (hertz) { s = sqrt(r_eff * overlap); }
+    var f_el: f32;
+    if (hertz) { f_el = (4.0 / 3.0) * L.e_star * s * overlap; } else { f_el = L.kn * overlap; }
+    var f_adh = 0.0;
+    if (L.sjkr > 0.0) { f_adh = L.sjkr * intersection_area(r1, r2, overlap); }
+    let vn = dot(v_rel, n);
+    let vt = v_rel - vn * n;
+    var c_n: f32;
+    if (hertz) {
+        c_n = dashpot(L.n_damp, L.gn, L.beta, m_eff, 2.0 * L.e_star * s, SQRT_5_6);
+    } else {
+        c_n = dashpot(L.n_damp, L.gn, L.beta, m_eff, L.kn, 1.0);
+    }
+    let elastic = f_el - f_adh;
+    var normal = elastic - c_n * vn;
+    if (L.clip != 0u && normal < min(elastic, 0.0)) { normal = min(elastic, 0.0); }
+
+    let load = abs(normal + f_adh);
+    var kt = 0.0;
+    var ct = 0.0;
+    if (L.tang == 1u) {
+        kt = L.kt;
+        ct = dashpot(L.t_damp, L.gt, L.beta, m_eff, kt, 1.0);
+    } else if (L.tang == 2u) {
+        if (s == 0.0) { s = sqrt(r_eff * overlap); }
+        kt = 8.0 * L.g_star * s;
+        ct = dashpot(L.t_damp, L.gt, L.beta, m_eff, kt, SQRT_5_6);
+    }
+    var ft = vec3<f32>(0.0);
+    if (kt > 0.0) {
+        var xi = into_plane((*h).t, n) + vt * dt;
+        ft = -kt * xi - ct * vt;
+        let f_max = L.mu * load;
+        let ft2 = dot(ft, ft);
+        if (ft2 > f_max * f_max) {
+            ft *= f_max / sqrt(ft2);
+            xi = -(ft + ct * vt) / kt;
+        }
+        (*h).t = xi;
+    } else {
+        (*h).t = vec3<f32>(0.0);
+    }
+
+    var torque = vec3<f32>(0.0);
+    let w_roll = w_rel - dot(w_rel, n) * n;
+    let m_max = L.mu_r * r_eff * load;
+    if (L.rolling == 1u) {
+        let w = length(w_roll);
+        if (w > 0.0) {
+            let cap = i_r * w / dt;
+            torque -= w_roll * (min(m_max, cap) / w);
+        }
+    } else if (L.rolling == 2u) {
+        var kn: f32;
+        if (hertz) { kn = (4.0 / 3.0) * L.e_star * s; } else { kn = L.kn; }
+        let kr = 2.25 * kn * L.mu_r * L.mu_r * r_eff * r_eff;
+        var mk = into_plane((*h).r, n) - kr * w_roll * dt;
+        let full = dot(mk, mk) >= m_max * m_max;
+        if (full) {
+            let l = length(mk);
+            if (l > 0.0) { mk = mk * (m_max / l); } else { mk = vec3<f32>(0.0); }
+        }
+        (*h).r = mk;
+        var md = vec3<f32>(0.0);
+        if (!full) { md = -L.eta_r * 2.0 * sqrt(i_r * kr) * w_roll; }
+        torque += mk + md;
+    }
+    if (L.twisting != 0u && kt > 0.0) {
+        let a = max(s, sqrt(r_eff * max(overlap, 0.0)));
+        let k_tw = 0.5 * kt * a * a;
+        let c_tw = 0.5 * ct * a * a;
+        let limit = 2.0 / 3.0 * a * L.mu * load;
+        let w_tw = dot(w_rel, n);
+        var psi = (*h).tw + w_tw * dt;
+        var m = -k_tw * psi - c_tw * w_tw;
+        if (abs(m) > limit) {
+            m = sign(m) * limit;
+            if (k_tw > 0.0) { psi = -(m + c_tw * w_tw) / k_tw; } else { psi = 0.0; }
+        }
+        (*h).tw = psi;
+        torque += m * n;
+    }
+    out.force = normal * n + ft;
+    out.torque = torque;
+    out.ft = ft;
+    return out;
+}
+
+// Rolling inertia of one body, 1/(I + m r^2) (Ai et al. 2011), 0 for a frozen body.
+fn roll_inv(b: Body) -> f32 {
+    if (b.fixed != 0u) { return 0.0; }
+    return 1.0 / (1.0 / b.inv_i + b.m * b.r * b.r);
+}
+
+struct WallHit {
+    dist: f32,
+    n: vec3<f32>,
+    point: vec3<f32>,  // closest point relative to the wall's reference point
+}
+
+// Signed distance, normal and closest point of a body at `x` (relative to the wall's
+// reference point, in the wall's frame: walls move by translation and by rotation about
+// their own axis only, which leaves the shape in place). Mirrors `Wall::analytic`.
+fn wall_hit(W: Wall, x: vec3<f32>) -> WallHit {
+    var hit: WallHit;
+    if (W.kind == 0u) {
+        let d = dot(x, W.nrm);
+        hit.dist = d;
+        hit.n = W.nrm;
+        hit.point = x - d * W.nrm;
+        return hit;
+    }
+    let axis = W.nrm;
+    let hh = dot(x, axis);
+    let radial = x - hh * axis;
+    let rho = length(radial);
+    var e_r: vec3<f32>;
+    if (rho > 1e-30) {
+        e_r = radial / rho;
+    } else {
+        var o = vec3<f32>(1.0, 0.0, 0.0);
+        if (abs(axis.x) > 0.9) { o = vec3<f32>(0.0, 1.0, 0.0); }
+        e_r = normalize(o - dot(o, axis) * axis);
+    }
+    let unbounded = W.h0 < -1e37 || W.h1 > 1e37;
+    var gr = W.r1 - W.r0;
+    var gh = W.h1 - W.h0;
+    var sa: f32;
+    var cr: f32;
+    var on_rim: bool;
+    if (unbounded) {
+        gr = 0.0;
+        gh = 1.0;
+        sa = clamp(hh, W.h0, W.h1);
+        cr = W.r0;
+        on_rim = hh < W.h0 || hh > W.h1;
+    } else {
+        let t = ((rho - W.r0) * gr + (hh - W.h0) * gh) / (gr * gr + gh * gh);
+        let tc = clamp(t, 0.0, 1.0);
+        sa = W.h0 + tc * gh;
+        cr = W.r0 + tc * gr;
+        on_rim = t < 0.0 || t > 1.0;
+    }
+    let dr = rho - cr;
+    let dh = hh - sa;
+    let dist = sqrt(dr * dr + dh * dh);
+    let l = sqrt(gr * gr + gh * gh);
+    var nr = gh / l;
+    var nh = -gr / l;
+    if (W.inside != 0u) { nr = -nr; nh = -nh; }
+    let side = dr * nr + dh * nh;
+    var n2r = nr;
+    var n2h = nh;
+    if (dist > 1e-30) { n2r = dr / dist; n2h = dh / dist; }
+    var d = dist;
+    let two_sided = gh == 0.0;
+    if (side < 0.0 && !on_rim && !two_sided) { n2r = -n2r; n2h = -n2h; d = -dist; }
+    hit.dist = d;
+    hit.n = n2r * e_r + n2h * axis;
+    hit.point = sa * axis + cr * e_r;
+    return hit;
+}
+
+// Translation of a wall at time t, and its velocity.
+fn wall_shift(W: Wall, t: f32) -> vec3<f32> {
+    return W.vel * t + W.dir * (W.amp * sin(W.omega_t * t));
+}
+
+fn wall_shift_velocity(W: Wall, t: f32) -> vec3<f32> {
+    return W.vel + W.dir * (W.amp * W.omega_t * cos(W.omega_t * t));
+}

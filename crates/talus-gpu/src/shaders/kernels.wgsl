@@ -1,0 +1,382 @@
+//! kernel clock uses ctrl
+// Advances the step counter (one thread): the kernels of a step read the time from it.
+@compute @workgroup_size(1)
+fn main() {
+    atomicAdd(&ctrl[C_STEP], 1u);
+}
+
+//! kernel first_half uses params ctrl body frc trq disp
+// Half kick v += (dt/2) F/m, w += (dt/2) T/I, then drift x += v dt (velocity Verlet, Allen &
+// Tildesley 2017 eq. 3.13-3.15); the offset is carried into the integer cell; the
+// displacement since the last build decides the rebuild (half the skin).
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x + gid.y * params.row;
+    if (i >= params.n) { return; }
+    var b = body_get(i);
+    if (b.fixed != 0u) { return; }
+    let hs = 0.5 * params.dt;
+    b.v += frc_get(i).xyz * (hs * b.inv_m);
+    b.w += trq_get(i).xyz * (hs * b.inv_i);
+    let dx = b.v * params.dt;
+    b.o += dx;
+    for (var k = 0u; k < 3u; k++) {
+        let s = floor(b.o[k] / params.h[k]);
+        if (s != 0.0) {
+            b.o[k] -= s * params.h[k];
+            b.c[k] += i32(s);
+        }
+        if (is_periodic(params, k)) {
+            let n = params.dims[k];
+            b.c[k] = ((b.c[k] % n) + n) % n;
+        }
+    }
+    let e = vec3<u32>(bitcast<u32>(b.v.x), bitcast<u32>(b.v.y), bitcast<u32>(b.v.z)) & vec3<u32>(0x7f800000u);
+    let f = vec3<u32>(bitcast<u32>(b.w.x), bitcast<u32>(b.w.y), bitcast<u32>(b.w.z)) & vec3<u32>(0x7f800000u);
+    if (any(e == vec3<u32>(0x7f800000u)) || any(f == vec3<u32>(0x7f800000u))) {
+        atomicAdd(&ctrl[C_BAD], 1u);
+        atomicMin(&ctrl[C_BAD_ID], b.id);
+    }
+    var d = disp_get(i);
+    d = vec4<f32>(d.xyz + dx, 0.0);
+    disp_set(i, d);
+    if (dot(d.xyz, d.xyz) > params.half_skin2) {
+        atomicMax(&ctrl[C_REBUILD], 1u);
+    }
+    body_set(i, b);
+}
+
+//! kernel second_half uses params body frc trq
+// The second half kick with the new forces.
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x + gid.y * params.row;
+    if (i >= params.n) { return; }
+    var b = body_get(i);
+    if (b.fixed != 0u) { return; }
+    let hs = 0.5 * params.dt;
+    b.v += frc_get(i).xyz * (hs * b.inv_m);
+    b.w += trq_get(i).xyz * (hs * b.inv_i);
+    body_set(i, b);
+}
+
+//! kernel grid_clear uses params ctrl gcount
+// Counting sort, 1: empty every cell (only in a step that rebuilds).
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (atomicLoad(&ctrl[C_REBUILD]) == 0u) { return; }
+    let c = gid.x + gid.y * params.row;
+    if (c >= params.n_cells) { return; }
+    atomicStore(&gcount[c], 0u);
+}
+
+//! kernel grid_count uses params ctrl body rank gcount
+// Counting sort, 2: count the bodies of every cell; each body keeps its rank in its cell.
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (atomicLoad(&ctrl[C_REBUILD]) == 0u) { return; }
+    let i = gid.x + gid.y * params.row;
+    if (i >= params.n) { return; }
+    let b = body_get(i);
+    let c = flat(params, bin_of(params, b.c));
+    rank_set(i, atomicAdd(&gcount[c], 1u));
+}
+
+//! kernel scan_block uses ctrl scan src dst sums
+// Exclusive prefix sum, one block of 4 * WG_SCAN elements per workgroup (Blelloch, "Prefix
+// sums and their applications", 1990): each thread sums 4 elements, the workgroup scans the
+// thread sums in shared memory, the block total goes to `sums` for the next level.
+var<workgroup> part: array<u32, WG_SCAN>;
+@compute @workgroup_size(WG_SCAN)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    if (atomicLoad(&ctrl[C_REBUILD]) == 0u) { return; }
+    let block = wid.x + wid.y * scan.groups_x;
+    let base = block * (4u * WG_SCAN) + 4u * lid.x;
+    var v: array<u32, 4>;
+    var total = 0u;
+    for (var k = 0u; k < 4u; k++) {
+        var x = 0u;
+        if (base + k < scan.m) { x = src[base + k]; }
+        v[k] = total;
+        total += x;
+    }
+    part[lid.x] = total;
+    workgroupBarrier();
+    // Hillis-Steele inclusive scan of the thread totals.
+    for (var off = 1u; off < WG_SCAN; off = off * 2u) {
+        var add = 0u;
+        if (lid.x >= off) { add = part[lid.x - off]; }
+        workgroupBarrier();
+        part[lid.x] += add;
+        workgroupBarrier();
+    }
+    var before = 0u;
+    if (lid.x > 0u) { before = part[lid.x - 1u]; }
+    for (var k = 0u; k < 4u; k++) {
+        if (base + k < scan.m) { dst[base + k] = before + v[k]; }
+    }
+    if (lid.x == WG_SCAN - 1u && block < scan.blocks) { sums[block] = part[lid.x]; }
+}
+
+//! kernel scan_add uses ctrl scan dst sums
+// Adds the scanned block totals back to every element of their block.
+@compute @workgroup_size(WG_SCAN)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    if (atomicLoad(&ctrl[C_REBUILD]) == 0u) { return; }
+    let block = wid.x + wid.y * scan.groups_x;
+    let base = block * (4u * WG_SCAN) + 4u * lid.x;
+    let add = sums[block];
+    for (var k = 0u; k < 4u; k++) {
+        if (base + k < scan.m) { dst[base + k] += add; }
+    }
+}
+
+//! kernel grid_scatter uses params ctrl body rank gstart sorted
+// Counting sort, 3: every body to its place (cell start + rank).
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (atomicLoad(&ctrl[C_REBUILD]) == 0u) { return; }
+    let i = gid.x + gid.y * params.row;
+    if (i >= params.n) { return; }
+    let b = body_get(i);
+    let c = flat(params, bin_of(params, b.c));
+    sorted_set(gstart[c] + rank_get(i), i);
+}
+
+//! kernel build_nbrs uses params ctrl body gcount gstart sorted nbr nbrn disp
+// Verlet list of every free body: the bodies of the 27 cells around its own closer than
+// r_i + r_j + skin + range, sorted by index (so the force sum has a fixed order whatever the
+// order the counting sort left inside a cell) without repeats (a periodic axis of two cells
+// reaches the same cell twice). Overflow is counted and reported, never dropped silently.
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (atomicLoad(&ctrl[C_REBUILD]) == 0u) { return; }
+    let i = gid.x + gid.y * params.row;
+    if (i >= params.n) { return; }
+    disp_set(i, vec4<f32>(0.0));
+    let bi = body_get(i);
+    if (bi.fixed != 0u) {
+        nbrn_set(i, 0u);
+        return;
+    }
+    let home = bin_of(params, bi.c);
+    var list: array<u32, MAX_NBR>;
+    var count = 0u;
+    var over = 0u;
+    for (var dz = -1; dz <= 1; dz++) {
+        for (var dy = -1; dy <= 1; dy++) {
+            for (var dx = -1; dx <= 1; dx++) {
+                var cc = home + vec3<i32>(dx, dy, dz);
+                var outside = false;
+                for (var k = 0u; k < 3u; k++) {
+                    let n = params.dims[k];
+                    if (is_periodic(params, k)) {
+                        cc[k] = ((cc[k] % n) + n) % n;
+                    } else if (cc[k] < 0 || cc[k] >= n) {
+                        outside = true;
+                    }
+                }
+                if (outside) { continue; }
+                let c = flat(params, cc);
+                let s0 = gstart[c];
+                let s1 = s0 + gcount[c];
+                for (var s = s0; s < s1; s++) {
+                    let j = sorted_get(s);
+                    if (j == i) { continue; }
+                    let bj = body_get(j);
+                    let d = rel(params, bi.c, bi.o, bj.c, bj.o);
+                    let cut = bi.r + bj.r + params.cut_extra;
+                    if (dot(d, d) < cut * cut) {
+                        if (count < MAX_NBR) {
+                            list[count] = j;
+                            count++;
+                        } else {
+                            over++;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // Insertion sort by index, then drop repeats.
+    for (var a = 1u; a < count; a++) {
+        let x = list[a];
+        var b = a;
+        while (b > 0u && list[b - 1u] > x) {
+            list[b] = list[b - 1u];
+            b--;
+        }
+        list[b] = x;
+    }
+    var m = 0u;
+    for (var a = 0u; a < count; a++) {
+        if (m == 0u || list[a] != list[m - 1u]) {
+            nbr_set(i, m, list[a]);
+            m++;
+        }
+    }
+    nbrn_set(i, m);
+    if (m + over > atomicLoad(&ctrl[C_NBR_MAX])) { atomicMax(&ctrl[C_NBR_MAX], m + over); }
+    if (over > 0u) {
+        atomicAdd(&ctrl[C_NBR_OVER], 1u);
+        atomicMin(&ctrl[C_NBR_ID], bi.id);
+    }
+}
+
+//! kernel rebuild_done uses ctrl
+// Ends a rebuild (one thread): clears the request and counts it.
+@compute @workgroup_size(1)
+fn main() {
+    if (atomicLoad(&ctrl[C_REBUILD]) != 0u) {
+        atomicStore(&ctrl[C_REBUILD], 0u);
+        atomicAdd(&ctrl[C_REBUILDS], 1u);
+    }
+}
+
+//! kernel forces uses params ctrl body frc trq nbr nbrn skey shist laws walls
+// Forces and torques on every free body, gathered over its own list in list order (one
+// thread per body, no float atomics: each pair is evaluated once from each side, and the
+// sum has a fixed order, so a run is the same run to run). The contact history lives in
+// SLOTS slots per body keyed by the partner's stable id (walls: WALL_KEY + wall index); a
+// slot whose contact ended is freed; a new contact takes a free slot, and a body that runs
+// out of slots is counted and reported.
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x + gid.y * params.row;
+    if (i >= params.n) { return; }
+    let bi = body_get(i);
+    if (bi.fixed != 0u) {
+        frc_set(i, vec4<f32>(0.0));
+        trq_set(i, vec4<f32>(0.0));
+        return;
+    }
+    let dt = params.dt;
+    let t = params.t0 + f32(atomicLoad(&ctrl[C_STEP])) * dt;
+    var keys: array<u32, SLOTS>;
+    for (var k = 0u; k < SLOTS; k++) { keys[k] = skey_get(i, k); }
+    var touched = 0u;
+    var pend_key: array<u32, PENDING>;
+    var pend: array<Hist, PENDING>;
+    var np = 0u;
+    var lost = 0u;
+    var worst = 0.0;
+    var force = bi.m * params.g;
+    var torque = vec3<f32>(0.0);
+    let nn = nbrn_get(i);
+    for (var k = 0u; k < nn; k++) {
+        let j = nbr_get(i, k);
+        let bj = body_get(j);
+        let d = rel(params, bi.c, bi.o, bj.c, bj.o);
+        let rs = bi.r + bj.r;
+        let dist2 = dot(d, d);
+        if (dist2 >= rs * rs) { continue; }
+        let dist = sqrt(dist2);
+        let overlap = rs - dist;
+        var n = vec3<f32>(1.0, 0.0, 0.0);
+        if (dist > 0.0) { n = d * (1.0 / dist); }
+        worst = max(worst, overlap / min(bi.r, bj.r));
+        let L = laws[bi.mat * params.n_mat + bj.mat];
+        let ai = bi.r - 0.5 * overlap;
+        let aj = bj.r - 0.5 * overlap;
+        var m_eff = bi.m * bj.m / (bi.m + bj.m);
+        if (bj.fixed != 0u) { m_eff = bi.m; }
+        let v_rel = bi.v - bj.v - cross(ai * bi.w + aj * bj.w, n);
+        var i_r = 0.0;
+        if (L.rolling != 0u) { i_r = 1.0 / (roll_inv(bi) + roll_inv(bj)); }
+        let key = bj.id;
+        var h = Hist(vec3<f32>(0.0), vec3<f32>(0.0), 0.0);
+        var sk = SLOTS;
+        for (var q = 0u; q < SLOTS; q++) {
+            if (keys[q] == key) { sk = q; }
+        }
+        if (sk < SLOTS) {
+            let s = shist_get(i, sk);
+            h = Hist(s.t.xyz, vec3<f32>(s.t.w, s.r.x, s.r.y), s.r.z);
+        }
+        let o = contact(L, overlap, n, bi.r, bj.r, bi.r * bj.r / (bi.r + bj.r), m_eff, v_rel, bi.w - bj.w, i_r, &h, dt);
+        force += o.force;
+        torque += o.torque - ai * cross(n, o.ft);
+        if (sk < SLOTS) {
+            shist_set(i, sk, SlotH(vec4<f32>(h.t, h.r.x), vec4<f32>(h.r.y, h.r.z, h.tw, 0.0)));
+            touched |= 1u << sk;
+        } else if (np < PENDING) {
+            pend_key[np] = key;
+            pend[np] = h;
+            np++;
+        } else {
+            lost++;
+        }
+    }
+    for (var w = 0u; w < params.n_walls; w++) {
+        let W = walls[w];
+        if (t >= W.until) { continue; }
+        let x = vec3<f32>(bi.c - W.mc) * params.h + (bi.o - W.a) - wall_shift(W, t);
+        let hit = wall_hit(W, x);
+        let overlap = bi.r - hit.dist;
+        if (overlap <= 0.0) { continue; }
+        worst = max(worst, overlap / bi.r);
+        let L = laws[W.row + bi.mat];
+        let n = hit.n;
+        let vs = wall_shift_velocity(W, t) + cross(W.omega, hit.point - W.center);
+        let ai = bi.r - 0.5 * overlap;
+        let v_rel = bi.v - cross(ai * bi.w, n) - vs;
+        var i_r = 0.0;
+        if (L.rolling != 0u) { i_r = 1.0 / roll_inv(bi); }
+        let key = WALL_KEY + w;
+        var h = Hist(vec3<f32>(0.0), vec3<f32>(0.0), 0.0);
+        var sk = SLOTS;
+        for (var q = 0u; q < SLOTS; q++) {
+            if (keys[q] == key) { sk = q; }
+        }
+        if (sk < SLOTS) {
+            let s = shist_get(i, sk);
+            h = Hist(s.t.xyz, vec3<f32>(s.t.w, s.r.x, s.r.y), s.r.z);
+        }
+        let o = contact(L, overlap, n, bi.r, -1.0, bi.r, bi.m, v_rel, bi.w - W.omega, i_r, &h, dt);
+        force += o.force;
+        torque += o.torque - ai * cross(n, o.ft);
+        if (sk < SLOTS) {
+            shist_set(i, sk, SlotH(vec4<f32>(h.t, h.r.x), vec4<f32>(h.r.y, h.r.z, h.tw, 0.0)));
+            touched |= 1u << sk;
+        } else if (np < PENDING) {
+            pend_key[np] = key;
+            pend[np] = h;
+            np++;
+        } else {
+            lost++;
+        }
+    }
+    // Contacts that ended free their slot; new ones take free slots.
+    var used = 0u;
+    for (var q = 0u; q < SLOTS; q++) {
+        if (keys[q] != EMPTY && (touched & (1u << q)) == 0u) {
+            keys[q] = EMPTY;
+            skey_set(i, q, EMPTY);
+        }
+    }
+    var p = 0u;
+    for (var q = 0u; q < SLOTS && p < np; q++) {
+        if (keys[q] == EMPTY) {
+            let h = pend[p];
+            keys[q] = pend_key[p];
+            skey_set(i, q, pend_key[p]);
+            shist_set(i, q, SlotH(vec4<f32>(h.t, h.r.x), vec4<f32>(h.r.y, h.r.z, h.tw, 0.0)));
+            p++;
+        }
+    }
+    lost += np - p;
+    for (var q = 0u; q < SLOTS; q++) {
+        if (keys[q] != EMPTY) { used++; }
+    }
+    if (used + lost > atomicLoad(&ctrl[C_SLOT_MAX])) { atomicMax(&ctrl[C_SLOT_MAX], used + lost); }
+    if (lost > 0u) {
+        atomicAdd(&ctrl[C_SLOT_OVER], 1u);
+        atomicMin(&ctrl[C_SLOT_ID], bi.id);
+    }
+    if (worst > params.max_overlap) {
+        atomicAdd(&ctrl[C_DEEP], 1u);
+        atomicMin(&ctrl[C_DEEP_ID], bi.id);
+    }
+    frc_set(i, vec4<f32>(force, 0.0));
+    trq_set(i, vec4<f32>(torque, 0.0));
+}

@@ -1,0 +1,888 @@
+//! The device state and the step: buffers, pipelines, upload and download.
+
+use std::collections::HashMap;
+
+use bytemuck::{Pod, Zeroable};
+use glam::DVec3;
+use talus::backend::{DeviceSetup, DeviceState};
+use talus::checkpoint::SavedParticle;
+use talus::contact::{CohesionModel, Damping, History, NormalModel, PairProps, RollingModel, TangentialModel};
+use talus::{Simulation, WallShape};
+use wgpu::util::DeviceExt;
+
+use crate::layout::{self, Binding, Shape, GROUPS_X, SCAN_BLOCK, WG, WG_SCAN};
+use crate::{Gpu, GpuError, GpuOptions};
+
+/// Slot key of wall w: `WALL_KEY + w`.
+pub(crate) const WALL_KEY: u32 = 0xffff_ff00;
+const EMPTY: u32 = u32::MAX;
+
+// Control words (the C_* constants of common.wgsl).
+const C_REBUILD: usize = 0;
+const C_STEP: usize = 1;
+const C_REBUILDS: usize = 2;
+const C_NBR_OVER: usize = 3;
+const C_NBR_ID: usize = 4;
+const C_SLOT_OVER: usize = 5;
+const C_SLOT_ID: usize = 6;
+const C_BAD: usize = 7;
+const C_BAD_ID: usize = 8;
+const C_DEEP: usize = 9;
+const C_DEEP_ID: usize = 10;
+const C_NBR_MAX: usize = 11;
+const C_SLOT_MAX: usize = 12;
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
+struct Params {
+    n: u32,
+    n_cells: u32,
+    n_walls: u32,
+    n_mat: u32,
+    dims: [i32; 3],
+    per_mask: u32,
+    h: [f32; 3],
+    dt: f32,
+    g: [f32; 3],
+    half_skin2: f32,
+    cut_extra: f32,
+    t0: f32,
+    max_overlap: f32,
+    row: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
+struct Body {
+    o: [f32; 3],
+    r: f32,
+    c: [i32; 3],
+    mat: u32,
+    v: [f32; 3],
+    m: f32,
+    w: [f32; 3],
+    inv_i: f32,
+    inv_m: f32,
+    fixed: u32,
+    id: u32,
+    pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
+struct Law {
+    normal: u32,
+    n_damp: u32,
+    tang: u32,
+    t_damp: u32,
+    kn: f32,
+    gn: f32,
+    kt: f32,
+    gt: f32,
+    e_star: f32,
+    g_star: f32,
+    beta: f32,
+    mu: f32,
+    mu_r: f32,
+    rolling: u32,
+    eta_r: f32,
+    twisting: u32,
+    sjkr: f32,
+    clip: u32,
+    pad0: u32,
+    pad1: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
+struct WallG {
+    kind: u32,
+    inside: u32,
+    until: f32,
+    row: u32,
+    mc: [i32; 3],
+    pad0: u32,
+    a: [f32; 3],
+    pad1: u32,
+    nrm: [f32; 3],
+    pad2: u32,
+    r0: f32,
+    h0: f32,
+    r1: f32,
+    h1: f32,
+    vel: [f32; 3],
+    amp: f32,
+    dir: [f32; 3],
+    omega_t: f32,
+    omega: [f32; 3],
+    pad3: u32,
+    center: [f32; 3],
+    pad4: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
+struct ScanP {
+    m: u32,
+    blocks: u32,
+    groups_x: u32,
+    pad: u32,
+}
+
+/// The cell grid: cell (i, j, k) covers origin + (i, j, k) ⊙ h … + h.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grid {
+    /// Lower corner (m).
+    pub origin: DVec3,
+    /// Cell edge along each axis (m).
+    pub h: DVec3,
+    /// Cells along each axis.
+    pub dims: [i32; 3],
+}
+
+impl Grid {
+    fn cells(&self) -> u64 {
+        self.dims.iter().map(|d| *d as u64).product()
+    }
+
+    /// Cell and offset of a position.
+    fn split(&self, x: DVec3) -> ([i32; 3], [f32; 3]) {
+        let r = x - self.origin;
+        let mut c = [0i32; 3];
+        let mut o = [0f32; 3];
+        for k in 0..3 {
+            let ck = (r[k] / self.h[k]).floor();
+            c[k] = ck.clamp(-1e9, 1e9) as i32;
+            o[k] = (r[k] - c[k] as f64 * self.h[k]) as f32;
+        }
+        (c, o)
+    }
+
+    fn join(&self, c: [i32; 3], o: [f32; 3]) -> DVec3 {
+        let mut x = self.origin;
+        for k in 0..3 {
+            x[k] += c[k] as f64 * self.h[k] + o[k] as f64;
+        }
+        x
+    }
+}
+
+/// The grid for a setup: the domain (or the particles' and pours' bounding box, widened),
+/// cells at least the largest interaction cut-off, periodic axes divided exactly.
+fn grid_for(setup: &DeviceSetup, sim: &Simulation) -> Grid {
+    let cut = 2.0 * setup.max_radius + setup.skin + setup.range;
+    let (lo, hi) = match setup.domain {
+        Some(d) => (d.min, d.max),
+        None => {
+            let mut lo = DVec3::splat(f64::INFINITY);
+            let mut hi = DVec3::splat(f64::NEG_INFINITY);
+            for x in sim.particles().positions() {
+                lo = lo.min(*x);
+                hi = hi.max(*x);
+            }
+            for p in sim.pours() {
+                lo = lo.min(p.region.min);
+                hi = hi.max(p.region.max);
+            }
+            if !lo.is_finite() {
+                (DVec3::ZERO, DVec3::splat(cut))
+            } else {
+                (lo - DVec3::splat(2.0 * cut), hi + DVec3::splat(2.0 * cut))
+            }
+        }
+    };
+    let len = (hi - lo).max(DVec3::splat(cut));
+    // Not more cells than about four per particle (or 10⁵): an empty grid costs memory and
+    // a prefix sum at every build.
+    let n = sim.particles().len().max(1) as f64;
+    let mut c = cut;
+    let cap = (4.0 * n).max(1e5);
+    while (len.x / c).floor().max(1.0) * (len.y / c).floor().max(1.0) * (len.z / c).floor().max(1.0) > cap {
+        c *= 1.25;
+    }
+    let mut dims = [1i32; 3];
+    let mut h = DVec3::ZERO;
+    for k in 0..3 {
+        dims[k] = ((len[k] / c).floor() as i32).max(1);
+        h[k] = len[k] / dims[k] as f64;
+    }
+    Grid { origin: lo, h, dims }
+}
+
+fn law(p: &PairProps, what: &str) -> Result<Law, GpuError> {
+    let damp = |d: Damping| match d {
+        Damping::None => (0u32, 0.0f32),
+        Damping::Restitution => (1, 0.0),
+        Damping::PerMass(g) => (2, g as f32),
+    };
+    let l = &p.law;
+    let mut out = Law {
+        e_star: p.e_star as f32,
+        g_star: p.g_star as f32,
+        beta: p.damping_ratio as f32,
+        mu: p.friction as f32,
+        mu_r: p.rolling_friction as f32,
+        twisting: l.twisting as u32,
+        clip: l.clip_attractive as u32,
+        ..Default::default()
+    };
+    match l.normal {
+        NormalModel::Linear { stiffness, damping } => {
+            out.normal = 0;
+            out.kn = stiffness as f32;
+            (out.n_damp, out.gn) = damp(damping);
+        }
+        NormalModel::Hertz { damping } => {
+            out.normal = 1;
+            (out.n_damp, out.gn) = damp(damping);
+        }
+    }
+    match l.tangential {
+        TangentialModel::Frictionless => out.tang = 0,
+        TangentialModel::Linear { stiffness, damping } => {
+            out.tang = 1;
+            out.kt = stiffness as f32;
+            (out.t_damp, out.gt) = damp(damping);
+        }
+        TangentialModel::Mindlin { damping } => {
+            out.tang = 2;
+            (out.t_damp, out.gt) = damp(damping);
+        }
+    }
+    match l.rolling {
+        RollingModel::None => out.rolling = 0,
+        RollingModel::ConstantTorque => out.rolling = 1,
+        RollingModel::Epsd { damping_ratio } => {
+            out.rolling = 2;
+            out.eta_r = damping_ratio as f32;
+        }
+    }
+    match l.cohesion {
+        CohesionModel::None => {}
+        CohesionModel::Sjkr { energy_density } => out.sjkr = energy_density as f32,
+        CohesionModel::Jkr { .. } => return Err(GpuError::Unsupported(format!("JKR cohesion ({what})"))),
+        CohesionModel::Dmt { .. } => return Err(GpuError::Unsupported(format!("DMT cohesion ({what})"))),
+        CohesionModel::Capillary { .. } => {
+            return Err(GpuError::Unsupported(format!("liquid bridges ({what})")))
+        }
+    }
+    Ok(out)
+}
+
+fn f3(v: DVec3) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuError> {
+    let what = |s: &str| GpuError::Unsupported(format!("{s} (wall {k})"));
+    let m = &w.motion;
+    let (kind, reference, nrm, dims, inside) = match &w.shape {
+        WallShape::Plane { point, normal } => (0u32, *point, *normal, [0.0; 4], false),
+        WallShape::Revolution { base, axis, r0, h0, r1, h1, inside } => (1, *base, *axis, [*r0, *h0, *r1, *h1], *inside),
+        WallShape::Rect { .. } => return Err(what("rectangular walls")),
+        WallShape::Mesh(_) => return Err(what("triangle-mesh walls")),
+    };
+    if m.angular_velocity != DVec3::ZERO {
+        // Only a rotation that leaves the shape in place: about the plane's normal, or about
+        // the axis of a surface of revolution through that axis.
+        let w_dir = m.angular_velocity.normalize();
+        let on_axis = w_dir.cross(nrm).length() < 1e-9 && (kind == 0 || (m.center - reference).cross(nrm).length() < 1e-9);
+        if !on_axis {
+            return Err(what("a wall rotating about anything but its own normal or axis"));
+        }
+    }
+    // The reference point in grid terms: cell mc and offset a, so that a particle's position
+    // relative to it is (c − mc) h + (o − a) without large f32 numbers.
+    let (mc, a) = grid.split(reference);
+    let big = |x: f64| if x.is_finite() { x as f32 } else { x.signum() as f32 * f32::MAX };
+    Ok(WallG {
+        kind,
+        inside: inside as u32,
+        until: w.until.map_or(f32::MAX, |u| u as f32),
+        row,
+        mc,
+        a,
+        nrm: f3(nrm),
+        r0: dims[0] as f32,
+        h0: big(dims[1]),
+        r1: dims[2] as f32,
+        h1: big(dims[3]),
+        vel: f3(m.velocity),
+        amp: m.amplitude as f32,
+        dir: f3(m.direction),
+        omega_t: (2.0 * std::f64::consts::PI * m.frequency) as f32,
+        omega: f3(m.angular_velocity),
+        center: f3(m.center - reference),
+        ..Default::default()
+    })
+}
+
+struct Level {
+    groups: (u32, u32),
+    uniform: wgpu::Buffer,
+    /// Block totals of this level (the next level's input).
+    sums: wgpu::Buffer,
+    /// This level's scanned output (levels ≥ 1; level 0 writes `gstart`).
+    dst: Option<wgpu::Buffer>,
+}
+
+/// A simulation state on the device, and the step.
+pub struct GpuSim {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    shape: Shape,
+    grid: Grid,
+    n: u32,
+    params: Params,
+    split: HashMap<&'static str, Vec<wgpu::Buffer>>,
+    whole: HashMap<&'static str, wgpu::Buffer>,
+    levels: Vec<Level>,
+    passes: Vec<(wgpu::ComputePipeline, wgpu::BindGroup, (u32, u32))>,
+    names: Vec<String>,
+    ids: Vec<u64>,
+    host: Vec<SavedParticle>,
+    steps_per_submit: u32,
+    dt: f64,
+}
+
+fn groups(count: u64, wg: u32) -> (u32, u32) {
+    let g = count.div_ceil(wg as u64).max(1);
+    if g <= GROUPS_X as u64 {
+        (g as u32, 1)
+    } else {
+        (GROUPS_X, g.div_ceil(GROUPS_X as u64) as u32)
+    }
+}
+
+impl GpuSim {
+    /// Uploads the state of `sim` (set up first) to the device.
+    pub fn new(gpu: &Gpu, sim: &mut Simulation, opts: &GpuOptions) -> Result<GpuSim, GpuError> {
+        if opts.slots == 0 || opts.slots > 32 {
+            return Err(GpuError::Unsupported(format!("{} history slots (1 to 32)", opts.slots)));
+        }
+        let setup = sim.device_setup()?;
+        let state = sim.device_state()?;
+        let grid = grid_for(&setup, sim);
+        let nm = setup.materials;
+        let mut laws = Vec::with_capacity(setup.particle_pairs.len() + setup.wall_pairs.len());
+        for (k, p) in setup.particle_pairs.iter().enumerate() {
+            laws.push(law(p, &format!("material pair {}-{}", k / nm, k % nm))?);
+        }
+        for (k, p) in setup.wall_pairs.iter().enumerate() {
+            laws.push(law(p, &format!("wall {} against material {}", k / nm, k % nm))?);
+        }
+        let walls: Vec<WallG> = setup
+            .walls
+            .iter()
+            .enumerate()
+            .map(|(k, w)| wall(w, k, (nm * nm + k * nm) as u32, &grid))
+            .collect::<Result<_, _>>()?;
+        if walls.len() > 255 {
+            return Err(GpuError::Unsupported("more than 255 walls".into()));
+        }
+        let n = state.particles.len();
+        if state.particles.iter().any(|p| p.id >= WALL_KEY as u64) {
+            return Err(GpuError::Unsupported(format!("particle ids of {WALL_KEY} and above")));
+        }
+        let max_binding = opts.max_binding.unwrap_or(gpu.limits.max_storage_buffer_binding_size).min(gpu.limits.max_buffer_size);
+        let ppp = layout::particles_per_piece(max_binding, opts.slots, opts.max_neighbors);
+        let pieces = (n as u64).div_ceil(ppp as u64).max(1) as u32;
+        let max_bindings = gpu.limits.max_storage_buffers_per_shader_stage;
+        // The force kernel binds six split arrays and four whole buffers.
+        if 6 * pieces + 4 > max_bindings {
+            let need = crate::device_memory(n as u64, grid.cells(), opts) >> 20;
+            return Err(GpuError::TooLarge { need, have: (max_bindings.saturating_sub(4) / 6) as u64 * max_binding >> 20 });
+        }
+        let shape = Shape { slots: opts.slots, max_nbr: opts.max_neighbors, ppp, pieces };
+
+        // Bodies and histories.
+        let by_body = crate::histories_by_body(&state);
+        let mut bodies = Vec::with_capacity(n);
+        let mut frc = Vec::with_capacity(n);
+        let mut trq = Vec::with_capacity(n);
+        let mut skey = vec![EMPTY; n * opts.slots as usize];
+        let mut shist = vec![[0f32; 8]; n * opts.slots as usize];
+        let per = setup.periodic;
+        for (i, p) in state.particles.iter().enumerate() {
+            let mut x = p.x;
+            if let Some(d) = setup.domain {
+                for k in 0..3 {
+                    if per[k] {
+                        let l = d.max[k] - d.min[k];
+                        x[k] = d.min[k] + (x[k] - d.min[k]).rem_euclid(l);
+                    }
+                }
+            }
+            let (c, o) = grid.split(x);
+            let m = sim.particles().masses()[i];
+            let inertia = talus::particles::SPHERE_INERTIA_FACTOR * m * p.r * p.r;
+            bodies.push(Body {
+                o,
+                r: p.r as f32,
+                c,
+                mat: p.material,
+                v: f3(p.v),
+                m: m as f32,
+                w: f3(p.w),
+                inv_i: (1.0 / inertia) as f32,
+                inv_m: if p.fixed { 0.0 } else { (1.0 / m) as f32 },
+                fixed: p.fixed as u32,
+                id: p.id as u32,
+                pad: 0,
+            });
+            frc.push([p.f.x as f32, p.f.y as f32, p.f.z as f32, 0.0]);
+            trq.push([p.t.x as f32, p.t.y as f32, p.t.z as f32, 0.0]);
+            if let Some(list) = by_body.get(&p.id) {
+                if list.len() > opts.slots as usize {
+                    return Err(GpuError::SlotOverflow { id: p.id, slots: opts.slots });
+                }
+                for (k, (key, h)) in list.iter().enumerate() {
+                    let s = i * opts.slots as usize + k;
+                    skey[s] = *key;
+                    let (t, r) = (h.tangential, h.rolling);
+                    shist[s] = [t.x as f32, t.y as f32, t.z as f32, r.x as f32, r.y as f32, r.z as f32, h.twist as f32, 0.0];
+                }
+            }
+        }
+
+        let device = gpu.device.clone();
+        let queue = gpu.queue.clone();
+        let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
+        let mut split = HashMap::new();
+        for a in &layout::SPLIT {
+            let stride = layout::stride(a.name, opts.slots, opts.max_neighbors) as u64;
+            let bytes: Option<&[u8]> = match a.name {
+                "body" => Some(bytemuck::cast_slice(&bodies)),
+                "frc" => Some(bytemuck::cast_slice(&frc)),
+                "trq" => Some(bytemuck::cast_slice(&trq)),
+                "skey" => Some(bytemuck::cast_slice(&skey)),
+                "shist" => Some(bytemuck::cast_slice(&shist)),
+                _ => None,
+            };
+            let mut pieces_v = Vec::new();
+            for k in 0..pieces as u64 {
+                let first = k * ppp as u64;
+                let count = (n as u64).saturating_sub(first).min(ppp as u64).max(1);
+                let size = count * stride * a.elem;
+                let buf = device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(a.name),
+                    size,
+                    usage,
+                    mapped_at_creation: false,
+                });
+                if let Some(b) = bytes {
+                    let from = (first * stride * a.elem) as usize;
+                    let to = (from + size as usize).min(b.len());
+                    if from < to {
+                        queue.write_buffer(&buf, 0, &b[from..to]);
+                    }
+                }
+                if a.name == "skey" && bytes.is_none() {
+                    unreachable!()
+                }
+                pieces_v.push(buf);
+            }
+            split.insert(a.name, pieces_v);
+        }
+
+        let cells = grid.cells();
+        if cells > u32::MAX as u64 / 2 {
+            return Err(GpuError::Unsupported(format!("a grid of {cells} cells")));
+        }
+        let mask = (per[0] as u32) | (per[1] as u32) << 1 | (per[2] as u32) << 2;
+        let params = Params {
+            n: n as u32,
+            n_cells: cells as u32,
+            n_walls: walls.len() as u32,
+            n_mat: nm as u32,
+            dims: grid.dims,
+            per_mask: mask,
+            h: f3(grid.h),
+            dt: setup.dt as f32,
+            g: f3(setup.gravity),
+            half_skin2: (0.25 * setup.skin * setup.skin) as f32,
+            cut_extra: (setup.skin + setup.range) as f32,
+            t0: sim.time() as f32,
+            max_overlap: setup.max_overlap_fraction.min(f32::MAX as f64) as f32,
+            row: GROUPS_X * WG,
+        };
+        let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+        };
+        let mut whole = HashMap::new();
+        whole.insert("params", init("params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST));
+        let mut ctrl = [0u32; 16];
+        ctrl[C_REBUILD] = 1;
+        for k in [C_NBR_ID, C_SLOT_ID, C_BAD_ID, C_DEEP_ID] {
+            ctrl[k] = u32::MAX;
+        }
+        whole.insert("ctrl", init("ctrl", bytemuck::cast_slice(&ctrl), usage));
+        whole.insert("laws", init("laws", bytemuck::cast_slice(&laws), wgpu::BufferUsages::STORAGE));
+        let walls_b = if walls.is_empty() { vec![WallG::default()] } else { walls };
+        whole.insert("walls", init("walls", bytemuck::cast_slice(&walls_b), wgpu::BufferUsages::STORAGE));
+        let cell_buf = |label| {
+            device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: cells * 4, usage, mapped_at_creation: false })
+        };
+        whole.insert("gcount", cell_buf("gcount"));
+        whole.insert("gstart", cell_buf("gstart"));
+
+        // Prefix-sum levels until one block holds everything.
+        let mut levels = Vec::new();
+        let mut m = cells;
+        loop {
+            let blocks = m.div_ceil(SCAN_BLOCK as u64).max(1);
+            let g = groups(blocks * WG_SCAN as u64, WG_SCAN);
+            let sp = ScanP { m: m as u32, blocks: blocks as u32, groups_x: g.0, pad: 0 };
+            let uniform = init("scan", bytemuck::bytes_of(&sp), wgpu::BufferUsages::UNIFORM);
+            let sums = device.create_buffer(&wgpu::BufferDescriptor { label: Some("sums"), size: blocks * 4, usage, mapped_at_creation: false });
+            let dst = (!levels.is_empty()).then(|| {
+                device.create_buffer(&wgpu::BufferDescriptor { label: Some("scanned"), size: m * 4, usage, mapped_at_creation: false })
+            });
+            levels.push(Level { groups: g, uniform, sums, dst });
+            if blocks == 1 {
+                break;
+            }
+            m = blocks;
+        }
+
+        let mut sim_gpu = GpuSim {
+            device,
+            queue,
+            shape,
+            grid,
+            n: n as u32,
+            params,
+            split,
+            whole,
+            levels,
+            passes: Vec::new(),
+            names: Vec::new(),
+            ids: state.particles.iter().map(|p| p.id).collect(),
+            host: state.particles,
+            steps_per_submit: opts.steps_per_submit.max(1),
+            dt: setup.dt,
+        };
+        sim_gpu.build_passes()?;
+        Ok(sim_gpu)
+    }
+
+    fn build_passes(&mut self) -> Result<(), GpuError> {
+        let kernels: HashMap<&str, layout::Kernel> = layout::kernels(&self.shape).into_iter().map(|k| (k.name, k)).collect();
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let mut pipelines = HashMap::new();
+        for (name, k) in &kernels {
+            let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(name),
+                source: wgpu::ShaderSource::Wgsl(k.source.as_str().into()),
+            });
+            let p = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(name),
+                layout: None,
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            pipelines.insert(*name, p);
+        }
+        let n = self.n as u64;
+        let cells = self.params.n_cells as u64;
+        let one = (1, 1);
+        let per_particle = groups(n, WG);
+        let per_cell = groups(cells, WG);
+        let mut passes = Vec::new();
+        let mut names = Vec::new();
+        let mut add = |this: &GpuSim, name: &str, extra: &[(&str, &wgpu::Buffer)], g: (u32, u32)| {
+            let k = &kernels[name];
+            let p = &pipelines[name];
+            let entries: Vec<wgpu::BindGroupEntry> = k
+                .bindings
+                .iter()
+                .enumerate()
+                .map(|(b, binding)| {
+                    let buf = match binding {
+                        Binding::Piece(a, piece) => &this.split[a][*piece as usize],
+                        Binding::Whole(w) => match extra.iter().find(|(e, _)| e == w) {
+                            Some((_, b)) => *b,
+                            None => &this.whole[w],
+                        },
+                    };
+                    wgpu::BindGroupEntry { binding: b as u32, resource: buf.as_entire_binding() }
+                })
+                .collect();
+            let bg = this.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(name),
+                layout: &p.get_bind_group_layout(0),
+                entries: &entries,
+            });
+            passes.push((p.clone(), bg, g));
+            names.push(name.to_string());
+        };
+        add(self, "clock", &[], one);
+        add(self, "first_half", &[], per_particle);
+        add(self, "grid_clear", &[], per_cell);
+        add(self, "grid_count", &[], per_particle);
+        for (l, level) in self.levels.iter().enumerate() {
+            let src = if l == 0 { &self.whole["gcount"] } else { &self.levels[l - 1].sums };
+            let dst = level.dst.as_ref().unwrap_or(&self.whole["gstart"]);
+            add(self, "scan_block", &[("scan", &level.uniform), ("src", src), ("dst", dst), ("sums", &level.sums)], level.groups);
+        }
+        for l in (0..self.levels.len().saturating_sub(1)).rev() {
+            let level = &self.levels[l];
+            let dst = level.dst.as_ref().unwrap_or(&self.whole["gstart"]);
+            let scanned = self.levels[l + 1].dst.as_ref().expect("upper levels have outputs");
+            add(self, "scan_add", &[("scan", &level.uniform), ("dst", dst), ("sums", scanned)], level.groups);
+        }
+        add(self, "grid_scatter", &[], per_particle);
+        add(self, "build_nbrs", &[], per_particle);
+        add(self, "rebuild_done", &[], one);
+        add(self, "forces", &[], per_particle);
+        add(self, "second_half", &[], per_particle);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device(e.to_string()));
+        }
+        self.passes = passes;
+        self.names = names;
+        Ok(())
+    }
+
+    /// Particles on the device.
+    pub fn len(&self) -> usize {
+        self.n as usize
+    }
+
+    /// True without particles.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// The cell grid.
+    pub fn grid(&self) -> Grid {
+        self.grid
+    }
+
+    /// Pieces each per-particle array is split into.
+    pub fn pieces(&self) -> u32 {
+        self.shape.pieces
+    }
+
+    /// Advances `steps` steps on the device; `host_step` is the host's step count before
+    /// them (for the error messages). Checks the error flags after every submission.
+    pub fn run(&mut self, steps: u64, host_step: u64) -> Result<(), GpuError> {
+        let mut done = 0;
+        while done < steps {
+            let k = (steps - done).min(self.steps_per_submit as u64);
+            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("step"), timestamp_writes: None });
+                for _ in 0..k {
+                    for (p, bg, g) in &self.passes {
+                        pass.set_pipeline(p);
+                        pass.set_bind_group(0, bg, &[]);
+                        pass.dispatch_workgroups(g.0, g.1, 1);
+                    }
+                }
+            }
+            self.queue.submit([enc.finish()]);
+            done += k;
+            let ctrl = self.ctrl()?;
+            self.check(&ctrl, host_step + done)?;
+        }
+        Ok(())
+    }
+
+    /// Runs each kernel `reps` times on its own and returns the mean seconds per kernel
+    /// launch (a coarse per-kernel profile for `talus bench`; the state advances).
+    pub fn profile(&mut self, reps: u32) -> Result<Vec<(String, f64)>, GpuError> {
+        let mut out: Vec<(String, f64)> = Vec::new();
+        for (idx, (p, bg, g)) in self.passes.iter().enumerate() {
+            let _ = idx;
+            let t0 = std::time::Instant::now();
+            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
+                for _ in 0..reps {
+                    pass.set_pipeline(p);
+                    pass.set_bind_group(0, bg, &[]);
+                    pass.dispatch_workgroups(g.0, g.1, 1);
+                }
+            }
+            self.queue.submit([enc.finish()]);
+            self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Device(e.to_string()))?;
+            let name = self.names[idx].clone();
+            out.push((name, t0.elapsed().as_secs_f64() / reps as f64));
+        }
+        Ok(out)
+    }
+
+    fn read(&self, buf: &wgpu::Buffer) -> Result<Vec<u8>, GpuError> {
+        let size = buf.size();
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read") });
+        enc.copy_buffer_to_buffer(buf, 0, &staging, 0, size);
+        self.queue.submit([enc.finish()]);
+        let slice = staging.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Device(e.to_string()))?;
+        rx.recv().map_err(|e| GpuError::Device(e.to_string()))?.map_err(|e| GpuError::Device(e.to_string()))?;
+        let data = slice.get_mapped_range().map_err(|e| GpuError::Device(e.to_string()))?.to_vec();
+        staging.unmap();
+        Ok(data)
+    }
+
+    fn read_split<T: Pod>(&self, name: &str) -> Result<Vec<T>, GpuError> {
+        let mut out = Vec::new();
+        for b in &self.split[name] {
+            out.extend_from_slice(bytemuck::cast_slice::<u8, T>(&self.read(b)?));
+        }
+        Ok(out)
+    }
+
+    fn ctrl(&self) -> Result<[u32; 16], GpuError> {
+        let b = self.read(&self.whole["ctrl"])?;
+        let mut c = [0u32; 16];
+        c.copy_from_slice(bytemuck::cast_slice(&b));
+        Ok(c)
+    }
+
+    fn check(&self, c: &[u32; 16], step: u64) -> Result<(), GpuError> {
+        if c[C_BAD] > 0 {
+            let reason = "position or velocity is not finite".into();
+            return Err(GpuError::BlowUp { step, id: c[C_BAD_ID] as u64, reason });
+        }
+        if c[C_DEEP] > 0 {
+            let reason = format!("an overlap above {} of its radius", self.params.max_overlap);
+            return Err(GpuError::BlowUp { step, id: c[C_DEEP_ID] as u64, reason });
+        }
+        if c[C_NBR_OVER] > 0 {
+            return Err(GpuError::NeighborOverflow { id: c[C_NBR_ID] as u64, max: self.shape.max_nbr });
+        }
+        if c[C_SLOT_OVER] > 0 {
+            return Err(GpuError::SlotOverflow { id: c[C_SLOT_ID] as u64, slots: self.shape.slots });
+        }
+        Ok(())
+    }
+
+    /// Neighbour builds since the last reset, the most neighbours and the most slots one
+    /// body had.
+    pub fn counters(&self) -> (u64, u32, u32) {
+        match self.ctrl() {
+            Ok(c) => (c[C_REBUILDS] as u64, c[C_NBR_MAX], c[C_SLOT_MAX]),
+            Err(_) => (0, 0, 0),
+        }
+    }
+
+    /// After the host took the state without changing it: the device's clock restarts at
+    /// the host's time and step.
+    pub fn reset_counters(&mut self, sim: &Simulation) {
+        self.params.t0 = sim.time() as f32;
+        self.queue.write_buffer(&self.whole["params"], 0, bytemuck::bytes_of(&self.params));
+        let c = match self.ctrl() {
+            Ok(c) => c,
+            Err(_) => return,
+        };
+        let mut fresh = [0u32; 16];
+        fresh[C_REBUILD] = c[C_REBUILD];
+        for k in [C_NBR_ID, C_SLOT_ID, C_BAD_ID, C_DEEP_ID] {
+            fresh[k] = u32::MAX;
+        }
+        fresh[C_STEP] = 0;
+        self.queue.write_buffer(&self.whole["ctrl"], 0, bytemuck::cast_slice(&fresh));
+    }
+
+    /// The state on the device, in the host's terms (f64, histories keyed by ids). The
+    /// orientation is the host's (the device does not track it: spheres need it only for
+    /// output).
+    pub fn download(&self, sim: &Simulation) -> Result<DeviceState, GpuError> {
+        let _ = sim;
+        let n = self.n as usize;
+        let bodies: Vec<Body> = self.read_split("body")?;
+        let frc: Vec<[f32; 4]> = self.read_split("frc")?;
+        let trq: Vec<[f32; 4]> = self.read_split("trq")?;
+        let skey: Vec<u32> = self.read_split("skey")?;
+        let shist: Vec<[f32; 8]> = self.read_split("shist")?;
+        let s = self.shape.slots as usize;
+        let fixed: HashMap<u64, bool> = self.host.iter().map(|p| (p.id, p.fixed)).collect();
+        let mut out = DeviceState::default();
+        for i in 0..n {
+            let b = &bodies[i];
+            let h = &self.host[i];
+            let v3 = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
+            out.particles.push(SavedParticle {
+                id: self.ids[i],
+                x: self.grid.join(b.c, b.o),
+                v: v3(b.v),
+                w: v3(b.w),
+                q: h.q,
+                f: v3([frc[i][0], frc[i][1], frc[i][2]]),
+                t: v3([trq[i][0], trq[i][1], trq[i][2]]),
+                r: h.r,
+                material: h.material,
+                fixed: h.fixed,
+            });
+            for k in 0..s {
+                let key = skey[i * s + k];
+                if key == EMPTY {
+                    continue;
+                }
+                let a = shist[i * s + k];
+                let hist = History {
+                    tangential: DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64),
+                    rolling: DVec3::new(a[3] as f64, a[4] as f64, a[5] as f64),
+                    twist: a[6] as f64,
+                    bonded: false,
+                };
+                let id = self.ids[i];
+                if key >= WALL_KEY {
+                    out.wall_hist.push(((id, key - WALL_KEY), hist));
+                } else {
+                    let other = key as u64;
+                    // Each pair once: from the lower id, or from the higher when the lower is
+                    // frozen (a frozen body keeps no slots).
+                    if id < other {
+                        out.pair_hist.push(((id, other), hist));
+                    } else if fixed.get(&other).copied().unwrap_or(false) {
+                        out.pair_hist.push(((other, id), hist.reversed()));
+                    }
+                }
+            }
+        }
+        out.pair_hist.sort_by_key(|(k, _)| *k);
+        out.wall_hist.sort_by_key(|(k, _)| *k);
+        Ok(out)
+    }
+
+    /// Positions, velocities and angular velocities on the device (reads one array).
+    pub fn motion(&self) -> Result<Vec<(DVec3, DVec3, DVec3)>, GpuError> {
+        let bodies: Vec<Body> = self.read_split("body")?;
+        let v3 = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
+        Ok(bodies.iter().take(self.n as usize).map(|b| (self.grid.join(b.c, b.o), v3(b.v), v3(b.w))).collect())
+    }
+
+    /// Forces of the last evaluation on the device.
+    pub fn forces(&self) -> Result<Vec<DVec3>, GpuError> {
+        let f: Vec<[f32; 4]> = self.read_split("frc")?;
+        Ok(f.iter().take(self.n as usize).map(|a| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64)).collect())
+    }
+
+    /// Asks for a neighbour-list build at the next step (tests of the history carry-over).
+    pub fn request_rebuild(&mut self) -> Result<(), GpuError> {
+        let mut c = self.ctrl()?;
+        c[C_REBUILD] = 1;
+        self.queue.write_buffer(&self.whole["ctrl"], 0, bytemuck::cast_slice(&c));
+        Ok(())
+    }
+
+    /// Seconds per step of the last configuration (for reports): the time step.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+}

@@ -1,0 +1,159 @@
+//! What an accelerator backend (the GPU crate `talus-gpu`) needs from the engine: the
+//! setup it mirrors (pair tables, walls, grid parameters) and an exchange of the persistent
+//! state, so that the host [`Simulation`] stays the one place where insertion, outlets,
+//! outputs, analyses and checkpoints happen.
+//!
+//! The pattern: [`Simulation::device_setup`] once; [`Simulation::device_state`] to upload;
+//! the device advances some steps; [`Simulation::set_device_state`] with what it read back
+//! (time and step advance as in as many CPU steps); [`Simulation::host_events`] removes
+//! escaped particles and runs due pours, and says whether the particles changed, in which
+//! case the device takes the state again.
+
+use glam::DVec3;
+
+use crate::checkpoint::SavedParticle;
+use crate::contact::{History, PairProps};
+use crate::error::{Result, TalusError};
+use crate::insert::Region;
+use crate::neighbor::WallSlots;
+use crate::sim::Simulation;
+use crate::wall::Wall;
+
+/// The static description of a simulation, as a backend mirrors it.
+#[derive(Debug, Clone)]
+pub struct DeviceSetup {
+    /// Time step Δt (s).
+    pub dt: f64,
+    /// Gravity (m/s²).
+    pub gravity: DVec3,
+    /// Verlet skin (m).
+    pub skin: f64,
+    /// Largest reach of any pair beyond contact (m): 0 without long-range cohesion.
+    pub range: f64,
+    /// Largest radius present or still to pour (m).
+    pub max_radius: f64,
+    /// The domain, if any (required for periodic axes).
+    pub domain: Option<Region>,
+    /// Periodic axes.
+    pub periodic: [bool; 3],
+    /// Number of materials.
+    pub materials: usize,
+    /// `particle_pairs[a * materials + b]`: properties of materials a and b.
+    pub particle_pairs: Vec<PairProps>,
+    /// `wall_pairs[w * materials + m]`: wall w against material m.
+    pub wall_pairs: Vec<PairProps>,
+    /// The walls.
+    pub walls: Vec<Wall>,
+    /// Overlap fraction reported as a blow-up.
+    pub max_overlap_fraction: f64,
+    /// Regions that remove particles (outlets), checked by [`Simulation::host_events`].
+    pub outlets: Vec<Region>,
+    /// Times of the next pour batches still due (s), so that a backend returns to the host
+    /// in time for them.
+    pub pours_pending: bool,
+}
+
+/// The persistent state that moves between host and device.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DeviceState {
+    /// Particles, in the host's order.
+    pub particles: Vec<SavedParticle>,
+    /// Pair histories keyed by (lower id, higher id), oriented as the lower id relative to
+    /// the higher one.
+    pub pair_hist: Vec<((u64, u64), History)>,
+    /// One history per (particle id, analytic wall).
+    pub wall_hist: Vec<((u64, u32), History)>,
+}
+
+impl Simulation {
+    /// Sets up (pair table, time-step check, neighbour list, initial forces) and returns what
+    /// a backend mirrors.
+    pub fn device_setup(&mut self) -> Result<DeviceSetup> {
+        self.setup()?;
+        let nm = self.materials().len();
+        let table = self.table_ref();
+        let particle_pairs = (0..nm as u32).flat_map(|a| (0..nm as u32).map(move |b| (a, b)))
+            .map(|(a, b)| *table.particle(a, b))
+            .collect();
+        let wall_pairs =
+            (0..self.walls().len()).flat_map(|w| (0..nm as u32).map(move |m| (w, m))).map(|(w, m)| *table.wall(w, m)).collect();
+        let cfg = self.config();
+        Ok(DeviceSetup {
+            dt: cfg.dt,
+            gravity: cfg.gravity,
+            skin: self.skin(),
+            range: self.neighbor_range(),
+            max_radius: self.pours().iter().map(|p| p.sizes.max_radius()).fold(self.particles().max_radius(), f64::max),
+            domain: cfg.domain,
+            periodic: cfg.periodic,
+            materials: nm,
+            particle_pairs,
+            wall_pairs,
+            walls: self.walls().to_vec(),
+            max_overlap_fraction: cfg.max_overlap_fraction,
+            outlets: self.outlets().to_vec(),
+            pours_pending: self.pours().iter().any(|p| p.inserted < p.total()),
+        })
+    }
+
+    /// The state to upload (sets up first if particles were added).
+    pub fn device_state(&mut self) -> Result<DeviceState> {
+        self.setup()?;
+        let s = self.saved_state();
+        let wall_hist = s
+            .wall_hist
+            .into_iter()
+            .filter(|(_, slots)| slots.n > 0)
+            .map(|(k, slots)| (k, slots.hist[0]))
+            .collect();
+        Ok(DeviceState { particles: s.particles, pair_hist: s.pair_hist, wall_hist })
+    }
+
+    /// Takes the state a backend computed after advancing `steps` steps. Time and step count
+    /// advance exactly as in `steps` CPU steps; the neighbour list is rebuilt from the new
+    /// positions and the forces re-evaluated (in f64) at the next [`Simulation::setup`].
+    pub fn set_device_state(&mut self, state: DeviceState, steps: u64) -> Result<()> {
+        let mut s = self.saved_state();
+        let dt = s.dt;
+        for _ in 0..steps {
+            s.time += dt;
+        }
+        s.step += steps;
+        s.particles = state.particles;
+        s.pair_hist = state.pair_hist;
+        let walls = self.walls().to_vec();
+        s.wall_hist = state
+            .wall_hist
+            .into_iter()
+            .filter_map(|((id, w), h)| {
+                let p = s.particles.iter().find(|p| p.id == id)?;
+                let mut out = Vec::new();
+                walls.get(w as usize)?.contacts(p.x, s.time, f64::INFINITY, &[], &mut out);
+                let mut slots = WallSlots::default();
+                slots.push(out.first()?.normal, h);
+                Some(((id, w), slots))
+            })
+            .collect();
+        s.x_ref = Vec::new();
+        s.rebuilds = s.rebuilds.saturating_add(0);
+        self.apply_saved(s).map_err(|e| TalusError::Setup(format!("state from the device: {e}")))?;
+        Ok(())
+    }
+
+    /// Runs what only the host does between device steps: particles that left the domain or
+    /// entered an outlet are removed, due pours insert their batch. Returns true when the
+    /// particles changed (the device must take the state again).
+    pub fn host_events(&mut self) -> Result<bool> {
+        let before = (self.particles().len(), self.lost_particles(), self.outlet_removed().to_vec());
+        self.setup()?;
+        let n = self.particles().len();
+        self.run_due_pours()?;
+        let after = (self.particles().len(), self.lost_particles(), self.outlet_removed().to_vec());
+        Ok(after != before || self.particles().len() != n)
+    }
+
+    /// The earliest time a pour batch is due, if any is left.
+    pub fn next_pour_time(&self) -> Option<f64> {
+        self.pours().iter().filter(|p| p.inserted < p.total()).map(|p| p.next_batch).reduce(f64::min)
+    }
+}
