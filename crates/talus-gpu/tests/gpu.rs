@@ -6,7 +6,7 @@
 use glam::DVec3;
 use talus::validation::hertz_impact_theory;
 use talus::{ContactLaw, Material, ParticleSpec, SimConfig, Simulation, Wall};
-use talus_gpu::{Gpu, GpuOptions, GpuSim};
+use talus_gpu::{Gpu, GpuError, GpuOptions, GpuSim};
 
 fn gpu() -> Option<Gpu> {
     match Gpu::new() {
@@ -85,5 +85,265 @@ fn chung_ooi_hertz_impacts_match_theory_in_f32() {
         let e_star = if wall { e / (1.0 - nu * nu) } else { 0.5 * e / (1.0 - nu * nu) };
         let (tt, _, _) = hertz_impact_theory(m_eff, if wall { r } else { 0.5 * r }, e_star, v);
         assert!(rel(t, tt) < 0.01, "{name}: t_c {t} vs Hertz {tt}");
+    }
+}
+
+/// A box of 10⁴ polydisperse Hertz–Mindlin spheres on a jittered lattice, falling onto the
+/// floor and settling.
+fn settle_box(n_side: usize, layers: usize) -> Simulation {
+    let dt = 2e-5;
+    let cfg = SimConfig::new(dt).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("glass", 5e6, 0.3, 2500.0, 0.5, 0.5)).unwrap();
+    let pitch = 2.6e-3;
+    let w = n_side as f64 * pitch;
+    for (p, n) in [(DVec3::ZERO, DVec3::Z), (DVec3::ZERO, DVec3::X), (DVec3::ZERO, DVec3::Y)] {
+        sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
+    }
+    for (p, n) in [(DVec3::new(w, 0.0, 0.0), -DVec3::X), (DVec3::new(0.0, w, 0.0), -DVec3::Y)] {
+        sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
+    }
+    let mut rng = talus::insert::rng(7);
+    use rand::RngExt;
+    for k in 0..layers {
+        for j in 0..n_side {
+            for i in 0..n_side {
+                let r = rng.random_range(0.9e-3..1.2e-3);
+                let x = DVec3::new((i as f64 + 0.5) * pitch, (j as f64 + 0.5) * pitch, (k as f64 + 0.5) * pitch + 1e-3);
+                let v = DVec3::new(rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05), 0.0);
+                sim.add_particle(ParticleSpec::new(x, r, m).velocity(v)).unwrap();
+            }
+        }
+    }
+    sim
+}
+
+/// Bed height (twice the mean centre height: exact for a uniform bed) and solid fraction.
+fn bed(sim: &Simulation, area: f64) -> (f64, f64) {
+    let p = sim.particles();
+    let h = 2.0 * p.positions().iter().map(|x| x.z).sum::<f64>() / p.len() as f64;
+    let vol: f64 = p.radii().iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r).sum();
+    (h, vol / (area * h))
+}
+
+#[test]
+fn pour_and_settle_of_10k_spheres_matches_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let (n_side, layers) = (20, 25);
+    let area = (n_side as f64 * 2.6e-3).powi(2);
+    let (chunk, chunks) = (1000, 8);
+    let mut cpu = settle_box(n_side, layers);
+    let mut gsim = settle_box(n_side, layers);
+    let opts = GpuOptions::default();
+    let mut dev = None;
+    let mut stats = talus_gpu::DriveStats::default();
+    let (mut t_cpu, mut t_gpu) = (0.0, 0.0);
+    let mut ke = Vec::new();
+    for _ in 0..chunks {
+        let t0 = std::time::Instant::now();
+        cpu.run(chunk).unwrap();
+        t_cpu += t0.elapsed().as_secs_f64();
+        let t0 = std::time::Instant::now();
+        talus_gpu::drive(&g, &mut dev, &mut gsim, chunk, &opts, &mut stats).unwrap();
+        t_gpu += t0.elapsed().as_secs_f64();
+        let (a, b) = (cpu.kinetic_energy(), gsim.kinetic_energy());
+        ke.push((cpu.time(), a.0 + a.1, b.0 + b.1));
+    }
+    let (h_c, phi_c) = bed(&cpu, area);
+    let (h_g, phi_g) = bed(&gsim, area);
+    let n = cpu.particles().len() as f64 * (chunk * chunks) as f64;
+    eprintln!(
+        "settle: CPU {:.1} s ({:.2e} p-steps/s), GPU {:.1} s ({:.2e}); {} rebuilds, max {} neighbours, {} slots",
+        t_cpu,
+        n / t_cpu,
+        t_gpu,
+        n / t_gpu,
+        stats.rebuilds,
+        stats.max_neighbors,
+        stats.max_slots
+    );
+    eprintln!("bed height CPU {:.3} mm GPU {:.3} mm; solid fraction {phi_c:.4} / {phi_g:.4}", h_c * 1e3, h_g * 1e3);
+    for (t, a, b) in &ke {
+        eprintln!("t = {t:.3} s: KE CPU {a:.3e} J, GPU {b:.3e} J");
+    }
+    assert_eq!(gsim.particles().len(), cpu.particles().len());
+    assert!((h_g - h_c).abs() / h_c < 0.01, "bed height {h_g} vs CPU {h_c}");
+    assert!((phi_g - phi_c).abs() / phi_c < 0.01, "solid fraction {phi_g} vs CPU {phi_c}");
+}
+
+/// A small frictional system: a frozen rough floor of spheres and a few free spheres resting
+/// on it under gravity tilted by `tilt` (rad) along x.
+fn rough_floor(tilt: f64) -> Simulation {
+    let g = 9.81 * DVec3::new(tilt.sin(), 0.0, -tilt.cos());
+    let cfg = SimConfig::new(1e-5).gravity(g).contact_law(ContactLaw::hertz_mindlin());
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("sand", 1e7, 0.3, 2600.0, 0.5, 0.6)).unwrap();
+    let r = 1e-3;
+    for j in 0..6 {
+        for i in 0..6 {
+            let x = DVec3::new(i as f64 * 2.0 * r, j as f64 * 2.0 * r, 0.0);
+            sim.add_particle(ParticleSpec::new(x, r, m).fixed()).unwrap();
+        }
+    }
+    // Free spheres in the hollows of the floor, just touching it.
+    let z = 2.0f64.sqrt() * r * 0.9999;
+    for (i, j) in [(1, 1), (3, 1), (1, 3), (3, 3)] {
+        let x = DVec3::new((i as f64 + 0.5) * 2.0 * r, (j as f64 + 0.5) * 2.0 * r, z);
+        sim.add_particle(ParticleSpec::new(x, r, m)).unwrap();
+    }
+    sim
+}
+
+#[test]
+fn history_survives_forced_rebuilds_bit_for_bit() {
+    let Some(g) = gpu() else { return };
+    // Spheres rest in the hollows of a rough floor tilted by 15°: their contacts carry
+    // tangential load in the springs. Rebuilding the list every 5 steps must not change one
+    // bit of the trajectory (history slots are keyed by partner id and untouched by a
+    // rebuild; the list is sorted, so its order does not depend on the counting sort): a
+    // history reset or a reordered force sum at any of the 600 rebuilds would show.
+    let steps = 3000;
+    let run = |rebuild_every: u64| {
+        let mut sim = rough_floor(15f64.to_radians());
+        let mut dev = GpuSim::new(&g, &mut sim, &GpuOptions::default()).unwrap();
+        let mut done = 0;
+        while done < steps {
+            if rebuild_every > 0 {
+                dev.request_rebuild().unwrap();
+            }
+            let k = if rebuild_every > 0 { rebuild_every } else { steps };
+            dev.run(k, done).unwrap();
+            done += k;
+        }
+        let (rebuilds, _, slots) = dev.counters();
+        let hist = dev.download(&sim).unwrap().pair_hist;
+        let loaded = hist.iter().filter(|(_, h)| h.tangential.length() > 1e-9).count();
+        assert!(loaded >= 16, "{loaded} loaded tangential springs (four spheres on four floor spheres each)");
+        (dev.motion().unwrap(), rebuilds, slots)
+    };
+    let (a, ra, slots) = run(0);
+    let (b, rb, _) = run(5);
+    assert!(rb >= 500 && ra < 10, "rebuilds: {ra} without forcing, {rb} forced");
+    assert!(slots >= 4, "each free sphere rests on four floor spheres ({slots} slots used)");
+    for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(x.0.to_array().map(f64::to_bits), y.0.to_array().map(f64::to_bits), "position of {k}");
+        assert_eq!(x.1.to_array().map(f64::to_bits), y.1.to_array().map(f64::to_bits), "velocity of {k}");
+    }
+    let start = rough_floor(0.0);
+    for k in 36..40 {
+        let moved = (a[k].0 - start.particles().positions()[k]).length();
+        assert!(moved < 2e-5, "sphere {k} moved {moved} m: it should stay in its hollow");
+    }
+    // And the CPU engine agrees on the creep of the held spheres.
+    let mut cpu = rough_floor(15f64.to_radians());
+    cpu.run(steps).unwrap();
+    for k in 36..40 {
+        let (dg, dc) = (a[k].0 - start.particles().positions()[k], cpu.particles().positions()[k] - start.particles().positions()[k]);
+        assert!((dg - dc).length() < 0.05 * dc.length() + 1e-8, "sphere {k}: GPU moved {dg}, CPU {dc}");
+    }
+}
+
+#[test]
+fn slot_and_neighbour_overflow_are_reported_with_the_particle() {
+    let Some(g) = gpu() else { return };
+    // Each free sphere touches four floor spheres: two slots are too few.
+    let mut sim = rough_floor(0.0);
+    sim.run(1).unwrap();
+    let settle_opts = GpuOptions { slots: 2, ..Default::default() };
+    let err = match GpuSim::new(&g, &mut sim, &settle_opts) {
+        Ok(mut dev) => dev.run(200, 0).unwrap_err(),
+        Err(e) => e,
+    };
+    match err {
+        GpuError::SlotOverflow { id, slots } => {
+            assert_eq!(slots, 2);
+            assert!((36..40).contains(&id), "particle {id}");
+        }
+        other => panic!("expected a slot overflow, got {other}"),
+    }
+    assert!(err.to_string().contains("raise [gpu] slots"), "{err}");
+    let mut sim = rough_floor(0.0);
+    let mut dev = GpuSim::new(&g, &mut sim, &GpuOptions { max_neighbors: 2, ..Default::default() }).unwrap();
+    match dev.run(5, 0).unwrap_err() {
+        GpuError::NeighborOverflow { id, max } => assert!(max == 2 && (36..40).contains(&id), "{id}"),
+        other => panic!("expected a neighbour overflow, got {other}"),
+    }
+}
+
+#[test]
+fn arrays_split_across_bindings_give_the_same_bits_and_runs_repeat() {
+    let Some(g) = gpu() else { return };
+    let run = |max_binding: Option<u64>| {
+        let mut sim = settle_box(6, 4);
+        let opts = GpuOptions { max_binding, ..Default::default() };
+        let mut dev = GpuSim::new(&g, &mut sim, &opts).unwrap();
+        dev.run(1500, 0).unwrap();
+        (dev.pieces(), dev.motion().unwrap())
+    };
+    let (p1, a) = run(None);
+    let (p1b, a2) = run(None);
+    // 40 particles per piece: the 144 bodies need four pieces of every array.
+    let (p4, b) = run(Some(40 * 512));
+    assert_eq!((p1, p1b, p4), (1, 1, 4));
+    let bits = |m: &[(DVec3, DVec3, DVec3)]| m.iter().flat_map(|(x, v, w)| [*x, *v, *w]).flat_map(|v| v.to_array()).map(f64::to_bits).collect::<Vec<_>>();
+    assert_eq!(bits(&a), bits(&a2), "two runs of the same state differ");
+    assert_eq!(bits(&a), bits(&b), "splitting the arrays changed the trajectory");
+    assert!(a.iter().any(|m| m.1.length() > 1e-3), "the bodies should be moving");
+}
+
+#[test]
+fn a_pair_across_the_periodic_seam_collides() {
+    let Some(g) = gpu() else { return };
+    // Two spheres at either end of a periodic x axis, approaching through the seam: they
+    // must bounce (elastic, equal masses: velocities exchanged), as on the CPU.
+    let make = || {
+        let mut cfg = SimConfig::new(2e-7).contact_law(ContactLaw::hertz_mindlin());
+        cfg.domain = Some(talus::Region { min: DVec3::ZERO, max: DVec3::new(0.1, 0.02, 0.02) });
+        cfg.periodic = [true, true, true];
+        let mut sim = Simulation::new(cfg).unwrap();
+        let m = sim.add_material(Material::new("glass", 4.8e10, 0.2, 2800.0, 1.0, 0.0)).unwrap();
+        let r = 2e-3;
+        sim.add_particle(ParticleSpec::new(DVec3::new(r * 1.01, 0.01, 0.01), r, m).velocity(DVec3::new(-1.0, 0.0, 0.0))).unwrap();
+        sim.add_particle(ParticleSpec::new(DVec3::new(0.1 - r * 1.01, 0.01, 0.01), r, m).velocity(DVec3::new(0.5, 0.0, 0.0))).unwrap();
+        sim
+    };
+    let mut cpu = make();
+    cpu.run(20000).unwrap();
+    let mut sim = make();
+    let mut dev = GpuSim::new(&g, &mut sim, &GpuOptions::default()).unwrap();
+    dev.run(20000, 0).unwrap();
+    let m = dev.motion().unwrap();
+    let (vc0, vc1) = (cpu.particles().velocities()[0].x, cpu.particles().velocities()[1].x);
+    assert!((vc0 - 0.5).abs() < 1e-3 && (vc1 + 1.0).abs() < 1e-3, "CPU: {vc0} {vc1}");
+    assert!((m[0].1.x - vc0).abs() < 1e-3 && (m[1].1.x - vc1).abs() < 1e-3, "GPU: {} {}", m[0].1.x, m[1].1.x);
+}
+
+#[test]
+fn oblique_frictional_impact_matches_the_cpu() {
+    let Some(g) = gpu() else { return };
+    // Chung & Ooi test 4 family: Al oxide (R = 2.5 mm, e = 0.98, μ = 0.092) at 3.9 m/s and
+    // 30° from the normal onto a rigid plane: rebound spin and tangential velocity against the
+    // CPU engine, which meets the published values (tests/validation.rs). f32: 1 %.
+    let make = || {
+        let mut sim = Simulation::new(SimConfig::new(2e-8).contact_law(ContactLaw::hertz_mindlin())).unwrap();
+        let m = sim.add_material(Material::new("Al oxide", 3.8e11, 0.23, 4000.0, 0.98, 0.092)).unwrap();
+        sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().rigid()).unwrap();
+        let r = 2.5e-3;
+        let th = 30f64.to_radians();
+        let v = 3.9 * DVec3::new(th.sin(), 0.0, -th.cos());
+        sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, r), r, m).velocity(v)).unwrap();
+        sim
+    };
+    let steps = 1500;
+    let mut cpu = make();
+    cpu.run(steps).unwrap();
+    let mut sim = make();
+    let mut dev = GpuSim::new(&g, &mut sim, &GpuOptions::default()).unwrap();
+    dev.run(steps, 0).unwrap();
+    let m = dev.motion().unwrap();
+    let (vc, wc) = (cpu.particles().velocities()[0], cpu.particles().angular_velocities()[0]);
+    assert!(vc.z > 0.0 && m[0].0.z > 2.5e-3, "the impact should be over");
+    for (name, a, b) in [("v_x", m[0].1.x, vc.x), ("v_z", m[0].1.z, vc.z), ("w_y", m[0].2.y, wc.y)] {
+        assert!((a - b).abs() < 0.01 * b.abs(), "{name}: GPU {a}, CPU {b}");
     }
 }

@@ -238,8 +238,9 @@ fn main() {
 // thread per body, no float atomics: each pair is evaluated once from each side, and the
 // sum has a fixed order, so a run is the same run to run). The contact history lives in
 // SLOTS slots per body keyed by the partner's stable id (walls: WALL_KEY + wall index); a
-// slot whose contact ended is freed; a new contact takes a free slot, and a body that runs
-// out of slots is counted and reported.
+// slot whose contact ended is freed at the end of the step; a new contact takes a free slot
+// at once, or, when none is free yet, waits (at most PENDING per step) for one freed in the
+// same step; a body that still finds none is counted and reported.
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x + gid.y * params.row;
@@ -296,6 +297,16 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let o = contact(L, overlap, n, bi.r, bj.r, bi.r * bj.r / (bi.r + bj.r), m_eff, v_rel, bi.w - bj.w, i_r, &h, dt);
         force += o.force;
         torque += o.torque - ai * cross(n, o.ft);
+        if (sk == SLOTS) {
+            // A new contact: the first free slot, if any is free now.
+            for (var q = 0u; q < SLOTS; q++) {
+                if (sk == SLOTS && keys[q] == EMPTY) { sk = q; }
+            }
+            if (sk < SLOTS) {
+                keys[sk] = key;
+                skey_set(i, sk, key);
+            }
+        }
         if (sk < SLOTS) {
             shist_set(i, sk, SlotH(vec4<f32>(h.t, h.r.x), vec4<f32>(h.r.y, h.r.z, h.tw, 0.0)));
             touched |= 1u << sk;
@@ -335,6 +346,16 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let o = contact(L, overlap, n, bi.r, -1.0, bi.r, bi.m, v_rel, bi.w - W.omega, i_r, &h, dt);
         force += o.force;
         torque += o.torque - ai * cross(n, o.ft);
+        if (sk == SLOTS) {
+            // A new contact: the first free slot, if any is free now.
+            for (var q = 0u; q < SLOTS; q++) {
+                if (sk == SLOTS && keys[q] == EMPTY) { sk = q; }
+            }
+            if (sk < SLOTS) {
+                keys[sk] = key;
+                skey_set(i, sk, key);
+            }
+        }
         if (sk < SLOTS) {
             shist_set(i, sk, SlotH(vec4<f32>(h.t, h.r.x), vec4<f32>(h.r.y, h.r.z, h.tw, 0.0)));
             touched |= 1u << sk;
