@@ -66,6 +66,10 @@ enum Command {
         /// slower, see docs/benchmarks.md). Results are bitwise the same for any number
         #[arg(long)]
         threads: Option<usize>,
+        /// Where the steps run: `cpu` (the f64 engine) or `gpu` (the f32 wgpu backend, see
+        /// docs/gpu.md); default: the scenario's `run.backend`, else cpu
+        #[arg(long, value_parser = parse_backend)]
+        backend: Option<scenario::Backend>,
     },
     /// Analyse a finished run: report, pictures and plots from its frames and time series
     Render {
@@ -100,6 +104,12 @@ enum Command {
         /// Threads (results are bitwise the same for any number)
         #[arg(long, default_value_t = 1)]
         threads: usize,
+        /// `cpu` or `gpu` (the bed then settles on the device, under 1 g, for --settle steps)
+        #[arg(long, value_parser = parse_backend, default_value = "cpu")]
+        backend: scenario::Backend,
+        /// GPU bed: settling steps before the timed ones
+        #[arg(long, default_value_t = 20_000)]
+        settle: u64,
     },
     /// Run the validation cases against their analytical or published values
     Validate {
@@ -127,15 +137,23 @@ fn load(path: Option<&Path>) -> Result<(String, String, Built), String> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scenario, out, steps, resume, variant, jobs, threads } => {
-            cmd_run(scenario.as_deref(), out, steps, resume, variant, jobs, threads, cli.quiet)
+        Command::Run { scenario, out, steps, resume, variant, jobs, threads, backend } => {
+            cmd_run(scenario.as_deref(), out, steps, resume, variant, jobs, threads, backend, cli.quiet)
         }
         Command::Render { dir } => cmd_render(&dir, cli.quiet),
         Command::Check { scenario } => cmd_check(scenario.as_deref()),
         Command::Validate { case, list } => cmd_validate(&case, list, cli.quiet),
-        Command::Bench { name, model, steps, data, replicate, particles, threads } => {
-            cmd_bench(&name, &model, steps, &data, &replicate, particles, threads)
+        Command::Bench { name, model, steps, data, replicate, particles, threads, backend, settle } => {
+            cmd_bench(&name, &model, steps, &data, &replicate, particles, threads, backend, settle)
         }
+    }
+}
+
+fn parse_backend(s: &str) -> Result<scenario::Backend, String> {
+    match s {
+        "cpu" => Ok(scenario::Backend::Cpu),
+        "gpu" => Ok(scenario::Backend::Gpu),
+        other => Err(format!("'{other}' is not a backend: cpu or gpu")),
     }
 }
 
@@ -165,6 +183,13 @@ fn read_scenario(path: Option<&Path>) -> Result<(String, String), String> {
     }
 }
 
+/// How a run computes: threads of the CPU engine, and the backend (over the scenario's).
+#[derive(Debug, Clone, Copy)]
+struct Exec {
+    threads: usize,
+    backend: Option<scenario::Backend>,
+}
+
 /// Runs one scenario text into `out`; returns the exit code and, when the run finished and
 /// the scenario has an `[analysis]` table, its report.
 #[allow(clippy::too_many_arguments)]
@@ -175,9 +200,10 @@ fn run_one(
     out: PathBuf,
     steps: Option<u64>,
     resume: Option<PathBuf>,
-    threads: usize,
+    exec: Exec,
     quiet: bool,
 ) -> (ExitCode, Option<report::Report>) {
+    let threads = exec.threads;
     let mut built = match scenario::build_in(&name, base_dir, &text) {
         Ok(b) => b,
         Err(e) => {
@@ -200,7 +226,15 @@ fn run_one(
             built.sim.config().dt
         );
     }
-    let opts = run::RunOptions { out, quiet, max_steps: steps, scenario_name: name, scenario_text: text, resume };
+    let opts = run::RunOptions {
+        out,
+        quiet,
+        max_steps: steps,
+        scenario_name: name,
+        scenario_text: text,
+        resume,
+        backend: exec.backend,
+    };
     match run::run(built, &opts) {
         Ok(outcome) => {
             if let Some(e) = outcome.error {
@@ -249,9 +283,10 @@ fn cmd_run(
     variant: Option<String>,
     jobs: usize,
     threads: Option<usize>,
+    backend: Option<scenario::Backend>,
     quiet: bool,
 ) -> ExitCode {
-    let threads = threads.unwrap_or(1);
+    let exec = Exec { threads: threads.unwrap_or(1), backend };
     let (name, text) = match read_scenario(path) {
         Ok(x) => x,
         Err(e) => {
@@ -275,7 +310,7 @@ fn cmd_run(
             return ExitCode::from(2);
         }
         let base = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
-        return run_one(name, base, text, out, steps, resume, threads, quiet).0;
+        return run_one(name, base, text, out, steps, resume, exec, quiet).0;
     }
     // A sweep: check every variant before running any.
     let chosen: Vec<sweep::Variant> = match &variant {
@@ -319,7 +354,7 @@ fn cmd_run(
                     }
                     let base = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
                     let label = format!("{name} (variant {v}, as rewritten)");
-                    let r = run_one(label, base, t.clone(), out.join(v), steps, resume.clone(), threads, q);
+                    let r = run_one(label, base, t.clone(), out.join(v), steps, resume.clone(), exec, q);
                     if jobs > 1 && !quiet {
                         println!("  variant {v}: finished");
                     }
@@ -521,10 +556,37 @@ fn cmd_check(path: Option<&Path>) -> ExitCode {
         "Estimated run time: {:.0} s on one core (at {PARTICLE_STEPS_PER_SECOND:.1e} particle-steps/s)",
         particle_steps / PARTICLE_STEPS_PER_SECOND
     );
+    #[cfg(feature = "gpu")]
+    {
+        let g = &built.scenario.gpu;
+        let opts = talus_gpu::GpuOptions { slots: g.slots, max_neighbors: g.max_neighbors, ..Default::default() };
+        let chosen = built.scenario.run.backend == scenario::Backend::Gpu;
+        match sim.device_setup().map_err(talus_gpu::GpuError::from).and_then(|s| talus_gpu::check_supported(&s)) {
+            Ok(()) => {
+                // The grid has at most about four cells per particle (or 10^5).
+                let cells = (4 * total).max(100_000);
+                let bytes = talus_gpu::device_memory(total, cells, &opts);
+                println!(
+                    "GPU backend{}: supported; about {:.1} MB of device memory ({} B per particle with {} history slots and {} neighbours)",
+                    if chosen { " (chosen in [run])" } else { "" },
+                    bytes as f64 / 1e6,
+                    talus_gpu::layout::bytes_per_particle(opts.slots, opts.max_neighbors),
+                    opts.slots,
+                    opts.max_neighbors
+                );
+            }
+            Err(e) if chosen => {
+                eprintln!("error: run.backend = \"gpu\": {e}");
+                return ExitCode::from(2);
+            }
+            Err(e) => println!("GPU backend: not available for this scenario: {e}"),
+        }
+    }
     println!("OK");
     ExitCode::SUCCESS
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cmd_bench(
     name: &str,
     model: &str,
@@ -533,6 +595,8 @@ fn cmd_bench(
     replicate: &str,
     particles: usize,
     threads: usize,
+    backend: scenario::Backend,
+    settle_gpu: u64,
 ) -> ExitCode {
     use talus::benchmarks::{bed, chute, gas, replicate as tile, resident_memory, settle as settle_bed, ChuteModel};
     let fail = |e: String| {
@@ -584,6 +648,12 @@ fn cmd_bench(
     if let Err(e) = sim.set_threads(threads) {
         return fail(format!("--threads: {e}"));
     }
+    if backend == scenario::Backend::Gpu {
+        #[cfg(feature = "gpu")]
+        return bench_gpu(&mut sim, &label, if settle > 0 { settle_gpu } else { 0 }, steps, mem0);
+        #[cfg(not(feature = "gpu"))]
+        return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
+    }
     let settle = if settle > 0 { settle_bed(&mut sim) } else { sim.setup().map(|_| 0) };
     let settle = match settle {
         Ok(n) => n,
@@ -629,6 +699,71 @@ fn cmd_bench(
         );
     }
     println!("  kinetic energy: translational {t0:.6e} -> {t1:.6e}, rotational {r0:.6e} -> {r1:.6e}");
+    ExitCode::SUCCESS
+}
+
+/// `talus bench NAME --backend gpu`: settles (beds) and times the deck on the device, with
+/// the time of every kernel.
+#[cfg(feature = "gpu")]
+fn bench_gpu(sim: &mut talus::Simulation, label: &str, settle: u64, steps: u64, mem0: Option<(u64, u64)>) -> ExitCode {
+    let fail = |e: String| {
+        eprintln!("error: {e}");
+        ExitCode::from(1)
+    };
+    let gpu = match talus_gpu::Gpu::new() {
+        Ok(g) => g,
+        Err(e) => return fail(e.to_string()),
+    };
+    let t_up = Instant::now();
+    let mut dev = match talus_gpu::GpuSim::new(&gpu, sim, &Default::default()) {
+        Ok(d) => d,
+        Err(e) => return fail(e.to_string()),
+    };
+    let upload = t_up.elapsed().as_secs_f64();
+    let n = dev.len();
+    let t_settle = Instant::now();
+    if let Err(e) = dev.run(settle, 0) {
+        return fail(e.to_string());
+    }
+    let settle_s = t_settle.elapsed().as_secs_f64();
+    let (_, _, _) = dev.counters();
+    let start = Instant::now();
+    if let Err(e) = dev.run(steps, settle) {
+        return fail(e.to_string());
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let (rebuilds, nmax, smax) = dev.counters();
+    println!("{label}: {n} spheres on {}", gpu.describe());
+    println!(
+        "  {steps} steps timed in {secs:.2} s after {settle} settling steps ({settle_s:.1} s) and the upload ({upload:.1} s)"
+    );
+    println!("  {:.3e} particle-steps/s, {rebuilds} neighbour builds in all, most neighbours {nmax}, most history slots {smax}", n as f64 * steps as f64 / secs);
+    let reps = 5;
+    let _ = dev.request_rebuild();
+    match dev.profile(reps) {
+        Ok(times) => {
+            println!("  time per kernel launch (a rebuild forced; each kernel {reps} times on its own):");
+            for (name, t) in times {
+                println!("    {name:<14} {:10.1} us", t * 1e6);
+            }
+        }
+        Err(e) => return fail(e.to_string()),
+    }
+    match dev.download(sim) {
+        Ok(state) => {
+            let ke: f64 = state.particles.iter().zip(sim.particles().masses()).map(|(p, m)| 0.5 * m * p.v.length_squared()).sum();
+            println!("  translational kinetic energy at the end {ke:.6e} J");
+        }
+        Err(e) => return fail(e.to_string()),
+    }
+    if let (Some((rss0, _)), Some((rss, _))) = (mem0, talus::benchmarks::resident_memory()) {
+        println!(
+            "  host resident memory {:.1} MB; device memory about {:.1} MB ({} B per sphere)",
+            rss.saturating_sub(rss0) as f64 / 1e6,
+            talus_gpu::device_memory(n as u64, dev.grid().dims.iter().map(|d| *d as u64).product(), &Default::default()) as f64 / 1e6,
+            talus_gpu::layout::bytes_per_particle(16, 48)
+        );
+    }
     ExitCode::SUCCESS
 }
 

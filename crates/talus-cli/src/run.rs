@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::output::{final_state_csv, write_atomic, FrameWriter, Series};
-use crate::scenario::Built;
+use crate::scenario::{Backend, Built};
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
@@ -34,6 +34,48 @@ pub struct RunOptions {
     pub scenario_text: String,
     /// Continue from this checkpoint.
     pub resume: Option<PathBuf>,
+    /// Backend chosen on the command line (over the scenario's `run.backend`).
+    pub backend: Option<Backend>,
+}
+
+/// The GPU side of a run: the device, its copy of the state, and what it did.
+#[cfg(feature = "gpu")]
+struct GpuRun {
+    gpu: talus_gpu::Gpu,
+    dev: Option<talus_gpu::GpuSim>,
+    opts: talus_gpu::GpuOptions,
+    stats: talus_gpu::DriveStats,
+}
+
+#[cfg(feature = "gpu")]
+impl GpuRun {
+    fn new(def: &crate::scenario::GpuDef, sim: &mut talus::Simulation) -> Result<GpuRun> {
+        let gpu = talus_gpu::Gpu::new()?;
+        let setup = sim.device_setup().context("the simulation cannot start")?;
+        talus_gpu::check_supported(&setup)?;
+        let opts = talus_gpu::GpuOptions { slots: def.slots, max_neighbors: def.max_neighbors, ..Default::default() };
+        Ok(GpuRun { gpu, dev: None, opts, stats: Default::default() })
+    }
+
+    /// Advances `n` steps on the device; an engine-style error when it stops.
+    fn advance(&mut self, sim: &mut talus::Simulation, n: u64) -> std::result::Result<(), talus::TalusError> {
+        talus_gpu::drive(&self.gpu, &mut self.dev, sim, n, &self.opts, &mut self.stats).map_err(|e| match e {
+            talus_gpu::GpuError::Host(e) => e,
+            talus_gpu::GpuError::BlowUp { step, id, reason } => {
+                talus::TalusError::BlowUp { step, time: sim.time(), particle_id: id, reason: format!("{reason} (on the GPU)") }
+            }
+            other => talus::TalusError::Setup(other.to_string()),
+        })
+    }
+}
+
+/// Steps from `step` to the next multiple of `every` (`every` = u64::MAX: never).
+fn to_next(step: u64, every: u64) -> u64 {
+    if every == u64::MAX || every == 0 {
+        u64::MAX
+    } else {
+        every - step % every
+    }
 }
 
 /// How the run ended.
@@ -164,13 +206,47 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     // The loop runs on the simulation's own worker thread (`in_pool`), so that with threads
     // no stage hands its work from this thread to the pool at every step.
     let vtk = scenario.output.vtk;
+    let backend = opts.backend.unwrap_or(scenario.run.backend);
+    #[cfg(feature = "gpu")]
+    let mut gpu = match backend {
+        Backend::Gpu => Some(GpuRun::new(&scenario.gpu, &mut sim).context("the GPU backend cannot start")?),
+        Backend::Cpu => None,
+    };
+    #[cfg(not(feature = "gpu"))]
+    if backend == Backend::Gpu {
+        anyhow::bail!("this build of talus has no GPU backend (it was built without the 'gpu' feature)");
+    }
+    #[cfg(feature = "gpu")]
+    if let (Some(g), false) = (&gpu, opts.quiet) {
+        println!("Backend: GPU, {}", g.gpu.describe());
+    }
     sim.in_pool(|sim| -> Result<()> {
         while sim.step_count() < last {
-            particle_steps += sim.particles().len() as u64;
-            if let Err(e) = sim.step() {
-                error = Some(e);
-                break;
+            let before = sim.step_count();
+            let n0 = sim.particles().len() as u64;
+            #[cfg(feature = "gpu")]
+            if let Some(g) = gpu.as_mut() {
+                // On the device, run to the next output (each brings the state to the host).
+                let mut n = (last - before).min(to_next(before, series_every)).min(to_next(before, checkpoint_every));
+                if vtk {
+                    n = n.min(to_next(before, frame_every));
+                }
+                if let Err(e) = g.advance(sim, n) {
+                    error = Some(e);
+                    break;
+                }
             }
+            #[cfg(feature = "gpu")]
+            let on_cpu = gpu.is_none();
+            #[cfg(not(feature = "gpu"))]
+            let on_cpu = true;
+            if on_cpu {
+                if let Err(e) = sim.step() {
+                    error = Some(e);
+                    break;
+                }
+            }
+            particle_steps += n0 * (sim.step_count() - before);
             let step = sim.step_count();
             let t_out = Instant::now();
             if step % series_every == 0 {
@@ -186,7 +262,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
             }
             output_time += t_out.elapsed();
             let done = step - first;
-            if done % 64 == 0 {
+            if done % 64 == 0 || step - before > 1 {
                 let elapsed = started.elapsed().as_secs_f64();
                 let rate = particle_steps as f64 / elapsed.max(1e-9);
                 let eta = Duration::from_secs_f64(elapsed / done as f64 * (last - step) as f64);
@@ -256,6 +332,10 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         },
         "interrupted": interrupted,
         "error": error.as_ref().map(|e| e.to_string()),
+        "backend": gpu_summary(
+            #[cfg(feature = "gpu")]
+            &gpu,
+        ),
     });
     write_atomic(&out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())
         .context("cannot write summary.json")?;
@@ -264,6 +344,30 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         print_report(out, &sim, done, steps, wall, particle_steps, frames.frames(), interrupted, output_time);
     }
     Ok(Outcome { interrupted, error, frame_time: frames.last_time(), checkpoint: last_checkpoint })
+}
+
+#[cfg(feature = "gpu")]
+fn gpu_summary(gpu: &Option<GpuRun>) -> serde_json::Value {
+    match gpu {
+        None => serde_json::json!({ "kind": "cpu" }),
+        Some(g) => serde_json::json!({
+            "kind": "gpu",
+            "device": g.gpu.describe(),
+            "device_steps": g.stats.steps,
+            "uploads": g.stats.uploads,
+            "device_rebuilds": g.stats.rebuilds,
+            "max_neighbors": g.stats.max_neighbors,
+            "max_slots_used": g.stats.max_slots,
+            "slots": g.opts.slots,
+            "device_seconds": g.stats.device_seconds,
+            "host_sync_seconds": g.stats.host_seconds,
+        }),
+    }
+}
+
+#[cfg(not(feature = "gpu"))]
+fn gpu_summary() -> serde_json::Value {
+    serde_json::json!({ "kind": "cpu" })
 }
 
 #[allow(clippy::too_many_arguments)]

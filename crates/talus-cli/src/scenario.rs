@@ -186,6 +186,9 @@ pub struct Scenario {
     /// Outputs.
     #[serde(default)]
     pub output: OutputDef,
+    /// Settings of the GPU backend (`docs/gpu.md`).
+    #[serde(default)]
+    pub gpu: GpuDef,
     /// Analyses and pictures made at the end of the run (`docs/analysis.md`).
     #[serde(default)]
     pub analysis: Option<crate::report::AnalysisDef>,
@@ -867,6 +870,45 @@ pub struct RunDef {
     /// Overlap fraction that counts as a blow-up.
     #[serde(default)]
     pub max_overlap_fraction: Option<f64>,
+    /// Where the steps run: `"cpu"` (default) or `"gpu"` (`talus run --backend` overrides).
+    #[serde(default)]
+    pub backend: Backend,
+}
+
+/// Where the steps of a run are computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// The f64 engine on the CPU.
+    #[default]
+    Cpu,
+    /// The f32 wgpu backend (`talus-gpu`).
+    Gpu,
+}
+
+/// `[gpu]`: capacities of the GPU backend.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GpuDef {
+    /// Contact-history slots per particle (1 to 32; default 16).
+    #[serde(default = "default_slots")]
+    pub slots: u32,
+    /// Verlet-list capacity per particle (default 48).
+    #[serde(default = "default_max_neighbors")]
+    pub max_neighbors: u32,
+}
+
+impl Default for GpuDef {
+    fn default() -> Self {
+        GpuDef { slots: default_slots(), max_neighbors: default_max_neighbors() }
+    }
+}
+
+fn default_slots() -> u32 {
+    16
+}
+fn default_max_neighbors() -> u32 {
+    48
 }
 
 fn default_dt() -> DtDef {
@@ -1260,6 +1302,15 @@ pub fn build_in(file: &str, base_dir: &std::path::Path, text: &str) -> Result<Bu
         cfg.max_overlap_fraction = f;
     }
     let mut sim = Simulation::new(cfg).map_err(|e| src.engine("run", e))?;
+    if !(1..=32).contains(&scn.gpu.slots) {
+        return Err(src.error("gpu.slots", format!("{} is invalid: between 1 and 32 history slots per particle", scn.gpu.slots)));
+    }
+    if !(1..=1024).contains(&scn.gpu.max_neighbors) {
+        return Err(src.error(
+            "gpu.max_neighbors",
+            format!("{} is invalid: between 1 and 1024 neighbours per particle", scn.gpu.max_neighbors),
+        ));
+    }
 
     if scn.materials.is_empty() {
         return Err(src.error("material", "at least one [[material]] is needed"));

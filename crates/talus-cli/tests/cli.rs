@@ -420,6 +420,10 @@ fn bad_input_catalogue_is_refused_without_a_panic() {
         ("picture = { color = \"height\" }", "forces = { lairs = 3 }", "lairs"),
         ("[output]", "[[variant]]\nname = \"a\"\nset = { \"material[3].friction\" = 0.1 }\n[output]", "variant[0].set"),
         ("[output]", "[[variant]]\nname = \"a\"\nset = { \"run.dt\" = -1.0 }\n[output]", "run.dt"),
+        ("duration = 0.8 ", "backend = \"tpu\"\nduration = 0.8 ", "tpu"),
+        ("[output]", "[gpu]\nslots = 0\n[output]", "gpu.slots"),
+        ("[output]", "[gpu]\nmax_neighbors = 100000\n[output]", "gpu.max_neighbors"),
+        ("[output]", "[gpu]\nslot = 4\n[output]", "slot"),
     ];
     for (from, to, field) in cases {
         let (o, _) = check_modified(dir.path(), from, to);
@@ -460,4 +464,70 @@ fn render_draws_any_finished_run_and_refuses_other_folders() {
     let t = text(&o);
     assert_eq!(o.status.code(), Some(1), "{t}");
     assert!(t.contains("not a run folder") && !t.contains("panicked"), "{t}");
+}
+
+/// True when `talus` finds a GPU adapter (lavapipe in CI); otherwise says why the GPU run
+/// tests skip (`TALUS_REQUIRE_GPU=1` makes that a failure).
+fn gpu_available(dir: &Path) -> bool {
+    let path = dir.join("probe.toml");
+    std::fs::write(&path, TINY.replace("steps = 3000", "steps = 1")).unwrap();
+    let o = talus().args(["run", "--quiet", "--backend", "gpu"]).arg(&path).arg("-o").arg(dir.join("probe")).output().unwrap();
+    if o.status.success() {
+        return true;
+    }
+    let t = text(&o);
+    assert!(t.contains("no GPU adapter") && !t.contains("panicked"), "{t}");
+    assert!(std::env::var("TALUS_REQUIRE_GPU").map_or(true, |v| v != "1"), "TALUS_REQUIRE_GPU=1: {t}");
+    eprintln!("SKIPPED the GPU run tests: {t}");
+    false
+}
+
+#[test]
+fn gpu_backend_runs_a_scenario_file_unchanged_and_agrees_with_the_cpu() {
+    let dir = tempfile::tempdir().unwrap();
+    if !gpu_available(dir.path()) {
+        return;
+    }
+    // 27 spheres dropped on a floor: same particles, same settled heights as the CPU run
+    // within f32 round-off grown over 3000 steps (a settled lattice: 1 % of a radius).
+    let path = dir.path().join("tiny.toml");
+    std::fs::write(&path, TINY).unwrap();
+    let mut finals = Vec::new();
+    for backend in ["cpu", "gpu"] {
+        let out = dir.path().join(backend);
+        let o = talus().args(["run", "--backend", backend]).arg(&path).arg("-o").arg(&out).output().unwrap();
+        let t = text(&o);
+        assert!(o.status.success(), "{backend}: {t}");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["backend"]["kind"], backend, "{summary}");
+        assert_eq!(summary["steps"], 3000);
+        if backend == "gpu" {
+            assert!(t.contains("Backend: GPU"), "{t}");
+            assert!(summary["backend"]["device_steps"] == 3000 && summary["backend"]["max_slots_used"].as_u64() > Some(0), "{summary}");
+        }
+        let csv = std::fs::read_to_string(out.join("final_state.csv")).unwrap();
+        let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let (iid, iz) = (head.iter().position(|h| *h == "id").unwrap(), head.iter().position(|h| *h == "z").unwrap());
+        let mut rows: Vec<(u64, f64)> = csv
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (f[iid].parse().unwrap(), f[iz].parse().unwrap())
+            })
+            .collect();
+        rows.sort_by_key(|r| r.0);
+        finals.push(rows);
+    }
+    assert_eq!(finals[0].len(), 27);
+    assert_eq!(finals[0].iter().map(|r| r.0).collect::<Vec<_>>(), finals[1].iter().map(|r| r.0).collect::<Vec<_>>());
+    for (c, g) in finals[0].iter().zip(&finals[1]) {
+        assert!((c.1 - g.1).abs() < 1e-5, "particle {}: z {} on the CPU, {} on the GPU", c.0, c.1, g.1);
+    }
+    // A scenario feature the device lacks is refused before the first step, naming it.
+    let mesh = repo().join("scenarios/mesh-box.toml");
+    let o = talus().args(["run", "--quiet", "--backend", "gpu"]).arg(&mesh).arg("-o").arg(dir.path().join("m")).output().unwrap();
+    let t = text(&o);
+    assert!(!o.status.success() && t.contains("triangle-mesh walls") && !t.contains("panicked"), "{t}");
 }

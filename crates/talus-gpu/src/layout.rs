@@ -89,7 +89,7 @@ pub struct Kernel {
 }
 
 /// The constants a module is generated with.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Shape {
     /// History slots per body.
     pub slots: u32,

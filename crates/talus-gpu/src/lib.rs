@@ -23,7 +23,7 @@ mod state;
 
 use std::collections::HashMap;
 
-pub use state::GpuSim;
+pub use state::{check_supported, GpuSim, Grid};
 
 /// Why the GPU backend cannot run, or stopped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -106,6 +106,8 @@ pub struct Gpu {
     pub info: wgpu::AdapterInfo,
     /// Limits granted (the adapter's own).
     pub limits: wgpu::Limits,
+    /// Compiled kernels by shape, shared by every upload.
+    pub(crate) pipelines: std::sync::Mutex<HashMap<layout::Shape, state::Pipelines>>,
 }
 
 impl Gpu {
@@ -131,7 +133,7 @@ impl Gpu {
             trace: wgpu::Trace::Off,
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
-        Ok(Gpu { device, queue, info, limits })
+        Ok(Gpu { device, queue, info, limits, pipelines: Default::default() })
     }
 
     /// "name (backend, driver)".
@@ -177,8 +179,9 @@ pub fn drive(
     stats: &mut DriveStats,
 ) -> Result<(), GpuError> {
     let setup = sim.device_setup()?;
-    let needs_host = !setup.outlets.is_empty() || setup.domain.is_some_and(|_| !setup.periodic.iter().all(|p| *p));
-    let sync_every: u64 = if needs_host { 100 } else { u64::MAX };
+    // Outlets remove particles on the host: every 100 steps. Particles that leave the domain
+    // are removed at the next return to the host (an output, a pour batch or an outlet check).
+    let sync_every: u64 = if setup.outlets.is_empty() { u64::MAX } else { 100 };
     let mut done = 0;
     while done < steps {
         if dev.is_none() {

@@ -317,6 +317,27 @@ fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuEr
     })
 }
 
+/// Whether the GPU backend can run a setup: every contact law and wall must be one it has
+/// (JKR, DMT and liquid bridges, rectangles and meshes, and walls rotating about anything
+/// but their own axis are CPU-only for now).
+pub fn check_supported(setup: &DeviceSetup) -> Result<(), GpuError> {
+    let nm = setup.materials.max(1);
+    for (k, p) in setup.particle_pairs.iter().enumerate() {
+        law(p, &format!("material pair {}-{}", k / nm, k % nm))?;
+    }
+    for (k, p) in setup.wall_pairs.iter().enumerate() {
+        law(p, &format!("wall {} against material {}", k / nm, k % nm))?;
+    }
+    let grid = Grid { origin: DVec3::ZERO, h: DVec3::ONE, dims: [1; 3] };
+    for (k, w) in setup.walls.iter().enumerate() {
+        wall(w, k, 0, &grid)?;
+    }
+    Ok(())
+}
+
+/// Compiled kernels of one shape, by name.
+pub(crate) type Pipelines = std::sync::Arc<HashMap<&'static str, (wgpu::ComputePipeline, Vec<Binding>)>>;
+
 struct Level {
     groups: (u32, u32),
     uniform: wgpu::Buffer,
@@ -562,29 +583,41 @@ impl GpuSim {
             steps_per_submit: opts.steps_per_submit.max(1),
             dt: setup.dt,
         };
-        sim_gpu.build_passes()?;
+        sim_gpu.build_passes(gpu)?;
         Ok(sim_gpu)
     }
 
-    fn build_passes(&mut self) -> Result<(), GpuError> {
-        let kernels: HashMap<&str, layout::Kernel> = layout::kernels(&self.shape).into_iter().map(|k| (k.name, k)).collect();
+    fn build_passes(&mut self, gpu: &Gpu) -> Result<(), GpuError> {
+        let cached = gpu.pipelines.lock().expect("pipeline cache").get(&self.shape).cloned();
+        let pipelines = match cached {
+            Some(p) => p,
+            None => {
+                let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+                let mut map = HashMap::new();
+                for k in layout::kernels(&self.shape) {
+                    let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                        label: Some(k.name),
+                        source: wgpu::ShaderSource::Wgsl(k.source.as_str().into()),
+                    });
+                    let p = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                        label: Some(k.name),
+                        layout: None,
+                        module: &module,
+                        entry_point: Some("main"),
+                        compilation_options: Default::default(),
+                        cache: None,
+                    });
+                    map.insert(k.name, (p, k.bindings));
+                }
+                if let Some(e) = pollster::block_on(scope.pop()) {
+                    return Err(GpuError::Device(e.to_string()));
+                }
+                let p = std::sync::Arc::new(map);
+                gpu.pipelines.lock().expect("pipeline cache").insert(self.shape, p.clone());
+                p
+            }
+        };
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let mut pipelines = HashMap::new();
-        for (name, k) in &kernels {
-            let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(name),
-                source: wgpu::ShaderSource::Wgsl(k.source.as_str().into()),
-            });
-            let p = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(name),
-                layout: None,
-                module: &module,
-                entry_point: Some("main"),
-                compilation_options: Default::default(),
-                cache: None,
-            });
-            pipelines.insert(*name, p);
-        }
         let n = self.n as u64;
         let cells = self.params.n_cells as u64;
         let one = (1, 1);
@@ -593,10 +626,8 @@ impl GpuSim {
         let mut passes = Vec::new();
         let mut names = Vec::new();
         let mut add = |this: &GpuSim, name: &str, extra: &[(&str, &wgpu::Buffer)], g: (u32, u32)| {
-            let k = &kernels[name];
-            let p = &pipelines[name];
-            let entries: Vec<wgpu::BindGroupEntry> = k
-                .bindings
+            let (p, bindings) = &pipelines[name];
+            let entries: Vec<wgpu::BindGroupEntry> = bindings
                 .iter()
                 .enumerate()
                 .map(|(b, binding)| {

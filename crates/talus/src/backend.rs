@@ -135,8 +135,9 @@ impl Simulation {
             })
             .collect();
         s.x_ref = Vec::new();
-        s.rebuilds = s.rebuilds.saturating_add(0);
         self.apply_saved(s).map_err(|e| TalusError::Setup(format!("state from the device: {e}")))?;
+        // Contact counts, wall forces and the f64 forces are evaluated afresh at the next setup.
+        self.invalidate();
         Ok(())
     }
 

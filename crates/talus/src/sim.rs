@@ -457,6 +457,12 @@ impl Simulation {
         &self.outlets
     }
 
+    /// Marks the state as changed from outside: the next setup rebuilds the list and
+    /// evaluates the forces.
+    pub(crate) fn invalidate(&mut self) {
+        self.ready = false;
+    }
+
     /// Runs the pours whose batch is due now.
     pub(crate) fn run_due_pours(&mut self) -> Result<()> {
         if self.pours.is_empty() {
