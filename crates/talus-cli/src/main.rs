@@ -630,10 +630,13 @@ fn cmd_bench(
             chute(&deck, model).map(|s| (s, 0, format!("chute {model:?} {replicate}")))
         }
         "bed" | "gas" => {
-            if !(1000..=50_000_000).contains(&particles) {
-                return fail(format!("--particles {particles}: use 1000 to 50,000,000"));
+            if !(1000..=200_000_000).contains(&particles) {
+                return fail(format!("--particles {particles}: use 1000 to 200,000,000"));
             }
-            if name == "bed" {
+            if name == "bed" && backend == scenario::Backend::Gpu {
+                talus::benchmarks::lattice_bed(particles, 1)
+                    .map(|s| (s, 1, "bed (polydisperse Hertz-Mindlin, size ratio 2, from a loose lattice)".to_string()))
+            } else if name == "bed" {
                 bed(particles, 1).map(|s| (s, 1, "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()))
             } else {
                 gas(particles, 1).map(|s| (s, 0, "gas (5 % solid fraction, periodic)".to_string()))
@@ -751,7 +754,8 @@ fn bench_gpu(sim: &mut talus::Simulation, label: &str, settle: u64, steps: u64, 
     }
     match dev.download(sim) {
         Ok(state) => {
-            let ke: f64 = state.particles.iter().zip(sim.particles().masses()).map(|(p, m)| 0.5 * m * p.v.length_squared()).sum();
+            let ke: f64 =
+                state.particles.iter().zip(sim.particles().masses()).map(|(p, m)| 0.5 * m * p.v.length_squared()).sum();
             println!("  translational kinetic energy at the end {ke:.6e} J");
         }
         Err(e) => return fail(e.to_string()),
@@ -760,7 +764,9 @@ fn bench_gpu(sim: &mut talus::Simulation, label: &str, settle: u64, steps: u64, 
         println!(
             "  host resident memory {:.1} MB; device memory about {:.1} MB ({} B per sphere)",
             rss.saturating_sub(rss0) as f64 / 1e6,
-            talus_gpu::device_memory(n as u64, dev.grid().dims.iter().map(|d| *d as u64).product(), &Default::default()) as f64 / 1e6,
+            talus_gpu::device_memory(n as u64, dev.grid().dims.iter().map(|d| *d as u64).product(), &Default::default())
+                as f64
+                / 1e6,
             talus_gpu::layout::bytes_per_particle(16, 48)
         );
     }

@@ -61,9 +61,12 @@ impl GpuRun {
     fn advance(&mut self, sim: &mut talus::Simulation, n: u64) -> std::result::Result<(), talus::TalusError> {
         talus_gpu::drive(&self.gpu, &mut self.dev, sim, n, &self.opts, &mut self.stats).map_err(|e| match e {
             talus_gpu::GpuError::Host(e) => e,
-            talus_gpu::GpuError::BlowUp { step, id, reason } => {
-                talus::TalusError::BlowUp { step, time: sim.time(), particle_id: id, reason: format!("{reason} (on the GPU)") }
-            }
+            talus_gpu::GpuError::BlowUp { step, id, reason } => talus::TalusError::BlowUp {
+                step,
+                time: sim.time(),
+                particle_id: id,
+                reason: format!("{reason} (on the GPU)"),
+            },
             other => talus::TalusError::Setup(other.to_string()),
         })
     }

@@ -1303,7 +1303,8 @@ pub fn build_in(file: &str, base_dir: &std::path::Path, text: &str) -> Result<Bu
     }
     let mut sim = Simulation::new(cfg).map_err(|e| src.engine("run", e))?;
     if !(1..=32).contains(&scn.gpu.slots) {
-        return Err(src.error("gpu.slots", format!("{} is invalid: between 1 and 32 history slots per particle", scn.gpu.slots)));
+        return Err(src
+            .error("gpu.slots", format!("{} is invalid: between 1 and 32 history slots per particle", scn.gpu.slots)));
     }
     if !(1..=1024).contains(&scn.gpu.max_neighbors) {
         return Err(src.error(

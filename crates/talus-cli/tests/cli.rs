@@ -471,7 +471,13 @@ fn render_draws_any_finished_run_and_refuses_other_folders() {
 fn gpu_available(dir: &Path) -> bool {
     let path = dir.join("probe.toml");
     std::fs::write(&path, TINY.replace("steps = 3000", "steps = 1")).unwrap();
-    let o = talus().args(["run", "--quiet", "--backend", "gpu"]).arg(&path).arg("-o").arg(dir.join("probe")).output().unwrap();
+    let o = talus()
+        .args(["run", "--quiet", "--backend", "gpu"])
+        .arg(&path)
+        .arg("-o")
+        .arg(dir.join("probe"))
+        .output()
+        .unwrap();
     if o.status.success() {
         return true;
     }
@@ -504,7 +510,10 @@ fn gpu_backend_runs_a_scenario_file_unchanged_and_agrees_with_the_cpu() {
         assert_eq!(summary["steps"], 3000);
         if backend == "gpu" {
             assert!(t.contains("Backend: GPU"), "{t}");
-            assert!(summary["backend"]["device_steps"] == 3000 && summary["backend"]["max_slots_used"].as_u64() > Some(0), "{summary}");
+            assert!(
+                summary["backend"]["device_steps"] == 3000 && summary["backend"]["max_slots_used"].as_u64() > Some(0),
+                "{summary}"
+            );
         }
         let csv = std::fs::read_to_string(out.join("final_state.csv")).unwrap();
         let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
@@ -527,7 +536,13 @@ fn gpu_backend_runs_a_scenario_file_unchanged_and_agrees_with_the_cpu() {
     }
     // A scenario feature the device lacks is refused before the first step, naming it.
     let mesh = repo().join("scenarios/mesh-box.toml");
-    let o = talus().args(["run", "--quiet", "--backend", "gpu"]).arg(&mesh).arg("-o").arg(dir.path().join("m")).output().unwrap();
+    let o = talus()
+        .args(["run", "--quiet", "--backend", "gpu"])
+        .arg(&mesh)
+        .arg("-o")
+        .arg(dir.path().join("m"))
+        .output()
+        .unwrap();
     let t = text(&o);
     assert!(!o.status.success() && t.contains("triangle-mesh walls") && !t.contains("panicked"), "{t}");
 }

@@ -229,7 +229,9 @@ pub fn drive(
 }
 
 /// Contact histories of a state, per body, as the device stores them: (key, history).
-pub(crate) fn histories_by_body(state: &talus::backend::DeviceState) -> HashMap<u64, Vec<(u32, talus::contact::History)>> {
+pub(crate) fn histories_by_body(
+    state: &talus::backend::DeviceState,
+) -> HashMap<u64, Vec<(u32, talus::contact::History)>> {
     let fixed: HashMap<u64, bool> = state.particles.iter().map(|p| (p.id, p.fixed)).collect();
     let mut out: HashMap<u64, Vec<(u32, talus::contact::History)>> = HashMap::new();
     for ((a, b), h) in &state.pair_hist {

@@ -167,30 +167,41 @@ impl Grid {
     }
 }
 
-/// The grid for a setup: the domain (or the particles' and pours' bounding box, widened),
-/// cells at least the largest interaction cut-off, periodic axes divided exactly.
+/// The grid for a setup: the bounding box of the particles and pour regions, widened by a
+/// tenth and two cells, within the domain; periodic axes span the domain exactly. Cells are
+/// at least the largest interaction cut-off. (A domain much larger than the material, such as
+/// an open top, would otherwise give huge cells.) Bodies that later leave the grid share its
+/// border cells: still correct, slower if many; every upload fits the grid again.
 fn grid_for(setup: &DeviceSetup, sim: &Simulation) -> Grid {
     let cut = 2.0 * setup.max_radius + setup.skin + setup.range;
-    let (lo, hi) = match setup.domain {
-        Some(d) => (d.min, d.max),
-        None => {
-            let mut lo = DVec3::splat(f64::INFINITY);
-            let mut hi = DVec3::splat(f64::NEG_INFINITY);
-            for x in sim.particles().positions() {
-                lo = lo.min(*x);
-                hi = hi.max(*x);
-            }
-            for p in sim.pours() {
-                lo = lo.min(p.region.min);
-                hi = hi.max(p.region.max);
-            }
-            if !lo.is_finite() {
-                (DVec3::ZERO, DVec3::splat(cut))
+    let mut lo = DVec3::splat(f64::INFINITY);
+    let mut hi = DVec3::splat(f64::NEG_INFINITY);
+    for x in sim.particles().positions() {
+        lo = lo.min(*x);
+        hi = hi.max(*x);
+    }
+    for p in sim.pours() {
+        lo = lo.min(p.region.min);
+        hi = hi.max(p.region.max);
+    }
+    if !lo.is_finite() {
+        lo = DVec3::ZERO;
+        hi = DVec3::splat(cut);
+    }
+    let pad = 0.1 * (hi - lo) + DVec3::splat(2.0 * cut);
+    lo -= pad;
+    hi += pad;
+    if let Some(d) = setup.domain {
+        for k in 0..3 {
+            if setup.periodic[k] {
+                lo[k] = d.min[k];
+                hi[k] = d.max[k];
             } else {
-                (lo - DVec3::splat(2.0 * cut), hi + DVec3::splat(2.0 * cut))
+                lo[k] = lo[k].max(d.min[k]);
+                hi[k] = hi[k].min(d.max[k]).max(lo[k] + cut);
             }
         }
-    };
+    }
     let len = (hi - lo).max(DVec3::splat(cut));
     // Not more cells than about four per particle (or 10⁵): an empty grid costs memory and
     // a prefix sum at every build.
@@ -262,9 +273,7 @@ fn law(p: &PairProps, what: &str) -> Result<Law, GpuError> {
         CohesionModel::Sjkr { energy_density } => out.sjkr = energy_density as f32,
         CohesionModel::Jkr { .. } => return Err(GpuError::Unsupported(format!("JKR cohesion ({what})"))),
         CohesionModel::Dmt { .. } => return Err(GpuError::Unsupported(format!("DMT cohesion ({what})"))),
-        CohesionModel::Capillary { .. } => {
-            return Err(GpuError::Unsupported(format!("liquid bridges ({what})")))
-        }
+        CohesionModel::Capillary { .. } => return Err(GpuError::Unsupported(format!("liquid bridges ({what})"))),
     }
     Ok(out)
 }
@@ -278,7 +287,9 @@ fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuEr
     let m = &w.motion;
     let (kind, reference, nrm, dims, inside) = match &w.shape {
         WallShape::Plane { point, normal } => (0u32, *point, *normal, [0.0; 4], false),
-        WallShape::Revolution { base, axis, r0, h0, r1, h1, inside } => (1, *base, *axis, [*r0, *h0, *r1, *h1], *inside),
+        WallShape::Revolution { base, axis, r0, h0, r1, h1, inside } => {
+            (1, *base, *axis, [*r0, *h0, *r1, *h1], *inside)
+        }
         WallShape::Rect { .. } => return Err(what("rectangular walls")),
         WallShape::Mesh(_) => return Err(what("triangle-mesh walls")),
     };
@@ -286,7 +297,8 @@ fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuEr
         // Only a rotation that leaves the shape in place: about the plane's normal, or about
         // the axis of a surface of revolution through that axis.
         let w_dir = m.angular_velocity.normalize();
-        let on_axis = w_dir.cross(nrm).length() < 1e-9 && (kind == 0 || (m.center - reference).cross(nrm).length() < 1e-9);
+        let on_axis =
+            w_dir.cross(nrm).length() < 1e-9 && (kind == 0 || (m.center - reference).cross(nrm).length() < 1e-9);
         if !on_axis {
             return Err(what("a wall rotating about anything but its own normal or axis"));
         }
@@ -405,14 +417,18 @@ impl GpuSim {
         if state.particles.iter().any(|p| p.id >= WALL_KEY as u64) {
             return Err(GpuError::Unsupported(format!("particle ids of {WALL_KEY} and above")));
         }
-        let max_binding = opts.max_binding.unwrap_or(gpu.limits.max_storage_buffer_binding_size).min(gpu.limits.max_buffer_size);
+        let max_binding =
+            opts.max_binding.unwrap_or(gpu.limits.max_storage_buffer_binding_size).min(gpu.limits.max_buffer_size);
         let ppp = layout::particles_per_piece(max_binding, opts.slots, opts.max_neighbors);
         let pieces = (n as u64).div_ceil(ppp as u64).max(1) as u32;
         let max_bindings = gpu.limits.max_storage_buffers_per_shader_stage;
         // The force kernel binds six split arrays and four whole buffers.
         if 6 * pieces + 4 > max_bindings {
             let need = crate::device_memory(n as u64, grid.cells(), opts) >> 20;
-            return Err(GpuError::TooLarge { need, have: (max_bindings.saturating_sub(4) / 6) as u64 * max_binding >> 20 });
+            return Err(GpuError::TooLarge {
+                need,
+                have: (max_bindings.saturating_sub(4) / 6) as u64 * max_binding >> 20,
+            });
         }
         let shape = Shape { slots: opts.slots, max_nbr: opts.max_neighbors, ppp, pieces };
 
@@ -461,7 +477,8 @@ impl GpuSim {
                     let s = i * opts.slots as usize + k;
                     skey[s] = *key;
                     let (t, r) = (h.tangential, h.rolling);
-                    shist[s] = [t.x as f32, t.y as f32, t.z as f32, r.x as f32, r.y as f32, r.z as f32, h.twist as f32, 0.0];
+                    shist[s] =
+                        [t.x as f32, t.y as f32, t.z as f32, r.x as f32, r.y as f32, r.z as f32, h.twist as f32, 0.0];
                 }
             }
         }
@@ -531,7 +548,10 @@ impl GpuSim {
             device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
         };
         let mut whole = HashMap::new();
-        whole.insert("params", init("params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST));
+        whole.insert(
+            "params",
+            init("params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST),
+        );
         let mut ctrl = [0u32; 16];
         ctrl[C_REBUILD] = 1;
         for k in [C_NBR_ID, C_SLOT_ID, C_BAD_ID, C_DEEP_ID] {
@@ -542,7 +562,12 @@ impl GpuSim {
         let walls_b = if walls.is_empty() { vec![WallG::default()] } else { walls };
         whole.insert("walls", init("walls", bytemuck::cast_slice(&walls_b), wgpu::BufferUsages::STORAGE));
         let cell_buf = |label| {
-            device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: cells * 4, usage, mapped_at_creation: false })
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: cells * 4,
+                usage,
+                mapped_at_creation: false,
+            })
         };
         whole.insert("gcount", cell_buf("gcount"));
         whole.insert("gstart", cell_buf("gstart"));
@@ -555,9 +580,19 @@ impl GpuSim {
             let g = groups(blocks * WG_SCAN as u64, WG_SCAN);
             let sp = ScanP { m: m as u32, blocks: blocks as u32, groups_x: g.0, pad: 0 };
             let uniform = init("scan", bytemuck::bytes_of(&sp), wgpu::BufferUsages::UNIFORM);
-            let sums = device.create_buffer(&wgpu::BufferDescriptor { label: Some("sums"), size: blocks * 4, usage, mapped_at_creation: false });
+            let sums = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("sums"),
+                size: blocks * 4,
+                usage,
+                mapped_at_creation: false,
+            });
             let dst = (!levels.is_empty()).then(|| {
-                device.create_buffer(&wgpu::BufferDescriptor { label: Some("scanned"), size: m * 4, usage, mapped_at_creation: false })
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("scanned"),
+                    size: m * 4,
+                    usage,
+                    mapped_at_creation: false,
+                })
             });
             levels.push(Level { groups: g, uniform, sums, dst });
             if blocks == 1 {
@@ -656,7 +691,12 @@ impl GpuSim {
         for (l, level) in self.levels.iter().enumerate() {
             let src = if l == 0 { &self.whole["gcount"] } else { &self.levels[l - 1].sums };
             let dst = level.dst.as_ref().unwrap_or(&self.whole["gstart"]);
-            add(self, "scan_block", &[("scan", &level.uniform), ("src", src), ("dst", dst), ("sums", &level.sums)], level.groups);
+            add(
+                self,
+                "scan_block",
+                &[("scan", &level.uniform), ("src", src), ("dst", dst), ("sums", &level.sums)],
+                level.groups,
+            );
         }
         for l in (0..self.levels.len().saturating_sub(1)).rev() {
             let level = &self.levels[l];
@@ -705,7 +745,8 @@ impl GpuSim {
             let k = (steps - done).min(self.steps_per_submit as u64);
             let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
             {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("step"), timestamp_writes: None });
+                let mut pass = enc
+                    .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("step"), timestamp_writes: None });
                 for _ in 0..k {
                     for (p, bg, g) in &self.passes {
                         pass.set_pipeline(p);
@@ -729,9 +770,11 @@ impl GpuSim {
         for (idx, (p, bg, g)) in self.passes.iter().enumerate() {
             let _ = idx;
             let t0 = std::time::Instant::now();
-            let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
+            let mut enc =
+                self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
             {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
+                let mut pass =
+                    enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
                 for _ in 0..reps {
                     pass.set_pipeline(p);
                     pass.set_bind_group(0, bg, &[]);

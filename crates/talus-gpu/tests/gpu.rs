@@ -77,7 +77,12 @@ fn chung_ooi_hertz_impacts_match_theory_in_f32() {
         }
         let (t, d, f) = impact_on_gpu(&g, &mut sim, wall, 3.0 * tc * 1e-6);
         let rel = |a: f64, b: f64| (a - b).abs() / b;
-        eprintln!("{name}: t_c {:.2} us (paper {tc}), d_max {:.2} um ({dmax}), F_max {:.3} kN ({fmax})", t * 1e6, d * 1e6, f * 1e-3);
+        eprintln!(
+            "{name}: t_c {:.2} us (paper {tc}), d_max {:.2} um ({dmax}), F_max {:.3} kN ({fmax})",
+            t * 1e6,
+            d * 1e6,
+            f * 1e-3
+        );
         assert!(rel(t * 1e6, tc) < 0.01, "{name}: t_c {} us vs {tc}", t * 1e6);
         assert!(rel(d * 1e6, dmax) < 0.005, "{name}: d_max {} um vs {dmax}", d * 1e6);
         assert!(rel(f * 1e-3, fmax) < 0.005, "{name}: F_max {} kN vs {fmax}", f * 1e-3);
@@ -238,7 +243,10 @@ fn history_survives_forced_rebuilds_bit_for_bit() {
     let mut cpu = rough_floor(15f64.to_radians());
     cpu.run(steps).unwrap();
     for k in 36..40 {
-        let (dg, dc) = (a[k].0 - start.particles().positions()[k], cpu.particles().positions()[k] - start.particles().positions()[k]);
+        let (dg, dc) = (
+            a[k].0 - start.particles().positions()[k],
+            cpu.particles().positions()[k] - start.particles().positions()[k],
+        );
         assert!((dg - dc).length() < 0.05 * dc.length() + 1e-8, "sphere {k}: GPU moved {dg}, CPU {dc}");
     }
 }
@@ -285,7 +293,9 @@ fn arrays_split_across_bindings_give_the_same_bits_and_runs_repeat() {
     // 40 particles per piece: the 144 bodies need four pieces of every array.
     let (p4, b) = run(Some(40 * 512));
     assert_eq!((p1, p1b, p4), (1, 1, 4));
-    let bits = |m: &[(DVec3, DVec3, DVec3)]| m.iter().flat_map(|(x, v, w)| [*x, *v, *w]).flat_map(|v| v.to_array()).map(f64::to_bits).collect::<Vec<_>>();
+    let bits = |m: &[(DVec3, DVec3, DVec3)]| {
+        m.iter().flat_map(|(x, v, w)| [*x, *v, *w]).flat_map(|v| v.to_array()).map(f64::to_bits).collect::<Vec<_>>()
+    };
     assert_eq!(bits(&a), bits(&a2), "two runs of the same state differ");
     assert_eq!(bits(&a), bits(&b), "splitting the arrays changed the trajectory");
     assert!(a.iter().any(|m| m.1.length() > 1e-3), "the bodies should be moving");
@@ -303,8 +313,14 @@ fn a_pair_across_the_periodic_seam_collides() {
         let mut sim = Simulation::new(cfg).unwrap();
         let m = sim.add_material(Material::new("glass", 4.8e10, 0.2, 2800.0, 1.0, 0.0)).unwrap();
         let r = 2e-3;
-        sim.add_particle(ParticleSpec::new(DVec3::new(r * 1.01, 0.01, 0.01), r, m).velocity(DVec3::new(-1.0, 0.0, 0.0))).unwrap();
-        sim.add_particle(ParticleSpec::new(DVec3::new(0.1 - r * 1.01, 0.01, 0.01), r, m).velocity(DVec3::new(0.5, 0.0, 0.0))).unwrap();
+        sim.add_particle(
+            ParticleSpec::new(DVec3::new(r * 1.01, 0.01, 0.01), r, m).velocity(DVec3::new(-1.0, 0.0, 0.0)),
+        )
+        .unwrap();
+        sim.add_particle(
+            ParticleSpec::new(DVec3::new(0.1 - r * 1.01, 0.01, 0.01), r, m).velocity(DVec3::new(0.5, 0.0, 0.0)),
+        )
+        .unwrap();
         sim
     };
     let mut cpu = make();
@@ -345,5 +361,50 @@ fn oblique_frictional_impact_matches_the_cpu() {
     assert!(vc.z > 0.0 && m[0].0.z > 2.5e-3, "the impact should be over");
     for (name, a, b) in [("v_x", m[0].1.x, vc.x), ("v_z", m[0].1.z, vc.z), ("w_y", m[0].2.y, wc.y)] {
         assert!((a - b).abs() < 0.01 * b.abs(), "{name}: GPU {a}, CPU {b}");
+    }
+}
+
+/// The chute deck's data file beside the repository (see crates/talus/tests/chute.rs).
+fn chute_data() -> Option<talus::lammps::DataFile> {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut dir = root.canonicalize().ok();
+    let mut candidates: Vec<std::path::PathBuf> =
+        std::env::var_os("TALUS_CHUTE_DATA").map(std::path::PathBuf::from).into_iter().collect();
+    while let Some(d) = dir {
+        candidates.push(d.join("shared/bench/chute/data.chute"));
+        candidates.push(d.join("../shared/bench/chute/data.chute"));
+        dir = d.parent().map(|p| p.to_path_buf());
+    }
+    let path = candidates.iter().find(|p| p.is_file());
+    if path.is_none() {
+        eprintln!("SKIPPED: shared/bench/chute/data.chute not found (set TALUS_CHUTE_DATA)");
+    }
+    path.map(|p| talus::lammps::parse(&std::fs::read_to_string(p).unwrap()).unwrap())
+}
+
+#[test]
+fn chute_deck_on_the_gpu_matches_lammps() {
+    let Some(g) = gpu() else { return };
+    let Some(d) = chute_data() else { return };
+    // LAMMPS (summed over all atoms): KE_trans 784139.13 -> 784292.08 and KE_rot 1571.0968 at
+    // step 100 (gran/hooke/history); Hertz-Mindlin variant (pair granular): 784675.82 and
+    // 1575.6617. The tolerances (1 % on the change of KE_trans, 0.2 % on KE_rot) hold
+    // in f32 too, and periodic x, y with the frozen base exercise the seam and frozen bodies.
+    for (model, t100, r100) in [
+        (talus::benchmarks::ChuteModel::Hooke, 784292.08, 1571.0968),
+        (talus::benchmarks::ChuteModel::HertzMindlin, 784675.82, 1575.6617),
+    ] {
+        let mut sim = talus::benchmarks::chute(&d, model).unwrap();
+        let mut dev = None;
+        let mut stats = talus_gpu::DriveStats::default();
+        sim.setup().unwrap();
+        let (t0, _) = sim.kinetic_energy();
+        talus_gpu::drive(&g, &mut dev, &mut sim, 100, &GpuOptions::default(), &mut stats).unwrap();
+        let (t1, r1) = sim.kinetic_energy();
+        let (dl, dg) = (t100 - 784139.13, t1 - t0);
+        eprintln!("{model:?} on the GPU: change of KE_trans {dg} (LAMMPS {dl}), KE_rot {r1} (LAMMPS {r100})");
+        assert!((dg / dl - 1.0).abs() < 0.01, "{model:?}: change of translational energy {dg} vs {dl}");
+        assert!((r1 / r100 - 1.0).abs() < 0.002, "{model:?}: rotational energy {r1} vs {r100}");
+        assert_eq!(sim.particles().len(), 32_000);
     }
 }

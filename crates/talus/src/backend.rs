@@ -72,11 +72,14 @@ impl Simulation {
         self.setup()?;
         let nm = self.materials().len();
         let table = self.table_ref();
-        let particle_pairs = (0..nm as u32).flat_map(|a| (0..nm as u32).map(move |b| (a, b)))
+        let particle_pairs = (0..nm as u32)
+            .flat_map(|a| (0..nm as u32).map(move |b| (a, b)))
             .map(|(a, b)| *table.particle(a, b))
             .collect();
-        let wall_pairs =
-            (0..self.walls().len()).flat_map(|w| (0..nm as u32).map(move |m| (w, m))).map(|(w, m)| *table.wall(w, m)).collect();
+        let wall_pairs = (0..self.walls().len())
+            .flat_map(|w| (0..nm as u32).map(move |m| (w, m)))
+            .map(|(w, m)| *table.wall(w, m))
+            .collect();
         let cfg = self.config();
         Ok(DeviceSetup {
             dt: cfg.dt,
@@ -100,12 +103,8 @@ impl Simulation {
     pub fn device_state(&mut self) -> Result<DeviceState> {
         self.setup()?;
         let s = self.saved_state();
-        let wall_hist = s
-            .wall_hist
-            .into_iter()
-            .filter(|(_, slots)| slots.n > 0)
-            .map(|(k, slots)| (k, slots.hist[0]))
-            .collect();
+        let wall_hist =
+            s.wall_hist.into_iter().filter(|(_, slots)| slots.n > 0).map(|(k, slots)| (k, slots.hist[0])).collect();
         Ok(DeviceState { particles: s.particles, pair_hist: s.pair_hist, wall_hist })
     }
 

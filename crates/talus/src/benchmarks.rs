@@ -121,6 +121,46 @@ pub fn bed(n: usize, seed: u64) -> Result<Simulation> {
     Ok(sim)
 }
 
+/// The [`bed`]'s grains and box, placed on a jittered cubic lattice of pitch 2 r_max
+/// (solid fraction about 0.25) instead of a random pack: built in O(n) with no overlap
+/// search, for systems of 10⁷ spheres and more that settle on a GPU. The box is square, as
+/// wide as a lattice of `n` grains `k` layers deep, k ≈ n^(1/3).
+pub fn lattice_bed(n: usize, seed: u64) -> Result<Simulation> {
+    use crate::insert::rng;
+    use rand::RngExt;
+    let (r_min, r_max) = (0.5e-3, 1e-3);
+    let pitch = 2.0 * r_max * 1.02;
+    let side = ((n as f64).cbrt().ceil() as usize).max(1);
+    let layers = n.div_ceil(side * side);
+    let width = side as f64 * pitch;
+    let height = layers as f64 * pitch;
+    let mut cfg = SimConfig::new(1.0).gravity(DVec3::new(0.0, 0.0, -9.81));
+    cfg.domain = Some(Region { min: DVec3::splat(-0.01), max: DVec3::new(width + 0.01, width + 0.01, height + 0.01) });
+    let mut sim = Simulation::new(cfg)?;
+    let m = sim.add_material(Material::new("glass", 1e7, 0.3, 2500.0, 0.5, 0.5))?;
+    sim.add_wall(crate::Wall::plane(DVec3::ZERO, DVec3::Z, m)?)?;
+    for (p, nrm) in [
+        (DVec3::ZERO, DVec3::X),
+        (DVec3::ZERO, DVec3::Y),
+        (DVec3::new(width, width, 0.0), -DVec3::X),
+        (DVec3::new(width, width, 0.0), -DVec3::Y),
+    ] {
+        sim.add_wall(crate::Wall::plane(p, nrm, m)?)?;
+    }
+    let mut g = rng(seed);
+    let slack = 0.5 * pitch - r_max;
+    for k in 0..n {
+        let (i, j, l) = (k % side, (k / side) % side, k / (side * side));
+        let r = g.random_range(r_min..r_max);
+        let jitter = DVec3::new(g.random_range(-slack..slack), g.random_range(-slack..slack), 0.0);
+        let x = DVec3::new(i as f64 + 0.5, j as f64 + 0.5, l as f64 + 0.5) * pitch + jitter;
+        sim.add_particle(ParticleSpec::new(x, r, m))?;
+    }
+    let c = sim.critical_step()?.expect("particles present");
+    sim.set_dt(0.1 * c.dt)?;
+    Ok(sim)
+}
+
 /// Settles a [`bed`]: 40 ms under four times gravity (the loose pack collapses in half the
 /// time it takes under 1 g), gravity eased back to 1 g over 30 ms in ten stages (a sudden
 /// release would make the compressed bed jump), then 10 ms under 1 g. Returns the steps taken.
