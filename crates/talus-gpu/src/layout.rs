@@ -194,12 +194,18 @@ mod tests {
     }
 
     #[test]
-    fn every_kernel_parses_with_naga() {
+    fn every_kernel_parses_and_validates_with_naga() {
         for pieces in [1, 3] {
             let shape = Shape { slots: 16, max_nbr: 48, ppp: 1000, pieces };
             for k in kernels(&shape) {
-                if let Err(e) = wgpu::naga::front::wgsl::parse_str(&k.source) {
-                    panic!("kernel {} ({} pieces): {}", k.name, pieces, e.emit_to_string(&k.source));
+                let module = match wgpu::naga::front::wgsl::parse_str(&k.source) {
+                    Ok(m) => m,
+                    Err(e) => panic!("kernel {} ({} pieces): {}", k.name, pieces, e.emit_to_string(&k.source)),
+                };
+                // Validated as a device would (types, uniformity, bindings), without one.
+                use wgpu::naga::valid::{Capabilities, ValidationFlags, Validator};
+                if let Err(e) = Validator::new(ValidationFlags::all(), Capabilities::default()).validate(&module) {
+                    panic!("kernel {} ({} pieces) does not validate: {}", k.name, pieces, e.emit_to_string(&k.source));
                 }
             }
         }

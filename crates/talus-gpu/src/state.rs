@@ -437,8 +437,9 @@ impl GpuSim {
         let mut bodies = Vec::with_capacity(n);
         let mut frc = Vec::with_capacity(n);
         let mut trq = Vec::with_capacity(n);
-        let mut skey = vec![EMPTY; n * opts.slots as usize];
-        let mut shist = vec![[0f32; 8]; n * opts.slots as usize];
+        // Histories as (slot index, key, values); the slot arrays themselves are built one
+        // piece at a time below, so that the host never holds all of them at once.
+        let mut hist_entries: Vec<(usize, u32, [f32; 8])> = Vec::new();
         let per = setup.periodic;
         for (i, p) in state.particles.iter().enumerate() {
             let mut x = p.x;
@@ -474,11 +475,10 @@ impl GpuSim {
                     return Err(GpuError::SlotOverflow { id: p.id, slots: opts.slots });
                 }
                 for (k, (key, h)) in list.iter().enumerate() {
-                    let s = i * opts.slots as usize + k;
-                    skey[s] = *key;
                     let (t, r) = (h.tangential, h.rolling);
-                    shist[s] =
+                    let v =
                         [t.x as f32, t.y as f32, t.z as f32, r.x as f32, r.y as f32, r.z as f32, h.twist as f32, 0.0];
+                    hist_entries.push((i * opts.slots as usize + k, *key, v));
                 }
             }
         }
@@ -493,8 +493,6 @@ impl GpuSim {
                 "body" => Some(bytemuck::cast_slice(&bodies)),
                 "frc" => Some(bytemuck::cast_slice(&frc)),
                 "trq" => Some(bytemuck::cast_slice(&trq)),
-                "skey" => Some(bytemuck::cast_slice(&skey)),
-                "shist" => Some(bytemuck::cast_slice(&shist)),
                 _ => None,
             };
             let mut pieces_v = Vec::new();
@@ -515,8 +513,24 @@ impl GpuSim {
                         queue.write_buffer(&buf, 0, &b[from..to]);
                     }
                 }
-                if a.name == "skey" && bytes.is_none() {
-                    unreachable!()
+                if a.name == "skey" || a.name == "shist" {
+                    // This piece's slots: every key empty but the uploaded histories'.
+                    let (from, to) = ((first * stride) as usize, ((first + count) * stride) as usize);
+                    let lo = hist_entries.partition_point(|e| e.0 < from);
+                    let hi = hist_entries.partition_point(|e| e.0 < to);
+                    if a.name == "skey" {
+                        let mut keys = vec![EMPTY; to - from];
+                        for e in &hist_entries[lo..hi] {
+                            keys[e.0 - from] = e.1;
+                        }
+                        queue.write_buffer(&buf, 0, bytemuck::cast_slice(&keys));
+                    } else if hi > lo {
+                        let mut vals = vec![[0f32; 8]; to - from];
+                        for e in &hist_entries[lo..hi] {
+                            vals[e.0 - from] = e.2;
+                        }
+                        queue.write_buffer(&buf, 0, bytemuck::cast_slice(&vals));
+                    }
                 }
                 pieces_v.push(buf);
             }

@@ -171,6 +171,16 @@ fn pour_and_settle_of_10k_spheres_matches_the_cpu() {
     for (t, a, b) in &ke {
         eprintln!("t = {t:.3} s: KE CPU {a:.3e} J, GPU {b:.3e} J");
     }
+    // Kinetic-energy decay: the two runs are different trajectories of a chaotic flow (f32
+    // against f64), so the band is a factor of two at every sample of the fall and the
+    // settling (the measured ratio stays within 0.9 to 1.3), and both end below a thousandth
+    // of their peak.
+    let peak = ke.iter().map(|k| k.1.max(k.2)).fold(0.0, f64::max);
+    for (t, a, b) in &ke {
+        assert!(b / a < 2.0 && a / b < 2.0, "t = {t}: kinetic energy {b} on the GPU, {a} on the CPU");
+    }
+    let last = ke.last().unwrap();
+    assert!(last.1 < 1e-3 * peak && last.2 < 1e-3 * peak, "not settled: {last:?}, peak {peak}");
     assert_eq!(gsim.particles().len(), cpu.particles().len());
     assert!((h_g - h_c).abs() / h_c < 0.01, "bed height {h_g} vs CPU {h_c}");
     assert!((phi_g - phi_c).abs() / phi_c < 0.01, "solid fraction {phi_g} vs CPU {phi_c}");
