@@ -103,6 +103,17 @@ pub fn bed(n: usize, seed: u64) -> Result<Simulation> {
     let mut cfg = SimConfig::new(1.0).gravity(DVec3::new(0.0, 0.0, -9.81));
     cfg.domain = Some(Region { min: DVec3::splat(-0.01), max: DVec3::new(width + 0.01, width + 0.01, height + 0.01) });
     let mut sim = Simulation::new(cfg)?;
+    let m = bed_box(&mut sim, width)?;
+    for g in grains {
+        sim.add_particle(ParticleSpec::new(g.position, g.radius, m))?;
+    }
+    let c = sim.critical_step()?.expect("particles present");
+    sim.set_dt(0.1 * c.dt)?;
+    Ok(sim)
+}
+
+/// The glass of the beds and their open box: a floor and four side walls `width` apart.
+fn bed_box(sim: &mut Simulation, width: f64) -> Result<crate::MaterialId> {
     let m = sim.add_material(Material::new("glass", 1e7, 0.3, 2500.0, 0.5, 0.5))?;
     sim.add_wall(crate::Wall::plane(DVec3::ZERO, DVec3::Z, m)?)?;
     for (p, nrm) in [
@@ -113,12 +124,7 @@ pub fn bed(n: usize, seed: u64) -> Result<Simulation> {
     ] {
         sim.add_wall(crate::Wall::plane(p, nrm, m)?)?;
     }
-    for g in grains {
-        sim.add_particle(ParticleSpec::new(g.position, g.radius, m))?;
-    }
-    let c = sim.critical_step()?.expect("particles present");
-    sim.set_dt(0.1 * c.dt)?;
-    Ok(sim)
+    Ok(m)
 }
 
 /// The [`bed`]'s grains and box, placed on a jittered cubic lattice of pitch 2 r_max
@@ -137,16 +143,7 @@ pub fn lattice_bed(n: usize, seed: u64) -> Result<Simulation> {
     let mut cfg = SimConfig::new(1.0).gravity(DVec3::new(0.0, 0.0, -9.81));
     cfg.domain = Some(Region { min: DVec3::splat(-0.01), max: DVec3::new(width + 0.01, width + 0.01, height + 0.01) });
     let mut sim = Simulation::new(cfg)?;
-    let m = sim.add_material(Material::new("glass", 1e7, 0.3, 2500.0, 0.5, 0.5))?;
-    sim.add_wall(crate::Wall::plane(DVec3::ZERO, DVec3::Z, m)?)?;
-    for (p, nrm) in [
-        (DVec3::ZERO, DVec3::X),
-        (DVec3::ZERO, DVec3::Y),
-        (DVec3::new(width, width, 0.0), -DVec3::X),
-        (DVec3::new(width, width, 0.0), -DVec3::Y),
-    ] {
-        sim.add_wall(crate::Wall::plane(p, nrm, m)?)?;
-    }
+    let m = bed_box(&mut sim, width)?;
     let mut g = rng(seed);
     let slack = 0.5 * pitch - r_max;
     for k in 0..n {

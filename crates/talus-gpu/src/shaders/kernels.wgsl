@@ -241,6 +241,86 @@ fn main() {
 // slot whose contact ended is freed at the end of the step; a new contact takes a free slot
 // at once, or, when none is free yet, waits (at most PENDING per step) for one freed in the
 // same step; a body that still finds none is counted and reported.
+
+// One body's slots during its force loop.
+struct Slots {
+    keys: array<u32, SLOTS>,
+    touched: u32,
+    pend_key: array<u32, PENDING>,
+    pend: array<Hist, PENDING>,
+    np: u32,
+    lost: u32,
+}
+
+fn pack(h: Hist) -> SlotH {
+    return SlotH(vec4<f32>(h.t, h.r.x), vec4<f32>(h.r.y, h.r.z, h.tw, 0.0));
+}
+
+// The slot of `key` (SLOTS when none) and its history (zero when none).
+fn slot_find(i: u32, st: ptr<function, Slots>, key: u32, h: ptr<function, Hist>) -> u32 {
+    var sk = SLOTS;
+    for (var q = 0u; q < SLOTS; q++) {
+        if ((*st).keys[q] == key) { sk = q; }
+    }
+    *h = Hist(vec3<f32>(0.0), vec3<f32>(0.0), 0.0);
+    if (sk < SLOTS) {
+        let s = shist_get(i, sk);
+        *h = Hist(s.t.xyz, vec3<f32>(s.t.w, s.r.x, s.r.y), s.r.z);
+    }
+    return sk;
+}
+
+// Stores the updated history of a contact found (sk < SLOTS) or new (sk = SLOTS).
+fn slot_store(i: u32, st: ptr<function, Slots>, key: u32, found: u32, h: Hist) {
+    var sk = found;
+    if (sk == SLOTS) {
+        // A new contact: the first free slot, if any is free now.
+        for (var q = 0u; q < SLOTS; q++) {
+            if (sk == SLOTS && (*st).keys[q] == EMPTY) { sk = q; }
+        }
+        if (sk < SLOTS) {
+            (*st).keys[sk] = key;
+            skey_set(i, sk, key);
+        }
+    }
+    if (sk < SLOTS) {
+        shist_set(i, sk, pack(h));
+        (*st).touched |= 1u << sk;
+    } else if ((*st).np < PENDING) {
+        (*st).pend_key[(*st).np] = key;
+        (*st).pend[(*st).np] = h;
+        (*st).np++;
+    } else {
+        (*st).lost++;
+    }
+}
+
+// End of the step: contacts that ended free their slot; waiting new ones take free slots.
+// Returns the slots in use (plus any contact that found none).
+fn slot_finish(i: u32, st: ptr<function, Slots>) -> u32 {
+    for (var q = 0u; q < SLOTS; q++) {
+        if ((*st).keys[q] != EMPTY && ((*st).touched & (1u << q)) == 0u) {
+            (*st).keys[q] = EMPTY;
+            skey_set(i, q, EMPTY);
+        }
+    }
+    var p = 0u;
+    for (var q = 0u; q < SLOTS && p < (*st).np; q++) {
+        if ((*st).keys[q] == EMPTY) {
+            (*st).keys[q] = (*st).pend_key[p];
+            skey_set(i, q, (*st).pend_key[p]);
+            shist_set(i, q, pack((*st).pend[p]));
+            p++;
+        }
+    }
+    (*st).lost += (*st).np - p;
+    var used = 0u;
+    for (var q = 0u; q < SLOTS; q++) {
+        if ((*st).keys[q] != EMPTY) { used++; }
+    }
+    return used + (*st).lost;
+}
+
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x + gid.y * params.row;
@@ -253,13 +333,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let dt = params.dt;
     let t = params.t0 + f32(atomicLoad(&ctrl[C_STEP])) * dt;
-    var keys: array<u32, SLOTS>;
-    for (var k = 0u; k < SLOTS; k++) { keys[k] = skey_get(i, k); }
-    var touched = 0u;
-    var pend_key: array<u32, PENDING>;
-    var pend: array<Hist, PENDING>;
-    var np = 0u;
-    var lost = 0u;
+    var st: Slots;
+    for (var k = 0u; k < SLOTS; k++) { st.keys[k] = skey_get(i, k); }
+    st.touched = 0u;
+    st.np = 0u;
+    st.lost = 0u;
     var worst = 0.0;
     var force = bi.m * params.g;
     var torque = vec3<f32>(0.0);
@@ -284,39 +362,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let v_rel = bi.v - bj.v - cross(ai * bi.w + aj * bj.w, n);
         var i_r = 0.0;
         if (L.rolling != 0u) { i_r = 1.0 / (roll_inv(bi) + roll_inv(bj)); }
-        let key = bj.id;
-        var h = Hist(vec3<f32>(0.0), vec3<f32>(0.0), 0.0);
-        var sk = SLOTS;
-        for (var q = 0u; q < SLOTS; q++) {
-            if (keys[q] == key) { sk = q; }
-        }
-        if (sk < SLOTS) {
-            let s = shist_get(i, sk);
-            h = Hist(s.t.xyz, vec3<f32>(s.t.w, s.r.x, s.r.y), s.r.z);
-        }
+        var h: Hist;
+        let sk = slot_find(i, &st, bj.id, &h);
         let o = contact(L, overlap, n, bi.r, bj.r, bi.r * bj.r / (bi.r + bj.r), m_eff, v_rel, bi.w - bj.w, i_r, &h, dt);
         force += o.force;
         torque += o.torque - ai * cross(n, o.ft);
-        if (sk == SLOTS) {
-            // A new contact: the first free slot, if any is free now.
-            for (var q = 0u; q < SLOTS; q++) {
-                if (sk == SLOTS && keys[q] == EMPTY) { sk = q; }
-            }
-            if (sk < SLOTS) {
-                keys[sk] = key;
-                skey_set(i, sk, key);
-            }
-        }
-        if (sk < SLOTS) {
-            shist_set(i, sk, SlotH(vec4<f32>(h.t, h.r.x), vec4<f32>(h.r.y, h.r.z, h.tw, 0.0)));
-            touched |= 1u << sk;
-        } else if (np < PENDING) {
-            pend_key[np] = key;
-            pend[np] = h;
-            np++;
-        } else {
-            lost++;
-        }
+        slot_store(i, &st, bj.id, sk, h);
     }
     for (var w = 0u; w < params.n_walls; w++) {
         let W = walls[w];
@@ -333,64 +384,16 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let v_rel = bi.v - cross(ai * bi.w, n) - vs;
         var i_r = 0.0;
         if (L.rolling != 0u) { i_r = 1.0 / roll_inv(bi); }
-        let key = WALL_KEY + w;
-        var h = Hist(vec3<f32>(0.0), vec3<f32>(0.0), 0.0);
-        var sk = SLOTS;
-        for (var q = 0u; q < SLOTS; q++) {
-            if (keys[q] == key) { sk = q; }
-        }
-        if (sk < SLOTS) {
-            let s = shist_get(i, sk);
-            h = Hist(s.t.xyz, vec3<f32>(s.t.w, s.r.x, s.r.y), s.r.z);
-        }
+        var h: Hist;
+        let sk = slot_find(i, &st, WALL_KEY + w, &h);
         let o = contact(L, overlap, n, bi.r, -1.0, bi.r, bi.m, v_rel, bi.w - W.omega, i_r, &h, dt);
         force += o.force;
         torque += o.torque - ai * cross(n, o.ft);
-        if (sk == SLOTS) {
-            // A new contact: the first free slot, if any is free now.
-            for (var q = 0u; q < SLOTS; q++) {
-                if (sk == SLOTS && keys[q] == EMPTY) { sk = q; }
-            }
-            if (sk < SLOTS) {
-                keys[sk] = key;
-                skey_set(i, sk, key);
-            }
-        }
-        if (sk < SLOTS) {
-            shist_set(i, sk, SlotH(vec4<f32>(h.t, h.r.x), vec4<f32>(h.r.y, h.r.z, h.tw, 0.0)));
-            touched |= 1u << sk;
-        } else if (np < PENDING) {
-            pend_key[np] = key;
-            pend[np] = h;
-            np++;
-        } else {
-            lost++;
-        }
+        slot_store(i, &st, WALL_KEY + w, sk, h);
     }
-    // Contacts that ended free their slot; new ones take free slots.
-    var used = 0u;
-    for (var q = 0u; q < SLOTS; q++) {
-        if (keys[q] != EMPTY && (touched & (1u << q)) == 0u) {
-            keys[q] = EMPTY;
-            skey_set(i, q, EMPTY);
-        }
-    }
-    var p = 0u;
-    for (var q = 0u; q < SLOTS && p < np; q++) {
-        if (keys[q] == EMPTY) {
-            let h = pend[p];
-            keys[q] = pend_key[p];
-            skey_set(i, q, pend_key[p]);
-            shist_set(i, q, SlotH(vec4<f32>(h.t, h.r.x), vec4<f32>(h.r.y, h.r.z, h.tw, 0.0)));
-            p++;
-        }
-    }
-    lost += np - p;
-    for (var q = 0u; q < SLOTS; q++) {
-        if (keys[q] != EMPTY) { used++; }
-    }
-    if (used + lost > atomicLoad(&ctrl[C_SLOT_MAX])) { atomicMax(&ctrl[C_SLOT_MAX], used + lost); }
-    if (lost > 0u) {
+    let used = slot_finish(i, &st);
+    if (used > atomicLoad(&ctrl[C_SLOT_MAX])) { atomicMax(&ctrl[C_SLOT_MAX], used); }
+    if (st.lost > 0u) {
         atomicAdd(&ctrl[C_SLOT_OVER], 1u);
         atomicMin(&ctrl[C_SLOT_ID], bi.id);
     }
