@@ -546,3 +546,65 @@ fn gpu_backend_runs_a_scenario_file_unchanged_and_agrees_with_the_cpu() {
     let t = text(&o);
     assert!(!o.status.success() && t.contains("triangle-mesh walls") && !t.contains("panicked"), "{t}");
 }
+
+const POUR_OUTLET: &str = r#"
+title = "pour through an outlet"
+seed = 3
+[domain]
+min = [0.0, 0.0, -0.01]
+max = [0.02, 0.02, 0.03]
+[[material]]
+name = "m"
+youngs_modulus = 1e7
+poisson = 0.3
+density = 2500.0
+restitution = 0.5
+friction = 0.5
+[[wall]]
+kind = "plane"
+point = [0.0, 0.0, 0.0]
+normal = [1.0, 0.0, 0.0]
+material = "m"
+[[insert]]
+kind = "pour"
+material = "m"
+radius = 1e-3
+region = { min = [0.002, 0.002, 0.015], max = [0.018, 0.018, 0.025] }
+rate = 2000.0
+end = 0.03
+[[outlet]]
+region = { min = [0.0, 0.0, -0.01], max = [0.02, 0.02, 0.0] }
+[run]
+duration = 0.12
+[output]
+every = 0.04
+"#;
+
+#[test]
+fn gpu_backend_takes_pours_and_outlets_from_the_host() {
+    let dir = tempfile::tempdir().unwrap();
+    if !gpu_available(dir.path()) {
+        return;
+    }
+    // 60 grains poured in batches fall through the outlet: on both backends every grain is
+    // inserted once and removed once, by the host, between device steps.
+    let path = dir.path().join("pour.toml");
+    std::fs::write(&path, POUR_OUTLET).unwrap();
+    for backend in ["cpu", "gpu"] {
+        let out = dir.path().join(backend);
+        let o = talus().args(["run", "--quiet", "--backend", backend]).arg(&path).arg("-o").arg(&out).output().unwrap();
+        assert!(o.status.success(), "{backend}: {}", text(&o));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["particles"], 0, "{backend}: {summary}");
+        assert_eq!(summary["particles_still_to_pour"], 0, "{backend}: {summary}");
+        let series = std::fs::read_to_string(out.join("series.csv")).unwrap();
+        let head: Vec<&str> = series.lines().next().unwrap().split(',').collect();
+        let col = head.iter().position(|h| *h == "outlet0_count").unwrap();
+        let last: Vec<&str> = series.lines().last().unwrap().split(',').collect();
+        assert_eq!(last[col], "60", "{backend}: removed by the outlet");
+        if backend == "gpu" {
+            assert!(summary["backend"]["uploads"].as_u64() > Some(3), "one upload per pour batch: {summary}");
+        }
+    }
+}
