@@ -634,8 +634,23 @@ fn cmd_bench(
                 return fail(format!("--particles {particles}: use 1000 to 200,000,000"));
             }
             if name == "bed" && backend == scenario::Backend::Gpu {
-                talus::benchmarks::lattice_bed(particles, 1)
-                    .map(|s| (s, 1, "bed (polydisperse Hertz-Mindlin, size ratio 2, from a loose lattice)".to_string()))
+                #[cfg(feature = "gpu")]
+                {
+                    // Built straight into the device, without a host copy of the bed.
+                    let label = "bed (polydisperse Hertz-Mindlin, size ratio 2, from a loose lattice)";
+                    let (mut small, grains) = match talus::benchmarks::lattice_bed_parts(particles, 1) {
+                        Ok(x) => x,
+                        Err(e) => return fail(e.to_string()),
+                    };
+                    let make = move |gpu: &talus_gpu::Gpu| {
+                        let setup = small.device_setup()?;
+                        let state = talus::backend::DeviceState { particles: grains, ..Default::default() };
+                        talus_gpu::GpuSim::from_parts(gpu, &setup, state, 0.0, &Default::default())
+                    };
+                    return bench_gpu(make, label, settle_gpu, steps, mem0);
+                }
+                #[cfg(not(feature = "gpu"))]
+                return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
             } else if name == "bed" {
                 bed(particles, 1).map(|s| (s, 1, "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()))
             } else {
@@ -653,7 +668,13 @@ fn cmd_bench(
     }
     if backend == scenario::Backend::Gpu {
         #[cfg(feature = "gpu")]
-        return bench_gpu(&mut sim, &label, if settle > 0 { settle_gpu } else { 0 }, steps, mem0);
+        return bench_gpu(
+            move |gpu| talus_gpu::GpuSim::new(gpu, &mut sim, &Default::default()),
+            &label,
+            0,
+            steps,
+            mem0,
+        );
         #[cfg(not(feature = "gpu"))]
         return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
     }
@@ -708,7 +729,13 @@ fn cmd_bench(
 /// `talus bench NAME --backend gpu`: settles (beds) and times the deck on the device, with
 /// the time of every kernel.
 #[cfg(feature = "gpu")]
-fn bench_gpu(sim: &mut talus::Simulation, label: &str, settle: u64, steps: u64, mem0: Option<(u64, u64)>) -> ExitCode {
+fn bench_gpu(
+    make: impl FnOnce(&talus_gpu::Gpu) -> Result<talus_gpu::GpuSim, talus_gpu::GpuError>,
+    label: &str,
+    settle: u64,
+    steps: u64,
+    mem0: Option<(u64, u64)>,
+) -> ExitCode {
     let fail = |e: String| {
         eprintln!("error: {e}");
         ExitCode::from(1)
@@ -718,7 +745,7 @@ fn bench_gpu(sim: &mut talus::Simulation, label: &str, settle: u64, steps: u64, 
         Err(e) => return fail(e.to_string()),
     };
     let t_up = Instant::now();
-    let mut dev = match talus_gpu::GpuSim::new(&gpu, sim, &Default::default()) {
+    let mut dev = match make(&gpu) {
         Ok(d) => d,
         Err(e) => return fail(e.to_string()),
     };
@@ -752,12 +779,8 @@ fn bench_gpu(sim: &mut talus::Simulation, label: &str, settle: u64, steps: u64, 
         }
         Err(e) => return fail(e.to_string()),
     }
-    match dev.download(sim) {
-        Ok(state) => {
-            let ke: f64 =
-                state.particles.iter().zip(sim.particles().masses()).map(|(p, m)| 0.5 * m * p.v.length_squared()).sum();
-            println!("  translational kinetic energy at the end {ke:.6e} J");
-        }
+    match dev.kinetic_energy() {
+        Ok((t, r)) => println!("  kinetic energy at the end: translational {t:.6e} J, rotational {r:.6e} J"),
         Err(e) => return fail(e.to_string()),
     }
     if let (Some((rss0, _)), Some((rss, _))) = (mem0, talus::benchmarks::resident_memory()) {

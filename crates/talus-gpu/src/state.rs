@@ -172,17 +172,17 @@ impl Grid {
 /// at least the largest interaction cut-off. (A domain much larger than the material, such as
 /// an open top, would otherwise give huge cells.) Bodies that later leave the grid share its
 /// border cells: still correct, slower if many; every upload fits the grid again.
-fn grid_for(setup: &DeviceSetup, sim: &Simulation) -> Grid {
+fn grid_for(setup: &DeviceSetup, particles: &[SavedParticle]) -> Grid {
     let cut = 2.0 * setup.max_radius + setup.skin + setup.range;
     let mut lo = DVec3::splat(f64::INFINITY);
     let mut hi = DVec3::splat(f64::NEG_INFINITY);
-    for x in sim.particles().positions() {
-        lo = lo.min(*x);
-        hi = hi.max(*x);
+    for p in particles {
+        lo = lo.min(p.x);
+        hi = hi.max(p.x);
     }
-    for p in sim.pours() {
-        lo = lo.min(p.region.min);
-        hi = hi.max(p.region.max);
+    for r in &setup.pour_regions {
+        lo = lo.min(r.min);
+        hi = hi.max(r.max);
     }
     if !lo.is_finite() {
         lo = DVec3::ZERO;
@@ -205,7 +205,7 @@ fn grid_for(setup: &DeviceSetup, sim: &Simulation) -> Grid {
     let len = (hi - lo).max(DVec3::splat(cut));
     // Not more cells than about four per particle (or 10⁵): an empty grid costs memory and
     // a prefix sum at every build.
-    let n = sim.particles().len().max(1) as f64;
+    let n = particles.len().max(1) as f64;
     let mut c = cut;
     let cap = (4.0 * n).max(1e5);
     while (len.x / c).floor().max(1.0) * (len.y / c).floor().max(1.0) * (len.z / c).floor().max(1.0) > cap {
@@ -390,12 +390,35 @@ fn groups(count: u64, wg: u32) -> (u32, u32) {
 impl GpuSim {
     /// Uploads the state of `sim` (set up first) to the device.
     pub fn new(gpu: &Gpu, sim: &mut Simulation, opts: &GpuOptions) -> Result<GpuSim, GpuError> {
+        let setup = sim.device_setup()?;
+        let state = sim.device_state()?;
+        Self::from_parts(gpu, &setup, state, sim.time(), opts)
+    }
+
+    /// Uploads a state built without a host [`Simulation`] holding it (benchmarks of 10⁸
+    /// spheres, where the host's own copy with its neighbour list would not fit): `setup`
+    /// from a simulation with the same materials, walls and settings, `state` the particles
+    /// (with forces of zero, the first half kick then uses none) and histories, at `time`.
+    pub fn from_parts(
+        gpu: &Gpu,
+        setup: &DeviceSetup,
+        state: DeviceState,
+        time: f64,
+        opts: &GpuOptions,
+    ) -> Result<GpuSim, GpuError> {
         if opts.slots == 0 || opts.slots > 32 {
             return Err(GpuError::Unsupported(format!("{} history slots (1 to 32)", opts.slots)));
         }
-        let setup = sim.device_setup()?;
-        let state = sim.device_state()?;
-        let grid = grid_for(&setup, sim);
+        let setup = setup.clone();
+        for p in &state.particles {
+            if p.material as usize >= setup.densities.len() || !(p.r.is_finite() && p.r > 0.0) || !p.x.is_finite() {
+                return Err(GpuError::Device(format!(
+                    "particle {} has an unknown material, a bad radius or position",
+                    p.id
+                )));
+            }
+        }
+        let grid = grid_for(&setup, &state.particles);
         let nm = setup.materials;
         let mut laws = Vec::with_capacity(setup.particle_pairs.len() + setup.wall_pairs.len());
         for (k, p) in setup.particle_pairs.iter().enumerate() {
@@ -452,7 +475,8 @@ impl GpuSim {
                 }
             }
             let (c, o) = grid.split(x);
-            let m = sim.particles().masses()[i];
+            // The host's mass, computed as `Particles::push` does.
+            let m = setup.densities[p.material as usize] * 4.0 / 3.0 * std::f64::consts::PI * p.r * p.r * p.r;
             let inertia = talus::particles::SPHERE_INERTIA_FACTOR * m * p.r * p.r;
             bodies.push(Body {
                 o,
@@ -554,7 +578,7 @@ impl GpuSim {
             g: f3(setup.gravity),
             half_skin2: (0.25 * setup.skin * setup.skin) as f32,
             cut_extra: (setup.skin + setup.range) as f32,
-            t0: sim.time() as f32,
+            t0: time as f32,
             max_overlap: setup.max_overlap_fraction.min(f32::MAX as f64) as f32,
             row: GROUPS_X * WG,
         };
@@ -953,6 +977,19 @@ impl GpuSim {
         let bodies: Vec<Body> = self.read_split("body")?;
         let v3 = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
         Ok(bodies.iter().take(self.n as usize).map(|b| (self.grid.join(b.c, b.o), v3(b.v), v3(b.w))).collect())
+    }
+
+    /// Translational and rotational kinetic energy on the device (J), summed in f64.
+    pub fn kinetic_energy(&self) -> Result<(f64, f64), GpuError> {
+        let bodies: Vec<Body> = self.read_split("body")?;
+        let (mut t, mut r) = (0.0, 0.0);
+        for b in bodies.iter().take(self.n as usize).filter(|b| b.fixed == 0) {
+            let v2 = b.v.iter().map(|x| (*x as f64).powi(2)).sum::<f64>();
+            let w2 = b.w.iter().map(|x| (*x as f64).powi(2)).sum::<f64>();
+            t += 0.5 * b.m as f64 * v2;
+            r += 0.5 / b.inv_i as f64 * w2;
+        }
+        Ok((t, r))
     }
 
     /// Forces of the last evaluation on the device.

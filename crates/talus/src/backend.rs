@@ -38,6 +38,10 @@ pub struct DeviceSetup {
     pub periodic: [bool; 3],
     /// Number of materials.
     pub materials: usize,
+    /// Density of each material (kg/m³).
+    pub densities: Vec<f64>,
+    /// Regions of the pours (the backend's grid covers them).
+    pub pour_regions: Vec<Region>,
     /// `particle_pairs[a * materials + b]`: properties of materials a and b.
     pub particle_pairs: Vec<PairProps>,
     /// `wall_pairs[w * materials + m]`: wall w against material m.
@@ -90,6 +94,8 @@ impl Simulation {
             domain: cfg.domain,
             periodic: cfg.periodic,
             materials: nm,
+            densities: self.materials().iter().map(|m| m.density).collect(),
+            pour_regions: self.pours().iter().map(|p| p.region).collect(),
             particle_pairs,
             wall_pairs,
             walls: self.walls().to_vec(),

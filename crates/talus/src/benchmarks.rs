@@ -132,30 +132,79 @@ fn bed_box(sim: &mut Simulation, width: f64) -> Result<crate::MaterialId> {
 /// search, for systems of 10⁷ spheres and more that settle on a GPU. The box is square, as
 /// wide as a lattice of `n` grains `k` layers deep, k ≈ n^(1/3).
 pub fn lattice_bed(n: usize, seed: u64) -> Result<Simulation> {
-    use crate::insert::rng;
-    use rand::RngExt;
-    let (r_min, r_max) = (0.5e-3, 1e-3);
-    let pitch = 2.0 * r_max * 1.02;
-    let side = ((n as f64).cbrt().ceil() as usize).max(1);
-    let layers = n.div_ceil(side * side);
-    let width = side as f64 * pitch;
-    let height = layers as f64 * pitch;
-    let mut cfg = SimConfig::new(1.0).gravity(DVec3::new(0.0, 0.0, -9.81));
-    cfg.domain = Some(Region { min: DVec3::splat(-0.01), max: DVec3::new(width + 0.01, width + 0.01, height + 0.01) });
-    let mut sim = Simulation::new(cfg)?;
-    let m = bed_box(&mut sim, width)?;
-    let mut g = rng(seed);
-    let slack = 0.5 * pitch - r_max;
-    for k in 0..n {
-        let (i, j, l) = (k % side, (k / side) % side, k / (side * side));
-        let r = g.random_range(r_min..r_max);
-        let jitter = DVec3::new(g.random_range(-slack..slack), g.random_range(-slack..slack), 0.0);
-        let x = DVec3::new(i as f64 + 0.5, j as f64 + 0.5, l as f64 + 0.5) * pitch + jitter;
+    let (grains, width, height) = lattice_grains(n, seed);
+    let (mut sim, m) = lattice_box(width, height)?;
+    for (x, r) in grains {
         sim.add_particle(ParticleSpec::new(x, r, m))?;
     }
     let c = sim.critical_step()?.expect("particles present");
     sim.set_dt(0.1 * c.dt)?;
     Ok(sim)
+}
+
+/// Radii of the lattice beds (m).
+const LATTICE_RADII: (f64, f64) = (0.5e-3, 1e-3);
+
+/// Grains (centre, radius) of a [`lattice_bed`], and the box's width and height.
+fn lattice_grains(n: usize, seed: u64) -> (Vec<(DVec3, f64)>, f64, f64) {
+    use crate::insert::rng;
+    use rand::RngExt;
+    let (r_min, r_max) = LATTICE_RADII;
+    let pitch = 2.0 * r_max * 1.02;
+    let side = ((n as f64).cbrt().ceil() as usize).max(1);
+    let layers = n.div_ceil(side * side);
+    let mut g = rng(seed);
+    let slack = 0.5 * pitch - r_max;
+    let grains = (0..n)
+        .map(|k| {
+            let (i, j, l) = (k % side, (k / side) % side, k / (side * side));
+            let r = g.random_range(r_min..r_max);
+            let jitter = DVec3::new(g.random_range(-slack..slack), g.random_range(-slack..slack), 0.0);
+            (DVec3::new(i as f64 + 0.5, j as f64 + 0.5, l as f64 + 0.5) * pitch + jitter, r)
+        })
+        .collect();
+    (grains, side as f64 * pitch, layers as f64 * pitch)
+}
+
+/// The lattice beds' simulation without grains: the domain, gravity, the box.
+fn lattice_box(width: f64, height: f64) -> Result<(Simulation, crate::MaterialId)> {
+    let mut cfg = SimConfig::new(1.0).gravity(DVec3::new(0.0, 0.0, -9.81));
+    cfg.domain = Some(Region { min: DVec3::splat(-0.01), max: DVec3::new(width + 0.01, width + 0.01, height + 0.01) });
+    let mut sim = Simulation::new(cfg)?;
+    let m = bed_box(&mut sim, width)?;
+    Ok((sim, m))
+}
+
+/// The [`lattice_bed`] as parts, for a backend that takes a state without a host copy (10⁸
+/// spheres): a simulation with the box, the material and the time step but only two grains
+/// (the smallest and largest radius, which set the time step and the skin), and every grain
+/// of the bed as a saved particle (ids 0..n, at rest).
+pub fn lattice_bed_parts(n: usize, seed: u64) -> Result<(Simulation, Vec<crate::checkpoint::SavedParticle>)> {
+    let (grains, width, height) = lattice_grains(n, seed);
+    let (mut sim, m) = lattice_box(width, height)?;
+    let saved = grains
+        .into_iter()
+        .enumerate()
+        .map(|(k, (x, r))| crate::checkpoint::SavedParticle {
+            id: k as u64,
+            x,
+            v: DVec3::ZERO,
+            w: DVec3::ZERO,
+            q: glam::DQuat::IDENTITY,
+            f: DVec3::ZERO,
+            t: DVec3::ZERO,
+            r,
+            material: m.0,
+            fixed: false,
+        })
+        .collect();
+    let (r_min, r_max) = LATTICE_RADII;
+    for (k, r) in [r_min, r_max].into_iter().enumerate() {
+        sim.add_particle(ParticleSpec::new(DVec3::new(0.5 * width, 0.5 * width, (4 * k + 2) as f64 * r_max), r, m))?;
+    }
+    let c = sim.critical_step()?.expect("particles present");
+    sim.set_dt(0.1 * c.dt)?;
+    Ok((sim, saved))
 }
 
 /// Settles a [`bed`]: 40 ms under four times gravity (the loose pack collapses in half the
