@@ -115,9 +115,24 @@ struct WallG {
     dir: [f32; 3],
     omega_t: f32,
     omega: [f32; 3],
-    pad3: u32,
+    phase0: f32,
     center: [f32; 3],
     pad4: u32,
+    s0: [f32; 3],
+    pad5: u32,
+}
+
+impl WallG {
+    /// Sets the parts of the motion that depend on the host's time `t` (f64): the device
+    /// then counts time from `t`.
+    fn at(mut self, w: &talus::Wall, t: f64) -> WallG {
+        let m = &w.motion;
+        let omega = 2.0 * std::f64::consts::PI * m.frequency;
+        self.phase0 = (omega * t).rem_euclid(2.0 * std::f64::consts::PI) as f32;
+        self.s0 = f3(m.velocity * t);
+        self.until = w.until.map_or(f32::MAX, |u| (u - t) as f32);
+        self
+    }
 }
 
 #[repr(C)]
@@ -310,7 +325,7 @@ fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuEr
     Ok(WallG {
         kind,
         inside: inside as u32,
-        until: w.until.map_or(f32::MAX, |u| u as f32),
+        until: f32::MAX,
         row,
         mc,
         a,
@@ -374,6 +389,8 @@ pub struct GpuSim {
     names: Vec<String>,
     ids: Vec<u64>,
     host: Vec<SavedParticle>,
+    walls_host: Vec<talus::Wall>,
+    walls_g: Vec<WallG>,
     steps_per_submit: u32,
     dt: f64,
 }
@@ -597,8 +614,16 @@ impl GpuSim {
         }
         whole.insert("ctrl", init("ctrl", bytemuck::cast_slice(&ctrl), usage));
         whole.insert("laws", init("laws", bytemuck::cast_slice(&laws), wgpu::BufferUsages::STORAGE));
-        let walls_b = if walls.is_empty() { vec![WallG::default()] } else { walls };
-        whole.insert("walls", init("walls", bytemuck::cast_slice(&walls_b), wgpu::BufferUsages::STORAGE));
+        let walls_g = walls.clone();
+        let walls_b: Vec<WallG> = if walls.is_empty() {
+            vec![WallG::default()]
+        } else {
+            walls.iter().zip(&setup.walls).map(|(g, w)| g.at(w, time)).collect()
+        };
+        whole.insert(
+            "walls",
+            init("walls", bytemuck::cast_slice(&walls_b), wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST),
+        );
         let cell_buf = |label| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -653,6 +678,8 @@ impl GpuSim {
             names: Vec::new(),
             ids: state.particles.iter().map(|p| p.id).collect(),
             host: state.particles,
+            walls_host: setup.walls.clone(),
+            walls_g,
             steps_per_submit: opts.steps_per_submit.max(1),
             dt: setup.dt,
         };
@@ -897,6 +924,11 @@ impl GpuSim {
     pub fn reset_counters(&mut self, sim: &Simulation) {
         self.params.t0 = sim.time() as f32;
         self.queue.write_buffer(&self.whole["params"], 0, bytemuck::bytes_of(&self.params));
+        if !self.walls_g.is_empty() {
+            let t = sim.time();
+            let w: Vec<WallG> = self.walls_g.iter().zip(&self.walls_host).map(|(g, w)| g.at(w, t)).collect();
+            self.queue.write_buffer(&self.whole["walls"], 0, bytemuck::cast_slice(&w));
+        }
         let c = match self.ctrl() {
             Ok(c) => c,
             Err(_) => return,

@@ -418,3 +418,40 @@ fn chute_deck_on_the_gpu_matches_lammps() {
         assert_eq!(sim.particles().len(), 32_000);
     }
 }
+
+#[test]
+fn a_vibrating_floor_moves_on_the_device_as_on_the_cpu() {
+    let Some(g) = gpu() else { return };
+    // A sphere resting on a floor vibrating at 15 Hz and Γ = 0.5 rides with it. The device
+    // returns to the host every 800 steps, restarting its clock there (phase computed on the
+    // host in f64): the sphere's height must follow the CPU run's at every return.
+    let make = || {
+        let cfg = SimConfig::new(1e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
+        let mut sim = Simulation::new(cfg).unwrap();
+        let m = sim.add_material(Material::new("steel", 1e8, 0.3, 7800.0, 0.5, 0.3)).unwrap();
+        let w = 2.0 * std::f64::consts::PI * 15.0;
+        let motion = talus::wall::WallMotion {
+            amplitude: 0.5 * 9.81 / (w * w),
+            frequency: 15.0,
+            direction: DVec3::Z,
+            ..Default::default()
+        };
+        sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().with_motion(motion).unwrap()).unwrap();
+        sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, 2e-3), 2e-3, m)).unwrap();
+        sim
+    };
+    let mut cpu = make();
+    let mut gsim = make();
+    let mut dev = None;
+    let mut stats = talus_gpu::DriveStats::default();
+    let mut zs = Vec::new();
+    for _ in 0..10 {
+        cpu.run(800).unwrap();
+        talus_gpu::drive(&g, &mut dev, &mut gsim, 800, &GpuOptions::default(), &mut stats).unwrap();
+        let (zc, zg) = (cpu.particles().positions()[0].z, gsim.particles().positions()[0].z);
+        zs.push(zc);
+        assert!((zc - zg).abs() < 2e-6, "t = {:.4} s: z {zg} on the GPU, {zc} on the CPU", cpu.time());
+    }
+    let span = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - zs.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(span > 5e-4, "the sphere should ride the floor up and down ({span} m)");
+}

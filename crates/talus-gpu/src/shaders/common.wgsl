@@ -15,7 +15,7 @@ struct Params {
     g: vec3<f32>,
     half_skin2: f32,
     cut_extra: f32,
-    t0: f32,
+    t0: f32,         // the host's time at the clock's start (information; kernels use relative time)
     max_overlap: f32,
     row: u32,
 }
@@ -68,7 +68,7 @@ struct Law {
 struct Wall {
     kind: u32,       // 0 plane, 1 surface of revolution
     inside: u32,
-    until: f32,      // removal time (s), a huge value for never
+    until: f32,      // removal time (s) after the device clock's start, a huge value for never
     row: u32,        // first row of this wall in the wall law table
     mc: vec3<i32>,   // the wall's reference point: cell mc, offset a
     pad0: u32,
@@ -85,9 +85,11 @@ struct Wall {
     dir: vec3<f32>,
     omega_t: f32,    // 2 pi f of the vibration
     omega: vec3<f32>,
-    pad3: u32,
+    phase0: f32,     // 2 pi f t at the device clock's start, reduced to [0, 2 pi)
     center: vec3<f32>, // rotation centre relative to the reference point
     pad4: u32,
+    s0: vec3<f32>,   // translation velocity x time at the clock's start
+    pad5: u32,
 }
 
 struct Hist {
@@ -360,11 +362,12 @@ fn wall_hit(W: Wall, x: vec3<f32>) -> WallHit {
     return hit;
 }
 
-// Translation of a wall at time t, and its velocity.
+// Translation of a wall `t` after the device clock's start (`WallMotion::shift` with the
+// start's part computed on the host in f64, so that f32 time stays small), and its velocity.
 fn wall_shift(W: Wall, t: f32) -> vec3<f32> {
-    return W.vel * t + W.dir * (W.amp * sin(W.omega_t * t));
+    return W.s0 + W.vel * t + W.dir * (W.amp * sin(W.phase0 + W.omega_t * t));
 }
 
 fn wall_shift_velocity(W: Wall, t: f32) -> vec3<f32> {
-    return W.vel + W.dir * (W.amp * W.omega_t * cos(W.omega_t * t));
+    return W.vel + W.dir * (W.amp * W.omega_t * cos(W.phase0 + W.omega_t * t));
 }

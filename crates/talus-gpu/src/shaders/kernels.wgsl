@@ -1,5 +1,6 @@
 //! kernel clock uses ctrl
-// Advances the step counter (one thread): the kernels of a step read the time from it.
+// Advances the step counter (one thread): the kernels of a step read the time from it, as
+// steps since the host last set the clock.
 @compute @workgroup_size(1)
 fn main() {
     atomicAdd(&ctrl[C_STEP], 1u);
@@ -332,7 +333,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let dt = params.dt;
-    let t = params.t0 + f32(atomicLoad(&ctrl[C_STEP])) * dt;
+    // Time since the device clock's start (the host restarts it at every return).
+    let t = f32(atomicLoad(&ctrl[C_STEP])) * dt;
     var st: Slots;
     for (var k = 0u; k < SLOTS; k++) { st.keys[k] = skey_get(i, k); }
     st.touched = 0u;
