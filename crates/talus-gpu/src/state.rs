@@ -467,7 +467,7 @@ impl GpuSim {
             let need = crate::device_memory(n as u64, grid.cells(), opts) >> 20;
             return Err(GpuError::TooLarge {
                 need,
-                have: (max_bindings.saturating_sub(4) / 6) as u64 * max_binding >> 20,
+                have: ((max_bindings.saturating_sub(4) / 6) as u64 * max_binding) >> 20,
             });
         }
         let shape = Shape { slots: opts.slots, max_nbr: opts.max_neighbors, ppp, pieces };
