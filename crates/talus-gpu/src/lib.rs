@@ -64,7 +64,7 @@ pub enum GpuError {
         reason: String,
     },
     /// More memory than the device has.
-    #[error("the system needs about {need} MB of GPU memory; the device allows {have} MB per buffer set")]
+    #[error("the system needs about {need} MB of GPU memory; the adapter's binding limits allow about {have} MB")]
     TooLarge {
         /// Estimated need (MB).
         need: u64,

@@ -462,12 +462,16 @@ impl GpuSim {
         let ppp = layout::particles_per_piece(max_binding, opts.slots, opts.max_neighbors);
         let pieces = (n as u64).div_ceil(ppp as u64).max(1) as u32;
         let max_bindings = gpu.limits.max_storage_buffers_per_shader_stage;
-        // The force kernel binds six split arrays and four whole buffers.
-        if 6 * pieces + 4 > max_bindings {
+        // The force kernel binds the most storage buffers: seven split arrays (body, frc,
+        // trq, nbr, nbrn, skey, shist) of `pieces` each, and ctrl, laws, walls.
+        if 7 * pieces + 3 > max_bindings {
             let need = crate::device_memory(n as u64, grid.cells(), opts) >> 20;
             return Err(GpuError::TooLarge {
                 need,
-                have: ((max_bindings.saturating_sub(4) / 6) as u64 * max_binding) >> 20,
+                have: ((max_bindings.saturating_sub(3) / 7) as u64
+                    * ppp as u64
+                    * crate::layout::bytes_per_particle(opts.slots, opts.max_neighbors))
+                    >> 20,
             });
         }
         let shape = Shape { slots: opts.slots, max_nbr: opts.max_neighbors, ppp, pieces };
