@@ -295,6 +295,9 @@ impl NeighborList {
         let prev_walls = std::mem::take(&mut self.wall_pairs);
         self.carry.clear();
         self.wall_carry.clear();
+        // The new list is about as long as the old one: reserve that, not a doubling.
+        self.partner = Vec::with_capacity(prev_partner.len() + prev_partner.len() / 8 + 16);
+        self.hist = Vec::with_capacity(prev_hist.len() + prev_hist.len() / 8 + 16);
         self.build(p, walls, t);
         let n_old = prev_start.len().saturating_sub(1).min(p.len());
         for i in 0..n_old {
@@ -370,6 +373,22 @@ impl NeighborList {
         }
         self.x_ref.clear();
         self.x_ref.extend_from_slice(&p.position);
+        // Memory: the id-keyed maps are needed only during a build, and a list grown by
+        // doubling can hold twice its length; neither is kept (a settled bed of 10⁶ spheres
+        // otherwise carries some hundred bytes per sphere of spare capacity).
+        if !self.carry.is_empty() || self.carry.capacity() > 0 {
+            self.carry = HashMap::new();
+        }
+        if self.wall_carry.capacity() > 0 {
+            self.wall_carry = HashMap::new();
+        }
+        let spare = |len: usize, cap: usize| cap > len + len / 4 + 1024;
+        if spare(self.hist.len(), self.hist.capacity()) {
+            self.hist.shrink_to(self.hist.len() + self.hist.len() / 8);
+        }
+        if spare(self.partner.len(), self.partner.capacity()) {
+            self.partner.shrink_to(self.partner.len() + self.partner.len() / 8);
+        }
         self.t_build = t;
         self.valid = true;
         self.rev_valid = false;
