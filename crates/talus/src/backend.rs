@@ -52,8 +52,8 @@ pub struct DeviceSetup {
     pub max_overlap_fraction: f64,
     /// Regions that remove particles (outlets), checked by [`Simulation::host_events`].
     pub outlets: Vec<Region>,
-    /// Times of the next pour batches still due (s), so that a backend returns to the host
-    /// in time for them.
+    /// Whether pours still have grains to insert (a backend then returns to the host in time
+    /// for each batch: [`Simulation::next_pour_time`]).
     pub pours_pending: bool,
 }
 
@@ -127,11 +127,13 @@ impl Simulation {
         s.particles = state.particles;
         s.pair_hist = state.pair_hist;
         let walls = self.walls().to_vec();
+        let index: std::collections::HashMap<u64, usize> =
+            s.particles.iter().enumerate().map(|(i, p)| (p.id, i)).collect();
         s.wall_hist = state
             .wall_hist
             .into_iter()
             .filter_map(|((id, w), h)| {
-                let p = s.particles.iter().find(|p| p.id == id)?;
+                let p = &s.particles[*index.get(&id)?];
                 let mut out = Vec::new();
                 walls.get(w as usize)?.contacts(p.x, s.time, f64::INFINITY, &[], &mut out);
                 let mut slots = WallSlots::default();
