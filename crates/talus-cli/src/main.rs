@@ -756,7 +756,6 @@ fn bench_gpu(
         return fail(e.to_string());
     }
     let settle_s = t_settle.elapsed().as_secs_f64();
-    let (_, _, _) = dev.counters();
     let start = Instant::now();
     if let Err(e) = dev.run(steps, settle) {
         return fail(e.to_string());

@@ -146,13 +146,12 @@ pub fn kernels(shape: &Shape) -> Vec<Kernel> {
     for chunk in KERNELS.split("//! kernel ").skip(1) {
         let (first, body) = chunk.split_once('\n').expect("a kernel header line");
         let (name, uses) = first.split_once(" uses ").expect("'NAME uses A B C'");
-        let name: &'static str = Box::leak(name.trim().to_string().into_boxed_str());
+        let name = name.trim();
         let mut src = header.clone();
         src.push_str(COMMON);
         let mut bindings = Vec::new();
         let mut acc = String::new();
         for u in uses.split_whitespace() {
-            let u: &'static str = Box::leak(u.to_string().into_boxed_str());
             match split(u) {
                 Some(a) => {
                     for k in 0..shape.pieces {

@@ -216,7 +216,7 @@ pub fn drive(
         stats.rebuilds += rebuilds;
         stats.max_neighbors = stats.max_neighbors.max(nmax);
         stats.max_slots = stats.max_slots.max(smax);
-        let state = g.download(sim)?;
+        let state = g.download()?;
         sim.set_device_state(state, n)?;
         if sim.host_events()? {
             *dev = None;

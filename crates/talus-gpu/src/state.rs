@@ -392,7 +392,6 @@ pub struct GpuSim {
     walls_host: Vec<talus::Wall>,
     walls_g: Vec<WallG>,
     steps_per_submit: u32,
-    dt: f64,
 }
 
 fn groups(count: u64, wg: u32) -> (u32, u32) {
@@ -685,7 +684,6 @@ impl GpuSim {
             walls_host: setup.walls.clone(),
             walls_g,
             steps_per_submit: opts.steps_per_submit.max(1),
-            dt: setup.dt,
         };
         sim_gpu.build_passes(gpu)?;
         Ok(sim_gpu)
@@ -837,7 +835,6 @@ impl GpuSim {
     pub fn profile(&mut self, reps: u32) -> Result<Vec<(String, f64)>, GpuError> {
         let mut out: Vec<(String, f64)> = Vec::new();
         for (idx, (p, bg, g)) in self.passes.iter().enumerate() {
-            let _ = idx;
             let t0 = std::time::Instant::now();
             let mut enc =
                 self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
@@ -949,8 +946,7 @@ impl GpuSim {
     /// The state on the device, in the host's terms (f64, histories keyed by ids). The
     /// orientation is the host's (the device does not track it: spheres need it only for
     /// output).
-    pub fn download(&self, sim: &Simulation) -> Result<DeviceState, GpuError> {
-        let _ = sim;
+    pub fn download(&self) -> Result<DeviceState, GpuError> {
         let n = self.n as usize;
         let bodies: Vec<Body> = self.read_split("body")?;
         let frc: Vec<[f32; 4]> = self.read_split("frc")?;
@@ -1040,10 +1036,5 @@ impl GpuSim {
         c[C_REBUILD] = 1;
         self.queue.write_buffer(&self.whole["ctrl"], 0, bytemuck::cast_slice(&c));
         Ok(())
-    }
-
-    /// Seconds per step of the last configuration (for reports): the time step.
-    pub fn dt(&self) -> f64 {
-        self.dt
     }
 }

@@ -231,7 +231,7 @@ fn history_survives_forced_rebuilds_bit_for_bit() {
             done += k;
         }
         let (rebuilds, _, slots) = dev.counters();
-        let hist = dev.download(&sim).unwrap().pair_hist;
+        let hist = dev.download().unwrap().pair_hist;
         let loaded = hist.iter().filter(|(_, h)| h.tangential.length() > 1e-9).count();
         assert!(loaded >= 16, "{loaded} loaded tangential springs (four spheres on four floor spheres each)");
         (dev.motion().unwrap(), rebuilds, slots)
@@ -374,28 +374,13 @@ fn oblique_frictional_impact_matches_the_cpu() {
     }
 }
 
-/// The chute deck's data file beside the repository (see crates/talus/tests/chute.rs).
-fn chute_data() -> Option<talus::lammps::DataFile> {
-    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let mut dir = root.canonicalize().ok();
-    let mut candidates: Vec<std::path::PathBuf> =
-        std::env::var_os("TALUS_CHUTE_DATA").map(std::path::PathBuf::from).into_iter().collect();
-    while let Some(d) = dir {
-        candidates.push(d.join("shared/bench/chute/data.chute"));
-        candidates.push(d.join("../shared/bench/chute/data.chute"));
-        dir = d.parent().map(|p| p.to_path_buf());
-    }
-    let path = candidates.iter().find(|p| p.is_file());
-    if path.is_none() {
-        eprintln!("SKIPPED: shared/bench/chute/data.chute not found (set TALUS_CHUTE_DATA)");
-    }
-    path.map(|p| talus::lammps::parse(&std::fs::read_to_string(p).unwrap()).unwrap())
-}
+#[path = "../../talus/tests/support/chute_data.rs"]
+mod chute_data;
 
 #[test]
 fn chute_deck_on_the_gpu_matches_lammps() {
     let Some(g) = gpu() else { return };
-    let Some(d) = chute_data() else { return };
+    let Some(d) = chute_data::data() else { return };
     // LAMMPS (summed over all atoms): KE_trans 784139.13 -> 784292.08 and KE_rot 1571.0968 at
     // step 100 (gran/hooke/history); Hertz-Mindlin variant (pair granular): 784675.82 and
     // 1575.6617. The tolerances (1 % on the change of KE_trans, 0.2 % on KE_rot) hold

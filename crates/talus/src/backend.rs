@@ -52,9 +52,6 @@ pub struct DeviceSetup {
     pub max_overlap_fraction: f64,
     /// Regions that remove particles (outlets), checked by [`Simulation::host_events`].
     pub outlets: Vec<Region>,
-    /// Whether pours still have grains to insert (a backend then returns to the host in time
-    /// for each batch: [`Simulation::next_pour_time`]).
-    pub pours_pending: bool,
 }
 
 /// The persistent state that moves between host and device.
@@ -101,7 +98,6 @@ impl Simulation {
             walls: self.walls().to_vec(),
             max_overlap_fraction: cfg.max_overlap_fraction,
             outlets: self.outlets().to_vec(),
-            pours_pending: self.pours().iter().any(|p| p.inserted < p.total()),
         })
     }
 

@@ -4,33 +4,11 @@
 //! at step 100: matching the change of the first within 1 % and the second within 0.2 % needs
 //! the normal, tangential and rotational parts all right.
 
-use std::path::PathBuf;
-
 use talus::benchmarks::{chute, ChuteModel};
 
-/// The deck's data file: `shared/bench/chute/data.chute` beside the repository (or beside
-/// one of its parent folders), or where `TALUS_CHUTE_DATA` says. Without it the tests say so
-/// and skip.
-fn data() -> Option<talus::lammps::DataFile> {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let root = root.canonicalize().unwrap_or(root);
-    let mut candidates: Vec<PathBuf> = std::env::var_os("TALUS_CHUTE_DATA").map(PathBuf::from).into_iter().collect();
-    let mut dir = Some(root.as_path());
-    while let Some(d) = dir {
-        candidates.push(d.join("shared/bench/chute/data.chute"));
-        candidates.push(d.join("../shared/bench/chute/data.chute"));
-        dir = d.parent();
-    }
-    match candidates.iter().find(|p| p.is_file()) {
-        Some(path) => {
-            Some(talus::lammps::parse(&std::fs::read_to_string(path).unwrap()).expect("the chute data file parses"))
-        }
-        None => {
-            eprintln!("SKIPPED: shared/bench/chute/data.chute not found beside the repository (set TALUS_CHUTE_DATA)");
-            None
-        }
-    }
-}
+#[path = "support/chute_data.rs"]
+mod chute_data;
+use chute_data::data;
 
 #[test]
 fn chute_energies_match_lammps() {
