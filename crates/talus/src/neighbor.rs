@@ -402,21 +402,7 @@ impl NeighborList {
             return;
         }
         let n = self.start.len().saturating_sub(1);
-        self.rev_start.clear();
-        self.rev_start.resize(n + 1, 0);
-        for &j in &self.partner {
-            self.rev_start[j as usize + 1] += 1;
-        }
-        for j in 0..n {
-            self.rev_start[j + 1] += self.rev_start[j];
-        }
-        self.rev_k.clear();
-        self.rev_k.resize(self.partner.len(), 0);
-        let mut fill: Vec<u32> = self.rev_start[..n].to_vec();
-        for (k, &j) in self.partner.iter().enumerate() {
-            self.rev_k[fill[j as usize] as usize] = k as u32;
-            fill[j as usize] += 1;
-        }
+        counting_sort(&self.partner, n, &mut self.rev_start, &mut self.rev_k);
         self.rev_valid = true;
     }
 
@@ -427,21 +413,7 @@ impl NeighborList {
         // Counting sort of particle indices by cell.
         self.cell_of.clear();
         self.cell_of.extend(p.position.iter().map(|x| grid.linear(grid.coords(*x)) as u32));
-        self.cell_start.clear();
-        self.cell_start.resize(ncell + 1, 0);
-        for &c in &self.cell_of {
-            self.cell_start[c as usize + 1] += 1;
-        }
-        for c in 0..ncell {
-            self.cell_start[c + 1] += self.cell_start[c];
-        }
-        self.cell_items.clear();
-        self.cell_items.resize(n, 0);
-        let mut fill: Vec<u32> = self.cell_start[..ncell].to_vec();
-        for (i, &c) in self.cell_of.iter().enumerate() {
-            self.cell_items[fill[c as usize] as usize] = i as u32;
-            fill[c as usize] += 1;
-        }
+        counting_sort(&self.cell_of, ncell, &mut self.cell_start, &mut self.cell_items);
         if self.parallel && n > 4096 {
             use rayon::prelude::*;
             const CHUNK: usize = 1024;
@@ -542,6 +514,27 @@ fn sort_segment(partner: &mut [u32], hist: &mut [History]) {
             hist.swap(k - 1, k);
             k -= 1;
         }
+    }
+}
+
+/// Counting sort of the positions `0..keys.len()` by key (each key < `buckets`), stable:
+/// afterwards `items[start[b]..start[b + 1]]` are, ascending, the positions whose key is b.
+/// The cell grid (particles by cell) and the reverse pair index (pairs by partner) both use it.
+fn counting_sort(keys: &[u32], buckets: usize, start: &mut Vec<u32>, items: &mut Vec<u32>) {
+    start.clear();
+    start.resize(buckets + 1, 0);
+    for &k in keys {
+        start[k as usize + 1] += 1;
+    }
+    for b in 0..buckets {
+        start[b + 1] += start[b];
+    }
+    items.clear();
+    items.resize(keys.len(), 0);
+    let mut fill: Vec<u32> = start[..buckets].to_vec();
+    for (i, &k) in keys.iter().enumerate() {
+        items[fill[k as usize] as usize] = i as u32;
+        fill[k as usize] += 1;
     }
 }
 
