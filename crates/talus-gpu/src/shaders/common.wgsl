@@ -287,6 +287,12 @@ fn contact(L: Law, overlap: f32, n: vec3<f32>, r1: f32, r2: f32, r_eff: f32, m_e
     return out;
 }
 
+// Half kick v += h F/m, w += h T/I (velocity Verlet, Allen & Tildesley 2017 eq. 3.13, 3.15).
+fn half_kick(b: ptr<function, Body>, f: vec3<f32>, t: vec3<f32>, h: f32) {
+    (*b).v += f * (h * (*b).inv_m);
+    (*b).w += t * (h * (*b).inv_i);
+}
+
 // Rolling inertia of one body, 1/(I + m r^2) (Ai et al. 2011), 0 for a frozen body.
 fn roll_inv(b: Body) -> f32 {
     if (b.fixed != 0u) { return 0.0; }

@@ -16,9 +16,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (i >= params.n) { return; }
     var b = body_get(i);
     if (b.fixed != 0u) { return; }
-    let hs = 0.5 * params.dt;
-    b.v += frc_get(i).xyz * (hs * b.inv_m);
-    b.w += trq_get(i).xyz * (hs * b.inv_i);
+    half_kick(&b, frc_get(i).xyz, trq_get(i).xyz, 0.5 * params.dt);
     let dx = b.v * params.dt;
     b.o += dx;
     for (var k = 0u; k < 3u; k++) {
@@ -55,9 +53,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (i >= params.n) { return; }
     var b = body_get(i);
     if (b.fixed != 0u) { return; }
-    let hs = 0.5 * params.dt;
-    b.v += frc_get(i).xyz * (hs * b.inv_m);
-    b.w += trq_get(i).xyz * (hs * b.inv_i);
+    half_kick(&b, frc_get(i).xyz, trq_get(i).xyz, 0.5 * params.dt);
     body_set(i, b);
 }
 
