@@ -257,6 +257,7 @@ fn history_survives_forced_rebuilds_bit_for_bit() {
             a[k].0 - start.particles().positions()[k],
             cpu.particles().positions()[k] - start.particles().positions()[k],
         );
+        eprintln!("sphere {k}: GPU moved {dg}, CPU {dc}");
         assert!((dg - dc).length() < 0.05 * dc.length() + 1e-8, "sphere {k}: GPU moved {dg}, CPU {dc}");
     }
 }
@@ -340,8 +341,10 @@ fn a_pair_across_the_periodic_seam_collides() {
     dev.run(20000, 0).unwrap();
     let m = dev.motion().unwrap();
     let (vc0, vc1) = (cpu.particles().velocities()[0].x, cpu.particles().velocities()[1].x);
+    eprintln!("seam: CPU {vc0} {vc1}, GPU {} {}", m[0].1.x, m[1].1.x);
     assert!((vc0 - 0.5).abs() < 1e-3 && (vc1 + 1.0).abs() < 1e-3, "CPU: {vc0} {vc1}");
-    assert!((m[0].1.x - vc0).abs() < 1e-3 && (m[1].1.x - vc1).abs() < 1e-3, "GPU: {} {}", m[0].1.x, m[1].1.x);
+    // Measured: 1.1e-5 m/s apart (f32); a missed seam contact would leave them unchanged.
+    assert!((m[0].1.x - vc0).abs() < 1e-4 && (m[1].1.x - vc1).abs() < 1e-4, "GPU: {} {}", m[0].1.x, m[1].1.x);
 }
 
 #[test]
@@ -349,7 +352,8 @@ fn oblique_frictional_impact_matches_the_cpu() {
     let Some(g) = gpu() else { return };
     // Chung & Ooi test 4 family: Al oxide (R = 2.5 mm, e = 0.98, μ = 0.092) at 3.9 m/s and
     // 30° from the normal onto a rigid plane: rebound spin and tangential velocity against the
-    // CPU engine, which meets the published values (tests/validation.rs). f32: 1 %.
+    // CPU engine, which meets the published values (tests/validation.rs). f32: 0.3 %
+    // (measured 1e-4 to 4.5e-4).
     let make = || {
         let mut sim = Simulation::new(SimConfig::new(2e-8).contact_law(ContactLaw::hertz_mindlin())).unwrap();
         let m = sim.add_material(Material::new("Al oxide", 3.8e11, 0.23, 4000.0, 0.98, 0.092)).unwrap();
@@ -370,7 +374,8 @@ fn oblique_frictional_impact_matches_the_cpu() {
     let (vc, wc) = (cpu.particles().velocities()[0], cpu.particles().angular_velocities()[0]);
     assert!(vc.z > 0.0 && m[0].0.z > 2.5e-3, "the impact should be over");
     for (name, a, b) in [("v_x", m[0].1.x, vc.x), ("v_z", m[0].1.z, vc.z), ("w_y", m[0].2.y, wc.y)] {
-        assert!((a - b).abs() < 0.01 * b.abs(), "{name}: GPU {a}, CPU {b}");
+        eprintln!("{name}: GPU {a:.6}, CPU {b:.6}, relative difference {:.1e}", (a - b).abs() / b.abs());
+        assert!((a - b).abs() < 0.003 * b.abs(), "{name}: GPU {a}, CPU {b}");
     }
 }
 
@@ -409,7 +414,8 @@ fn a_vibrating_floor_moves_on_the_device_as_on_the_cpu() {
     let Some(g) = gpu() else { return };
     // A sphere resting on a floor vibrating at 15 Hz and Γ = 0.5 rides with it. The device
     // returns to the host every 800 steps, restarting its clock there (phase computed on the
-    // host in f64): the sphere's height must follow the CPU run's at every return.
+    // host in f64): the sphere's height must follow the CPU run's at every return, within
+    // 20 nm (f32 round-off; a phase error of one time step would show as about 0.5 µm).
     let make = || {
         let cfg = SimConfig::new(1e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
         let mut sim = Simulation::new(cfg).unwrap();
@@ -435,7 +441,9 @@ fn a_vibrating_floor_moves_on_the_device_as_on_the_cpu() {
         talus_gpu::drive(&g, &mut dev, &mut gsim, 800, &GpuOptions::default(), &mut stats).unwrap();
         let (zc, zg) = (cpu.particles().positions()[0].z, gsim.particles().positions()[0].z);
         zs.push(zc);
-        assert!((zc - zg).abs() < 2e-6, "t = {:.4} s: z {zg} on the GPU, {zc} on the CPU", cpu.time());
+        eprintln!("t = {:.4} s: z CPU {zc:.9}, GPU {zg:.9}, difference {:.2e} m", cpu.time(), (zc - zg).abs());
+        // Measured: at most 1.5e-9 m. A wall phase off by one step would move it ~5e-7 m.
+        assert!((zc - zg).abs() < 2e-8, "t = {:.4} s: z {zg} on the GPU, {zc} on the CPU", cpu.time());
     }
     let span = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - zs.iter().cloned().fold(f64::INFINITY, f64::min);
     assert!(span > 5e-4, "the sphere should ride the floor up and down ({span} m)");
