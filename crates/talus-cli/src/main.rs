@@ -706,13 +706,15 @@ fn cmd_bench(
     println!("  {:.3e} particle-steps/s", n as f64 * steps as f64 / secs);
     let share = |a: std::time::Duration, b: std::time::Duration| 100.0 * (a - b).as_secs_f64() / secs;
     println!(
-        "  pair forces {:.0} %, integration {:.0} %, neighbour builds {:.0} % ({} builds), walls {:.0} %, contacts {}",
+        "  pair forces {:.0} %, integration {:.0} %, neighbour builds {:.0} % ({} builds), walls {:.0} %, contacts {}, \
+         listed pairs {:.2} per sphere",
         share(after.pair_forces, before.pair_forces),
         share(after.integrate, before.integrate),
         share(after.neighbor, before.neighbor),
         sim.neighbor_rebuilds() - builds0,
         share(after.wall_forces, before.wall_forces),
-        sim.contact_count()
+        sim.contact_count(),
+        sim.listed_pair_count() as f64 / n.max(1) as f64
     );
     if let (Some((rss0, _)), Some((rss, peak))) = (mem0, resident_memory()) {
         println!(

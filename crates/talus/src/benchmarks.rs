@@ -42,6 +42,8 @@ pub fn chute(data: &DataFile, model: ChuteModel) -> Result<Simulation> {
         max: DVec3::new(data.hi.x, data.hi.y, data.hi.z + 1e4),
     });
     cfg.periodic = [true, true, false];
+    // LAMMPS's `fix nve/sphere` of the deck integrates no orientation.
+    cfg.orientation = false;
     let mut sim = Simulation::new(cfg)?;
     let density = data.atoms.first().map_or(1.0, |a| a.density);
     let (e, restitution) = match model {

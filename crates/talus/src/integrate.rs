@@ -7,29 +7,6 @@ use glam::{DQuat, DVec3};
 
 use crate::particles::Particles;
 
-/// v += h F/m, ω += h T/I for every free particle. Returns the index of the first particle
-/// whose velocity became non-finite.
-pub(crate) fn kick(p: &mut Particles, h: f64) -> Option<usize> {
-    let mut bad = None;
-    for i in 0..p.len() {
-        if p.fixed[i] {
-            continue;
-        }
-        if !kick_one(
-            &mut p.velocity[i],
-            &mut p.omega[i],
-            p.force[i],
-            p.torque[i],
-            h * p.inv_mass[i],
-            h * p.inv_inertia[i],
-        ) && bad.is_none()
-        {
-            bad = Some(i);
-        }
-    }
-    bad
-}
-
 /// One particle's kick; false when the result is not finite.
 #[inline(always)]
 fn kick_one(v: &mut DVec3, w: &mut DVec3, f: DVec3, t: DVec3, h_inv_m: f64, h_inv_i: f64) -> bool {
@@ -42,29 +19,36 @@ fn kick_one(v: &mut DVec3, w: &mut DVec3, f: DVec3, t: DVec3, h_inv_m: f64, h_in
 /// way whatever the thread count; results do not depend on it anyway).
 const CHUNK: usize = 1024;
 
-/// [`kick`] on the current rayon pool: the same arithmetic per particle.
-pub(crate) fn kick_par(p: &mut Particles, h: f64) -> Option<usize> {
-    use rayon::prelude::*;
+/// The closing half kick of a step, v += h F/m, ω += h T/I for every free particle, on the
+/// pool when there is one (the same arithmetic per particle). Returns the index of the first
+/// particle whose velocity became non-finite.
+pub(crate) fn kick(p: &mut Particles, h: f64, pool: Option<&rayon::ThreadPool>) -> Option<usize> {
     let Particles { velocity, omega, force, torque, inv_mass, inv_inertia, fixed, .. } = p;
-    velocity
-        .par_chunks_mut(CHUNK)
-        .zip(omega.par_chunks_mut(CHUNK))
-        .enumerate()
-        .filter_map(|(c, (vs, ws))| {
-            let base = c * CHUNK;
-            let mut bad = None;
-            for (o, (v, w)) in vs.iter_mut().zip(ws.iter_mut()).enumerate() {
-                let i = base + o;
-                if fixed[i] {
-                    continue;
-                }
-                if !kick_one(v, w, force[i], torque[i], h * inv_mass[i], h * inv_inertia[i]) && bad.is_none() {
-                    bad = Some(i);
-                }
+    let chunk = |base: usize, vs: &mut [DVec3], ws: &mut [DVec3]| {
+        let mut bad = None;
+        for (o, (v, w)) in vs.iter_mut().zip(ws.iter_mut()).enumerate() {
+            let i = base + o;
+            if fixed[i] {
+                continue;
             }
-            bad
-        })
-        .min()
+            if !kick_one(v, w, force[i], torque[i], h * inv_mass[i], h * inv_inertia[i]) && bad.is_none() {
+                bad = Some(i);
+            }
+        }
+        bad
+    };
+    match pool {
+        None => chunk(0, velocity, omega),
+        Some(pool) => pool.install(|| {
+            use rayon::prelude::*;
+            velocity
+                .par_chunks_mut(CHUNK)
+                .zip(omega.par_chunks_mut(CHUNK))
+                .enumerate()
+                .filter_map(|(c, (vs, ws))| chunk(c * CHUNK, vs, ws))
+                .min()
+        }),
+    }
 }
 
 /// The unit quaternion of the rotation by the vector `theta` (angle |θ| about θ/|θ|):
@@ -83,25 +67,74 @@ fn rotation(theta: DVec3) -> DQuat {
     }
 }
 
-/// x += Δt v, q ← exp(ω Δt) q. Returns the index of the first non-finite position.
-pub(crate) fn drift(p: &mut Particles, dt: f64) -> Option<usize> {
-    let mut bad = None;
-    for i in 0..p.len() {
-        if p.fixed[i] {
-            continue;
+/// The opening of a step in one pass over the particles: the previous step's closing half
+/// kick when it was deferred (`closing`), the half kick, the drift x += Δt v, q ← exp(ω Δt) q,
+/// (the quaternion only with `rotate`), and whether some particle has moved more than √`lim2` from `x_ref` (the neighbour list's
+/// reference positions; ignored when their number differs). Per particle the arithmetic is
+/// that of separate passes, in the same order, so deferring the closing kick changes no bit;
+/// one pass instead of three reads and writes the particle arrays once. Returns the index of
+/// the first particle whose velocity or position became non-finite, and the displacement flag.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn open_step(
+    p: &mut Particles,
+    h: f64,
+    dt: f64,
+    closing: bool,
+    x_ref: &[DVec3],
+    lim2: f64,
+    rotate: bool,
+    pool: Option<&rayon::ThreadPool>,
+) -> (Option<usize>, bool) {
+    let check = x_ref.len() == p.len();
+    let Particles { position, orientation, velocity, omega, force, torque, inv_mass, inv_inertia, fixed, .. } = p;
+    let chunk = |base: usize, xs: &mut [DVec3], qs: &mut [DQuat], vs: &mut [DVec3], ws: &mut [DVec3]| {
+        let mut bad = None;
+        let mut moved = false;
+        for (o, (((x, q), v), w)) in xs.iter_mut().zip(qs.iter_mut()).zip(vs.iter_mut()).zip(ws.iter_mut()).enumerate() {
+            let i = base + o;
+            if fixed[i] {
+                continue;
+            }
+            let (hm, hi) = (h * inv_mass[i], h * inv_inertia[i]);
+            let mut ok = !closing || kick_one(v, w, force[i], torque[i], hm, hi);
+            ok &= kick_one(v, w, force[i], torque[i], hm, hi);
+            ok &= drift_one(x, q, *v, *w, dt, rotate);
+            if !ok && bad.is_none() {
+                bad = Some(i);
+            }
+            moved |= check && (*x - x_ref[i]).length_squared() > lim2;
         }
-        if !drift_one(&mut p.position[i], &mut p.orientation[i], p.velocity[i], p.omega[i], dt) && bad.is_none() {
-            bad = Some(i);
-        }
+        (bad, moved)
+    };
+    match pool {
+        None => chunk(0, position, orientation, velocity, omega),
+        Some(pool) => pool.install(|| {
+            use rayon::prelude::*;
+            position
+                .par_chunks_mut(CHUNK)
+                .zip(orientation.par_chunks_mut(CHUNK))
+                .zip(velocity.par_chunks_mut(CHUNK))
+                .zip(omega.par_chunks_mut(CHUNK))
+                .enumerate()
+                .map(|(c, (((xs, qs), vs), ws))| chunk(c * CHUNK, xs, qs, vs, ws))
+                .reduce(|| (None, false), |a, b| (first(a.0, b.0), a.1 | b.1))
+        }),
     }
-    bad
+}
+
+/// The smaller of two optional indices.
+fn first(a: Option<usize>, b: Option<usize>) -> Option<usize> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(x.min(y)),
+        _ => a.or(b),
+    }
 }
 
 /// One particle's drift; false when the position is not finite.
 #[inline(always)]
-fn drift_one(x: &mut DVec3, q: &mut DQuat, v: DVec3, w: DVec3, dt: f64) -> bool {
+fn drift_one(x: &mut DVec3, q: &mut DQuat, v: DVec3, w: DVec3, dt: f64, rotate: bool) -> bool {
     *x += v * dt;
-    if w != DVec3::ZERO {
+    if rotate && w != DVec3::ZERO {
         let r = rotation(w * dt) * *q;
         // A product of unit quaternions stays unit to round-off; renormalise (a square
         // root) only once it has drifted by 10⁻¹².
@@ -109,31 +142,6 @@ fn drift_one(x: &mut DVec3, q: &mut DQuat, v: DVec3, w: DVec3, dt: f64) -> bool 
         *q = if (n2 - 1.0).abs() > 1e-12 { r / n2.sqrt() } else { r };
     }
     x.is_finite()
-}
-
-/// [`drift`] on the current rayon pool: the same arithmetic per particle.
-pub(crate) fn drift_par(p: &mut Particles, dt: f64) -> Option<usize> {
-    use rayon::prelude::*;
-    let Particles { position, orientation, velocity, omega, fixed, .. } = p;
-    position
-        .par_chunks_mut(CHUNK)
-        .zip(orientation.par_chunks_mut(CHUNK))
-        .enumerate()
-        .filter_map(|(c, (xs, qs))| {
-            let base = c * CHUNK;
-            let mut bad = None;
-            for (o, (x, q)) in xs.iter_mut().zip(qs.iter_mut()).enumerate() {
-                let i = base + o;
-                if fixed[i] {
-                    continue;
-                }
-                if !drift_one(x, q, velocity[i], omega[i], dt) && bad.is_none() {
-                    bad = Some(i);
-                }
-            }
-            bad
-        })
-        .min()
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@
 //!   coefficients), unless the pair is given explicit values with
 //!   [`crate::Simulation::set_pair`].
 
-use crate::contact::{calibrate_damping_ratio, ContactLaw, PairProps};
+use crate::contact::{calibrate_damping_ratio, CohesionModel, ContactLaw, PairProps, RollingModel};
 use crate::error::{in_closed, positive, Result, TalusError};
 
 /// Index of a material in a simulation.
@@ -176,6 +176,18 @@ impl PairTable {
     #[inline]
     pub(crate) fn wall(&self, w: usize, m: u32) -> &PairProps {
         &self.wall[w * self.n + m as usize]
+    }
+
+    /// True when some particle pair's law keeps more than a tangential spring from step to
+    /// step: a rolling spring (EPSD), a twist angle, or a bond across a gap (JKR, liquid
+    /// bridges). Otherwise the neighbour list stores only the tangential part.
+    pub(crate) fn needs_full_history(&self) -> bool {
+        self.particle.iter().any(|p| {
+            let l = &p.law;
+            matches!(l.rolling, RollingModel::Epsd { .. })
+                || l.twisting
+                || matches!(l.cohesion, CohesionModel::Jkr { .. } | CohesionModel::Capillary { .. })
+        })
     }
 
     /// The largest distance beyond contact at which any pair can still interact, for

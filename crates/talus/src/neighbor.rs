@@ -9,8 +9,9 @@
 //! polydisperse system; the cost is that small grains in a wide size distribution see more
 //! candidates per cell (about (2r_max/(2r_min))³ times more for size ratio r_max/r_min).
 //!
-//! Contact history lives beside the list (one entry per listed pair) and is carried over at
-//! each rebuild through a map keyed by the pair of stable ids, never by array index.
+//! Contact history lives beside the list (one entry per listed pair, see [`PairHistory`]) and
+//! is carried over at each rebuild, by merging the old and new partner lists while indices are
+//! unchanged, or through a map keyed by the pair of stable ids when they change.
 
 use std::collections::HashMap;
 
@@ -62,6 +63,180 @@ impl WallSlots {
     }
 }
 
+/// The parts of a pair's history that only some laws use: the rolling spring (EPSD), the
+/// twist angle and the bond of JKR and liquid bridges.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(crate) struct Extra {
+    pub rolling: DVec3,
+    pub twist: f64,
+    pub bonded: bool,
+}
+
+/// The contact history of the listed pairs, one entry per pair, stored by part so that the
+/// force loop reads only what it needs: a flag per pair (`live`: false means the history is
+/// empty and need not be read, which is the case for most listed pairs, within the skin but
+/// apart), the tangential spring (24 B), and the rest ([`Extra`], 40 B) only when some law of
+/// the simulation uses it (`full`). Without rolling springs, twist and bonds a listed pair
+/// costs 29 B of history instead of 64.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct PairHistory {
+    pub live: Vec<bool>,
+    pub tangential: Vec<DVec3>,
+    /// Empty unless `full`.
+    pub extra: Vec<Extra>,
+    pub full: bool,
+}
+
+impl PairHistory {
+    pub fn len(&self) -> usize {
+        self.live.len()
+    }
+
+    pub fn clear(&mut self) {
+        self.live.clear();
+        self.tangential.clear();
+        self.extra.clear();
+    }
+
+    /// Appends a pair's history (without `full`, its parts beyond the tangential spring are
+    /// dropped: no law of the simulation uses them).
+    pub fn push(&mut self, h: History) {
+        self.live.push(if self.full { !h.is_empty() } else { h.tangential != DVec3::ZERO });
+        self.tangential.push(h.tangential);
+        if self.full {
+            self.extra.push(Extra { rolling: h.rolling, twist: h.twist, bonded: h.bonded });
+        }
+    }
+
+    pub fn append(&mut self, other: &PairHistory) {
+        self.live.extend_from_slice(&other.live);
+        self.tangential.extend_from_slice(&other.tangential);
+        self.extra.extend_from_slice(&other.extra);
+    }
+
+    /// An empty store of the same kind with room for `n` pairs.
+    pub fn with_capacity_like(&self, n: usize) -> PairHistory {
+        PairHistory {
+            live: Vec::with_capacity(n),
+            tangential: Vec::with_capacity(n),
+            extra: Vec::with_capacity(if self.full { n } else { 0 }),
+            full: self.full,
+        }
+    }
+
+    pub fn get(&self, k: usize) -> History {
+        self.view().get(k)
+    }
+
+    pub fn set(&mut self, k: usize, h: History) {
+        self.view_mut().set(k, h)
+    }
+
+    fn swap(&mut self, a: usize, b: usize) {
+        self.live.swap(a, b);
+        self.tangential.swap(a, b);
+        if self.full {
+            self.extra.swap(a, b);
+        }
+    }
+
+    /// Drops spare capacity beyond an eighth of the length.
+    fn trim(&mut self) {
+        let n = self.len();
+        if self.live.capacity() > n + n / 4 + 1024 {
+            self.live.shrink_to(n + n / 8);
+            self.tangential.shrink_to(n + n / 8);
+            if self.full {
+                self.extra.shrink_to(n + n / 8);
+            }
+        }
+    }
+
+    pub fn view(&self) -> HistView<'_> {
+        HistView { live: &self.live, tangential: &self.tangential, extra: &self.extra }
+    }
+
+    pub fn view_mut(&mut self) -> HistMut<'_> {
+        HistMut { live: &mut self.live, tangential: &mut self.tangential, extra: &mut self.extra, full: self.full }
+    }
+}
+
+/// Read access to a [`PairHistory`].
+#[derive(Clone, Copy)]
+pub(crate) struct HistView<'a> {
+    live: &'a [bool],
+    tangential: &'a [DVec3],
+    extra: &'a [Extra],
+}
+
+impl HistView<'_> {
+    #[inline]
+    pub fn get(&self, k: usize) -> History {
+        if !self.live[k] {
+            return History::default();
+        }
+        let e = self.extra.get(k).copied().unwrap_or_default();
+        History { tangential: self.tangential[k], rolling: e.rolling, twist: e.twist, bonded: e.bonded }
+    }
+
+    /// True when pair k holds a bond (JKR, liquid bridge) that may act across a gap.
+    #[inline]
+    pub fn bonded(&self, k: usize) -> bool {
+        self.live[k] && self.extra.get(k).is_some_and(|e| e.bonded)
+    }
+}
+
+/// Write access to a contiguous range of a [`PairHistory`] (indices relative to the range), so
+/// that threads can own disjoint pieces of the list.
+pub(crate) struct HistMut<'a> {
+    live: &'a mut [bool],
+    tangential: &'a mut [DVec3],
+    extra: &'a mut [Extra],
+    full: bool,
+}
+
+impl<'a> HistMut<'a> {
+    #[inline]
+    pub fn live(&self, k: usize) -> bool {
+        self.live[k]
+    }
+
+    #[inline]
+    pub fn get(&self, k: usize) -> History {
+        HistView { live: self.live, tangential: self.tangential, extra: self.extra }.get(k)
+    }
+
+    #[inline]
+    pub fn bonded(&self, k: usize) -> bool {
+        HistView { live: self.live, tangential: self.tangential, extra: self.extra }.bonded(k)
+    }
+
+    /// Stores `h` as pair k's history (without `full`, only its tangential spring).
+    #[inline]
+    pub fn set(&mut self, k: usize, h: History) {
+        let live = if self.full { !h.is_empty() } else { h.tangential != DVec3::ZERO };
+        if !live && !self.live[k] {
+            return;
+        }
+        self.live[k] = live;
+        self.tangential[k] = h.tangential;
+        if self.full {
+            self.extra[k] = Extra { rolling: h.rolling, twist: h.twist, bonded: h.bonded };
+        }
+    }
+
+    /// Splits off the first `len` pairs.
+    pub fn split_at(self, len: usize) -> (HistMut<'a>, HistMut<'a>) {
+        let (l, lr) = self.live.split_at_mut(len);
+        let (t, tr) = self.tangential.split_at_mut(len);
+        let (e, er) = if self.full { self.extra.split_at_mut(len) } else { (&mut [][..], &mut [][..]) };
+        (
+            HistMut { live: l, tangential: t, extra: e, full: self.full },
+            HistMut { live: lr, tangential: tr, extra: er, full: self.full },
+        )
+    }
+}
+
 /// One particle–wall candidate: the particle, the wall, the mesh triangles that may touch
 /// (`mesh_cands[cands.0..cands.1]`) and the contact histories.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,7 +255,7 @@ pub(crate) struct NeighborList {
     pub start: Vec<u32>,
     pub partner: Vec<u32>,
     /// History of each listed pair, oriented as body i relative to body j.
-    pub hist: Vec<History>,
+    pub hist: PairHistory,
     /// Extra reach beyond contact (m): cohesion that acts across a gap (JKR, liquid bridges).
     pub range: f64,
     pub wall_pairs: Vec<WallPair>,
@@ -99,11 +274,6 @@ pub(crate) struct NeighborList {
     cell_of: Vec<u32>,
     pub carry: HashMap<(u64, u64), History>,
     pub wall_carry: HashMap<(u64, u32), WallSlots>,
-    /// Reverse index for the threaded force gather: the pairs (i, j) with partner j are
-    /// `rev_k[rev_start[j]..rev_start[j+1]]`, in increasing i. Built on demand.
-    pub rev_start: Vec<u32>,
-    pub rev_k: Vec<u32>,
-    rev_valid: bool,
     /// Build the pair list on the current rayon pool.
     pub parallel: bool,
 }
@@ -205,24 +375,33 @@ impl NeighborList {
         NeighborList { skin, ..Default::default() }
     }
 
+    /// Stores every part of the pair histories (`full`), or the tangential spring alone; the
+    /// histories already held are kept (parts the laws no longer use are dropped).
+    pub fn set_full_history(&mut self, full: bool) {
+        if self.hist.full != full {
+            let all: Vec<History> = (0..self.hist.len()).map(|k| self.hist.get(k)).collect();
+            self.hist = PairHistory { full, ..Default::default() };
+            for h in all {
+                self.hist.push(h);
+            }
+        }
+    }
+
     /// Marks the list stale (particles were added, or the skin changed).
     pub fn invalidate(&mut self) {
         self.valid = false;
     }
 
-    /// True when some particle, or some wall, has moved more than half the skin since the
-    /// last build (a particle and a wall then close by at most `skin`).
+    /// True when the list is stale or some wall has moved more than half the skin since the
+    /// last build (a particle and a wall then close by at most `skin`). The particles' own
+    /// displacement is checked by the integrator's drift pass
+    /// ([`crate::integrate::open_step`]) against [`NeighborList::x_ref`].
     pub fn needs_rebuild(&self, p: &Particles, walls: &[Wall], t: f64) -> bool {
         if !self.valid || self.x_ref.len() != p.len() {
             return true;
         }
         let half = 0.5 * self.skin;
-        if walls.iter().any(|w| w.displacement_bound(self.t_build, t) > half || w.present(self.t_build) != w.present(t))
-        {
-            return true;
-        }
-        let lim2 = half * half;
-        p.position.iter().zip(&self.x_ref).any(|(x, x0)| (*x - *x0).length_squared() > lim2)
+        walls.iter().any(|w| w.displacement_bound(self.t_build, t) > half || w.present(self.t_build) != w.present(t))
     }
 
     /// Calls `pair(key, history)` for every non-empty pair history, keyed by ids (smaller
@@ -238,7 +417,7 @@ impl NeighborList {
         let old_n = self.start.len().saturating_sub(1);
         for i in 0..old_n {
             for k in self.start[i] as usize..self.start[i + 1] as usize {
-                let h = self.hist[k];
+                let h = self.hist.get(k);
                 if !h.is_empty() {
                     let (ii, jj) = (p.id[i], p.id[self.partner[k] as usize]);
                     if ii < jj {
@@ -297,7 +476,7 @@ impl NeighborList {
         self.wall_carry.clear();
         // The new list is about as long as the old one: reserve that, not a doubling.
         self.partner = Vec::with_capacity(prev_partner.len() + prev_partner.len() / 8 + 16);
-        self.hist = Vec::with_capacity(prev_hist.len() + prev_hist.len() / 8 + 16);
+        self.hist = prev_hist.with_capacity_like(prev_hist.len() + prev_hist.len() / 8 + 16);
         self.build(p, walls, t);
         let n_old = prev_start.len().saturating_sub(1).min(p.len());
         for i in 0..n_old {
@@ -306,7 +485,9 @@ impl NeighborList {
             while a < b && c < d {
                 match prev_partner[a].cmp(&self.partner[c]) {
                     std::cmp::Ordering::Equal => {
-                        self.hist[c] = prev_hist[a];
+                        if prev_hist.live[a] {
+                            self.hist.set(c, prev_hist.get(a));
+                        }
                         a += 1;
                         c += 1;
                     }
@@ -382,28 +563,13 @@ impl NeighborList {
         if self.wall_carry.capacity() > 0 {
             self.wall_carry = HashMap::new();
         }
-        let spare = |len: usize, cap: usize| cap > len + len / 4 + 1024;
-        if spare(self.hist.len(), self.hist.capacity()) {
-            self.hist.shrink_to(self.hist.len() + self.hist.len() / 8);
-        }
-        if spare(self.partner.len(), self.partner.capacity()) {
+        self.hist.trim();
+        if self.partner.capacity() > self.partner.len() + self.partner.len() / 4 + 1024 {
             self.partner.shrink_to(self.partner.len() + self.partner.len() / 8);
         }
         self.t_build = t;
         self.valid = true;
-        self.rev_valid = false;
         self.rebuilds += 1;
-    }
-
-    /// Builds the reverse index if the list changed since (a counting sort of the pairs by
-    /// partner, stable in i).
-    pub fn ensure_reverse(&mut self) {
-        if self.rev_valid && self.rev_start.len() == self.start.len() {
-            return;
-        }
-        let n = self.start.len().saturating_sub(1);
-        counting_sort(&self.partner, n, &mut self.rev_start, &mut self.rev_k);
-        self.rev_valid = true;
     }
 
     fn build_pairs(&mut self, p: &Particles) {
@@ -418,10 +584,11 @@ impl NeighborList {
             use rayon::prelude::*;
             const CHUNK: usize = 1024;
             let this = &*self;
-            let pieces: Vec<(Vec<u32>, Vec<History>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+            let pieces: Vec<(Vec<u32>, PairHistory, Vec<u32>)> = (0..n.div_ceil(CHUNK))
                 .into_par_iter()
                 .map(|c| {
-                    let (mut partner, mut hist, mut count) = (Vec::new(), Vec::new(), Vec::with_capacity(CHUNK));
+                    let (mut partner, mut hist, mut count) =
+                        (Vec::new(), this.hist.with_capacity_like(0), Vec::with_capacity(CHUNK));
                     for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
                         let from = partner.len();
                         this.partners_of(p, &grid, i, &mut partner, &mut hist);
@@ -432,7 +599,7 @@ impl NeighborList {
                 .collect();
             for (partner, hist, count) in pieces {
                 self.partner.extend_from_slice(&partner);
-                self.hist.extend_from_slice(&hist);
+                self.hist.append(&hist);
                 for c in count {
                     let last = *self.start.last().expect("start has its first entry");
                     self.start.push(last + c);
@@ -453,7 +620,7 @@ impl NeighborList {
     /// particle then sums its pair forces in an order fixed by the set of contacts alone,
     /// whatever the grid, the skin or the moment of the build (restarts are bitwise exact).
     #[inline]
-    fn partners_of(&self, p: &Particles, grid: &Grid, i: usize, partner: &mut Vec<u32>, hist: &mut Vec<History>) {
+    fn partners_of(&self, p: &Particles, grid: &Grid, i: usize, partner: &mut Vec<u32>, hist: &mut PairHistory) {
         let skin = self.skin + self.range;
         let with_carry = !self.carry.is_empty();
         let per = self.periodic;
@@ -491,7 +658,7 @@ impl NeighborList {
                 }
             }
         }
-        sort_segment(&mut partner[from..], &mut hist[from..]);
+        sort_segment(partner, hist, from);
     }
 }
 
@@ -505,11 +672,12 @@ pub(crate) fn spatial_order(p: &Particles, cell: f64, per: &Periodic) -> Vec<u32
     order
 }
 
-/// Sorts `partner` ascending and permutes `hist` alongside (a handful of entries: insertion sort).
-fn sort_segment(partner: &mut [u32], hist: &mut [History]) {
-    for i in 1..partner.len() {
+/// Sorts `partner[from..]` ascending and permutes `hist` alongside (a handful of entries:
+/// insertion sort).
+fn sort_segment(partner: &mut [u32], hist: &mut PairHistory, from: usize) {
+    for i in from + 1..partner.len() {
         let mut k = i;
-        while k > 0 && partner[k - 1] > partner[k] {
+        while k > from && partner[k - 1] > partner[k] {
             partner.swap(k - 1, k);
             hist.swap(k - 1, k);
             k -= 1;
@@ -519,7 +687,6 @@ fn sort_segment(partner: &mut [u32], hist: &mut [History]) {
 
 /// Counting sort of the positions `0..keys.len()` by key (each key < `buckets`), stable:
 /// afterwards `items[start[b]..start[b + 1]]` are, ascending, the positions whose key is b.
-/// The cell grid (particles by cell) and the reverse pair index (pairs by partner) both use it.
 fn counting_sort(keys: &[u32], buckets: usize, start: &mut Vec<u32>, items: &mut Vec<u32>) {
     start.clear();
     start.resize(buckets + 1, 0);
@@ -556,12 +723,13 @@ mod tests {
         let xs = [DVec3::ZERO, DVec3::new(1.9, 0.0, 0.0), DVec3::new(10.0, 0.0, 0.0)];
         let p = particles(&[9, 3, 4], &xs);
         let mut nl = NeighborList::new(0.5);
+        nl.hist.full = true;
         nl.rebuild(&p, &[]);
         assert_eq!(nl.partner.len(), 1);
         let h = History { tangential: DVec3::new(0.0, 1e-3, -2e-3), rolling: DVec3::X, twist: 0.1, bonded: true };
-        nl.hist[0] = h;
+        nl.hist.set(0, h);
         nl.rebuild(&p, &[]);
-        assert_eq!(nl.hist, vec![h], "carried unchanged across a rebuild");
+        assert_eq!((nl.hist.len(), nl.hist.get(0)), (1, h), "carried unchanged across a rebuild");
         // The same pair with the indices swapped (as after a reorder) sees the opposite sign:
         // the history of body 3 relative to body 9.
         let q = particles(&[3, 9, 4], &[xs[1], xs[0], xs[2]]);
@@ -569,9 +737,10 @@ mod tests {
         let swapped = nl.carry.get(&(3, 9)).copied().unwrap();
         assert_eq!(swapped, h.reversed());
         let mut fresh = NeighborList { carry: nl.carry.clone(), skin: 0.5, ..Default::default() };
+        fresh.hist.full = true;
         fresh.start.push(0);
         fresh.build_pairs(&q);
-        assert_eq!(fresh.hist, vec![h.reversed()]);
+        assert_eq!((fresh.hist.len(), fresh.hist.get(0)), (1, h.reversed()));
         assert_eq!(nl.rebuilds, 2);
     }
 

@@ -11,7 +11,7 @@ use crate::error::{positive, Result, TalusError};
 use crate::insert::{NewParticle, Pour, Region};
 use crate::integrate;
 use crate::material::{Material, MaterialId, PairOverride, PairTable};
-use crate::neighbor::NeighborList;
+use crate::neighbor::{HistMut, NeighborList};
 use crate::neighbor::WallSlots;
 use crate::particles::Particles;
 use crate::timestep::{critical_step, CriticalStep, SAFETY_FRACTION};
@@ -42,6 +42,11 @@ pub struct SimConfig {
     /// Threads of the force and integration stages (1: serial). Results are bitwise the same
     /// for any number.
     pub threads: usize,
+    /// Advance every particle's orientation quaternion (on by default). Spheres do not need it
+    /// for their dynamics, only for output that shows how grains turned; off, orientations stay
+    /// where they are and each step skips a rotation per particle (as LAMMPS's `fix
+    /// nve/sphere`, which integrates no orientation).
+    pub orientation: bool,
 }
 
 impl SimConfig {
@@ -58,6 +63,7 @@ impl SimConfig {
             threads: 1,
             domain: None,
             periodic: [false; 3],
+            orientation: true,
         }
     }
     /// Sets gravity.
@@ -208,10 +214,13 @@ pub struct Simulation {
     removed: Vec<(u64, f64)>,
     /// Worker threads (`None`: serial).
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
-    /// Per-pair results of the threaded force stage.
-    pair_out: PairSlots,
+    /// Contributions of pairs that cross force blocks, one buffer per block (kept between steps).
+    pair_cross: Vec<CrossBuf>,
     /// Per-wall-pair results of the threaded wall stage.
     wall_out: Vec<WallOut>,
+    /// The last step's closing half kick is still to do (only between the steps of one
+    /// [`Simulation::run`]).
+    kick_pending: bool,
 }
 
 impl Simulation {
@@ -271,8 +280,9 @@ impl Simulation {
             outlets: Vec::new(),
             removed: Vec::new(),
             pool,
-            pair_out: PairSlots::default(),
+            pair_cross: Vec::new(),
             wall_out: Vec::new(),
+            kick_pending: false,
         })
     }
 
@@ -402,6 +412,10 @@ impl Simulation {
     /// Number of contacts (particle–particle and particle–wall) at the last force evaluation.
     pub fn contact_count(&self) -> usize {
         self.contact_count
+    }
+    /// Number of particle pairs in the neighbour list (within contact range plus the skin).
+    pub fn listed_pair_count(&self) -> usize {
+        self.neighbors.partner.len()
     }
     /// Number of particle–particle contacts at the last force evaluation.
     pub fn pair_contact_count(&self) -> usize {
@@ -648,7 +662,9 @@ impl Simulation {
             // Automatic skin: a quarter of the largest radius.
             self.neighbors.skin = self.config.skin.unwrap_or(0.25 * r_max);
         }
-        self.neighbors.range = self.table.as_ref().expect("table built").max_reach(r_max);
+        let table = self.table.as_ref().expect("table built");
+        self.neighbors.range = table.max_reach(r_max);
+        self.neighbors.set_full_history(table.needs_full_history());
         self.neighbors.periodic = self.periodic_box(r_max)?;
         self.neighbors.invalidate();
         self.rebuild_neighbors()?;
@@ -726,36 +742,49 @@ impl Simulation {
 
     /// Advances one time step with velocity Verlet.
     pub fn step(&mut self) -> Result<()> {
+        self.advance(false)
+    }
+
+    /// One step. With `defer`, the closing half kick is left to the opening pass of the next
+    /// step (one pass over the particles instead of two, the same arithmetic): only
+    /// [`Simulation::run`] asks for it, for every step but its last, so that no caller ever
+    /// sees a state with a kick pending; a step that pours closes at once.
+    fn advance(&mut self, defer: bool) -> Result<()> {
         if let Some(e) = &self.failed {
             return Err(e.clone());
+        }
+        if self.kick_pending && !self.ready {
+            self.close_step()?;
         }
         self.setup()?;
         let dt = self.config.dt;
         let t0 = Instant::now();
-        let (bad_v, bad_x) = match &self.pool {
-            Some(pool) => pool.install(|| {
-                (integrate::kick_par(&mut self.particles, 0.5 * dt), integrate::drift_par(&mut self.particles, dt))
-            }),
-            None => (integrate::kick(&mut self.particles, 0.5 * dt), integrate::drift(&mut self.particles, dt)),
-        };
+        let closing = std::mem::take(&mut self.kick_pending);
+        let half = 0.5 * self.neighbors.skin;
+        let (bad, moved) = integrate::open_step(
+            &mut self.particles,
+            0.5 * dt,
+            dt,
+            closing,
+            &self.neighbors.x_ref,
+            half * half,
+            self.config.orientation,
+            self.pool.as_deref(),
+        );
         self.timers.integrate += t0.elapsed();
-        self.time += dt;
-        self.step += 1;
-        if let Some(i) = bad_v.or(bad_x) {
+        if let Some(i) = bad {
             return self.fail(i, "position or velocity is not finite".into());
         }
-        if self.neighbors.needs_rebuild(&self.particles, &self.walls, self.time) {
+        self.time += dt;
+        self.step += 1;
+        if moved || self.neighbors.needs_rebuild(&self.particles, &self.walls, self.time) {
             self.rebuild_neighbors()?;
         }
         self.compute_forces(true)?;
-        let t0 = Instant::now();
-        let bad = match &self.pool {
-            Some(pool) => pool.install(|| integrate::kick_par(&mut self.particles, 0.5 * dt)),
-            None => integrate::kick(&mut self.particles, 0.5 * dt),
-        };
-        self.timers.integrate += t0.elapsed();
-        if let Some(i) = bad {
-            return self.fail(i, "velocity is not finite".into());
+        if defer && !self.pours_due() {
+            self.kick_pending = true;
+        } else {
+            self.close_step()?;
         }
         if !self.pours.is_empty() {
             self.run_pours()?;
@@ -763,12 +792,34 @@ impl Simulation {
         Ok(())
     }
 
+    /// The closing half kick of the current step.
+    fn close_step(&mut self) -> Result<()> {
+        self.kick_pending = false;
+        let t0 = Instant::now();
+        let bad = integrate::kick(&mut self.particles, 0.5 * self.config.dt, self.pool.as_deref());
+        self.timers.integrate += t0.elapsed();
+        match bad {
+            Some(i) => self.fail(i, "velocity is not finite".into()),
+            None => Ok(()),
+        }
+    }
+
+    /// True when some pour has a batch due now (see [`Simulation::run_pours`]).
+    fn pours_due(&self) -> bool {
+        self.pours.iter().any(|p| self.time + 1e-12 >= p.next_batch && p.inserted < p.total())
+    }
+
     /// Advances `n` steps, stopping at the first error.
     pub fn run(&mut self, n: u64) -> Result<()> {
         self.in_pool(|sim| {
-            for _ in 0..n {
-                sim.step()?;
+            for s in 0..n {
+                if let Err(e) = sim.advance(s + 1 < n) {
+                    // A failed step never leaves its kick pending (see `advance`).
+                    debug_assert!(!sim.kick_pending);
+                    return Err(e);
+                }
             }
+            debug_assert!(!sim.kick_pending);
             Ok(())
         })
     }
@@ -799,51 +850,10 @@ impl Simulation {
         let p = &mut self.particles;
         let g = self.config.gravity;
         let nl = &mut self.neighbors;
-        let (mut contacts, mut worst) = match &self.pool {
-            // Threads: every pair's force into its slot, in parallel, then every particle
-            // gathers its sum in the order the serial loop adds it (bitwise the same result).
-            Some(pool) => {
-                let parts = 4 * pool.current_num_threads();
-                let out = &mut self.pair_out;
-                let r = pool.install(|| pair_forces_parallel(p, nl, table, dt_hist, update_history, out, parts));
-                nl.ensure_reverse();
-                pool.install(|| gather_pair_forces(p, nl, out, g));
-                r
-            }
-            None => {
-                for i in 0..p.len() {
-                    p.force[i] = if p.fixed[i] { DVec3::ZERO } else { p.mass[i] * g };
-                    p.torque[i] = DVec3::ZERO;
-                }
-                let mut contacts = 0usize;
-                let mut worst = (0.0_f64, 0usize);
-                for i in 0..p.len() {
-                    let (a, b) = (nl.start[i] as usize, nl.start[i + 1] as usize);
-                    for k in a..b {
-                        let j = nl.partner[k] as usize;
-                        let Some(q) = pair_kernel(
-                            p,
-                            table,
-                            &nl.periodic,
-                            i,
-                            j,
-                            &mut nl.hist[k],
-                            dt_hist,
-                            update_history,
-                            &mut worst,
-                        ) else {
-                            continue;
-                        };
-                        p.force[i] += q.force;
-                        p.force[j] -= q.force;
-                        p.torque[i] += q.ti;
-                        p.torque[j] -= q.tj;
-                        contacts += 1;
-                    }
-                }
-                (contacts, worst)
-            }
-        };
+        // Blocks of particles in parallel (serially without threads: the same arithmetic in
+        // the same order), see [`pair_forces`].
+        let (mut contacts, mut worst) =
+            pair_forces(p, nl, table, g, dt_hist, update_history, &mut self.pair_cross, self.pool.as_deref());
         let t1 = Instant::now();
         self.timers.pair_forces += t1 - t0;
         self.pair_contact_count = contacts;
@@ -967,7 +977,7 @@ impl Simulation {
                 let (ri, rj) = (p.radius[i], p.radius[j]);
                 let overlap = ri + rj - nl.periodic.image(p.position[i] - p.position[j]).length();
                 let props = table.particle(p.material[i], p.material[j]);
-                e += elastic_energy(props, overlap, ri * rj / (ri + rj), &nl.hist[k]);
+                e += elastic_energy(props, overlap, ri * rj / (ri + rj), &nl.hist.get(k));
             }
         }
         self.for_each_wall_contact(|i, w, wc, h| {
@@ -994,13 +1004,13 @@ impl Simulation {
                 let d = nl.periodic.image(p.position[i] - p.position[j]);
                 let dist = d.length();
                 let overlap = p.radius[i] + p.radius[j] - dist;
-                if overlap <= 0.0 && !nl.hist[k].bonded {
+                if overlap <= 0.0 && !nl.hist.view().bonded(k) {
                     continue;
                 }
                 let n = if dist > 0.0 { d / dist } else { DVec3::X };
                 let props = table.particle(p.material[i], p.material[j]);
                 let (c, ai, _) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
-                let mut h = nl.hist[k];
+                let mut h = nl.hist.get(k);
                 let cf = contact_force(props, &c, &mut h, 0.0);
                 if !cf.broken {
                     out.push(ContactInfo {
@@ -1139,7 +1149,9 @@ impl Simulation {
         }
         let r_max = self.pours.iter().map(|p| p.sizes.max_radius()).fold(self.particles.max_radius(), f64::max);
         self.neighbors.skin = s.skin;
-        self.neighbors.range = self.table.as_ref().expect("table built").max_reach(r_max);
+        let table = self.table.as_ref().expect("table built");
+        self.neighbors.range = table.max_reach(r_max);
+        self.neighbors.set_full_history(table.needs_full_history());
         self.neighbors.periodic = self.periodic_box(r_max).map_err(|e| Mismatch(e.to_string()))?;
         let nl = &mut self.neighbors;
         nl.carry = s.pair_hist.into_iter().collect();
@@ -1301,18 +1313,23 @@ pub(crate) struct PairOut {
     tj: DVec3,
 }
 
-/// The threaded pair stage's results, one slot per listed pair: whether the pair touches
-/// (a compact byte array: most listed pairs are within the skin only, and the gather reads
-/// their flag without touching their values) and what it contributes.
+/// The contributions one force block leaves for particles of later blocks: (j, force to
+/// subtract, torque to subtract), in the block's pair order, and the range of the j's.
+/// Aligned to two cache lines, so that blocks running on different threads never write to
+/// one line (false sharing).
 #[derive(Debug, Clone, Default)]
-pub(crate) struct PairSlots {
-    active: Vec<bool>,
-    val: Vec<PairOut>,
+#[repr(align(128))]
+pub(crate) struct CrossBuf {
+    items: Vec<(u32, DVec3, DVec3)>,
+    j_min: u32,
+    j_max: u32,
+    /// Scratch: the listed pairs of one row that touch or hold history.
+    cand: Vec<u32>,
 }
 
-/// The contact of listed pair (i, j): updates its history and the worst overlap ratio; `None`
-/// when the pair is apart (history reset) or its bond broke. Shared by the serial and the
-/// threaded force loops, so that both do the same arithmetic.
+/// The contact of listed pair k = (i, j) (`hist` index k): updates its history and the worst
+/// overlap ratio; `None` when the pair is apart (history reset) or its bond broke. Listed
+/// pairs that are apart and carry no history (most of them) read nothing but their flag.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn pair_kernel(
@@ -1321,7 +1338,8 @@ fn pair_kernel(
     periodic: &Periodic,
     i: usize,
     j: usize,
-    hist: &mut History,
+    hist: &mut HistMut,
+    k: usize,
     dt_hist: f64,
     update_history: bool,
     worst: &mut (f64, usize),
@@ -1329,9 +1347,14 @@ fn pair_kernel(
     let d = periodic.image(p.position[i] - p.position[j]);
     let rs = p.radius[i] + p.radius[j];
     let dist2 = d.length_squared();
-    if dist2 >= rs * rs && !hist.bonded {
-        *hist = History::default();
-        return None;
+    if dist2 >= rs * rs {
+        if !hist.live(k) {
+            return None;
+        }
+        if !hist.bonded(k) {
+            hist.set(k, History::default());
+            return None;
+        }
     }
     let dist = dist2.sqrt();
     let overlap = rs - dist;
@@ -1347,10 +1370,10 @@ fn pair_kernel(
     }
     let props = table.particle(p.material[i], p.material[j]);
     let (c, ai, aj) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
-    let mut h = *hist;
+    let mut h = hist.get(k);
     let cf = contact_force(props, &c, &mut h, dt_hist);
     if update_history || cf.broken {
-        *hist = h;
+        hist.set(k, h);
     }
     if cf.broken {
         return None;
@@ -1359,123 +1382,148 @@ fn pair_kernel(
     Some(PairOut { force: cf.force, ti: cf.torque - ai * nxt, tj: cf.torque + aj * nxt })
 }
 
-/// Particle-index boundaries that cut the pair list into about `parts` pieces of equal size.
-fn split_points(start: &[u32], parts: usize) -> Vec<usize> {
-    let n = start.len() - 1;
-    let total = start[n] as usize;
-    let mut b = vec![0];
-    for k in 1..parts {
-        let target = (total * k / parts) as u32;
-        let i = start.partition_point(|&s| s < target).min(n);
-        if i > *b.last().expect("non-empty") {
-            b.push(i);
-        }
-    }
-    if *b.last().expect("non-empty") < n {
-        b.push(n);
-    }
-    b
+/// Particles per force block for `n` particles: a function of n alone, never of the number
+/// of threads, so that the order of every sum is the same for any number of threads.
+pub(crate) fn force_block(n: usize) -> usize {
+    (n / 32).next_power_of_two().clamp(2048, 16384)
 }
 
-/// The pair stage on threads: each piece of the list evaluates its pairs into `out` (slot k
-/// for pair k) and its histories; the counts and the worst overlap are reduced in list
-/// order, so that they equal the serial loop's.
-fn pair_forces_parallel(
-    p: &Particles,
+/// Gravity and every pair force and torque, deterministic for any number of threads.
+///
+/// The particles are cut into blocks of [`force_block`] consecutive indices. Each block, on
+/// its own (in parallel), starts its particles at gravity and runs its rows of the half list
+/// in order, adding each pair's contribution to i and, when j is in the same block, to j at
+/// once (the serial scatter, restricted to the block); a contribution to a j of a later block
+/// is kept in the block's [`CrossBuf`]. Then each block adds the contributions kept for its
+/// particles by earlier blocks, block after block, each in its pair order. Every particle's
+/// sum therefore has one order, fixed by the list and the block size; threads only decide
+/// which block runs where. Without threads the same two passes run serially. Only touching
+/// pairs that cross a block boundary cost memory (about a tenth of the contacts), unlike one
+/// slot per listed pair. Returns the number of touching pairs and the worst overlap ratio
+/// (reduced in block order, as the serial loop finds it).
+#[allow(clippy::too_many_arguments)]
+fn pair_forces(
+    p: &mut Particles,
     nl: &mut NeighborList,
     table: &PairTable,
+    g: DVec3,
     dt_hist: f64,
     update_history: bool,
-    out: &mut PairSlots,
-    parts: usize,
+    cross: &mut Vec<CrossBuf>,
+    pool: Option<&rayon::ThreadPool>,
 ) -> (usize, (f64, usize)) {
-    use rayon::prelude::*;
-    // Every slot is written below (a value or a cleared flag): no clearing, resized only
-    // when the list changes length.
-    out.active.resize(nl.partner.len(), false);
-    out.val.resize(nl.partner.len(), PairOut::default());
-    if p.is_empty() {
+    let n = p.len();
+    if n == 0 {
         return (0, (0.0, 0));
     }
-    let bounds = split_points(&nl.start, parts);
+    let bs = force_block(n);
+    let nb = n.div_ceil(bs);
+    cross.resize_with(nb, CrossBuf::default);
+    cross.truncate(nb);
+    // Forces and torques are written by blocks, everything else only read.
+    let (mut force, mut torque) = (std::mem::take(&mut p.force), std::mem::take(&mut p.torque));
+    let pr = &*p;
     let (start, partner, periodic) = (&nl.start, &nl.partner, &nl.periodic);
-    let mut pieces = Vec::with_capacity(bounds.len());
-    let (mut hist_rest, mut act_rest, mut val_rest) = (&mut nl.hist[..], &mut out.active[..], &mut out.val[..]);
-    for w in bounds.windows(2) {
-        let len = (start[w[1]] - start[w[0]]) as usize;
-        let (h, hr) = std::mem::take(&mut hist_rest).split_at_mut(len);
-        let (a, ar) = std::mem::take(&mut act_rest).split_at_mut(len);
-        let (v, vr) = std::mem::take(&mut val_rest).split_at_mut(len);
-        (hist_rest, act_rest, val_rest) = (hr, ar, vr);
-        pieces.push((w[0], w[1], h, (a, v)));
-    }
-    let results: Vec<(usize, (f64, usize))> = pieces
-        .into_par_iter()
-        .map(|(a, b, hist, (act, val))| {
-            let base = start[a] as usize;
-            let mut contacts = 0;
+    // One task per block: its rows, its forces and torques, its pieces of the history.
+    let mut tasks = Vec::with_capacity(nb);
+    {
+        let mut hist_rest = nl.hist.view_mut();
+        let (mut f_rest, mut t_rest) = (&mut force[..], &mut torque[..]);
+        for (b, buf) in cross.iter_mut().enumerate() {
+            let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
+            let (h, hr) = hist_rest.split_at((start[hi] - start[lo]) as usize);
+            let (fb, fr) = std::mem::take(&mut f_rest).split_at_mut(hi - lo);
+            let (tb, tr) = std::mem::take(&mut t_rest).split_at_mut(hi - lo);
+            (hist_rest, f_rest, t_rest) = (hr, fr, tr);
+            tasks.push((lo, hi, h, fb, tb, buf));
+        }
+        let block = |(lo, hi, mut hist, f, t, buf): (usize, usize, HistMut, &mut [DVec3], &mut [DVec3], &mut CrossBuf)| {
+            for i in lo..hi {
+                f[i - lo] = if pr.fixed[i] { DVec3::ZERO } else { pr.mass[i] * g };
+                t[i - lo] = DVec3::ZERO;
+            }
+            buf.items.clear();
+            (buf.j_min, buf.j_max) = (u32::MAX, 0);
+            let base = start[lo] as usize;
+            let mut contacts = 0usize;
             let mut worst = (0.0_f64, 0usize);
-            for i in a..b {
-                let (lo, hi) = (start[i] as usize, start[i + 1] as usize);
-                for (k, &j) in (lo..hi).zip(&partner[lo..hi]) {
-                    let j = j as usize;
-                    let kk = k - base;
-                    match pair_kernel(p, table, periodic, i, j, &mut hist[kk], dt_hist, update_history, &mut worst) {
-                        Some(q) => {
-                            act[kk] = true;
-                            val[kk] = q;
-                            contacts += 1;
-                        }
-                        None => act[kk] = false,
+            let (pos, rad, per) = (&pr.position[..], &pr.radius[..], *periodic);
+            let CrossBuf { items, j_min, j_max, cand } = buf;
+            for i in lo..hi {
+                let (a, b) = (start[i] as usize, start[i + 1] as usize);
+                // First the pairs that touch or hold history, in list order (a tight loop: most
+                // listed pairs do neither), then their contacts.
+                let (xi, ri) = (pos[i], rad[i]);
+                cand.clear();
+                for (k, &j) in (a..b).zip(&partner[a..b]) {
+                    let rs = ri + rad[j as usize];
+                    if per.image(xi - pos[j as usize]).length_squared() < rs * rs || hist.live(k - base) {
+                        cand.push(k as u32);
+                    }
+                }
+                for &k in cand.iter() {
+                    let (k, j) = (k as usize, partner[k as usize]);
+                    let Some(q) =
+                        pair_kernel(pr, table, &per, i, j as usize, &mut hist, k - base, dt_hist, update_history, &mut worst)
+                    else {
+                        continue;
+                    };
+                    contacts += 1;
+                    f[i - lo] += q.force;
+                    t[i - lo] += q.ti;
+                    if (j as usize) < hi {
+                        f[j as usize - lo] -= q.force;
+                        t[j as usize - lo] -= q.tj;
+                    } else {
+                        items.push((j, q.force, q.tj));
+                        *j_min = (*j_min).min(j);
+                        *j_max = (*j_max).max(j);
                     }
                 }
             }
             (contacts, worst)
-        })
-        .collect();
-    let mut contacts = 0;
-    let mut worst = (0.0_f64, 0usize);
-    for (c, w) in results {
-        contacts += c;
-        if w.0 > worst.0 {
-            worst = w;
+        };
+        let results: Vec<(usize, (f64, usize))> = match pool {
+            Some(pool) => pool.install(|| {
+                use rayon::prelude::*;
+                tasks.into_par_iter().map(block).collect()
+            }),
+            None => tasks.into_iter().map(block).collect(),
+        };
+        // Second pass: every block takes what earlier blocks left for it, in block order.
+        let cross = &*cross;
+        let gather = |(b, (f, t)): (usize, (&mut [DVec3], &mut [DVec3]))| {
+            let (lo, hi) = ((b * bs) as u32, ((b * bs + f.len()) as u32));
+            for buf in &cross[..b] {
+                if buf.j_max < lo || buf.j_min >= hi {
+                    continue;
+                }
+                for &(j, fj, tj) in &buf.items {
+                    if (lo..hi).contains(&j) {
+                        f[(j - lo) as usize] -= fj;
+                        t[(j - lo) as usize] -= tj;
+                    }
+                }
+            }
+        };
+        match pool {
+            Some(pool) => pool.install(|| {
+                use rayon::prelude::*;
+                force.par_chunks_mut(bs).zip(torque.par_chunks_mut(bs)).enumerate().for_each(gather)
+            }),
+            None => force.chunks_mut(bs).zip(torque.chunks_mut(bs)).enumerate().for_each(gather),
         }
+        (p.force, p.torque) = (force, torque);
+        let mut contacts = 0;
+        let mut worst = (0.0_f64, 0usize);
+        for (c, w) in results {
+            contacts += c;
+            if w.0 > worst.0 {
+                worst = w;
+            }
+        }
+        (contacts, worst)
     }
-    (contacts, worst)
-}
-
-/// Every particle's force and torque: gravity, then its pairs with lower-indexed partners
-/// (ascending, through the reverse index) and with higher ones (ascending): the order in which
-/// the serial loop adds them, so the sums are bitwise those of the serial loop.
-fn gather_pair_forces(p: &mut Particles, nl: &NeighborList, out: &PairSlots, g: DVec3) {
-    use rayon::prelude::*;
-    const CHUNK: usize = 512;
-    let Particles { force, torque, mass, fixed, .. } = p;
-    let (mass, fixed) = (&*mass, &*fixed);
-    let (active, val) = (&out.active, &out.val);
-    force.par_chunks_mut(CHUNK).zip(torque.par_chunks_mut(CHUNK)).enumerate().for_each(|(c, (fs, ts))| {
-        for (o, (f, t)) in fs.iter_mut().zip(ts.iter_mut()).enumerate() {
-            let i = c * CHUNK + o;
-            let mut fi = if fixed[i] { DVec3::ZERO } else { mass[i] * g };
-            let mut ti = DVec3::ZERO;
-            for &k in &nl.rev_k[nl.rev_start[i] as usize..nl.rev_start[i + 1] as usize] {
-                if active[k as usize] {
-                    let q = &val[k as usize];
-                    fi -= q.force;
-                    ti -= q.tj;
-                }
-            }
-            let (lo, hi) = (nl.start[i] as usize, nl.start[i + 1] as usize);
-            for (&on, q) in active[lo..hi].iter().zip(&val[lo..hi]) {
-                if on {
-                    fi += q.force;
-                    ti += q.ti;
-                }
-            }
-            *f = fi;
-            *t = ti;
-        }
-    });
 }
 
 /// The contact input of pair (i, j) with unit normal `n` (from j to i) and `overlap`, and the
