@@ -43,6 +43,19 @@ impl Periodic {
         d
     }
 
+    /// The minimum image in a form for inner loops: [`Image::of`] is [`Periodic::image`] to the
+    /// bit, without testing which axes are periodic.
+    #[inline]
+    pub fn imager(&self) -> Image {
+        let mut half = DVec3::INFINITY;
+        for k in 0..3 {
+            if self.axes[k] {
+                half[k] = 0.5 * self.len[k];
+            }
+        }
+        Image { len: self.len, half }
+    }
+
     /// `x` moved into the box along the periodic axes.
     #[inline]
     pub fn wrap(&self, x: DVec3) -> DVec3 {
@@ -56,6 +69,33 @@ impl Periodic {
     }
 }
 
+/// The minimum image of a separation (see [`Periodic::imager`]): along each axis, a shift by
+/// the box length when the separation exceeds half of it; a non-periodic axis has an infinite
+/// half length, so it never shifts.
+#[derive(Debug, Clone, Copy)]
+pub struct Image {
+    len: DVec3,
+    half: DVec3,
+}
+
+impl Image {
+    /// The shortest image of `d`, for |d| < 1.5 L along periodic axes.
+    #[inline(always)]
+    pub fn of(&self, d: DVec3) -> DVec3 {
+        #[inline(always)]
+        fn shift(d: f64, l: f64, h: f64) -> f64 {
+            if d > h {
+                d - l
+            } else if d < -h {
+                d + l
+            } else {
+                d
+            }
+        }
+        DVec3::new(shift(d.x, self.len.x, self.half.x), shift(d.y, self.len.y, self.half.y), shift(d.z, self.len.z, self.half.z))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -66,5 +106,9 @@ mod tests {
         assert_eq!(p.image(DVec3::new(9.0, 9.0, -6.0)), DVec3::new(-1.0, 9.0, 4.0));
         assert_eq!(p.image(DVec3::new(-12.0, 0.0, 14.0)), DVec3::new(-2.0, 0.0, 4.0));
         assert_eq!(p.wrap(DVec3::new(10.5, 12.0, -0.5)), DVec3::new(0.5, 12.0, 9.5));
+        let im = p.imager();
+        for d in [DVec3::new(9.0, 9.0, -6.0), DVec3::new(-12.0, 0.0, 14.0), DVec3::new(4.9, -99.0, -5.1)] {
+            assert_eq!(im.of(d), p.image(d));
+        }
     }
 }

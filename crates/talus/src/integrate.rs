@@ -90,19 +90,34 @@ pub(crate) fn open_step(
     let chunk = |base: usize, xs: &mut [DVec3], qs: &mut [DQuat], vs: &mut [DVec3], ws: &mut [DVec3]| {
         let mut bad = None;
         let mut moved = false;
-        for (o, (((x, q), v), w)) in xs.iter_mut().zip(qs.iter_mut()).zip(vs.iter_mut()).zip(ws.iter_mut()).enumerate() {
-            let i = base + o;
-            if fixed[i] {
+        let end = base + xs.len();
+        let (f, t, im, ii, fx) =
+            (&force[base..end], &torque[base..end], &inv_mass[base..end], &inv_inertia[base..end], &fixed[base..end]);
+        let xr = if check { &x_ref[base..end] } else { &[][..] };
+        for o in 0..xs.len() {
+            if fx[o] {
                 continue;
             }
-            let (hm, hi) = (h * inv_mass[i], h * inv_inertia[i]);
-            let mut ok = !closing || kick_one(v, w, force[i], torque[i], hm, hi);
-            ok &= kick_one(v, w, force[i], torque[i], hm, hi);
-            ok &= drift_one(x, q, *v, *w, dt, rotate);
-            if !ok && bad.is_none() {
-                bad = Some(i);
+            let (v, w, x) = (&mut vs[o], &mut ws[o], &mut xs[o]);
+            let (hm, hi) = (h * im[o], h * ii[o]);
+            if closing {
+                *v += f[o] * hm;
+                *w += t[o] * hi;
             }
-            moved |= check && (*x - x_ref[i]).length_squared() > lim2;
+            *v += f[o] * hm;
+            *w += t[o] * hi;
+            *x += *v * dt;
+            if rotate && *w != DVec3::ZERO {
+                qs[o] = rotate_by(qs[o], *w * dt);
+            }
+            // One test for nine numbers: 0·a is 0 for every finite a and NaN otherwise.
+            let z = (*x * 0.0 + *v * 0.0 + *w * 0.0).element_sum();
+            if z != 0.0 && bad.is_none() {
+                bad = Some(base + o);
+            }
+            if check {
+                moved |= (*x - xr[o]).length_squared() > lim2;
+            }
         }
         (bad, moved)
     };
@@ -130,18 +145,18 @@ fn first(a: Option<usize>, b: Option<usize>) -> Option<usize> {
     }
 }
 
-/// One particle's drift; false when the position is not finite.
+/// q ← exp(θ) q, the orientation turned by the rotation vector θ = ω Δt.
 #[inline(always)]
-fn drift_one(x: &mut DVec3, q: &mut DQuat, v: DVec3, w: DVec3, dt: f64, rotate: bool) -> bool {
-    *x += v * dt;
-    if rotate && w != DVec3::ZERO {
-        let r = rotation(w * dt) * *q;
-        // A product of unit quaternions stays unit to round-off; renormalise (a square
-        // root) only once it has drifted by 10⁻¹².
-        let n2 = r.length_squared();
-        *q = if (n2 - 1.0).abs() > 1e-12 { r / n2.sqrt() } else { r };
+fn rotate_by(q: DQuat, theta: DVec3) -> DQuat {
+    let r = rotation(theta) * q;
+    // A product of unit quaternions stays unit to round-off; renormalise (a square root)
+    // only once it has drifted by 10⁻¹².
+    let n2 = r.length_squared();
+    if (n2 - 1.0).abs() > 1e-12 {
+        r / n2.sqrt()
+    } else {
+        r
     }
-    x.is_finite()
 }
 
 #[cfg(test)]

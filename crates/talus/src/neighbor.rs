@@ -623,7 +623,7 @@ impl NeighborList {
     fn partners_of(&self, p: &Particles, grid: &Grid, i: usize, partner: &mut Vec<u32>, hist: &mut PairHistory) {
         let skin = self.skin + self.range;
         let with_carry = !self.carry.is_empty();
-        let per = self.periodic;
+        let per = self.periodic.imager();
         let from = partner.len();
         let xi = p.position[i];
         let ri = p.radius[i];
@@ -640,7 +640,7 @@ impl NeighborList {
                             continue;
                         }
                         let cut = ri + p.radius[j] + skin;
-                        if per.image(xi - p.position[j]).length_squared() < cut * cut {
+                        if per.of(xi - p.position[j]).length_squared() < cut * cut {
                             partner.push(j as u32);
                             let h = if with_carry {
                                 let (ii, jj) = (p.id[i], p.id[j]);

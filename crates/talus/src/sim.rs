@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use glam::DVec3;
 
-use crate::boundary::Periodic;
+use crate::boundary::{Image, Periodic};
 use crate::contact::{contact_force, elastic_energy, ContactInput, ContactLaw, History, PairProps, RollingModel};
 use crate::error::{positive, Result, TalusError};
 use crate::insert::{NewParticle, Pour, Region};
@@ -1323,8 +1323,6 @@ pub(crate) struct CrossBuf {
     items: Vec<(u32, DVec3, DVec3)>,
     j_min: u32,
     j_max: u32,
-    /// Scratch: the listed pairs of one row that touch or hold history.
-    cand: Vec<u32>,
 }
 
 /// The contact of listed pair k = (i, j) (`hist` index k): updates its history and the worst
@@ -1335,7 +1333,7 @@ pub(crate) struct CrossBuf {
 fn pair_kernel(
     p: &Particles,
     table: &PairTable,
-    periodic: &Periodic,
+    image: &Image,
     i: usize,
     j: usize,
     hist: &mut HistMut,
@@ -1344,7 +1342,7 @@ fn pair_kernel(
     update_history: bool,
     worst: &mut (f64, usize),
 ) -> Option<PairOut> {
-    let d = periodic.image(p.position[i] - p.position[j]);
+    let d = image.of(p.position[i] - p.position[j]);
     let rs = p.radius[i] + p.radius[j];
     let dist2 = d.length_squared();
     if dist2 >= rs * rs {
@@ -1447,37 +1445,46 @@ fn pair_forces(
             let base = start[lo] as usize;
             let mut contacts = 0usize;
             let mut worst = (0.0_f64, 0usize);
-            let (pos, rad, per) = (&pr.position[..], &pr.radius[..], *periodic);
-            let CrossBuf { items, j_min, j_max, cand } = buf;
+            let (pos, rad, per) = (&pr.position[..], &pr.radius[..], periodic.imager());
+            let CrossBuf { items, j_min, j_max } = buf;
+            // The pairs of a row that touch or hold history, gathered a few at a time.
+            const CAND: usize = 32;
+            let mut cand = [0u32; CAND];
             for i in lo..hi {
                 let (a, b) = (start[i] as usize, start[i + 1] as usize);
-                // First the pairs that touch or hold history, in list order (a tight loop: most
-                // listed pairs do neither), then their contacts.
                 let (xi, ri) = (pos[i], rad[i]);
-                cand.clear();
-                for (k, &j) in (a..b).zip(&partner[a..b]) {
-                    let rs = ri + rad[j as usize];
-                    if per.image(xi - pos[j as usize]).length_squared() < rs * rs || hist.live(k - base) {
-                        cand.push(k as u32);
+                // First the candidates, in list order, a few at a time (a tight loop: most
+                // listed pairs neither touch nor hold history), then their contacts.
+                let mut next = a;
+                while next < b {
+                    let mut m = 0;
+                    while next < b && m < CAND {
+                        let j = partner[next] as usize;
+                        let rs = ri + rad[j];
+                        if per.of(xi - pos[j]).length_squared() < rs * rs || hist.live(next - base) {
+                            cand[m] = next as u32;
+                            m += 1;
+                        }
+                        next += 1;
                     }
-                }
-                for &k in cand.iter() {
-                    let (k, j) = (k as usize, partner[k as usize]);
-                    let Some(q) =
-                        pair_kernel(pr, table, &per, i, j as usize, &mut hist, k - base, dt_hist, update_history, &mut worst)
-                    else {
-                        continue;
-                    };
-                    contacts += 1;
-                    f[i - lo] += q.force;
-                    t[i - lo] += q.ti;
-                    if (j as usize) < hi {
-                        f[j as usize - lo] -= q.force;
-                        t[j as usize - lo] -= q.tj;
-                    } else {
-                        items.push((j, q.force, q.tj));
-                        *j_min = (*j_min).min(j);
-                        *j_max = (*j_max).max(j);
+                    for &k in &cand[..m] {
+                        let (k, j) = (k as usize, partner[k as usize]);
+                        let Some(q) =
+                            pair_kernel(pr, table, &per, i, j as usize, &mut hist, k - base, dt_hist, update_history, &mut worst)
+                        else {
+                            continue;
+                        };
+                        contacts += 1;
+                        f[i - lo] += q.force;
+                        t[i - lo] += q.ti;
+                        if (j as usize) < hi {
+                            f[j as usize - lo] -= q.force;
+                            t[j as usize - lo] -= q.tj;
+                        } else {
+                            items.push((j, q.force, q.tj));
+                            *j_min = (*j_min).min(j);
+                            *j_max = (*j_max).max(j);
+                        }
                     }
                 }
             }

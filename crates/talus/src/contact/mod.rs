@@ -283,6 +283,17 @@ impl ContactLaw {
     pub fn is_hertz(&self) -> bool {
         matches!(self.normal, NormalModel::Hertz { .. })
     }
+
+    /// True for a law with no cohesion, rolling or twisting resistance and no clipping: the
+    /// normal and tangential springs alone, which [`contact_force`] evaluates without the code
+    /// of the other parts (the same arithmetic: they would add nothing).
+    #[inline]
+    pub fn is_plain(&self) -> bool {
+        matches!(self.cohesion, CohesionModel::None)
+            && matches!(self.rolling, RollingModel::None)
+            && !self.twisting
+            && !self.clip_attractive
+    }
 }
 
 /// Pair properties of two materials under one law, precomputed once per pair.
@@ -400,6 +411,17 @@ pub struct ContactForce {
 /// the bond breaks and the history is reset. `dt = 0` evaluates without advancing history.
 #[inline(always)]
 pub fn contact_force(p: &PairProps, c: &ContactInput, hist: &mut History, dt: f64) -> ContactForce {
+    if p.law.is_plain() {
+        contact_force_of::<false>(p, c, hist, dt)
+    } else {
+        contact_force_of::<true>(p, c, hist, dt)
+    }
+}
+
+/// [`contact_force`]; without `FULL` the law [is plain](ContactLaw::is_plain) and the code of
+/// cohesion, rolling, twisting and clipping is left out at compile time.
+#[inline(always)]
+fn contact_force_of<const FULL: bool>(p: &PairProps, c: &ContactInput, hist: &mut History, dt: f64) -> ContactForce {
     let law = &p.law;
     let overlap = c.overlap;
     let touching = overlap > 0.0;
@@ -423,7 +445,8 @@ pub fn contact_force(p: &PairProps, c: &ContactInput, hist: &mut History, dt: f6
         0.0
     };
     let mut f_adh = 0.0;
-    match law.cohesion {
+    let cohesion = if FULL { law.cohesion } else { CohesionModel::None };
+    match cohesion {
         CohesionModel::None => {}
         CohesionModel::Sjkr { energy_density } => {
             f_adh = energy_density * cohesion::intersection_area(c.r1, c.r2, overlap);
@@ -452,13 +475,13 @@ pub fn contact_force(p: &PairProps, c: &ContactInput, hist: &mut History, dt: f6
         }
     }
     // Only cohesion that reaches across a gap keeps a bond beyond contact.
-    if touching && matches!(law.cohesion, CohesionModel::Jkr { .. } | CohesionModel::Capillary { .. }) {
+    if touching && matches!(cohesion, CohesionModel::Jkr { .. } | CohesionModel::Capillary { .. }) {
         hist.bonded = true;
     }
     // JKR keeps a contact area when stretched below δ = 0; nothing else has one out of contact.
-    let has_area = touching || (s > 0.0 && matches!(law.cohesion, CohesionModel::Jkr { .. }));
+    let has_area = touching || (s > 0.0 && matches!(cohesion, CohesionModel::Jkr { .. }));
     // The elastic force that JKR returns already includes its adhesion.
-    let f_attr = if matches!(law.cohesion, CohesionModel::Jkr { .. }) { 0.0 } else { f_adh };
+    let f_attr = if matches!(cohesion, CohesionModel::Jkr { .. }) { 0.0 } else { f_adh };
 
     let vn = c.v_rel.dot(n);
     let vt = c.v_rel - vn * n;
@@ -472,7 +495,7 @@ pub fn contact_force(p: &PairProps, c: &ContactInput, hist: &mut History, dt: f6
     };
     let elastic = f_el - f_attr;
     let mut normal = elastic - c_n * vn;
-    if law.clip_attractive && normal < elastic.min(0.0) {
+    if FULL && law.clip_attractive && normal < elastic.min(0.0) {
         normal = elastic.min(0.0);
     }
 
@@ -507,6 +530,9 @@ pub fn contact_force(p: &PairProps, c: &ContactInput, hist: &mut History, dt: f6
 
     // 4. Rolling and twisting.
     let mut torque = DVec3::ZERO;
+    if !FULL {
+        return ContactForce { force: normal * n + tangential, normal, tangential, torque, broken: false };
+    }
     let w_roll = c.w_rel - c.w_rel.dot(n) * n;
     let m_max = p.rolling_friction * c.r_eff * load;
     match law.rolling {
@@ -634,6 +660,43 @@ mod tests {
             friction,
             rolling_friction: 0.1,
             damping_ratio: 0.0,
+        }
+    }
+
+    /// The plain-law path leaves code out, never arithmetic: for plain laws it gives the full
+    /// path's force, torque and history to the bit, in contact, sliding, sticking and apart.
+    #[test]
+    fn plain_path_is_the_full_path_to_the_bit() {
+        let hooke = ContactLaw {
+            normal: NormalModel::Linear { stiffness: 2e5, damping: Damping::PerMass(50.0) },
+            tangential: TangentialModel::Linear { stiffness: 2.0 / 7.0 * 2e5, damping: Damping::None },
+            ..ContactLaw::hertz_mindlin()
+        };
+        let mut rng = 0x9e3779b97f4a7c15_u64;
+        let mut u = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for law in [hooke, ContactLaw::hertz_mindlin()] {
+            assert!(law.is_plain());
+            let mut p = props(law, 0.5);
+            p.damping_ratio = 0.3;
+            for _ in 0..2000 {
+                let n = DVec3::new(u(), u(), u()).normalize();
+                let mut c = input(n, 1e-3 * u());
+                c.m_eff = 1.0 + u().abs();
+                c.v_rel = DVec3::new(u(), u(), u()) * 0.1;
+                c.w_rel = DVec3::new(u(), u(), u());
+                let h0 = History { tangential: DVec3::new(u(), u(), u()) * 1e-4, ..Default::default() };
+                for dt in [1e-5, 0.0] {
+                    let (mut a, mut b) = (h0, h0);
+                    let fa = contact_force_of::<true>(&p, &c, &mut a, dt);
+                    let fb = contact_force_of::<false>(&p, &c, &mut b, dt);
+                    assert_eq!((fa, a), (fb, b), "{law:?} {c:?}");
+                }
+            }
         }
     }
 
