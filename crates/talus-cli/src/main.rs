@@ -716,11 +716,27 @@ fn cmd_bench(
         sim.contact_count(),
         sim.listed_pair_count() as f64 / n.max(1) as f64
     );
-    if let (Some((rss0, _)), Some((rss, peak))) = (mem0, resident_memory()) {
+    let m = sim.memory();
+    let per = |b: usize| b as f64 / n.max(1) as f64;
+    println!(
+        "  engine arrays {:.0} B per sphere: particles {:.0}, neighbour list {:.0}, pair history {:.0}, walls {:.0}, scratch {:.0}",
+        per(m.total()),
+        per(m.particles),
+        per(m.neighbor_list),
+        per(m.pair_history),
+        per(m.walls),
+        per(m.scratch)
+    );
+    let rss = resident_memory();
+    talus::benchmarks::release_free_memory();
+    if let (Some((rss0, _)), Some((rss, _)), Some((kept, peak))) = (mem0, rss, resident_memory()) {
         println!(
-            "  resident memory {:.1} MB ({:.0} B per sphere above the empty process), peak {:.1} MB",
+            "  resident memory {:.1} MB ({:.0} B per sphere above the empty process), {:.1} MB ({:.0} B per sphere) \
+             once the allocator returns what it keeps from freed blocks, peak {:.1} MB",
             rss as f64 / 1e6,
             rss.saturating_sub(rss0) as f64 / n as f64,
+            kept as f64 / 1e6,
+            kept.saturating_sub(rss0) as f64 / n as f64,
             peak as f64 / 1e6
         );
     }

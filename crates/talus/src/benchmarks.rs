@@ -258,6 +258,24 @@ pub fn gas(n: usize, seed: u64) -> Result<Simulation> {
     Ok(sim)
 }
 
+/// Hands the memory the allocator keeps from freed blocks back to the system (glibc's
+/// `malloc_trim`; nothing elsewhere), so that the resident size measured next is what the
+/// process holds, not what it once held: settling a bed frees far more than the settled bed
+/// keeps, and glibc keeps it for reuse.
+pub fn release_free_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        extern "C" {
+            fn malloc_trim(pad: usize) -> i32;
+        }
+        // SAFETY: malloc_trim only returns unused heap pages to the kernel; it takes no
+        // pointers and may be called at any time.
+        unsafe {
+            malloc_trim(0);
+        }
+    }
+}
+
 /// Resident memory of this process (bytes) and its peak, from /proc/self/status; `None`
 /// where that file does not exist.
 pub fn resident_memory() -> Option<(u64, u64)> {

@@ -387,6 +387,11 @@ impl NeighborList {
         }
     }
 
+    /// Bytes held by the cell grid (kept between builds so that a build does not allocate).
+    pub fn grid_bytes(&self) -> usize {
+        (self.cell_start.capacity() + self.cell_items.capacity() + self.cell_of.capacity()) * 4
+    }
+
     /// Marks the list stale (particles were added, or the skin changed).
     pub fn invalidate(&mut self) {
         self.valid = false;
@@ -435,8 +440,8 @@ impl NeighborList {
         }
     }
 
-    /// Moves every non-zero history into the id-keyed maps; call it before particles are
-    /// removed or reordered.
+    /// Moves every non-zero history into the id-keyed maps.
+    #[cfg(test)]
     pub fn stash_history(&mut self, p: &Particles) {
         let (mut carry, mut wall_carry) = (std::mem::take(&mut self.carry), std::mem::take(&mut self.wall_carry));
         carry.clear();
@@ -478,7 +483,61 @@ impl NeighborList {
         self.partner = Vec::with_capacity(prev_partner.len() + prev_partner.len() / 8 + 16);
         self.hist = prev_hist.with_capacity_like(prev_hist.len() + prev_hist.len() / 8 + 16);
         self.build(p, walls, t);
-        let n_old = prev_start.len().saturating_sub(1).min(p.len());
+        self.merge_history(&prev_start, &prev_partner, &prev_hist, &prev_walls);
+    }
+
+    /// Builds the list from scratch after the particles were removed or reordered: particle i
+    /// of the last build is now particle `new_of_old[i]` (`u32::MAX`: removed). The non-empty
+    /// histories are renumbered into a sorted list and merged into the new one as by
+    /// [`NeighborList::rebuild_keeping_indices`]: memory for the histories that exist (a few
+    /// per particle), never a map over all of them.
+    pub fn rebuild_remapped(&mut self, p: &Particles, walls: &[Wall], t: f64, new_of_old: &[u32]) {
+        let old_n = self.start.len().saturating_sub(1).min(new_of_old.len());
+        let mut pairs: Vec<(u32, u32, History)> = Vec::new();
+        for i in 0..old_n {
+            let a = new_of_old[i];
+            for k in self.start[i] as usize..self.start[i + 1] as usize {
+                let b = new_of_old[self.partner[k] as usize];
+                if a == u32::MAX || b == u32::MAX || !self.hist.live[k] {
+                    continue;
+                }
+                let h = self.hist.get(k);
+                pairs.push(if a < b { (a, b, h) } else { (b, a, h.reversed()) });
+            }
+        }
+        pairs.sort_unstable_by_key(|&(a, b, _)| (a, b));
+        let mut prev_walls: Vec<WallPair> = std::mem::take(&mut self.wall_pairs)
+            .into_iter()
+            .filter(|w| !w.slots.is_empty() && new_of_old[w.particle as usize] != u32::MAX)
+            .map(|w| WallPair { particle: new_of_old[w.particle as usize], ..w })
+            .collect();
+        prev_walls.sort_unstable_by_key(|w| (w.wall, w.particle));
+        // The renumbered histories as a list in the layout of a build.
+        let n = p.len();
+        let mut prev_start = vec![0u32; n + 1];
+        for &(a, _, _) in &pairs {
+            prev_start[a as usize + 1] += 1;
+        }
+        for i in 0..n {
+            prev_start[i + 1] += prev_start[i];
+        }
+        let prev_partner: Vec<u32> = pairs.iter().map(|&(_, b, _)| b).collect();
+        let mut prev_hist = self.hist.with_capacity_like(pairs.len());
+        pairs.iter().for_each(|&(_, _, h)| prev_hist.push(h));
+        drop(pairs);
+        self.carry.clear();
+        self.wall_carry.clear();
+        let len = self.partner.len();
+        self.partner = Vec::with_capacity(len + len / 8 + 16);
+        self.hist = self.hist.with_capacity_like(len + len / 8 + 16);
+        self.build(p, walls, t);
+        self.merge_history(&prev_start, &prev_partner, &prev_hist, &prev_walls);
+    }
+
+    /// Copies into the freshly built list the histories of an earlier list in the same
+    /// numbering: partners of each row and wall pairs are sorted in both, so one merge pass.
+    fn merge_history(&mut self, prev_start: &[u32], prev_partner: &[u32], prev_hist: &PairHistory, prev_walls: &[WallPair]) {
+        let n_old = prev_start.len().saturating_sub(1).min(self.start.len().saturating_sub(1));
         for i in 0..n_old {
             let (mut a, b) = (prev_start[i] as usize, prev_start[i + 1] as usize);
             let (mut c, d) = (self.start[i] as usize, self.start[i + 1] as usize);
@@ -742,6 +801,26 @@ mod tests {
         fresh.build_pairs(&q);
         assert_eq!((fresh.hist.len(), fresh.hist.get(0)), (1, h.reversed()));
         assert_eq!(nl.rebuilds, 2);
+    }
+
+    #[test]
+    fn renumbered_histories_follow_their_pairs() {
+        let xs = [DVec3::ZERO, DVec3::new(1.9, 0.0, 0.0), DVec3::new(3.8, 0.0, 0.0), DVec3::new(5.7, 0.0, 0.0)];
+        let p = particles(&[0, 1, 2, 3], &xs);
+        let mut nl = NeighborList::new(0.5);
+        nl.rebuild(&p, &[]);
+        assert_eq!(nl.partner, vec![1, 2, 3]);
+        let h = |x: f64| History { tangential: DVec3::new(x, 2.0 * x, 0.0), ..Default::default() };
+        for k in 0..3 {
+            nl.hist.set(k, h(k as f64 + 1.0));
+        }
+        // Remove particle 3 and reorder the rest: old 0, 1, 2 become 1, 2, 0.
+        let q = particles(&[2, 0, 1], &[xs[2], xs[0], xs[1]]);
+        nl.rebuild_remapped(&q, &[], 0.0, &[1, 2, 0, u32::MAX]);
+        // Pairs now (0, 2) = old (2, 1), seen from the other body, and (1, 2) = old (0, 1).
+        assert_eq!(nl.partner, vec![2, 2]);
+        assert_eq!(nl.hist.get(0), h(2.0).reversed());
+        assert_eq!(nl.hist.get(1), h(1.0));
     }
 
     #[test]

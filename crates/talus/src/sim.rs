@@ -175,6 +175,33 @@ pub struct StageTimers {
     pub integrate: Duration,
 }
 
+/// Heap memory held by a simulation's arrays (bytes, by capacity), by part; see
+/// [`Simulation::memory`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MemoryUse {
+    /// The particle arrays.
+    pub particles: usize,
+    /// The neighbour list: offsets, partners, reference positions, the cell grid.
+    pub neighbor_list: usize,
+    /// Contact history of the listed pairs.
+    pub pair_history: usize,
+    /// Particle–wall pairs with their histories, and the wall stage's results.
+    pub walls: usize,
+    /// Scratch of the force stage (contributions that cross force blocks).
+    pub scratch: usize,
+}
+
+impl MemoryUse {
+    /// Everything.
+    pub fn total(&self) -> usize {
+        self.particles + self.neighbor_list + self.pair_history + self.walls + self.scratch
+    }
+}
+
+fn held<T>(v: &Vec<T>) -> usize {
+    v.capacity() * std::mem::size_of::<T>()
+}
+
 /// A DEM simulation of spheres and walls.
 ///
 /// ```
@@ -413,6 +440,35 @@ impl Simulation {
     pub fn contact_count(&self) -> usize {
         self.contact_count
     }
+    /// Heap memory held by the particle, neighbour, history and scratch arrays (capacities, not
+    /// the process's resident size, which adds the allocator's own and the program's).
+    pub fn memory(&self) -> MemoryUse {
+        let p = &self.particles;
+        let nl = &self.neighbors;
+        MemoryUse {
+            particles: held(&p.id)
+                + held(&p.position)
+                + held(&p.velocity)
+                + held(&p.omega)
+                + held(&p.orientation)
+                + held(&p.force)
+                + held(&p.torque)
+                + held(&p.radius)
+                + held(&p.mass)
+                + held(&p.inv_mass)
+                + held(&p.inv_inertia)
+                + held(&p.material)
+                + held(&p.fixed),
+            neighbor_list: held(&nl.start) + held(&nl.partner) + held(&nl.x_ref) + nl.grid_bytes(),
+            pair_history: held(&nl.hist.live) + held(&nl.hist.tangential) + held(&nl.hist.extra),
+            walls: held(&nl.wall_pairs)
+                + held(&nl.mesh_cands)
+                + held(&self.wall_out)
+                + self.wall_out.iter().map(|o| held(&o.extra)).sum::<usize>(),
+            scratch: held(&self.pair_cross) + self.pair_cross.iter().map(|c| held(&c.items)).sum::<usize>(),
+        }
+    }
+
     /// Number of particle pairs in the neighbour list (within contact range plus the skin).
     pub fn listed_pair_count(&self) -> usize {
         self.neighbors.partner.len()
@@ -688,21 +744,35 @@ impl Simulation {
         // restarted run.
         let reorder = self.particles.len() >= REORDER_MIN && self.neighbors.rebuilds % REORDER_EVERY == 0;
         if keep.is_some() || reorder {
-            // Indices change: carry the history over by stable id.
-            self.neighbors.stash_history(&self.particles);
+            // Indices change: particle i becomes new_of_old[i] (removed: u32::MAX), and the
+            // histories are renumbered with it.
+            let n_old = self.particles.len();
+            let mut new_of_old: Vec<u32> = (0..n_old as u32).collect();
             if let Some(keep) = keep {
+                let mut k = 0;
+                for (i, m) in new_of_old.iter_mut().enumerate() {
+                    *m = if keep[i] { k } else { u32::MAX };
+                    k += keep[i] as u32;
+                }
                 self.particles.retain(&keep);
             }
             if reorder {
                 let cell = 2.0 * self.particles.max_radius() + self.neighbors.skin + self.neighbors.range;
                 let order = crate::neighbor::spatial_order(&self.particles, cell, &self.neighbors.periodic);
+                let mut new_of_kept = vec![0u32; order.len()];
+                for (k, &o) in order.iter().enumerate() {
+                    new_of_kept[o as usize] = k as u32;
+                }
+                for m in new_of_old.iter_mut().filter(|m| **m != u32::MAX) {
+                    *m = new_of_kept[*m as usize];
+                }
                 self.particles.permute(&order);
             }
             self.neighbors.parallel = self.pool.is_some();
             let (nl, p, w, t) = (&mut self.neighbors, &self.particles, &self.walls, self.time);
             match &self.pool {
-                Some(pool) => pool.install(|| nl.build(p, w, t)),
-                None => nl.build(p, w, t),
+                Some(pool) => pool.install(|| nl.rebuild_remapped(p, w, t, &new_of_old)),
+                None => nl.rebuild_remapped(p, w, t, &new_of_old),
             }
         } else {
             // Indices unchanged (particles at most appended): carry it over by index.
