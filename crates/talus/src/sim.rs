@@ -1493,18 +1493,21 @@ fn pair_forces(
     let pr = &*p;
     let (start, partner, periodic) = (&nl.start, &nl.partner, &nl.periodic);
     // One task per block: its rows, its forces and torques, its pieces of the history.
-    let mut tasks = Vec::with_capacity(nb);
     {
-        let mut hist_rest = nl.hist.view_mut();
+        // The blocks' tasks, produced in order: its rows, its forces and torques, its pieces of
+        // the history, its cross buffer.
+        let mut hist_rest = Some(nl.hist.view_mut());
         let (mut f_rest, mut t_rest) = (&mut force[..], &mut torque[..]);
-        for (b, buf) in cross.iter_mut().enumerate() {
+        let mut bufs = cross.iter_mut().enumerate();
+        let tasks = std::iter::from_fn(move || {
+            let (b, buf) = bufs.next()?;
             let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
-            let (h, hr) = hist_rest.split_at((start[hi] - start[lo]) as usize);
+            let (h, hr) = hist_rest.take()?.split_at((start[hi] - start[lo]) as usize);
             let (fb, fr) = std::mem::take(&mut f_rest).split_at_mut(hi - lo);
             let (tb, tr) = std::mem::take(&mut t_rest).split_at_mut(hi - lo);
-            (hist_rest, f_rest, t_rest) = (hr, fr, tr);
-            tasks.push((lo, hi, h, fb, tb, buf));
-        }
+            (hist_rest, f_rest, t_rest) = (Some(hr), fr, tr);
+            Some((lo, hi, h, fb, tb, buf))
+        });
         let block = |(lo, hi, mut hist, f, t, buf): (usize, usize, HistMut, &mut [DVec3], &mut [DVec3], &mut CrossBuf)| {
             for i in lo..hi {
                 f[i - lo] = if pr.fixed[i] { DVec3::ZERO } else { pr.mass[i] * g };
@@ -1560,12 +1563,21 @@ fn pair_forces(
             }
             (contacts, worst)
         };
-        let results: Vec<(usize, (f64, usize))> = match pool {
-            Some(pool) => pool.install(|| {
-                use rayon::prelude::*;
-                tasks.into_par_iter().map(block).collect()
-            }),
-            None => tasks.into_iter().map(block).collect(),
+        // Counts added and the worst overlap taken in block order, as the serial loop finds it.
+        let reduce = |(c0, w0): (usize, (f64, usize)), (c, w): (usize, (f64, usize))| {
+            (c0 + c, if w.0 > w0.0 { w } else { w0 })
+        };
+        let (contacts, worst) = match pool {
+            Some(pool) => {
+                let tasks: Vec<_> = tasks.collect();
+                let results: Vec<(usize, (f64, usize))> = pool.install(|| {
+                    use rayon::prelude::*;
+                    tasks.into_par_iter().map(block).collect()
+                });
+                results.into_iter().fold((0, (0.0, 0)), reduce)
+            }
+            // Serially, nothing is allocated.
+            None => tasks.map(block).fold((0, (0.0, 0)), reduce),
         };
         // Second pass: every block takes what earlier blocks left for it, in block order.
         let cross = &*cross;
@@ -1591,14 +1603,6 @@ fn pair_forces(
             None => force.chunks_mut(bs).zip(torque.chunks_mut(bs)).enumerate().for_each(gather),
         }
         (p.force, p.torque) = (force, torque);
-        let mut contacts = 0;
-        let mut worst = (0.0_f64, 0usize);
-        for (c, w) in results {
-            contacts += c;
-            if w.0 > worst.0 {
-                worst = w;
-            }
-        }
         (contacts, worst)
     }
 }
