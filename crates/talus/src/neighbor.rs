@@ -686,6 +686,7 @@ impl NeighborList {
         let from = partner.len();
         let xi = p.position[i];
         let ri = p.radius[i];
+        let fixed_i = p.fixed[i];
         let c = grid.coords(xi);
         let ((zs, nz), (ys, ny), (xs, nx)) = (grid.around(c[2], 2), grid.around(c[1], 1), grid.around(c[0], 0));
         for &cz in &zs[..nz] {
@@ -693,9 +694,14 @@ impl NeighborList {
                 for &cx in &xs[..nx] {
                     let cell = grid.linear([cx, cy, cz]);
                     let (a, b) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
+                    // A cell's items ascend: skip the cell when its last one is not above i
+                    // (about half the cells once the particles are sorted by cell).
+                    if a == b || self.cell_items[b - 1] as usize <= i {
+                        continue;
+                    }
                     for &j in &self.cell_items[a..b] {
                         let j = j as usize;
-                        if j <= i || (p.fixed[i] && p.fixed[j]) {
+                        if j <= i || (fixed_i && p.fixed[j]) {
                             continue;
                         }
                         let cut = ri + p.radius[j] + skin;
