@@ -94,7 +94,10 @@ pub(crate) fn open_step(
         let (f, t, im, ii, fx) =
             (&force[base..end], &torque[base..end], &inv_mass[base..end], &inv_inertia[base..end], &fixed[base..end]);
         let xr = if check { &x_ref[base..end] } else { &[][..] };
-        for o in 0..xs.len() {
+        let len = xs.len();
+        // Equal lengths, stated once, so that the loop below indexes without bounds checks.
+        assert!(qs.len() == len && vs.len() == len && ws.len() == len && (!check || xr.len() == len));
+        for o in 0..len {
             if fx[o] {
                 continue;
             }

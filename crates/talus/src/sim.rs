@@ -984,12 +984,7 @@ impl Simulation {
         for (wp, o) in nl.wall_pairs.iter().zip(self.wall_out.iter()) {
             contacts += apply_wall(p, &mut self.wall_force, &mut self.wall_torque, wp, o);
         }
-        for i in 0..p.len() {
-            if p.fixed[i] {
-                p.force[i] = DVec3::ZERO;
-                p.torque[i] = DVec3::ZERO;
-            }
-        }
+        // Fixed particles were zeroed by the pair stage; walls never touch them (no wall pairs).
         self.timers.wall_forces += t1.elapsed();
         self.contact_count = contacts;
         self.max_overlap_ratio = worst.0;
@@ -1572,7 +1567,7 @@ fn pair_forces(
                 let tasks: Vec<_> = tasks.collect();
                 let results: Vec<(usize, (f64, usize))> = pool.install(|| {
                     use rayon::prelude::*;
-                    tasks.into_par_iter().map(block).collect()
+                    tasks.into_par_iter().with_max_len(1).map(block).collect()
                 });
                 results.into_iter().fold((0, (0.0, 0)), reduce)
             }
@@ -1581,6 +1576,7 @@ fn pair_forces(
         };
         // Second pass: every block takes what earlier blocks left for it, in block order.
         let cross = &*cross;
+        let pr_fixed = &p.fixed;
         let gather = |(b, (f, t)): (usize, (&mut [DVec3], &mut [DVec3]))| {
             let (lo, hi) = ((b * bs) as u32, ((b * bs + f.len()) as u32));
             for buf in &cross[..b] {
@@ -1592,6 +1588,12 @@ fn pair_forces(
                         f[(j - lo) as usize] -= fj;
                         t[(j - lo) as usize] -= tj;
                     }
+                }
+            }
+            // A fixed particle feels nothing (as LAMMPS `fix freeze`).
+            for (o, &fixed) in pr_fixed[lo as usize..hi as usize].iter().enumerate() {
+                if fixed {
+                    (f[o], t[o]) = (DVec3::ZERO, DVec3::ZERO);
                 }
             }
         };
