@@ -650,7 +650,10 @@ fn cmd_bench(
                     return bench_gpu(make, label, settle_gpu, steps, mem0);
                 }
                 #[cfg(not(feature = "gpu"))]
-                return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
+                {
+                    let _ = settle_gpu;
+                    return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
+                }
             } else if name == "bed" {
                 bed(particles, 1).map(|s| (s, 1, "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()))
             } else {

@@ -73,6 +73,7 @@ impl GpuRun {
 }
 
 /// Steps from `step` to the next multiple of `every` (`every` = u64::MAX: never).
+#[cfg(feature = "gpu")]
 fn to_next(step: u64, every: u64) -> u64 {
     if every == u64::MAX || every == 0 {
         u64::MAX
