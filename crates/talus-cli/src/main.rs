@@ -62,8 +62,9 @@ enum Command {
         /// In a sweep, how many variants run at once (each on one thread)
         #[arg(long, short, default_value_t = 1)]
         jobs: usize,
-        /// Threads of one run (default 1: on the 2-core development machine more threads are
-        /// slower, see docs/benchmarks.md). Results are bitwise the same for any number
+        /// Threads of one run (default 1; 2 threads run the chute deck about 1.7x faster on the
+        /// 2-core development machine, see docs/benchmarks.md). Results are bitwise the same
+        /// for any number
         #[arg(long)]
         threads: Option<usize>,
         /// Where the steps run: `cpu` (the f64 engine) or `gpu` (the f32 wgpu backend, see

@@ -873,6 +873,14 @@ pub struct RunDef {
     /// Where the steps run: `"cpu"` (default) or `"gpu"` (`talus run --backend` overrides).
     #[serde(default)]
     pub backend: Backend,
+    /// Advance the grains' orientations (default true; false saves a rotation per grain and
+    /// step, and orientations then stay as inserted).
+    #[serde(default = "default_true")]
+    pub orientation: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// Where the steps of a run are computed.
@@ -1289,6 +1297,7 @@ pub fn build_in(file: &str, base_dir: &std::path::Path, text: &str) -> Result<Bu
     cfg.domain = Some(domain);
     cfg.periodic = scn.domain.periodic;
     cfg.allow_unstable_dt = scn.run.allow_unstable_dt;
+    cfg.orientation = scn.run.orientation;
     if let Some(s) = scn.run.skin {
         if !(s.is_finite() && s >= 0.0) {
             return Err(src.error("run.skin", format!("{s} is invalid: must be a finite length >= 0 (m)")));

@@ -290,13 +290,19 @@ fn bad_input_is_rejected_with_the_field() {
 /// A bed of 6000 polydisperse Hertz–Mindlin grains with rolling resistance, a frozen base,
 /// walls and gravity, settling with neighbour rebuilds on `threads` threads.
 fn threaded_bed(threads: usize) -> Simulation {
+    bed_of(threads, true)
+}
+
+/// [`threaded_bed`] with the orientations advanced or not.
+fn bed_of(threads: usize, orientation: bool) -> Simulation {
     use talus::insert::{random_pack, rng, PackTarget, SizeDistribution};
     use talus::Region;
     let law = ContactLaw {
         rolling: talus::contact::RollingModel::Epsd { damping_ratio: 0.3 },
         ..ContactLaw::hertz_mindlin()
     };
-    let cfg = SimConfig::new(2e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law).threads(threads);
+    let mut cfg = SimConfig::new(2e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law).threads(threads);
+    cfg.orientation = orientation;
     let mut sim = Simulation::new(cfg).unwrap();
     let m = sim.add_material(Material::new("g", 1e7, 0.3, 2500.0, 0.5, 0.5).with_rolling_friction(0.1)).unwrap();
     for (p, n) in [(DVec3::ZERO, DVec3::Z), (DVec3::ZERO, DVec3::X), (DVec3::new(0.04, 0.0, 0.0), -DVec3::X)] {
@@ -314,6 +320,23 @@ fn threaded_bed(threads: usize) -> Simulation {
         sim.add_particle(if q.position.z < 2e-3 { spec.fixed() } else { spec }).unwrap();
     }
     sim
+}
+
+/// Orientations off change nothing else: positions, velocities, spins and forces are bitwise
+/// those of a run that advances them, and the orientations stay as inserted.
+#[test]
+fn orientation_off_changes_only_the_orientations() {
+    let (mut on, mut off) = (bed_of(1, true), bed_of(1, false));
+    on.run(1000).unwrap();
+    off.run(1000).unwrap();
+    let (a, b) = (on.particles(), off.particles());
+    assert_eq!(a.positions(), b.positions());
+    assert_eq!(a.velocities(), b.velocities());
+    assert_eq!(a.angular_velocities(), b.angular_velocities());
+    assert_eq!(a.forces(), b.forces());
+    assert!(b.orientations().iter().all(|q| *q == talus::glam::DQuat::IDENTITY));
+    let turned = a.orientations().iter().filter(|q| **q != talus::glam::DQuat::IDENTITY).count();
+    assert!(turned > a.len() / 2, "with orientations on, {turned} of {} grains turned", a.len());
 }
 
 /// The same trajectory, bit for bit, on 1, 2 and 4 threads: every particle's state, the
