@@ -92,7 +92,11 @@ impl Image {
                 d
             }
         }
-        DVec3::new(shift(d.x, self.len.x, self.half.x), shift(d.y, self.len.y, self.half.y), shift(d.z, self.len.z, self.half.z))
+        DVec3::new(
+            shift(d.x, self.len.x, self.half.x),
+            shift(d.y, self.len.y, self.half.y),
+            shift(d.z, self.len.z, self.half.z),
+        )
     }
 }
 

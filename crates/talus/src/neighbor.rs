@@ -536,7 +536,13 @@ impl NeighborList {
 
     /// Copies into the freshly built list the histories of an earlier list in the same
     /// numbering: partners of each row and wall pairs are sorted in both, so one merge pass.
-    fn merge_history(&mut self, prev_start: &[u32], prev_partner: &[u32], prev_hist: &PairHistory, prev_walls: &[WallPair]) {
+    fn merge_history(
+        &mut self,
+        prev_start: &[u32],
+        prev_partner: &[u32],
+        prev_hist: &PairHistory,
+        prev_walls: &[WallPair],
+    ) {
         let n_old = prev_start.len().saturating_sub(1).min(self.start.len().saturating_sub(1));
         for i in 0..n_old {
             let (mut a, b) = (prev_start[i] as usize, prev_start[i + 1] as usize);

@@ -11,8 +11,8 @@ use crate::error::{positive, Result, TalusError};
 use crate::insert::{NewParticle, Pour, Region};
 use crate::integrate;
 use crate::material::{Material, MaterialId, PairOverride, PairTable};
-use crate::neighbor::{HistMut, NeighborList};
 use crate::neighbor::WallSlots;
+use crate::neighbor::{HistMut, NeighborList};
 use crate::particles::Particles;
 use crate::timestep::{critical_step, CriticalStep, SAFETY_FRACTION};
 use crate::wall::{Wall, WallContact, WallShape};
@@ -1503,65 +1503,74 @@ fn pair_forces(
             (hist_rest, f_rest, t_rest) = (Some(hr), fr, tr);
             Some((lo, hi, h, fb, tb, buf))
         });
-        let block = |(lo, hi, mut hist, f, t, buf): (usize, usize, HistMut, &mut [DVec3], &mut [DVec3], &mut CrossBuf)| {
-            for i in lo..hi {
-                f[i - lo] = if pr.fixed[i] { DVec3::ZERO } else { pr.mass[i] * g };
-                t[i - lo] = DVec3::ZERO;
-            }
-            buf.items.clear();
-            (buf.j_min, buf.j_max) = (u32::MAX, 0);
-            let base = start[lo] as usize;
-            let mut contacts = 0usize;
-            let mut worst = (0.0_f64, 0usize);
-            let (pos, rad, per) = (&pr.position[..], &pr.radius[..], periodic.imager());
-            let CrossBuf { items, j_min, j_max } = buf;
-            // The pairs of a row that touch or hold history, gathered a few at a time.
-            const CAND: usize = 32;
-            let mut cand = [0u32; CAND];
-            for i in lo..hi {
-                let (a, b) = (start[i] as usize, start[i + 1] as usize);
-                let (xi, ri) = (pos[i], rad[i]);
-                // First the candidates, in list order, a few at a time (a tight loop: most
-                // listed pairs neither touch nor hold history), then their contacts.
-                let mut next = a;
-                while next < b {
-                    let mut m = 0;
-                    while next < b && m < CAND {
-                        let j = partner[next] as usize;
-                        let rs = ri + rad[j];
-                        if per.of(xi - pos[j]).length_squared() < rs * rs || hist.live(next - base) {
-                            cand[m] = next as u32;
-                            m += 1;
+        let block =
+            |(lo, hi, mut hist, f, t, buf): (usize, usize, HistMut, &mut [DVec3], &mut [DVec3], &mut CrossBuf)| {
+                for i in lo..hi {
+                    f[i - lo] = if pr.fixed[i] { DVec3::ZERO } else { pr.mass[i] * g };
+                    t[i - lo] = DVec3::ZERO;
+                }
+                buf.items.clear();
+                (buf.j_min, buf.j_max) = (u32::MAX, 0);
+                let base = start[lo] as usize;
+                let mut contacts = 0usize;
+                let mut worst = (0.0_f64, 0usize);
+                let (pos, rad, per) = (&pr.position[..], &pr.radius[..], periodic.imager());
+                let CrossBuf { items, j_min, j_max } = buf;
+                // The pairs of a row that touch or hold history, gathered a few at a time.
+                const CAND: usize = 32;
+                let mut cand = [0u32; CAND];
+                for i in lo..hi {
+                    let (a, b) = (start[i] as usize, start[i + 1] as usize);
+                    let (xi, ri) = (pos[i], rad[i]);
+                    // First the candidates, in list order, a few at a time (a tight loop: most
+                    // listed pairs neither touch nor hold history), then their contacts.
+                    let mut next = a;
+                    while next < b {
+                        let mut m = 0;
+                        while next < b && m < CAND {
+                            let j = partner[next] as usize;
+                            let rs = ri + rad[j];
+                            if per.of(xi - pos[j]).length_squared() < rs * rs || hist.live(next - base) {
+                                cand[m] = next as u32;
+                                m += 1;
+                            }
+                            next += 1;
                         }
-                        next += 1;
-                    }
-                    for &k in &cand[..m] {
-                        let (k, j) = (k as usize, partner[k as usize]);
-                        let Some(q) =
-                            pair_kernel(pr, table, &per, i, j as usize, &mut hist, k - base, dt_hist, update_history, &mut worst)
-                        else {
-                            continue;
-                        };
-                        contacts += 1;
-                        f[i - lo] += q.force;
-                        t[i - lo] += q.ti;
-                        if (j as usize) < hi {
-                            f[j as usize - lo] -= q.force;
-                            t[j as usize - lo] -= q.tj;
-                        } else {
-                            items.push((j, q.force, q.tj));
-                            *j_min = (*j_min).min(j);
-                            *j_max = (*j_max).max(j);
+                        for &k in &cand[..m] {
+                            let (k, j) = (k as usize, partner[k as usize]);
+                            let Some(q) = pair_kernel(
+                                pr,
+                                table,
+                                &per,
+                                i,
+                                j as usize,
+                                &mut hist,
+                                k - base,
+                                dt_hist,
+                                update_history,
+                                &mut worst,
+                            ) else {
+                                continue;
+                            };
+                            contacts += 1;
+                            f[i - lo] += q.force;
+                            t[i - lo] += q.ti;
+                            if (j as usize) < hi {
+                                f[j as usize - lo] -= q.force;
+                                t[j as usize - lo] -= q.tj;
+                            } else {
+                                items.push((j, q.force, q.tj));
+                                *j_min = (*j_min).min(j);
+                                *j_max = (*j_max).max(j);
+                            }
                         }
                     }
                 }
-            }
-            (contacts, worst)
-        };
+                (contacts, worst)
+            };
         // Counts added and the worst overlap taken in block order, as the serial loop finds it.
-        let reduce = |(c0, w0): (usize, (f64, usize)), (c, w): (usize, (f64, usize))| {
-            (c0 + c, if w.0 > w0.0 { w } else { w0 })
-        };
+        let reduce =
+            |(c0, w0): (usize, (f64, usize)), (c, w): (usize, (f64, usize))| (c0 + c, if w.0 > w0.0 { w } else { w0 });
         let (contacts, worst) = match pool {
             Some(pool) => {
                 let tasks: Vec<_> = tasks.collect();
