@@ -108,10 +108,13 @@ impl PairHistory {
         }
     }
 
-    pub fn append(&mut self, other: &PairHistory) {
-        self.live.extend_from_slice(&other.live);
-        self.tangential.extend_from_slice(&other.tangential);
-        self.extra.extend_from_slice(&other.extra);
+    /// Resizes to `n` pairs, new ones empty.
+    pub fn resize_empty(&mut self, n: usize) {
+        self.live.resize(n, false);
+        self.tangential.resize(n, DVec3::ZERO);
+        if self.full {
+            self.extra.resize(n, Extra::default());
+        }
     }
 
     /// An empty store of the same kind with room for `n` pairs.
@@ -128,6 +131,7 @@ impl PairHistory {
         self.view().get(k)
     }
 
+    #[cfg(test)]
     pub fn set(&mut self, k: usize, h: History) {
         self.view_mut().set(k, h)
     }
@@ -222,6 +226,15 @@ impl<'a> HistMut<'a> {
         self.tangential[k] = h.tangential;
         if self.full {
             self.extra[k] = Extra { rolling: h.rolling, twist: h.twist, bonded: h.bonded };
+        }
+    }
+
+    /// Copies `src` (of the same length and kind) into this range.
+    pub fn copy_from(&mut self, src: &PairHistory) {
+        self.live.copy_from_slice(&src.live);
+        self.tangential.copy_from_slice(&src.tangential);
+        if self.full {
+            self.extra.copy_from_slice(&src.extra);
         }
     }
 
@@ -544,22 +557,45 @@ impl NeighborList {
         prev_walls: &[WallPair],
     ) {
         let n_old = prev_start.len().saturating_sub(1).min(self.start.len().saturating_sub(1));
-        for i in 0..n_old {
-            let (mut a, b) = (prev_start[i] as usize, prev_start[i + 1] as usize);
-            let (mut c, d) = (self.start[i] as usize, self.start[i + 1] as usize);
-            while a < b && c < d {
-                match prev_partner[a].cmp(&self.partner[c]) {
-                    std::cmp::Ordering::Equal => {
-                        if prev_hist.live[a] {
-                            self.hist.set(c, prev_hist.get(a));
+        // Rows in chunks, each with its piece of the new history (in parallel on a pool).
+        const ROWS: usize = 2048;
+        let (start, partner) = (&self.start, &self.partner);
+        let merge_rows = |r0: usize, r1: usize, mut h: HistMut| {
+            let base = start[r0] as usize;
+            for i in r0..r1 {
+                let (mut a, b) = (prev_start[i] as usize, prev_start[i + 1] as usize);
+                let (mut c, d) = (start[i] as usize, start[i + 1] as usize);
+                while a < b && c < d {
+                    match prev_partner[a].cmp(&partner[c]) {
+                        std::cmp::Ordering::Equal => {
+                            if prev_hist.live[a] {
+                                h.set(c - base, prev_hist.get(a));
+                            }
+                            a += 1;
+                            c += 1;
                         }
-                        a += 1;
-                        c += 1;
+                        std::cmp::Ordering::Less => a += 1,
+                        std::cmp::Ordering::Greater => c += 1,
                     }
-                    std::cmp::Ordering::Less => a += 1,
-                    std::cmp::Ordering::Greater => c += 1,
                 }
             }
+        };
+        let mut tasks = Vec::with_capacity(n_old.div_ceil(ROWS));
+        let mut rest = Some(self.hist.view_mut());
+        let mut taken = 0;
+        for r0 in (0..n_old).step_by(ROWS) {
+            let r1 = (r0 + ROWS).min(n_old);
+            let (_, r) = rest.take().expect("the rest of the list").split_at(start[r0] as usize - taken);
+            let (h, r) = r.split_at((start[r1] - start[r0]) as usize);
+            taken = start[r1] as usize;
+            rest = Some(r);
+            tasks.push((r0, r1, h));
+        }
+        if self.parallel && tasks.len() > 1 {
+            use rayon::prelude::*;
+            tasks.into_par_iter().for_each(|(r0, r1, h)| merge_rows(r0, r1, h));
+        } else {
+            tasks.into_iter().for_each(|(r0, r1, h)| merge_rows(r0, r1, h));
         }
         // Wall pairs are ordered by (wall, particle) in both lists.
         let key = |w: &WallPair| (w.wall, w.particle);
@@ -662,14 +698,28 @@ impl NeighborList {
                     (partner, hist, count)
                 })
                 .collect();
-            for (partner, hist, count) in pieces {
-                self.partner.extend_from_slice(&partner);
-                self.hist.append(&hist);
-                for c in count {
+            // The pieces copied into place in parallel, each at its offset.
+            for (_, _, count) in &pieces {
+                for &c in count {
                     let last = *self.start.last().expect("start has its first entry");
                     self.start.push(last + c);
                 }
             }
+            let total = *self.start.last().expect("start has its first entry") as usize;
+            self.partner.resize(total, 0);
+            self.hist.resize_empty(total);
+            let mut tasks = Vec::with_capacity(pieces.len());
+            let (mut pr, mut hr) = (&mut self.partner[..], Some(self.hist.view_mut()));
+            for (partner, hist, _) in &pieces {
+                let (pa, pb) = std::mem::take(&mut pr).split_at_mut(partner.len());
+                let (ha, hb) = hr.take().expect("the rest of the list").split_at(partner.len());
+                (pr, hr) = (pb, Some(hb));
+                tasks.push((pa, ha, partner, hist));
+            }
+            tasks.into_par_iter().for_each(|(pa, mut ha, partner, hist)| {
+                pa.copy_from_slice(partner);
+                ha.copy_from(hist);
+            });
         } else {
             let (mut partner, mut hist) = (std::mem::take(&mut self.partner), std::mem::take(&mut self.hist));
             for i in 0..n {

@@ -650,6 +650,22 @@ impl Simulation {
     fn escaped(&mut self) -> Result<Option<Vec<bool>>> {
         let per = self.neighbors.periodic.axes;
         let p = &self.particles;
+        // Most builds remove nothing: find that out first (in parallel on a pool).
+        let (domain, outlets) = (&self.config.domain, &self.outlets);
+        let goes = |x: &DVec3| {
+            domain.as_ref().is_some_and(|d| !(0..3).all(|k| per[k] || (x[k] >= d.min[k] && x[k] <= d.max[k])))
+                || outlets.iter().any(|r| x.cmpge(r.min).all() && x.cmple(r.max).all())
+        };
+        let any_goes = match &self.pool {
+            Some(_) => {
+                use rayon::prelude::*;
+                p.position.par_iter().any(goes)
+            }
+            None => p.position.iter().any(goes),
+        };
+        if !any_goes {
+            return Ok(None);
+        }
         let mut keep = vec![true; p.len()];
         let mut any = false;
         let mut tunnelled = None;
@@ -734,8 +750,13 @@ impl Simulation {
         let t0 = Instant::now();
         let per = self.neighbors.periodic;
         if per.any() {
-            for x in &mut self.particles.position {
-                *x = per.wrap(*x);
+            let wrap = |xs: &mut [DVec3]| xs.iter_mut().for_each(|x| *x = per.wrap(*x));
+            match &self.pool {
+                Some(_) => {
+                    use rayon::prelude::*;
+                    self.particles.position.par_chunks_mut(4096).for_each(wrap);
+                }
+                None => wrap(&mut self.particles.position),
             }
         }
         let keep = if self.config.domain.is_some() || !self.outlets.is_empty() { self.escaped()? } else { None };
