@@ -68,9 +68,10 @@ fn rotation(theta: DVec3) -> DQuat {
 }
 
 /// The opening of a step in one pass over the particles: the previous step's closing half
-/// kick when it was deferred (`closing`), the half kick, the drift x += Δt v, q ← exp(ω Δt) q,
-/// (the quaternion only with `rotate`), and whether some particle has moved more than √`lim2` from `x_ref` (the neighbour list's
-/// reference positions; ignored when their number differs). Per particle the arithmetic is
+/// kick when it was deferred (`closing`), the half kick, the drift x += Δt v and
+/// q ← exp(ω Δt) q (the quaternion only with `rotate`), and whether some particle has moved
+/// more than √`lim2` from `x_ref` (the neighbour list's reference positions; ignored when
+/// their number differs). Per particle the arithmetic is
 /// that of separate passes, in the same order, so deferring the closing kick changes no bit;
 /// one pass instead of three reads and writes the particle arrays once. Returns the index of
 /// the first particle whose velocity or position became non-finite, and the displacement flag.
