@@ -22,29 +22,15 @@ impl Periodic {
     }
 
     /// The shortest image of the separation `d`, for |d| < 1.5 L along periodic axes.
+    /// Positions are wrapped at every neighbour build and move less than a skin between
+    /// builds, so one shift by L suffices (no call to `round`).
     #[inline]
     pub fn image(&self, d: DVec3) -> DVec3 {
-        if !self.any() {
-            return d;
-        }
-        // Positions are wrapped at every neighbour build and move less than a skin between
-        // builds, so |d| < 1.5 L and one shift by L suffices (no call to `round`).
-        let mut d = d;
-        for k in 0..3 {
-            if self.axes[k] {
-                let (l, h) = (self.len[k], 0.5 * self.len[k]);
-                if d[k] > h {
-                    d[k] -= l;
-                } else if d[k] < -h {
-                    d[k] += l;
-                }
-            }
-        }
-        d
+        self.imager().of(d)
     }
 
-    /// The minimum image in a form for inner loops: [`Image::of`] is [`Periodic::image`] to the
-    /// bit, without testing which axes are periodic.
+    /// The minimum image in a form for inner loops ([`Periodic::image`] builds one per call):
+    /// [`Image::of`] shifts without testing which axes are periodic.
     #[inline]
     pub fn imager(&self) -> Image {
         let mut half = DVec3::INFINITY;
@@ -110,9 +96,6 @@ mod tests {
         assert_eq!(p.image(DVec3::new(9.0, 9.0, -6.0)), DVec3::new(-1.0, 9.0, 4.0));
         assert_eq!(p.image(DVec3::new(-12.0, 0.0, 14.0)), DVec3::new(-2.0, 0.0, 4.0));
         assert_eq!(p.wrap(DVec3::new(10.5, 12.0, -0.5)), DVec3::new(0.5, 12.0, 9.5));
-        let im = p.imager();
-        for d in [DVec3::new(9.0, 9.0, -6.0), DVec3::new(-12.0, 0.0, 14.0), DVec3::new(4.9, -99.0, -5.1)] {
-            assert_eq!(im.of(d), p.image(d));
-        }
+        assert_eq!(p.image(DVec3::new(4.9, -99.0, -5.1)), DVec3::new(4.9, -99.0, 4.9));
     }
 }

@@ -7,11 +7,17 @@ use glam::{DQuat, DVec3};
 
 use crate::particles::Particles;
 
+/// One particle's kick, v += (hF/m), ω += (hT/I), given h/m and h/I.
+#[inline(always)]
+fn kick_unchecked(v: &mut DVec3, w: &mut DVec3, f: DVec3, t: DVec3, h_inv_m: f64, h_inv_i: f64) {
+    *v += f * h_inv_m;
+    *w += t * h_inv_i;
+}
+
 /// One particle's kick; false when the result is not finite.
 #[inline(always)]
 fn kick_one(v: &mut DVec3, w: &mut DVec3, f: DVec3, t: DVec3, h_inv_m: f64, h_inv_i: f64) -> bool {
-    *v += f * h_inv_m;
-    *w += t * h_inv_i;
+    kick_unchecked(v, w, f, t, h_inv_m, h_inv_i);
     v.is_finite() && w.is_finite()
 }
 
@@ -105,11 +111,9 @@ pub(crate) fn open_step(
             let (v, w, x) = (&mut vs[o], &mut ws[o], &mut xs[o]);
             let (hm, hi) = (h * im[o], h * ii[o]);
             if closing {
-                *v += f[o] * hm;
-                *w += t[o] * hi;
+                kick_unchecked(v, w, f[o], t[o], hm, hi);
             }
-            *v += f[o] * hm;
-            *w += t[o] * hi;
+            kick_unchecked(v, w, f[o], t[o], hm, hi);
             *x += *v * dt;
             if rotate && *w != DVec3::ZERO {
                 qs[o] = rotate_by(qs[o], *w * dt);

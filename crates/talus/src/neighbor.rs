@@ -582,12 +582,9 @@ impl NeighborList {
         };
         let mut tasks = Vec::with_capacity(n_old.div_ceil(ROWS));
         let mut rest = Some(self.hist.view_mut());
-        let mut taken = 0;
         for r0 in (0..n_old).step_by(ROWS) {
             let r1 = (r0 + ROWS).min(n_old);
-            let (_, r) = rest.take().expect("the rest of the list").split_at(start[r0] as usize - taken);
-            let (h, r) = r.split_at((start[r1] - start[r0]) as usize);
-            taken = start[r1] as usize;
+            let (h, r) = rest.take().expect("the rest of the list").split_at((start[r1] - start[r0]) as usize);
             rest = Some(r);
             tasks.push((r0, r1, h));
         }

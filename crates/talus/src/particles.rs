@@ -162,6 +162,24 @@ impl Particles {
         before - self.len()
     }
 
+    /// Heap bytes held by the arrays (their capacities).
+    pub(crate) fn heap_bytes(&self) -> usize {
+        use crate::sim::held;
+        held(&self.id)
+            + held(&self.position)
+            + held(&self.velocity)
+            + held(&self.omega)
+            + held(&self.orientation)
+            + held(&self.force)
+            + held(&self.torque)
+            + held(&self.radius)
+            + held(&self.mass)
+            + held(&self.inv_mass)
+            + held(&self.inv_inertia)
+            + held(&self.material)
+            + held(&self.fixed)
+    }
+
     /// Largest radius, 0 when empty.
     pub fn max_radius(&self) -> f64 {
         self.radius.iter().copied().fold(0.0, f64::max)

@@ -198,7 +198,8 @@ impl MemoryUse {
     }
 }
 
-fn held<T>(v: &Vec<T>) -> usize {
+/// Bytes a vector holds (its capacity).
+pub(crate) fn held<T>(v: &Vec<T>) -> usize {
     v.capacity() * std::mem::size_of::<T>()
 }
 
@@ -446,19 +447,7 @@ impl Simulation {
         let p = &self.particles;
         let nl = &self.neighbors;
         MemoryUse {
-            particles: held(&p.id)
-                + held(&p.position)
-                + held(&p.velocity)
-                + held(&p.omega)
-                + held(&p.orientation)
-                + held(&p.force)
-                + held(&p.torque)
-                + held(&p.radius)
-                + held(&p.mass)
-                + held(&p.inv_mass)
-                + held(&p.inv_inertia)
-                + held(&p.material)
-                + held(&p.fixed),
+            particles: p.heap_bytes(),
             neighbor_list: held(&nl.start) + held(&nl.partner) + held(&nl.x_ref) + nl.grid_bytes(),
             pair_history: held(&nl.hist.live) + held(&nl.hist.tangential) + held(&nl.hist.extra),
             walls: held(&nl.wall_pairs)
@@ -650,30 +639,34 @@ impl Simulation {
     fn escaped(&mut self) -> Result<Option<Vec<bool>>> {
         let per = self.neighbors.periodic.axes;
         let p = &self.particles;
-        // Most builds remove nothing: find that out first (in parallel on a pool).
         let (domain, outlets) = (&self.config.domain, &self.outlets);
-        let goes = |x: &DVec3| {
-            domain.as_ref().is_some_and(|d| !(0..3).all(|k| per[k] || (x[k] >= d.min[k] && x[k] <= d.max[k])))
-                || outlets.iter().any(|r| x.cmpge(r.min).all() && x.cmple(r.max).all())
+        // Where a centre x goes: `None` stays, `Some(None)` leaves the domain, `Some(Some(o))`
+        // falls into outlet o.
+        let fate = |x: &DVec3| -> Option<Option<usize>> {
+            if domain.as_ref().is_some_and(|d| !(0..3).all(|k| per[k] || (x[k] >= d.min[k] && x[k] <= d.max[k]))) {
+                return Some(None);
+            }
+            outlets.iter().position(|r| x.cmpge(r.min).all() && x.cmple(r.max).all()).map(Some)
         };
+        // Most builds remove nothing: find that out first (in parallel on a pool).
         let any_goes = match &self.pool {
             Some(_) => {
                 use rayon::prelude::*;
-                p.position.par_iter().any(goes)
+                p.position.par_iter().any(|x| fate(x).is_some())
             }
-            None => p.position.iter().any(goes),
+            None => p.position.iter().any(|x| fate(x).is_some()),
         };
         if !any_goes {
             return Ok(None);
         }
         let mut keep = vec![true; p.len()];
-        let mut any = false;
         let mut tunnelled = None;
+        let (mut lost, mut removed) = (0, Vec::new());
         for (i, k) in keep.iter_mut().enumerate() {
             let x = p.position[i];
-            if let Some(d) = &self.config.domain {
-                let inside = (0..3).all(|k| per[k] || (x[k] >= d.min[k] && x[k] <= d.max[k]));
-                if !inside {
+            match fate(&x) {
+                None => continue,
+                Some(None) => {
                     let behind = self.walls.iter().enumerate().find_map(|(w, wall)| {
                         if !wall.present(self.time) {
                             return None;
@@ -685,27 +678,22 @@ impl Simulation {
                     if let (Some((w, depth)), None) = (behind, tunnelled) {
                         tunnelled = Some((i, w, depth));
                     }
-                    *k = false;
-                    any = true;
-                    self.lost += 1;
-                    continue;
+                    lost += 1;
                 }
+                Some(Some(o)) => removed.push((o, p.mass[i])),
             }
-            for (o, r) in self.outlets.iter().enumerate() {
-                if x.cmpge(r.min).all() && x.cmple(r.max).all() {
-                    *k = false;
-                    any = true;
-                    self.removed[o].0 += 1;
-                    self.removed[o].1 += p.mass[i];
-                    break;
-                }
-            }
+            *k = false;
+        }
+        self.lost += lost;
+        for (o, m) in removed {
+            self.removed[o].0 += 1;
+            self.removed[o].1 += m;
         }
         if let Some((i, w, depth)) = tunnelled {
             let reason = format!("it passed through wall {w} (its centre is {depth:.3e} m behind it)");
             return self.fail(i, reason);
         }
-        Ok(any.then_some(keep))
+        Ok(Some(keep))
     }
 
     /// Builds the pair table, checks the time step and evaluates the initial forces. Called
