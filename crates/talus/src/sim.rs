@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use glam::DVec3;
 
-use crate::boundary::{Image, Periodic};
+use crate::boundary::Periodic;
 use crate::contact::{contact_force, elastic_energy, ContactInput, ContactLaw, History, PairProps, RollingModel};
 use crate::error::{positive, Result, TalusError};
 use crate::insert::{NewParticle, Pour, Region};
@@ -1399,15 +1399,15 @@ pub(crate) struct CrossBuf {
     j_max: u32,
 }
 
-/// The contact of listed pair k = (i, j) (`hist` index k): updates its history and the worst
-/// overlap ratio; `None` when the pair is apart (history reset) or its bond broke. Listed
-/// pairs that are apart and carry no history (most of them) read nothing but their flag.
+/// The contact of listed pair k = (i, j) (`hist` index k) at separation `d` (the minimum
+/// image of xᵢ − xⱼ): updates its history and the worst overlap ratio; `None` when the pair is
+/// apart (history reset) or its bond broke.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn pair_kernel(
     p: &Particles,
     table: &PairTable,
-    image: &Image,
+    d: DVec3,
     i: usize,
     j: usize,
     hist: &mut HistMut,
@@ -1416,7 +1416,6 @@ fn pair_kernel(
     update_history: bool,
     worst: &mut (f64, usize),
 ) -> Option<PairOut> {
-    let d = image.of(p.position[i] - p.position[j]);
     let rs = p.radius[i] + p.radius[j];
     let dist2 = d.length_squared();
     if dist2 >= rs * rs {
@@ -1496,7 +1495,6 @@ fn pair_forces(
     let (mut force, mut torque) = (std::mem::take(&mut p.force), std::mem::take(&mut p.torque));
     let pr = &*p;
     let (start, partner, periodic) = (&nl.start, &nl.partner, &nl.periodic);
-    // One task per block: its rows, its forces and torques, its pieces of the history.
     {
         // The blocks' tasks, produced in order: its rows, its forces and torques, its pieces of
         // the history, its cross buffer.
@@ -1527,7 +1525,7 @@ fn pair_forces(
                 let CrossBuf { items, j_min, j_max } = buf;
                 // The pairs of a row that touch or hold history, gathered a few at a time.
                 const CAND: usize = 32;
-                let mut cand = [0u32; CAND];
+                let mut cand = [(0u32, DVec3::ZERO); CAND];
                 for i in lo..hi {
                     let (a, b) = (start[i] as usize, start[i + 1] as usize);
                     let (xi, ri) = (pos[i], rad[i]);
@@ -1539,18 +1537,19 @@ fn pair_forces(
                         while next < b && m < CAND {
                             let j = partner[next] as usize;
                             let rs = ri + rad[j];
-                            if per.of(xi - pos[j]).length_squared() < rs * rs || hist.live(next - base) {
-                                cand[m] = next as u32;
+                            let d = per.of(xi - pos[j]);
+                            if d.length_squared() < rs * rs || hist.live(next - base) {
+                                cand[m] = (next as u32, d);
                                 m += 1;
                             }
                             next += 1;
                         }
-                        for &k in &cand[..m] {
+                        for &(k, d) in &cand[..m] {
                             let (k, j) = (k as usize, partner[k as usize]);
                             let Some(q) = pair_kernel(
                                 pr,
                                 table,
-                                &per,
+                                d,
                                 i,
                                 j as usize,
                                 &mut hist,
