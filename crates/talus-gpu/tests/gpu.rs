@@ -210,6 +210,8 @@ fn rough_floor(tilt: f64) -> Simulation {
 }
 
 #[test]
+// Spheres 36..40 are read from several runs by index.
+#[allow(clippy::needless_range_loop)]
 fn history_survives_forced_rebuilds_bit_for_bit() {
     let Some(g) = gpu() else { return };
     // Spheres rest in the hollows of a rough floor tilted by 15°: their contacts carry

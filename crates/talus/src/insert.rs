@@ -588,10 +588,16 @@ impl Pour {
         (self.rate * (self.end - self.start)).round() as u64
     }
 
+    /// True when a batch is due at time `t` (a picosecond early counts: step times add up
+    /// with round-off).
+    pub fn is_due(&self, t: f64) -> bool {
+        t + 1e-12 >= self.next_batch && self.inserted < self.total()
+    }
+
     /// The particles of the batch due at time `t`, placed clear of `nearby` spheres; advances
     /// the schedule. Returns nothing when no batch is due.
     pub(crate) fn batch(&mut self, t: f64, nearby: &[NewParticle]) -> Vec<NewParticle> {
-        if t + 1e-12 < self.next_batch || self.inserted >= self.total() {
+        if !self.is_due(t) {
             return Vec::new();
         }
         self.next_batch += self.interval;

@@ -800,7 +800,7 @@ impl Simulation {
     fn run_pours(&mut self) -> Result<()> {
         for k in 0..self.pours.len() {
             let pour = &self.pours[k];
-            if self.time + 1e-12 < pour.next_batch || pour.inserted >= pour.total() {
+            if !pour.is_due(self.time) {
                 continue;
             }
             let reach = DVec3::splat(pour.sizes.max_radius() + self.particles.max_radius());
@@ -885,7 +885,7 @@ impl Simulation {
 
     /// True when some pour has a batch due now (see [`Simulation::run_pours`]).
     fn pours_due(&self) -> bool {
-        self.pours.iter().any(|p| self.time + 1e-12 >= p.next_batch && p.inserted < p.total())
+        self.pours.iter().any(|p| p.is_due(self.time))
     }
 
     /// Advances `n` steps, stopping at the first error.

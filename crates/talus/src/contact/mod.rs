@@ -672,13 +672,10 @@ mod tests {
             tangential: TangentialModel::Linear { stiffness: 2.0 / 7.0 * 2e5, damping: Damping::None },
             ..ContactLaw::hertz_mindlin()
         };
-        let mut rng = 0x9e3779b97f4a7c15_u64;
-        let mut u = move || {
-            rng ^= rng << 13;
-            rng ^= rng >> 7;
-            rng ^= rng << 17;
-            (rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        use rand::RngExt;
+        let mut g = crate::insert::rng(11);
+        let mut u = move || g.random_range(-1.0..1.0);
+        let (mut slid, mut stuck, mut apart) = (0, 0, 0);
         for law in [hooke, ContactLaw::hertz_mindlin()] {
             assert!(law.is_plain());
             let mut p = props(law, 0.5);
@@ -689,15 +686,25 @@ mod tests {
                 c.m_eff = 1.0 + u().abs();
                 c.v_rel = DVec3::new(u(), u(), u()) * 0.1;
                 c.w_rel = DVec3::new(u(), u(), u());
-                let h0 = History { tangential: DVec3::new(u(), u(), u()) * 1e-4, ..Default::default() };
+                // Springs from well inside to well beyond the Coulomb limit.
+                let scale = 10f64.powf(-4.25 + 1.75 * u());
+                let h0 = History { tangential: DVec3::new(u(), u(), u()) * scale, ..Default::default() };
                 for dt in [1e-5, 0.0] {
                     let (mut a, mut b) = (h0, h0);
                     let fa = contact_force_of::<true>(&p, &c, &mut a, dt);
                     let fb = contact_force_of::<false>(&p, &c, &mut b, dt);
                     assert_eq!((fa, a), (fb, b), "{law:?} {c:?}");
+                    if c.overlap <= 0.0 {
+                        apart += 1;
+                    } else if fa.tangential.length() >= 0.999 * 0.5 * fa.normal.abs() {
+                        slid += 1;
+                    } else {
+                        stuck += 1;
+                    }
                 }
             }
         }
+        assert!(slid > 500 && stuck > 500 && apart > 500, "sliding {slid}, sticking {stuck}, apart {apart}");
     }
 
     fn input(n: DVec3, overlap: f64) -> ContactInput {
