@@ -146,24 +146,46 @@ impl Reader<'_> {
     }
 }
 
-/// The state read from a checkpoint, before it is applied.
-pub(crate) struct Saved {
+/// The persistent state of a simulation (what a checkpoint holds), by stable id.
+///
+/// [`Simulation::state`] gives it, [`encode`] writes it, [`decode`] reads it and
+/// [`Simulation::restore`] applies it. A distributed run writes one for the whole system by
+/// merging its processes' shares.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Saved {
+    /// Simulated time (s).
     pub time: f64,
+    /// Steps taken.
     pub step: u64,
+    /// The id the next particle gets.
     pub next_id: u64,
+    /// Particles lost through open domain faces.
     pub lost: u64,
+    /// Neighbour-list builds so far.
     pub rebuilds: u64,
+    /// Time step (s).
     pub dt: f64,
+    /// Gravity (m/s²).
     pub gravity: DVec3,
+    /// Every particle.
     pub particles: Vec<SavedParticle>,
+    /// Neighbour-list skin (m).
     pub skin: f64,
+    /// Time of the last neighbour build (s).
     pub t_build: f64,
+    /// Reference positions of the last build, one per particle (empty: rebuild at once).
     pub x_ref: Vec<DVec3>,
+    /// Pair histories keyed by ids (smaller first).
     pub pair_hist: Vec<((u64, u64), History)>,
+    /// Wall histories keyed by (particle id, wall).
     pub wall_hist: Vec<((u64, u32), WallSlots)>,
+    /// Per pour: inserted, deferred, next batch time, batches.
     pub pours: Vec<(u64, u64, f64, u64)>,
+    /// Per outlet: particles removed and their mass (kg).
     pub outlets: Vec<(u64, f64)>,
+    /// Walls of the simulation that wrote it.
     pub n_walls: usize,
+    /// Materials of the simulation that wrote it.
     pub n_materials: usize,
 }
 
@@ -192,7 +214,8 @@ pub struct SavedParticle {
     pub fixed: bool,
 }
 
-pub(crate) fn encode(s: &Saved, scenario_hash: u64) -> Vec<u8> {
+/// The checkpoint bytes of `s`, tagged with `scenario_hash`.
+pub fn encode(s: &Saved, scenario_hash: u64) -> Vec<u8> {
     let mut w = Writer::default();
     w.f64(s.time);
     w.u64(s.step);
@@ -264,7 +287,8 @@ pub(crate) fn encode(s: &Saved, scenario_hash: u64) -> Vec<u8> {
     out
 }
 
-pub(crate) fn decode(bytes: &[u8], scenario_hash: u64) -> Result<Saved, CheckpointError> {
+/// Reads checkpoint bytes, checking magic, version, length, checksum and scenario hash.
+pub fn decode(bytes: &[u8], scenario_hash: u64) -> Result<Saved, CheckpointError> {
     if bytes.len() < 8 || &bytes[..8] != MAGIC {
         return Err(CheckpointError::NotACheckpoint);
     }
@@ -381,6 +405,17 @@ impl Simulation {
     pub fn restore(&mut self, bytes: &[u8], scenario_hash: u64) -> Result<(), CheckpointError> {
         let saved = decode(bytes, scenario_hash)?;
         self.apply_saved(saved)
+    }
+
+    /// The persistent state (in a distributed run, this share's: its owned particles and the
+    /// histories it keeps).
+    pub fn state(&self) -> Saved {
+        self.saved_state()
+    }
+
+    /// Replaces the state by `s` (see [`Simulation::restore`]).
+    pub fn apply_state(&mut self, s: Saved) -> Result<(), CheckpointError> {
+        self.apply_saved(s)
     }
 }
 

@@ -27,9 +27,10 @@ const CHUNK: usize = 1024;
 
 /// The closing half kick of a step, v += h F/m, ω += h T/I for every free particle, on the
 /// pool when there is one (the same arithmetic per particle). Returns the index of the first
-/// particle whose velocity became non-finite.
-pub(crate) fn kick(p: &mut Particles, h: f64, pool: Option<&rayon::ThreadPool>) -> Option<usize> {
+/// particle whose velocity became non-finite. Only the first `n` particles are kicked.
+pub(crate) fn kick(p: &mut Particles, n: usize, h: f64, pool: Option<&rayon::ThreadPool>) -> Option<usize> {
     let Particles { velocity, omega, force, torque, inv_mass, inv_inertia, fixed, .. } = p;
+    let (velocity, omega) = (&mut velocity[..n], &mut omega[..n]);
     let chunk = |base: usize, vs: &mut [DVec3], ws: &mut [DVec3]| {
         let mut bad = None;
         for (o, (v, w)) in vs.iter_mut().zip(ws.iter_mut()).enumerate() {
@@ -81,9 +82,11 @@ fn rotation(theta: DVec3) -> DQuat {
 /// that of separate passes, in the same order, so deferring the closing kick changes no bit;
 /// one pass instead of three reads and writes the particle arrays once. Returns the index of
 /// the first particle whose velocity or position became non-finite, and the displacement flag.
+/// Only the first `n` particles are integrated (the rest are a distributed run's ghosts).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn open_step(
     p: &mut Particles,
+    n: usize,
     h: f64,
     dt: f64,
     closing: bool,
@@ -94,6 +97,8 @@ pub(crate) fn open_step(
 ) -> (Option<usize>, bool) {
     let check = x_ref.len() == p.len();
     let Particles { position, orientation, velocity, omega, force, torque, inv_mass, inv_inertia, fixed, .. } = p;
+    let (position, orientation) = (&mut position[..n], &mut orientation[..n]);
+    let (velocity, omega) = (&mut velocity[..n], &mut omega[..n]);
     let chunk = |base: usize, xs: &mut [DVec3], qs: &mut [DQuat], vs: &mut [DVec3], ws: &mut [DVec3]| {
         let mut bad = None;
         let mut moved = false;

@@ -50,6 +50,7 @@ pub use error::{Result, TalusError};
 pub use insert::{NewParticle, PackTarget, Pour, Region, SizeDistribution};
 pub use material::{Material, MaterialId, PairOverride};
 pub use particles::Particles;
+pub use sim::partition;
 pub use sim::{Body, ContactInfo, MemoryUse, ParticleSpec, SimConfig, Simulation, StageTimers};
 pub use timestep::CriticalStep;
 pub use wall::{Wall, WallShape};

@@ -23,15 +23,18 @@ use crate::particles::Particles;
 use crate::wall::Wall;
 
 /// Most contacts one particle can have with one wall (a mesh corner holds several).
-pub(crate) const MAX_WALL_CONTACTS: usize = 4;
+pub const MAX_WALL_CONTACTS: usize = 4;
 
 /// The histories of one particle's contacts with one wall, each tagged with the contact's
 /// normal so that it follows the same surface patch from step to step (and from triangle to
 /// triangle of a mesh).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub(crate) struct WallSlots {
+pub struct WallSlots {
+    /// The contacts' normals (the first `n`).
     pub normal: [DVec3; MAX_WALL_CONTACTS],
+    /// Their histories.
     pub hist: [History; MAX_WALL_CONTACTS],
+    /// How many are stored.
     pub n: u8,
 }
 
@@ -58,6 +61,7 @@ impl WallSlots {
         }
     }
 
+    /// True when no stored contact has any history.
     pub fn is_empty(&self) -> bool {
         self.hist[..self.n as usize].iter().all(|h| h.is_empty())
     }
@@ -289,6 +293,12 @@ pub(crate) struct NeighborList {
     pub wall_carry: HashMap<(u64, u32), WallSlots>,
     /// Build the pair list on the current rayon pool.
     pub parallel: bool,
+    /// In a distributed run, the particles from this index on are ghosts (copies of
+    /// particles another process owns): a ghost lists no partners and no walls, and the pair
+    /// of an owned particle and a ghost is listed only when the owned one has the smaller id
+    /// (the other process lists it otherwise), so that every pair is computed exactly once.
+    /// `None`: no ghosts.
+    pub owned: Option<usize>,
 }
 
 /// Cell grid geometry: cells of at least the requested size; along periodic axes they tile
@@ -631,7 +641,7 @@ impl NeighborList {
             if !wall.present(t) {
                 continue;
             }
-            for i in 0..n {
+            for i in 0..n.min(self.owned.unwrap_or(n)) {
                 if p.fixed[i] {
                     continue;
                 }
@@ -737,9 +747,14 @@ impl NeighborList {
         let with_carry = !self.carry.is_empty();
         let per = self.periodic.imager();
         let from = partner.len();
+        let owned = self.owned.unwrap_or(usize::MAX);
+        if i >= owned {
+            return;
+        }
         let xi = p.position[i];
         let ri = p.radius[i];
         let fixed_i = p.fixed[i];
+        let id_i = p.id[i];
         let c = grid.coords(xi);
         let ((zs, nz), (ys, ny), (xs, nx)) = (grid.around(c[2], 2), grid.around(c[1], 1), grid.around(c[0], 0));
         for &cz in &zs[..nz] {
@@ -754,7 +769,7 @@ impl NeighborList {
                     }
                     for &j in &self.cell_items[a..b] {
                         let j = j as usize;
-                        if j <= i || (fixed_i && p.fixed[j]) {
+                        if j <= i || (fixed_i && p.fixed[j]) || (j >= owned && p.id[j] < id_i) {
                             continue;
                         }
                         let cut = ri + p.radius[j] + skin;

@@ -17,6 +17,9 @@ use crate::particles::Particles;
 use crate::timestep::{critical_step, CriticalStep, SAFETY_FRACTION};
 use crate::wall::{Wall, WallContact, WallShape};
 
+#[path = "partition.rs"]
+pub mod partition;
+
 /// Global settings of a simulation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimConfig {
@@ -249,6 +252,11 @@ pub struct Simulation {
     /// The last step's closing half kick is still to do (only between the steps of one
     /// [`Simulation::run`]).
     kick_pending: bool,
+    /// Trailing particles that are ghosts of a distributed run (see [`crate::partition`]).
+    pub(crate) ghosts: usize,
+    /// Set by [`Simulation::install`]: the particles are one process's share of a distributed
+    /// run, stepped by [`Simulation::begin_step`] and its companions only.
+    pub(crate) partitioned: bool,
 }
 
 impl Simulation {
@@ -311,6 +319,8 @@ impl Simulation {
             pair_cross: Vec::new(),
             wall_out: Vec::new(),
             kick_pending: false,
+            ghosts: 0,
+            partitioned: false,
         })
     }
 
@@ -396,9 +406,23 @@ impl Simulation {
         self.particles.omega[i] = w;
     }
 
-    /// The particles.
+    /// The particles (in a distributed run: the owned ones, then the ghosts; see
+    /// [`Simulation::owned_count`]).
     pub fn particles(&self) -> &Particles {
         &self.particles
+    }
+
+    /// How many of [`Simulation::particles`] this simulation owns: all of them, except in one
+    /// process of a distributed run, where the trailing [`Simulation::ghost_count`] are ghosts
+    /// (copies of particles other processes own). Energies, momenta and checkpoints count the
+    /// owned particles only.
+    pub fn owned_count(&self) -> usize {
+        self.particles.len() - self.ghosts
+    }
+
+    /// Ghosts among the particles (0 outside a distributed run).
+    pub fn ghost_count(&self) -> usize {
+        self.ghosts
     }
     /// The walls.
     pub fn walls(&self) -> &[Wall] {
@@ -468,7 +492,7 @@ impl Simulation {
     }
     /// Mean coordination number: particle–particle contacts per free particle, 2C/N.
     pub fn coordination_number(&self) -> f64 {
-        let free = self.particles.fixed.iter().filter(|f| !**f).count();
+        let free = self.particles.fixed[..self.owned_count()].iter().filter(|f| !**f).count();
         if free == 0 {
             0.0
         } else {
@@ -832,6 +856,11 @@ impl Simulation {
         if let Some(e) = &self.failed {
             return Err(e.clone());
         }
+        if self.partitioned {
+            return Err(TalusError::Setup(
+                "this simulation is one share of a distributed run: it steps with its driver (talus-mpi)".into(),
+            ));
+        }
         if self.kick_pending && !self.ready {
             self.close_step()?;
         }
@@ -840,8 +869,10 @@ impl Simulation {
         let t0 = Instant::now();
         let closing = std::mem::take(&mut self.kick_pending);
         let half = 0.5 * self.neighbors.skin;
+        let n = self.particles.len();
         let (bad, moved) = integrate::open_step(
             &mut self.particles,
+            n,
             0.5 * dt,
             dt,
             closing,
@@ -875,7 +906,8 @@ impl Simulation {
     fn close_step(&mut self) -> Result<()> {
         self.kick_pending = false;
         let t0 = Instant::now();
-        let bad = integrate::kick(&mut self.particles, 0.5 * self.config.dt, self.pool.as_deref());
+        let n = self.owned_count();
+        let bad = integrate::kick(&mut self.particles, n, 0.5 * self.config.dt, self.pool.as_deref());
         self.timers.integrate += t0.elapsed();
         match bad {
             Some(i) => self.fail(i, "velocity is not finite".into()),
@@ -925,6 +957,7 @@ impl Simulation {
     fn compute_forces(&mut self, update_history: bool) -> Result<()> {
         let t0 = Instant::now();
         let dt_hist = if update_history { self.config.dt } else { 0.0 };
+        let owned = self.owned_count();
         let table = self.table.as_ref().expect("table built before forces");
         let p = &mut self.particles;
         let g = self.config.gravity;
@@ -932,7 +965,7 @@ impl Simulation {
         // Blocks of particles in parallel (serially without threads: the same arithmetic in
         // the same order), see [`pair_forces`].
         let (mut contacts, mut worst) =
-            pair_forces(p, nl, table, g, dt_hist, update_history, &mut self.pair_cross, self.pool.as_deref());
+            pair_forces(p, owned, nl, table, g, dt_hist, update_history, &mut self.pair_cross, self.pool.as_deref());
         let t1 = Instant::now();
         self.timers.pair_forces += t1 - t0;
         self.pair_contact_count = contacts;
@@ -1010,7 +1043,7 @@ impl Simulation {
         let p = &self.particles;
         let mut t = 0.0;
         let mut r = 0.0;
-        for i in 0..p.len() {
+        for i in 0..self.owned_count() {
             t += 0.5 * p.mass[i] * p.velocity[i].length_squared();
             r += 0.5 * p.omega[i].length_squared() / p.inv_inertia[i];
         }
@@ -1020,19 +1053,24 @@ impl Simulation {
     /// Gravitational potential energy −Σ m g·x (J), zero at the origin.
     pub fn gravitational_energy(&self) -> f64 {
         let p = &self.particles;
-        (0..p.len()).filter(|&i| !p.fixed[i]).map(|i| -p.mass[i] * self.config.gravity.dot(p.position[i])).sum()
+        (0..self.owned_count())
+            .filter(|&i| !p.fixed[i])
+            .map(|i| -p.mass[i] * self.config.gravity.dot(p.position[i]))
+            .sum()
     }
 
     /// Linear momentum Σ m v (kg m/s).
     pub fn momentum(&self) -> DVec3 {
         let p = &self.particles;
-        (0..p.len()).map(|i| p.mass[i] * p.velocity[i]).sum()
+        (0..self.owned_count()).map(|i| p.mass[i] * p.velocity[i]).sum()
     }
 
     /// Angular momentum about the origin Σ (x × m v + I ω) (kg m²/s).
     pub fn angular_momentum(&self) -> DVec3 {
         let p = &self.particles;
-        (0..p.len()).map(|i| p.mass[i] * p.position[i].cross(p.velocity[i]) + p.omega[i] / p.inv_inertia[i]).sum()
+        (0..self.owned_count())
+            .map(|i| p.mass[i] * p.position[i].cross(p.velocity[i]) + p.omega[i] / p.inv_inertia[i])
+            .sum()
     }
 
     /// Elastic energy stored in all contacts (normal and tangential springs, J).
@@ -1133,7 +1171,7 @@ impl Simulation {
             rebuilds: self.neighbors.rebuilds,
             dt: self.config.dt,
             gravity: self.config.gravity,
-            particles: (0..p.len())
+            particles: (0..self.owned_count())
                 .map(|i| crate::checkpoint::SavedParticle {
                     id: p.id[i],
                     x: p.position[i],
@@ -1149,7 +1187,7 @@ impl Simulation {
                 .collect(),
             skin: self.neighbors.skin,
             t_build: self.neighbors.t_build,
-            x_ref: if self.ready { self.neighbors.x_ref.clone() } else { Vec::new() },
+            x_ref: if self.ready { self.neighbors.x_ref[..self.owned_count()].to_vec() } else { Vec::new() },
             pair_hist,
             wall_hist,
             pours: self.pours.iter().map(|q| (q.inserted, q.deferred, q.next_batch, q.batches)).collect(),
@@ -1165,6 +1203,8 @@ impl Simulation {
         s: crate::checkpoint::Saved,
     ) -> std::result::Result<(), crate::checkpoint::CheckpointError> {
         use crate::checkpoint::CheckpointError::Mismatch;
+        // A whole-system state: no ghosts, stepped as a serial simulation again.
+        (self.ghosts, self.partitioned, self.neighbors.owned) = (0, false, None);
         let counts = [
             ("materials", s.n_materials, self.materials.len()),
             ("walls", s.n_walls, self.walls.len()),
@@ -1475,6 +1515,7 @@ pub(crate) fn force_block(n: usize) -> usize {
 #[allow(clippy::too_many_arguments)]
 fn pair_forces(
     p: &mut Particles,
+    owned: usize,
     nl: &mut NeighborList,
     table: &PairTable,
     g: DVec3,
@@ -1513,7 +1554,8 @@ fn pair_forces(
         let block =
             |(lo, hi, mut hist, f, t, buf): (usize, usize, HistMut, &mut [DVec3], &mut [DVec3], &mut CrossBuf)| {
                 for i in lo..hi {
-                    f[i - lo] = if pr.fixed[i] { DVec3::ZERO } else { pr.mass[i] * g };
+                    // A ghost collects only its contacts' forces, for its owner.
+                    f[i - lo] = if pr.fixed[i] || i >= owned { DVec3::ZERO } else { pr.mass[i] * g };
                     t[i - lo] = DVec3::ZERO;
                 }
                 buf.items.clear();

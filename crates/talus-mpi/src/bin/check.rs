@@ -1,0 +1,311 @@
+//! `talus-mpi-check`: the MPI correctness checks, run under `mpirun -np N` by the crate's
+//! tests (`tests/mpi.rs`). Each check runs a case distributed and serially (on rank 0) and
+//! compares; it prints one `RESULT key=value ...` line on rank 0 and exits non-zero when a
+//! bound is broken.
+//!
+//! ```text
+//! talus-mpi-check compare chute|hertz|pour|gas STRICT_STEPS[,...] [LOOSE_STEPS[,...] MEAN_Z_BOUND]
+//! talus-mpi-check momentum STEPS
+//! talus-mpi-check restart-write FILE STEPS     (then, on another number of ranks)
+//! talus-mpi-check restart-read FILE STEPS MORE
+//! ```
+
+use std::collections::HashMap;
+
+use mpi::traits::*;
+use talus::benchmarks::{chute, ChuteModel};
+use talus::contact::RollingModel;
+use talus::glam::DVec3;
+use talus::wall::WallMotion;
+use talus::{Body, ContactLaw, Material, Pour, Region, SimConfig, Simulation, SizeDistribution, Wall};
+use talus_mpi::{all_gather_f64, Distributed};
+
+
+fn chute_data() -> talus::lammps::DataFile {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut candidates: Vec<std::path::PathBuf> =
+        std::env::var_os("TALUS_CHUTE_DATA").map(std::path::PathBuf::from).into_iter().collect();
+    let root = root.canonicalize().unwrap_or(root);
+    let mut dir = Some(root.as_path());
+    while let Some(d) = dir {
+        candidates.push(d.join("shared/bench/chute/data.chute"));
+        candidates.push(d.join("../shared/bench/chute/data.chute"));
+        dir = d.parent();
+    }
+    let path = candidates.iter().find(|p| p.is_file()).expect("shared/bench/chute/data.chute (or TALUS_CHUTE_DATA)");
+    talus::lammps::parse(&std::fs::read_to_string(path).expect("readable")).expect("the chute data parses")
+}
+
+/// Grains with EPSD rolling resistance poured onto a vibrating floor in a box (the restart
+/// test's system): tangential and rolling history, a pour and a moving wall at once.
+fn pour_box() -> Simulation {
+    let law = ContactLaw::hertz_mindlin().with_rolling(RollingModel::Epsd { damping_ratio: 0.3 });
+    let mut cfg = SimConfig::new(1e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law);
+    cfg.domain = Some(Region { min: DVec3::splat(-0.001), max: DVec3::new(0.03, 0.03, 0.06) });
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("grain", 5e6, 0.3, 2500.0, 0.4, 0.5).with_rolling_friction(0.2)).unwrap();
+    let shake = WallMotion { amplitude: 2e-4, frequency: 30.0, direction: DVec3::Z, ..Default::default() };
+    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().with_motion(shake).unwrap()).unwrap();
+    for (p, n) in [
+        (DVec3::ZERO, DVec3::X),
+        (DVec3::ZERO, DVec3::Y),
+        (DVec3::splat(0.03), -DVec3::X),
+        (DVec3::splat(0.03), -DVec3::Y),
+    ] {
+        sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
+    }
+    let region = Region { min: DVec3::new(0.002, 0.002, 0.02), max: DVec3::new(0.028, 0.028, 0.05) };
+    let sizes = SizeDistribution::Uniform { min: 1.4e-3, max: 1.6e-3 };
+    sim.add_pour(Pour::new(region, sizes, m, 4000.0, 0.0, 0.15, DVec3::new(0.0, 0.0, -0.3), None, 9, "pour").unwrap())
+        .unwrap();
+    sim
+}
+
+fn build(case: &str) -> Simulation {
+    match case {
+        "chute" => chute(&chute_data(), ChuteModel::Hooke).unwrap(),
+        "hertz" => chute(&chute_data(), ChuteModel::HertzMindlin).unwrap(),
+        "pour" => pour_box(),
+        // A periodic gas without gravity: momentum is conserved by the pair forces alone.
+        "gas" => talus::benchmarks::gas(3000, 7).unwrap(),
+        other => panic!("unknown case {other}"),
+    }
+}
+
+/// The contacts of the whole system, keyed (particle id, other id or u64::MAX − wall), with
+/// their overlaps; `dups` counts keys seen twice. On every rank. Collective.
+fn global_contacts(d: &Distributed) -> (HashMap<(u64, u64), f64>, usize) {
+    let mut local = Vec::new();
+    for c in d.share().contacts() {
+        let (a, b) = match c.b {
+            Body::Particle(b) => (c.a.min(b), c.a.max(b)),
+            Body::Wall(w) => (c.a, u64::MAX - w as u64),
+        };
+        // Wall w as −(w + 1): ids and wall indices are exact in an f64.
+        let b = if b >= u64::MAX - 1_000_000 { -((u64::MAX - b) as f64 + 1.0) } else { b as f64 };
+        local.extend_from_slice(&[a as f64, b, c.overlap]);
+    }
+    let all = all_gather_f64(d.world(), &local);
+    let mut map = HashMap::new();
+    let mut dups = 0;
+    for c in all.chunks_exact(3) {
+        let b = if c[1] < 0.0 { u64::MAX - (-c[1] - 1.0) as u64 } else { c[1] as u64 };
+        if map.insert((c[0] as u64, b), c[2]).is_some() {
+            dups += 1;
+        }
+    }
+    (map, dups)
+}
+
+fn serial_contacts(s: &Simulation) -> HashMap<(u64, u64), f64> {
+    s.contacts()
+        .into_iter()
+        .map(|c| {
+            let key = match c.b {
+                Body::Particle(b) => (c.a.min(b), c.a.max(b)),
+                Body::Wall(w) => (c.a, u64::MAX - w as u64),
+            };
+            (key, c.overlap)
+        })
+        .collect()
+}
+
+/// Differences between the gathered distributed state and the serial simulation.
+struct Diff {
+    same_ids: bool,
+    dx: f64,
+    dv: f64,
+    dw: f64,
+    ekin_rel: f64,
+    erot_rel: f64,
+    dhist: f64,
+    hist_missing: usize,
+    contacts: usize,
+    contacts_only_serial: usize,
+    contacts_only_dist: usize,
+    marginal: usize,
+}
+
+fn compare_states(d: &talus::checkpoint::Saved, s: &Simulation, dc: &HashMap<(u64, u64), f64>) -> Diff {
+    let ss = s.state();
+    let by_id: HashMap<u64, usize> = ss.particles.iter().enumerate().map(|(i, p)| (p.id, i)).collect();
+    let same_ids = d.particles.len() == ss.particles.len() && d.particles.iter().all(|p| by_id.contains_key(&p.id));
+    let per = s.config().periodic;
+    let boxlen = s.config().domain.map(|r| r.max - r.min).unwrap_or(DVec3::ZERO);
+    let (mut dx, mut dv, mut dw) = (0.0f64, 0.0f64, 0.0f64);
+    for p in &d.particles {
+        let Some(&i) = by_id.get(&p.id) else { continue };
+        let q = &ss.particles[i];
+        let mut delta = p.x - q.x;
+        for k in 0..3 {
+            if per[k] {
+                delta[k] -= boxlen[k] * (delta[k] / boxlen[k]).round();
+            }
+        }
+        dx = dx.max(delta.abs().max_element());
+        dv = dv.max((p.v - q.v).abs().max_element());
+        dw = dw.max((p.w - q.w).abs().max_element());
+    }
+    let ke = |ps: &[talus::checkpoint::SavedParticle]| {
+        let (mut t, mut r) = (0.0, 0.0);
+        for p in ps {
+            let m = s.materials()[p.material as usize].density * 4.0 / 3.0 * std::f64::consts::PI * p.r.powi(3);
+            t += 0.5 * m * p.v.length_squared();
+            r += 0.5 * 0.4 * m * p.r * p.r * p.w.length_squared();
+        }
+        (t, r)
+    };
+    let ((t1, r1), (t0, r0)) = (ke(&d.particles), ke(&ss.particles));
+    let dh: HashMap<(u64, u64), talus::contact::History> = d.pair_hist.iter().copied().collect();
+    let (mut dhist, mut hist_missing) = (0.0f64, 0usize);
+    for (k, h) in &ss.pair_hist {
+        match dh.get(k) {
+            Some(g) => dhist = dhist.max((g.tangential - h.tangential).abs().max_element()),
+            None if h.tangential.length() > 0.0 => hist_missing += 1,
+            None => {}
+        }
+    }
+    let sc = serial_contacts(s);
+    // A contact whose overlap is within round-off of zero may be on one side only.
+    let r_min = ss.particles.iter().map(|p| p.r).fold(f64::INFINITY, f64::min);
+    let marginal_at = 1e-9 * r_min;
+    let (mut only_s, mut only_d, mut marginal) = (0, 0, 0);
+    for (k, o) in &sc {
+        if !dc.contains_key(k) {
+            if o.abs() < marginal_at {
+                marginal += 1;
+            } else {
+                only_s += 1;
+            }
+        }
+    }
+    for (k, o) in dc {
+        if !sc.contains_key(k) {
+            if o.abs() < marginal_at {
+                marginal += 1;
+            } else {
+                only_d += 1;
+            }
+        }
+    }
+    Diff {
+        same_ids,
+        dx,
+        dv,
+        dw,
+        ekin_rel: (t1 - t0).abs() / t0.abs().max(1e-300),
+        erot_rel: (r1 - r0).abs() / r0.abs().max(1e-300),
+        dhist,
+        hist_missing,
+        contacts: sc.len(),
+        contacts_only_serial: only_s,
+        contacts_only_dist: only_d,
+        marginal,
+    }
+}
+
+/// Runs `case` distributed and serially, comparing at each step count of `strict` (the
+/// round-off contract: same particles, the same contacts and histories, positions within
+/// 1e-9 radii, kinetic energy within 1e-9) and then of `loose` (after chaotic flow has
+/// amplified round-off: the same particles and ids, no contact or history held twice, mean
+/// height within `loose_z` of the serial run's, relative to the system's height).
+fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64], loose: &[u64], loose_z: f64) -> bool {
+    let rank = world.rank();
+    let mut serial = (rank == 0).then(|| {
+        let mut s = build(case);
+        s.setup().unwrap();
+        s
+    });
+    let mut d = Distributed::new(world, build(case), None).expect("distributed start");
+    let mut ok = true;
+    let mut done = 0;
+    let plan: Vec<(u64, bool)> = strict.iter().map(|&k| (k, true)).chain(loose.iter().map(|&k| (k, false))).collect();
+    for (k, is_strict) in plan {
+        d.run(k - done).expect("distributed run");
+        if let Some(s) = serial.as_mut() {
+            s.run(k - done).expect("serial run");
+            // A step that poured leaves the list to the next step's setup: do it now (the
+            // next step would do the same at the same time), so that contacts are listed.
+            s.setup().expect("serial setup");
+        }
+        done = k;
+        let (dc, dups) = global_contacts(&d);
+        let counts = d.counts();
+        let gathered = d.gather_state();
+        let (Some(s), Some(g)) = (serial.as_ref(), gathered) else { continue };
+        let diff = compare_states(&g, s, &dc);
+        let size = counts.len();
+        let mut keys: Vec<(u64, u64)> = g.pair_hist.iter().map(|(k, _)| *k).collect();
+        keys.sort_unstable();
+        let hist_dups = keys.windows(2).filter(|w| w[0] == w[1]).count();
+        let scale = s.state().particles.iter().map(|p| p.r).fold(0.0, f64::max);
+        let mean_z = |ps: &[talus::checkpoint::SavedParticle]| ps.iter().map(|p| p.x.z).sum::<f64>() / ps.len() as f64;
+        let ss = s.state();
+        let (zd, zs) = (mean_z(&g.particles), mean_z(&ss.particles));
+        let height = ss.particles.iter().map(|p| p.x.z).fold(f64::NEG_INFINITY, f64::max)
+            - ss.particles.iter().map(|p| p.x.z).fold(f64::INFINITY, f64::min);
+        let dz = (zd - zs).abs() / height.max(1e-300);
+        println!(
+            "RESULT case={case} ranks={size} step={k} {} particles={} same_ids={} dx={:.3e} dv={:.3e} dw={:.3e} \
+             ekin_rel={:.3e} erot_rel={:.3e} dhist={:.3e} hist_missing={} contacts={} only_serial={} only_dist={} \
+             marginal={} duplicates={dups} history_duplicates={hist_dups} mean_z_rel={dz:.3e} per_rank={counts:?}",
+            if is_strict { "strict" } else { "loose" },
+            g.particles.len(),
+            diff.same_ids,
+            diff.dx,
+            diff.dv,
+            diff.dw,
+            diff.ekin_rel,
+            diff.erot_rel,
+            diff.dhist,
+            diff.hist_missing,
+            diff.contacts,
+            diff.contacts_only_serial,
+            diff.contacts_only_dist,
+            diff.marginal,
+        );
+        let bound_x = 1e-9 * scale;
+        let common = diff.same_ids && dups == 0 && hist_dups == 0;
+        let good = if is_strict {
+            common
+                && diff.contacts_only_serial == 0
+                && diff.contacts_only_dist == 0
+                && diff.hist_missing == 0
+                && diff.dx <= bound_x
+                && diff.ekin_rel < 1e-9
+        } else {
+            common && dz < loose_z
+        };
+        if !good {
+            println!("FAILED case={case} step={k} (bound on positions {bound_x:.3e}, on mean height {loose_z})");
+        }
+        ok &= good;
+    }
+    ok
+}
+
+fn main() {
+    let universe = mpi::initialize().expect("MPI initialises");
+    let world = universe.world();
+    let rank = world.rank();
+    let args: Vec<String> = std::env::args().collect();
+    let steps = |s: &str| -> Vec<u64> { s.split(',').map(|x| x.parse().expect("a step count")).collect() };
+    let ok = match args.get(1).map(String::as_str) {
+        Some("compare") => {
+            let loose = args.get(4).map(|a| steps(a)).unwrap_or_default();
+            let z = args.get(5).map_or(0.0, |a| a.parse().expect("a bound"));
+            compare(world, &args[2], &steps(&args[3]), &loose, z)
+        }
+        other => {
+            eprintln!("unknown check {other:?}");
+            false
+        }
+    };
+    let mut all = 0i32;
+    universe.world().all_reduce_into(&(!ok as i32), &mut all, mpi::collective::SystemOperation::max());
+    drop(universe);
+    if rank == 0 {
+        println!("{}", if all == 0 { "PASSED" } else { "FAILED" });
+    }
+    std::process::exit(all);
+}
