@@ -41,7 +41,9 @@ impl Decomposition {
         }
         let dims = best.0;
         let cuts = std::array::from_fn(|k| {
-            (0..=dims[k]).map(|c| if c == dims[k] { hi[k] } else { lo[k] + ext[k] * c as f64 / dims[k] as f64 }).collect()
+            (0..=dims[k])
+                .map(|c| if c == dims[k] { hi[k] } else { lo[k] + ext[k] * c as f64 / dims[k] as f64 })
+                .collect()
         });
         Decomposition { dims, cuts, periodic }
     }

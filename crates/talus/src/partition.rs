@@ -22,6 +22,7 @@
 
 use glam::{DQuat, DVec3};
 
+use super::Simulation;
 use crate::checkpoint::SavedParticle;
 use crate::contact::History;
 use crate::error::{Result, TalusError};
@@ -29,7 +30,6 @@ use crate::insert::NewParticle;
 use crate::integrate;
 use crate::neighbor::WallSlots;
 use crate::particles::Particles;
-use super::Simulation;
 
 /// Owned particles taken out of a share, with the histories that go with them.
 #[derive(Debug, Clone, Default)]

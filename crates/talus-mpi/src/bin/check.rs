@@ -20,7 +20,6 @@ use talus::wall::WallMotion;
 use talus::{Body, ContactLaw, Material, Pour, Region, SimConfig, Simulation, SizeDistribution, Wall};
 use talus_mpi::{all_gather_f64, Distributed};
 
-
 fn chute_data() -> talus::lammps::DataFile {
     let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let mut candidates: Vec<std::path::PathBuf> =
@@ -284,6 +283,92 @@ fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64],
     ok
 }
 
+/// The gas without gravity in a periodic box: the particle count stays and the momentum
+/// changes by round-off only (every pair force is applied equal and opposite, on one rank).
+fn momentum(world: mpi::topology::SimpleCommunicator, steps: u64) -> bool {
+    let mut d = Distributed::new(world, build("gas"), None).expect("distributed start");
+    let t0 = d.totals();
+    // Σ m |v|: the scale of the momentum's round-off.
+    let s = d.share();
+    let n = s.owned_count();
+    let local: f64 = (0..n).map(|i| s.particles().masses()[i] * s.particles().velocities()[i].length()).sum();
+    let scale: f64 = all_gather_f64(d.world(), &[local]).iter().sum();
+    d.run(steps).expect("distributed run");
+    let t1 = d.totals();
+    let drift = (t1.momentum - t0.momentum).length() / scale;
+    let rebuilds = d.stats.rebuilds;
+    let migrated: f64 = all_gather_f64(d.world(), &[d.stats.migrated as f64]).iter().sum();
+    // With several ranks the gas must have crossed sub-domain faces (periodic ones included).
+    let ok = t1.particles == t0.particles && drift < 1e-13 && (d.size() == 1 || migrated > 0.0);
+    if d.rank() == 0 {
+        println!(
+            "RESULT case=gas ranks={} steps={steps} particles={} -> {} momentum_drift_rel={drift:.3e} contacts={} \
+             rebuilds={rebuilds} migrated={migrated}",
+            d.size(),
+            t0.particles,
+            t1.particles,
+            t1.pair_contacts
+        );
+    }
+    ok
+}
+
+const HASH: u64 = 0x5eed;
+
+/// Runs the pour case `steps` steps distributed and writes its checkpoint (rank 0).
+fn restart_write(world: mpi::topology::SimpleCommunicator, file: &str, steps: u64) -> bool {
+    let mut d = Distributed::new(world, build("pour"), None).expect("distributed start");
+    d.run(steps).expect("distributed run");
+    if let Some(bytes) = d.checkpoint(HASH) {
+        std::fs::write(file, bytes).expect("checkpoint written");
+        println!("RESULT wrote {file} at step {steps} from {} ranks", d.size());
+    }
+    true
+}
+
+/// Restores that checkpoint on this number of ranks, runs `more` steps and compares with a
+/// serial run of `steps + more` (the strict contract).
+fn restart_read(world: mpi::topology::SimpleCommunicator, file: &str, steps: u64, more: u64) -> bool {
+    let rank = world.rank();
+    let bytes = std::fs::read(file).expect("the checkpoint");
+    let mut sim = build("pour");
+    sim.restore(&bytes, HASH).expect("restores");
+    assert_eq!(sim.step_count(), steps);
+    let mut d = Distributed::new(world, sim, None).expect("distributed start");
+    d.run(more).expect("distributed run");
+    let (dc, dups) = global_contacts(&d);
+    let g = d.gather_state();
+    if rank != 0 {
+        return true;
+    }
+    let g = g.expect("rank 0 gathers");
+    let mut s = build("pour");
+    s.run(steps + more).expect("serial run");
+    s.setup().expect("serial setup");
+    let diff = compare_states(&g, &s, &dc);
+    let scale = g.particles.iter().map(|p| p.r).fold(0.0, f64::max);
+    println!(
+        "RESULT restart ranks={} step={} particles={} same_ids={} dx={:.3e} ekin_rel={:.3e} hist_missing={} \
+         only_serial={} only_dist={} duplicates={dups}",
+        d.size(),
+        steps + more,
+        g.particles.len(),
+        diff.same_ids,
+        diff.dx,
+        diff.ekin_rel,
+        diff.hist_missing,
+        diff.contacts_only_serial,
+        diff.contacts_only_dist
+    );
+    diff.same_ids
+        && dups == 0
+        && diff.hist_missing == 0
+        && diff.contacts_only_serial == 0
+        && diff.contacts_only_dist == 0
+        && diff.dx <= 1e-9 * scale
+        && diff.ekin_rel < 1e-9
+}
+
 fn main() {
     let universe = mpi::initialize().expect("MPI initialises");
     let world = universe.world();
@@ -295,6 +380,11 @@ fn main() {
             let loose = args.get(4).map(|a| steps(a)).unwrap_or_default();
             let z = args.get(5).map_or(0.0, |a| a.parse().expect("a bound"));
             compare(world, &args[2], &steps(&args[3]), &loose, z)
+        }
+        Some("momentum") => momentum(world, args[2].parse().expect("steps")),
+        Some("restart-write") => restart_write(world, &args[2], args[3].parse().expect("steps")),
+        Some("restart-read") => {
+            restart_read(world, &args[2], args[3].parse().expect("steps"), args[4].parse().expect("steps"))
         }
         other => {
             eprintln!("unknown check {other:?}");

@@ -1,0 +1,75 @@
+//! The MPI checks: `talus-mpi-check` (this crate's binary) run under `mpirun -np 1, 2, 4`
+//! (oversubscribed on a 2-core machine). Each run compares a distributed run with a serial
+//! one and exits non-zero when a bound of the contract (docs/distributed.md) is broken.
+//! Needs Open MPI's `mpirun` on the PATH (`.ci/run` installs it).
+
+use std::process::Command;
+use std::sync::Mutex;
+
+#[path = "../../talus/tests/support/chute_data.rs"]
+mod chute_data;
+
+/// One mpirun at a time: several at once would share two cores among a dozen processes.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn mpirun(np: usize, args: &[&str]) -> String {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let exe = env!("CARGO_BIN_EXE_talus-mpi-check");
+    let out = Command::new("mpirun")
+        .args(["--allow-run-as-root", "--oversubscribe", "-np", &np.to_string(), exe])
+        .args(args)
+        .output()
+        .expect("mpirun runs (install Open MPI: apt-get install openmpi-bin libopenmpi-dev)");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    eprintln!("mpirun -np {np} talus-mpi-check {}:\n{text}{}", args.join(" "), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success() && text.contains("PASSED"), "mpirun -np {np} {args:?} failed");
+    text
+}
+
+#[test]
+fn chute_agrees_with_the_serial_run_on_1_2_and_4_ranks() {
+    if chute_data::data().is_none() {
+        return;
+    }
+    for np in [1, 2, 4] {
+        let out = mpirun(np, &["compare", "chute", "100,1000"]);
+        assert_eq!(out.matches("RESULT").count(), 2);
+    }
+}
+
+#[test]
+fn hertz_chute_agrees_with_the_serial_run() {
+    if chute_data::data().is_none() {
+        return;
+    }
+    for np in [2, 4] {
+        mpirun(np, &["compare", "hertz", "100"]);
+    }
+}
+
+/// Pour onto a vibrating floor, then settle: bitwise-close until contacts multiply (7000
+/// steps), then the same particles and a bed of the same height (within 1 % of the height).
+#[test]
+fn pour_and_settle_agrees_with_the_serial_run() {
+    for np in [1, 2, 4] {
+        mpirun(np, &["compare", "pour", "5000,7000", "30000", "0.01"]);
+    }
+}
+
+/// A gas in a box periodic on every axis: periodic faces between ranks.
+#[test]
+fn periodic_gas_agrees_and_conserves_momentum() {
+    mpirun(4, &["compare", "gas", "1000"]);
+    for np in [1, 2, 4] {
+        mpirun(np, &["momentum", "3000"]);
+    }
+}
+
+#[test]
+fn checkpoint_from_2_ranks_restarts_on_4() {
+    let file = std::env::temp_dir().join(format!("talus-mpi-restart-{}.bin", std::process::id()));
+    let f = file.to_str().unwrap();
+    mpirun(2, &["restart-write", f, "6000"]);
+    mpirun(4, &["restart-read", f, "6000", "1000"]);
+    let _ = std::fs::remove_file(&file);
+}
