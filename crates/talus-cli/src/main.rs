@@ -1,5 +1,7 @@
 //! `talus`: run, check and validate discrete element simulations of granular materials.
 
+#[cfg(feature = "mpi")]
+mod mpi_run;
 mod output;
 mod render;
 mod report;
@@ -150,6 +152,19 @@ fn main() -> ExitCode {
     }
 }
 
+/// This process's rank when started by mpirun (0 otherwise), from the launcher's environment.
+fn mpi_rank() -> usize {
+    ["OMPI_COMM_WORLD_RANK", "PMI_RANK", "PMIX_RANK"]
+        .iter()
+        .find_map(|v| std::env::var(v).ok()?.parse().ok())
+        .unwrap_or(0)
+}
+
+/// The number of processes mpirun started (1 otherwise).
+fn mpi_size() -> usize {
+    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE"].iter().find_map(|v| std::env::var(v).ok()?.parse().ok()).unwrap_or(1)
+}
+
 fn parse_backend(s: &str) -> Result<scenario::Backend, String> {
     match s {
         "cpu" => Ok(scenario::Backend::Cpu),
@@ -218,7 +233,7 @@ fn run_one(
     }
     let analyse = built.scenario.analysis.is_some();
     let title = built.scenario.title.clone();
-    if !quiet {
+    if !quiet && mpi_rank() == 0 {
         println!(
             "Running {name}: {} particles now, {} to pour, {} steps of {:.3e} s.",
             built.sim.particles().len(),
@@ -236,7 +251,11 @@ fn run_one(
         resume,
         backend: exec.backend,
     };
-    match run::run(built, &opts) {
+    #[cfg(feature = "mpi")]
+    let result = if mpi_run::launched() { mpi_run::run(built, &opts) } else { run::run(built, &opts) };
+    #[cfg(not(feature = "mpi"))]
+    let result = run::run(built, &opts);
+    match result {
         Ok(outcome) => {
             if let Some(e) = outcome.error {
                 eprintln!("error: {e}");
@@ -251,7 +270,8 @@ fn run_one(
                 return (ExitCode::from(1), None);
             }
             let code = if outcome.interrupted { ExitCode::from(130) } else { ExitCode::SUCCESS };
-            if !analyse {
+            // Under mpirun the first process analyses what all wrote.
+            if !analyse || mpi_rank() > 0 {
                 return (code, None);
             }
             match report::render(&opts.out) {
@@ -298,6 +318,14 @@ fn cmd_run(
     let stem = path.and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
     let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
     run::install_signal_handler();
+    if mpi_size() > 1 && !cfg!(feature = "mpi") {
+        eprintln!(
+            "error: started by mpirun on {} processes, but this build of talus has no MPI support: \
+             build it with `cargo build --release -p talus-cli --features mpi` (docs/distributed.md)",
+            mpi_size()
+        );
+        return ExitCode::from(2);
+    }
     let vars = match sweep::variants(&name, &text) {
         Ok(v) => v,
         Err(e) => {
@@ -312,6 +340,10 @@ fn cmd_run(
         }
         let base = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
         return run_one(name, base, text, out, steps, resume, exec, quiet).0;
+    }
+    if mpi_size() > 1 && (variant.is_none() || jobs > 1) {
+        eprintln!("error: under mpirun a sweep runs one variant at a time: name it with --variant");
+        return ExitCode::from(2);
     }
     // A sweep: check every variant before running any.
     let chosen: Vec<sweep::Variant> = match &variant {

@@ -117,37 +117,72 @@ fn unstructured_grid(
 }
 
 /// The particles as a `.vtu`: vertex cells, with id, radius, material, velocity, angular
-/// velocity and force.
+/// velocity and force. In a distributed run, this rank's owned particles (its piece).
 pub fn particles_vtu(sim: &Simulation) -> Vec<u8> {
+    let (points, cells, data) = particle_arrays(sim);
+    unstructured_grid(points, &cells, data, Vec::new())
+}
+
+/// The parts of [`particles_vtu`]: points, cells and point data.
+fn particle_arrays(sim: &Simulation) -> (Vec<f64>, Vec<(u8, Vec<i64>)>, Vec<Array>) {
     let p = sim.particles();
-    let n = p.len();
-    let points: Vec<f64> = p.positions().iter().flat_map(|x| x.to_array()).collect();
+    let n = sim.owned_count();
+    let points: Vec<f64> = p.positions()[..n].iter().flat_map(|x| x.to_array()).collect();
     let cells: Vec<(u8, Vec<i64>)> = (0..n as i64).map(|i| (1u8, vec![i])).collect(); // VTK_VERTEX
     let data = vec![
         Array {
             name: "id",
             vtk_type: "UInt64",
             components: 1,
-            bytes: p.ids().iter().flat_map(|x| x.to_le_bytes()).collect(),
+            bytes: p.ids()[..n].iter().flat_map(|x| x.to_le_bytes()).collect(),
         },
-        f64s("radius", 1, p.radii().iter().copied()),
+        f64s("radius", 1, p.radii()[..n].iter().copied()),
         Array {
             name: "material",
             vtk_type: "Int32",
             components: 1,
-            bytes: p.materials().iter().flat_map(|m| (*m as i32).to_le_bytes()).collect(),
+            bytes: p.materials()[..n].iter().flat_map(|m| (*m as i32).to_le_bytes()).collect(),
         },
-        vec3s("velocity", p.velocities().iter()),
-        vec3s("angular_velocity", p.angular_velocities().iter()),
-        vec3s("force", p.forces().iter()),
+        vec3s("velocity", p.velocities()[..n].iter()),
+        vec3s("angular_velocity", p.angular_velocities()[..n].iter()),
+        vec3s("force", p.forces()[..n].iter()),
     ];
-    unstructured_grid(points, &cells, data, Vec::new())
+    (points, cells, data)
+}
+
+/// A parallel collection (`.pvtu`) of `pieces`, each a `.vtu` with these arrays (VTK User's
+/// Guide 11th ed., §19.3, "Parallel File Formats").
+fn pvtu(point_data: &[Array], cell_data: &[Array], pieces: &[String]) -> Vec<u8> {
+    let decl = |a: &Array| {
+        format!(
+            "      <PDataArray type=\"{}\" Name=\"{}\" NumberOfComponents=\"{}\"/>\n",
+            a.vtk_type, a.name, a.components
+        )
+    };
+    let mut xml = String::from(
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"PUnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <PUnstructuredGrid GhostLevel=\"0\">\n    <PPointData>\n",
+    );
+    point_data.iter().for_each(|a| xml.push_str(&decl(a)));
+    xml.push_str("    </PPointData>\n    <PCellData>\n");
+    cell_data.iter().for_each(|a| xml.push_str(&decl(a)));
+    xml.push_str("    </PCellData>\n    <PPoints>\n      <PDataArray type=\"Float64\" NumberOfComponents=\"3\"/>\n    </PPoints>\n");
+    for p in pieces {
+        xml.push_str(&format!("    <Piece Source=\"{p}\"/>\n"));
+    }
+    xml.push_str("  </PUnstructuredGrid>\n</VTKFile>\n");
+    xml.into_bytes()
 }
 
 /// The contact network as a `.vtu`: one line cell per contact from the particle's centre to
 /// the other particle's centre (or to the contact point on a wall), with the normal force
 /// magnitude, the tangential force vector, the overlap and the wall index (−1 for pairs).
 pub fn contacts_vtu(sim: &Simulation) -> Vec<u8> {
+    let (points, cells, data) = contact_arrays(sim);
+    unstructured_grid(points, &cells, Vec::new(), data)
+}
+
+/// The parts of [`contacts_vtu`]: points, cells and cell data.
+fn contact_arrays(sim: &Simulation) -> (Vec<f64>, Vec<(u8, Vec<i64>)>, Vec<Array>) {
     let p = sim.particles();
     let contacts = sim.contacts();
     let index_of: std::collections::HashMap<u64, usize> = p.ids().iter().enumerate().map(|(i, id)| (*id, i)).collect();
@@ -205,7 +240,7 @@ pub fn contacts_vtu(sim: &Simulation) -> Vec<u8> {
                 .collect(),
         },
     ];
-    unstructured_grid(points, &cells, Vec::new(), data)
+    (points, cells, data)
 }
 
 /// Line segments as a `.vtu` (one `VTK_LINE` cell each) with one scalar per line: used for the
@@ -241,6 +276,9 @@ pub fn read_pvd(text: &str) -> Vec<(f64, String)> {
 pub struct FrameWriter {
     dir: PathBuf,
     contacts: bool,
+    /// In a distributed run: (this rank, ranks). Each rank writes its piece
+    /// `particles_NNNNN_R.vtu`; rank 0 also the `.pvtu` that joins them and the `.pvd`.
+    piece: Option<(usize, usize)>,
     particle_frames: Vec<(f64, String)>,
     contact_frames: Vec<(f64, String)>,
 }
@@ -248,7 +286,13 @@ pub struct FrameWriter {
 impl FrameWriter {
     /// Writes into `dir/particles_NNNNN.vtu` and `dir/contacts_NNNNN.vtu`.
     pub fn new(dir: &Path, contacts: bool) -> Self {
-        FrameWriter { dir: dir.to_path_buf(), contacts, particle_frames: Vec::new(), contact_frames: Vec::new() }
+        FrameWriter {
+            dir: dir.to_path_buf(),
+            contacts,
+            piece: None,
+            particle_frames: Vec::new(),
+            contact_frames: Vec::new(),
+        }
     }
 
     /// Continues the collections in `dir`, keeping the frames up to time `t` (s).
@@ -271,8 +315,41 @@ impl FrameWriter {
         Ok(w)
     }
 
+    /// Writes pieces of a distributed run: this is `rank` of `ranks`.
+    pub fn pieces(mut self, rank: usize, ranks: usize) -> Self {
+        self.piece = Some((rank, ranks));
+        self
+    }
+
     /// Writes one frame and rewrites the collections.
     pub fn write(&mut self, sim: &Simulation) -> io::Result<()> {
+        if let Some((rank, ranks)) = self.piece {
+            let k = self.particle_frames.len();
+            let kinds: &[&str] = if self.contacts { &["particles", "contacts"] } else { &["particles"] };
+            for kind in kinds {
+                let base = format!("{kind}_{k:05}");
+                let (points, cells, pd, cd) = match *kind {
+                    "particles" => {
+                        let (a, b, c) = particle_arrays(sim);
+                        (a, b, c, Vec::new())
+                    }
+                    _ => {
+                        let (a, b, c) = contact_arrays(sim);
+                        (a, b, Vec::new(), c)
+                    }
+                };
+                let pieces: Vec<String> = (0..ranks).map(|r| format!("{base}_{r}.vtu")).collect();
+                let collection = pvtu(&pd, &cd, &pieces);
+                write_atomic(&self.dir.join(&pieces[rank]), &unstructured_grid(points, &cells, pd, cd))?;
+                let frames = if *kind == "particles" { &mut self.particle_frames } else { &mut self.contact_frames };
+                frames.push((sim.time(), format!("{base}.pvtu")));
+                if rank == 0 {
+                    write_atomic(&self.dir.join(format!("{base}.pvtu")), &collection)?;
+                    write_atomic(&self.dir.join(format!("{kind}.pvd")), &pvd(frames))?;
+                }
+            }
+            return Ok(());
+        }
         let k = self.particle_frames.len();
         let name = format!("particles_{k:05}.vtu");
         write_atomic(&self.dir.join(&name), &particles_vtu(sim))?;
@@ -345,32 +422,76 @@ impl Series {
 
     /// Appends the current state.
     pub fn row(&mut self, sim: &Simulation) -> io::Result<()> {
-        let (kt, kr) = sim.kinetic_energy();
+        self.write_row(&Row::of(sim))
+    }
+
+    /// Appends one row.
+    pub fn write_row(&mut self, r: &Row) -> io::Result<()> {
         write!(
             self.out,
             "{:.9e},{},{},{:.9e},{:.9e},{:.9e},{:.9e},{},{:.6},{:.6e},{}",
-            sim.time(),
-            sim.step_count(),
-            sim.particles().len(),
-            kt,
-            kr,
-            sim.gravitational_energy(),
-            sim.elastic_energy(),
-            sim.contact_count(),
-            sim.coordination_number(),
-            sim.max_overlap_ratio(),
-            sim.lost_particles()
+            r.time,
+            r.step,
+            r.particles,
+            r.kinetic.0,
+            r.kinetic.1,
+            r.potential,
+            r.elastic,
+            r.contacts,
+            r.coordination,
+            r.max_overlap_ratio,
+            r.lost
         )?;
         for w in 0..self.walls {
-            let (f, t) = (sim.wall_forces()[w], sim.wall_torques()[w]);
+            let (f, t) = (r.wall_forces[w], r.wall_torques[w]);
             write!(self.out, ",{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e}", f.x, f.y, f.z, t.x, t.y, t.z)?;
         }
         for o in 0..self.outlets {
-            let (n, kg) = sim.outlet_removed()[o];
+            let (n, kg) = r.outlets[o];
             write!(self.out, ",{n},{kg:.9e}")?;
         }
         writeln!(self.out)?;
         self.out.flush()
+    }
+}
+
+/// One row of the time series: the whole system's figures at one moment (a distributed run
+/// sums them over its ranks).
+pub struct Row {
+    pub time: f64,
+    pub step: u64,
+    pub particles: u64,
+    /// Translational and rotational kinetic energy (J).
+    pub kinetic: (f64, f64),
+    pub potential: f64,
+    pub elastic: f64,
+    pub contacts: u64,
+    pub coordination: f64,
+    pub max_overlap_ratio: f64,
+    pub lost: u64,
+    pub wall_forces: Vec<talus::glam::DVec3>,
+    pub wall_torques: Vec<talus::glam::DVec3>,
+    pub outlets: Vec<(u64, f64)>,
+}
+
+impl Row {
+    /// The row of a serial simulation.
+    pub fn of(sim: &Simulation) -> Row {
+        Row {
+            time: sim.time(),
+            step: sim.step_count(),
+            particles: sim.owned_count() as u64,
+            kinetic: sim.kinetic_energy(),
+            potential: sim.gravitational_energy(),
+            elastic: sim.elastic_energy(),
+            contacts: sim.contact_count() as u64,
+            coordination: sim.coordination_number(),
+            max_overlap_ratio: sim.max_overlap_ratio(),
+            lost: sim.lost_particles(),
+            wall_forces: sim.wall_forces().to_vec(),
+            wall_torques: sim.wall_torques().to_vec(),
+            outlets: sim.outlet_removed().to_vec(),
+        }
     }
 }
 

@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::output::{final_state_csv, write_atomic, FrameWriter, Series};
 use crate::scenario::{Backend, Built};
 
-static STOP: AtomicBool = AtomicBool::new(false);
+pub(crate) static STOP: AtomicBool = AtomicBool::new(false);
 
 /// Installs the Ctrl-C / SIGTERM handler: the run stops after the current step.
 pub fn install_signal_handler() {

@@ -877,6 +877,10 @@ pub struct RunDef {
     /// step, and orientations then stay as inserted).
     #[serde(default = "default_true")]
     pub orientation: bool,
+    /// Distributed runs (`mpirun`): move the sub-domain cuts to balance particle counts when
+    /// they diverge (default false; docs/distributed.md). Ignored by a run on one process.
+    #[serde(default)]
+    pub balance: bool,
 }
 
 fn default_true() -> bool {

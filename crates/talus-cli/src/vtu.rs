@@ -44,14 +44,46 @@ impl Frame {
     }
 }
 
+/// Joins the pieces a `.pvtu` lists (files beside it).
+fn read_parallel(path: &Path) -> Result<Frame> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let dir = path.parent().unwrap_or(Path::new(""));
+    let mut whole = Frame::default();
+    for (k, tag) in text.split("<Piece ").skip(1).enumerate() {
+        let source = attr(&format!(" {tag}"), "Source")
+            .with_context(|| format!("{}: piece {k} has no Source", path.display()))?
+            .to_string();
+        let piece = read(&dir.join(&source))?;
+        whole.points.extend_from_slice(&piece.points);
+        for (name, f) in piece.fields {
+            let entry =
+                whole.fields.entry(name.clone()).or_insert(Field { components: f.components, values: Vec::new() });
+            if entry.components != f.components {
+                bail!(
+                    "{}: array `{name}` has {} components in {source}, {} before",
+                    path.display(),
+                    f.components,
+                    entry.components
+                );
+            }
+            entry.values.extend_from_slice(&f.values);
+        }
+    }
+    Ok(whole)
+}
+
 fn attr<'a>(tag: &'a str, name: &str) -> Option<&'a str> {
     let key = format!(" {name}=\"");
     let at = tag.find(&key)? + key.len();
     Some(&tag[at..at + tag[at..].find('"')?])
 }
 
-/// Reads a `.vtu` written by Talus.
+/// Reads a `.vtu` written by Talus, or a `.pvtu` of a distributed run (its pieces joined in
+/// piece order).
 pub fn read(path: &Path) -> Result<Frame> {
+    if path.extension().is_some_and(|e| e == "pvtu") {
+        return read_parallel(path);
+    }
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
     let marker = b"<AppendedData encoding=\"raw\">";
     let at = bytes
