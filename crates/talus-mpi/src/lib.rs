@@ -20,7 +20,7 @@
 pub mod decomp;
 pub mod pack;
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 use std::time::{Duration, Instant};
 
 use glam::DVec3;
@@ -170,8 +170,8 @@ impl Distributed {
         let pour_r = sim.pours().iter().map(|p| p.sizes.max_radius()).fold(0.0, f64::max);
         let r_max = sim.particles().max_radius().max(pour_r);
         let rc = 2.0 * r_max + sim.skin() + sim.neighbor_range();
-        // Bounds: the domain (periodic axes need one), or else the particles and pour regions
-        // (the end sub-domains of open axes reach beyond them anyway).
+        // Bounds: the periodic box along periodic axes, elsewhere the particles and pour
+        // regions (the end sub-domains of open axes reach beyond them anyway).
         let cfg = sim.config();
         let periodic = cfg.periodic;
         let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
@@ -184,9 +184,16 @@ impl Distributed {
         if !lo.is_finite() {
             (lo, hi) = (DVec3::ZERO, DVec3::ONE);
         }
-        // A domain, when the scenario has one, bounds every axis.
+        // Within the domain, when the scenario has one (an open axis of a domain can reach far
+        // above the particles: the chute's does).
         if let Some(d) = cfg.domain {
-            (lo, hi) = (d.min, d.max);
+            for k in 0..3 {
+                (lo[k], hi[k]) = if periodic[k] || !(lo[k] < hi[k]) {
+                    (d.min[k], d.max[k])
+                } else {
+                    (lo[k].max(d.min[k]), hi[k].min(d.max[k]))
+                };
+            }
         }
         let dec = Decomposition::new(size, lo, hi, periodic);
         let mut d = Distributed {
@@ -214,11 +221,12 @@ impl Distributed {
             d.sim.clear_counters();
         }
         if d.balance.is_some() {
-            d.rebalance(&h.particles);
+            let xs: Vec<DVec3> = h.particles.iter().map(|p| p.x).collect();
+            d.rebalance(&xs);
         }
         let dec = &d.dec;
         let mine: Vec<SavedParticle> = h.particles.into_iter().filter(|p| dec.owner(p.x) == rank).collect();
-        let ids: std::collections::HashSet<u64> = mine.iter().map(|p| p.id).collect();
+        let ids: rustc_hash::FxHashSet<u64> = mine.iter().map(|p| p.id).collect();
         let pairs: Vec<_> = h.pair_hist.into_iter().filter(|(k, _)| ids.contains(&k.0)).collect();
         let walls: Vec<_> = h.wall_hist.into_iter().filter(|(k, _)| ids.contains(&k.0)).collect();
         d.finish_rebuild(mine, pairs, walls)?;
@@ -302,13 +310,13 @@ impl Distributed {
     }
 
     /// Counts of every rank's particles along each axis, summed over ranks. Collective.
-    fn histograms(&self, particles: &[SavedParticle]) -> [Vec<f64>; 3] {
+    fn histograms(&self, xs: &[DVec3]) -> [Vec<f64>; 3] {
         const BINS: usize = 1024;
         let mut local = vec![0.0f64; 3 * BINS];
-        for p in particles {
+        for x in xs {
             for k in 0..3 {
                 let (lo, hi) = (self.dec.cuts[k][0], *self.dec.cuts[k].last().expect("cuts"));
-                let b = (((p.x[k] - lo) / (hi - lo)) * BINS as f64).floor();
+                let b = (((x[k] - lo) / (hi - lo)) * BINS as f64).floor();
                 local[k * BINS + (b.max(0.0) as usize).min(BINS - 1)] += 1.0;
             }
         }
@@ -317,10 +325,10 @@ impl Distributed {
         std::array::from_fn(|k| global[k * BINS..(k + 1) * BINS].to_vec())
     }
 
-    /// Moves the cuts to the particle-count quantiles of `particles` (this rank's, before
-    /// migration). Collective.
-    fn rebalance(&mut self, particles: &[SavedParticle]) {
-        let hist = self.histograms(particles);
+    /// Moves the cuts to the particle-count quantiles of the particles at `xs` (this rank's
+    /// owned ones). Collective.
+    fn rebalance(&mut self, xs: &[DVec3]) {
+        let hist = self.histograms(xs);
         // A sub-domain narrower than the ghost cut-off still works (ghosts then come from
         // further ranks), but stays at least one particle diameter wide.
         self.dec.balance(&hist, 2.0 * self.r_max);
@@ -328,111 +336,101 @@ impl Distributed {
         self.stats.balances += 1;
     }
 
-    /// Rebuilds: takes the owned particles out, balances when due, migrates particles and
-    /// histories to their owners, and installs the new share with fresh ghosts. `extra` are
-    /// new particles (a pour) that every rank has: each keeps its own. Collective.
+    /// Rebuilds in place: balances when due, sends the particles that left this sub-domain
+    /// (with the histories they hold) to their owners, takes in those that arrive, and
+    /// rebuilds the ghost layers and the neighbour list (the histories of particles that stay
+    /// are carried by index, as in a serial rebuild). `extra` are new particles (a pour) that
+    /// every rank has: each keeps its own. Collective.
     fn rebuild(&mut self, extra: Vec<SavedParticle>) -> talus::Result<()> {
         let t0 = Instant::now();
-        let taken = self.sim.take_owned();
-        let mut h = Self::agree_ok(&self.world, self.rank, taken)?;
-        let dec = &self.dec;
         let me = self.rank;
-        h.particles.extend(extra.into_iter().filter(|p| dec.owner(p.x) == me));
         if let Some(b) = self.balance {
-            let n = h.particles.len() as u64;
+            let n = self.sim.owned_count() as u64;
             let (mut max, mut sum) = (0u64, 0u64);
             self.world.all_reduce_into(&n, &mut max, SystemOperation::max());
             self.world.all_reduce_into(&n, &mut sum, SystemOperation::sum());
             let mean = sum as f64 / self.size as f64;
             if max as f64 > b.threshold * mean && self.sim.step_count() >= self.last_balance + b.every {
-                self.rebalance(&h.particles);
+                let xs = self.sim.particles().positions()[..self.sim.owned_count()].to_vec();
+                self.rebalance(&xs);
             }
         }
-        // Migration: each particle to its owner, each history to the owner of its smaller id.
         let dec = &self.dec;
-        let dest: HashMap<u64, usize> = h.particles.iter().map(|p| (p.id, dec.owner(p.x))).collect();
+        let out = self.sim.emigrate(me, |x| dec.owner(x));
+        let h = Self::agree_ok(&self.world, me, out)?;
+        // Each emigrant to its owner, each history to the owner of its smaller id.
+        let dest: HashMap<u64, usize> = h.particles.iter().map(|p| (p.id, self.dec.owner(p.x))).collect();
         let mut out: Vec<pack::Writer> = (0..self.size).map(|_| pack::Writer::default()).collect();
-        let mut mine = Vec::with_capacity(h.particles.len());
-        let (mut pairs, mut walls) = (Vec::new(), Vec::new());
         let mut counts = vec![[0u64; 3]; self.size];
         for p in &h.particles {
-            let r = dest[&p.id];
-            if r == me {
-                mine.push(*p);
-            } else {
-                counts[r][0] += 1;
-            }
+            counts[dest[&p.id]][0] += 1;
         }
-        for (k, hist) in &h.pair_hist {
-            match dest.get(&k.0) {
-                Some(&r) if r == me => pairs.push((*k, *hist)),
-                Some(&r) => counts[r][1] += 1,
-                None => {}
-            }
+        for (k, _) in &h.pair_hist {
+            counts[dest[&k.0]][1] += 1;
         }
-        for (k, s) in &h.wall_hist {
-            match dest.get(&k.0) {
-                Some(&r) if r == me => walls.push((*k, *s)),
-                Some(&r) => counts[r][2] += 1,
-                None => {}
-            }
+        for (k, _) in &h.wall_hist {
+            counts[dest[&k.0]][2] += 1;
         }
         for (r, w) in out.iter_mut().enumerate() {
             counts[r].iter().for_each(|&c| w.u64(c));
         }
         for p in &h.particles {
-            let r = dest[&p.id];
-            if r != me {
-                out[r].particle(p);
-                self.stats.migrated += 1;
-            }
+            out[dest[&p.id]].particle(p);
         }
         for (k, hist) in &h.pair_hist {
-            if let Some(&r) = dest.get(&k.0).filter(|&&r| r != me) {
-                out[r].pair(*k, hist);
-            }
+            out[dest[&k.0]].pair(*k, hist);
         }
         for (k, s) in &h.wall_hist {
-            if let Some(&r) = dest.get(&k.0).filter(|&&r| r != me) {
-                out[r].wall(*k, s);
-            }
+            out[dest[&k.0]].wall(*k, s);
         }
+        self.stats.migrated += h.particles.len() as u64;
         drop(h);
         let got = self.exchange_bytes(out.into_iter().map(|w| w.0).collect());
+        let dec = &self.dec;
+        let mut arrived: Vec<SavedParticle> = extra.into_iter().filter(|p| dec.owner(p.x) == me).collect();
+        let (mut pairs, mut walls) = (Vec::new(), Vec::new());
         let mut rd = pack::Reader::new(&got);
         while !rd.done() {
             let (np, nh, nw) = (rd.u64(), rd.u64(), rd.u64());
-            (0..np).for_each(|_| mine.push(rd.particle()));
+            (0..np).for_each(|_| arrived.push(rd.particle()));
             (0..nh).for_each(|_| pairs.push(rd.pair()));
             (0..nw).for_each(|_| walls.push(rd.wall()));
         }
-        let r = self.finish_rebuild(mine, pairs, walls);
+        // Arrival order (rank order, then each sender's order) is deterministic; every
+        // REORDER_EVERY-th rebuild sorts the share by cell, as a serial run does.
+        let reorder = (self.stats.rebuilds + 1) % talus::sim::REORDER_EVERY == 0;
+        let settled = self.sim.settle_owned(&arrived, reorder);
+        Self::agree_ok(&self.world, me, settled)?;
+        let r = self.send_ghosts(pairs, walls);
         self.stats.rebuild_time += t0.elapsed();
         r
     }
 
-    /// Orders the owned particles (by cell of the ghost cut-off, then id: near in space,
-    /// near in memory, whatever order they arrived in), sends the ghost layers and installs
-    /// the share. Collective.
-    fn finish_rebuild(
+    /// Sends the ghost layers of the owned particles (this share's particles, after
+    /// [`Simulation::settle_owned`]) and finishes the repartition with them. Collective.
+    fn send_ghosts(
         &mut self,
-        mut mine: Vec<SavedParticle>,
         pairs: Vec<((u64, u64), History)>,
         walls: Vec<((u64, u32), WallSlots)>,
     ) -> talus::Result<()> {
-        let origin = DVec3::new(self.dec.cuts[0][0], self.dec.cuts[1][0], self.dec.cuts[2][0]);
-        let inv = 1.0 / self.rc.max(1e-300);
-        let key = |p: &SavedParticle| {
-            let c = ((p.x - origin) * inv).floor();
-            (c.z as i64, c.y as i64, c.x as i64, p.id)
-        };
-        mine.sort_unstable_by_key(key);
-        // Ghost layers: every owned particle to each rank whose widened sub-domain holds it.
+        let ghosts = self.exchange_ghosts(self.sim.particles().positions().to_vec(), |d, i| d.sim.particle_state(i));
+        let r = self.sim.finish_repartition(&ghosts, pairs, walls);
+        Self::agree(&self.world, self.rank, r.err())
+    }
+
+    /// Sends every particle at `xs[i]` (state from `state(self, i)`) to each rank whose
+    /// widened sub-domain holds it, remembers the send lists and counts for the per-step
+    /// exchanges, and returns the ghosts received (in rank order). Collective.
+    fn exchange_ghosts(
+        &mut self,
+        xs: Vec<DVec3>,
+        state: impl Fn(&Distributed, usize) -> SavedParticle,
+    ) -> Vec<SavedParticle> {
         let mut targets: Vec<Vec<u32>> = vec![Vec::new(); self.size];
         let (mut ranks, mut scratch) = (Vec::new(), Default::default());
-        for (i, p) in mine.iter().enumerate() {
+        for (i, x) in xs.iter().enumerate() {
             ranks.clear();
-            self.dec.ghost_ranks(p.x, self.rc, self.rank, &mut ranks, &mut scratch);
+            self.dec.ghost_ranks(*x, self.rc, self.rank, &mut ranks, &mut scratch);
             for &r in &ranks {
                 targets[r].push(i as u32);
             }
@@ -440,7 +438,7 @@ impl Distributed {
         let mut out: Vec<Vec<u8>> = Vec::with_capacity(self.size);
         for t in &targets {
             let mut w = pack::Writer(Vec::with_capacity(t.len() * pack::PARTICLE_BYTES));
-            t.iter().for_each(|&i| w.particle(&mine[i as usize]));
+            t.iter().for_each(|&i| w.particle(&state(self, i as usize)));
             out.push(w.0);
         }
         self.send_n = targets.iter().map(|t| t.len() as i32).collect();
@@ -458,6 +456,31 @@ impl Distributed {
         self.recv_n = recv_n;
         self.stats.ghosts = ghosts.len();
         self.stats.rebuilds += 1;
+        ghosts
+    }
+
+    /// Orders the owned particles (by cell of the ghost cut-off, then id: near in space,
+    /// near in memory, whatever order they arrived in), sends the ghost layers and installs
+    /// the share. Collective.
+    fn finish_rebuild(
+        &mut self,
+        mine: Vec<SavedParticle>,
+        pairs: Vec<((u64, u64), History)>,
+        walls: Vec<((u64, u32), WallSlots)>,
+    ) -> talus::Result<()> {
+        let origin = DVec3::new(self.dec.cuts[0][0], self.dec.cuts[1][0], self.dec.cuts[2][0]);
+        let inv = 1.0 / self.rc.max(1e-300);
+        let key = |p: &SavedParticle| {
+            let c = ((p.x - origin) * inv).floor();
+            (c.z as i64, c.y as i64, c.x as i64, p.id)
+        };
+        let mut keyed: Vec<((i64, i64, i64, u64), u32)> =
+            mine.iter().enumerate().map(|(i, p)| (key(p), i as u32)).collect();
+        keyed.sort_unstable_by_key(|k| k.0);
+        let mine: Vec<SavedParticle> = keyed.iter().map(|&(_, i)| mine[i as usize]).collect();
+        drop(keyed);
+        let xs: Vec<DVec3> = mine.iter().map(|p| p.x).collect();
+        let ghosts = self.exchange_ghosts(xs, |_, i| mine[i]);
         let r = self.sim.install(&mine, &ghosts, pairs, walls);
         Self::agree(&self.world, self.rank, r.err())
     }

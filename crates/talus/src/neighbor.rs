@@ -13,7 +13,7 @@
 //! is carried over at each rebuild, by merging the old and new partner lists while indices are
 //! unchanged, or through a map keyed by the pair of stable ids when they change.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use glam::DVec3;
 
@@ -515,6 +515,21 @@ impl NeighborList {
     /// [`NeighborList::rebuild_keeping_indices`]: memory for the histories that exist (a few
     /// per particle), never a map over all of them.
     pub fn rebuild_remapped(&mut self, p: &Particles, walls: &[Wall], t: f64, new_of_old: &[u32]) {
+        self.rebuild_remapped_with(p, walls, t, new_of_old, Vec::new(), Vec::new());
+    }
+
+    /// [`NeighborList::rebuild_remapped`] with more histories in the new numbering: `extra`
+    /// pairs (i, j, history of i relative to j) and wall pairs (a distributed run's
+    /// immigrants bring theirs).
+    pub fn rebuild_remapped_with(
+        &mut self,
+        p: &Particles,
+        walls: &[Wall],
+        t: f64,
+        new_of_old: &[u32],
+        extra: Vec<(u32, u32, History)>,
+        extra_walls: Vec<WallPair>,
+    ) {
         let old_n = self.start.len().saturating_sub(1).min(new_of_old.len());
         let mut pairs: Vec<(u32, u32, History)> = Vec::new();
         for i in 0..old_n {
@@ -528,11 +543,13 @@ impl NeighborList {
                 pairs.push(if a < b { (a, b, h) } else { (b, a, h.reversed()) });
             }
         }
+        pairs.extend(extra.into_iter().map(|(a, b, h)| if a < b { (a, b, h) } else { (b, a, h.reversed()) }));
         pairs.sort_unstable_by_key(|&(a, b, _)| (a, b));
         let mut prev_walls: Vec<WallPair> = std::mem::take(&mut self.wall_pairs)
             .into_iter()
             .filter(|w| !w.slots.is_empty() && new_of_old[w.particle as usize] != u32::MAX)
             .map(|w| WallPair { particle: new_of_old[w.particle as usize], ..w })
+            .chain(extra_walls)
             .collect();
         prev_walls.sort_unstable_by_key(|w| (w.wall, w.particle));
         // The renumbered histories as a list in the layout of a build.
@@ -666,10 +683,10 @@ impl NeighborList {
         // doubling can hold twice its length; neither is kept (a settled bed of 10⁶ spheres
         // otherwise carries some hundred bytes per sphere of spare capacity).
         if !self.carry.is_empty() || self.carry.capacity() > 0 {
-            self.carry = HashMap::new();
+            self.carry = HashMap::default();
         }
         if self.wall_carry.capacity() > 0 {
-            self.wall_carry = HashMap::new();
+            self.wall_carry = HashMap::default();
         }
         self.hist.trim();
         if self.partner.capacity() > self.partner.len() + self.partner.len() / 4 + 1024 {

@@ -43,6 +43,20 @@ pub struct Handover {
     pub wall_hist: Vec<((u64, u32), WallSlots)>,
 }
 
+/// What an in-place repartition remembers between its phases.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Repart {
+    /// Old index → new index (`u32::MAX`: gone), for the owned particles of the last build;
+    /// old ghosts are mapped by id in the last phase.
+    new_of_old: Vec<u32>,
+    /// Old ghosts and emigrants: (old index, id). Either may be a ghost here after the
+    /// rebuild (an emigrant that just crossed the face usually is), and its pairs with
+    /// the particles that stay keep their histories.
+    old_ghosts: Vec<(u32, u64)>,
+    /// New indices of the immigrants, in the order given.
+    immigrants: Vec<u32>,
+}
+
 /// The kinematic arrays a driver exchanges every step: ghosts are `owned..`.
 pub struct Exchange<'a> {
     /// Number of owned particles (the first ones).
@@ -64,6 +78,210 @@ pub struct Exchange<'a> {
 }
 
 impl Simulation {
+    /// First phase of an in-place rebuild (the cheap path of a distributed rebuild, where most
+    /// particles stay): removes and counts the owned particles that left the domain or fell
+    /// into an outlet (as a serial rebuild does), wraps positions into a periodic box, and
+    /// returns the particles whose `owner` is not `me` with the histories they take along
+    /// (pairs whose smaller id is theirs, and their wall contacts). Follow with
+    /// [`Simulation::settle_owned`] and [`Simulation::finish_repartition`].
+    pub fn emigrate(&mut self, me: usize, owner: impl Fn(DVec3) -> usize) -> Result<Handover> {
+        if let Some(e) = &self.failed {
+            return Err(e.clone());
+        }
+        let n_all = self.particles.len();
+        let n = self.owned_count();
+        let mut keep = match self.escaped()? {
+            Some(k) => k,
+            None => vec![true; n_all],
+        };
+        let per = self.neighbors.periodic;
+        if per.any() {
+            for x in &mut self.particles.position[..n] {
+                *x = per.wrap(*x);
+            }
+        }
+        let p = &self.particles;
+        let mut out = Handover::default();
+        let mut leaves = vec![false; n_all];
+        for i in 0..n {
+            if keep[i] && owner(p.position[i]) != me {
+                leaves[i] = true;
+                keep[i] = false;
+                out.particles.push(self.particle_state(i));
+            }
+        }
+        keep[n..].iter_mut().for_each(|k| *k = false);
+        if !out.particles.is_empty() && self.ready {
+            let nl = &self.neighbors;
+            let rows = nl.start.len().saturating_sub(1).min(n_all);
+            for i in 0..rows {
+                for k in nl.start[i] as usize..nl.start[i + 1] as usize {
+                    let j = nl.partner[k] as usize;
+                    let lo = if p.id[i] < p.id[j] { i } else { j };
+                    if leaves[lo] && nl.hist.live[k] {
+                        let h = nl.hist.get(k);
+                        out.pair_hist.push(if lo == i {
+                            ((p.id[i], p.id[j]), h)
+                        } else {
+                            ((p.id[j], p.id[i]), h.reversed())
+                        });
+                    }
+                }
+            }
+            for wp in &nl.wall_pairs {
+                if leaves[wp.particle as usize] && !wp.slots.is_empty() {
+                    out.wall_hist.push(((p.id[wp.particle as usize], wp.wall), wp.slots));
+                }
+            }
+        }
+        // The survivors' new indices, in order; ghosts are mapped later, by id.
+        let mut new_of_old = vec![u32::MAX; n];
+        let mut next = 0u32;
+        for i in 0..n {
+            if keep[i] {
+                new_of_old[i] = next;
+                next += 1;
+            }
+        }
+        let old_ghosts = (0..n_all).filter(|&i| i >= n || leaves[i]).map(|i| (i as u32, p.id[i])).collect();
+        self.particles.retain(&keep);
+        self.ghosts = 0;
+        self.repart = Some(Repart { new_of_old, old_ghosts, immigrants: Vec::new() });
+        Ok(out)
+    }
+
+    /// Second phase: the owned particles become the survivors and then `immigrants`, sorted by
+    /// cell for locality when `reorder` (as a serial run does every few builds). The driver
+    /// then reads the owned positions (all of [`Simulation::particles`] until the last phase)
+    /// to send the ghost layers.
+    pub fn settle_owned(&mut self, immigrants: &[SavedParticle], reorder: bool) -> Result<()> {
+        let Some(mut r) = self.repart.take() else {
+            return Err(TalusError::Setup("settle_owned follows emigrate".into()));
+        };
+        let first = self.particles.len() as u32;
+        for q in immigrants {
+            self.push_state(q, true)?;
+        }
+        r.immigrants = (first..self.particles.len() as u32).collect();
+        if reorder {
+            let cell = 2.0 * self.particles.max_radius() + self.neighbors.skin + self.neighbors.range;
+            let order = crate::neighbor::spatial_order(&self.particles, cell, &self.neighbors.periodic);
+            let mut new_of_kept = vec![0u32; order.len()];
+            for (k, &o) in order.iter().enumerate() {
+                new_of_kept[o as usize] = k as u32;
+            }
+            for m in r.new_of_old.iter_mut().filter(|m| **m != u32::MAX) {
+                *m = new_of_kept[*m as usize];
+            }
+            for m in &mut r.immigrants {
+                *m = new_of_kept[*m as usize];
+            }
+            self.particles.permute(&order);
+        }
+        self.repart = Some(r);
+        Ok(())
+    }
+
+    /// Last phase: appends the `ghosts` and builds the neighbour list, carrying every history:
+    /// the survivors' by index (a merge, no map), those the immigrants brought (`pairs`,
+    /// `walls`, keyed by id) and those with old ghosts that are still here, by id.
+    pub fn finish_repartition(
+        &mut self,
+        ghosts: &[SavedParticle],
+        pairs: Vec<((u64, u64), History)>,
+        walls: Vec<((u64, u32), WallSlots)>,
+    ) -> Result<()> {
+        let Some(mut r) = self.repart.take() else {
+            return Err(TalusError::Setup("finish_repartition follows settle_owned".into()));
+        };
+        let owned = self.particles.len();
+        for q in ghosts {
+            self.push_state(q, false)?;
+        }
+        self.ghosts = ghosts.len();
+        // Ids of the particles that are new here: immigrants and ghosts.
+        let p = &self.particles;
+        let mut index: rustc_hash::FxHashMap<u64, u32> = rustc_hash::FxHashMap::default();
+        index.reserve(r.immigrants.len() + ghosts.len());
+        for &i in &r.immigrants {
+            index.insert(p.id[i as usize], i);
+        }
+        for i in owned..p.len() {
+            index.insert(p.id[i], i as u32);
+        }
+        let old_n = r.new_of_old.len() + r.old_ghosts.iter().filter(|g| g.0 as usize >= r.new_of_old.len()).count();
+        r.new_of_old.resize(old_n, u32::MAX);
+        for &(i, id) in &r.old_ghosts {
+            r.new_of_old[i as usize] = index.get(&id).copied().unwrap_or(u32::MAX);
+        }
+        // What the immigrants brought: the smaller id is an immigrant; the other may be any
+        // particle here, so those need the full map (built only when something came).
+        let (mut extra, mut extra_walls) = (Vec::new(), Vec::new());
+        if !pairs.is_empty() || !walls.is_empty() {
+            for i in 0..owned {
+                index.entry(p.id[i]).or_insert(i as u32);
+            }
+            for ((a, b), h) in pairs {
+                if let (Some(&i), Some(&j)) = (index.get(&a), index.get(&b)) {
+                    extra.push((i, j, h));
+                }
+            }
+            for ((a, w), slots) in walls {
+                if let Some(&i) = index.get(&a) {
+                    extra_walls.push(crate::neighbor::WallPair { particle: i, wall: w, cands: (0, 0), slots });
+                }
+            }
+        }
+        let t0 = std::time::Instant::now();
+        let nl = &mut self.neighbors;
+        nl.owned = Some(owned);
+        nl.parallel = self.pool.is_some();
+        let (p, w, t) = (&self.particles, &self.walls, self.time);
+        let m = &r.new_of_old;
+        match &self.pool {
+            Some(pool) => pool.install(|| nl.rebuild_remapped_with(p, w, t, m, extra, extra_walls)),
+            None => nl.rebuild_remapped_with(p, w, t, m, extra, extra_walls),
+        }
+        self.timers.neighbor += t0.elapsed();
+        self.partitioned = true;
+        self.ready = true;
+        Ok(())
+    }
+
+    /// The state of particle `i`.
+    pub fn particle_state(&self, i: usize) -> SavedParticle {
+        let p = &self.particles;
+        SavedParticle {
+            id: p.id[i],
+            x: p.position[i],
+            v: p.velocity[i],
+            w: p.omega[i],
+            q: p.orientation[i],
+            f: p.force[i],
+            t: p.torque[i],
+            r: p.radius[i],
+            material: p.material[i],
+            fixed: p.fixed[i],
+        }
+    }
+
+    /// Appends a particle from its state (with its force and torque when `with_forces`).
+    fn push_state(&mut self, q: &SavedParticle, with_forces: bool) -> Result<()> {
+        let m = q.material as usize;
+        if m >= self.materials.len() {
+            return Err(TalusError::Setup(format!("particle {} has an unknown material {m}", q.id)));
+        }
+        let parts = &mut self.particles;
+        parts.push(q.id, q.x, q.v, q.w, q.r, self.materials[m].density, q.material, q.fixed);
+        let i = parts.len() - 1;
+        parts.orientation[i] = q.q;
+        if with_forces {
+            parts.force[i] = q.f;
+            parts.torque[i] = q.t;
+        }
+        Ok(())
+    }
+
     /// Takes every owned particle out of this share, with the histories of the pairs this
     /// share computes and of its wall contacts; the ghosts are dropped. Particles that left
     /// the domain or fell into an outlet are removed and counted first, exactly as in a
@@ -87,21 +305,14 @@ impl Simulation {
             }
         }
         let per = self.neighbors.periodic;
-        let p = std::mem::take(&mut self.particles);
-        let particles = (0..p.len())
-            .map(|i| SavedParticle {
-                id: p.id[i],
-                x: if per.any() { per.wrap(p.position[i]) } else { p.position[i] },
-                v: p.velocity[i],
-                w: p.omega[i],
-                q: p.orientation[i],
-                f: p.force[i],
-                t: p.torque[i],
-                r: p.radius[i],
-                material: p.material[i],
-                fixed: p.fixed[i],
+        let particles = (0..self.particles.len())
+            .map(|i| {
+                let mut q = self.particle_state(i);
+                q.x = if per.any() { per.wrap(q.x) } else { q.x };
+                q
             })
             .collect();
+        self.particles = Particles::default();
         self.neighbors.invalidate();
         self.ready = false;
         Ok(Handover { particles, pair_hist, wall_hist })
@@ -124,21 +335,11 @@ impl Simulation {
         if self.neighbors.skin == 0.0 && self.neighbors.range == 0.0 {
             return Err(TalusError::Setup("install needs the whole system set up first (Simulation::setup)".into()));
         }
-        let mut parts = Particles::default();
+        let t0 = std::time::Instant::now();
+        self.particles = Particles::default();
         for (k, q) in owned.iter().chain(ghosts).enumerate() {
-            let m = q.material as usize;
-            if m >= self.materials.len() {
-                return Err(TalusError::Setup(format!("particle {} has an unknown material {m}", q.id)));
-            }
-            parts.push(q.id, q.x, q.v, q.w, q.r, self.materials[m].density, q.material, q.fixed);
-            let i = parts.len() - 1;
-            parts.orientation[i] = q.q;
-            if k < owned.len() {
-                parts.force[i] = q.f;
-                parts.torque[i] = q.t;
-            }
+            self.push_state(q, k < owned.len())?;
         }
-        self.particles = parts;
         self.ghosts = ghosts.len();
         self.partitioned = true;
         let nl = &mut self.neighbors;
@@ -151,6 +352,7 @@ impl Simulation {
             Some(pool) => pool.install(|| nl.build(p, w, t)),
             None => nl.build(p, w, t),
         }
+        self.timers.neighbor += t0.elapsed();
         self.ready = true;
         Ok(())
     }

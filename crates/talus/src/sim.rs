@@ -257,6 +257,8 @@ pub struct Simulation {
     /// Set by [`Simulation::install`]: the particles are one process's share of a distributed
     /// run, stepped by [`Simulation::begin_step`] and its companions only.
     pub(crate) partitioned: bool,
+    /// An in-place repartition between its phases (see [`crate::partition`]).
+    pub(crate) repart: Option<partition::Repart>,
 }
 
 impl Simulation {
@@ -321,6 +323,7 @@ impl Simulation {
             kick_pending: false,
             ghosts: 0,
             partitioned: false,
+            repart: None,
         })
     }
 
@@ -662,6 +665,8 @@ impl Simulation {
     /// is a blow-up, reported with its id.
     fn escaped(&mut self) -> Result<Option<Vec<bool>>> {
         let per = self.neighbors.periodic.axes;
+        // Ghosts of a distributed run are their owners' to judge.
+        let n = self.owned_count();
         let p = &self.particles;
         let (domain, outlets) = (&self.config.domain, &self.outlets);
         // Where a centre x goes: `None` stays, `Some(None)` leaves the domain, `Some(Some(o))`
@@ -676,9 +681,9 @@ impl Simulation {
         let any_goes = match &self.pool {
             Some(_) => {
                 use rayon::prelude::*;
-                p.position.par_iter().any(|x| fate(x).is_some())
+                p.position[..n].par_iter().any(|x| fate(x).is_some())
             }
-            None => p.position.iter().any(|x| fate(x).is_some()),
+            None => p.position[..n].iter().any(|x| fate(x).is_some()),
         };
         if !any_goes {
             return Ok(None);
@@ -686,7 +691,7 @@ impl Simulation {
         let mut keep = vec![true; p.len()];
         let mut tunnelled = None;
         let (mut lost, mut removed) = (0, Vec::new());
-        for (i, k) in keep.iter_mut().enumerate() {
+        for (i, k) in keep.iter_mut().enumerate().take(n) {
             let x = p.position[i];
             match fate(&x) {
                 None => continue,

@@ -38,6 +38,7 @@ fn main() {
     let mut d = Distributed::new(world, sim, None).expect("distributed start");
     d.run(100).expect("warm-up");
     let before = d.stats.clone();
+    let tb = d.share().timers().clone();
     d.world().barrier();
     let t0 = std::time::Instant::now();
     d.run(steps).expect("timed run");
@@ -54,7 +55,15 @@ fn main() {
     ];
     let all = all_gather_f64(d.world(), &local);
     let counts = d.counts();
+    let ta = d.share().timers().clone();
     if rank == 0 {
+        println!(
+            "STAGES rank 0: pair {:.3} s, walls {:.3} s, integrate {:.3} s, neighbour build {:.3} s",
+            (ta.pair_forces - tb.pair_forces).as_secs_f64(),
+            (ta.wall_forces - tb.wall_forces).as_secs_f64(),
+            (ta.integrate - tb.integrate).as_secs_f64(),
+            (ta.neighbor - tb.neighbor).as_secs_f64()
+        );
         let col = |k: usize| all.chunks(local.len()).map(|c| c[k]).collect::<Vec<f64>>();
         let max = |v: Vec<f64>| v.into_iter().fold(0.0, f64::max);
         println!(
