@@ -142,6 +142,10 @@ impl Decomposition {
                 continue;
             }
             let w = (hi - lo) / h.len() as f64;
+            // Widths below `min_width` cannot all fit: leave such an axis as it is.
+            if hi - lo < d as f64 * min_width {
+                continue;
+            }
             let mut cuts = vec![lo];
             let (mut acc, mut b) = (0.0, 0usize);
             for c in 1..d {

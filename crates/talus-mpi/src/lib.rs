@@ -328,6 +328,21 @@ impl Distributed {
     /// Moves the cuts to the particle-count quantiles of the particles at `xs` (this rank's
     /// owned ones). Collective.
     fn rebalance(&mut self, xs: &[DVec3]) {
+        // Along open axes the outer bounds follow the particles (the end sub-domains reach to
+        // infinity anyway): a bed that settled below where the pour began is then still cut.
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for x in xs {
+            (lo, hi) = (lo.min(*x), hi.max(*x));
+        }
+        let (mut glo, mut ghi) = ([0.0f64; 3], [0.0f64; 3]);
+        self.world.all_reduce_into(&lo.to_array()[..], &mut glo[..], SystemOperation::min());
+        self.world.all_reduce_into(&hi.to_array()[..], &mut ghi[..], SystemOperation::max());
+        for k in 0..3 {
+            let d = self.dec.dims[k];
+            if !self.dec.periodic[k] && glo[k] < ghi[k] {
+                (self.dec.cuts[k][0], self.dec.cuts[k][d]) = (glo[k], ghi[k]);
+            }
+        }
         let hist = self.histograms(xs);
         // A sub-domain narrower than the ghost cut-off still works (ghosts then come from
         // further ranks), but stays at least one particle diameter wide.

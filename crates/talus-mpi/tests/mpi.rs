@@ -56,6 +56,16 @@ fn pour_and_settle_agrees_with_the_serial_run() {
     }
 }
 
+/// The same with load balancing: cuts move (sub-domains far from the first ones, particles
+/// to ranks that are not neighbours), the contract holds, and at the end no rank holds more
+/// than 1.3 times the mean.
+#[test]
+fn balanced_pour_agrees_and_spreads_the_particles() {
+    for np in [2, 4] {
+        mpirun(np, &["compare", "pour+balance", "5000,7000", "30000", "0.01"]);
+    }
+}
+
 /// A gas in a box periodic on every axis: periodic faces between ranks.
 #[test]
 fn periodic_gas_agrees_and_conserves_momentum() {

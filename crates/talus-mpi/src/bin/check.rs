@@ -210,12 +210,18 @@ fn compare_states(d: &talus::checkpoint::Saved, s: &Simulation, dc: &HashMap<(u6
 /// height within `loose_z` of the serial run's, relative to the system's height).
 fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64], loose: &[u64], loose_z: f64) -> bool {
     let rank = world.rank();
-    let mut serial = (rank == 0).then(|| {
+    let serial = (rank == 0).then_some(());
+    // `CASE+balance`: the cuts move to balance particle counts (every 500 steps when the
+    // most loaded rank holds 10 % more than the mean), so particles migrate to ranks that
+    // are not neighbours and sub-domains narrow.
+    let balance = case.ends_with("+balance").then_some(talus_mpi::Balance { threshold: 1.1, every: 500 });
+    let case = case.trim_end_matches("+balance");
+    let mut serial = serial.map(|_| {
         let mut s = build(case);
         s.setup().unwrap();
         s
     });
-    let mut d = Distributed::new(world, build(case), None).expect("distributed start");
+    let mut d = Distributed::new(world, build(case), balance).expect("distributed start");
     let mut ok = true;
     let mut done = 0;
     let plan: Vec<(u64, bool)> = strict.iter().map(|&k| (k, true)).chain(loose.iter().map(|&k| (k, false))).collect();
@@ -230,6 +236,7 @@ fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64],
         done = k;
         let (dc, dups) = global_contacts(&d);
         let counts = d.counts();
+        let balances = d.stats.balances;
         let gathered = d.gather_state();
         let (Some(s), Some(g)) = (serial.as_ref(), gathered) else { continue };
         let diff = compare_states(&g, s, &dc);
@@ -245,9 +252,11 @@ fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64],
             - ss.particles.iter().map(|p| p.x.z).fold(f64::INFINITY, f64::min);
         let dz = (zd - zs).abs() / height.max(1e-300);
         println!(
-            "RESULT case={case} ranks={size} step={k} {} particles={} same_ids={} dx={:.3e} dv={:.3e} dw={:.3e} \
+            "RESULT case={case}{} ranks={size} step={k} {} particles={} same_ids={} dx={:.3e} dv={:.3e} dw={:.3e} \
              ekin_rel={:.3e} erot_rel={:.3e} dhist={:.3e} hist_missing={} contacts={} only_serial={} only_dist={} \
-             marginal={} duplicates={dups} history_duplicates={hist_dups} mean_z_rel={dz:.3e} per_rank={counts:?}",
+             marginal={} duplicates={dups} history_duplicates={hist_dups} mean_z_rel={dz:.3e} per_rank={counts:?} \
+             balances={balances}",
+            if balance.is_some() { "+balance" } else { "" },
             if is_strict { "strict" } else { "loose" },
             g.particles.len(),
             diff.same_ids,
@@ -273,7 +282,11 @@ fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64],
                 && diff.dx <= bound_x
                 && diff.ekin_rel < 1e-9
         } else {
-            common && dz < loose_z
+            // Balanced: the most loaded rank within 30 % of the mean (the settled bed sits
+            // below where the pour began, so unbalanced cuts leave ranks empty).
+            let mean = counts.iter().sum::<u64>() as f64 / size as f64;
+            let max = *counts.iter().max().expect("ranks") as f64;
+            common && dz < loose_z && (balance.is_none() || max <= 1.3 * mean)
         };
         if !good {
             println!("FAILED case={case} step={k} (bound on positions {bound_x:.3e}, on mean height {loose_z})");
