@@ -123,8 +123,12 @@ pub fn particles_vtu(sim: &Simulation) -> Vec<u8> {
     unstructured_grid(points, &cells, data, Vec::new())
 }
 
+/// The parts of an unstructured grid: points (x, y, z after each other), cells (VTK type,
+/// point indices) and one set of data arrays.
+type Grid = (Vec<f64>, Vec<(u8, Vec<i64>)>, Vec<Array>);
+
 /// The parts of [`particles_vtu`]: points, cells and point data.
-fn particle_arrays(sim: &Simulation) -> (Vec<f64>, Vec<(u8, Vec<i64>)>, Vec<Array>) {
+fn particle_arrays(sim: &Simulation) -> Grid {
     let p = sim.particles();
     let n = sim.owned_count();
     let points: Vec<f64> = p.positions()[..n].iter().flat_map(|x| x.to_array()).collect();
@@ -182,7 +186,7 @@ pub fn contacts_vtu(sim: &Simulation) -> Vec<u8> {
 }
 
 /// The parts of [`contacts_vtu`]: points, cells and cell data.
-fn contact_arrays(sim: &Simulation) -> (Vec<f64>, Vec<(u8, Vec<i64>)>, Vec<Array>) {
+fn contact_arrays(sim: &Simulation) -> Grid {
     let p = sim.particles();
     let contacts = sim.contacts();
     let index_of: std::collections::HashMap<u64, usize> = p.ids().iter().enumerate().map(|(i, id)| (*id, i)).collect();
@@ -316,6 +320,7 @@ impl FrameWriter {
     }
 
     /// Writes pieces of a distributed run: this is `rank` of `ranks`.
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
     pub fn pieces(mut self, rank: usize, ranks: usize) -> Self {
         self.piece = Some((rank, ranks));
         self

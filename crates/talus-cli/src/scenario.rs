@@ -880,6 +880,7 @@ pub struct RunDef {
     /// Distributed runs (`mpirun`): move the sub-domain cuts to balance particle counts when
     /// they diverge (default false; docs/distributed.md). Ignored by a run on one process.
     #[serde(default)]
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
     pub balance: bool,
 }
 

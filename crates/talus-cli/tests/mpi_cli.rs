@@ -71,7 +71,7 @@ fn mpirun_runs_the_scenario_unchanged_with_the_serial_results() {
         assert_same_series(&reference, &series(&run), &name);
         // One piece per process in every frame, joined by a .pvtu the .pvd lists.
         let pvd = std::fs::read_to_string(run.join("particles.pvd")).unwrap();
-        let last = pvd.lines().filter_map(|l| l.split("file=\"").nth(1)?.split('"').next()).last().unwrap();
+        let last = pvd.lines().filter_map(|l| l.split("file=\"").nth(1)?.split('"').next()).next_back().unwrap();
         assert!(last.ends_with(".pvtu"), "{last}");
         let pvtu = std::fs::read_to_string(run.join(last)).unwrap();
         assert_eq!(pvtu.matches("<Piece Source=").count(), np);

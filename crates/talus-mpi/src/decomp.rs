@@ -130,13 +130,12 @@ impl Decomposition {
     /// about the same number of particles along each axis (a tensor-product balance: exact in
     /// one dimension, approximate across axes). Cuts stay at least `min_width` apart.
     pub fn balance(&mut self, hist: &[Vec<f64>; 3], min_width: f64) {
-        for k in 0..3 {
+        for (k, h) in hist.iter().enumerate() {
             let d = self.dims[k];
             if d == 1 {
                 continue;
             }
             let (lo, hi) = (self.cuts[k][0], self.cuts[k][d]);
-            let h = &hist[k];
             let total: f64 = h.iter().sum();
             if total == 0.0 {
                 continue;
@@ -201,9 +200,7 @@ mod tests {
         let mut d = Decomposition::new(2, DVec3::ZERO, DVec3::new(10.0, 1.0, 1.0), [false; 3]);
         // All particles in the lower fifth.
         let mut hx = vec![0.0; 100];
-        for b in 0..20 {
-            hx[b] = 1.0;
-        }
+        hx[..20].fill(1.0);
         d.balance(&[hx, vec![0.0; 100], vec![0.0; 100]], 0.01);
         assert!((d.cuts[0][1] - 1.0).abs() < 1e-9, "{:?}", d.cuts[0]);
     }

@@ -188,7 +188,7 @@ impl Distributed {
         // above the particles: the chute's does).
         if let Some(d) = cfg.domain {
             for k in 0..3 {
-                (lo[k], hi[k]) = if periodic[k] || !(lo[k] < hi[k]) {
+                (lo[k], hi[k]) = if periodic[k] || lo[k] >= hi[k] {
                     (d.min[k], d.max[k])
                 } else {
                     (lo[k].max(d.min[k]), hi[k].min(d.max[k]))

@@ -38,7 +38,7 @@ fn main() {
     let mut d = Distributed::new(world, sim, None).expect("distributed start");
     d.run(100).expect("warm-up");
     let before = d.stats.clone();
-    let tb = d.share().timers().clone();
+    let tb = *d.share().timers();
     d.world().barrier();
     let t0 = std::time::Instant::now();
     d.run(steps).expect("timed run");
@@ -55,7 +55,7 @@ fn main() {
     ];
     let all = all_gather_f64(d.world(), &local);
     let counts = d.counts();
-    let ta = d.share().timers().clone();
+    let ta = *d.share().timers();
     if rank == 0 {
         println!(
             "STAGES rank 0: pair {:.3} s, walls {:.3} s, integrate {:.3} s, neighbour build {:.3} s",
