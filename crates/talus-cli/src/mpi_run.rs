@@ -239,13 +239,8 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
             "particle_steps": particle_steps,
             "particle_steps_per_second": particle_steps as f64 / wall.as_secs_f64().max(1e-9),
             "frames": frames.frames(),
-            "stage_seconds_rank0": {
-                "neighbour_build": timers.neighbor.as_secs_f64(),
-                "pair_forces": timers.pair_forces.as_secs_f64(),
-                "wall_forces": timers.wall_forces.as_secs_f64(),
-                "integrate": timers.integrate.as_secs_f64(),
-                "output": output_time.as_secs_f64(),
-            },
+            // Rank 0's stages (the others' are alike; the exchanges are in `mpi`).
+            "stage_seconds": crate::run::stage_seconds(timers, output_time),
             "interrupted": interrupted,
             "error": error.as_ref().map(|e| e.to_string()),
             "backend": { "kind": "cpu" },

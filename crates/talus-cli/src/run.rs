@@ -327,13 +327,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         "particle_steps_per_second": particle_steps as f64 / wall.as_secs_f64().max(1e-9),
         "neighbour_rebuilds": sim.neighbor_rebuilds(),
         "frames": frames.frames(),
-        "stage_seconds": {
-            "neighbour_build": timers.neighbor.as_secs_f64(),
-            "pair_forces": timers.pair_forces.as_secs_f64(),
-            "wall_forces": timers.wall_forces.as_secs_f64(),
-            "integrate": timers.integrate.as_secs_f64(),
-            "output": output_time.as_secs_f64(),
-        },
+        "stage_seconds": stage_seconds(timers, output_time),
         "interrupted": interrupted,
         "error": error.as_ref().map(|e| e.to_string()),
         "backend": gpu_summary(
@@ -348,6 +342,17 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         print_report(out, &sim, done, steps, wall, particle_steps, frames.frames(), interrupted, output_time);
     }
     Ok(Outcome { interrupted, error, frame_time: frames.last_time(), checkpoint: last_checkpoint })
+}
+
+/// The time in each stage, for summary.json.
+pub(crate) fn stage_seconds(timers: &talus::StageTimers, output: Duration) -> serde_json::Value {
+    serde_json::json!({
+        "neighbour_build": timers.neighbor.as_secs_f64(),
+        "pair_forces": timers.pair_forces.as_secs_f64(),
+        "wall_forces": timers.wall_forces.as_secs_f64(),
+        "integrate": timers.integrate.as_secs_f64(),
+        "output": output.as_secs_f64(),
+    })
 }
 
 #[cfg(feature = "gpu")]

@@ -13,24 +13,8 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
-
-/// Runs `script` with python3 and meshio; `None` (with a message) when they are missing
-/// outside CI. In CI (`CI` set) a missing meshio is a failure, since `.ci/run` installs it.
-fn meshio(script: &str) -> Option<String> {
-    let ok =
-        Command::new("python3").args(["-c", "import meshio"]).output().map(|o| o.status.success()).unwrap_or(false);
-    if !ok {
-        assert!(std::env::var_os("CI").is_none(), "python3 with meshio is required in CI (pip install meshio)");
-        eprintln!("SKIPPED the independent VTK check: python3 -m pip install meshio to run it");
-        return None;
-    }
-    let o = Command::new("python3").args(["-c", script]).output().expect("python3 runs");
-    assert!(o.status.success(), "meshio script failed:\n{}", text(&o));
-    Some(String::from_utf8_lossy(&o.stdout).trim().to_string())
-}
+mod support;
+use support::{meshio, text};
 
 #[test]
 fn help_and_version_speak_to_a_newcomer() {
@@ -547,38 +531,8 @@ fn gpu_backend_runs_a_scenario_file_unchanged_and_agrees_with_the_cpu() {
     assert!(!o.status.success() && t.contains("triangle-mesh walls") && !t.contains("panicked"), "{t}");
 }
 
-const POUR_OUTLET: &str = r#"
-title = "pour through an outlet"
-seed = 3
-[domain]
-min = [0.0, 0.0, -0.01]
-max = [0.02, 0.02, 0.03]
-[[material]]
-name = "m"
-youngs_modulus = 1e7
-poisson = 0.3
-density = 2500.0
-restitution = 0.5
-friction = 0.5
-[[wall]]
-kind = "plane"
-point = [0.0, 0.0, 0.0]
-normal = [1.0, 0.0, 0.0]
-material = "m"
-[[insert]]
-kind = "pour"
-material = "m"
-radius = 1e-3
-region = { min = [0.002, 0.002, 0.015], max = [0.018, 0.018, 0.025] }
-rate = 2000.0
-end = 0.03
-[[outlet]]
-region = { min = [0.0, 0.0, -0.01], max = [0.02, 0.02, 0.0] }
-[run]
-duration = 0.12
-[output]
-every = 0.04
-"#;
+/// 60 grains poured in batches fall through an outlet (also run under mpirun by mpi_cli.rs).
+const POUR_OUTLET: &str = include_str!("fixtures/pour-outlet.toml");
 
 #[test]
 fn gpu_backend_takes_pours_and_outlets_from_the_host() {

@@ -11,9 +11,8 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
+mod support;
+use support::{meshio, text};
 
 /// `talus ARGS` on `np` processes (`np` = 0: plain, without mpirun).
 fn talus(np: usize, args: &[&str]) -> Output {
@@ -37,20 +36,33 @@ fn series(dir: &Path) -> Vec<Vec<f64>> {
     t.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect()
 }
 
-/// Every row: the same step, particle count, lost count and contacts, energies within 1e-9
-/// (relative, floored at 1e-12 J): the pour of the default scenario stays within round-off
-/// over these steps.
-fn assert_same_series(a: &[Vec<f64>], b: &[Vec<f64>], what: &str) {
+/// Every row: the same step, particle count, contacts, lost count and outlet counts; energies,
+/// coordination, overlap and wall forces and torques within 1e-9 (relative to the column's
+/// largest value): these runs stay within round-off of the serial one.
+fn assert_same_series(a: &[Vec<f64>], b: &[Vec<f64>], header: &str, what: &str) {
     assert_eq!(a.len(), b.len(), "{what}: rows");
-    for (ra, rb) in a.iter().zip(b) {
-        for c in [1, 2, 7, 10] {
-            assert_eq!(ra[c], rb[c], "{what}: column {c} at step {}", ra[1]);
-        }
-        for c in [3, 4, 5, 6] {
-            let tol = 1e-9 * ra[c].abs().max(1e-3);
-            assert!((ra[c] - rb[c]).abs() <= tol, "{what}: column {c} at step {}: {} vs {}", ra[1], ra[c], rb[c]);
+    let names: Vec<&str> = header.split(',').collect();
+    for (c, name) in names.iter().enumerate() {
+        let exact = matches!(*name, "step" | "particles" | "contacts" | "lost") || name.ends_with("_count");
+        let scale = a.iter().map(|r| r[c].abs()).fold(0.0, f64::max).max(1e-300);
+        for (ra, rb) in a.iter().zip(b) {
+            if exact {
+                assert_eq!(ra[c], rb[c], "{what}: {name} at step {}", ra[1]);
+            } else {
+                assert!(
+                    (ra[c] - rb[c]).abs() <= 1e-9 * scale,
+                    "{what}: {name} at step {}: {} vs {}",
+                    ra[1],
+                    ra[c],
+                    rb[c]
+                );
+            }
         }
     }
+}
+
+fn header(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("series.csv")).unwrap().lines().next().unwrap().to_string()
 }
 
 #[test]
@@ -68,7 +80,7 @@ fn mpirun_runs_the_scenario_unchanged_with_the_serial_results() {
         let t = text(&o);
         assert!(t.contains(&format!("Distributed over {np} processes")), "{t}");
         let run = dir.path().join(&name);
-        assert_same_series(&reference, &series(&run), &name);
+        assert_same_series(&reference, &series(&run), &header(&run), &name);
         // One piece per process in every frame, joined by a .pvtu the .pvd lists.
         let pvd = std::fs::read_to_string(run.join("particles.pvd")).unwrap();
         let last = pvd.lines().filter_map(|l| l.split("file=\"").nth(1)?.split('"').next()).next_back().unwrap();
@@ -95,7 +107,7 @@ fn mpirun_runs_the_scenario_unchanged_with_the_serial_results() {
         let script = format!(
             "import meshio, re, os\nd = {:?}\nt = open(os.path.join(d, {:?})).read()\nids = []\n\
              for s in re.findall(r'Source=\"([^\"]+)\"', t):\n    m = meshio.read(os.path.join(d, s))\n    \
-             ids += [int(i) for i in m.point_data['id']]\nprint(len(ids), len(set(ids)))",
+             ids += [int(i) for i in m.point_data['id'].ravel()]\nprint(len(ids), len(set(ids)))",
             run.to_str().unwrap(),
             last
         );
@@ -103,6 +115,29 @@ fn mpirun_runs_the_scenario_unchanged_with_the_serial_results() {
             let n = reference.last().unwrap()[2] as u64;
             assert_eq!(r, format!("{n} {n}"), "{name}: pieces read by meshio");
         }
+    }
+}
+
+/// Grains poured in batches fall through an outlet: on 2 and 4 processes every grain is
+/// inserted once (by one process, with the serial run's id) and removed once, and the series,
+/// outlet counts included, is the serial one.
+#[test]
+fn pour_through_an_outlet_is_counted_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pour.toml");
+    std::fs::write(&path, include_str!("fixtures/pour-outlet.toml")).unwrap();
+    let sc = path.to_str().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    talus(0, &["run", sc, "-q", "--out", &p("serial")]);
+    let reference = series(&dir.path().join("serial"));
+    let h = header(&dir.path().join("serial"));
+    let outlet = h.split(',').position(|c| c == "outlet0_count").unwrap();
+    let last = reference.last().unwrap();
+    assert_eq!((last[2], last[outlet]), (0.0, 60.0), "every grain poured and drained");
+    for np in [2, 4] {
+        let name = format!("np{np}");
+        talus(np, &["run", sc, "-q", "--out", &p(&name)]);
+        assert_same_series(&reference, &series(&dir.path().join(&name)), &h, &name);
     }
 }
 
@@ -125,20 +160,7 @@ fn checkpoint_of_a_distributed_run_resumes_serially_and_on_other_counts() {
         let (whole, resumed) = (series(&dir.path().join("whole")), series(&from));
         // The stop at step 4000 added a row the uninterrupted run does not have.
         let resumed: Vec<Vec<f64>> = resumed.into_iter().filter(|r| whole.iter().any(|w| w[1] == r[1])).collect();
-        assert_same_series(&whole, &resumed, &format!("resumed on {np} processes"));
+        let h = header(&from);
+        assert_same_series(&whole, &resumed, &h, &format!("resumed on {np} processes"));
     }
-}
-
-/// Runs `script` with python3 and meshio; `None` (with a message) when missing outside CI.
-fn meshio(script: &str) -> Option<String> {
-    let ok =
-        Command::new("python3").args(["-c", "import meshio"]).output().map(|o| o.status.success()).unwrap_or(false);
-    if !ok {
-        assert!(std::env::var_os("CI").is_none(), "python3 with meshio is required in CI (pip install meshio)");
-        eprintln!("SKIPPED the independent VTK check: python3 -m pip install meshio to run it");
-        return None;
-    }
-    let o = Command::new("python3").args(["-c", script]).output().expect("python3 runs");
-    assert!(o.status.success(), "meshio script failed:\n{}", text(&o));
-    Some(String::from_utf8_lossy(&o.stdout).trim().to_string())
 }

@@ -18,7 +18,6 @@
 //! `docs/distributed.md`).
 
 pub mod decomp;
-pub mod pack;
 
 use rustc_hash::FxHashMap as HashMap;
 use std::time::{Duration, Instant};
@@ -28,7 +27,7 @@ use mpi::collective::SystemOperation;
 use mpi::datatype::{Partition, PartitionMut};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
-use talus::checkpoint::{Saved, SavedParticle};
+use talus::checkpoint::{Reader, Saved, SavedParticle, Writer, PARTICLE_BYTES};
 use talus::contact::History;
 use talus::neighbor::WallSlots;
 use talus::{NewParticle, Simulation, TalusError};
@@ -145,6 +144,9 @@ pub struct Distributed {
     pub stats: CommStats,
 }
 
+/// What another rank of this same program packed: reading it fails only on a bug.
+const OWN: &str = "a buffer packed by another rank of this program";
+
 /// Exclusive prefix sums of counts (MPI displacements).
 fn displs(counts: &[i32]) -> Vec<i32> {
     let mut d = Vec::with_capacity(counts.len());
@@ -230,6 +232,11 @@ impl Distributed {
         let pairs: Vec<_> = h.pair_hist.into_iter().filter(|(k, _)| ids.contains(&k.0)).collect();
         let walls: Vec<_> = h.wall_hist.into_iter().filter(|(k, _)| ids.contains(&k.0)).collect();
         d.finish_rebuild(mine, pairs, walls)?;
+        // The forces of the whole system's setup again, now share by share: the same values
+        // (summed in another order), and each share's contact counts and wall forces its own.
+        let r = d.sim.reevaluate_forces();
+        d.reverse();
+        Self::agree(&d.world, rank, r.err())?;
         Ok(d)
     }
 
@@ -375,7 +382,7 @@ impl Distributed {
         let h = Self::agree_ok(&self.world, me, out)?;
         // Each emigrant to its owner, each history to the owner of its smaller id.
         let dest: HashMap<u64, usize> = h.particles.iter().map(|p| (p.id, self.dec.owner(p.x))).collect();
-        let mut out: Vec<pack::Writer> = (0..self.size).map(|_| pack::Writer::default()).collect();
+        let mut out: Vec<Writer> = (0..self.size).map(|_| Writer::default()).collect();
         let mut counts = vec![[0u64; 3]; self.size];
         for p in &h.particles {
             counts[dest[&p.id]][0] += 1;
@@ -404,12 +411,12 @@ impl Distributed {
         let dec = &self.dec;
         let mut arrived: Vec<SavedParticle> = extra.into_iter().filter(|p| dec.owner(p.x) == me).collect();
         let (mut pairs, mut walls) = (Vec::new(), Vec::new());
-        let mut rd = pack::Reader::new(&got);
+        let mut rd = Reader::new(&got);
         while !rd.done() {
-            let (np, nh, nw) = (rd.u64(), rd.u64(), rd.u64());
-            (0..np).for_each(|_| arrived.push(rd.particle()));
-            (0..nh).for_each(|_| pairs.push(rd.pair()));
-            (0..nw).for_each(|_| walls.push(rd.wall()));
+            let [np, nh, nw] = [0; 3].map(|_| rd.u64().expect(OWN));
+            (0..np).for_each(|_| arrived.push(rd.particle().expect(OWN)));
+            (0..nh).for_each(|_| pairs.push(rd.pair().expect(OWN)));
+            (0..nw).for_each(|_| walls.push(rd.wall().expect(OWN)));
         }
         // Arrival order (rank order, then each sender's order) is deterministic; every
         // REORDER_EVERY-th rebuild sorts the share by cell, as a serial run does.
@@ -452,7 +459,7 @@ impl Distributed {
         }
         let mut out: Vec<Vec<u8>> = Vec::with_capacity(self.size);
         for t in &targets {
-            let mut w = pack::Writer(Vec::with_capacity(t.len() * pack::PARTICLE_BYTES));
+            let mut w = Writer(Vec::with_capacity(t.len() * PARTICLE_BYTES));
             t.iter().for_each(|&i| w.particle(&state(self, i as usize)));
             out.push(w.0);
         }
@@ -460,10 +467,10 @@ impl Distributed {
         self.stats.ghost_peers = targets.iter().filter(|t| !t.is_empty()).count();
         self.send_idx = targets.concat();
         let got = self.exchange_bytes(out);
-        let mut rd = pack::Reader::new(&got);
-        let mut ghosts = Vec::with_capacity(got.len() / pack::PARTICLE_BYTES);
+        let mut rd = Reader::new(&got);
+        let mut ghosts = Vec::with_capacity(got.len() / PARTICLE_BYTES);
         while !rd.done() {
-            ghosts.push(rd.particle());
+            ghosts.push(rd.particle().expect(OWN));
         }
         // How many ghosts came from each rank (ranks sent in rank order).
         let mut recv_n = vec![0i32; self.size];
@@ -500,6 +507,26 @@ impl Distributed {
         Self::agree(&self.world, self.rank, r.err())
     }
 
+    /// Sends `buf_out` (`w` values per particle) along the ghost lists into `buf_in`: owners
+    /// to ghosts (`forward`: `send_n` out, `recv_n` in) or back (`recv_n` out, `send_n` in).
+    /// Collective.
+    fn swap_f64(&mut self, w: usize, forward: bool) {
+        let (out_n, in_n) = if forward { (&self.send_n, &self.recv_n) } else { (&self.recv_n, &self.send_n) };
+        let sn: Vec<i32> = out_n.iter().map(|c| c * w as i32).collect();
+        let rn: Vec<i32> = in_n.iter().map(|c| c * w as i32).collect();
+        let (sd, rd) = (displs(&sn), displs(&rn));
+        // A spare element each (see `exchange_bytes`).
+        self.buf_out.push(0.0);
+        self.buf_in.resize(rn.iter().sum::<i32>() as usize + 1, 0.0);
+        {
+            let send = Partition::new(&self.buf_out[..], &sn[..], &sd[..]);
+            let mut recv = PartitionMut::new(&mut self.buf_in[..], &rn[..], &rd[..]);
+            self.world.all_to_all_varcount_into(&send, &mut recv);
+        }
+        self.buf_out.pop();
+        self.buf_in.pop();
+    }
+
     /// Forward communication: the ghosts' positions and velocities from their owners.
     /// Collective.
     fn forward(&mut self) {
@@ -514,19 +541,7 @@ impl Distributed {
             }
         }
         let owned = ex.owned;
-        let n_ghost = ex.position.len() - owned;
-        // A spare element each (see `exchange_bytes`).
-        self.buf_out.push(0.0);
-        self.buf_in.resize(n_ghost * W + 1, 0.0);
-        let sn: Vec<i32> = self.send_n.iter().map(|c| c * W as i32).collect();
-        let rn: Vec<i32> = self.recv_n.iter().map(|c| c * W as i32).collect();
-        let (sd, rd) = (displs(&sn), displs(&rn));
-        {
-            let send = Partition::new(&self.buf_out[..], &sn[..], &sd[..]);
-            let mut recv = PartitionMut::new(&mut self.buf_in[..], &rn[..], &rd[..]);
-            self.world.all_to_all_varcount_into(&send, &mut recv);
-        }
-        self.buf_out.pop();
+        self.swap_f64(W, true);
         let ex = self.sim.exchange();
         for (g, c) in self.buf_in.chunks_exact(W).enumerate() {
             let i = owned + g;
@@ -550,17 +565,7 @@ impl Distributed {
             self.buf_out.extend_from_slice(&ex.force[g].to_array());
             self.buf_out.extend_from_slice(&ex.torque[g].to_array());
         }
-        self.buf_out.push(0.0);
-        self.buf_in.resize(self.send_idx.len() * W + 1, 0.0);
-        let sn: Vec<i32> = self.recv_n.iter().map(|c| c * W as i32).collect();
-        let rn: Vec<i32> = self.send_n.iter().map(|c| c * W as i32).collect();
-        let (sd, rd) = (displs(&sn), displs(&rn));
-        {
-            let send = Partition::new(&self.buf_out[..], &sn[..], &sd[..]);
-            let mut recv = PartitionMut::new(&mut self.buf_in[..], &rn[..], &rd[..]);
-            self.world.all_to_all_varcount_into(&send, &mut recv);
-        }
-        self.buf_out.pop();
+        self.swap_f64(W, false);
         let ex = self.sim.exchange();
         for (k, c) in self.buf_in.chunks_exact(W).enumerate() {
             let i = self.send_idx[k] as usize;

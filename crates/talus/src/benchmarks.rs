@@ -258,6 +258,35 @@ pub fn gas(n: usize, seed: u64) -> Result<Simulation> {
     Ok(sim)
 }
 
+/// Grains with EPSD rolling resistance (Ai et al., Powder Technol. 206, 269–282, 2011) poured
+/// onto a vibrating floor in a 30 mm box: tangential and rolling history, a pour in progress
+/// and a moving wall at once. 600 grains poured over 0.15 s at Δt = 10⁻⁵ s. The restart and
+/// the distributed-run tests use it.
+pub fn shaken_pour() -> Result<Simulation> {
+    use crate::contact::RollingModel;
+    use crate::insert::{Pour, SizeDistribution};
+    use crate::wall::{Wall, WallMotion};
+    let law = ContactLaw::hertz_mindlin().with_rolling(RollingModel::Epsd { damping_ratio: 0.3 });
+    let mut cfg = SimConfig::new(1e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law);
+    cfg.domain = Some(Region { min: DVec3::splat(-0.001), max: DVec3::new(0.03, 0.03, 0.06) });
+    let mut sim = Simulation::new(cfg)?;
+    let m = sim.add_material(Material::new("grain", 5e6, 0.3, 2500.0, 0.4, 0.5).with_rolling_friction(0.2))?;
+    let shake = WallMotion { amplitude: 2e-4, frequency: 30.0, direction: DVec3::Z, ..Default::default() };
+    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m)?.with_motion(shake)?)?;
+    for (p, n) in [
+        (DVec3::ZERO, DVec3::X),
+        (DVec3::ZERO, DVec3::Y),
+        (DVec3::splat(0.03), -DVec3::X),
+        (DVec3::splat(0.03), -DVec3::Y),
+    ] {
+        sim.add_wall(Wall::plane(p, n, m)?)?;
+    }
+    let region = Region { min: DVec3::new(0.002, 0.002, 0.02), max: DVec3::new(0.028, 0.028, 0.05) };
+    let sizes = SizeDistribution::Uniform { min: 1.4e-3, max: 1.6e-3 };
+    sim.add_pour(Pour::new(region, sizes, m, 4000.0, 0.0, 0.15, DVec3::new(0.0, 0.0, -0.3), None, 9, "pour")?)?;
+    Ok(sim)
+}
+
 /// Hands the memory the allocator keeps from freed blocks back to the system (glibc's
 /// `malloc_trim`; nothing elsewhere), so that the resident size measured next is what the
 /// process holds, not what it once held: settling a bed frees far more than the settled bed

@@ -71,38 +71,123 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
     h
 }
 
+/// Appends the items of the checkpoint format, little endian: what [`encode`] writes, and
+/// what a distributed run sends when particles change owner.
 #[derive(Default)]
-struct Writer(Vec<u8>);
+pub struct Writer(pub Vec<u8>);
+
+/// Bytes of one particle in the format.
+pub const PARTICLE_BYTES: usize = 8 + 8 * 20 + 4 + 1;
 
 impl Writer {
-    fn u8(&mut self, v: u8) {
+    /// A byte.
+    pub fn u8(&mut self, v: u8) {
         self.0.push(v);
     }
-    fn u32(&mut self, v: u32) {
+    /// A u32.
+    pub fn u32(&mut self, v: u32) {
         self.0.extend_from_slice(&v.to_le_bytes());
     }
-    fn u64(&mut self, v: u64) {
+    /// A u64.
+    pub fn u64(&mut self, v: u64) {
         self.0.extend_from_slice(&v.to_le_bytes());
     }
-    fn f64(&mut self, v: f64) {
+    /// An f64.
+    pub fn f64(&mut self, v: f64) {
         self.0.extend_from_slice(&v.to_le_bytes());
     }
-    fn vec3(&mut self, v: DVec3) {
+    /// Three f64.
+    pub fn vec3(&mut self, v: DVec3) {
         for x in v.to_array() {
             self.f64(x);
         }
     }
-    fn hist(&mut self, h: &History) {
+    /// A contact history (57 bytes).
+    pub fn hist(&mut self, h: &History) {
         self.vec3(h.tangential);
         self.vec3(h.rolling);
         self.f64(h.twist);
         self.u8(h.bonded as u8);
     }
+    /// A particle's state ([`PARTICLE_BYTES`]).
+    pub fn particle(&mut self, p: &SavedParticle) {
+        self.u64(p.id);
+        self.vec3(p.x);
+        self.vec3(p.v);
+        self.vec3(p.w);
+        for c in p.q.to_array() {
+            self.f64(c);
+        }
+        self.vec3(p.f);
+        self.vec3(p.t);
+        self.f64(p.r);
+        self.u32(p.material);
+        self.u8(p.fixed as u8);
+    }
+    /// A pair history with its key (ids, smaller first).
+    pub fn pair(&mut self, key: (u64, u64), h: &History) {
+        self.u64(key.0);
+        self.u64(key.1);
+        self.hist(h);
+    }
+    /// A wall history with its key (particle id, wall): its stored contacts only.
+    pub fn wall(&mut self, key: (u64, u32), slots: &WallSlots) {
+        self.u64(key.0);
+        self.u32(key.1);
+        self.u8(slots.n);
+        for k in 0..slots.n as usize {
+            self.vec3(slots.normal[k]);
+            self.hist(&slots.hist[k]);
+        }
+    }
 }
 
-struct Reader<'a> {
+/// Reads what [`Writer`] wrote; a short or malformed buffer is an error, never a panic.
+pub struct Reader<'a> {
     b: &'a [u8],
     at: usize,
+}
+
+impl<'a> Reader<'a> {
+    /// Reads `b` from its start.
+    pub fn new(b: &'a [u8]) -> Self {
+        Reader { b, at: 0 }
+    }
+    /// True when everything was read.
+    pub fn done(&self) -> bool {
+        self.at >= self.b.len()
+    }
+    /// A particle's state.
+    pub fn particle(&mut self) -> Result<SavedParticle, CheckpointError> {
+        let id = self.u64()?;
+        let (x, v, w) = (self.vec3()?, self.vec3()?, self.vec3()?);
+        let q = DQuat::from_array([self.f64()?, self.f64()?, self.f64()?, self.f64()?]);
+        let (f, t) = (self.vec3()?, self.vec3()?);
+        let r = self.f64()?;
+        let material = self.u32()?;
+        let fixed = self.u8()? != 0;
+        Ok(SavedParticle { id, x, v, w, q, f, t, r, material, fixed })
+    }
+    /// A keyed pair history.
+    pub fn pair(&mut self) -> Result<((u64, u64), History), CheckpointError> {
+        let key = (self.u64()?, self.u64()?);
+        Ok((key, self.hist()?))
+    }
+    /// A keyed wall history.
+    pub fn wall(&mut self) -> Result<((u64, u32), WallSlots), CheckpointError> {
+        let key = (self.u64()?, self.u32()?);
+        let k = self.u8()? as usize;
+        if k > MAX_WALL_CONTACTS {
+            return Err(CheckpointError::Corrupted);
+        }
+        let mut slots = WallSlots::default();
+        for _ in 0..k {
+            let nrm = self.vec3()?;
+            let h = self.hist()?;
+            slots.push(nrm, h);
+        }
+        Ok((key, slots))
+    }
 }
 
 impl Reader<'_> {
@@ -114,22 +199,28 @@ impl Reader<'_> {
         self.at += n;
         Ok(s)
     }
-    fn u8(&mut self) -> Result<u8, CheckpointError> {
+    /// The next item.
+    pub fn u8(&mut self) -> Result<u8, CheckpointError> {
         Ok(self.take(1)?[0])
     }
-    fn u32(&mut self) -> Result<u32, CheckpointError> {
+    /// The next item.
+    pub fn u32(&mut self) -> Result<u32, CheckpointError> {
         Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
     }
-    fn u64(&mut self) -> Result<u64, CheckpointError> {
+    /// The next item.
+    pub fn u64(&mut self) -> Result<u64, CheckpointError> {
         Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
     }
-    fn f64(&mut self) -> Result<f64, CheckpointError> {
+    /// The next item.
+    pub fn f64(&mut self) -> Result<f64, CheckpointError> {
         Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
     }
-    fn vec3(&mut self) -> Result<DVec3, CheckpointError> {
+    /// The next item.
+    pub fn vec3(&mut self) -> Result<DVec3, CheckpointError> {
         Ok(DVec3::new(self.f64()?, self.f64()?, self.f64()?))
     }
-    fn hist(&mut self) -> Result<History, CheckpointError> {
+    /// The next item.
+    pub fn hist(&mut self) -> Result<History, CheckpointError> {
         Ok(History { tangential: self.vec3()?, rolling: self.vec3()?, twist: self.f64()?, bonded: self.u8()? != 0 })
     }
     /// A count of items of at least `size` bytes each, checked against what is left.
@@ -228,18 +319,7 @@ pub fn encode(s: &Saved, scenario_hash: u64) -> Vec<u8> {
     w.u64(s.n_walls as u64);
     w.u64(s.particles.len() as u64);
     for p in &s.particles {
-        w.u64(p.id);
-        w.vec3(p.x);
-        w.vec3(p.v);
-        w.vec3(p.w);
-        for c in p.q.to_array() {
-            w.f64(c);
-        }
-        w.vec3(p.f);
-        w.vec3(p.t);
-        w.f64(p.r);
-        w.u32(p.material);
-        w.u8(p.fixed as u8);
+        w.particle(p);
     }
     w.f64(s.skin);
     w.f64(s.t_build);
@@ -248,20 +328,12 @@ pub fn encode(s: &Saved, scenario_hash: u64) -> Vec<u8> {
         w.vec3(*x);
     }
     w.u64(s.pair_hist.len() as u64);
-    for ((a, b), h) in &s.pair_hist {
-        w.u64(*a);
-        w.u64(*b);
-        w.hist(h);
+    for (key, h) in &s.pair_hist {
+        w.pair(*key, h);
     }
     w.u64(s.wall_hist.len() as u64);
-    for ((id, wall), slots) in &s.wall_hist {
-        w.u64(*id);
-        w.u32(*wall);
-        w.u8(slots.n);
-        for k in 0..slots.n as usize {
-            w.vec3(slots.normal[k]);
-            w.hist(&slots.hist[k]);
-        }
+    for (key, slots) in &s.wall_hist {
+        w.wall(*key, slots);
     }
     w.u64(s.pours.len() as u64);
     for (inserted, deferred, next, batches) in &s.pours {
@@ -321,44 +393,16 @@ pub fn decode(bytes: &[u8], scenario_hash: u64) -> Result<Saved, CheckpointError
     let gravity = r.vec3()?;
     let n_materials = r.u64()? as usize;
     let n_walls = r.u64()? as usize;
-    let n = r.count(8 + 8 * 20 + 4 + 1)?;
-    let mut particles = Vec::with_capacity(n);
-    for _ in 0..n {
-        let id = r.u64()?;
-        let (x, v, w) = (r.vec3()?, r.vec3()?, r.vec3()?);
-        let q = DQuat::from_array([r.f64()?, r.f64()?, r.f64()?, r.f64()?]);
-        let (f, t) = (r.vec3()?, r.vec3()?);
-        let radius = r.f64()?;
-        let material = r.u32()?;
-        let fixed = r.u8()? != 0;
-        particles.push(SavedParticle { id, x, v, w, q, f, t, r: radius, material, fixed });
-    }
+    let n = r.count(PARTICLE_BYTES)?;
+    let particles = (0..n).map(|_| r.particle()).collect::<Result<Vec<_>, _>>()?;
     let skin = r.f64()?;
     let t_build = r.f64()?;
     let nx = r.count(24)?;
     let x_ref = (0..nx).map(|_| r.vec3()).collect::<Result<_, _>>()?;
     let np = r.count(16 + 57)?;
-    let mut pair_hist = Vec::with_capacity(np);
-    for _ in 0..np {
-        let key = (r.u64()?, r.u64()?);
-        pair_hist.push((key, r.hist()?));
-    }
+    let pair_hist = (0..np).map(|_| r.pair()).collect::<Result<Vec<_>, _>>()?;
     let nw = r.count(13)?;
-    let mut wall_hist = Vec::with_capacity(nw);
-    for _ in 0..nw {
-        let key = (r.u64()?, r.u32()?);
-        let k = r.u8()? as usize;
-        if k > MAX_WALL_CONTACTS {
-            return Err(CheckpointError::Corrupted);
-        }
-        let mut slots = WallSlots::default();
-        for _ in 0..k {
-            let nrm = r.vec3()?;
-            let h = r.hist()?;
-            slots.push(nrm, h);
-        }
-        wall_hist.push((key, slots));
-    }
+    let wall_hist = (0..nw).map(|_| r.wall()).collect::<Result<Vec<_>, _>>()?;
     let npour = r.count(32)?;
     let mut pours = Vec::with_capacity(npour);
     for _ in 0..npour {
@@ -422,6 +466,37 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn items_round_trip_exactly() {
+        let p = SavedParticle {
+            id: 7,
+            x: DVec3::new(0.1, -2.0, 3e-9),
+            v: DVec3::new(1.0, 2.0, 3.0),
+            w: DVec3::new(-1.0, 0.5, f64::MIN_POSITIVE),
+            q: DQuat::from_xyzw(0.1, 0.2, 0.3, 0.9),
+            f: DVec3::new(4.0, 5.0, 6.0),
+            t: DVec3::new(7.0, 8.0, 9.0),
+            r: 0.5,
+            material: 3,
+            fixed: true,
+        };
+        let h = History { tangential: DVec3::new(1e-6, 0.0, -1e-7), rolling: DVec3::X, twist: 0.25, bonded: true };
+        let mut s = WallSlots::default();
+        s.push(DVec3::Z, h);
+        let mut w = Writer::default();
+        w.particle(&p);
+        w.pair((1, 2), &h);
+        w.wall((7, 1), &s);
+        assert_eq!(w.0.len(), PARTICLE_BYTES + 16 + 57 + 13 + 24 + 57);
+        let mut r = Reader::new(&w.0);
+        assert_eq!(r.particle().unwrap(), p);
+        assert_eq!(r.pair().unwrap(), ((1, 2), h));
+        assert_eq!(r.wall().unwrap(), ((7, 1), s));
+        assert!(r.done());
+        // Cut anywhere, it is an error.
+        assert!(Reader::new(&w.0[..PARTICLE_BYTES - 1]).particle().is_err());
+    }
 
     #[test]
     fn fnv_reference_values() {

@@ -27,7 +27,6 @@ use crate::checkpoint::SavedParticle;
 use crate::contact::History;
 use crate::error::{Result, TalusError};
 use crate::insert::NewParticle;
-use crate::integrate;
 use crate::neighbor::WallSlots;
 use crate::particles::Particles;
 
@@ -384,28 +383,7 @@ impl Simulation {
         if !(self.partitioned && self.ready) {
             return Err(TalusError::Setup("begin_step needs an installed share (Simulation::install)".into()));
         }
-        let dt = self.config.dt;
-        let t0 = std::time::Instant::now();
-        let half = 0.5 * self.neighbors.skin;
-        let n = self.owned_count();
-        let (bad, moved) = integrate::open_step(
-            &mut self.particles,
-            n,
-            0.5 * dt,
-            dt,
-            false,
-            &self.neighbors.x_ref,
-            half * half,
-            self.config.orientation,
-            self.pool.as_deref(),
-        );
-        self.timers.integrate += t0.elapsed();
-        if let Some(i) = bad {
-            return self.fail(i, "position or velocity is not finite".into());
-        }
-        self.time += dt;
-        self.step += 1;
-        Ok(moved || self.neighbors.needs_rebuild(&self.particles, &self.walls, self.time))
+        self.open_pass(false)
     }
 
     /// Evaluates the forces of the step opened by [`Simulation::begin_step`], advancing the

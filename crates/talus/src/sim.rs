@@ -870,11 +870,30 @@ impl Simulation {
             self.close_step()?;
         }
         self.setup()?;
+        let closing = std::mem::take(&mut self.kick_pending);
+        if self.open_pass(closing)? {
+            self.rebuild_neighbors()?;
+        }
+        self.compute_forces(true)?;
+        if defer && !self.pours_due() {
+            self.kick_pending = true;
+        } else {
+            self.close_step()?;
+        }
+        if !self.pours.is_empty() {
+            self.run_pours()?;
+        }
+        Ok(())
+    }
+
+    /// The opening pass of a step over the owned particles (the deferred closing kick when
+    /// `closing`, the half kick, the drift); the clock advances. True when the neighbour list
+    /// must be rebuilt (a particle moved half the skin, or a wall moved).
+    pub(crate) fn open_pass(&mut self, closing: bool) -> Result<bool> {
         let dt = self.config.dt;
         let t0 = Instant::now();
-        let closing = std::mem::take(&mut self.kick_pending);
         let half = 0.5 * self.neighbors.skin;
-        let n = self.particles.len();
+        let n = self.owned_count();
         let (bad, moved) = integrate::open_step(
             &mut self.particles,
             n,
@@ -892,19 +911,7 @@ impl Simulation {
         }
         self.time += dt;
         self.step += 1;
-        if moved || self.neighbors.needs_rebuild(&self.particles, &self.walls, self.time) {
-            self.rebuild_neighbors()?;
-        }
-        self.compute_forces(true)?;
-        if defer && !self.pours_due() {
-            self.kick_pending = true;
-        } else {
-            self.close_step()?;
-        }
-        if !self.pours.is_empty() {
-            self.run_pours()?;
-        }
-        Ok(())
+        Ok(moved || self.neighbors.needs_rebuild(&self.particles, &self.walls, self.time))
     }
 
     /// The closing half kick of the current step.

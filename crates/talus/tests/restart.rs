@@ -2,36 +2,15 @@
 //! are refused with a message that says which.
 
 use proptest::prelude::*;
-use talus::contact::RollingModel;
 use talus::glam::DVec3;
-use talus::wall::WallMotion;
-use talus::{CheckpointError, ContactLaw, Material, Pour, Region, SimConfig, Simulation, SizeDistribution, Wall};
+use talus::{CheckpointError, Simulation, Wall};
 
 const HASH: u64 = 0x1234_5678;
 
 /// Grains with EPSD rolling poured onto a vibrating floor in a box: tangential and rolling
 /// history, a pour in progress and a moving wall, all at once.
 fn build() -> Simulation {
-    let law = ContactLaw::hertz_mindlin().with_rolling(RollingModel::Epsd { damping_ratio: 0.3 });
-    let mut cfg = SimConfig::new(1e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law);
-    cfg.domain = Some(Region { min: DVec3::splat(-0.001), max: DVec3::new(0.03, 0.03, 0.06) });
-    let mut sim = Simulation::new(cfg).unwrap();
-    let m = sim.add_material(Material::new("grain", 5e6, 0.3, 2500.0, 0.4, 0.5).with_rolling_friction(0.2)).unwrap();
-    let shake = WallMotion { amplitude: 2e-4, frequency: 30.0, direction: DVec3::Z, ..Default::default() };
-    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().with_motion(shake).unwrap()).unwrap();
-    for (p, n) in [
-        (DVec3::ZERO, DVec3::X),
-        (DVec3::ZERO, DVec3::Y),
-        (DVec3::splat(0.03), -DVec3::X),
-        (DVec3::splat(0.03), -DVec3::Y),
-    ] {
-        sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
-    }
-    let region = Region { min: DVec3::new(0.002, 0.002, 0.02), max: DVec3::new(0.028, 0.028, 0.05) };
-    let sizes = SizeDistribution::Uniform { min: 1.4e-3, max: 1.6e-3 };
-    sim.add_pour(Pour::new(region, sizes, m, 4000.0, 0.0, 0.15, DVec3::new(0.0, 0.0, -0.3), None, 9, "pour").unwrap())
-        .unwrap();
-    sim
+    talus::benchmarks::shaken_pour().unwrap()
 }
 
 fn assert_same(a: &Simulation, b: &Simulation) {

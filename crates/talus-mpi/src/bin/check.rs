@@ -14,10 +14,8 @@ use std::collections::HashMap;
 
 use mpi::traits::*;
 use talus::benchmarks::{chute, ChuteModel};
-use talus::contact::RollingModel;
 use talus::glam::DVec3;
-use talus::wall::WallMotion;
-use talus::{Body, ContactLaw, Material, Pour, Region, SimConfig, Simulation, SizeDistribution, Wall};
+use talus::{Body, Simulation};
 use talus_mpi::{all_gather_f64, Distributed};
 
 fn chute_data() -> talus::lammps::DataFile {
@@ -35,36 +33,12 @@ fn chute_data() -> talus::lammps::DataFile {
     talus::lammps::parse(&std::fs::read_to_string(path).expect("readable")).expect("the chute data parses")
 }
 
-/// Grains with EPSD rolling resistance poured onto a vibrating floor in a box (the restart
-/// test's system): tangential and rolling history, a pour and a moving wall at once.
-fn pour_box() -> Simulation {
-    let law = ContactLaw::hertz_mindlin().with_rolling(RollingModel::Epsd { damping_ratio: 0.3 });
-    let mut cfg = SimConfig::new(1e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law);
-    cfg.domain = Some(Region { min: DVec3::splat(-0.001), max: DVec3::new(0.03, 0.03, 0.06) });
-    let mut sim = Simulation::new(cfg).unwrap();
-    let m = sim.add_material(Material::new("grain", 5e6, 0.3, 2500.0, 0.4, 0.5).with_rolling_friction(0.2)).unwrap();
-    let shake = WallMotion { amplitude: 2e-4, frequency: 30.0, direction: DVec3::Z, ..Default::default() };
-    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().with_motion(shake).unwrap()).unwrap();
-    for (p, n) in [
-        (DVec3::ZERO, DVec3::X),
-        (DVec3::ZERO, DVec3::Y),
-        (DVec3::splat(0.03), -DVec3::X),
-        (DVec3::splat(0.03), -DVec3::Y),
-    ] {
-        sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
-    }
-    let region = Region { min: DVec3::new(0.002, 0.002, 0.02), max: DVec3::new(0.028, 0.028, 0.05) };
-    let sizes = SizeDistribution::Uniform { min: 1.4e-3, max: 1.6e-3 };
-    sim.add_pour(Pour::new(region, sizes, m, 4000.0, 0.0, 0.15, DVec3::new(0.0, 0.0, -0.3), None, 9, "pour").unwrap())
-        .unwrap();
-    sim
-}
-
 fn build(case: &str) -> Simulation {
     match case {
         "chute" => chute(&chute_data(), ChuteModel::Hooke).unwrap(),
         "hertz" => chute(&chute_data(), ChuteModel::HertzMindlin).unwrap(),
-        "pour" => pour_box(),
+        // Pour onto a vibrating floor with rolling resistance (the restart test's system).
+        "pour" => talus::benchmarks::shaken_pour().unwrap(),
         // A periodic gas without gravity: momentum is conserved by the pair forces alone.
         "gas" => talus::benchmarks::gas(3000, 7).unwrap(),
         other => panic!("unknown case {other}"),
