@@ -75,6 +75,19 @@ fn periodic_gas_agrees_and_conserves_momentum() {
     }
 }
 
+/// For a given number of ranks, bitwise the same trajectory every time and with 1 or 2
+/// threads per rank (hybrid runs): the pour (walls, insertion) and the chute (32,000 spheres,
+/// enough for the threaded force blocks and neighbour build to engage).
+#[test]
+fn distributed_runs_are_bitwise_reproducible_whatever_the_threads() {
+    for np in [2, 4] {
+        mpirun(np, &["determinism", "pour", "8000"]);
+        if chute_data::data().is_some() {
+            mpirun(np, &["determinism", "chute", "300"]);
+        }
+    }
+}
+
 #[test]
 fn checkpoint_from_2_ranks_restarts_on_4() {
     let file = std::env::temp_dir().join(format!("talus-mpi-restart-{}.bin", std::process::id()));

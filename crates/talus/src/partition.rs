@@ -5,13 +5,16 @@
 //! other processes that lie within interaction range of its sub-domain. Between neighbour
 //! rebuilds the driver refreshes the ghosts' positions and velocities every step and hands the
 //! forces the ghosts collected back to their owners (LAMMPS's forward and reverse
-//! communication; Plimpton, J. Comput. Phys. 117, 1–19, 1995, §3). At a rebuild it takes the
-//! owned particles out with [`Simulation::take_owned`] (their states and the contact
-//! histories that go with them), sends each to its new owner, and puts the new share back
-//! with [`Simulation::install`].
+//! communication; Plimpton, J. Comput. Phys. 117, 1–19, 1995, §3). At a rebuild it works in
+//! place: [`Simulation::emigrate`] hands out the particles that left the sub-domain with the
+//! histories they hold, [`Simulation::settle_owned`] takes in the arrivals, and
+//! [`Simulation::finish_repartition`] appends the new ghosts and rebuilds the neighbour list,
+//! carrying the histories of the particles that stayed by index. At the start, every process
+//! holds the whole system and keeps its share: [`Simulation::take_owned`] and
+//! [`Simulation::install`].
 //!
 //! Every pair is computed by exactly one process: the one that owns the pair's particle of
-//! smaller id (see [`crate::neighbor::NeighborList::owned`]); that process also keeps its
+//! smaller id (the neighbour list's `owned` rule); that process also keeps its
 //! contact history, so a history moves with the smaller-id particle. Wall contacts are
 //! computed by the owner of the particle. Walls, materials, pours and outlets are the same
 //! on every process.

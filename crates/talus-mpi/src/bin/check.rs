@@ -6,6 +6,7 @@
 //! ```text
 //! talus-mpi-check compare chute|hertz|pour|gas STRICT_STEPS[,...] [LOOSE_STEPS[,...] MEAN_Z_BOUND]
 //! talus-mpi-check momentum STEPS
+//! talus-mpi-check determinism CASE STEPS
 //! talus-mpi-check restart-write FILE STEPS     (then, on another number of ranks)
 //! talus-mpi-check restart-read FILE STEPS MORE
 //! ```
@@ -300,6 +301,31 @@ fn momentum(world: mpi::topology::SimpleCommunicator, steps: u64) -> bool {
     ok
 }
 
+/// The same distributed run twice with 1 thread per rank and once with 2: every particle's
+/// state (position, velocity, spin, orientation, force, torque) bitwise the same, and the
+/// pair histories too.
+fn determinism(world: mpi::topology::SimpleCommunicator, case: &str, steps: u64) -> bool {
+    let mut runs = Vec::new();
+    for threads in [1, 1, 2] {
+        let mut sim = build(case);
+        sim.set_threads(threads).expect("threads");
+        let mut d = Distributed::new(world.duplicate(), sim, None).expect("distributed start");
+        d.run(steps).expect("distributed run");
+        runs.push(d.gather_state());
+    }
+    let Some(first) = runs[0].clone() else { return true };
+    let same = runs.iter().all(|r| {
+        let r = r.as_ref().expect("rank 0 gathers");
+        r.particles == first.particles && r.pair_hist == first.pair_hist && r.wall_hist == first.wall_hist
+    });
+    println!(
+        "RESULT determinism case={case} ranks={} steps={steps} particles={} bitwise_same={same}",
+        world.size(),
+        first.particles.len()
+    );
+    same
+}
+
 const HASH: u64 = 0x5eed;
 
 /// Runs the pour case `steps` steps distributed and writes its checkpoint (rank 0).
@@ -368,6 +394,7 @@ fn main() {
             let z = args.get(5).map_or(0.0, |a| a.parse().expect("a bound"));
             compare(world, &args[2], &steps(&args[3]), &loose, z)
         }
+        Some("determinism") => determinism(world, &args[2], args[3].parse().expect("steps")),
         Some("momentum") => momentum(world, args[2].parse().expect("steps")),
         Some("restart-write") => restart_write(world, &args[2], args[3].parse().expect("steps")),
         Some("restart-read") => {
