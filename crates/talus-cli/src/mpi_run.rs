@@ -14,7 +14,7 @@ use talus_mpi::mpi::traits::*;
 use talus_mpi::{Balance, Distributed, Totals};
 
 use crate::output::{final_state_csv, write_atomic, FrameWriter, Row, Series};
-use crate::run::{Outcome, RunOptions, STOP};
+use crate::run::{to_next, Outcome, RunOptions, STOP};
 use crate::scenario::{Backend, Built};
 
 /// True when this process was started by `mpirun`/`mpiexec` (Open MPI, MPICH or PMIx).
@@ -141,12 +141,23 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     let mut stop = false;
     let mut last_report = Instant::now();
     while d.share().step_count() < last && !stop {
+        // Steps run in stretches up to the next output or signal check, so that the closing
+        // half kick of each step but the last is fused into the next step's drift.
+        let before = d.share().step_count();
+        let mut n = (last - before)
+            .min(to_next(before, series_every))
+            .min(to_next(before, checkpoint_every))
+            .min(to_next(before, 16));
+        if vtk {
+            n = n.min(to_next(before, frame_every));
+        }
         let n0 = d.share().owned_count() as u64;
-        if let Err(e) = d.step() {
+        if let Err(e) = d.run(n) {
             error = Some(e);
             break;
         }
-        particle_steps += n0;
+        // Particles at the start of the stretch (a pour inside it adds from its batch on).
+        particle_steps += n0 * n;
         let step = d.share().step_count();
         let t_out = Instant::now();
         if step % series_every == 0 {

@@ -73,8 +73,8 @@ impl GpuRun {
 }
 
 /// Steps from `step` to the next multiple of `every` (`every` = u64::MAX: never).
-#[cfg(feature = "gpu")]
-fn to_next(step: u64, every: u64) -> u64 {
+#[cfg_attr(not(any(feature = "gpu", feature = "mpi")), allow(dead_code))]
+pub(crate) fn to_next(step: u64, every: u64) -> u64 {
     if every == u64::MAX || every == 0 {
         u64::MAX
     } else {

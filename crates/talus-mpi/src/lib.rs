@@ -140,6 +140,9 @@ pub struct Distributed {
     recv_n: Vec<i32>,
     buf_out: Vec<f64>,
     buf_in: Vec<f64>,
+    /// The last step's closing half kick is still to do (only between the steps of one
+    /// [`Distributed::run`]).
+    kick_pending: bool,
     /// Statistics of the communication.
     pub stats: CommStats,
 }
@@ -213,6 +216,7 @@ impl Distributed {
             recv_n: vec![0; size],
             buf_out: Vec::new(),
             buf_in: Vec::new(),
+            kick_pending: false,
             stats: CommStats::default(),
         };
         // Every rank holds the whole system: keep this rank's share, no migration.
@@ -580,7 +584,15 @@ impl Distributed {
 
     /// One time step of the whole system. Collective; an error on any rank stops all.
     pub fn step(&mut self) -> talus::Result<()> {
-        let opened = self.sim.begin_step();
+        self.advance(false)
+    }
+
+    /// One step; with `defer`, its closing half kick is left to the next step's opening pass
+    /// (only inside [`Distributed::run`], never across a pour or past the last step, so that
+    /// no caller sees a state with a kick pending).
+    fn advance(&mut self, defer: bool) -> talus::Result<()> {
+        let closing = std::mem::take(&mut self.kick_pending);
+        let opened = self.sim.begin_step_closing(closing);
         let (want, failed) = match &opened {
             Ok(w) => (*w as i32, 0i32),
             Err(_) => (0, 1),
@@ -598,8 +610,13 @@ impl Distributed {
         // A failure here is seen by every rank at the next step's flags (or by `check`).
         let _ = self.sim.evaluate_forces();
         self.reverse();
-        let _ = self.sim.end_step();
-        if self.sim.pour_due() {
+        let pour = self.sim.pour_due();
+        if defer && !pour {
+            self.kick_pending = true;
+        } else {
+            let _ = self.sim.end_step();
+        }
+        if pour {
             self.pour()?;
         }
         Ok(())
@@ -634,9 +651,13 @@ impl Distributed {
 
     /// Runs `n` steps; stops every rank at the first error on any. Collective.
     pub fn run(&mut self, n: u64) -> talus::Result<()> {
-        for _ in 0..n {
-            self.step()?;
+        for s in 0..n {
+            if let Err(e) = self.advance(s + 1 < n) {
+                self.kick_pending = false;
+                return Err(e);
+            }
         }
+        debug_assert!(!self.kick_pending);
         self.check()
     }
 

@@ -380,13 +380,20 @@ impl Simulation {
     /// share wants its neighbour list rebuilt (an owned particle moved more than half the
     /// skin, or a wall moved): the driver rebuilds when any share does.
     pub fn begin_step(&mut self) -> Result<bool> {
+        self.begin_step_closing(false)
+    }
+
+    /// [`Simulation::begin_step`] that first does the previous step's closing half kick, left
+    /// out by the driver (`closing`): one pass over the particles instead of two, the same
+    /// arithmetic per particle (as [`Simulation::run`] does serially).
+    pub fn begin_step_closing(&mut self, closing: bool) -> Result<bool> {
         if let Some(e) = &self.failed {
             return Err(e.clone());
         }
         if !(self.partitioned && self.ready) {
             return Err(TalusError::Setup("begin_step needs an installed share (Simulation::install)".into()));
         }
-        self.open_pass(false)
+        self.open_pass(closing)
     }
 
     /// Evaluates the forces of the step opened by [`Simulation::begin_step`], advancing the

@@ -1183,20 +1183,7 @@ impl Simulation {
             rebuilds: self.neighbors.rebuilds,
             dt: self.config.dt,
             gravity: self.config.gravity,
-            particles: (0..self.owned_count())
-                .map(|i| crate::checkpoint::SavedParticle {
-                    id: p.id[i],
-                    x: p.position[i],
-                    v: p.velocity[i],
-                    w: p.omega[i],
-                    q: p.orientation[i],
-                    f: p.force[i],
-                    t: p.torque[i],
-                    r: p.radius[i],
-                    material: p.material[i],
-                    fixed: p.fixed[i],
-                })
-                .collect(),
+            particles: (0..self.owned_count()).map(|i| self.particle_state(i)).collect(),
             skin: self.neighbors.skin,
             t_build: self.neighbors.t_build,
             x_ref: if self.ready { self.neighbors.x_ref[..self.owned_count()].to_vec() } else { Vec::new() },
