@@ -40,8 +40,9 @@ for kind in strong weak; do
         m="$(echo "${R[$kind $np]}" | median)"
         note=""; [ "$np" -gt "$CORES" ] && note=" (oversubscribed: $np processes on $CORES cores)"
         awk -v k="$kind" -v n="$np" -v m="$m" -v b="$base" -v s="$s1" -v note="$note" 'BEGIN {
-            printf "%-6s %d ranks: %.3e particle-steps/s, %.2fx one rank, efficiency %.0f %%, %.2fx the serial engine%s\n",
-                   k, n, m, m / b, (k == "strong" ? m / b / n : m / b / n) * 100, m / s, note }'
+            vs = (k == "strong") ? sprintf(", %.2fx the serial engine", m / s) : ""
+            printf "%-6s %d ranks: %.3e particle-steps/s, %.2fx one rank, efficiency %.0f %%%s%s\n",
+                   k, n, m, m / b, m / b / n * 100, vs, note }'
     done
 done
 echo "raw lines: $LOG"
