@@ -627,11 +627,9 @@ impl Distributed {
     fn pour(&mut self) -> talus::Result<()> {
         let (world, sim) = (&self.world, &mut self.sim);
         let owned = sim.owned_count();
-        let p = sim.particles();
-        let (xs, rs) = (p.positions()[..owned].to_vec(), p.radii()[..owned].to_vec());
-        let batch = sim.pour_batches(self.r_max, |lo, hi| {
+        let batch = sim.pour_batches(self.r_max, |p, lo, hi| {
             let mut local = Vec::new();
-            for (x, r) in xs.iter().zip(&rs) {
+            for (x, r) in p.positions()[..owned].iter().zip(p.radii()) {
                 if x.cmpge(lo).all() && x.cmple(hi).all() {
                     local.extend_from_slice(&[x.x, x.y, x.z, *r]);
                 }

@@ -166,19 +166,10 @@ impl Simulation {
         }
         r.immigrants = (first..self.particles.len() as u32).collect();
         if reorder {
-            let cell = 2.0 * self.particles.max_radius() + self.neighbors.skin + self.neighbors.range;
-            let order = crate::neighbor::spatial_order(&self.particles, cell, &self.neighbors.periodic);
-            let mut new_of_kept = vec![0u32; order.len()];
-            for (k, &o) in order.iter().enumerate() {
-                new_of_kept[o as usize] = k as u32;
-            }
-            for m in r.new_of_old.iter_mut().filter(|m| **m != u32::MAX) {
+            let new_of_kept = self.sort_by_cell();
+            for m in r.new_of_old.iter_mut().chain(&mut r.immigrants).filter(|m| **m != u32::MAX) {
                 *m = new_of_kept[*m as usize];
             }
-            for m in &mut r.immigrants {
-                *m = new_of_kept[*m as usize];
-            }
-            self.particles.permute(&order);
         }
         self.repart = Some(r);
         Ok(())
@@ -268,7 +259,7 @@ impl Simulation {
     }
 
     /// Appends a particle from its state (with its force and torque when `with_forces`).
-    fn push_state(&mut self, q: &SavedParticle, with_forces: bool) -> Result<()> {
+    pub(crate) fn push_state(&mut self, q: &SavedParticle, with_forces: bool) -> Result<()> {
         let m = q.material as usize;
         if m >= self.materials.len() {
             return Err(TalusError::Setup(format!("particle {} has an unknown material {m}", q.id)));
@@ -418,21 +409,29 @@ impl Simulation {
     /// Runs every pour whose batch is due, as [`Simulation::step`] does after a step, but
     /// returns the new particles instead of adding them: ids are assigned in the same order
     /// as in a serial run, so every share, calling this with the same `nearby`, gets the same
-    /// list and keeps the particles of its own sub-domain. `nearby(lo, hi)` must return every
-    /// particle of the whole system inside that box (in any order) and is called once per
-    /// due pour, in pour order; `r_max` is the largest radius of the whole system.
+    /// list and keeps the particles of its own sub-domain (a serial run adds them all).
+    /// `nearby(particles, lo, hi)` must return every particle of the whole system inside that
+    /// box (in any order; `particles` are this simulation's) and is called once per due pour,
+    /// in pour order; the particles of earlier pours of the same call count as nearby too.
+    /// `r_max` is the largest radius of the whole system.
     pub fn pour_batches(
         &mut self,
         r_max: f64,
-        mut nearby: impl FnMut(DVec3, DVec3) -> Vec<NewParticle>,
+        mut nearby: impl FnMut(&Particles, DVec3, DVec3) -> Vec<NewParticle>,
     ) -> Result<Vec<SavedParticle>> {
-        let mut out = Vec::new();
+        let mut out: Vec<SavedParticle> = Vec::new();
         for k in 0..self.pours.len() {
             if !self.pours[k].is_due(self.time) {
                 continue;
             }
             let reach = DVec3::splat(self.pours[k].sizes.max_radius() + r_max);
-            let near = nearby(self.pours[k].region.min - reach, self.pours[k].region.max + reach);
+            let (lo, hi) = (self.pours[k].region.min - reach, self.pours[k].region.max + reach);
+            let mut near = nearby(&self.particles, lo, hi);
+            near.extend(
+                out.iter()
+                    .filter(|q| q.x.cmpge(lo).all() && q.x.cmple(hi).all())
+                    .map(|q| NewParticle { position: q.x, radius: q.r }),
+            );
             let batch = self.pours[k].batch(self.time, &near);
             let (material, velocity) = (self.pours[k].material, self.pours[k].velocity);
             for np in batch {

@@ -795,16 +795,10 @@ impl Simulation {
                 self.particles.retain(&keep);
             }
             if reorder {
-                let cell = 2.0 * self.particles.max_radius() + self.neighbors.skin + self.neighbors.range;
-                let order = crate::neighbor::spatial_order(&self.particles, cell, &self.neighbors.periodic);
-                let mut new_of_kept = vec![0u32; order.len()];
-                for (k, &o) in order.iter().enumerate() {
-                    new_of_kept[o as usize] = k as u32;
-                }
+                let new_of_kept = self.sort_by_cell();
                 for m in new_of_old.iter_mut().filter(|m| **m != u32::MAX) {
                     *m = new_of_kept[*m as usize];
                 }
-                self.particles.permute(&order);
             }
             self.neighbors.parallel = self.pool.is_some();
             let (nl, p, w, t) = (&mut self.neighbors, &self.particles, &self.walls, self.time);
@@ -827,25 +821,35 @@ impl Simulation {
 
     /// Runs the pours whose batch is due; the new particles are felt from the next step on.
     fn run_pours(&mut self) -> Result<()> {
-        for k in 0..self.pours.len() {
-            let pour = &self.pours[k];
-            if !pour.is_due(self.time) {
-                continue;
-            }
-            let reach = DVec3::splat(pour.sizes.max_radius() + self.particles.max_radius());
-            let (lo, hi) = (pour.region.min - reach, pour.region.max + reach);
-            let p = &self.particles;
-            let nearby: Vec<NewParticle> = (0..p.len())
+        let r_max = self.particles.max_radius();
+        let new = self.pour_batches(r_max, |p, lo, hi| {
+            (0..p.len())
                 .filter(|&i| p.position[i].cmpge(lo).all() && p.position[i].cmple(hi).all())
                 .map(|i| NewParticle { position: p.position[i], radius: p.radius[i] })
-                .collect();
-            let batch = self.pours[k].batch(self.time, &nearby);
-            let (material, velocity) = (self.pours[k].material, self.pours[k].velocity);
-            for np in batch {
-                self.add_particle(ParticleSpec::new(np.position, np.radius, material).velocity(velocity))?;
-            }
+                .collect()
+        })?;
+        for q in &new {
+            self.push_state(q, false)?;
+        }
+        if !new.is_empty() {
+            // The next step re-checks the time step and re-evaluates forces (history untouched).
+            self.neighbors.invalidate();
+            self.ready = false;
         }
         Ok(())
+    }
+
+    /// Sorts the particles cell by cell for locality (see [`REORDER_EVERY`]) and returns
+    /// where each went: particle i is now `new_of_old[i]`.
+    pub(crate) fn sort_by_cell(&mut self) -> Vec<u32> {
+        let cell = 2.0 * self.particles.max_radius() + self.neighbors.skin + self.neighbors.range;
+        let order = crate::neighbor::spatial_order(&self.particles, cell, &self.neighbors.periodic);
+        let mut new_of_old = vec![0u32; order.len()];
+        for (k, &o) in order.iter().enumerate() {
+            new_of_old[o as usize] = k as u32;
+        }
+        self.particles.permute(&order);
+        new_of_old
     }
 
     /// Advances one time step with velocity Verlet.
