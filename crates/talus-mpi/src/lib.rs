@@ -219,23 +219,23 @@ impl Distributed {
             kick_pending: false,
             stats: CommStats::default(),
         };
-        // Every rank holds the whole system: keep this rank's share, no migration.
-        let taken = d.sim.take_owned();
-        let h = Self::agree_ok(&d.world, rank, taken)?;
+        // Every rank holds the whole system and keeps its share through the phases of a
+        // rebuild: the particles other ranks own are dropped (each owner has them too, with the
+        // histories it keeps), the pairs with those that become ghosts here keep theirs by id.
+        if d.balance.is_some() {
+            let xs = d.sim.particles().positions().to_vec();
+            d.rebalance(&xs);
+        }
+        let dec = &d.dec;
+        let others = d.sim.emigrate(rank, |x| dec.owner(x));
+        Self::agree_ok(&d.world, rank, others)?;
         if rank != 0 {
             // The counters of a restored run are the whole system's: one rank keeps them.
             d.sim.clear_counters();
         }
-        if d.balance.is_some() {
-            let xs: Vec<DVec3> = h.particles.iter().map(|p| p.x).collect();
-            d.rebalance(&xs);
-        }
-        let dec = &d.dec;
-        let mine: Vec<SavedParticle> = h.particles.into_iter().filter(|p| dec.owner(p.x) == rank).collect();
-        let ids: rustc_hash::FxHashSet<u64> = mine.iter().map(|p| p.id).collect();
-        let pairs: Vec<_> = h.pair_hist.into_iter().filter(|(k, _)| ids.contains(&k.0)).collect();
-        let walls: Vec<_> = h.wall_hist.into_iter().filter(|(k, _)| ids.contains(&k.0)).collect();
-        d.finish_rebuild(mine, pairs, walls)?;
+        let settled = d.sim.settle_owned(&[], true);
+        Self::agree_ok(&d.world, rank, settled)?;
+        d.send_ghosts(Vec::new(), Vec::new())?;
         // The forces of the whole system's setup again, now share by share: the same values
         // (summed in another order), and each share's contact counts and wall forces its own.
         let r = d.sim.reevaluate_forces();
@@ -483,32 +483,6 @@ impl Distributed {
         self.stats.ghosts = ghosts.len();
         self.stats.rebuilds += 1;
         ghosts
-    }
-
-    /// Orders the owned particles (by cell of the ghost cut-off, then id: near in space,
-    /// near in memory, whatever order they arrived in), sends the ghost layers and installs
-    /// the share. Collective.
-    fn finish_rebuild(
-        &mut self,
-        mine: Vec<SavedParticle>,
-        pairs: Vec<((u64, u64), History)>,
-        walls: Vec<((u64, u32), WallSlots)>,
-    ) -> talus::Result<()> {
-        let origin = DVec3::new(self.dec.cuts[0][0], self.dec.cuts[1][0], self.dec.cuts[2][0]);
-        let inv = 1.0 / self.rc.max(1e-300);
-        let key = |p: &SavedParticle| {
-            let c = ((p.x - origin) * inv).floor();
-            (c.z as i64, c.y as i64, c.x as i64, p.id)
-        };
-        let mut keyed: Vec<((i64, i64, i64, u64), u32)> =
-            mine.iter().enumerate().map(|(i, p)| (key(p), i as u32)).collect();
-        keyed.sort_unstable_by_key(|k| k.0);
-        let mine: Vec<SavedParticle> = keyed.iter().map(|&(_, i)| mine[i as usize]).collect();
-        drop(keyed);
-        let xs: Vec<DVec3> = mine.iter().map(|p| p.x).collect();
-        let ghosts = self.exchange_ghosts(xs, |_, i| mine[i]);
-        let r = self.sim.install(&mine, &ghosts, pairs, walls);
-        Self::agree(&self.world, self.rank, r.err())
     }
 
     /// Sends `buf_out` (`w` values per particle) along the ghost lists into `buf_in`: owners

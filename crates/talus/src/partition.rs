@@ -9,9 +9,9 @@
 //! place: [`Simulation::emigrate`] hands out the particles that left the sub-domain with the
 //! histories they hold, [`Simulation::settle_owned`] takes in the arrivals, and
 //! [`Simulation::finish_repartition`] appends the new ghosts and rebuilds the neighbour list,
-//! carrying the histories of the particles that stayed by index. At the start, every process
-//! holds the whole system and keeps its share: [`Simulation::take_owned`] and
-//! [`Simulation::install`].
+//! carrying the histories of the particles that stayed by index. At the start every process
+//! holds the whole system and keeps its share through the same phases (what the others own
+//! is dropped: each owner holds it too).
 //!
 //! Every pair is computed by exactly one process: the one that owns the pair's particle of
 //! smaller id (the neighbour list's `owned` rule); that process also keeps its
@@ -33,7 +33,7 @@ use crate::insert::NewParticle;
 use crate::neighbor::WallSlots;
 use crate::particles::Particles;
 
-/// Owned particles taken out of a share, with the histories that go with them.
+/// Particles leaving a share, with the histories that go with them.
 #[derive(Debug, Clone, Default)]
 pub struct Handover {
     /// The particles' states (positions wrapped into a periodic box).
@@ -275,81 +275,6 @@ impl Simulation {
         Ok(())
     }
 
-    /// Takes every owned particle out of this share, with the histories of the pairs this
-    /// share computes and of its wall contacts; the ghosts are dropped. Particles that left
-    /// the domain or fell into an outlet are removed and counted first, exactly as in a
-    /// serial rebuild (a particle that tunnelled through a wall is an error). The share is
-    /// then empty until [`Simulation::install`].
-    pub fn take_owned(&mut self) -> Result<Handover> {
-        if let Some(e) = &self.failed {
-            return Err(e.clone());
-        }
-        let (pair_hist, wall_hist) =
-            if self.ready { self.neighbors.histories(&self.particles) } else { (Vec::new(), Vec::new()) };
-        let n = self.owned_count();
-        if self.ghosts > 0 {
-            let keep: Vec<bool> = (0..self.particles.len()).map(|i| i < n).collect();
-            self.particles.retain(&keep);
-            self.ghosts = 0;
-        }
-        if self.config.domain.is_some() || !self.outlets.is_empty() {
-            if let Some(keep) = self.escaped()? {
-                self.particles.retain(&keep);
-            }
-        }
-        let per = self.neighbors.periodic;
-        let particles = (0..self.particles.len())
-            .map(|i| {
-                let mut q = self.particle_state(i);
-                q.x = if per.any() { per.wrap(q.x) } else { q.x };
-                q
-            })
-            .collect();
-        self.particles = Particles::default();
-        self.neighbors.invalidate();
-        self.ready = false;
-        Ok(Handover { particles, pair_hist, wall_hist })
-    }
-
-    /// Makes `owned` (then `ghosts`) this share's particles and builds the neighbour list,
-    /// taking each listed pair's and wall contact's history from `pair_hist` / `wall_hist`
-    /// by id. Forces and torques of the owned particles are their states' (the next half kick
-    /// uses them); ghosts start with none. Call [`Simulation::setup`] once on the whole
-    /// system before the first install: it fixes the skin, the interaction range and the
-    /// periodic box, which every share must share.
-    pub fn install(
-        &mut self,
-        owned: &[SavedParticle],
-        ghosts: &[SavedParticle],
-        pair_hist: impl IntoIterator<Item = ((u64, u64), History)>,
-        wall_hist: impl IntoIterator<Item = ((u64, u32), WallSlots)>,
-    ) -> Result<()> {
-        self.ensure_table()?;
-        if self.neighbors.skin == 0.0 && self.neighbors.range == 0.0 {
-            return Err(TalusError::Setup("install needs the whole system set up first (Simulation::setup)".into()));
-        }
-        let t0 = std::time::Instant::now();
-        self.particles = Particles::default();
-        for (k, q) in owned.iter().chain(ghosts).enumerate() {
-            self.push_state(q, k < owned.len())?;
-        }
-        self.ghosts = ghosts.len();
-        self.partitioned = true;
-        let nl = &mut self.neighbors;
-        nl.owned = Some(owned.len());
-        nl.carry = pair_hist.into_iter().collect();
-        nl.wall_carry = wall_hist.into_iter().collect();
-        nl.parallel = self.pool.is_some();
-        let (p, w, t) = (&self.particles, &self.walls, self.time);
-        match &self.pool {
-            Some(pool) => pool.install(|| nl.build(p, w, t)),
-            None => nl.build(p, w, t),
-        }
-        self.timers.neighbor += t0.elapsed();
-        self.ready = true;
-        Ok(())
-    }
-
     /// The arrays a driver reads and writes between the stages of a step.
     pub fn exchange(&mut self) -> Exchange<'_> {
         let owned = self.owned_count();
@@ -366,7 +291,7 @@ impl Simulation {
         }
     }
 
-    /// Opens a step of an installed share: half kick and drift of the owned particles
+    /// Opens a step of a share (after [`Simulation::finish_repartition`]): half kick and drift of the owned particles
     /// (velocity Verlet, as [`Simulation::step`]); the clock advances. Returns true when this
     /// share wants its neighbour list rebuilt (an owned particle moved more than half the
     /// skin, or a wall moved): the driver rebuilds when any share does.
@@ -382,7 +307,7 @@ impl Simulation {
             return Err(e.clone());
         }
         if !(self.partitioned && self.ready) {
-            return Err(TalusError::Setup("begin_step needs an installed share (Simulation::install)".into()));
+            return Err(TalusError::Setup("begin_step needs a share set up by finish_repartition".into()));
         }
         self.open_pass(closing)
     }
