@@ -152,17 +152,23 @@ fn main() -> ExitCode {
     }
 }
 
-/// This process's rank when started by mpirun (0 otherwise), from the launcher's environment.
+/// This process's rank and the number of processes when `mpirun`/`mpiexec` started it, from
+/// the launcher's environment (Open MPI, MPICH/PMI); `None` otherwise. Read before MPI starts,
+/// so that a build without MPI can still tell.
+fn launcher() -> Option<(usize, usize)> {
+    let var = |names: &[&str]| names.iter().find_map(|v| std::env::var(v).ok()?.parse().ok());
+    let size = var(&["OMPI_COMM_WORLD_SIZE", "PMI_SIZE"])?;
+    Some((var(&["OMPI_COMM_WORLD_RANK", "PMI_RANK"]).unwrap_or(0), size))
+}
+
+/// This process's rank under mpirun (0 otherwise).
 fn mpi_rank() -> usize {
-    ["OMPI_COMM_WORLD_RANK", "PMI_RANK", "PMIX_RANK"]
-        .iter()
-        .find_map(|v| std::env::var(v).ok()?.parse().ok())
-        .unwrap_or(0)
+    launcher().map_or(0, |l| l.0)
 }
 
 /// The number of processes mpirun started (1 otherwise).
 fn mpi_size() -> usize {
-    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE"].iter().find_map(|v| std::env::var(v).ok()?.parse().ok()).unwrap_or(1)
+    launcher().map_or(1, |l| l.1)
 }
 
 fn parse_backend(s: &str) -> Result<scenario::Backend, String> {
@@ -252,7 +258,7 @@ fn run_one(
         backend: exec.backend,
     };
     #[cfg(feature = "mpi")]
-    let result = if mpi_run::launched() { mpi_run::run(built, &opts) } else { run::run(built, &opts) };
+    let result = if launcher().is_some() { mpi_run::run(built, &opts) } else { run::run(built, &opts) };
     #[cfg(not(feature = "mpi"))]
     let result = run::run(built, &opts);
     match result {

@@ -17,11 +17,6 @@ use crate::output::{final_state_csv, write_atomic, FrameWriter, Row, Series};
 use crate::run::{to_next, Outcome, RunOptions, STOP};
 use crate::scenario::{Backend, Built};
 
-/// True when this process was started by `mpirun`/`mpiexec` (Open MPI, MPICH or PMIx).
-pub fn launched() -> bool {
-    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK"].iter().any(|v| std::env::var_os(v).is_some())
-}
-
 fn row(t: &Totals, time: f64, step: u64) -> Row {
     Row {
         time,

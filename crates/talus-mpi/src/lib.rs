@@ -136,8 +136,10 @@ pub struct Distributed {
     last_balance: u64,
     /// Owned indices whose ghosts go to each rank, grouped by rank.
     send_idx: Vec<u32>,
-    send_n: Vec<i32>,
-    recv_n: Vec<i32>,
+    /// MPI counts and displacements (in f64) of the forward and the reverse exchange, fixed
+    /// from one rebuild to the next.
+    forward_layout: Layout,
+    reverse_layout: Layout,
     buf_out: Vec<f64>,
     buf_in: Vec<f64>,
     /// The last step's closing half kick is still to do (only between the steps of one
@@ -149,6 +151,30 @@ pub struct Distributed {
 
 /// What another rank of this same program packed: reading it fails only on a bug.
 const OWN: &str = "a buffer packed by another rank of this program";
+
+/// Values per ghost sent forward (x, v, ω) and back (F, T).
+const FORWARD: usize = 9;
+const REVERSE: usize = 6;
+
+/// The counts and displacements of one `MPI_Alltoallv` of f64, per rank.
+#[derive(Debug, Clone, Default)]
+struct Layout {
+    send: Vec<i32>,
+    send_displs: Vec<i32>,
+    recv: Vec<i32>,
+    recv_displs: Vec<i32>,
+    recv_total: usize,
+}
+
+impl Layout {
+    /// `w` values for each of `send[r]` particles to rank r and `recv[r]` from it.
+    fn new(send: &[i32], recv: &[i32], w: usize) -> Layout {
+        let send: Vec<i32> = send.iter().map(|c| c * w as i32).collect();
+        let recv: Vec<i32> = recv.iter().map(|c| c * w as i32).collect();
+        let recv_total = recv.iter().sum::<i32>() as usize;
+        Layout { send_displs: displs(&send), recv_displs: displs(&recv), send, recv, recv_total }
+    }
+}
 
 /// Exclusive prefix sums of counts (MPI displacements).
 fn displs(counts: &[i32]) -> Vec<i32> {
@@ -212,8 +238,8 @@ impl Distributed {
             balance,
             last_balance: 0,
             send_idx: Vec::new(),
-            send_n: vec![0; size],
-            recv_n: vec![0; size],
+            forward_layout: Layout::default(),
+            reverse_layout: Layout::default(),
             buf_out: Vec::new(),
             buf_in: Vec::new(),
             kick_pending: false,
@@ -467,7 +493,7 @@ impl Distributed {
             t.iter().for_each(|&i| w.particle(&state(self, i as usize)));
             out.push(w.0);
         }
-        self.send_n = targets.iter().map(|t| t.len() as i32).collect();
+        let send_n: Vec<i32> = targets.iter().map(|t| t.len() as i32).collect();
         self.stats.ghost_peers = targets.iter().filter(|t| !t.is_empty()).count();
         self.send_idx = targets.concat();
         let got = self.exchange_bytes(out);
@@ -478,27 +504,24 @@ impl Distributed {
         }
         // How many ghosts came from each rank (ranks sent in rank order).
         let mut recv_n = vec![0i32; self.size];
-        self.world.all_to_all_into(&self.send_n[..], &mut recv_n[..]);
-        self.recv_n = recv_n;
+        self.world.all_to_all_into(&send_n[..], &mut recv_n[..]);
+        self.forward_layout = Layout::new(&send_n, &recv_n, FORWARD);
+        self.reverse_layout = Layout::new(&recv_n, &send_n, REVERSE);
         self.stats.ghosts = ghosts.len();
         self.stats.rebuilds += 1;
         ghosts
     }
 
-    /// Sends `buf_out` (`w` values per particle) along the ghost lists into `buf_in`: owners
-    /// to ghosts (`forward`: `send_n` out, `recv_n` in) or back (`recv_n` out, `send_n` in).
-    /// Collective.
-    fn swap_f64(&mut self, w: usize, forward: bool) {
-        let (out_n, in_n) = if forward { (&self.send_n, &self.recv_n) } else { (&self.recv_n, &self.send_n) };
-        let sn: Vec<i32> = out_n.iter().map(|c| c * w as i32).collect();
-        let rn: Vec<i32> = in_n.iter().map(|c| c * w as i32).collect();
-        let (sd, rd) = (displs(&sn), displs(&rn));
+    /// Sends `buf_out` along the ghost lists into `buf_in`: owners to ghosts (`forward`) or
+    /// back. Collective; allocates nothing once the buffers have grown.
+    fn swap_f64(&mut self, forward: bool) {
+        let l = if forward { &self.forward_layout } else { &self.reverse_layout };
         // A spare element each (see `exchange_bytes`).
         self.buf_out.push(0.0);
-        self.buf_in.resize(rn.iter().sum::<i32>() as usize + 1, 0.0);
+        self.buf_in.resize(l.recv_total + 1, 0.0);
         {
-            let send = Partition::new(&self.buf_out[..], &sn[..], &sd[..]);
-            let mut recv = PartitionMut::new(&mut self.buf_in[..], &rn[..], &rd[..]);
+            let send = Partition::new(&self.buf_out[..], &l.send[..], &l.send_displs[..]);
+            let mut recv = PartitionMut::new(&mut self.buf_in[..], &l.recv[..], &l.recv_displs[..]);
             self.world.all_to_all_varcount_into(&send, &mut recv);
         }
         self.buf_out.pop();
@@ -508,7 +531,7 @@ impl Distributed {
     /// Forward communication: the ghosts' positions and velocities from their owners.
     /// Collective.
     fn forward(&mut self) {
-        const W: usize = 9;
+        const W: usize = FORWARD;
         let t0 = Instant::now();
         let ex = self.sim.exchange();
         self.buf_out.clear();
@@ -519,7 +542,7 @@ impl Distributed {
             }
         }
         let owned = ex.owned;
-        self.swap_f64(W, true);
+        self.swap_f64(true);
         let ex = self.sim.exchange();
         for (g, c) in self.buf_in.chunks_exact(W).enumerate() {
             let i = owned + g;
@@ -534,7 +557,7 @@ impl Distributed {
     /// Reverse communication: the forces and torques the ghosts collected, added to their
     /// owners in rank order (deterministic for a given number of ranks). Collective.
     fn reverse(&mut self) {
-        const W: usize = 6;
+        const W: usize = REVERSE;
         let t0 = Instant::now();
         let ex = self.sim.exchange();
         let owned = ex.owned;
@@ -543,7 +566,7 @@ impl Distributed {
             self.buf_out.extend_from_slice(&ex.force[g].to_array());
             self.buf_out.extend_from_slice(&ex.torque[g].to_array());
         }
-        self.swap_f64(W, false);
+        self.swap_f64(false);
         let ex = self.sim.exchange();
         for (k, c) in self.buf_in.chunks_exact(W).enumerate() {
             let i = self.send_idx[k] as usize;

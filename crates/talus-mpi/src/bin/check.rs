@@ -19,19 +19,12 @@ use talus::glam::DVec3;
 use talus::{Body, Simulation};
 use talus_mpi::{all_gather_f64, Distributed};
 
+// The chute deck's data file, found as the engine's tests find it.
+#[path = "../../../talus/tests/support/chute_data.rs"]
+mod chute_data;
+
 fn chute_data() -> talus::lammps::DataFile {
-    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let mut candidates: Vec<std::path::PathBuf> =
-        std::env::var_os("TALUS_CHUTE_DATA").map(std::path::PathBuf::from).into_iter().collect();
-    let root = root.canonicalize().unwrap_or(root);
-    let mut dir = Some(root.as_path());
-    while let Some(d) = dir {
-        candidates.push(d.join("shared/bench/chute/data.chute"));
-        candidates.push(d.join("../shared/bench/chute/data.chute"));
-        dir = d.parent();
-    }
-    let path = candidates.iter().find(|p| p.is_file()).expect("shared/bench/chute/data.chute (or TALUS_CHUTE_DATA)");
-    talus::lammps::parse(&std::fs::read_to_string(path).expect("readable")).expect("the chute data parses")
+    chute_data::data().expect("shared/bench/chute/data.chute (or TALUS_CHUTE_DATA)")
 }
 
 fn build(case: &str) -> Simulation {
@@ -46,15 +39,20 @@ fn build(case: &str) -> Simulation {
     }
 }
 
-/// The contacts of the whole system, keyed (particle id, other id or u64::MAX − wall), with
+/// A contact's key: (smaller id, larger id) for a pair, (particle id, u64::MAX − wall) for a wall.
+fn key(c: &talus::ContactInfo) -> (u64, u64) {
+    match c.b {
+        Body::Particle(b) => (c.a.min(b), c.a.max(b)),
+        Body::Wall(w) => (c.a, u64::MAX - w as u64),
+    }
+}
+
+/// The contacts of the whole system, keyed by [`key`], with
 /// their overlaps; `dups` counts keys seen twice. On every rank. Collective.
 fn global_contacts(d: &Distributed) -> (HashMap<(u64, u64), f64>, usize) {
     let mut local = Vec::new();
     for c in d.share().contacts() {
-        let (a, b) = match c.b {
-            Body::Particle(b) => (c.a.min(b), c.a.max(b)),
-            Body::Wall(w) => (c.a, u64::MAX - w as u64),
-        };
+        let (a, b) = key(&c);
         // Wall w as −(w + 1): ids and wall indices are exact in an f64.
         let b = if b >= u64::MAX - 1_000_000 { -((u64::MAX - b) as f64 + 1.0) } else { b as f64 };
         local.extend_from_slice(&[a as f64, b, c.overlap]);
@@ -72,16 +70,7 @@ fn global_contacts(d: &Distributed) -> (HashMap<(u64, u64), f64>, usize) {
 }
 
 fn serial_contacts(s: &Simulation) -> HashMap<(u64, u64), f64> {
-    s.contacts()
-        .into_iter()
-        .map(|c| {
-            let key = match c.b {
-                Body::Particle(b) => (c.a.min(b), c.a.max(b)),
-                Body::Wall(w) => (c.a, u64::MAX - w as u64),
-            };
-            (key, c.overlap)
-        })
-        .collect()
+    s.contacts().iter().map(|c| (key(c), c.overlap)).collect()
 }
 
 /// Differences between the gathered distributed state and the serial simulation.
@@ -120,16 +109,10 @@ fn compare_states(d: &talus::checkpoint::Saved, s: &Simulation, dc: &HashMap<(u6
         dv = dv.max((p.v - q.v).abs().max_element());
         dw = dw.max((p.w - q.w).abs().max_element());
     }
-    let ke = |ps: &[talus::checkpoint::SavedParticle]| {
-        let (mut t, mut r) = (0.0, 0.0);
-        for p in ps {
-            let m = s.materials()[p.material as usize].density * 4.0 / 3.0 * std::f64::consts::PI * p.r.powi(3);
-            t += 0.5 * m * p.v.length_squared();
-            r += 0.5 * 0.4 * m * p.r * p.r * p.w.length_squared();
-        }
-        (t, r)
-    };
-    let ((t1, r1), (t0, r0)) = (ke(&d.particles), ke(&ss.particles));
+    // The gathered state in a copy of the serial simulation, for the engine's own energies.
+    let mut whole = s.clone();
+    whole.apply_state(d.clone()).expect("the gathered state applies");
+    let ((t1, r1), (t0, r0)) = (whole.kinetic_energy(), s.kinetic_energy());
     let dh: HashMap<(u64, u64), talus::contact::History> = d.pair_hist.iter().copied().collect();
     let (mut dhist, mut hist_missing) = (0.0f64, 0usize);
     for (k, h) in &ss.pair_hist {
@@ -180,7 +163,7 @@ fn compare_states(d: &talus::checkpoint::Saved, s: &Simulation, dc: &HashMap<(u6
 
 /// Runs `case` distributed and serially, comparing at each step count of `strict` (the
 /// round-off contract: same particles, the same contacts and histories, positions within
-/// 1e-9 radii, kinetic energy within 1e-9) and then of `loose` (after chaotic flow has
+/// 1e-9 radii, translational and rotational kinetic energy within 1e-9) and then of `loose` (after chaotic flow has
 /// amplified round-off: the same particles and ids, no contact or history held twice, mean
 /// height within `loose_z` of the serial run's, relative to the system's height).
 fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64], loose: &[u64], loose_z: f64) -> bool {
@@ -256,6 +239,7 @@ fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64],
                 && diff.hist_missing == 0
                 && diff.dx <= bound_x
                 && diff.ekin_rel < 1e-9
+                && diff.erot_rel < 1e-9
         } else {
             // Balanced: the most loaded rank within 30 % of the mean (the settled bed sits
             // below where the pour began, so unbalanced cuts leave ranks empty).
@@ -380,6 +364,7 @@ fn restart_read(world: mpi::topology::SimpleCommunicator, file: &str, steps: u64
         && diff.contacts_only_dist == 0
         && diff.dx <= 1e-9 * scale
         && diff.ekin_rel < 1e-9
+        && diff.erot_rel < 1e-9
 }
 
 fn main() {
