@@ -65,6 +65,11 @@ pub struct Image {
 }
 
 impl Image {
+    /// Half the box along periodic axes, infinite along the others.
+    pub fn half(&self) -> DVec3 {
+        self.half
+    }
+
     /// The shortest image of `d`, for |d| < 1.5 L along periodic axes.
     #[inline(always)]
     pub fn of(&self, d: DVec3) -> DVec3 {

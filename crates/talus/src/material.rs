@@ -168,6 +168,12 @@ impl PairTable {
         Ok(PairTable { n, particle, wall })
     }
 
+    /// The properties every particle pair shares, when they are all the same.
+    pub(crate) fn uniform_particle(&self) -> Option<&PairProps> {
+        let first = self.particle.first()?;
+        self.particle.iter().all(|p| p == first).then_some(first)
+    }
+
     #[inline]
     pub(crate) fn particle(&self, a: u32, b: u32) -> &PairProps {
         &self.particle[a as usize * self.n + b as usize]

@@ -233,6 +233,33 @@ impl<'a> HistMut<'a> {
         }
     }
 
+    /// Pair k's tangential spring (zero without history).
+    #[inline(always)]
+    pub fn tangential(&self, k: usize) -> DVec3 {
+        if self.live[k] {
+            self.tangential[k]
+        } else {
+            DVec3::ZERO
+        }
+    }
+
+    /// Sets pair k's tangential spring, keeping the rest of its history: what
+    /// `set(k, History { tangential: xi, ..self.get(k) })` does.
+    #[inline(always)]
+    pub fn set_tangential(&mut self, k: usize, xi: DVec3) {
+        if self.full {
+            let h = self.get(k);
+            self.set(k, History { tangential: xi, ..h });
+            return;
+        }
+        let live = xi != DVec3::ZERO;
+        if !live && !self.live[k] {
+            return;
+        }
+        self.live[k] = live;
+        self.tangential[k] = xi;
+    }
+
     /// Copies `src` (of the same length and kind) into this range.
     pub fn copy_from(&mut self, src: &PairHistory) {
         self.live.copy_from_slice(&src.live);
@@ -284,6 +311,10 @@ pub(crate) struct NeighborList {
     pub periodic: Periodic,
     /// Number of builds so far.
     pub rebuilds: u64,
+    /// Per row i: no partner of i needs a periodic image, now or before the next build (every
+    /// separation along a periodic axis is below half the box less the skin at the build, and
+    /// positions wrap only at builds), so the force loop may skip the minimum image.
+    pub direct: Vec<bool>,
     pub x_ref: Vec<DVec3>,
     valid: bool,
     cell_start: Vec<u32>,
@@ -751,6 +782,26 @@ impl NeighborList {
                 self.start.push(partner.len() as u32);
             }
             (self.partner, self.hist) = (partner, hist);
+        }
+        self.find_direct_rows(p);
+    }
+
+    /// Fills [`NeighborList::direct`].
+    fn find_direct_rows(&mut self, p: &Particles) {
+        let n = self.start.len() - 1;
+        let lim = self.periodic.imager().half() - DVec3::splat(self.skin);
+        let (start, partner, x) = (&self.start, &self.partner, &p.position);
+        let row = |i: usize| {
+            partner[start[i] as usize..start[i + 1] as usize]
+                .iter()
+                .all(|&j| (x[i] - x[j as usize]).abs().cmplt(lim).all())
+        };
+        self.direct.clear();
+        if self.parallel && n > 4096 {
+            use rayon::prelude::*;
+            (0..n).into_par_iter().with_min_len(1024).map(row).collect_into_vec(&mut self.direct);
+        } else {
+            self.direct.extend((0..n).map(row));
         }
     }
 

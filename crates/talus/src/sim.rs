@@ -17,6 +17,8 @@ use crate::particles::Particles;
 use crate::timestep::{critical_step, CriticalStep, SAFETY_FRACTION};
 use crate::wall::{Wall, WallContact, WallShape};
 
+#[path = "lanes.rs"]
+mod lanes;
 #[path = "partition.rs"]
 pub mod partition;
 
@@ -247,6 +249,8 @@ pub struct Simulation {
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
     /// Contributions of pairs that cross force blocks, one buffer per block (kept between steps).
     pair_cross: Vec<CrossBuf>,
+    /// Every pair through the general kernel, never the fast path (for tests).
+    general_path: bool,
     /// Per-wall-pair results of the threaded wall stage.
     wall_out: Vec<WallOut>,
     /// The last step's closing half kick is still to do (only between the steps of one
@@ -319,12 +323,20 @@ impl Simulation {
             removed: Vec::new(),
             pool,
             pair_cross: Vec::new(),
+            general_path: false,
             wall_out: Vec::new(),
             kick_pending: false,
             ghosts: 0,
             partitioned: false,
             repart: None,
         })
+    }
+
+    /// Sends every particle pair through the general contact kernel, never the fast path of
+    /// plain laws (`lanes`); both give the same bits, which tests check.
+    #[doc(hidden)]
+    pub fn use_general_path(&mut self, on: bool) {
+        self.general_path = on;
     }
 
     /// Runs on `n` threads from now on (1: serial); the trajectory is bitwise the same.
@@ -980,8 +992,20 @@ impl Simulation {
         let nl = &mut self.neighbors;
         // Blocks of particles in parallel (serially without threads: the same arithmetic in
         // the same order), see [`pair_forces`].
-        let (mut contacts, mut worst) =
-            pair_forces(p, owned, nl, table, g, dt_hist, update_history, &mut self.pair_cross, self.pool.as_deref());
+        // The fast path when every particle pair has the same plain law.
+        let plain = if self.general_path { None } else { table.uniform_particle().and_then(lanes::Plain::of) };
+        let (mut contacts, mut worst) = pair_forces(
+            p,
+            owned,
+            nl,
+            table,
+            plain,
+            g,
+            dt_hist,
+            update_history,
+            &mut self.pair_cross,
+            self.pool.as_deref(),
+        );
         let t1 = Instant::now();
         self.timers.pair_forces += t1 - t0;
         self.pair_contact_count = contacts;
@@ -1440,6 +1464,8 @@ pub(crate) struct CrossBuf {
     items: Vec<(u32, DVec3, DVec3)>,
     j_min: u32,
     j_max: u32,
+    /// The fast path's batch of pairs (made at the block's first use).
+    batch: Option<Box<lanes::Batch>>,
 }
 
 /// The contact of listed pair k = (i, j) (`hist` index k) at separation `d` (the minimum
@@ -1521,6 +1547,7 @@ fn pair_forces(
     owned: usize,
     nl: &mut NeighborList,
     table: &PairTable,
+    plain: Option<lanes::Plain>,
     g: DVec3,
     dt_hist: f64,
     update_history: bool,
@@ -1538,7 +1565,7 @@ fn pair_forces(
     // Forces and torques are written by blocks, everything else only read.
     let (mut force, mut torque) = (std::mem::take(&mut p.force), std::mem::take(&mut p.torque));
     let pr = &*p;
-    let (start, partner, periodic) = (&nl.start, &nl.partner, &nl.periodic);
+    let (start, partner, periodic, direct) = (&nl.start, &nl.partner, &nl.periodic, &nl.direct);
     {
         // The blocks' tasks, produced in order: its rows, its forces and torques, its pieces of
         // the history, its cross buffer.
@@ -1567,13 +1594,93 @@ fn pair_forces(
                 let mut contacts = 0usize;
                 let mut worst = (0.0_f64, 0usize);
                 let (pos, rad, per) = (&pr.position[..], &pr.radius[..], periodic.imager());
-                let CrossBuf { items, j_min, j_max } = buf;
+                let CrossBuf { items, j_min, j_max, batch } = buf;
+                // A contribution to i and to j: at once within the block, kept for later
+                // blocks otherwise.
+                let mut add = |i: usize, j: u32, force: DVec3, ti: DVec3, tj: DVec3| {
+                    f[i - lo] += force;
+                    t[i - lo] += ti;
+                    if (j as usize) < hi {
+                        f[j as usize - lo] -= force;
+                        t[j as usize - lo] -= tj;
+                    } else {
+                        items.push((j, force, tj));
+                        *j_min = (*j_min).min(j);
+                        *j_max = (*j_max).max(j);
+                    }
+                };
+                if let Some(law) = &plain {
+                    // The fast path: the candidates of many rows in one batch, evaluated lane by
+                    // lane (see `lanes`), then applied in list order.
+                    let bt = &mut **batch.get_or_insert_with(lanes::Batch::new);
+                    let mut flush = |bt: &mut lanes::Batch, hist: &mut HistMut| {
+                        let sep = |i: usize, j: usize| {
+                            let d = pos[i] - pos[j];
+                            if direct[i] {
+                                d
+                            } else {
+                                per.of(d)
+                            }
+                        };
+                        bt.gather(pr, partner, sep, |k| hist.tangential(k - base));
+                        bt.run(law, dt_hist);
+                        for l in 0..bt.len {
+                            let (i, j, k) = (bt.i[l] as usize, bt.j[l], bt.k[l] as usize - base);
+                            let (c, q) = (l / lanes::W, l % lanes::W);
+                            if !bt.inside[c][q] {
+                                hist.set(k, History::default());
+                                continue;
+                            }
+                            let (ri, rj, overlap) = (bt.ri[c][q], bt.rj[c][q], bt.overlap[c][q]);
+                            let r_min = ri.min(rj);
+                            if overlap > worst.0 * r_min {
+                                let ratio = overlap / r_min;
+                                if ratio > worst.0 {
+                                    worst = (ratio, if ri <= rj { i } else { j as usize });
+                                }
+                            }
+                            if update_history {
+                                let xi = DVec3::new(bt.xi[0][c][q], bt.xi[1][c][q], bt.xi[2][c][q]);
+                                if overlap > 0.0 {
+                                    hist.set_tangential(k, xi);
+                                } else {
+                                    hist.set(k, History::default());
+                                }
+                            }
+                            contacts += 1;
+                            let v = |a: &[lanes::Lanes; 3]| DVec3::new(a[0][c][q], a[1][c][q], a[2][c][q]);
+                            add(i, j, v(&bt.f), v(&bt.ti), v(&bt.tj));
+                        }
+                        bt.len = 0;
+                    };
+                    bt.len = 0;
+                    for i in lo..hi {
+                        let (a, b) = (start[i] as usize, start[i + 1] as usize);
+                        let (xi, ri, direct) = (pos[i], rad[i], direct[i]);
+                        for (k, &j) in (a..b).zip(&partner[a..b]) {
+                            // Every listed pair is written to the next lane; the lane is kept
+                            // when the pair touches or holds history (no branch to mispredict).
+                            let j = j as usize;
+                            let rs = ri + rad[j];
+                            let d = xi - pos[j];
+                            let d = if direct { d } else { per.of(d) };
+                            let keep = (d.length_squared() < rs * rs) | hist.live(k - base);
+                            if bt.offer(i as u32, k as u32, keep) {
+                                flush(bt, &mut hist);
+                            }
+                        }
+                    }
+                    if bt.len > 0 {
+                        flush(bt, &mut hist);
+                    }
+                    return (contacts, worst);
+                }
                 // The pairs of a row that touch or hold history, gathered a few at a time.
                 const CAND: usize = 32;
                 let mut cand = [(0u32, DVec3::ZERO); CAND];
                 for i in lo..hi {
                     let (a, b) = (start[i] as usize, start[i + 1] as usize);
-                    let (xi, ri) = (pos[i], rad[i]);
+                    let (xi, ri, direct) = (pos[i], rad[i], direct[i]);
                     // First the candidates, in list order, a few at a time (a tight loop: most
                     // listed pairs neither touch nor hold history), then their contacts.
                     let mut next = a;
@@ -1582,7 +1689,8 @@ fn pair_forces(
                         while next < b && m < CAND {
                             let j = partner[next] as usize;
                             let rs = ri + rad[j];
-                            let d = per.of(xi - pos[j]);
+                            let d = xi - pos[j];
+                            let d = if direct { d } else { per.of(d) };
                             if d.length_squared() < rs * rs || hist.live(next - base) {
                                 cand[m] = (next as u32, d);
                                 m += 1;
@@ -1606,16 +1714,7 @@ fn pair_forces(
                                 continue;
                             };
                             contacts += 1;
-                            f[i - lo] += q.force;
-                            t[i - lo] += q.ti;
-                            if (j as usize) < hi {
-                                f[j as usize - lo] -= q.force;
-                                t[j as usize - lo] -= q.tj;
-                            } else {
-                                items.push((j, q.force, q.tj));
-                                *j_min = (*j_min).min(j);
-                                *j_max = (*j_max).max(j);
-                            }
+                            add(i, j, q.force, q.ti, q.tj);
                         }
                     }
                 }

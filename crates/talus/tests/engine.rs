@@ -295,20 +295,30 @@ fn threaded_bed(threads: usize) -> Simulation {
 
 /// [`threaded_bed`] with the orientations advanced or not.
 fn bed_of(threads: usize, orientation: bool) -> Simulation {
-    use talus::insert::{random_pack, rng, PackTarget, SizeDistribution};
-    use talus::Region;
     let law = ContactLaw {
         rolling: talus::contact::RollingModel::Epsd { damping_ratio: 0.3 },
         ..ContactLaw::hertz_mindlin()
     };
+    bed_with(threads, orientation, law, false)
+}
+
+/// A polydisperse bed of 6000 grains falling onto a frozen base between walls in x, under
+/// `law`; periodic along y or walled there too.
+fn bed_with(threads: usize, orientation: bool, law: ContactLaw, periodic_y: bool) -> Simulation {
+    use talus::insert::{random_pack, rng, PackTarget, SizeDistribution};
+    use talus::Region;
     let mut cfg = SimConfig::new(2e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law).threads(threads);
     cfg.orientation = orientation;
+    let region = Region { min: DVec3::new(0.0, 0.0, 0.0), max: DVec3::new(0.04, 0.03, 0.045) };
+    if periodic_y {
+        cfg.periodic = [false, true, false];
+        cfg.domain = Some(Region { min: DVec3::new(-0.01, 0.0, -0.01), max: DVec3::new(0.05, 0.03, 0.1) });
+    }
     let mut sim = Simulation::new(cfg).unwrap();
     let m = sim.add_material(Material::new("g", 1e7, 0.3, 2500.0, 0.5, 0.5).with_rolling_friction(0.1)).unwrap();
     for (p, n) in [(DVec3::ZERO, DVec3::Z), (DVec3::ZERO, DVec3::X), (DVec3::new(0.04, 0.0, 0.0), -DVec3::X)] {
         sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
     }
-    let region = Region { min: DVec3::new(0.0, 0.0, 0.0), max: DVec3::new(0.04, 0.03, 0.045) };
     let sizes = SizeDistribution::Uniform { min: 0.6e-3, max: 1.2e-3 };
     let placed = random_pack(&region, &sizes, PackTarget::Count(6000), &[], &mut rng(7), "bed").unwrap();
     for (k, q) in placed.iter().enumerate() {
@@ -320,6 +330,61 @@ fn bed_of(threads: usize, orientation: bool) -> Simulation {
         sim.add_particle(if q.position.z < 2e-3 { spec.fixed() } else { spec }).unwrap();
     }
     sim
+}
+
+/// Every particle's position, velocity, spin and force, as bits, by id.
+fn state_bits(s: &Simulation) -> Vec<(u64, [u64; 12])> {
+    let p = s.particles();
+    let mut v: Vec<(u64, [u64; 12])> = (0..p.len())
+        .map(|i| {
+            let (x, v, w, f) = (p.positions()[i], p.velocities()[i], p.angular_velocities()[i], p.forces()[i]);
+            let mut b = [0u64; 12];
+            for (k, a) in [x, v, w, f].iter().flat_map(|a| a.to_array()).enumerate() {
+                b[k] = a.to_bits();
+            }
+            (p.ids()[i], b)
+        })
+        .collect();
+    v.sort_by_key(|e| e.0);
+    v
+}
+
+/// The fast path of plain laws (batches of pairs evaluated four at a time) gives the general
+/// kernel's bits: Hertz–Mindlin with restitution damping, a linear spring–dashpot with damping
+/// per mass and no tangential dashpot (LAMMPS's `gran/hooke/history`), and one with
+/// restitution damping on both springs; a bed periodic along y (rows through the minimum
+/// image and rows without), on one thread and on two, every particle compared bit for bit
+/// after 1500 steps with rebuilds.
+#[test]
+fn fast_path_is_the_general_path_to_the_bit() {
+    use talus::contact::{Damping, NormalModel, TangentialModel};
+    let hooke = ContactLaw {
+        normal: NormalModel::Linear { stiffness: 2e3, damping: Damping::PerMass(300.0) },
+        tangential: TangentialModel::Linear { stiffness: 2e3 * 2.0 / 7.0, damping: Damping::None },
+        ..ContactLaw::hertz_mindlin()
+    };
+    let linear = ContactLaw {
+        tangential: TangentialModel::Linear { stiffness: 1e3, damping: Damping::Restitution },
+        ..ContactLaw::linear(2e3, 1e3)
+    };
+    for (name, law) in [("Hertz-Mindlin", ContactLaw::hertz_mindlin()), ("hooke", hooke), ("linear", linear)] {
+        let mut runs = Vec::new();
+        for (general, threads) in [(true, 1), (false, 1), (false, 2)] {
+            let mut sim = bed_with(threads, false, law, true);
+            sim.use_general_path(general);
+            sim.run(1500).unwrap();
+            runs.push(sim);
+        }
+        let reference = state_bits(&runs[0]);
+        assert!(runs[0].neighbor_rebuilds() > 3, "{name}: rebuilt {} times", runs[0].neighbor_rebuilds());
+        assert!(runs[0].pair_contact_count() > 300, "{name}: {} contacts", runs[0].pair_contact_count());
+        for (sim, what) in runs.iter().zip(["", "fast path", "fast path on 2 threads"]).skip(1) {
+            assert_eq!(sim.pair_contact_count(), runs[0].pair_contact_count(), "{name}, {what}");
+            let k = state_bits(sim);
+            let first = reference.iter().zip(&k).position(|(a, b)| a != b);
+            assert_eq!(first, None, "{name}: the {what} differs first at particle {:?}", first.map(|i| reference[i].0));
+        }
+    }
 }
 
 /// Orientations off change nothing else: positions, velocities, spins and forces are bitwise

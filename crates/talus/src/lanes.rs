@@ -1,0 +1,470 @@
+//! The pair stage's fast path: a batch of contacts computed lane by lane, for a simulation whose
+//! particle pairs all share one plain law (no cohesion, rolling, twisting or clipping; see
+//! [`ContactLaw::is_plain`]) with a linear–linear or Hertz–Mindlin spring pair.
+//!
+//! The force loop of [`super::pair_forces`] gathers the listed pairs that touch or hold
+//! history into a [`Batch`] (structure of arrays, [`LANES`] pairs), and [`Batch::run`]
+//! evaluates them all with straight-line arithmetic (every `if` a select), which the compiler
+//! turns into SIMD across pairs (SSE2 two at a time everywhere; AVX four at a time where the
+//! processor has it, chosen at run time). The contributions are then applied one pair after
+//! another in list order, exactly as the general path does, so the sums keep their order.
+//!
+//! The arithmetic is the general path's ([`crate::contact::contact_force`] with the
+//! `pair_kernel` and `pair_input` of `sim.rs`), operation for operation in the same order:
+//! IEEE addition, multiplication, division and square root round the same in a SIMD lane as
+//! in a scalar register, and Rust never fuses a multiply and an add on its own, so the fast
+//! path gives the same bits (test `fast_path_is_the_general_path_to_the_bit` in
+//! `tests/engine.rs`). Formulas and their sources: [`crate::contact`].
+
+use glam::DVec3;
+
+use crate::contact::{ContactLaw, Damping, NormalModel, PairProps, TangentialModel, SQRT_5_6};
+
+/// Pairs per batch.
+pub(crate) const LANES: usize = 64;
+
+/// The coefficients of a plain law, and which of its [`Kind`]s applies.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Plain {
+    kind: Kind,
+    /// Linear: kₙ; Hertz: (4/3) E*.
+    kn: f64,
+    /// Hertz: 2E* (the normal dashpot's stiffness is 2E*√(R*δ)).
+    e2: f64,
+    /// Linear: kₜ; Mindlin: 8G*.
+    kt: f64,
+    /// The normal dashpot: 2·factor·β' for restitution damping, γ for damping per mass.
+    dn: f64,
+    /// The tangential dashpot, as `dn`.
+    dt: f64,
+    /// Sliding friction μ.
+    mu: f64,
+}
+
+/// The law's shape: spring pair and the form of each dashpot (restitution or per mass; no
+/// dashpot is damping per mass with γ = 0, which gives the same bits).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Kind {
+    hertz: bool,
+    restitution_n: bool,
+    restitution_t: bool,
+}
+
+impl Plain {
+    /// The fast path's form of `p`, when its law is one it covers.
+    pub(crate) fn of(p: &PairProps) -> Option<Plain> {
+        let law: &ContactLaw = &p.law;
+        if !law.is_plain() {
+            return None;
+        }
+        // The dashpot coefficient's prefactor, as `contact::dashpot` computes it.
+        let dash = |d: Damping, factor: f64| match d {
+            Damping::None => (false, 0.0),
+            Damping::PerMass(g) => (false, g),
+            Damping::Restitution => (true, 2.0 * factor * p.damping_ratio),
+        };
+        let (hertz, kn, e2, (rn, dn), kt, (rt, dt)) = match (law.normal, law.tangential) {
+            (NormalModel::Linear { stiffness, damping }, TangentialModel::Linear { stiffness: kt, damping: dt })
+                if kt > 0.0 =>
+            {
+                (false, stiffness, 0.0, dash(damping, 1.0), kt, dash(dt, 1.0))
+            }
+            (NormalModel::Hertz { damping }, TangentialModel::Mindlin { damping: dt }) => (
+                true,
+                (4.0 / 3.0) * p.e_star,
+                2.0 * p.e_star,
+                dash(damping, SQRT_5_6),
+                8.0 * p.g_star,
+                dash(dt, SQRT_5_6),
+            ),
+            _ => return None,
+        };
+        // The spring must be stiff (for Mindlin, kₜ = 8G*√(R*δ) with G* > 0).
+        if kt.is_nan() || kt <= 0.0 {
+            return None;
+        }
+        Some(Plain { kind: Kind { hertz, restitution_n: rn, restitution_t: rt }, kn, e2, kt, dn, dt, mu: p.friction })
+    }
+}
+
+/// Numbers of the batch's lanes, [`W`] at a time.
+pub(crate) type Lanes = [[f64; W]; CHUNKS];
+/// Chunks of [`W`] lanes in a batch.
+const CHUNKS: usize = LANES / W;
+
+/// A batch of listed pairs (i, j) with separation d = xᵢ − xⱼ (minimum image), and what each
+/// needs and gives, lanes in chunks of [`W`].
+#[derive(Clone)]
+pub(crate) struct Batch {
+    /// Pairs held.
+    pub len: usize,
+    // Filled by the candidate loop (room for a lane beyond `LANES`, written and not kept).
+    pub i: [u32; 2 * LANES],
+    pub k: [u32; 2 * LANES],
+    /// Partners and separations, gathered.
+    pub j: [u32; LANES],
+    d: [Lanes; 3],
+    // Gathered from the particles and the history.
+    pub ri: Lanes,
+    pub rj: Lanes,
+    mi: Lanes,
+    mj: Lanes,
+    fi: [[bool; W]; CHUNKS],
+    fj: [[bool; W]; CHUNKS],
+    v: [Lanes; 12],
+    h: [Lanes; 3],
+    // Results.
+    /// dist² < (rᵢ + rⱼ)²: a contact (otherwise the pair only held history, now reset).
+    pub inside: [[bool; W]; CHUNKS],
+    pub overlap: Lanes,
+    /// Force on i.
+    pub f: [Lanes; 3],
+    /// Torque on i, and the torque subtracted from j's.
+    pub ti: [Lanes; 3],
+    pub tj: [Lanes; 3],
+    /// The tangential spring after the step.
+    pub xi: [Lanes; 3],
+}
+
+impl std::fmt::Debug for Batch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Batch").field("len", &self.len).finish_non_exhaustive()
+    }
+}
+
+impl Batch {
+    pub(crate) fn new() -> Box<Batch> {
+        const Z: Lanes = [[0.0; W]; CHUNKS];
+        const B: [[bool; W]; CHUNKS] = [[false; W]; CHUNKS];
+        // Zeros are a valid state of every field.
+        Box::new(Batch {
+            len: 0,
+            i: [0; 2 * LANES],
+            k: [0; 2 * LANES],
+            j: [0; LANES],
+            d: [Z; 3],
+            ri: Z,
+            rj: Z,
+            mi: Z,
+            mj: Z,
+            fi: B,
+            fj: B,
+            v: [Z; 12],
+            h: [Z; 3],
+            inside: B,
+            overlap: Z,
+            f: [Z; 3],
+            ti: [Z; 3],
+            tj: [Z; 3],
+            xi: [Z; 3],
+        })
+    }
+
+    /// Lane `len` becomes listed pair k of row i; `keep` says whether it stays (the next pair
+    /// overwrites it otherwise). Returns true when the batch is full.
+    #[inline(always)]
+    pub(crate) fn offer(&mut self, i: u32, k: u32, keep: bool) -> bool {
+        // `len` < LANES here (a full batch is flushed at once); the mask only spares the
+        // bounds checks.
+        let m = self.len & (2 * LANES - 1);
+        (self.i[m], self.k[m]) = (i, k);
+        self.len = m + keep as usize;
+        self.len == LANES
+    }
+
+    /// Takes in what the pairs need: partner, separation (`sep(i, j)`, the minimum image of
+    /// xᵢ − xⱼ as the candidate loop found it), radii, masses, fixed flags, velocities, spins,
+    /// and the tangential spring (`hist(k)`, zero for a pair without history).
+    #[inline(always)]
+    pub(crate) fn gather(
+        &mut self,
+        p: &crate::particles::Particles,
+        partner: &[u32],
+        sep: impl Fn(usize, usize) -> DVec3,
+        hist: impl Fn(usize) -> DVec3,
+    ) {
+        for l in 0..self.len.min(LANES) {
+            let (i, k) = (self.i[l] as usize, self.k[l] as usize);
+            let j = partner[k] as usize;
+            self.j[l] = j as u32;
+            let (c, q) = (l / W, l % W);
+            let d = sep(i, j);
+            (self.d[0][c][q], self.d[1][c][q], self.d[2][c][q]) = (d.x, d.y, d.z);
+            self.ri[c][q] = p.radius[i];
+            self.rj[c][q] = p.radius[j];
+            self.mi[c][q] = p.mass[i];
+            self.mj[c][q] = p.mass[j];
+            self.fi[c][q] = p.fixed[i];
+            self.fj[c][q] = p.fixed[j];
+            let (vi, vj, wi, wj) = (p.velocity[i], p.velocity[j], p.omega[i], p.omega[j]);
+            for (r, x) in [vi, vj, wi, wj].iter().flat_map(|v| v.to_array()).enumerate() {
+                self.v[r][c][q] = x;
+            }
+            let h = hist(k);
+            (self.h[0][c][q], self.h[1][c][q], self.h[2][c][q]) = (h.x, h.y, h.z);
+        }
+    }
+
+    /// Evaluates every pair of the batch under `law` with time step `dt` (0 when the history
+    /// is not advanced).
+    pub(crate) fn run(&mut self, law: &Plain, dt: f64) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if avx() {
+                // SAFETY: the processor has AVX (checked at run time).
+                unsafe { self.run_avx(law, dt) };
+                return;
+            }
+        }
+        self.run_any(law, dt);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn run_avx(&mut self, law: &Plain, dt: f64) {
+        self.run_any(law, dt);
+    }
+
+    #[inline(always)]
+    fn run_any(&mut self, law: &Plain, dt: f64) {
+        let k = law.kind;
+        match (k.hertz, k.restitution_n, k.restitution_t) {
+            (false, false, false) => self.lanes::<false, false, false>(law, dt),
+            (false, true, true) => self.lanes::<false, true, true>(law, dt),
+            (false, true, false) => self.lanes::<false, true, false>(law, dt),
+            (false, false, true) => self.lanes::<false, false, true>(law, dt),
+            (true, true, true) => self.lanes::<true, true, true>(law, dt),
+            (true, false, false) => self.lanes::<true, false, false>(law, dt),
+            (true, true, false) => self.lanes::<true, true, false>(law, dt),
+            (true, false, true) => self.lanes::<true, false, true>(law, dt),
+        }
+    }
+
+    /// The contact of every lane: `pair_kernel`, `pair_input` and `contact_force` of the
+    /// general path with every branch a select, [`W`] lanes at a time (the lanes past `len`
+    /// compute what their stale inputs give, and are never read).
+    #[inline(always)]
+    fn lanes<const HERTZ: bool, const RN: bool, const RT: bool>(&mut self, law: &Plain, dt: f64) {
+        let splat = |x: f64| V([x; W]);
+        let (kn, e2, ktl, dn, dtl, mu, dt) =
+            (splat(law.kn), splat(law.e2), splat(law.kt), splat(law.dn), splat(law.dt), splat(law.mu), splat(dt));
+        let (zero, half) = (splat(0.0), splat(0.5));
+        let zero3 = V3 { x: zero, y: zero, z: zero };
+        for c in 0..self.len.min(LANES).div_ceil(W) {
+            let ld = |a: &Lanes| V(a[c]);
+            let ld3 = |a: &[Lanes; 3]| V3 { x: ld(&a[0]), y: ld(&a[1]), z: ld(&a[2]) };
+            let d = V3 { x: V(self.d[0][c]), y: V(self.d[1][c]), z: V(self.d[2][c]) };
+            let (ri, rj) = (ld(&self.ri), ld(&self.rj));
+            let rs = ri + rj;
+            let dist2 = d.dot(d);
+            let inside = dist2.lt(rs * rs);
+            let dist = dist2.sqrt();
+            let overlap = rs - dist;
+            let has_dist = dist.gt(zero);
+            let inv = splat(1.0) / dist;
+            let n = V3 {
+                x: V::select(has_dist, d.x * inv, splat(1.0)),
+                y: V::select(has_dist, d.y * inv, zero),
+                z: V::select(has_dist, d.z * inv, zero),
+            };
+            // pair_input: lever arms, effective mass (against a fixed body the moving one's own)
+            // and the velocity of the contact point.
+            let (ai, aj) = (ri - half * overlap, rj - half * overlap);
+            let (mi, mj) = (ld(&self.mi), ld(&self.mj));
+            let (fi, fj) = (self.fi[c], self.fj[c]);
+            let both = mi * mj / (mi + mj);
+            let m_eff = V(std::array::from_fn(|q| {
+                if fi[q] && !fj[q] {
+                    mj.0[q]
+                } else if !fi[q] && fj[q] {
+                    mi.0[q]
+                } else {
+                    both.0[q]
+                }
+            }));
+            let v = &self.v;
+            let vi = V3 { x: ld(&v[0]), y: ld(&v[1]), z: ld(&v[2]) };
+            let vj = V3 { x: ld(&v[3]), y: ld(&v[4]), z: ld(&v[5]) };
+            let wi = V3 { x: ld(&v[6]), y: ld(&v[7]), z: ld(&v[8]) };
+            let wj = V3 { x: ld(&v[9]), y: ld(&v[10]), z: ld(&v[11]) };
+            let v_rel = vi - vj - (wi.scale(ai) + wj.scale(aj)).cross(n);
+            // contact_force: normal.
+            let touching = overlap.gt(zero);
+            let s = if HERTZ { (ri * rj / (ri + rj) * overlap).sqrt() } else { zero };
+            let f_el = if HERTZ { kn * s * overlap } else { kn * overlap };
+            let vn = v_rel.dot(n);
+            let vt = v_rel - n.scale(vn);
+            let c_n = if RN {
+                let k = if HERTZ { e2 * s } else { kn };
+                dn * (m_eff * k).sqrt()
+            } else {
+                m_eff * dn
+            };
+            let normal = f_el - c_n * vn;
+            let load = normal.abs();
+            // Tangential spring, rotated into the tangent plane keeping its length.
+            let kt = if HERTZ { ktl * s } else { ktl };
+            let ct = if RT { dtl * (m_eff * kt).sqrt() } else { m_eff * dtl };
+            let h = ld3(&self.h);
+            let hn = h.dot(n);
+            let mag2 = h.dot(h);
+            let proj = h - n.scale(hn);
+            let pl2 = proj.dot(proj);
+            let keep = hn.eq(zero);
+            let flat = pl2.gt(zero);
+            let rotated = V3::select(keep, h, V3::select(flat, proj.scale((mag2 / pl2).sqrt()), zero3));
+            let xi0 = rotated + vt.scale(dt);
+            let ft0 = xi0.scale(-kt) - vt.scale(ct);
+            let ft2 = ft0.dot(ft0);
+            let f_max = mu * load;
+            // Coulomb: scaled back to the limit, the spring trimmed to match.
+            let slide = ft2.gt(f_max * f_max);
+            let ft_s = ft0.scale(f_max / ft2.sqrt());
+            let xi_s = (-(ft_s + vt.scale(ct))).div(kt);
+            // A spring of no stiffness (Mindlin at a vanishing overlap) holds nothing; neither
+            // does a pair that does not touch (δ ≤ 0 at dist² < rs² by rounding).
+            let acts: [bool; W] = std::array::from_fn(|q| kt.0[q] > 0.0 && touching[q]);
+            let ft = V3::select(acts, V3::select(slide, ft_s, ft0), zero3);
+            let xi = V3::select(acts, V3::select(slide, xi_s, xi0), zero3);
+            let force = V3::select(touching, n.scale(normal) + ft, zero3);
+            let nxt = n.cross(ft);
+            let ti = zero3 - nxt.scale(ai);
+            let tj = zero3 + nxt.scale(aj);
+            self.inside[c] = inside;
+            self.overlap[c] = overlap.0;
+            force.store(&mut self.f, c);
+            ti.store(&mut self.ti, c);
+            tj.store(&mut self.tj, c);
+            xi.store(&mut self.xi, c);
+        }
+    }
+}
+
+/// Lanes of one vector: four pairs at a time (one AVX register, two SSE2 ones).
+pub(crate) const W: usize = 4;
+
+/// [`W`] numbers, one per lane; every operation acts lane by lane (what the compiler makes
+/// vector instructions of).
+#[derive(Clone, Copy)]
+struct V([f64; W]);
+
+macro_rules! lanewise {
+    ($trait:ident, $f:ident, $op:tt) => {
+        impl std::ops::$trait for V {
+            type Output = V;
+            #[inline(always)]
+            fn $f(self, o: V) -> V {
+                V(std::array::from_fn(|q| self.0[q] $op o.0[q]))
+            }
+        }
+    };
+}
+lanewise!(Add, add, +);
+lanewise!(Sub, sub, -);
+lanewise!(Mul, mul, *);
+lanewise!(Div, div, /);
+
+impl std::ops::Neg for V {
+    type Output = V;
+    #[inline(always)]
+    fn neg(self) -> V {
+        V(self.0.map(|x| -x))
+    }
+}
+
+impl V {
+    #[inline(always)]
+    fn sqrt(self) -> V {
+        V(self.0.map(f64::sqrt))
+    }
+    #[inline(always)]
+    fn abs(self) -> V {
+        V(self.0.map(f64::abs))
+    }
+    #[inline(always)]
+    fn lt(self, o: V) -> [bool; W] {
+        std::array::from_fn(|q| self.0[q] < o.0[q])
+    }
+    #[inline(always)]
+    fn gt(self, o: V) -> [bool; W] {
+        std::array::from_fn(|q| self.0[q] > o.0[q])
+    }
+    #[inline(always)]
+    fn eq(self, o: V) -> [bool; W] {
+        std::array::from_fn(|q| self.0[q] == o.0[q])
+    }
+    #[inline(always)]
+    fn select(m: [bool; W], a: V, b: V) -> V {
+        V(std::array::from_fn(|q| if m[q] { a.0[q] } else { b.0[q] }))
+    }
+}
+
+/// A vector per lane, in glam's operation order (`dot`, `cross`), so that every lane rounds as
+/// [`DVec3`] does.
+#[derive(Clone, Copy)]
+struct V3 {
+    x: V,
+    y: V,
+    z: V,
+}
+
+impl V3 {
+    #[inline(always)]
+    fn dot(self, o: V3) -> V {
+        (self.x * o.x) + (self.y * o.y) + (self.z * o.z)
+    }
+    #[inline(always)]
+    fn cross(self, o: V3) -> V3 {
+        V3 { x: self.y * o.z - o.y * self.z, y: self.z * o.x - o.z * self.x, z: self.x * o.y - o.x * self.y }
+    }
+    /// `s * self` (glam's `f64 * DVec3`, lane by lane).
+    #[inline(always)]
+    fn scale(self, s: V) -> V3 {
+        V3 { x: s * self.x, y: s * self.y, z: s * self.z }
+    }
+    /// `self / s` (glam's `DVec3 / f64`).
+    #[inline(always)]
+    fn div(self, s: V) -> V3 {
+        V3 { x: self.x / s, y: self.y / s, z: self.z / s }
+    }
+    #[inline(always)]
+    fn select(m: [bool; W], a: V3, b: V3) -> V3 {
+        V3 { x: V::select(m, a.x, b.x), y: V::select(m, a.y, b.y), z: V::select(m, a.z, b.z) }
+    }
+    #[inline(always)]
+    fn store(self, a: &mut [Lanes; 3], c: usize) {
+        (a[0][c], a[1][c], a[2][c]) = (self.x.0, self.y.0, self.z.0);
+    }
+}
+
+impl std::ops::Add for V3 {
+    type Output = V3;
+    #[inline(always)]
+    fn add(self, o: V3) -> V3 {
+        V3 { x: self.x + o.x, y: self.y + o.y, z: self.z + o.z }
+    }
+}
+
+impl std::ops::Sub for V3 {
+    type Output = V3;
+    #[inline(always)]
+    fn sub(self, o: V3) -> V3 {
+        V3 { x: self.x - o.x, y: self.y - o.y, z: self.z - o.z }
+    }
+}
+
+impl std::ops::Neg for V3 {
+    type Output = V3;
+    #[inline(always)]
+    fn neg(self) -> V3 {
+        V3 { x: -self.x, y: -self.y, z: -self.z }
+    }
+}
+
+/// Whether the processor has AVX (asked once).
+#[cfg(target_arch = "x86_64")]
+fn avx() -> bool {
+    use std::sync::OnceLock;
+    static AVX: OnceLock<bool> = OnceLock::new();
+    *AVX.get_or_init(|| std::arch::is_x86_feature_detected!("avx"))
+}
