@@ -746,9 +746,13 @@ fn cmd_bench(
         if threads == 1 { "" } else { "s" }
     );
     println!("  {:.3e} particle-steps/s", n as f64 * steps as f64 / secs);
-    let share = |a: std::time::Duration, b: std::time::Duration| 100.0 * (a - b).as_secs_f64() / secs;
+    // Each stage's time per particle-step and its share of the whole.
+    let share = |a: std::time::Duration, b: std::time::Duration| {
+        let s = (a - b).as_secs_f64();
+        format!("{:.1} ns ({:.0} %)", 1e9 * s / (n as f64 * steps as f64).max(1.0), 100.0 * s / secs)
+    };
     println!(
-        "  pair forces {:.0} %, integration {:.0} %, neighbour builds {:.0} % ({} builds), walls {:.0} %, contacts {}, \
+        "  per particle-step: pair forces {}, integration {}, neighbour builds {} ({} builds), walls {}; contacts {}, \
          listed pairs {:.2} per sphere",
         share(after.pair_forces, before.pair_forces),
         share(after.integrate, before.integrate),

@@ -100,39 +100,16 @@ pub(crate) fn open_step(
     let (position, orientation) = (&mut position[..n], &mut orientation[..n]);
     let (velocity, omega) = (&mut velocity[..n], &mut omega[..n]);
     let chunk = |base: usize, xs: &mut [DVec3], qs: &mut [DQuat], vs: &mut [DVec3], ws: &mut [DVec3]| {
-        let mut bad = None;
-        let mut moved = false;
         let end = base + xs.len();
-        let (f, t, im, ii, fx) =
-            (&force[base..end], &torque[base..end], &inv_mass[base..end], &inv_inertia[base..end], &fixed[base..end]);
-        let xr = if check { &x_ref[base..end] } else { &[][..] };
-        let len = xs.len();
-        // Equal lengths, stated once, so that the loop below indexes without bounds checks.
-        assert!(qs.len() == len && vs.len() == len && ws.len() == len && (!check || xr.len() == len));
-        for o in 0..len {
-            if fx[o] {
-                continue;
-            }
-            let (v, w, x) = (&mut vs[o], &mut ws[o], &mut xs[o]);
-            let (hm, hi) = (h * im[o], h * ii[o]);
-            if closing {
-                kick_unchecked(v, w, f[o], t[o], hm, hi);
-            }
-            kick_unchecked(v, w, f[o], t[o], hm, hi);
-            *x += *v * dt;
-            if rotate && *w != DVec3::ZERO {
-                qs[o] = rotate_by(qs[o], *w * dt);
-            }
-            // One test for nine numbers: 0·a is 0 for every finite a and NaN otherwise.
-            let z = (*x * 0.0 + *v * 0.0 + *w * 0.0).element_sum();
-            if z != 0.0 && bad.is_none() {
-                bad = Some(base + o);
-            }
-            if check {
-                moved |= (*x - xr[o]).length_squared() > lim2;
-            }
-        }
-        (bad, moved)
+        let read = Opening {
+            force: &force[base..end],
+            torque: &torque[base..end],
+            inv_mass: &inv_mass[base..end],
+            inv_inertia: &inv_inertia[base..end],
+            fixed: &fixed[base..end],
+            x_ref: if check { &x_ref[base..end] } else { &[][..] },
+        };
+        open_chunk(base, xs, qs, vs, ws, &read, h, dt, closing, lim2, rotate)
     };
     match pool {
         None => chunk(0, position, orientation, velocity, omega),
@@ -150,8 +127,71 @@ pub(crate) fn open_step(
     }
 }
 
+/// What the opening pass of a run of particles reads: their forces, torques, inverse masses
+/// and inertias, fixed flags, and reference positions (empty: no displacement check).
+pub(crate) struct Opening<'a> {
+    pub force: &'a [DVec3],
+    pub torque: &'a [DVec3],
+    pub inv_mass: &'a [f64],
+    pub inv_inertia: &'a [f64],
+    pub fixed: &'a [bool],
+    pub x_ref: &'a [DVec3],
+}
+
+/// [`open_step`] over the particles `base..base + xs.len()`: positions, orientations,
+/// velocities and spins to advance, the rest in `read`. Returns the first particle whose state
+/// became non-finite and whether one moved more than √`lim2`.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn open_chunk(
+    base: usize,
+    xs: &mut [DVec3],
+    qs: &mut [DQuat],
+    vs: &mut [DVec3],
+    ws: &mut [DVec3],
+    read: &Opening,
+    h: f64,
+    dt: f64,
+    closing: bool,
+    lim2: f64,
+    rotate: bool,
+) -> (Option<usize>, bool) {
+    let mut bad = None;
+    let mut moved = false;
+    let Opening { force: f, torque: t, inv_mass: im, inv_inertia: ii, fixed: fx, x_ref: xr } = *read;
+    let len = xs.len();
+    let check = !xr.is_empty();
+    // Equal lengths, stated once, so that the loop below indexes without bounds checks.
+    assert!(qs.len() == len && vs.len() == len && ws.len() == len && (!check || xr.len() == len));
+    assert!(f.len() == len && t.len() == len && im.len() == len && ii.len() == len && fx.len() == len);
+    for o in 0..len {
+        if fx[o] {
+            continue;
+        }
+        let (v, w, x) = (&mut vs[o], &mut ws[o], &mut xs[o]);
+        let (hm, hi) = (h * im[o], h * ii[o]);
+        if closing {
+            kick_unchecked(v, w, f[o], t[o], hm, hi);
+        }
+        kick_unchecked(v, w, f[o], t[o], hm, hi);
+        *x += *v * dt;
+        if rotate && *w != DVec3::ZERO {
+            qs[o] = rotate_by(qs[o], *w * dt);
+        }
+        // One test for nine numbers: 0·a is 0 for every finite a and NaN otherwise.
+        let z = (*x * 0.0 + *v * 0.0 + *w * 0.0).element_sum();
+        if z != 0.0 && bad.is_none() {
+            bad = Some(base + o);
+        }
+        if check {
+            moved |= (*x - xr[o]).length_squared() > lim2;
+        }
+    }
+    (bad, moved)
+}
+
 /// The smaller of two optional indices.
-fn first(a: Option<usize>, b: Option<usize>) -> Option<usize> {
+pub(crate) fn first(a: Option<usize>, b: Option<usize>) -> Option<usize> {
     match (a, b) {
         (Some(x), Some(y)) => Some(x.min(y)),
         _ => a.or(b),

@@ -160,16 +160,12 @@ impl Batch {
         })
     }
 
-    /// Lane `len` becomes listed pair k of row i; `keep` says whether it stays (the next pair
-    /// overwrites it otherwise). Returns true when the batch is full.
+    /// Lane `m` (below [`LANES`]) becomes listed pair k of row i.
     #[inline(always)]
-    pub(crate) fn offer(&mut self, i: u32, k: u32, keep: bool) -> bool {
-        // `len` < LANES here (a full batch is flushed at once); the mask only spares the
-        // bounds checks.
-        let m = self.len & (2 * LANES - 1);
+    pub(crate) fn set_lane(&mut self, m: usize, i: u32, k: u32) {
+        // The mask only spares the bounds checks.
+        let m = m & (2 * LANES - 1);
         (self.i[m], self.k[m]) = (i, k);
-        self.len = m + keep as usize;
-        self.len == LANES
     }
 
     /// Takes in what the pairs need: partner, separation (`sep(i, j)`, the minimum image of
@@ -197,9 +193,11 @@ impl Batch {
             self.fi[c][q] = p.fixed[i];
             self.fj[c][q] = p.fixed[j];
             let (vi, vj, wi, wj) = (p.velocity[i], p.velocity[j], p.omega[i], p.omega[j]);
-            for (r, x) in [vi, vj, wi, wj].iter().flat_map(|v| v.to_array()).enumerate() {
-                self.v[r][c][q] = x;
-            }
+            let v = &mut self.v;
+            (v[0][c][q], v[1][c][q], v[2][c][q]) = (vi.x, vi.y, vi.z);
+            (v[3][c][q], v[4][c][q], v[5][c][q]) = (vj.x, vj.y, vj.z);
+            (v[6][c][q], v[7][c][q], v[8][c][q]) = (wi.x, wi.y, wi.z);
+            (v[9][c][q], v[10][c][q], v[11][c][q]) = (wj.x, wj.y, wj.z);
             let h = hist(k);
             (self.h[0][c][q], self.h[1][c][q], self.h[2][c][q]) = (h.x, h.y, h.z);
         }
@@ -461,10 +459,13 @@ impl std::ops::Neg for V3 {
     }
 }
 
-/// Whether the processor has AVX (asked once).
+/// Whether the processor has AVX (asked once). `TALUS_SIMD=sse2` in the environment keeps to
+/// SSE2 (for tools that do not decode every AVX instruction, such as Valgrind 3.19).
 #[cfg(target_arch = "x86_64")]
 fn avx() -> bool {
     use std::sync::OnceLock;
     static AVX: OnceLock<bool> = OnceLock::new();
-    *AVX.get_or_init(|| std::arch::is_x86_feature_detected!("avx"))
+    *AVX.get_or_init(|| {
+        std::env::var_os("TALUS_SIMD").is_none_or(|v| v != "sse2") && std::arch::is_x86_feature_detected!("avx")
+    })
 }

@@ -824,6 +824,8 @@ impl NeighborList {
         let fixed_i = p.fixed[i];
         let id_i = p.id[i];
         let c = grid.coords(xi);
+        // Away from the periodic faces by a cell (at least the cut-off), no partner is an image.
+        let direct = (0..3).all(|k| !grid.periodic[k] || (c[k] >= 1 && c[k] + 2 <= grid.dims[k]));
         let ((zs, nz), (ys, ny), (xs, nx)) = (grid.around(c[2], 2), grid.around(c[1], 1), grid.around(c[0], 0));
         for &cz in &zs[..nz] {
             for &cy in &ys[..ny] {
@@ -841,7 +843,9 @@ impl NeighborList {
                             continue;
                         }
                         let cut = ri + p.radius[j] + skin;
-                        if per.of(xi - p.position[j]).length_squared() < cut * cut {
+                        let d = xi - p.position[j];
+                        let d = if direct { d } else { per.of(d) };
+                        if d.length_squared() < cut * cut {
                             partner.push(j as u32);
                             let h = if with_carry {
                                 let (ii, jj) = (p.id[i], p.id[j]);

@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use glam::DVec3;
+use glam::{DQuat, DVec3};
 
 use crate::boundary::Periodic;
 use crate::contact::{contact_force, elastic_energy, ContactInput, ContactLaw, History, PairProps, RollingModel};
@@ -256,6 +256,10 @@ pub struct Simulation {
     /// The last step's closing half kick is still to do (only between the steps of one
     /// [`Simulation::run`]).
     kick_pending: bool,
+    /// The next step's opening pass already ran inside the force stage (see
+    /// [`Simulation::compute_forces_then`]): the first particle it found non-finite and whether
+    /// one moved half the skin. The clock has not advanced yet.
+    opened: Option<Opened>,
     /// Trailing particles that are ghosts of a distributed run (see [`crate::partition`]).
     pub(crate) ghosts: usize,
     /// Set by [`Simulation::install`]: the particles are one process's share of a distributed
@@ -326,6 +330,7 @@ impl Simulation {
             general_path: false,
             wall_out: Vec::new(),
             kick_pending: false,
+            opened: None,
             ghosts: 0,
             partitioned: false,
             repart: None,
@@ -886,15 +891,27 @@ impl Simulation {
             self.close_step()?;
         }
         self.setup()?;
-        let closing = std::mem::take(&mut self.kick_pending);
-        if self.open_pass(closing)? {
+        let rebuild = match self.opened.take() {
+            // The opening pass ran with the last step's forces (fused into them).
+            Some(opened) => self.finish_open(opened)?,
+            None => {
+                let closing = std::mem::take(&mut self.kick_pending);
+                self.open_pass(closing)?
+            }
+        };
+        if rebuild {
             self.rebuild_neighbors()?;
         }
-        self.compute_forces(true)?;
-        if defer && !self.pours_due() {
-            self.kick_pending = true;
-        } else {
-            self.close_step()?;
+        // When the next step follows at once (no pour due), its opening pass may run inside
+        // this step's force stage; otherwise the closing kick is deferred or done now.
+        let next_follows = defer && !self.pours_due();
+        self.compute_forces_then(true, next_follows)?;
+        if self.opened.is_none() {
+            if next_follows {
+                self.kick_pending = true;
+            } else {
+                self.close_step()?;
+            }
         }
         if !self.pours.is_empty() {
             self.run_pours()?;
@@ -922,10 +939,16 @@ impl Simulation {
             self.pool.as_deref(),
         );
         self.timers.integrate += t0.elapsed();
+        self.finish_open((bad, moved))
+    }
+
+    /// After an opening pass that found `(bad, moved)`: fails on a non-finite particle,
+    /// advances the clock, and says whether the neighbour list must be rebuilt.
+    fn finish_open(&mut self, (bad, moved): (Option<usize>, bool)) -> Result<bool> {
         if let Some(i) = bad {
             return self.fail(i, "position or velocity is not finite".into());
         }
-        self.time += dt;
+        self.time += self.config.dt;
         self.step += 1;
         Ok(moved || self.neighbors.needs_rebuild(&self.particles, &self.walls, self.time))
     }
@@ -983,7 +1006,23 @@ impl Simulation {
     /// Zeroes forces, adds gravity, then every particle–particle and particle–wall contact.
     /// The summation order is fixed by the neighbour list, so results are deterministic.
     fn compute_forces(&mut self, update_history: bool) -> Result<()> {
+        self.compute_forces_then(update_history, false)
+    }
+
+    /// [`Simulation::compute_forces`]; with `open_next`, when no wall can touch a particle,
+    /// the next step's opening pass (this step's deferred closing kick, the next half kick and
+    /// drift) runs inside the force stage, block by block as each block's forces are final
+    /// (the same arithmetic as [`Simulation::open_pass`], with the particles still in cache),
+    /// and its outcome waits in `opened` for the next step.
+    fn compute_forces_then(&mut self, update_history: bool, open_next: bool) -> Result<()> {
         let t0 = Instant::now();
+        let half_skin = 0.5 * self.neighbors.skin;
+        let open = (open_next && self.neighbors.wall_pairs.is_empty()).then_some(FusedOpen {
+            h: 0.5 * self.config.dt,
+            dt: self.config.dt,
+            lim2: half_skin * half_skin,
+            rotate: self.config.orientation,
+        });
         let dt_hist = if update_history { self.config.dt } else { 0.0 };
         let owned = self.owned_count();
         let table = self.table.as_ref().expect("table built before forces");
@@ -994,7 +1033,7 @@ impl Simulation {
         // the same order), see [`pair_forces`].
         // The fast path when every particle pair has the same plain law.
         let plain = if self.general_path { None } else { table.uniform_particle().and_then(lanes::Plain::of) };
-        let (mut contacts, mut worst) = pair_forces(
+        let (mut contacts, mut worst, opened) = pair_forces(
             p,
             owned,
             nl,
@@ -1004,10 +1043,15 @@ impl Simulation {
             dt_hist,
             update_history,
             &mut self.pair_cross,
+            open,
             self.pool.as_deref(),
         );
         let t1 = Instant::now();
-        self.timers.pair_forces += t1 - t0;
+        // The fused opening pass counts as integration.
+        let t_open = opened.map_or(Duration::ZERO, |o| o.1);
+        self.timers.pair_forces += t1 - t0 - t_open;
+        self.timers.integrate += t_open;
+        self.opened = opened.map(|o| o.0);
         self.pair_contact_count = contacts;
         for f in &mut self.wall_force {
             *f = DVec3::ZERO;
@@ -1552,11 +1596,12 @@ fn pair_forces(
     dt_hist: f64,
     update_history: bool,
     cross: &mut Vec<CrossBuf>,
+    open: Option<FusedOpen>,
     pool: Option<&rayon::ThreadPool>,
-) -> (usize, (f64, usize)) {
+) -> (usize, (f64, usize), Option<(Opened, Duration)>) {
     let n = p.len();
     if n == 0 {
-        return (0, (0.0, 0));
+        return (0, (0.0, 0), open.map(|_| ((None, false), Duration::ZERO)));
     }
     let bs = force_block(n);
     let nb = n.div_ceil(bs);
@@ -1564,210 +1609,304 @@ fn pair_forces(
     cross.truncate(nb);
     // Forces and torques are written by blocks, everything else only read.
     let (mut force, mut torque) = (std::mem::take(&mut p.force), std::mem::take(&mut p.torque));
-    let pr = &*p;
     let (start, partner, periodic, direct) = (&nl.start, &nl.partner, &nl.periodic, &nl.direct);
     {
-        // The blocks' tasks, produced in order: its rows, its forces and torques, its pieces of
-        // the history, its cross buffer.
-        let mut hist_rest = Some(nl.hist.view_mut());
-        let (mut f_rest, mut t_rest) = (&mut force[..], &mut torque[..]);
-        let mut bufs = cross.iter_mut().enumerate();
-        let tasks = std::iter::from_fn(move || {
-            let (b, buf) = bufs.next()?;
-            let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
-            let (h, hr) = hist_rest.take()?.split_at((start[hi] - start[lo]) as usize);
-            let (fb, fr) = std::mem::take(&mut f_rest).split_at_mut(hi - lo);
-            let (tb, tr) = std::mem::take(&mut t_rest).split_at_mut(hi - lo);
-            (hist_rest, f_rest, t_rest) = (Some(hr), fr, tr);
-            Some((lo, hi, h, fb, tb, buf))
-        });
-        let block =
-            |(lo, hi, mut hist, f, t, buf): (usize, usize, HistMut, &mut [DVec3], &mut [DVec3], &mut CrossBuf)| {
-                for i in lo..hi {
-                    // A ghost collects only its contacts' forces, for its owner.
-                    f[i - lo] = if pr.fixed[i] || i >= owned { DVec3::ZERO } else { pr.mass[i] * g };
-                    t[i - lo] = DVec3::ZERO;
+        let block = |pr: &Particles,
+                     (lo, hi, mut hist, f, t, buf): (
+            usize,
+            usize,
+            HistMut,
+            &mut [DVec3],
+            &mut [DVec3],
+            &mut CrossBuf,
+        )| {
+            for i in lo..hi {
+                // A ghost collects only its contacts' forces, for its owner.
+                f[i - lo] = if pr.fixed[i] || i >= owned { DVec3::ZERO } else { pr.mass[i] * g };
+                t[i - lo] = DVec3::ZERO;
+            }
+            buf.items.clear();
+            (buf.j_min, buf.j_max) = (u32::MAX, 0);
+            let base = start[lo] as usize;
+            let mut contacts = 0usize;
+            let mut worst = (0.0_f64, 0usize);
+            let (pos, rad, per) = (&pr.position[..], &pr.radius[..], periodic.imager());
+            let CrossBuf { items, j_min, j_max, batch } = buf;
+            // A contribution to i and to j: at once within the block, kept for later
+            // blocks otherwise.
+            let mut add = |i: usize, j: u32, force: DVec3, ti: DVec3, tj: DVec3| {
+                f[i - lo] += force;
+                t[i - lo] += ti;
+                if (j as usize) < hi {
+                    f[j as usize - lo] -= force;
+                    t[j as usize - lo] -= tj;
+                } else {
+                    items.push((j, force, tj));
+                    *j_min = (*j_min).min(j);
+                    *j_max = (*j_max).max(j);
                 }
-                buf.items.clear();
-                (buf.j_min, buf.j_max) = (u32::MAX, 0);
-                let base = start[lo] as usize;
-                let mut contacts = 0usize;
-                let mut worst = (0.0_f64, 0usize);
-                let (pos, rad, per) = (&pr.position[..], &pr.radius[..], periodic.imager());
-                let CrossBuf { items, j_min, j_max, batch } = buf;
-                // A contribution to i and to j: at once within the block, kept for later
-                // blocks otherwise.
-                let mut add = |i: usize, j: u32, force: DVec3, ti: DVec3, tj: DVec3| {
-                    f[i - lo] += force;
-                    t[i - lo] += ti;
-                    if (j as usize) < hi {
-                        f[j as usize - lo] -= force;
-                        t[j as usize - lo] -= tj;
-                    } else {
-                        items.push((j, force, tj));
-                        *j_min = (*j_min).min(j);
-                        *j_max = (*j_max).max(j);
-                    }
-                };
-                if let Some(law) = &plain {
-                    // The fast path: the candidates of many rows in one batch, evaluated lane by
-                    // lane (see `lanes`), then applied in list order.
-                    let bt = &mut **batch.get_or_insert_with(lanes::Batch::new);
-                    let mut flush = |bt: &mut lanes::Batch, hist: &mut HistMut| {
-                        let sep = |i: usize, j: usize| {
-                            let d = pos[i] - pos[j];
-                            if direct[i] {
-                                d
-                            } else {
-                                per.of(d)
-                            }
-                        };
-                        bt.gather(pr, partner, sep, |k| hist.tangential(k - base));
-                        bt.run(law, dt_hist);
-                        for l in 0..bt.len {
-                            let (i, j, k) = (bt.i[l] as usize, bt.j[l], bt.k[l] as usize - base);
-                            let (c, q) = (l / lanes::W, l % lanes::W);
-                            if !bt.inside[c][q] {
-                                hist.set(k, History::default());
-                                continue;
-                            }
-                            let (ri, rj, overlap) = (bt.ri[c][q], bt.rj[c][q], bt.overlap[c][q]);
-                            let r_min = ri.min(rj);
-                            if overlap > worst.0 * r_min {
-                                let ratio = overlap / r_min;
-                                if ratio > worst.0 {
-                                    worst = (ratio, if ri <= rj { i } else { j as usize });
-                                }
-                            }
-                            if update_history {
-                                let xi = DVec3::new(bt.xi[0][c][q], bt.xi[1][c][q], bt.xi[2][c][q]);
-                                if overlap > 0.0 {
-                                    hist.set_tangential(k, xi);
-                                } else {
-                                    hist.set(k, History::default());
-                                }
-                            }
-                            contacts += 1;
-                            let v = |a: &[lanes::Lanes; 3]| DVec3::new(a[0][c][q], a[1][c][q], a[2][c][q]);
-                            add(i, j, v(&bt.f), v(&bt.ti), v(&bt.tj));
+            };
+            if let Some(law) = &plain {
+                // The fast path: the candidates of many rows in one batch, evaluated lane by
+                // lane (see `lanes`), then applied in list order.
+                let bt = &mut **batch.get_or_insert_with(lanes::Batch::new);
+                let mut flush = |bt: &mut lanes::Batch, hist: &mut HistMut| {
+                    let sep = |i: usize, j: usize| {
+                        let d = pos[i] - pos[j];
+                        if direct[i] {
+                            d
+                        } else {
+                            per.of(d)
                         }
-                        bt.len = 0;
                     };
-                    bt.len = 0;
-                    for i in lo..hi {
-                        let (a, b) = (start[i] as usize, start[i + 1] as usize);
-                        let (xi, ri, direct) = (pos[i], rad[i], direct[i]);
-                        for (k, &j) in (a..b).zip(&partner[a..b]) {
-                            // Every listed pair is written to the next lane; the lane is kept
-                            // when the pair touches or holds history (no branch to mispredict).
-                            let j = j as usize;
-                            let rs = ri + rad[j];
-                            let d = xi - pos[j];
-                            let d = if direct { d } else { per.of(d) };
-                            let keep = (d.length_squared() < rs * rs) | hist.live(k - base);
-                            if bt.offer(i as u32, k as u32, keep) {
-                                flush(bt, &mut hist);
+                    bt.gather(pr, partner, sep, |k| hist.tangential(k - base));
+                    bt.run(law, dt_hist);
+                    for l in 0..bt.len {
+                        let (i, j, k) = (bt.i[l] as usize, bt.j[l], bt.k[l] as usize - base);
+                        let (c, q) = (l / lanes::W, l % lanes::W);
+                        if !bt.inside[c][q] {
+                            hist.set(k, History::default());
+                            continue;
+                        }
+                        let (ri, rj, overlap) = (bt.ri[c][q], bt.rj[c][q], bt.overlap[c][q]);
+                        let r_min = ri.min(rj);
+                        if overlap > worst.0 * r_min {
+                            let ratio = overlap / r_min;
+                            if ratio > worst.0 {
+                                worst = (ratio, if ri <= rj { i } else { j as usize });
                             }
                         }
+                        if update_history {
+                            let xi = DVec3::new(bt.xi[0][c][q], bt.xi[1][c][q], bt.xi[2][c][q]);
+                            if overlap > 0.0 {
+                                hist.set_tangential(k, xi);
+                            } else {
+                                hist.set(k, History::default());
+                            }
+                        }
+                        contacts += 1;
+                        let v = |a: &[lanes::Lanes; 3]| DVec3::new(a[0][c][q], a[1][c][q], a[2][c][q]);
+                        add(i, j, v(&bt.f), v(&bt.ti), v(&bt.tj));
                     }
-                    if bt.len > 0 {
-                        flush(bt, &mut hist);
-                    }
-                    return (contacts, worst);
-                }
-                // The pairs of a row that touch or hold history, gathered a few at a time.
-                const CAND: usize = 32;
-                let mut cand = [(0u32, DVec3::ZERO); CAND];
+                    bt.len = 0;
+                };
+                // Lanes taken so far (in a register, not the batch).
+                let mut m = 0;
                 for i in lo..hi {
                     let (a, b) = (start[i] as usize, start[i + 1] as usize);
                     let (xi, ri, direct) = (pos[i], rad[i], direct[i]);
-                    // First the candidates, in list order, a few at a time (a tight loop: most
-                    // listed pairs neither touch nor hold history), then their contacts.
-                    let mut next = a;
-                    while next < b {
-                        let mut m = 0;
-                        while next < b && m < CAND {
-                            let j = partner[next] as usize;
-                            let rs = ri + rad[j];
-                            let d = xi - pos[j];
-                            let d = if direct { d } else { per.of(d) };
-                            if d.length_squared() < rs * rs || hist.live(next - base) {
-                                cand[m] = (next as u32, d);
-                                m += 1;
-                            }
-                            next += 1;
-                        }
-                        for &(k, d) in &cand[..m] {
-                            let (k, j) = (k as usize, partner[k as usize]);
-                            let Some(q) = pair_kernel(
-                                pr,
-                                table,
-                                d,
-                                i,
-                                j as usize,
-                                &mut hist,
-                                k - base,
-                                dt_hist,
-                                update_history,
-                                &mut worst,
-                            ) else {
-                                continue;
-                            };
-                            contacts += 1;
-                            add(i, j, q.force, q.ti, q.tj);
+                    for (k, &j) in (a..b).zip(&partner[a..b]) {
+                        // Every listed pair is written to the next lane; the lane is kept
+                        // when the pair touches or holds history (no branch to mispredict).
+                        let j = j as usize;
+                        let rs = ri + rad[j];
+                        let d = xi - pos[j];
+                        let d = if direct { d } else { per.of(d) };
+                        let keep = (d.length_squared() < rs * rs) | hist.live(k - base);
+                        bt.set_lane(m, i as u32, k as u32);
+                        m += keep as usize;
+                        if m == lanes::LANES {
+                            bt.len = m;
+                            flush(bt, &mut hist);
+                            m = 0;
                         }
                     }
                 }
-                (contacts, worst)
-            };
+                if m > 0 {
+                    bt.len = m;
+                    flush(bt, &mut hist);
+                }
+                return (contacts, worst);
+            }
+            // The pairs of a row that touch or hold history, gathered a few at a time.
+            const CAND: usize = 32;
+            let mut cand = [(0u32, DVec3::ZERO); CAND];
+            for i in lo..hi {
+                let (a, b) = (start[i] as usize, start[i + 1] as usize);
+                let (xi, ri, direct) = (pos[i], rad[i], direct[i]);
+                // First the candidates, in list order, a few at a time (a tight loop: most
+                // listed pairs neither touch nor hold history), then their contacts.
+                let mut next = a;
+                while next < b {
+                    let mut m = 0;
+                    while next < b && m < CAND {
+                        let j = partner[next] as usize;
+                        let rs = ri + rad[j];
+                        let d = xi - pos[j];
+                        let d = if direct { d } else { per.of(d) };
+                        if d.length_squared() < rs * rs || hist.live(next - base) {
+                            cand[m] = (next as u32, d);
+                            m += 1;
+                        }
+                        next += 1;
+                    }
+                    for &(k, d) in &cand[..m] {
+                        let (k, j) = (k as usize, partner[k as usize]);
+                        let Some(q) = pair_kernel(
+                            pr,
+                            table,
+                            d,
+                            i,
+                            j as usize,
+                            &mut hist,
+                            k - base,
+                            dt_hist,
+                            update_history,
+                            &mut worst,
+                        ) else {
+                            continue;
+                        };
+                        contacts += 1;
+                        add(i, j, q.force, q.ti, q.tj);
+                    }
+                }
+            }
+            (contacts, worst)
+        };
         // Counts added and the worst overlap taken in block order, as the serial loop finds it.
         let reduce =
             |(c0, w0): (usize, (f64, usize)), (c, w): (usize, (f64, usize))| (c0 + c, if w.0 > w0.0 { w } else { w0 });
-        let (contacts, worst) = match pool {
-            Some(pool) => {
-                let tasks: Vec<_> = tasks.collect();
-                let results: Vec<(usize, (f64, usize))> = pool.install(|| {
-                    use rayon::prelude::*;
-                    tasks.into_par_iter().with_max_len(1).map(block).collect()
-                });
-                results.into_iter().fold((0, (0.0, 0)), reduce)
-            }
-            // Serially, nothing is allocated.
-            None => tasks.map(block).fold((0, (0.0, 0)), reduce),
-        };
-        // Second pass: every block takes what earlier blocks left for it, in block order.
-        let cross = &*cross;
-        let pr_fixed = &p.fixed;
-        let gather = |(b, (f, t)): (usize, (&mut [DVec3], &mut [DVec3]))| {
-            let (lo, hi) = ((b * bs) as u32, ((b * bs + f.len()) as u32));
-            for buf in &cross[..b] {
-                if buf.j_max < lo || buf.j_min >= hi {
+        // The second pass of block b (from particle `lo`): what earlier blocks left for it, in
+        // block order; a fixed particle then feels nothing (as LAMMPS `fix freeze`).
+        let gather = |b: usize, lo: usize, f: &mut [DVec3], t: &mut [DVec3], earlier: &[CrossBuf], fixed: &[bool]| {
+            let (lo32, hi32) = (lo as u32, (lo + f.len()) as u32);
+            for buf in &earlier[..b] {
+                if buf.j_max < lo32 || buf.j_min >= hi32 {
                     continue;
                 }
                 for &(j, fj, tj) in &buf.items {
-                    if (lo..hi).contains(&j) {
-                        f[(j - lo) as usize] -= fj;
-                        t[(j - lo) as usize] -= tj;
+                    if (lo32..hi32).contains(&j) {
+                        f[(j - lo32) as usize] -= fj;
+                        t[(j - lo32) as usize] -= tj;
                     }
                 }
             }
-            // A fixed particle feels nothing (as LAMMPS `fix freeze`).
-            for (o, &fixed) in pr_fixed[lo as usize..hi as usize].iter().enumerate() {
+            for (o, &fixed) in fixed.iter().enumerate() {
                 if fixed {
                     (f[o], t[o]) = (DVec3::ZERO, DVec3::ZERO);
                 }
             }
         };
-        match pool {
-            Some(pool) => pool.install(|| {
-                use rayon::prelude::*;
-                force.par_chunks_mut(bs).zip(torque.par_chunks_mut(bs)).enumerate().for_each(gather)
-            }),
-            None => force.chunks_mut(bs).zip(torque.chunks_mut(bs)).enumerate().for_each(gather),
-        }
+        let x_ref = &nl.x_ref;
+        // The next step's opening pass over a block whose forces are final.
+        type Vs<'c> = &'c mut [DVec3];
+        let open_block = |o: &FusedOpen,
+                          lo: usize,
+                          (f, t): (&[DVec3], &[DVec3]),
+                          (xs, qs, vs, ws): (Vs, &mut [DQuat], Vs, Vs),
+                          (inv_mass, inv_inertia, fixed): (&[f64], &[f64], &[bool])| {
+            let hi = lo + f.len();
+            let read = integrate::Opening {
+                force: f,
+                torque: t,
+                inv_mass: &inv_mass[lo..hi],
+                inv_inertia: &inv_inertia[lo..hi],
+                fixed: &fixed[lo..hi],
+                x_ref: if x_ref.len() == n { &x_ref[lo..hi] } else { &[][..] },
+            };
+            integrate::open_chunk(lo, xs, qs, vs, ws, &read, o.h, o.dt, true, o.lim2, o.rotate)
+        };
+        let merge = |a: (Option<usize>, bool), b: (Option<usize>, bool)| (integrate::first(a.0, b.0), a.1 | b.1);
+        let (contacts, worst, opened, t_open) = match pool {
+            Some(pool) => {
+                // The blocks' tasks, produced in order: its rows, its forces and torques, its pieces of
+                // the history, its cross buffer.
+                let mut hist_rest = Some(nl.hist.view_mut());
+                let (mut f_rest, mut t_rest) = (&mut force[..], &mut torque[..]);
+                let mut bufs = cross.iter_mut().enumerate();
+                let tasks = std::iter::from_fn(move || {
+                    let (b, buf) = bufs.next()?;
+                    let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
+                    let (h, hr) = hist_rest.take()?.split_at((start[hi] - start[lo]) as usize);
+                    let (fb, fr) = std::mem::take(&mut f_rest).split_at_mut(hi - lo);
+                    let (tb, tr) = std::mem::take(&mut t_rest).split_at_mut(hi - lo);
+                    (hist_rest, f_rest, t_rest) = (Some(hr), fr, tr);
+                    Some((lo, hi, h, fb, tb, buf))
+                });
+                let tasks: Vec<_> = tasks.collect();
+                let results: Vec<(usize, (f64, usize))> = pool.install(|| {
+                    use rayon::prelude::*;
+                    tasks.into_par_iter().with_max_len(1).map(|task| block(p, task)).collect()
+                });
+                let (contacts, worst) = results.into_iter().fold((0, (0.0, 0)), reduce);
+                // Second pass, each block once all blocks are through the first (a block's
+                // particles are partners of rows of earlier blocks).
+                let t_open = Instant::now();
+                let cross = &*cross;
+                let Particles { position, orientation, velocity, omega, inv_mass, inv_inertia, fixed, .. } = p;
+                let read = (&inv_mass[..], &inv_inertia[..], &fixed[..]);
+                type Chunks<'c> = (((Vs<'c>, Vs<'c>), (Vs<'c>, &'c mut [DQuat])), (Vs<'c>, Vs<'c>));
+                let second = |(b, (((f, t), (xs, qs)), (vs, ws))): (usize, Chunks)| {
+                    let lo = b * bs;
+                    gather(b, lo, f, t, cross, &read.2[lo..lo + f.len()]);
+                    match &open {
+                        Some(o) => open_block(o, lo, (f, t), (xs, qs, vs, ws), read),
+                        None => (None, false),
+                    }
+                };
+                let opened = pool.install(|| {
+                    use rayon::prelude::*;
+                    force
+                        .par_chunks_mut(bs)
+                        .zip(torque.par_chunks_mut(bs))
+                        .zip(position.par_chunks_mut(bs).zip(orientation.par_chunks_mut(bs)))
+                        .zip(velocity.par_chunks_mut(bs).zip(omega.par_chunks_mut(bs)))
+                        .enumerate()
+                        .map(second)
+                        .reduce(|| (None, false), merge)
+                });
+                (contacts, worst, opened, t_open.elapsed())
+            }
+            None => {
+                // Serially, block after block through both passes and the opening pass: once
+                // blocks 0..=b are through the first pass, nothing reads or adds to block b's
+                // particles any more (every row's partners come after it). Nothing is allocated.
+                let (mut acc, mut opened, mut t_open) = ((0, (0.0, 0)), (None, false), Duration::ZERO);
+                let mut hist_rest = nl.hist.view_mut();
+                let (mut f_rest, mut t_rest) = (&mut force[..], &mut torque[..]);
+                for b in 0..nb {
+                    let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
+                    let (h, hr) = hist_rest.split_at((start[hi] - start[lo]) as usize);
+                    let (fb, fr) = std::mem::take(&mut f_rest).split_at_mut(hi - lo);
+                    let (tb, tr) = std::mem::take(&mut t_rest).split_at_mut(hi - lo);
+                    (hist_rest, f_rest, t_rest) = (hr, fr, tr);
+                    let (earlier, rest) = cross.split_at_mut(b);
+                    acc = reduce(acc, block(p, (lo, hi, h, &mut *fb, &mut *tb, &mut rest[0])));
+                    gather(b, lo, fb, tb, earlier, &p.fixed[lo..hi]);
+                    if let Some(o) = &open {
+                        let t0 = Instant::now();
+                        let Particles { position, orientation, velocity, omega, inv_mass, inv_inertia, fixed, .. } =
+                            &mut *p;
+                        let xs = (
+                            &mut position[lo..hi],
+                            &mut orientation[lo..hi],
+                            &mut velocity[lo..hi],
+                            &mut omega[lo..hi],
+                        );
+                        opened = merge(opened, open_block(o, lo, (fb, tb), xs, (inv_mass, inv_inertia, fixed)));
+                        t_open += t0.elapsed();
+                    }
+                }
+                (acc.0, acc.1, opened, t_open)
+            }
+        };
         (p.force, p.torque) = (force, torque);
-        (contacts, worst)
+        (contacts, worst, open.map(|_| (opened, t_open)))
     }
+}
+
+/// What an opening pass found: the first particle whose state is not finite, and whether one
+/// moved half the skin.
+type Opened = (Option<usize>, bool);
+
+/// The next step's opening pass, fused into the force stage (see [`pair_forces`]): half the
+/// time step, the time step, the squared limit of displacement from the neighbour list's
+/// reference positions, whether orientations turn.
+pub(crate) struct FusedOpen {
+    h: f64,
+    dt: f64,
+    lim2: f64,
+    rotate: bool,
 }
 
 /// The contact input of pair (i, j) with unit normal `n` (from j to i) and `overlap`, and the

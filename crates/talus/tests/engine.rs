@@ -387,6 +387,66 @@ fn fast_path_is_the_general_path_to_the_bit() {
     }
 }
 
+/// A flow down a rough incline without walls, periodic in x and y: 4000 grains above a frozen
+/// base of fixed ones, gravity tilted by 26° (LAMMPS's chute in small).
+fn incline(threads: usize, law: ContactLaw) -> Simulation {
+    use talus::insert::{random_pack, rng, PackTarget, SizeDistribution};
+    use talus::Region;
+    let (s, c) = 26f64.to_radians().sin_cos();
+    let mut cfg = SimConfig::new(2e-6).gravity(9.81 * DVec3::new(s, 0.0, -c)).contact_law(law).threads(threads);
+    cfg.periodic = [true, true, false];
+    cfg.domain = Some(Region { min: DVec3::new(0.0, 0.0, -0.01), max: DVec3::new(0.03, 0.02, 0.12) });
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("g", 1e7, 0.3, 2500.0, 0.5, 0.5)).unwrap();
+    let region = Region { min: DVec3::new(0.0, 0.0, 0.0), max: DVec3::new(0.03, 0.02, 0.045) };
+    let sizes = SizeDistribution::Uniform { min: 0.6e-3, max: 1.0e-3 };
+    let placed = random_pack(&region, &sizes, PackTarget::Count(4000), &[], &mut rng(11), "incline").unwrap();
+    for (k, q) in placed.iter().enumerate() {
+        let v = DVec3::new(0.2 * ((k % 7) as f64 - 3.0), 0.2 * ((k % 5) as f64 - 2.0), -0.3);
+        let spec = ParticleSpec::new(q.position, q.radius, m).velocity(v);
+        sim.add_particle(if q.position.z < 2.5e-3 { spec.fixed() } else { spec }).unwrap();
+    }
+    sim
+}
+
+/// Without walls, [`Simulation::run`] opens each next step inside the force stage (block by
+/// block, serially as each block's forces are final; with threads once all blocks are done):
+/// the same bits as steps taken one at a time (which never fuse), on one thread and on two,
+/// for a Hertz–Mindlin and a linear law, after 1500 steps with rebuilds.
+#[test]
+fn fused_opening_changes_no_bit() {
+    use talus::contact::{Damping, NormalModel, TangentialModel};
+    let hooke = ContactLaw {
+        normal: NormalModel::Linear { stiffness: 2e3, damping: Damping::PerMass(300.0) },
+        tangential: TangentialModel::Linear { stiffness: 2e3 * 2.0 / 7.0, damping: Damping::None },
+        ..ContactLaw::hertz_mindlin()
+    };
+    for (name, law) in [("Hertz-Mindlin", ContactLaw::hertz_mindlin()), ("hooke", hooke)] {
+        let mut stepped = incline(1, law);
+        for _ in 0..1500 {
+            stepped.step().unwrap();
+        }
+        let reference = state_bits(&stepped);
+        assert!(stepped.neighbor_rebuilds() > 3, "{name}: rebuilt {} times", stepped.neighbor_rebuilds());
+        assert!(stepped.pair_contact_count() > 300, "{name}: {} contacts", stepped.pair_contact_count());
+        for threads in [1, 2] {
+            let mut run = incline(threads, law);
+            run.run(1000).unwrap();
+            run.run(500).unwrap();
+            assert_eq!(run.step_count(), 1500);
+            assert_eq!(run.time().to_bits(), stepped.time().to_bits(), "{name}, {threads} threads");
+            let k = state_bits(&run);
+            let first = reference.iter().zip(&k).position(|(a, b)| a != b);
+            assert_eq!(
+                first,
+                None,
+                "{name}, {threads} threads: differs first at particle {:?}",
+                first.map(|i| reference[i].0)
+            );
+        }
+    }
+}
+
 /// Orientations off change nothing else: positions, velocities, spins and forces are bitwise
 /// those of a run that advances them, and the orientations stay as inserted.
 #[test]
