@@ -271,7 +271,7 @@ impl Batch {
             let (mi, mj) = (ld(&self.mi), ld(&self.mj));
             let (fi, fj) = (self.fi[c], self.fj[c]);
             let both = mi * mj / (mi + mj);
-            let m_eff = V(std::array::from_fn(|q| {
+            let m_eff = lanewise(|q| {
                 if fi[q] && !fj[q] {
                     mj.0[q]
                 } else if !fi[q] && fj[q] {
@@ -279,7 +279,7 @@ impl Batch {
                 } else {
                     both.0[q]
                 }
-            }));
+            });
             let v = &self.v;
             let vi = V3 { x: ld(&v[0]), y: ld(&v[1]), z: ld(&v[2]) };
             let vj = V3 { x: ld(&v[3]), y: ld(&v[4]), z: ld(&v[5]) };
@@ -321,7 +321,7 @@ impl Batch {
             let xi_s = (-(ft_s + vt.scale(ct))).div(kt);
             // A spring of no stiffness (Mindlin at a vanishing overlap) holds nothing; neither
             // does a pair that does not touch (δ ≤ 0 at dist² < rs² by rounding).
-            let acts: [bool; W] = std::array::from_fn(|q| kt.0[q] > 0.0 && touching[q]);
+            let acts = mask(|q| kt.0[q] > 0.0 && touching[q]);
             let ft = V3::select(acts, V3::select(slide, ft_s, ft0), zero3);
             let xi = V3::select(acts, V3::select(slide, xi_s, xi0), zero3);
             let force = V3::select(touching, n.scale(normal) + ft, zero3);
@@ -346,54 +346,68 @@ pub(crate) const W: usize = 4;
 #[derive(Clone, Copy)]
 struct V([f64; W]);
 
-macro_rules! lanewise {
+/// `[f(0), f(1), f(2), f(3)]`, written out (not `std::array::from_fn`, whose inlining the
+/// compiler decides case by case): straight-line code the vectoriser always sees whole.
+#[inline(always)]
+fn lanewise(f: impl Fn(usize) -> f64) -> V {
+    V([f(0), f(1), f(2), f(3)])
+}
+
+/// [`lanewise`] for a mask.
+#[inline(always)]
+fn mask(f: impl Fn(usize) -> bool) -> [bool; W] {
+    [f(0), f(1), f(2), f(3)]
+}
+
+macro_rules! lanewise_op {
     ($trait:ident, $f:ident, $op:tt) => {
         impl std::ops::$trait for V {
             type Output = V;
             #[inline(always)]
             fn $f(self, o: V) -> V {
-                V(std::array::from_fn(|q| self.0[q] $op o.0[q]))
+                lanewise(|q| self.0[q] $op o.0[q])
             }
         }
     };
 }
-lanewise!(Add, add, +);
-lanewise!(Sub, sub, -);
-lanewise!(Mul, mul, *);
-lanewise!(Div, div, /);
+lanewise_op!(Add, add, +);
+lanewise_op!(Sub, sub, -);
+lanewise_op!(Mul, mul, *);
+lanewise_op!(Div, div, /);
+const _: () = assert!(W == 4, "lanewise and mask write out four lanes");
 
 impl std::ops::Neg for V {
     type Output = V;
     #[inline(always)]
     fn neg(self) -> V {
-        V(self.0.map(|x| -x))
+        lanewise(|q| -self.0[q])
     }
 }
 
 impl V {
     #[inline(always)]
     fn sqrt(self) -> V {
-        V(self.0.map(f64::sqrt))
+        lanewise(|q| self.0[q].sqrt())
     }
     #[inline(always)]
     fn abs(self) -> V {
-        V(self.0.map(f64::abs))
+        lanewise(|q| self.0[q].abs())
     }
     #[inline(always)]
     fn lt(self, o: V) -> [bool; W] {
-        std::array::from_fn(|q| self.0[q] < o.0[q])
+        mask(|q| self.0[q] < o.0[q])
     }
     #[inline(always)]
     fn gt(self, o: V) -> [bool; W] {
-        std::array::from_fn(|q| self.0[q] > o.0[q])
+        mask(|q| self.0[q] > o.0[q])
     }
     #[inline(always)]
     fn eq(self, o: V) -> [bool; W] {
-        std::array::from_fn(|q| self.0[q] == o.0[q])
+        mask(|q| self.0[q] == o.0[q])
     }
     #[inline(always)]
     fn select(m: [bool; W], a: V, b: V) -> V {
-        V(std::array::from_fn(|q| if m[q] { a.0[q] } else { b.0[q] }))
+        lanewise(|q| if m[q] { a.0[q] } else { b.0[q] })
     }
 }
 

@@ -121,6 +121,18 @@ impl PairHistory {
         }
     }
 
+    /// Empties the store and fills it with `n` empty histories, in parallel on the current
+    /// rayon pool (the same content as [`PairHistory::resize_empty`] from empty).
+    pub fn resize_empty_parallel(&mut self, n: usize) {
+        use rayon::prelude::*;
+        self.clear();
+        (0..n).into_par_iter().map(|_| false).collect_into_vec(&mut self.live);
+        (0..n).into_par_iter().map(|_| DVec3::ZERO).collect_into_vec(&mut self.tangential);
+        if self.full {
+            (0..n).into_par_iter().map(|_| Extra::default()).collect_into_vec(&mut self.extra);
+        }
+    }
+
     /// An empty store of the same kind with room for `n` pairs.
     pub fn with_capacity_like(&self, n: usize) -> PairHistory {
         PairHistory {
@@ -734,20 +746,29 @@ impl NeighborList {
         let ncell = grid.dims[0] * grid.dims[1] * grid.dims[2];
         // Counting sort of particle indices by cell.
         self.cell_of.clear();
-        self.cell_of.extend(p.position.iter().map(|x| grid.linear(grid.coords(*x)) as u32));
+        let cell_of = |x: &DVec3| grid.linear(grid.coords(*x)) as u32;
+        if self.parallel && n > 4096 {
+            use rayon::prelude::*;
+            p.position.par_iter().map(cell_of).collect_into_vec(&mut self.cell_of);
+        } else {
+            self.cell_of.extend(p.position.iter().map(cell_of));
+        }
         counting_sort(&self.cell_of, ncell, &mut self.cell_start, &mut self.cell_items);
+        // Histories come from the carry map only; without one every new pair starts empty and
+        // the store is filled once at the end (histories kept by index are merged in later).
+        let with_carry = !self.carry.is_empty();
         if self.parallel && n > 4096 {
             use rayon::prelude::*;
             const CHUNK: usize = 1024;
             let this = &*self;
-            let pieces: Vec<(Vec<u32>, PairHistory, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+            let pieces: Vec<(Vec<u32>, Option<PairHistory>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
                 .into_par_iter()
                 .map(|c| {
-                    let (mut partner, mut hist, mut count) =
-                        (Vec::new(), this.hist.with_capacity_like(0), Vec::with_capacity(CHUNK));
+                    let (mut partner, mut count) = (Vec::new(), Vec::with_capacity(CHUNK));
+                    let mut hist = with_carry.then(|| this.hist.with_capacity_like(0));
                     for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
                         let from = partner.len();
-                        this.partners_of(p, &grid, i, &mut partner, &mut hist);
+                        this.partners_of(p, &grid, i, &mut partner, hist.as_mut());
                         count.push((partner.len() - from) as u32);
                     }
                     (partner, hist, count)
@@ -762,7 +783,7 @@ impl NeighborList {
             }
             let total = *self.start.last().expect("start has its first entry") as usize;
             self.partner.resize(total, 0);
-            self.hist.resize_empty(total);
+            self.hist.resize_empty_parallel(total);
             let mut tasks = Vec::with_capacity(pieces.len());
             let (mut pr, mut hr) = (&mut self.partner[..], Some(self.hist.view_mut()));
             for (partner, hist, _) in &pieces {
@@ -773,13 +794,18 @@ impl NeighborList {
             }
             tasks.into_par_iter().for_each(|(pa, mut ha, partner, hist)| {
                 pa.copy_from_slice(partner);
-                ha.copy_from(hist);
+                if let Some(hist) = hist {
+                    ha.copy_from(hist);
+                }
             });
         } else {
             let (mut partner, mut hist) = (std::mem::take(&mut self.partner), std::mem::take(&mut self.hist));
             for i in 0..n {
-                self.partners_of(p, &grid, i, &mut partner, &mut hist);
+                self.partners_of(p, &grid, i, &mut partner, with_carry.then_some(&mut hist));
                 self.start.push(partner.len() as u32);
+            }
+            if !with_carry {
+                hist.resize_empty(partner.len());
             }
             (self.partner, self.hist) = (partner, hist);
         }
@@ -810,7 +836,14 @@ impl NeighborList {
     /// particle then sums its pair forces in an order fixed by the set of contacts alone,
     /// whatever the grid, the skin or the moment of the build (restarts are bitwise exact).
     #[inline]
-    fn partners_of(&self, p: &Particles, grid: &Grid, i: usize, partner: &mut Vec<u32>, hist: &mut PairHistory) {
+    fn partners_of(
+        &self,
+        p: &Particles,
+        grid: &Grid,
+        i: usize,
+        partner: &mut Vec<u32>,
+        mut hist: Option<&mut PairHistory>,
+    ) {
         let skin = self.skin + self.range;
         let with_carry = !self.carry.is_empty();
         let per = self.periodic.imager();
@@ -847,6 +880,7 @@ impl NeighborList {
                         let d = if direct { d } else { per.of(d) };
                         if d.length_squared() < cut * cut {
                             partner.push(j as u32);
+                            let Some(hist) = hist.as_deref_mut() else { continue };
                             let h = if with_carry {
                                 let (ii, jj) = (p.id[i], p.id[j]);
                                 if ii < jj {
@@ -879,12 +913,14 @@ pub(crate) fn spatial_order(p: &Particles, cell: f64, per: &Periodic) -> Vec<u32
 
 /// Sorts `partner[from..]` ascending and permutes `hist` alongside (a handful of entries:
 /// insertion sort).
-fn sort_segment(partner: &mut [u32], hist: &mut PairHistory, from: usize) {
+fn sort_segment(partner: &mut [u32], mut hist: Option<&mut PairHistory>, from: usize) {
     for i in from + 1..partner.len() {
         let mut k = i;
         while k > from && partner[k - 1] > partner[k] {
             partner.swap(k - 1, k);
-            hist.swap(k - 1, k);
+            if let Some(h) = hist.as_deref_mut() {
+                h.swap(k - 1, k);
+            }
             k -= 1;
         }
     }
