@@ -327,6 +327,10 @@ pub(crate) struct NeighborList {
     /// separation along a periodic axis is below half the box less the skin at the build, and
     /// positions wrap only at builds), so the force loop may skip the minimum image.
     pub direct: Vec<bool>,
+    /// The row of each listed pair (`row[k] = i` for k in `start[i]..start[i + 1]`): the
+    /// force loop walks the pairs in one flat loop, with no row loop whose varying length the
+    /// processor mispredicts at every row.
+    pub row: Vec<u32>,
     pub x_ref: Vec<DVec3>,
     valid: bool,
     cell_start: Vec<u32>,
@@ -812,7 +816,7 @@ impl NeighborList {
         self.find_direct_rows(p);
     }
 
-    /// Fills [`NeighborList::direct`].
+    /// Fills [`NeighborList::direct`] and [`NeighborList::row`].
     fn find_direct_rows(&mut self, p: &Particles) {
         let n = self.start.len() - 1;
         let lim = self.periodic.imager().half() - DVec3::splat(self.skin);
@@ -828,6 +832,11 @@ impl NeighborList {
             (0..n).into_par_iter().with_min_len(1024).map(row).collect_into_vec(&mut self.direct);
         } else {
             self.direct.extend((0..n).map(row));
+        }
+        self.row.clear();
+        for i in 0..n {
+            let len = (self.start[i + 1] - self.start[i]) as usize;
+            self.row.extend(std::iter::repeat_n(i as u32, len));
         }
     }
 

@@ -492,7 +492,12 @@ impl Simulation {
         let nl = &self.neighbors;
         MemoryUse {
             particles: p.heap_bytes(),
-            neighbor_list: held(&nl.start) + held(&nl.partner) + held(&nl.x_ref) + nl.grid_bytes(),
+            neighbor_list: held(&nl.start)
+                + held(&nl.partner)
+                + held(&nl.row)
+                + held(&nl.direct)
+                + held(&nl.x_ref)
+                + nl.grid_bytes(),
             pair_history: held(&nl.hist.live) + held(&nl.hist.tangential) + held(&nl.hist.extra),
             walls: held(&nl.wall_pairs)
                 + held(&nl.mesh_cands)
@@ -1609,7 +1614,7 @@ fn pair_forces(
     cross.truncate(nb);
     // Forces and torques are written by blocks, everything else only read.
     let (mut force, mut torque) = (std::mem::take(&mut p.force), std::mem::take(&mut p.torque));
-    let (start, partner, periodic, direct) = (&nl.start, &nl.partner, &nl.periodic, &nl.direct);
+    let (start, partner, periodic, direct, row) = (&nl.start, &nl.partner, &nl.periodic, &nl.direct, &nl.row);
     {
         let block = |pr: &Particles,
                      (lo, hi, mut hist, f, t, buf): (
@@ -1692,24 +1697,22 @@ fn pair_forces(
                 };
                 // Lanes taken so far (in a register, not the batch).
                 let mut m = 0;
-                for i in lo..hi {
-                    let (a, b) = (start[i] as usize, start[i + 1] as usize);
-                    let (xi, ri, direct) = (pos[i], rad[i], direct[i]);
-                    for (k, &j) in (a..b).zip(&partner[a..b]) {
-                        // Every listed pair is written to the next lane; the lane is kept
-                        // when the pair touches or holds history (no branch to mispredict).
-                        let j = j as usize;
-                        let rs = ri + rad[j];
-                        let d = xi - pos[j];
-                        let d = if direct { d } else { per.of(d) };
-                        let keep = (d.length_squared() < rs * rs) | hist.live(k - base);
-                        bt.set_lane(m, i as u32, k as u32);
-                        m += keep as usize;
-                        if m == lanes::LANES {
-                            bt.len = m;
-                            flush(bt, &mut hist);
-                            m = 0;
-                        }
+                // One flat loop over the block's listed pairs (row by row, in order).
+                let (a, b) = (start[lo] as usize, start[hi] as usize);
+                for ((k, &j), &i) in (a..b).zip(&partner[a..b]).zip(&row[a..b]) {
+                    // Every listed pair is written to the next lane; the lane is kept when the
+                    // pair touches or holds history (no branch to mispredict).
+                    let (i, j) = (i as usize, j as usize);
+                    let rs = rad[i] + rad[j];
+                    let d = pos[i] - pos[j];
+                    let d = if direct[i] { d } else { per.of(d) };
+                    let keep = (d.length_squared() < rs * rs) | hist.live(k - base);
+                    bt.set_lane(m, i as u32, k as u32);
+                    m += keep as usize;
+                    if m == lanes::LANES {
+                        bt.len = m;
+                        flush(bt, &mut hist);
+                        m = 0;
                     }
                 }
                 if m > 0 {
