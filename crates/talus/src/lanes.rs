@@ -33,6 +33,8 @@ pub(crate) struct Plain {
     e2: f64,
     /// Linear: kₜ; Mindlin: 8G*.
     kt: f64,
+    /// Linear: 1/kₜ.
+    inv_kt: f64,
     /// The normal dashpot: 2·factor·β' for restitution damping, γ for damping per mass.
     dn: f64,
     /// The tangential dashpot, as `dn`.
@@ -83,7 +85,8 @@ impl Plain {
         if kt.is_nan() || kt <= 0.0 {
             return None;
         }
-        Some(Plain { kind: Kind { hertz, restitution_n: rn, restitution_t: rt }, kn, e2, kt, dn, dt, mu: p.friction })
+        let kind = Kind { hertz, restitution_n: rn, restitution_t: rt };
+        Some(Plain { kind, kn, e2, kt, inv_kt: 1.0 / kt, dn, dt, mu: p.friction })
     }
 }
 
@@ -246,6 +249,7 @@ impl Batch {
         let splat = |x: f64| V([x; W]);
         let (kn, e2, ktl, dn, dtl, mu, dt) =
             (splat(law.kn), splat(law.e2), splat(law.kt), splat(law.dn), splat(law.dt), splat(law.mu), splat(dt));
+        let inv_ktl = splat(law.inv_kt);
         let (zero, half) = (splat(0.0), splat(0.5));
         let zero3 = V3 { x: zero, y: zero, z: zero };
         for c in 0..self.len.min(LANES).div_ceil(W) {
@@ -318,7 +322,8 @@ impl Batch {
             // Coulomb: scaled back to the limit, the spring trimmed to match.
             let slide = ft2.gt(f_max * f_max);
             let ft_s = ft0.scale(f_max / ft2.sqrt());
-            let xi_s = (-(ft_s + vt.scale(ct))).div(kt);
+            let inv_kt = if HERTZ { splat(1.0) / kt } else { inv_ktl };
+            let xi_s = (-(ft_s + vt.scale(ct))).scale(inv_kt);
             // A spring of no stiffness (Mindlin at a vanishing overlap) holds nothing; neither
             // does a pair that does not touch (δ ≤ 0 at dist² < rs² by rounding).
             let acts = mask(|q| kt.0[q] > 0.0 && touching[q]);
@@ -433,11 +438,6 @@ impl V3 {
     #[inline(always)]
     fn scale(self, s: V) -> V3 {
         V3 { x: s * self.x, y: s * self.y, z: s * self.z }
-    }
-    /// `self / s` (glam's `DVec3 / f64`).
-    #[inline(always)]
-    fn div(self, s: V) -> V3 {
-        V3 { x: self.x / s, y: self.y / s, z: self.z / s }
     }
     #[inline(always)]
     fn select(m: [bool; W], a: V3, b: V3) -> V3 {

@@ -621,7 +621,8 @@ fn tangential_spring(hist: &mut DVec3, n: DVec3, vt: DVec3, kt: f64, ct: f64, f_
     let ft2 = ft.length_squared();
     if ft2 > f_max * f_max {
         ft *= f_max / ft2.sqrt();
-        xi = -(ft + ct * vt) / kt;
+        // One division for the three components.
+        xi = -(ft + ct * vt) * (1.0 / kt);
     }
     *hist = xi;
     ft
