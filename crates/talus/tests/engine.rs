@@ -349,6 +349,17 @@ fn state_bits(s: &Simulation) -> Vec<(u64, [u64; 12])> {
     v
 }
 
+/// A linear spring–dashpot with damping per mass and no tangential dashpot, as LAMMPS's
+/// `gran/hooke/history` (kₜ = 2/7 kₙ), for grains of a millimetre.
+fn hooke_law() -> ContactLaw {
+    use talus::contact::{Damping, NormalModel, TangentialModel};
+    ContactLaw {
+        normal: NormalModel::Linear { stiffness: 2e3, damping: Damping::PerMass(300.0) },
+        tangential: TangentialModel::Linear { stiffness: 2e3 * 2.0 / 7.0, damping: Damping::None },
+        ..ContactLaw::hertz_mindlin()
+    }
+}
+
 /// The fast path of plain laws (batches of pairs evaluated four at a time) gives the general
 /// kernel's bits: Hertz–Mindlin with restitution damping, a linear spring–dashpot with damping
 /// per mass and no tangential dashpot (LAMMPS's `gran/hooke/history`), and one with
@@ -357,12 +368,8 @@ fn state_bits(s: &Simulation) -> Vec<(u64, [u64; 12])> {
 /// after 1500 steps with rebuilds.
 #[test]
 fn fast_path_is_the_general_path_to_the_bit() {
-    use talus::contact::{Damping, NormalModel, TangentialModel};
-    let hooke = ContactLaw {
-        normal: NormalModel::Linear { stiffness: 2e3, damping: Damping::PerMass(300.0) },
-        tangential: TangentialModel::Linear { stiffness: 2e3 * 2.0 / 7.0, damping: Damping::None },
-        ..ContactLaw::hertz_mindlin()
-    };
+    use talus::contact::{Damping, TangentialModel};
+    let hooke = hooke_law();
     let linear = ContactLaw {
         tangential: TangentialModel::Linear { stiffness: 1e3, damping: Damping::Restitution },
         ..ContactLaw::linear(2e3, 1e3)
@@ -415,12 +422,7 @@ fn incline(threads: usize, law: ContactLaw) -> Simulation {
 /// for a Hertz–Mindlin and a linear law, after 1500 steps with rebuilds.
 #[test]
 fn fused_opening_changes_no_bit() {
-    use talus::contact::{Damping, NormalModel, TangentialModel};
-    let hooke = ContactLaw {
-        normal: NormalModel::Linear { stiffness: 2e3, damping: Damping::PerMass(300.0) },
-        tangential: TangentialModel::Linear { stiffness: 2e3 * 2.0 / 7.0, damping: Damping::None },
-        ..ContactLaw::hertz_mindlin()
-    };
+    let hooke = hooke_law();
     for (name, law) in [("Hertz-Mindlin", ContactLaw::hertz_mindlin()), ("hooke", hooke)] {
         let mut stepped = incline(1, law);
         for _ in 0..1500 {
