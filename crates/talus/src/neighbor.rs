@@ -9,7 +9,7 @@
 //! polydisperse system; the cost is that small grains in a wide size distribution see more
 //! candidates per cell (about (2r_max/(2r_min))³ times more for size ratio r_max/r_min).
 //!
-//! Contact history lives beside the list (one entry per listed pair, see [`PairHistory`]) and
+//! Contact history lives beside the list (one entry per listed pair, see `PairHistory`) and
 //! is carried over at each rebuild, by merging the old and new partner lists while indices are
 //! unchanged, or through a map keyed by the pair of stable ids when they change.
 
@@ -813,11 +813,11 @@ impl NeighborList {
             }
             (self.partner, self.hist) = (partner, hist);
         }
-        self.find_direct_rows(p);
+        self.index_rows(p);
     }
 
     /// Fills [`NeighborList::direct`] and [`NeighborList::row`].
-    fn find_direct_rows(&mut self, p: &Particles) {
+    fn index_rows(&mut self, p: &Particles) {
         let n = self.start.len() - 1;
         let lim = self.periodic.imager().half() - DVec3::splat(self.skin);
         let (start, partner, x) = (&self.start, &self.partner, &p.position);

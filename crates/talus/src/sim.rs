@@ -895,6 +895,9 @@ impl Simulation {
         if self.kick_pending && !self.ready {
             self.close_step()?;
         }
+        // A fused opening pass is left only between the steps of one `run`, where nothing
+        // changes the state from outside (a step that pours never fuses).
+        debug_assert!(self.opened.is_none() || self.ready, "an opened step was invalidated");
         self.setup()?;
         let rebuild = match self.opened.take() {
             // The opening pass ran with the last step's forces (fused into them).
@@ -1586,10 +1589,17 @@ pub(crate) fn force_block(n: usize) -> usize {
 /// is kept in the block's [`CrossBuf`]. Then each block adds the contributions kept for its
 /// particles by earlier blocks, block after block, each in its pair order. Every particle's
 /// sum therefore has one order, fixed by the list and the block size; threads only decide
-/// which block runs where. Without threads the same two passes run serially. Only touching
-/// pairs that cross a block boundary cost memory (about a tenth of the contacts), unlike one
-/// slot per listed pair. Returns the number of touching pairs and the worst overlap ratio
-/// (reduced in block order, as the serial loop finds it).
+/// which block runs where. Without threads each block goes through both passes before the
+/// next (every row's partners come after it, so nothing touches a block's particles once it
+/// is through). Only touching pairs that cross a block boundary cost memory (about a tenth of
+/// the contacts), unlike one slot per listed pair.
+///
+/// With `plain` (one plain law for every particle pair) the rows run through the batched fast
+/// path of [`lanes`], with the same bits. With `open`, each block whose forces are final also
+/// goes through the next step's opening pass (serially at once, with threads in the second
+/// pass). Returns the number of touching pairs, the worst overlap ratio (reduced in block
+/// order, as the serial loop finds it), and with `open` what the opening pass found and the
+/// time it took.
 #[allow(clippy::too_many_arguments)]
 fn pair_forces(
     p: &mut Particles,
