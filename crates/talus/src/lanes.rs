@@ -242,7 +242,11 @@ impl Batch {
     }
 
     /// The contact of every lane: `pair_kernel`, `pair_input` and `contact_force` of the
-    /// general path with every branch a select, [`W`] lanes at a time (the lanes past `len`
+    /// general path (normal force kₙδ (Cundall & Strack, Géotechnique 29 (1979) 47) or
+    /// (4/3)E*√(R*δ)δ (Johnson, Contact Mechanics, 1985, eq. 4.22) less the dashpot m*γ δ̇ or
+    /// 2√(5/6)β'√(S m*) δ̇ (Tsuji et al., Powder Technol. 71 (1992) 239); tangential spring kₜ or
+    /// 8G*√(R*δ) (Di Renzo & Di Maio, Chem. Eng. Sci. 59 (2004) 525, eq. 6) rotated into the
+    /// tangent plane, Coulomb-limited at μ|Fₙ| and trimmed to match) with every branch a select, [`W`] lanes at a time (the lanes past `len`
     /// compute what their stale inputs give, and are never read).
     #[inline(always)]
     fn lanes<const HERTZ: bool, const RN: bool, const RT: bool>(&mut self, law: &Plain, dt: f64) {
