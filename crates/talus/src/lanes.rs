@@ -66,9 +66,7 @@ impl Plain {
             Damping::Restitution => (true, 2.0 * factor * p.damping_ratio),
         };
         let (hertz, kn, e2, (rn, dn), kt, (rt, dt)) = match (law.normal, law.tangential) {
-            (NormalModel::Linear { stiffness, damping }, TangentialModel::Linear { stiffness: kt, damping: dt })
-                if kt > 0.0 =>
-            {
+            (NormalModel::Linear { stiffness, damping }, TangentialModel::Linear { stiffness: kt, damping: dt }) => {
                 (false, stiffness, 0.0, dash(damping, 1.0), kt, dash(dt, 1.0))
             }
             (NormalModel::Hertz { damping }, TangentialModel::Mindlin { damping: dt }) => (

@@ -256,7 +256,9 @@ impl<'a> HistMut<'a> {
     }
 
     /// Sets pair k's tangential spring, keeping the rest of its history: what
-    /// `set(k, History { tangential: xi, ..self.get(k) })` does.
+    /// `set(k, History { tangential: xi, ..self.get(k) })` does, without building a
+    /// [`History`] for the store that holds only springs (through `set`, the fast path's pair
+    /// stage took 2–3 ns per particle-step more on the chute deck).
     #[inline(always)]
     pub fn set_tangential(&mut self, k: usize, xi: DVec3) {
         if self.full {

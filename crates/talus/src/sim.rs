@@ -1646,6 +1646,7 @@ fn pair_forces(
             let mut contacts = 0usize;
             let mut worst = (0.0_f64, 0usize);
             let (pos, rad, per) = (&pr.position[..], &pr.radius[..], periodic.imager());
+            let sep = |i: usize, j: usize| separation(pos, direct, &per, i, j);
             let CrossBuf { items, j_min, j_max, batch } = buf;
             // A contribution to i and to j: at once within the block, kept for later
             // blocks otherwise.
@@ -1666,14 +1667,6 @@ fn pair_forces(
                 // lane (see `lanes`), then applied in list order.
                 let bt = &mut **batch.get_or_insert_with(lanes::Batch::new);
                 let mut flush = |bt: &mut lanes::Batch, hist: &mut HistMut| {
-                    let sep = |i: usize, j: usize| {
-                        let d = pos[i] - pos[j];
-                        if direct[i] {
-                            d
-                        } else {
-                            per.of(d)
-                        }
-                    };
                     bt.gather(pr, partner, sep, |k| hist.tangential(k - base));
                     bt.run(law, dt_hist);
                     for l in 0..bt.len {
@@ -1714,8 +1707,7 @@ fn pair_forces(
                     // pair touches or holds history (no branch to mispredict).
                     let (i, j) = (i as usize, j as usize);
                     let rs = rad[i] + rad[j];
-                    let d = pos[i] - pos[j];
-                    let d = if direct[i] { d } else { per.of(d) };
+                    let d = sep(i, j);
                     let keep = (d.length_squared() < rs * rs) | hist.live(k - base);
                     bt.set_lane(m, i as u32, k as u32);
                     m += keep as usize;
@@ -1736,7 +1728,7 @@ fn pair_forces(
             let mut cand = [(0u32, DVec3::ZERO); CAND];
             for i in lo..hi {
                 let (a, b) = (start[i] as usize, start[i + 1] as usize);
-                let (xi, ri, direct) = (pos[i], rad[i], direct[i]);
+                let ri = rad[i];
                 // First the candidates, in list order, a few at a time (a tight loop: most
                 // listed pairs neither touch nor hold history), then their contacts.
                 let mut next = a;
@@ -1745,8 +1737,7 @@ fn pair_forces(
                     while next < b && m < CAND {
                         let j = partner[next] as usize;
                         let rs = ri + rad[j];
-                        let d = xi - pos[j];
-                        let d = if direct { d } else { per.of(d) };
+                        let d = sep(i, j);
                         if d.length_squared() < rs * rs || hist.live(next - base) {
                             cand[m] = (next as u32, d);
                             m += 1;
@@ -1820,23 +1811,28 @@ fn pair_forces(
             integrate::open_chunk(lo, xs, qs, vs, ws, &read, o.h, o.dt, true, o.lim2, o.rotate)
         };
         let merge = |a: (Option<usize>, bool), b: (Option<usize>, bool)| (integrate::first(a.0, b.0), a.1 | b.1);
+        // The blocks' pieces, in order: its rows lo..hi, its forces and torques, its piece of
+        // the history (the cross buffers go with them below, by block).
+        let mut hist_rest = Some(nl.hist.view_mut());
+        let (mut f_rest, mut t_rest) = (&mut force[..], &mut torque[..]);
+        let mut next = 0;
+        let pieces = std::iter::from_fn(move || {
+            let b = next;
+            if b == nb {
+                return None;
+            }
+            next += 1;
+            let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
+            let (h, hr) = hist_rest.take()?.split_at((start[hi] - start[lo]) as usize);
+            let (fb, fr) = std::mem::take(&mut f_rest).split_at_mut(hi - lo);
+            let (tb, tr) = std::mem::take(&mut t_rest).split_at_mut(hi - lo);
+            (hist_rest, f_rest, t_rest) = (Some(hr), fr, tr);
+            Some((lo, hi, h, fb, tb))
+        });
         let (contacts, worst, opened, t_open) = match pool {
             Some(pool) => {
-                // The blocks' tasks, produced in order: its rows, its forces and torques, its pieces of
-                // the history, its cross buffer.
-                let mut hist_rest = Some(nl.hist.view_mut());
-                let (mut f_rest, mut t_rest) = (&mut force[..], &mut torque[..]);
-                let mut bufs = cross.iter_mut().enumerate();
-                let tasks = std::iter::from_fn(move || {
-                    let (b, buf) = bufs.next()?;
-                    let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
-                    let (h, hr) = hist_rest.take()?.split_at((start[hi] - start[lo]) as usize);
-                    let (fb, fr) = std::mem::take(&mut f_rest).split_at_mut(hi - lo);
-                    let (tb, tr) = std::mem::take(&mut t_rest).split_at_mut(hi - lo);
-                    (hist_rest, f_rest, t_rest) = (Some(hr), fr, tr);
-                    Some((lo, hi, h, fb, tb, buf))
-                });
-                let tasks: Vec<_> = tasks.collect();
+                let tasks: Vec<_> =
+                    pieces.zip(cross.iter_mut()).map(|((lo, hi, h, fb, tb), buf)| (lo, hi, h, fb, tb, buf)).collect();
                 let results: Vec<(usize, (f64, usize))> = pool.install(|| {
                     use rayon::prelude::*;
                     tasks.into_par_iter().with_max_len(1).map(|task| block(p, task)).collect()
@@ -1875,14 +1871,7 @@ fn pair_forces(
                 // blocks 0..=b are through the first pass, nothing reads or adds to block b's
                 // particles any more (every row's partners come after it). Nothing is allocated.
                 let (mut acc, mut opened, mut t_open) = ((0, (0.0, 0)), (None, false), Duration::ZERO);
-                let mut hist_rest = nl.hist.view_mut();
-                let (mut f_rest, mut t_rest) = (&mut force[..], &mut torque[..]);
-                for b in 0..nb {
-                    let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
-                    let (h, hr) = hist_rest.split_at((start[hi] - start[lo]) as usize);
-                    let (fb, fr) = std::mem::take(&mut f_rest).split_at_mut(hi - lo);
-                    let (tb, tr) = std::mem::take(&mut t_rest).split_at_mut(hi - lo);
-                    (hist_rest, f_rest, t_rest) = (hr, fr, tr);
+                for (b, (lo, hi, h, fb, tb)) in pieces.enumerate() {
                     let (earlier, rest) = cross.split_at_mut(b);
                     acc = reduce(acc, block(p, (lo, hi, h, &mut *fb, &mut *tb, &mut rest[0])));
                     gather(b, lo, fb, tb, earlier, &p.fixed[lo..hi]);
@@ -1920,6 +1909,18 @@ pub(crate) struct FusedOpen {
     dt: f64,
     lim2: f64,
     rotate: bool,
+}
+
+/// xᵢ − xⱼ, through the minimum image only for rows that may need it
+/// ([`NeighborList::direct`]).
+#[inline(always)]
+fn separation(pos: &[DVec3], direct: &[bool], per: &crate::boundary::Image, i: usize, j: usize) -> DVec3 {
+    let d = pos[i] - pos[j];
+    if direct[i] {
+        d
+    } else {
+        per.of(d)
+    }
 }
 
 /// The contact input of pair (i, j) with unit normal `n` (from j to i) and `overlap`, and the

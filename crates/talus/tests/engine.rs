@@ -332,14 +332,15 @@ fn bed_with(threads: usize, orientation: bool, law: ContactLaw, periodic_y: bool
     sim
 }
 
-/// Every particle's position, velocity, spin and force, as bits, by id.
-fn state_bits(s: &Simulation) -> Vec<(u64, [u64; 12])> {
+/// Every particle's position, velocity, spin, force and orientation, as bits, by id.
+fn state_bits(s: &Simulation) -> Vec<(u64, [u64; 16])> {
     let p = s.particles();
-    let mut v: Vec<(u64, [u64; 12])> = (0..p.len())
+    let mut v: Vec<(u64, [u64; 16])> = (0..p.len())
         .map(|i| {
             let (x, v, w, f) = (p.positions()[i], p.velocities()[i], p.angular_velocities()[i], p.forces()[i]);
-            let mut b = [0u64; 12];
-            for (k, a) in [x, v, w, f].iter().flat_map(|a| a.to_array()).enumerate() {
+            let q = p.orientations()[i].to_array();
+            let mut b = [0u64; 16];
+            for (k, a) in [x, v, w, f].iter().flat_map(|a| a.to_array()).chain(q).enumerate() {
                 b[k] = a.to_bits();
             }
             (p.ids()[i], b)
@@ -474,47 +475,14 @@ fn threads_give_bitwise_the_same_trajectory() {
     for sim in &mut runs {
         sim.run(3000).unwrap();
     }
-    let key = |s: &Simulation| {
-        let p = s.particles();
-        let mut v: Vec<(u64, [u64; 16])> = (0..p.len())
-            .map(|i| {
-                let (x, v, w, f) = (p.positions()[i], p.velocities()[i], p.angular_velocities()[i], p.forces()[i]);
-                let q = p.orientations()[i];
-                let b = |a: f64| a.to_bits();
-                (
-                    p.ids()[i],
-                    [
-                        b(x.x),
-                        b(x.y),
-                        b(x.z),
-                        b(v.x),
-                        b(v.y),
-                        b(v.z),
-                        b(w.x),
-                        b(w.y),
-                        b(w.z),
-                        b(f.x),
-                        b(f.y),
-                        b(f.z),
-                        b(q.x),
-                        b(q.y),
-                        b(q.z),
-                        b(q.w),
-                    ],
-                )
-            })
-            .collect();
-        v.sort_by_key(|e| e.0);
-        v
-    };
-    let reference = key(&runs[0]);
+    let reference = state_bits(&runs[0]);
     assert!(runs[0].neighbor_rebuilds() > 3, "rebuilt {} times", runs[0].neighbor_rebuilds());
     assert!(runs[0].contact_count() > 500, "{} contacts", runs[0].contact_count());
     for (sim, threads) in runs.iter().zip([1, 2, 4]).skip(1) {
         assert_eq!(sim.neighbor_rebuilds(), runs[0].neighbor_rebuilds(), "{threads} threads");
         assert_eq!(sim.contact_count(), runs[0].contact_count(), "{threads} threads");
         assert_eq!(sim.kinetic_energy().0.to_bits(), runs[0].kinetic_energy().0.to_bits(), "{threads} threads");
-        let k = key(sim);
+        let k = state_bits(sim);
         let first = reference.iter().zip(&k).position(|(a, b)| a != b);
         assert_eq!(
             first,
