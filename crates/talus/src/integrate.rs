@@ -164,6 +164,10 @@ pub(crate) fn open_chunk(
     // Equal lengths, stated once, so that the loop below indexes without bounds checks.
     assert!(qs.len() == len && vs.len() == len && ws.len() == len && (!check || xr.len() == len));
     assert!(f.len() == len && t.len() == len && im.len() == len && ii.len() == len && fx.len() == len);
+    // One test for nine numbers: 0·a is 0 for every finite a and NaN otherwise; summed over
+    // the chunk (NaN stays NaN), looked up particle by particle only when the sum is not 0.
+    let zero = |x: DVec3, v: DVec3, w: DVec3| (x * 0.0 + v * 0.0 + w * 0.0).element_sum();
+    let mut sum = 0.0;
     for o in 0..len {
         if fx[o] {
             continue;
@@ -178,14 +182,13 @@ pub(crate) fn open_chunk(
         if rotate && *w != DVec3::ZERO {
             qs[o] = rotate_by(qs[o], *w * dt);
         }
-        // One test for nine numbers: 0·a is 0 for every finite a and NaN otherwise.
-        let z = (*x * 0.0 + *v * 0.0 + *w * 0.0).element_sum();
-        if z != 0.0 && bad.is_none() {
-            bad = Some(base + o);
-        }
+        sum += zero(*x, *v, *w);
         if check {
             moved |= (*x - xr[o]).length_squared() > lim2;
         }
+    }
+    if sum != 0.0 {
+        bad = (0..len).find(|&o| !fx[o] && zero(xs[o], vs[o], ws[o]) != 0.0).map(|o| base + o);
     }
     (bad, moved)
 }
@@ -227,5 +230,41 @@ mod tests {
                 "{theta}"
             );
         }
+    }
+
+    #[test]
+    fn opening_names_the_first_particle_that_is_not_finite() {
+        let n = 6;
+        let mut force = vec![DVec3::X; n];
+        let torque = vec![DVec3::ZERO; n];
+        let mut fixed = vec![false; n];
+        // A fixed particle's force is never applied; particles 3 and 5 blow up.
+        (force[1], fixed[1]) = (DVec3::splat(f64::NAN), true);
+        force[3] = DVec3::new(0.0, f64::INFINITY, 0.0);
+        force[5] = DVec3::splat(f64::NAN);
+        let (inv_mass, inv_inertia) = (vec![1.0; n], vec![1.0; n]);
+        let read = Opening {
+            force: &force,
+            torque: &torque,
+            inv_mass: &inv_mass,
+            inv_inertia: &inv_inertia,
+            fixed: &fixed,
+            x_ref: &[],
+        };
+        let run = |read: &Opening| {
+            let (mut xs, mut vs, mut ws) = (vec![DVec3::ZERO; n], vec![DVec3::ZERO; n], vec![DVec3::ZERO; n]);
+            open_chunk(100, &mut xs, &mut vec![DQuat::IDENTITY; n], &mut vs, &mut ws, read, 0.5, 1.0, true, 1.0, false)
+        };
+        assert_eq!(run(&read), (Some(103), false));
+        let finite = vec![DVec3::X; n];
+        assert_eq!(run(&Opening { force: &finite, ..read }), (None, false));
+        // Displacements past the limit are reported (x = 1 from the reference 0, limit 0.25).
+        let x_ref = vec![DVec3::ZERO; n];
+        let (mut xs, mut vs, mut ws) = (vec![DVec3::ZERO; n], vec![DVec3::ZERO; n], vec![DVec3::ZERO; n]);
+        let read = Opening { force: &finite, x_ref: &x_ref, ..read };
+        assert_eq!(
+            open_chunk(0, &mut xs, &mut vec![DQuat::IDENTITY; n], &mut vs, &mut ws, &read, 0.5, 1.0, true, 0.25, false),
+            (None, true)
+        );
     }
 }

@@ -867,6 +867,8 @@ impl NeighborList {
         let ri = p.radius[i];
         let fixed_i = p.fixed[i];
         let id_i = p.id[i];
+        // Pairs of two fixed particles, and pairs with a ghost of larger id, are not listed.
+        let screen = fixed_i || owned != usize::MAX;
         let c = grid.coords(xi);
         // Away from the periodic faces by a cell (at least the cut-off), no partner is an image.
         let direct = (0..3).all(|k| !grid.periodic[k] || (c[k] >= 1 && c[k] + 2 <= grid.dims[k]));
@@ -881,31 +883,43 @@ impl NeighborList {
                     if a == b || self.cell_items[b - 1] as usize <= i {
                         continue;
                     }
-                    for &j in &self.cell_items[a..b] {
-                        let j = j as usize;
-                        if j <= i || (fixed_i && p.fixed[j]) || (j >= owned && p.id[j] < id_i) {
-                            continue;
-                        }
-                        let cut = ri + p.radius[j] + skin;
-                        let d = xi - p.position[j];
+                    // The items above i, each written to the next slot, kept when within the
+                    // cut-off (no branch on the distance to mispredict).
+                    let items = &self.cell_items[a..b];
+                    let items = &items[items.partition_point(|&j| j as usize <= i)..];
+                    let mut len = partner.len();
+                    partner.resize(len + items.len(), 0);
+                    for &j in items {
+                        let ju = j as usize;
+                        let cut = ri + p.radius[ju] + skin;
+                        let d = xi - p.position[ju];
                         let d = if direct { d } else { per.of(d) };
-                        if d.length_squared() < cut * cut {
-                            partner.push(j as u32);
-                            let Some(hist) = hist.as_deref_mut() else { continue };
-                            let h = if with_carry {
-                                let (ii, jj) = (p.id[i], p.id[j]);
-                                if ii < jj {
-                                    self.carry.get(&(ii, jj)).copied().unwrap_or_default()
-                                } else {
-                                    self.carry.get(&(jj, ii)).map_or(History::default(), |h| h.reversed())
-                                }
-                            } else {
-                                History::default()
-                            };
-                            hist.push(h);
+                        let mut keep = d.length_squared() < cut * cut;
+                        if screen {
+                            keep &= !((fixed_i && p.fixed[ju]) || (ju >= owned && p.id[ju] < id_i));
                         }
+                        partner[len] = j;
+                        len += keep as usize;
                     }
+                    partner.truncate(len);
                 }
+            }
+        }
+        // The histories of the new partners, in their order (carried over from the last
+        // build when the carry map holds them).
+        if let Some(hist) = hist.as_deref_mut() {
+            for &j in &partner[from..] {
+                let h = if with_carry {
+                    let (ii, jj) = (p.id[i], p.id[j as usize]);
+                    if ii < jj {
+                        self.carry.get(&(ii, jj)).copied().unwrap_or_default()
+                    } else {
+                        self.carry.get(&(jj, ii)).map_or(History::default(), |h| h.reversed())
+                    }
+                } else {
+                    History::default()
+                };
+                hist.push(h);
             }
         }
         sort_segment(partner, hist, from);
