@@ -101,9 +101,9 @@ pub(crate) struct Batch {
     pub len: usize,
     // Filled by the candidate loop (room for a lane beyond `LANES`, written and not kept).
     pub i: [u32; 2 * LANES],
+    pub j: [u32; 2 * LANES],
     pub k: [u32; 2 * LANES],
-    /// Partners and separations, gathered.
-    pub j: [u32; LANES],
+    /// Separations, gathered.
     d: [Lanes; 3],
     // Gathered from the particles and the history.
     pub ri: Lanes,
@@ -142,7 +142,7 @@ impl Batch {
             len: 0,
             i: [0; 2 * LANES],
             k: [0; 2 * LANES],
-            j: [0; LANES],
+            j: [0; 2 * LANES],
             d: [Z; 3],
             ri: Z,
             rj: Z,
@@ -161,29 +161,68 @@ impl Batch {
         })
     }
 
-    /// Lane `m` (below [`LANES`]) becomes listed pair k of row i.
+    /// Lane `m` (below [`LANES`]) becomes listed pair k, (i, j).
     #[inline(always)]
-    pub(crate) fn set_lane(&mut self, m: usize, i: u32, k: u32) {
+    pub(crate) fn set_lane(&mut self, m: usize, i: u32, j: u32, k: u32) {
         // The mask only spares the bounds checks.
         let m = m & (2 * LANES - 1);
-        (self.i[m], self.k[m]) = (i, k);
+        (self.i[m], self.j[m], self.k[m]) = (i, j, k);
     }
 
-    /// Takes in what the pairs need: partner, separation (`sep(i, j)`, the minimum image of
+    /// Writes the listed pairs `k0..k1` (rows `row[k]`, partners `partner[k]`, history flags
+    /// `live[k - k0]`) to the lanes from `m` on, each to the next lane, the lane kept when the
+    /// pair touches (|xᵢ − xⱼ| < rᵢ + rⱼ, [`separation`](super::separation)) or holds history:
+    /// no branch to mispredict. Stops when the batch is full; returns the lanes taken and the
+    /// next pair. A function of its own, so that its loop keeps everything in registers.
+    #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn fill(
+        &mut self,
+        mut m: usize,
+        (k0, k1): (usize, usize),
+        (row, partner, live): (&[u32], &[u32], &[bool]),
+        pos: &[DVec3],
+        rad: &[f64],
+        direct: &[bool],
+        per: &crate::boundary::Image,
+    ) -> (usize, usize) {
+        // Equal lengths, seen by the compiler: one bounds check covers the three arrays.
+        let (rad, direct) = (&rad[..pos.len()], &direct[..pos.len()]);
+        let pairs = row[k0..k1].iter().zip(&partner[k0..k1]).zip(&live[..k1 - k0]);
+        for (k, ((&i, &j), &h)) in (k0..).zip(pairs) {
+            let (iu, ju) = (i as usize, j as usize);
+            let rs = rad[iu] + rad[ju];
+            let d = super::separation(pos, direct, per, iu, ju);
+            let keep = (d.length_squared() < rs * rs) | h;
+            self.set_lane(m, i, j, k as u32);
+            m += keep as usize;
+            if m == LANES {
+                return (m, k + 1);
+            }
+        }
+        (m, k1)
+    }
+
+    /// Takes in what the pairs need: separation (`sep(i, j)`, the minimum image of
     /// xᵢ − xⱼ as the candidate loop found it), radii, masses, fixed flags, velocities, spins,
     /// and the tangential spring (`hist(k)`, zero for a pair without history).
     #[inline(always)]
     pub(crate) fn gather(
         &mut self,
         p: &crate::particles::Particles,
-        partner: &[u32],
         sep: impl Fn(usize, usize) -> DVec3,
         hist: impl Fn(usize) -> DVec3,
     ) {
-        for l in 0..self.len.min(LANES) {
-            let (i, k) = (self.i[l] as usize, self.k[l] as usize);
-            let j = partner[k] as usize;
-            self.j[l] = j as u32;
+        let len = self.len.min(LANES);
+        // The springs first, in a loop of their own: their loads (most miss the cache) are
+        // then all under way together.
+        for l in 0..len {
+            let (c, q) = (l / W, l % W);
+            let h = hist(self.k[l] as usize);
+            (self.h[0][c][q], self.h[1][c][q], self.h[2][c][q]) = (h.x, h.y, h.z);
+        }
+        for l in 0..len {
+            let (i, j) = (self.i[l] as usize, self.j[l] as usize);
             let (c, q) = (l / W, l % W);
             let d = sep(i, j);
             (self.d[0][c][q], self.d[1][c][q], self.d[2][c][q]) = (d.x, d.y, d.z);
@@ -199,8 +238,6 @@ impl Batch {
             (v[3][c][q], v[4][c][q], v[5][c][q]) = (vj.x, vj.y, vj.z);
             (v[6][c][q], v[7][c][q], v[8][c][q]) = (wi.x, wi.y, wi.z);
             (v[9][c][q], v[10][c][q], v[11][c][q]) = (wj.x, wj.y, wj.z);
-            let h = hist(k);
-            (self.h[0][c][q], self.h[1][c][q], self.h[2][c][q]) = (h.x, h.y, h.z);
         }
     }
 

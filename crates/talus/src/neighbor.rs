@@ -216,6 +216,12 @@ pub(crate) struct HistMut<'a> {
 }
 
 impl<'a> HistMut<'a> {
+    /// Whether each pair holds history.
+    #[inline]
+    pub fn live_flags(&self) -> &[bool] {
+        self.live
+    }
+
     #[inline]
     pub fn live(&self, k: usize) -> bool {
         self.live[k]

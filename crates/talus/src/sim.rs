@@ -1649,25 +1649,14 @@ fn pair_forces(
             let sep = |i: usize, j: usize| separation(pos, direct, &per, i, j);
             let CrossBuf { items, j_min, j_max, batch } = buf;
             // A contribution to i and to j: at once within the block, kept for later
-            // blocks otherwise.
-            let mut add = |i: usize, j: u32, force: DVec3, ti: DVec3, tj: DVec3| {
-                f[i - lo] += force;
-                t[i - lo] += ti;
-                if (j as usize) < hi {
-                    f[j as usize - lo] -= force;
-                    t[j as usize - lo] -= tj;
-                } else {
-                    items.push((j, force, tj));
-                    *j_min = (*j_min).min(j);
-                    *j_max = (*j_max).max(j);
-                }
-            };
+            // blocks otherwise (see [`Scatter`]).
+            let mut sc = Scatter { f, t, lo, hi, items, j_min, j_max };
             if let Some(law) = &plain {
                 // The fast path: the candidates of many rows in one batch, evaluated lane by
                 // lane (see `lanes`), then applied in list order.
                 let bt = &mut **batch.get_or_insert_with(lanes::Batch::new);
                 let mut flush = |bt: &mut lanes::Batch, hist: &mut HistMut| {
-                    bt.gather(pr, partner, sep, |k| hist.tangential(k - base));
+                    bt.gather(pr, sep, |k| hist.tangential(k - base));
                     bt.run(law, dt_hist);
                     for l in 0..bt.len {
                         let (i, j, k) = (bt.i[l] as usize, bt.j[l], bt.k[l] as usize - base);
@@ -1694,23 +1683,19 @@ fn pair_forces(
                         }
                         contacts += 1;
                         let v = |a: &[lanes::Lanes; 3]| DVec3::new(a[0][c][q], a[1][c][q], a[2][c][q]);
-                        add(i, j, v(&bt.f), v(&bt.ti), v(&bt.tj));
+                        sc.add(i, j, v(&bt.f), v(&bt.ti), v(&bt.tj));
                     }
                     bt.len = 0;
                 };
                 // Lanes taken so far (in a register, not the batch).
                 let mut m = 0;
-                // One flat loop over the block's listed pairs (row by row, in order).
+                // One flat loop over the block's listed pairs (row by row, in order), in
+                // stretches that fill the batch.
                 let (a, b) = (start[lo] as usize, start[hi] as usize);
-                for ((k, &j), &i) in (a..b).zip(&partner[a..b]).zip(&row[a..b]) {
-                    // Every listed pair is written to the next lane; the lane is kept when the
-                    // pair touches or holds history (no branch to mispredict).
-                    let (i, j) = (i as usize, j as usize);
-                    let rs = rad[i] + rad[j];
-                    let d = sep(i, j);
-                    let keep = (d.length_squared() < rs * rs) | hist.live(k - base);
-                    bt.set_lane(m, i as u32, k as u32);
-                    m += keep as usize;
+                let mut k = a;
+                while k < b {
+                    let live = &hist.live_flags()[k - base..b - base];
+                    (m, k) = bt.fill(m, (k, b), (row, partner, live), pos, rad, direct, &per);
                     if m == lanes::LANES {
                         bt.len = m;
                         flush(bt, &mut hist);
@@ -1761,7 +1746,7 @@ fn pair_forces(
                             continue;
                         };
                         contacts += 1;
-                        add(i, j, q.force, q.ti, q.tj);
+                        sc.add(i, j, q.force, q.ti, q.tj);
                     }
                 }
             }
@@ -1894,6 +1879,38 @@ fn pair_forces(
         };
         (p.force, p.torque) = (force, torque);
         (contacts, worst, open.map(|_| (opened, t_open)))
+    }
+}
+
+/// Where a force block's pair contributions go: to its own particles `lo..hi` at once (forces
+/// `f` and torques `t` from `lo`), to particles of later blocks into `items` (with their range).
+struct Scatter<'a> {
+    f: &'a mut [DVec3],
+    t: &'a mut [DVec3],
+    lo: usize,
+    hi: usize,
+    items: &'a mut Vec<(u32, DVec3, DVec3)>,
+    j_min: &'a mut u32,
+    j_max: &'a mut u32,
+}
+
+impl Scatter<'_> {
+    /// Pair (i, j)'s force on i (−force on j) and torques on i and (−) j. Always inlined: as a
+    /// call it took its vectors from the stack, stored as three numbers and loaded as pairs,
+    /// a stalled load on every contact.
+    #[inline(always)]
+    fn add(&mut self, i: usize, j: u32, force: DVec3, ti: DVec3, tj: DVec3) {
+        let lo = self.lo;
+        self.f[i - lo] += force;
+        self.t[i - lo] += ti;
+        if (j as usize) < self.hi {
+            self.f[j as usize - lo] -= force;
+            self.t[j as usize - lo] -= tj;
+        } else {
+            self.items.push((j, force, tj));
+            *self.j_min = (*self.j_min).min(j);
+            *self.j_max = (*self.j_max).max(j);
+        }
     }
 }
 
