@@ -873,7 +873,8 @@ impl NeighborList {
         let ri = p.radius[i];
         let fixed_i = p.fixed[i];
         let id_i = p.id[i];
-        // Pairs of two fixed particles, and pairs with a ghost of larger id, are not listed.
+        // Pairs of two fixed particles are not listed, nor a pair with a ghost of smaller id
+        // (the ghost's own process lists it).
         let screen = fixed_i || owned != usize::MAX;
         let c = grid.coords(xi);
         // Away from the periodic faces by a cell (at least the cut-off), no partner is an image.
