@@ -72,8 +72,10 @@ impl GpuRun {
     }
 }
 
+/// The longest run of CPU steps between two looks at outputs, progress and stop requests.
+const CPU_RUN: u64 = 64;
+
 /// Steps from `step` to the next multiple of `every` (`every` = u64::MAX: never).
-#[cfg_attr(not(any(feature = "gpu", feature = "mpi")), allow(dead_code))]
 pub(crate) fn to_next(step: u64, every: u64) -> u64 {
     if every == u64::MAX || every == 0 {
         u64::MAX
@@ -228,13 +230,14 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         while sim.step_count() < last {
             let before = sim.step_count();
             let n0 = sim.particles().len() as u64;
+            // Steps to the next output.
+            let mut n = (last - before).min(to_next(before, series_every)).min(to_next(before, checkpoint_every));
+            if vtk {
+                n = n.min(to_next(before, frame_every));
+            }
             #[cfg(feature = "gpu")]
             if let Some(g) = gpu.as_mut() {
                 // On the device, run to the next output (each brings the state to the host).
-                let mut n = (last - before).min(to_next(before, series_every)).min(to_next(before, checkpoint_every));
-                if vtk {
-                    n = n.min(to_next(before, frame_every));
-                }
                 if let Err(e) = g.advance(sim, n) {
                     error = Some(e);
                     break;
@@ -245,7 +248,11 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
             #[cfg(not(feature = "gpu"))]
             let on_cpu = true;
             if on_cpu {
-                if let Err(e) = sim.step() {
+                // On the CPU in runs of at most 64 steps (a stop request waits for the end of
+                // one): inside `Simulation::run` each step's opening pass joins the last
+                // step's force stage, one pass over the particles less per step than
+                // `Simulation::step`, with the same bits.
+                if let Err(e) = sim.run(n.min(CPU_RUN)) {
                     error = Some(e);
                     break;
                 }
