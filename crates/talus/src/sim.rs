@@ -251,11 +251,8 @@ pub struct Simulation {
     pair_cross: Vec<CrossBuf>,
     /// Every pair through the general kernel, never the fast path (for tests).
     general_path: bool,
-    /// Per-wall-pair results of the wall stage.
+    /// Per-wall-pair results of the threaded wall stage.
     wall_out: Vec<WallOut>,
-    /// The wall pairs by force block, and where each block's start (see [`WallsIn`]).
-    wall_order: Vec<(u32, u32)>,
-    wall_order_start: Vec<u32>,
     /// The last step's closing half kick is still to do (only between the steps of one
     /// [`Simulation::run`]).
     kick_pending: bool,
@@ -332,8 +329,6 @@ impl Simulation {
             pair_cross: Vec::new(),
             general_path: false,
             wall_out: Vec::new(),
-            wall_order: Vec::new(),
-            wall_order_start: Vec::new(),
             kick_pending: false,
             opened: None,
             ghosts: 0,
@@ -507,8 +502,6 @@ impl Simulation {
             walls: held(&nl.wall_pairs)
                 + held(&nl.mesh_cands)
                 + held(&self.wall_out)
-                + held(&self.wall_order)
-                + held(&self.wall_order_start)
                 + self.wall_out.iter().map(|o| held(&o.extra)).sum::<usize>(),
             scratch: held(&self.pair_cross) + self.pair_cross.iter().map(|c| held(&c.items)).sum::<usize>(),
         }
@@ -1024,18 +1017,50 @@ impl Simulation {
         self.compute_forces_then(update_history, false)
     }
 
-    /// [`Simulation::compute_forces`]; with `open_next`, the next step's opening pass (this
-    /// step's deferred closing kick, the next half kick and drift) runs inside the force stage,
-    /// block by block as each block's forces are final (the same arithmetic as
-    /// [`Simulation::open_pass`], with the particles still in cache), and its outcome waits in
-    /// `opened` for the next step. The walls go first, into their slots; the pair stage adds
-    /// each block's wall contributions after its pair sums (the order of every sum as when the
-    /// walls were applied after the whole pair stage), so that the block is final before it
-    /// moves.
+    /// [`Simulation::compute_forces`]; with `open_next`, when no wall can touch a particle,
+    /// the next step's opening pass (this step's deferred closing kick, the next half kick and
+    /// drift) runs inside the force stage, block by block as each block's forces are final
+    /// (the same arithmetic as [`Simulation::open_pass`], with the particles still in cache),
+    /// and its outcome waits in `opened` for the next step.
     fn compute_forces_then(&mut self, update_history: bool, open_next: bool) -> Result<()> {
         let t0 = Instant::now();
+        let half_skin = 0.5 * self.neighbors.skin;
+        let open = (open_next && self.neighbors.wall_pairs.is_empty()).then_some(FusedOpen {
+            h: 0.5 * self.config.dt,
+            dt: self.config.dt,
+            lim2: half_skin * half_skin,
+            rotate: self.config.orientation,
+        });
         let dt_hist = if update_history { self.config.dt } else { 0.0 };
+        let owned = self.owned_count();
         let table = self.table.as_ref().expect("table built before forces");
+        let p = &mut self.particles;
+        let g = self.config.gravity;
+        let nl = &mut self.neighbors;
+        // Blocks of particles in parallel (serially without threads: the same arithmetic in
+        // the same order), see [`pair_forces`].
+        // The fast path when every particle pair has the same plain law.
+        let plain = if self.general_path { None } else { table.uniform_particle().and_then(lanes::Plain::of) };
+        let (mut contacts, mut worst, opened) = pair_forces(
+            p,
+            owned,
+            nl,
+            table,
+            plain,
+            g,
+            dt_hist,
+            update_history,
+            &mut self.pair_cross,
+            open,
+            self.pool.as_deref(),
+        );
+        let t1 = Instant::now();
+        // The fused opening pass counts as integration.
+        let t_open = opened.map_or(Duration::ZERO, |o| o.1);
+        self.timers.pair_forces += t1 - t0 - t_open;
+        self.timers.integrate += t_open;
+        self.opened = opened.map(|o| o.0);
+        self.pair_contact_count = contacts;
         for f in &mut self.wall_force {
             *f = DVec3::ZERO;
         }
@@ -1044,17 +1069,14 @@ impl Simulation {
         }
         let time = self.time;
         let walls = &self.walls;
-        let owned = self.owned_count();
-        let nl = &mut self.neighbors;
         let mesh_cands = &nl.mesh_cands;
         let range = nl.range;
-        // Each wall pair's contacts into its slot (in parallel with threads); the slots are
-        // applied in list order, to the particles in the pair stage and to the walls' totals
-        // below: the same sums whatever the number of threads.
+        // Each wall pair's contacts into its slot (in parallel with threads), then the slots
+        // applied in list order: the same sums whatever the number of threads.
         // Every slot is overwritten below: resized only when the list changes length.
         let out = &mut self.wall_out;
         out.resize(nl.wall_pairs.len(), WallOut::default());
-        let pp = &self.particles;
+        let pp = &*p;
         let eval = |wps: &mut [crate::neighbor::WallPair], outs: &mut [WallOut], buf: &mut Vec<WallContact>| {
             let mut worst = (0.0_f64, 0usize);
             for (wp, o) in wps.iter_mut().zip(outs.iter_mut()) {
@@ -1074,10 +1096,9 @@ impl Simulation {
             }
             worst
         };
-        let mut wall_worst = (0.0_f64, 0usize);
         let mut merge = |w: (f64, usize)| {
-            if w.0 > wall_worst.0 {
-                wall_worst = w;
+            if w.0 > worst.0 {
+                worst = w;
             }
         };
         match &self.pool {
@@ -1094,77 +1115,11 @@ impl Simulation {
             }
             _ => merge(eval(&mut nl.wall_pairs, out, &mut self.wall_buf)),
         }
-        // The wall pairs by force block, each block's in list order (a counting sort).
-        let n = self.particles.len();
-        let bs = force_block(n);
-        let nb = n.div_ceil(bs);
-        let (order, order_start) = (&mut self.wall_order, &mut self.wall_order_start);
-        order_start.clear();
-        order_start.resize(nb + 2, 0);
-        for wp in &nl.wall_pairs {
-            order_start[wp.particle as usize / bs + 2] += 1;
-        }
-        for b in 2..nb + 2 {
-            order_start[b] += order_start[b - 1];
-        }
-        order.clear();
-        order.resize(nl.wall_pairs.len(), (0, 0));
-        for (k, wp) in nl.wall_pairs.iter().enumerate() {
-            let slot = &mut order_start[wp.particle as usize / bs + 1];
-            order[*slot as usize] = (wp.particle, k as u32);
-            *slot += 1;
-        }
-        let t_walls = t0.elapsed();
-        let t1 = Instant::now();
-        let half_skin = 0.5 * nl.skin;
-        let open = open_next.then_some(FusedOpen {
-            h: 0.5 * self.config.dt,
-            dt: self.config.dt,
-            lim2: half_skin * half_skin,
-            rotate: self.config.orientation,
-        });
-        let p = &mut self.particles;
-        let g = self.config.gravity;
-        let wall_in = WallsIn { order, start: &order_start[..nb + 1], outs: &self.wall_out };
-        // Blocks of particles in parallel (serially without threads: the same arithmetic in
-        // the same order), see [`pair_forces`].
-        // The fast path when every particle pair has the same plain law.
-        let plain = if self.general_path { None } else { table.uniform_particle().and_then(lanes::Plain::of) };
-        let (mut contacts, mut worst, opened) = pair_forces(
-            p,
-            owned,
-            nl,
-            table,
-            plain,
-            g,
-            dt_hist,
-            update_history,
-            &mut self.pair_cross,
-            &wall_in,
-            open,
-            self.pool.as_deref(),
-        );
-        let t2 = Instant::now();
-        // The fused opening pass counts as integration.
-        let t_open = opened.map_or(Duration::ZERO, |o| o.1);
-        self.timers.pair_forces += t2 - t1 - t_open;
-        self.timers.integrate += t_open;
-        self.opened = opened.map(|o| o.0);
-        self.pair_contact_count = contacts;
-        // The walls' totals, in list order.
         for (wp, o) in nl.wall_pairs.iter().zip(self.wall_out.iter()) {
-            let w = wp.wall as usize;
-            for &(f, _, wt) in o.contacts() {
-                self.wall_force[w] -= f;
-                self.wall_torque[w] -= wt;
-                contacts += 1;
-            }
-        }
-        if wall_worst.0 > worst.0 {
-            worst = wall_worst;
+            contacts += apply_wall(p, &mut self.wall_force, &mut self.wall_torque, wp, o);
         }
         // Fixed particles were zeroed by the pair stage; walls never touch them (no wall pairs).
-        self.timers.wall_forces += t_walls + t2.elapsed();
+        self.timers.wall_forces += t1.elapsed();
         self.contact_count = contacts;
         self.max_overlap_ratio = worst.0;
         if worst.0 > self.config.max_overlap_fraction {
@@ -1502,35 +1457,23 @@ fn wall_kernel(
     out
 }
 
-impl WallOut {
-    /// Each contact's force and torque on the particle and torque on the wall.
-    #[inline]
-    fn contacts(&self) -> impl Iterator<Item = &(DVec3, DVec3, DVec3)> + Clone {
-        self.c[..self.n as usize].iter().chain(&self.extra)
+/// Adds one wall pair's contacts to its particle and its wall; returns how many there were.
+#[inline]
+fn apply_wall(
+    p: &mut Particles,
+    wall_force: &mut [DVec3],
+    wall_torque: &mut [DVec3],
+    wp: &crate::neighbor::WallPair,
+    o: &WallOut,
+) -> usize {
+    let (i, w) = (wp.particle as usize, wp.wall as usize);
+    for &(f, t, wt) in o.c[..o.n as usize].iter().chain(&o.extra) {
+        p.force[i] += f;
+        p.torque[i] += t;
+        wall_force[w] -= f;
+        wall_torque[w] -= wt;
     }
-}
-
-/// The wall contributions for the pair stage to add, block by block (see
-/// [`Simulation::compute_forces_then`]): (particle, slot) of every wall pair, grouped by force
-/// block (block b's at `order[start[b]..start[b + 1]]`), in list order within each.
-struct WallsIn<'a> {
-    order: &'a [(u32, u32)],
-    start: &'a [u32],
-    outs: &'a [WallOut],
-}
-
-impl WallsIn<'_> {
-    /// Adds block b's wall contributions to its forces `f` and torques `t` (from particle `lo`).
-    fn apply(&self, b: usize, lo: usize, f: &mut [DVec3], t: &mut [DVec3]) {
-        let Some(range) = self.start.get(b..b + 2) else { return };
-        for &(i, k) in &self.order[range[0] as usize..range[1] as usize] {
-            let o = i as usize - lo;
-            for &(fc, tc, _) in self.outs[k as usize].contacts() {
-                f[o] += fc;
-                t[o] += tc;
-            }
-        }
-    }
+    o.n as usize + o.extra.len()
 }
 
 /// A rayon pool of `n` threads, or `None` for 1 (the serial loops).
@@ -1668,7 +1611,6 @@ fn pair_forces(
     dt_hist: f64,
     update_history: bool,
     cross: &mut Vec<CrossBuf>,
-    walls: &WallsIn,
     open: Option<FusedOpen>,
     pool: Option<&rayon::ThreadPool>,
 ) -> (usize, (f64, usize), Option<(Opened, Duration)>) {
@@ -1891,7 +1833,6 @@ fn pair_forces(
                 let second = |(b, (((f, t), (xs, qs)), (vs, ws))): (usize, Chunks)| {
                     let lo = b * bs;
                     gather(b, lo, f, t, cross, &read.2[lo..lo + f.len()]);
-                    walls.apply(b, lo, f, t);
                     match &open {
                         Some(o) => open_block(o, lo, (f, t), (xs, qs, vs, ws), read),
                         None => (None, false),
@@ -1919,7 +1860,6 @@ fn pair_forces(
                     let (earlier, rest) = cross.split_at_mut(b);
                     acc = reduce(acc, block(p, (lo, hi, h, &mut *fb, &mut *tb, &mut rest[0])));
                     gather(b, lo, fb, tb, earlier, &p.fixed[lo..hi]);
-                    walls.apply(b, lo, fb, tb);
                     if let Some(o) = &open {
                         let t0 = Instant::now();
                         let Particles { position, orientation, velocity, omega, inv_mass, inv_inertia, fixed, .. } =
