@@ -450,6 +450,33 @@ fn fused_opening_changes_no_bit() {
     }
 }
 
+/// With walls `run` defers each closing kick to the next step's opening pass (`talus run`
+/// steps this way): the bits, the walls' totals included, are those of single steps (a bed
+/// on three planes with a frozen base and rolling resistance, 1 and 2 threads).
+#[test]
+fn run_with_walls_gives_the_bits_of_single_steps() {
+    let law = ContactLaw::hertz_mindlin();
+    let mut stepped = bed_with(1, true, law, false);
+    for _ in 0..600 {
+        stepped.step().unwrap();
+    }
+    let reference = state_bits(&stepped);
+    let wall_contacts = stepped.contact_count() - stepped.pair_contact_count();
+    assert!(wall_contacts > 20, "{wall_contacts} wall contacts");
+    let wall_bits = |s: &Simulation| {
+        s.wall_forces().iter().chain(s.wall_torques()).flat_map(|v| v.to_array().map(f64::to_bits)).collect::<Vec<_>>()
+    };
+    for threads in [1, 2] {
+        let mut run = bed_with(threads, true, law, false);
+        run.run(400).unwrap();
+        run.run(200).unwrap();
+        let k = state_bits(&run);
+        let first = reference.iter().zip(&k).position(|(a, b)| a != b);
+        assert_eq!(first, None, "{threads} threads: differs first at particle {:?}", first.map(|i| reference[i].0));
+        assert_eq!(wall_bits(&run), wall_bits(&stepped), "{threads} threads: the walls' totals");
+    }
+}
+
 /// Orientations off change nothing else: positions, velocities, spins and forces are bitwise
 /// those of a run that advances them, and the orientations stay as inserted.
 #[test]
