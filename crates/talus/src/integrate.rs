@@ -156,7 +156,6 @@ pub(crate) fn open_chunk(
     lim2: f64,
     rotate: bool,
 ) -> (Option<usize>, bool) {
-    let mut bad = None;
     let mut moved = false;
     let Opening { force: f, torque: t, inv_mass: im, inv_inertia: ii, fixed: fx, x_ref: xr } = *read;
     let len = xs.len();
@@ -187,9 +186,11 @@ pub(crate) fn open_chunk(
             moved |= (*x - xr[o]).length_squared() > lim2;
         }
     }
-    if sum != 0.0 {
-        bad = (0..len).find(|&o| !fx[o] && zero(xs[o], vs[o], ws[o]) != 0.0).map(|o| base + o);
-    }
+    let bad = if sum != 0.0 {
+        (0..len).find(|&o| !fx[o] && zero(xs[o], vs[o], ws[o]) != 0.0).map(|o| base + o)
+    } else {
+        None
+    };
     (bad, moved)
 }
 

@@ -350,6 +350,40 @@ fn state_bits(s: &Simulation) -> Vec<(u64, [u64; 16])> {
     v
 }
 
+/// The id of the first particle whose [`state_bits`] in `s` differ from `reference`.
+fn first_difference(reference: &[(u64, [u64; 16])], s: &Simulation) -> Option<u64> {
+    let k = state_bits(s);
+    assert_eq!(k.len(), reference.len(), "particle counts");
+    reference.iter().zip(&k).find(|(a, b)| a != b).map(|(a, _)| a.0)
+}
+
+/// The walls' total forces and torques, as bits.
+fn wall_bits(s: &Simulation) -> Vec<u64> {
+    s.wall_forces().iter().chain(s.wall_torques()).flat_map(|v| v.to_array().map(f64::to_bits)).collect()
+}
+
+/// `make(threads)` advanced `a + b` single steps on one thread (which never defer or fuse),
+/// then through `run(a)` and `run(b)` on one and on two threads: the time, every particle's
+/// state and the walls' totals the same to the bit. Returns the single-stepped simulation.
+fn runs_match_single_steps(what: &str, make: impl Fn(usize) -> Simulation, (a, b): (u64, u64)) -> Simulation {
+    let mut stepped = make(1);
+    for _ in 0..a + b {
+        stepped.step().unwrap();
+    }
+    let reference = state_bits(&stepped);
+    for threads in [1, 2] {
+        let mut run = make(threads);
+        run.run(a).unwrap();
+        run.run(b).unwrap();
+        assert_eq!(run.step_count(), a + b);
+        assert_eq!(run.time().to_bits(), stepped.time().to_bits(), "{what}, {threads} threads");
+        let first = first_difference(&reference, &run);
+        assert_eq!(first, None, "{what}, {threads} threads: differs first at particle {first:?}");
+        assert_eq!(wall_bits(&run), wall_bits(&stepped), "{what}, {threads} threads: the walls' totals");
+    }
+    stepped
+}
+
 /// A linear spring–dashpot with damping per mass and no tangential dashpot, as LAMMPS's
 /// `gran/hooke/history` (kₜ = 2/7 kₙ), for grains of a millimetre.
 fn hooke_law() -> ContactLaw {
@@ -388,9 +422,8 @@ fn fast_path_is_the_general_path_to_the_bit() {
         assert!(runs[0].pair_contact_count() > 300, "{name}: {} contacts", runs[0].pair_contact_count());
         for (sim, what) in runs.iter().zip(["", "fast path", "fast path on 2 threads"]).skip(1) {
             assert_eq!(sim.pair_contact_count(), runs[0].pair_contact_count(), "{name}, {what}");
-            let k = state_bits(sim);
-            let first = reference.iter().zip(&k).position(|(a, b)| a != b);
-            assert_eq!(first, None, "{name}: the {what} differs first at particle {:?}", first.map(|i| reference[i].0));
+            let first = first_difference(&reference, sim);
+            assert_eq!(first, None, "{name}: the {what} differs first at particle {first:?}");
         }
     }
 }
@@ -423,30 +456,10 @@ fn incline(threads: usize, law: ContactLaw) -> Simulation {
 /// for a Hertz–Mindlin and a linear law, after 1500 steps with rebuilds.
 #[test]
 fn fused_opening_changes_no_bit() {
-    let hooke = hooke_law();
-    for (name, law) in [("Hertz-Mindlin", ContactLaw::hertz_mindlin()), ("hooke", hooke)] {
-        let mut stepped = incline(1, law);
-        for _ in 0..1500 {
-            stepped.step().unwrap();
-        }
-        let reference = state_bits(&stepped);
+    for (name, law) in [("Hertz-Mindlin", ContactLaw::hertz_mindlin()), ("hooke", hooke_law())] {
+        let stepped = runs_match_single_steps(name, |threads| incline(threads, law), (1000, 500));
         assert!(stepped.neighbor_rebuilds() > 3, "{name}: rebuilt {} times", stepped.neighbor_rebuilds());
         assert!(stepped.pair_contact_count() > 300, "{name}: {} contacts", stepped.pair_contact_count());
-        for threads in [1, 2] {
-            let mut run = incline(threads, law);
-            run.run(1000).unwrap();
-            run.run(500).unwrap();
-            assert_eq!(run.step_count(), 1500);
-            assert_eq!(run.time().to_bits(), stepped.time().to_bits(), "{name}, {threads} threads");
-            let k = state_bits(&run);
-            let first = reference.iter().zip(&k).position(|(a, b)| a != b);
-            assert_eq!(
-                first,
-                None,
-                "{name}, {threads} threads: differs first at particle {:?}",
-                first.map(|i| reference[i].0)
-            );
-        }
     }
 }
 
@@ -456,25 +469,9 @@ fn fused_opening_changes_no_bit() {
 #[test]
 fn run_with_walls_gives_the_bits_of_single_steps() {
     let law = ContactLaw::hertz_mindlin();
-    let mut stepped = bed_with(1, true, law, false);
-    for _ in 0..600 {
-        stepped.step().unwrap();
-    }
-    let reference = state_bits(&stepped);
+    let stepped = runs_match_single_steps("bed", |threads| bed_with(threads, true, law, false), (400, 200));
     let wall_contacts = stepped.contact_count() - stepped.pair_contact_count();
     assert!(wall_contacts > 20, "{wall_contacts} wall contacts");
-    let wall_bits = |s: &Simulation| {
-        s.wall_forces().iter().chain(s.wall_torques()).flat_map(|v| v.to_array().map(f64::to_bits)).collect::<Vec<_>>()
-    };
-    for threads in [1, 2] {
-        let mut run = bed_with(threads, true, law, false);
-        run.run(400).unwrap();
-        run.run(200).unwrap();
-        let k = state_bits(&run);
-        let first = reference.iter().zip(&k).position(|(a, b)| a != b);
-        assert_eq!(first, None, "{threads} threads: differs first at particle {:?}", first.map(|i| reference[i].0));
-        assert_eq!(wall_bits(&run), wall_bits(&stepped), "{threads} threads: the walls' totals");
-    }
 }
 
 /// Orientations off change nothing else: positions, velocities, spins and forces are bitwise
@@ -509,13 +506,7 @@ fn threads_give_bitwise_the_same_trajectory() {
         assert_eq!(sim.neighbor_rebuilds(), runs[0].neighbor_rebuilds(), "{threads} threads");
         assert_eq!(sim.contact_count(), runs[0].contact_count(), "{threads} threads");
         assert_eq!(sim.kinetic_energy().0.to_bits(), runs[0].kinetic_energy().0.to_bits(), "{threads} threads");
-        let k = state_bits(sim);
-        let first = reference.iter().zip(&k).position(|(a, b)| a != b);
-        assert_eq!(
-            first,
-            None,
-            "{threads} threads differ from 1 first at particle {:?}",
-            first.map(|i| reference[i].0)
-        );
+        let first = first_difference(&reference, sim);
+        assert_eq!(first, None, "{threads} threads differ from 1 first at particle {first:?}");
     }
 }
