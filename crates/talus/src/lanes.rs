@@ -181,7 +181,7 @@ impl Batch {
         mut m: usize,
         (k0, k1): (usize, usize),
         (row, partner, live): (&[u32], &[u32], &[bool]),
-        pos: &[DVec3],
+        pos: &[super::Shared<DVec3>],
         rad: &[f64],
         direct: &[bool],
         per: &crate::boundary::Image,
@@ -211,7 +211,7 @@ impl Batch {
     #[inline(always)]
     pub(crate) fn gather(
         &mut self,
-        p: &crate::particles::Particles,
+        p: &super::PairState,
         sep: impl Fn(usize, usize) -> DVec3,
         hist: impl Fn(usize) -> DVec3,
     ) {
@@ -234,7 +234,7 @@ impl Batch {
             self.mj[c][q] = p.mass[j];
             self.fi[c][q] = p.fixed[i];
             self.fj[c][q] = p.fixed[j];
-            let (vi, vj, wi, wj) = (p.velocity[i], p.velocity[j], p.omega[i], p.omega[j]);
+            let (vi, vj, wi, wj) = (p.velocity[i].get(), p.velocity[j].get(), p.omega[i].get(), p.omega[j].get());
             let v = &mut self.v;
             (v[0][c][q], v[1][c][q], v[2][c][q]) = (vi.x, vi.y, vi.z);
             (v[3][c][q], v[4][c][q], v[5][c][q]) = (vj.x, vj.y, vj.z);

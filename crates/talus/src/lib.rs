@@ -39,6 +39,7 @@ pub mod lammps;
 pub mod material;
 pub mod neighbor;
 pub mod particles;
+mod shared;
 pub mod sim;
 pub mod timestep;
 pub mod validation;

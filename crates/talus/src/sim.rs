@@ -14,6 +14,7 @@ use crate::material::{Material, MaterialId, PairOverride, PairTable};
 use crate::neighbor::WallSlots;
 use crate::neighbor::{HistMut, NeighborList};
 use crate::particles::Particles;
+use crate::shared::Shared;
 use crate::timestep::{critical_step, CriticalStep, SAFETY_FRACTION};
 use crate::wall::{Wall, WallContact, WallShape};
 
@@ -1525,8 +1526,8 @@ pub(crate) struct CrossBuf {
 /// apart (history reset) or its bond broke.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn pair_kernel(
-    p: &Particles,
+fn pair_kernel<B: Bodies>(
+    p: &B,
     table: &PairTable,
     d: DVec3,
     i: usize,
@@ -1537,7 +1538,8 @@ fn pair_kernel(
     update_history: bool,
     worst: &mut (f64, usize),
 ) -> Option<PairOut> {
-    let rs = p.radius[i] + p.radius[j];
+    let (r_i, r_j) = (p.radius(i), p.radius(j));
+    let rs = r_i + r_j;
     let dist2 = d.length_squared();
     if dist2 >= rs * rs {
         if !hist.live(k) {
@@ -1553,14 +1555,14 @@ fn pair_kernel(
     // Coincident centres (only a broken input makes them): push apart along x.
     // One division for the normal, and none for the overlap check unless it sets a new worst.
     let n = if dist > 0.0 { d * (1.0 / dist) } else { DVec3::X };
-    let r_min = p.radius[i].min(p.radius[j]);
+    let r_min = r_i.min(r_j);
     if overlap > worst.0 * r_min {
         let ratio = overlap / r_min;
         if ratio > worst.0 {
-            *worst = (ratio, if p.radius[i] <= p.radius[j] { i } else { j });
+            *worst = (ratio, if r_i <= r_j { i } else { j });
         }
     }
-    let props = table.particle(p.material[i], p.material[j]);
+    let props = table.particle(p.material(i), p.material(j));
     let (c, ai, aj) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
     let mut h = hist.get(k);
     let cf = contact_force(props, &c, &mut h, dt_hist);
@@ -1596,8 +1598,8 @@ pub(crate) fn force_block(n: usize) -> usize {
 ///
 /// With `plain` (one plain law for every particle pair) the rows run through the batched fast
 /// path of [`lanes`], with the same bits. With `open`, each block whose forces are final also
-/// goes through the next step's opening pass (serially at once, with threads in the second
-/// pass). Returns the number of touching pairs, the worst overlap ratio (reduced in block
+/// goes through the next step's opening pass, at once (with threads, as soon as every block
+/// whose rows read its particles is through its first pass: see [`block_deps`]). Returns the number of touching pairs, the worst overlap ratio (reduced in block
 /// order, as the serial loop finds it), and with `open` what the opening pass found and the
 /// time it took.
 #[allow(clippy::too_many_arguments)]
@@ -1623,10 +1625,41 @@ fn pair_forces(
     cross.resize_with(nb, CrossBuf::default);
     cross.truncate(nb);
     // Forces and torques are written by blocks, everything else only read.
+    if pool.is_some() && (nl.blocks.0 != bs || nl.blocks.1.len() != nb) {
+        nl.blocks = (bs, block_deps(&nl.start, &nl.partner, bs, n));
+    }
     let (mut force, mut torque) = (std::mem::take(&mut p.force), std::mem::take(&mut p.torque));
     let (start, partner, periodic, direct, row) = (&nl.start, &nl.partner, &nl.periodic, &nl.direct, &nl.row);
+    let deps = &nl.blocks.1;
     {
-        let block = |pr: &Particles,
+        // Positions, velocities and spins as cells: a block's opening pass writes its own while
+        // later blocks' pair passes read theirs (see `second` below for why they never meet).
+        let Particles {
+            position,
+            velocity,
+            omega,
+            orientation,
+            radius,
+            mass,
+            inv_mass,
+            inv_inertia,
+            fixed,
+            material,
+            ..
+        } = &mut *p;
+        let orientation = Shared::cells(orientation);
+        let st = PairState {
+            position: Shared::cells(position),
+            velocity: Shared::cells(velocity),
+            omega: Shared::cells(omega),
+            radius: &radius[..],
+            mass: &mass[..],
+            fixed: &fixed[..],
+            material: &material[..],
+            inv_inertia: &inv_inertia[..],
+        };
+        let (inv_mass, inv_inertia, fixed) = (&inv_mass[..], st.inv_inertia, st.fixed);
+        let block = |pr: &PairState,
                      (lo, hi, mut hist, f, t, buf): (
             usize,
             usize,
@@ -1645,7 +1678,7 @@ fn pair_forces(
             let base = start[lo] as usize;
             let mut contacts = 0usize;
             let mut worst = (0.0_f64, 0usize);
-            let (pos, rad, per) = (&pr.position[..], &pr.radius[..], periodic.imager());
+            let (pos, rad, per) = (pr.position, pr.radius, periodic.imager());
             let sep = |i: usize, j: usize| separation(pos, direct, &per, i, j);
             let CrossBuf { items, j_min, j_max, batch } = buf;
             // A contribution to i and to j: at once within the block, kept for later
@@ -1755,22 +1788,23 @@ fn pair_forces(
         // Counts added and the worst overlap taken in block order, as the serial loop finds it.
         let reduce =
             |(c0, w0): (usize, (f64, usize)), (c, w): (usize, (f64, usize))| (c0 + c, if w.0 > w0.0 { w } else { w0 });
-        // The second pass of block b (from particle `lo`): what earlier blocks left for it, in
-        // block order; a fixed particle then feels nothing (as LAMMPS `fix freeze`).
-        let gather = |b: usize, lo: usize, f: &mut [DVec3], t: &mut [DVec3], earlier: &[CrossBuf], fixed: &[bool]| {
+        // The second pass of a block (from particle `lo`): what each earlier block left for its
+        // particles, block after block, then a fixed particle feels nothing (as LAMMPS
+        // `fix freeze`).
+        let add_cross = |lo: usize, f: &mut [DVec3], t: &mut [DVec3], buf: &CrossBuf| {
             let (lo32, hi32) = (lo as u32, (lo + f.len()) as u32);
-            for buf in &earlier[..b] {
-                if buf.j_max < lo32 || buf.j_min >= hi32 {
-                    continue;
-                }
-                for &(j, fj, tj) in &buf.items {
-                    if (lo32..hi32).contains(&j) {
-                        f[(j - lo32) as usize] -= fj;
-                        t[(j - lo32) as usize] -= tj;
-                    }
+            if buf.j_max < lo32 || buf.j_min >= hi32 {
+                return;
+            }
+            for &(j, fj, tj) in &buf.items {
+                if (lo32..hi32).contains(&j) {
+                    f[(j - lo32) as usize] -= fj;
+                    t[(j - lo32) as usize] -= tj;
                 }
             }
-            for (o, &fixed) in fixed.iter().enumerate() {
+        };
+        let freeze = |lo: usize, f: &mut [DVec3], t: &mut [DVec3]| {
+            for (o, &fixed) in fixed[lo..lo + f.len()].iter().enumerate() {
                 if fixed {
                     (f[o], t[o]) = (DVec3::ZERO, DVec3::ZERO);
                 }
@@ -1778,12 +1812,7 @@ fn pair_forces(
         };
         let x_ref = &nl.x_ref;
         // The next step's opening pass over a block whose forces are final.
-        type Vs<'c> = &'c mut [DVec3];
-        let open_block = |o: &FusedOpen,
-                          lo: usize,
-                          (f, t): (&[DVec3], &[DVec3]),
-                          (xs, qs, vs, ws): (Vs, &mut [DQuat], Vs, Vs),
-                          (inv_mass, inv_inertia, fixed): (&[f64], &[f64], &[bool])| {
+        let open_block = |o: &FusedOpen, lo: usize, (f, t): (&[DVec3], &[DVec3]), (xs, qs, vs, ws): Motion| {
             let hi = lo + f.len();
             let read = integrate::Opening {
                 force: f,
@@ -1816,40 +1845,143 @@ fn pair_forces(
         });
         let (contacts, worst, opened, t_open) = match pool {
             Some(pool) => {
-                let tasks: Vec<_> =
-                    pieces.zip(cross.iter_mut()).map(|((lo, hi, h, fb, tb), buf)| (lo, hi, h, fb, tb, buf)).collect();
-                let results: Vec<(usize, (f64, usize))> = pool.install(|| {
-                    use rayon::prelude::*;
-                    tasks.into_par_iter().with_max_len(1).map(|task| block(p, task)).collect()
-                });
-                let (contacts, worst) = results.into_iter().fold((0, (0.0, 0)), reduce);
-                // Second pass, each block once all blocks are through the first (a block's
-                // particles are partners of rows of earlier blocks).
-                let t_open = Instant::now();
-                let cross = &*cross;
-                let Particles { position, orientation, velocity, omega, inv_mass, inv_inertia, fixed, .. } = p;
-                let read = (&inv_mass[..], &inv_inertia[..], &fixed[..]);
-                type Chunks<'c> = (((Vs<'c>, Vs<'c>), (Vs<'c>, &'c mut [DQuat])), (Vs<'c>, Vs<'c>));
-                let second = |(b, (((f, t), (xs, qs)), (vs, ws))): (usize, Chunks)| {
-                    let lo = b * bs;
-                    gather(b, lo, f, t, cross, &read.2[lo..lo + f.len()]);
-                    match &open {
-                        Some(o) => open_block(o, lo, (f, t), (xs, qs, vs, ws), read),
-                        None => (None, false),
+                use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering::SeqCst};
+                use std::sync::Mutex;
+                // Both passes in one parallel region. Each thread runs the first passes of a
+                // run of consecutive blocks, then takes single blocks from the end of the
+                // longest run left. A block's second pass (and opening) follows as soon as the
+                // first passes of every block whose rows reach it are over (`deps`), usually
+                // at once on the thread whose cache holds it. The same arithmetic per
+                // particle, and the same order of every sum, as serially.
+                type Piece<'s> = (usize, usize, HistMut<'s>, &'s mut [DVec3], &'s mut [DVec3]);
+                struct Slot<'s> {
+                    piece: Option<Piece<'s>>,
+                    forces: Option<(&'s mut [DVec3], &'s mut [DVec3])>,
+                    found: (usize, (f64, usize)),
+                    opened: Opened,
+                    t_open: Duration,
+                }
+                let whole = "a force block's thread panicked";
+                let slots: Vec<Mutex<Slot>> = pieces
+                    .map(|piece| {
+                        let (found, opened, t_open) = ((0, (0.0, 0)), (None, false), Duration::ZERO);
+                        Mutex::new(Slot { piece: Some(piece), forces: None, found, opened, t_open })
+                    })
+                    .collect();
+                let crosses: Vec<Mutex<&mut CrossBuf>> = cross.iter_mut().map(Mutex::new).collect();
+                let done: Vec<AtomicBool> = (0..nb).map(|_| AtomicBool::new(false)).collect();
+                let first = |b: usize| {
+                    let (lo, hi, h, fb, tb) = slots[b].lock().expect(whole).piece.take().expect("taken once");
+                    let found = block(&st, (lo, hi, h, &mut *fb, &mut *tb, &mut **crosses[b].lock().expect(whole)));
+                    let mut slot = slots[b].lock().expect(whole);
+                    (slot.forces, slot.found) = (Some((fb, tb)), found);
+                    drop(slot);
+                    done[b].store(true, SeqCst);
+                };
+                let second = |c: usize| {
+                    let (fb, tb) = slots[c].lock().expect(whole).forces.take().expect("first pass over");
+                    let lo = c * bs;
+                    // Blocks before the first one that reaches this one leave it nothing (and
+                    // may still be running).
+                    for buf in &crosses[deps[c].0 as usize..c] {
+                        add_cross(lo, fb, tb, &buf.lock().expect(whole));
+                    }
+                    freeze(lo, fb, tb);
+                    if let Some(o) = &open {
+                        let t0 = Instant::now();
+                        // SAFETY: block c is claimed once (`open_claimed`), and only when the
+                        // first passes of blocks deps[c].0..=c are all over (`ready`). A first
+                        // pass still running is then of a later block, whose rows read only
+                        // particles after their own (every row's partners come after it), or of
+                        // a block before deps[c].0, whose rows read no particle of block c
+                        // (`block_deps`, made from this very list: every build empties it).
+                        // Nothing else reads or writes block c's state while it is opened.
+                        let m = unsafe { motion_mut(&st, orientation, lo..lo + fb.len()) };
+                        let opened = open_block(o, lo, (&*fb, &*tb), m);
+                        let mut slot = slots[c].lock().expect(whole);
+                        (slot.opened, slot.t_open) = (opened, t0.elapsed());
                     }
                 };
-                let opened = pool.install(|| {
-                    use rayon::prelude::*;
-                    force
-                        .par_chunks_mut(bs)
-                        .zip(torque.par_chunks_mut(bs))
-                        .zip(position.par_chunks_mut(bs).zip(orientation.par_chunks_mut(bs)))
-                        .zip(velocity.par_chunks_mut(bs).zip(omega.par_chunks_mut(bs)))
-                        .enumerate()
-                        .map(second)
-                        .reduce(|| (None, false), merge)
+                let threads = pool.current_num_threads().clamp(1, nb);
+                let open_claimed: Vec<AtomicBool> = (0..nb).map(|_| AtomicBool::new(false)).collect();
+                let n_open = AtomicUsize::new(0);
+                // Block c can be opened once the first passes of the blocks from the first one
+                // whose rows reach it up to c itself are over (earlier blocks never read it):
+                // deps[c].0 is that first block.
+                let ready = |c: usize| (deps[c].0 as usize..=c).all(|b| done[b].load(SeqCst));
+                let try_open = |c: usize| {
+                    if !open_claimed[c].swap(true, SeqCst) {
+                        n_open.fetch_add(1, SeqCst);
+                        second(c);
+                    }
+                };
+                // Each thread starts on a run of consecutive blocks (so that a block's opening
+                // finds what its first pass left in the cache, and the blocks it reads are its
+                // own), then takes single blocks from the end of the longest run left.
+                let pack = |s: usize, e: usize| ((s as u64) << 32) | e as u64;
+                let unpack = |r: u64| ((r >> 32) as usize, (r & 0xffff_ffff) as usize);
+                let runs: Vec<AtomicU64> =
+                    (0..threads).map(|t| AtomicU64::new(pack(t * nb / threads, (t + 1) * nb / threads))).collect();
+                let pop_front = |t: usize| loop {
+                    let r = runs[t].load(SeqCst);
+                    let (s, e) = unpack(r);
+                    if s >= e {
+                        return None;
+                    }
+                    if runs[t].compare_exchange(r, pack(s + 1, e), SeqCst, SeqCst).is_ok() {
+                        return Some(s);
+                    }
+                };
+                let steal = || loop {
+                    let (v, r) = runs.iter().map(|a| a.load(SeqCst)).enumerate().max_by_key(|&(_, r)| {
+                        let (s, e) = unpack(r);
+                        e.saturating_sub(s)
+                    })?;
+                    let (s, e) = unpack(r);
+                    if s >= e {
+                        return None;
+                    }
+                    if runs[v].compare_exchange(r, pack(s, e - 1), SeqCst, SeqCst).is_ok() {
+                        return Some(e - 1);
+                    }
+                };
+                let worker = |t: usize| loop {
+                    if n_open.load(SeqCst) == nb {
+                        break;
+                    }
+                    if let Some(b) = pop_front(t).or_else(steal) {
+                        first(b);
+                        // The block itself, and those after it that waited for it.
+                        for c in b..=deps[b].1 as usize {
+                            if deps[c].0 as usize <= b && !open_claimed[c].load(SeqCst) && ready(c) {
+                                try_open(c);
+                            }
+                        }
+                    } else if let Some(c) = (0..nb).find(|&c| !open_claimed[c].load(SeqCst) && ready(c)) {
+                        try_open(c);
+                    } else {
+                        // The first passes some opening waits for are under way elsewhere.
+                        std::hint::spin_loop();
+                    }
+                };
+                pool.install(|| {
+                    rayon::scope(|s| {
+                        for t in 1..threads {
+                            let worker = &worker;
+                            s.spawn(move |_| worker(t));
+                        }
+                        worker(0);
+                    })
                 });
-                (contacts, worst, opened, t_open.elapsed())
+                let (mut acc, mut opened, mut t_open) = ((0, (0.0, 0)), (None, false), Duration::ZERO);
+                for slot in slots {
+                    let slot = slot.into_inner().expect(whole);
+                    (acc, opened) = (reduce(acc, slot.found), merge(opened, slot.opened));
+                    t_open += slot.t_open;
+                }
+                // The opening's share of the stage's time: its time summed over the threads,
+                // divided by their number.
+                (acc.0, acc.1, opened, t_open / threads as u32)
             }
             None => {
                 // Serially, block after block through both passes and the opening pass: once
@@ -1858,19 +1990,17 @@ fn pair_forces(
                 let (mut acc, mut opened, mut t_open) = ((0, (0.0, 0)), (None, false), Duration::ZERO);
                 for (b, (lo, hi, h, fb, tb)) in pieces.enumerate() {
                     let (earlier, rest) = cross.split_at_mut(b);
-                    acc = reduce(acc, block(p, (lo, hi, h, &mut *fb, &mut *tb, &mut rest[0])));
-                    gather(b, lo, fb, tb, earlier, &p.fixed[lo..hi]);
+                    acc = reduce(acc, block(&st, (lo, hi, h, &mut *fb, &mut *tb, &mut rest[0])));
+                    for buf in &*earlier {
+                        add_cross(lo, fb, tb, buf);
+                    }
+                    freeze(lo, fb, tb);
                     if let Some(o) = &open {
                         let t0 = Instant::now();
-                        let Particles { position, orientation, velocity, omega, inv_mass, inv_inertia, fixed, .. } =
-                            &mut *p;
-                        let xs = (
-                            &mut position[lo..hi],
-                            &mut orientation[lo..hi],
-                            &mut velocity[lo..hi],
-                            &mut omega[lo..hi],
-                        );
-                        opened = merge(opened, open_block(o, lo, (fb, tb), xs, (inv_mass, inv_inertia, fixed)));
+                        // SAFETY: one thread, and block b's pair pass is over: nothing else
+                        // touches its state while these slices live.
+                        let m = unsafe { motion_mut(&st, orientation, lo..hi) };
+                        opened = merge(opened, open_block(o, lo, (&*fb, &*tb), m));
                         t_open += t0.elapsed();
                     }
                 }
@@ -1928,11 +2058,57 @@ pub(crate) struct FusedOpen {
     rotate: bool,
 }
 
+/// Per block of `bs` of the `n` particles, for the list `start`/`partner`: the first block
+/// whose rows read particles of the block, and the last block whose particles the rows of the
+/// blocks up to this one read (see [`NeighborList::blocks`]).
+fn block_deps(start: &[u32], partner: &[u32], bs: usize, n: usize) -> Vec<(u32, u32)> {
+    let nb = n.div_ceil(bs);
+    // The last particle each block's rows read (its own last one at least).
+    let reach: Vec<usize> = (0..nb)
+        .map(|b| {
+            let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
+            let rows = &partner[start[lo] as usize..start[hi] as usize];
+            rows.iter().map(|&j| j as usize).max().unwrap_or(0).max(hi - 1)
+        })
+        .collect();
+    let first: Vec<u32> = (0..nb).map(|c| (0..=c).find(|&b| reach[b] >= c * bs).unwrap_or(c) as u32).collect();
+    (0..nb)
+        .map(|b| {
+            let last = (b..nb).rev().find(|&c| first[c] as usize <= b).unwrap_or(b);
+            (first[b], last as u32)
+        })
+        .collect()
+}
+
+/// A block's positions, orientations, velocities and spins, to advance.
+type Motion<'a> = (&'a mut [DVec3], &'a mut [DQuat], &'a mut [DVec3], &'a mut [DVec3]);
+
+/// The particles `r`'s state in `st` (and `orientation`) as mutable slices.
+///
+/// # Safety
+/// Nothing else reads or writes these particles' positions, orientations, velocities or spins
+/// while the slices live.
+unsafe fn motion_mut<'a>(
+    st: &PairState<'a>,
+    orientation: &'a [Shared<DQuat>],
+    r: std::ops::Range<usize>,
+) -> Motion<'a> {
+    // SAFETY: the caller's promise is the one `Shared::slice_mut` asks for.
+    unsafe {
+        (
+            Shared::slice_mut(st.position, r.clone()),
+            Shared::slice_mut(orientation, r.clone()),
+            Shared::slice_mut(st.velocity, r.clone()),
+            Shared::slice_mut(st.omega, r),
+        )
+    }
+}
+
 /// xᵢ − xⱼ, through the minimum image only for rows that may need it
 /// ([`NeighborList::direct`]).
 #[inline(always)]
-fn separation(pos: &[DVec3], direct: &[bool], per: &crate::boundary::Image, i: usize, j: usize) -> DVec3 {
-    let d = pos[i] - pos[j];
+fn separation(pos: &[Shared<DVec3>], direct: &[bool], per: &crate::boundary::Image, i: usize, j: usize) -> DVec3 {
+    let d = pos[i].get() - pos[j].get();
     if direct[i] {
         d
     } else {
@@ -1944,18 +2120,19 @@ fn separation(pos: &[DVec3], direct: &[bool], per: &crate::boundary::Image, i: u
 /// lever arms aᵢ, aⱼ. Both forces act at one point, the middle of the overlap (or gap), at −aᵢn
 /// from i and +aⱼn from j, so that the torques conserve angular momentum exactly.
 #[inline(always)]
-fn pair_input(p: &Particles, i: usize, j: usize, n: DVec3, overlap: f64, rolling: bool) -> (ContactInput, f64, f64) {
-    let (ri, rj) = (p.radius[i], p.radius[j]);
+fn pair_input<B: Bodies>(p: &B, i: usize, j: usize, n: DVec3, overlap: f64, rolling: bool) -> (ContactInput, f64, f64) {
+    let (ri, rj) = (p.radius(i), p.radius(j));
     let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
+    let (wi, wj) = (p.omega(i), p.omega(j));
     let c = ContactInput {
         n,
         overlap,
         r1: ri,
         r2: rj,
         r_eff: ri * rj / (ri + rj),
-        m_eff: effective_mass(p.mass[i], p.fixed[i], p.mass[j], p.fixed[j]),
-        v_rel: p.velocity[i] - p.velocity[j] - (ai * p.omega[i] + aj * p.omega[j]).cross(n),
-        w_rel: p.omega[i] - p.omega[j],
+        m_eff: effective_mass(p.mass(i), p.fixed(i), p.mass(j), p.fixed(j)),
+        v_rel: p.velocity(i) - p.velocity(j) - (ai * wi + aj * wj).cross(n),
+        w_rel: wi - wj,
         rolling_inertia: if rolling { rolling_inertia(p, i, Some(j)) } else { 0.0 },
     };
     (c, ai, aj)
@@ -1985,12 +2162,12 @@ fn wall_input(p: &Particles, i: usize, wc: &WallContact, wall_omega: DVec3, over
 /// I_r = [1/(I₁ + m₁r₁²) + 1/(I₂ + m₂r₂²)]⁻¹ (Ai et al., Powder Technol. 206 (2011) 269), the
 /// inertia of rolling without slip; a fixed body or a wall contributes nothing.
 #[inline]
-fn rolling_inertia(p: &Particles, i: usize, j: Option<usize>) -> f64 {
+fn rolling_inertia<B: Bodies>(p: &B, i: usize, j: Option<usize>) -> f64 {
     let inv = |k: usize| {
-        if p.fixed[k] {
+        if p.fixed(k) {
             0.0
         } else {
-            1.0 / (1.0 / p.inv_inertia[k] + p.mass[k] * p.radius[k] * p.radius[k])
+            1.0 / (1.0 / p.inv_inertia(k) + p.mass(k) * p.radius(k) * p.radius(k))
         }
     };
     let s = inv(i) + j.map_or(0.0, inv);
@@ -1998,6 +2175,95 @@ fn rolling_inertia(p: &Particles, i: usize, j: Option<usize>) -> f64 {
         1.0 / s
     } else {
         f64::INFINITY
+    }
+}
+
+/// What the contact kernels read of the particles, by index: [`Particles`] itself, or the
+/// force stage's [`PairState`].
+pub(crate) trait Bodies {
+    fn radius(&self, i: usize) -> f64;
+    fn mass(&self, i: usize) -> f64;
+    fn fixed(&self, i: usize) -> bool;
+    fn material(&self, i: usize) -> u32;
+    fn inv_inertia(&self, i: usize) -> f64;
+    fn velocity(&self, i: usize) -> DVec3;
+    fn omega(&self, i: usize) -> DVec3;
+}
+
+impl Bodies for Particles {
+    #[inline(always)]
+    fn radius(&self, i: usize) -> f64 {
+        self.radius[i]
+    }
+    #[inline(always)]
+    fn mass(&self, i: usize) -> f64 {
+        self.mass[i]
+    }
+    #[inline(always)]
+    fn fixed(&self, i: usize) -> bool {
+        self.fixed[i]
+    }
+    #[inline(always)]
+    fn material(&self, i: usize) -> u32 {
+        self.material[i]
+    }
+    #[inline(always)]
+    fn inv_inertia(&self, i: usize) -> f64 {
+        self.inv_inertia[i]
+    }
+    #[inline(always)]
+    fn velocity(&self, i: usize) -> DVec3 {
+        self.velocity[i]
+    }
+    #[inline(always)]
+    fn omega(&self, i: usize) -> DVec3 {
+        self.omega[i]
+    }
+}
+
+/// The particles as the force stage reads them while it opens blocks of them for the next
+/// step: positions, velocities and spins as [`Shared`] cells (a block's are written by its
+/// opening pass while later blocks' pair passes read theirs), the rest plain slices that
+/// nothing writes during the stage.
+pub(crate) struct PairState<'a> {
+    pub position: &'a [Shared<DVec3>],
+    pub velocity: &'a [Shared<DVec3>],
+    pub omega: &'a [Shared<DVec3>],
+    pub radius: &'a [f64],
+    pub mass: &'a [f64],
+    pub fixed: &'a [bool],
+    pub material: &'a [u32],
+    pub inv_inertia: &'a [f64],
+}
+
+impl Bodies for PairState<'_> {
+    #[inline(always)]
+    fn radius(&self, i: usize) -> f64 {
+        self.radius[i]
+    }
+    #[inline(always)]
+    fn mass(&self, i: usize) -> f64 {
+        self.mass[i]
+    }
+    #[inline(always)]
+    fn fixed(&self, i: usize) -> bool {
+        self.fixed[i]
+    }
+    #[inline(always)]
+    fn material(&self, i: usize) -> u32 {
+        self.material[i]
+    }
+    #[inline(always)]
+    fn inv_inertia(&self, i: usize) -> f64 {
+        self.inv_inertia[i]
+    }
+    #[inline(always)]
+    fn velocity(&self, i: usize) -> DVec3 {
+        self.velocity[i].get()
+    }
+    #[inline(always)]
+    fn omega(&self, i: usize) -> DVec3 {
+        self.omega[i].get()
     }
 }
 
@@ -2015,5 +2281,19 @@ fn effective_mass(m1: f64, fixed1: bool, m2: f64, fixed2: bool) -> f64 {
         (true, false) => m2,
         (false, true) => m1,
         _ => m1 * m2 / (m1 + m2),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// Three blocks of two particles; rows 0 → {1, 3}, 2 → {3}, 4 → {5}: block 0 reads block 1,
+    /// nothing reads block 2 from outside.
+    #[test]
+    fn block_deps_follow_the_rows() {
+        let (start, partner) = ([0, 2, 2, 3, 3, 4, 4], [1, 3, 3, 5]);
+        assert_eq!(super::block_deps(&start, &partner, 2, 6), [(0, 1), (0, 1), (2, 2)]);
+        // A row of block 0 reaching block 2 makes block 2 wait for blocks 0 and 1.
+        let (start, partner) = ([0, 2, 2, 3, 3, 4, 4], [1, 5, 3, 5]);
+        assert_eq!(super::block_deps(&start, &partner, 2, 6), [(0, 2), (0, 2), (0, 2)]);
     }
 }

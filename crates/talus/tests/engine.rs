@@ -431,17 +431,24 @@ fn fast_path_is_the_general_path_to_the_bit() {
 /// A flow down a rough incline without walls, periodic in x and y: 4000 grains above a frozen
 /// base of fixed ones, gravity tilted by 26° (LAMMPS's chute in small).
 fn incline(threads: usize, law: ContactLaw) -> Simulation {
+    incline_of(threads, law, 1)
+}
+
+/// [`incline`] `wide` times as long in x, with `wide` times as many grains.
+fn incline_of(threads: usize, law: ContactLaw, wide: usize) -> Simulation {
     use talus::insert::{random_pack, rng, PackTarget, SizeDistribution};
     use talus::Region;
     let (s, c) = 26f64.to_radians().sin_cos();
     let mut cfg = SimConfig::new(2e-6).gravity(9.81 * DVec3::new(s, 0.0, -c)).contact_law(law).threads(threads);
     cfg.periodic = [true, true, false];
-    cfg.domain = Some(Region { min: DVec3::new(0.0, 0.0, -0.01), max: DVec3::new(0.03, 0.02, 0.12) });
+    let lx = 0.03 * wide as f64;
+    cfg.domain = Some(Region { min: DVec3::new(0.0, 0.0, -0.01), max: DVec3::new(lx, 0.02, 0.12) });
     let mut sim = Simulation::new(cfg).unwrap();
     let m = sim.add_material(Material::new("g", 1e7, 0.3, 2500.0, 0.5, 0.5)).unwrap();
-    let region = Region { min: DVec3::new(0.0, 0.0, 0.0), max: DVec3::new(0.03, 0.02, 0.045) };
+    let region = Region { min: DVec3::new(0.0, 0.0, 0.0), max: DVec3::new(lx, 0.02, 0.045) };
     let sizes = SizeDistribution::Uniform { min: 0.6e-3, max: 1.0e-3 };
-    let placed = random_pack(&region, &sizes, PackTarget::Count(4000), &[], &mut rng(11), "incline").unwrap();
+    let count = PackTarget::Count(4000 * wide);
+    let placed = random_pack(&region, &sizes, count, &[], &mut rng(11), "incline").unwrap();
     for (k, q) in placed.iter().enumerate() {
         let v = DVec3::new(0.2 * ((k % 7) as f64 - 3.0), 0.2 * ((k % 5) as f64 - 2.0), -0.3);
         let spec = ParticleSpec::new(q.position, q.radius, m).velocity(v);
@@ -460,6 +467,33 @@ fn fused_opening_changes_no_bit() {
         let stepped = runs_match_single_steps(name, |threads| incline(threads, law), (1000, 500));
         assert!(stepped.neighbor_rebuilds() > 3, "{name}: rebuilt {} times", stepped.neighbor_rebuilds());
         assert!(stepped.pair_contact_count() > 300, "{name}: {} contacts", stepped.pair_contact_count());
+    }
+}
+
+/// Many force blocks on several threads: 20,000 grains (ten blocks) down the incline, whose
+/// threads run first passes in runs of blocks, take blocks from each other and open each block
+/// once the blocks whose rows reach it are through. On 2, 3 and 4 threads (more threads than
+/// this machine's cores: more taking), in the fast and the general kernel, every particle's
+/// state is bitwise that of one thread.
+#[test]
+fn many_blocks_on_threads_give_the_bits_of_one_thread() {
+    let law = hooke_law();
+    let run = |threads: usize, general: bool| {
+        let mut sim = incline_of(threads, law, 5);
+        sim.use_general_path(general);
+        sim.run(300).unwrap();
+        sim.run(100).unwrap();
+        sim
+    };
+    let one = run(1, false);
+    assert!(one.particles().len() >= 20_000 && one.neighbor_rebuilds() > 2, "{} rebuilds", one.neighbor_rebuilds());
+    assert!(one.pair_contact_count() > 2000, "{} contacts", one.pair_contact_count());
+    let reference = state_bits(&one);
+    for (threads, general) in [(2, false), (3, false), (4, false), (3, true)] {
+        let sim = run(threads, general);
+        let first = first_difference(&reference, &sim);
+        assert_eq!(first, None, "{threads} threads (general kernel {general}): differs first at particle {first:?}");
+        assert_eq!(sim.contact_count(), one.contact_count());
     }
 }
 
