@@ -801,19 +801,28 @@ impl NeighborList {
             }
             let total = *self.start.last().expect("start has its first entry") as usize;
             self.partner.resize(total, 0);
+            self.row.clear();
+            self.row.resize(total, 0);
             self.hist.resize_empty_parallel(total);
             let mut tasks = Vec::with_capacity(pieces.len());
-            let (mut pr, mut hr) = (&mut self.partner[..], Some(self.hist.view_mut()));
-            for (partner, hist, _) in &pieces {
+            let (mut pr, mut rr, mut hr) = (&mut self.partner[..], &mut self.row[..], Some(self.hist.view_mut()));
+            for (c, (partner, hist, count)) in pieces.iter().enumerate() {
                 let (pa, pb) = std::mem::take(&mut pr).split_at_mut(partner.len());
+                let (ra, rb) = std::mem::take(&mut rr).split_at_mut(partner.len());
                 let (ha, hb) = hr.take().expect("the rest of the list").split_at(partner.len());
-                (pr, hr) = (pb, Some(hb));
-                tasks.push((pa, ha, partner, hist));
+                (pr, rr, hr) = (pb, rb, Some(hb));
+                tasks.push((c * CHUNK, pa, ra, ha, partner, hist, count));
             }
-            tasks.into_par_iter().for_each(|(pa, mut ha, partner, hist)| {
+            // Each piece's partners and histories into place, and its rows' indices.
+            tasks.into_par_iter().for_each(|(first, pa, ra, mut ha, partner, hist, count)| {
                 pa.copy_from_slice(partner);
                 if let Some(hist) = hist {
                     ha.copy_from(hist);
+                }
+                let mut k = 0;
+                for (i, &m) in (first..).zip(count) {
+                    ra[k..k + m as usize].fill(i as u32);
+                    k += m as usize;
                 }
             });
         } else {
@@ -826,11 +835,16 @@ impl NeighborList {
                 hist.resize_empty(partner.len());
             }
             (self.partner, self.hist) = (partner, hist);
+            self.row.clear();
+            for i in 0..n {
+                let len = (self.start[i + 1] - self.start[i]) as usize;
+                self.row.extend(std::iter::repeat_n(i as u32, len));
+            }
         }
         self.index_rows(p);
     }
 
-    /// Fills [`NeighborList::direct`] and [`NeighborList::row`].
+    /// Fills [`NeighborList::direct`] (the build has filled [`NeighborList::row`]).
     fn index_rows(&mut self, p: &Particles) {
         let n = self.start.len() - 1;
         let lim = self.periodic.imager().half() - DVec3::splat(self.skin);
@@ -846,11 +860,6 @@ impl NeighborList {
             (0..n).into_par_iter().with_min_len(1024).map(row).collect_into_vec(&mut self.direct);
         } else {
             self.direct.extend((0..n).map(row));
-        }
-        self.row.clear();
-        for i in 0..n {
-            let len = (self.start[i + 1] - self.start[i]) as usize;
-            self.row.extend(std::iter::repeat_n(i as u32, len));
         }
     }
 
