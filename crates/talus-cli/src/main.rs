@@ -64,7 +64,7 @@ enum Command {
         /// In a sweep, how many variants run at once (each on one thread)
         #[arg(long, short, default_value_t = 1)]
         jobs: usize,
-        /// Threads of one run (default 1; 2 threads run the chute deck about 1.7x faster on the
+        /// Threads of one run (default 1; 2 threads run the chute deck about 1.8x faster on the
         /// 2-core development machine, see docs/benchmarks.md). Results are bitwise the same
         /// for any number
         #[arg(long)]
