@@ -354,11 +354,11 @@ pub(crate) struct NeighborList {
     /// (the other process lists it otherwise), so that every pair is computed exactly once.
     /// `None`: no ghosts.
     pub owned: Option<usize>,
-    /// For the threaded force stage (`sim::pair_forces`), per block b of `blocks.0`
-    /// particles: the first block whose rows read particles of block b, and the last block
-    /// whose particles the rows of blocks 0..=b read. Emptied by every build, so that it never
-    /// describes another list than this one.
-    pub blocks: (usize, Vec<(u32, u32)>),
+    /// For the threaded force stage (`sim::pair_forces`), per block b of `blocks.0` of the
+    /// `blocks.1` particles: the first block whose rows read particles of block b, and the last
+    /// block whose particles the rows of blocks 0..=b read. Emptied by every build, so that it
+    /// never describes another list than this one.
+    pub blocks: (usize, usize, Vec<(u32, u32)>),
 }
 
 /// Cell grid geometry: cells of at least the requested size; along periodic axes they tile
@@ -707,7 +707,7 @@ impl NeighborList {
         let n = p.len();
         self.start.clear();
         self.partner.clear();
-        self.blocks.1.clear();
+        self.blocks.2.clear();
         self.hist.clear();
         self.wall_pairs.clear();
         self.mesh_cands.clear();

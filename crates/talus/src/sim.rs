@@ -1625,12 +1625,12 @@ fn pair_forces(
     cross.resize_with(nb, CrossBuf::default);
     cross.truncate(nb);
     // Forces and torques are written by blocks, everything else only read.
-    if pool.is_some() && (nl.blocks.0 != bs || nl.blocks.1.len() != nb) {
-        nl.blocks = (bs, block_deps(&nl.start, &nl.partner, bs, n));
+    if pool.is_some() && (nl.blocks.0, nl.blocks.1, nl.blocks.2.len()) != (bs, n, nb) {
+        nl.blocks = (bs, n, block_deps(&nl.start, &nl.partner, bs, n));
     }
     let (mut force, mut torque) = (std::mem::take(&mut p.force), std::mem::take(&mut p.torque));
     let (start, partner, periodic, direct, row) = (&nl.start, &nl.partner, &nl.periodic, &nl.direct, &nl.row);
-    let deps = &nl.blocks.1;
+    let deps = &nl.blocks.2;
     {
         // Positions, velocities and spins as cells: a block's opening pass writes its own while
         // later blocks' pair passes read theirs (see `second` below for why they never meet).
@@ -1945,23 +1945,32 @@ fn pair_forces(
                         return Some(e - 1);
                     }
                 };
-                let worker = |t: usize| loop {
-                    if n_open.load(SeqCst) == nb {
-                        break;
-                    }
-                    if let Some(b) = pop_front(t).or_else(steal) {
-                        first(b);
-                        // The block itself, and those after it that waited for it.
-                        for c in b..=deps[b].1 as usize {
-                            if deps[c].0 as usize <= b && !open_claimed[c].load(SeqCst) && ready(c) {
-                                try_open(c);
+                let worker = |t: usize| {
+                    let mut idle = 0u32;
+                    loop {
+                        if n_open.load(SeqCst) == nb {
+                            break;
+                        }
+                        if let Some(b) = pop_front(t).or_else(steal) {
+                            first(b);
+                            // The block itself, and those after it that waited for it.
+                            for c in b..=deps[b].1 as usize {
+                                if deps[c].0 as usize <= b && !open_claimed[c].load(SeqCst) && ready(c) {
+                                    try_open(c);
+                                }
+                            }
+                        } else if let Some(c) = (0..nb).find(|&c| !open_claimed[c].load(SeqCst) && ready(c)) {
+                            try_open(c);
+                        } else {
+                            // The first passes some opening waits for are under way elsewhere
+                            // (more threads than cores: let the one that holds them run).
+                            idle += 1;
+                            if idle % 64 == 0 {
+                                std::thread::yield_now();
+                            } else {
+                                std::hint::spin_loop();
                             }
                         }
-                    } else if let Some(c) = (0..nb).find(|&c| !open_claimed[c].load(SeqCst) && ready(c)) {
-                        try_open(c);
-                    } else {
-                        // The first passes some opening waits for are under way elsewhere.
-                        std::hint::spin_loop();
                     }
                 };
                 pool.install(|| {
