@@ -604,7 +604,16 @@ impl NeighborList {
             }
         }
         pairs.extend(extra.into_iter().map(|(a, b, h)| if a < b { (a, b, h) } else { (b, a, h.reversed()) }));
-        pairs.sort_unstable_by_key(|&(a, b, _)| (a, b));
+        // Sorted by (a, b) through a list of keys and places (16 bytes an entry, not the
+        // histories' 72), in parallel on a pool.
+        let mut order: Vec<(u64, u32)> =
+            pairs.iter().enumerate().map(|(o, &(a, b, _))| (((a as u64) << 32) | b as u64, o as u32)).collect();
+        if self.parallel {
+            use rayon::slice::ParallelSliceMut;
+            order.par_sort_unstable();
+        } else {
+            order.sort_unstable();
+        }
         let mut prev_walls: Vec<WallPair> = std::mem::take(&mut self.wall_pairs)
             .into_iter()
             .filter(|w| !w.slots.is_empty() && new_of_old[w.particle as usize] != u32::MAX)
@@ -621,10 +630,10 @@ impl NeighborList {
         for i in 0..n {
             prev_start[i + 1] += prev_start[i];
         }
-        let prev_partner: Vec<u32> = pairs.iter().map(|&(_, b, _)| b).collect();
+        let prev_partner: Vec<u32> = order.iter().map(|&(key, _)| key as u32).collect();
         let mut prev_hist = self.hist.with_capacity_like(pairs.len());
-        pairs.iter().for_each(|&(_, _, h)| prev_hist.push(h));
-        drop(pairs);
+        order.iter().for_each(|&(_, o)| prev_hist.push(pairs[o as usize].2));
+        drop((pairs, order));
         self.carry.clear();
         self.wall_carry.clear();
         let len = self.partner.len();
