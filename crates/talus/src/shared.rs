@@ -1,5 +1,5 @@
 //! Arrays that threads share while each writes its own part of them, at times a schedule keeps
-//! apart.
+//! apart, and the schedule's split of work among threads ([`Runs`]).
 //!
 //! The threaded force stage opens a block of particles (kicks, drifts) while other threads
 //! still run pair passes that read the state of later particles in the same arrays. A Rust
@@ -53,6 +53,75 @@ impl<T: Copy> Shared<T> {
     }
 }
 
+/// Work split among threads as runs of consecutive indices: thread t starts on its own run
+/// (t·n/T up to (t + 1)·n/T) from the front, and once that is done takes single indices from
+/// the end of the longest run left. A thread thus keeps to the same stretch of particles from
+/// stage to stage and step to step (its cache holds them), and none waits while work is left.
+/// Each index is handed out once.
+pub(crate) struct Runs {
+    runs: Vec<std::sync::atomic::AtomicU64>,
+}
+
+impl Runs {
+    /// `n` indices among `threads` runs (at most 2³² − 1 indices).
+    pub(crate) fn new(n: usize, threads: usize) -> Runs {
+        let threads = threads.max(1);
+        let runs =
+            (0..threads).map(|t| std::sync::atomic::AtomicU64::new(pack(t * n / threads, (t + 1) * n / threads)));
+        Runs { runs: runs.collect() }
+    }
+
+    /// The next index for thread `t`, if any is left.
+    pub(crate) fn next(&self, t: usize) -> Option<usize> {
+        use std::sync::atomic::Ordering::SeqCst;
+        let take = |run: &std::sync::atomic::AtomicU64, front: bool| loop {
+            let r = run.load(SeqCst);
+            let (s, e) = unpack(r);
+            if s >= e {
+                return None;
+            }
+            let (new, got) = if front { (pack(s + 1, e), s) } else { (pack(s, e - 1), e - 1) };
+            if run.compare_exchange(r, new, SeqCst, SeqCst).is_ok() {
+                return Some(got);
+            }
+        };
+        if let Some(i) = self.runs.get(t).and_then(|run| take(run, true)) {
+            return Some(i);
+        }
+        loop {
+            let (s, e) = self.runs.iter().map(|r| unpack(r.load(SeqCst))).max_by_key(|&(s, e)| e.saturating_sub(s))?;
+            if s >= e {
+                return None;
+            }
+            let longest = self.runs.iter().find(|r| unpack(r.load(SeqCst)) == (s, e));
+            if let Some(i) = longest.and_then(|run| take(run, false)) {
+                return Some(i);
+            }
+        }
+    }
+
+    /// Runs `work(t)` on `threads` threads of `pool` (t = 0 on the calling thread).
+    pub(crate) fn on_threads(pool: &rayon::ThreadPool, threads: usize, work: impl Fn(usize) + Sync) {
+        pool.install(|| {
+            rayon::scope(|s| {
+                for t in 1..threads {
+                    let work = &work;
+                    s.spawn(move |_| work(t));
+                }
+                work(0);
+            })
+        });
+    }
+}
+
+fn pack(s: usize, e: usize) -> u64 {
+    ((s as u64) << 32) | e as u64
+}
+
+fn unpack(r: u64) -> (usize, usize) {
+    ((r >> 32) as usize, (r & 0xffff_ffff) as usize)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -70,5 +139,39 @@ mod tests {
             assert_eq!(c[0].get() + c[3].get(), 5.0);
         }
         assert_eq!(v, [1.0, 20.0, 30.0, 4.0]);
+    }
+
+    /// Every index once, each thread's run from its front, then the longest run's end.
+    #[test]
+    fn runs_hand_out_every_index_once() {
+        let runs = Runs::new(10, 3);
+        assert_eq!(runs.next(0), Some(0));
+        assert_eq!(runs.next(2), Some(6));
+        let mut seen = vec![0, 6];
+        // Thread 0 empties its run 0..3, then takes from the end of the longest (6..10).
+        for _ in 0..2 {
+            seen.push(runs.next(0).unwrap());
+        }
+        assert_eq!(seen[2..], [1, 2]);
+        assert_eq!(runs.next(0), Some(9));
+        while let Some(i) = runs.next(1) {
+            seen.push(i);
+        }
+        seen.push(9);
+        seen.sort_unstable();
+        assert_eq!(seen, (0..10).collect::<Vec<_>>());
+        assert_eq!((runs.next(0), runs.next(2)), (None, None));
+        // In parallel: four threads, every index handed out exactly once.
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(4).build().unwrap();
+        let runs = Runs::new(1000, 4);
+        let got = std::sync::Mutex::new(Vec::new());
+        Runs::on_threads(&pool, 4, |t| {
+            while let Some(i) = runs.next(t) {
+                got.lock().unwrap().push(i);
+            }
+        });
+        let mut got = got.into_inner().unwrap();
+        got.sort_unstable();
+        assert_eq!(got, (0..1000).collect::<Vec<_>>());
     }
 }

@@ -1845,7 +1845,7 @@ fn pair_forces(
         });
         let (contacts, worst, opened, t_open) = match pool {
             Some(pool) => {
-                use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering::SeqCst};
+                use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::SeqCst};
                 use std::sync::Mutex;
                 // Both passes in one parallel region. Each thread runs the first passes of a
                 // run of consecutive blocks, then takes single blocks from the end of the
@@ -1918,40 +1918,14 @@ fn pair_forces(
                 // Each thread starts on a run of consecutive blocks (so that a block's opening
                 // finds what its first pass left in the cache, and the blocks it reads are its
                 // own), then takes single blocks from the end of the longest run left.
-                let pack = |s: usize, e: usize| ((s as u64) << 32) | e as u64;
-                let unpack = |r: u64| ((r >> 32) as usize, (r & 0xffff_ffff) as usize);
-                let runs: Vec<AtomicU64> =
-                    (0..threads).map(|t| AtomicU64::new(pack(t * nb / threads, (t + 1) * nb / threads))).collect();
-                let pop_front = |t: usize| loop {
-                    let r = runs[t].load(SeqCst);
-                    let (s, e) = unpack(r);
-                    if s >= e {
-                        return None;
-                    }
-                    if runs[t].compare_exchange(r, pack(s + 1, e), SeqCst, SeqCst).is_ok() {
-                        return Some(s);
-                    }
-                };
-                let steal = || loop {
-                    let (v, r) = runs.iter().map(|a| a.load(SeqCst)).enumerate().max_by_key(|&(_, r)| {
-                        let (s, e) = unpack(r);
-                        e.saturating_sub(s)
-                    })?;
-                    let (s, e) = unpack(r);
-                    if s >= e {
-                        return None;
-                    }
-                    if runs[v].compare_exchange(r, pack(s, e - 1), SeqCst, SeqCst).is_ok() {
-                        return Some(e - 1);
-                    }
-                };
+                let runs = crate::shared::Runs::new(nb, threads);
                 let worker = |t: usize| {
                     let mut idle = 0u32;
                     loop {
                         if n_open.load(SeqCst) == nb {
                             break;
                         }
-                        if let Some(b) = pop_front(t).or_else(steal) {
+                        if let Some(b) = runs.next(t) {
                             first(b);
                             // The block itself, and those after it that waited for it.
                             for c in b..=deps[b].1 as usize {
@@ -1973,15 +1947,7 @@ fn pair_forces(
                         }
                     }
                 };
-                pool.install(|| {
-                    rayon::scope(|s| {
-                        for t in 1..threads {
-                            let worker = &worker;
-                            s.spawn(move |_| worker(t));
-                        }
-                        worker(0);
-                    })
-                });
+                crate::shared::Runs::on_threads(pool, threads, worker);
                 let (mut acc, mut opened, mut t_open) = ((0, (0.0, 0)), (None, false), Duration::ZERO);
                 for slot in slots {
                     let slot = slot.into_inner().expect(whole);
