@@ -1081,19 +1081,7 @@ impl Simulation {
         let eval = |wps: &mut [crate::neighbor::WallPair], outs: &mut [WallOut], buf: &mut Vec<WallContact>| {
             let mut worst = (0.0_f64, 0usize);
             for (wp, o) in wps.iter_mut().zip(outs.iter_mut()) {
-                *o = wall_kernel(
-                    pp,
-                    walls,
-                    table,
-                    wp,
-                    mesh_cands,
-                    range,
-                    time,
-                    buf,
-                    dt_hist,
-                    update_history,
-                    &mut worst,
-                );
+                wall_kernel(pp, walls, table, wp, mesh_cands, range, time, buf, dt_hist, update_history, &mut worst, o);
             }
             worst
         };
@@ -1397,8 +1385,9 @@ pub(crate) struct WallOut {
     extra: Vec<(DVec3, DVec3, DVec3)>,
 }
 
-/// Evaluates the contacts of wall pair `wp` (and stores their histories in it when
-/// `update_history`); shared by the serial and threaded wall loops.
+/// Evaluates the contacts of wall pair `wp` into its slot `out` (written in place: a slot is
+/// 320 bytes, most of them unused), and stores their histories in `wp` when `update_history`;
+/// shared by the serial and threaded wall loops.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn wall_kernel(
@@ -1413,7 +1402,8 @@ fn wall_kernel(
     dt_hist: f64,
     update_history: bool,
     worst: &mut (f64, usize),
-) -> WallOut {
+    out: &mut WallOut,
+) {
     let i = wp.particle as usize;
     let wall = &walls[wp.wall as usize];
     let w_center =
@@ -1422,7 +1412,8 @@ fn wall_kernel(
     let cands = &mesh_cands[wp.cands.0 as usize..wp.cands.1 as usize];
     wall.contacts(p.position[i], time, p.radius[i] + range, cands, buf);
     let mut slots = WallSlots::default();
-    let mut out = WallOut::default();
+    out.n = 0;
+    out.extra.clear();
     for wc in buf.iter() {
         let overlap = p.radius[i] - wc.distance;
         let mut h = wp.slots.matching(wc.normal);
@@ -1455,7 +1446,6 @@ fn wall_kernel(
     if update_history {
         wp.slots = slots;
     }
-    out
 }
 
 /// Adds one wall pair's contacts to its particle and its wall; returns how many there were.
