@@ -48,37 +48,9 @@ pub(crate) fn kick(p: &mut Particles, n: usize, h: f64, pool: Option<&rayon::Thr
         None => chunk(0, velocity, omega),
         Some(pool) => {
             let pieces: Vec<_> = velocity.chunks_mut(CHUNK).zip(omega.chunks_mut(CHUNK)).map(Some).collect();
-            on_chunks(pool, pieces, |c, (vs, ws)| chunk(c * CHUNK, vs, ws), first)
+            crate::shared::on_pieces(pool, pieces, |c, (vs, ws)| chunk(c * CHUNK, vs, ws), first)
         }
     }
-}
-
-/// `work(c, piece)` for every piece c (each once) on the pool's threads, the results merged
-/// by `merge` (which must not depend on the order). The pieces go out in runs of consecutive
-/// ones per thread ([`crate::shared::Runs`]), as the force stage's blocks do: a thread
-/// integrates the particles whose forces it has just computed, still in its cache.
-fn on_chunks<P: Send, R: Send + Default>(
-    pool: &rayon::ThreadPool,
-    pieces: Vec<Option<P>>,
-    work: impl Fn(usize, P) -> R + Sync,
-    merge: impl Fn(R, R) -> R + Sync,
-) -> R {
-    use std::sync::Mutex;
-    let threads = pool.current_num_threads().clamp(1, pieces.len().max(1));
-    let runs = crate::shared::Runs::new(pieces.len(), threads);
-    let pieces: Vec<Mutex<Option<P>>> = pieces.into_iter().map(Mutex::new).collect();
-    let whole = "an integration thread panicked";
-    let out = Mutex::new(R::default());
-    crate::shared::Runs::on_threads(pool, threads, |t| {
-        let mut acc = R::default();
-        while let Some(c) = runs.next(t) {
-            let piece = pieces[c].lock().expect(whole).take().expect("each piece handed out once");
-            acc = merge(acc, work(c, piece));
-        }
-        let mut out = out.lock().expect(whole);
-        *out = merge(std::mem::take(&mut *out), acc);
-    });
-    out.into_inner().expect(whole)
 }
 
 /// The unit quaternion of the rotation by the vector `theta` (angle |θ| about θ/|θ|):
@@ -145,7 +117,7 @@ pub(crate) fn open_step(
                 .map(Some)
                 .collect();
             let work = |c: usize, (((xs, qs), vs), ws): (((_, _), _), _)| chunk(c * CHUNK, xs, qs, vs, ws);
-            on_chunks(pool, pieces, work, |a: (Option<usize>, bool), b| (first(a.0, b.0), a.1 | b.1))
+            crate::shared::on_pieces(pool, pieces, work, |a: (Option<usize>, bool), b| (first(a.0, b.0), a.1 | b.1))
         }
     }
 }

@@ -114,6 +114,34 @@ impl Runs {
     }
 }
 
+/// `work(c, piece)` for every piece c (each once) on the pool's threads, the results merged
+/// by `merge` (which must not depend on the order). The pieces go out in runs of consecutive
+/// ones per thread ([`Runs`]), as the force stage's blocks do: a thread integrates the
+/// particles whose forces it has just computed, still in its cache.
+pub(crate) fn on_pieces<P: Send, R: Send + Default>(
+    pool: &rayon::ThreadPool,
+    pieces: Vec<Option<P>>,
+    work: impl Fn(usize, P) -> R + Sync,
+    merge: impl Fn(R, R) -> R + Sync,
+) -> R {
+    use std::sync::Mutex;
+    let threads = pool.current_num_threads().clamp(1, pieces.len().max(1));
+    let runs = Runs::new(pieces.len(), threads);
+    let pieces: Vec<Mutex<Option<P>>> = pieces.into_iter().map(Mutex::new).collect();
+    let whole = "an integration thread panicked";
+    let out = Mutex::new(R::default());
+    Runs::on_threads(pool, threads, |t| {
+        let mut acc = R::default();
+        while let Some(c) = runs.next(t) {
+            let piece = pieces[c].lock().expect(whole).take().expect("each piece handed out once");
+            acc = merge(acc, work(c, piece));
+        }
+        let mut out = out.lock().expect(whole);
+        *out = merge(std::mem::take(&mut *out), acc);
+    });
+    out.into_inner().expect(whole)
+}
+
 fn pack(s: usize, e: usize) -> u64 {
     ((s as u64) << 32) | e as u64
 }

@@ -1092,15 +1092,20 @@ impl Simulation {
         };
         match &self.pool {
             Some(pool) if nl.wall_pairs.len() >= 256 => {
-                let worsts: Vec<(f64, usize)> = pool.install(|| {
-                    use rayon::prelude::*;
-                    nl.wall_pairs
-                        .par_chunks_mut(256)
-                        .zip(out.par_chunks_mut(256))
-                        .map(|(wps, outs)| eval(wps, outs, &mut Vec::new()))
-                        .collect()
-                });
-                worsts.into_iter().for_each(&mut merge);
+                // In runs of chunks per thread, each chunk's worst overlap kept by its index and
+                // merged in chunk order below (ties go to the first, as serially).
+                let pieces: Vec<_> = nl.wall_pairs.chunks_mut(256).zip(out.chunks_mut(256)).map(Some).collect();
+                let mut worsts: Vec<(usize, (f64, usize))> = crate::shared::on_pieces(
+                    pool,
+                    pieces,
+                    |c, (wps, outs)| vec![(c, eval(wps, outs, &mut Vec::new()))],
+                    |mut a: Vec<_>, b| {
+                        a.extend(b);
+                        a
+                    },
+                );
+                worsts.sort_unstable_by_key(|w| w.0);
+                worsts.into_iter().for_each(|(_, w)| merge(w));
             }
             _ => merge(eval(&mut nl.wall_pairs, out, &mut self.wall_buf)),
         }
