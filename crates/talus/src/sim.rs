@@ -2149,37 +2149,48 @@ fn rolling_inertia<B: Bodies>(p: &B, i: usize, j: Option<usize>) -> f64 {
 }
 
 /// What the contact kernels read of the particles, by index: [`Particles`] itself, or the
-/// force stage's [`PairState`].
+/// force stage's [`PairState`]. Radii, masses, fixed flags, materials and inverse inertias are
+/// plain slices in both ([`Props`]); velocities and spins are read as each stores them.
 pub(crate) trait Bodies {
-    fn radius(&self, i: usize) -> f64;
-    fn mass(&self, i: usize) -> f64;
-    fn fixed(&self, i: usize) -> bool;
-    fn material(&self, i: usize) -> u32;
-    fn inv_inertia(&self, i: usize) -> f64;
+    fn props(&self) -> Props<'_>;
     fn velocity(&self, i: usize) -> DVec3;
     fn omega(&self, i: usize) -> DVec3;
+    #[inline(always)]
+    fn radius(&self, i: usize) -> f64 {
+        self.props().radius[i]
+    }
+    #[inline(always)]
+    fn mass(&self, i: usize) -> f64 {
+        self.props().mass[i]
+    }
+    #[inline(always)]
+    fn fixed(&self, i: usize) -> bool {
+        self.props().fixed[i]
+    }
+    #[inline(always)]
+    fn material(&self, i: usize) -> u32 {
+        self.props().material[i]
+    }
+    #[inline(always)]
+    fn inv_inertia(&self, i: usize) -> f64 {
+        self.props().inv_inertia[i]
+    }
+}
+
+/// The particle properties no stage of a step changes.
+pub(crate) struct Props<'a> {
+    radius: &'a [f64],
+    mass: &'a [f64],
+    fixed: &'a [bool],
+    material: &'a [u32],
+    inv_inertia: &'a [f64],
 }
 
 impl Bodies for Particles {
     #[inline(always)]
-    fn radius(&self, i: usize) -> f64 {
-        self.radius[i]
-    }
-    #[inline(always)]
-    fn mass(&self, i: usize) -> f64 {
-        self.mass[i]
-    }
-    #[inline(always)]
-    fn fixed(&self, i: usize) -> bool {
-        self.fixed[i]
-    }
-    #[inline(always)]
-    fn material(&self, i: usize) -> u32 {
-        self.material[i]
-    }
-    #[inline(always)]
-    fn inv_inertia(&self, i: usize) -> f64 {
-        self.inv_inertia[i]
+    fn props(&self) -> Props<'_> {
+        let (radius, mass, fixed) = (&self.radius[..], &self.mass[..], &self.fixed[..]);
+        Props { radius, mass, fixed, material: &self.material, inv_inertia: &self.inv_inertia }
     }
     #[inline(always)]
     fn velocity(&self, i: usize) -> DVec3 {
@@ -2208,24 +2219,9 @@ pub(crate) struct PairState<'a> {
 
 impl Bodies for PairState<'_> {
     #[inline(always)]
-    fn radius(&self, i: usize) -> f64 {
-        self.radius[i]
-    }
-    #[inline(always)]
-    fn mass(&self, i: usize) -> f64 {
-        self.mass[i]
-    }
-    #[inline(always)]
-    fn fixed(&self, i: usize) -> bool {
-        self.fixed[i]
-    }
-    #[inline(always)]
-    fn material(&self, i: usize) -> u32 {
-        self.material[i]
-    }
-    #[inline(always)]
-    fn inv_inertia(&self, i: usize) -> f64 {
-        self.inv_inertia[i]
+    fn props(&self) -> Props<'_> {
+        let (radius, mass, fixed) = (self.radius, self.mass, self.fixed);
+        Props { radius, mass, fixed, material: self.material, inv_inertia: self.inv_inertia }
     }
     #[inline(always)]
     fn velocity(&self, i: usize) -> DVec3 {
