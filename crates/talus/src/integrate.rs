@@ -47,7 +47,7 @@ pub(crate) fn kick(p: &mut Particles, n: usize, h: f64, pool: Option<&rayon::Thr
     match pool {
         None => chunk(0, velocity, omega),
         Some(pool) => {
-            let pieces: Vec<_> = velocity.chunks_mut(CHUNK).zip(omega.chunks_mut(CHUNK)).map(Some).collect();
+            let pieces: Vec<_> = velocity.chunks_mut(CHUNK).zip(omega.chunks_mut(CHUNK)).collect();
             crate::shared::on_pieces(pool, pieces, |c, (vs, ws)| chunk(c * CHUNK, vs, ws), first)
         }
     }
@@ -114,7 +114,6 @@ pub(crate) fn open_step(
                 .zip(orientation.chunks_mut(CHUNK))
                 .zip(velocity.chunks_mut(CHUNK))
                 .zip(omega.chunks_mut(CHUNK))
-                .map(Some)
                 .collect();
             let work = |c: usize, (((xs, qs), vs), ws): (((_, _), _), _)| chunk(c * CHUNK, xs, qs, vs, ws);
             crate::shared::on_pieces(pool, pieces, work, |a: (Option<usize>, bool), b| (first(a.0, b.0), a.1 | b.1))

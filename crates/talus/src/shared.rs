@@ -66,6 +66,7 @@ impl Runs {
     /// `n` indices among `threads` runs (at most 2³² − 1 indices).
     pub(crate) fn new(n: usize, threads: usize) -> Runs {
         let threads = threads.max(1);
+        assert!(n < u32::MAX as usize, "{n} pieces of work");
         let runs =
             (0..threads).map(|t| std::sync::atomic::AtomicU64::new(pack(t * n / threads, (t + 1) * n / threads)));
         Runs { runs: runs.collect() }
@@ -116,19 +117,19 @@ impl Runs {
 
 /// `work(c, piece)` for every piece c (each once) on the pool's threads, the results merged
 /// by `merge` (which must not depend on the order). The pieces go out in runs of consecutive
-/// ones per thread ([`Runs`]), as the force stage's blocks do: a thread integrates the
+/// ones per thread ([`Runs`]), as the force stage's blocks do: a thread works on the
 /// particles whose forces it has just computed, still in its cache.
 pub(crate) fn on_pieces<P: Send, R: Send + Default>(
     pool: &rayon::ThreadPool,
-    pieces: Vec<Option<P>>,
+    pieces: Vec<P>,
     work: impl Fn(usize, P) -> R + Sync,
     merge: impl Fn(R, R) -> R + Sync,
 ) -> R {
     use std::sync::Mutex;
     let threads = pool.current_num_threads().clamp(1, pieces.len().max(1));
     let runs = Runs::new(pieces.len(), threads);
-    let pieces: Vec<Mutex<Option<P>>> = pieces.into_iter().map(Mutex::new).collect();
-    let whole = "an integration thread panicked";
+    let pieces: Vec<Mutex<Option<P>>> = pieces.into_iter().map(|p| Mutex::new(Some(p))).collect();
+    let whole = "a worker thread panicked";
     let out = Mutex::new(R::default());
     Runs::on_threads(pool, threads, |t| {
         let mut acc = R::default();

@@ -1094,7 +1094,7 @@ impl Simulation {
             Some(pool) if nl.wall_pairs.len() >= 256 => {
                 // In runs of chunks per thread, each chunk's worst overlap kept by its index and
                 // merged in chunk order below (ties go to the first, as serially).
-                let pieces: Vec<_> = nl.wall_pairs.chunks_mut(256).zip(out.chunks_mut(256)).map(Some).collect();
+                let pieces: Vec<_> = nl.wall_pairs.chunks_mut(256).zip(out.chunks_mut(256)).collect();
                 let mut worsts: Vec<(usize, (f64, usize))> = crate::shared::on_pieces(
                     pool,
                     pieces,
