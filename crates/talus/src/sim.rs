@@ -1092,20 +1092,18 @@ impl Simulation {
         };
         match &self.pool {
             Some(pool) if nl.wall_pairs.len() >= 256 => {
-                // In runs of chunks per thread, each chunk's worst overlap kept by its index and
+                // In runs of chunks per thread, each chunk's worst overlap into its own place,
                 // merged in chunk order below (ties go to the first, as serially).
-                let pieces: Vec<_> = nl.wall_pairs.chunks_mut(256).zip(out.chunks_mut(256)).collect();
-                let mut worsts: Vec<(usize, (f64, usize))> = crate::shared::on_pieces(
+                let mut worsts = vec![(0.0, 0); nl.wall_pairs.len().div_ceil(256)];
+                let pieces: Vec<_> =
+                    nl.wall_pairs.chunks_mut(256).zip(out.chunks_mut(256)).zip(worsts.iter_mut()).collect();
+                crate::shared::on_pieces(
                     pool,
                     pieces,
-                    |c, (wps, outs)| vec![(c, eval(wps, outs, &mut Vec::new()))],
-                    |mut a: Vec<_>, b| {
-                        a.extend(b);
-                        a
-                    },
+                    |_, ((wps, outs), w)| *w = eval(wps, outs, &mut Vec::new()),
+                    |(), ()| (),
                 );
-                worsts.sort_unstable_by_key(|w| w.0);
-                worsts.into_iter().for_each(|(_, w)| merge(w));
+                worsts.into_iter().for_each(&mut merge);
             }
             _ => merge(eval(&mut nl.wall_pairs, out, &mut self.wall_buf)),
         }
@@ -1594,9 +1592,9 @@ pub(crate) fn force_block(n: usize) -> usize {
 /// With `plain` (one plain law for every particle pair) the rows run through the batched fast
 /// path of [`lanes`], with the same bits. With `open`, each block whose forces are final also
 /// goes through the next step's opening pass, at once (with threads, as soon as every block
-/// whose rows read its particles is through its first pass: see [`block_deps`]). Returns the number of touching pairs, the worst overlap ratio (reduced in block
-/// order, as the serial loop finds it), and with `open` what the opening pass found and the
-/// time it took.
+/// whose rows read its particles is through its first pass: see [`block_deps`]). Returns the
+/// number of touching pairs, the worst overlap ratio (reduced in block order, as the serial
+/// loop finds it), and with `open` what the opening pass found and the time it took.
 #[allow(clippy::too_many_arguments)]
 fn pair_forces(
     p: &mut Particles,
@@ -1647,13 +1645,9 @@ fn pair_forces(
             position: Shared::cells(position),
             velocity: Shared::cells(velocity),
             omega: Shared::cells(omega),
-            radius: &radius[..],
-            mass: &mass[..],
-            fixed: &fixed[..],
-            material: &material[..],
-            inv_inertia: &inv_inertia[..],
+            props: Props { radius, mass, fixed, material, inv_inertia },
         };
-        let (inv_mass, inv_inertia, fixed) = (&inv_mass[..], st.inv_inertia, st.fixed);
+        let (inv_mass, inv_inertia, fixed) = (&inv_mass[..], st.props.inv_inertia, st.props.fixed);
         let block = |pr: &PairState,
                      (lo, hi, mut hist, f, t, buf): (
             usize,
@@ -1665,7 +1659,7 @@ fn pair_forces(
         )| {
             for i in lo..hi {
                 // A ghost collects only its contacts' forces, for its owner.
-                f[i - lo] = if pr.fixed[i] || i >= owned { DVec3::ZERO } else { pr.mass[i] * g };
+                f[i - lo] = if pr.fixed(i) || i >= owned { DVec3::ZERO } else { pr.mass(i) * g };
                 t[i - lo] = DVec3::ZERO;
             }
             buf.items.clear();
@@ -1673,7 +1667,7 @@ fn pair_forces(
             let base = start[lo] as usize;
             let mut contacts = 0usize;
             let mut worst = (0.0_f64, 0usize);
-            let (pos, rad, per) = (pr.position, pr.radius, periodic.imager());
+            let (pos, rad, per) = (pr.position, pr.props.radius, periodic.imager());
             let sep = |i: usize, j: usize| separation(pos, direct, &per, i, j);
             let CrossBuf { items, j_min, j_max, batch } = buf;
             // A contribution to i and to j: at once within the block, kept for later
@@ -2178,19 +2172,20 @@ pub(crate) trait Bodies {
 }
 
 /// The particle properties no stage of a step changes.
+#[derive(Clone, Copy)]
 pub(crate) struct Props<'a> {
-    radius: &'a [f64],
-    mass: &'a [f64],
-    fixed: &'a [bool],
-    material: &'a [u32],
-    inv_inertia: &'a [f64],
+    pub radius: &'a [f64],
+    pub mass: &'a [f64],
+    pub fixed: &'a [bool],
+    pub material: &'a [u32],
+    pub inv_inertia: &'a [f64],
 }
 
 impl Bodies for Particles {
     #[inline(always)]
     fn props(&self) -> Props<'_> {
-        let (radius, mass, fixed) = (&self.radius[..], &self.mass[..], &self.fixed[..]);
-        Props { radius, mass, fixed, material: &self.material, inv_inertia: &self.inv_inertia }
+        let Particles { radius, mass, fixed, material, inv_inertia, .. } = self;
+        Props { radius, mass, fixed, material, inv_inertia }
     }
     #[inline(always)]
     fn velocity(&self, i: usize) -> DVec3 {
@@ -2210,18 +2205,13 @@ pub(crate) struct PairState<'a> {
     pub position: &'a [Shared<DVec3>],
     pub velocity: &'a [Shared<DVec3>],
     pub omega: &'a [Shared<DVec3>],
-    pub radius: &'a [f64],
-    pub mass: &'a [f64],
-    pub fixed: &'a [bool],
-    pub material: &'a [u32],
-    pub inv_inertia: &'a [f64],
+    pub props: Props<'a>,
 }
 
 impl Bodies for PairState<'_> {
     #[inline(always)]
     fn props(&self) -> Props<'_> {
-        let (radius, mass, fixed) = (self.radius, self.mass, self.fixed);
-        Props { radius, mass, fixed, material: self.material, inv_inertia: self.inv_inertia }
+        self.props
     }
     #[inline(always)]
     fn velocity(&self, i: usize) -> DVec3 {

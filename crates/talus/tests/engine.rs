@@ -458,7 +458,8 @@ fn incline_of(threads: usize, law: ContactLaw, wide: usize) -> Simulation {
 }
 
 /// Without walls, [`Simulation::run`] opens each next step inside the force stage (block by
-/// block, serially as each block's forces are final; with threads once all blocks are done):
+/// block as each block's forces are final; with threads, once the blocks whose rows reach it
+/// are through their first pass):
 /// the same bits as steps taken one at a time (which never fuse), on one thread and on two,
 /// for a Hertz–Mindlin and a linear law, after 1500 steps with rebuilds.
 #[test]
