@@ -87,7 +87,8 @@ enum Command {
     /// Measure speed on a benchmark deck (particle-steps per second, time per stage, memory)
     Bench {
         /// The deck: `chute` (LAMMPS bench/in.chute, 32,000 spheres), `bed` (a settled
-        /// polydisperse Hertz-Mindlin bed), `gas` (a dilute granular gas)
+        /// polydisperse Hertz-Mindlin bed; from 3.5×10⁴ spheres, copies of one settled bed of
+        /// about 25,000 side by side), `gas` (a dilute granular gas)
         name: String,
         /// Chute contact model: `hooke` (the LAMMPS deck) or `hertz` (Hertz-Mindlin variant)
         #[arg(long, default_value = "hooke")]
@@ -104,9 +105,11 @@ enum Command {
         /// Bed and gas: number of spheres
         #[arg(long, default_value_t = 100_000)]
         particles: usize,
-        /// Threads (results are bitwise the same for any number)
-        #[arg(long, default_value_t = 1)]
-        threads: usize,
+        /// Threads (results are bitwise the same for any number), or a list such as 1,2,1,2:
+        /// the deck is built once (with the most threads named) and timed once per entry, one
+        /// run after the other on the same state
+        #[arg(long, default_value = "1")]
+        threads: String,
         /// `cpu` or `gpu` (the bed then settles on the device, under 1 g, for --settle steps)
         #[arg(long, value_parser = parse_backend, default_value = "cpu")]
         backend: scenario::Backend,
@@ -147,7 +150,7 @@ fn main() -> ExitCode {
         Command::Check { scenario } => cmd_check(scenario.as_deref()),
         Command::Validate { case, list } => cmd_validate(&case, list, cli.quiet),
         Command::Bench { name, model, steps, data, replicate, particles, threads, backend, settle } => {
-            cmd_bench(&name, &model, steps, &data, &replicate, particles, threads, backend, settle)
+            cmd_bench(&name, &model, steps, &data, &replicate, particles, &threads, backend, settle)
         }
     }
 }
@@ -633,15 +636,21 @@ fn cmd_bench(
     data: &Path,
     replicate: &str,
     particles: usize,
-    threads: usize,
+    threads: &str,
     backend: scenario::Backend,
     settle_gpu: u64,
 ) -> ExitCode {
-    use talus::benchmarks::{bed, chute, gas, replicate as tile, resident_memory, settle as settle_bed, ChuteModel};
+    use talus::benchmarks::{chute, gas, replicate as tile, resident_memory, settled_bed, ChuteModel};
     let fail = |e: String| {
         eprintln!("error: {e}");
         ExitCode::from(2)
     };
+    let counts: Option<Vec<usize>> =
+        threads.split(',').map(|t| t.trim().parse::<usize>().ok().filter(|&t| t > 0)).collect();
+    let Some(counts) = counts else {
+        return fail(format!("--threads {threads}: write a number of threads (1 or more) or a list such as 1,2"));
+    };
+    let most = counts.iter().copied().max().unwrap_or(1);
     let mem0 = resident_memory();
     let built = match name {
         "chute" => {
@@ -694,7 +703,18 @@ fn cmd_bench(
                     return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
                 }
             } else if name == "bed" {
-                bed(particles, 1).map(|s| (s, 1, "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()))
+                settled_bed(particles, 1, most).map(|(s, b)| {
+                    let label = if b.tiles == 1 {
+                        "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()
+                    } else {
+                        format!(
+                            "bed (polydisperse Hertz-Mindlin, size ratio 2; {} copies of a settled bed of {}, \
+                             relaxed together for {} steps)",
+                            b.tiles, b.base, b.relax_steps
+                        )
+                    };
+                    (s, b.settle_steps, label)
+                })
             } else {
                 gas(particles, 1).map(|s| (s, 0, "gas (5 % solid fraction, periodic)".to_string()))
             }
@@ -705,7 +725,7 @@ fn cmd_bench(
         Ok(x) => x,
         Err(e) => return fail(e.to_string()),
     };
-    if let Err(e) = sim.set_threads(threads) {
+    if let Err(e) = sim.set_threads(most) {
         return fail(format!("--threads: {e}"));
     }
     if backend == scenario::Backend::Gpu {
@@ -720,73 +740,80 @@ fn cmd_bench(
         #[cfg(not(feature = "gpu"))]
         return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
     }
-    let settle = if settle > 0 { settle_bed(&mut sim) } else { sim.setup().map(|_| 0) };
-    let settle = match settle {
-        Ok(n) => n,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(1);
-        }
-    };
-    let (t0, r0) = sim.kinetic_energy();
-    let before = *sim.timers();
-    let builds0 = sim.neighbor_rebuilds();
-    let start = Instant::now();
-    if let Err(e) = sim.run(steps) {
+    if let Err(e) = sim.setup() {
         eprintln!("error: {e}");
         return ExitCode::from(1);
     }
-    let secs = start.elapsed().as_secs_f64();
-    let (t1, r1) = sim.kinetic_energy();
-    let after = *sim.timers();
-    let n = sim.particles().len();
-    println!(
-        "{label}: {n} spheres, {steps} steps timed{} in {secs:.2} s on {threads} thread{}",
-        if settle > 0 { format!(" after {settle} settling steps") } else { String::new() },
-        if threads == 1 { "" } else { "s" }
-    );
-    println!("  {:.3e} particle-steps/s", n as f64 * steps as f64 / secs);
-    // Each stage's time per particle-step and its share of the whole.
-    let share = |a: std::time::Duration, b: std::time::Duration| {
-        let s = (a - b).as_secs_f64();
-        format!("{:.1} ns ({:.0} %)", 1e9 * s / (n as f64 * steps as f64).max(1.0), 100.0 * s / secs)
-    };
-    println!(
-        "  per particle-step: pair forces {}, integration {}, neighbour builds {} ({} builds), walls {}; contacts {}, \
-         listed pairs {:.2} per sphere",
-        share(after.pair_forces, before.pair_forces),
-        share(after.integrate, before.integrate),
-        share(after.neighbor, before.neighbor),
-        sim.neighbor_rebuilds() - builds0,
-        share(after.wall_forces, before.wall_forces),
-        sim.contact_count(),
-        sim.listed_pair_count() as f64 / n.max(1) as f64
-    );
-    let m = sim.memory();
-    let per = |b: usize| b as f64 / n.max(1) as f64;
-    println!(
-        "  engine arrays {:.0} B per sphere: particles {:.0}, neighbour list {:.0}, pair history {:.0}, walls {:.0}, scratch {:.0}",
-        per(m.total()),
-        per(m.particles),
-        per(m.neighbor_list),
-        per(m.pair_history),
-        per(m.walls),
-        per(m.scratch)
-    );
-    let rss = resident_memory();
-    talus::benchmarks::release_free_memory();
-    if let (Some((rss0, _)), Some((rss, _)), Some((kept, peak))) = (mem0, rss, resident_memory()) {
+    for (round, &threads) in counts.iter().enumerate() {
+        if let Err(e) = sim.set_threads(threads) {
+            return fail(format!("--threads: {e}"));
+        }
+        let (t0, r0) = sim.kinetic_energy();
+        let before = *sim.timers();
+        let builds0 = sim.neighbor_rebuilds();
+        let start = Instant::now();
+        if let Err(e) = sim.run(steps) {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+        let secs = start.elapsed().as_secs_f64();
+        let (t1, r1) = sim.kinetic_energy();
+        let after = *sim.timers();
+        let n = sim.particles().len();
         println!(
-            "  resident memory {:.1} MB ({:.0} B per sphere above the empty process), {:.1} MB ({:.0} B per sphere) \
-             once the allocator returns what it keeps from freed blocks, peak {:.1} MB",
-            rss as f64 / 1e6,
-            rss.saturating_sub(rss0) as f64 / n as f64,
-            kept as f64 / 1e6,
-            kept.saturating_sub(rss0) as f64 / n as f64,
-            peak as f64 / 1e6
+            "{label}: {n} spheres, {steps} steps timed{} in {secs:.2} s on {threads} thread{}",
+            if round > 0 {
+                " after the runs above".to_string()
+            } else if settle > 0 {
+                format!(" after {settle} settling steps")
+            } else {
+                String::new()
+            },
+            if threads == 1 { "" } else { "s" }
         );
+        println!("  {:.3e} particle-steps/s", n as f64 * steps as f64 / secs);
+        // Each stage's time per particle-step and its share of the whole.
+        let share = |a: std::time::Duration, b: std::time::Duration| {
+            let s = (a - b).as_secs_f64();
+            format!("{:.1} ns ({:.0} %)", 1e9 * s / (n as f64 * steps as f64).max(1.0), 100.0 * s / secs)
+        };
+        println!(
+            "  per particle-step: pair forces {}, integration {}, neighbour builds {} ({} builds), walls {}; contacts {}, \
+             listed pairs {:.2} per sphere",
+            share(after.pair_forces, before.pair_forces),
+            share(after.integrate, before.integrate),
+            share(after.neighbor, before.neighbor),
+            sim.neighbor_rebuilds() - builds0,
+            share(after.wall_forces, before.wall_forces),
+            sim.contact_count(),
+            sim.listed_pair_count() as f64 / n.max(1) as f64
+        );
+        let m = sim.memory();
+        let per = |b: usize| b as f64 / n.max(1) as f64;
+        println!(
+            "  engine arrays {:.0} B per sphere: particles {:.0}, neighbour list {:.0}, pair history {:.0}, walls {:.0}, scratch {:.0}",
+            per(m.total()),
+            per(m.particles),
+            per(m.neighbor_list),
+            per(m.pair_history),
+            per(m.walls),
+            per(m.scratch)
+        );
+        let rss = resident_memory();
+        talus::benchmarks::release_free_memory();
+        if let (Some((rss0, _)), Some((rss, _)), Some((kept, peak))) = (mem0, rss, resident_memory()) {
+            println!(
+                "  resident memory {:.1} MB ({:.0} B per sphere above the empty process), {:.1} MB ({:.0} B per sphere) \
+                 once the allocator returns what it keeps from freed blocks, peak {:.1} MB",
+                rss as f64 / 1e6,
+                rss.saturating_sub(rss0) as f64 / n as f64,
+                kept as f64 / 1e6,
+                kept.saturating_sub(rss0) as f64 / n as f64,
+                peak as f64 / 1e6
+            );
+        }
+        println!("  kinetic energy: translational {t0:.6e} -> {t1:.6e}, rotational {r0:.6e} -> {r1:.6e}");
     }
-    println!("  kinetic energy: translational {t0:.6e} -> {t1:.6e}, rotational {r0:.6e} -> {r1:.6e}");
     ExitCode::SUCCESS
 }
 

@@ -103,7 +103,8 @@ pub fn bed(n: usize, seed: u64) -> Result<Simulation> {
     let region = Region { min: DVec3::ZERO, max: DVec3::new(width, width, height) };
     let grains = random_pack(&region, &sizes, PackTarget::Count(n), &[], &mut rng(seed), "bed")?;
     let mut cfg = SimConfig::new(1.0).gravity(DVec3::new(0.0, 0.0, -9.81));
-    cfg.domain = Some(Region { min: DVec3::splat(-0.01), max: DVec3::new(width + 0.01, width + 0.01, height + 0.01) });
+    let e = BED_MARGIN;
+    cfg.domain = Some(Region { min: DVec3::splat(-e), max: DVec3::new(width + e, width + e, height + e) });
     let mut sim = Simulation::new(cfg)?;
     let m = bed_box(&mut sim, width)?;
     for g in grains {
@@ -113,6 +114,9 @@ pub fn bed(n: usize, seed: u64) -> Result<Simulation> {
     sim.set_dt(0.1 * c.dt)?;
     Ok(sim)
 }
+
+/// How far the beds' domain reaches past their box and the top of the loose grains (m).
+const BED_MARGIN: f64 = 0.01;
 
 /// The glass of the beds and their open box: a floor and four side walls `width` apart.
 fn bed_box(sim: &mut Simulation, width: f64) -> Result<crate::MaterialId> {
@@ -171,7 +175,8 @@ fn lattice_grains(n: usize, seed: u64) -> (Vec<(DVec3, f64)>, f64, f64) {
 /// The lattice beds' simulation without grains: the domain, gravity, the box.
 fn lattice_box(width: f64, height: f64) -> Result<(Simulation, crate::MaterialId)> {
     let mut cfg = SimConfig::new(1.0).gravity(DVec3::new(0.0, 0.0, -9.81));
-    cfg.domain = Some(Region { min: DVec3::splat(-0.01), max: DVec3::new(width + 0.01, width + 0.01, height + 0.01) });
+    let e = BED_MARGIN;
+    cfg.domain = Some(Region { min: DVec3::splat(-e), max: DVec3::new(width + e, width + e, height + e) });
     let mut sim = Simulation::new(cfg)?;
     let m = bed_box(&mut sim, width)?;
     Ok((sim, m))
@@ -229,6 +234,89 @@ pub fn settle(sim: &mut Simulation) -> Result<u64> {
     let n = steps(0.01, sim);
     sim.run(n)?;
     Ok(total + n)
+}
+
+/// A settled [`bed`] as grains in a box of its own width, and how it was made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SettledBed {
+    /// Grains in the bed that was settled.
+    pub base: usize,
+    /// Copies of that bed side by side along x and along y (1: the settled bed itself).
+    pub tiles: usize,
+    /// Steps taken to settle the small bed.
+    pub settle_steps: u64,
+    /// Steps taken by the whole bed once the copies were put together.
+    pub relax_steps: u64,
+}
+
+/// The grains of one settled bed of this size are copied side by side: settling a bed takes a
+/// time that grows with its height (the loose pack falls by about half of it), and a bed of
+/// 10⁶ settled whole would take some 2×10¹⁰ particle-steps.
+pub const SETTLED_BED_BASE: usize = 25_000;
+
+/// A settled [`bed`] of `n` grains in a square box. Up to about 3.5×10⁴ grains (k = 1), the
+/// [`bed`] itself after [`settle`]. Larger beds are made of k × k copies of one settled bed of
+/// ⌈n / k²⌉ grains, k = round(√(n / [`SETTLED_BED_BASE`])), placed side by side in a box k
+/// times as wide (the copies' inner walls removed: a grain that rested on an inner wall now
+/// rests on the grains of the next copy, which met the same flat wall), the k² ⌈n / k²⌉ − n
+/// highest grains left out, every grain at rest, and the whole bed let relax for 15 ms under
+/// 1 g with the small bed's time step (the copies start without their tangential springs and
+/// give way a little; after 15 ms a bed of 4 copies holds as many contacts per grain as the
+/// small bed, 4.3, and as little kinetic energy per grain, about 10⁻⁹ J). The bed is then k
+/// times as wide as it is tall. `threads` is used for every stage and kept by the returned
+/// simulation.
+pub fn settled_bed(n: usize, seed: u64, threads: usize) -> Result<(Simulation, SettledBed)> {
+    let k = ((n as f64 / SETTLED_BED_BASE as f64).sqrt().round() as usize).max(1);
+    let base = n.div_ceil(k * k);
+    let mut small = bed(base, seed)?;
+    small.set_threads(threads)?;
+    let settle_steps = settle(&mut small)?;
+    if k == 1 {
+        return Ok((small, SettledBed { base, tiles: 1, settle_steps, relax_steps: 0 }));
+    }
+    let mut sim = tiled_bed(&small, k, n)?;
+    sim.set_threads(threads)?;
+    let relax_steps = (0.015 / sim.config().dt).ceil() as u64;
+    sim.run(relax_steps)?;
+    Ok((sim, SettledBed { base, tiles: k * k, settle_steps, relax_steps }))
+}
+
+/// `k` × `k` copies of the grains of a [`bed`] (`small`) side by side in a box `k` times as
+/// wide, at rest, leaving out `k² len − n` of the highest grains (the same ones of every copy,
+/// the remainder from the first copies), with the small bed's time step and gravity.
+fn tiled_bed(small: &Simulation, k: usize, n: usize) -> Result<Simulation> {
+    let (dt, g, domain) = {
+        let c = small.config();
+        (c.dt, c.gravity, c.domain.expect("the bed has a domain"))
+    };
+    // The small bed's box is [0, w]² across, its walls at 0 and w.
+    let w = domain.max.x - BED_MARGIN;
+    let p = small.particles();
+    // Every copy leaves out the same highest grains: (k² base − n) / k² each, the remainder
+    // from the first copies.
+    let extra = (k * k * p.len()).saturating_sub(n);
+    let mut by_height: Vec<usize> = (0..p.len()).collect();
+    by_height.sort_by(|&a, &b| p.position[b].z.total_cmp(&p.position[a].z).then(a.cmp(&b)));
+    // rank[i]: how many grains stand higher than grain i.
+    let mut rank = vec![0; p.len()];
+    for (r, &i) in by_height.iter().enumerate() {
+        rank[i] = r;
+    }
+    let mut cfg = small.config().clone();
+    let side = k as f64 * w + BED_MARGIN;
+    cfg.domain = Some(Region { min: domain.min, max: DVec3::new(side, side, domain.max.z) });
+    let mut sim = Simulation::new(cfg)?;
+    let m = bed_box(&mut sim, k as f64 * w)?;
+    for t in 0..k * k {
+        let skip = extra / (k * k) + usize::from(t < extra % (k * k));
+        let shift = DVec3::new((t % k) as f64 * w, (t / k) as f64 * w, 0.0);
+        for i in (0..p.len()).filter(|&i| rank[i] >= skip) {
+            sim.add_particle(ParticleSpec::new(p.position[i] + shift, p.radius[i], m))?;
+        }
+    }
+    sim.set_dt(dt)?;
+    sim.set_gravity(g)?;
+    Ok(sim)
 }
 
 /// A dilute granular gas: `n` equal spheres (radius 1 mm, Hertz–Mindlin, E = 5×10⁷ Pa,
@@ -314,4 +402,41 @@ pub fn resident_memory() -> Option<(u64, u64)> {
         Some(l.split_whitespace().nth(1)?.parse::<u64>().ok()? * 1024)
     };
     Some((field("VmRSS:")?, field("VmHWM:")?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Four copies of a loose bed of 1200 grains make a bed of 4700: each copy stands in its
+    /// own quarter of the wider box, at rest, holding the small bed's grains but its 25 highest.
+    #[test]
+    fn tiled_bed_copies_the_bed_and_leaves_out_the_highest_grains() {
+        let small = bed(1200, 3).unwrap();
+        let sim = tiled_bed(&small, 2, 4700).unwrap();
+        let w = small.config().domain.unwrap().max.x - BED_MARGIN;
+        let (p, q) = (small.particles(), sim.particles());
+        assert_eq!(q.len(), 4700);
+        assert_eq!(sim.config().dt, small.config().dt);
+        assert_eq!(sim.config().gravity, small.config().gravity);
+        let mut heights: Vec<f64> = p.positions().iter().map(|x| x.z).collect();
+        heights.sort_by(|a, b| b.total_cmp(a));
+        for (qx, qy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            let shift = DVec3::new(qx as f64 * w, qy as f64 * w, 0.0);
+            let mut mine: Vec<(DVec3, f64)> = (0..q.len())
+                .filter(|&i| (q.positions()[i].x >= w) == (qx == 1))
+                .filter(|&i| (q.positions()[i].y >= w) == (qy == 1))
+                .map(|i| (q.positions()[i], q.radii()[i]))
+                .collect();
+            assert_eq!(mine.len(), 1175, "copy ({qx}, {qy})");
+            // Every grain of the copy is a grain of the small bed, and none of its 25 highest.
+            mine.sort_by(|a, b| b.0.z.total_cmp(&a.0.z));
+            assert_eq!(mine[0].0.z, heights[25]);
+            for (x, r) in &mine {
+                let i = (0..p.len()).find(|&i| p.positions()[i] + shift == *x).expect("a grain of the small bed");
+                assert_eq!(p.radii()[i], *r);
+            }
+        }
+        assert!(q.velocities().iter().all(|v| *v == DVec3::ZERO));
+    }
 }
