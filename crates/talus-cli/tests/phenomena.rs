@@ -50,15 +50,26 @@ fn png(path: &Path) {
 }
 
 /// Rolling resistance steepens a poured heap; without it the angle is a low 10–30°
-/// (VALIDATION.md §5: about 20–25° for monodisperse spheres; this heap is small).
+/// (VALIDATION.md §5: about 20–25° for monodisperse spheres; this heap is small). Each setting
+/// is poured with two seeds and the means compared: one small heap's angle is uncertain by
+/// 2.5–3° (its wedges' scatter), so one heap of each differs by about two of its combined
+/// uncertainties, and whether the difference passes that bar hung on the bits of the pour.
 #[test]
 fn repose_angle_grows_with_rolling_friction() {
     let dir = tempfile::tempdir().unwrap();
     run("repose-small.toml", dir.path());
     let s = json(&dir.path().join("sweep.json"));
-    let (a0, a1) = (variant(&s, "rolling-0"), variant(&s, "rolling-0.2"));
-    let (t0, u0) = (f(a0, &["repose", "angle_deg"]), f(a0, &["repose", "uncertainty_deg"]));
-    let (t1, u1) = (f(a1, &["repose", "angle_deg"]), f(a1, &["repose", "uncertainty_deg"]));
+    // The mean angle of a setting's two heaps and its uncertainty.
+    let mean = |names: [&str; 2]| {
+        let heaps = names.map(|n| {
+            let a = variant(&s, n);
+            (f(a, &["repose", "angle_deg"]), f(a, &["repose", "uncertainty_deg"]))
+        });
+        eprintln!("{names:?}: {heaps:.1?}");
+        (0.5 * (heaps[0].0 + heaps[1].0), 0.5 * (heaps[0].1.powi(2) + heaps[1].1.powi(2)).sqrt())
+    };
+    let (t0, u0) = mean(["rolling-0", "rolling-0-seed-12"]);
+    let (t1, u1) = mean(["rolling-0.2", "rolling-0.2-seed-12"]);
     eprintln!("angle of repose: {t0:.1} ± {u0:.1} without, {t1:.1} ± {u1:.1} with rolling resistance");
     assert!((10.0..=30.0).contains(&t0), "without rolling resistance: {t0}");
     // Steeper by at least 4°, and by more than twice the combined uncertainty.

@@ -369,6 +369,19 @@ struct Grid {
     inv_cell: DVec3,
     dims: [usize; 3],
     periodic: [bool; 3],
+    /// The axes from the one along which the cell index varies fastest to the slowest: z
+    /// slowest, unless x or y has more than twice as many cells as z, then that one (the
+    /// one with more, x on a tie), the other two in x, y, z order. Particles are sorted by
+    /// cell index, so a particle's partners lie up to a slab of cells (the cells of one index
+    /// along the slowest axis) ahead in memory: across the axis with the most cells the slabs
+    /// are the smallest (a bed 6 times as wide as it is tall: slabs a sixth of the size of
+    /// slabs across its height; its pair stage 15 % faster at 10⁶ spheres). Not by number of
+    /// cells alone: grains that drift along the slowest axis (the chute's flow along x) leave
+    /// the cell order sooner, and the deck's builds took 10 % longer with x slowest.
+    order: [usize; 3],
+    /// How far apart in index two cells next to each other along each axis are (1 along
+    /// `order[0]`).
+    stride: [usize; 3],
 }
 
 impl Grid {
@@ -405,7 +418,17 @@ impl Grid {
                 }
             }
             if d[0] as f64 * d[1] as f64 * d[2] as f64 <= limit {
-                return Grid { origin: lo, inv_cell: inv, dims: d, periodic: per.axes };
+                // z unless x or y has more than twice its cells, then the one with the most.
+                let s = if d[0].max(d[1]) > 2 * d[2] { usize::from(d[1] > d[0]) } else { 2 };
+                let order = match s {
+                    0 => [1, 2, 0],
+                    1 => [0, 2, 1],
+                    _ => [0, 1, 2],
+                };
+                let mut stride = [1; 3];
+                stride[order[1]] = d[order[0]];
+                stride[order[2]] = d[order[0]] * d[order[1]];
+                return Grid { origin: lo, inv_cell: inv, dims: d, periodic: per.axes, order, stride };
             }
             cell *= 1.5;
         }
@@ -423,7 +446,7 @@ impl Grid {
 
     #[inline]
     fn linear(&self, c: [usize; 3]) -> usize {
-        c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])
+        c[0] * self.stride[0] + c[1] * self.stride[1] + c[2] * self.stride[2]
     }
 
     /// The cells next to `c` along axis `k` (itself included), each once.
@@ -903,11 +926,18 @@ impl NeighborList {
         let c = grid.coords(xi);
         // Away from the periodic faces by a cell (at least the cut-off), no partner is an image.
         let direct = (0..3).all(|k| !grid.periodic[k] || (c[k] >= 1 && c[k] + 2 <= grid.dims[k]));
-        let ((zs, nz), (ys, ny), (xs, nx)) = (grid.around(c[2], 2), grid.around(c[1], 1), grid.around(c[0], 0));
-        for &cz in &zs[..nz] {
-            for &cy in &ys[..ny] {
-                for &cx in &xs[..nx] {
-                    let cell = grid.linear([cx, cy, cz]);
+        // The cells around, as offsets of their index along each axis, visited in the order of
+        // their index (the slowest axis outermost).
+        let offsets = |k: usize| {
+            let (cs, n) = grid.around(c[k], k);
+            (cs.map(|v| v * grid.stride[k]), n)
+        };
+        let [a, b, s] = grid.order;
+        let ((os, ns), (ob, nb), (oa, na)) = (offsets(s), offsets(b), offsets(a));
+        for &cs in &os[..ns] {
+            for &cb in &ob[..nb] {
+                for &ca in &oa[..na] {
+                    let cell = cs + cb + ca;
                     let (a, b) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
                     // A cell's items ascend: skip the cell when its last one is not above i
                     // (about half the cells once the particles are sorted by cell).
@@ -957,8 +987,9 @@ impl NeighborList {
     }
 }
 
-/// An order of the particles cell by cell (z, then y, then x slabs of the neighbour grid),
-/// stable within a cell, so that particles near in space are near in memory. Deterministic.
+/// An order of the particles cell by cell (slabs of the neighbour grid across its axis with
+/// the most cells, then rows across the next: [`Grid::order`]), stable within a cell, so that
+/// particles near in space are near in memory. Deterministic.
 pub(crate) fn spatial_order(p: &Particles, cell: f64, per: &Periodic) -> Vec<u32> {
     let grid = Grid::new(p, cell, per);
     let keys: Vec<usize> = p.position.iter().map(|x| grid.linear(grid.coords(*x))).collect();
