@@ -243,6 +243,34 @@ fn validate_prints_a_table_and_passes() {
     assert!(text(&o).contains("elastic-gas"));
 }
 
+/// `talus bench` with a list of thread counts times one deck once per entry, each run going on
+/// from where the one before stopped; a count that is not a number is refused by name.
+#[test]
+fn bench_times_one_deck_once_per_thread_count() {
+    let o =
+        talus().args(["bench", "gas", "--particles", "1000", "--steps", "50", "--threads", "1,2"]).output().unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    let heads: Vec<&str> = t.lines().filter(|l| l.starts_with("gas")).collect();
+    assert_eq!(heads.len(), 2, "{t}");
+    assert!(heads[0].contains("1000 spheres, 50 steps timed in") && heads[0].ends_with("on 1 thread"), "{t}");
+    assert!(heads[1].contains("timed after the runs above") && heads[1].ends_with("on 2 threads"), "{t}");
+    // The second run starts from the energy the first ended with.
+    let energies: Vec<(&str, &str)> = t
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("kinetic energy: translational "))
+        .map(|l| l.split_once(',').unwrap().0.split_once(" -> ").unwrap())
+        .collect();
+    assert_eq!(energies.len(), 2, "{t}");
+    assert_eq!(energies[0].1, energies[1].0, "{t}");
+    for bad in ["0", "1,x", ""] {
+        let o =
+            talus().args(["bench", "gas", "--particles", "1000", "--steps", "5", "--threads", bad]).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "--threads {bad:?}: {}", text(&o));
+        assert!(text(&o).contains("--threads"), "{}", text(&o));
+    }
+}
+
 #[test]
 fn resume_continues_exactly_where_the_run_stopped() {
     let dir = tempfile::tempdir().unwrap();
