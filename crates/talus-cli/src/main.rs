@@ -87,8 +87,8 @@ enum Command {
     /// Measure speed on a benchmark deck (particle-steps per second, time per stage, memory)
     Bench {
         /// The deck: `chute` (LAMMPS bench/in.chute, 32,000 spheres), `bed` (a settled
-        /// polydisperse Hertz-Mindlin bed; from 3.5×10⁴ spheres, copies of one settled bed of
-        /// about 25,000 side by side), `gas` (a dilute granular gas)
+        /// polydisperse Hertz-Mindlin bed; above 28,000 spheres, copies of one settled bed of
+        /// at most 28,000 side by side), `gas` (a dilute granular gas)
         name: String,
         /// Chute contact model: `hooke` (the LAMMPS deck) or `hertz` (Hertz-Mindlin variant)
         #[arg(long, default_value = "hooke")]

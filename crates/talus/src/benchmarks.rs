@@ -249,25 +249,26 @@ pub struct SettledBed {
     pub relax_steps: u64,
 }
 
-/// The grains of one settled bed of this size are copied side by side: settling a bed takes a
-/// time that grows with its height (the loose pack falls by about half of it), and a bed of
-/// 10⁶ settled whole would take some 2×10¹⁰ particle-steps.
-pub const SETTLED_BED_BASE: usize = 25_000;
+/// The most grains [`settled_bed`] settles as one bed; larger beds are copies of one such bed
+/// side by side. Settling takes a time that grows with the bed's height (the loose pack falls
+/// by about half of it): [`settle`]'s fixed 80 ms were checked on beds of 2×10⁴ to 2.8×10⁴
+/// grains, and a bed of 10⁶ settled whole would take some 2×10¹⁰ particle-steps.
+pub const SETTLED_BED_MAX: usize = 28_000;
 
-/// A settled [`bed`] of `n` grains in a square box. Up to about 3.5×10⁴ grains (k = 1), the
-/// [`bed`] itself after [`settle`]. Larger beds are made of k × k copies of one settled bed of
-/// ⌈n / k²⌉ grains, k = round(√(n / [`SETTLED_BED_BASE`])), placed side by side in a box k
-/// times as wide (the copies' inner walls removed: a grain that rested on an inner wall now
-/// rests on the grains of the next copy, which met the same flat wall), the k² ⌈n / k²⌉ − n
-/// highest grains left out, every grain at rest, and the whole bed let relax for 15 ms under
-/// 1 g with the small bed's time step (the copies start without their tangential springs and
-/// give way a little; after 15 ms a bed of 4 copies holds as many contacts per grain as the
-/// small bed, 4.3, and as little kinetic energy per grain, about 10⁻⁹ J). The bed is then k
-/// times as wide as it is tall. `threads` is used for every stage and kept by the returned
-/// simulation.
+/// A settled [`bed`] of `n` grains in a square box. Up to [`SETTLED_BED_MAX`] grains (k = 1),
+/// the [`bed`] itself after [`settle`]. Larger beds are made of k × k copies of one settled bed
+/// of ⌈n / k²⌉ grains, k the smallest whole number for which that is at most
+/// [`SETTLED_BED_MAX`] (10⁵: 2 × 2 copies of 25,000; 10⁶: 6 × 6 of 27,778), placed side by
+/// side in a box k times as wide (the copies' inner walls removed: a grain that rested on an
+/// inner wall now rests on the grains of the next copy, which met the same flat wall), the
+/// k² ⌈n / k²⌉ − n highest grains left out, every grain at rest, and the whole bed let relax
+/// for 15 ms under 1 g with the small bed's time step (the copies start without their
+/// tangential springs and give way a little; after 15 ms a bed of 4 copies holds as many
+/// contacts per grain as the small bed, 4.3, and as little kinetic energy per grain, about
+/// 10⁻⁹ J). The bed is then about k times as wide as it is tall. `threads` is used for every
+/// stage and kept by the returned simulation.
 pub fn settled_bed(n: usize, seed: u64, threads: usize) -> Result<(Simulation, SettledBed)> {
-    let k = ((n as f64 / SETTLED_BED_BASE as f64).sqrt().round() as usize).max(1);
-    let base = n.div_ceil(k * k);
+    let (k, base) = bed_tiles(n);
     let mut small = bed(base, seed)?;
     small.set_threads(threads)?;
     let settle_steps = settle(&mut small)?;
@@ -279,6 +280,13 @@ pub fn settled_bed(n: usize, seed: u64, threads: usize) -> Result<(Simulation, S
     let relax_steps = (0.015 / sim.config().dt).ceil() as u64;
     sim.run(relax_steps)?;
     Ok((sim, SettledBed { base, tiles: k * k, settle_steps, relax_steps }))
+}
+
+/// The copies along each side of a [`settled_bed`] of `n` grains and the grains of the bed
+/// copied: the smallest k with ⌈n / k²⌉ ≤ [`SETTLED_BED_MAX`].
+fn bed_tiles(n: usize) -> (usize, usize) {
+    let k = (1..).find(|&k| n.div_ceil(k * k) <= SETTLED_BED_MAX).expect("some k is large enough");
+    (k, n.div_ceil(k * k))
 }
 
 /// `k` × `k` copies of the grains of a [`bed`] (`small`) side by side in a box `k` times as
@@ -407,6 +415,15 @@ pub fn resident_memory() -> Option<(u64, u64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn beds_are_settled_whole_up_to_the_largest_base() {
+        for (n, tiles) in [(1000, (1, 1000)), (28_000, (1, 28_000)), (28_001, (2, 7001)), (100_000, (2, 25_000))] {
+            assert_eq!(bed_tiles(n), tiles, "{n}");
+        }
+        assert_eq!(bed_tiles(1_000_000), (6, 27_778));
+        assert_eq!(bed_tiles(200_000_000), (85, 27_682));
+    }
 
     /// Four copies of a loose bed of 1200 grains make a bed of 4700: each copy stands in its
     /// own quarter of the wider box, at rest, holding the small bed's grains but its 25 highest.
