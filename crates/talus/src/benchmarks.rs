@@ -236,7 +236,7 @@ pub fn settle(sim: &mut Simulation) -> Result<u64> {
     Ok(total + n)
 }
 
-/// A settled [`bed`] as grains in a box of its own width, and how it was made.
+/// How a [`settled_bed`] was made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SettledBed {
     /// Grains in the bed that was settled.

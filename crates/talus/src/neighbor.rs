@@ -375,9 +375,10 @@ struct Grid {
     /// cell index, so a particle's partners lie up to a slab of cells (the cells of one index
     /// along the slowest axis) ahead in memory: across the axis with the most cells the slabs
     /// are the smallest (a bed 6 times as wide as it is tall: slabs a sixth of the size of
-    /// slabs across its height; its pair stage 15 % faster at 10⁶ spheres). Not by number of
+    /// slabs across its height; its pair stage 10 % faster at 10⁶ spheres). Not by number of
     /// cells alone: grains that drift along the slowest axis (the chute's flow along x) leave
-    /// the cell order sooner, and the deck's builds took 10 % longer with x slowest.
+    /// the cell order sooner, and the 32,000-sphere chute's builds took over 10 % longer with x
+    /// slowest.
     order: [usize; 3],
     /// How far apart in index two cells next to each other along each axis are (1 along
     /// `order[0]`).
@@ -932,8 +933,8 @@ impl NeighborList {
             let (cs, n) = grid.around(c[k], k);
             (cs.map(|v| v * grid.stride[k]), n)
         };
-        let [a, b, s] = grid.order;
-        let ((os, ns), (ob, nb), (oa, na)) = (offsets(s), offsets(b), offsets(a));
+        let [fast, mid, slow] = grid.order;
+        let ((os, ns), (ob, nb), (oa, na)) = (offsets(slow), offsets(mid), offsets(fast));
         for &cs in &os[..ns] {
             for &cb in &ob[..nb] {
                 for &ca in &oa[..na] {
@@ -987,9 +988,9 @@ impl NeighborList {
     }
 }
 
-/// An order of the particles cell by cell (slabs of the neighbour grid across its axis with
-/// the most cells, then rows across the next: [`Grid::order`]), stable within a cell, so that
-/// particles near in space are near in memory. Deterministic.
+/// An order of the particles cell by cell (slabs of the neighbour grid across its slowest axis,
+/// rows across the next: [`Grid::order`]), stable within a cell, so that particles near in
+/// space are near in memory. Deterministic.
 pub(crate) fn spatial_order(p: &Particles, cell: f64, per: &Periodic) -> Vec<u32> {
     let grid = Grid::new(p, cell, per);
     let keys: Vec<usize> = p.position.iter().map(|x| grid.linear(grid.coords(*x))).collect();
