@@ -354,11 +354,19 @@ pub(crate) struct NeighborList {
     /// (the other process lists it otherwise), so that every pair is computed exactly once.
     /// `None`: no ghosts.
     pub owned: Option<usize>,
-    /// For the threaded force stage (`sim::pair_forces`), per block b of `blocks.0` of the
-    /// `blocks.1` particles: the first block whose rows read particles of block b, and the last
-    /// block whose particles the rows of blocks 0..=b read. Emptied by every build, so that it
-    /// never describes another list than this one.
-    pub blocks: (usize, usize, Vec<(u32, u32)>),
+    /// For the threaded force stage (`sim::pair_forces`): which force blocks read which.
+    /// Emptied by every build, so that it never describes another list than this one.
+    pub blocks: BlockDeps,
+}
+
+/// Per force block of `size` of the `particles` particles, for the list as it is: the first
+/// block whose rows read particles of the block, and the last block whose particles the rows
+/// of blocks 0..=b read (`sim::block_deps` makes it).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct BlockDeps {
+    pub size: usize,
+    pub particles: usize,
+    pub of: Vec<(u32, u32)>,
 }
 
 /// Cell grid geometry: cells of at least the requested size; along periodic axes they tile
@@ -740,7 +748,7 @@ impl NeighborList {
         let n = p.len();
         self.start.clear();
         self.partner.clear();
-        self.blocks.2.clear();
+        self.blocks.of.clear();
         self.hist.clear();
         self.wall_pairs.clear();
         self.mesh_cands.clear();

@@ -1618,12 +1618,14 @@ fn pair_forces(
     cross.resize_with(nb, CrossBuf::default);
     cross.truncate(nb);
     // Forces and torques are written by blocks, everything else only read.
-    if pool.is_some() && (nl.blocks.0, nl.blocks.1, nl.blocks.2.len()) != (bs, n, nb) {
-        nl.blocks = (bs, n, block_deps(&nl.start, &nl.partner, bs, n));
+    let b = &nl.blocks;
+    if pool.is_some() && (b.size, b.particles, b.of.len()) != (bs, n, nb) {
+        nl.blocks =
+            crate::neighbor::BlockDeps { size: bs, particles: n, of: block_deps(&nl.start, &nl.partner, bs, n) };
     }
     let (mut force, mut torque) = (std::mem::take(&mut p.force), std::mem::take(&mut p.torque));
     let (start, partner, periodic, direct, row) = (&nl.start, &nl.partner, &nl.periodic, &nl.direct, &nl.row);
-    let deps = &nl.blocks.2;
+    let deps = &nl.blocks.of;
     {
         // Positions, velocities and spins as cells: a block's opening pass writes its own while
         // later blocks' pair passes read theirs (see `second` below for why they never meet).
@@ -2024,7 +2026,7 @@ pub(crate) struct FusedOpen {
 
 /// Per block of `bs` of the `n` particles, for the list `start`/`partner`: the first block
 /// whose rows read particles of the block, and the last block whose particles the rows of the
-/// blocks up to this one read (see [`NeighborList::blocks`]).
+/// blocks up to this one read (see [`crate::neighbor::BlockDeps`]).
 fn block_deps(start: &[u32], partner: &[u32], bs: usize, n: usize) -> Vec<(u32, u32)> {
     let nb = n.div_ceil(bs);
     // The last particle each block's rows read (its own last one at least).
