@@ -703,7 +703,10 @@ fn cmd_bench(
                     return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
                 }
             } else if name == "bed" {
-                settled_bed(particles, 1, most).map(|(s, b)| {
+                // Settling is a run: its failure (a blow-up) is an engine error, exit code 1.
+                let settled = settled_bed(particles, 1, most).inspect_err(|e| eprintln!("error: {e}"));
+                let Ok(settled) = settled else { return ExitCode::from(1) };
+                Ok(settled).map(|(s, b)| {
                     let label = if b.tiles == 1 {
                         "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()
                     } else {
