@@ -482,6 +482,8 @@ fn many_blocks_on_threads_give_the_bits_of_one_thread() {
     let run = |threads: usize, general: bool| {
         let mut sim = incline_of(threads, law, 5);
         sim.use_general_path(general);
+        // Two runs: the last step of a run opens no next step, so the trajectory crosses one
+        // unfused step in its middle.
         sim.run(300).unwrap();
         sim.run(100).unwrap();
         sim
