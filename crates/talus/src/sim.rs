@@ -250,6 +250,9 @@ pub struct Simulation {
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
     /// Contributions of pairs that cross force blocks, one buffer per block (kept between steps).
     pair_cross: Vec<CrossBuf>,
+    /// One force block's forces and torques, for the serial force stage with the opening
+    /// pass fused (see [`pair_forces`]): kept between steps, so that no step allocates.
+    block_forces: (Vec<DVec3>, Vec<DVec3>),
     /// Every pair through the general kernel, never the fast path (for tests).
     general_path: bool,
     /// Per-wall-pair results of the threaded wall stage.
@@ -328,6 +331,7 @@ impl Simulation {
             removed: Vec::new(),
             pool,
             pair_cross: Vec::new(),
+            block_forces: (Vec::new(), Vec::new()),
             general_path: false,
             wall_out: Vec::new(),
             kick_pending: false,
@@ -504,7 +508,10 @@ impl Simulation {
                 + held(&nl.mesh_cands)
                 + held(&self.wall_out)
                 + self.wall_out.iter().map(|o| held(&o.extra)).sum::<usize>(),
-            scratch: held(&self.pair_cross) + self.pair_cross.iter().map(|c| held(&c.items)).sum::<usize>(),
+            scratch: held(&self.pair_cross)
+                + self.pair_cross.iter().map(|c| held(&c.items)).sum::<usize>()
+                + held(&self.block_forces.0)
+                + held(&self.block_forces.1),
         }
     }
 
@@ -1052,6 +1059,7 @@ impl Simulation {
             dt_hist,
             update_history,
             &mut self.pair_cross,
+            &mut self.block_forces,
             open,
             self.pool.as_deref(),
         );
@@ -1606,6 +1614,7 @@ fn pair_forces(
     dt_hist: f64,
     update_history: bool,
     cross: &mut Vec<CrossBuf>,
+    scratch: &mut (Vec<DVec3>, Vec<DVec3>),
     open: Option<FusedOpen>,
     pool: Option<&rayon::ThreadPool>,
 ) -> (usize, (f64, usize), Option<(Opened, Duration)>) {
@@ -1659,11 +1668,16 @@ fn pair_forces(
             &mut [DVec3],
             &mut CrossBuf,
         )| {
-            for i in lo..hi {
-                // A ghost collects only its contacts' forces, for its owner.
-                f[i - lo] = if pr.fixed(i) || i >= owned { DVec3::ZERO } else { pr.mass(i) * g };
-                t[i - lo] = DVec3::ZERO;
+            if g.to_array().map(f64::to_bits) == [0; 3] {
+                // m·(+0) is +0 for every mass: the masses need not be read.
+                f.fill(DVec3::ZERO);
+            } else {
+                for i in lo..hi {
+                    // A ghost collects only its contacts' forces, for its owner.
+                    f[i - lo] = if pr.fixed(i) || i >= owned { DVec3::ZERO } else { pr.mass(i) * g };
+                }
             }
+            t.fill(DVec3::ZERO);
             buf.items.clear();
             (buf.j_min, buf.j_max) = (u32::MAX, 0);
             let base = start[lo] as usize;
@@ -1953,8 +1967,20 @@ fn pair_forces(
                 // Serially, block after block through both passes and the opening pass: once
                 // blocks 0..=b are through the first pass, nothing reads or adds to block b's
                 // particles any more (every row's partners come after it). Nothing is allocated.
+                // With the opening fused, nothing reads a block's forces after its opening:
+                // they are summed in one block's scratch, which stays in the cache, and the
+                // particles' force arrays are neither written nor read (each one of them is
+                // 24 bytes per particle to and from memory at every step). The same sums.
                 let (mut acc, mut opened, mut t_open) = ((0, (0.0, 0)), (None, false), Duration::ZERO);
+                if open.is_some() && scratch.0.len() < bs.min(n) {
+                    scratch.0.resize(bs.min(n), DVec3::ZERO);
+                    scratch.1.resize(bs.min(n), DVec3::ZERO);
+                }
                 for (b, (lo, hi, h, fb, tb)) in pieces.enumerate() {
+                    let (fb, tb) = match open {
+                        Some(_) => (&mut scratch.0[..hi - lo], &mut scratch.1[..hi - lo]),
+                        None => (fb, tb),
+                    };
                     let (earlier, rest) = cross.split_at_mut(b);
                     acc = reduce(acc, block(&st, (lo, hi, h, &mut *fb, &mut *tb, &mut rest[0])));
                     for buf in &*earlier {
