@@ -1035,11 +1035,15 @@ fn counting_sort(keys: &[u32], buckets: usize, start: &mut Vec<u32>, items: &mut
     }
     items.clear();
     items.resize(keys.len(), 0);
-    let mut fill: Vec<u32> = start[..buckets].to_vec();
+    // start[k] serves as bucket k's cursor and ends at its bucket's end (the next one's
+    // start); shifted back by one entry afterwards. No copy of the buckets' starts: at 10⁶
+    // spheres of a dilute gas the grid has some 8×10⁶ cells.
     for (i, &k) in keys.iter().enumerate() {
-        items[fill[k as usize] as usize] = i as u32;
-        fill[k as usize] += 1;
+        items[start[k as usize] as usize] = i as u32;
+        start[k as usize] += 1;
     }
+    start.copy_within(..buckets, 1);
+    start[0] = 0;
 }
 
 #[cfg(test)]
