@@ -250,9 +250,9 @@ pub struct Simulation {
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
     /// Contributions of pairs that cross force blocks, one buffer per block (kept between steps).
     pair_cross: Vec<CrossBuf>,
-    /// One force block's forces and torques, for the serial force stage with the opening
-    /// pass fused (see [`pair_forces`]): kept between steps, so that no step allocates.
-    block_forces: (Vec<DVec3>, Vec<DVec3>),
+    /// One force block's forces and torques per thread, for force blocks with the opening pass
+    /// fused (see [`pair_forces`]): kept between steps, so that no step allocates them.
+    block_forces: Vec<BlockForces>,
     /// Every pair through the general kernel, never the fast path (for tests).
     general_path: bool,
     /// Per-wall-pair results of the threaded wall stage.
@@ -331,7 +331,7 @@ impl Simulation {
             removed: Vec::new(),
             pool,
             pair_cross: Vec::new(),
-            block_forces: (Vec::new(), Vec::new()),
+            block_forces: Vec::new(),
             general_path: false,
             wall_out: Vec::new(),
             kick_pending: false,
@@ -510,8 +510,8 @@ impl Simulation {
                 + self.wall_out.iter().map(|o| held(&o.extra)).sum::<usize>(),
             scratch: held(&self.pair_cross)
                 + self.pair_cross.iter().map(|c| held(&c.items)).sum::<usize>()
-                + held(&self.block_forces.0)
-                + held(&self.block_forces.1),
+                + held(&self.block_forces)
+                + self.block_forces.iter().map(|(f, t)| held(f) + held(t)).sum::<usize>(),
         }
     }
 
@@ -1614,7 +1614,7 @@ fn pair_forces(
     dt_hist: f64,
     update_history: bool,
     cross: &mut Vec<CrossBuf>,
-    scratch: &mut (Vec<DVec3>, Vec<DVec3>),
+    scratch: &mut Vec<BlockForces>,
     open: Option<FusedOpen>,
     pool: Option<&rayon::ThreadPool>,
 ) -> (usize, (f64, usize), Option<(Opened, Duration)>) {
@@ -1633,6 +1633,20 @@ fn pair_forces(
             crate::neighbor::BlockDeps { size: bs, particles: n, of: block_deps(&nl.start, &nl.partner, bs, n) };
     }
     let (mut force, mut torque) = (std::mem::take(&mut p.force), std::mem::take(&mut p.torque));
+    // With the opening fused, a block opened at once after its first pass (always without
+    // threads) sums its forces in its thread's scratch: see the serial case below.
+    if open.is_some() {
+        let threads = pool.map_or(1, |pool| pool.current_num_threads().clamp(1, nb));
+        if scratch.len() < threads {
+            scratch.resize_with(threads, Default::default);
+        }
+        for (f, t) in scratch.iter_mut().take(threads) {
+            if f.len() < bs.min(n) {
+                f.resize(bs.min(n), DVec3::ZERO);
+                t.resize(bs.min(n), DVec3::ZERO);
+            }
+        }
+    }
     let (start, partner, periodic, direct, row) = (&nl.start, &nl.partner, &nl.periodic, &nl.direct, &nl.row);
     let deps = &nl.blocks.of;
     {
@@ -1883,8 +1897,8 @@ fn pair_forces(
                     drop(slot);
                     done[b].store(true, SeqCst);
                 };
-                let second = |c: usize| {
-                    let (fb, tb) = slots[c].lock().expect(whole).forces.take().expect("first pass over");
+                // Block c's second pass and opening, its forces in `fb`, `tb`.
+                let second_in = |c: usize, fb: &mut [DVec3], tb: &mut [DVec3]| {
                     let lo = c * bs;
                     // Blocks before the first one that reaches this one leave it nothing (and
                     // may still be running).
@@ -1907,6 +1921,21 @@ fn pair_forces(
                         (slot.opened, slot.t_open) = (opened, t0.elapsed());
                     }
                 };
+                let second = |c: usize| {
+                    let (fb, tb) = slots[c].lock().expect(whole).forces.take().expect("first pass over");
+                    second_in(c, fb, tb);
+                };
+                // Block b through both passes and its opening at once, its forces in a
+                // thread's scratch (`sf`, `st`): claimed for that before its first pass, when
+                // the blocks whose rows reach it are through theirs already.
+                let alone = |b: usize, (sf, sq): (&mut [DVec3], &mut [DVec3])| {
+                    let (lo, hi, h, _, _) = slots[b].lock().expect(whole).piece.take().expect("taken once");
+                    let (sf, sq) = (&mut sf[..hi - lo], &mut sq[..hi - lo]);
+                    let found = block(&st, (lo, hi, h, &mut *sf, &mut *sq, &mut **crosses[b].lock().expect(whole)));
+                    slots[b].lock().expect(whole).found = found;
+                    done[b].store(true, SeqCst);
+                    second_in(b, sf, sq);
+                };
                 let threads = pool.current_num_threads().clamp(1, nb);
                 let open_claimed: Vec<AtomicBool> = (0..nb).map(|_| AtomicBool::new(false)).collect();
                 let n_open = AtomicUsize::new(0);
@@ -1924,14 +1953,26 @@ fn pair_forces(
                 // finds what its first pass left in the cache, and the blocks it reads are its
                 // own), then takes single blocks from the end of the longest run left.
                 let runs = crate::shared::Runs::new(nb, threads);
+                let own: Vec<Mutex<&mut BlockForces>> = scratch.iter_mut().take(threads).map(Mutex::new).collect();
                 let worker = |t: usize| {
                     let mut idle = 0u32;
+                    // Only with the opening fused: otherwise the forces must reach the arrays.
+                    let mut own = open.as_ref().and(own.get(t)).map(|s| s.lock().expect(whole));
                     loop {
                         if n_open.load(SeqCst) == nb {
                             break;
                         }
                         if let Some(b) = runs.next(t) {
-                            first(b);
+                            let at_once = own.is_some()
+                                && (deps[b].0 as usize..b).all(|a| done[a].load(SeqCst))
+                                && !open_claimed[b].swap(true, SeqCst);
+                            match own.as_deref_mut() {
+                                Some((sf, sq)) if at_once => {
+                                    alone(b, (sf, sq));
+                                    n_open.fetch_add(1, SeqCst);
+                                }
+                                _ => first(b),
+                            }
                             // The block itself, and those after it that waited for it.
                             for c in b..=deps[b].1 as usize {
                                 if deps[c].0 as usize <= b && !open_claimed[c].load(SeqCst) && ready(c) {
@@ -1972,14 +2013,10 @@ fn pair_forces(
                 // particles' force arrays are neither written nor read (each one of them is
                 // 24 bytes per particle to and from memory at every step). The same sums.
                 let (mut acc, mut opened, mut t_open) = ((0, (0.0, 0)), (None, false), Duration::ZERO);
-                if open.is_some() && scratch.0.len() < bs.min(n) {
-                    scratch.0.resize(bs.min(n), DVec3::ZERO);
-                    scratch.1.resize(bs.min(n), DVec3::ZERO);
-                }
                 for (b, (lo, hi, h, fb, tb)) in pieces.enumerate() {
-                    let (fb, tb) = match open {
-                        Some(_) => (&mut scratch.0[..hi - lo], &mut scratch.1[..hi - lo]),
-                        None => (fb, tb),
+                    let (fb, tb) = match (open.is_some(), scratch.first_mut()) {
+                        (true, Some((sf, sq))) => (&mut sf[..hi - lo], &mut sq[..hi - lo]),
+                        _ => (fb, tb),
                     };
                     let (earlier, rest) = cross.split_at_mut(b);
                     acc = reduce(acc, block(&st, (lo, hi, h, &mut *fb, &mut *tb, &mut rest[0])));
@@ -2035,6 +2072,9 @@ impl Scatter<'_> {
         }
     }
 }
+
+/// A force block's forces and torques, summed apart from the particles' arrays.
+type BlockForces = (Vec<DVec3>, Vec<DVec3>);
 
 /// What an opening pass found: the first particle whose state is not finite, and whether one
 /// moved half the skin.
