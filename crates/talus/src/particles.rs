@@ -56,8 +56,8 @@ impl Particles {
         &self.orientation
     }
     /// Forces of the last force evaluation, gravity included (N), as they stand after every
-    /// `Simulation::step` and `Simulation::run` (between the steps of one run a serial engine
-    /// keeps them in a scratch of its own; a run that fails may leave those of an earlier step).
+    /// `Simulation::step` and `Simulation::run` (between the steps of one run the engine may
+    /// keep them in a scratch of its own; a run that fails may leave those of an earlier step).
     pub fn forces(&self) -> &[DVec3] {
         &self.force
     }

@@ -1926,7 +1926,7 @@ fn pair_forces(
                     second_in(c, fb, tb);
                 };
                 // Block b through both passes and its opening at once, its forces in a
-                // thread's scratch (`sf`, `st`): claimed for that before its first pass, when
+                // thread's scratch (`sf`, `sq`): claimed for that before its first pass, when
                 // the blocks whose rows reach it are through theirs already.
                 let alone = |b: usize, (sf, sq): (&mut [DVec3], &mut [DVec3])| {
                     let (lo, hi, h, _, _) = slots[b].lock().expect(whole).piece.take().expect("taken once");
