@@ -1889,14 +1889,6 @@ fn pair_forces(
                     .collect();
                 let crosses: Vec<Mutex<&mut CrossBuf>> = cross.iter_mut().map(Mutex::new).collect();
                 let done: Vec<AtomicBool> = (0..nb).map(|_| AtomicBool::new(false)).collect();
-                let first = |b: usize| {
-                    let (lo, hi, h, fb, tb) = slots[b].lock().expect(whole).piece.take().expect("taken once");
-                    let found = block(&st, (lo, hi, h, &mut *fb, &mut *tb, &mut **crosses[b].lock().expect(whole)));
-                    let mut slot = slots[b].lock().expect(whole);
-                    (slot.forces, slot.found) = (Some((fb, tb)), found);
-                    drop(slot);
-                    done[b].store(true, SeqCst);
-                };
                 // Block c's second pass and opening, its forces in `fb`, `tb`.
                 let second_in = |c: usize, fb: &mut [DVec3], tb: &mut [DVec3]| {
                     let lo = c * bs;
@@ -1908,8 +1900,9 @@ fn pair_forces(
                     freeze(lo, fb, tb);
                     if let Some(o) = &open {
                         let t0 = Instant::now();
-                        // SAFETY: block c is claimed once (`open_claimed`), and only when the
-                        // first passes of blocks deps[c].0..=c are all over (`ready`). A first
+                        // SAFETY: block c is claimed once (`open_claimed`), and opened only when
+                        // the first passes of blocks deps[c].0..=c are all over (`ready`, or for
+                        // a block opened at once the check before its first pass). A first
                         // pass still running is then of a later block, whose rows read only
                         // particles after their own (every row's partners come after it), or of
                         // a block before deps[c].0, whose rows read no particle of block c
@@ -1925,16 +1918,29 @@ fn pair_forces(
                     let (fb, tb) = slots[c].lock().expect(whole).forces.take().expect("first pass over");
                     second_in(c, fb, tb);
                 };
-                // Block b through both passes and its opening at once, its forces in a
-                // thread's scratch (`sf`, `sq`): claimed for that before its first pass, when
-                // the blocks whose rows reach it are through theirs already.
-                let alone = |b: usize, (sf, sq): (&mut [DVec3], &mut [DVec3])| {
-                    let (lo, hi, h, _, _) = slots[b].lock().expect(whole).piece.take().expect("taken once");
-                    let (sf, sq) = (&mut sf[..hi - lo], &mut sq[..hi - lo]);
-                    let found = block(&st, (lo, hi, h, &mut *sf, &mut *sq, &mut **crosses[b].lock().expect(whole)));
-                    slots[b].lock().expect(whole).found = found;
-                    done[b].store(true, SeqCst);
-                    second_in(b, sf, sq);
+                // Block b's first pass. Its forces go to its part of the arrays, left in its
+                // slot for its second pass; or, with `scratch` (block b claimed for opening at
+                // once: the blocks whose rows reach it are through their first passes), to a
+                // thread's scratch, and its second pass and opening follow at once.
+                let first = |b: usize, scratch: Option<&mut BlockForces>| {
+                    let (lo, hi, h, fb, tb) = slots[b].lock().expect(whole).piece.take().expect("taken once");
+                    let pass = |h, f: &mut [DVec3], t: &mut [DVec3]| {
+                        let found = block(&st, (lo, hi, h, f, t, &mut **crosses[b].lock().expect(whole)));
+                        slots[b].lock().expect(whole).found = found;
+                    };
+                    match scratch {
+                        None => {
+                            pass(h, &mut *fb, &mut *tb);
+                            slots[b].lock().expect(whole).forces = Some((fb, tb));
+                            done[b].store(true, SeqCst);
+                        }
+                        Some((sf, sq)) => {
+                            let (sf, sq) = (&mut sf[..hi - lo], &mut sq[..hi - lo]);
+                            pass(h, &mut *sf, &mut *sq);
+                            done[b].store(true, SeqCst);
+                            second_in(b, sf, sq);
+                        }
+                    }
                 };
                 let threads = pool.current_num_threads().clamp(1, nb);
                 let open_claimed: Vec<AtomicBool> = (0..nb).map(|_| AtomicBool::new(false)).collect();
@@ -1966,13 +1972,10 @@ fn pair_forces(
                             let at_once = own.is_some()
                                 && (deps[b].0 as usize..b).all(|a| done[a].load(SeqCst))
                                 && !open_claimed[b].swap(true, SeqCst);
-                            match own.as_deref_mut() {
-                                Some((sf, sq)) if at_once => {
-                                    alone(b, (sf, sq));
-                                    n_open.fetch_add(1, SeqCst);
-                                }
-                                _ => first(b),
+                            if at_once {
+                                n_open.fetch_add(1, SeqCst);
                             }
+                            first(b, own.as_deref_mut().filter(|_| at_once).map(|s| &mut **s));
                             // The block itself, and those after it that waited for it.
                             for c in b..=deps[b].1 as usize {
                                 if deps[c].0 as usize <= b && !open_claimed[c].load(SeqCst) && ready(c) {
