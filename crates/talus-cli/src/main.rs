@@ -704,20 +704,23 @@ fn cmd_bench(
                 }
             } else if name == "bed" {
                 // Settling is a run: its failure (a blow-up) is an engine error, exit code 1.
-                let settled = settled_bed(particles, 1, most).inspect_err(|e| eprintln!("error: {e}"));
-                let Ok(settled) = settled else { return ExitCode::from(1) };
-                Ok(settled).map(|(s, b)| {
-                    let label = if b.tiles == 1 {
-                        "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()
-                    } else {
-                        format!(
-                            "bed (polydisperse Hertz-Mindlin, size ratio 2; {} copies of a settled bed of {}, \
-                             relaxed together for {} steps)",
-                            b.tiles, b.base, b.relax_steps
-                        )
-                    };
-                    (s, b.settle_steps, label)
-                })
+                let (s, b) = match settled_bed(particles, 1, most) {
+                    Ok(settled) => settled,
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return ExitCode::from(1);
+                    }
+                };
+                let label = if b.tiles == 1 {
+                    "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()
+                } else {
+                    format!(
+                        "bed (polydisperse Hertz-Mindlin, size ratio 2; {} copies of a settled bed of {}, \
+                         relaxed together for {} steps)",
+                        b.tiles, b.base, b.relax_steps
+                    )
+                };
+                Ok((s, b.settle_steps, label))
             } else {
                 gas(particles, 1).map(|s| (s, 0, "gas (5 % solid fraction, periodic)".to_string()))
             }

@@ -102,11 +102,7 @@ pub fn bed(n: usize, seed: u64) -> Result<Simulation> {
     let height = volume / 0.33 / (width * width);
     let region = Region { min: DVec3::ZERO, max: DVec3::new(width, width, height) };
     let grains = random_pack(&region, &sizes, PackTarget::Count(n), &[], &mut rng(seed), "bed")?;
-    let mut cfg = SimConfig::new(1.0).gravity(DVec3::new(0.0, 0.0, -9.81));
-    let e = BED_MARGIN;
-    cfg.domain = Some(Region { min: DVec3::splat(-e), max: DVec3::new(width + e, width + e, height + e) });
-    let mut sim = Simulation::new(cfg)?;
-    let m = bed_box(&mut sim, width)?;
+    let (mut sim, m) = bed_sim(width, height)?;
     for g in grains {
         sim.add_particle(ParticleSpec::new(g.position, g.radius, m))?;
     }
@@ -139,7 +135,7 @@ fn bed_box(sim: &mut Simulation, width: f64) -> Result<crate::MaterialId> {
 /// wide as a lattice of `n` grains `k` layers deep, k ≈ n^(1/3).
 pub fn lattice_bed(n: usize, seed: u64) -> Result<Simulation> {
     let (grains, width, height) = lattice_grains(n, seed);
-    let (mut sim, m) = lattice_box(width, height)?;
+    let (mut sim, m) = bed_sim(width, height)?;
     for (x, r) in grains {
         sim.add_particle(ParticleSpec::new(x, r, m))?;
     }
@@ -172,8 +168,9 @@ fn lattice_grains(n: usize, seed: u64) -> (Vec<(DVec3, f64)>, f64, f64) {
     (grains, side as f64 * pitch, layers as f64 * pitch)
 }
 
-/// The lattice beds' simulation without grains: the domain, gravity, the box.
-fn lattice_box(width: f64, height: f64) -> Result<(Simulation, crate::MaterialId)> {
+/// A bed's simulation without grains: the domain (the box of `width` and the grains' `height`
+/// with a margin), gravity, the box and its glass.
+fn bed_sim(width: f64, height: f64) -> Result<(Simulation, crate::MaterialId)> {
     let mut cfg = SimConfig::new(1.0).gravity(DVec3::new(0.0, 0.0, -9.81));
     let e = BED_MARGIN;
     cfg.domain = Some(Region { min: DVec3::splat(-e), max: DVec3::new(width + e, width + e, height + e) });
@@ -188,7 +185,7 @@ fn lattice_box(width: f64, height: f64) -> Result<(Simulation, crate::MaterialId
 /// of the bed as a saved particle (ids 0..n, at rest).
 pub fn lattice_bed_parts(n: usize, seed: u64) -> Result<(Simulation, Vec<crate::checkpoint::SavedParticle>)> {
     let (grains, width, height) = lattice_grains(n, seed);
-    let (mut sim, m) = lattice_box(width, height)?;
+    let (mut sim, m) = bed_sim(width, height)?;
     let saved = grains
         .into_iter()
         .enumerate()
@@ -297,8 +294,8 @@ fn tiled_bed(small: &Simulation, k: usize, n: usize) -> Result<Simulation> {
         let c = small.config();
         (c.dt, c.gravity, c.domain.expect("the bed has a domain"))
     };
-    // The small bed's box is [0, w]² across, its walls at 0 and w.
-    let w = domain.max.x - BED_MARGIN;
+    // The small bed's box is [0, w]² across, its walls at 0 and w ([`bed_sim`]).
+    let (w, height) = (domain.max.x - BED_MARGIN, domain.max.z - BED_MARGIN);
     let p = small.particles();
     // Every copy leaves out the same highest grains: (k² base − n) / k² each, the remainder
     // from the first copies.
@@ -310,11 +307,7 @@ fn tiled_bed(small: &Simulation, k: usize, n: usize) -> Result<Simulation> {
     for (r, &i) in by_height.iter().enumerate() {
         rank[i] = r;
     }
-    let mut cfg = small.config().clone();
-    let side = k as f64 * w + BED_MARGIN;
-    cfg.domain = Some(Region { min: domain.min, max: DVec3::new(side, side, domain.max.z) });
-    let mut sim = Simulation::new(cfg)?;
-    let m = bed_box(&mut sim, k as f64 * w)?;
+    let (mut sim, m) = bed_sim(k as f64 * w, height)?;
     for t in 0..k * k {
         let skip = extra / (k * k) + usize::from(t < extra % (k * k));
         let shift = DVec3::new((t % k) as f64 * w, (t / k) as f64 * w, 0.0);
