@@ -6,6 +6,7 @@
 use glam::{DQuat, DVec3};
 
 use crate::particles::Particles;
+use crate::shared::Chunks;
 
 /// One particle's kick, v += (hF/m), ω += (hT/I), given h/m and h/I.
 #[inline(always)]
@@ -47,8 +48,8 @@ pub(crate) fn kick(p: &mut Particles, n: usize, h: f64, pool: Option<&rayon::Thr
     match pool {
         None => chunk(0, velocity, omega),
         Some(pool) => {
-            let pieces: Vec<_> = velocity.chunks_mut(CHUNK).zip(omega.chunks_mut(CHUNK)).collect();
-            crate::shared::on_pieces(pool, pieces, |c, (vs, ws)| chunk(c * CHUNK, vs, ws), first)
+            let pieces = (Chunks::new(velocity, CHUNK), Chunks::new(omega, CHUNK));
+            crate::shared::on_pieces(pool, &pieces, |_, c, (vs, ws)| chunk(c * CHUNK, vs, ws), first)
         }
     }
 }
@@ -109,14 +110,16 @@ pub(crate) fn open_step(
     match pool {
         None => chunk(0, position, orientation, velocity, omega),
         Some(pool) => {
-            let pieces: Vec<_> = position
-                .chunks_mut(CHUNK)
-                .zip(orientation.chunks_mut(CHUNK))
-                .zip(velocity.chunks_mut(CHUNK))
-                .zip(omega.chunks_mut(CHUNK))
-                .collect();
-            let work = |c: usize, (((xs, qs), vs), ws): (((_, _), _), _)| chunk(c * CHUNK, xs, qs, vs, ws);
-            crate::shared::on_pieces(pool, pieces, work, |a: (Option<usize>, bool), b| (first(a.0, b.0), a.1 | b.1))
+            let pieces = (
+                (Chunks::new(position, CHUNK), Chunks::new(orientation, CHUNK)),
+                (Chunks::new(velocity, CHUNK), Chunks::new(omega, CHUNK)),
+            );
+            crate::shared::on_pieces(
+                pool,
+                &pieces,
+                |_, c, ((xs, qs), (vs, ws))| chunk(c * CHUNK, xs, qs, vs, ws),
+                |a: (Option<usize>, bool), b| (first(a.0, b.0), a.1 | b.1),
+            )
         }
     }
 }

@@ -20,6 +20,7 @@ use glam::DVec3;
 use crate::boundary::Periodic;
 use crate::contact::History;
 use crate::particles::Particles;
+use crate::shared::Shared;
 use crate::wall::Wall;
 
 /// Most contacts one particle can have with one wall (a mesh corner holds several).
@@ -178,6 +179,43 @@ impl PairHistory {
 
     pub fn view_mut(&mut self) -> HistMut<'_> {
         HistMut { live: &mut self.live, tangential: &mut self.tangential, extra: &mut self.extra, full: self.full }
+    }
+
+    /// The store as cells, from which threads take disjoint ranges ([`HistCells::range`]).
+    pub fn cells(&mut self) -> HistCells<'_> {
+        HistCells {
+            live: Shared::cells(&mut self.live),
+            tangential: Shared::cells(&mut self.tangential),
+            extra: Shared::cells(&mut self.extra),
+            full: self.full,
+        }
+    }
+}
+
+/// A [`PairHistory`] shared by threads that each write their own ranges of it.
+pub(crate) struct HistCells<'a> {
+    live: &'a [Shared<bool>],
+    tangential: &'a [Shared<DVec3>],
+    extra: &'a [Shared<Extra>],
+    full: bool,
+}
+
+impl HistCells<'_> {
+    /// Write access to the pairs `r`.
+    ///
+    /// # Safety
+    /// While the result lives, nothing else reads or writes those pairs' history.
+    pub unsafe fn range(&self, r: std::ops::Range<usize>) -> HistMut<'_> {
+        let extra = if self.full { r.clone() } else { 0..0 };
+        // SAFETY: the caller's promise, for every part of the pairs' history.
+        unsafe {
+            HistMut {
+                live: Shared::slice_mut(self.live, r.clone()),
+                tangential: Shared::slice_mut(self.tangential, r),
+                extra: Shared::slice_mut(self.extra, extra),
+                full: self.full,
+            }
+        }
     }
 }
 

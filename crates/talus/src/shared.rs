@@ -12,6 +12,7 @@
 
 use std::cell::UnsafeCell;
 use std::ops::Range;
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
 /// One element of an array shared by threads that write disjoint parts of it.
 #[repr(transparent)]
@@ -22,20 +23,13 @@ pub(crate) struct Shared<T>(UnsafeCell<T>);
 // elements are then reads of memory that no thread writes.
 unsafe impl<T: Send + Sync> Sync for Shared<T> {}
 
-impl<T: Copy> Shared<T> {
+impl<T> Shared<T> {
     /// The slice as cells, for as long as it is borrowed.
     pub(crate) fn cells(s: &mut [T]) -> &[Shared<T>] {
         // SAFETY: `Shared<T>` is `repr(transparent)` over `UnsafeCell<T>`, which has the layout
         // of `T`; the exclusive borrow is held for the lifetime of the result (what
         // `Cell::from_mut(s).as_slice_of_cells()` does).
         unsafe { &*(s as *mut [T] as *const [Shared<T>]) }
-    }
-
-    /// The value.
-    #[inline(always)]
-    pub(crate) fn get(&self) -> T {
-        // SAFETY: no write to this element can be under way (see `slice_mut`).
-        unsafe { *self.0.get() }
     }
 
     /// The elements `r` of `cells` as a mutable slice.
@@ -53,23 +47,166 @@ impl<T: Copy> Shared<T> {
     }
 }
 
+impl<T: Copy> Shared<T> {
+    /// The value.
+    #[inline(always)]
+    pub(crate) fn get(&self) -> T {
+        // SAFETY: no write to this element can be under way (see `slice_mut`).
+        unsafe { *self.0.get() }
+    }
+}
+
+/// Arrays cut into pieces that threads take by number, each at most once ([`on_pieces`]):
+/// what `chunks_mut` gives, without collecting the pieces into a vector at every call (a
+/// steady step allocates nothing, with threads too).
+pub(crate) trait Pieces: Sync {
+    /// One piece.
+    type Piece<'p>
+    where
+        Self: 'p;
+    /// How many pieces there are.
+    fn count(&self) -> usize;
+    /// Piece `c` (below [`Pieces::count`]).
+    ///
+    /// # Safety
+    /// Each piece is taken at most once while `self` lives.
+    unsafe fn piece(&self, c: usize) -> Self::Piece<'_>;
+}
+
+/// A slice in chunks of `size` elements (the last one shorter), as pieces.
+pub(crate) struct Chunks<'a, T> {
+    cells: &'a [Shared<T>],
+    size: usize,
+}
+
+impl<'a, T> Chunks<'a, T> {
+    pub(crate) fn new(s: &'a mut [T], size: usize) -> Self {
+        assert!(size > 0, "chunks of at least one element");
+        Chunks { cells: Shared::cells(s), size }
+    }
+}
+
+impl<T: Send + Sync> Pieces for Chunks<'_, T> {
+    type Piece<'p>
+        = &'p mut [T]
+    where
+        Self: 'p;
+
+    fn count(&self) -> usize {
+        self.cells.len().div_ceil(self.size)
+    }
+
+    unsafe fn piece(&self, c: usize) -> &mut [T] {
+        let lo = c * self.size;
+        // SAFETY: the chunks are disjoint and each is taken once (the caller's promise); the
+        // slice is exclusively borrowed for as long as `self` lives.
+        unsafe { Shared::slice_mut(self.cells, lo..(lo + self.size).min(self.cells.len())) }
+    }
+}
+
+/// Two arrays' pieces side by side (as `zip`), as many as the first has.
+impl<A: Pieces, B: Pieces> Pieces for (A, B) {
+    type Piece<'p>
+        = (A::Piece<'p>, B::Piece<'p>)
+    where
+        Self: 'p;
+
+    fn count(&self) -> usize {
+        let n = self.0.count();
+        assert_eq!(n, self.1.count(), "arrays in as many pieces");
+        n
+    }
+
+    unsafe fn piece(&self, c: usize) -> Self::Piece<'_> {
+        // SAFETY: piece c of each, taken once as the pair is (the caller's promise).
+        unsafe { (self.0.piece(c), self.1.piece(c)) }
+    }
+}
+
+/// Buffers that threads (or force blocks) take one each by number, kept from step to step so
+/// that no step allocates them. Scratch, not state: a clone starts with none.
+pub(crate) struct Buffers<T>(Vec<Mutex<T>>);
+
+impl<T: Default> Buffers<T> {
+    /// Exactly `n` buffers (new ones empty).
+    pub(crate) fn resize(&mut self, n: usize) {
+        self.0.resize_with(n, Default::default);
+    }
+
+    /// At least `n` buffers.
+    pub(crate) fn at_least(&mut self, n: usize) {
+        if self.0.len() < n {
+            self.resize(n);
+        }
+    }
+}
+
+impl<T> Buffers<T> {
+    /// Buffer `k`, for a thread that shares the buffers with others. A panic on another
+    /// thread while it held a buffer does not matter: its content is overwritten before use.
+    pub(crate) fn lock(&self, k: usize) -> MutexGuard<'_, T> {
+        self.0[k].lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Buffer `k`, with no other thread about.
+    pub(crate) fn get_mut(&mut self, k: usize) -> &mut T {
+        self.0[k].get_mut().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Bytes held: the buffers themselves and what `inner` says each holds.
+    pub(crate) fn bytes(&self, inner: impl Fn(&T) -> usize) -> usize {
+        self.0.capacity() * std::mem::size_of::<Mutex<T>>()
+            + (0..self.len()).map(|k| inner(&self.lock(k))).sum::<usize>()
+    }
+}
+
+impl<T> Default for Buffers<T> {
+    fn default() -> Self {
+        Buffers(Vec::new())
+    }
+}
+
+impl<T> Clone for Buffers<T> {
+    fn clone(&self) -> Self {
+        Buffers::default()
+    }
+}
+
+impl<T> std::fmt::Debug for Buffers<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Buffers({})", self.0.len())
+    }
+}
+
 /// Work split among threads as runs of consecutive indices: thread t starts on its own run
 /// (t·n/T up to (t + 1)·n/T) from the front, and once that is done takes single indices from
 /// the end of the longest run left. A thread thus keeps to the same stretch of particles from
 /// stage to stage and step to step (its cache holds them), and none waits while work is left.
-/// Each index is handed out once.
+/// Each index is handed out once. At most [`MAX_RUNS`] runs, held in place (no allocation):
+/// threads beyond that many start on the longest run left, as the others do once through
+/// their own.
 pub(crate) struct Runs {
-    runs: Vec<std::sync::atomic::AtomicU64>,
+    runs: [std::sync::atomic::AtomicU64; MAX_RUNS],
+    len: usize,
 }
 
+/// The most runs a [`Runs`] holds.
+pub(crate) const MAX_RUNS: usize = 64;
+
 impl Runs {
-    /// `n` indices among `threads` runs (at most 2³² − 1 indices).
+    /// `n` indices among `threads` runs (at most [`MAX_RUNS`]; at most 2³² − 1 indices).
     pub(crate) fn new(n: usize, threads: usize) -> Runs {
-        let threads = threads.max(1);
+        let len = threads.clamp(1, MAX_RUNS);
         assert!(n < u32::MAX as usize, "{n} pieces of work");
-        let runs =
-            (0..threads).map(|t| std::sync::atomic::AtomicU64::new(pack(t * n / threads, (t + 1) * n / threads)));
-        Runs { runs: runs.collect() }
+        let runs = std::array::from_fn(|t| {
+            let (s, e) = if t < len { (t * n / len, (t + 1) * n / len) } else { (0, 0) };
+            std::sync::atomic::AtomicU64::new(pack(s, e))
+        });
+        Runs { runs, len }
     }
 
     /// The next index for thread `t`, if any is left.
@@ -86,56 +223,63 @@ impl Runs {
                 return Some(got);
             }
         };
-        if let Some(i) = self.runs.get(t).and_then(|run| take(run, true)) {
+        let runs = &self.runs[..self.len];
+        if let Some(i) = runs.get(t).and_then(|run| take(run, true)) {
             return Some(i);
         }
         loop {
-            let (s, e) = self.runs.iter().map(|r| unpack(r.load(SeqCst))).max_by_key(|&(s, e)| e.saturating_sub(s))?;
+            let (s, e) = runs.iter().map(|r| unpack(r.load(SeqCst))).max_by_key(|&(s, e)| e.saturating_sub(s))?;
             if s >= e {
                 return None;
             }
-            let longest = self.runs.iter().find(|r| unpack(r.load(SeqCst)) == (s, e));
+            let longest = runs.iter().find(|r| unpack(r.load(SeqCst)) == (s, e));
             if let Some(i) = longest.and_then(|run| take(run, false)) {
                 return Some(i);
             }
         }
     }
 
-    /// Runs `work(t)` on `threads` threads of `pool` (t = 0 on the calling thread).
+    /// Runs `work(t)` for t in 0..`threads` on the threads of `pool`, t = 0 on the calling
+    /// thread, the others as the pool's threads take them: by `rayon::join`, which (from a
+    /// thread of the pool, as in [`Simulation::run`](crate::Simulation::run)) allocates
+    /// nothing, unlike a scope's spawns. Two of them may run one after the other on one
+    /// thread, so `work` must never wait for work that no running `work` has taken (a
+    /// [`Runs`] hands out only to a thread that asks).
     pub(crate) fn on_threads(pool: &rayon::ThreadPool, threads: usize, work: impl Fn(usize) + Sync) {
-        pool.install(|| {
-            rayon::scope(|s| {
-                for t in 1..threads {
-                    let work = &work;
-                    s.spawn(move |_| work(t));
-                }
-                work(0);
-            })
-        });
+        fn fork(lo: usize, hi: usize, work: &(impl Fn(usize) + Sync)) {
+            if hi - lo <= 1 {
+                work(lo);
+            } else {
+                let mid = lo + (hi - lo) / 2;
+                rayon::join(|| fork(lo, mid, work), || fork(mid, hi, work));
+            }
+        }
+        pool.install(|| fork(0, threads.max(1), &work));
     }
 }
 
-/// `work(c, piece)` for every piece c (each once) on the pool's threads, the results merged
-/// by `merge` (which must not depend on the order). The pieces go out in runs of consecutive
-/// ones per thread ([`Runs`]), as the force stage's blocks do: a thread works on the
-/// particles whose forces it has just computed, still in its cache.
-pub(crate) fn on_pieces<P: Send, R: Send + Default>(
+/// `work(t, c, piece)` for every piece c (each once) on the pool's threads (t the thread's
+/// number, below the pool's thread count), the results merged by `merge` (which must not
+/// depend on the order). The pieces go out in runs of consecutive ones per thread ([`Runs`]),
+/// as the force stage's blocks do: a thread works on the particles whose forces it has just
+/// computed, still in its cache. Allocates nothing.
+pub(crate) fn on_pieces<'a, P: Pieces, R: Send + Default>(
     pool: &rayon::ThreadPool,
-    pieces: Vec<P>,
-    work: impl Fn(usize, P) -> R + Sync,
+    pieces: &'a P,
+    work: impl Fn(usize, usize, P::Piece<'a>) -> R + Sync,
     merge: impl Fn(R, R) -> R + Sync,
 ) -> R {
-    use std::sync::Mutex;
-    let threads = pool.current_num_threads().clamp(1, pieces.len().max(1));
-    let runs = Runs::new(pieces.len(), threads);
-    let pieces: Vec<Mutex<Option<P>>> = pieces.into_iter().map(|p| Mutex::new(Some(p))).collect();
+    let count = pieces.count();
+    let threads = pool.current_num_threads().clamp(1, count.max(1));
+    let runs = Runs::new(count, threads);
     let whole = "a worker thread panicked";
     let out = Mutex::new(R::default());
     Runs::on_threads(pool, threads, |t| {
         let mut acc = R::default();
         while let Some(c) = runs.next(t) {
-            let piece = pieces[c].lock().expect(whole).take().expect("each piece handed out once");
-            acc = merge(acc, work(c, piece));
+            // SAFETY: `runs` hands out every index below `count` once.
+            let piece = unsafe { pieces.piece(c) };
+            acc = merge(acc, work(t, c, piece));
         }
         let mut out = out.lock().expect(whole);
         *out = merge(std::mem::take(&mut *out), acc);
@@ -202,5 +346,35 @@ mod tests {
         let mut got = got.into_inner().unwrap();
         got.sort_unstable();
         assert_eq!(got, (0..1000).collect::<Vec<_>>());
+        // More threads than runs: those beyond MAX_RUNS take from the end of the longest run
+        // left (of 100 indices in 64 runs, the last is one of the longest: 98..100).
+        let runs = Runs::new(100, MAX_RUNS + 6);
+        assert_eq!(runs.next(MAX_RUNS + 5), Some(99));
+        let mut seen: Vec<usize> = std::iter::from_fn(|| runs.next(MAX_RUNS)).collect();
+        seen.push(99);
+        seen.sort_unstable();
+        assert_eq!(seen, (0..100).collect::<Vec<_>>());
+    }
+
+    /// Every chunk of two arrays side by side once, with its number and its thread's.
+    #[test]
+    fn pieces_go_out_once_each() {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+        let (mut a, mut b) = (vec![0usize; 1000], vec![0u8; 1000]);
+        let pieces = (Chunks::new(&mut a, 64), Chunks::new(&mut b, 64));
+        assert_eq!(pieces.count(), 16);
+        let total = on_pieces(
+            &pool,
+            &pieces,
+            |t, c, (xs, ys)| {
+                assert!(t < 3 && xs.len() == ys.len() && xs.len() == if c == 15 { 1000 - 15 * 64 } else { 64 });
+                xs.iter_mut().for_each(|x| *x += c + 1);
+                ys.iter_mut().for_each(|y| *y += 1);
+                xs.len()
+            },
+            |x, y| x + y,
+        );
+        assert_eq!(total, 1000);
+        assert!(a.iter().enumerate().all(|(i, &x)| x == i / 64 + 1) && b.iter().all(|&y| y == 1));
     }
 }

@@ -14,7 +14,7 @@ use crate::material::{Material, MaterialId, PairOverride, PairTable};
 use crate::neighbor::WallSlots;
 use crate::neighbor::{HistMut, NeighborList};
 use crate::particles::Particles;
-use crate::shared::Shared;
+use crate::shared::{Buffers, Chunks, Shared};
 use crate::timestep::{critical_step, CriticalStep, SAFETY_FRACTION};
 use crate::wall::{Wall, WallContact, WallShape};
 
@@ -249,14 +249,20 @@ pub struct Simulation {
     /// Worker threads (`None`: serial).
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
     /// Contributions of pairs that cross force blocks, one buffer per block (kept between steps).
-    pair_cross: Vec<CrossBuf>,
+    pair_cross: Buffers<CrossBuf>,
     /// One force block's forces and torques per thread, for force blocks with the opening pass
     /// fused (see [`pair_forces`]): kept between steps, so that no step allocates them.
-    block_forces: Vec<BlockForces>,
+    block_forces: Buffers<BlockForces>,
+    /// The threaded force stage's flags and results per block (kept between steps).
+    block_sched: BlockSched,
     /// Every pair through the general kernel, never the fast path (for tests).
     general_path: bool,
     /// Per-wall-pair results of the threaded wall stage.
     wall_out: Vec<WallOut>,
+    /// The threaded wall stage's worst overlap per chunk of wall pairs, and one contact
+    /// buffer per thread (kept between steps, so that no step allocates them).
+    wall_worst: Vec<(f64, usize)>,
+    wall_bufs: Buffers<Vec<WallContact>>,
     /// The last step's closing half kick is still to do (only between the steps of one
     /// [`Simulation::run`]).
     kick_pending: bool,
@@ -330,10 +336,13 @@ impl Simulation {
             outlets: Vec::new(),
             removed: Vec::new(),
             pool,
-            pair_cross: Vec::new(),
-            block_forces: Vec::new(),
+            pair_cross: Buffers::default(),
+            block_forces: Buffers::default(),
+            block_sched: BlockSched::default(),
             general_path: false,
             wall_out: Vec::new(),
+            wall_worst: Vec::new(),
+            wall_bufs: Buffers::default(),
             kick_pending: false,
             opened: None,
             ghosts: 0,
@@ -507,11 +516,12 @@ impl Simulation {
             walls: held(&nl.wall_pairs)
                 + held(&nl.mesh_cands)
                 + held(&self.wall_out)
-                + self.wall_out.iter().map(|o| held(&o.extra)).sum::<usize>(),
-            scratch: held(&self.pair_cross)
-                + self.pair_cross.iter().map(|c| held(&c.items)).sum::<usize>()
-                + held(&self.block_forces)
-                + self.block_forces.iter().map(|(f, t)| held(f) + held(t)).sum::<usize>(),
+                + self.wall_out.iter().map(|o| held(&o.extra)).sum::<usize>()
+                + held(&self.wall_worst)
+                + self.wall_bufs.bytes(held),
+            scratch: self.pair_cross.bytes(|c| held(&c.items))
+                + self.block_forces.bytes(|(f, t)| held(f) + held(t))
+                + self.block_sched.bytes(),
         }
     }
 
@@ -1060,6 +1070,7 @@ impl Simulation {
             update_history,
             &mut self.pair_cross,
             &mut self.block_forces,
+            &mut self.block_sched,
             open,
             self.pool.as_deref(),
         );
@@ -1101,17 +1112,18 @@ impl Simulation {
         match &self.pool {
             Some(pool) if nl.wall_pairs.len() >= 256 => {
                 // In runs of chunks per thread, each chunk's worst overlap into its own place,
-                // merged in chunk order below (ties go to the first, as serially).
-                let mut worsts = vec![(0.0, 0); nl.wall_pairs.len().div_ceil(256)];
-                let pieces: Vec<_> =
-                    nl.wall_pairs.chunks_mut(256).zip(out.chunks_mut(256)).zip(worsts.iter_mut()).collect();
-                crate::shared::on_pieces(
-                    pool,
-                    pieces,
-                    |_, ((wps, outs), w)| *w = eval(wps, outs, &mut Vec::new()),
-                    |(), ()| (),
-                );
-                worsts.into_iter().for_each(&mut merge);
+                // merged in chunk order below (ties go to the first, as serially); each thread
+                // with its own contact buffer. Kept between steps: nothing is allocated.
+                let worsts = &mut self.wall_worst;
+                worsts.resize(nl.wall_pairs.len().div_ceil(256), (0.0, 0));
+                self.wall_bufs.at_least(pool.current_num_threads());
+                let bufs = &self.wall_bufs;
+                let pieces = ((Chunks::new(&mut nl.wall_pairs, 256), Chunks::new(out, 256)), Chunks::new(worsts, 1));
+                let work = |t: usize, _, ((wps, outs), w): ((&mut [_], &mut [_]), &mut [(f64, usize)])| {
+                    w[0] = eval(wps, outs, &mut bufs.lock(t));
+                };
+                crate::shared::on_pieces(pool, &pieces, work, |(), ()| ());
+                self.wall_worst.iter().copied().for_each(&mut merge);
             }
             _ => merge(eval(&mut nl.wall_pairs, out, &mut self.wall_buf)),
         }
@@ -1613,8 +1625,9 @@ fn pair_forces(
     g: DVec3,
     dt_hist: f64,
     update_history: bool,
-    cross: &mut Vec<CrossBuf>,
-    scratch: &mut Vec<BlockForces>,
+    cross: &mut Buffers<CrossBuf>,
+    scratch: &mut Buffers<BlockForces>,
+    sched: &mut BlockSched,
     open: Option<FusedOpen>,
     pool: Option<&rayon::ThreadPool>,
 ) -> (usize, (f64, usize), Option<(Opened, Duration)>) {
@@ -1624,8 +1637,7 @@ fn pair_forces(
     }
     let bs = force_block(n);
     let nb = n.div_ceil(bs);
-    cross.resize_with(nb, CrossBuf::default);
-    cross.truncate(nb);
+    cross.resize(nb);
     // Forces and torques are written by blocks, everything else only read.
     let b = &nl.blocks;
     if pool.is_some() && (b.size, b.particles, b.of.len()) != (bs, n, nb) {
@@ -1637,10 +1649,9 @@ fn pair_forces(
     // threads) sums its forces in its thread's scratch: see the serial case below.
     if open.is_some() {
         let threads = pool.map_or(1, |pool| pool.current_num_threads().clamp(1, nb));
-        if scratch.len() < threads {
-            scratch.resize_with(threads, Default::default);
-        }
-        for (f, t) in scratch.iter_mut().take(threads) {
+        scratch.at_least(threads);
+        for k in 0..threads {
+            let (f, t) = scratch.get_mut(k);
             if f.len() < bs.min(n) {
                 f.resize(bs.min(n), DVec3::ZERO);
                 t.resize(bs.min(n), DVec3::ZERO);
@@ -1844,58 +1855,31 @@ fn pair_forces(
             integrate::open_chunk(lo, xs, qs, vs, ws, &read, o.h, o.dt, true, o.lim2, o.rotate)
         };
         let merge = |a: (Option<usize>, bool), b: (Option<usize>, bool)| (integrate::first(a.0, b.0), a.1 | b.1);
-        // The blocks' pieces, in order: its rows lo..hi, its forces and torques, its piece of
-        // the history (the cross buffers go with them below, by block).
-        let mut hist_rest = Some(nl.hist.view_mut());
-        let (mut f_rest, mut t_rest) = (&mut force[..], &mut torque[..]);
-        let mut next = 0;
-        let pieces = std::iter::from_fn(move || {
-            let b = next;
-            if b == nb {
-                return None;
-            }
-            next += 1;
-            let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
-            let (h, hr) = hist_rest.take()?.split_at((start[hi] - start[lo]) as usize);
-            let (fb, fr) = std::mem::take(&mut f_rest).split_at_mut(hi - lo);
-            let (tb, tr) = std::mem::take(&mut t_rest).split_at_mut(hi - lo);
-            (hist_rest, f_rest, t_rest) = (Some(hr), fr, tr);
-            Some((lo, hi, h, fb, tb))
-        });
         let (contacts, worst, opened, t_open) = match pool {
             Some(pool) => {
-                use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::SeqCst};
-                use std::sync::Mutex;
+                use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
                 // Both passes in one parallel region. Each thread runs the first passes of a
                 // run of consecutive blocks, then takes single blocks from the end of the
                 // longest run left. A block's second pass (and opening) follows as soon as the
                 // first passes of every block whose rows reach it are over (`deps`), usually
                 // at once on the thread whose cache holds it. The same arithmetic per
-                // particle, and the same order of every sum, as serially.
-                type Piece<'s> = (usize, usize, HistMut<'s>, &'s mut [DVec3], &'s mut [DVec3]);
-                struct Slot<'s> {
-                    piece: Option<Piece<'s>>,
-                    forces: Option<(&'s mut [DVec3], &'s mut [DVec3])>,
-                    found: (usize, (f64, usize)),
-                    opened: Opened,
-                    t_open: Duration,
-                }
-                let whole = "a force block's thread panicked";
-                let slots: Vec<Mutex<Slot>> = pieces
-                    .map(|piece| {
-                        let (found, opened, t_open) = ((0, (0.0, 0)), (None, false), Duration::ZERO);
-                        Mutex::new(Slot { piece: Some(piece), forces: None, found, opened, t_open })
-                    })
-                    .collect();
-                let crosses: Vec<Mutex<&mut CrossBuf>> = cross.iter_mut().map(Mutex::new).collect();
-                let done: Vec<AtomicBool> = (0..nb).map(|_| AtomicBool::new(false)).collect();
+                // particle, and the same order of every sum, as serially. Nothing is
+                // allocated: the blocks' flags and results are kept from step to step.
+                sched.reset(nb);
+                let BlockSched { done, opening: open_claimed, out } = &*sched;
+                let crosses = &*cross;
+                // Forces, torques and the pairs' history as cells: a block's share of them is
+                // written by one thread at a time, as the schedule below keeps them apart.
+                let (fc, tc) = (Shared::cells(&mut force), Shared::cells(&mut torque));
+                let hc = nl.hist.cells();
+                let rows = |b: usize| (b * bs, ((b + 1) * bs).min(n));
                 // Block c's second pass and opening, its forces in `fb`, `tb`.
                 let second_in = |c: usize, fb: &mut [DVec3], tb: &mut [DVec3]| {
                     let lo = c * bs;
                     // Blocks before the first one that reaches this one leave it nothing (and
                     // may still be running).
-                    for buf in &crosses[deps[c].0 as usize..c] {
-                        add_cross(lo, fb, tb, &buf.lock().expect(whole));
+                    for a in deps[c].0 as usize..c {
+                        add_cross(lo, fb, tb, &crosses.lock(a));
                     }
                     freeze(lo, fb, tb);
                     if let Some(o) = &open {
@@ -1910,28 +1894,38 @@ fn pair_forces(
                         // Nothing else reads or writes block c's state while it is opened.
                         let m = unsafe { motion_mut(&st, orientation, lo..lo + fb.len()) };
                         let opened = open_block(o, lo, (&*fb, &*tb), m);
-                        let mut slot = slots[c].lock().expect(whole);
+                        let mut slot = out.lock(c);
                         (slot.opened, slot.t_open) = (opened, t0.elapsed());
                     }
                 };
+                // Block c's second pass on the forces its first pass left in the arrays.
                 let second = |c: usize| {
-                    let (fb, tb) = slots[c].lock().expect(whole).forces.take().expect("first pass over");
+                    let (lo, hi) = rows(c);
+                    // SAFETY: block c's first pass, the only other writer of its forces, is
+                    // over (`ready(c)`, read after its `done` flag was set), and its second pass
+                    // runs once (claimed in `open_claimed`); no other block touches them.
+                    let (fb, tb) = unsafe { (Shared::slice_mut(fc, lo..hi), Shared::slice_mut(tc, lo..hi)) };
                     second_in(c, fb, tb);
                 };
-                // Block b's first pass. Its forces go to its part of the arrays, left in its
-                // slot for its second pass; or, with `scratch` (block b claimed for opening at
-                // once: the blocks whose rows reach it are through their first passes), to a
-                // thread's scratch, and its second pass and opening follow at once.
+                // Block b's first pass. Its forces go to its part of the arrays, for its second
+                // pass; or, with `scratch` (block b claimed for opening at once: the blocks
+                // whose rows reach it are through their first passes), to a thread's scratch,
+                // and its second pass and opening follow at once.
                 let first = |b: usize, scratch: Option<&mut BlockForces>| {
-                    let (lo, hi, h, fb, tb) = slots[b].lock().expect(whole).piece.take().expect("taken once");
+                    let (lo, hi) = rows(b);
+                    // SAFETY: `runs` hands block b out once, and the history of its rows' pairs
+                    // (start[lo]..start[hi]) belongs to no other block.
+                    let h = unsafe { hc.range(start[lo] as usize..start[hi] as usize) };
                     let pass = |h, f: &mut [DVec3], t: &mut [DVec3]| {
-                        let found = block(&st, (lo, hi, h, f, t, &mut **crosses[b].lock().expect(whole)));
-                        slots[b].lock().expect(whole).found = found;
+                        let found = block(&st, (lo, hi, h, f, t, &mut crosses.lock(b)));
+                        out.lock(b).found = found;
                     };
                     match scratch {
                         None => {
-                            pass(h, &mut *fb, &mut *tb);
-                            slots[b].lock().expect(whole).forces = Some((fb, tb));
+                            // SAFETY: block b's forces are written by its first pass (this one,
+                            // run once) and then by its second, which waits for `done[b]`.
+                            let (fb, tb) = unsafe { (Shared::slice_mut(fc, lo..hi), Shared::slice_mut(tc, lo..hi)) };
+                            pass(h, fb, tb);
                             done[b].store(true, SeqCst);
                         }
                         Some((sf, sq)) => {
@@ -1943,7 +1937,6 @@ fn pair_forces(
                     }
                 };
                 let threads = pool.current_num_threads().clamp(1, nb);
-                let open_claimed: Vec<AtomicBool> = (0..nb).map(|_| AtomicBool::new(false)).collect();
                 let n_open = AtomicUsize::new(0);
                 // Block c can be opened once the first passes of the blocks from the first one
                 // whose rows reach it up to c itself are over (earlier blocks never read it):
@@ -1959,11 +1952,11 @@ fn pair_forces(
                 // finds what its first pass left in the cache, and the blocks it reads are its
                 // own), then takes single blocks from the end of the longest run left.
                 let runs = crate::shared::Runs::new(nb, threads);
-                let own: Vec<Mutex<&mut BlockForces>> = scratch.iter_mut().take(threads).map(Mutex::new).collect();
+                let scratch = &*scratch;
                 let worker = |t: usize| {
                     let mut idle = 0u32;
                     // Only with the opening fused: otherwise the forces must reach the arrays.
-                    let mut own = open.as_ref().and(own.get(t)).map(|s| s.lock().expect(whole));
+                    let mut own = open.as_ref().map(|_| scratch.lock(t));
                     loop {
                         if n_open.load(SeqCst) == nb {
                             break;
@@ -1975,7 +1968,7 @@ fn pair_forces(
                             if at_once {
                                 n_open.fetch_add(1, SeqCst);
                             }
-                            first(b, own.as_deref_mut().filter(|_| at_once).map(|s| &mut **s));
+                            first(b, own.as_deref_mut().filter(|_| at_once));
                             // The block itself, and those after it that waited for it.
                             for c in b..=deps[b].1 as usize {
                                 if deps[c].0 as usize <= b && !open_claimed[c].load(SeqCst) && ready(c) {
@@ -1998,8 +1991,8 @@ fn pair_forces(
                 };
                 crate::shared::Runs::on_threads(pool, threads, worker);
                 let (mut acc, mut opened, mut t_open) = ((0, (0.0, 0)), (None, false), Duration::ZERO);
-                for slot in slots {
-                    let slot = slot.into_inner().expect(whole);
+                for b in 0..nb {
+                    let slot = out.lock(b);
                     (acc, opened) = (reduce(acc, slot.found), merge(opened, slot.opened));
                     t_open += slot.t_open;
                 }
@@ -2016,15 +2009,27 @@ fn pair_forces(
                 // particles' force arrays are neither written nor read (each one of them is
                 // 24 bytes per particle to and from memory at every step). The same sums.
                 let (mut acc, mut opened, mut t_open) = ((0, (0.0, 0)), (None, false), Duration::ZERO);
-                for (b, (lo, hi, h, fb, tb)) in pieces.enumerate() {
-                    let (fb, tb) = match (open.is_some(), scratch.first_mut()) {
-                        (true, Some((sf, sq))) => (&mut sf[..hi - lo], &mut sq[..hi - lo]),
-                        _ => (fb, tb),
+                // The blocks' pieces, in order: its rows lo..hi, its forces and torques, its
+                // piece of the history.
+                let mut hist_rest = nl.hist.view_mut();
+                let (mut f_rest, mut t_rest) = (&mut force[..], &mut torque[..]);
+                for b in 0..nb {
+                    let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
+                    let h;
+                    (h, hist_rest) = hist_rest.split_at((start[hi] - start[lo]) as usize);
+                    let (fb, fr) = std::mem::take(&mut f_rest).split_at_mut(hi - lo);
+                    let (tb, tr) = std::mem::take(&mut t_rest).split_at_mut(hi - lo);
+                    (f_rest, t_rest) = (fr, tr);
+                    let (fb, tb) = match open {
+                        Some(_) => {
+                            let (sf, sq) = scratch.get_mut(0);
+                            (&mut sf[..hi - lo], &mut sq[..hi - lo])
+                        }
+                        None => (fb, tb),
                     };
-                    let (earlier, rest) = cross.split_at_mut(b);
-                    acc = reduce(acc, block(&st, (lo, hi, h, &mut *fb, &mut *tb, &mut rest[0])));
-                    for buf in &*earlier {
-                        add_cross(lo, fb, tb, buf);
+                    acc = reduce(acc, block(&st, (lo, hi, h, &mut *fb, &mut *tb, cross.get_mut(b))));
+                    for a in 0..b {
+                        add_cross(lo, fb, tb, cross.get_mut(a));
                     }
                     freeze(lo, fb, tb);
                     if let Some(o) = &open {
@@ -2078,6 +2083,48 @@ impl Scatter<'_> {
 
 /// A force block's forces and torques, summed apart from the particles' arrays.
 type BlockForces = (Vec<DVec3>, Vec<DVec3>);
+
+/// The threaded force stage's record of each block (see [`pair_forces`]), kept from step to
+/// step so that no step allocates it: whether its first pass is over, whether it has been
+/// claimed for its second pass and opening, and what its passes found. Scratch, not state: a
+/// clone starts with none.
+#[derive(Debug, Default)]
+pub(crate) struct BlockSched {
+    done: Vec<std::sync::atomic::AtomicBool>,
+    opening: Vec<std::sync::atomic::AtomicBool>,
+    out: Buffers<BlockOut>,
+}
+
+/// What a force block's passes found: touching pairs and the worst overlap, what its opening
+/// pass found and the time it took.
+#[derive(Debug, Default)]
+struct BlockOut {
+    found: (usize, (f64, usize)),
+    opened: Opened,
+    t_open: Duration,
+}
+
+impl BlockSched {
+    /// `nb` blocks, none through a pass.
+    fn reset(&mut self, nb: usize) {
+        for flags in [&mut self.done, &mut self.opening] {
+            flags.resize_with(nb, Default::default);
+            flags.iter_mut().for_each(|f| *f.get_mut() = false);
+        }
+        self.out.resize(nb);
+        (0..nb).for_each(|b| *self.out.get_mut(b) = BlockOut::default());
+    }
+
+    fn bytes(&self) -> usize {
+        held(&self.done) + held(&self.opening) + self.out.bytes(|_| 0)
+    }
+}
+
+impl Clone for BlockSched {
+    fn clone(&self) -> Self {
+        BlockSched::default()
+    }
+}
 
 /// What an opening pass found: the first particle whose state is not finite, and whether one
 /// moved half the skin.

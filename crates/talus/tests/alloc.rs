@@ -1,6 +1,7 @@
-//! A steady step allocates nothing: between neighbour builds the step reuses every array it
-//! holds (forces, contact history, the force blocks' buffers, the wall stage's results). Its
-//! own test binary, because it counts allocations with a global allocator.
+//! A steady step allocates nothing, on one thread or several: between neighbour builds the
+//! step reuses every array it holds (forces, contact history, the force blocks' buffers and
+//! flags, the wall stage's results) and hands work to threads by `rayon::join` from inside
+//! the pool. Its own test binary, because it counts allocations with a global allocator.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -40,12 +41,38 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// The contacts after `warm` steps of `sim`, and the allocations made in the `steps` steps
+/// after; the neighbour list must not be rebuilt in the counted steps, so that they are steady.
+fn allocations(sim: &mut Simulation, warm: u64, steps: u64) -> (usize, usize) {
+    sim.run(warm).unwrap();
+    let (builds, contacts) = (sim.neighbor_rebuilds(), sim.contact_count());
+    ALLOCATIONS.store(0, Ordering::Relaxed);
+    COUNTING.store(true, Ordering::Relaxed);
+    sim.run(steps).unwrap();
+    COUNTING.store(false, Ordering::Relaxed);
+    assert_eq!(sim.neighbor_rebuilds(), builds, "no neighbour build in the counted steps");
+    (contacts, ALLOCATIONS.load(Ordering::Relaxed))
+}
+
+/// One test for every case: the counter is global, and tests of one binary run in parallel.
 #[test]
 fn steady_steps_allocate_nothing() {
-    // A square stack of 4000 glass beads, 2 mm, resting on a floor between two walls: in
-    // contact with each other and the walls (friction, tangential history), moving so little
-    // that the neighbour list is not rebuilt.
-    let mut sim = Simulation::new(SimConfig::new(2e-7).gravity(DVec3::new(0.0, 0.0, -9.81))).unwrap();
+    for threads in [1, 2, 4] {
+        let (contacts, n) = allocations(&mut stack(threads), 200, 500);
+        assert!(contacts > 10_000, "the stack is in contact: {contacts}");
+        assert_eq!(n, 0, "allocations in 500 steady steps of the walled stack on {threads} threads");
+        let (contacts, n) = allocations(&mut periodic_block(threads), 50, 300);
+        assert!(contacts > 10_000, "the block is in contact: {contacts}");
+        assert_eq!(n, 0, "allocations in 300 steady steps of the periodic block on {threads} threads");
+    }
+}
+
+/// A square stack of 4000 glass beads, 2 mm, resting on a floor between two walls: in contact
+/// with each other and the walls (friction, tangential history), moving so little that the
+/// neighbour list is not rebuilt. The walls take the unfused step and the wall stage.
+fn stack(threads: usize) -> Simulation {
+    let cfg = SimConfig::new(2e-7).gravity(DVec3::new(0.0, 0.0, -9.81)).threads(threads);
+    let mut sim = Simulation::new(cfg).unwrap();
     let glass = sim.add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.9, 0.4)).unwrap();
     let (r, side, layers) = (1e-3, 20, 10);
     sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, glass).unwrap()).unwrap();
@@ -59,12 +86,29 @@ fn steady_steps_allocate_nothing() {
             }
         }
     }
-    sim.run(200).unwrap();
-    let (builds, contacts) = (sim.neighbor_rebuilds(), sim.contact_count());
-    assert!(contacts > 10_000, "the stack is in contact: {contacts}");
-    COUNTING.store(true, Ordering::Relaxed);
-    sim.run(500).unwrap();
-    COUNTING.store(false, Ordering::Relaxed);
-    assert_eq!(sim.neighbor_rebuilds(), builds, "no neighbour build in the counted steps");
-    assert_eq!(ALLOCATIONS.load(Ordering::Relaxed), 0, "allocations in 500 steady steps");
+    sim
+}
+
+/// A periodic cubic lattice of 4096 touching beads (16 a side, no walls, no gravity), each
+/// with a small velocity of its own: contacts with tangential history in a step whose
+/// opening pass is fused into the force stage, on several force blocks.
+fn periodic_block(threads: usize) -> Simulation {
+    let (r, side) = (1e-3, 16);
+    let a = 2.0 * r * 0.9999;
+    let mut cfg = SimConfig::new(2e-7).threads(threads);
+    cfg.domain = Some(talus::Region { min: DVec3::ZERO, max: DVec3::splat(a * side as f64) });
+    cfg.periodic = [true; 3];
+    let mut sim = Simulation::new(cfg).unwrap();
+    let glass = sim.add_material(Material::new("glass", 6.3e10, 0.24, 2500.0, 0.9, 0.4)).unwrap();
+    for k in 0..side {
+        for j in 0..side {
+            for i in 0..side {
+                let x = (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * a;
+                let s = (i * 7 + j * 13 + k * 29) as f64;
+                let v = DVec3::new(s.sin(), s.cos(), (0.5 * s).sin()) * 1e-5;
+                sim.add_particle(ParticleSpec::new(x, r, glass).velocity(v)).unwrap();
+            }
+        }
+    }
+    sim
 }
