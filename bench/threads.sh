@@ -6,8 +6,9 @@
 #
 # DECK="chute --model hertz" (or "bed --particles 20000", ...) picks the deck (default: the
 # LAMMPS chute, hooke). Prints the median particle-steps per second for every thread count and
-# its ratio to one thread, then the median rate of N one-thread runs started together, for the
-# largest N: on a shared virtual machine that, not N, is what N threads can reach.
+# its ratio to one thread, the same for the best run of each (the run the host disturbed least),
+# then the median rate of N one-thread runs started together, for the largest N: on a shared
+# virtual machine that, not N, is what N threads can reach.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 STEPS="${1:-1000}"
@@ -23,11 +24,15 @@ tmp=$(mktemp -d)
 for _ in $(seq "$REPEATS"); do
     for t in "${COUNTS[@]}"; do rate "$t" >> "$tmp/$t"; done
 done
+best() { sort -g | tail -1; }
 one=$(median < "$tmp/${COUNTS[0]}")
+one_best=$(best < "$tmp/${COUNTS[0]}")
 for t in "${COUNTS[@]}"; do
     m=$(median < "$tmp/$t")
-    awk -v t="$t" -v m="$m" -v o="$one" -v c="${COUNTS[0]}" 'BEGIN {
-        printf "%s %s threads: %.3e particle-steps/s, %.2fx %s thread(s)\n", "'"${DECK[*]}"'", t, m, m / o, c }'
+    b=$(best < "$tmp/$t")
+    awk -v t="$t" -v m="$m" -v o="$one" -v b="$b" -v ob="$one_best" -v c="${COUNTS[0]}" 'BEGIN {
+        printf "%s %s threads: %.3e particle-steps/s, %.2fx %s thread(s); best run %.3e, %.2fx\n",
+            "'"${DECK[*]}"'", t, m, m / o, c, b, b / ob }'
 done
 max="${COUNTS[-1]}"
 if [ "$max" -gt 1 ]; then

@@ -12,6 +12,7 @@
 
 use std::cell::UnsafeCell;
 use std::ops::Range;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
 /// One element of an array shared by threads that write disjoint parts of it.
@@ -240,12 +241,16 @@ impl Runs {
     }
 
     /// Runs `work(t)` for t in 0..`threads` on the threads of `pool`, t = 0 on the calling
-    /// thread, the others as the pool's threads take them: by `rayon::join`, which (from a
-    /// thread of the pool, as in [`Simulation::run`](crate::Simulation::run)) allocates
-    /// nothing, unlike a scope's spawns. Two of them may run one after the other on one
-    /// thread, so `work` must never wait for work that no running `work` has taken (a
-    /// [`Runs`] hands out only to a thread that asks).
+    /// thread, the others as the pool's threads take them: by the calling thread's [`Team`]
+    /// when it leads one, otherwise by `rayon::join`, which (from a thread of the pool)
+    /// allocates nothing, unlike a scope's spawns. Some t may run late, one after another on
+    /// one thread, or not at all (a team member busy elsewhere), so `work` must never wait
+    /// for work that no running `work` has taken (a [`Runs`] hands out only to a thread that
+    /// asks), and must get all done from t = 0 alone.
     pub(crate) fn on_threads(pool: &rayon::ThreadPool, threads: usize, work: impl Fn(usize) + Sync) {
+        if let Some(team) = Team::current() {
+            return team.stage(threads, &work);
+        }
         fn fork(lo: usize, hi: usize, work: &(impl Fn(usize) + Sync)) {
             if hi - lo <= 1 {
                 work(lo);
@@ -255,6 +260,167 @@ impl Runs {
             }
         }
         pool.install(|| fork(0, threads.max(1), &work));
+    }
+}
+
+/// A pool's threads kept awake through a run of steps, waiting for its parallel stages.
+///
+/// A rayon thread with nothing to do sleeps after some thirty yields, and on a virtual machine a
+/// sleeping core takes tens of microseconds to wake: at every stage, the other threads of a
+/// pool joined the 32,000-sphere chute's force stage 40 µs after it began (of 840 µs), and the
+/// stages of a bed of 10⁴ spheres 20 µs late (of 200 µs). A team leader (the thread that runs
+/// the steps, [`Team::lead`]) instead posts each stage ([`Team::stage`]) to members that spin
+/// between stages, running any rayon work of the pool meanwhile (the neighbour build's parallel
+/// loops): what OpenMP runtimes call an active wait policy. Members join a stage while it is
+/// open; the leader runs its own share, closes the stage and waits for those that joined. A
+/// member busy with other work may miss a stage: a stage's work must get done by whoever
+/// takes part ([`Runs`] hands work only to threads that ask). Nothing is allocated per stage.
+pub(crate) struct Team {
+    /// The stage word: the stage's number (high 32 bits), whether it is open to members (bit
+    /// 31), how many members joined it (low 31 bits).
+    state: AtomicU64,
+    /// The open stage's work, valid until every member that joined it is through.
+    work: UnsafeCell<Option<*const (dyn Fn(usize) + Sync)>>,
+    /// The stage's thread count and the next thread number to hand a member.
+    threads: AtomicUsize,
+    next: AtomicUsize,
+    /// Members through the stage.
+    finished: AtomicUsize,
+    stop: AtomicBool,
+    /// A member's panic, resumed by the leader.
+    panic: Mutex<Option<Box<dyn std::any::Any + Send>>>,
+}
+
+// SAFETY: `work` is written only by the leader, while no member reads it (before a stage opens,
+// after every member of the last one is through), and read by members only between joining
+// an open stage (after the leader's release of the stage word) and finishing it.
+unsafe impl Sync for Team {}
+
+const OPEN: u64 = 1 << 31;
+
+thread_local! {
+    /// The team that this thread leads, if any.
+    static LED: std::cell::Cell<*const Team> = const { std::cell::Cell::new(std::ptr::null()) };
+}
+
+impl Team {
+    /// Runs `lead` on a thread of `pool` (the calling one when it is of the pool) as the
+    /// leader of a team of the pool's other threads, which wait for its stages until `lead`
+    /// returns. Without spare cores (more threads in the pool than the machine has), members
+    /// spinning would take cores from the leader: `lead` then runs on the pool as by
+    /// `install`, its stages by `rayon::join`. Allocates (the broadcast to the pool's
+    /// threads) once per call, never per stage.
+    pub(crate) fn lead<R: Send>(pool: &rayon::ThreadPool, lead: impl FnOnce() -> R + Send) -> R {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let threads = pool.current_num_threads();
+        if threads < 2 || threads > cores {
+            return pool.install(lead);
+        }
+        let team = Team {
+            state: AtomicU64::new(0),
+            work: UnsafeCell::new(None),
+            threads: AtomicUsize::new(0),
+            next: AtomicUsize::new(0),
+            finished: AtomicUsize::new(0),
+            stop: AtomicBool::new(false),
+            panic: Mutex::new(None),
+        };
+        let leader = pool.current_thread_index().unwrap_or(0);
+        let lead = Mutex::new(Some(lead));
+        let out = Mutex::new(None);
+        pool.broadcast(|ctx| {
+            if ctx.index() != leader {
+                return team.serve();
+            }
+            let lead = lead.lock().unwrap_or_else(PoisonError::into_inner).take().expect("one leader");
+            // Whatever happens in `lead`, the members are let go and the thread leads no more.
+            struct Done<'t>(&'t Team);
+            impl Drop for Done<'_> {
+                fn drop(&mut self) {
+                    LED.set(std::ptr::null());
+                    self.0.stop.store(true, Ordering::Release);
+                }
+            }
+            let _done = Done(&team);
+            LED.set(&team);
+            *out.lock().unwrap_or_else(PoisonError::into_inner) = Some(lead());
+        });
+        out.into_inner().unwrap_or_else(PoisonError::into_inner).expect("the leader ran")
+    }
+
+    /// The team the calling thread leads.
+    fn current() -> Option<&'static Team> {
+        let t = LED.get();
+        // SAFETY: `LED` points to a team only while `lead` runs on this thread, and the team
+        // outlives that; the reference is used within the stage called from it.
+        (!t.is_null()).then(|| unsafe { &*t })
+    }
+
+    /// Runs `work(t)` for t in 0..`threads`: t = 0 here, the others on the members that join
+    /// the stage while it is open; returns once all of them are through.
+    fn stage(&self, threads: usize, work: &(dyn Fn(usize) + Sync)) {
+        // SAFETY (lifetime): the pointer is cleared, and every member that could read it is
+        // through, before this function returns, while `work` still lives.
+        let erased: *const (dyn Fn(usize) + Sync) = unsafe { std::mem::transmute(work) };
+        // SAFETY: no member reads `work` now (the last stage's are all through, see above).
+        unsafe { *self.work.get() = Some(erased) };
+        self.threads.store(threads, Ordering::Relaxed);
+        self.next.store(1, Ordering::Relaxed);
+        self.finished.store(0, Ordering::Relaxed);
+        let number = (self.state.load(Ordering::Relaxed) >> 32).wrapping_add(1) & 0xffff_ffff;
+        self.state.store((number << 32) | OPEN, Ordering::Release);
+        let mine = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| work(0)));
+        // Closed: no member joins from now on; wait for those that did.
+        let joined = (self.state.fetch_and(!OPEN, Ordering::AcqRel) & (OPEN - 1)) as usize;
+        while self.finished.load(Ordering::Acquire) < joined {
+            std::hint::spin_loop();
+        }
+        // SAFETY: every member of the stage is through.
+        unsafe { *self.work.get() = None };
+        if let Err(p) = mine {
+            std::panic::resume_unwind(p);
+        }
+        if let Some(p) = self.panic.lock().unwrap_or_else(PoisonError::into_inner).take() {
+            std::panic::resume_unwind(p);
+        }
+    }
+
+    /// A member's loop: join every open stage not yet joined, run the rayon work of the pool
+    /// in between, until the leader is done.
+    fn serve(&self) {
+        let mut seen = None;
+        let mut idle = 0u32;
+        while !self.stop.load(Ordering::Acquire) {
+            let s = self.state.load(Ordering::Acquire);
+            let number = s >> 32;
+            if s & OPEN != 0 && seen != Some(number) {
+                if self.state.compare_exchange_weak(s, s + 1, Ordering::AcqRel, Ordering::Relaxed).is_ok() {
+                    seen = Some(number);
+                    let t = self.next.fetch_add(1, Ordering::Relaxed);
+                    if t < self.threads.load(Ordering::Relaxed) {
+                        // SAFETY: joined while open, so the leader keeps `work` alive until this
+                        // member is counted through below.
+                        let work = unsafe { &*(*self.work.get()).expect("an open stage has work") };
+                        if let Err(p) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| work(t))) {
+                            *self.panic.lock().unwrap_or_else(PoisonError::into_inner) = Some(p);
+                        }
+                    }
+                    self.finished.fetch_add(1, Ordering::Release);
+                    idle = 0;
+                }
+                continue;
+            }
+            if matches!(rayon::yield_now(), Some(rayon::Yield::Executed)) {
+                idle = 0;
+            } else {
+                idle = idle.wrapping_add(1);
+                if idle % 64 == 0 {
+                    std::thread::yield_now();
+                } else {
+                    std::hint::spin_loop();
+                }
+            }
+        }
     }
 }
 
@@ -354,6 +520,53 @@ mod tests {
         seen.push(99);
         seen.sort_unstable();
         assert_eq!(seen, (0..100).collect::<Vec<_>>());
+    }
+
+    /// A team's stages hand out all their work, once, whoever joins; rayon work between stages
+    /// gets done (members run it); a panic in a member's share reaches the leader's caller,
+    /// and the pool serves again afterwards.
+    #[test]
+    fn team_stages_do_all_their_work() {
+        use rayon::prelude::*;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let total = Team::lead(&pool, || {
+            let mut total = 0usize;
+            for stage in 0..2000 {
+                let runs = Runs::new(64, 2);
+                let seen: Vec<AtomicUsize> = (0..64).map(|_| AtomicUsize::new(0)).collect();
+                Runs::on_threads(&pool, 2, |t| {
+                    while let Some(i) = runs.next(t) {
+                        seen[i].fetch_add(stage + 1, Ordering::Relaxed);
+                    }
+                });
+                assert!(seen.iter().all(|s| s.load(Ordering::Relaxed) == stage + 1), "stage {stage}");
+                if stage % 100 == 0 {
+                    total += (0..10_000usize).into_par_iter().map(|i| i % 7).sum::<usize>();
+                }
+            }
+            total
+        });
+        assert_eq!(total, 20 * (0..10_000usize).map(|i| i % 7).sum::<usize>());
+        let joined = AtomicBool::new(false);
+        let hit = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            Team::lead(&pool, || {
+                Runs::on_threads(&pool, 2, |t| {
+                    if t == 1 {
+                        joined.store(true, Ordering::Release);
+                        panic!("member");
+                    }
+                    // Give the member a second to join (it may be slow to wake).
+                    let t0 = std::time::Instant::now();
+                    while !joined.load(Ordering::Acquire) && t0.elapsed().as_secs_f64() < 1.0 {
+                        std::hint::spin_loop();
+                    }
+                })
+            })
+        }));
+        // With a member there, its panic; without (one core: no team), none.
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        assert_eq!(hit.is_err(), cores >= 2);
+        assert_eq!(pool.install(|| (0..100usize).into_par_iter().sum::<usize>()), 4950);
     }
 
     /// Every chunk of two arrays side by side once, with its number and its thread's.

@@ -999,7 +999,7 @@ impl Simulation {
 
     /// Advances `n` steps, stopping at the first error.
     pub fn run(&mut self, n: u64) -> Result<()> {
-        self.in_pool(|sim| {
+        self.in_team(|sim| {
             for s in 0..n {
                 if let Err(e) = sim.advance(s + 1 < n) {
                     // A failed step never leaves its kick pending (see `advance`).
@@ -1019,6 +1019,16 @@ impl Simulation {
     pub fn in_pool<R: Send>(&mut self, f: impl FnOnce(&mut Simulation) -> R + Send) -> R {
         match self.pool.clone() {
             Some(pool) => pool.install(|| f(self)),
+            None => f(self),
+        }
+    }
+
+    /// [`Simulation::in_pool`], with the pool's other threads kept awake for the stages of
+    /// `f` ([`crate::shared::Team`]): for a run of steps, not for work between them (output,
+    /// a GPU's turn), while which the other threads would spin.
+    fn in_team<R: Send>(&mut self, f: impl FnOnce(&mut Simulation) -> R + Send) -> R {
+        match self.pool.clone() {
+            Some(pool) => crate::shared::Team::lead(&pool, || f(self)),
             None => f(self),
         }
     }

@@ -1,7 +1,7 @@
 //! A steady step allocates nothing, on one thread or several: between neighbour builds the
 //! step reuses every array it holds (forces, contact history, the force blocks' buffers and
-//! flags, the wall stage's results) and hands work to threads by `rayon::join` from inside
-//! the pool. Its own test binary, because it counts allocations with a global allocator.
+//! flags, the wall stage's results) and posts its stages to a team of threads that waits for
+//! them. Its own test binary, because it counts allocations with a global allocator.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -41,29 +41,37 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// The contacts after `warm` steps of `sim`, and the allocations made in the `steps` steps
-/// after; the neighbour list must not be rebuilt in the counted steps, so that they are steady.
-fn allocations(sim: &mut Simulation, warm: u64, steps: u64) -> (usize, usize) {
-    sim.run(warm).unwrap();
-    let (builds, contacts) = (sim.neighbor_rebuilds(), sim.contact_count());
+/// Allocations made by `sim.run(steps)`; the neighbour list must not be rebuilt in it, so that
+/// every step is steady.
+fn allocations(sim: &mut Simulation, steps: u64) -> usize {
+    let builds = sim.neighbor_rebuilds();
     ALLOCATIONS.store(0, Ordering::Relaxed);
     COUNTING.store(true, Ordering::Relaxed);
     sim.run(steps).unwrap();
     COUNTING.store(false, Ordering::Relaxed);
     assert_eq!(sim.neighbor_rebuilds(), builds, "no neighbour build in the counted steps");
-    (contacts, ALLOCATIONS.load(Ordering::Relaxed))
+    ALLOCATIONS.load(Ordering::Relaxed)
 }
 
 /// One test for every case: the counter is global, and tests of one binary run in parallel.
+/// A run of 100 steps and one of 300 must allocate alike: the steps allocate nothing. With
+/// threads, a run's start allocates a few times (its team's call to the pool's threads,
+/// `shared::Team`, or rayon's queue of jobs from outside the pool), never per step; on one
+/// thread nothing at all.
 #[test]
 fn steady_steps_allocate_nothing() {
     for threads in [1, 2, 4] {
-        let (contacts, n) = allocations(&mut stack(threads), 200, 500);
-        assert!(contacts > 10_000, "the stack is in contact: {contacts}");
-        assert_eq!(n, 0, "allocations in 500 steady steps of the walled stack on {threads} threads");
-        let (contacts, n) = allocations(&mut periodic_block(threads), 50, 300);
-        assert!(contacts > 10_000, "the block is in contact: {contacts}");
-        assert_eq!(n, 0, "allocations in 300 steady steps of the periodic block on {threads} threads");
+        for (name, mut sim, warm) in
+            [("walled stack", stack(threads), 200), ("periodic block", periodic_block(threads), 50)]
+        {
+            sim.run(warm).unwrap();
+            let contacts = sim.contact_count();
+            assert!(contacts > 10_000, "the {name} is in contact: {contacts}");
+            let (short, long) = (allocations(&mut sim, 100), allocations(&mut sim, 300));
+            assert_eq!(short, long, "allocations in 100 and 300 steady steps of the {name} on {threads} threads");
+            let most = if threads == 1 { 0 } else { 16 };
+            assert!(short <= most, "{short} allocations in a run of the {name} on {threads} threads");
+        }
     }
 }
 
