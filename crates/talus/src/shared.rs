@@ -248,8 +248,8 @@ impl Runs {
     /// for work that no running `work` has taken (a [`Runs`] hands out only to a thread that
     /// asks), and must get all done from t = 0 alone.
     pub(crate) fn on_threads(pool: &rayon::ThreadPool, threads: usize, work: impl Fn(usize) + Sync) {
-        if let Some(team) = Team::current() {
-            return team.stage(threads, &work);
+        if Team::post(threads, &work) {
+            return;
         }
         fn fork(lo: usize, hi: usize, work: &(impl Fn(usize) + Sync)) {
             if hi - lo <= 1 {
@@ -306,14 +306,27 @@ thread_local! {
 impl Team {
     /// Runs `lead` on a thread of `pool` (the calling one when it is of the pool) as the
     /// leader of a team of the pool's other threads, which wait for its stages until `lead`
-    /// returns. Without spare cores (more threads in the pool than the machine has), members
-    /// spinning would take cores from the leader: `lead` then runs on the pool as by
-    /// `install`, its stages by `rayon::join`. Allocates (the broadcast to the pool's
-    /// threads) once per call, never per stage.
+    /// returns. Without spare cores (the pool's threads and those of the teams the process
+    /// already runs, a sweep's other runs or other tests, more than the machine has), members
+    /// spinning would take cores from leaders: `lead` then runs on the pool as by `install`,
+    /// its stages by `rayon::join`. Other processes are not counted. Allocates (the broadcast
+    /// to the pool's threads) once per call, never per stage.
     pub(crate) fn lead<R: Send>(pool: &rayon::ThreadPool, lead: impl FnOnce() -> R + Send) -> R {
+        /// Threads that the process's teams hold.
+        static HELD: AtomicUsize = AtomicUsize::new(0);
+        struct Held(usize);
+        impl Drop for Held {
+            fn drop(&mut self) {
+                HELD.fetch_sub(self.0, Ordering::AcqRel);
+            }
+        }
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let threads = pool.current_num_threads();
-        if threads < 2 || threads > cores {
+        if threads < 2 {
+            return pool.install(lead);
+        }
+        let _held = Held(threads);
+        if HELD.fetch_add(threads, Ordering::AcqRel) + threads > cores {
             return pool.install(lead);
         }
         let team = Team {
@@ -348,12 +361,17 @@ impl Team {
         out.into_inner().unwrap_or_else(PoisonError::into_inner).expect("the leader ran")
     }
 
-    /// The team the calling thread leads.
-    fn current() -> Option<&'static Team> {
+    /// When the calling thread leads a team, runs `work` as a stage of it ([`Team::stage`])
+    /// and returns true; otherwise false, having run nothing.
+    fn post(threads: usize, work: &(dyn Fn(usize) + Sync)) -> bool {
         let t = LED.get();
-        // SAFETY: `LED` points to a team only while `lead` runs on this thread, and the team
-        // outlives that; the reference is used within the stage called from it.
-        (!t.is_null()).then(|| unsafe { &*t })
+        if t.is_null() {
+            return false;
+        }
+        // SAFETY: `LED` points to a team only while `lead` runs on this thread, inside which
+        // this call returns; the team outlives `lead`.
+        unsafe { &*t }.stage(threads, work);
+        true
     }
 
     /// Runs `work(t)` for t in 0..`threads`: t = 0 here, the others on the members that join
@@ -563,9 +581,9 @@ mod tests {
                 })
             })
         }));
-        // With a member there, its panic; without (one core: no team), none.
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        assert_eq!(hit.is_err(), cores >= 2);
+        // The member's panic reaches the caller whenever a member ran t = 1 (a team's member
+        // may miss the stage; by `rayon::join`, without spare cores, t = 1 always runs).
+        assert_eq!(hit.is_err(), joined.load(Ordering::Acquire));
         assert_eq!(pool.install(|| (0..100usize).into_par_iter().sum::<usize>()), 4950);
     }
 
