@@ -105,7 +105,7 @@ impl<T: Send + Sync> Pieces for Chunks<'_, T> {
     }
 }
 
-/// Two arrays' pieces side by side (as `zip`), as many as the first has.
+/// Two arrays' pieces side by side (as `zip`), both cut into as many pieces.
 impl<A: Pieces, B: Pieces> Pieces for (A, B) {
     type Piece<'p>
         = (A::Piece<'p>, B::Piece<'p>)
