@@ -23,6 +23,26 @@ use crate::contact::{ContactLaw, Damping, NormalModel, PairProps, TangentialMode
 /// Pairs per batch.
 pub(crate) const LANES: usize = 64;
 
+/// How many listed pairs ahead [`Batch::fill`] asks for a partner's state.
+const PREFETCH: usize = 16;
+
+/// Asks the processor to bring the cache line of `s[i]` in (a hint: no effect on any value, and
+/// none at all where `i` is out of range or off x86-64).
+#[inline(always)]
+fn prefetch<T>(s: &[T], i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if i < s.len() {
+        // SAFETY: a prefetch reads nothing into the program and cannot fault; the address is
+        // inside the slice. SSE (which has it) is part of every x86-64 processor.
+        #[allow(unused_unsafe)]
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(s.as_ptr().add(i).cast::<i8>());
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (s, i);
+}
+
 /// The coefficients of a plain law, and which of its [`Kind`]s applies.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Plain {
@@ -185,11 +205,24 @@ impl Batch {
         rad: &[f64],
         direct: &[bool],
         per: &crate::boundary::Image,
+        (vel, spin): (&[super::Shared<DVec3>], &[super::Shared<DVec3>]),
     ) -> (usize, usize) {
         // Equal lengths, seen by the compiler: one bounds check covers the three arrays.
         let (rad, direct) = (&rad[..pos.len()], &direct[..pos.len()]);
         let pairs = row[k0..k1].iter().zip(&partner[k0..k1]).zip(&live[..k1 - k0]);
         for (k, ((&i, &j), &h)) in (k0..).zip(pairs) {
+            // The partner PREFETCH pairs ahead: its position (read here) and velocity and spin
+            // (read by `gather`) on their way from memory. A row's partners lie up to a slab
+            // of cells ahead, where the particles are touched first in a step; at 10⁶ spheres
+            // those lines come from memory, and the processor's own prefetchers, following
+            // a dozen arrays at the rows and at the partners' front, miss them (the chute tiled
+            // 8×4: 1.26 → 1.45 ×10⁷ particle-steps/s; the deck of 32,000 unchanged).
+            if let Some(&a) = partner.get(k + PREFETCH) {
+                let a = a as usize;
+                prefetch(pos, a);
+                prefetch(vel, a);
+                prefetch(spin, a);
+            }
             let (iu, ju) = (i as usize, j as usize);
             let rs = rad[iu] + rad[ju];
             let d = super::separation(pos, direct, per, iu, ju);

@@ -1768,7 +1768,7 @@ fn pair_forces(
                 let mut k = a;
                 while k < b {
                     let live = &hist.live_flags()[k - base..b - base];
-                    (m, k) = bt.fill(m, (k, b), (row, partner, live), pos, rad, direct, &per);
+                    (m, k) = bt.fill(m, (k, b), (row, partner, live), pos, rad, direct, &per, (pr.velocity, pr.omega));
                     if m == lanes::LANES {
                         bt.len = m;
                         flush(bt, &mut hist);
