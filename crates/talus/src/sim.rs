@@ -1025,7 +1025,7 @@ impl Simulation {
 
     /// [`Simulation::in_pool`], with the pool's other threads kept awake for the stages of
     /// `f` ([`crate::shared::Team`]): for a run of steps, not for work between them (output,
-    /// a GPU's turn), while which the other threads would spin.
+    /// a GPU's turn), during which the other threads would spin.
     fn in_team<R: Send>(&mut self, f: impl FnOnce(&mut Simulation) -> R + Send) -> R {
         match self.pool.clone() {
             Some(pool) => crate::shared::Team::lead(&pool, || f(self)),
