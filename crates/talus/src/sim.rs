@@ -236,7 +236,6 @@ pub struct Simulation {
     next_id: u64,
     wall_force: Vec<DVec3>,
     wall_torque: Vec<DVec3>,
-    wall_buf: Vec<WallContact>,
     contact_count: usize,
     pair_contact_count: usize,
     max_overlap_ratio: f64,
@@ -260,7 +259,8 @@ pub struct Simulation {
     /// Per-wall-pair results of the threaded wall stage.
     wall_out: Vec<WallOut>,
     /// The threaded wall stage's worst overlap per chunk of wall pairs, and one contact
-    /// buffer per thread (kept between steps, so that no step allocates them).
+    /// buffer per thread (the serial stage uses the first; kept between steps, so that no
+    /// step allocates them).
     wall_worst: Vec<(f64, usize)>,
     wall_bufs: Buffers<Vec<WallContact>>,
     /// The last step's closing half kick is still to do (only between the steps of one
@@ -325,7 +325,6 @@ impl Simulation {
             next_id: 0,
             wall_force: Vec::new(),
             wall_torque: Vec::new(),
-            wall_buf: Vec::new(),
             contact_count: 0,
             pair_contact_count: 0,
             max_overlap_ratio: 0.0,
@@ -1135,7 +1134,10 @@ impl Simulation {
                 crate::shared::on_pieces(pool, &pieces, work, |(), ()| ());
                 self.wall_worst.iter().copied().for_each(&mut merge);
             }
-            _ => merge(eval(&mut nl.wall_pairs, out, &mut self.wall_buf)),
+            _ => {
+                self.wall_bufs.at_least(1);
+                merge(eval(&mut nl.wall_pairs, out, self.wall_bufs.get_mut(0)))
+            }
         }
         for (wp, o) in nl.wall_pairs.iter().zip(self.wall_out.iter()) {
             contacts += apply_wall(p, &mut self.wall_force, &mut self.wall_torque, wp, o);
@@ -1599,6 +1601,11 @@ fn pair_kernel<B: Bodies>(
     Some(PairOut { force: cf.force, ti: cf.torque - ai * nxt, tj: cf.torque + aj * nxt })
 }
 
+/// The particles lo..hi of force block `b` (blocks of `bs` of the `n` particles).
+fn block_range(b: usize, bs: usize, n: usize) -> (usize, usize) {
+    (b * bs, ((b + 1) * bs).min(n))
+}
+
 /// Particles per force block for `n` particles: a function of n alone, never of the number
 /// of threads, so that the order of every sum is the same for any number of threads.
 pub(crate) fn force_block(n: usize) -> usize {
@@ -1882,7 +1889,7 @@ fn pair_forces(
                 // written by one thread at a time, as the schedule below keeps them apart.
                 let (fc, tc) = (Shared::cells(&mut force), Shared::cells(&mut torque));
                 let hc = nl.hist.cells();
-                let rows = |b: usize| (b * bs, ((b + 1) * bs).min(n));
+                let rows = |b: usize| block_range(b, bs, n);
                 // Block c's second pass and opening, its forces in `fb`, `tb`.
                 let second_in = |c: usize, fb: &mut [DVec3], tb: &mut [DVec3]| {
                     let lo = c * bs;
@@ -2024,7 +2031,7 @@ fn pair_forces(
                 let mut hist_rest = nl.hist.view_mut();
                 let (mut f_rest, mut t_rest) = (&mut force[..], &mut torque[..]);
                 for b in 0..nb {
-                    let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
+                    let (lo, hi) = block_range(b, bs, n);
                     let h;
                     (h, hist_rest) = hist_rest.split_at((start[hi] - start[lo]) as usize);
                     let (fb, fr) = std::mem::take(&mut f_rest).split_at_mut(hi - lo);
@@ -2158,7 +2165,7 @@ fn block_deps(start: &[u32], partner: &[u32], bs: usize, n: usize) -> Vec<(u32, 
     // The last particle each block's rows read (its own last one at least).
     let reach: Vec<usize> = (0..nb)
         .map(|b| {
-            let (lo, hi) = (b * bs, ((b + 1) * bs).min(n));
+            let (lo, hi) = block_range(b, bs, n);
             let rows = &partner[start[lo] as usize..start[hi] as usize];
             rows.iter().map(|&j| j as usize).max().unwrap_or(0).max(hi - 1)
         })
