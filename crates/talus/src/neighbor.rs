@@ -134,6 +134,25 @@ impl PairHistory {
         }
     }
 
+    /// Empties the store, keeping its capacity and growing it to `n` pairs, with every part
+    /// of a history when `full`.
+    pub fn reset(&mut self, full: bool, n: usize) {
+        self.clear();
+        self.full = full;
+        self.live.reserve(n);
+        self.tangential.reserve(n);
+        if self.full {
+            self.extra.reserve(n);
+        }
+    }
+
+    /// Bytes held (capacities).
+    pub fn bytes(&self) -> usize {
+        self.live.capacity()
+            + self.tangential.capacity() * std::mem::size_of::<DVec3>()
+            + self.extra.capacity() * std::mem::size_of::<Extra>()
+    }
+
     /// An empty store of the same kind with room for `n` pairs.
     pub fn with_capacity_like(&self, n: usize) -> PairHistory {
         PairHistory {
@@ -395,6 +414,22 @@ pub(crate) struct NeighborList {
     /// For the threaded force stage (`sim::pair_forces`): which force blocks read which.
     /// Emptied by every build, so that it never describes another list than this one.
     pub blocks: BlockDeps,
+    /// The arrays of the list before the last build, kept for the next one (see [`Spare`]).
+    pub spare: Spare,
+}
+
+/// The offsets, partners and histories of the list before the last build, emptied but with
+/// their capacity: a build merges the histories of the old list into the new one, so both
+/// exist during a build, and the next build fills these instead of allocating (some 30 bytes
+/// per listed pair). Freshly allocated, each build's arrays came from the kernel again, page
+/// by page: under huge pages ([`crate::pages`]) on a virtual machine that returns freed
+/// memory to its host, 0.36 s a build for the 10⁶-sphere chute. The peak is the same either
+/// way; what stays resident between builds is the list twice.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Spare {
+    pub start: Vec<u32>,
+    pub partner: Vec<u32>,
+    pub hist: PairHistory,
 }
 
 /// Per force block of `size` of the `particles` particles, for the list as it is: the first
@@ -626,17 +661,24 @@ impl NeighborList {
     /// build (some may have been appended): histories are carried over by index, merging the
     /// old and new partner lists (both sorted), with no map.
     pub fn rebuild_keeping_indices(&mut self, p: &Particles, walls: &[Wall], t: f64) {
-        let prev_start = std::mem::take(&mut self.start);
-        let prev_partner = std::mem::take(&mut self.partner);
-        let prev_hist = std::mem::take(&mut self.hist);
+        // The new list goes into the spare arrays, the old one becomes the spare.
+        let Spare { start, partner, hist } = std::mem::take(&mut self.spare);
+        let prev_start = std::mem::replace(&mut self.start, start);
+        let prev_partner = std::mem::replace(&mut self.partner, partner);
+        let prev_hist = std::mem::replace(&mut self.hist, hist);
         let prev_walls = std::mem::take(&mut self.wall_pairs);
         self.carry.clear();
         self.wall_carry.clear();
         // The new list is about as long as the old one: reserve that, not a doubling.
-        self.partner = Vec::with_capacity(prev_partner.len() + prev_partner.len() / 8 + 16);
-        self.hist = prev_hist.with_capacity_like(prev_hist.len() + prev_hist.len() / 8 + 16);
+        let len = prev_partner.len() + prev_partner.len() / 8 + 16;
+        self.partner.clear();
+        self.partner.reserve(len);
+        self.hist.reset(prev_hist.full, len);
+        self.start.clear();
+        self.start.reserve(prev_start.len());
         self.build(p, walls, t);
         self.merge_history(&prev_start, &prev_partner, &prev_hist, &prev_walls);
+        self.spare = Spare { start: prev_start, partner: prev_partner, hist: prev_hist };
     }
 
     /// Builds the list from scratch after the particles were removed or reordered: particle i
@@ -661,7 +703,14 @@ impl NeighborList {
         extra_walls: Vec<WallPair>,
     ) {
         let old_n = self.start.len().saturating_sub(1).min(new_of_old.len());
-        let mut pairs: Vec<(u32, u32, History)> = Vec::new();
+        // Every non-empty history as its pair in the new numbering, smaller index first (the
+        // sort key), where it comes from (below `from_extra` a listed pair of the old list,
+        // otherwise `extra`) and whether it is seen from the other side: 16 bytes an entry,
+        // not a copy of the histories (72 bytes), so that a reorder needs little memory
+        // beyond the two lists. Sorted whole, in parallel on a pool (the entries differ).
+        let key = |a: u32, b: u32| if a < b { ((a as u64) << 32) | b as u64 } else { ((b as u64) << 32) | a as u64 };
+        let from_extra = self.hist.len() as u32;
+        let mut order: Vec<(u64, u32, bool)> = Vec::new();
         for i in 0..old_n {
             let a = new_of_old[i];
             for k in self.start[i] as usize..self.start[i + 1] as usize {
@@ -669,15 +718,10 @@ impl NeighborList {
                 if a == u32::MAX || b == u32::MAX || !self.hist.live[k] {
                     continue;
                 }
-                let h = self.hist.get(k);
-                pairs.push(if a < b { (a, b, h) } else { (b, a, h.reversed()) });
+                order.push((key(a, b), k as u32, a > b));
             }
         }
-        pairs.extend(extra.into_iter().map(|(a, b, h)| if a < b { (a, b, h) } else { (b, a, h.reversed()) }));
-        // Sorted by (a, b) through a list of keys and places (16 bytes an entry, not the
-        // histories' 72), in parallel on a pool.
-        let mut order: Vec<(u64, u32)> =
-            pairs.iter().enumerate().map(|(o, &(a, b, _))| (((a as u64) << 32) | b as u64, o as u32)).collect();
+        order.extend(extra.iter().enumerate().map(|(e, &(a, b, _))| (key(a, b), from_extra + e as u32, a > b)));
         if self.parallel {
             use rayon::slice::ParallelSliceMut;
             order.par_sort_unstable();
@@ -691,26 +735,39 @@ impl NeighborList {
             .chain(extra_walls)
             .collect();
         prev_walls.sort_unstable_by_key(|w| (w.wall, w.particle));
-        // The renumbered histories as a list in the layout of a build.
+        // The renumbered histories as a list in the layout of a build, in the spare arrays;
+        // the new list in the arrays of the old one.
         let n = p.len();
-        let mut prev_start = vec![0u32; n + 1];
-        for &(a, _, _) in &pairs {
-            prev_start[a as usize + 1] += 1;
+        let Spare { start: mut prev_start, partner: mut prev_partner, hist: mut prev_hist } =
+            std::mem::take(&mut self.spare);
+        prev_start.clear();
+        prev_start.resize(n + 1, 0);
+        for &(key, _, _) in &order {
+            prev_start[(key >> 32) as usize + 1] += 1;
         }
         for i in 0..n {
             prev_start[i + 1] += prev_start[i];
         }
-        let prev_partner: Vec<u32> = order.iter().map(|&(key, _)| key as u32).collect();
-        let mut prev_hist = self.hist.with_capacity_like(pairs.len());
-        order.iter().for_each(|&(_, o)| prev_hist.push(pairs[o as usize].2));
-        drop((pairs, order));
+        prev_partner.clear();
+        prev_partner.extend(order.iter().map(|&(key, _, _)| key as u32));
+        prev_hist.reset(self.hist.full, order.len());
+        for &(_, src, reversed) in &order {
+            let h = match src.checked_sub(from_extra) {
+                None => self.hist.get(src as usize),
+                Some(e) => extra[e as usize].2,
+            };
+            prev_hist.push(if reversed { h.reversed() } else { h });
+        }
+        drop((order, extra));
         self.carry.clear();
         self.wall_carry.clear();
         let len = self.partner.len();
-        self.partner = Vec::with_capacity(len + len / 8 + 16);
-        self.hist = self.hist.with_capacity_like(len + len / 8 + 16);
+        self.partner.clear();
+        self.partner.reserve(len + len / 8 + 16);
+        self.hist.reset(self.hist.full, len + len / 8 + 16);
         self.build(p, walls, t);
         self.merge_history(&prev_start, &prev_partner, &prev_hist, &prev_walls);
+        self.spare = Spare { start: prev_start, partner: prev_partner, hist: prev_hist };
     }
 
     /// Copies into the freshly built list the histories of an earlier list in the same

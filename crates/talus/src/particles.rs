@@ -116,23 +116,46 @@ impl Particles {
 
     /// Reorders the particles: the new particle k is the old particle `order[k]`.
     pub(crate) fn permute(&mut self, order: &[u32]) {
-        fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-            let new: Vec<T> = order.iter().map(|&i| v[i as usize]).collect();
-            *v = new;
+        // In place, cycle by cycle (`seen` marks the places done): no array is allocated
+        // again, so none of them comes back from the kernel page by page (see
+        // `neighbor::Spare`), and the memory of a second copy is never needed.
+        let mut seen = vec![0u64; order.len().div_ceil(64)];
+        fn permute_in_place<T: Copy>(v: &mut [T], order: &[u32], seen: &mut [u64]) {
+            assert_eq!(v.len(), order.len());
+            seen.fill(0);
+            for k0 in 0..v.len() {
+                if seen[k0 / 64] >> (k0 % 64) & 1 != 0 {
+                    continue;
+                }
+                // The cycle through k0: each place takes the element from the place its order
+                // names, the last one the element that was at k0.
+                let first = v[k0];
+                let mut k = k0;
+                loop {
+                    seen[k / 64] |= 1 << (k % 64);
+                    let src = order[k] as usize;
+                    if src == k0 {
+                        v[k] = first;
+                        break;
+                    }
+                    v[k] = v[src];
+                    k = src;
+                }
+            }
         }
-        apply(&mut self.id, order);
-        apply(&mut self.position, order);
-        apply(&mut self.velocity, order);
-        apply(&mut self.omega, order);
-        apply(&mut self.orientation, order);
-        apply(&mut self.force, order);
-        apply(&mut self.torque, order);
-        apply(&mut self.radius, order);
-        apply(&mut self.mass, order);
-        apply(&mut self.inv_mass, order);
-        apply(&mut self.inv_inertia, order);
-        apply(&mut self.material, order);
-        apply(&mut self.fixed, order);
+        permute_in_place(&mut self.id, order, &mut seen);
+        permute_in_place(&mut self.position, order, &mut seen);
+        permute_in_place(&mut self.velocity, order, &mut seen);
+        permute_in_place(&mut self.omega, order, &mut seen);
+        permute_in_place(&mut self.orientation, order, &mut seen);
+        permute_in_place(&mut self.force, order, &mut seen);
+        permute_in_place(&mut self.torque, order, &mut seen);
+        permute_in_place(&mut self.radius, order, &mut seen);
+        permute_in_place(&mut self.mass, order, &mut seen);
+        permute_in_place(&mut self.inv_mass, order, &mut seen);
+        permute_in_place(&mut self.inv_inertia, order, &mut seen);
+        permute_in_place(&mut self.material, order, &mut seen);
+        permute_in_place(&mut self.fixed, order, &mut seen);
     }
 
     /// Keeps the particles for which `keep(i)` is true, in their order; returns how many went.
@@ -185,5 +208,41 @@ impl Particles {
     /// Largest radius, 0 when empty.
     pub fn max_radius(&self) -> f64 {
         self.radius.iter().copied().fold(0.0, f64::max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn permute_in_place_moves_every_array_as_a_gather_would() {
+        // Cycles of every length, fixed points and one long cycle, in one permutation.
+        let n = 300;
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        order[..7].rotate_left(3);
+        order[10..12].swap(0, 1);
+        order[50..250].reverse();
+        order[250..].rotate_right(17);
+        let mut p = Particles::default();
+        for i in 0..n {
+            let x = DVec3::new(i as f64, 2.0 * i as f64, -(i as f64));
+            p.push(i as u64 * 7, x, -x, 0.5 * x, 1.0 + i as f64, 1000.0 + i as f64, (i % 3) as u32, i % 5 == 0);
+        }
+        let before = p.clone();
+        p.permute(&order);
+        for (k, &o) in order.iter().enumerate() {
+            let o = o as usize;
+            assert_eq!(p.id[k], before.id[o]);
+            assert_eq!(p.position[k], before.position[o]);
+            assert_eq!(p.velocity[k], before.velocity[o]);
+            assert_eq!(p.omega[k], before.omega[o]);
+            assert_eq!(p.radius[k], before.radius[o]);
+            assert_eq!(p.mass[k], before.mass[o]);
+            assert_eq!(p.inv_mass[k], before.inv_mass[o]);
+            assert_eq!(p.inv_inertia[k], before.inv_inertia[o]);
+            assert_eq!(p.material[k], before.material[o]);
+            assert_eq!(p.fixed[k], before.fixed[o]);
+        }
     }
 }

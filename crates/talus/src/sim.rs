@@ -510,8 +510,9 @@ impl Simulation {
                 + held(&nl.row)
                 + held(&nl.direct)
                 + held(&nl.x_ref)
-                + nl.grid_bytes(),
-            pair_history: held(&nl.hist.live) + held(&nl.hist.tangential) + held(&nl.hist.extra),
+                + nl.grid_bytes()
+                + (held(&nl.spare.start) + held(&nl.spare.partner)),
+            pair_history: nl.hist.bytes() + nl.spare.hist.bytes(),
             walls: held(&nl.wall_pairs)
                 + held(&nl.mesh_cands)
                 + held(&self.wall_out)
