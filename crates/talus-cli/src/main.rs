@@ -20,6 +20,10 @@ use talus::{ContactLaw, Damping, MaterialId, NormalModel, TangentialModel};
 
 use scenario::{Built, BYTES_PER_PARTICLE, DEFAULT_SCENARIO};
 
+/// Large arrays in transparent huge pages (see `talus::pages`).
+#[global_allocator]
+static ALLOC: talus::pages::HugePages = talus::pages::HugePages;
+
 const ABOUT: &str = "Talus: discrete element simulation of granular materials.
 
 Every grain is a sphere; contacts follow linear spring-dashpot or Hertz-Mindlin laws with

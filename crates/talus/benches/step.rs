@@ -8,6 +8,10 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use talus::benchmarks::{bed, chute, gas, settle, ChuteModel};
 use talus::Simulation;
 
+/// Large arrays in transparent huge pages, as in the `talus` command (see `talus::pages`).
+#[global_allocator]
+static ALLOC: talus::pages::HugePages = talus::pages::HugePages;
+
 fn chute_data() -> Option<talus::lammps::DataFile> {
     let rel = std::path::Path::new("shared/bench/chute/data.chute");
     let mut dir = std::env::current_dir().ok()?;

@@ -38,6 +38,7 @@ pub mod integrate;
 pub mod lammps;
 pub mod material;
 pub mod neighbor;
+pub mod pages;
 pub mod particles;
 mod shared;
 pub mod sim;

@@ -13,6 +13,10 @@ use mpi::traits::*;
 use talus::benchmarks::{chute, replicate, ChuteModel};
 use talus_mpi::{all_gather_f64, Distributed};
 
+/// Large arrays in transparent huge pages, as in the `talus` command (see `talus::pages`).
+#[global_allocator]
+static ALLOC: talus::pages::HugePages = talus::pages::HugePages;
+
 fn main() {
     let universe = mpi::initialize().expect("MPI initialises");
     let world = universe.world();
