@@ -422,9 +422,10 @@ pub(crate) struct NeighborList {
 /// their capacity: a build merges the histories of the old list into the new one, so both
 /// exist during a build, and the next build fills these instead of allocating (some 30 bytes
 /// per listed pair). Freshly allocated, each build's arrays came from the kernel again, page
-/// by page: under huge pages ([`crate::pages`]) on a virtual machine that returns freed
-/// memory to its host, 0.36 s a build for the 10⁶-sphere chute. The peak is the same either
-/// way; what stays resident between builds is the list twice.
+/// by page: under huge pages ([`crate::pages`]) on this project's virtual machine the chute
+/// tiled 8 × 4 (1.02×10⁶ spheres) spent some 0.3 s a build zeroing them (builds 10.6–11.9
+/// against 7.8–9.3 ns per particle-step before huge pages; with the spare 8.4–8.6). The peak
+/// is the same either way; what stays resident between builds is the list twice.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Spare {
     pub start: Vec<u32>,

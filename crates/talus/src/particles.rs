@@ -116,46 +116,26 @@ impl Particles {
 
     /// Reorders the particles: the new particle k is the old particle `order[k]`.
     pub(crate) fn permute(&mut self, order: &[u32]) {
-        // In place, cycle by cycle (`seen` marks the places done): no array is allocated
-        // again, so none of them comes back from the kernel page by page (see
-        // `neighbor::Spare`), and the memory of a second copy is never needed.
-        let mut seen = vec![0u64; order.len().div_ceil(64)];
-        fn permute_in_place<T: Copy>(v: &mut [T], order: &[u32], seen: &mut [u64]) {
-            assert_eq!(v.len(), order.len());
-            seen.fill(0);
-            for k0 in 0..v.len() {
-                if seen[k0 / 64] >> (k0 % 64) & 1 != 0 {
-                    continue;
-                }
-                // The cycle through k0: each place takes the element from the place its order
-                // names, the last one the element that was at k0.
-                let first = v[k0];
-                let mut k = k0;
-                loop {
-                    seen[k / 64] |= 1 << (k % 64);
-                    let src = order[k] as usize;
-                    if src == k0 {
-                        v[k] = first;
-                        break;
-                    }
-                    v[k] = v[src];
-                    k = src;
-                }
-            }
+        // A gather into a new array each (a reorder comes every 16th build): permuted in
+        // place, cycle by cycle, each step waits for the load of the last, and 1.02×10⁶
+        // spheres took 0.43–0.55 s against 0.08–0.14 s.
+        fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
+            let new: Vec<T> = order.iter().map(|&i| v[i as usize]).collect();
+            *v = new;
         }
-        permute_in_place(&mut self.id, order, &mut seen);
-        permute_in_place(&mut self.position, order, &mut seen);
-        permute_in_place(&mut self.velocity, order, &mut seen);
-        permute_in_place(&mut self.omega, order, &mut seen);
-        permute_in_place(&mut self.orientation, order, &mut seen);
-        permute_in_place(&mut self.force, order, &mut seen);
-        permute_in_place(&mut self.torque, order, &mut seen);
-        permute_in_place(&mut self.radius, order, &mut seen);
-        permute_in_place(&mut self.mass, order, &mut seen);
-        permute_in_place(&mut self.inv_mass, order, &mut seen);
-        permute_in_place(&mut self.inv_inertia, order, &mut seen);
-        permute_in_place(&mut self.material, order, &mut seen);
-        permute_in_place(&mut self.fixed, order, &mut seen);
+        apply(&mut self.id, order);
+        apply(&mut self.position, order);
+        apply(&mut self.velocity, order);
+        apply(&mut self.omega, order);
+        apply(&mut self.orientation, order);
+        apply(&mut self.force, order);
+        apply(&mut self.torque, order);
+        apply(&mut self.radius, order);
+        apply(&mut self.mass, order);
+        apply(&mut self.inv_mass, order);
+        apply(&mut self.inv_inertia, order);
+        apply(&mut self.material, order);
+        apply(&mut self.fixed, order);
     }
 
     /// Keeps the particles for which `keep(i)` is true, in their order; returns how many went.
@@ -216,7 +196,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn permute_in_place_moves_every_array_as_a_gather_would() {
+    fn permute_moves_every_array_alike() {
         // Cycles of every length, fixed points and one long cycle, in one permutation.
         let n = 300;
         let mut order: Vec<u32> = (0..n as u32).collect();
