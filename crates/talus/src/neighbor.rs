@@ -139,10 +139,10 @@ impl PairHistory {
     pub fn reset(&mut self, full: bool, n: usize) {
         self.clear();
         self.full = full;
-        self.live.reserve(n);
-        self.tangential.reserve(n);
+        self.live.reserve_exact(n);
+        self.tangential.reserve_exact(n);
         if self.full {
-            self.extra.reserve(n);
+            self.extra.reserve_exact(n);
         }
     }
 
@@ -673,10 +673,10 @@ impl NeighborList {
         // The new list is about as long as the old one: reserve that, not a doubling.
         let len = prev_partner.len() + prev_partner.len() / 8 + 16;
         self.partner.clear();
-        self.partner.reserve(len);
+        self.partner.reserve_exact(len);
         self.hist.reset(prev_hist.full, len);
         self.start.clear();
-        self.start.reserve(prev_start.len());
+        self.start.reserve_exact(prev_start.len());
         self.build(p, walls, t);
         self.merge_history(&prev_start, &prev_partner, &prev_hist, &prev_walls);
         self.spare = Spare { start: prev_start, partner: prev_partner, hist: prev_hist };
@@ -764,7 +764,7 @@ impl NeighborList {
         self.wall_carry.clear();
         let len = self.partner.len();
         self.partner.clear();
-        self.partner.reserve(len + len / 8 + 16);
+        self.partner.reserve_exact(len + len / 8 + 16);
         self.hist.reset(self.hist.full, len + len / 8 + 16);
         self.build(p, walls, t);
         self.merge_history(&prev_start, &prev_partner, &prev_hist, &prev_walls);

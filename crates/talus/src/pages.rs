@@ -11,85 +11,170 @@
 //! distributions) or always (`always`); see the kernel's admin guide, "Transparent Hugepage
 //! Support" (Documentation/admin-guide/mm/transhuge.rst).
 //!
-//! [`HugePages`] is the system allocator, which asks for huge pages for every allocation of
-//! [`HugePages::MIN_BYTES`] or more. The `talus` command and the benchmarks use it; a program
-//! embedding the engine opts in with
+//! [`HugePages`] maps every allocation of [`HugePages::MIN_BYTES`] or more straight from the
+//! kernel (`mmap`, grown and shrunk by `mremap`, returned by `munmap`) with huge pages asked
+//! for, and leaves smaller ones to the system allocator. Not advised inside the system
+//! allocator's heap: advice there outlives the block (the heap's pages go on to hold small
+//! allocations, and a page of 2 MiB faulted in for a few bytes costs as much as a whole
+//! one). The `talus` command and the benchmarks use it; a program embedding the engine opts
+//! in with
 //!
 //! ```
 //! #[global_allocator]
 //! static ALLOC: talus::pages::HugePages = talus::pages::HugePages;
 //! ```
 //!
-//! It changes no result, only where memory comes from: elsewhere than Linux, or where huge
-//! pages are off (`never`), it is the system allocator.
+//! It changes no result, only where memory comes from. Elsewhere than Linux it is the system
+//! allocator; where huge pages are off (`never`) the large blocks are mapped all the same, in
+//! small pages, as the system allocator maps large blocks itself.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 
-/// The system allocator, asking the kernel to back allocations of at least
-/// [`HugePages::MIN_BYTES`] with transparent huge pages (see the [module](self)).
+/// Allocations of at least [`HugePages::MIN_BYTES`] mapped from the kernel with transparent
+/// huge pages asked for, the rest from the system allocator (see the [module](self)).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct HugePages;
 
 impl HugePages {
-    /// Allocations from this size on are advised: below it the arrays are small enough for
-    /// the translation caches, and a huge page would mostly hold other allocations.
+    /// Allocations from this size on are mapped: below it the arrays are small enough for
+    /// the translation caches, and a huge page would be mostly empty.
     pub const MIN_BYTES: usize = 4 << 20;
-    /// The size of a huge page on x86-64 and most aarch64 kernels.
-    const PAGE: usize = 2 << 20;
 }
 
-/// Advises the whole huge pages within `len` bytes from `p` (the kernel backs only aligned
-/// 2 MiB ranges with huge pages; a partial page at either end stays in small pages).
+/// True when a block of this size and alignment is (or is to be) mapped by [`HugePages`]
+/// itself: on Linux, of at least [`HugePages::MIN_BYTES`], aligned at most to a page (the
+/// alignment `mmap` gives). A function of the layout alone, so that `alloc`, `realloc` and
+/// `dealloc` of one block agree.
 #[inline]
-fn advise(p: *mut u8, len: usize) {
-    #[cfg(target_os = "linux")]
-    if !p.is_null() && len >= HugePages::MIN_BYTES {
-        let start = (p as usize).next_multiple_of(HugePages::PAGE);
-        let end = (p as usize + len) & !(HugePages::PAGE - 1);
-        if end > start {
-            // SAFETY: the range lies within an allocation just made for the caller; the advice
-            // changes how its pages are backed, never their contents. A kernel without
-            // transparent huge pages answers EINVAL, which changes nothing: ignored.
-            unsafe {
-                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
-            }
-        }
-    }
-    #[cfg(not(target_os = "linux"))]
-    let _ = (p, len);
+fn mapped(size: usize, align: usize) -> bool {
+    cfg!(target_os = "linux") && size >= HugePages::MIN_BYTES && align <= 4096
 }
 
-// SAFETY: every call is the system allocator's, with the same layouts; `advise` touches no
-// memory and returns nothing to the caller.
+#[cfg(target_os = "linux")]
+mod os {
+    /// A fresh mapping of `len` bytes (zeroed), huge pages asked for; null when the kernel
+    /// refuses.
+    pub unsafe fn map(len: usize) -> *mut u8 {
+        // SAFETY: an anonymous private mapping at an address of the kernel's choice touches
+        // no existing memory.
+        let p = unsafe {
+            libc::mmap(
+                std::ptr::null_mut(),
+                len,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_PRIVATE | libc::MAP_ANONYMOUS,
+                -1,
+                0,
+            )
+        };
+        if p == libc::MAP_FAILED {
+            return std::ptr::null_mut();
+        }
+        advise(p, len);
+        p.cast()
+    }
+
+    /// The mapping `p` of `old` bytes grown or shrunk to `new`, moved if need be (contents
+    /// kept); null when the kernel refuses (the old mapping is then untouched).
+    pub unsafe fn remap(p: *mut u8, old: usize, new: usize) -> *mut u8 {
+        // SAFETY: `p` is a mapping of `old` bytes made by `map` or `remap` (the caller's
+        // contract); on failure it is left as it was.
+        let q = unsafe { libc::mremap(p.cast(), old, new, libc::MREMAP_MAYMOVE) };
+        if q == libc::MAP_FAILED {
+            return std::ptr::null_mut();
+        }
+        advise(q, new);
+        q.cast()
+    }
+
+    /// Returns the mapping `p` of `len` bytes.
+    pub unsafe fn unmap(p: *mut u8, len: usize) {
+        // SAFETY: `p` is a mapping of `len` bytes made by `map` or `remap`, no longer used.
+        unsafe { libc::munmap(p.cast(), len) };
+    }
+
+    /// Asks for huge pages over the mapping (advice only: a kernel with transparent huge
+    /// pages off answers EINVAL, and nothing changes).
+    fn advise(p: *mut libc::c_void, len: usize) {
+        // SAFETY: the range is a mapping just made; the advice changes how its pages are
+        // backed, never their contents.
+        unsafe { libc::madvise(p, len, libc::MADV_HUGEPAGE) };
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+mod os {
+    pub unsafe fn map(_: usize) -> *mut u8 {
+        unreachable!("nothing is mapped off Linux")
+    }
+    pub unsafe fn remap(_: *mut u8, _: usize, _: usize) -> *mut u8 {
+        unreachable!("nothing is mapped off Linux")
+    }
+    pub unsafe fn unmap(_: *mut u8, _: usize) {
+        unreachable!("nothing is mapped off Linux")
+    }
+}
+
+// SAFETY: a block is mapped exactly when `mapped` says so of its layout, and each call goes
+// to the side that made the block: mappings are page-aligned (at least the layout's alignment)
+// and zeroed, the rest is the system allocator's with its own contract.
 unsafe impl GlobalAlloc for HugePages {
     #[inline]
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        // SAFETY: the caller's contract for `GlobalAlloc::alloc`, passed on.
-        let p = unsafe { System.alloc(layout) };
-        advise(p, layout.size());
-        p
+        if mapped(layout.size(), layout.align()) {
+            // SAFETY: a mapping of the layout's size.
+            unsafe { os::map(layout.size()) }
+        } else {
+            // SAFETY: the caller's contract for `GlobalAlloc::alloc`, passed on.
+            unsafe { System.alloc(layout) }
+        }
     }
 
     #[inline]
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        // SAFETY: as for `alloc`.
-        let p = unsafe { System.alloc_zeroed(layout) };
-        advise(p, layout.size());
-        p
+        if mapped(layout.size(), layout.align()) {
+            // SAFETY: as for `alloc`; fresh mappings are zeroed.
+            unsafe { os::map(layout.size()) }
+        } else {
+            // SAFETY: as for `alloc`.
+            unsafe { System.alloc_zeroed(layout) }
+        }
     }
 
     #[inline]
     unsafe fn dealloc(&self, p: *mut u8, layout: Layout) {
-        // SAFETY: `p` came from `System` with this layout (every allocation here does).
-        unsafe { System.dealloc(p, layout) }
+        if mapped(layout.size(), layout.align()) {
+            // SAFETY: a block of this layout was mapped by `alloc` or `realloc`.
+            unsafe { os::unmap(p, layout.size()) }
+        } else {
+            // SAFETY: the block came from `System` with this layout.
+            unsafe { System.dealloc(p, layout) }
+        }
     }
 
     #[inline]
     unsafe fn realloc(&self, p: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        // SAFETY: as for `dealloc`, and the caller's contract for `GlobalAlloc::realloc`.
-        let q = unsafe { System.realloc(p, layout, new_size) };
-        advise(q, new_size);
-        q
+        let (was, will) = (mapped(layout.size(), layout.align()), mapped(new_size, layout.align()));
+        match (was, will) {
+            // SAFETY: `p` is a mapping of the old size.
+            (true, true) => unsafe { os::remap(p, layout.size(), new_size) },
+            // SAFETY: the caller's contract for `GlobalAlloc::realloc`, passed on.
+            (false, false) => unsafe { System.realloc(p, layout, new_size) },
+            _ => {
+                // Across the threshold: a new block on the other side, the contents copied.
+                // SAFETY: the caller guarantees a valid non-zero `new_size` for this
+                // alignment; the old block holds `layout.size()` bytes and is freed once.
+                unsafe {
+                    let new = Layout::from_size_align_unchecked(new_size, layout.align());
+                    let q = self.alloc(new);
+                    if !q.is_null() {
+                        std::ptr::copy_nonoverlapping(p, q, layout.size().min(new_size));
+                        self.dealloc(p, layout);
+                    }
+                    q
+                }
+            }
+        }
     }
 }
 
@@ -100,21 +185,27 @@ mod tests {
     #[test]
     fn allocations_of_every_size_work_and_keep_their_contents() {
         let a = HugePages;
-        for size in [8, 4096, HugePages::MIN_BYTES - 8, HugePages::MIN_BYTES, 3 * HugePages::MIN_BYTES + 24] {
+        let min = HugePages::MIN_BYTES;
+        // Grown and shrunk below, across and above the threshold.
+        for (size, to) in [(8, 4096), (4096, min + 8), (min - 8, min), (min, 3 * min + 24), (3 * min, min - 4096)] {
             let layout = Layout::from_size_align(size, 8).unwrap();
-            // SAFETY: a non-zero size; the pointers are used within their layouts.
+            // SAFETY: non-zero sizes; the pointers are used within their layouts.
             unsafe {
                 let p = a.alloc(layout);
                 assert!(!p.is_null());
                 p.write_bytes(0xab, size);
-                let q = a.realloc(p, layout, 2 * size);
+                let q = a.realloc(p, layout, to);
                 assert!(!q.is_null());
-                assert!((0..size).step_by(997).all(|k| *q.add(k) == 0xab), "{size}");
-                a.dealloc(q, Layout::from_size_align(2 * size, 8).unwrap());
+                assert!((0..size.min(to)).step_by(997).all(|k| *q.add(k) == 0xab), "{size} -> {to}");
+                q.write_bytes(0xcd, to);
+                a.dealloc(q, Layout::from_size_align(to, 8).unwrap());
                 let z = a.alloc_zeroed(layout);
                 assert!((0..size).step_by(997).all(|k| *z.add(k) == 0), "{size}");
                 a.dealloc(z, layout);
             }
         }
+        // Vectors through the allocator: growth by doubling across the threshold.
+        let v: Vec<u64> = (0..(3 * min / 8) as u64).collect();
+        assert!(v.iter().enumerate().all(|(k, &x)| x == k as u64));
     }
 }
