@@ -115,30 +115,35 @@ mod os {
     }
 }
 
+/// A new block of `layout` (zeroed when `zeroed`): mapped, or from the system allocator.
+#[inline]
+unsafe fn get(layout: Layout, zeroed: bool) -> *mut u8 {
+    if mapped(layout.size(), layout.align()) {
+        // SAFETY: a mapping of the layout's size (fresh mappings are zeroed).
+        unsafe { os::map(layout.size()) }
+    } else if zeroed {
+        // SAFETY: the caller's contract for `GlobalAlloc::alloc_zeroed`, passed on.
+        unsafe { System.alloc_zeroed(layout) }
+    } else {
+        // SAFETY: the caller's contract for `GlobalAlloc::alloc`, passed on.
+        unsafe { System.alloc(layout) }
+    }
+}
+
 // SAFETY: a block is mapped exactly when `mapped` says so of its layout, and each call goes
 // to the side that made the block: mappings are page-aligned (at least the layout's alignment)
 // and zeroed, the rest is the system allocator's with its own contract.
 unsafe impl GlobalAlloc for HugePages {
     #[inline]
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if mapped(layout.size(), layout.align()) {
-            // SAFETY: a mapping of the layout's size.
-            unsafe { os::map(layout.size()) }
-        } else {
-            // SAFETY: the caller's contract for `GlobalAlloc::alloc`, passed on.
-            unsafe { System.alloc(layout) }
-        }
+        // SAFETY: the caller's contract for `GlobalAlloc::alloc`, passed on.
+        unsafe { get(layout, false) }
     }
 
     #[inline]
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        if mapped(layout.size(), layout.align()) {
-            // SAFETY: as for `alloc`; fresh mappings are zeroed.
-            unsafe { os::map(layout.size()) }
-        } else {
-            // SAFETY: as for `alloc`.
-            unsafe { System.alloc_zeroed(layout) }
-        }
+        // SAFETY: as for `alloc`.
+        unsafe { get(layout, true) }
     }
 
     #[inline]
