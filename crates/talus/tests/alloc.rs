@@ -54,12 +54,13 @@ fn allocations(sim: &mut Simulation, steps: u64) -> usize {
 }
 
 /// One test for every case: the counter is global, and tests of one binary run in parallel.
-/// A run of 100 steps and one of 300 must allocate alike: the steps allocate nothing. With
-/// threads, a run's start allocates a few times (its team's call to the pool's threads,
-/// `shared::Team`, or rayon's queue of jobs from outside the pool), never per step; on one
-/// thread nothing at all. The start's count may differ by one or two from run to run (rayon's
-/// queue takes a new block of slots every 63 jobs, whatever the run; seen 6 against 5 with the
-/// machine busy), against 200 more allocations for one per step.
+/// Runs of 100 steps and of 300 must allocate alike: the steps allocate nothing. With threads,
+/// a run's start allocates a few times (its team's call to the pool's threads, `shared::Team`,
+/// or rayon's queue of jobs from outside the pool), never per step; on one thread nothing at
+/// all. Now and then one run allocates once more than the others (rayon's job queues take
+/// memory as jobs come and go: seen 5 against 4 in one of eight runs on 4 threads, 6 against 5
+/// on 2 with the machine busy), so each length is run three times and the fewest counted: one
+/// allocation per step would add 200 to every run of 300.
 #[test]
 fn steady_steps_allocate_nothing() {
     for threads in [1, 2, 4] {
@@ -69,13 +70,11 @@ fn steady_steps_allocate_nothing() {
             sim.run(warm).unwrap();
             let contacts = sim.contact_count();
             assert!(contacts > 10_000, "the {name} is in contact: {contacts}");
-            let (short, long) = (allocations(&mut sim, 100), allocations(&mut sim, 300));
-            let (most, spread) = if threads == 1 { (0, 0) } else { (16, 2) };
-            assert!(
-                short.abs_diff(long) <= spread,
-                "{short} and {long} allocations in 100 and 300 steady steps of the {name} on {threads} threads"
-            );
-            assert!(short.max(long) <= most, "{short}, {long} allocations in runs of the {name} on {threads} threads");
+            let mut fewest = |steps| (0..3).map(|_| allocations(&mut sim, steps)).min().expect("three runs");
+            let (short, long) = (fewest(100), fewest(300));
+            assert_eq!(short, long, "allocations in 100 and 300 steady steps of the {name} on {threads} threads");
+            let most = if threads == 1 { 0 } else { 16 };
+            assert!(short <= most, "{short} allocations in a run of the {name} on {threads} threads");
         }
     }
 }
