@@ -148,9 +148,8 @@ impl PairHistory {
 
     /// Bytes held (capacities).
     pub fn bytes(&self) -> usize {
-        self.live.capacity()
-            + self.tangential.capacity() * std::mem::size_of::<DVec3>()
-            + self.extra.capacity() * std::mem::size_of::<Extra>()
+        use crate::sim::held;
+        held(&self.live) + held(&self.tangential) + held(&self.extra)
     }
 
     /// An empty store of the same kind with room for `n` pairs.
@@ -663,23 +662,40 @@ impl NeighborList {
     /// old and new partner lists (both sorted), with no map.
     pub fn rebuild_keeping_indices(&mut self, p: &Particles, walls: &[Wall], t: f64) {
         // The new list goes into the spare arrays, the old one becomes the spare.
-        let Spare { start, partner, hist } = std::mem::take(&mut self.spare);
-        let prev_start = std::mem::replace(&mut self.start, start);
-        let prev_partner = std::mem::replace(&mut self.partner, partner);
-        let prev_hist = std::mem::replace(&mut self.hist, hist);
+        let spare = std::mem::take(&mut self.spare);
+        let prev = Spare {
+            start: std::mem::replace(&mut self.start, spare.start),
+            partner: std::mem::replace(&mut self.partner, spare.partner),
+            hist: std::mem::replace(&mut self.hist, spare.hist),
+        };
         let prev_walls = std::mem::take(&mut self.wall_pairs);
+        // The new list is about as long as the old one: reserve that, not a doubling.
+        let len = prev.partner.len() + prev.partner.len() / 8 + 16;
+        self.build_merging(p, walls, t, len, prev, &prev_walls);
+    }
+
+    /// Builds the list into its own arrays (emptied, with room for `len` pairs: the list they
+    /// held is no longer needed), merges in the histories of `prev` and `prev_walls` (a list
+    /// in the new numbering), and keeps `prev`'s arrays as the spare for the next build.
+    fn build_merging(
+        &mut self,
+        p: &Particles,
+        walls: &[Wall],
+        t: f64,
+        len: usize,
+        prev: Spare,
+        prev_walls: &[WallPair],
+    ) {
         self.carry.clear();
         self.wall_carry.clear();
-        // The new list is about as long as the old one: reserve that, not a doubling.
-        let len = prev_partner.len() + prev_partner.len() / 8 + 16;
         self.partner.clear();
         self.partner.reserve_exact(len);
-        self.hist.reset(prev_hist.full, len);
+        self.hist.reset(prev.hist.full, len);
         self.start.clear();
-        self.start.reserve_exact(prev_start.len());
+        self.start.reserve_exact(prev.start.len());
         self.build(p, walls, t);
-        self.merge_history(&prev_start, &prev_partner, &prev_hist, &prev_walls);
-        self.spare = Spare { start: prev_start, partner: prev_partner, hist: prev_hist };
+        self.merge_history(&prev.start, &prev.partner, &prev.hist, prev_walls);
+        self.spare = prev;
     }
 
     /// Builds the list from scratch after the particles were removed or reordered: particle i
@@ -760,15 +776,9 @@ impl NeighborList {
             prev_hist.push(if reversed { h.reversed() } else { h });
         }
         drop((order, extra));
-        self.carry.clear();
-        self.wall_carry.clear();
         let len = self.partner.len();
-        self.partner.clear();
-        self.partner.reserve_exact(len + len / 8 + 16);
-        self.hist.reset(self.hist.full, len + len / 8 + 16);
-        self.build(p, walls, t);
-        self.merge_history(&prev_start, &prev_partner, &prev_hist, &prev_walls);
-        self.spare = Spare { start: prev_start, partner: prev_partner, hist: prev_hist };
+        let prev = Spare { start: prev_start, partner: prev_partner, hist: prev_hist };
+        self.build_merging(p, walls, t, len + len / 8 + 16, prev, &prev_walls);
     }
 
     /// Copies into the freshly built list the histories of an earlier list in the same
