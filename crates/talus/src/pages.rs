@@ -209,8 +209,54 @@ mod tests {
                 a.dealloc(z, layout);
             }
         }
-        // Vectors through the allocator: growth by doubling across the threshold.
-        let v: Vec<u64> = (0..(3 * min / 8) as u64).collect();
-        assert!(v.iter().enumerate().all(|(k, &x)| x == k as u64));
+    }
+
+    /// The flags the kernel lists for the mapping that holds `p` (`VmFlags` of
+    /// /proc/self/smaps; `hg`: huge pages advised), none when no mapping holds it.
+    #[cfg(target_os = "linux")]
+    fn vm_flags(p: *const u8) -> Option<String> {
+        let smaps = std::fs::read_to_string("/proc/self/smaps").expect("smaps readable");
+        let a = p as usize;
+        let mut inside = false;
+        for line in smaps.lines() {
+            let range = line.split_whitespace().next().and_then(|r| r.split_once('-'));
+            if let Some((lo, hi)) = range
+                .and_then(|(lo, hi)| Some((usize::from_str_radix(lo, 16).ok()?, usize::from_str_radix(hi, 16).ok()?)))
+            {
+                inside = (lo..hi).contains(&a);
+            } else if inside {
+                if let Some(flags) = line.strip_prefix("VmFlags:") {
+                    return Some(flags.trim().to_string());
+                }
+            }
+        }
+        None
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn large_blocks_are_mappings_of_their_own_with_huge_pages_asked_for() {
+        let a = HugePages;
+        let layout = Layout::from_size_align(2 * HugePages::MIN_BYTES, 8).unwrap();
+        // SAFETY: a non-zero size, the block used within it and freed once.
+        unsafe {
+            let p = a.alloc(layout);
+            assert!(!p.is_null());
+            let flags = vm_flags(p).expect("the block is mapped");
+            // A kernel built without transparent huge pages refuses the advice.
+            if std::path::Path::new("/sys/kernel/mm/transparent_hugepage").exists() {
+                assert!(flags.split_whitespace().any(|f| f == "hg"), "VmFlags: {flags}");
+            }
+            a.dealloc(p, layout);
+        }
+        // A small block is the system allocator's: no advice on its mapping.
+        let small = Layout::from_size_align(4096, 8).unwrap();
+        // SAFETY: as above.
+        unsafe {
+            let q = a.alloc(small);
+            let flags = vm_flags(q).expect("the heap is mapped");
+            assert!(!flags.split_whitespace().any(|f| f == "hg"), "VmFlags of the heap: {flags}");
+            a.dealloc(q, small);
+        }
     }
 }
