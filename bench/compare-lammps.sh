@@ -1,18 +1,19 @@
 #!/usr/bin/env bash
-# Talus against LAMMPS on LAMMPS's own chute-flow deck, on this machine, in one run.
+# Talus against LAMMPS on LAMMPS's chute-flow deck, on this machine, in one run.
 #
 #   bash bench/compare-lammps.sh [STEPS] [REPEATS]
 #
-# Installs LAMMPS from PyPI into target/lammps-venv the first time (a tool for this script,
-# never a dependency of Talus), builds talus, then alternates runs of the two codes on one
-# thread, for the published deck (gran/hooke/history) and its Hertz-Mindlin variant
-# (pair_style granular), and prints the medians of particle-steps per second and the ratio.
+# Installs LAMMPS from PyPI into target/test-venv (as ./test.sh does) the first time (a tool for this script,
+# never a dependency of Talus), builds talus, writes the deck Talus generates as a LAMMPS
+# data file (`talus bench chute --write-data`; set DATA to use another data file), then
+# alternates runs of the two codes on one thread on that file, for the published law
+# (gran/hooke/history) and its Hertz-Mindlin variant (pair_style granular), and prints the
+# medians of particle-steps per second and the ratio.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 STEPS="${1:-2000}"
 REPEATS="${2:-3}"
-DATA="${DATA:-../shared/bench/chute/data.chute}"
-VENV=target/lammps-venv
+VENV=target/test-venv  # the one ./test.sh makes
 if [ ! -x "$VENV/bin/lmp" ]; then
     python3 -m venv "$VENV"
     "$VENV/bin/pip" install --quiet --disable-pip-version-check lammps==2025.7.22.4.0 mpich
@@ -20,6 +21,10 @@ fi
 export LD_LIBRARY_PATH="$PWD/$VENV/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 export OMP_NUM_THREADS=1
 cargo build --release -q -p talus-cli
+if [ -z "${DATA:-}" ]; then
+    DATA=target/chute.data
+    ./target/release/talus bench chute --write-data "$DATA" >/dev/null
+fi
 median() { sort -g | awk '{a[NR]=$1} END {print (NR % 2) ? a[(NR+1)/2] : (a[NR/2] + a[NR/2+1]) / 2}'; }
 for model in hooke hertz; do
     deck=bench/in.chute

@@ -30,15 +30,9 @@ step() { # name, timeout (s), command...
     timeout "$limit" "$@" 2>&1 | grep -v XDG_RUNTIME | tee "$OUT/$name.txt" | tee -a "$OUT/all.txt"
 }
 
-# The LAMMPS chute deck (32,000 spheres) and its 256,000-sphere tiling.
-DATA="${CHUTE_DATA:-../shared/bench/chute/data.chute}"
-[ -f "$DATA" ] || DATA="shared/bench/chute/data.chute"
-if [ -f "$DATA" ]; then
-    step chute 60 "$BIN" bench chute --backend gpu --steps 20000 --data "$DATA"
-    step chute-4x2 90 "$BIN" bench chute --backend gpu --steps 5000 --replicate 4x2 --data "$DATA"
-else
-    echo "chute deck skipped: no data.chute (set CHUTE_DATA)" | tee -a "$OUT/all.txt"
-fi
+# The LAMMPS chute deck (32,000 spheres, as Talus generates it) and its 256,000-sphere tiling.
+step chute 60 "$BIN" bench chute --backend gpu --steps 20000
+step chute-4x2 90 "$BIN" bench chute --backend gpu --steps 5000 --replicate 4x2
 # Hertz-Mindlin beds settling from a loose lattice: 10^6 and 10^7 spheres.
 step bed-1e6 120 "$BIN" bench bed --backend gpu --particles 1000000 --settle 5000 --steps 2000
 step bed-1e7 240 "$BIN" bench bed --backend gpu --particles 10000000 --settle 2000 --steps 500

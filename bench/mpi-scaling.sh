@@ -10,8 +10,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 STEPS="${1:-500}"
 REPEATS="${2:-3}"
-DATA="${DATA:-../shared/bench/chute/data.chute}"
-cargo build --release -q -p talus-mpi -p talus-cli
+cargo build --release -q -p talus-cli --features mpi
+cargo build --release -q -p talus-mpi --features mpi
+# The deck Talus generates (or DATA, any LAMMPS data file), written once for every run.
+DATA="${DATA:-target/chute.data}"
+[ -f "$DATA" ] || ./target/release/talus bench chute --write-data "$DATA" >/dev/null
 B="$PWD/target/release/talus-mpi-bench"
 CORES="$(nproc)"
 run() { # np replicate -> particle-steps/s

@@ -68,9 +68,8 @@ enum Command {
         /// In a sweep, how many variants run at once (each on one thread)
         #[arg(long, short, default_value_t = 1)]
         jobs: usize,
-        /// Threads of one run (default 1; 2 threads run the chute deck about 1.8x faster on the
-        /// 2-core development machine, see docs/benchmarks.md). Results are bitwise the same
-        /// for any number
+        /// Threads of one run (default 1). Results are bitwise the same for any number; the
+        /// speed-up on the machine at hand is what `talus bench chute --threads 1,2` shows
         #[arg(long)]
         threads: Option<usize>,
         /// Where the steps run: `cpu` (the f64 engine) or `gpu` (the f32 wgpu backend, see
@@ -90,7 +89,7 @@ enum Command {
     },
     /// Measure speed on a benchmark deck (particle-steps per second, time per stage, memory)
     Bench {
-        /// The deck: `chute` (LAMMPS bench/in.chute, 32,000 spheres), `bed` (a settled
+        /// The deck: `chute` (LAMMPS's bench/in.chute, 32,000 spheres), `bed` (a settled
         /// polydisperse Hertz-Mindlin bed; above 28,000 spheres, copies of one settled bed of
         /// at most 28,000 side by side), `gas` (a dilute granular gas)
         name: String,
@@ -100,9 +99,14 @@ enum Command {
         /// Steps to time
         #[arg(long, default_value_t = 2000)]
         steps: u64,
-        /// The LAMMPS data file of the chute deck
-        #[arg(long, default_value = "../shared/bench/chute/data.chute")]
-        data: PathBuf,
+        /// Chute: read the deck from this LAMMPS data file (atom_style sphere) instead of
+        /// generating LAMMPS's chute (32,000 spheres on a frozen rough base, 26 degrees)
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Chute: write the deck as a LAMMPS data file (for `lmp -in bench/in.chute -var DATA
+        /// FILE`) and exit
+        #[arg(long, value_name = "FILE")]
+        write_data: Option<PathBuf>,
         /// Chute: tile the deck NXxNY times in x and y (4x2: 256,000 spheres)
         #[arg(long, default_value = "1x1")]
         replicate: String,
@@ -153,8 +157,9 @@ fn main() -> ExitCode {
         Command::Render { dir } => cmd_render(&dir, cli.quiet),
         Command::Check { scenario } => cmd_check(scenario.as_deref()),
         Command::Validate { case, list } => cmd_validate(&case, list, cli.quiet),
-        Command::Bench { name, model, steps, data, replicate, particles, threads, backend, settle } => {
-            cmd_bench(&name, &model, steps, &data, &replicate, particles, &threads, backend, settle)
+        Command::Bench { name, model, steps, data, write_data, replicate, particles, threads, backend, settle } => {
+            let deck = DeckSource { data, write: write_data };
+            cmd_bench(&name, &model, steps, &deck, &replicate, particles, &threads, backend, settle)
         }
     }
 }
@@ -632,19 +637,39 @@ fn cmd_check(path: Option<&Path>) -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// Where the chute's deck comes from, and where to write it.
+struct DeckSource {
+    /// A LAMMPS data file to read (else the deck is generated).
+    data: Option<PathBuf>,
+    /// Write the deck here and time nothing.
+    write: Option<PathBuf>,
+}
+
+/// The chute deck: read from `--data` or generated, and tiled.
+fn chute_deck(source: &DeckSource, nx: usize, ny: usize) -> Result<talus::lammps::DataFile, String> {
+    let deck = match &source.data {
+        Some(path) => std::fs::read_to_string(path)
+            .map_err(|e| e.to_string())
+            .and_then(|t| talus::lammps::parse(&t).map_err(|e| e.to_string()))
+            .map_err(|e| format!("{}: {e}", path.display()))?,
+        None => talus::benchmarks::chute_deck().map_err(|e| format!("cannot generate the chute deck: {e}"))?,
+    };
+    Ok(talus::benchmarks::replicate(&deck, nx, ny))
+}
+
 #[allow(clippy::too_many_arguments)]
 fn cmd_bench(
     name: &str,
     model: &str,
     steps: u64,
-    data: &Path,
+    source: &DeckSource,
     replicate: &str,
     particles: usize,
     threads: &str,
     backend: scenario::Backend,
     settle_gpu: u64,
 ) -> ExitCode {
-    use talus::benchmarks::{chute, gas, replicate as tile, resident_memory, settled_bed, ChuteModel};
+    use talus::benchmarks::{chute, gas, resident_memory, settled_bed, ChuteModel};
     let fail = |e: String| {
         eprintln!("error: {e}");
         ExitCode::from(2)
@@ -655,6 +680,9 @@ fn cmd_bench(
         return fail(format!("--threads {threads}: write a number of threads (1 or more) or a list such as 1,2"));
     };
     let most = counts.iter().copied().max().unwrap_or(1);
+    if name != "chute" && (source.data.is_some() || source.write.is_some()) {
+        return fail(format!("--data and --write-data are the chute deck's; the {name} deck is built in"));
+    }
     let mem0 = resident_memory();
     let built = match name {
         "chute" => {
@@ -672,13 +700,20 @@ fn cmd_bench(
                     "--replicate {replicate}: each factor must be 1 or more, the product at most 1024"
                 ));
             }
-            let deck = match std::fs::read_to_string(data)
-                .map_err(|e| e.to_string())
-                .and_then(|t| talus::lammps::parse(&t).map_err(|e| e.to_string()))
-            {
-                Ok(d) => tile(&d, nx, ny),
-                Err(e) => return fail(format!("{}: {e}", data.display())),
+            let deck = match chute_deck(source, nx, ny) {
+                Ok(d) => d,
+                Err(e) => return fail(e),
             };
+            if let Some(path) = &source.write {
+                let title = format!("LAMMPS chute deck ({} atoms) written by talus bench chute", deck.atoms.len());
+                return match std::fs::write(path, talus::lammps::write(&deck, &title)) {
+                    Ok(()) => {
+                        println!("Wrote the chute deck, {} atoms, to {}", deck.atoms.len(), path.display());
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => fail(format!("{}: cannot write: {e}", path.display())),
+                };
+            }
             chute(&deck, model).map(|s| (s, 0, format!("chute {model:?} {replicate}")))
         }
         "bed" | "gas" => {

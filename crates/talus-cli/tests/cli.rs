@@ -1,5 +1,5 @@
 //! The `talus` command as a user meets it: help, checks, errors, runs and their files, read
-//! back by an independent VTK reader (PyPI `meshio`, installed by `.ci/run`).
+//! back by an independent VTK reader (PyPI `meshio`, installed by `./test.sh`).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -479,7 +479,7 @@ fn render_draws_any_finished_run_and_refuses_other_folders() {
 }
 
 /// True when `talus` finds a GPU adapter (lavapipe in CI); otherwise says why the GPU run
-/// tests skip (`TALUS_REQUIRE_GPU=1` makes that a failure).
+/// tests skip (`TALUS_REQUIRE_TOOLS=1` makes that a failure).
 fn gpu_available(dir: &Path) -> bool {
     let path = dir.join("probe.toml");
     std::fs::write(&path, TINY.replace("steps = 3000", "steps = 1")).unwrap();
@@ -495,8 +495,7 @@ fn gpu_available(dir: &Path) -> bool {
     }
     let t = text(&o);
     assert!(t.contains("no GPU adapter") && !t.contains("panicked"), "{t}");
-    assert!(std::env::var("TALUS_REQUIRE_GPU").map_or(true, |v| v != "1"), "TALUS_REQUIRE_GPU=1: {t}");
-    eprintln!("SKIPPED the GPU run tests: {t}");
+    support::tools::skipped("the GPU run tests", "a Vulkan device", &t);
     false
 }
 

@@ -1,7 +1,7 @@
 //! `mpirun -np N talus run scenario.toml` (the `mpi` feature): the same scenario file,
 //! unchanged, on 1, 2 and 4 processes gives the serial run's series, one VTK piece per
 //! process (read back by meshio), and a checkpoint that resumes serially or on another
-//! number of processes. Needs Open MPI's `mpirun` (`.ci/run` installs it).
+//! number of processes. Needs Open MPI's `mpirun` (`./test.sh` installs it).
 #![cfg(feature = "mpi")]
 
 use std::path::{Path, PathBuf};

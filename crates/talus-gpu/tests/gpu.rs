@@ -1,7 +1,8 @@
 //! The GPU backend against the f64 CPU engine (and against theory), on whatever adapter the
 //! machine has: in CI Debian's lavapipe, a CPU Vulkan device. Without an adapter every test
 //! prints why and passes without checking anything GPU-side (the rest of the suite does not
-//! depend on them); `TALUS_REQUIRE_GPU=1` turns that into a failure.
+//! depend on them); `TALUS_REQUIRE_TOOLS=1` (set by `./test.sh`, which installs lavapipe) turns
+//! that into a failure.
 
 use glam::DVec3;
 use talus::validation::hertz_impact_theory;
@@ -12,10 +13,11 @@ fn gpu() -> Option<Gpu> {
     match Gpu::new() {
         Ok(g) => Some(g),
         Err(e) => {
-            if std::env::var("TALUS_REQUIRE_GPU").is_ok_and(|v| v == "1") {
-                panic!("TALUS_REQUIRE_GPU=1 but {e}");
-            }
-            eprintln!("GPU test skipped: {e}");
+            tools::skipped(
+                "the GPU test",
+                "a Vulkan device",
+                &format!("{e}; on Debian: apt-get install mesa-vulkan-drivers"),
+            );
             None
         }
     }
@@ -383,27 +385,32 @@ fn oblique_frictional_impact_matches_the_cpu() {
 
 #[path = "../../talus/tests/support/chute_data.rs"]
 mod chute_data;
+#[path = "../../talus/tests/support/lammps.rs"]
+mod lammps;
+use lammps::tools;
 
 #[test]
 fn chute_deck_on_the_gpu_matches_lammps() {
     let Some(g) = gpu() else { return };
-    let Some(d) = chute_data::data() else { return };
-    // LAMMPS (summed over all atoms): KE_trans 784139.13 -> 784292.08 and KE_rot 1571.0968 at
-    // step 100 (gran/hooke/history); Hertz-Mindlin variant (pair granular): 784675.82 and
-    // 1575.6617. The tolerances (1 % on the change of KE_trans, 0.2 % on KE_rot) hold
-    // in f32 too, and periodic x, y with the frozen base exercise the seam and frozen bodies.
-    for (model, t100, r100) in [
-        (talus::benchmarks::ChuteModel::Hooke, 784292.08, 1571.0968),
-        (talus::benchmarks::ChuteModel::HertzMindlin, 784675.82, 1575.6617),
+    // LAMMPS on the generated deck (bench/in.chute: gran/hooke/history; in.chute.hertz:
+    // pair granular, Hertz-Mindlin), summed over all atoms. The tolerances of the CPU's
+    // comparison (1 % on the change of KE_trans over 100 steps, 0.2 % on KE_rot) hold in f32
+    // too, and periodic x, y with the frozen base exercise the seam and frozen bodies.
+    for (model, script) in [
+        (talus::benchmarks::ChuteModel::Hooke, "in.chute"),
+        (talus::benchmarks::ChuteModel::HertzMindlin, "in.chute.hertz"),
     ] {
-        let mut sim = talus::benchmarks::chute(&d, model).unwrap();
+        let Some(rows) = lammps::thermo(script, &chute_data::data_file(), 100) else { return };
+        let (l0, l100) = (rows[0], rows[1]);
+        let mut sim = talus::benchmarks::chute(chute_data::data(), model).unwrap();
         let mut dev = None;
         let mut stats = talus_gpu::DriveStats::default();
         sim.setup().unwrap();
         let (t0, _) = sim.kinetic_energy();
         talus_gpu::drive(&g, &mut dev, &mut sim, 100, &GpuOptions::default(), &mut stats).unwrap();
         let (t1, r1) = sim.kinetic_energy();
-        let (dl, dg) = (t100 - 784139.13, t1 - t0);
+        let (dl, dg) = (l100.kinetic - l0.kinetic, t1 - t0);
+        let r100 = l100.rotational;
         eprintln!("{model:?} on the GPU: change of KE_trans {dg} (LAMMPS {dl}), KE_rot {r1} (LAMMPS {r100})");
         assert!((dg / dl - 1.0).abs() < 0.01, "{model:?}: change of translational energy {dg} vs {dl}");
         assert!((r1 / r100 - 1.0).abs() < 0.002, "{model:?}: rotational energy {r1} vs {r100}");

@@ -1,7 +1,7 @@
 //! The MPI checks: `talus-mpi-check` (this crate's binary) run under `mpirun -np 1, 2, 4`
 //! (oversubscribed on a 2-core machine). Each run compares a distributed run with a serial
 //! one and exits non-zero when a bound of the contract (docs/distributed.md) is broken.
-//! Needs Open MPI's `mpirun` on the PATH (`.ci/run` installs it).
+//! Needs Open MPI's `mpirun` on the PATH (`./test.sh` installs it).
 
 use std::process::Command;
 use std::sync::Mutex;
@@ -16,8 +16,9 @@ fn mpirun(np: usize, args: &[&str]) -> String {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let exe = env!("CARGO_BIN_EXE_talus-mpi-check");
     let out = Command::new("mpirun")
-        .args(["--allow-run-as-root", "--oversubscribe", "-np", &np.to_string(), exe])
+        .args(["--allow-run-as-root", "--oversubscribe", "-np", &np.to_string(), "-x", "TALUS_CHUTE_DATA", exe])
         .args(args)
+        .env("TALUS_CHUTE_DATA", chute_data::data_file())
         .output()
         .expect("mpirun runs (install Open MPI: apt-get install openmpi-bin libopenmpi-dev)");
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
@@ -28,9 +29,6 @@ fn mpirun(np: usize, args: &[&str]) -> String {
 
 #[test]
 fn chute_agrees_with_the_serial_run_on_1_2_and_4_ranks() {
-    if chute_data::data().is_none() {
-        return;
-    }
     for np in [1, 2, 4] {
         let out = mpirun(np, &["compare", "chute", "100,1000"]);
         assert_eq!(out.matches("RESULT").count(), 2);
@@ -39,9 +37,6 @@ fn chute_agrees_with_the_serial_run_on_1_2_and_4_ranks() {
 
 #[test]
 fn hertz_chute_agrees_with_the_serial_run() {
-    if chute_data::data().is_none() {
-        return;
-    }
     for np in [2, 4] {
         mpirun(np, &["compare", "hertz", "100"]);
     }
@@ -82,9 +77,7 @@ fn periodic_gas_agrees_and_conserves_momentum() {
 fn distributed_runs_are_bitwise_reproducible_whatever_the_threads() {
     for np in [2, 4] {
         mpirun(np, &["determinism", "pour", "8000"]);
-        if chute_data::data().is_some() {
-            mpirun(np, &["determinism", "chute", "300"]);
-        }
+        mpirun(np, &["determinism", "chute", "300"]);
     }
 }
 

@@ -1,30 +1,16 @@
 //! Criterion benchmarks of one time step (`cargo bench -p talus --bench step`): a settled
-//! polydisperse Hertz–Mindlin bed, a dilute gas and, when its data file is found, LAMMPS's
-//! chute deck, each on 1 and 2 threads. Criterion reports time per step; particle-steps per
+//! polydisperse Hertz–Mindlin bed, a dilute gas and LAMMPS's chute deck (as Talus generates
+//! it), each on 1 and 2 threads. Criterion reports time per step; particle-steps per
 //! second = particles / that time (printed with each group's name). Whole-run figures with
 //! stage times and memory come from `talus bench`.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use talus::benchmarks::{bed, chute, gas, settle, ChuteModel};
+use talus::benchmarks::{bed, chute, chute_deck, gas, settle, ChuteModel};
 use talus::Simulation;
 
 /// Large arrays in transparent huge pages, as in the `talus` command (see `talus::pages`).
 #[global_allocator]
 static ALLOC: talus::pages::HugePages = talus::pages::HugePages;
-
-fn chute_data() -> Option<talus::lammps::DataFile> {
-    let rel = std::path::Path::new("shared/bench/chute/data.chute");
-    let mut dir = std::env::current_dir().ok()?;
-    loop {
-        let p = dir.join(rel);
-        if p.exists() {
-            return talus::lammps::parse(&std::fs::read_to_string(p).ok()?).ok();
-        }
-        if !dir.pop() {
-            return None;
-        }
-    }
-}
 
 fn bench_sim(c: &mut Criterion, name: &str, make: &dyn Fn() -> Simulation) {
     let mut group = c.benchmark_group(name);
@@ -49,12 +35,9 @@ fn steps(c: &mut Criterion) {
         s
     });
     bench_sim(c, "gas 20k", &|| gas(20_000, 1).unwrap());
-    if let Some(d) = chute_data() {
-        bench_sim(c, "chute 32k hooke", &|| chute(&d, ChuteModel::Hooke).unwrap());
-        bench_sim(c, "chute 32k hertz", &|| chute(&d, ChuteModel::HertzMindlin).unwrap());
-    } else {
-        eprintln!("chute data (shared/bench/chute/data.chute) not found: chute benchmarks skipped");
-    }
+    let d = chute_deck().unwrap();
+    bench_sim(c, "chute 32k hooke", &|| chute(&d, ChuteModel::Hooke).unwrap());
+    bench_sim(c, "chute 32k hertz", &|| chute(&d, ChuteModel::HertzMindlin).unwrap());
 }
 
 criterion_group!(benches, steps);

@@ -108,6 +108,32 @@ pub fn parse(text: &str) -> Result<DataFile> {
     Ok(DataFile { lo, hi, atoms })
 }
 
+/// The data file as LAMMPS reads it (`read_data`, `atom_style sphere`): a header with the
+/// atom count, the number of atom types (the largest type) and the box, then the `Atoms`
+/// section (`id type diameter density x y z`) and the `Velocities` section
+/// (`id vx vy vz wx wy wz`). Numbers are written in the shortest form that reads back to the
+/// same bits, so that LAMMPS and [`parse`] start from exactly this state.
+pub fn write(data: &DataFile, title: &str) -> String {
+    use std::fmt::Write;
+    let types = data.atoms.iter().map(|a| a.kind).max().unwrap_or(1);
+    let mut s = String::with_capacity(data.atoms.len() * 160);
+    let _ = writeln!(s, "{}\n\n{} atoms\n{types} atom types\n", title.replace('\n', " "), data.atoms.len());
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        let _ = writeln!(s, "{} {} {axis}lo {axis}hi", data.lo[k], data.hi[k]);
+    }
+    s.push_str("\nAtoms # sphere\n\n");
+    for a in &data.atoms {
+        let x = a.position;
+        let _ = writeln!(s, "{} {} {} {} {} {} {}", a.id, a.kind, a.diameter, a.density, x.x, x.y, x.z);
+    }
+    s.push_str("\nVelocities\n\n");
+    for a in &data.atoms {
+        let (v, w) = (a.velocity, a.angular_velocity);
+        let _ = writeln!(s, "{} {} {} {} {} {} {}", a.id, v.x, v.y, v.z, w.x, w.y, w.z);
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -121,5 +147,16 @@ mod tests {
         assert_eq!(d.atoms[0].kind, 2);
         assert_eq!(d.atoms[0].angular_velocity, DVec3::new(4.0, 5.0, 6.0));
         assert!(parse("x\nAtoms\n1 1 1\n").is_err());
+    }
+
+    #[test]
+    fn written_files_read_back_to_the_same_bits() {
+        let t = "header\n\n2 atoms\n0 4 xlo xhi\n0 2 ylo yhi\n0 3 zlo zhi\n\nAtoms\n\n2 1 1 1 1 1 1 0 0 0\n1 2 1 1 0.5 0.5 0.5\n\nVelocities\n\n1 1 2 3 4 5 6\n";
+        let mut d = parse(t).unwrap();
+        d.atoms[0].position = DVec3::new(0.1 + 0.2, 1.0 / 3.0, 1e-300);
+        d.atoms[1].velocity = DVec3::new(-2.5e-17, std::f64::consts::PI, 7.0e22);
+        let text = write(&d, "a test\nof two lines");
+        assert!(text.starts_with("a test of two lines\n\n2 atoms\n2 atom types\n"), "{text}");
+        assert_eq!(parse(&text).unwrap(), d);
     }
 }

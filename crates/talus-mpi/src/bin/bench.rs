@@ -4,6 +4,8 @@
 //! mpirun -np 2 talus-mpi-bench [--replicate 4x2] [--steps 1000] [--model hooke|hertz] [--data FILE]
 //! ```
 //!
+//! Without `--data`, the deck Talus generates (`talus::benchmarks::chute_deck`).
+//!
 //! Prints one `BENCH` line on rank 0: particle-steps per second of the whole system over the
 //! timed steps (after 100 warm-up steps), the slowest rank's time in the per-step exchanges
 //! and in rebuilds, the messages and bytes one rank sends per step, ghosts per rank and the
@@ -32,9 +34,14 @@ fn main() {
         "hertz" => ChuteModel::HertzMindlin,
         _ => ChuteModel::Hooke,
     };
-    let data = opt("--data", "../shared/bench/chute/data.chute");
-    let text = std::fs::read_to_string(&data).unwrap_or_else(|e| panic!("{data}: {e}"));
-    let deck = talus::lammps::parse(&text).expect("the chute data parses");
+    // The generated deck (each rank makes the same bits), or a LAMMPS data file.
+    let deck = match args.iter().position(|a| a == "--data").and_then(|i| args.get(i + 1)) {
+        Some(data) => {
+            let text = std::fs::read_to_string(data).unwrap_or_else(|e| panic!("{data}: {e}"));
+            talus::lammps::parse(&text).expect("the chute data parses")
+        }
+        None => talus::benchmarks::chute_deck().expect("the chute deck generates"),
+    };
     let deck = replicate(&deck, nx, ny);
     let mut sim = chute(&deck, model).expect("the chute builds");
     sim.setup().expect("setup");

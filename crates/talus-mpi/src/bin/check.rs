@@ -19,12 +19,16 @@ use talus::glam::DVec3;
 use talus::{Body, Simulation};
 use talus_mpi::{all_gather_f64, Distributed};
 
-// The chute deck's data file, found as the engine's tests find it.
-#[path = "../../../talus/tests/support/chute_data.rs"]
-mod chute_data;
-
+/// The chute deck: the LAMMPS data file `TALUS_CHUTE_DATA` names (the tests write the
+/// generated deck once for all ranks and runs), else generated here.
 fn chute_data() -> talus::lammps::DataFile {
-    chute_data::data().expect("shared/bench/chute/data.chute (or TALUS_CHUTE_DATA)")
+    match std::env::var_os("TALUS_CHUTE_DATA") {
+        Some(path) => {
+            let text = std::fs::read_to_string(&path).expect("TALUS_CHUTE_DATA names a readable file");
+            talus::lammps::parse(&text).expect("TALUS_CHUTE_DATA is a LAMMPS data file")
+        }
+        None => talus::benchmarks::chute_deck().expect("the chute deck generates"),
+    }
 }
 
 fn build(case: &str) -> Simulation {

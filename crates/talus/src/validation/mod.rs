@@ -1,4 +1,4 @@
-//! Validation cases with known answers (`shared/VALIDATION.md`), defined once here and run
+//! Validation cases with known answers (docs/validation.md), defined once here and run
 //! both by the test suite and by `talus validate`.
 //!
 //! Sources: Chung & Ooi, "Benchmark tests for verifying discrete element modelling codes at
