@@ -1,4 +1,4 @@
-//! `mpirun -np N talus run scenario.toml`: the run loop of [`crate::run`] over a
+//! `mpirun -np N talus run scenario.toml`: the run loop of [`crate::driver`] over a
 //! [`talus_mpi::Distributed`] system (built with the `mpi` feature; docs/distributed.md).
 //!
 //! Every rank builds the scenario, rank 0 writes the shared files: `series.csv` (sums over the
@@ -13,8 +13,8 @@ use anyhow::{Context, Result};
 use talus_mpi::mpi::traits::*;
 use talus_mpi::{Balance, Distributed, Totals};
 
+use crate::driver::{to_next, Outcome, RunOptions, STOP};
 use crate::output::{final_state_csv, write_atomic, FrameWriter, Row, Series};
-use crate::run::{to_next, Outcome, RunOptions, STOP};
 use crate::scenario::{Backend, Built};
 
 fn row(t: &Totals, time: f64, step: u64) -> Row {
@@ -246,7 +246,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
             "particle_steps_per_second": particle_steps as f64 / wall.as_secs_f64().max(1e-9),
             "frames": frames.frames(),
             // Rank 0's stages (the others' are alike; the exchanges are in `mpi`).
-            "stage_seconds": crate::run::stage_seconds(timers, output_time),
+            "stage_seconds": crate::driver::stage_seconds(timers, output_time),
             "interrupted": interrupted,
             "error": error.as_ref().map(|e| e.to_string()),
             "backend": { "kind": "cpu" },

@@ -1,4 +1,4 @@
-//! `talus run`: the driver loop around `Simulation::step`, with outputs, progress and a
+//! The run driver: the loop around `Simulation::run` of one scenario, with outputs, progress and a
 //! clean stop on Ctrl-C or SIGTERM.
 
 use std::io::IsTerminal;

@@ -1,0 +1,337 @@
+//! `talus bench`: speed on a benchmark deck (particle-steps per second, time per stage,
+//! memory), on the CPU or the GPU.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use super::parse_backend;
+use crate::scenario;
+
+/// The arguments of `talus bench`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The deck: `chute` (LAMMPS's bench/in.chute, 32,000 spheres), `bed` (a settled
+    /// polydisperse Hertz-Mindlin bed; above 28,000 spheres, copies of one settled bed of
+    /// at most 28,000 side by side), `gas` (a dilute granular gas)
+    name: String,
+    /// Chute contact model: `hooke` (the LAMMPS deck) or `hertz` (Hertz-Mindlin variant)
+    #[arg(long, default_value = "hooke")]
+    model: String,
+    /// Steps to time
+    #[arg(long, default_value_t = 2000)]
+    steps: u64,
+    /// Chute: read the deck from this LAMMPS data file (atom_style sphere) instead of
+    /// generating LAMMPS's chute (32,000 spheres on a frozen rough base, 26 degrees)
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Chute: write the deck as a LAMMPS data file (for `lmp -in bench/in.chute -var DATA
+    /// FILE`) and exit
+    #[arg(long, value_name = "FILE")]
+    write_data: Option<PathBuf>,
+    /// Chute: tile the deck NXxNY times in x and y (4x2: 256,000 spheres)
+    #[arg(long, default_value = "1x1")]
+    replicate: String,
+    /// Bed and gas: number of spheres
+    #[arg(long, default_value_t = 100_000)]
+    particles: usize,
+    /// Threads (results are bitwise the same for any number), or a list such as 1,2,1,2:
+    /// the deck is built once (with the most threads named) and timed once per entry, one
+    /// run after the other on the same state
+    #[arg(long, default_value = "1")]
+    threads: String,
+    /// `cpu` or `gpu` (the bed then settles on the device, under 1 g, for --settle steps)
+    #[arg(long, value_parser = parse_backend, default_value = "cpu")]
+    backend: scenario::Backend,
+    /// GPU bed: settling steps before the timed ones
+    #[arg(long, default_value_t = 20_000)]
+    settle: u64,
+}
+
+/// Where the chute's deck comes from, and where to write it.
+struct DeckSource {
+    /// A LAMMPS data file to read (else the deck is generated).
+    data: Option<PathBuf>,
+    /// Write the deck here and time nothing.
+    write: Option<PathBuf>,
+}
+
+/// The chute deck: read from `--data` or generated, and tiled.
+fn chute_deck(source: &DeckSource, nx: usize, ny: usize) -> Result<talus::lammps::DataFile, String> {
+    let deck = match &source.data {
+        Some(path) => std::fs::read_to_string(path)
+            .map_err(|e| e.to_string())
+            .and_then(|t| talus::lammps::parse(&t).map_err(|e| e.to_string()))
+            .map_err(|e| format!("{}: {e}", path.display()))?,
+        None => talus::benchmarks::chute_deck().map_err(|e| format!("cannot generate the chute deck: {e}"))?,
+    };
+    Ok(talus::benchmarks::replicate(&deck, nx, ny))
+}
+
+/// Runs `talus bench`.
+pub fn main(args: Args) -> ExitCode {
+    let Args { name, model, steps, data, write_data, replicate, particles, threads, backend, settle: settle_gpu } =
+        args;
+    let source = &DeckSource { data, write: write_data };
+    let (name, model, replicate, threads) = (name.as_str(), model.as_str(), replicate.as_str(), threads.as_str());
+    use talus::benchmarks::{chute, gas, resident_memory, settled_bed, ChuteModel};
+    let fail = |e: String| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    };
+    let counts: Option<Vec<usize>> =
+        threads.split(',').map(|t| t.trim().parse::<usize>().ok().filter(|&t| t > 0)).collect();
+    let Some(counts) = counts else {
+        return fail(format!("--threads {threads}: write a number of threads (1 or more) or a list such as 1,2"));
+    };
+    let most = counts.iter().copied().max().unwrap_or(1);
+    if name != "chute" && (source.data.is_some() || source.write.is_some()) {
+        return fail(format!("--data and --write-data are the chute deck's; the {name} deck is built in"));
+    }
+    let mem0 = resident_memory();
+    let built = match name {
+        "chute" => {
+            let model = match model {
+                "hooke" => ChuteModel::Hooke,
+                "hertz" => ChuteModel::HertzMindlin,
+                other => return fail(format!("--model {other}: use hooke or hertz")),
+            };
+            let Some((nx, ny)) = replicate.split_once('x').and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)))
+            else {
+                return fail(format!("--replicate {replicate}: write it as NXxNY, e.g. 4x2"));
+            };
+            if nx == 0 || ny == 0 || nx * ny > 1024 {
+                return fail(format!(
+                    "--replicate {replicate}: each factor must be 1 or more, the product at most 1024"
+                ));
+            }
+            let deck = match chute_deck(source, nx, ny) {
+                Ok(d) => d,
+                Err(e) => return fail(e),
+            };
+            if let Some(path) = &source.write {
+                let title = format!("LAMMPS chute deck ({} atoms) written by talus bench chute", deck.atoms.len());
+                return match std::fs::write(path, talus::lammps::write(&deck, &title)) {
+                    Ok(()) => {
+                        println!("Wrote the chute deck, {} atoms, to {}", deck.atoms.len(), path.display());
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => fail(format!("{}: cannot write: {e}", path.display())),
+                };
+            }
+            chute(&deck, model).map(|s| (s, 0, format!("chute {model:?} {replicate}")))
+        }
+        "bed" | "gas" => {
+            if !(1000..=200_000_000).contains(&particles) {
+                return fail(format!("--particles {particles}: use 1000 to 200,000,000"));
+            }
+            if name == "bed" && backend == scenario::Backend::Gpu {
+                #[cfg(feature = "gpu")]
+                {
+                    // Built straight into the device, without a host copy of the bed.
+                    let label = "bed (polydisperse Hertz-Mindlin, size ratio 2, from a loose lattice)";
+                    let (mut small, grains) = match talus::benchmarks::lattice_bed_parts(particles, 1) {
+                        Ok(x) => x,
+                        Err(e) => return fail(e.to_string()),
+                    };
+                    let make = move |gpu: &talus_gpu::Gpu| {
+                        let setup = small.device_setup()?;
+                        let state = talus::backend::DeviceState { particles: grains, ..Default::default() };
+                        talus_gpu::GpuSim::from_parts(gpu, &setup, state, 0.0, &Default::default())
+                    };
+                    return bench_gpu(make, label, settle_gpu, steps, mem0);
+                }
+                #[cfg(not(feature = "gpu"))]
+                {
+                    let _ = settle_gpu;
+                    return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
+                }
+            } else if name == "bed" {
+                // Settling is a run: its failure (a blow-up) is an engine error, exit code 1.
+                let (s, b) = match settled_bed(particles, 1, most) {
+                    Ok(settled) => settled,
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return ExitCode::from(1);
+                    }
+                };
+                let label = if b.tiles == 1 {
+                    "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()
+                } else {
+                    format!(
+                        "bed (polydisperse Hertz-Mindlin, size ratio 2; {} copies of a settled bed of {}, \
+                         relaxed together for {} steps)",
+                        b.tiles, b.base, b.relax_steps
+                    )
+                };
+                Ok((s, b.settle_steps, label))
+            } else {
+                gas(particles, 1).map(|s| (s, 0, "gas (5 % solid fraction, periodic)".to_string()))
+            }
+        }
+        other => return fail(format!("no benchmark '{other}'; available: chute, bed, gas")),
+    };
+    let (mut sim, settle, label) = match built {
+        Ok(x) => x,
+        Err(e) => return fail(e.to_string()),
+    };
+    if let Err(e) = sim.set_threads(most) {
+        return fail(format!("--threads: {e}"));
+    }
+    if backend == scenario::Backend::Gpu {
+        #[cfg(feature = "gpu")]
+        return bench_gpu(
+            move |gpu| talus_gpu::GpuSim::new(gpu, &mut sim, &Default::default()),
+            &label,
+            0,
+            steps,
+            mem0,
+        );
+        #[cfg(not(feature = "gpu"))]
+        return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
+    }
+    if let Err(e) = sim.setup() {
+        eprintln!("error: {e}");
+        return ExitCode::from(1);
+    }
+    for (round, &threads) in counts.iter().enumerate() {
+        if let Err(e) = sim.set_threads(threads) {
+            return fail(format!("--threads: {e}"));
+        }
+        let (t0, r0) = sim.kinetic_energy();
+        let before = *sim.timers();
+        let builds0 = sim.neighbor_rebuilds();
+        let start = Instant::now();
+        if let Err(e) = sim.run(steps) {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+        let secs = start.elapsed().as_secs_f64();
+        let (t1, r1) = sim.kinetic_energy();
+        let after = *sim.timers();
+        let n = sim.particles().len();
+        println!(
+            "{label}: {n} spheres, {steps} steps timed{} in {secs:.2} s on {threads} thread{}",
+            if round > 0 {
+                " after the runs above".to_string()
+            } else if settle > 0 {
+                format!(" after {settle} settling steps")
+            } else {
+                String::new()
+            },
+            if threads == 1 { "" } else { "s" }
+        );
+        println!("  {:.3e} particle-steps/s", n as f64 * steps as f64 / secs);
+        // Each stage's time per particle-step and its share of the whole.
+        let share = |a: std::time::Duration, b: std::time::Duration| {
+            let s = (a - b).as_secs_f64();
+            format!("{:.1} ns ({:.0} %)", 1e9 * s / (n as f64 * steps as f64).max(1.0), 100.0 * s / secs)
+        };
+        println!(
+            "  per particle-step: pair forces {}, integration {}, neighbour builds {} ({} builds), walls {}; contacts {}, \
+             listed pairs {:.2} per sphere",
+            share(after.pair_forces, before.pair_forces),
+            share(after.integrate, before.integrate),
+            share(after.neighbor, before.neighbor),
+            sim.neighbor_rebuilds() - builds0,
+            share(after.wall_forces, before.wall_forces),
+            sim.contact_count(),
+            sim.listed_pair_count() as f64 / n.max(1) as f64
+        );
+        let m = sim.memory();
+        let per = |b: usize| b as f64 / n.max(1) as f64;
+        println!(
+            "  engine arrays {:.0} B per sphere: particles {:.0}, neighbour list {:.0}, pair history {:.0}, walls {:.0}, scratch {:.0}",
+            per(m.total()),
+            per(m.particles),
+            per(m.neighbor_list),
+            per(m.pair_history),
+            per(m.walls),
+            per(m.scratch)
+        );
+        let rss = resident_memory();
+        talus::benchmarks::release_free_memory();
+        if let (Some((rss0, _)), Some((rss, _)), Some((kept, peak))) = (mem0, rss, resident_memory()) {
+            println!(
+                "  resident memory {:.1} MB ({:.0} B per sphere above the empty process), {:.1} MB ({:.0} B per sphere) \
+                 once the allocator returns what it keeps from freed blocks, peak {:.1} MB",
+                rss as f64 / 1e6,
+                rss.saturating_sub(rss0) as f64 / n as f64,
+                kept as f64 / 1e6,
+                kept.saturating_sub(rss0) as f64 / n as f64,
+                peak as f64 / 1e6
+            );
+        }
+        println!("  kinetic energy: translational {t0:.6e} -> {t1:.6e}, rotational {r0:.6e} -> {r1:.6e}");
+    }
+    ExitCode::SUCCESS
+}
+
+/// `talus bench NAME --backend gpu`: settles (beds) and times the deck on the device, with
+/// the time of every kernel.
+#[cfg(feature = "gpu")]
+fn bench_gpu(
+    make: impl FnOnce(&talus_gpu::Gpu) -> Result<talus_gpu::GpuSim, talus_gpu::GpuError>,
+    label: &str,
+    settle: u64,
+    steps: u64,
+    mem0: Option<(u64, u64)>,
+) -> ExitCode {
+    let fail = |e: String| {
+        eprintln!("error: {e}");
+        ExitCode::from(1)
+    };
+    let gpu = match talus_gpu::Gpu::new() {
+        Ok(g) => g,
+        Err(e) => return fail(e.to_string()),
+    };
+    let t_up = Instant::now();
+    let mut dev = match make(&gpu) {
+        Ok(d) => d,
+        Err(e) => return fail(e.to_string()),
+    };
+    let upload = t_up.elapsed().as_secs_f64();
+    let n = dev.len();
+    let t_settle = Instant::now();
+    if let Err(e) = dev.run(settle, 0) {
+        return fail(e.to_string());
+    }
+    let settle_s = t_settle.elapsed().as_secs_f64();
+    let start = Instant::now();
+    if let Err(e) = dev.run(steps, settle) {
+        return fail(e.to_string());
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let (rebuilds, nmax, smax) = dev.counters();
+    println!("{label}: {n} spheres on {}", gpu.describe());
+    println!(
+        "  {steps} steps timed in {secs:.2} s after {settle} settling steps ({settle_s:.1} s) and the upload ({upload:.1} s)"
+    );
+    println!("  {:.3e} particle-steps/s, {rebuilds} neighbour builds in all, most neighbours {nmax}, most history slots {smax}", n as f64 * steps as f64 / secs);
+    let reps = 5;
+    let _ = dev.request_rebuild();
+    match dev.profile(reps) {
+        Ok(times) => {
+            println!("  time per kernel launch (a rebuild forced; each kernel {reps} times on its own):");
+            for (name, t) in times {
+                println!("    {name:<14} {:10.1} us", t * 1e6);
+            }
+        }
+        Err(e) => return fail(e.to_string()),
+    }
+    match dev.kinetic_energy() {
+        Ok((t, r)) => println!("  kinetic energy at the end: translational {t:.6e} J, rotational {r:.6e} J"),
+        Err(e) => return fail(e.to_string()),
+    }
+    if let (Some((rss0, _)), Some((rss, _))) = (mem0, talus::benchmarks::resident_memory()) {
+        println!(
+            "  host resident memory {:.1} MB; device memory about {:.1} MB ({} B per sphere)",
+            rss.saturating_sub(rss0) as f64 / 1e6,
+            talus_gpu::device_memory(n as u64, dev.grid().dims.iter().map(|d| *d as u64).product(), &Default::default())
+                as f64
+                / 1e6,
+            talus_gpu::layout::bytes_per_particle(16, 48)
+        );
+    }
+    ExitCode::SUCCESS
+}

@@ -1,0 +1,57 @@
+//! The `talus` commands, one module each: its arguments (a clap `Args` struct) and what it
+//! does. `main.rs` parses the command line and hands over.
+
+pub mod bench;
+pub mod check;
+pub mod render;
+pub mod run;
+pub mod validate;
+
+use std::path::Path;
+
+use crate::scenario::{self, Built, DEFAULT_SCENARIO};
+
+/// The scenario's name for messages and its text: the file's, or the built-in default's.
+pub fn read_scenario(path: Option<&Path>) -> Result<(String, String), String> {
+    match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| format!("{}: cannot read the file: {e}", p.display()))?;
+            Ok((p.display().to_string(), text))
+        }
+        None => Ok(("default (built in)".to_string(), DEFAULT_SCENARIO.to_string())),
+    }
+}
+
+/// The scenario read (see [`read_scenario`]) and built.
+pub fn load(path: Option<&Path>) -> Result<(String, String, Built), String> {
+    let (name, text) = read_scenario(path)?;
+    let built = scenario::build(&name, &text).map_err(|e| e.to_string())?;
+    Ok((name, text, built))
+}
+
+/// This process's rank and the number of processes when `mpirun`/`mpiexec` started it, from
+/// the launcher's environment (Open MPI, MPICH/PMI); `None` otherwise. Read before MPI starts,
+/// so that a build without MPI can still tell.
+pub fn launcher() -> Option<(usize, usize)> {
+    let var = |names: &[&str]| names.iter().find_map(|v| std::env::var(v).ok()?.parse().ok());
+    let size = var(&["OMPI_COMM_WORLD_SIZE", "PMI_SIZE"])?;
+    Some((var(&["OMPI_COMM_WORLD_RANK", "PMI_RANK"]).unwrap_or(0), size))
+}
+
+/// This process's rank under mpirun (0 otherwise).
+pub fn mpi_rank() -> usize {
+    launcher().map_or(0, |l| l.0)
+}
+
+/// The number of processes mpirun started (1 otherwise).
+pub fn mpi_size() -> usize {
+    launcher().map_or(1, |l| l.1)
+}
+
+pub fn parse_backend(s: &str) -> Result<scenario::Backend, String> {
+    match s {
+        "cpu" => Ok(scenario::Backend::Cpu),
+        "gpu" => Ok(scenario::Backend::Gpu),
+        other => Err(format!("'{other}' is not a backend: cpu or gpu")),
+    }
+}
