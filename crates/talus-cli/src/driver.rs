@@ -2,7 +2,7 @@
 //! clean stop on Ctrl-C or SIGTERM.
 
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -11,13 +11,22 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::output::{final_state_csv, write_atomic, FrameWriter, Series};
 use crate::scenario::{Backend, Built};
+use crate::summary::{stages_since, RunSummary};
 
+/// Set by Ctrl-C or SIGTERM, never cleared: once asked, every run of the process stops (a
+/// sweep's other variants too).
 pub(crate) static STOP: AtomicBool = AtomicBool::new(false);
 
-/// Installs the Ctrl-C / SIGTERM handler: the run stops after the current step.
+/// Installs the Ctrl-C / SIGTERM handler: runs stop after their current step (a run stops
+/// before its first step when asked during its start-up).
 pub fn install_signal_handler() {
     // A second installation (tests calling twice) is harmless to ignore.
     let _ = ctrlc::set_handler(|| STOP.store(true, Ordering::SeqCst));
+}
+
+/// Whether a stop was asked for.
+pub fn stop_requested() -> bool {
+    STOP.load(Ordering::SeqCst)
 }
 
 /// What `talus run` was asked to do.
@@ -36,6 +45,8 @@ pub struct RunOptions {
     pub resume: Option<PathBuf>,
     /// Backend chosen on the command line (over the scenario's `run.backend`).
     pub backend: Option<Backend>,
+    /// The command that continues this run from its checkpoint, as the user would type it.
+    pub continue_with: String,
 }
 
 /// The GPU side of a run: the device, its copy of the state, and what it did.
@@ -189,8 +200,6 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         write_atomic(&checkpoint_path, &sim.checkpoint(scenario_hash))
             .with_context(|| format!("cannot write {}", checkpoint_path.display()))
     };
-    let mut output_time = Duration::ZERO;
-    let t_out = Instant::now();
     if opts.resume.is_none() {
         if scenario.output.vtk {
             frames.write(&sim).context("cannot write a VTK frame")?;
@@ -199,16 +208,23 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         write_checkpoint(&sim)?;
     }
     let mut last_checkpoint = (sim.step_count(), sim.time());
-    output_time += t_out.elapsed();
 
     let first = sim.step_count();
+    let start = (first, sim.time());
     let last = opts.max_steps.map_or(steps, |m| (first + m).min(steps)).max(first);
+    if !opts.quiet {
+        let n = sim.particles().len() as u64;
+        println!("{}", running_line(&opts.scenario_name, &sim, n, pending_pour, (first, last, steps)));
+    }
     let mut progress = Progress::new(last - first, opts.quiet);
+    // What this invocation does is measured from here: the start-up's outputs and force
+    // evaluation are not its steps.
+    let (stages_before, rebuilds_before) = (*sim.timers(), sim.neighbor_rebuilds());
+    let mut output_time = Duration::ZERO;
     let started = Instant::now();
     let mut wall_checkpoint = Instant::now();
     let mut particle_steps: u64 = 0;
     let mut error = None;
-    STOP.store(false, Ordering::SeqCst);
     // The loop runs on the simulation's own worker thread (`in_pool`), so that with threads
     // no stage hands its work from this thread to the pool at every step.
     let vtk = scenario.output.vtk;
@@ -227,7 +243,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         println!("Backend: GPU, {}", g.gpu.describe());
     }
     sim.in_pool(|sim| -> Result<()> {
-        while sim.step_count() < last {
+        while sim.step_count() < last && !stop_requested() {
             let before = sim.step_count();
             let n0 = sim.particles().len() as u64;
             // Steps to the next output.
@@ -279,16 +295,11 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
                 let eta = Duration::from_secs_f64(elapsed / done as f64 * (last - step) as f64);
                 progress.update(done, last - first, sim.time(), rate, eta);
             }
-            if STOP.load(Ordering::SeqCst) {
-                break;
-            }
         }
         Ok(())
     })?;
     progress.finish();
-    let done = sim.step_count() - first;
-    let interrupted = STOP.load(Ordering::SeqCst) && sim.step_count() < last;
-    let wall = started.elapsed();
+    let interrupted = stop_requested() && sim.step_count() < last;
 
     // The last good state always reaches the disk, whatever stopped the run; after a blow-up
     // the state is broken, and the frames and checkpoint already written are the last good ones.
@@ -310,56 +321,68 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         }
     }
     output_time += t_out.elapsed();
-    let timers = sim.timers();
-    let summary = serde_json::json!({
-        "talus_version": env!("CARGO_PKG_VERSION"),
-        "scenario_file": opts.scenario_name,
-        "title": scenario.title,
-        "scenario": opts.scenario_text,
-        "particles": sim.particles().len(),
-        "particles_still_to_pour": pending_pour.saturating_sub(sim.pours().iter().map(|p| p.inserted).sum::<u64>()),
-        "lost_particles": sim.lost_particles(),
-        "steps": sim.step_count(),
-        "steps_this_run": done,
-        "steps_planned": steps,
-        "resumed_from": opts.resume.as_ref().map(|p| p.display().to_string()),
-        "checkpoint": { "file": "checkpoint.bin", "step": last_checkpoint.0, "time": last_checkpoint.1 },
-        "dt": sim.config().dt,
-        "dt_auto": dt_auto,
-        "critical_dt": critical.as_ref().map(|c| c.dt),
-        "critical_dt_set_by": critical.as_ref().map(|c| c.limiter.clone()),
-        "simulated_time": sim.time(),
-        "wall_time_s": wall.as_secs_f64(),
-        "particle_steps": particle_steps,
-        "particle_steps_per_second": particle_steps as f64 / wall.as_secs_f64().max(1e-9),
-        "neighbour_rebuilds": sim.neighbor_rebuilds(),
-        "frames": frames.frames(),
-        "stage_seconds": stage_seconds(timers, output_time),
-        "interrupted": interrupted,
-        "error": error.as_ref().map(|e| e.to_string()),
-        "backend": gpu_summary(
+    let still_to_pour = pending_pour.saturating_sub(sim.pours().iter().map(|p| p.inserted).sum::<u64>());
+    let summary = RunSummary {
+        scenario_file: &opts.scenario_name,
+        title: scenario.title.as_deref(),
+        scenario_text: &opts.scenario_text,
+        out,
+        resumed_from: opts.resume.as_deref(),
+        continue_with: &opts.continue_with,
+        particles: sim.particles().len() as u64,
+        still_to_pour,
+        lost_by_face: sim.lost_by_face(),
+        outlets: sim.outlet_removed().to_vec(),
+        start,
+        end: (sim.step_count(), sim.time()),
+        steps_planned: steps,
+        dt: sim.config().dt,
+        particle_steps,
+        wall: started.elapsed(),
+        stages: stages_since(sim.timers(), &stages_before),
+        output: output_time,
+        rebuilds: sim.neighbor_rebuilds() - rebuilds_before,
+        frames: frames.frames(),
+        interrupted,
+        error: error.as_ref().map(|e| e.to_string()),
+        checkpoint: last_checkpoint,
+    };
+    let mut json = summary.json(
+        gpu_summary(
             #[cfg(feature = "gpu")]
             &gpu,
         ),
-    });
-    write_atomic(&out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())
+        None,
+    );
+    json["dt_auto"] = dt_auto.into();
+    json["critical_dt"] = critical.as_ref().map(|c| c.dt).into();
+    json["critical_dt_set_by"] = critical.as_ref().map(|c| c.limiter.clone()).into();
+    write_atomic(&out.join("summary.json"), serde_json::to_string_pretty(&json)?.as_bytes())
         .context("cannot write summary.json")?;
-
     if !opts.quiet {
-        print_report(out, &sim, done, steps, wall, particle_steps, frames.frames(), interrupted, output_time);
+        summary.print(1);
     }
     Ok(Outcome { interrupted, error, frame_time: frames.last_time(), checkpoint: last_checkpoint })
 }
 
-/// The time in each stage, for summary.json.
-pub(crate) fn stage_seconds(timers: &talus::StageTimers, output: Duration) -> serde_json::Value {
-    serde_json::json!({
-        "neighbour_build": timers.neighbor.as_secs_f64(),
-        "pair_forces": timers.pair_forces.as_secs_f64(),
-        "wall_forces": timers.wall_forces.as_secs_f64(),
-        "integrate": timers.integrate.as_secs_f64(),
-        "output": output.as_secs_f64(),
-    })
+/// "Running …": what is about to run, its particles and its steps.
+/// `steps` are this invocation's first and last step and the scenario's step count.
+pub(crate) fn running_line(
+    name: &str,
+    sim: &talus::Simulation,
+    particles: u64,
+    pending_pour: u64,
+    (first, last, steps): (u64, u64, u64),
+) -> String {
+    let inserted: u64 = sim.pours().iter().map(|p| p.inserted).sum();
+    let to_pour = pending_pour.saturating_sub(inserted);
+    let pour = if to_pour > 0 { format!(", {to_pour} to pour") } else { String::new() };
+    let span = if first == 0 && last == steps {
+        format!("{steps} steps")
+    } else {
+        format!("steps {first} to {last} (of {steps})")
+    };
+    format!("Running {name}: {particles} particles{pour}; {span}, dt = {:.3e} s.", sim.config().dt)
 }
 
 #[cfg(feature = "gpu")]
@@ -384,57 +407,4 @@ fn gpu_summary(gpu: &Option<GpuRun>) -> serde_json::Value {
 #[cfg(not(feature = "gpu"))]
 fn gpu_summary() -> serde_json::Value {
     serde_json::json!({ "kind": "cpu" })
-}
-
-#[allow(clippy::too_many_arguments)]
-fn print_report(
-    out: &Path,
-    sim: &talus::Simulation,
-    done: u64,
-    steps: u64,
-    wall: Duration,
-    particle_steps: u64,
-    frames: usize,
-    interrupted: bool,
-    output_time: Duration,
-) {
-    let t = sim.timers();
-    let secs = wall.as_secs_f64().max(1e-9);
-    if interrupted {
-        println!("Interrupted after step {done} of {steps}; everything up to here is written.");
-    }
-    println!(
-        "Ran {done} steps ({:.4} s simulated) with {} particles in {:.1} s: {:.3e} particle-steps/s, {} neighbour rebuilds.",
-        sim.time(),
-        sim.particles().len(),
-        secs,
-        particle_steps as f64 / secs,
-        sim.neighbor_rebuilds()
-    );
-    let pct = |d: Duration| 100.0 * d.as_secs_f64() / secs;
-    println!(
-        "Time went to: pair forces {:.0}%, wall forces {:.0}%, integration {:.0}%, neighbour builds {:.0}%, output {:.0}%.",
-        pct(t.pair_forces),
-        pct(t.wall_forces),
-        pct(t.integrate),
-        pct(t.neighbor),
-        pct(output_time)
-    );
-    println!("Wrote to {}:", out.display());
-    if frames > 0 {
-        println!("  particles.pvd     {frames} frames of particles (open this in ParaView)");
-        if out.join("contacts.pvd").exists() {
-            println!("  contacts.pvd      the contact network of each frame (lines coloured by normal_force)");
-        }
-    }
-    println!("  series.csv        energies, contacts, coordination, wall forces over time");
-    if out.join("final_state.csv").exists() {
-        println!("  final_state.csv   every particle at the end");
-    }
-    println!("  checkpoint.bin    the state to continue from: talus run SCENARIO --resume checkpoint.bin");
-    println!("  summary.json      the run in numbers");
-    println!(
-        "Open it with:  paraview {}   (then Filters > Glyph, Glyph Type Sphere, Scale Array radius, Scale Factor 2)",
-        out.join("particles.pvd").display()
-    );
 }

@@ -8,6 +8,7 @@ mod output;
 mod render;
 mod report;
 mod scenario;
+mod summary;
 mod sweep;
 mod vtu;
 

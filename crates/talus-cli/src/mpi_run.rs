@@ -16,6 +16,7 @@ use talus_mpi::{Balance, Distributed, Totals};
 use crate::driver::{to_next, Outcome, RunOptions, STOP};
 use crate::output::{final_state_csv, write_atomic, FrameWriter, Row, Series};
 use crate::scenario::{Backend, Built};
+use crate::summary::{stages_since, RunSummary};
 
 fn row(t: &Totals, time: f64, step: u64) -> Row {
     Row {
@@ -40,7 +41,17 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     let universe = talus_mpi::mpi::initialize().context("MPI cannot start (or was started twice)")?;
     let world = universe.world();
     let (rank, size) = (world.rank() as usize, world.size() as usize);
-    let Built { scenario, mut sim, steps, frame_every, series_every, checkpoint_every, scenario_hash, .. } = built;
+    let Built {
+        scenario,
+        mut sim,
+        steps,
+        frame_every,
+        series_every,
+        checkpoint_every,
+        scenario_hash,
+        pending_pour,
+        ..
+    } = built;
     if opts.backend.unwrap_or(scenario.run.backend) == Backend::Gpu {
         anyhow::bail!("a distributed run (mpirun) steps on the CPU: the GPU backend runs on one process only");
     }
@@ -115,8 +126,6 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         Ok(())
     };
     let vtk = scenario.output.vtk;
-    let mut output_time = Duration::ZERO;
-    let t_out = Instant::now();
     if opts.resume.is_none() {
         if vtk {
             frames.write(d.share()).context("cannot write a VTK frame")?;
@@ -125,14 +134,21 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         write_checkpoint(&d)?;
     }
     let mut last_checkpoint = (d.share().step_count(), d.share().time());
-    output_time += t_out.elapsed();
 
     let first = d.share().step_count();
+    let start = (first, d.share().time());
     let last = opts.max_steps.map_or(steps, |m| (first + m).min(steps)).max(first);
+    // Collective: every rank sums.
+    let total = d.totals().particles;
+    if !quiet {
+        let span = (first, last, steps);
+        println!("{}", crate::driver::running_line(&opts.scenario_name, d.share(), total, pending_pour, span));
+    }
+    let (stages_before, rebuilds_before) = (*d.share().timers(), d.stats.rebuilds);
+    let mut output_time = Duration::ZERO;
     let started = Instant::now();
     let mut particle_steps: u64 = 0;
     let mut error = None;
-    STOP.store(false, Ordering::SeqCst);
     let mut stop = false;
     let mut last_report = Instant::now();
     while d.share().step_count() < last && !stop {
@@ -185,9 +201,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
             error = Some(e);
         }
     }
-    let done = d.share().step_count() - first;
     let interrupted = stop && d.share().step_count() < last;
-    let wall = started.elapsed();
     let t_out = Instant::now();
     if error.is_none() {
         if vtk && frames.last_time() != Some(d.share().time()) {
@@ -225,59 +239,52 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     );
     if rank == 0 {
         let s = d.share();
-        let timers = s.timers();
         let dec = d.decomposition();
-        let summary = serde_json::json!({
-            "talus_version": env!("CARGO_PKG_VERSION"),
-            "scenario_file": opts.scenario_name,
-            "title": scenario.title,
-            "scenario": opts.scenario_text,
-            "particles": totals.particles,
-            "lost_particles": totals.lost,
-            "steps": s.step_count(),
-            "steps_this_run": done,
-            "steps_planned": steps,
-            "resumed_from": opts.resume.as_ref().map(|p| p.display().to_string()),
-            "checkpoint": { "file": "checkpoint.bin", "step": last_checkpoint.0, "time": last_checkpoint.1 },
-            "dt": s.config().dt,
-            "simulated_time": s.time(),
-            "wall_time_s": wall.as_secs_f64(),
-            "particle_steps": particle_steps,
-            "particle_steps_per_second": particle_steps as f64 / wall.as_secs_f64().max(1e-9),
-            "frames": frames.frames(),
+        let summary = RunSummary {
+            scenario_file: &opts.scenario_name,
+            title: scenario.title.as_deref(),
+            scenario_text: &opts.scenario_text,
+            out,
+            resumed_from: opts.resume.as_deref(),
+            continue_with: &opts.continue_with,
+            particles: totals.particles,
+            // Every rank draws every pour's batches, so each counts all that were inserted.
+            still_to_pour: pending_pour.saturating_sub(s.pours().iter().map(|p| p.inserted).sum::<u64>()),
+            lost_by_face: totals.lost_by_face,
+            outlets: totals.outlets.clone(),
+            start,
+            end: (s.step_count(), s.time()),
+            steps_planned: steps,
+            dt: s.config().dt,
+            particle_steps,
+            wall: started.elapsed(),
             // Rank 0's stages (the others' are alike; the exchanges are in `mpi`).
-            "stage_seconds": crate::driver::stage_seconds(timers, output_time),
-            "interrupted": interrupted,
-            "error": error.as_ref().map(|e| e.to_string()),
-            "backend": { "kind": "cpu" },
-            "mpi": {
-                "ranks": size,
-                "grid": dec.dims,
-                "cuts": [&dec.cuts[0], &dec.cuts[1], &dec.cuts[2]],
-                "particles_per_rank": counts,
-                "rebuilds": stats.rebuilds,
-                "balances": stats.balances,
-                "exchange_seconds_per_rank": comm.chunks(4).map(|c| c[0]).collect::<Vec<_>>(),
-                "rebuild_seconds_per_rank": comm.chunks(4).map(|c| c[1]).collect::<Vec<_>>(),
-                "exchange_bytes_per_rank": comm.chunks(4).map(|c| c[2]).collect::<Vec<_>>(),
-                "ghosts_per_rank": comm.chunks(4).map(|c| c[3]).collect::<Vec<_>>(),
-            },
+            stages: stages_since(s.timers(), &stages_before),
+            output: output_time,
+            rebuilds: stats.rebuilds - rebuilds_before,
+            frames: frames.frames(),
+            interrupted,
+            error: error.as_ref().map(|e| e.to_string()),
+            checkpoint: last_checkpoint,
+        };
+        let mpi = serde_json::json!({
+            "ranks": size,
+            "grid": dec.dims,
+            "cuts": [&dec.cuts[0], &dec.cuts[1], &dec.cuts[2]],
+            "particles_per_rank": counts,
+            "rebuilds": stats.rebuilds,
+            "balances": stats.balances,
+            "exchange_seconds_per_rank": comm.chunks(4).map(|c| c[0]).collect::<Vec<_>>(),
+            "rebuild_seconds_per_rank": comm.chunks(4).map(|c| c[1]).collect::<Vec<_>>(),
+            "exchange_bytes_per_rank": comm.chunks(4).map(|c| c[2]).collect::<Vec<_>>(),
+            "ghosts_per_rank": comm.chunks(4).map(|c| c[3]).collect::<Vec<_>>(),
         });
-        write_atomic(&out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())
+        let json = summary.json(serde_json::json!({ "kind": "cpu" }), Some(("mpi", mpi)));
+        write_atomic(&out.join("summary.json"), serde_json::to_string_pretty(&json)?.as_bytes())
             .context("cannot write summary.json")?;
         if !quiet {
-            let secs = wall.as_secs_f64().max(1e-9);
-            if interrupted {
-                println!("Interrupted after step {done} of {steps}; everything up to here is written.");
-            }
-            println!(
-                "Ran {done} steps ({:.4} s simulated) with {} particles on {size} processes in {secs:.1} s: {:.3e} particle-steps/s.",
-                s.time(),
-                totals.particles,
-                particle_steps as f64 / secs
-            );
-            println!("Particles per process now: {counts:?}.");
-            println!("Wrote to {}: particles.pvd (a .pvtu per frame, one piece per process), series.csv, checkpoint.bin, summary.json.", out.display());
+            summary.print(size);
+            println!("Particles per process now: {counts:?}; each frame is a .pvtu joining one piece per process.");
         }
     }
     drop(d);

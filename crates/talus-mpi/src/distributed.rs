@@ -79,6 +79,8 @@ pub struct Totals {
     pub max_overlap_ratio: f64,
     /// Particles lost through open faces.
     pub lost: u64,
+    /// The same by face (`talus::DOMAIN_FACES`).
+    pub lost_by_face: [u64; 6],
     /// Linear momentum (kg m/s).
     pub momentum: DVec3,
     /// Angular momentum about the origin (kg m²/s).
@@ -659,7 +661,6 @@ impl Distributed {
             s.elastic_energy(),
             s.contact_count() as f64,
             s.pair_contact_count() as f64,
-            s.lost_particles() as f64,
             pm.x,
             pm.y,
             pm.z,
@@ -667,6 +668,7 @@ impl Distributed {
             am.y,
             am.z,
         ];
+        v.extend(s.lost_by_face().map(|l| l as f64));
         for (f, t) in s.wall_forces().iter().zip(s.wall_torques()) {
             v.extend_from_slice(&f.to_array());
             v.extend_from_slice(&t.to_array());
@@ -679,7 +681,8 @@ impl Distributed {
         let mut worst = 0.0f64;
         self.world.all_reduce_into(&s.max_overlap_ratio(), &mut worst, SystemOperation::max());
         let nw = s.walls().len();
-        let base = 15;
+        let lost_by_face: [u64; 6] = std::array::from_fn(|k| g[14 + k] as u64);
+        let base = 20;
         Totals {
             particles: g[0] as u64,
             free: g[1] as u64,
@@ -689,9 +692,10 @@ impl Distributed {
             elastic: g[5],
             contacts: g[6] as u64,
             pair_contacts: g[7] as u64,
-            lost: g[8] as u64,
-            momentum: DVec3::new(g[9], g[10], g[11]),
-            angular_momentum: DVec3::new(g[12], g[13], g[14]),
+            lost: lost_by_face.iter().sum(),
+            lost_by_face,
+            momentum: DVec3::new(g[8], g[9], g[10]),
+            angular_momentum: DVec3::new(g[11], g[12], g[13]),
             max_overlap_ratio: worst,
             wall_forces: (0..nw).map(|w| DVec3::from_slice(&g[base + 6 * w..])).collect(),
             wall_torques: (0..nw).map(|w| DVec3::from_slice(&g[base + 6 * w + 3..])).collect(),
@@ -717,7 +721,9 @@ impl Distributed {
                     m.x_ref.extend(s.x_ref);
                     m.pair_hist.extend(s.pair_hist);
                     m.wall_hist.extend(s.wall_hist);
-                    m.lost += s.lost;
+                    for (a, b) in m.lost.iter_mut().zip(s.lost) {
+                        *a += b;
+                    }
                     for (a, b) in m.outlets.iter_mut().zip(s.outlets) {
                         (a.0, a.1) = (a.0 + b.0, a.1 + b.1);
                     }

@@ -21,7 +21,7 @@ use crate::sim::Simulation;
 /// First bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"TALUSCKP";
 /// The format version this build writes and reads.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 /// Why a checkpoint was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -250,8 +250,8 @@ pub struct Saved {
     pub step: u64,
     /// The id the next particle gets.
     pub next_id: u64,
-    /// Particles lost through open domain faces.
-    pub lost: u64,
+    /// Particles lost through open domain faces, by face (`sim::DOMAIN_FACES`).
+    pub lost: [u64; 6],
     /// Neighbour-list builds so far.
     pub rebuilds: u64,
     /// Time step (s).
@@ -311,7 +311,9 @@ pub fn encode(s: &Saved, scenario_hash: u64) -> Vec<u8> {
     w.f64(s.time);
     w.u64(s.step);
     w.u64(s.next_id);
-    w.u64(s.lost);
+    for l in s.lost {
+        w.u64(l);
+    }
     w.u64(s.rebuilds);
     w.f64(s.dt);
     w.vec3(s.gravity);
@@ -387,7 +389,10 @@ pub fn decode(bytes: &[u8], scenario_hash: u64) -> Result<Saved, CheckpointError
     let time = r.f64()?;
     let step = r.u64()?;
     let next_id = r.u64()?;
-    let lost = r.u64()?;
+    let mut lost = [0; 6];
+    for l in &mut lost {
+        *l = r.u64()?;
+    }
     let rebuilds = r.u64()?;
     let dt = r.f64()?;
     let gravity = r.vec3()?;

@@ -14,7 +14,7 @@ pub enum TalusError {
         /// Name of the field, as in the scenario file.
         field: &'static str,
         /// The rejected value.
-        value: f64,
+        value: ParamValue,
         /// What the admissible range is.
         problem: String,
     },
@@ -74,6 +74,36 @@ pub enum TalusError {
     Setup(String),
 }
 
+/// A rejected value: a number or a vector.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ParamValue {
+    /// A number.
+    Number(f64),
+    /// A vector, written as its components.
+    Vector([f64; 3]),
+}
+
+impl From<f64> for ParamValue {
+    fn from(x: f64) -> Self {
+        ParamValue::Number(x)
+    }
+}
+
+impl From<glam::DVec3> for ParamValue {
+    fn from(v: glam::DVec3) -> Self {
+        ParamValue::Vector(v.to_array())
+    }
+}
+
+impl std::fmt::Display for ParamValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ParamValue::Number(x) => write!(f, "{x}"),
+            ParamValue::Vector([x, y, z]) => write!(f, "[{x}, {y}, {z}]"),
+        }
+    }
+}
+
 /// Result alias used throughout the engine.
 pub type Result<T> = std::result::Result<T, TalusError>;
 
@@ -85,7 +115,7 @@ pub(crate) fn positive(object: &str, field: &'static str, value: f64) -> Result<
         Err(TalusError::InvalidParameter {
             object: object.to_string(),
             field,
-            value,
+            value: value.into(),
             problem: "must be a finite number > 0".into(),
         })
     }
@@ -99,8 +129,35 @@ pub(crate) fn in_closed(object: &str, field: &'static str, value: f64, lo: f64, 
         Err(TalusError::InvalidParameter {
             object: object.to_string(),
             field,
-            value,
+            value: value.into(),
             problem: format!("must be a finite number in [{lo}, {hi}]"),
         })
+    }
+}
+
+/// Checks that `value` is finite and at least zero.
+pub(crate) fn non_negative(object: &str, field: &'static str, value: f64) -> Result<()> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(TalusError::InvalidParameter {
+            object: object.to_string(),
+            field,
+            value: value.into(),
+            problem: "must be a finite number >= 0".into(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_and_ranges_read_plainly() {
+        let e = non_negative("material 'glass'", "friction", -0.4).unwrap_err();
+        assert_eq!(e.to_string(), "material 'glass': field `friction` = -0.4 is invalid: must be a finite number >= 0");
+        let v: ParamValue = glam::DVec3::new(0.0, f64::NAN, 1.0).into();
+        assert_eq!(v.to_string(), "[0, NaN, 1]");
     }
 }

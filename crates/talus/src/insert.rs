@@ -75,7 +75,12 @@ impl SizeDistribution {
     /// Checks the parameters; `object` names the owner in messages.
     pub fn validate(&self, object: &str) -> Result<()> {
         let bad = |field: &'static str, value: f64, problem: &str| {
-            Err(TalusError::InvalidParameter { object: object.into(), field, value, problem: problem.into() })
+            Err(TalusError::InvalidParameter {
+                object: object.into(),
+                field,
+                value: value.into(),
+                problem: problem.into(),
+            })
         };
         match self {
             SizeDistribution::Constant(r) => positive(object, "radius", *r),
@@ -250,7 +255,7 @@ impl Region {
             return Err(TalusError::InvalidParameter {
                 object: object.into(),
                 field: "region",
-                value: (self.max - self.min).min_element(),
+                value: ((self.max - self.min).min_element()).into(),
                 problem: "max must exceed min along every axis, all finite".into(),
             });
         }
@@ -295,7 +300,7 @@ pub fn lattice(
         return Err(TalusError::InvalidParameter {
             object: object.into(),
             field: "spacing",
-            value: a,
+            value: a.into(),
             problem: format!("must be at least the largest diameter {:.4e} m", 2.0 * rmax),
         });
     }
@@ -304,7 +309,7 @@ pub fn lattice(
         return Err(TalusError::InvalidParameter {
             object: object.into(),
             field: "region",
-            value: (region.max - region.min).min_element(),
+            value: ((region.max - region.min).min_element()).into(),
             problem: format!("is narrower than one particle diameter {:.4e} m", 2.0 * rmax),
         });
     }
@@ -315,7 +320,7 @@ pub fn lattice(
         return Err(TalusError::InvalidParameter {
             object: object.into(),
             field: "count",
-            value: want as f64,
+            value: (want as f64).into(),
             problem: format!("the region holds only {total} lattice sites at spacing {a:.4e} m"),
         });
     }
@@ -433,7 +438,7 @@ pub fn random_pack(
                     return Err(TalusError::InvalidParameter {
                         object: object.into(),
                         field: "solid_fraction",
-                        value: phi,
+                        value: phi.into(),
                         problem: "would need more than 5e7 particles".into(),
                     });
                 }
@@ -462,7 +467,7 @@ pub fn random_pack(
             return Err(TalusError::InvalidParameter {
                 object: object.into(),
                 field,
-                value,
+                value: value.into(),
                 problem: format!(
                     "cannot be reached by random placement: placed {} of {} particles (solid fraction {reached:.3}); \
                      random sequential addition jams near 0.38, so enlarge the region, ask for fewer, or pour them",
@@ -533,7 +538,7 @@ impl Pour {
             return Err(TalusError::InvalidParameter {
                 object: object.into(),
                 field: "start",
-                value: start,
+                value: start.into(),
                 problem: "must be finite and >= 0".into(),
             });
         }
@@ -541,7 +546,7 @@ impl Pour {
             return Err(TalusError::InvalidParameter {
                 object: object.into(),
                 field: "end",
-                value: end,
+                value: end.into(),
                 problem: "must be finite and after start".into(),
             });
         }
@@ -549,8 +554,8 @@ impl Pour {
             return Err(TalusError::InvalidParameter {
                 object: object.into(),
                 field: "velocity",
-                value: f64::NAN,
-                problem: "must be finite".into(),
+                value: velocity.into(),
+                problem: "every component must be a finite number".into(),
             });
         }
         // Default batches: at most a 10 % solid fraction of the region, and at least 50 of them
@@ -559,7 +564,7 @@ impl Pour {
             return Err(TalusError::InvalidParameter {
                 object: object.into(),
                 field: "region",
-                value: (region.max - region.min).min_element(),
+                value: ((region.max - region.min).min_element()).into(),
                 problem: format!("is narrower than the largest particle diameter {:.4e} m", 2.0 * sizes.max_radius()),
             });
         }

@@ -48,12 +48,12 @@ pub mod wall;
 
 pub use checkpoint::CheckpointError;
 pub use contact::{ContactLaw, Damping, NormalModel, PairProps, TangentialModel};
-pub use error::{Result, TalusError};
+pub use error::{ParamValue, Result, TalusError};
 pub use insert::{NewParticle, PackTarget, Pour, Region, SizeDistribution};
 pub use material::{Material, MaterialId, PairOverride};
 pub use particles::Particles;
 pub use sim::partition;
-pub use sim::{Body, ContactInfo, MemoryUse, ParticleSpec, SimConfig, Simulation, StageTimers};
+pub use sim::{Body, ContactInfo, MemoryUse, ParticleSpec, SimConfig, Simulation, StageTimers, DOMAIN_FACES};
 pub use timestep::CriticalStep;
 pub use wall::{Wall, WallShape};
 

@@ -10,7 +10,7 @@
 //!   [`crate::Simulation::set_pair`].
 
 use crate::contact::{calibrate_damping_ratio, CohesionModel, ContactLaw, PairProps, RollingModel};
-use crate::error::{in_closed, positive, Result, TalusError};
+use crate::error::{in_closed, non_negative, positive, Result, TalusError};
 
 /// Index of a material in a simulation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -65,13 +65,13 @@ impl Material {
             return Err(TalusError::InvalidParameter {
                 object: obj,
                 field: "poisson",
-                value: self.poisson,
+                value: self.poisson.into(),
                 problem: "must be in the open interval (-1, 0.5)".into(),
             });
         }
         in_closed(&obj, "restitution", self.restitution, 0.0, 1.0)?;
-        in_closed(&obj, "friction", self.friction, 0.0, f64::MAX)?;
-        in_closed(&obj, "rolling_friction", self.rolling_friction, 0.0, f64::MAX)?;
+        non_negative(&obj, "friction", self.friction)?;
+        non_negative(&obj, "rolling_friction", self.rolling_friction)?;
         Ok(())
     }
 
@@ -124,8 +124,8 @@ pub(crate) fn pair_props(
     let rolling_friction =
         ov.and_then(|o| o.rolling_friction).unwrap_or((a.rolling_friction * b.rolling_friction).sqrt());
     in_closed(&pair, "restitution", restitution, 0.0, 1.0)?;
-    in_closed(&pair, "friction", friction, 0.0, f64::MAX)?;
-    in_closed(&pair, "rolling_friction", rolling_friction, 0.0, f64::MAX)?;
+    non_negative(&pair, "friction", friction)?;
+    non_negative(&pair, "rolling_friction", rolling_friction)?;
     law.validate(&pair)?;
     let damping_ratio = calibrate_damping_ratio(&law, restitution, &pair)?;
     Ok(PairProps { law, e_star, g_star, restitution, friction, rolling_friction, damping_ratio })

@@ -391,7 +391,7 @@ impl Simulation {
     /// Forgets the lost-particle and outlet counts (a share that restored a whole-system
     /// checkpoint keeps them on one process only, so that their sum over processes is right).
     pub fn clear_counters(&mut self) {
-        self.lost = 0;
+        self.lost = [0; 6];
         for r in &mut self.removed {
             *r = (0, 0.0);
         }

@@ -168,6 +168,17 @@ pub struct ContactInfo {
     pub tangential_force: DVec3,
 }
 
+/// The faces of the domain, in the order of [`Simulation::lost_by_face`].
+pub const DOMAIN_FACES: [&str; 6] = ["x min", "x max", "y min", "y max", "z min", "z max"];
+
+/// Where a particle that leaves goes: out of the domain through a face, or into an outlet.
+enum Fate {
+    /// Through this face of the domain ([`DOMAIN_FACES`]).
+    Leaves(usize),
+    /// Into this outlet.
+    Outlet(usize),
+}
+
 /// Wall-clock time spent in each stage of the step since the simulation was built.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StageTimers {
@@ -242,7 +253,8 @@ pub struct Simulation {
     timers: StageTimers,
     failed: Option<TalusError>,
     pours: Vec<Pour>,
-    lost: u64,
+    /// Particles removed for leaving the domain, by the face they crossed ([`DOMAIN_FACES`]).
+    lost: [u64; 6],
     outlets: Vec<Region>,
     removed: Vec<(u64, f64)>,
     /// Worker threads (`None`: serial).
@@ -287,8 +299,8 @@ impl Simulation {
             return Err(TalusError::InvalidParameter {
                 object: "simulation".into(),
                 field: "gravity",
-                value: config.gravity.length(),
-                problem: "must be finite".into(),
+                value: config.gravity.into(),
+                problem: "every component must be a finite number".into(),
             });
         }
         if let Some(s) = config.skin {
@@ -296,7 +308,7 @@ impl Simulation {
                 return Err(TalusError::InvalidParameter {
                     object: "simulation".into(),
                     field: "skin",
-                    value: s,
+                    value: s.into(),
                     problem: "must be finite and >= 0".into(),
                 });
             }
@@ -305,7 +317,7 @@ impl Simulation {
             return Err(TalusError::InvalidParameter {
                 object: "simulation".into(),
                 field: "max_overlap_fraction",
-                value: config.max_overlap_fraction,
+                value: config.max_overlap_fraction.into(),
                 problem: "must be > 0 (infinity switches the check off)".into(),
             });
         }
@@ -331,7 +343,7 @@ impl Simulation {
             timers: StageTimers::default(),
             failed: None,
             pours: Vec::new(),
-            lost: 0,
+            lost: [0; 6],
             outlets: Vec::new(),
             removed: Vec::new(),
             pool,
@@ -403,8 +415,8 @@ impl Simulation {
                 return Err(TalusError::InvalidParameter {
                     object: obj,
                     field,
-                    value: f64::NAN,
-                    problem: "every component must be finite".into(),
+                    value: v.into(),
+                    problem: "every component must be a finite number".into(),
                 });
             }
         }
@@ -633,7 +645,7 @@ impl Simulation {
                 return Err(TalusError::InvalidParameter {
                     object: "domain".into(),
                     field: "periodic",
-                    value: len[k],
+                    value: len[k].into(),
                     problem: format!(
                         "a periodic length must exceed twice the interaction cut-off (2 r_max + skin + range = {cut:.4e} m)"
                     ),
@@ -657,8 +669,8 @@ impl Simulation {
             return Err(TalusError::InvalidParameter {
                 object: "simulation".into(),
                 field: "gravity",
-                value: g.length(),
-                problem: "must be finite".into(),
+                value: g.into(),
+                problem: "every component must be a finite number".into(),
             });
         }
         self.config.gravity = g;
@@ -680,6 +692,12 @@ impl Simulation {
 
     /// Particles removed so far for leaving the domain.
     pub fn lost_particles(&self) -> u64 {
+        self.lost.iter().sum()
+    }
+
+    /// Particles removed so far for leaving the domain, by the face they crossed (in the
+    /// order of [`DOMAIN_FACES`]; a particle past two faces at once counts at the first).
+    pub fn lost_by_face(&self) -> [u64; 6] {
         self.lost
     }
 
@@ -709,13 +727,16 @@ impl Simulation {
         let n = self.owned_count();
         let p = &self.particles;
         let (domain, outlets) = (&self.config.domain, &self.outlets);
-        // Where a centre x goes: `None` stays, `Some(None)` leaves the domain, `Some(Some(o))`
-        // falls into outlet o.
-        let fate = |x: &DVec3| -> Option<Option<usize>> {
-            if domain.as_ref().is_some_and(|d| !(0..3).all(|k| per[k] || (x[k] >= d.min[k] && x[k] <= d.max[k]))) {
-                return Some(None);
+        // Where a centre x goes: `None` stays, `Some(Fate::Leaves(face))` leaves the domain
+        // through that face, `Some(Fate::Outlet(o))` falls into outlet o.
+        let fate = |x: &DVec3| -> Option<Fate> {
+            if let Some(d) = domain {
+                let past = |k: usize| (!per[k]).then(|| [x[k] < d.min[k], x[k] > d.max[k]]);
+                if let Some(face) = (0..3).find_map(|k| past(k)?.iter().position(|&p| p).map(|side| 2 * k + side)) {
+                    return Some(Fate::Leaves(face));
+                }
             }
-            outlets.iter().position(|r| x.cmpge(r.min).all() && x.cmple(r.max).all()).map(Some)
+            outlets.iter().position(|r| x.cmpge(r.min).all() && x.cmple(r.max).all()).map(Fate::Outlet)
         };
         // Most builds remove nothing: find that out first (in parallel on a pool).
         let any_goes = match &self.pool {
@@ -730,12 +751,12 @@ impl Simulation {
         }
         let mut keep = vec![true; p.len()];
         let mut tunnelled = None;
-        let (mut lost, mut removed) = (0, Vec::new());
+        let (mut lost, mut removed) = ([0; 6], Vec::new());
         for (i, k) in keep.iter_mut().enumerate().take(n) {
             let x = p.position[i];
             match fate(&x) {
                 None => continue,
-                Some(None) => {
+                Some(Fate::Leaves(face)) => {
                     let behind = self.walls.iter().enumerate().find_map(|(w, wall)| {
                         if !wall.present(self.time) {
                             return None;
@@ -747,13 +768,15 @@ impl Simulation {
                     if let (Some((w, depth)), None) = (behind, tunnelled) {
                         tunnelled = Some((i, w, depth));
                     }
-                    lost += 1;
+                    lost[face] += 1;
                 }
-                Some(Some(o)) => removed.push((o, p.mass[i])),
+                Some(Fate::Outlet(o)) => removed.push((o, p.mass[i])),
             }
             *k = false;
         }
-        self.lost += lost;
+        for (total, l) in self.lost.iter_mut().zip(lost) {
+            *total += l;
+        }
         for (o, m) in removed {
             self.removed[o].0 += 1;
             self.removed[o].1 += m;
@@ -1508,7 +1531,7 @@ fn thread_pool(n: usize) -> Result<Option<std::sync::Arc<rayon::ThreadPool>>> {
     let bad = |problem: String| TalusError::InvalidParameter {
         object: "simulation".into(),
         field: "threads",
-        value: n as f64,
+        value: (n as f64).into(),
         problem,
     };
     if n == 0 || n > 4096 {

@@ -55,3 +55,40 @@ pub fn parse_backend(s: &str) -> Result<scenario::Backend, String> {
         other => Err(format!("'{other}' is not a backend: cpu or gpu")),
     }
 }
+
+/// How to call this program in a command to paste: `talus` when that name on the PATH is this
+/// very program, its full path otherwise (a build run as `target/release/talus`).
+pub fn talus_command() -> String {
+    let Ok(exe) = std::env::current_exe().and_then(|p| p.canonicalize()) else { return "talus".into() };
+    let on_path = std::env::var_os("PATH").is_some_and(|paths| {
+        std::env::split_paths(&paths).any(|d| d.join("talus").canonicalize().is_ok_and(|p| p == exe))
+    });
+    if on_path {
+        "talus".into()
+    } else {
+        shell_word(&exe.display().to_string())
+    }
+}
+
+/// `word` as one word of a POSIX shell command: as it is when it holds only characters no
+/// shell treats specially, otherwise in single quotes.
+pub fn shell_word(word: &str) -> String {
+    let plain = |c: char| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c);
+    if !word.is_empty() && word.chars().all(plain) {
+        word.to_string()
+    } else {
+        format!("'{}'", word.replace('\'', "'\\''"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shell_words_survive_a_shell() {
+        assert_eq!(shell_word("out/a-1.toml"), "out/a-1.toml");
+        assert_eq!(shell_word("my runs/it's"), "'my runs/it'\\''s'");
+        assert_eq!(shell_word(""), "''");
+    }
+}

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 #[cfg(feature = "mpi")]
 use super::launcher;
-use super::{mpi_rank, mpi_size, parse_backend, read_scenario};
+use super::{mpi_rank, mpi_size, parse_backend, read_scenario, shell_word, talus_command};
 use crate::{driver, report, scenario, sweep};
 
 /// The arguments of `talus run`.
@@ -39,211 +39,222 @@ pub struct Args {
     backend: Option<scenario::Backend>,
 }
 
-/// How a run computes: threads of the CPU engine, and the backend (over the scenario's).
-#[derive(Debug, Clone, Copy)]
-struct Exec {
+/// What every run of one `talus run` shares.
+struct Invocation<'a> {
+    /// The scenario file as given (`None`: the built-in default).
+    path: Option<&'a Path>,
+    /// The folder its relative paths (meshes) are read from.
+    base_dir: &'a Path,
+    /// `--steps`.
+    steps: Option<u64>,
+    /// `--resume`.
+    resume: Option<PathBuf>,
+    /// Threads of the CPU engine.
     threads: usize,
+    /// `--backend`.
     backend: Option<scenario::Backend>,
+    quiet: bool,
 }
 
-/// Runs one scenario text into `out`; returns the exit code and, when the run finished and
-/// the scenario has an `[analysis]` table, its report.
-#[allow(clippy::too_many_arguments)]
-fn run_one(
-    name: String,
-    base_dir: &Path,
+/// One run: a scenario text into a folder.
+struct Job {
+    /// The scenario's name in messages.
+    label: String,
     text: String,
     out: PathBuf,
-    steps: Option<u64>,
-    resume: Option<PathBuf>,
-    exec: Exec,
-    quiet: bool,
-) -> (ExitCode, Option<report::Report>) {
-    let threads = exec.threads;
-    let mut built = match scenario::build_in(&name, base_dir, &text) {
+    /// The variant of a sweep it is.
+    variant: Option<String>,
+}
+
+/// The outcome of one run: its exit code and, when it finished and the scenario has an
+/// `[analysis]` table, its report.
+type Outcome = (ExitCode, Option<report::Report>);
+
+/// The command that continues `job` from the checkpoint in its folder, as a user would
+/// paste it: absolute paths for the checkpoint and the folder.
+fn continue_command(inv: &Invocation, job: &Job) -> String {
+    let out = std::path::absolute(&job.out).unwrap_or_else(|_| job.out.clone());
+    let mut words = vec![talus_command(), "run".to_string()];
+    words.extend(inv.path.map(|p| shell_word(&p.display().to_string())));
+    if let Some(v) = &job.variant {
+        words.push(format!("--variant {}", shell_word(v)));
+    }
+    words.push(format!("--resume {}", shell_word(&out.join("checkpoint.bin").display().to_string())));
+    words.push(format!("--out {}", shell_word(&out.display().to_string())));
+    if let Some(b) = inv.backend {
+        words.push(format!("--backend {}", b.name()));
+    }
+    words.join(" ")
+}
+
+/// Runs one scenario text into its folder.
+fn run_one(inv: &Invocation, job: Job) -> Outcome {
+    let mut built = match scenario::build_in(&job.label, inv.base_dir, &job.text) {
         Ok(b) => b,
         Err(e) => {
             eprintln!("error: {e}");
             return (ExitCode::from(2), None);
         }
     };
-    if let Err(e) = built.sim.set_threads(threads) {
+    if let Err(e) = built.sim.set_threads(inv.threads) {
         eprintln!("error: --threads: {e}");
         return (ExitCode::from(2), None);
     }
     let analyse = built.scenario.analysis.is_some();
     let title = built.scenario.title.clone();
-    if !quiet && mpi_rank() == 0 {
-        println!(
-            "Running {name}: {} particles now, {} to pour, {} steps of {:.3e} s.",
-            built.sim.particles().len(),
-            built.pending_pour,
-            steps.map_or(built.steps, |s| s.min(built.steps)),
-            built.sim.config().dt
-        );
-    }
     let opts = driver::RunOptions {
-        out,
-        quiet,
-        max_steps: steps,
-        scenario_name: name,
-        scenario_text: text,
-        resume,
-        backend: exec.backend,
+        continue_with: continue_command(inv, &job),
+        out: job.out,
+        quiet: inv.quiet,
+        max_steps: inv.steps,
+        scenario_name: job.label,
+        scenario_text: job.text,
+        resume: inv.resume.clone(),
+        backend: inv.backend,
     };
     #[cfg(feature = "mpi")]
     let result = if launcher().is_some() { crate::mpi_run::run(built, &opts) } else { driver::run(built, &opts) };
     #[cfg(not(feature = "mpi"))]
     let result = driver::run(built, &opts);
-    match result {
-        Ok(outcome) => {
-            if let Some(e) = outcome.error {
-                eprintln!("error: {e}");
-                let frame = outcome.frame_time.map_or("none".to_string(), |t| format!("t = {t:.6} s"));
-                eprintln!(
-                    "Kept in {}: the frames up to the last one ({frame}), series.csv, and the last good checkpoint \
-                     (step {}, t = {:.6} s, checkpoint.bin).",
-                    opts.out.display(),
-                    outcome.checkpoint.0,
-                    outcome.checkpoint.1
-                );
-                return (ExitCode::from(1), None);
-            }
-            let code = if outcome.interrupted { ExitCode::from(130) } else { ExitCode::SUCCESS };
-            // Under mpirun the first process analyses what all wrote.
-            if !analyse || mpi_rank() > 0 {
-                return (code, None);
-            }
-            match report::render(&opts.out) {
-                Ok(r) => {
-                    if !quiet {
-                        println!();
-                        print!("{}", report::text(&r, title.as_deref()));
-                    }
-                    (code, Some(r))
-                }
-                Err(e) => {
-                    eprintln!("error: the run finished but its analysis failed: {e:#}");
-                    (ExitCode::from(1), None)
-                }
-            }
-        }
+    let outcome = match result {
+        Ok(outcome) => outcome,
         Err(e) => {
             eprintln!("error: {e:#}");
+            return (ExitCode::from(1), None);
+        }
+    };
+    if let Some(e) = outcome.error {
+        eprintln!("error: {e}");
+        let frame = outcome.frame_time.map_or("none".to_string(), |t| format!("t = {t:.6} s"));
+        eprintln!(
+            "Kept in {}: the frames up to the last one ({frame}), series.csv, and the last good checkpoint \
+             (step {}, t = {:.6} s, checkpoint.bin).",
+            opts.out.display(),
+            outcome.checkpoint.0,
+            outcome.checkpoint.1
+        );
+        return (ExitCode::from(1), None);
+    }
+    let code = if outcome.interrupted { ExitCode::from(130) } else { ExitCode::SUCCESS };
+    // Under mpirun the first process analyses what all wrote; a stopped run is not analysed.
+    if !analyse || mpi_rank() > 0 || outcome.interrupted {
+        return (code, None);
+    }
+    match report::render(&opts.out) {
+        Ok(r) => {
+            if !inv.quiet {
+                println!();
+                print!("{}", report::text(&r, title.as_deref()));
+            }
+            (code, Some(r))
+        }
+        Err(e) => {
+            eprintln!("error: the run finished but its analysis failed: {e:#}");
             (ExitCode::from(1), None)
         }
     }
 }
 
+/// Fails with exit code 2 and the message.
+fn usage(message: String) -> ExitCode {
+    eprintln!("error: {message}");
+    ExitCode::from(2)
+}
+
 /// Runs `talus run`.
 pub fn main(args: Args, quiet: bool) -> ExitCode {
     let Args { scenario, out, steps, resume, variant, jobs, threads, backend } = args;
+    // From here on a stop request (Ctrl-C, SIGTERM) stops the run, whenever it comes.
+    driver::install_signal_handler();
     let path = scenario.as_deref();
-    let exec = Exec { threads: threads.unwrap_or(1), backend };
     let (name, text) = match read_scenario(path) {
         Ok(x) => x,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return usage(e),
     };
     let stem = path.and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
     let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
-    driver::install_signal_handler();
     if mpi_size() > 1 && !cfg!(feature = "mpi") {
-        eprintln!(
-            "error: started by mpirun on {} processes, but this build of talus has no MPI support: \
+        return usage(format!(
+            "started by mpirun on {} processes, but this build of talus has no MPI support: \
              build it with `cargo build --release -p talus-cli --features mpi` (docs/distributed.md)",
             mpi_size()
-        );
-        return ExitCode::from(2);
+        ));
     }
     let vars = match sweep::variants(&name, &text) {
         Ok(v) => v,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return usage(e.to_string()),
     };
+    let base_dir = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
+    let threads = threads.unwrap_or(1);
+    let inv = Invocation { path, base_dir, steps, resume, threads, backend, quiet };
     if vars.is_empty() {
         if let Some(v) = variant {
-            eprintln!("error: {name} has no [[variant]] tables, so --variant {v} means nothing");
-            return ExitCode::from(2);
+            return usage(format!("{name} has no [[variant]] tables, so --variant {v} means nothing"));
         }
-        let base = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
-        return run_one(name, base, text, out, steps, resume, exec, quiet).0;
+        return run_one(&inv, Job { label: name, text, out, variant: None }).0;
     }
     if mpi_size() > 1 && (variant.is_none() || jobs > 1) {
-        eprintln!("error: under mpirun a sweep runs one variant at a time: name it with --variant");
-        return ExitCode::from(2);
+        return usage("under mpirun a sweep runs one variant at a time: name it with --variant".into());
     }
-    // A sweep: check every variant before running any.
     let chosen: Vec<sweep::Variant> = match &variant {
         Some(v) => match vars.iter().find(|x| &x.name == v) {
             Some(x) => vec![x.clone()],
             None => {
                 let names: Vec<&str> = vars.iter().map(|x| x.name.as_str()).collect();
-                eprintln!("error: {name} has no variant `{v}`; it has {}", names.join(", "));
-                return ExitCode::from(2);
+                return usage(format!("{name} has no variant `{v}`; it has {}", names.join(", ")));
             }
         },
-        None => vars.clone(),
+        None => vars,
     };
-    if resume.is_some() && chosen.len() != 1 {
-        eprintln!("error: --resume continues one run: name it with --variant");
-        return ExitCode::from(2);
+    if inv.resume.is_some() && chosen.len() != 1 {
+        return usage("--resume continues one run: name it with --variant".into());
     }
+    // Every variant is checked before any runs.
     for x in &chosen {
-        if let Err(e) = scenario::parse(&format!("{name} (variant {}, as rewritten)", x.name), &x.text) {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
+        if let Err(e) = scenario::parse(&variant_label(&name, &x.name), &x.text) {
+            return usage(e.to_string());
         }
     }
-    if !quiet {
+    run_sweep(&inv, &name, &text, &out, &chosen, jobs.max(1))
+}
+
+/// A variant's name in messages.
+fn variant_label(scenario: &str, variant: &str) -> String {
+    format!("{scenario} (variant {variant}, as rewritten)")
+}
+
+/// Runs the chosen variants of a sweep, `jobs` at a time, each into `out/<variant>`, then
+/// compares them (`sweep.md`, `sweep.json`). A stop request (Ctrl-C, SIGTERM) stops the
+/// variants running and starts no other.
+fn run_sweep(inv: &Invocation, name: &str, text: &str, out: &Path, chosen: &[sweep::Variant], jobs: usize) -> ExitCode {
+    if !inv.quiet {
         println!("Sweep of {} variants from {name} into {}.", chosen.len(), out.display());
     }
-    let jobs = jobs.max(1);
-    type Outcome = (ExitCode, Option<report::Report>);
-    let results: Vec<Outcome> = {
-        let next = std::sync::atomic::AtomicUsize::new(0);
-        let slots: Vec<std::sync::Mutex<Option<Outcome>>> =
-            chosen.iter().map(|_| std::sync::Mutex::new(None)).collect();
-        std::thread::scope(|s| {
-            for _ in 0..jobs.min(chosen.len()) {
-                s.spawn(|| loop {
-                    let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                    let Some(sweep::Variant { name: v, text: t, .. }) = chosen.get(k) else { break };
-                    let q = quiet || jobs > 1;
-                    if jobs > 1 && !quiet {
-                        println!("  variant {v}: started");
-                    }
-                    let base = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
-                    let label = format!("{name} (variant {v}, as rewritten)");
-                    let r = run_one(label, base, t.clone(), out.join(v), steps, resume.clone(), exec, q);
-                    if jobs > 1 && !quiet {
-                        println!("  variant {v}: finished");
-                    }
-                    *slots[k].lock().expect("no panic") = Some(r);
-                });
-            }
-        });
-        slots.into_iter().map(|m| m.into_inner().expect("no panic").expect("every variant ran")).collect()
-    };
+    let results = run_variants(inv, name, out, chosen, jobs);
     let mut code = ExitCode::SUCCESS;
     let mut done = Vec::new();
-    for (x, (c, r)) in chosen.iter().zip(results) {
-        if c != ExitCode::SUCCESS {
-            code = c;
-        }
-        if let Some(r) = r {
-            done.push((x.name.clone(), x.set.clone(), r));
+    for (x, result) in chosen.iter().zip(&results) {
+        match result {
+            Some((c, r)) => {
+                if *c != ExitCode::SUCCESS {
+                    code = *c;
+                }
+                if let Some(r) = r {
+                    done.push((x.name.clone(), x.set.clone(), r.clone()));
+                }
+            }
+            None => code = ExitCode::from(130),
         }
     }
+    if driver::stop_requested() {
+        print_stopped_sweep(chosen, &results);
+        return ExitCode::from(130);
+    }
     if !done.is_empty() {
-        let title = scenario::parse(&name, &text).ok().and_then(|s| s.title).unwrap_or_else(|| name.clone());
-        match sweep::summarise(&out, &title, &done) {
+        let title = scenario::parse(name, text).ok().and_then(|s| s.title).unwrap_or_else(|| name.to_string());
+        match sweep::summarise(out, &title, &done) {
             Ok(s) => {
-                if !quiet {
+                if !inv.quiet {
                     println!();
                     print!("{s}");
                     println!("Written to {}: sweep.md, sweep.json and one folder per variant.", out.display());
@@ -256,4 +267,68 @@ pub fn main(args: Args, quiet: bool) -> ExitCode {
         }
     }
     code
+}
+
+/// Runs the variants on `jobs` threads; `None` for a variant a stop request kept from
+/// starting.
+fn run_variants(
+    inv: &Invocation,
+    name: &str,
+    out: &Path,
+    chosen: &[sweep::Variant],
+    jobs: usize,
+) -> Vec<Option<Outcome>> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let slots: Vec<std::sync::Mutex<Option<Outcome>>> = chosen.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    let loud = jobs > 1 && !inv.quiet;
+    let inv = Invocation { quiet: inv.quiet || jobs > 1, resume: inv.resume.clone(), ..*inv };
+    std::thread::scope(|s| {
+        for _ in 0..jobs.min(chosen.len()) {
+            s.spawn(|| loop {
+                if driver::stop_requested() {
+                    break;
+                }
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                let Some(x) = chosen.get(k) else { break };
+                if loud {
+                    println!("  variant {}: started", x.name);
+                }
+                let job = Job {
+                    label: variant_label(name, &x.name),
+                    text: x.text.clone(),
+                    out: out.join(&x.name),
+                    variant: Some(x.name.clone()),
+                };
+                let r = run_one(&inv, job);
+                if loud {
+                    println!(
+                        "  variant {}: {}",
+                        x.name,
+                        if r.0 == ExitCode::from(130) { "stopped" } else { "finished" }
+                    );
+                }
+                *slots[k].lock().expect("no panic") = Some(r);
+            });
+        }
+    });
+    slots.into_iter().map(|m| m.into_inner().expect("no panic")).collect()
+}
+
+/// After a stop request: which variants finished, which were stopped, which never started.
+fn print_stopped_sweep(chosen: &[sweep::Variant], results: &[Option<Outcome>]) {
+    let names = |keep: &dyn Fn(&Option<Outcome>) -> bool| -> String {
+        let v: Vec<&str> = chosen.iter().zip(results).filter(|(_, r)| keep(r)).map(|(x, _)| x.name.as_str()).collect();
+        if v.is_empty() {
+            "none".to_string()
+        } else {
+            v.join(", ")
+        }
+    };
+    let stopped = ExitCode::from(130);
+    eprintln!(
+        "Sweep stopped: finished {}; stopped {}; not started {}.",
+        names(&|r| r.as_ref().is_some_and(|(c, _)| *c != stopped)),
+        names(&|r| r.as_ref().is_some_and(|(c, _)| *c == stopped)),
+        names(&|r| r.is_none())
+    );
 }

@@ -217,7 +217,12 @@ impl ContactLaw {
     /// Checks the law's own constants and that its sub-models fit together.
     pub fn validate(&self, object: &str) -> Result<()> {
         let bad = |field: &'static str, value: f64, problem: &str| {
-            Err(TalusError::InvalidParameter { object: object.into(), field, value, problem: problem.into() })
+            Err(TalusError::InvalidParameter {
+                object: object.into(),
+                field,
+                value: value.into(),
+                problem: problem.into(),
+            })
         };
         let check_damping = |d: Damping, field: &'static str| -> Result<()> {
             if let Damping::PerMass(g) = d {

@@ -12,7 +12,7 @@ use std::sync::Arc;
 
 use glam::{DQuat, DVec3};
 
-use crate::error::{Result, TalusError};
+use crate::error::{ParamValue, Result, TalusError};
 use crate::material::MaterialId;
 pub use mesh::TriMesh;
 
@@ -158,16 +158,18 @@ pub struct Wall {
     pub until: Option<f64>,
 }
 
-fn invalid(object: &str, field: &'static str, value: f64, problem: &str) -> TalusError {
-    TalusError::InvalidParameter { object: object.into(), field, value, problem: problem.into() }
+fn invalid(object: &str, field: &'static str, value: impl Into<ParamValue>, problem: &str) -> TalusError {
+    TalusError::InvalidParameter { object: object.into(), field, value: value.into(), problem: problem.into() }
 }
 
 fn unit(object: &str, field: &'static str, v: DVec3) -> Result<DVec3> {
     let l = v.length();
-    if l.is_finite() && l > 0.0 {
+    if !v.is_finite() {
+        Err(invalid(object, field, v, "every component must be a finite number"))
+    } else if l > 0.0 && l.is_finite() {
         Ok(v / l)
     } else {
-        Err(invalid(object, field, l, "must be a finite, non-zero vector"))
+        Err(invalid(object, field, v, "must not be the zero vector (it gives a direction)"))
     }
 }
 
@@ -175,7 +177,7 @@ fn finite(object: &str, field: &'static str, v: DVec3) -> Result<DVec3> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(invalid(object, field, f64::NAN, "every component must be finite"))
+        Err(invalid(object, field, v, "every component must be a finite number"))
     }
 }
 

@@ -1,0 +1,225 @@
+//! `[contact]` and `[[contact.pair]]`: the default contact law and the laws, restitutions and
+//! frictions of material pairs.
+
+use talus::contact::{CohesionModel, RollingModel};
+use talus::{ContactLaw, Damping, NormalModel, PairOverride, Simulation, TangentialModel};
+
+use super::error::{ScenarioError, Source};
+use super::materials::Materials;
+use super::schema::{
+    CohesionKind, ContactDef, DampingDef, DampingName, NormalKind, RollingKind, Scenario, TangentialKind,
+};
+
+/// The default law of `[contact]`.
+pub fn default_law(src: &Source, c: &ContactDef) -> Result<ContactLaw, ScenarioError> {
+    law(
+        src,
+        "contact",
+        LawFields {
+            normal: c.normal,
+            kn: c.normal_stiffness,
+            nd: c.normal_damping,
+            tangential: c.tangential,
+            kt: c.tangential_stiffness,
+            td: c.tangential_damping,
+            clip: c.clip_attractive,
+            rolling: c.rolling,
+            rolling_damping: c.rolling_damping,
+            twisting: c.twisting,
+            cohesion: c.cohesion,
+            cohesion_energy_density: c.cohesion_energy_density,
+            work_of_adhesion: c.work_of_adhesion,
+            surface_tension: c.surface_tension,
+            contact_angle_deg: c.contact_angle_deg,
+            liquid_volume: c.liquid_volume,
+        },
+    )
+}
+
+/// Gives every `[[contact.pair]]` its law, restitution and friction.
+pub fn add_pairs(
+    src: &Source,
+    scn: &Scenario,
+    materials: &Materials,
+    sim: &mut Simulation,
+) -> Result<(), ScenarioError> {
+    let c = &scn.contact;
+    for (k, p) in c.pairs.iter().enumerate() {
+        let path = format!("contact.pair[{k}]");
+        let a = materials.id(&format!("{path}.materials"), &p.materials[0])?;
+        let b = materials.id(&format!("{path}.materials"), &p.materials[1])?;
+        let any_law = p.normal.is_some()
+            || p.normal_stiffness.is_some()
+            || p.normal_damping.is_some()
+            || p.tangential.is_some()
+            || p.tangential_stiffness.is_some()
+            || p.tangential_damping.is_some()
+            || p.clip_attractive.is_some()
+            || p.rolling.is_some()
+            || p.rolling_damping.is_some()
+            || p.twisting.is_some()
+            || p.cohesion.is_some()
+            || p.cohesion_energy_density.is_some()
+            || p.work_of_adhesion.is_some()
+            || p.surface_tension.is_some()
+            || p.contact_angle_deg.is_some()
+            || p.liquid_volume.is_some();
+        let pair_law = if any_law {
+            Some(law(
+                src,
+                &path,
+                LawFields {
+                    normal: p.normal.unwrap_or(c.normal),
+                    // A pair that names its own law does not inherit the default's stiffness.
+                    kn: p.normal_stiffness.or(if p.normal.is_none() { c.normal_stiffness } else { None }),
+                    nd: p.normal_damping.unwrap_or(c.normal_damping),
+                    tangential: p.tangential.unwrap_or(c.tangential),
+                    kt: p.tangential_stiffness.or(if p.tangential.is_none() { c.tangential_stiffness } else { None }),
+                    td: p.tangential_damping.unwrap_or(c.tangential_damping),
+                    clip: p.clip_attractive.unwrap_or(c.clip_attractive),
+                    rolling: p.rolling.unwrap_or(c.rolling),
+                    rolling_damping: p.rolling_damping.or(c.rolling_damping),
+                    twisting: p.twisting.unwrap_or(c.twisting),
+                    cohesion: p.cohesion.unwrap_or(c.cohesion),
+                    cohesion_energy_density: p.cohesion_energy_density.or(c.cohesion_energy_density),
+                    work_of_adhesion: p.work_of_adhesion.or(c.work_of_adhesion),
+                    surface_tension: p.surface_tension.or(c.surface_tension),
+                    contact_angle_deg: p.contact_angle_deg.or(c.contact_angle_deg),
+                    liquid_volume: p.liquid_volume.or(c.liquid_volume),
+                },
+            )?)
+        } else {
+            None
+        };
+        for (field, v, hi) in [
+            ("restitution", p.restitution, 1.0),
+            ("friction", p.friction, f64::MAX),
+            ("rolling_friction", p.rolling_friction, f64::MAX),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= 0.0 && v <= hi) {
+                    return Err(src.error(&format!("{path}.{field}"), format!("{v} is invalid: must be in [0, {hi}]")));
+                }
+            }
+        }
+        let ov = PairOverride {
+            law: pair_law,
+            restitution: p.restitution,
+            friction: p.friction,
+            rolling_friction: p.rolling_friction,
+        };
+        sim.set_pair(a, b, ov).map_err(|e| src.engine(&path, e))?;
+    }
+
+    Ok(())
+}
+
+fn damping(d: DampingDef) -> Damping {
+    match d {
+        DampingDef::Named(DampingName::Restitution) => Damping::Restitution,
+        DampingDef::Named(DampingName::None) => Damping::None,
+        DampingDef::PerMass(g) => Damping::PerMass(g),
+    }
+}
+
+/// The law fields of `[contact]` or of one `[[contact.pair]]`, defaults filled in.
+struct LawFields {
+    normal: NormalKind,
+    kn: Option<f64>,
+    nd: DampingDef,
+    tangential: TangentialKind,
+    kt: Option<f64>,
+    td: DampingDef,
+    clip: bool,
+    rolling: RollingKind,
+    rolling_damping: Option<f64>,
+    twisting: bool,
+    cohesion: CohesionKind,
+    cohesion_energy_density: Option<f64>,
+    work_of_adhesion: Option<f64>,
+    surface_tension: Option<f64>,
+    contact_angle_deg: Option<f64>,
+    liquid_volume: Option<f64>,
+}
+
+/// The contact law described by `f`, found at `path` in the file.
+fn law(src: &Source, path: &str, f: LawFields) -> Result<ContactLaw, ScenarioError> {
+    let LawFields { normal, kn, nd, tangential, kt, td, clip, .. } = f;
+    let normal = match normal {
+        NormalKind::Hertz => {
+            if kn.is_some() {
+                return Err(src.error(
+                    &format!("{path}.normal_stiffness"),
+                    "only the linear normal law takes a stiffness (Hertz uses the materials' moduli)",
+                ));
+            }
+            NormalModel::Hertz { damping: damping(nd) }
+        }
+        NormalKind::Linear => {
+            let k = kn.ok_or_else(|| {
+                src.error(&format!("{path}.normal"), "the linear normal law needs `normal_stiffness` (N/m)")
+            })?;
+            NormalModel::Linear { stiffness: k, damping: damping(nd) }
+        }
+    };
+    let tangential = match tangential {
+        TangentialKind::None => TangentialModel::Frictionless,
+        TangentialKind::Mindlin => {
+            if kt.is_some() {
+                return Err(src.error(
+                    &format!("{path}.tangential_stiffness"),
+                    "only the linear tangential law takes a stiffness (Mindlin uses the shear moduli)",
+                ));
+            }
+            TangentialModel::Mindlin { damping: damping(td) }
+        }
+        TangentialKind::Linear => {
+            let k = match (kt, normal) {
+                (Some(k), _) => k,
+                // The usual choice kₜ = 2/7 kₙ (equal normal and tangential oscillation
+                // periods for a sphere; LAMMPS gran/hooke default).
+                (None, NormalModel::Linear { stiffness, .. }) => 2.0 / 7.0 * stiffness,
+                (None, _) => {
+                    return Err(src.error(
+                        &format!("{path}.tangential"),
+                        "the linear tangential law needs `tangential_stiffness` (N/m)",
+                    ))
+                }
+            };
+            TangentialModel::Linear { stiffness: k, damping: damping(td) }
+        }
+    };
+    let rolling = match f.rolling {
+        RollingKind::None => {
+            if f.rolling_damping.is_some() {
+                return Err(src.error(&format!("{path}.rolling_damping"), "only used with rolling = \"epsd\""));
+            }
+            RollingModel::None
+        }
+        RollingKind::ConstantTorque => RollingModel::ConstantTorque,
+        RollingKind::Epsd => RollingModel::Epsd { damping_ratio: f.rolling_damping.unwrap_or(0.3) },
+    };
+    let need = |field: &str, v: Option<f64>, unit: &str| {
+        v.ok_or_else(|| src.error(&format!("{path}.cohesion"), format!("this cohesion model needs `{field}` ({unit})")))
+    };
+    let cohesion = match f.cohesion {
+        CohesionKind::None => CohesionModel::None,
+        CohesionKind::Sjkr => {
+            CohesionModel::Sjkr { energy_density: need("cohesion_energy_density", f.cohesion_energy_density, "J/m3")? }
+        }
+        CohesionKind::Jkr => {
+            CohesionModel::Jkr { work_of_adhesion: need("work_of_adhesion", f.work_of_adhesion, "J/m2")? }
+        }
+        CohesionKind::Dmt => {
+            CohesionModel::Dmt { work_of_adhesion: need("work_of_adhesion", f.work_of_adhesion, "J/m2")? }
+        }
+        CohesionKind::Capillary => CohesionModel::Capillary {
+            surface_tension: need("surface_tension", f.surface_tension, "N/m")?,
+            contact_angle: need("contact_angle_deg", f.contact_angle_deg, "degrees")?.to_radians(),
+            volume: need("liquid_volume", f.liquid_volume, "m3")?,
+        },
+    };
+    let law = ContactLaw { normal, tangential, rolling, twisting: f.twisting, cohesion, clip_attractive: clip };
+    law.validate(path).map_err(|e| src.engine(path, e))?;
+    Ok(law)
+}

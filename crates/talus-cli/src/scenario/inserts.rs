@@ -1,0 +1,151 @@
+//! `[[insert]]`: lattices, random packs and pours, and what they cost in memory.
+
+use talus::glam::DVec3;
+use talus::insert::{self, PackTarget, Pour};
+use talus::{ParticleSpec, Simulation};
+
+use super::error::{ScenarioError, Source};
+use super::materials::Materials;
+use super::schema::{InsertDef, Scenario};
+use super::{finite3, BYTES_PER_PARTICLE};
+
+/// Refuses, before allocating anything, a scenario that would not fit in memory.
+pub fn check_memory(src: &Source, scn: &Scenario) -> Result<(), ScenarioError> {
+    let mut expected = 0.0_f64;
+    for (k, ins) in scn.inserts.iter().enumerate() {
+        let (field, n) = match ins {
+            InsertDef::Lattice { radius, region, spacing, count, .. } => {
+                let rmax = radius.distribution().max_radius();
+                let a = spacing.unwrap_or(2.02 * rmax);
+                let span = region.region().max - region.region().min - DVec3::splat(2.0 * rmax);
+                let sites = if a > 0.0 && span.min_element() >= 0.0 {
+                    ((span / a).floor() + DVec3::ONE).element_product()
+                } else {
+                    0.0
+                };
+                ("count", count.map_or(sites, |c| c as f64))
+            }
+            InsertDef::Random { radius, region, count, solid_fraction, .. } => {
+                let v = radius.distribution().mean_volume();
+                (
+                    "count",
+                    count.map_or_else(|| solid_fraction.unwrap_or(0.0) * region.region().volume() / v, |c| c as f64),
+                )
+            }
+            InsertDef::Pour { rate, mass_rate, radius, material: m, start, end, .. } => {
+                let density = scn.materials.iter().find(|x| &x.name == m).map_or(1.0, |x| x.density);
+                let r = rate.or(mass_rate.map(|q| q / (density * radius.distribution().mean_volume()))).unwrap_or(0.0);
+                ("rate", r * (end - start))
+            }
+        };
+        let n = if n.is_finite() { n.max(0.0) } else { f64::INFINITY };
+        expected += n;
+        let need = expected * BYTES_PER_PARTICLE;
+        let have = available_memory();
+        if need > 0.8 * have {
+            return Err(src.error(
+                &format!("insert[{k}].{field}"),
+                format!(
+                    "the scenario would hold about {expected:.3e} particles, needing {:.1} GB; this machine has {:.1} GB available",
+                    need / 1e9,
+                    have / 1e9
+                ),
+            ));
+        }
+    }
+
+    Ok(())
+}
+
+/// Places every lattice and random pack in `sim` and adds every pour; returns the particles
+/// the pours will insert.
+pub fn add(src: &Source, scn: &Scenario, materials: &Materials, sim: &mut Simulation) -> Result<u64, ScenarioError> {
+    let domain = sim.config().domain.expect("the domain is set first");
+    let mut placed: Vec<insert::NewParticle> = Vec::new();
+    let mut pending_pour = 0;
+    for (k, ins) in scn.inserts.iter().enumerate() {
+        let path = format!("insert[{k}]");
+        let object = path.as_str();
+        let (m, radius, region, velocity) = match ins {
+            InsertDef::Lattice { material: m, radius, region, velocity, .. }
+            | InsertDef::Random { material: m, radius, region, velocity, .. }
+            | InsertDef::Pour { material: m, radius, region, velocity, .. } => (m, radius, region, velocity),
+        };
+        let mid = materials.id(&format!("{path}.material"), m)?;
+        let sizes = radius.distribution();
+        sizes.validate(object).map_err(|e| src.engine(&path, e))?;
+        let region = region.region();
+        region.validate(object).map_err(|_| {
+            src.error(&format!("{path}.region"), "the region must be finite with max > min along every axis")
+        })?;
+        if region.min.cmplt(domain.min).any() || region.max.cmpgt(domain.max).any() {
+            return Err(src.error(&format!("{path}.region"), "the region must lie inside the domain"));
+        }
+        let v = finite3(src, &format!("{path}.velocity"), velocity.unwrap_or([0.0; 3]))?;
+        let seed = scn.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(k as u64);
+        let mut rng = insert::rng(seed);
+        let new = match ins {
+            InsertDef::Lattice { spacing, count, .. } => {
+                insert::lattice(&region, &sizes, *spacing, *count, &mut rng, object)
+            }
+            InsertDef::Random { count, solid_fraction, .. } => {
+                let target = match (count, solid_fraction) {
+                    (Some(n), None) => PackTarget::Count(*n),
+                    (None, Some(f)) => PackTarget::SolidFraction(*f),
+                    _ => {
+                        return Err(
+                            src.error(&format!("{path}.count"), "give exactly one of `count` and `solid_fraction`")
+                        )
+                    }
+                };
+                insert::random_pack(&region, &sizes, target, &placed, &mut rng, object)
+            }
+            InsertDef::Pour { rate, mass_rate, start, end, interval, .. } => {
+                let density = scn.materials[mid.0 as usize].density;
+                let rate = match (rate, mass_rate) {
+                    (Some(r), None) => *r,
+                    (None, Some(q)) => {
+                        if !(q.is_finite() && *q > 0.0) {
+                            return Err(
+                                src.error(&format!("{path}.mass_rate"), format!("{q} is invalid: must be > 0 (kg/s)"))
+                            );
+                        }
+                        q / (density * sizes.mean_volume())
+                    }
+                    _ => {
+                        return Err(src.error(
+                            &format!("{path}.rate"),
+                            "give exactly one of `rate` (particles/s) and `mass_rate` (kg/s)",
+                        ))
+                    }
+                };
+                let pour = Pour::new(region, sizes, mid, rate, *start, *end, v, *interval, seed, object)
+                    .map_err(|e| src.engine(&path, e))?;
+                pending_pour += pour.total();
+                sim.add_pour(pour).map_err(|e| src.engine(&path, e))?;
+                continue;
+            }
+        }
+        .map_err(|e| src.engine(&path, e))?;
+        let fixed = matches!(ins, InsertDef::Lattice { fixed: true, .. } | InsertDef::Random { fixed: true, .. });
+        for p in &new {
+            let spec = ParticleSpec::new(p.position, p.radius, mid).velocity(v);
+            sim.add_particle(if fixed { spec.fixed() } else { spec }).map_err(|e| src.engine(&path, e))?;
+        }
+        placed.extend(new);
+    }
+
+    Ok(pending_pour)
+}
+
+/// Memory this machine has available (bytes), from /proc/meminfo; 8 GiB where unknown.
+fn available_memory() -> f64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|m| {
+            m.lines()
+                .find(|l| l.starts_with("MemAvailable:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or(8.0 * 1024.0 * 1024.0 * 1024.0, |kb| kb * 1024.0)
+}

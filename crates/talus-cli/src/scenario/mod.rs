@@ -1,0 +1,224 @@
+//! Scenario files: TOML, every field documented in `docs/scenario.md`, SI units.
+//!
+//! Loading happens in two passes. Serde reads the file into the types of [`schema`]
+//! (misspelt keys, wrong types and missing fields are refused with their span); then each
+//! section is checked for physical sense and built into the simulation by its own module,
+//! every error located at the line of the offending field ([`error`]).
+
+mod analysis;
+mod contact;
+pub mod error;
+mod inserts;
+mod materials;
+mod schedule;
+pub mod schema;
+mod walls;
+
+use talus::glam::DVec3;
+use talus::insert::Region;
+use talus::{SimConfig, Simulation};
+
+pub use error::ScenarioError;
+use error::{find_key, line_col, source_line, Source};
+pub use schema::*;
+
+/// The scenario built into the binary, run by `talus run` without a file.
+pub const DEFAULT_SCENARIO: &str = include_str!("../../../../scenarios/default.toml");
+
+/// A scenario turned into a ready simulation and its schedule.
+pub struct Built {
+    /// The parsed file.
+    pub scenario: Scenario,
+    /// The simulation, with every initial particle added.
+    pub sim: Simulation,
+    /// Steps to run.
+    pub steps: u64,
+    /// Steps between VTK frames.
+    pub frame_every: u64,
+    /// Steps between time-series rows.
+    pub series_every: u64,
+    /// The critical step and its cause.
+    pub critical: Option<talus::CriticalStep>,
+    /// Whether dt was chosen automatically.
+    pub dt_auto: bool,
+    /// Particles still to come from pours.
+    pub pending_pour: u64,
+    /// Steps between checkpoints (`u64::MAX`: only at the start, the end and on a stop).
+    pub checkpoint_every: u64,
+    /// Wall-clock seconds between checkpoints.
+    pub checkpoint_wall_seconds: f64,
+    /// Hash of the scenario text, stored in checkpoints.
+    pub scenario_hash: u64,
+}
+
+/// Bytes per particle: the particle arrays (197 B), the neighbour list at about 8 partners
+/// per particle with their history (8 × 68 B), the reference positions and the cell arrays.
+pub const BYTES_PER_PARTICLE: f64 = 197.0 + 8.0 * 68.0 + 24.0 + 48.0;
+
+/// Parses `text` (the file `file`) and checks every field.
+pub fn parse(file: &str, text: &str) -> Result<Scenario, ScenarioError> {
+    toml::from_str::<Scenario>(text).map_err(|e| {
+        let mut at = e.span().map(|s| s.start);
+        // Inside an internally tagged table serde reports the table's span; point at the
+        // misspelt key itself when it can be found there.
+        if let (Some(span), Some(name)) =
+            (e.span(), e.message().strip_prefix("unknown field `").and_then(|m| m.split('`').next()))
+        {
+            at = find_key(text, span, name).or(at);
+        }
+        let location = at.map(|s| line_col(text, s));
+        ScenarioError {
+            file: file.to_string(),
+            location,
+            field: None,
+            message: e.message().trim().to_string(),
+            source_line: location.and_then(|(l, _)| source_line(text, l)),
+        }
+    })
+}
+
+pub(crate) fn vec3(a: [f64; 3]) -> DVec3 {
+    DVec3::from_array(a)
+}
+
+pub(crate) fn finite3(src: &Source, path: &str, a: [f64; 3]) -> Result<DVec3, ScenarioError> {
+    if a.iter().all(|x| x.is_finite()) {
+        Ok(vec3(a))
+    } else {
+        let v = talus::ParamValue::Vector(a);
+        Err(src.error(path, format!("{v} is invalid: every component must be a finite number")))
+    }
+}
+
+/// Builds the simulation of a scenario text.
+pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
+    let base_dir = std::path::Path::new(file).parent().map(|p| p.to_path_buf()).unwrap_or_default();
+    build_in(file, &base_dir, text)
+}
+
+/// [`build`] with mesh files resolved against `base_dir` (for generated texts such as sweep
+/// variants, whose `file` label is not a path).
+pub fn build_in(file: &str, base_dir: &std::path::Path, text: &str) -> Result<Built, ScenarioError> {
+    let scn = parse(file, text)?;
+    let src = Source { file, text };
+    let mut sim = simulation(&src, &scn)?;
+    let materials = materials::add(&src, &scn, &mut sim)?;
+    contact::add_pairs(&src, &scn, &materials, &mut sim)?;
+    walls::add(&src, &scn, base_dir, &materials, &mut sim)?;
+    inserts::check_memory(&src, &scn)?;
+    let pending_pour = inserts::add(&src, &scn, &materials, &mut sim)?;
+    if let Some(a) = &scn.analysis {
+        analysis::check(&src, a, scn.outlets.len())?;
+    }
+    let step = schedule::time_step(&src, &scn, &mut sim)?;
+    schedule::start(&src, &mut sim)?;
+    let s = schedule::schedule(&src, &scn, step.dt)?;
+    Ok(Built {
+        scenario: scn,
+        sim,
+        steps: s.steps,
+        frame_every: s.frame_every,
+        series_every: s.series_every,
+        critical: step.critical,
+        dt_auto: step.auto,
+        pending_pour,
+        checkpoint_every: s.checkpoint_every,
+        checkpoint_wall_seconds: s.checkpoint_wall_seconds,
+        scenario_hash: talus::checkpoint::fnv1a(text.as_bytes()),
+    })
+}
+
+/// The empty simulation: the domain, the default contact law, gravity and the `[run]`
+/// options of the engine; the GPU's capacities checked.
+fn simulation(src: &Source, scn: &Scenario) -> Result<Simulation, ScenarioError> {
+    let domain = Region { min: vec3(scn.domain.min), max: vec3(scn.domain.max) };
+    domain
+        .validate("domain")
+        .map_err(|_| src.error("domain.max", "the domain must be finite with max > min along every axis"))?;
+
+    let default_law = contact::default_law(src, &scn.contact)?;
+
+    let gravity = finite3(src, "run.gravity", scn.run.gravity)?;
+    let mut cfg = SimConfig::new(1.0).gravity(gravity).contact_law(default_law);
+    cfg.domain = Some(domain);
+    cfg.periodic = scn.domain.periodic;
+    cfg.allow_unstable_dt = scn.run.allow_unstable_dt;
+    cfg.orientation = scn.run.orientation;
+    if let Some(s) = scn.run.skin {
+        if !(s.is_finite() && s >= 0.0) {
+            return Err(src.error("run.skin", format!("{s} is invalid: must be a finite length >= 0 (m)")));
+        }
+        cfg.skin = Some(s);
+    }
+    if let Some(f) = scn.run.max_overlap_fraction {
+        if f.is_nan() || f <= 0.0 {
+            return Err(src.error("run.max_overlap_fraction", format!("{f} is invalid: must be > 0")));
+        }
+        cfg.max_overlap_fraction = f;
+    }
+    let sim = Simulation::new(cfg).map_err(|e| src.engine("run", e))?;
+    if !(1..=32).contains(&scn.gpu.slots) {
+        return Err(src
+            .error("gpu.slots", format!("{} is invalid: between 1 and 32 history slots per particle", scn.gpu.slots)));
+    }
+    if !(1..=1024).contains(&scn.gpu.max_neighbors) {
+        return Err(src.error(
+            "gpu.max_neighbors",
+            format!("{} is invalid: between 1 and 1024 neighbours per particle", scn.gpu.max_neighbors),
+        ));
+    }
+
+    Ok(sim)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_scenario_builds() {
+        let b = build("default.toml", DEFAULT_SCENARIO).unwrap();
+        assert!(b.steps > 0 && b.pending_pour > 1000);
+    }
+
+    #[test]
+    fn misspelt_key_names_line_and_key() {
+        let text = DEFAULT_SCENARIO.replacen("youngs_modulus", "youngs_modulis", 1);
+        let e = build("s.toml", &text).err().unwrap();
+        let line = text.lines().position(|l| l.contains("youngs_modulis")).unwrap() + 1;
+        assert_eq!(e.location.map(|l| l.0), Some(line), "{e}");
+        assert!(e.to_string().contains("youngs_modulis"), "{e}");
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 256, failure_persistence: None, ..Default::default() })]
+
+        /// Any value swapped into any `key = value` line of the default scenario, or any
+        /// line dropped, gives a scenario or an error; never a panic.
+        #[test]
+        fn mutated_scenarios_never_panic(line in 0usize..200, pick in 0usize..12, drop in proptest::bool::ANY) {
+            let values = ["-1.0", "0", "nan", "inf", "-inf", "1e308", "\"x\"", "[]", "[1, 2]", "{ }", "true", "1e-300"];
+            let lines: Vec<&str> = DEFAULT_SCENARIO.lines().collect();
+            let k = line % lines.len();
+            let mut out: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+            if drop {
+                out.remove(k);
+            } else if let Some(eq) = lines[k].find('=') {
+                out[k] = format!("{}= {}", &lines[k][..eq], values[pick]);
+            }
+            let text = out.join("\n");
+            if let Err(e) = build("m.toml", &text) {
+                proptest::prop_assert!(e.to_string().starts_with("m.toml"), "{}", e);
+            }
+        }
+    }
+
+    #[test]
+    fn bad_value_names_line_and_field() {
+        let text = DEFAULT_SCENARIO.replacen("poisson = 0.24", "poisson = 0.7", 1);
+        let e = build("s.toml", &text).err().unwrap();
+        let line = text.lines().position(|l| l.contains("poisson = 0.7")).unwrap() + 1;
+        assert_eq!(e.location.map(|l| l.0), Some(line), "{e}");
+        assert_eq!(e.field.as_deref(), Some("material[0].poisson"));
+    }
+}

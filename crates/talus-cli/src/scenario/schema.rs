@@ -1,0 +1,1023 @@
+//! The scenario file format: every table and field, as serde reads them
+//! (`deny_unknown_fields` everywhere). Each field is documented in docs/scenario.md.
+
+use std::fmt;
+
+use serde::Deserialize;
+use talus::glam::DVec3;
+use talus::insert::{Region, SizeDistribution};
+
+/// A scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Free text shown in summaries.
+    #[serde(default)]
+    pub title: Option<String>,
+    /// Seed of every random choice (insertion).
+    #[serde(default)]
+    pub seed: u64,
+    /// The simulated box.
+    pub domain: DomainDef,
+    /// Materials.
+    #[serde(rename = "material")]
+    pub materials: Vec<MaterialDef>,
+    /// The default contact law and per-pair laws.
+    #[serde(default)]
+    pub contact: ContactDef,
+    /// Walls.
+    #[serde(default, rename = "wall")]
+    pub walls: Vec<WallDef>,
+    /// Insertion commands, applied in order.
+    #[serde(default, rename = "insert")]
+    pub inserts: Vec<InsertDef>,
+    /// Time stepping.
+    pub run: RunDef,
+    /// Outlets.
+    #[serde(default, rename = "outlet")]
+    pub outlets: Vec<OutletDef>,
+    /// Outputs.
+    #[serde(default)]
+    pub output: OutputDef,
+    /// Settings of the GPU backend (`docs/gpu.md`).
+    #[serde(default)]
+    pub gpu: GpuDef,
+    /// Analyses and pictures made at the end of the run (`docs/analysis.md`).
+    #[serde(default)]
+    pub analysis: Option<AnalysisDef>,
+    /// A sweep: each variant is the scenario with some fields replaced, run in its own folder.
+    #[serde(default, rename = "variant")]
+    #[allow(dead_code)]
+    pub variants: Vec<VariantDef>,
+}
+
+/// `[domain]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainDef {
+    /// Lower corner (m).
+    pub min: [f64; 3],
+    /// Upper corner (m).
+    pub max: [f64; 3],
+    /// Periodic along x, y, z.
+    #[serde(default)]
+    pub periodic: [bool; 3],
+}
+
+/// `[[material]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialDef {
+    /// Name, referred to by walls, insertions and pairs.
+    pub name: String,
+    /// Young's modulus (Pa).
+    pub youngs_modulus: f64,
+    /// Poisson ratio.
+    pub poisson: f64,
+    /// Density (kg/m³).
+    pub density: f64,
+    /// Coefficient of restitution.
+    pub restitution: f64,
+    /// Sliding friction coefficient.
+    pub friction: f64,
+    /// Rolling friction coefficient μ_r (default 0).
+    #[serde(default)]
+    pub rolling_friction: f64,
+}
+
+/// Normal law names.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum NormalKind {
+    /// Hertz.
+    Hertz,
+    /// Linear spring.
+    Linear,
+}
+
+/// Tangential law names.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum TangentialKind {
+    /// Mindlin spring.
+    Mindlin,
+    /// Linear spring.
+    Linear,
+    /// No tangential force.
+    None,
+}
+
+/// Rolling resistance names.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum RollingKind {
+    /// None.
+    #[default]
+    None,
+    /// Constant directional torque.
+    ConstantTorque,
+    /// Elastic–plastic spring–dashpot.
+    Epsd,
+}
+
+/// Cohesion names.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum CohesionKind {
+    /// None.
+    #[default]
+    None,
+    /// Simplified JKR.
+    Sjkr,
+    /// JKR.
+    Jkr,
+    /// DMT.
+    Dmt,
+    /// Capillary bridge.
+    Capillary,
+}
+
+/// A damping choice: `"restitution"`, `"none"`, or a number γ (1/s, force m*γv).
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(untagged, expecting = "\"restitution\", \"none\", or a damping rate in 1/s")]
+pub enum DampingDef {
+    /// By name.
+    Named(DampingName),
+    /// Per unit effective mass (1/s).
+    PerMass(f64),
+}
+
+/// Damping names.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum DampingName {
+    /// From the restitution.
+    Restitution,
+    /// None.
+    None,
+}
+
+/// `[contact]`: the default law.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactDef {
+    /// Normal law.
+    #[serde(default = "default_normal")]
+    pub normal: NormalKind,
+    /// kₙ for the linear law (N/m).
+    #[serde(default)]
+    pub normal_stiffness: Option<f64>,
+    /// Normal damping.
+    #[serde(default = "default_damping")]
+    pub normal_damping: DampingDef,
+    /// Tangential law.
+    #[serde(default = "default_tangential")]
+    pub tangential: TangentialKind,
+    /// kₜ for the linear tangential law (N/m).
+    #[serde(default)]
+    pub tangential_stiffness: Option<f64>,
+    /// Tangential damping.
+    #[serde(default = "default_damping")]
+    pub tangential_damping: DampingDef,
+    /// Clip attractive normal forces.
+    #[serde(default)]
+    pub clip_attractive: bool,
+    /// Rolling resistance model.
+    #[serde(default)]
+    pub rolling: RollingKind,
+    /// EPSD rolling damping ratio η_r (default 0.3).
+    #[serde(default)]
+    pub rolling_damping: Option<f64>,
+    /// Twisting resistance (Marshall 2009).
+    #[serde(default)]
+    pub twisting: bool,
+    /// Cohesion model.
+    #[serde(default)]
+    pub cohesion: CohesionKind,
+    /// SJKR cohesion energy density (J/m³).
+    #[serde(default)]
+    pub cohesion_energy_density: Option<f64>,
+    /// JKR / DMT work of adhesion (J/m²).
+    #[serde(default)]
+    pub work_of_adhesion: Option<f64>,
+    /// Capillary surface tension (N/m).
+    #[serde(default)]
+    pub surface_tension: Option<f64>,
+    /// Capillary contact angle (degrees).
+    #[serde(default)]
+    pub contact_angle_deg: Option<f64>,
+    /// Capillary liquid volume per bridge (m³).
+    #[serde(default)]
+    pub liquid_volume: Option<f64>,
+    /// Per-pair overrides.
+    #[serde(default, rename = "pair")]
+    pub pairs: Vec<PairDef>,
+}
+
+impl Default for ContactDef {
+    fn default() -> Self {
+        ContactDef {
+            normal: default_normal(),
+            normal_stiffness: None,
+            normal_damping: default_damping(),
+            tangential: default_tangential(),
+            tangential_stiffness: None,
+            tangential_damping: default_damping(),
+            clip_attractive: false,
+            rolling: RollingKind::None,
+            rolling_damping: None,
+            twisting: false,
+            cohesion: CohesionKind::None,
+            cohesion_energy_density: None,
+            work_of_adhesion: None,
+            surface_tension: None,
+            contact_angle_deg: None,
+            liquid_volume: None,
+            pairs: Vec::new(),
+        }
+    }
+}
+
+fn default_normal() -> NormalKind {
+    NormalKind::Hertz
+}
+fn default_tangential() -> TangentialKind {
+    TangentialKind::Mindlin
+}
+fn default_damping() -> DampingDef {
+    DampingDef::Named(DampingName::Restitution)
+}
+
+/// `[[contact.pair]]`: values for one material pair.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PairDef {
+    /// The two material names.
+    pub materials: [String; 2],
+    /// Restitution of the pair.
+    #[serde(default)]
+    pub restitution: Option<f64>,
+    /// Friction of the pair.
+    #[serde(default)]
+    pub friction: Option<f64>,
+    /// Rolling friction of the pair.
+    #[serde(default)]
+    pub rolling_friction: Option<f64>,
+    /// Rolling model of the pair.
+    #[serde(default)]
+    pub rolling: Option<RollingKind>,
+    /// EPSD damping ratio.
+    #[serde(default)]
+    pub rolling_damping: Option<f64>,
+    /// Twisting resistance.
+    #[serde(default)]
+    pub twisting: Option<bool>,
+    /// Cohesion model of the pair.
+    #[serde(default)]
+    pub cohesion: Option<CohesionKind>,
+    /// SJKR cohesion energy density (J/m³).
+    #[serde(default)]
+    pub cohesion_energy_density: Option<f64>,
+    /// Work of adhesion (J/m²).
+    #[serde(default)]
+    pub work_of_adhesion: Option<f64>,
+    /// Surface tension (N/m).
+    #[serde(default)]
+    pub surface_tension: Option<f64>,
+    /// Contact angle (degrees).
+    #[serde(default)]
+    pub contact_angle_deg: Option<f64>,
+    /// Liquid volume per bridge (m³).
+    #[serde(default)]
+    pub liquid_volume: Option<f64>,
+    /// Normal law of the pair (the other law fields then default as in `[contact]`).
+    #[serde(default)]
+    pub normal: Option<NormalKind>,
+    /// kₙ (N/m).
+    #[serde(default)]
+    pub normal_stiffness: Option<f64>,
+    /// Normal damping.
+    #[serde(default)]
+    pub normal_damping: Option<DampingDef>,
+    /// Tangential law.
+    #[serde(default)]
+    pub tangential: Option<TangentialKind>,
+    /// kₜ (N/m).
+    #[serde(default)]
+    pub tangential_stiffness: Option<f64>,
+    /// Tangential damping.
+    #[serde(default)]
+    pub tangential_damping: Option<DampingDef>,
+    /// Clip attractive normal forces.
+    #[serde(default)]
+    pub clip_attractive: Option<bool>,
+}
+
+/// `[[wall]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum WallDef {
+    /// An infinite plane.
+    Plane {
+        /// A point on it (m).
+        point: [f64; 3],
+        /// Normal towards the particles.
+        normal: [f64; 3],
+        /// Material name.
+        material: String,
+        /// Rigid wall.
+        #[serde(default)]
+        rigid: bool,
+        /// Motion.
+        #[serde(default)]
+        motion: Option<MotionDef>,
+        /// Time (s) at which the wall is removed (a gate or orifice opening).
+        #[serde(default)]
+        until: Option<f64>,
+    },
+    /// A rectangle.
+    Rect {
+        /// Centre (m).
+        center: [f64; 3],
+        /// Normal.
+        normal: [f64; 3],
+        /// In-plane axis.
+        u: [f64; 3],
+        /// Half-lengths along u and normal × u (m).
+        half_size: [f64; 2],
+        /// Material name.
+        material: String,
+        /// Rigid wall.
+        #[serde(default)]
+        rigid: bool,
+        /// Motion.
+        #[serde(default)]
+        motion: Option<MotionDef>,
+        /// Time (s) at which the wall is removed (a gate or orifice opening).
+        #[serde(default)]
+        until: Option<f64>,
+    },
+    /// A cylinder.
+    Cylinder {
+        /// A point on the axis (m).
+        axis_point: [f64; 3],
+        /// Axis direction.
+        axis: [f64; 3],
+        /// Radius (m).
+        radius: f64,
+        /// Axial extent [h0, h1] from `axis_point` (m); infinite when absent.
+        #[serde(default)]
+        height: Option<[f64; 2]>,
+        /// Particles inside (default true).
+        #[serde(default = "yes")]
+        inside: bool,
+        /// Material name.
+        material: String,
+        /// Rigid wall.
+        #[serde(default)]
+        rigid: bool,
+        /// Motion.
+        #[serde(default)]
+        motion: Option<MotionDef>,
+        /// Time (s) at which the wall is removed (a gate or orifice opening).
+        #[serde(default)]
+        until: Option<f64>,
+    },
+    /// A cone section.
+    Cone {
+        /// A point on the axis (m).
+        axis_point: [f64; 3],
+        /// Axis direction.
+        axis: [f64; 3],
+        /// Radii at the two ends (m).
+        radius: [f64; 2],
+        /// Axial coordinates of the two ends (m).
+        height: [f64; 2],
+        /// Particles inside (default true).
+        #[serde(default = "yes")]
+        inside: bool,
+        /// Material name.
+        material: String,
+        /// Rigid wall.
+        #[serde(default)]
+        rigid: bool,
+        /// Motion.
+        #[serde(default)]
+        motion: Option<MotionDef>,
+        /// Time (s) at which the wall is removed (a gate or orifice opening).
+        #[serde(default)]
+        until: Option<f64>,
+    },
+    /// A triangle mesh from an STL file.
+    Mesh {
+        /// STL file, relative to the scenario file.
+        file: String,
+        /// Factor applied to the file's coordinates (e.g. 0.001 for millimetres).
+        #[serde(default = "one")]
+        scale: f64,
+        /// Offset added after scaling (m).
+        #[serde(default)]
+        offset: Option<[f64; 3]>,
+        /// Material name.
+        material: String,
+        /// Rigid wall.
+        #[serde(default)]
+        rigid: bool,
+        /// Motion.
+        #[serde(default)]
+        motion: Option<MotionDef>,
+        /// Time (s) at which the wall is removed (a gate or orifice opening).
+        #[serde(default)]
+        until: Option<f64>,
+    },
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// `motion = { ... }` of a wall.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionDef {
+    /// Translation velocity (m/s).
+    #[serde(default)]
+    pub velocity: Option<[f64; 3]>,
+    /// Angular velocity (rad/s), about `center`.
+    #[serde(default)]
+    pub angular_velocity: Option<[f64; 3]>,
+    /// Centre of rotation (m).
+    #[serde(default)]
+    pub center: Option<[f64; 3]>,
+    /// Vibration amplitude (m).
+    #[serde(default)]
+    pub amplitude: Option<f64>,
+    /// Vibration frequency (Hz).
+    #[serde(default)]
+    pub frequency: Option<f64>,
+    /// Vibration direction.
+    #[serde(default)]
+    pub direction: Option<[f64; 3]>,
+}
+
+/// `[[outlet]]`: a region that removes particles.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutletDef {
+    /// The region.
+    pub region: RegionDef,
+}
+
+/// An axis-aligned box, `{ min = [...], max = [...] }`.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegionDef {
+    /// Lower corner (m).
+    pub min: [f64; 3],
+    /// Upper corner (m).
+    pub max: [f64; 3],
+}
+
+impl RegionDef {
+    pub fn region(&self) -> Region {
+        Region { min: DVec3::from_array(self.min), max: DVec3::from_array(self.max) }
+    }
+}
+
+/// A radius: a number (m) or a distribution table.
+#[derive(Debug, Clone)]
+pub enum RadiusDef {
+    /// One radius (m).
+    Value(f64),
+    /// A distribution.
+    Dist(DistDef),
+}
+
+impl<'de> Deserialize<'de> for RadiusDef {
+    /// A number, or a table deserialised as [`DistDef`] so that its own errors (a misspelt
+    /// field inside the table) reach the user instead of a vague "no variant matched".
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = RadiusDef;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a radius in metres, or a table such as { dist = \"uniform\", min = 1e-3, max = 2e-3 }")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<RadiusDef, E> {
+                Ok(RadiusDef::Value(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<RadiusDef, E> {
+                Ok(RadiusDef::Value(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<RadiusDef, E> {
+                Ok(RadiusDef::Value(v as f64))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<RadiusDef, A::Error> {
+                DistDef::deserialize(serde::de::value::MapAccessDeserializer::new(map)).map(RadiusDef::Dist)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// Radius distributions, `{ dist = "...", ... }`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "dist", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum DistDef {
+    /// Uniform in [min, max].
+    Uniform {
+        /// m.
+        min: f64,
+        /// m.
+        max: f64,
+    },
+    /// Truncated normal.
+    Normal {
+        /// m.
+        mean: f64,
+        /// m.
+        std: f64,
+        /// m, default mean − 3 std (at least mean/100).
+        min: Option<f64>,
+        /// m, default mean + 3 std.
+        max: Option<f64>,
+    },
+    /// Truncated log-normal.
+    Lognormal {
+        /// m.
+        median: f64,
+        /// Standard deviation of ln r.
+        sigma: f64,
+        /// m, default median·e^(−3σ).
+        min: Option<f64>,
+        /// m, default median·e^(3σ).
+        max: Option<f64>,
+    },
+    /// A discrete mixture.
+    Discrete {
+        /// Radii (m).
+        values: Vec<f64>,
+        /// Fractions summing to 1.
+        fractions: Vec<f64>,
+        /// `"number"` (default) or `"mass"` fractions.
+        #[serde(default)]
+        by: FractionBasis,
+    },
+}
+
+/// What discrete fractions count.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum FractionBasis {
+    /// Number fractions.
+    #[default]
+    Number,
+    /// Mass fractions.
+    Mass,
+}
+
+impl RadiusDef {
+    pub fn distribution(&self) -> SizeDistribution {
+        match self {
+            RadiusDef::Value(r) => SizeDistribution::Constant(*r),
+            RadiusDef::Dist(DistDef::Uniform { min, max }) => SizeDistribution::Uniform { min: *min, max: *max },
+            RadiusDef::Dist(DistDef::Normal { mean, std, min, max }) => SizeDistribution::Normal {
+                mean: *mean,
+                std: *std,
+                min: min.unwrap_or((mean - 3.0 * std).max(0.01 * mean)),
+                max: max.unwrap_or(mean + 3.0 * std),
+            },
+            RadiusDef::Dist(DistDef::Lognormal { median, sigma, min, max }) => SizeDistribution::LogNormal {
+                median: *median,
+                sigma: *sigma,
+                min: min.unwrap_or(median * (-3.0 * sigma).exp()),
+                max: max.unwrap_or(median * (3.0 * sigma).exp()),
+            },
+            RadiusDef::Dist(DistDef::Discrete { values, fractions, by }) => match by {
+                FractionBasis::Number => {
+                    SizeDistribution::Discrete { radii: values.clone(), fractions: fractions.clone() }
+                }
+                FractionBasis::Mass => SizeDistribution::discrete_by_mass(values.clone(), fractions),
+            },
+        }
+    }
+}
+
+/// `[[insert]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum InsertDef {
+    /// A simple cubic lattice.
+    Lattice {
+        /// Material name.
+        material: String,
+        /// Radius or distribution.
+        radius: RadiusDef,
+        /// Where.
+        region: RegionDef,
+        /// Lattice spacing (m); default 2.02 × the largest radius.
+        #[serde(default)]
+        spacing: Option<f64>,
+        /// How many; default all sites.
+        #[serde(default)]
+        count: Option<usize>,
+        /// Frozen grains (a rough base): never moved, forces on them ignored.
+        #[serde(default)]
+        fixed: bool,
+        /// Initial velocity (m/s).
+        #[serde(default)]
+        velocity: Option<[f64; 3]>,
+    },
+    /// A random non-overlapping pack.
+    Random {
+        /// Material name.
+        material: String,
+        /// Radius or distribution.
+        radius: RadiusDef,
+        /// Where.
+        region: RegionDef,
+        /// How many (this or `solid_fraction`).
+        #[serde(default)]
+        count: Option<usize>,
+        /// Target solid fraction (this or `count`).
+        #[serde(default)]
+        solid_fraction: Option<f64>,
+        /// Frozen grains (a rough base): never moved, forces on them ignored.
+        #[serde(default)]
+        fixed: bool,
+        /// Initial velocity (m/s).
+        #[serde(default)]
+        velocity: Option<[f64; 3]>,
+    },
+    /// Pouring over a time window.
+    Pour {
+        /// Material name.
+        material: String,
+        /// Radius or distribution.
+        radius: RadiusDef,
+        /// Where particles appear.
+        region: RegionDef,
+        /// Particles per second (this or `mass_rate`).
+        #[serde(default)]
+        rate: Option<f64>,
+        /// Kilograms per second (this or `rate`).
+        #[serde(default)]
+        mass_rate: Option<f64>,
+        /// Start (s).
+        #[serde(default)]
+        start: f64,
+        /// End (s).
+        end: f64,
+        /// Initial velocity (m/s).
+        #[serde(default)]
+        velocity: Option<[f64; 3]>,
+        /// Time between batches (s).
+        #[serde(default)]
+        interval: Option<f64>,
+    },
+}
+
+/// `dt = "auto"` or a number of seconds.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(untagged, expecting = "a time step in seconds, or \"auto\"")]
+pub enum DtDef {
+    /// Seconds.
+    Seconds(f64),
+    /// `"auto"`.
+    Auto(AutoWord),
+}
+
+/// The word `auto`.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum AutoWord {
+    /// auto.
+    Auto,
+}
+
+/// `[run]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunDef {
+    /// Time step.
+    #[serde(default = "default_dt")]
+    pub dt: DtDef,
+    /// With `dt = "auto"`: Δt as a fraction of the critical step (default 0.1).
+    #[serde(default)]
+    pub dt_fraction: Option<f64>,
+    /// Simulated time (s) (this or `steps`).
+    #[serde(default)]
+    pub duration: Option<f64>,
+    /// Number of steps (this or `duration`).
+    #[serde(default)]
+    pub steps: Option<u64>,
+    /// Gravity (m/s²).
+    #[serde(default = "default_gravity")]
+    pub gravity: [f64; 3],
+    /// Verlet skin (m).
+    #[serde(default)]
+    pub skin: Option<f64>,
+    /// Run above the safety fraction of the critical step.
+    #[serde(default)]
+    pub allow_unstable_dt: bool,
+    /// Overlap fraction that counts as a blow-up.
+    #[serde(default)]
+    pub max_overlap_fraction: Option<f64>,
+    /// Where the steps run: `"cpu"` (default) or `"gpu"` (`talus run --backend` overrides).
+    #[serde(default)]
+    pub backend: Backend,
+    /// Advance the grains' orientations (default true; false saves a rotation per grain and
+    /// step, and orientations then stay as inserted).
+    #[serde(default = "default_true")]
+    pub orientation: bool,
+    /// Distributed runs (`mpirun`): move the sub-domain cuts to balance particle counts when
+    /// they diverge (default false; docs/distributed.md). Ignored by a run on one process.
+    #[serde(default)]
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+    pub balance: bool,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+/// Where the steps of a run are computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// The f64 engine on the CPU.
+    #[default]
+    Cpu,
+    /// The f32 wgpu backend (`talus-gpu`).
+    Gpu,
+}
+
+impl Backend {
+    /// The name a scenario and `--backend` give it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Cpu => "cpu",
+            Backend::Gpu => "gpu",
+        }
+    }
+}
+
+/// `[gpu]`: capacities of the GPU backend.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GpuDef {
+    /// Contact-history slots per particle (1 to 32; default 16).
+    #[serde(default = "default_slots")]
+    pub slots: u32,
+    /// Verlet-list capacity per particle (default 48).
+    #[serde(default = "default_max_neighbors")]
+    pub max_neighbors: u32,
+}
+
+impl Default for GpuDef {
+    fn default() -> Self {
+        GpuDef { slots: default_slots(), max_neighbors: default_max_neighbors() }
+    }
+}
+
+fn default_slots() -> u32 {
+    16
+}
+fn default_max_neighbors() -> u32 {
+    48
+}
+
+fn default_dt() -> DtDef {
+    DtDef::Auto(AutoWord::Auto)
+}
+fn default_gravity() -> [f64; 3] {
+    [0.0, 0.0, -9.81]
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputDef {
+    /// Seconds between VTK frames (default: 50 frames per run).
+    #[serde(default)]
+    pub every: Option<f64>,
+    /// Write VTK frames.
+    #[serde(default = "yes")]
+    pub vtk: bool,
+    /// Write the contact network with each frame.
+    #[serde(default = "yes")]
+    pub contacts: bool,
+    /// Steps between VTK frames (instead of `every`).
+    #[serde(default)]
+    pub every_steps: Option<u64>,
+    /// Seconds between time-series rows (default: a tenth of `every`).
+    #[serde(default)]
+    pub series_every: Option<f64>,
+    /// Steps between time-series rows (instead of `series_every`).
+    #[serde(default)]
+    pub series_every_steps: Option<u64>,
+    /// Write the final state of every particle.
+    #[serde(default = "yes")]
+    pub final_state: bool,
+    /// Simulated seconds between checkpoints.
+    #[serde(default)]
+    pub checkpoint_every: Option<f64>,
+    /// Steps between checkpoints (instead of `checkpoint_every`).
+    #[serde(default)]
+    pub checkpoint_every_steps: Option<u64>,
+    /// Wall-clock seconds between checkpoints (default 600).
+    #[serde(default)]
+    pub checkpoint_wall_seconds: Option<f64>,
+}
+
+impl Default for OutputDef {
+    fn default() -> Self {
+        OutputDef {
+            every: None,
+            every_steps: None,
+            vtk: true,
+            contacts: true,
+            series_every: None,
+            series_every_steps: None,
+            final_state: true,
+            checkpoint_every: None,
+            checkpoint_every_steps: None,
+            checkpoint_wall_seconds: None,
+        }
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+// ---------------------------------------------------------------------------------------
+// `[analysis]` and `[[variant]]`.
+
+/// `[analysis]`: what to measure at the end of a run, and how to draw it.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnalysisDef {
+    /// Angle of repose of a heap.
+    #[serde(default)]
+    pub repose: Option<ReposeDef>,
+    /// Contact-force statistics and the force network.
+    #[serde(default)]
+    pub forces: Option<ForcesDef>,
+    /// Height of one tracked particle over time.
+    #[serde(default)]
+    pub intruder: Option<IntruderDef>,
+    /// Segregation index of a binary mixture over time.
+    #[serde(default)]
+    pub segregation: Option<SegregationDef>,
+    /// Flow rate through an outlet.
+    #[serde(default)]
+    pub discharge: Option<DischargeDef>,
+    /// Solid fraction and coordination in a region.
+    #[serde(default)]
+    pub bulk: Option<BulkDef>,
+    /// The snapshot picture.
+    #[serde(default)]
+    pub picture: PictureDef,
+}
+
+/// `repose = { ... }`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReposeDef {
+    /// (x, y) of the heap axis (m); default: the grains' centroid.
+    #[serde(default)]
+    pub center: Option<[f64; 2]>,
+    /// Height of the base (m); default: the lowest grain bottom.
+    #[serde(default)]
+    pub base: Option<f64>,
+    /// Azimuthal wedges (default 8).
+    #[serde(default)]
+    pub sectors: Option<usize>,
+    /// Flank as fractions of the heap height (default [0.2, 0.8]).
+    #[serde(default)]
+    pub flank: Option<[f64; 2]>,
+    /// Only grains whose centre is above this height (m) count (to leave out a frozen base).
+    #[serde(default)]
+    pub above: Option<f64>,
+    /// Only grains slower than this (m/s) count: the heap at rest, not the stream still
+    /// falling onto it.
+    #[serde(default)]
+    pub max_speed: Option<f64>,
+}
+
+/// `forces = { ... }`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForcesDef {
+    /// Only contacts whose point lies in this box count (default: all particle pairs).
+    #[serde(default)]
+    pub region: Option<crate::scenario::RegionDef>,
+    /// Normalise by the mean force of this many horizontal layers (default 1: global mean).
+    #[serde(default)]
+    pub layers: Option<usize>,
+    /// Thickness (m) of the slab, centred in the view depth, drawn in the network picture
+    /// (default 4 mean diameters).
+    #[serde(default)]
+    pub slab: Option<f64>,
+}
+
+/// `intruder = { id = ... }`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntruderDef {
+    /// Stable id of the tracked particle (ids count from 0 in insertion order).
+    pub id: u64,
+    /// Frames before this time (s) are left out (the bed settling).
+    #[serde(default)]
+    pub from: f64,
+}
+
+/// `segregation = { ... }`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SegregationDef {
+    /// Grains with a larger radius (m) count as large; default: the geometric mean of the
+    /// smallest and largest radius.
+    #[serde(default)]
+    pub split_radius: Option<f64>,
+    /// Frames before this time (s) are left out.
+    #[serde(default)]
+    pub from: f64,
+}
+
+/// `discharge = { ... }`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DischargeDef {
+    /// Outlet index (default 0).
+    #[serde(default)]
+    pub outlet: usize,
+    /// Orifice diameter D (m), for the Beverloo fit over a sweep.
+    #[serde(default)]
+    pub orifice_diameter: Option<f64>,
+    /// Time the orifice opens (s): the bulk density is taken from the frame at or after it.
+    #[serde(default)]
+    pub opens: Option<f64>,
+    /// Region where the bulk density of the fill is sampled.
+    #[serde(default)]
+    pub bulk_region: Option<crate::scenario::RegionDef>,
+    /// Relative band around the median local rate that counts as steady (default 0.15).
+    #[serde(default)]
+    pub tolerance: Option<f64>,
+}
+
+/// `bulk = { region = ... }`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BulkDef {
+    /// Sampling box, away from the walls.
+    pub region: crate::scenario::RegionDef,
+}
+
+/// `picture = { ... }`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PictureDef {
+    /// `"speed"`, `"size"`, `"material"`, `"force"` or `"height"`.
+    #[serde(default = "speed")]
+    pub color: String,
+    /// `"xz"` (side, default), `"yz"` or `"xy"` (top).
+    #[serde(default = "xz")]
+    pub view: String,
+    /// Width in pixels.
+    #[serde(default = "width")]
+    pub width: u32,
+    /// Draw only grains whose depth coordinate (y for "xz", x for "yz", z for "xy") lies in
+    /// [min, max] (m): a cut through the sample.
+    #[serde(default)]
+    pub depth: Option<[f64; 2]>,
+}
+
+impl Default for PictureDef {
+    fn default() -> Self {
+        PictureDef { color: speed(), view: xz(), width: width(), depth: None }
+    }
+}
+
+fn speed() -> String {
+    "speed".into()
+}
+fn xz() -> String {
+    "xz".into()
+}
+fn width() -> u32 {
+    1000
+}
+
+/// `[[variant]]`: one member of a sweep. The sweep itself is expanded on the raw TOML
+/// ([`crate::sweep::variants`]); this type lets the file parse and documents the fields.
+#[derive(Debug, Clone, Deserialize)]
+#[allow(dead_code)]
+#[serde(deny_unknown_fields)]
+pub struct VariantDef {
+    /// Name, also the sub-folder of the output.
+    pub name: String,
+    /// Fields to replace, by path: `{ "material[0].friction" = 0.3, "run.duration" = 2.0 }`.
+    pub set: toml::Table,
+}
