@@ -184,14 +184,14 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
                 println!("Resuming from {} at step {} (t = {:.6} s).", ck.display(), sim.step_count(), sim.time());
             }
             // Outputs later than the checkpoint (written before the stop) are dropped.
-            let frames = FrameWriter::resume(out, scenario.output.contacts, sim.time())
+            let frames = FrameWriter::resume(out, scenario.output.frames(), sim.time())
                 .context("cannot resume the VTK collections")?;
             let series = Series::resume(&out.join("series.csv"), walls, outlets, sim.time())
                 .context("cannot resume series.csv")?;
             (frames, series)
         }
         None => (
-            FrameWriter::new(out, scenario.output.contacts),
+            FrameWriter::new(out, scenario.output.frames()),
             Series::create(&out.join("series.csv"), walls, outlets).context("cannot create series.csv")?,
         ),
     };

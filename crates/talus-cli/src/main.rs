@@ -10,7 +10,7 @@ mod report;
 mod scenario;
 mod summary;
 mod sweep;
-mod vtu;
+mod vtk;
 
 use std::process::ExitCode;
 

@@ -95,7 +95,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     let t_now = d.share().time();
     let (mut frames, mut series) = if opts.resume.is_some() {
         let frames =
-            FrameWriter::resume(out, scenario.output.contacts, t_now).context("cannot resume the VTK collections")?;
+            FrameWriter::resume(out, scenario.output.frames(), t_now).context("cannot resume the VTK collections")?;
         let series = if rank == 0 {
             Some(Series::resume(&out.join("series.csv"), walls, outlets, t_now).context("cannot resume series.csv")?)
         } else {
@@ -108,7 +108,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         } else {
             None
         };
-        (FrameWriter::new(out, scenario.output.contacts).pieces(rank, size), series)
+        (FrameWriter::new(out, scenario.output.frames()).pieces(rank, size), series)
     };
     let checkpoint_path = out.join("checkpoint.bin");
     let write_checkpoint = |d: &Distributed| -> Result<()> {

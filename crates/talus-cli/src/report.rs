@@ -16,7 +16,7 @@ use crate::render::plot::{Plot, Series, Style};
 use crate::render::raster::{self, Chain, Scene, View};
 use crate::render::{colormap, FORCE, PALETTE, VIRIDIS};
 use crate::scenario::{AnalysisDef, BulkDef, DischargeDef, ForcesDef, ReposeDef};
-use crate::vtu;
+use crate::vtk::read as vtu;
 
 // ---------------------------------------------------------------------------------------
 // Results.
@@ -151,18 +151,24 @@ struct Contacts {
 fn contacts(file: &Path) -> Result<Contacts> {
     let fr = vtu::read(file)?;
     let p = &fr.points;
+    if p.is_empty() {
+        // A frame without contacts has no cells, hence no cell data.
+        return Ok(Contacts { a: Vec::new(), b: Vec::new(), ends: Vec::new(), fn_: Vec::new() });
+    }
+    // The signed magnitude; frames written before it existed held it as `normal_force`.
+    let fn_ = fr.scalar("normal_force_magnitude", file).or_else(|_| fr.scalar("normal_force", file))?.to_vec();
     Ok(Contacts {
         a: fr.scalar("a", file)?.iter().map(|&v| v as u64).collect(),
         b: fr.scalar("b", file)?.iter().map(|&v| v as i64).collect(),
         ends: p.chunks_exact(2).map(|c| (DVec3::from_array(c[0]), DVec3::from_array(c[1]))).collect(),
-        fn_: fr.scalar("normal_force", file)?.to_vec(),
+        fn_,
     })
 }
 
 fn frames(dir: &Path, pvd: &str) -> Result<Vec<(f64, PathBuf)>> {
     let path = dir.join(pvd);
     let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-    let f: Vec<(f64, PathBuf)> = crate::output::read_pvd(&text).into_iter().map(|(t, f)| (t, dir.join(f))).collect();
+    let f: Vec<(f64, PathBuf)> = crate::vtk::read_pvd(&text).into_iter().map(|e| (e.time, dir.join(e.file))).collect();
     if f.is_empty() {
         bail!("{}: no frames", path.display());
     }
@@ -374,7 +380,7 @@ fn forces_section(d: &RunData, fdef: &ForcesDef, c: &Contacts, rep: &mut Report)
         let xs_strong: Vec<f64> = strong.iter().map(|&q| x[q]).collect();
         crate::output::write_atomic(
             &dir.join("strong_network.vtu"),
-            &crate::output::lines_vtu(&segs, "f_over_mean", &xs_strong),
+            &crate::output::frames::lines_vtu(&segs, "f_over_mean", &xs_strong),
         )
         .with_context(|| format!("cannot write {}", dir.join("strong_network.vtu").display()))?;
         rep.files.push("strong_network.vtu".into());

@@ -349,9 +349,12 @@ fn sigkill_leaves_every_written_frame_and_row_readable() {
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     let pvd = std::fs::read_to_string(out.join("particles.pvd")).unwrap();
-    let files: Vec<String> =
-        pvd.lines().filter_map(|l| Some(l.split("file=\"").nth(1)?.split('"').next()?.to_string())).collect();
+    let listed = |pvd: &str| -> Vec<String> {
+        pvd.lines().filter_map(|l| Some(l.split("file=\"").nth(1)?.split('"').next()?.to_string())).collect()
+    };
+    let mut files = listed(&pvd);
     assert!(files.len() >= 6, "{pvd}");
+    files.extend(listed(&std::fs::read_to_string(out.join("contacts.pvd")).unwrap()));
     for f in &files {
         let bytes = std::fs::read(out.join(f)).unwrap();
         assert!(bytes.ends_with(b"</VTKFile>\n"), "{f} is complete");
@@ -361,20 +364,24 @@ fn sigkill_leaves_every_written_frame_and_row_readable() {
     for line in series.lines().filter(|l| !l.is_empty()) {
         assert_eq!(line.split(',').count(), cols, "a complete row: {line}");
     }
-    // meshio cannot read a grid without cells (the first frames, before the pour starts,
-    // hold no particle), so the independent reader checks the frames that have some.
-    let full: Vec<&String> = files
+    // Every frame is readable by the independent reader, the first ones too (before the pour
+    // starts they hold no particle, and no contact): each is read, and the particle counts
+    // add up to what the frames declare.
+    let names = files.iter().map(|f| format!("{:?}", out.join(f).display().to_string())).collect::<Vec<_>>().join(",");
+    let declared: usize = files
         .iter()
-        .filter(|f| {
-            !String::from_utf8_lossy(&std::fs::read(out.join(f)).unwrap()[..400]).contains("NumberOfPoints=\"0\"")
+        .filter(|f| f.starts_with("particles"))
+        .map(|f| {
+            let head = String::from_utf8_lossy(&std::fs::read(out.join(f)).unwrap()[..600]).to_string();
+            head.split("NumberOfPoints=\"").nth(1).unwrap().split('"').next().unwrap().parse::<usize>().unwrap()
         })
-        .collect();
-    assert!(!full.is_empty());
-    let names = full.iter().map(|f| format!("{:?}", out.join(f).display().to_string())).collect::<Vec<_>>().join(",");
-    if let Some(res) =
-        meshio(&format!("import meshio\nprint(sum(1 for f in [{names}] if len(meshio.read(f).points) > 0))"))
-    {
-        assert_eq!(res.parse::<usize>().unwrap(), full.len());
+        .sum();
+    let script = format!(
+        "import meshio\nfs = [{names}]\nms = [meshio.read(f) for f in fs]\n\
+         print(len(ms), sum(len(m.points) for f, m in zip(fs, ms) if 'particles_' in f))"
+    );
+    if let Some(res) = meshio(&script) {
+        assert_eq!(res, format!("{} {declared}", files.len()));
     }
 }
 

@@ -283,16 +283,21 @@ pub struct NewParticle {
 
 /// Spheres on a simple cubic lattice filling `region`, at `spacing` (default 2.02 r_max),
 /// at most `count` of them (all lattice sites when `None`). Radii are drawn from `sizes`.
+/// With `jitter` j > 0, each sphere of radius r moves from its site by a uniform random
+/// offset of at most j (a/2 − r) along each axis (a the spacing), kept inside the region: two
+/// neighbours along an axis stay at least r₁ + r₂ apart, so no two spheres overlap.
 pub fn lattice(
     region: &Region,
     sizes: &SizeDistribution,
     spacing: Option<f64>,
     count: Option<usize>,
+    jitter: f64,
     g: &mut InsertRng,
     object: &str,
 ) -> Result<Vec<NewParticle>> {
     region.validate(object)?;
     sizes.validate(object)?;
+    crate::error::in_closed(object, "jitter", jitter, 0.0, 1.0)?;
     let rmax = sizes.max_radius();
     let a = spacing.unwrap_or(2.02 * rmax);
     positive(object, "spacing", a)?;
@@ -332,8 +337,18 @@ pub fn lattice(
                 if out.len() == want {
                     break 'fill;
                 }
-                let x = start + DVec3::new(ix as f64, iy as f64, iz as f64) * a;
-                out.push(NewParticle { position: x, radius: sizes.sample(g) });
+                let site = start + DVec3::new(ix as f64, iy as f64, iz as f64) * a;
+                let r = sizes.sample(g);
+                let position = if jitter > 0.0 {
+                    let room = jitter * (0.5 * a - r);
+                    let mut offset = || if room > 0.0 { g.random_range(-room..=room) } else { 0.0 };
+                    let moved = site + DVec3::new(offset(), offset(), offset());
+                    // Between the site and the moved point, so never nearer a neighbour.
+                    moved.clamp(region.min + DVec3::splat(r), region.max - DVec3::splat(r))
+                } else {
+                    site
+                };
+                out.push(NewParticle { position, radius: r });
             }
         }
     }
@@ -458,19 +473,32 @@ pub fn random_pack(
         if let Some(x) = placed {
             out.push(NewParticle { position: x, radius: r });
         } else {
-            let reached: f64 =
-                out.iter().map(|p| 4.0 / 3.0 * std::f64::consts::PI * p.radius.powi(3)).sum::<f64>() / region_volume;
+            let volume = |p: &NewParticle| 4.0 / 3.0 * std::f64::consts::PI * p.radius.powi(3);
+            let reached: f64 = out.iter().map(volume).sum::<f64>() / region_volume;
+            let inside = |p: &&NewParticle| p.position.cmpge(region.min).all() && p.position.cmple(region.max).all();
+            let earlier: Vec<&NewParticle> = existing.iter().filter(inside).collect();
+            let before = earlier.iter().map(|p| volume(p)).sum::<f64>() / region_volume;
             let (field, value) = match target {
                 PackTarget::Count(n) => ("count", n as f64),
                 PackTarget::SolidFraction(phi) => ("solid_fraction", phi),
+            };
+            let with_earlier = if earlier.is_empty() {
+                format!("solid fraction {reached:.3}")
+            } else {
+                format!(
+                    "solid fraction {:.3} with the {} particles earlier insertions put in its region ({reached:.3} \
+                     from this insertion)",
+                    reached + before,
+                    earlier.len()
+                )
             };
             return Err(TalusError::InvalidParameter {
                 object: object.into(),
                 field,
                 value: value.into(),
                 problem: format!(
-                    "cannot be reached by random placement: placed {} of {} particles (solid fraction {reached:.3}); \
-                     random sequential addition jams near 0.38, so enlarge the region, ask for fewer, or pour them",
+                    "cannot be reached by random placement: placed {} of {} particles ({with_earlier}); random \
+                     sequential addition jams near 0.38, so enlarge the region, ask for fewer, or pour them",
                     out.len(),
                     radii.len()
                 ),
@@ -669,12 +697,52 @@ mod tests {
         assert!(e.contains("insert[0]") && e.contains("solid_fraction") && e.contains("0.38"), "{e}");
     }
 
+    /// A pack that jams in a region an earlier insertion already filled says how full the
+    /// region is with the earlier grains counted, not only its own.
+    #[test]
+    fn a_jam_counts_the_grains_of_earlier_insertions() {
+        let sizes = SizeDistribution::Constant(5e-4);
+        let first =
+            random_pack(&unit_box(), &sizes, PackTarget::SolidFraction(0.2), &[], &mut rng(1), "insert[0]").unwrap();
+        let e = random_pack(&unit_box(), &sizes, PackTarget::SolidFraction(0.2), &first, &mut rng(2), "insert[1]")
+            .unwrap_err()
+            .to_string();
+        let with = format!("with the {} particles earlier insertions put in its region", first.len());
+        assert!(e.contains("insert[1]") && e.contains(&with), "{e}");
+        let total: f64 = e.split("solid fraction ").nth(1).unwrap()[..5].parse().unwrap();
+        assert!(total > 0.2, "the fraction counts the earlier grains: {e}");
+    }
+
     #[test]
     fn lattice_fills_and_counts() {
-        let l = lattice(&unit_box(), &SizeDistribution::Constant(1e-3), None, None, &mut rng(0), "t").unwrap();
+        let l = lattice(&unit_box(), &SizeDistribution::Constant(1e-3), None, None, 0.0, &mut rng(0), "t").unwrap();
         assert_eq!(l.len(), 4 * 4 * 4); // (10 mm − 2 mm)/2.02 mm → 4 sites per axis
         assert!(no_overlap(&l));
-        assert!(lattice(&unit_box(), &SizeDistribution::Constant(1e-3), None, Some(100), &mut rng(0), "t").is_err());
+        assert!(
+            lattice(&unit_box(), &SizeDistribution::Constant(1e-3), None, Some(100), 0.0, &mut rng(0), "t").is_err()
+        );
+    }
+
+    /// A jittered lattice: the same sites each moved within its share of the gap, no overlap,
+    /// every sphere inside the region, and no two rows alike.
+    #[test]
+    fn jittered_lattice_keeps_its_spheres_apart_and_inside() {
+        let sizes = SizeDistribution::Uniform { min: 0.8e-3, max: 1e-3 };
+        let a = 2.6e-3;
+        let plain = lattice(&unit_box(), &sizes, Some(a), None, 0.0, &mut rng(3), "t").unwrap();
+        let moved = lattice(&unit_box(), &sizes, Some(a), None, 1.0, &mut rng(3), "t").unwrap();
+        assert_eq!(plain.len(), moved.len());
+        assert!(no_overlap(&moved));
+        let b = unit_box();
+        for p in &moved {
+            assert!(p.position.cmpge(b.min + DVec3::splat(p.radius)).all());
+            assert!(p.position.cmple(b.max - DVec3::splat(p.radius)).all());
+        }
+        // Offsets reach a good part of the room each sphere has (0.3 to 0.5 mm here).
+        let biggest =
+            plain.iter().zip(&moved).map(|(p, q)| (p.position - q.position).abs().max_element()).fold(0.0, f64::max);
+        assert!(biggest > 0.2e-3 && biggest <= 0.5 * a - 0.8e-3, "{biggest}");
+        assert!(lattice(&unit_box(), &sizes, Some(a), None, 1.5, &mut rng(3), "t").is_err());
     }
 
     #[test]

@@ -136,6 +136,7 @@ fn drum(omega: f64) -> (f64, f64, f64) {
         &talus::SizeDistribution::Constant(r),
         Some(2.1 * r),
         None,
+        0.0,
         &mut talus::insert::rng(1),
         "bed",
     )

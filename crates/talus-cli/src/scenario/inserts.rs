@@ -6,6 +6,7 @@ use talus::{ParticleSpec, Simulation};
 
 use super::error::{ScenarioError, Source};
 use super::materials::Materials;
+use super::placement::{self, Origin, Origins};
 use super::schema::{InsertDef, Scenario};
 use super::{finite3, BYTES_PER_PARTICLE};
 
@@ -58,11 +59,18 @@ pub fn check_memory(src: &Source, scn: &Scenario) -> Result<(), ScenarioError> {
 }
 
 /// Places every lattice and random pack in `sim` and adds every pour; returns the particles
-/// the pours will insert.
-pub fn add(src: &Source, scn: &Scenario, materials: &Materials, sim: &mut Simulation) -> Result<u64, ScenarioError> {
+/// the pours will insert and which insertion placed which particles. A particle placed
+/// behind a wall, or pressed into one, is refused here.
+pub fn add(
+    src: &Source,
+    scn: &Scenario,
+    materials: &Materials,
+    sim: &mut Simulation,
+) -> Result<(u64, Origins), ScenarioError> {
     let domain = sim.config().domain.expect("the domain is set first");
     let mut placed: Vec<insert::NewParticle> = Vec::new();
     let mut pending_pour = 0;
+    let mut origins = Origins::default();
     for (k, ins) in scn.inserts.iter().enumerate() {
         let path = format!("insert[{k}]");
         let object = path.as_str();
@@ -85,8 +93,8 @@ pub fn add(src: &Source, scn: &Scenario, materials: &Materials, sim: &mut Simula
         let seed = scn.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(k as u64);
         let mut rng = insert::rng(seed);
         let new = match ins {
-            InsertDef::Lattice { spacing, count, .. } => {
-                insert::lattice(&region, &sizes, *spacing, *count, &mut rng, object)
+            InsertDef::Lattice { spacing, count, jitter, .. } => {
+                insert::lattice(&region, &sizes, *spacing, *count, *jitter, &mut rng, object)
             }
             InsertDef::Random { count, solid_fraction, .. } => {
                 let target = match (count, solid_fraction) {
@@ -128,14 +136,19 @@ pub fn add(src: &Source, scn: &Scenario, materials: &Materials, sim: &mut Simula
         }
         .map_err(|e| src.engine(&path, e))?;
         let fixed = matches!(ins, InsertDef::Lattice { fixed: true, .. } | InsertDef::Random { fixed: true, .. });
+        let mut first = None;
         for p in &new {
             let spec = ParticleSpec::new(p.position, p.radius, mid).velocity(v);
-            sim.add_particle(if fixed { spec.fixed() } else { spec }).map_err(|e| src.engine(&path, e))?;
+            let id = sim.add_particle(if fixed { spec.fixed() } else { spec }).map_err(|e| src.engine(&path, e))?;
+            first.get_or_insert(id);
+        }
+        if let Some(first) = first {
+            origins.0.push(Origin { insert: k, first, count: new.len() as u64 });
         }
         placed.extend(new);
     }
-
-    Ok(pending_pour)
+    placement::check_walls(src, sim, &origins)?;
+    Ok((pending_pour, origins))
 }
 
 /// Memory this machine has available (bytes), from /proc/meminfo; 8 GiB where unknown.

@@ -10,6 +10,7 @@ mod contact;
 pub mod error;
 mod inserts;
 mod materials;
+mod placement;
 mod schedule;
 pub mod schema;
 mod walls;
@@ -106,12 +107,12 @@ pub fn build_in(file: &str, base_dir: &std::path::Path, text: &str) -> Result<Bu
     contact::add_pairs(&src, &scn, &materials, &mut sim)?;
     walls::add(&src, &scn, base_dir, &materials, &mut sim)?;
     inserts::check_memory(&src, &scn)?;
-    let pending_pour = inserts::add(&src, &scn, &materials, &mut sim)?;
+    let (pending_pour, origins) = inserts::add(&src, &scn, &materials, &mut sim)?;
     if let Some(a) = &scn.analysis {
         analysis::check(&src, a, scn.outlets.len())?;
     }
     let step = schedule::time_step(&src, &scn, &mut sim)?;
-    schedule::start(&src, &mut sim)?;
+    schedule::start(&src, &mut sim, &origins)?;
     let s = schedule::schedule(&src, &scn, step.dt)?;
     Ok(Built {
         scenario: scn,

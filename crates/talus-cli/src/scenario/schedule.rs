@@ -3,6 +3,7 @@
 use talus::{Simulation, TalusError};
 
 use super::error::{ScenarioError, Source};
+use super::placement::{self, Origins};
 use super::schema::{DtDef, Scenario};
 
 /// The time step chosen, and the critical step it was checked against.
@@ -60,21 +61,23 @@ pub fn time_step(src: &Source, scn: &Scenario, sim: &mut Simulation) -> Result<T
 
 /// Starts `sim`: everything the engine checks at start (periodic lengths, cohesion
 /// calibration, the first neighbour list and forces) fails here, before any output is written.
-pub fn start(src: &Source, sim: &mut Simulation) -> Result<(), ScenarioError> {
-    sim.setup().map_err(|e| match &e {
+pub fn start(src: &Source, sim: &mut Simulation, origins: &Origins) -> Result<(), ScenarioError> {
+    let Err(e) = sim.setup() else { return Ok(()) };
+    Err(match &e {
         TalusError::InvalidParameter { object, .. } if object == "domain" => src.engine("domain", e),
         // The first force evaluation found overlaps beyond the blow-up limit: an input error.
-        TalusError::BlowUp { particle_id, reason, .. } => src.error(
-            "insert",
-            format!(
-                "particles overlap at the start: particle id {particle_id}: {reason}; initial overlaps above \
-                 run.max_overlap_fraction are refused (place the insertions apart)"
-            ),
-        ),
+        TalusError::BlowUp { particle_id, reason, .. } => placement::overlap_error(src, sim, origins, *particle_id)
+            .unwrap_or_else(|| {
+                src.error(
+                    "insert",
+                    format!(
+                        "particles overlap at the start: particle id {particle_id}: {reason}; initial overlaps \
+                         above run.max_overlap_fraction are refused (place the insertions apart)"
+                    ),
+                )
+            }),
         _ => src.error("run", e.to_string()),
-    })?;
-
-    Ok(())
+    })
 }
 
 /// When a run writes what, in steps.

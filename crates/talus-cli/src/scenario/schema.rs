@@ -621,6 +621,10 @@ pub enum InsertDef {
         /// How many; default all sites.
         #[serde(default)]
         count: Option<usize>,
+        /// Random offsets from the sites, as a fraction (0 to 1) of the room each sphere has
+        /// before it could touch a neighbour; default 0 (a perfect lattice).
+        #[serde(default)]
+        jitter: f64,
         /// Frozen grains (a rough base): never moved, forces on them ignored.
         #[serde(default)]
         fixed: bool,
@@ -807,6 +811,12 @@ pub struct OutputDef {
     /// Write the contact network with each frame.
     #[serde(default = "yes")]
     pub contacts: bool,
+    /// Write the walls with each frame (`walls.pvd`).
+    #[serde(default = "yes")]
+    pub walls: bool,
+    /// Compress the VTK frames (zlib; ParaView and meshio read them).
+    #[serde(default)]
+    pub compress: bool,
     /// Steps between VTK frames (instead of `every`).
     #[serde(default)]
     pub every_steps: Option<u64>,
@@ -837,6 +847,8 @@ impl Default for OutputDef {
             every_steps: None,
             vtk: true,
             contacts: true,
+            walls: true,
+            compress: false,
             series_every: None,
             series_every_steps: None,
             final_state: true,
@@ -844,6 +856,13 @@ impl Default for OutputDef {
             checkpoint_every_steps: None,
             checkpoint_wall_seconds: None,
         }
+    }
+}
+
+impl OutputDef {
+    /// What the VTK frames hold.
+    pub fn frames(&self) -> crate::output::FrameOptions {
+        crate::output::FrameOptions { contacts: self.contacts, walls: self.walls, compress: self.compress }
     }
 }
 

@@ -31,7 +31,7 @@ fn heap_angle(law: ContactLaw, mu_r: f64) -> Result<f64> {
     let region = Region { min: DVec3::ZERO, max: DVec3::new(5.0 * a, 5.0 * a, 12.0 * a) };
     let sizes = SizeDistribution::Uniform { min: 0.95 * R, max: R };
     let mut g = rng(17);
-    for p in lattice(&region, &sizes, Some(a), None, &mut g, "column")? {
+    for p in lattice(&region, &sizes, Some(a), None, 0.0, &mut g, "column")? {
         let jitter = DVec3::new(g.random_range(-0.08..0.08), g.random_range(-0.08..0.08), 0.0) * R;
         sim.add_particle(ParticleSpec::new(p.position + jitter, p.radius, m))?;
     }

@@ -7,6 +7,7 @@
 //! gives the surface velocity that enters the contact's relative velocity.
 
 pub mod mesh;
+mod surface;
 
 use std::sync::Arc;
 
@@ -15,6 +16,7 @@ use glam::{DQuat, DVec3};
 use crate::error::{ParamValue, Result, TalusError};
 use crate::material::MaterialId;
 pub use mesh::TriMesh;
+pub use surface::Surface;
 
 thread_local! {
     /// Scratch for mesh contacts, so that the per-contact path allocates nothing.

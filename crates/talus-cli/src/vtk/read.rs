@@ -1,6 +1,7 @@
-//! Reads back the VTK frames that [`crate::output`] writes (raw appended binary, UInt64
-//! headers), so that `talus render` can analyse any finished run. Only that layout is
-//! understood; other VTK files are refused with a message.
+//! Reads back the VTK frames that [`super::write`] writes (raw appended binary, UInt64
+//! headers, zlib-compressed or not; field data in ASCII), so that `talus render` can
+//! analyse any finished run. Only that layout is understood; other VTK files are refused
+//! with a message.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -17,13 +18,16 @@ pub struct Field {
     pub values: Vec<f64>,
 }
 
-/// A frame: points and the named arrays (point and cell data together).
+/// A frame: points and the named arrays (point and cell data together), and the grid's
+/// field data.
 #[derive(Debug, Clone, Default)]
 pub struct Frame {
     /// Point coordinates.
     pub points: Vec<[f64; 3]>,
     /// Arrays by name.
     pub fields: HashMap<String, Field>,
+    /// Field data: named values of the whole grid.
+    pub field_data: HashMap<String, f64>,
 }
 
 impl Frame {
@@ -94,18 +98,26 @@ pub fn read(path: &Path) -> Result<Frame> {
         std::str::from_utf8(&bytes[..at]).with_context(|| format!("{}: header is not text", path.display()))?;
     let underscore = bytes[at..].iter().position(|&b| b == b'_').map(|k| at + k + 1);
     let data = &bytes[underscore.with_context(|| format!("{}: appended data has no start mark", path.display()))?..];
+    let compressed = header.contains("compressor=\"vtkZLibDataCompressor\"");
     let mut frame = Frame::default();
-    for tag in header.split('<').filter(|t| t.starts_with("DataArray ")) {
-        let (Some(ty), Some(name), Some(off)) = (attr(tag, "type"), attr(tag, "Name"), attr(tag, "offset")) else {
-            bail!("{}: a DataArray lacks type, Name or offset", path.display());
+    let tags: Vec<&str> = header.split('<').filter(|t| t.starts_with("DataArray ")).collect();
+    for tag in tags {
+        let (Some(ty), Some(name)) = (attr(tag, "type"), attr(tag, "Name")) else {
+            bail!("{}: a DataArray lacks its type or Name", path.display());
         };
+        if attr(tag, "format") == Some("ascii") {
+            // Field data: one number between the tags.
+            let value = tag.split_once('>').map(|(_, v)| v.trim()).and_then(|v| v.parse().ok());
+            let value = value.with_context(|| format!("{}: field `{name}` is not one number", path.display()))?;
+            frame.field_data.insert(unescape(name), value);
+            continue;
+        }
         let comps: usize = attr(tag, "NumberOfComponents").unwrap_or("1").parse().unwrap_or(1);
-        let off: usize = off.parse().with_context(|| format!("{}: bad offset of `{name}`", path.display()))?;
-        let len_bytes =
-            data.get(off..off + 8).with_context(|| format!("{}: `{name}` lies past the end", path.display()))?;
-        let len = u64::from_le_bytes(len_bytes.try_into().expect("8 bytes")) as usize;
-        let raw =
-            data.get(off + 8..off + 8 + len).with_context(|| format!("{}: `{name}` is truncated", path.display()))?;
+        let off: usize = attr(tag, "offset")
+            .and_then(|o| o.parse().ok())
+            .with_context(|| format!("{}: `{name}` has no offset", path.display()))?;
+        let raw = if compressed { inflate(data, off) } else { plain(data, off) }
+            .with_context(|| format!("{}: `{name}` is damaged or truncated", path.display()))?;
         let values: Vec<f64> = match ty {
             "Float64" => raw.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect(),
             "Int64" => raw.chunks_exact(8).map(|c| i64::from_le_bytes(c.try_into().unwrap()) as f64).collect(),
@@ -117,10 +129,40 @@ pub fn read(path: &Path) -> Result<Frame> {
         if name == "Points" {
             frame.points = values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
         } else {
-            frame.fields.insert(name.to_string(), Field { components: comps, values });
+            frame.fields.insert(unescape(name), Field { components: comps, values });
         }
     }
     Ok(frame)
+}
+
+/// An uncompressed array at `off`: its byte count, then the bytes.
+fn plain(data: &[u8], off: usize) -> Option<Vec<u8>> {
+    let len = u64::from_le_bytes(data.get(off..off + 8)?.try_into().ok()?) as usize;
+    Some(data.get(off + 8..off.checked_add(8 + len)?)?.to_vec())
+}
+
+/// A compressed array at `off`: block count, block size, last block size, each block's
+/// compressed size, then the zlib blocks.
+fn inflate(data: &[u8], off: usize) -> Option<Vec<u8>> {
+    use std::io::Read as _;
+    let word = |k: usize| -> Option<usize> {
+        Some(u64::from_le_bytes(data.get(off + 8 * k..off + 8 * k + 8)?.try_into().ok()?) as usize)
+    };
+    let blocks = word(0)?;
+    let mut at = off.checked_add(8 * (3 + blocks))?;
+    let mut out = Vec::new();
+    for k in 0..blocks {
+        let size = word(3 + k)?;
+        let mut z = flate2::read::ZlibDecoder::new(data.get(at..at.checked_add(size)?)?);
+        z.read_to_end(&mut out).ok()?;
+        at += size;
+    }
+    Some(out)
+}
+
+/// XML text back to its characters (the entities [`super::write::xml_escape`] writes).
+fn unescape(s: &str) -> String {
+    s.replace("&lt;", "<").replace("&gt;", ">").replace("&quot;", "\"").replace("&apos;", "'").replace("&amp;", "&")
 }
 
 #[cfg(test)]
@@ -139,8 +181,8 @@ mod tests {
         sim.setup().unwrap();
         let dir = tempfile::tempdir().unwrap();
         let (pf, cf) = (dir.path().join("p.vtu"), dir.path().join("c.vtu"));
-        std::fs::write(&pf, crate::output::particles_vtu(&sim)).unwrap();
-        std::fs::write(&cf, crate::output::contacts_vtu(&sim)).unwrap();
+        std::fs::write(&pf, crate::output::frames::particle_grid(&sim).vtu(false)).unwrap();
+        std::fs::write(&cf, crate::output::frames::contact_grid(&sim).vtu(true)).unwrap();
         let p = read(&pf).unwrap();
         assert_eq!(p.points.len(), 2);
         assert_eq!(p.points[1], [1.9e-3, 0.0, 0.0]);
@@ -149,6 +191,8 @@ mod tests {
         let c = read(&cf).unwrap();
         assert_eq!(c.scalar("a", &cf).unwrap().len(), 1);
         assert_eq!(c.scalar("b", &cf).unwrap()[0], 1.0 - c.scalar("a", &cf).unwrap()[0]);
-        assert!(c.scalar("normal_force", &cf).unwrap()[0] > 0.0);
+        assert!(c.scalar("normal_force_magnitude", &cf).unwrap()[0] > 0.0);
+        assert_eq!(c.vector("normal_force", &cf).unwrap().len(), 1);
+        assert_eq!(p.field_data.get("material g"), Some(&0.0));
     }
 }

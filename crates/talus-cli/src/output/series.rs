@@ -1,0 +1,173 @@
+//! `series.csv`: the whole system's figures over time, one row per sample, appended and
+//! flushed a row at a time; and `series_units.csv`, the unit and meaning of every column.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::Path;
+
+use talus::Simulation;
+
+use super::write_atomic;
+
+/// The columns every series has, with their units and meaning (then six per wall and two per
+/// outlet, see [`columns`]).
+const COLUMNS: [(&str, &str, &str); 11] = [
+    ("time", "s", "simulated time"),
+    ("step", "1", "steps taken"),
+    ("particles", "1", "particles in the system"),
+    ("kinetic_translational", "J", "translational kinetic energy, sum of m v^2 / 2"),
+    ("kinetic_rotational", "J", "rotational kinetic energy, sum of I w^2 / 2"),
+    ("potential_gravity", "J", "gravitational potential energy, -sum of m g . x"),
+    ("elastic", "J", "elastic energy stored in the contacts"),
+    ("contacts", "1", "contacts, particle-particle and particle-wall"),
+    ("coordination", "1", "mean particle contacts per free particle, 2 N_pairs / N_free"),
+    ("max_overlap_ratio", "1", "largest overlap over the smaller radius"),
+    ("lost", "1", "particles removed so far for leaving the domain"),
+];
+
+/// Every column of a series with `walls` walls and `outlets` outlets: (name, unit, meaning).
+pub fn columns(walls: usize, outlets: usize) -> Vec<(String, &'static str, String)> {
+    let mut c: Vec<(String, &'static str, String)> =
+        COLUMNS.iter().map(|(n, u, d)| (n.to_string(), *u, d.to_string())).collect();
+    for w in 0..walls {
+        for axis in ["x", "y", "z"] {
+            c.push((format!("wall{w}_f{axis}"), "N", format!("force of the particles on wall[{w}], {axis} component")));
+        }
+        for axis in ["x", "y", "z"] {
+            c.push((
+                format!("wall{w}_t{axis}"),
+                "N m",
+                format!("torque of the particles on wall[{w}] about its motion's centre, {axis} component"),
+            ));
+        }
+    }
+    for o in 0..outlets {
+        c.push((format!("outlet{o}_count"), "1", format!("particles removed so far by outlet[{o}]")));
+        c.push((format!("outlet{o}_mass"), "kg", format!("mass removed so far by outlet[{o}]")));
+    }
+    c
+}
+
+/// `series_units.csv`: a row per column of the series, `column,unit,meaning` (pandas:
+/// `pd.read_csv("series_units.csv", index_col="column")`).
+pub fn units_csv(walls: usize, outlets: usize) -> Vec<u8> {
+    let mut s = String::from("column,unit,meaning\n");
+    for (name, unit, meaning) in columns(walls, outlets) {
+        s.push_str(&format!("{name},{unit},\"{}\"\n", meaning.replace('"', "\"\"")));
+    }
+    s.into_bytes()
+}
+
+/// The time series CSV, one row per sample.
+pub struct Series {
+    out: BufWriter<File>,
+    walls: usize,
+    outlets: usize,
+}
+
+impl Series {
+    /// Creates `path` with its header, and `series_units.csv` beside it.
+    pub fn create(path: &Path, walls: usize, outlets: usize) -> io::Result<Self> {
+        let mut out = BufWriter::new(File::create(path)?);
+        let names: Vec<String> = columns(walls, outlets).into_iter().map(|c| c.0).collect();
+        writeln!(out, "{}", names.join(","))?;
+        out.flush()?;
+        if let Some(dir) = path.parent() {
+            write_atomic(&dir.join("series_units.csv"), &units_csv(walls, outlets))?;
+        }
+        Ok(Series { out, walls, outlets })
+    }
+
+    /// Continues `path`, dropping the rows later than time `t` (s).
+    pub fn resume(path: &Path, walls: usize, outlets: usize, t: f64) -> io::Result<Self> {
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        let mut kept = String::new();
+        for (k, line) in text.lines().enumerate() {
+            let time: Option<f64> = line.split(',').next().and_then(|v| v.parse().ok());
+            if k == 0 || time.is_some_and(|x| x <= t * (1.0 + 1e-9)) {
+                kept.push_str(line);
+                kept.push('\n');
+            }
+        }
+        if kept.is_empty() {
+            return Series::create(path, walls, outlets);
+        }
+        write_atomic(path, kept.as_bytes())?;
+        let out = BufWriter::new(std::fs::OpenOptions::new().append(true).open(path)?);
+        Ok(Series { out, walls, outlets })
+    }
+
+    /// Appends the current state.
+    pub fn row(&mut self, sim: &Simulation) -> io::Result<()> {
+        self.write_row(&Row::of(sim))
+    }
+
+    /// Appends one row.
+    pub fn write_row(&mut self, r: &Row) -> io::Result<()> {
+        write!(
+            self.out,
+            "{:.9e},{},{},{:.9e},{:.9e},{:.9e},{:.9e},{},{:.6},{:.6e},{}",
+            r.time,
+            r.step,
+            r.particles,
+            r.kinetic.0,
+            r.kinetic.1,
+            r.potential,
+            r.elastic,
+            r.contacts,
+            r.coordination,
+            r.max_overlap_ratio,
+            r.lost
+        )?;
+        for w in 0..self.walls {
+            let (f, t) = (r.wall_forces[w], r.wall_torques[w]);
+            write!(self.out, ",{:.9e},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e}", f.x, f.y, f.z, t.x, t.y, t.z)?;
+        }
+        for o in 0..self.outlets {
+            let (n, kg) = r.outlets[o];
+            write!(self.out, ",{n},{kg:.9e}")?;
+        }
+        writeln!(self.out)?;
+        self.out.flush()
+    }
+}
+
+/// One row of the time series: the whole system's figures at one moment (a distributed run
+/// sums them over its ranks).
+pub struct Row {
+    pub time: f64,
+    pub step: u64,
+    pub particles: u64,
+    /// Translational and rotational kinetic energy (J).
+    pub kinetic: (f64, f64),
+    pub potential: f64,
+    pub elastic: f64,
+    pub contacts: u64,
+    pub coordination: f64,
+    pub max_overlap_ratio: f64,
+    pub lost: u64,
+    pub wall_forces: Vec<talus::glam::DVec3>,
+    pub wall_torques: Vec<talus::glam::DVec3>,
+    pub outlets: Vec<(u64, f64)>,
+}
+
+impl Row {
+    /// The row of a serial simulation.
+    pub fn of(sim: &Simulation) -> Row {
+        Row {
+            time: sim.time(),
+            step: sim.step_count(),
+            particles: sim.owned_count() as u64,
+            kinetic: sim.kinetic_energy(),
+            potential: sim.gravitational_energy(),
+            elastic: sim.elastic_energy(),
+            contacts: sim.contact_count() as u64,
+            coordination: sim.coordination_number(),
+            max_overlap_ratio: sim.max_overlap_ratio(),
+            lost: sim.lost_particles(),
+            wall_forces: sim.wall_forces().to_vec(),
+            wall_torques: sim.wall_torques().to_vec(),
+            outlets: sim.outlet_removed().to_vec(),
+        }
+    }
+}
