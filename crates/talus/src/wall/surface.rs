@@ -132,7 +132,7 @@ fn rect(center: DVec3, normal: DVec3, u: DVec3, half: [f64; 2]) -> Surface {
 /// `h` (its ends cut to a box); a flat ring (equal ends) spans its two radii.
 fn revolution(base: DVec3, axis: DVec3, r: [f64; 2], h: [f64; 2], ends: [f64; 2]) -> Surface {
     let mut s = Surface::default();
-    if !(h[0] <= h[1]) || !h[0].is_finite() || !h[1].is_finite() {
+    if !(h[0].is_finite() && h[1].is_finite() && h[0] <= h[1]) {
         return s;
     }
     let e1 = axis.any_orthonormal_vector();
@@ -148,10 +148,10 @@ fn revolution(base: DVec3, axis: DVec3, r: [f64; 2], h: [f64; 2], ends: [f64; 2]
     let rings: [(f64, f64); 2] =
         if h[0] == h[1] { [(h[0], r[0]), (h[0], r[1])] } else { [(h[0], radius(h[0])), (h[1], radius(h[1]))] };
     let mut idx = [[0u32; FACETS]; 2];
-    for (ring, &(hh, rr)) in rings.iter().enumerate() {
-        for k in 0..FACETS {
+    for (ring, &(hh, rr)) in idx.iter_mut().zip(&rings) {
+        for (k, slot) in ring.iter_mut().enumerate() {
             let phi = 2.0 * std::f64::consts::PI * k as f64 / FACETS as f64;
-            idx[ring][k] = s.vertex(base + hh * axis + rr * (phi.cos() * e1 + phi.sin() * e2));
+            *slot = s.vertex(base + hh * axis + rr * (phi.cos() * e1 + phi.sin() * e2));
         }
     }
     for k in 0..FACETS {
