@@ -1,0 +1,242 @@
+//! `talus render RUN_DIR` and the report at the end of `talus run`: reads a finished run's
+//! frames, contacts and time series back from disk, applies the analyses the scenario's
+//! `[analysis]` table asks for (`docs/analysis.md`), and writes `analysis.json`, `report.md`
+//! and PNG pictures and plots into the run folder.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+use talus::analysis::{bulk, forces, repose};
+
+mod run_data;
+mod sections;
+mod snapshot;
+
+use crate::render::raster::View;
+use run_data::{contacts, frames, grains, scenario_of, RunData};
+
+// ---------------------------------------------------------------------------------------
+// Results.
+
+/// Everything measured on one run.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Report {
+    /// Simulated time of the analysed frame (s).
+    pub time: f64,
+    /// Particles in it.
+    pub particles: usize,
+    /// Angle of repose.
+    pub repose: Option<repose::HeapFit>,
+    /// Force statistics.
+    pub forces: Option<ForcesOut>,
+    /// Intruder.
+    pub intruder: Option<IntruderOut>,
+    /// Segregation.
+    pub segregation: Option<SegregationOut>,
+    /// Discharge.
+    pub discharge: Option<DischargeOut>,
+    /// Bulk.
+    pub bulk: Option<bulk::Bulk>,
+    /// Pictures and other files written into the run folder.
+    pub files: Vec<String>,
+}
+
+/// Force statistics, with the layer normalisation used.
+#[derive(Debug, Clone, Serialize)]
+pub struct ForcesOut {
+    /// Layers whose mean each force was divided by.
+    pub layers: usize,
+    /// The statistics.
+    #[serde(flatten)]
+    pub stats: forces::ForceStats,
+}
+
+/// Intruder track.
+#[derive(Debug, Clone, Serialize)]
+pub struct IntruderOut {
+    /// Id.
+    pub id: u64,
+    /// Radius (m).
+    pub radius: f64,
+    /// Times (s).
+    pub time: Vec<f64>,
+    /// Centre heights (m).
+    pub height: Vec<f64>,
+    /// Bed surface (m).
+    pub surface: Vec<f64>,
+    /// Height gained (m).
+    pub gain: f64,
+    /// Rise speed (m/s).
+    pub speed: f64,
+    /// First time at the surface (s).
+    pub surfaced_at: Option<f64>,
+}
+
+/// Segregation index over time.
+#[derive(Debug, Clone, Serialize)]
+pub struct SegregationOut {
+    /// Split radius (m).
+    pub split_radius: f64,
+    /// (t, S) samples.
+    pub index: Vec<(f64, f64)>,
+}
+
+/// Discharge.
+#[derive(Debug, Clone, Serialize)]
+pub struct DischargeOut {
+    /// Outlet.
+    pub outlet: usize,
+    /// (t, kg) samples.
+    pub mass: Vec<(f64, f64)>,
+    /// Steady rate (kg/s).
+    pub rate: Option<f64>,
+    /// Its standard error.
+    pub rate_stderr: Option<f64>,
+    /// Steady window (s).
+    pub window: Option<(f64, f64)>,
+    /// Mass at the window's ends (kg).
+    pub mass_window: Option<(f64, f64)>,
+    /// Largest relative deviation of a local rate in the window.
+    pub max_deviation: Option<f64>,
+    /// Relative std of the local rates in the window.
+    pub relative_std: Option<f64>,
+    /// Local rates (t, kg/s).
+    pub local: Vec<(f64, f64)>,
+    /// Orifice diameter (m), if given.
+    pub orifice_diameter: Option<f64>,
+    /// Bulk density of the fill (kg/m³), if a region was given.
+    pub bulk_density: Option<f64>,
+    /// Mean grain diameter (m) of the analysed frame.
+    pub grain_diameter: f64,
+}
+
+/// Analyses the run in `dir` and writes `analysis.json`, `report.md` and the pictures there.
+pub fn render(dir: &Path) -> Result<Report> {
+    let scn = scenario_of(dir)?;
+    let def = scn.analysis.clone().unwrap_or_default();
+    let pframes = frames(dir, "particles.pvd").context("talus render needs the VTK frames (output.vtk = true)")?;
+    let (t_last, last_file) = pframes.last().cloned().expect("non-empty");
+    let g = grains(&last_file)?;
+    let mut rep = Report { time: t_last, particles: g.id.len(), ..Default::default() };
+    let mean_d = if g.r.is_empty() { 0.0 } else { 2.0 * g.r.iter().sum::<f64>() / g.r.len() as f64 };
+    let view = View::parse(&def.picture.view)
+        .with_context(|| format!("analysis.picture.view: `{}` is not one of xz, yz, xy", def.picture.view))?;
+    let d = RunData { dir: dir.to_path_buf(), scn, def, pframes, g, view, mean_d, t_last };
+    snapshot::snapshot(&d, &mut rep)?;
+    // The last contacts frame, if the run wrote them.
+    let cont = match frames(dir, "contacts.pvd").ok() {
+        Some(cf) => Some(contacts(&cf.last().expect("non-empty").1)?),
+        None => None,
+    };
+    if let (Some(fdef), Some(c)) = (&d.def.forces, &cont) {
+        sections::forces_section(&d, fdef, c, &mut rep)?;
+    }
+    if let Some(rd) = &d.def.repose {
+        sections::repose_section(&d, rd, &mut rep)?;
+    }
+    if d.def.intruder.is_some() || d.def.segregation.is_some() {
+        sections::tracks_section(&d, &mut rep)?;
+    }
+    if let Some(dd) = &d.def.discharge {
+        sections::discharge_section(&d, dd, &mut rep)?;
+    }
+    if let Some(bd) = &d.def.bulk {
+        sections::bulk_section(&d, bd, cont.as_ref(), &mut rep)?;
+    }
+    crate::output::write_atomic(&dir.join("analysis.json"), serde_json::to_string_pretty(&rep)?.as_bytes())
+        .with_context(|| format!("cannot write {}", dir.join("analysis.json").display()))?;
+    crate::output::write_atomic(&dir.join("report.md"), text(&rep, d.scn.title.as_deref()).as_bytes())
+        .with_context(|| format!("cannot write {}", dir.join("report.md").display()))?;
+    Ok(rep)
+}
+
+/// The report as Markdown text (also printed at the end of `talus run`).
+pub fn text(r: &Report, title: Option<&str>) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Report: {}\n", title.unwrap_or("run"));
+    let _ = writeln!(s, "Analysed frame: t = {:.4} s, {} particles.\n", r.time, r.particles);
+    if let Some(h) = &r.repose {
+        let (lo, hi) =
+            h.sector_angles_deg.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, &v| (a.0.min(v), a.1.max(v)));
+        let _ = writeln!(
+            s,
+            "- Angle of repose: {:.1}° ± {:.1}° ({} wedges, {:.1}–{:.1}°), heap height {:.1} mm.",
+            h.angle_deg,
+            h.uncertainty_deg,
+            h.sector_angles_deg.len(),
+            lo,
+            hi,
+            h.height * 1e3
+        );
+    }
+    if let Some(f) = &r.forces {
+        let _ = writeln!(
+            s,
+            "- Contact forces: {} contacts, ⟨f⟩ = {:.3e} N{}; {:.1} % above the mean carry {:.1} % of the force; \
+             tail P ∝ exp(−β f/⟨f⟩) with β = {:.2} ± {:.2} over f/⟨f⟩ = {:.1}–{:.1}; below the mean P is {:.2}× its value at the mean.",
+            f.stats.contacts,
+            f.stats.mean,
+            if f.layers > 1 { format!(" (normalised by the mean of {} layers)", f.layers) } else { String::new() },
+            100.0 * f.stats.fraction_above_mean,
+            100.0 * f.stats.strong_force_share,
+            f.stats.beta,
+            f.stats.beta_stderr,
+            f.stats.fit_range.0,
+            f.stats.fit_range.1,
+            f.stats.head_ratio
+        );
+    }
+    if let Some(i) = &r.intruder {
+        let _ = writeln!(
+            s,
+            "- Intruder {}: rose {:.1} mm at {:.2} mm/s{}.",
+            i.id,
+            i.gain * 1e3,
+            i.speed * 1e3,
+            i.surfaced_at
+                .map_or(", did not reach the surface".into(), |t| format!(", reached the surface at t = {t:.2} s"))
+        );
+    }
+    if let Some(g) = &r.segregation {
+        let (first, last) = (g.index.first().map_or(f64::NAN, |p| p.1), g.index.last().map_or(f64::NAN, |p| p.1));
+        let _ = writeln!(s, "- Segregation index: {first:.3} at the start, {last:.3} at the end.");
+    }
+    if let Some(d) = &r.discharge {
+        match (d.rate, d.window, d.max_deviation) {
+            (Some(w), Some(win), Some(dev)) => {
+                let _ = writeln!(
+                    s,
+                    "- Discharge: steady W = {:.3} g/s (± {:.3}) from t = {:.3} to {:.3} s, local rates within {:.1} % of it{}{}.",
+                    w * 1e3,
+                    d.rate_stderr.unwrap_or(f64::NAN) * 1e3,
+                    win.0,
+                    win.1,
+                    100.0 * dev,
+                    d.orifice_diameter.map_or(String::new(), |o| format!("; orifice {:.1} mm", o * 1e3)),
+                    d.bulk_density.map_or(String::new(), |rb| format!("; bulk density {rb:.0} kg/m³"))
+                );
+            }
+            _ => {
+                let _ = writeln!(s, "- Discharge: no steady flow found.");
+            }
+        }
+    }
+    if let Some(b) = &r.bulk {
+        let _ = writeln!(
+            s,
+            "- Bulk: solid fraction {:.3} ± {:.3}, coordination {:.2} ({:.2} without the {:.0} % rattlers), {} grains in the region.",
+            b.solid_fraction,
+            b.solid_fraction_stderr,
+            b.coordination,
+            b.coordination_no_rattlers,
+            100.0 * b.rattlers,
+            b.grains
+        );
+    }
+    if !r.files.is_empty() {
+        let _ = writeln!(s, "\nWritten: {}.", r.files.join(", "));
+    }
+    s
+}
