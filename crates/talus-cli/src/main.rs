@@ -58,6 +58,15 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // The Vulkan loader probes for a Wayland display through libwayland, which prints
+    // "error: XDG_RUNTIME_DIR is invalid or not set in the environment." twice when the
+    // variable is missing (a headless machine, CI), before a GPU run that works. An absolute
+    // path quiets it (the probe then finds no display, as without the variable). Set before
+    // any thread exists.
+    #[cfg(feature = "gpu")]
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
     let cli = Cli::parse();
     match cli.command {
         Command::Run(args) => cmd::run::main(args, cli.quiet),

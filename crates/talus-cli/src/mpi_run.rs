@@ -14,7 +14,8 @@ use talus_mpi::mpi::traits::*;
 use talus_mpi::{Balance, Distributed, Totals};
 
 use crate::driver::{to_next, Outcome, RunOptions, STOP};
-use crate::output::{final_state_csv, write_atomic, FrameWriter, Row, Series};
+use crate::output::series::Row;
+use crate::output::{final_state_csv, write_atomic, FrameWriter, Series};
 use crate::scenario::{Backend, Built};
 use crate::summary::{stages_since, RunSummary};
 

@@ -101,7 +101,6 @@ fn run_one(inv: &Invocation, job: Job) -> Outcome {
         return (ExitCode::from(2), None);
     }
     let analyse = built.scenario.analysis.is_some();
-    let title = built.scenario.title.clone();
     let opts = driver::RunOptions {
         continue_with: continue_command(inv, &job),
         out: job.out,
@@ -140,11 +139,11 @@ fn run_one(inv: &Invocation, job: Job) -> Outcome {
     if !analyse || mpi_rank() > 0 || outcome.interrupted {
         return (code, None);
     }
-    match report::render(&opts.out) {
+    match report::render(&opts.out, report::FrameChoice::default()) {
         Ok(r) => {
             if !inv.quiet {
                 println!();
-                print!("{}", report::text(&r, title.as_deref()));
+                print!("{}", report::text(&r));
             }
             (code, Some(r))
         }

@@ -15,7 +15,7 @@ use std::io::{self, Write};
 use std::path::Path;
 
 pub use frames::{FrameOptions, FrameWriter};
-pub use series::{Row, Series};
+pub use series::Series;
 pub use state::final_state_csv;
 
 /// Writes `bytes` to `path` through a temporary file and a rename; the temporary file is

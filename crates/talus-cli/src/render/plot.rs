@@ -247,17 +247,23 @@ fn nice(x: f64, round: bool) -> f64 {
     nf * 10f64.powf(e)
 }
 
-/// Tick positions and the widened axis range. On a log axis the values are log10 and the ticks
-/// fall on whole decades.
+/// Tick positions and the axis range. On a log axis the values are log10 and the ticks fall
+/// on whole decades. On a linear axis the range is the data's with a margin of 2 % on each
+/// side (an end within 5 % of zero goes to zero), so that the axis ends near the data, and
+/// the ticks are the multiples of a nice step inside it.
 fn ticks((lo, hi): (f64, f64), log: bool) -> (Vec<f64>, (f64, f64)) {
     if log {
         let (a, b) = (lo.floor(), hi.ceil().max(lo.floor() + 1.0));
         return ((a as i64..=b as i64).map(|e| e as f64).collect(), (a, b));
     }
-    let step = nice(nice(hi - lo, false) / 5.0, true);
-    let (a, b) = ((lo / step).floor() * step, (hi / step).ceil() * step);
-    let n = ((b - a) / step).round() as i64;
-    ((0..=n).map(|k| a + k as f64 * step).collect(), (a, b))
+    let span = hi - lo;
+    let pad = 0.02 * span;
+    let a = if lo >= 0.0 && lo <= 0.05 * span { 0.0 } else { lo - pad };
+    let b = if hi <= 0.0 && -hi <= 0.05 * span { 0.0 } else { hi + pad };
+    let step = nice(nice(b - a, false) / 5.0, true);
+    let first = (a / step - 1e-9).ceil() as i64;
+    let last = (b / step + 1e-9).floor() as i64;
+    ((first..=last).map(|k| k as f64 * step).collect(), (a, b))
 }
 
 fn fmt_tick(v: f64, all: &[f64], log: bool) -> String {
@@ -283,9 +289,16 @@ mod tests {
 
     #[test]
     fn nice_ticks() {
+        // The axis ends near the data, the ticks are round numbers inside it.
         let (t, r) = ticks((0.13, 0.91), false);
-        assert_eq!(r, (0.0, 1.0));
-        assert_eq!(t.len(), 6);
+        assert!((r.0 - 0.1144).abs() < 1e-12 && (r.1 - 0.9256).abs() < 1e-12, "{r:?}");
+        assert_eq!(t.len(), 4);
+        assert!((t[0] - 0.2).abs() < 1e-12 && (t[3] - 0.8).abs() < 1e-12, "{t:?}");
+        // Data from 0 to 2.01 s: the axis stops at 2.05 s, not 3.
+        let (t, r) = ticks((0.0, 2.01), false);
+        assert_eq!(r.0, 0.0);
+        assert!(r.1 < 2.1, "{r:?}");
+        assert_eq!(*t.last().unwrap(), 2.0);
         let (t, r) = ticks((-2.3, 0.4), true);
         assert_eq!(r, (-3.0, 1.0));
         assert_eq!(t, vec![-3.0, -2.0, -1.0, 0.0, 1.0]);

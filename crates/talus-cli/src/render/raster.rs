@@ -22,6 +22,15 @@ pub enum View {
 }
 
 impl View {
+    /// The names of the screen's right and up axes.
+    pub fn axes(self) -> (&'static str, &'static str) {
+        match self {
+            View::Xz => ("x", "z"),
+            View::Yz => ("y", "z"),
+            View::Xy => ("x", "y"),
+        }
+    }
+
     /// Parses `"xz"`, `"yz"`, `"xy"`.
     pub fn parse(s: &str) -> Option<View> {
         match s {
@@ -52,7 +61,7 @@ impl View {
     }
 }
 
-/// What to draw: spheres with their colours, in a world box.
+/// What to draw: spheres with their colours, the walls' edges, in a world box.
 pub struct Scene<'a> {
     /// Centres (m).
     pub positions: &'a [DVec3],
@@ -68,6 +77,12 @@ pub struct Scene<'a> {
     pub title: String,
     /// Colour bar.
     pub colorbar: Option<(String, f64, f64, &'a [[u8; 3]])>,
+    /// Named colour swatches (colour by material), drawn where the colour bar would be.
+    pub legend: Vec<(String, [u8; 3])>,
+    /// Wall edges, drawn over the spheres in grey (world segments).
+    pub edges: &'a [(DVec3, DVec3)],
+    /// A screen-plane box the picture must hold besides the spheres: (lower left, upper right).
+    pub extent: Option<((f64, f64), (f64, f64))>,
 }
 
 /// Mapping from world (screen-plane) coordinates to pixels.
@@ -90,7 +105,9 @@ impl Frame {
 }
 
 const MARGIN_TOP: u32 = 40;
-const BAR: u32 = 110;
+/// Below the picture: the scale bar and the axes' names.
+const MARGIN_BOTTOM: u32 = 44;
+const BAR: u32 = 150;
 
 /// Renders the spheres; returns the pixmap and the mapping used (for overlays).
 pub fn spheres(scene: &Scene) -> (Pixmap, Frame) {
@@ -102,16 +119,25 @@ pub fn spheres(scene: &Scene) -> (Pixmap, Frame) {
         lo = (lo.0.min(u - r), lo.1.min(v - r));
         hi = (hi.0.max(u + r), hi.1.max(v + r));
     }
-    if n == 0 {
+    if let Some((a, b)) = scene.extent {
+        lo = (lo.0.min(a.0), lo.1.min(a.1));
+        hi = (hi.0.max(b.0), hi.1.max(b.1));
+    }
+    if !(lo.0.is_finite() && lo.1.is_finite() && hi.0.is_finite() && hi.1.is_finite()) {
         (lo, hi) = ((0.0, 0.0), (1.0, 1.0));
     }
-    let bar = if scene.colorbar.is_some() { BAR } else { 0 };
+    // A margin, so that a wall the grains rest against is drawn inside the picture.
+    if !scene.edges.is_empty() {
+        let m = 0.02 * (hi.0 - lo.0).max(hi.1 - lo.1);
+        (lo, hi) = ((lo.0 - m, lo.1 - m), (hi.0 + m, hi.1 + m));
+    }
+    let bar = if scene.colorbar.is_some() || !scene.legend.is_empty() { BAR } else { 0 };
     let plot_w = scene.width.max(200) - 20 - bar;
     let span = ((hi.0 - lo.0).max(1e-12), (hi.1 - lo.1).max(1e-12));
     let scale = plot_w as f64 / span.0;
     let plot_h = ((span.1 * scale).ceil() as u32).clamp(50, 4 * scene.width);
     let scale = scale.min(plot_h as f64 / span.1);
-    let (w, h) = (scene.width.max(200), plot_h + MARGIN_TOP + 20);
+    let (w, h) = (scene.width.max(200), plot_h + MARGIN_TOP + MARGIN_BOTTOM);
     // Supersampled colour and depth buffers.
     let ss = 2usize;
     let (sw, sh) = (plot_w as usize * ss, plot_h as usize * ss);
@@ -171,12 +197,88 @@ pub fn spheres(scene: &Scene) -> (Pixmap, Frame) {
             data[o + 3] = 255;
         }
     }
+    let frame = Frame { lo: (lo.0, lo.1), scale, height: plot_h, offset: (10.0, MARGIN_TOP as f32) };
+    edges(&mut pix, &frame, scene.view, scene.edges, (plot_w, plot_h));
     text::draw(&mut pix, &scene.title, w as f32 / 2.0, 27.0, 18.0, [20; 3], Align::Center);
     if let Some((name, a, b, map)) = &scene.colorbar {
         colorbar(&mut pix, name, *a, *b, map, w - bar + 20, MARGIN_TOP + 10, plot_h.saturating_sub(20).min(400));
     }
-    let frame = Frame { lo: (lo.0, lo.1), scale, height: plot_h, offset: (10.0, MARGIN_TOP as f32) };
+    legend(&mut pix, &scene.legend, w - bar + 20, MARGIN_TOP + 10);
+    scale_bar(&mut pix, &frame, span.0, plot_h + MARGIN_TOP);
+    let (right, up) = scene.view.axes();
+    let axes = format!("{right} to the right, {up} up");
+    text::draw(&mut pix, &axes, w as f32 - 12.0, (plot_h + MARGIN_TOP + 30) as f32, 13.0, [60; 3], Align::Right);
     (pix, frame)
+}
+
+/// The wall edges in grey, clipped to the picture.
+fn edges(pix: &mut Pixmap, frame: &Frame, view: View, segs: &[(DVec3, DVec3)], (pw, ph): (u32, u32)) {
+    if segs.is_empty() {
+        return;
+    }
+    let mut clip = tiny_skia::Mask::new(pix.width(), pix.height()).expect("size");
+    if let Some(r) = tiny_skia::Rect::from_xywh(frame.offset.0, frame.offset.1, pw as f32, ph as f32) {
+        clip.fill_path(&PathBuilder::from_rect(r), tiny_skia::FillRule::Winding, true, Transform::identity());
+    }
+    let mut paint = Paint::default();
+    paint.set_color_rgba8(90, 90, 90, 210);
+    paint.anti_alias = true;
+    let stroke = Stroke { width: 1.4, line_cap: tiny_skia::LineCap::Round, ..Default::default() };
+    let mut path = PathBuilder::new();
+    for (a, b) in segs {
+        let ((ua, va, _), (ub, vb, _)) = (view.project(*a), view.project(*b));
+        let (pa, pb) = (frame.px(ua, va), frame.px(ub, vb));
+        path.move_to(pa.0, pa.1);
+        path.line_to(pb.0, pb.1);
+    }
+    if let Some(p) = path.finish() {
+        pix.stroke_path(&p, &paint, &stroke, Transform::identity(), Some(&clip));
+    }
+}
+
+/// A bar of a round length, about a fifth of the picture's width, under its lower left.
+fn scale_bar(pix: &mut Pixmap, frame: &Frame, span: f64, y: u32) {
+    let target = span / 5.0;
+    if !(target.is_finite() && target > 0.0) {
+        return;
+    }
+    let e = target.log10().floor();
+    let f = target / 10f64.powf(e);
+    let length = [1.0, 2.0, 5.0].iter().rev().find(|&&m| m <= f).copied().unwrap_or(1.0) * 10f64.powf(e);
+    let px = (length * frame.scale) as f32;
+    let (x0, y0) = (frame.offset.0 + 4.0, y as f32 + 12.0);
+    let mut paint = Paint::default();
+    paint.set_color_rgba8(30, 30, 30, 255);
+    let stroke = Stroke { width: 2.0, ..Default::default() };
+    let mut path = PathBuilder::new();
+    path.move_to(x0, y0 - 4.0);
+    path.line_to(x0, y0);
+    path.line_to(x0 + px, y0);
+    path.line_to(x0 + px, y0 - 4.0);
+    if let Some(p) = path.finish() {
+        pix.stroke_path(&p, &paint, &stroke, Transform::identity(), None);
+    }
+    let label = if length >= 1.0 {
+        format!("{} m", length)
+    } else if length >= 1e-3 {
+        format!("{} mm", (length * 1e3 * 1e6).round() / 1e6)
+    } else {
+        format!("{} µm", (length * 1e6 * 1e6).round() / 1e6)
+    };
+    text::draw(pix, &label, x0 + px + 8.0, y0 + 4.0, 13.0, [30; 3], Align::Left);
+}
+
+/// Colour swatches with their names, one a line.
+fn legend(pix: &mut Pixmap, entries: &[(String, [u8; 3])], x: u32, y: u32) {
+    for (k, (name, c)) in entries.iter().enumerate() {
+        let top = y + 22 * k as u32;
+        for dy in 0..14 {
+            for dx in 0..18 {
+                text::blend(pix, (x + dx) as i64, (top + dy) as i64, *c, 1.0);
+            }
+        }
+        text::draw(pix, name, (x + 24) as f32, (top + 12) as f32, 13.0, [30; 3], Align::Left);
+    }
 }
 
 /// A vertical colour bar with its end values and name.
@@ -193,7 +295,9 @@ fn colorbar(pix: &mut Pixmap, name: &str, a: f64, b: f64, map: &[[u8; 3]], x: u3
         |v: f64| if v != 0.0 && (v.abs() < 1e-2 || v.abs() >= 1e4) { format!("{v:.2e}") } else { format!("{v:.3}") };
     text::draw(pix, &fmt(b), (x + 24) as f32, (y + 10) as f32, 13.0, [30; 3], Align::Left);
     text::draw(pix, &fmt(a), (x + 24) as f32, (y + h) as f32, 13.0, [30; 3], Align::Left);
-    text::draw(pix, name, x as f32, (y + h + 22) as f32, 13.0, [30; 3], Align::Left);
+    for (k, line) in name.lines().enumerate() {
+        text::draw(pix, line, x as f32, (y + h + 22 + 17 * k as u32) as f32, 13.0, [30; 3], Align::Left);
+    }
 }
 
 /// One line of the force network: endpoints (m) and the force relative to the mean.
@@ -244,7 +348,18 @@ mod tests {
 
     /// A side view of the given spheres, 220 px wide, no title or colour bar.
     fn side<'a>(x: &'a [DVec3], r: &'a [f64], c: &'a [[u8; 3]]) -> Scene<'a> {
-        Scene { positions: x, radii: r, colors: c, view: View::Xz, width: 220, title: String::new(), colorbar: None }
+        Scene {
+            positions: x,
+            radii: r,
+            colors: c,
+            view: View::Xz,
+            width: 220,
+            title: String::new(),
+            colorbar: None,
+            legend: Vec::new(),
+            edges: &[],
+            extent: None,
+        }
     }
 
     #[test]

@@ -4,9 +4,9 @@
 //! and PNG pictures and plots into the run folder.
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use talus::analysis::{bulk, forces, repose};
 
@@ -23,8 +23,15 @@ use run_data::{contacts, frames, grains, scenario_of, RunData};
 /// Everything measured on one run.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Report {
+    /// The scenario's title.
+    pub title: Option<String>,
+    /// The analysed frame, counted from 0, of how many.
+    pub frame: usize,
+    pub frames: usize,
     /// Simulated time of the analysed frame (s).
     pub time: f64,
+    /// What the reader should know about how the report was made (which frame, and why).
+    pub notes: Vec<String>,
     /// Particles in it.
     pub particles: usize,
     /// Angle of repose.
@@ -112,22 +119,78 @@ pub struct DischargeOut {
     pub grain_diameter: f64,
 }
 
-/// Analyses the run in `dir` and writes `analysis.json`, `report.md` and the pictures there.
-pub fn render(dir: &Path) -> Result<Report> {
+/// Which frame a report analyses.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub enum FrameChoice {
+    /// The last frame that holds particles (a note says so when that is not the last frame).
+    #[default]
+    LastWithParticles,
+    /// This frame, counted from 0.
+    Index(usize),
+    /// The frame nearest to this simulated time (s).
+    Time(f64),
+}
+
+/// The frame `choice` names among `pframes` (its index), with a note when the choice needs one.
+fn choose_frame(pframes: &[(f64, PathBuf)], choice: FrameChoice) -> Result<(usize, Option<String>)> {
+    let n = pframes.len();
+    match choice {
+        FrameChoice::Index(k) if k < n => Ok((k, None)),
+        FrameChoice::Index(k) => bail!("--frame {k}: the run has {n} frames, 0 to {}", n - 1),
+        FrameChoice::Time(t) => {
+            let k =
+                (0..n).min_by(|&a, &b| (pframes[a].0 - t).abs().total_cmp(&(pframes[b].0 - t).abs())).expect("frames");
+            Ok((k, None))
+        }
+        FrameChoice::LastWithParticles => {
+            let last = n - 1;
+            for k in (0..n).rev() {
+                if grains(&pframes[k].1)?.id.is_empty() {
+                    continue;
+                }
+                let note = (k != last).then(|| {
+                    format!(
+                        "the last frame (t = {:.4} s) holds no particles: analysed frame {k} (t = {:.4} s), the last \
+                         that does; talus render --frame N or --time T analyses another",
+                        pframes[last].0, pframes[k].0
+                    )
+                });
+                return Ok((k, note));
+            }
+            Ok((last, Some("no frame holds particles".to_string())))
+        }
+    }
+}
+
+/// Analyses the run in `dir` at the frame `choice` names, and writes `analysis.json`,
+/// `report.md` and the pictures there.
+pub fn render(dir: &Path, choice: FrameChoice) -> Result<Report> {
     let scn = scenario_of(dir)?;
     let def = scn.analysis.clone().unwrap_or_default();
     let pframes = frames(dir, "particles.pvd").context("talus render needs the VTK frames (output.vtk = true)")?;
-    let (t_last, last_file) = pframes.last().cloned().expect("non-empty");
-    let g = grains(&last_file)?;
-    let mut rep = Report { time: t_last, particles: g.id.len(), ..Default::default() };
+    let (frame, note) = choose_frame(&pframes, choice)?;
+    let (t, file) = pframes[frame].clone();
+    let g = grains(&file)?;
+    let mut rep = Report {
+        title: scn.title.clone(),
+        frame,
+        frames: pframes.len(),
+        time: t,
+        particles: g.id.len(),
+        notes: note.into_iter().collect(),
+        ..Default::default()
+    };
     let mean_d = if g.r.is_empty() { 0.0 } else { 2.0 * g.r.iter().sum::<f64>() / g.r.len() as f64 };
     let view = View::parse(&def.picture.view)
         .with_context(|| format!("analysis.picture.view: `{}` is not one of xz, yz, xy", def.picture.view))?;
-    let d = RunData { dir: dir.to_path_buf(), scn, def, pframes, g, view, mean_d, t_last };
+    let d = RunData { dir: dir.to_path_buf(), scn, def, pframes, g, view, mean_d, t };
     snapshot::snapshot(&d, &mut rep)?;
-    // The last contacts frame, if the run wrote them.
+    // The contacts of the same frame, if the run wrote them.
     let cont = match frames(dir, "contacts.pvd").ok() {
-        Some(cf) => Some(contacts(&cf.last().expect("non-empty").1)?),
+        Some(cf) => match cf.iter().find(|(tc, _)| (tc - t).abs() <= 1e-9 * t.abs().max(1e-12)) {
+            Some((_, f)) => Some(contacts(f)?),
+            None => None,
+        },
         None => None,
     };
     if let (Some(fdef), Some(c)) = (&d.def.forces, &cont) {
@@ -147,16 +210,26 @@ pub fn render(dir: &Path) -> Result<Report> {
     }
     crate::output::write_atomic(&dir.join("analysis.json"), serde_json::to_string_pretty(&rep)?.as_bytes())
         .with_context(|| format!("cannot write {}", dir.join("analysis.json").display()))?;
-    crate::output::write_atomic(&dir.join("report.md"), text(&rep, d.scn.title.as_deref()).as_bytes())
+    crate::output::write_atomic(&dir.join("report.md"), text(&rep).as_bytes())
         .with_context(|| format!("cannot write {}", dir.join("report.md").display()))?;
     Ok(rep)
 }
 
 /// The report as Markdown text (also printed at the end of `talus run`).
-pub fn text(r: &Report, title: Option<&str>) -> String {
+pub fn text(r: &Report) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "# Report: {}\n", title.unwrap_or("run"));
-    let _ = writeln!(s, "Analysed frame: t = {:.4} s, {} particles.\n", r.time, r.particles);
+    let _ = writeln!(s, "# Report: {}\n", r.title.as_deref().unwrap_or("run"));
+    let _ = writeln!(
+        s,
+        "Analysed frame {} of {} (t = {:.4} s), {} particles.\n",
+        r.frame,
+        r.frames.saturating_sub(1),
+        r.time,
+        r.particles
+    );
+    for note in &r.notes {
+        let _ = writeln!(s, "Note: {note}.\n");
+    }
     if let Some(h) = &r.repose {
         let (lo, hi) =
             h.sector_angles_deg.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, &v| (a.0.min(v), a.1.max(v)));

@@ -106,7 +106,7 @@ pub(super) fn inside(x: DVec3, r: &crate::scenario::RegionDef) -> bool {
 }
 
 /// What every section of a report reads: the run folder, its scenario and analysis table, the
-/// particle frames and the last of them.
+/// particle frames and the one analysed.
 pub(super) struct RunData {
     pub(super) dir: PathBuf,
     pub(super) scn: crate::scenario::Scenario,
@@ -115,5 +115,6 @@ pub(super) struct RunData {
     pub(super) g: Grains,
     pub(super) view: View,
     pub(super) mean_d: f64,
-    pub(super) t_last: f64,
+    /// Time of the analysed frame (s).
+    pub(super) t: f64,
 }

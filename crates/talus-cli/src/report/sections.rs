@@ -58,6 +58,9 @@ pub(super) fn forces_section(d: &RunData, fdef: &ForcesDef, c: &Contacts, rep: &
             width: def.picture.width.clamp(200, 8000),
             title: format!("Force network, slab {:.1} mm thick: width and colour follow f/<f>", 2e3 * half),
             colorbar: Some(("f / <f>".into(), 0.0, 3.0, &FORCE[..])),
+            legend: Vec::new(),
+            edges: &[],
+            extent: None,
         };
         let (mut pix, frame) = raster::spheres(&scene);
         let mut lines: Vec<Chain> = sel

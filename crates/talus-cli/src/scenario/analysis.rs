@@ -13,6 +13,9 @@ pub fn check(src: &Source, a: &AnalysisDef, outlets: usize) -> Result<(), Scenar
             format!("`{}` is not one of speed, size, material, force, height", pic.color),
         ));
     }
+    if crate::render::Scale::parse(&pic.scale).is_none() {
+        return Err(src.error("analysis.picture.scale", format!("`{}` is not one of clipped, linear, log", pic.scale)));
+    }
     if crate::render::raster::View::parse(&pic.view).is_none() {
         return Err(src.error("analysis.picture.view", format!("`{}` is not one of xz, yz, xy", pic.view)));
     }

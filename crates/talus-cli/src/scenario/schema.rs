@@ -1011,12 +1011,20 @@ pub struct PictureDef {
     /// [min, max] (m): a cut through the sample.
     #[serde(default)]
     pub depth: Option<[f64; 2]>,
+    /// How values map onto colours: `"clipped"` (default: 2nd to 98th percentile),
+    /// `"linear"` (smallest to largest) or `"log"`.
+    #[serde(default = "clipped")]
+    pub scale: String,
 }
 
 impl Default for PictureDef {
     fn default() -> Self {
-        PictureDef { color: speed(), view: xz(), width: width(), depth: None }
+        PictureDef { color: speed(), view: xz(), width: width(), depth: None, scale: clipped() }
     }
+}
+
+fn clipped() -> String {
+    "clipped".into()
 }
 
 fn speed() -> String {
