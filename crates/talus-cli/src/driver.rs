@@ -167,6 +167,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         checkpoint_every,
         checkpoint_wall_seconds,
         scenario_hash,
+        ..
     } = built;
     let out = &opts.out;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create the output folder {}", out.display()))?;

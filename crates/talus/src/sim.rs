@@ -571,6 +571,17 @@ impl Simulation {
         Ok(*self.table.as_ref().expect("table built").particle(a.0, b.0))
     }
 
+    /// The properties of the contact between wall `w` and particles of material `m`, as the
+    /// engine uses them (a rigid wall's E* and G* come from the particle's material alone).
+    pub fn wall_props(&mut self, w: usize, m: MaterialId) -> Result<PairProps> {
+        self.check_material("wall pair", m)?;
+        if w >= self.walls.len() {
+            return Err(TalusError::Setup(format!("there is no wall {w} ({} walls)", self.walls.len())));
+        }
+        self.ensure_table()?;
+        Ok(*self.table.as_ref().expect("table built").wall(w, m.0))
+    }
+
     fn ensure_table(&mut self) -> Result<()> {
         if self.table.is_none() {
             let walls: Vec<_> = self.walls.iter().map(|w| (w.material, w.rigid)).collect();

@@ -9,7 +9,7 @@ pub mod validate;
 
 use std::path::Path;
 
-use crate::scenario::{self, Built, DEFAULT_SCENARIO};
+use crate::scenario::{self, DEFAULT_SCENARIO};
 
 /// The scenario's name for messages and its text: the file's, or the built-in default's.
 pub fn read_scenario(path: Option<&Path>) -> Result<(String, String), String> {
@@ -20,13 +20,6 @@ pub fn read_scenario(path: Option<&Path>) -> Result<(String, String), String> {
         }
         None => Ok(("default (built in)".to_string(), DEFAULT_SCENARIO.to_string())),
     }
-}
-
-/// The scenario read (see [`read_scenario`]) and built.
-pub fn load(path: Option<&Path>) -> Result<(String, String, Built), String> {
-    let (name, text) = read_scenario(path)?;
-    let built = scenario::build(&name, &text).map_err(|e| e.to_string())?;
-    Ok((name, text, built))
 }
 
 /// This process's rank and the number of processes when `mpirun`/`mpiexec` started it, from

@@ -10,37 +10,44 @@ use super::placement::{self, Origin, Origins};
 use super::schema::{InsertDef, Scenario};
 use super::{finite3, BYTES_PER_PARTICLE};
 
-/// Refuses, before allocating anything, a scenario that would not fit in memory.
-pub fn check_memory(src: &Source, scn: &Scenario) -> Result<(), ScenarioError> {
-    let mut expected = 0.0_f64;
+/// How many particles an insertion will hold (lattices and packs) or pour, from its region,
+/// spacing, count or solid fraction, without placing any; and the field that sets it.
+pub fn expected_count(scn: &Scenario, ins: &InsertDef) -> (&'static str, f64) {
+    let (field, n) = match ins {
+        InsertDef::Lattice { radius, region, spacing, count, .. } => {
+            let rmax = radius.distribution().max_radius();
+            let a = spacing.unwrap_or(2.02 * rmax);
+            let span = region.region().max - region.region().min - DVec3::splat(2.0 * rmax);
+            let sites = if a > 0.0 && span.min_element() >= 0.0 {
+                ((span / a).floor() + DVec3::ONE).element_product()
+            } else {
+                0.0
+            };
+            ("count", count.map_or(sites, |c| (c as f64).min(sites)))
+        }
+        InsertDef::Random { radius, region, count, solid_fraction, .. } => {
+            let v = radius.distribution().mean_volume();
+            ("count", count.map_or_else(|| solid_fraction.unwrap_or(0.0) * region.region().volume() / v, |c| c as f64))
+        }
+        InsertDef::Pour { rate, mass_rate, radius, material: m, start, end, .. } => {
+            let density = scn.materials.iter().find(|x| &x.name == m).map_or(1.0, |x| x.density);
+            let r = rate.or(mass_rate.map(|q| q / (density * radius.distribution().mean_volume()))).unwrap_or(0.0);
+            ("rate", r * (end - start))
+        }
+    };
+    (field, if n.is_finite() { n.max(0.0) } else { f64::INFINITY })
+}
+
+/// Refuses, before allocating anything, a scenario that would not fit in memory; returns
+/// the particles its lattices and packs will place, estimated ([`expected_count`]).
+pub fn check_memory(src: &Source, scn: &Scenario) -> Result<f64, ScenarioError> {
+    let (mut expected, mut placed) = (0.0_f64, 0.0_f64);
     for (k, ins) in scn.inserts.iter().enumerate() {
-        let (field, n) = match ins {
-            InsertDef::Lattice { radius, region, spacing, count, .. } => {
-                let rmax = radius.distribution().max_radius();
-                let a = spacing.unwrap_or(2.02 * rmax);
-                let span = region.region().max - region.region().min - DVec3::splat(2.0 * rmax);
-                let sites = if a > 0.0 && span.min_element() >= 0.0 {
-                    ((span / a).floor() + DVec3::ONE).element_product()
-                } else {
-                    0.0
-                };
-                ("count", count.map_or(sites, |c| c as f64))
-            }
-            InsertDef::Random { radius, region, count, solid_fraction, .. } => {
-                let v = radius.distribution().mean_volume();
-                (
-                    "count",
-                    count.map_or_else(|| solid_fraction.unwrap_or(0.0) * region.region().volume() / v, |c| c as f64),
-                )
-            }
-            InsertDef::Pour { rate, mass_rate, radius, material: m, start, end, .. } => {
-                let density = scn.materials.iter().find(|x| &x.name == m).map_or(1.0, |x| x.density);
-                let r = rate.or(mass_rate.map(|q| q / (density * radius.distribution().mean_volume()))).unwrap_or(0.0);
-                ("rate", r * (end - start))
-            }
-        };
-        let n = if n.is_finite() { n.max(0.0) } else { f64::INFINITY };
+        let (field, n) = expected_count(scn, ins);
         expected += n;
+        if !matches!(ins, InsertDef::Pour { .. }) {
+            placed += n;
+        }
         let need = expected * BYTES_PER_PARTICLE;
         let have = available_memory();
         if need > 0.8 * have {
@@ -54,8 +61,18 @@ pub fn check_memory(src: &Source, scn: &Scenario) -> Result<(), ScenarioError> {
             ));
         }
     }
+    Ok(placed)
+}
 
-    Ok(())
+/// Whether the lattices and packs are placed, or only counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Placement {
+    /// Every particle placed (and its placement checked).
+    Place,
+    /// Counted from the regions ([`expected_count`]); each insertion adds only a particle of
+    /// its smallest and one of its largest radius, which set the time step. For `talus
+    /// check` of scenarios too large to place in a moment.
+    Estimate,
 }
 
 /// Places every lattice and random pack in `sim` and adds every pour; returns the particles
@@ -66,6 +83,7 @@ pub fn add(
     scn: &Scenario,
     materials: &Materials,
     sim: &mut Simulation,
+    placement: Placement,
 ) -> Result<(u64, Origins), ScenarioError> {
     let domain = sim.config().domain.expect("the domain is set first");
     let mut placed: Vec<insert::NewParticle> = Vec::new();
@@ -93,6 +111,9 @@ pub fn add(
         let seed = scn.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(k as u64);
         let mut rng = insert::rng(seed);
         let new = match ins {
+            _ if placement == Placement::Estimate && !matches!(ins, InsertDef::Pour { .. }) => {
+                Ok(representatives(&region, &sizes))
+            }
             InsertDef::Lattice { spacing, count, jitter, .. } => {
                 insert::lattice(&region, &sizes, *spacing, *count, *jitter, &mut rng, object)
             }
@@ -147,8 +168,17 @@ pub fn add(
         }
         placed.extend(new);
     }
-    placement::check_walls(src, sim, &origins)?;
+    if placement == Placement::Place {
+        placement::check_walls(src, sim, &origins)?;
+    }
     Ok((pending_pour, origins))
+}
+
+/// A particle of the smallest and one of the largest radius of `sizes`, at the region's
+/// centre: what sets the time step (they are never stepped).
+fn representatives(region: &talus::Region, sizes: &talus::SizeDistribution) -> Vec<insert::NewParticle> {
+    let c = 0.5 * (region.min + region.max);
+    [sizes.min_radius(), sizes.max_radius()].map(|radius| insert::NewParticle { position: c, radius }).to_vec()
 }
 
 /// Memory this machine has available (bytes), from /proc/meminfo; 8 GiB where unknown.

@@ -21,6 +21,7 @@ use talus::{SimConfig, Simulation};
 
 pub use error::ScenarioError;
 use error::{find_key, line_col, source_line, Source};
+pub use inserts::{expected_count, Placement};
 pub use schema::*;
 
 /// The scenario built into the binary, run by `talus run` without a file.
@@ -50,6 +51,9 @@ pub struct Built {
     pub checkpoint_wall_seconds: f64,
     /// Hash of the scenario text, stored in checkpoints.
     pub scenario_hash: u64,
+    /// When the lattices and packs were only counted ([`Placement::Estimate`]): how many
+    /// particles they will place.
+    pub estimated: Option<u64>,
 }
 
 /// Bytes per particle: the particle arrays (197 B), the neighbour list at about 8 partners
@@ -92,6 +96,7 @@ pub(crate) fn finite3(src: &Source, path: &str, a: [f64; 3]) -> Result<DVec3, Sc
 }
 
 /// Builds the simulation of a scenario text.
+#[cfg(test)]
 pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
     let base_dir = std::path::Path::new(file).parent().map(|p| p.to_path_buf()).unwrap_or_default();
     build_in(file, &base_dir, text)
@@ -100,19 +105,33 @@ pub fn build(file: &str, text: &str) -> Result<Built, ScenarioError> {
 /// [`build`] with mesh files resolved against `base_dir` (for generated texts such as sweep
 /// variants, whose `file` label is not a path).
 pub fn build_in(file: &str, base_dir: &std::path::Path, text: &str) -> Result<Built, ScenarioError> {
+    build_with(file, base_dir, text, Placement::Place)
+}
+
+/// [`build_in`], placing the lattices' and packs' particles or only counting them
+/// ([`Placement::Estimate`]: the simulation is then not started, and `estimated` holds the
+/// count).
+pub fn build_with(
+    file: &str,
+    base_dir: &std::path::Path,
+    text: &str,
+    placement: Placement,
+) -> Result<Built, ScenarioError> {
     let scn = parse(file, text)?;
     let src = Source { file, text };
     let mut sim = simulation(&src, &scn)?;
     let materials = materials::add(&src, &scn, &mut sim)?;
     contact::add_pairs(&src, &scn, &materials, &mut sim)?;
     walls::add(&src, &scn, base_dir, &materials, &mut sim)?;
-    inserts::check_memory(&src, &scn)?;
-    let (pending_pour, origins) = inserts::add(&src, &scn, &materials, &mut sim)?;
+    let to_place = inserts::check_memory(&src, &scn)?;
+    let (pending_pour, origins) = inserts::add(&src, &scn, &materials, &mut sim, placement)?;
     if let Some(a) = &scn.analysis {
         analysis::check(&src, a, scn.outlets.len())?;
     }
     let step = schedule::time_step(&src, &scn, &mut sim)?;
-    schedule::start(&src, &mut sim, &origins)?;
+    if placement == Placement::Place {
+        schedule::start(&src, &mut sim, &origins)?;
+    }
     let s = schedule::schedule(&src, &scn, step.dt)?;
     Ok(Built {
         scenario: scn,
@@ -126,6 +145,7 @@ pub fn build_in(file: &str, base_dir: &std::path::Path, text: &str) -> Result<Bu
         checkpoint_every: s.checkpoint_every,
         checkpoint_wall_seconds: s.checkpoint_wall_seconds,
         scenario_hash: talus::checkpoint::fnv1a(text.as_bytes()),
+        estimated: (placement == Placement::Estimate).then_some(to_place.round() as u64),
     })
 }
 
