@@ -142,7 +142,9 @@ fn toward_viewer(view: View) -> DVec3 {
 /// its silhouette as seen along `eye`; triangles of one wall only join each other.
 fn outline_edges(triangles: &[([DVec3; 3], usize)], eye: DVec3) -> Vec<(DVec3, DVec3)> {
     let key = |x: DVec3| x.to_array().map(f64::to_bits);
-    let mut by_edge: HashMap<([u64; 3], [u64; 3], usize), (DVec3, DVec3, Vec<DVec3>)> = HashMap::new();
+    // An edge by its two ends (as bits) and its wall: the edge, and the normals of its triangles.
+    type EdgeKey = ([u64; 3], [u64; 3], usize);
+    let mut by_edge: HashMap<EdgeKey, (DVec3, DVec3, Vec<DVec3>)> = HashMap::new();
     for (tri, w) in triangles {
         let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize_or_zero();
         for k in 0..3 {
