@@ -10,7 +10,8 @@ use crate::report::{self, FrameChoice};
 pub struct Args {
     /// The run's output folder
     dir: PathBuf,
-    /// Analyse this frame (counted from 0) instead of the last that holds particles
+    /// Analyse this frame (counted from 0) instead of the scenario's `analysis.at` or the
+    /// last frame that holds particles
     #[arg(long, conflicts_with = "time")]
     frame: Option<usize>,
     /// Analyse the frame nearest to this simulated time (s)
@@ -27,7 +28,7 @@ pub fn main(args: Args, quiet: bool) -> ExitCode {
             eprintln!("error: --time {t}: give a finite time in seconds");
             return ExitCode::from(2);
         }
-        (None, None) => FrameChoice::LastWithParticles,
+        (None, None) => FrameChoice::Scenario,
     };
     match report::render(&args.dir, choice) {
         Ok(r) => {

@@ -122,8 +122,11 @@ pub struct DischargeOut {
 /// Which frame a report analyses.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub enum FrameChoice {
-    /// The last frame that holds particles (a note says so when that is not the last frame).
+    /// The frame at the scenario's `analysis.at`, else the last frame that holds particles
+    /// (a note says so when that is not the last frame).
     #[default]
+    Scenario,
+    /// The last frame that holds particles.
     LastWithParticles,
     /// This frame, counted from 0.
     Index(usize),
@@ -137,6 +140,7 @@ fn choose_frame(pframes: &[(f64, PathBuf)], choice: FrameChoice) -> Result<(usiz
     match choice {
         FrameChoice::Index(k) if k < n => Ok((k, None)),
         FrameChoice::Index(k) => bail!("--frame {k}: the run has {n} frames, 0 to {}", n - 1),
+        FrameChoice::Scenario => unreachable!("resolved by render"),
         FrameChoice::Time(t) => {
             let k =
                 (0..n).min_by(|&a, &b| (pframes[a].0 - t).abs().total_cmp(&(pframes[b].0 - t).abs())).expect("frames");
@@ -168,6 +172,11 @@ pub fn render(dir: &Path, choice: FrameChoice) -> Result<Report> {
     let scn = scenario_of(dir)?;
     let def = scn.analysis.clone().unwrap_or_default();
     let pframes = frames(dir, "particles.pvd").context("talus render needs the VTK frames (output.vtk = true)")?;
+    let choice = match (choice, def.at) {
+        (FrameChoice::Scenario, Some(t)) => FrameChoice::Time(t),
+        (FrameChoice::Scenario, None) => FrameChoice::LastWithParticles,
+        (c, _) => c,
+    };
     let (frame, note) = choose_frame(&pframes, choice)?;
     let (t, file) = pframes[frame].clone();
     let g = grains(&file)?;

@@ -110,9 +110,14 @@ fn wall_outlines(dir: &Path, t: f64, view: View, defs: &[WallDef]) -> Result<Out
             triangles.push(([point(tri[0]), point(tri[1]), point(tri[2])], *w as usize));
         }
     }
+    // Endless in the picture: planes, and cylinders without ends unless seen along their
+    // axis (a drum seen end on is a circle).
+    let eye = toward_viewer(view);
     let infinite = |w: usize| match defs.get(w) {
         Some(WallDef::Plane { .. }) => true,
-        Some(WallDef::Cylinder { height, .. }) => height.is_none(),
+        Some(WallDef::Cylinder { height, axis, .. }) => {
+            height.is_none() && DVec3::from_array(*axis).normalize_or_zero().cross(eye).length() > 1e-6
+        }
         _ => false,
     };
     let mut extent: Option<((f64, f64), (f64, f64))> = None;
@@ -126,7 +131,7 @@ fn wall_outlines(dir: &Path, t: f64, view: View, defs: &[WallDef]) -> Result<Out
             extent = Some(((a.min(u), b.min(v)), (c.max(u), d.max(v))));
         }
     }
-    Ok(Outlines { edges: outline_edges(&triangles, toward_viewer(view)), extent })
+    Ok(Outlines { edges: outline_edges(&triangles, eye), extent })
 }
 
 /// The unit vector from the picture towards the viewer, in the world.

@@ -6,6 +6,9 @@ use super::schema::{AnalysisDef, RegionDef};
 /// Checks the `[analysis]` table before anything runs, so that a typo does not surface only
 /// after a long run.
 pub fn check(src: &Source, a: &AnalysisDef, outlets: usize) -> Result<(), ScenarioError> {
+    if a.at.is_some_and(|t| !(t.is_finite() && t >= 0.0)) {
+        return Err(src.error("analysis.at", "must be a simulated time >= 0 (s)"));
+    }
     let pic = &a.picture;
     if !["speed", "size", "material", "force", "height"].contains(&pic.color.as_str()) {
         return Err(src.error(

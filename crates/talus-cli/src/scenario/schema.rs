@@ -898,6 +898,10 @@ pub struct AnalysisDef {
     /// The snapshot picture.
     #[serde(default)]
     pub picture: PictureDef,
+    /// Simulated time (s) of the frame the report analyses (the nearest written); default:
+    /// the last frame that holds particles. `talus render --frame/--time` overrides it.
+    #[serde(default)]
+    pub at: Option<f64>,
 }
 
 /// `repose = { ... }`.

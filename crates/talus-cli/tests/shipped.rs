@@ -1,0 +1,255 @@
+//! Every shipped scenario (`scenarios/*.toml`), run shortened (`--steps`, one variant of a
+//! sweep): the run finishes, and its files show the mechanism its title promises, as far as a
+//! few simulated hundredths of a second can show it.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+mod support;
+use support::text;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// What a shortened run wrote.
+struct Run {
+    series: HashMap<String, Vec<f64>>,
+    summary: serde_json::Value,
+    /// final_state.csv, a map of column to value per particle.
+    particles: Vec<HashMap<String, f64>>,
+}
+
+impl Run {
+    fn col(&self, name: &str) -> &[f64] {
+        self.series.get(name).unwrap_or_else(|| panic!("series.csv has no column {name}"))
+    }
+    fn last(&self, name: &str) -> f64 {
+        *self.col(name).last().expect("rows")
+    }
+    /// The values of one column of final_state.csv.
+    fn each(&self, name: &str) -> Vec<f64> {
+        self.particles.iter().map(|p| p[name]).collect()
+    }
+}
+
+/// Runs `scenarios/NAME.toml` (its `variant`, in a sweep) for `steps` steps.
+fn run(name: &str, variant: Option<&str>, steps: u64) -> Run {
+    let dir = tempfile::tempdir().unwrap().keep();
+    let mut c = Command::new(env!("CARGO_BIN_EXE_talus"));
+    c.arg("run").arg(repo().join(format!("scenarios/{name}.toml"))).arg("--out").arg(&dir);
+    c.args(["--quiet", "--steps", &steps.to_string()]);
+    if let Some(v) = variant {
+        c.args(["--variant", v]);
+    }
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{name}: {}", text(&o));
+    let out = match variant {
+        Some(v) => dir.join(v),
+        None => dir.clone(),
+    };
+    let series_text = std::fs::read_to_string(out.join("series.csv")).unwrap();
+    let mut lines = series_text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(str::to_string).collect();
+    let mut series: HashMap<String, Vec<f64>> = header.iter().map(|h| (h.clone(), Vec::new())).collect();
+    for l in lines {
+        for (h, v) in header.iter().zip(l.split(',')) {
+            series.get_mut(h).unwrap().push(v.parse().unwrap());
+        }
+    }
+    let summary = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let finals = std::fs::read_to_string(out.join("final_state.csv")).unwrap();
+    let mut rows = finals.lines();
+    let cols: Vec<String> = rows.next().unwrap().split(',').map(str::to_string).collect();
+    let particles = rows
+        .map(|r| cols.iter().zip(r.split(',')).filter_map(|(c, v)| Some((c.clone(), v.parse().ok()?))).collect())
+        .collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    Run { series, summary, particles }
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn spread(v: &[f64]) -> f64 {
+    let m = mean(v);
+    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
+#[test]
+fn default_pours_beads_into_the_box() {
+    let r = run("default", None, 20_000);
+    let n = r.summary["particles"].as_u64().unwrap();
+    assert!(n >= 500, "{n} beads poured");
+    assert_eq!(r.summary["lost_particles"], 0);
+    assert!(r.each("x").iter().chain(&r.each("y")).all(|v| (0.0..=0.06).contains(v)), "inside the box");
+    assert!(r.col("particles").windows(2).all(|w| w[1] >= w[0]), "the pour only adds");
+}
+
+#[test]
+fn bidisperse_pack_has_two_sizes_and_settles() {
+    let r = run("bidisperse-pack", None, 8000);
+    let radii = r.each("radius");
+    let (lo, hi) = radii.iter().fold((f64::INFINITY, 0.0_f64), |a, &x| (a.0.min(x), a.1.max(x)));
+    let mid = 0.5 * (lo + hi);
+    let small = radii.iter().filter(|&&x| x < mid).count();
+    assert!(
+        small > radii.len() / 10 && radii.len() - small > radii.len() / 10,
+        "two sizes: {small} of {}",
+        radii.len()
+    );
+    assert!(hi > 1.4 * lo, "sizes {lo} and {hi}");
+    assert!(r.last("potential_gravity") < r.col("potential_gravity")[0], "the pack falls");
+}
+
+#[test]
+fn brazil_nut_has_a_large_intruder_on_a_shaken_floor() {
+    let r = run("brazil-nut", Some("gamma-3.0"), 6000);
+    let intruder = r.particles.iter().find(|p| p["id"] == 0.0).expect("the intruder, id 0");
+    let mut radii = r.each("radius");
+    radii.sort_by(f64::total_cmp);
+    assert!(intruder["radius"] > 2.0 * radii[radii.len() / 2], "the intruder is the large one");
+    assert!(spread(r.col("wall0_fz")) > 0.0, "the floor pushes unevenly: it vibrates");
+}
+
+#[test]
+fn chute_flows_downhill_through_its_periodic_faces() {
+    let r = run("chute-periodic", None, 15_000);
+    assert_eq!(r.summary["lost_particles"], 0, "nothing leaves a periodic cell");
+    let free: Vec<&HashMap<String, f64>> = r.particles.iter().filter(|p| p["z"] > 3e-3).collect();
+    let vx = mean(&free.iter().map(|p| p["vx"]).collect::<Vec<_>>());
+    let vy = mean(&free.iter().map(|p| p["vy"]).collect::<Vec<_>>());
+    assert!(vx > 0.05 && vx > 10.0 * vy.abs(), "downslope speed {vx} m/s, across {vy}");
+    assert!(r.last("kinetic_translational") > r.col("kinetic_translational")[0]);
+}
+
+#[test]
+fn cohesive_column_collapses() {
+    let r = run("cohesive-column", None, 15_000);
+    // The column is packed in a 22 x 22 x 100 mm corner: its top comes down.
+    let top = r.particles.iter().map(|p| p["z"] + p["radius"]).fold(0.0, f64::max);
+    assert!(top < 0.099, "the column's top at {top} m");
+    assert!(r.last("contacts") > 0.0);
+}
+
+#[test]
+fn force_chain_pack_settles_into_contacts() {
+    let r = run("force-chains", None, 15_000);
+    assert!(r.last("coordination") > 1.0, "coordination {}", r.last("coordination"));
+}
+
+#[test]
+fn silo_discharge_holds_behind_its_gate() {
+    let r = run("hopper", Some("D-16mm"), 6000);
+    assert!(r.summary["simulated_time"].as_f64().unwrap() < 0.5, "shortened to before the gate opens");
+    assert_eq!(r.last("outlet0_count"), 0.0, "nothing passes the closed gate");
+    assert!(r.summary["particles"].as_u64().unwrap() > 1000);
+}
+
+#[test]
+fn lattice_drops_onto_its_linear_springs() {
+    let r = run("lattice-drop", None, 15_000);
+    assert!(r.last("contacts") > 0.0, "the lattice has landed");
+    let z0: f64 = r.each("z").into_iter().fold(f64::INFINITY, f64::min);
+    assert!(z0 < 2e-3, "the lowest grain rests near the floor: {z0}");
+}
+
+#[test]
+fn wet_beads_form_bridges_on_the_plate() {
+    let r = run("liquid-bridges", None, 20_000);
+    assert!(r.summary["particles"].as_u64().unwrap() > 10);
+    assert!(r.last("contacts") > 0.0, "bridges and contacts");
+}
+
+#[test]
+fn mass_pour_delivers_its_mass_rate() {
+    let text = std::fs::read_to_string(repo().join("scenarios/mass-pour.toml")).unwrap();
+    let rate: f64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("mass_rate = "))
+        .unwrap()
+        .split('#')
+        .next()
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let r = run("mass-pour", None, 30_000);
+    let t = r.summary["simulated_time"].as_f64().unwrap();
+    let mass: f64 = r.each("mass").iter().sum();
+    assert!((mass / (rate * t) - 1.0).abs() < 0.15, "poured {mass} kg in {t} s at {rate} kg/s");
+}
+
+#[test]
+fn mesh_box_holds_what_is_poured_into_it() {
+    let r = run("mesh-box", None, 20_000);
+    assert!(r.summary["particles"].as_u64().unwrap() > 50);
+    assert_eq!(r.summary["lost_particles"], 0);
+}
+
+#[test]
+fn repose_heap_grows_on_its_base() {
+    let r = run("repose", Some("mu-0.5"), 20_000);
+    assert!(r.summary["particles"].as_u64().unwrap() > 50);
+    assert!(r.last("contacts") > 0.0);
+}
+
+/// The drum turns its bed, and the five layers across its depth are not copies of one another
+/// (the jittered lattice of mixed sizes breaks the symmetry a perfect lattice keeps).
+#[test]
+fn rotating_drum_turns_a_bed_whose_layers_differ() {
+    let r = run("rotating-drum", None, 20_000);
+    assert!(r.last("wall0_ty").abs() > 0.0, "the drive torque");
+    assert!(r.last("kinetic_translational") > 0.0);
+    let layer = |k: f64| -> Vec<(f64, f64)> {
+        r.particles.iter().filter(|p| (p["y"] - (k + 0.5) * 4.4e-3).abs() < 1.0e-3).map(|p| (p["x"], p["z"])).collect()
+    };
+    let (a, b) = (layer(0.0), layer(1.0));
+    assert!(a.len() > 20 && b.len() > 20);
+    let apart: Vec<f64> = a
+        .iter()
+        .map(|p| b.iter().map(|q| ((p.0 - q.0).powi(2) + (p.1 - q.1).powi(2)).sqrt()).fold(f64::INFINITY, f64::min))
+        .collect();
+    let mut sorted = apart.clone();
+    sorted.sort_by(f64::total_cmp);
+    assert!(sorted[sorted.len() / 2] > 1e-5, "layers 0 and 1 are copies: median offset {}", sorted[sorted.len() / 2]);
+}
+
+#[test]
+fn shaker_bed_rides_a_vibrating_floor() {
+    let r = run("shaker", None, 20_000);
+    assert!(spread(r.col("wall0_fz")) > 0.0);
+    assert!(r.last("kinetic_translational") > 0.0);
+}
+
+#[test]
+fn silo_fills_behind_its_closed_orifice() {
+    let r = run("silo-hopper", None, 60_000);
+    assert!(r.summary["simulated_time"].as_f64().unwrap() < 0.8);
+    assert!(r.summary["particles"].as_u64().unwrap() > 1000, "poured");
+    assert_eq!(r.last("outlet0_count"), 0.0, "nothing passes the gate before it opens");
+}
+
+#[test]
+fn adhesive_beads_stick_together() {
+    let r = run("adhesive-piston", None, 20_000);
+    assert!(r.last("coordination") > 1.0, "coordination {}", r.last("coordination"));
+    assert_eq!(r.summary["lost_particles"], 0);
+}
+
+/// No shipped scenario lacks a test here.
+#[test]
+fn every_shipped_scenario_is_run_here() {
+    let me = std::fs::read_to_string(file!()).unwrap_or_else(|_| {
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/shipped.rs")).unwrap()
+    });
+    for e in std::fs::read_dir(repo().join("scenarios")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let stem = p.file_stem().unwrap().to_string_lossy().to_string();
+            assert!(me.contains(&format!("run(\"{stem}\"")), "scenarios/{stem}.toml has no test in shipped.rs");
+        }
+    }
+}
