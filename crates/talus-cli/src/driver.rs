@@ -250,7 +250,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
             // Steps to the next output.
             let mut n = (last - before).min(to_next(before, series_every)).min(to_next(before, checkpoint_every));
             if vtk {
-                n = n.min(to_next(before, frame_every));
+                n = n.min(frame_every.steps_to_next(before));
             }
             #[cfg(feature = "gpu")]
             if let Some(g) = gpu.as_mut() {
@@ -280,7 +280,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
             if step % series_every == 0 {
                 series.row(sim).context("cannot write series.csv")?;
             }
-            if vtk && step % frame_every == 0 {
+            if vtk && frame_every.due(step) {
                 frames.write(sim).context("cannot write a VTK frame")?;
             }
             if step % checkpoint_every == 0 || wall_checkpoint.elapsed().as_secs_f64() >= checkpoint_wall_seconds {

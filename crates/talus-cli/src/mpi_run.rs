@@ -161,7 +161,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
             .min(to_next(before, checkpoint_every))
             .min(to_next(before, 16));
         if vtk {
-            n = n.min(to_next(before, frame_every));
+            n = n.min(frame_every.steps_to_next(before));
         }
         let n0 = d.share().owned_count() as u64;
         if let Err(e) = d.run(n) {
@@ -175,7 +175,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         if step % series_every == 0 {
             write_row(&d, &mut series)?;
         }
-        if vtk && step % frame_every == 0 {
+        if vtk && frame_every.due(step) {
             frames.write(d.share()).context("cannot write a VTK frame")?;
         }
         if step % checkpoint_every == 0 {

@@ -127,7 +127,7 @@ pub fn summarise(out: &Path, title: &str, runs: &[(String, String, Report)]) -> 
     }
     if any(|r| r.intruder.is_some()) {
         head.push("intruder rise (mm)".into());
-        head.push("rise speed (mm/s)".into());
+        head.push("rise per period (mm)".into());
     }
     if any(|r| r.discharge.is_some()) {
         head.push("D (mm)".into());
@@ -161,7 +161,10 @@ pub fn summarise(out: &Path, title: &str, runs: &[(String, String, Report)]) -> 
         }
         if any(|r| r.intruder.is_some()) {
             row.push(r.intruder.as_ref().map_or("—".into(), |i| format!("{:.1}", i.gain * 1e3)));
-            row.push(r.intruder.as_ref().map_or("—".into(), |i| format!("{:.2}", i.speed * 1e3)));
+            row.push(r.intruder.as_ref().map_or("—".into(), |i| match (i.per_period, i.per_period_stderr) {
+                (Some(v), Some(e)) => format!("{:.3} ± {:.3}", v * 1e3, e * 1e3),
+                _ => format!("{:.2} mm/s", i.speed * 1e3),
+            }));
         }
         if any(|r| r.discharge.is_some()) {
             let d = r.discharge.as_ref();

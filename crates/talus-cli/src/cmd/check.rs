@@ -234,11 +234,11 @@ fn print_schedule(built: &Built) {
         built.critical.as_ref().map_or(f64::NAN, |c| dt / c.dt)
     );
     println!(
-        "Steps: {} ({:.4} s simulated); a VTK frame every {} steps ({} frames), a series row every {} steps",
+        "Steps: {} ({:.4} s simulated); a VTK frame every {:.0} steps ({} frames), a series row every {} steps",
         built.steps,
         built.steps as f64 * dt,
-        built.frame_every,
-        built.steps / built.frame_every + 1,
+        built.frame_every.mean_steps(),
+        built.frame_every.count(built.steps),
         built.series_every
     );
 }

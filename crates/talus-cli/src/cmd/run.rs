@@ -37,6 +37,10 @@ pub struct Args {
     /// docs/gpu.md); default: the scenario's `run.backend`, else cpu
     #[arg(long, value_parser = parse_backend)]
     backend: Option<scenario::Backend>,
+    /// Replace the scenario's `seed` (every random choice: packs, pours), for a run of the
+    /// same scenario with other grains; also written into the run folder's scenario.toml
+    #[arg(long)]
+    seed: Option<u64>,
 }
 
 /// What every run of one `talus run` shares.
@@ -53,6 +57,8 @@ struct Invocation<'a> {
     threads: usize,
     /// `--backend`.
     backend: Option<scenario::Backend>,
+    /// `--seed`.
+    seed: Option<u64>,
     quiet: bool,
 }
 
@@ -83,6 +89,9 @@ fn continue_command(inv: &Invocation, job: &Job) -> String {
     words.push(format!("--out {}", shell_word(&out.display().to_string())));
     if let Some(b) = inv.backend {
         words.push(format!("--backend {}", b.name()));
+    }
+    if let Some(seed) = inv.seed {
+        words.push(format!("--seed {seed}"));
     }
     words.join(" ")
 }
@@ -162,13 +171,20 @@ fn usage(message: String) -> ExitCode {
 
 /// Runs `talus run`.
 pub fn main(args: Args, quiet: bool) -> ExitCode {
-    let Args { scenario, out, steps, resume, variant, jobs, threads, backend } = args;
+    let Args { scenario, out, steps, resume, variant, jobs, threads, backend, seed } = args;
     // From here on a stop request (Ctrl-C, SIGTERM) stops the run, whenever it comes.
     driver::install_signal_handler();
     let path = scenario.as_deref();
     let (name, text) = match read_scenario(path) {
         Ok(x) => x,
         Err(e) => return usage(e),
+    };
+    let text = match seed {
+        Some(s) => match with_seed(&name, &text, s) {
+            Ok(t) => t,
+            Err(e) => return usage(e),
+        },
+        None => text,
     };
     let stem = path.and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
     let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
@@ -185,7 +201,7 @@ pub fn main(args: Args, quiet: bool) -> ExitCode {
     };
     let base_dir = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
     let threads = threads.unwrap_or(1);
-    let inv = Invocation { path, base_dir, steps, resume, threads, backend, quiet };
+    let inv = Invocation { path, base_dir, steps, resume, threads, backend, seed, quiet };
     if vars.is_empty() {
         if let Some(v) = variant {
             return usage(format!("{name} has no [[variant]] tables, so --variant {v} means nothing"));
@@ -215,6 +231,13 @@ pub fn main(args: Args, quiet: bool) -> ExitCode {
         }
     }
     run_sweep(&inv, &name, &text, &out, &chosen, jobs.max(1))
+}
+
+/// The scenario text with its top-level `seed` set to `seed`, the rest as written.
+fn with_seed(name: &str, text: &str, seed: u64) -> Result<String, String> {
+    let mut doc: toml_edit::DocumentMut = text.parse().map_err(|e| format!("{name}: {e}"))?;
+    doc["seed"] = toml_edit::value(i64::try_from(seed).map_err(|_| format!("--seed {seed}: at most {}", i64::MAX))?);
+    Ok(doc.to_string())
 }
 
 /// A variant's name in messages.

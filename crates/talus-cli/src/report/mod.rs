@@ -79,6 +79,15 @@ pub struct IntruderOut {
     pub speed: f64,
     /// First time at the surface (s).
     pub surfaced_at: Option<f64>,
+    /// The shaking period whose phase the samples share (s), when the analysis gives one.
+    pub period: Option<f64>,
+    /// Rise per period (m) and its standard error, over the periods before the surface.
+    pub per_period: Option<f64>,
+    pub per_period_stderr: Option<f64>,
+    /// Periods that fit spans.
+    pub periods: Option<f64>,
+    /// Mean diameter of the other grains (m).
+    pub grain_diameter: f64,
 }
 
 /// Segregation index over time.
@@ -271,15 +280,33 @@ pub fn text(r: &Report) -> String {
         );
     }
     if let Some(i) = &r.intruder {
-        let _ = writeln!(
-            s,
-            "- Intruder {}: rose {:.1} mm at {:.2} mm/s{}.",
-            i.id,
-            i.gain * 1e3,
-            i.speed * 1e3,
-            i.surfaced_at
-                .map_or(", did not reach the surface".into(), |t| format!(", reached the surface at t = {t:.2} s"))
-        );
+        let surfaced = i
+            .surfaced_at
+            .map_or(", did not reach the surface".into(), |t| format!(", reached the surface at t = {t:.2} s"));
+        match (i.per_period, i.per_period_stderr, i.periods) {
+            (Some(v), Some(e), Some(n)) => {
+                let _ = writeln!(
+                    s,
+                    "- Intruder {}: rose {:.1} mm{surfaced}; {:.3} ± {:.3} mm per shaking period ({:.3} ± {:.3} grain \
+                     diameters) over {n:.0} periods, from samples at the same phase of every period.",
+                    i.id,
+                    i.gain * 1e3,
+                    v * 1e3,
+                    e * 1e3,
+                    v / i.grain_diameter,
+                    e / i.grain_diameter
+                );
+            }
+            _ => {
+                let _ = writeln!(
+                    s,
+                    "- Intruder {}: rose {:.1} mm at {:.2} mm/s{surfaced}.",
+                    i.id,
+                    i.gain * 1e3,
+                    i.speed * 1e3
+                );
+            }
+        }
     }
     if let Some(g) = &r.segregation {
         let (first, last) = (g.index.first().map_or(f64::NAN, |p| p.1), g.index.last().map_or(f64::NAN, |p| p.1));

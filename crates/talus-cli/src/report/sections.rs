@@ -34,7 +34,15 @@ pub(super) fn forces_section(d: &RunData, fdef: &ForcesDef, c: &Contacts, rep: &
             .map(|k| s.fit_range.0 + (s.fit_range.1 - s.fit_range.0) * k as f64 / 40.0)
             .map(|x| (x, s.tail_prefactor * (-s.beta * x).exp()))
             .collect();
-        p.series.push(Series::new(format!("exp(-{:.2} f/<f>)", s.beta), fit, Style::Dashed));
+        let opts = forces::ForceOptions::default();
+        p.series.push(Series::new(
+            format!(
+                "exp(-{:.2} f/<f>), fitted over f/<f> = {:.1} to {:.1}: bins above {} of {} contacts or more",
+                s.beta, s.fit_range.0, s.fit_range.1, opts.tail_from, opts.min_count
+            ),
+            fit,
+            Style::Dashed,
+        ));
         p.notes.push(format!("{} contacts, <f> = {:.3e} N", s.contacts, s.mean));
         p.notes.push(format!("beta = {:.2} +/- {:.2}", s.beta, s.beta_stderr));
         p.notes.push(format!("{:.1} % above the mean", 100.0 * s.fraction_above_mean));
@@ -104,29 +112,32 @@ pub(super) fn repose_section(d: &RunData, rd: &ReposeDef, rep: &mut Report) -> R
         bin: None,
     };
     if let Some(h) = repose::heap_angle(&xs, &rs, &opts) {
-        // The wedge-averaged profile drawn on both sides of the axis, with the fitted flanks.
+        // The wedge-averaged profile drawn on both sides of the axis, and one result: the
+        // angle of repose, the mean of the wedges' flank fits, drawn through the middle of the
+        // averaged profile's flank.
         let mut p = Plot::new("Heap profile (mean over wedges, both sides of the axis)", "r (mm)", "h (mm)");
         let mut both: Vec<(f64, f64)> = h.profile.iter().rev().map(|&(r, z)| (-r * 1e3, z * 1e3)).collect();
         both.extend(h.profile.iter().map(|&(r, z)| (r * 1e3, z * 1e3)));
         p.series.push(Series::new("free surface", both, Style::LinePoints));
         let (a, b) = h.line;
-        let flank = |sign: f64| {
-            vec![
-                (sign * h.flank_r.0 * 1e3, (a + b * h.flank_r.0) * 1e3),
-                (sign * h.flank_r.1 * 1e3, (a + b * h.flank_r.1) * 1e3),
-            ]
-        };
+        let (r0, r1) = h.flank_r;
+        let (rm, slope) = (0.5 * (r0 + r1), -h.angle_deg.to_radians().tan());
+        let zm = a + b * rm;
+        let flank =
+            |sign: f64| [r0, r1].iter().map(|&r| (sign * r * 1e3, (zm + slope * (r - rm)) * 1e3)).collect::<Vec<_>>();
         let c_fit = [214, 39, 40];
-        p.series.push(Series {
-            color: Some(c_fit),
-            ..Series::new(format!("flank fit, {:.1} deg", (-b).atan().to_degrees()), flank(1.0), Style::Dashed)
-        });
-        p.series.push(Series { color: Some(c_fit), ..Series::new("", flank(-1.0), Style::Dashed) });
-        p.notes.push(format!(
-            "angle of repose {:.1} +/- {:.1} deg ({} wedges)",
+        let label = format!(
+            "angle of repose {:.1} +/- {:.1} deg: mean of {} wedges' flank fits",
             h.angle_deg,
             h.uncertainty_deg,
             h.sector_angles_deg.len()
+        );
+        p.series.push(Series { color: Some(c_fit), ..Series::new(label, flank(1.0), Style::Dashed) });
+        p.series.push(Series { color: Some(c_fit), ..Series::new("", flank(-1.0), Style::Dashed) });
+        p.notes.push(format!(
+            "flank: {:.0} to {:.0} % of the heap height",
+            100.0 * rd.flank.map_or(0.2, |f| f[0]),
+            100.0 * rd.flank.map_or(0.8, |f| f[1])
         ));
         p.notes.push(format!("height {:.1} mm", h.height * 1e3));
         p.save(&dir.join("heap_profile.png"))?;
@@ -144,14 +155,17 @@ pub(super) fn tracks_section(d: &RunData, rep: &mut Report) -> Result<()> {
         (a * b).sqrt()
     });
     let mut track = segregation::IntruderTrack::default();
-    let mut radius = f64::NAN;
+    let (mut radius, mut grain_d) = (f64::NAN, f64::NAN);
     let mut seg = Vec::new();
+    // With a shaking period, only frames at the phase of the first period are samples.
+    let period = def.intruder.as_ref().and_then(|i| i.period);
+    let in_phase = |t: f64| period.is_none_or(|p| ((t / p) - (t / p).round()).abs() < 0.02);
     for (t, file) in pframes {
         let fr = grains(file)?;
         if fr.id.is_empty() {
             continue;
         }
-        if let Some(idef) = def.intruder.as_ref().filter(|d| *t >= d.from - 1e-12) {
+        if let Some(idef) = def.intruder.as_ref().filter(|d| *t >= d.from - 1e-12 && in_phase(*t)) {
             if let Some(k) = fr.id.iter().position(|&id| id == idef.id) {
                 // Heights from the bottom of the bed, which moves with a shaken container.
                 let bottoms: Vec<f64> = (0..fr.x.len()).map(|i| fr.x[i].z - fr.r[i]).collect();
@@ -161,6 +175,7 @@ pub(super) fn tracks_section(d: &RunData, rep: &mut Report) -> Result<()> {
                 let surface = segregation::bed_surface(&others.0, &others.1, 0.95) - bottom;
                 track.push(*t, fr.x[k] - DVec3::Z * bottom, surface);
                 radius = fr.r[k];
+                grain_d = 2.0 * others.1.iter().sum::<f64>() / others.1.len().max(1) as f64;
             }
         }
         if def.segregation.as_ref().is_some_and(|d| *t >= d.from - 1e-12) {
@@ -172,14 +187,8 @@ pub(super) fn tracks_section(d: &RunData, rep: &mut Report) -> Result<()> {
             }
         }
     }
-    if let (Some(idef), Some(rise)) = (&def.intruder, track.rise(radius)) {
-        let mut p =
-            Plot::new(&format!("Intruder {} (diameter {:.1} mm)", idef.id, 2e3 * radius), "t (s)", "height (mm)");
-        p.ylabel = "height above the bed bottom (mm)".into();
-        p.series.push(Series::new("intruder centre", zip(&track.time, &track.height, 1e3), Style::Line));
-        p.series.push(Series::new("bed surface", zip(&track.time, &track.surface, 1e3), Style::Dashed));
-        p.notes.push(format!("rose {:.1} mm, {:.2} mm/s", rise.gain * 1e3, rise.speed * 1e3));
-        p.save(&dir.join("intruder.png"))?;
+    if let (Some(idef), Some(rise)) = (&def.intruder, track.rise(radius, period)) {
+        intruder_plot(dir, idef.id, radius, &track, &rise, period)?;
         rep.files.push("intruder.png".into());
         rep.intruder = Some(IntruderOut {
             id: idef.id,
@@ -190,6 +199,11 @@ pub(super) fn tracks_section(d: &RunData, rep: &mut Report) -> Result<()> {
             gain: rise.gain,
             speed: rise.speed,
             surfaced_at: rise.surfaced_at,
+            period,
+            per_period: rise.per_period,
+            per_period_stderr: rise.per_period_stderr,
+            periods: rise.periods,
+            grain_diameter: grain_d,
         });
     }
     if def.segregation.is_some() && !seg.is_empty() {
@@ -200,6 +214,40 @@ pub(super) fn tracks_section(d: &RunData, rep: &mut Report) -> Result<()> {
         rep.segregation = Some(SegregationOut { split_radius: split, index: seg });
     }
     Ok(())
+}
+
+/// The intruder's height above the bed bottom, and the bed surface; with a period, against
+/// the periods counted (the samples at one phase) with the fitted rise per period.
+fn intruder_plot(
+    dir: &std::path::Path,
+    id: u64,
+    radius: f64,
+    track: &segregation::IntruderTrack,
+    rise: &segregation::Rise,
+    period: Option<f64>,
+) -> Result<()> {
+    let t0 = track.time.first().copied().unwrap_or(0.0);
+    let (x, xlabel): (Vec<f64>, &str) = match period {
+        Some(p) => (track.time.iter().map(|t| (t - t0) / p).collect(), "shaking periods"),
+        None => (track.time.clone(), "t (s)"),
+    };
+    let mut p = Plot::new(&format!("Intruder {id} (diameter {:.1} mm)", 2e3 * radius), xlabel, "height (mm)");
+    p.ylabel = "height above the bed bottom (mm)".into();
+    let style = if period.is_some() { Style::LinePoints } else { Style::Line };
+    p.series.push(Series::new("intruder centre", zip(&x, &track.height, 1e3), style));
+    p.series.push(Series::new("bed surface", zip(&x, &track.surface, 1e3), Style::Dashed));
+    match (rise.per_period, rise.per_period_stderr, rise.periods, rise.fit_start) {
+        (Some(v), Some(e), Some(n), Some(z0)) => {
+            p.series.push(Series::new(
+                format!("fit: {:.3} +/- {:.3} mm per period", v * 1e3, e * 1e3),
+                vec![(0.0, z0 * 1e3), (n, (z0 + v * n) * 1e3)],
+                Style::Dashed,
+            ));
+            p.notes.push(format!("samples at the same phase of every period; fit before the surface ({n:.0} periods)"));
+        }
+        _ => p.notes.push(format!("rose {:.1} mm, {:.2} mm/s", rise.gain * 1e3, rise.speed * 1e3)),
+    }
+    p.save(&dir.join("intruder.png"))
 }
 
 /// The discharge rate from the time series.

@@ -65,6 +65,11 @@ pub fn check(src: &Source, a: &AnalysisDef, outlets: usize) -> Result<(), Scenar
             return Err(src.error("analysis.forces.slab", "must be a thickness > 0 (m)"));
         }
     }
+    if let Some(i) = &a.intruder {
+        if i.period.is_some_and(|p| !(p.is_finite() && p > 0.0)) {
+            return Err(src.error("analysis.intruder.period", "must be > 0 (s)"));
+        }
+    }
     if let Some(d) = &a.discharge {
         if d.outlet >= outlets {
             return Err(src.error(

@@ -22,6 +22,7 @@ use talus::{SimConfig, Simulation};
 pub use error::ScenarioError;
 use error::{find_key, line_col, source_line, Source};
 pub use inserts::{expected_count, Placement};
+pub use schedule::Every;
 pub use schema::*;
 
 /// The scenario built into the binary, run by `talus run` without a file.
@@ -35,8 +36,8 @@ pub struct Built {
     pub sim: Simulation,
     /// Steps to run.
     pub steps: u64,
-    /// Steps between VTK frames.
-    pub frame_every: u64,
+    /// When VTK frames are written.
+    pub frame_every: Every,
     /// Steps between time-series rows.
     pub series_every: u64,
     /// The critical step and its cause.

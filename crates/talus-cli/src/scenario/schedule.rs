@@ -80,12 +80,71 @@ pub fn start(src: &Source, sim: &mut Simulation, origins: &Origins) -> Result<()
     })
 }
 
+/// When something recurs: every so many steps, or (an interval given in seconds) at the step
+/// nearest each multiple of the interval, so that the phase never drifts: the frames of a
+/// shaken bed written once a period all catch the same phase, to half a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Every {
+    /// Every `n` steps.
+    Steps(u64),
+    /// At the steps nearest to k × `every` (s), with steps of `dt`.
+    Seconds { every: f64, dt: f64 },
+}
+
+impl Every {
+    /// The step nearest to the `k`-th time.
+    fn step_of(every: f64, dt: f64, k: u64) -> u64 {
+        (k as f64 * every / dt).round() as u64
+    }
+
+    /// Whether `step` is one of them.
+    pub fn due(self, step: u64) -> bool {
+        match self {
+            Every::Steps(n) => step % n == 0,
+            Every::Seconds { every, dt } => {
+                let k = (step as f64 * dt / every).round() as u64;
+                Every::step_of(every, dt, k) == step
+            }
+        }
+    }
+
+    /// Steps from `step` to the next one (at least 1).
+    pub fn steps_to_next(self, step: u64) -> u64 {
+        match self {
+            Every::Steps(n) => n - step % n,
+            Every::Seconds { every, dt } => {
+                let mut k = (step as f64 * dt / every).floor() as u64;
+                while Every::step_of(every, dt, k) <= step {
+                    k += 1;
+                }
+                Every::step_of(every, dt, k) - step
+            }
+        }
+    }
+
+    /// How many in `steps` steps, the first at step 0 included.
+    pub fn count(self, steps: u64) -> u64 {
+        match self {
+            Every::Steps(n) => steps / n + 1,
+            Every::Seconds { every, dt } => (steps as f64 * dt / every + 0.5).floor() as u64 + 1,
+        }
+    }
+
+    /// The interval in steps, on average.
+    pub fn mean_steps(self) -> f64 {
+        match self {
+            Every::Steps(n) => n as f64,
+            Every::Seconds { every, dt } => every / dt,
+        }
+    }
+}
+
 /// When a run writes what, in steps.
 pub struct Schedule {
     /// Steps to run.
     pub steps: u64,
-    /// Steps between VTK frames.
-    pub frame_every: u64,
+    /// When VTK frames are written.
+    pub frame_every: Every,
     /// Steps between time-series rows.
     pub series_every: u64,
     /// Steps between checkpoints (`u64::MAX`: only at the start, the end and on a stop).
@@ -135,13 +194,18 @@ pub fn schedule(src: &Source, scn: &Scenario, dt: f64) -> Result<Schedule, Scena
             (None, Some(n)) => Ok(n),
             (secs, None) => to_steps(secs_path, secs, default),
         };
-    let frame_every = interval("output.every", o.every, "output.every_steps", o.every_steps, total_time / 50.0)?;
+    let frame_steps = interval("output.every", o.every, "output.every_steps", o.every_steps, total_time / 50.0)?;
+    // Frames given in seconds keep their phase (see Every).
+    let frame_every = match o.every {
+        Some(every) if (every / dt).round() >= 1.0 => Every::Seconds { every, dt },
+        _ => Every::Steps(frame_steps),
+    };
     let series_every = interval(
         "output.series_every",
         o.series_every,
         "output.series_every_steps",
         o.series_every_steps,
-        frame_every as f64 * dt / 10.0,
+        frame_steps as f64 * dt / 10.0,
     )?;
     let checkpoint_every = match (o.checkpoint_every, o.checkpoint_every_steps) {
         (None, None) => u64::MAX,
@@ -161,4 +225,30 @@ pub fn schedule(src: &Source, scn: &Scenario, dt: f64) -> Result<Schedule, Scena
         ));
     }
     Ok(Schedule { steps, frame_every, series_every, checkpoint_every, checkpoint_wall_seconds })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An interval of 2.5 steps falls on steps 0, 3, 5, 8, 10, … (round half away from zero),
+    /// never drifting as multiples of a rounded step count would (0, 3, 6, 9, …).
+    #[test]
+    fn intervals_in_seconds_keep_their_phase() {
+        let e = Every::Seconds { every: 2.5e-3, dt: 1e-3 };
+        let due: Vec<u64> = (0..=20).filter(|&s| e.due(s)).collect();
+        assert_eq!(due, vec![0, 3, 5, 8, 10, 13, 15, 18, 20]);
+        let mut s = 0;
+        let mut walked = vec![0];
+        while s < 20 {
+            s += e.steps_to_next(s);
+            walked.push(s);
+        }
+        assert_eq!(walked, due);
+        assert_eq!(e.count(20), 9);
+        // A million periods later the phase is still right to half a step.
+        let big = 1_000_000 * 25;
+        assert!(Every::Seconds { every: 2.5e-3, dt: 1e-4 }.due(big));
+        assert_eq!(Every::Steps(4).steps_to_next(9), 3);
+    }
 }

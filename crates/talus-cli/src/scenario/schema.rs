@@ -954,6 +954,11 @@ pub struct IntruderDef {
     /// Frames before this time (s) are left out (the bed settling).
     #[serde(default)]
     pub from: f64,
+    /// Period of the shaking (s): the frames at the same phase of every cycle are the samples
+    /// (frames written every period, `output.every` = the period, are all at one phase), and
+    /// the rise is reported per period.
+    #[serde(default)]
+    pub period: Option<f64>,
 }
 
 /// `segregation = { ... }`.

@@ -19,13 +19,16 @@ pub struct ForceOptions {
     pub bin: f64,
     /// Lower end of the exponential fit, in f/⟨f⟩.
     pub tail_from: f64,
-    /// Bins with fewer contacts than this are left out of the fit.
+    /// The fit spans the bins from `tail_from` up to the last bin before the first with fewer
+    /// contacts than this: ln P of a bin of n contacts has a relative error of about 1/√n (18 %
+    /// for 30), and the far tail, where a few contacts per bin fall below the exponential, is
+    /// left to the plot, not to the fit.
     pub min_count: usize,
 }
 
 impl Default for ForceOptions {
     fn default() -> Self {
-        ForceOptions { bin: 0.2, tail_from: 1.0, min_count: 5 }
+        ForceOptions { bin: 0.2, tail_from: 1.0, min_count: 30 }
     }
 }
 
@@ -85,12 +88,13 @@ pub fn force_statistics(f: &[f64], normalised: Option<&[f64]>, opts: &ForceOptio
         .collect();
     // ln P against x with Poisson weights: var(ln P) ≈ 1/count.
     let (mut xs, mut ys, mut ws) = (Vec::new(), Vec::new(), Vec::new());
-    for &(xc, p, c) in &pdf {
-        if xc >= opts.tail_from && c >= opts.min_count {
-            xs.push(xc);
-            ys.push(p.ln());
-            ws.push(c as f64);
+    for &(xc, p, c) in pdf.iter().filter(|q| q.0 >= opts.tail_from) {
+        if c < opts.min_count {
+            break;
         }
+        xs.push(xc);
+        ys.push(p.ln());
+        ws.push(c as f64);
     }
     let fit = fit_line(&xs, &ys, Some(&ws), true);
     let (beta, beta_stderr, pref, range) = match fit {

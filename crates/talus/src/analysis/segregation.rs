@@ -66,6 +66,16 @@ pub struct Rise {
     pub speed: f64,
     /// First time the intruder's top reached the bed surface (s), if it did.
     pub surfaced_at: Option<f64>,
+    /// With samples taken once a period of the shaking (stroboscopically: at the same phase
+    /// of every cycle), the rise per period (m): least-squares slope of height against the
+    /// period count, over the samples before the intruder reaches the surface.
+    pub per_period: Option<f64>,
+    /// Its standard error, from the residuals (m).
+    pub per_period_stderr: Option<f64>,
+    /// Periods the fit spans.
+    pub periods: Option<f64>,
+    /// The fitted height at the first sample (m).
+    pub fit_start: Option<f64>,
 }
 
 impl IntruderTrack {
@@ -76,8 +86,11 @@ impl IntruderTrack {
         self.surface.push(surface);
     }
 
-    /// How far and how fast it rose; `None` with fewer than three samples.
-    pub fn rise(&self, radius: f64) -> Option<Rise> {
+    /// How far and how fast it rose; `None` with fewer than three samples. With the shaking's
+    /// `period` (s), also the rise per period: the samples should then be stroboscopic (one a
+    /// period, at the same phase), as a sample at a random phase adds the bed's own motion in
+    /// the cycle to the intruder's.
+    pub fn rise(&self, radius: f64, period: Option<f64>) -> Option<Rise> {
         let n = self.time.len();
         if n < 3 {
             return None;
@@ -86,8 +99,21 @@ impl IntruderTrack {
         let late = self.height[n - tail..].iter().sum::<f64>() / tail as f64;
         let surfaced = (0..n).find(|&k| self.height[k] + radius >= self.surface[k]);
         let upto = surfaced.map_or(n, |k| (k + 1).max(3).min(n));
-        let speed = fit_line(&self.time[..upto], &self.height[..upto], None, false).map_or(0.0, |f| f.slope);
-        Some(Rise { gain: late - self.height[0], speed, surfaced_at: surfaced.map(|k| self.time[k]) })
+        let (t, z) = (&self.time[..upto], &self.height[..upto]);
+        let speed = fit_line(t, z, None, false).map_or(0.0, |f| f.slope);
+        let cycles = period
+            .filter(|p| p.is_finite() && *p > 0.0)
+            .map(|p| t.iter().map(|ti| (ti - t[0]) / p).collect::<Vec<_>>());
+        let fit = cycles.as_ref().and_then(|c| fit_line(c, z, None, false));
+        Some(Rise {
+            gain: late - self.height[0],
+            speed,
+            surfaced_at: surfaced.map(|k| self.time[k]),
+            per_period: fit.map(|f| f.slope),
+            per_period_stderr: fit.map(|f| f.slope_stderr),
+            periods: cycles.and_then(|c| c.last().copied()),
+            fit_start: fit.map(|f| f.intercept),
+        })
     }
 }
 
@@ -111,9 +137,26 @@ mod tests {
             let tk = k as f64 * 0.1;
             t.push(tk, DVec3::new(0.0, 0.0, 0.01 + 0.005 * tk), 0.03);
         }
-        let r = t.rise(0.002).unwrap();
+        let r = t.rise(0.002, None).unwrap();
         assert!((r.speed - 0.005).abs() < 1e-12);
         assert_eq!(r.surfaced_at, None);
         assert!(r.gain > 0.009 && r.gain < 0.0101);
+        assert_eq!(r.per_period, None);
+    }
+
+    /// Sampled once a period (0.1 s), a climb of 0.5 mm a period with a scatter of ±0.1 mm:
+    /// 0.5 mm a period, its error about 0.1 mm over √(Σ(k − k̄)²), and the periods counted.
+    #[test]
+    fn rise_per_period_of_a_noisy_stroboscopic_climb() {
+        let mut t = IntruderTrack::default();
+        for k in 0..=40 {
+            let noise = if k % 2 == 0 { 1e-4 } else { -1e-4 };
+            t.push(0.3 + 0.1 * k as f64, DVec3::new(0.0, 0.0, 0.01 + 5e-4 * k as f64 + noise), 0.05);
+        }
+        let r = t.rise(0.002, Some(0.1)).unwrap();
+        assert!((r.per_period.unwrap() - 5e-4).abs() < 1e-5, "{r:?}");
+        let e = r.per_period_stderr.unwrap();
+        assert!(e > 1e-6 && e < 2e-5, "{e}");
+        assert!((r.periods.unwrap() - 40.0).abs() < 1e-9);
     }
 }
