@@ -30,6 +30,7 @@ pub fn stop_requested() -> bool {
 }
 
 /// What `talus run` was asked to do.
+#[derive(Clone)]
 pub struct RunOptions {
     /// Output folder.
     pub out: PathBuf,
@@ -97,6 +98,9 @@ pub(crate) fn to_next(step: u64, every: u64) -> u64 {
 
 /// How the run ended.
 pub struct Outcome {
+    /// True when the checkpoint it was to resume from is of a run already complete: nothing
+    /// was run or written.
+    pub complete: bool,
     /// True when stopped by a signal.
     pub interrupted: bool,
     /// The engine error that stopped it, if any.
@@ -105,6 +109,19 @@ pub struct Outcome {
     pub frame_time: Option<f64>,
     /// Step and time of the last checkpoint written.
     pub checkpoint: (u64, f64),
+}
+
+impl Outcome {
+    /// The outcome of a resume of a complete run.
+    pub(crate) fn complete(sim: &talus::Simulation) -> Self {
+        Outcome {
+            complete: true,
+            interrupted: false,
+            error: None,
+            frame_time: None,
+            checkpoint: (sim.step_count(), sim.time()),
+        }
+    }
 }
 
 /// Prints progress: a bar on a terminal, a line every few seconds otherwise.
@@ -153,6 +170,55 @@ impl Progress {
     }
 }
 
+/// Restores `opts.resume` (when given) into `sim` and reads the rows of the folder's series
+/// that the resume keeps, writing nothing: a refused resume leaves the folder as it was (or
+/// absent). `Ok(None)`: the checkpoint is of a run already complete (its `steps`), which is
+/// said and left unchanged. A run that does not resume keeps no rows.
+pub(crate) fn resume_point(
+    sim: &mut talus::Simulation,
+    opts: &RunOptions,
+    provenance: &talus::checkpoint::Provenance,
+    steps: u64,
+) -> Result<Option<Option<String>>> {
+    let Some(ck) = &opts.resume else { return Ok(Some(None)) };
+    let limit = crate::input::available_memory() as u64;
+    let bytes = crate::input::read(ck, "checkpoint", limit).map_err(anyhow::Error::msg)?;
+    sim.restore(&bytes, provenance).map_err(|e| anyhow::anyhow!("{}: refused: {e}", ck.display()))?;
+    if sim.step_count() >= steps {
+        if opts.quiet {
+            return Ok(None);
+        }
+        println!(
+            "{}: the run is complete, at step {} of {} (t = {:.6} s); nothing to do, and nothing was changed.",
+            ck.display(),
+            sim.step_count(),
+            steps,
+            sim.time()
+        );
+        return Ok(None);
+    }
+    if !opts.quiet {
+        println!("Resuming from {} at step {} (t = {:.6} s).", ck.display(), sim.step_count(), sim.time());
+    }
+    let kept = Series::kept_rows(&opts.out.join("series.csv"), sim.time()).map_err(anyhow::Error::msg)?;
+    Ok(Some(kept))
+}
+
+/// Makes `opts.out` ready: for a new run, the files an earlier run left there removed (the
+/// folder's contract, `output::folder`), and the scenario text written.
+pub(crate) fn prepare_folder(out: &std::path::Path, opts: &RunOptions) -> Result<()> {
+    if opts.resume.is_none() {
+        let removed = crate::output::folder::clear(out)
+            .with_context(|| format!("cannot clear the earlier run's files from {}", out.display()))?;
+        if !removed.is_empty() && !opts.quiet {
+            println!("Removed the {} files of an earlier run from {}.", removed.len(), out.display());
+        }
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create the output folder {}", out.display()))?;
+    write_atomic(&out.join("scenario.toml"), opts.scenario_text.as_bytes())
+        .with_context(|| format!("cannot write into {}", out.display()))
+}
+
 /// Runs a built scenario, writing its outputs into `opts.out`.
 pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     let Built {
@@ -166,39 +232,32 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
         pending_pour,
         checkpoint_every,
         checkpoint_wall_seconds,
-        scenario_hash,
+        provenance,
         ..
     } = built;
     let out = &opts.out;
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create the output folder {}", out.display()))?;
-    write_atomic(&out.join("scenario.toml"), opts.scenario_text.as_bytes())
-        .with_context(|| format!("cannot write into {}", out.display()))?;
-
     sim.setup().context("the simulation cannot start")?;
     let walls = sim.walls().len();
     let outlets = sim.outlet_removed().len();
-    let (mut frames, mut series) = match &opts.resume {
-        Some(ck) => {
-            let bytes = std::fs::read(ck).with_context(|| format!("cannot read the checkpoint {}", ck.display()))?;
-            sim.restore(&bytes, scenario_hash).map_err(|e| anyhow::anyhow!("{}: refused: {e}", ck.display()))?;
-            if !opts.quiet {
-                println!("Resuming from {} at step {} (t = {:.6} s).", ck.display(), sim.step_count(), sim.time());
-            }
-            // Outputs later than the checkpoint (written before the stop) are dropped.
-            let frames = FrameWriter::resume(out, scenario.output.frames(), sim.time())
-                .context("cannot resume the VTK collections")?;
-            let series = Series::resume(&out.join("series.csv"), walls, outlets, sim.time())
-                .context("cannot resume series.csv")?;
-            (frames, series)
-        }
-        None => (
-            FrameWriter::new(out, scenario.output.frames()),
-            Series::create(&out.join("series.csv"), walls, outlets).context("cannot create series.csv")?,
-        ),
+    // Everything that can refuse the run is done before the folder is touched.
+    let Some(kept) = resume_point(&mut sim, opts, &provenance, steps)? else {
+        return Ok(Outcome::complete(&sim));
+    };
+    let mut frames = match &opts.resume {
+        // Outputs later than the checkpoint (written before the stop) are dropped.
+        Some(_) => FrameWriter::resume(out, scenario.output.frames(), sim.time())
+            .context("cannot resume the VTK collections")?,
+        None => FrameWriter::new(out, scenario.output.frames()),
+    };
+    prepare_folder(out, opts)?;
+    let series_path = out.join("series.csv");
+    let mut series = match &opts.resume {
+        Some(_) => Series::resume(&series_path, kept.as_deref(), walls, outlets).context("cannot resume series.csv")?,
+        None => Series::create(&series_path, walls, outlets).context("cannot create series.csv")?,
     };
     let checkpoint_path = out.join("checkpoint.bin");
     let write_checkpoint = |sim: &talus::Simulation| {
-        write_atomic(&checkpoint_path, &sim.checkpoint(scenario_hash))
+        write_atomic(&checkpoint_path, &sim.checkpoint(&provenance))
             .with_context(|| format!("cannot write {}", checkpoint_path.display()))
     };
     if opts.resume.is_none() {
@@ -363,7 +422,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     if !opts.quiet {
         summary.print(1);
     }
-    Ok(Outcome { interrupted, error, frame_time: frames.last_time(), checkpoint: last_checkpoint })
+    Ok(Outcome { complete: false, interrupted, error, frame_time: frames.last_time(), checkpoint: last_checkpoint })
 }
 
 /// "Running …": what is about to run, its particles and its steps.

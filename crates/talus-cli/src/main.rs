@@ -2,6 +2,7 @@
 
 mod cmd;
 mod driver;
+mod input;
 #[cfg(feature = "mpi")]
 mod mpi_run;
 mod output;

@@ -43,31 +43,23 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     let world = universe.world();
     let (rank, size) = (world.rank() as usize, world.size() as usize);
     let Built {
-        scenario,
-        mut sim,
-        steps,
-        frame_every,
-        series_every,
-        checkpoint_every,
-        scenario_hash,
-        pending_pour,
-        ..
+        scenario, mut sim, steps, frame_every, series_every, checkpoint_every, provenance, pending_pour, ..
     } = built;
     if opts.backend.unwrap_or(scenario.run.backend) == Backend::Gpu {
         anyhow::bail!("a distributed run (mpirun) steps on the CPU: the GPU backend runs on one process only");
     }
     let out = &opts.out;
     let quiet = opts.quiet || rank != 0;
+    let here = RunOptions { quiet, ..opts.clone() };
+    // Every rank restores the whole checkpoint (Distributed::new then keeps its share); all
+    // that can refuse the run is done before the folder is touched.
+    let Some(kept) = crate::driver::resume_point(&mut sim, &here, &provenance, steps)? else {
+        return Ok(Outcome::complete(&sim));
+    };
     if rank == 0 {
-        std::fs::create_dir_all(out).with_context(|| format!("cannot create the output folder {}", out.display()))?;
-        write_atomic(&out.join("scenario.toml"), opts.scenario_text.as_bytes())
-            .with_context(|| format!("cannot write into {}", out.display()))?;
+        crate::driver::prepare_folder(out, &here)?;
     }
     world.barrier();
-    if let Some(ck) = &opts.resume {
-        let bytes = std::fs::read(ck).with_context(|| format!("cannot read the checkpoint {}", ck.display()))?;
-        sim.restore(&bytes, scenario_hash).map_err(|e| anyhow::anyhow!("{}: refused: {e}", ck.display()))?;
-    }
     let walls = sim.walls().len();
     let outlets = sim.outlet_removed().len();
     let balance = scenario.run.balance.then_some(Balance::default());
@@ -84,21 +76,16 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
             d.ghost_cutoff(),
             if balance.is_some() { ", cuts balanced by particle count" } else { "" }
         );
-        if let Some(ck) = &opts.resume {
-            println!(
-                "Resuming from {} at step {} (t = {:.6} s).",
-                ck.display(),
-                d.share().step_count(),
-                d.share().time()
-            );
-        }
     }
     let t_now = d.share().time();
     let (mut frames, mut series) = if opts.resume.is_some() {
         let frames =
             FrameWriter::resume(out, scenario.output.frames(), t_now).context("cannot resume the VTK collections")?;
         let series = if rank == 0 {
-            Some(Series::resume(&out.join("series.csv"), walls, outlets, t_now).context("cannot resume series.csv")?)
+            Some(
+                Series::resume(&out.join("series.csv"), kept.as_deref(), walls, outlets)
+                    .context("cannot resume series.csv")?,
+            )
         } else {
             None
         };
@@ -113,7 +100,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     };
     let checkpoint_path = out.join("checkpoint.bin");
     let write_checkpoint = |d: &Distributed| -> Result<()> {
-        if let Some(bytes) = d.checkpoint(scenario_hash) {
+        if let Some(bytes) = d.checkpoint(&provenance) {
             write_atomic(&checkpoint_path, &bytes)
                 .with_context(|| format!("cannot write {}", checkpoint_path.display()))?;
         }
@@ -290,5 +277,5 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     }
     drop(d);
     drop(universe);
-    Ok(Outcome { interrupted, error, frame_time: frames.last_time(), checkpoint: last_checkpoint })
+    Ok(Outcome { complete: false, interrupted, error, frame_time: frames.last_time(), checkpoint: last_checkpoint })
 }

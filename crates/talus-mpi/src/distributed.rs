@@ -9,7 +9,7 @@ use mpi::collective::SystemOperation;
 use mpi::datatype::{Partition, PartitionMut};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
-use talus::checkpoint::{Reader, Saved, SavedParticle, Writer, PARTICLE_BYTES};
+use talus::checkpoint::{Provenance, Reader, Saved, SavedParticle, Writer, PARTICLE_BYTES};
 use talus::contact::History;
 use talus::neighbor::WallSlots;
 use talus::{NewParticle, Simulation, TalusError};
@@ -709,11 +709,11 @@ impl Distributed {
     /// histories by key, counters summed. What a serial run of the same scenario would
     /// checkpoint, so it restarts on any number of ranks, or serially. Collective.
     pub fn gather_state(&self) -> Option<Saved> {
-        let own = talus::checkpoint::encode(&self.sim.state(), 0);
+        let own = talus::checkpoint::encode(&self.sim.state(), &Provenance::default());
         let parts = gather_bytes(&self.world, &own)?;
         let mut merged: Option<Saved> = None;
         for bytes in parts {
-            let s = talus::checkpoint::decode(&bytes, 0).expect("a share's own encoding");
+            let s = talus::checkpoint::decode_share(&bytes).expect("a share's own encoding");
             match merged.as_mut() {
                 None => merged = Some(s),
                 Some(m) => {
@@ -743,8 +743,8 @@ impl Distributed {
 
     /// A checkpoint of the whole system (see [`Distributed::gather_state`]), on rank 0.
     /// Collective.
-    pub fn checkpoint(&self, scenario_hash: u64) -> Option<Vec<u8>> {
-        self.gather_state().map(|s| talus::checkpoint::encode(&s, scenario_hash))
+    pub fn checkpoint(&self, provenance: &Provenance) -> Option<Vec<u8>> {
+        self.gather_state().map(|s| talus::checkpoint::encode(&s, provenance))
     }
 
     /// Particles per rank, on every rank. Collective.

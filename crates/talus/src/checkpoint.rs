@@ -9,8 +9,12 @@
 //! every particle sums its forces in an order fixed by the set of contacts alone, a restored
 //! run continues bitwise identically.
 //!
-//! Layout (little endian): magic `TALUSCKP`, format version u32, payload length u64, scenario
-//! hash u64, the payload, then an FNV-1a 64 checksum of everything before it.
+//! Layout (little endian): magic `TALUSCKP`, format version u32, payload length u64, the hash
+//! of the inputs that built the simulation ([`Provenance`]) u64, the payload, then an FNV-1a
+//! 64 checksum of everything before it. The payload ends with the inputs one by one, so that a
+//! refusal can name the one that changed. A decoded state is checked as any untrusted input
+//! is (ids unique, numbers finite, quaternions of unit length, histories of particles that
+//! exist), since a checksum recomputed after an edit would pass.
 
 use glam::{DQuat, DVec3};
 
@@ -49,16 +53,79 @@ pub enum CheckpointError {
     #[error("corrupted: the checksum does not match (a bit was flipped or the file was altered)")]
     Corrupted,
     /// Written for a different scenario.
-    #[error("written for another scenario (hash {found:016x}, this scenario {expected:016x})")]
+    #[error("written for another scenario: {changed} (hash {found:016x}, now {expected:016x})")]
     OtherScenario {
         /// Hash in the file.
         found: u64,
-        /// Hash of the scenario given.
+        /// Hash of the inputs given.
         expected: u64,
+        /// Which inputs differ, in words.
+        changed: String,
     },
+    /// The checksum holds but the state is not one a simulation can have.
+    #[error("holds an impossible state: {0}")]
+    Invalid(String),
     /// The simulation it is restored into is built differently.
     #[error("does not match this simulation: {0}")]
     Mismatch(String),
+}
+
+/// What a checkpoint was written for: the inputs that built the simulation (the scenario's
+/// text, each file it reads), each with a hash of its bytes. Their combined [`hash`] is
+/// checked on restore; the list says which changed.
+///
+/// [`hash`]: Provenance::hash
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Provenance {
+    /// (what it is, e.g. `the scenario text` or `the mesh file meshes/box.stl`; FNV-1a of its
+    /// bytes).
+    pub inputs: Vec<(String, u64)>,
+}
+
+impl Provenance {
+    /// An input, and its bytes.
+    pub fn with(mut self, what: impl Into<String>, bytes: &[u8]) -> Self {
+        self.inputs.push((what.into(), fnv1a(bytes)));
+        self
+    }
+
+    /// A single hash, for a simulation built otherwise than from files.
+    pub fn hash_only(hash: u64) -> Self {
+        Provenance { inputs: vec![("the inputs".into(), hash)] }
+    }
+
+    /// The combined hash: FNV-1a of every input's name and hash, in order.
+    pub fn hash(&self) -> u64 {
+        let mut bytes = Vec::new();
+        for (what, h) in &self.inputs {
+            bytes.extend_from_slice(what.as_bytes());
+            bytes.push(0);
+            bytes.extend_from_slice(&h.to_le_bytes());
+        }
+        fnv1a(&bytes)
+    }
+
+    /// In words, what differs between `self` (the checkpoint's) and `now`.
+    fn changes(&self, now: &Provenance) -> String {
+        let mut out: Vec<String> = Vec::new();
+        for (what, h) in &now.inputs {
+            match self.inputs.iter().find(|(w, _)| w == what) {
+                Some((_, old)) if old == h => {}
+                Some(_) => out.push(format!("{what} changed")),
+                None => out.push(format!("{what} is new")),
+            }
+        }
+        for (what, _) in &self.inputs {
+            if !now.inputs.iter().any(|(w, _)| w == what) {
+                out.push(format!("{what} is gone"));
+            }
+        }
+        if out.is_empty() {
+            "its inputs differ".into()
+        } else {
+            out.join(", ")
+        }
+    }
 }
 
 /// FNV-1a 64-bit hash (Fowler, Noll & Vo), used for the checksum and for scenario hashes.
@@ -224,6 +291,18 @@ impl Reader<'_> {
         Ok(History { tangential: self.vec3()?, rolling: self.vec3()?, twist: self.f64()?, bonded: self.u8()? != 0 })
     }
     /// A count of items of at least `size` bytes each, checked against what is left.
+    /// The inputs list at the end of the payload.
+    fn provenance(&mut self) -> Result<Provenance, CheckpointError> {
+        let n = self.count(16)?;
+        let mut inputs = Vec::with_capacity(n);
+        for _ in 0..n {
+            let len = self.count(1)?;
+            let what = String::from_utf8(self.take(len)?.to_vec()).map_err(|_| CheckpointError::Corrupted)?;
+            inputs.push((what, self.u64()?));
+        }
+        Ok(Provenance { inputs })
+    }
+
     fn count(&mut self, size: usize) -> Result<usize, CheckpointError> {
         let n = self.u64()? as usize;
         let left = self.b.len() - self.at;
@@ -305,8 +384,8 @@ pub struct SavedParticle {
     pub fixed: bool,
 }
 
-/// The checkpoint bytes of `s`, tagged with `scenario_hash`.
-pub fn encode(s: &Saved, scenario_hash: u64) -> Vec<u8> {
+/// The checkpoint bytes of `s`, written for the inputs `provenance`.
+pub fn encode(s: &Saved, provenance: &Provenance) -> Vec<u8> {
     let mut w = Writer::default();
     w.f64(s.time);
     w.u64(s.step);
@@ -349,20 +428,46 @@ pub fn encode(s: &Saved, scenario_hash: u64) -> Vec<u8> {
         w.u64(*n);
         w.f64(*kg);
     }
+    w.u64(provenance.inputs.len() as u64);
+    for (what, h) in &provenance.inputs {
+        w.u64(what.len() as u64);
+        w.0.extend_from_slice(what.as_bytes());
+        w.u64(*h);
+    }
     let payload = w.0;
     let mut out = Vec::with_capacity(payload.len() + 36);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&VERSION.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&scenario_hash.to_le_bytes());
+    out.extend_from_slice(&provenance.hash().to_le_bytes());
     out.extend_from_slice(&payload);
     let sum = fnv1a(&out);
     out.extend_from_slice(&sum.to_le_bytes());
     out
 }
 
-/// Reads checkpoint bytes, checking magic, version, length, checksum and scenario hash.
-pub fn decode(bytes: &[u8], scenario_hash: u64) -> Result<Saved, CheckpointError> {
+/// Reads checkpoint bytes, checking magic, version, length, checksum, what it was written for
+/// (against `provenance`) and that its state is a possible one.
+pub fn decode(bytes: &[u8], provenance: &Provenance) -> Result<Saved, CheckpointError> {
+    let (saved, found, written_for) = parse(bytes)?;
+    let expected = provenance.hash();
+    if found != expected {
+        return Err(CheckpointError::OtherScenario { found, expected, changed: written_for.changes(provenance) });
+    }
+    validate(&saved)?;
+    Ok(saved)
+}
+
+/// Reads one process's share of a distributed run's state, as [`Simulation::state`] wrote it
+/// with [`encode`] (checked for damage only: a share's histories name the particles of other
+/// shares).
+pub fn decode_share(bytes: &[u8]) -> Result<Saved, CheckpointError> {
+    parse(bytes).map(|(saved, _, _)| saved)
+}
+
+/// The state, the header's hash and the inputs list of checkpoint bytes, checking magic,
+/// version, length and checksum.
+fn parse(bytes: &[u8]) -> Result<(Saved, u64, Provenance), CheckpointError> {
     if bytes.len() < 8 || &bytes[..8] != MAGIC {
         return Err(CheckpointError::NotACheckpoint);
     }
@@ -382,9 +487,6 @@ pub fn decode(bytes: &[u8], scenario_hash: u64) -> Result<Saved, CheckpointError
         return Err(CheckpointError::Corrupted);
     }
     let found = r.u64()?;
-    if found != scenario_hash {
-        return Err(CheckpointError::OtherScenario { found, expected: scenario_hash });
-    }
     let mut r = Reader { b: &bytes[..need - 8], at: 28 };
     let time = r.f64()?;
     let step = r.u64()?;
@@ -418,10 +520,11 @@ pub fn decode(bytes: &[u8], scenario_hash: u64) -> Result<Saved, CheckpointError
     for _ in 0..nout {
         outlets.push((r.u64()?, r.f64()?));
     }
+    let written_for = r.provenance()?;
     if r.at != r.b.len() {
         return Err(CheckpointError::Corrupted);
     }
-    Ok(Saved {
+    let saved = Saved {
         time,
         step,
         next_id,
@@ -439,20 +542,75 @@ pub fn decode(bytes: &[u8], scenario_hash: u64) -> Result<Saved, CheckpointError
         outlets,
         n_walls,
         n_materials,
-    })
+    };
+    Ok((saved, found, written_for))
+}
+
+/// Refuses a decoded state no simulation can have.
+fn validate(s: &Saved) -> Result<(), CheckpointError> {
+    let bad = |what: String| Err(CheckpointError::Invalid(what));
+    if !(s.time.is_finite() && s.time >= 0.0) {
+        return bad(format!("time {} s", s.time));
+    }
+    if !(s.dt.is_finite() && s.dt > 0.0) {
+        return bad(format!("time step {} s", s.dt));
+    }
+    // A run of 10¹² steps is the most a scenario may ask for (the CLI refuses more).
+    if s.step > 1_000_000_000_000 {
+        return bad(format!("step {}, beyond any run's 10^12", s.step));
+    }
+    if !(s.gravity.is_finite() && s.skin.is_finite() && s.skin >= 0.0 && s.t_build.is_finite()) {
+        return bad("a non-finite gravity, skin or build time".into());
+    }
+    if !s.x_ref.is_empty() && s.x_ref.len() != s.particles.len() {
+        return bad(format!("{} reference positions for {} particles", s.x_ref.len(), s.particles.len()));
+    }
+    let mut ids = std::collections::HashSet::with_capacity(s.particles.len());
+    for p in &s.particles {
+        if !ids.insert(p.id) {
+            return bad(format!("two particles have id {}", p.id));
+        }
+        if p.id >= s.next_id {
+            return bad(format!("particle id {} is not below the next id {}", p.id, s.next_id));
+        }
+        let finite = [p.x, p.v, p.w, p.f, p.t].iter().all(|v| v.is_finite()) && p.q.is_finite();
+        if !finite || !(p.r.is_finite() && p.r > 0.0) {
+            return bad(format!("particle {} has a non-finite value or a radius that is not > 0", p.id));
+        }
+        if (p.q.length() - 1.0).abs() > 1e-6 {
+            return bad(format!("particle {}'s orientation is not a unit quaternion (length {})", p.id, p.q.length()));
+        }
+        if p.material as usize >= s.n_materials {
+            return bad(format!("particle {} has material {} of {}", p.id, p.material, s.n_materials));
+        }
+    }
+    if !s.x_ref.iter().all(|x| x.is_finite()) {
+        return bad("a non-finite reference position".into());
+    }
+    for ((a, b), h) in &s.pair_hist {
+        if a >= b || !ids.contains(a) || !ids.contains(b) || !h.tangential.is_finite() {
+            return bad(format!("a pair history ({a}, {b}) of no such pair"));
+        }
+    }
+    for ((id, w), _) in &s.wall_hist {
+        if !ids.contains(id) || *w as usize >= s.n_walls {
+            return bad(format!("a wall history of particle {id} and wall {w}, which do not exist"));
+        }
+    }
+    Ok(())
 }
 
 impl Simulation {
-    /// The complete persistent state as checkpoint bytes, tagged with `scenario_hash` (any
-    /// hash of what built the simulation; the CLI uses [`fnv1a`] of the scenario text).
-    pub fn checkpoint(&self, scenario_hash: u64) -> Vec<u8> {
-        encode(&self.saved_state(), scenario_hash)
+    /// The complete persistent state as checkpoint bytes, written for the inputs `provenance`
+    /// (what built the simulation: the CLI lists the scenario text and the files it reads).
+    pub fn checkpoint(&self, provenance: &Provenance) -> Vec<u8> {
+        encode(&self.saved_state(), provenance)
     }
 
     /// Replaces the state of this simulation, built the same way as the one that wrote the
     /// checkpoint (same materials, walls, pours, outlets and settings), by the checkpoint's.
-    pub fn restore(&mut self, bytes: &[u8], scenario_hash: u64) -> Result<(), CheckpointError> {
-        let saved = decode(bytes, scenario_hash)?;
+    pub fn restore(&mut self, bytes: &[u8], provenance: &Provenance) -> Result<(), CheckpointError> {
+        let saved = decode(bytes, provenance)?;
         self.apply_saved(saved)
     }
 

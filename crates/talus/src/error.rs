@@ -72,6 +72,9 @@ pub enum TalusError {
     /// The simulation has nothing to step or is otherwise misconfigured.
     #[error("{0}")]
     Setup(String),
+    /// A long placement stopped because its caller asked it to (a Ctrl-C during start-up).
+    #[error("{0}: stopped on request before it was done")]
+    Stopped(String),
 }
 
 /// A rejected value: a number or a vector.

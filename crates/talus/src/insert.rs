@@ -295,6 +295,22 @@ pub fn lattice(
     g: &mut InsertRng,
     object: &str,
 ) -> Result<Vec<NewParticle>> {
+    lattice_until(region, sizes, spacing, count, jitter, g, object, &|| false)
+}
+
+/// [`lattice`], stopping with [`TalusError::Stopped`] once `stop` says so (it is asked every
+/// 65,536 sites).
+#[allow(clippy::too_many_arguments)]
+pub fn lattice_until(
+    region: &Region,
+    sizes: &SizeDistribution,
+    spacing: Option<f64>,
+    count: Option<usize>,
+    jitter: f64,
+    g: &mut InsertRng,
+    object: &str,
+    stop: &dyn Fn() -> bool,
+) -> Result<Vec<NewParticle>> {
     region.validate(object)?;
     sizes.validate(object)?;
     crate::error::in_closed(object, "jitter", jitter, 0.0, 1.0)?;
@@ -336,6 +352,9 @@ pub fn lattice(
             for ix in 0..n.x {
                 if out.len() == want {
                     break 'fill;
+                }
+                if out.len() % 65_536 == 65_535 && stop() {
+                    return Err(TalusError::Stopped(object.into()));
                 }
                 let site = start + DVec3::new(ix as f64, iy as f64, iz as f64) * a;
                 let r = sizes.sample(g);
@@ -436,6 +455,20 @@ pub fn random_pack(
     g: &mut InsertRng,
     object: &str,
 ) -> Result<Vec<NewParticle>> {
+    random_pack_until(region, sizes, target, existing, g, object, &|| false)
+}
+
+/// [`random_pack`], stopping with [`TalusError::Stopped`] once `stop` says so (it is asked
+/// every 1024 placements).
+pub fn random_pack_until(
+    region: &Region,
+    sizes: &SizeDistribution,
+    target: PackTarget,
+    existing: &[NewParticle],
+    g: &mut InsertRng,
+    object: &str,
+    stop: &dyn Fn() -> bool,
+) -> Result<Vec<NewParticle>> {
     region.validate(object)?;
     sizes.validate(object)?;
     let mut radii = Vec::new();
@@ -469,6 +502,9 @@ pub fn random_pack(
     let mut out = Vec::with_capacity(radii.len());
     let region_volume = region.volume();
     for &r in &radii {
+        if out.len() % 1024 == 1023 && stop() {
+            return Err(TalusError::Stopped(object.into()));
+        }
         let placed = grid.place(region, r, attempts, g);
         if let Some(x) = placed {
             out.push(NewParticle { position: x, radius: r });

@@ -2,6 +2,7 @@
 //! are refused with a message that says which.
 
 use proptest::prelude::*;
+use talus::checkpoint::Provenance;
 use talus::glam::DVec3;
 use talus::{CheckpointError, Simulation, Wall};
 
@@ -47,10 +48,10 @@ fn restart_is_bitwise_exact() {
         pour.total()
     );
     assert!(first.pair_contact_count() > 20, "contacts at the checkpoint: {}", first.pair_contact_count());
-    let bytes = first.checkpoint(HASH);
+    let bytes = first.checkpoint(&Provenance::hash_only(HASH));
 
     let mut resumed = build();
-    resumed.restore(&bytes, HASH).unwrap();
+    resumed.restore(&bytes, &Provenance::hash_only(HASH)).unwrap();
     assert_same(&first, &resumed);
     resumed.run(n).unwrap();
     assert_same(&whole, &resumed);
@@ -61,41 +62,77 @@ fn restart_is_bitwise_exact() {
 fn damaged_and_foreign_checkpoints_are_refused_with_the_reason() {
     let mut sim = build();
     sim.run(3000).unwrap();
-    let good = sim.checkpoint(HASH);
+    let good = sim.checkpoint(&Provenance::hash_only(HASH));
     let fresh = || build();
 
     let mut s = fresh();
-    let e = s.restore(&good[..good.len() / 2], HASH).unwrap_err();
+    let e = s.restore(&good[..good.len() / 2], &Provenance::hash_only(HASH)).unwrap_err();
     assert!(matches!(e, CheckpointError::Truncated { .. }), "{e}");
     assert!(e.to_string().contains("truncated"));
 
     let mut flipped = good.clone();
     let k = flipped.len() / 3;
     flipped[k] ^= 0x10;
-    let e = fresh().restore(&flipped, HASH).unwrap_err();
+    let e = fresh().restore(&flipped, &Provenance::hash_only(HASH)).unwrap_err();
     assert_eq!(e, CheckpointError::Corrupted, "{e}");
 
     let mut other_version = good.clone();
-    other_version[8..12].copy_from_slice(&2u32.to_le_bytes());
-    let e = fresh().restore(&other_version, HASH).unwrap_err();
-    assert!(matches!(e, CheckpointError::Version { found: 2, expected: 1 }), "{e}");
+    let older = talus::checkpoint::VERSION - 1;
+    other_version[8..12].copy_from_slice(&older.to_le_bytes());
+    let e = fresh().restore(&other_version, &Provenance::hash_only(HASH)).unwrap_err();
+    assert!(matches!(e, CheckpointError::Version { found, .. } if found == older), "{e}");
 
-    let e = fresh().restore(&good, HASH + 1).unwrap_err();
+    let e = fresh().restore(&good, &Provenance::hash_only(HASH + 1)).unwrap_err();
     assert!(matches!(e, CheckpointError::OtherScenario { .. }), "{e}");
     assert!(e.to_string().contains("another scenario"));
 
-    let e = fresh().restore(b"a text file, not a checkpoint", HASH).unwrap_err();
+    let e = fresh().restore(b"a text file, not a checkpoint", &Provenance::hash_only(HASH)).unwrap_err();
     assert_eq!(e, CheckpointError::NotACheckpoint);
 
     // Built differently (one wall more): refused, naming what differs.
     let mut other = build();
     let m = talus::MaterialId(0);
     other.add_wall(Wall::plane(DVec3::Z * 0.05, -DVec3::Z, m).unwrap()).unwrap();
-    let e = other.restore(&good, HASH).unwrap_err();
+    let e = other.restore(&good, &Provenance::hash_only(HASH)).unwrap_err();
     assert!(e.to_string().contains("walls"), "{e}");
 
     // The good one still restores.
-    fresh().restore(&good, HASH).unwrap();
+    fresh().restore(&good, &Provenance::hash_only(HASH)).unwrap();
+}
+
+/// A checkpoint names the input that changed since it was written.
+#[test]
+fn a_changed_input_file_is_named() {
+    let mut sim = build();
+    sim.run(200).unwrap();
+    let was = Provenance::default().with("the scenario text", b"scenario").with("the mesh file box.stl", b"solid a");
+    let bytes = sim.checkpoint(&was);
+    build().restore(&bytes, &was).unwrap();
+    let now = Provenance::default().with("the scenario text", b"scenario").with("the mesh file box.stl", b"solid b");
+    let e = build().restore(&bytes, &now).unwrap_err();
+    assert!(e.to_string().starts_with("written for another scenario: the mesh file box.stl changed (hash"), "{e}");
+}
+
+/// An edited checkpoint whose checksum was recomputed is still refused when its state is
+/// impossible: two particles of one id, an orientation that is not a unit quaternion, a step
+/// no run reaches.
+#[test]
+fn an_edited_checkpoint_with_a_good_checksum_is_refused_for_its_state() {
+    use talus::checkpoint::{decode, encode};
+    let mut sim = build();
+    sim.run(300).unwrap();
+    let p = Provenance::hash_only(HASH);
+    let saved = decode(&sim.checkpoint(&p), &p).unwrap();
+    let mut twin = saved.clone();
+    twin.particles[1].id = twin.particles[0].id;
+    let mut flat = saved.clone();
+    flat.particles[0].q = talus::glam::DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0);
+    let mut late = saved.clone();
+    late.step = u64::MAX;
+    for (edited, says) in [(twin, "two particles have id"), (flat, "not a unit quaternion"), (late, "beyond any run")] {
+        let e = build().restore(&encode(&edited, &p), &p).unwrap_err();
+        assert!(matches!(e, CheckpointError::Invalid(_)) && e.to_string().contains(says), "{e}");
+    }
 }
 
 /// Found by the fuzz test below: a resealed checkpoint with a particle 1e300 m away made the
@@ -104,14 +141,14 @@ fn damaged_and_foreign_checkpoints_are_refused_with_the_reason() {
 fn regression_far_away_particle_in_a_checkpoint() {
     let mut sim = build();
     sim.run(1500).unwrap();
-    let mut bytes = sim.checkpoint(HASH);
+    let mut bytes = sim.checkpoint(&Provenance::hash_only(HASH));
     // The first particle's x coordinate: after the 28-byte header, 6 scalars (48 bytes), the
     // 3 vector gravity (24), 2 counts (16), the particle count (8) and its id (8).
     let at = 28 + 48 + 24 + 16 + 8 + 8;
     bytes[at..at + 8].copy_from_slice(&1e300f64.to_le_bytes());
     reseal(&mut bytes);
     let mut target = build();
-    target.restore(&bytes, HASH).unwrap();
+    target.restore(&bytes, &Provenance::hash_only(HASH)).unwrap();
     let _ = target.run(10);
 }
 
@@ -130,7 +167,7 @@ proptest! {
     fn checkpoint_reader_never_panics(edits in prop::collection::vec((0usize..100_000, any::<u8>()), 1..8), cut in 0usize..100_000, reseal_it in any::<bool>()) {
         let mut sim = build();
         sim.run(1500).unwrap();
-        let mut bytes = sim.checkpoint(HASH);
+        let mut bytes = sim.checkpoint(&Provenance::hash_only(HASH));
         for (at, v) in edits {
             let k = 28 + at % (bytes.len() - 36);
             bytes[k] = v;
@@ -141,7 +178,7 @@ proptest! {
             bytes.truncate(cut % (bytes.len() + 1));
         }
         let mut target = build();
-        if target.restore(&bytes, HASH).is_ok() {
+        if target.restore(&bytes, &Provenance::hash_only(HASH)).is_ok() {
             // Whatever was restored must still step or fail cleanly.
             let _ = target.run(10);
         }

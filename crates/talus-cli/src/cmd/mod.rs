@@ -15,7 +15,7 @@ use crate::scenario::{self, DEFAULT_SCENARIO};
 pub fn read_scenario(path: Option<&Path>) -> Result<(String, String), String> {
     match path {
         Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| format!("{}: cannot read the file: {e}", p.display()))?;
+            let text = crate::input::read_text(p, "scenario", crate::input::SCENARIO_BYTES)?;
             Ok((p.display().to_string(), text))
         }
         None => Ok(("default (built in)".to_string(), DEFAULT_SCENARIO.to_string())),

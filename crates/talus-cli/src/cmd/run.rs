@@ -100,6 +100,10 @@ fn continue_command(inv: &Invocation, job: &Job) -> String {
 fn run_one(inv: &Invocation, job: Job) -> Outcome {
     let mut built = match scenario::build_in(&job.label, inv.base_dir, &job.text) {
         Ok(b) => b,
+        Err(_) if driver::stop_requested() => {
+            eprintln!("Stopped during the start-up of {} (placing its particles): nothing was written.", job.label);
+            return (ExitCode::from(130), None);
+        }
         Err(e) => {
             eprintln!("error: {e}");
             return (ExitCode::from(2), None);
@@ -131,6 +135,9 @@ fn run_one(inv: &Invocation, job: Job) -> Outcome {
             return (ExitCode::from(1), None);
         }
     };
+    if outcome.complete {
+        return (ExitCode::SUCCESS, None);
+    }
     if let Some(e) = outcome.error {
         eprintln!("error: {e}");
         let frame = outcome.frame_time.map_or("none".to_string(), |t| format!("t = {t:.6} s"));

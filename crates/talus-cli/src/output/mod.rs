@@ -6,6 +6,7 @@
 //! folder, then renamed, so that a run killed at any moment leaves complete files only. The
 //! time series is appended a line at a time and flushed after each line.
 
+pub mod folder;
 pub mod frames;
 pub mod series;
 pub mod state;

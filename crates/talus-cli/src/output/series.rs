@@ -78,20 +78,57 @@ impl Series {
         Ok(Series { out, walls, outlets })
     }
 
-    /// Continues `path`, dropping the rows later than time `t` (s).
-    pub fn resume(path: &Path, walls: usize, outlets: usize, t: f64) -> io::Result<Self> {
-        let text = std::fs::read_to_string(path).unwrap_or_default();
+    /// The rows of the series at `path` that a resume at time `t` (s) keeps: the header and
+    /// every row up to `t`, a torn last line (a run killed while writing it) left out; `None`
+    /// when there is no file. Nothing is written. Anything else that is not a row of the
+    /// series (bytes that are not text, a line in the middle that is not numbers) is an error:
+    /// a resume never drops rows it cannot read.
+    pub fn kept_rows(path: &Path, t: f64) -> Result<Option<String>, String> {
+        let bytes = match std::fs::read(path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(format!("{}: cannot read: {e}", path.display())),
+        };
+        let text = std::str::from_utf8(&bytes).map_err(|e| {
+            format!(
+                "{}: byte {} is not text (UTF-8); resuming would lose the rows after it: move the file away to \
+                 start the series anew",
+                path.display(),
+                e.valid_up_to()
+            )
+        })?;
+        // Only whole lines: the last one is torn when it has no line end.
+        let whole = match text.rfind('\n') {
+            Some(k) => &text[..=k],
+            None => "",
+        };
         let mut kept = String::new();
-        for (k, line) in text.lines().enumerate() {
-            let time: Option<f64> = line.split(',').next().and_then(|v| v.parse().ok());
-            if k == 0 || time.is_some_and(|x| x <= t * (1.0 + 1e-9)) {
+        for (k, line) in whole.lines().enumerate() {
+            if k == 0 {
+                kept.push_str(line);
+                kept.push('\n');
+                continue;
+            }
+            let time: f64 = line.split(',').next().and_then(|v| v.parse().ok()).ok_or_else(|| {
+                format!(
+                    "{}:{}: not a row of the series ({line:.40}); resuming would lose it: move the file away to start \
+                     the series anew",
+                    path.display(),
+                    k + 1
+                )
+            })?;
+            if time <= t * (1.0 + 1e-9) {
                 kept.push_str(line);
                 kept.push('\n');
             }
         }
-        if kept.is_empty() {
-            return Series::create(path, walls, outlets);
-        }
+        Ok((!kept.is_empty()).then_some(kept))
+    }
+
+    /// Continues the series at `path` with the rows [`Series::kept_rows`] kept (or anew,
+    /// without them).
+    pub fn resume(path: &Path, kept: Option<&str>, walls: usize, outlets: usize) -> io::Result<Self> {
+        let Some(kept) = kept else { return Series::create(path, walls, outlets) };
         write_atomic(path, kept.as_bytes())?;
         let out = BufWriter::new(std::fs::OpenOptions::new().append(true).open(path)?);
         Ok(Series { out, walls, outlets })
@@ -169,5 +206,25 @@ impl Row {
             wall_torques: sim.wall_torques().to_vec(),
             outlets: sim.outlet_removed().to_vec(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_resume_keeps_every_row_up_to_its_time_and_refuses_what_it_cannot_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("series.csv");
+        std::fs::write(&p, "time,step\n0.0,0\n0.1,10\n0.2,20\n0.3,3").unwrap();
+        // The torn last line goes, and the rows after t = 0.15.
+        assert_eq!(Series::kept_rows(&p, 0.15).unwrap().as_deref(), Some("time,step\n0.0,0\n0.1,10\n"));
+        assert_eq!(Series::kept_rows(&dir.path().join("none.csv"), 1.0).unwrap(), None);
+        std::fs::write(&p, b"time,step\n0.0,0\n0.1,\xff0\n0.2,20\n").unwrap();
+        let e = Series::kept_rows(&p, 1.0).unwrap_err();
+        assert!(e.contains("byte 22 is not text") && e.contains("move the file away"), "{e}");
+        std::fs::write(&p, "time,step\n0.0,0\ngarbage\n0.2,20\n").unwrap();
+        assert!(Series::kept_rows(&p, 1.0).unwrap_err().contains("series.csv:3: not a row"));
     }
 }

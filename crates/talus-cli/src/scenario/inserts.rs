@@ -49,7 +49,7 @@ pub fn check_memory(src: &Source, scn: &Scenario) -> Result<f64, ScenarioError> 
             placed += n;
         }
         let need = expected * BYTES_PER_PARTICLE;
-        let have = available_memory();
+        let have = crate::input::available_memory();
         if need > 0.8 * have {
             return Err(src.error(
                 &format!("insert[{k}].{field}"),
@@ -86,6 +86,8 @@ pub fn add(
     placement: Placement,
 ) -> Result<(u64, Origins), ScenarioError> {
     let domain = sim.config().domain.expect("the domain is set first");
+    // A Ctrl-C during a long placement stops it (talus run then writes nothing).
+    let stop = crate::driver::stop_requested;
     let mut placed: Vec<insert::NewParticle> = Vec::new();
     let mut pending_pour = 0;
     let mut origins = Origins::default();
@@ -115,7 +117,7 @@ pub fn add(
                 Ok(representatives(&region, &sizes))
             }
             InsertDef::Lattice { spacing, count, jitter, .. } => {
-                insert::lattice(&region, &sizes, *spacing, *count, *jitter, &mut rng, object)
+                insert::lattice_until(&region, &sizes, *spacing, *count, *jitter, &mut rng, object, &stop)
             }
             InsertDef::Random { count, solid_fraction, .. } => {
                 let target = match (count, solid_fraction) {
@@ -127,7 +129,7 @@ pub fn add(
                         )
                     }
                 };
-                insert::random_pack(&region, &sizes, target, &placed, &mut rng, object)
+                insert::random_pack_until(&region, &sizes, target, &placed, &mut rng, object, &stop)
             }
             InsertDef::Pour { rate, mass_rate, start, end, interval, .. } => {
                 let density = scn.materials[mid.0 as usize].density;
@@ -158,7 +160,10 @@ pub fn add(
         .map_err(|e| src.engine(&path, e))?;
         let fixed = matches!(ins, InsertDef::Lattice { fixed: true, .. } | InsertDef::Random { fixed: true, .. });
         let mut first = None;
-        for p in &new {
+        for (k, p) in new.iter().enumerate() {
+            if k % 65_536 == 65_535 && stop() {
+                return Err(src.engine(&path, talus::TalusError::Stopped(path.clone())));
+            }
             let spec = ParticleSpec::new(p.position, p.radius, mid).velocity(v);
             let id = sim.add_particle(if fixed { spec.fixed() } else { spec }).map_err(|e| src.engine(&path, e))?;
             first.get_or_insert(id);
@@ -179,16 +184,4 @@ pub fn add(
 fn representatives(region: &talus::Region, sizes: &talus::SizeDistribution) -> Vec<insert::NewParticle> {
     let c = 0.5 * (region.min + region.max);
     [sizes.min_radius(), sizes.max_radius()].map(|radius| insert::NewParticle { position: c, radius }).to_vec()
-}
-
-/// Memory this machine has available (bytes), from /proc/meminfo; 8 GiB where unknown.
-fn available_memory() -> f64 {
-    std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|m| {
-            m.lines()
-                .find(|l| l.starts_with("MemAvailable:"))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        })
-        .map_or(8.0 * 1024.0 * 1024.0 * 1024.0, |kb| kb * 1024.0)
 }

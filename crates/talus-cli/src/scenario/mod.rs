@@ -50,8 +50,9 @@ pub struct Built {
     pub checkpoint_every: u64,
     /// Wall-clock seconds between checkpoints.
     pub checkpoint_wall_seconds: f64,
-    /// Hash of the scenario text, stored in checkpoints.
-    pub scenario_hash: u64,
+    /// What built the simulation (the scenario text, each mesh file), checked when a
+    /// checkpoint is restored.
+    pub provenance: talus::checkpoint::Provenance,
     /// When the lattices and packs were only counted ([`Placement::Estimate`]): how many
     /// particles they will place.
     pub estimated: Option<u64>,
@@ -123,7 +124,8 @@ pub fn build_with(
     let mut sim = simulation(&src, &scn)?;
     let materials = materials::add(&src, &scn, &mut sim)?;
     contact::add_pairs(&src, &scn, &materials, &mut sim)?;
-    walls::add(&src, &scn, base_dir, &materials, &mut sim)?;
+    let mut provenance = talus::checkpoint::Provenance::default().with("the scenario text", text.as_bytes());
+    walls::add(&src, &scn, base_dir, &materials, &mut sim, &mut provenance)?;
     let to_place = inserts::check_memory(&src, &scn)?;
     let (pending_pour, origins) = inserts::add(&src, &scn, &materials, &mut sim, placement)?;
     if let Some(a) = &scn.analysis {
@@ -145,7 +147,7 @@ pub fn build_with(
         pending_pour,
         checkpoint_every: s.checkpoint_every,
         checkpoint_wall_seconds: s.checkpoint_wall_seconds,
-        scenario_hash: talus::checkpoint::fnv1a(text.as_bytes()),
+        provenance,
         estimated: (placement == Placement::Estimate).then_some(to_place.round() as u64),
     })
 }

@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use talus::checkpoint::Provenance;
 use talus::{Simulation, Wall};
 
 use super::error::{ScenarioError, Source};
@@ -9,13 +10,15 @@ use super::finite3;
 use super::materials::Materials;
 use super::schema::{Scenario, WallDef};
 
-/// Adds every wall (mesh files read from `base_dir`) and every outlet to `sim`.
+/// Adds every wall (mesh files read from `base_dir`, each listed in `inputs`) and every outlet
+/// to `sim`.
 pub fn add(
     src: &Source,
     scn: &Scenario,
     base_dir: &Path,
     materials: &Materials,
     sim: &mut Simulation,
+    inputs: &mut Provenance,
 ) -> Result<(), ScenarioError> {
     for (k, w) in scn.walls.iter().enumerate() {
         let path = format!("wall[{k}]");
@@ -60,7 +63,11 @@ pub fn add(
                     return Err(src.error(&p("scale"), format!("{scale} is invalid: must be > 0")));
                 }
                 let offset = finite3(src, &p("offset"), offset.unwrap_or([0.0; 3]))?;
-                let mesh = talus::wall::TriMesh::from_stl(&base_dir.join(mesh_file), *scale, offset)
+                let path = base_dir.join(mesh_file);
+                let bytes = crate::input::read(&path, "mesh file", talus::wall::mesh::MAX_STL_BYTES)
+                    .map_err(|e| src.error(&p("file"), e))?;
+                *inputs = std::mem::take(inputs).with(format!("the mesh file {mesh_file}"), &bytes);
+                let mesh = talus::wall::TriMesh::from_stl_bytes(&bytes, &path.display().to_string(), *scale, offset)
                     .map_err(|e| src.error(&p("file"), e.to_string()))?;
                 Ok(Wall::mesh(mesh, mid))
             }

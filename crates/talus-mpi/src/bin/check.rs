@@ -320,7 +320,7 @@ const HASH: u64 = 0x5eed;
 fn restart_write(world: mpi::topology::SimpleCommunicator, file: &str, steps: u64) -> bool {
     let mut d = Distributed::new(world, build("pour"), None).expect("distributed start");
     d.run(steps).expect("distributed run");
-    if let Some(bytes) = d.checkpoint(HASH) {
+    if let Some(bytes) = d.checkpoint(&talus::checkpoint::Provenance::hash_only(HASH)) {
         std::fs::write(file, bytes).expect("checkpoint written");
         println!("RESULT wrote {file} at step {steps} from {} ranks", d.size());
     }
@@ -333,7 +333,7 @@ fn restart_read(world: mpi::topology::SimpleCommunicator, file: &str, steps: u64
     let rank = world.rank();
     let bytes = std::fs::read(file).expect("the checkpoint");
     let mut sim = build("pour");
-    sim.restore(&bytes, HASH).expect("restores");
+    sim.restore(&bytes, &talus::checkpoint::Provenance::hash_only(HASH)).expect("restores");
     assert_eq!(sim.step_count(), steps);
     let mut d = Distributed::new(world, sim, None).expect("distributed start");
     d.run(more).expect("distributed run");

@@ -65,6 +65,9 @@ pub struct TriMesh {
     pub bounding_radius: f64,
 }
 
+/// The largest STL file read (bytes): 40 million triangles of a binary STL, 2 GiB.
+pub const MAX_STL_BYTES: u64 = 2 << 30;
+
 /// One contact of a sphere with a mesh, in the body frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MeshContact {
@@ -121,16 +124,31 @@ impl TriMesh {
     /// by `scale` and then adding `offset` (m). Errors name the file.
     pub fn from_stl(path: &Path, scale: f64, offset: DVec3) -> Result<Self> {
         let show = path.display();
-        let mut f =
-            std::fs::File::open(path).map_err(|e| TalusError::Setup(format!("{show}: cannot open the mesh: {e}")))?;
-        let stl =
-            stl_io::read_stl(&mut f).map_err(|e| TalusError::Setup(format!("{show}: not a readable STL file: {e}")))?;
+        let meta =
+            std::fs::metadata(path).map_err(|e| TalusError::Setup(format!("{show}: cannot open the mesh: {e}")))?;
+        if !meta.is_file() {
+            return Err(TalusError::Setup(format!("{show}: not a regular file")));
+        }
+        if meta.len() > MAX_STL_BYTES {
+            return Err(TalusError::Setup(format!(
+                "{show}: {} bytes, more than the {MAX_STL_BYTES} an STL file may have here",
+                meta.len()
+            )));
+        }
+        let bytes = std::fs::read(path).map_err(|e| TalusError::Setup(format!("{show}: cannot read the mesh: {e}")))?;
+        TriMesh::from_stl_bytes(&bytes, &show.to_string(), scale, offset)
+    }
+
+    /// A mesh from the bytes of an STL file (ASCII or binary) called `name` in messages.
+    pub fn from_stl_bytes(bytes: &[u8], name: &str, scale: f64, offset: DVec3) -> Result<Self> {
+        let stl = stl_io::read_stl(&mut std::io::Cursor::new(bytes))
+            .map_err(|e| TalusError::Setup(format!("{name}: not a readable STL file: {e}")))?;
         let v = |i: usize| {
             let p = stl.vertices[i].0;
             DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) * scale + offset
         };
         let tris = stl.faces.iter().map(|f| [v(f.vertices[0]), v(f.vertices[1]), v(f.vertices[2])]).collect();
-        TriMesh::new(tris).map_err(|e| TalusError::Setup(format!("{show}: {e}")))
+        TriMesh::new(tris).map_err(|e| TalusError::Setup(format!("{name}: {e}")))
     }
 
     fn mean_edge(&self) -> f64 {
