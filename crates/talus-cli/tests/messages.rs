@@ -227,3 +227,64 @@ fn render_prints_the_title_and_the_frame() {
     assert_eq!(o.status.code(), Some(1));
     assert!(text(&o).contains("--frame 99: the run has 14 frames, 0 to 13"), "{}", text(&o));
 }
+
+/// Mistakes a scenario can make in its structure are refused with the field that makes them.
+#[test]
+fn scenario_mistakes_name_their_field() {
+    let pair = |materials: &str| {
+        TINY.replacen("[run]", &format!("[contact]\n[[contact.pair]]\nmaterials = {materials}\nfriction = 0.2\n[run]"), 1)
+    };
+    let e = check_error(&pair(r#"["m", "m", "m"]"#));
+    assert!(e.contains("field `contact.pair[0].materials`: must name exactly two materials (3 given)"), "{e}");
+    let twice = pair(r#"["m", "m"]"#).replacen("[run]", "[[contact.pair]]\nmaterials = [\"m\", \"m\"]\nfriction = 0.3\n[run]", 1);
+    let e = check_error(&twice);
+    assert!(
+        e.contains("field `contact.pair[1].materials`: this pair is also contact.pair[0]: give each pair once"),
+        "{e}"
+    );
+    let e = check_error(&TINY.replace("material = \"m\"\n[[insert]]", "material = \"m\"\nuntil = 0.0\n[[insert]]"));
+    assert!(
+        e.contains("field `wall[0].until`: 0 is invalid: a wall removed at t <= 0 never exists (leave the wall out)"),
+        "{e}"
+    );
+    let e = check_error(&TINY.replace("name = \"m\"", "name = \" \""));
+    assert!(e.contains("field `material[0].name`: a material needs a name"), "{e}");
+    let e = check_error(&TINY.replace("steps = 3000", "duration = 1e300"));
+    assert!(e.contains("field `run.duration`: the run would need "), "{e}");
+    assert!(e.contains(" steps of ") && e.contains("more than 10^12 steps is refused"), "{e}");
+}
+
+/// What a scenario may say but probably does not mean is run, with a warning from `check`
+/// and from `run`.
+#[test]
+fn doubtful_scenarios_are_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let none = "[[insert]]\nkind = \"lattice\"\nmaterial = \"m\"\nradius = 1e-3\nregion = { min = [0.0, 0.0, 0.012], max = [0.01, 0.01, 0.02] }\ncount = 0\n[run]";
+    let scn = write(dir.path(), "empty.toml", &TINY.replacen("[run]", none, 1));
+    let o = talus().arg("check").arg(&scn).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(line_starting(&lines(&o), "Warning: "), "Warning: insert[1] has count = 0: it inserts nothing");
+    let o = talus().arg("run").arg(&scn).arg("--out").arg(dir.path().join("out")).arg("--quiet").output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("warning: insert[1] has count = 0: it inserts nothing"));
+    let late = TINY.replace(
+        "[[insert]]\nkind = \"lattice\"",
+        "[[insert]]\nkind = \"pour\"\nmaterial = \"m\"\nradius = 1e-3\nregion = { min = [0.0, 0.0, 0.015], max = [0.01, 0.01, 0.02] }\nrate = 1000.0\nstart = 5.0\nend = 6.0\n[[insert]]\nkind = \"lattice\"",
+    );
+    let scn = write(dir.path(), "late.toml", &late);
+    let o = talus().arg("check").arg(&scn).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        line_starting(&lines(&o), "Warning: ").starts_with("Warning: insert[0] pours from t = 5 s, when the run has ended"),
+        "{}",
+        text(&o)
+    );
+}
+
+/// `--jobs 0` would run nothing: refused as a usage error.
+#[test]
+fn zero_jobs_is_a_usage_error() {
+    let o = talus().args(["run", "--jobs", "0"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--jobs"), "{}", text(&o));
+}

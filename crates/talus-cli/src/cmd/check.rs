@@ -109,6 +109,9 @@ fn check(path: Option<&Path>) -> Result<(), String> {
     print_cost(&built, vars.len());
     #[cfg(feature = "gpu")]
     print_gpu(&mut built)?;
+    for w in &built.warnings {
+        println!("Warning: {w}");
+    }
     Ok(())
 }
 

@@ -27,8 +27,8 @@ pub struct Args {
     #[arg(long)]
     variant: Option<String>,
     /// In a sweep, how many variants run at once (each on one thread)
-    #[arg(long, short, default_value_t = 1)]
-    jobs: usize,
+    #[arg(long, short, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    jobs: u64,
     /// Threads of one run (default 1). Results are bitwise the same for any number; the
     /// speed-up on the machine at hand is what `talus bench chute --threads 1,2` shows
     #[arg(long)]
@@ -109,6 +109,11 @@ fn run_one(inv: &Invocation, job: Job) -> Outcome {
             return (ExitCode::from(2), None);
         }
     };
+    if mpi_rank() == 0 {
+        for w in &built.warnings {
+            eprintln!("warning: {w}");
+        }
+    }
     if let Err(e) = built.sim.set_threads(inv.threads) {
         eprintln!("error: --threads: {e}");
         return (ExitCode::from(2), None);
@@ -237,7 +242,7 @@ pub fn main(args: Args, quiet: bool) -> ExitCode {
             return usage(e.to_string());
         }
     }
-    run_sweep(&inv, &name, &text, &out, &chosen, jobs.max(1))
+    run_sweep(&inv, &name, &text, &out, &chosen, jobs as usize)
 }
 
 /// The scenario text with its top-level `seed` set to `seed`, the rest as written.

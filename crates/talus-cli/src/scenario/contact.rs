@@ -44,10 +44,24 @@ pub fn add_pairs(
     sim: &mut Simulation,
 ) -> Result<(), ScenarioError> {
     let c = &scn.contact;
+    let mut seen: Vec<(u32, u32)> = Vec::new();
     for (k, p) in c.pairs.iter().enumerate() {
         let path = format!("contact.pair[{k}]");
-        let a = materials.id(&format!("{path}.materials"), &p.materials[0])?;
-        let b = materials.id(&format!("{path}.materials"), &p.materials[1])?;
+        let [a, b] = p.materials.as_slice() else {
+            return Err(src.error(
+                &format!("{path}.materials"),
+                format!("must name exactly two materials ({} given)", p.materials.len()),
+            ));
+        };
+        let (a, b) = (materials.id(&format!("{path}.materials"), a)?, materials.id(&format!("{path}.materials"), b)?);
+        let key = (a.0.min(b.0), a.0.max(b.0));
+        if let Some(first) = seen.iter().position(|k| *k == key) {
+            return Err(src.error(
+                &format!("{path}.materials"),
+                format!("this pair is also contact.pair[{first}]: give each pair once"),
+            ));
+        }
+        seen.push(key);
         let any_law = p.normal.is_some()
             || p.normal_stiffness.is_some()
             || p.normal_damping.is_some()

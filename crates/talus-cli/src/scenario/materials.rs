@@ -27,6 +27,9 @@ pub fn add<'a>(src: &'a Source<'a>, scn: &'a Scenario, sim: &mut Simulation) -> 
     }
     let mut names: Vec<&str> = Vec::new();
     for (i, m) in scn.materials.iter().enumerate() {
+        if m.name.trim().is_empty() {
+            return Err(src.error(&format!("material[{i}].name"), "a material needs a name"));
+        }
         if names.contains(&m.name.as_str()) {
             return Err(src.error(&format!("material[{i}].name"), format!("material '{}' is defined twice", m.name)));
         }

@@ -14,6 +14,7 @@ mod placement;
 mod schedule;
 pub mod schema;
 mod walls;
+mod warnings;
 
 use talus::glam::DVec3;
 use talus::insert::Region;
@@ -56,6 +57,8 @@ pub struct Built {
     /// When the lattices and packs were only counted ([`Placement::Estimate`]): how many
     /// particles they will place.
     pub estimated: Option<u64>,
+    /// What the scenario says but probably does not mean (printed, not refused).
+    pub warnings: Vec<String>,
 }
 
 /// Bytes per particle: the particle arrays (197 B), the neighbour list at about 8 partners
@@ -136,6 +139,8 @@ pub fn build_with(
         schedule::start(&src, &mut sim, &origins)?;
     }
     let s = schedule::schedule(&src, &scn, step.dt)?;
+    let warnings = warnings::warnings(&scn, &sim, s.steps, step.dt);
+    let pending_pour = pending_pour.min(warnings::to_pour_before(&sim, s.steps as f64 * step.dt));
     Ok(Built {
         scenario: scn,
         sim,
@@ -149,6 +154,7 @@ pub fn build_with(
         checkpoint_wall_seconds: s.checkpoint_wall_seconds,
         provenance,
         estimated: (placement == Placement::Estimate).then_some(to_place.round() as u64),
+        warnings,
     })
 }
 

@@ -155,27 +155,30 @@ pub struct Schedule {
 
 /// The run's length and its output intervals, in steps of `dt`.
 pub fn schedule(src: &Source, scn: &Scenario, dt: f64) -> Result<Schedule, ScenarioError> {
-    let steps = match (scn.run.duration, scn.run.steps) {
+    const MOST_STEPS: f64 = 1e12;
+    let (steps, field) = match (scn.run.duration, scn.run.steps) {
         (Some(d), None) => {
             if !(d.is_finite() && d > 0.0) {
                 return Err(src.error("run.duration", format!("{d} is invalid: must be > 0 (s)")));
             }
-            (d / dt).ceil() as u64
+            ((d / dt).ceil(), "run.duration")
         }
         (None, Some(n)) => {
             if n == 0 {
                 return Err(src.error("run.steps", "must be at least 1"));
             }
-            n
+            (n as f64, "run.steps")
         }
         _ => return Err(src.error("run", "give exactly one of `duration` (s) and `steps`")),
     };
-    if steps > 1_000_000_000_000 {
+    // Compared before any conversion to a count, which would saturate.
+    if steps > MOST_STEPS {
         return Err(src.error(
-            "run.duration",
-            format!("the run would need {steps} steps of {dt:.3e} s; more than 10^12 steps is refused (check the particle sizes)"),
+            field,
+            format!("the run would need {steps:.3e} steps of {dt:.3e} s; more than 10^12 steps is refused (check the particle sizes)"),
         ));
     }
+    let steps = steps as u64;
     let total_time = steps as f64 * dt;
     let to_steps = |path: &str, secs: Option<f64>, default: f64| -> Result<u64, ScenarioError> {
         let s = secs.unwrap_or(default);

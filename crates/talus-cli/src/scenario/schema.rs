@@ -253,7 +253,7 @@ fn default_damping() -> DampingDef {
 #[serde(deny_unknown_fields)]
 pub struct PairDef {
     /// The two material names.
-    pub materials: [String; 2],
+    pub materials: Vec<String>,
     /// Restitution of the pair.
     #[serde(default)]
     pub restitution: Option<f64>,

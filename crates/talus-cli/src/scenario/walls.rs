@@ -75,7 +75,13 @@ pub fn add(
         .map_err(|e| src.engine(&path, e))?;
         wall.rigid = rigid;
         if let Some(t) = until {
-            wall = wall.until(t).map_err(|e| src.engine(&format!("{path}.until"), e))?;
+            if t <= 0.0 {
+                return Err(src.error(
+                    &p("until"),
+                    format!("{t} is invalid: a wall removed at t <= 0 never exists (leave the wall out)"),
+                ));
+            }
+            wall = wall.until(t).map_err(|e| src.engine(&path, e))?;
         }
         if let Some(mo) = motion {
             let v = |f: &str, a: Option<[f64; 3]>| finite3(src, &format!("{path}.motion.{f}"), a.unwrap_or([0.0; 3]));
