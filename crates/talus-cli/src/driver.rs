@@ -271,7 +271,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
 
     let first = sim.step_count();
     let start = (first, sim.time());
-    let last = opts.max_steps.map_or(steps, |m| (first + m).min(steps)).max(first);
+    let last = opts.max_steps.map_or(steps, |m| first.saturating_add(m).min(steps)).max(first);
     if !opts.quiet {
         let n = sim.particles().len() as u64;
         println!("{}", running_line(&opts.scenario_name, &sim, n, pending_pour, (first, last, steps)));

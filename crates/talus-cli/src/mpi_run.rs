@@ -125,7 +125,7 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
 
     let first = d.share().step_count();
     let start = (first, d.share().time());
-    let last = opts.max_steps.map_or(steps, |m| (first + m).min(steps)).max(first);
+    let last = opts.max_steps.map_or(steps, |m| first.saturating_add(m).min(steps)).max(first);
     // Collective: every rank sums.
     let total = d.totals().particles;
     if !quiet {

@@ -10,6 +10,7 @@ use talus::analysis::discharge;
 
 use crate::render::plot::{Plot, Series, Style};
 use crate::report::Report;
+use crate::scenario::error::Source;
 
 /// One segment of a field path: a key, optionally indexed (`material[0]`).
 fn segments(path: &str) -> Option<Vec<(String, Option<usize>)>> {
@@ -69,14 +70,17 @@ pub struct Variant {
     pub text: String,
 }
 
-/// Every variant of the scenario; empty when it has none.
+/// Every variant of the scenario; empty when it has none. Errors are located at the variant's
+/// field (file:line:column).
 pub fn variants(file: &str, text: &str) -> Result<Vec<Variant>, String> {
     let doc: toml::Table = text.parse().map_err(|e| format!("{file}: not valid TOML: {e}"))?;
+    let src = Source { file, text };
+    let err = |path: &str, message: String| src.error(path, message).to_string();
     let Some(list) = doc.get("variant") else {
         return Ok(Vec::new());
     };
     let Some(list) = list.as_array() else {
-        return Err(format!("{file}: `variant` must be a list of tables, [[variant]]"));
+        return Err(err("variant", "must be a list of tables, [[variant]]".into()));
     };
     let mut out = Vec::new();
     let mut names = std::collections::HashSet::new();
@@ -84,23 +88,24 @@ pub fn variants(file: &str, text: &str) -> Result<Vec<Variant>, String> {
         let name = v
             .get("name")
             .and_then(|n| n.as_str())
-            .ok_or_else(|| format!("{file}: variant[{k}].name: missing (a folder name for this variant)"))?
+            .ok_or_else(|| err(&format!("variant[{k}].name"), "missing (a folder name for this variant)".into()))?
             .to_string();
         if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
-            return Err(format!("{file}: variant[{k}].name: `{name}` cannot be a folder name"));
+            return Err(err(&format!("variant[{k}].name"), format!("`{name}` cannot be a folder name")));
         }
         if !names.insert(name.clone()) {
-            return Err(format!("{file}: variant[{k}].name: `{name}` is used twice"));
+            return Err(err(&format!("variant[{k}].name"), format!("`{name}` is used twice")));
         }
         let sets = v.get("set").and_then(|s| s.as_table()).ok_or_else(|| {
-            format!("{file}: variant[{k}].set: must be a table such as {{ \"material[0].friction\" = 0.3 }}")
+            err(&format!("variant[{k}].set"), "must be a table such as { \"material[0].friction\" = 0.3 }".into())
         })?;
         let mut d = doc.clone();
         d.remove("variant");
         for (path, value) in sets {
-            set(&mut d, path, value).map_err(|e| format!("{file}: variant[{k}].set: {e}"))?;
+            set(&mut d, path, value).map_err(|e| err(&format!("variant[{k}].set"), e))?;
         }
-        let body = toml::to_string(&d).map_err(|e| format!("{file}: variant[{k}]: cannot be written back: {e}"))?;
+        let body =
+            toml::to_string(&d).map_err(|e| err(&format!("variant[{k}]"), format!("cannot be written back: {e}")))?;
         let set = describe(sets);
         out.push(Variant { text: format!("# Variant `{name}` of {file}, with {set}\n{body}"), name, set });
     }
@@ -300,7 +305,7 @@ set = { "run.dt" = 1e-5 }
     fn bad_paths_are_named() {
         let bad = TEXT.replace("\"material[1].friction\"", "\"material[5].friction\"");
         let e = variants("f.toml", &bad).unwrap_err();
-        assert!(e.contains("variant[0].set") && e.contains("material") && e.contains("2 entries"), "{e}");
+        assert!(e.starts_with("f.toml:18:1: field `variant[0].set`: `material` has 2 entries"), "{e}");
         let bad = TEXT.replace("\"run.dt\"", "\"nothing.dt\"");
         let e = variants("f.toml", &bad).unwrap_err();
         assert!(e.contains("variant[1].set") && e.contains("`nothing` does not exist"), "{e}");

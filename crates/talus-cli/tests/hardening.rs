@@ -70,7 +70,7 @@ fn a_stop_during_start_up_stops_and_writes_nothing() {
         );
     let scn = write(dir.path(), "big.toml", &big);
     let out = dir.path().join("out");
-    let mut child = talus()
+    let child = talus()
         .arg("run")
         .arg(&scn)
         .arg("--out")
@@ -100,7 +100,7 @@ fn a_stop_stops_the_whole_sweep() {
     );
     let scn = write(dir.path(), "sweep.toml", &sweep);
     let out = dir.path().join("out");
-    let mut child = talus()
+    let child = talus()
         .arg("run")
         .arg(&scn)
         .args(["-j", "1", "--quiet", "--out"])
@@ -278,4 +278,37 @@ fn a_damaged_series_is_refused_not_truncated() {
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     assert!(text(&o).contains("is not text (UTF-8); resuming would lose the rows after it"), "{}", text(&o));
     assert_eq!(std::fs::read(out.join("series.csv")).unwrap(), series);
+}
+
+/// `--steps` as large as a u64 holds, on a resume (first step > 0), runs to the scenario's end
+/// rather than overflowing.
+#[test]
+fn the_largest_steps_limit_runs_to_the_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let scn = write(dir.path(), "tiny.toml", TINY);
+    let out = dir.path().join("out");
+    let o = run(&[
+        scn.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--steps".as_ref(),
+        "100".as_ref(),
+        "--quiet".as_ref(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let ck = out.join("checkpoint.bin");
+    let most = u64::MAX.to_string();
+    let o = run(&[
+        scn.as_os_str(),
+        "--resume".as_ref(),
+        ck.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--steps".as_ref(),
+        most.as_ref(),
+        "--quiet".as_ref(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    assert!(summary.contains("\"steps\": 3000"), "{summary}");
 }

@@ -232,11 +232,19 @@ fn render_prints_the_title_and_the_frame() {
 #[test]
 fn scenario_mistakes_name_their_field() {
     let pair = |materials: &str| {
-        TINY.replacen("[run]", &format!("[contact]\n[[contact.pair]]\nmaterials = {materials}\nfriction = 0.2\n[run]"), 1)
+        TINY.replacen(
+            "[run]",
+            &format!("[contact]\n[[contact.pair]]\nmaterials = {materials}\nfriction = 0.2\n[run]"),
+            1,
+        )
     };
     let e = check_error(&pair(r#"["m", "m", "m"]"#));
     assert!(e.contains("field `contact.pair[0].materials`: must name exactly two materials (3 given)"), "{e}");
-    let twice = pair(r#"["m", "m"]"#).replacen("[run]", "[[contact.pair]]\nmaterials = [\"m\", \"m\"]\nfriction = 0.3\n[run]", 1);
+    let twice = pair(r#"["m", "m"]"#).replacen(
+        "[run]",
+        "[[contact.pair]]\nmaterials = [\"m\", \"m\"]\nfriction = 0.3\n[run]",
+        1,
+    );
     let e = check_error(&twice);
     assert!(
         e.contains("field `contact.pair[1].materials`: this pair is also contact.pair[0]: give each pair once"),
@@ -275,7 +283,8 @@ fn doubtful_scenarios_are_warned_about() {
     let o = talus().arg("check").arg(&scn).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     assert!(
-        line_starting(&lines(&o), "Warning: ").starts_with("Warning: insert[0] pours from t = 5 s, when the run has ended"),
+        line_starting(&lines(&o), "Warning: ")
+            .starts_with("Warning: insert[0] pours from t = 5 s, when the run has ended"),
         "{}",
         text(&o)
     );

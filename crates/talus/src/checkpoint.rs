@@ -62,6 +62,10 @@ pub enum CheckpointError {
         /// Which inputs differ, in words.
         changed: String,
     },
+    /// The checksum holds but the bytes do not follow the layout (written by another program,
+    /// or edited and resealed).
+    #[error("is malformed: {0}")]
+    Malformed(String),
     /// The checksum holds but the state is not one a simulation can have.
     #[error("holds an impossible state: {0}")]
     Invalid(String),
@@ -245,7 +249,9 @@ impl<'a> Reader<'a> {
         let key = (self.u64()?, self.u32()?);
         let k = self.u8()? as usize;
         if k > MAX_WALL_CONTACTS {
-            return Err(CheckpointError::Corrupted);
+            return Err(CheckpointError::Malformed(format!(
+                "a wall history of {k} contacts (at most {MAX_WALL_CONTACTS})"
+            )));
         }
         let mut slots = WallSlots::default();
         for _ in 0..k {
@@ -297,7 +303,8 @@ impl Reader<'_> {
         let mut inputs = Vec::with_capacity(n);
         for _ in 0..n {
             let len = self.count(1)?;
-            let what = String::from_utf8(self.take(len)?.to_vec()).map_err(|_| CheckpointError::Corrupted)?;
+            let what = String::from_utf8(self.take(len)?.to_vec())
+                .map_err(|_| CheckpointError::Malformed("an input's name is not UTF-8".into()))?;
             inputs.push((what, self.u64()?));
         }
         Ok(Provenance { inputs })
@@ -522,7 +529,7 @@ fn parse(bytes: &[u8]) -> Result<(Saved, u64, Provenance), CheckpointError> {
     }
     let written_for = r.provenance()?;
     if r.at != r.b.len() {
-        return Err(CheckpointError::Corrupted);
+        return Err(CheckpointError::Malformed(format!("{} bytes after the end of the state", r.b.len() - r.at)));
     }
     let saved = Saved {
         time,
@@ -574,7 +581,7 @@ fn validate(s: &Saved) -> Result<(), CheckpointError> {
             return bad(format!("particle id {} is not below the next id {}", p.id, s.next_id));
         }
         let finite = [p.x, p.v, p.w, p.f, p.t].iter().all(|v| v.is_finite()) && p.q.is_finite();
-        if !finite || !(p.r.is_finite() && p.r > 0.0) {
+        if !(finite && p.r.is_finite() && p.r > 0.0) {
             return bad(format!("particle {} has a non-finite value or a radius that is not > 0", p.id));
         }
         if (p.q.length() - 1.0).abs() > 1e-6 {

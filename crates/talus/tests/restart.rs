@@ -76,6 +76,12 @@ fn damaged_and_foreign_checkpoints_are_refused_with_the_reason() {
     let e = fresh().restore(&flipped, &Provenance::hash_only(HASH)).unwrap_err();
     assert_eq!(e, CheckpointError::Corrupted, "{e}");
 
+    // Resealed around bytes that do not follow the layout: malformed, not "corrupted".
+    let mut longer = good[28..good.len() - 8].to_vec();
+    longer.extend_from_slice(&[1, 2, 3]);
+    let e = fresh().restore(&sealed(&longer), &Provenance::hash_only(HASH)).unwrap_err();
+    assert_eq!(e.to_string(), "is malformed: 3 bytes after the end of the state");
+
     let mut other_version = good.clone();
     let older = talus::checkpoint::VERSION - 1;
     other_version[8..12].copy_from_slice(&older.to_le_bytes());
@@ -180,6 +186,78 @@ proptest! {
         let mut target = build();
         if target.restore(&bytes, &Provenance::hash_only(HASH)).is_ok() {
             // Whatever was restored must still step or fail cleanly.
+            let _ = target.run(10);
+        }
+    }
+}
+
+/// A genuine checkpoint's payload, taken once: the base the sealed fuzz edits.
+fn genuine_payload() -> &'static [u8] {
+    static PAYLOAD: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    PAYLOAD.get_or_init(|| {
+        let mut sim = build();
+        sim.run(1500).unwrap();
+        let bytes = sim.checkpoint(&Provenance::hash_only(HASH));
+        bytes[28..bytes.len() - 8].to_vec()
+    })
+}
+
+/// Checkpoint bytes in a sound envelope (magic, version, length, hash and checksum all right)
+/// around `payload`.
+fn sealed(payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    out.extend_from_slice(talus::checkpoint::MAGIC);
+    out.extend_from_slice(&talus::checkpoint::VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&Provenance::hash_only(HASH).hash().to_le_bytes());
+    out.extend_from_slice(payload);
+    let sum = talus::checkpoint::fnv1a(&out);
+    out.extend_from_slice(&sum.to_le_bytes());
+    out
+}
+
+/// Eight bytes that steer a parser: small counts, zero, the largest integer, NaN,
+/// infinities, negative and tiny numbers, or anything.
+fn steering_word() -> impl Strategy<Value = u64> {
+    prop_oneof![
+        4 => 0u64..4,
+        1 => Just(u64::MAX),
+        1 => Just(1.0f64.to_bits()),
+        1 => Just((-1.0f64).to_bits()),
+        1 => Just(f64::NAN.to_bits()),
+        1 => Just(f64::INFINITY.to_bits()),
+        1 => Just(1e-300f64.to_bits()),
+        1 => any::<u64>(),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// A genuine payload with words overwritten by steering values, and a quarter of the time
+    /// cut short or lengthened, in a sound envelope: refused with a reason (truncated, impossible state, another
+    /// simulation's) or restored and stepped; never a panic, never an allocation sized by an
+    /// unchecked count.
+    #[test]
+    fn sealed_edited_checkpoints_never_panic(
+        edits in prop::collection::vec((any::<prop::sample::Index>(), steering_word()), 1..6),
+        shape in 0u8..4,
+        cut in any::<prop::sample::Index>(),
+        extra in prop::collection::vec(any::<u8>(), 1..16),
+    ) {
+        let mut payload = genuine_payload().to_vec();
+        for (at, word) in edits {
+            let k = at.index(payload.len() - 8);
+            payload[k..k + 8].copy_from_slice(&word.to_le_bytes());
+        }
+        match shape {
+            0 => payload.truncate(cut.index(payload.len())),
+            1 => payload.extend_from_slice(&extra),
+            _ => {}
+        }
+        let bytes = sealed(&payload);
+        let mut target = build();
+        if target.restore(&bytes, &Provenance::hash_only(HASH)).is_ok() {
             let _ = target.run(10);
         }
     }

@@ -243,6 +243,147 @@ mod tests {
         }
     }
 
+    /// The shipped scenarios as tables: each a header (empty for the top level) and its
+    /// `key = value` lines.
+    fn shipped_tables() -> Vec<Vec<(&'static str, Vec<&'static str>)>> {
+        [
+            DEFAULT_SCENARIO,
+            include_str!("../../../../scenarios/silo-hopper.toml"),
+            include_str!("../../../../scenarios/brazil-nut.toml"),
+            include_str!("../../../../scenarios/adhesive-piston.toml"),
+            include_str!("../../../../scenarios/chute-periodic.toml"),
+            include_str!("../../../../scenarios/rotating-drum.toml"),
+            include_str!("../../../../scenarios/liquid-bridges.toml"),
+            include_str!("../../../../scenarios/mass-pour.toml"),
+        ]
+        .iter()
+        .map(|text| {
+            let mut tables = vec![("", Vec::new())];
+            for line in text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')) {
+                if line.starts_with('[') {
+                    tables.push((line, Vec::new()));
+                } else {
+                    tables.last_mut().expect("the top level").1.push(line);
+                }
+            }
+            tables
+        })
+        .collect()
+    }
+
+    /// One edit of a scenario's tables, drawn by [`edit`].
+    #[derive(Debug, Clone)]
+    enum Edit {
+        /// A value replaced by a hostile one.
+        Value(proptest::sample::Index, proptest::sample::Index, usize),
+        /// A line removed.
+        DropLine(proptest::sample::Index, proptest::sample::Index),
+        /// A line of the same table kind in another scenario brought in (replacing the line
+        /// of the same key).
+        Transplant(proptest::sample::Index, proptest::sample::Index),
+        /// A table repeated, or removed.
+        Repeat(proptest::sample::Index),
+        DropTable(proptest::sample::Index),
+    }
+
+    fn edit() -> impl proptest::strategy::Strategy<Value = Edit> {
+        use proptest::prelude::*;
+        prop_oneof![
+            4 => (any::<prop::sample::Index>(), any::<prop::sample::Index>(), 0usize..12).prop_map(|(t, l, v)| Edit::Value(t, l, v)),
+            1 => (any::<prop::sample::Index>(), any::<prop::sample::Index>()).prop_map(|(t, l)| Edit::DropLine(t, l)),
+            3 => (any::<prop::sample::Index>(), any::<prop::sample::Index>()).prop_map(|(t, l)| Edit::Transplant(t, l)),
+            1 => any::<prop::sample::Index>().prop_map(Edit::Repeat),
+            1 => any::<prop::sample::Index>().prop_map(Edit::DropTable),
+        ]
+    }
+
+    fn key(line: &str) -> &str {
+        line.split('=').next().unwrap_or("").trim()
+    }
+
+    /// `tables` with `e` applied; `all` gives the lines of every scenario's tables.
+    fn apply(tables: &mut Vec<(&'static str, Vec<String>)>, e: &Edit, all: &[Vec<(&'static str, Vec<&'static str>)>]) {
+        let values =
+            ["-1.0", "0", "nan", "inf", "1e308", "\"x\"", "[]", "[1, 2]", "[0.0, 0.0, 0.0]", "{ }", "true", "1e-300"];
+        let n = tables.len();
+        match e {
+            Edit::Value(t, l, v) => {
+                let lines = &mut tables[t.index(n)].1;
+                if !lines.is_empty() {
+                    let k = l.index(lines.len());
+                    lines[k] = format!("{} = {}", key(&lines[k]), values[*v]);
+                }
+            }
+            Edit::DropLine(t, l) => {
+                let lines = &mut tables[t.index(n)].1;
+                if !lines.is_empty() {
+                    lines.remove(l.index(lines.len()));
+                }
+            }
+            Edit::Transplant(t, l) => {
+                let (header, lines) = &mut tables[t.index(n)];
+                let donors: Vec<&str> =
+                    all.iter().flatten().filter(|(h, _)| h == header).flat_map(|(_, ls)| ls.iter().copied()).collect();
+                if !donors.is_empty() {
+                    let line = donors[l.index(donors.len())];
+                    lines.retain(|x| key(x) != key(line));
+                    lines.push(line.to_string());
+                }
+            }
+            Edit::Repeat(t) => {
+                let k = t.index(n);
+                if tables[k].0.starts_with("[[") {
+                    tables.insert(k, tables[k].clone());
+                }
+            }
+            Edit::DropTable(t) => {
+                let k = t.index(n);
+                if k > 0 {
+                    tables.remove(k);
+                }
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 3000, failure_persistence: None, ..Default::default() })]
+
+        /// A shipped scenario with its tables edited: hostile values, lines dropped, other
+        /// scenarios' lines of the same table brought in, tables repeated or dropped. A
+        /// scenario or a located error, never a panic. Particles are counted, not placed, past
+        /// 2e5 (as `talus check` does), so that any size answers at once.
+        #[test]
+        fn edited_scenarios_never_panic(
+            base in proptest::prelude::any::<proptest::sample::Index>(),
+            edits in proptest::collection::vec(edit(), 1..8),
+        ) {
+            let all = shipped_tables();
+            let mut tables: Vec<(&'static str, Vec<String>)> = all[base.index(all.len())]
+                .iter()
+                .map(|(h, ls)| (*h, ls.iter().map(|l| l.to_string()).collect()))
+                .collect();
+            for e in &edits {
+                apply(&mut tables, e, &all);
+            }
+            let text: String = tables.iter().map(|(h, ls)| format!("{h}\n{}\n", ls.join("\n"))).collect();
+            let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+            if let Err(e) = build_with("m.toml", &dir, &text, Placement::Estimate) {
+                proptest::prop_assert!(e.to_string().starts_with("m.toml"), "{}", e);
+            }
+            if let Err(e) = crate::sweep::variants("m.toml", &text) {
+                proptest::prop_assert!(e.starts_with("m.toml"), "{}", e);
+            }
+        }
+
+        /// Any text at all, printable or not: refused with the file's name, never a panic.
+        #[test]
+        fn arbitrary_text_never_panics(text in "(?s).{0,400}") {
+            if let Err(e) = build_with("m.toml", std::path::Path::new("."), &text, Placement::Estimate) {
+                proptest::prop_assert!(e.to_string().starts_with("m.toml"), "{}", e);
+            }
+        }
+    }
+
     #[test]
     fn bad_value_names_line_and_field() {
         let text = DEFAULT_SCENARIO.replacen("poisson = 0.24", "poisson = 0.7", 1);

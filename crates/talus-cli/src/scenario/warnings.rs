@@ -42,7 +42,9 @@ pub fn warnings(scn: &Scenario, sim: &Simulation, steps: u64, dt: f64) -> Vec<St
     if let Some(d) = sim.config().domain {
         for (k, r) in sim.outlets().iter().enumerate() {
             if r.max.cmplt(d.min).any() || r.min.cmpgt(d.max).any() {
-                out.push(format!("outlet[{k}] lies outside the domain: particles leave the domain before they reach it"));
+                out.push(format!(
+                    "outlet[{k}] lies outside the domain: particles leave the domain before they reach it"
+                ));
             }
         }
     }
