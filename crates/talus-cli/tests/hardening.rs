@@ -312,3 +312,32 @@ fn the_largest_steps_limit_runs_to_the_end() {
     let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
     assert!(summary.contains("\"steps\": 3000"), "{summary}");
 }
+
+/// `talus check` on ten million particles (a random pack and a lattice) answers with a
+/// count it calls an estimate, without placing them. The watchdog only catches a check that
+/// places (minutes and gigabytes), far from any normal answer.
+#[test]
+fn check_counts_ten_million_particles_without_placing_them() {
+    let dir = tempfile::tempdir().unwrap();
+    for kind in ["random", "lattice"] {
+        let big = TINY
+            .replace("kind = \"lattice\"", &format!("kind = \"{kind}\""))
+            .replace("max = [0.01, 0.01, 0.02]", "max = [1.0, 1.0, 1.0]")
+            .replace("max = [0.01, 0.01, 0.01] }", "max = [1.0, 1.0, 1.0] }")
+            .replace("radius = 1e-3", "radius = 2e-3")
+            .replace("count = 27", "count = 10000000");
+        let scn = write(dir.path(), &format!("{kind}.toml"), &big);
+        let mut child = talus().arg("check").arg(&scn).stdout(Stdio::piped()).spawn().unwrap();
+        let started = Instant::now();
+        while child.try_wait().unwrap().is_none() {
+            if started.elapsed() > Duration::from_secs(120) {
+                child.kill().unwrap();
+                panic!("talus check of 10^7 {kind} particles did not answer in 120 s");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let o = child.wait_with_output().unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(text(&o).contains("Particles: about 10000000 to place at the start (an estimate"), "{}", text(&o));
+    }
+}
