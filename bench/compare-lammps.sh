@@ -3,12 +3,12 @@
 #
 #   bash bench/compare-lammps.sh [STEPS] [REPEATS]
 #
-# Installs LAMMPS from PyPI into target/test-venv (as ./test.sh does) the first time (a tool for this script,
-# never a dependency of Talus), builds talus, writes the deck Talus generates as a LAMMPS
-# data file (`talus bench chute --write-data`; set DATA to use another data file), then
-# alternates runs of the two codes on one thread on that file, for the published law
-# (gran/hooke/history) and its Hertz-Mindlin variant (pair_style granular), and prints the
-# medians of particle-steps per second and the ratio.
+# Installs LAMMPS from PyPI into target/test-venv (as ./test.sh does) the first time (a tool
+# for this script, never a dependency of Talus), builds talus, writes the deck Talus
+# generates as a LAMMPS data file (`talus bench chute --write-data`; set DATA to use another
+# data file), then alternates runs of the two codes on one thread on that file, for the
+# published law (gran/hooke/history) and its Hertz-Mindlin variant (pair_style granular),
+# and prints the medians of particle-steps per second and the ratio.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 STEPS="${1:-2000}"
