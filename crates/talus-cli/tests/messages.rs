@@ -260,6 +260,8 @@ fn scenario_mistakes_name_their_field() {
     let e = check_error(&TINY.replace("steps = 3000", "duration = 1e300"));
     assert!(e.contains("field `run.duration`: the run would need "), "{e}");
     assert!(e.contains(" steps of ") && e.contains("more than 10^12 steps is refused"), "{e}");
+    let e = check_error(&TINY.replace("[analysis]", "[analysis]\nintruder = { id = 0, every_periods = 2 }"));
+    assert!(e.contains("field `analysis.intruder.every_periods`: needs the shaking's `period` (s)"), "{e}");
 }
 
 /// What a scenario may say but probably does not mean is run, with a warning from `check`

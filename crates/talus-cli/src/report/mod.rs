@@ -81,6 +81,8 @@ pub struct IntruderOut {
     pub surfaced_at: Option<f64>,
     /// The shaking period whose phase the samples share (s), when the analysis gives one.
     pub period: Option<f64>,
+    /// Periods between samples (1: every period).
+    pub every_periods: u32,
     /// Rise per period (m) and its standard error, over the periods before the surface.
     pub per_period: Option<f64>,
     pub per_period_stderr: Option<f64>,
@@ -288,13 +290,14 @@ pub fn text(r: &Report) -> String {
                 let _ = writeln!(
                     s,
                     "- Intruder {}: rose {:.1} mm{surfaced}; {:.3} ± {:.3} mm per shaking period ({:.3} ± {:.3} grain \
-                     diameters) over {n:.0} periods, from samples at the same phase of every period.",
+                     diameters) over {n:.0} periods, from samples at the same phase of {}.",
                     i.id,
                     i.gain * 1e3,
                     v * 1e3,
                     e * 1e3,
                     v / i.grain_diameter,
-                    e / i.grain_diameter
+                    e / i.grain_diameter,
+                    sampled_periods(i.every_periods)
                 );
             }
             _ => {
@@ -348,4 +351,14 @@ pub fn text(r: &Report) -> String {
         let _ = writeln!(s, "\nWritten: {}.", r.files.join(", "));
     }
     s
+}
+
+/// "every period", "every 2nd period": which periods the intruder's samples come from.
+pub(crate) fn sampled_periods(every: u32) -> String {
+    match every {
+        0 | 1 => "every period".into(),
+        2 => "every 2nd period".into(),
+        3 => "every 3rd period".into(),
+        k => format!("every {k}th period"),
+    }
 }

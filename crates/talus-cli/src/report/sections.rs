@@ -157,9 +157,11 @@ pub(super) fn tracks_section(d: &RunData, rep: &mut Report) -> Result<()> {
     let mut track = segregation::IntruderTrack::default();
     let (mut radius, mut grain_d) = (f64::NAN, f64::NAN);
     let mut seg = Vec::new();
-    // With a shaking period, only frames at the phase of the first period are samples.
+    // With a shaking period, only frames at the phase of the first period (of every
+    // `every_periods`-th) are samples.
     let period = def.intruder.as_ref().and_then(|i| i.period);
-    let in_phase = |t: f64| period.is_none_or(|p| ((t / p) - (t / p).round()).abs() < 0.02);
+    let stride = def.intruder.as_ref().and_then(|i| i.every_periods).unwrap_or(1).max(1);
+    let in_phase = |t: f64| period.map(|p| p * stride as f64).is_none_or(|p| ((t / p) - (t / p).round()).abs() < 0.02);
     for (t, file) in pframes {
         let fr = grains(file)?;
         if fr.id.is_empty() {
@@ -188,7 +190,7 @@ pub(super) fn tracks_section(d: &RunData, rep: &mut Report) -> Result<()> {
         }
     }
     if let (Some(idef), Some(rise)) = (&def.intruder, track.rise(radius, period)) {
-        intruder_plot(dir, idef.id, radius, &track, &rise, period)?;
+        intruder_plot(dir, idef.id, radius, &track, &rise, period, stride)?;
         rep.files.push("intruder.png".into());
         rep.intruder = Some(IntruderOut {
             id: idef.id,
@@ -200,6 +202,7 @@ pub(super) fn tracks_section(d: &RunData, rep: &mut Report) -> Result<()> {
             speed: rise.speed,
             surfaced_at: rise.surfaced_at,
             period,
+            every_periods: stride,
             per_period: rise.per_period,
             per_period_stderr: rise.per_period_stderr,
             periods: rise.periods,
@@ -225,6 +228,7 @@ fn intruder_plot(
     track: &segregation::IntruderTrack,
     rise: &segregation::Rise,
     period: Option<f64>,
+    stride: u32,
 ) -> Result<()> {
     let t0 = track.time.first().copied().unwrap_or(0.0);
     let (x, xlabel): (Vec<f64>, &str) = match period {
@@ -243,7 +247,10 @@ fn intruder_plot(
                 vec![(0.0, z0 * 1e3), (n, (z0 + v * n) * 1e3)],
                 Style::Dashed,
             ));
-            p.notes.push(format!("samples at the same phase of every period; fit before the surface ({n:.0} periods)"));
+            p.notes.push(format!(
+                "samples at the same phase of {}; fit before the surface ({n:.0} periods)",
+                super::sampled_periods(stride)
+            ));
         }
         _ => p.notes.push(format!("rose {:.1} mm, {:.2} mm/s", rise.gain * 1e3, rise.speed * 1e3)),
     }

@@ -69,6 +69,13 @@ pub fn check(src: &Source, a: &AnalysisDef, outlets: usize) -> Result<(), Scenar
         if i.period.is_some_and(|p| !(p.is_finite() && p > 0.0)) {
             return Err(src.error("analysis.intruder.period", "must be > 0 (s)"));
         }
+        match (i.every_periods, i.period) {
+            (Some(0), _) => return Err(src.error("analysis.intruder.every_periods", "must be at least 1")),
+            (Some(_), None) => {
+                return Err(src.error("analysis.intruder.every_periods", "needs the shaking's `period` (s)"));
+            }
+            _ => {}
+        }
     }
     if let Some(d) = &a.discharge {
         if d.outlet >= outlets {

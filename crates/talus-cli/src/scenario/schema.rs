@@ -959,6 +959,10 @@ pub struct IntruderDef {
     /// the rise is reported per period.
     #[serde(default)]
     pub period: Option<f64>,
+    /// Periods between samples (default 1): 2 for a bed that moves with twice the shaking
+    /// period (period doubling), whose state at one phase alternates from period to period.
+    #[serde(default)]
+    pub every_periods: Option<u32>,
 }
 
 /// `segregation = { ... }`.
