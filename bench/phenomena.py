@@ -32,6 +32,12 @@ def load(path):
         return json.load(f)
 
 
+def show(fmt, x):
+    """`x` in `fmt`, without the sign of a value that rounds to zero."""
+    text = fmt.format(x)
+    return text.lstrip("-") if text.startswith("-") and float(text) == 0 else text
+
+
 def stats(values, fmt):
     """'mean ± std (v1, v2, …)' of the values that exist."""
     v = [x for x in values if x is not None and not (isinstance(x, float) and math.isnan(x))]
@@ -39,12 +45,16 @@ def stats(values, fmt):
         return "—"
     m = sum(v) / len(v)
     s = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1)) if len(v) > 1 else float("nan")
-    each = ", ".join(fmt.format(x) for x in v)
-    return f"{fmt.format(m)} ± {fmt.format(s)} ({each})"
+    each = ", ".join(show(fmt, x) for x in v)
+    return f"{show(fmt, m)} ± {show(fmt, s)} ({each})"
 
 
 def variants(r):
+    """The variants in the scenario's order (as sweep.json lists them), then any others."""
     names = []
+    for per_seed in r.values():
+        listed = [v["name"] for v in per_seed.get("sweep.json", {}).get("variants", [])]
+        names += [v for v in listed if v in per_seed and v not in names]
     for per_seed in r.values():
         names += [v for v in per_seed if v != "sweep.json" and v not in names]
     return names
