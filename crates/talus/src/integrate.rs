@@ -5,8 +5,8 @@
 
 use glam::{DQuat, DVec3};
 
+use crate::parallel::Chunks;
 use crate::particles::Particles;
-use crate::shared::Chunks;
 
 /// One particle's kick, v += (hF/m), ω += (hT/I), given h/m and h/I.
 #[inline(always)]
@@ -49,7 +49,7 @@ pub(crate) fn kick(p: &mut Particles, n: usize, h: f64, pool: Option<&rayon::Thr
         None => chunk(0, velocity, omega),
         Some(pool) => {
             let pieces = (Chunks::new(velocity, CHUNK), Chunks::new(omega, CHUNK));
-            crate::shared::on_pieces(pool, &pieces, |_, c, (vs, ws)| chunk(c * CHUNK, vs, ws), first)
+            crate::parallel::on_pieces(pool, &pieces, |_, c, (vs, ws)| chunk(c * CHUNK, vs, ws), first)
         }
     }
 }
@@ -114,7 +114,7 @@ pub(crate) fn open_step(
                 (Chunks::new(position, CHUNK), Chunks::new(orientation, CHUNK)),
                 (Chunks::new(velocity, CHUNK), Chunks::new(omega, CHUNK)),
             );
-            crate::shared::on_pieces(
+            crate::parallel::on_pieces(
                 pool,
                 &pieces,
                 |_, c, ((xs, qs), (vs, ws))| chunk(c * CHUNK, xs, qs, vs, ws),

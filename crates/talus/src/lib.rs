@@ -30,21 +30,23 @@ pub mod analysis;
 pub mod backend;
 pub mod benchmarks;
 pub mod boundary;
-pub mod checkpoint;
 pub mod contact;
 pub mod error;
 pub mod insert;
 pub mod integrate;
-pub mod lammps;
+pub mod io;
 pub mod material;
 pub mod neighbor;
-pub mod pages;
+pub mod parallel;
 pub mod particles;
-mod shared;
 pub mod sim;
 pub mod timestep;
+mod util;
 pub mod validation;
 pub mod wall;
+
+pub use io::{checkpoint, lammps};
+pub use parallel::pages;
 
 pub use checkpoint::CheckpointError;
 pub use contact::{ContactLaw, Damping, NormalModel, PairProps, TangentialModel};

@@ -19,8 +19,8 @@ use glam::DVec3;
 
 use crate::boundary::Periodic;
 use crate::contact::History;
+use crate::parallel::Shared;
 use crate::particles::Particles;
-use crate::shared::Shared;
 use crate::wall::Wall;
 
 /// Most contacts one particle can have with one wall (a mesh corner holds several).
@@ -148,7 +148,7 @@ impl PairHistory {
 
     /// Bytes held (capacities).
     pub fn bytes(&self) -> usize {
-        use crate::sim::held;
+        use crate::util::heap_bytes as held;
         held(&self.live) + held(&self.tangential) + held(&self.extra)
     }
 

@@ -169,7 +169,7 @@ impl Particles {
 
     /// Heap bytes held by the arrays (their capacities).
     pub(crate) fn heap_bytes(&self) -> usize {
-        use crate::sim::held;
+        use crate::util::heap_bytes as held;
         held(&self.id)
             + held(&self.position)
             + held(&self.velocity)

@@ -2,7 +2,7 @@
 //! particle pairs all share one plain law (no cohesion, rolling, twisting or clipping; see
 //! [`ContactLaw::is_plain`]) with a linear–linear or Hertz–Mindlin spring pair.
 //!
-//! The force loop of [`super::pair_forces`] gathers the listed pairs that touch or hold
+//! The force loop of [`super::pairs::pair_forces`] gathers the listed pairs that touch or hold
 //! history into a [`Batch`] (structure of arrays, [`LANES`] pairs), and [`Batch::run`]
 //! evaluates them all with straight-line arithmetic (every `if` a select), which the compiler
 //! turns into SIMD across pairs (SSE2 two at a time everywhere; AVX four at a time where the
@@ -19,6 +19,10 @@
 use glam::DVec3;
 
 use crate::contact::{ContactLaw, Damping, NormalModel, PairProps, TangentialModel, SQRT_5_6};
+use crate::parallel::Shared;
+
+use super::bodies::PairState;
+use super::pairs::separation;
 
 /// Pairs per batch.
 pub(crate) const LANES: usize = 64;
@@ -191,7 +195,7 @@ impl Batch {
 
     /// Writes the listed pairs `k0..k1` (rows `row[k]`, partners `partner[k]`, history flags
     /// `live[k - k0]`) to the lanes from `m` on, each to the next lane, the lane kept when the
-    /// pair touches (|xᵢ − xⱼ| < rᵢ + rⱼ, [`separation`](super::separation)) or holds history:
+    /// pair touches (|xᵢ − xⱼ| < rᵢ + rⱼ, [`separation`](super::pairs::separation)) or holds history:
     /// no branch to mispredict. Stops when the batch is full; returns the lanes taken and the
     /// next pair. A function of its own, so that its loop keeps everything in registers.
     #[inline(never)]
@@ -201,11 +205,11 @@ impl Batch {
         mut m: usize,
         (k0, k1): (usize, usize),
         (row, partner, live): (&[u32], &[u32], &[bool]),
-        pos: &[super::Shared<DVec3>],
+        pos: &[Shared<DVec3>],
         rad: &[f64],
         direct: &[bool],
         per: &crate::boundary::Image,
-        (vel, spin): (&[super::Shared<DVec3>], &[super::Shared<DVec3>]),
+        (vel, spin): (&[Shared<DVec3>], &[Shared<DVec3>]),
     ) -> (usize, usize) {
         // Equal lengths, seen by the compiler: one bounds check covers the three arrays.
         let (rad, direct) = (&rad[..pos.len()], &direct[..pos.len()]);
@@ -225,7 +229,7 @@ impl Batch {
             }
             let (iu, ju) = (i as usize, j as usize);
             let rs = rad[iu] + rad[ju];
-            let d = super::separation(pos, direct, per, iu, ju);
+            let d = separation(pos, direct, per, iu, ju);
             let keep = (d.length_squared() < rs * rs) | h;
             self.set_lane(m, i, j, k as u32);
             m += keep as usize;
@@ -242,12 +246,7 @@ impl Batch {
     /// is computed again for the kept lanes: stored by [`Batch::fill`] for every listed pair
     /// instead, the chute's pair stage took 37.4 ns per particle-step against 35.8.
     #[inline(always)]
-    pub(crate) fn gather(
-        &mut self,
-        p: &super::PairState,
-        sep: impl Fn(usize, usize) -> DVec3,
-        hist: impl Fn(usize) -> DVec3,
-    ) {
+    pub(crate) fn gather(&mut self, p: &PairState, sep: impl Fn(usize, usize) -> DVec3, hist: impl Fn(usize) -> DVec3) {
         let len = self.len.min(LANES);
         // The springs first, in a loop of their own: their loads (most miss the cache) are
         // then all under way together.

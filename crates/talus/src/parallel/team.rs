@@ -1,187 +1,9 @@
-//! Arrays that threads share while each writes its own part of them, at times a schedule keeps
-//! apart, and the schedule's split of work among threads ([`Runs`]).
-//!
-//! The threaded force stage opens a block of particles (kicks, drifts) while other threads
-//! still run pair passes that read the state of later particles in the same arrays. A Rust
-//! slice cannot be shared and partly written at once, even when no element is touched by two
-//! threads; a slice of [`Shared`] cells can (as [`std::cell::Cell::as_slice_of_cells`], made
-//! `Sync`). Reading a cell is safe; writing goes through [`Shared::slice_mut`], whose caller
-//! promises that nothing else reads or writes those elements while the returned slice lives.
-//! `pair_forces` in `sim.rs` keeps that promise by its block schedule: a block is opened only
-//! once every pair pass that reads it is over, and a pass never reads a block before its own.
+//! The split of work among threads ([`Runs`]) and the threads kept awake through a run of
+//! steps ([`Team`]).
 
 use std::cell::UnsafeCell;
-use std::ops::Range;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Mutex, MutexGuard, PoisonError};
-
-/// One element of an array shared by threads that write disjoint parts of it.
-#[repr(transparent)]
-pub(crate) struct Shared<T>(UnsafeCell<T>);
-
-// SAFETY: a `Shared` is written only through `Shared::slice_mut`, whose contract excludes any
-// other access to the written elements while the mutable slice lives; reads of the other
-// elements are then reads of memory that no thread writes.
-unsafe impl<T: Send + Sync> Sync for Shared<T> {}
-
-impl<T> Shared<T> {
-    /// The slice as cells, for as long as it is borrowed.
-    pub(crate) fn cells(s: &mut [T]) -> &[Shared<T>] {
-        // SAFETY: `Shared<T>` is `repr(transparent)` over `UnsafeCell<T>`, which has the layout
-        // of `T`; the exclusive borrow is held for the lifetime of the result (what
-        // `Cell::from_mut(s).as_slice_of_cells()` does).
-        unsafe { &*(s as *mut [T] as *const [Shared<T>]) }
-    }
-
-    /// The elements `r` of `cells` as a mutable slice.
-    ///
-    /// # Safety
-    /// While the returned slice lives, no other thread or reference reads or writes those
-    /// elements (through [`Shared::get`] or another `slice_mut`).
-    #[inline]
-    #[allow(clippy::mut_from_ref)]
-    pub(crate) unsafe fn slice_mut(cells: &[Shared<T>], r: Range<usize>) -> &mut [T] {
-        let c = &cells[r];
-        // SAFETY: the cells are `UnsafeCell`s, so writing through a pointer derived from a
-        // shared reference to them is allowed; exclusivity is the caller's promise.
-        unsafe { std::slice::from_raw_parts_mut(UnsafeCell::raw_get(c.as_ptr().cast::<UnsafeCell<T>>()), c.len()) }
-    }
-}
-
-impl<T: Copy> Shared<T> {
-    /// The value.
-    #[inline(always)]
-    pub(crate) fn get(&self) -> T {
-        // SAFETY: no write to this element can be under way (see `slice_mut`).
-        unsafe { *self.0.get() }
-    }
-}
-
-/// Arrays cut into pieces that threads take by number, each at most once ([`on_pieces`]):
-/// what `chunks_mut` gives, without collecting the pieces into a vector at every call (a
-/// steady step allocates nothing, with threads too).
-pub(crate) trait Pieces: Sync {
-    /// One piece.
-    type Piece<'p>
-    where
-        Self: 'p;
-    /// How many pieces there are.
-    fn count(&self) -> usize;
-    /// Piece `c` (below [`Pieces::count`]).
-    ///
-    /// # Safety
-    /// Each piece is taken at most once while `self` lives.
-    unsafe fn piece(&self, c: usize) -> Self::Piece<'_>;
-}
-
-/// A slice in chunks of `size` elements (the last one shorter), as pieces.
-pub(crate) struct Chunks<'a, T> {
-    cells: &'a [Shared<T>],
-    size: usize,
-}
-
-impl<'a, T> Chunks<'a, T> {
-    pub(crate) fn new(s: &'a mut [T], size: usize) -> Self {
-        assert!(size > 0, "chunks of at least one element");
-        Chunks { cells: Shared::cells(s), size }
-    }
-}
-
-impl<T: Send + Sync> Pieces for Chunks<'_, T> {
-    type Piece<'p>
-        = &'p mut [T]
-    where
-        Self: 'p;
-
-    fn count(&self) -> usize {
-        self.cells.len().div_ceil(self.size)
-    }
-
-    unsafe fn piece(&self, c: usize) -> &mut [T] {
-        let lo = c * self.size;
-        // SAFETY: the chunks are disjoint and each is taken once (the caller's promise); the
-        // slice is exclusively borrowed for as long as `self` lives.
-        unsafe { Shared::slice_mut(self.cells, lo..(lo + self.size).min(self.cells.len())) }
-    }
-}
-
-/// Two arrays' pieces side by side (as `zip`), both cut into as many pieces.
-impl<A: Pieces, B: Pieces> Pieces for (A, B) {
-    type Piece<'p>
-        = (A::Piece<'p>, B::Piece<'p>)
-    where
-        Self: 'p;
-
-    fn count(&self) -> usize {
-        let n = self.0.count();
-        assert_eq!(n, self.1.count(), "arrays in as many pieces");
-        n
-    }
-
-    unsafe fn piece(&self, c: usize) -> Self::Piece<'_> {
-        // SAFETY: piece c of each, taken once as the pair is (the caller's promise).
-        unsafe { (self.0.piece(c), self.1.piece(c)) }
-    }
-}
-
-/// Buffers that threads (or force blocks) take one each by number, kept from step to step so
-/// that no step allocates them. Scratch, not state: a clone starts with none.
-pub(crate) struct Buffers<T>(Vec<Mutex<T>>);
-
-impl<T: Default> Buffers<T> {
-    /// Exactly `n` buffers (new ones empty).
-    pub(crate) fn resize(&mut self, n: usize) {
-        self.0.resize_with(n, Default::default);
-    }
-
-    /// At least `n` buffers.
-    pub(crate) fn at_least(&mut self, n: usize) {
-        if self.0.len() < n {
-            self.resize(n);
-        }
-    }
-}
-
-impl<T> Buffers<T> {
-    /// Buffer `k`, for a thread that shares the buffers with others. A panic on another
-    /// thread while it held a buffer does not matter: its content is overwritten before use.
-    pub(crate) fn lock(&self, k: usize) -> MutexGuard<'_, T> {
-        self.0[k].lock().unwrap_or_else(PoisonError::into_inner)
-    }
-
-    /// Buffer `k`, with no other thread about.
-    pub(crate) fn get_mut(&mut self, k: usize) -> &mut T {
-        self.0[k].get_mut().unwrap_or_else(PoisonError::into_inner)
-    }
-
-    pub(crate) fn len(&self) -> usize {
-        self.0.len()
-    }
-
-    /// Bytes held: the buffers themselves and what `inner` says each holds.
-    pub(crate) fn bytes(&self, inner: impl Fn(&T) -> usize) -> usize {
-        self.0.capacity() * std::mem::size_of::<Mutex<T>>()
-            + (0..self.len()).map(|k| inner(&self.lock(k))).sum::<usize>()
-    }
-}
-
-impl<T> Default for Buffers<T> {
-    fn default() -> Self {
-        Buffers(Vec::new())
-    }
-}
-
-impl<T> Clone for Buffers<T> {
-    fn clone(&self) -> Self {
-        Buffers::default()
-    }
-}
-
-impl<T> std::fmt::Debug for Buffers<T> {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "Buffers({})", self.0.len())
-    }
-}
+use std::sync::{Mutex, PoisonError};
 
 /// Work split among threads as runs of consecutive indices: thread t starts on its own run
 /// (t·n/T up to (t + 1)·n/T) from the front, and once that is done takes single indices from
@@ -442,35 +264,6 @@ impl Team {
     }
 }
 
-/// `work(t, c, piece)` for every piece c (each once) on the pool's threads (t the thread's
-/// number, below the pool's thread count), the results merged by `merge` (which must not
-/// depend on the order). The pieces go out in runs of consecutive ones per thread ([`Runs`]),
-/// as the force stage's blocks do: a thread works on the particles whose forces it has just
-/// computed, still in its cache. Allocates nothing.
-pub(crate) fn on_pieces<'a, P: Pieces, R: Send + Default>(
-    pool: &rayon::ThreadPool,
-    pieces: &'a P,
-    work: impl Fn(usize, usize, P::Piece<'a>) -> R + Sync,
-    merge: impl Fn(R, R) -> R + Sync,
-) -> R {
-    let count = pieces.count();
-    let threads = pool.current_num_threads().clamp(1, count.max(1));
-    let runs = Runs::new(count, threads);
-    let whole = "a worker thread panicked";
-    let out = Mutex::new(R::default());
-    Runs::on_threads(pool, threads, |t| {
-        let mut acc = R::default();
-        while let Some(c) = runs.next(t) {
-            // SAFETY: `runs` hands out every index below `count` once.
-            let piece = unsafe { pieces.piece(c) };
-            acc = merge(acc, work(t, c, piece));
-        }
-        let mut out = out.lock().expect(whole);
-        *out = merge(std::mem::take(&mut *out), acc);
-    });
-    out.into_inner().expect(whole)
-}
-
 fn pack(s: usize, e: usize) -> u64 {
     ((s as u64) << 32) | e as u64
 }
@@ -482,21 +275,6 @@ fn unpack(r: u64) -> (usize, usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn cells_read_and_write_the_slice() {
-        let mut v = vec![1.0, 2.0, 3.0, 4.0];
-        {
-            let c = Shared::cells(&mut v);
-            assert_eq!(c[2].get(), 3.0);
-            // SAFETY: nothing else touches elements 1..3 while `m` lives.
-            let m = unsafe { Shared::slice_mut(c, 1..3) };
-            m[0] = 20.0;
-            m[1] = 30.0;
-            assert_eq!(c[0].get() + c[3].get(), 5.0);
-        }
-        assert_eq!(v, [1.0, 20.0, 30.0, 4.0]);
-    }
 
     /// Every index once, each thread's run from its front, then the longest run's end.
     #[test]
@@ -585,27 +363,5 @@ mod tests {
         // may miss the stage; by `rayon::join`, without spare cores, t = 1 always runs).
         assert_eq!(hit.is_err(), joined.load(Ordering::Acquire));
         assert_eq!(pool.install(|| (0..100usize).into_par_iter().sum::<usize>()), 4950);
-    }
-
-    /// Every chunk of two arrays side by side once, with its number and its thread's.
-    #[test]
-    fn pieces_go_out_once_each() {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
-        let (mut a, mut b) = (vec![0usize; 1000], vec![0u8; 1000]);
-        let pieces = (Chunks::new(&mut a, 64), Chunks::new(&mut b, 64));
-        assert_eq!(pieces.count(), 16);
-        let total = on_pieces(
-            &pool,
-            &pieces,
-            |t, c, (xs, ys)| {
-                assert!(t < 3 && xs.len() == ys.len() && xs.len() == if c == 15 { 1000 - 15 * 64 } else { 64 });
-                xs.iter_mut().for_each(|x| *x += c + 1);
-                ys.iter_mut().for_each(|y| *y += 1);
-                xs.len()
-            },
-            |x, y| x + y,
-        );
-        assert_eq!(total, 1000);
-        assert!(a.iter().enumerate().all(|(i, &x)| x == i / 64 + 1) && b.iter().all(|&y| y == 1));
     }
 }

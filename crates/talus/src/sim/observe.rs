@@ -1,0 +1,294 @@
+//! What a simulation reports about itself: energies, momenta, the current contacts, where
+//! the time went and the memory its arrays hold.
+
+use glam::DVec3;
+use std::time::Duration;
+
+use crate::contact::contact_force;
+use crate::contact::elastic_energy;
+use crate::contact::History;
+use crate::contact::RollingModel;
+use crate::util::heap_bytes as held;
+use crate::wall::WallContact;
+
+use super::bodies::pair_input;
+use super::bodies::wall_input;
+use super::Simulation;
+
+/// The other side of a contact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Body {
+    /// A particle, by stable id.
+    Particle(u64),
+    /// A wall, by index.
+    Wall(usize),
+}
+
+/// One contact as seen now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactInfo {
+    /// Stable id of the first particle.
+    pub a: u64,
+    /// The other body.
+    pub b: Body,
+    /// Contact point (m), midway through the overlap.
+    pub point: DVec3,
+    /// Unit normal from `b` to `a`.
+    pub normal: DVec3,
+    /// Overlap δ (m).
+    pub overlap: f64,
+    /// Normal force on `a` (N, positive repulsive).
+    pub normal_force: f64,
+    /// Tangential force on `a` (N).
+    pub tangential_force: DVec3,
+}
+
+/// Wall-clock time spent in each stage of the step since the simulation was built.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimers {
+    /// Neighbour-list builds.
+    pub neighbor: Duration,
+    /// Particle–particle forces.
+    pub pair_forces: Duration,
+    /// Particle–wall forces.
+    pub wall_forces: Duration,
+    /// Kicks and drifts.
+    pub integrate: Duration,
+}
+
+/// Heap memory held by a simulation's arrays (bytes, by capacity), by part; see
+/// [`Simulation::memory`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MemoryUse {
+    /// The particle arrays.
+    pub particles: usize,
+    /// The neighbour list: offsets, partners, reference positions, the cell grid.
+    pub neighbor_list: usize,
+    /// Contact history of the listed pairs.
+    pub pair_history: usize,
+    /// Particle–wall pairs with their histories, and the wall stage's results.
+    pub walls: usize,
+    /// Scratch of the force stage (contributions that cross force blocks).
+    pub scratch: usize,
+}
+
+impl MemoryUse {
+    /// Everything.
+    pub fn total(&self) -> usize {
+        self.particles + self.neighbor_list + self.pair_history + self.walls + self.scratch
+    }
+}
+
+impl Simulation {
+    /// Heap memory held by the particle, neighbour, history and scratch arrays (capacities, not
+    /// the process's resident size, which adds the allocator's own and the program's).
+    pub fn memory(&self) -> MemoryUse {
+        let p = &self.particles;
+        let nl = &self.neighbors;
+        MemoryUse {
+            particles: p.heap_bytes(),
+            neighbor_list: held(&nl.start)
+                + held(&nl.partner)
+                + held(&nl.row)
+                + held(&nl.direct)
+                + held(&nl.x_ref)
+                + nl.grid_bytes()
+                + (held(&nl.spare.start) + held(&nl.spare.partner)),
+            pair_history: nl.hist.bytes() + nl.spare.hist.bytes(),
+            walls: held(&nl.wall_pairs)
+                + held(&nl.mesh_cands)
+                + held(&self.wall_out)
+                + self.wall_out.iter().map(|o| held(&o.extra)).sum::<usize>()
+                + held(&self.wall_worst)
+                + self.wall_bufs.bytes(held),
+            scratch: self.pair_cross.bytes(|c| held(&c.items))
+                + self.block_forces.bytes(|(f, t)| held(f) + held(t))
+                + self.block_sched.bytes(),
+        }
+    }
+
+    /// Translational and rotational kinetic energy (J).
+    pub fn kinetic_energy(&self) -> (f64, f64) {
+        let p = &self.particles;
+        let mut t = 0.0;
+        let mut r = 0.0;
+        for i in 0..self.owned_count() {
+            t += 0.5 * p.mass[i] * p.velocity[i].length_squared();
+            r += 0.5 * p.omega[i].length_squared() / p.inv_inertia[i];
+        }
+        (t, r)
+    }
+
+    /// Gravitational potential energy −Σ m g·x (J), zero at the origin.
+    pub fn gravitational_energy(&self) -> f64 {
+        let p = &self.particles;
+        (0..self.owned_count())
+            .filter(|&i| !p.fixed[i])
+            .map(|i| -p.mass[i] * self.config.gravity.dot(p.position[i]))
+            .sum()
+    }
+
+    /// Linear momentum Σ m v (kg m/s).
+    pub fn momentum(&self) -> DVec3 {
+        let p = &self.particles;
+        (0..self.owned_count()).map(|i| p.mass[i] * p.velocity[i]).sum()
+    }
+
+    /// Angular momentum about the origin Σ (x × m v + I ω) (kg m²/s).
+    pub fn angular_momentum(&self) -> DVec3 {
+        let p = &self.particles;
+        (0..self.owned_count())
+            .map(|i| p.mass[i] * p.position[i].cross(p.velocity[i]) + p.omega[i] / p.inv_inertia[i])
+            .sum()
+    }
+
+    /// Elastic energy stored in all contacts (normal and tangential springs, J).
+    pub fn elastic_energy(&self) -> f64 {
+        let Some(table) = self.table.as_ref() else {
+            return 0.0;
+        };
+        if !self.ready {
+            return 0.0;
+        }
+        let (p, nl) = (&self.particles, &self.neighbors);
+        let mut e = 0.0;
+        for i in 0..p.len() {
+            for k in nl.start[i] as usize..nl.start[i + 1] as usize {
+                let j = nl.partner[k] as usize;
+                let (ri, rj) = (p.radius[i], p.radius[j]);
+                let overlap = ri + rj - nl.periodic.image(p.position[i] - p.position[j]).length();
+                let props = table.particle(p.material[i], p.material[j]);
+                e += elastic_energy(props, overlap, ri * rj / (ri + rj), &nl.hist.get(k));
+            }
+        }
+        self.for_each_wall_contact(|i, w, wc, h| {
+            let props = table.wall(w, p.material[i]);
+            e += elastic_energy(props, p.radius[i] - wc.distance, p.radius[i], h);
+        });
+        e
+    }
+
+    /// Every current contact with its force, evaluated from the present state (positions,
+    /// full-step velocities and stored history; the history is not advanced).
+    pub fn contacts(&self) -> Vec<ContactInfo> {
+        let mut out = Vec::new();
+        let Some(table) = self.table.as_ref() else {
+            return out;
+        };
+        if !self.ready {
+            return out;
+        }
+        let (p, nl) = (&self.particles, &self.neighbors);
+        for i in 0..p.len() {
+            for k in nl.start[i] as usize..nl.start[i + 1] as usize {
+                let j = nl.partner[k] as usize;
+                let d = nl.periodic.image(p.position[i] - p.position[j]);
+                let dist = d.length();
+                let overlap = p.radius[i] + p.radius[j] - dist;
+                if overlap <= 0.0 && !nl.hist.view().bonded(k) {
+                    continue;
+                }
+                let n = if dist > 0.0 { d / dist } else { DVec3::X };
+                let props = table.particle(p.material[i], p.material[j]);
+                let (c, ai, _) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
+                let mut h = nl.hist.get(k);
+                let cf = contact_force(props, &c, &mut h, 0.0);
+                if !cf.broken {
+                    out.push(ContactInfo {
+                        a: p.id[i],
+                        b: Body::Particle(p.id[j]),
+                        point: p.position[i] - ai * c.n,
+                        normal: c.n,
+                        overlap,
+                        normal_force: cf.normal,
+                        tangential_force: cf.tangential,
+                    });
+                }
+            }
+        }
+        self.for_each_wall_contact(|i, w, wc, h| {
+            let overlap = p.radius[i] - wc.distance;
+            let (c, ai) = wall_input(p, i, wc, self.walls[w].angular_velocity(), overlap);
+            let mut h = *h;
+            let cf = contact_force(table.wall(w, p.material[i]), &c, &mut h, 0.0);
+            if !cf.broken {
+                out.push(ContactInfo {
+                    a: p.id[i],
+                    b: Body::Wall(w),
+                    point: p.position[i] - ai * wc.normal,
+                    normal: wc.normal,
+                    overlap,
+                    normal_force: cf.normal,
+                    tangential_force: cf.tangential,
+                });
+            }
+        });
+        out
+    }
+
+    /// Calls `f(particle index, wall index, contact, history)` for every current wall contact
+    /// (touching, or bonded across a gap), with its stored history; nothing is advanced.
+    pub(super) fn for_each_wall_contact(&self, mut f: impl FnMut(usize, usize, &WallContact, &History)) {
+        let (p, nl) = (&self.particles, &self.neighbors);
+        let mut buf = Vec::new();
+        for wp in &nl.wall_pairs {
+            let i = wp.particle as usize;
+            let w = wp.wall as usize;
+            buf.clear();
+            let cands = &nl.mesh_cands[wp.cands.0 as usize..wp.cands.1 as usize];
+            self.walls[w].contacts(p.position[i], self.time, p.radius[i] + nl.range, cands, &mut buf);
+            for wc in &buf {
+                let h = wp.slots.matching(wc.normal);
+                if p.radius[i] - wc.distance > 0.0 || h.bonded {
+                    f(i, w, wc, &h);
+                }
+            }
+        }
+    }
+
+    /// Number of particle pairs in the neighbour list (within contact range plus the skin).
+    pub fn listed_pair_count(&self) -> usize {
+        self.neighbors.partner.len()
+    }
+
+    /// Number of particle–particle contacts at the last force evaluation.
+    pub fn pair_contact_count(&self) -> usize {
+        self.pair_contact_count
+    }
+
+    /// Mean coordination number: particle–particle contacts per free particle, 2C/N.
+    pub fn coordination_number(&self) -> f64 {
+        let free = self.particles.fixed[..self.owned_count()].iter().filter(|f| !**f).count();
+        if free == 0 {
+            0.0
+        } else {
+            2.0 * self.pair_contact_count as f64 / free as f64
+        }
+    }
+
+    /// Largest overlap divided by the smaller radius at the last force evaluation.
+    pub fn max_overlap_ratio(&self) -> f64 {
+        self.max_overlap_ratio
+    }
+
+    /// Time spent per stage.
+    pub fn timers(&self) -> &StageTimers {
+        &self.timers
+    }
+
+    /// Number of contacts (particle–particle and particle–wall) at the last force evaluation.
+    pub fn contact_count(&self) -> usize {
+        self.contact_count
+    }
+
+    /// Force exerted by the particles on each wall at the last force evaluation (N).
+    pub fn wall_forces(&self) -> &[DVec3] {
+        &self.wall_force
+    }
+
+    /// Torque exerted by the particles on each wall about its centre of motion at the last
+    /// force evaluation (N m).
+    pub fn wall_torques(&self) -> &[DVec3] {
+        &self.wall_torque
+    }
+}

@@ -1,0 +1,126 @@
+//! What leaves a simulation: particles past the domain's open faces, and those that fall into
+//! outlets, counted by face and by outlet at each neighbour build.
+
+use glam::DVec3;
+
+use crate::error::Result;
+use crate::insert::Region;
+use crate::wall::WallShape;
+
+use super::Simulation;
+
+/// The faces of the domain, in the order of [`Simulation::lost_by_face`].
+pub const DOMAIN_FACES: [&str; 6] = ["x min", "x max", "y min", "y max", "z min", "z max"];
+
+/// Where a particle that leaves goes: out of the domain through a face, or into an outlet.
+pub(super) enum Fate {
+    /// Through this face of the domain ([`DOMAIN_FACES`]).
+    Leaves(usize),
+    /// Into this outlet.
+    Outlet(usize),
+}
+
+impl Simulation {
+    /// Particles removed so far for leaving the domain.
+    pub fn lost_particles(&self) -> u64 {
+        self.lost.iter().sum()
+    }
+
+    /// Particles removed so far for leaving the domain, by the face they crossed (in the
+    /// order of [`DOMAIN_FACES`]; a particle past two faces at once counts at the first).
+    pub fn lost_by_face(&self) -> [u64; 6] {
+        self.lost
+    }
+
+    /// Adds an outlet: particles whose centre enters `region` are removed (at the next
+    /// neighbour-list build) and their mass counted. Returns its index.
+    pub fn add_outlet(&mut self, region: Region) -> Result<usize> {
+        region.validate("outlet")?;
+        self.outlets.push(region);
+        self.removed.push((0, 0.0));
+        Ok(self.outlets.len() - 1)
+    }
+
+    /// Particles and mass (kg) removed by each outlet so far.
+    pub fn outlet_removed(&self) -> &[(u64, f64)] {
+        &self.removed
+    }
+
+    /// The outlet regions.
+    pub fn outlets(&self) -> &[Region] {
+        &self.outlets
+    }
+
+    /// Which particles stay: `None` when all do; otherwise those that left the domain (along
+    /// its non-periodic axes) or entered an outlet are marked, and counted.
+    ///
+    /// A particle that left the domain by tunnelling through a wall (its centre behind a
+    /// plane, or outside a closed cylinder or cone it belongs in) is not lost quietly: that
+    /// is a blow-up, reported with its id.
+    pub(super) fn escaped(&mut self) -> Result<Option<Vec<bool>>> {
+        let per = self.neighbors.periodic.axes;
+        // Ghosts of a distributed run are their owners' to judge.
+        let n = self.owned_count();
+        let p = &self.particles;
+        let (domain, outlets) = (&self.config.domain, &self.outlets);
+        // Where a centre x goes: `None` stays, `Some(Fate::Leaves(face))` leaves the domain
+        // through that face, `Some(Fate::Outlet(o))` falls into outlet o.
+        let fate = |x: &DVec3| -> Option<Fate> {
+            if let Some(d) = domain {
+                let past = |k: usize| (!per[k]).then(|| [x[k] < d.min[k], x[k] > d.max[k]]);
+                if let Some(face) = (0..3).find_map(|k| past(k)?.iter().position(|&p| p).map(|side| 2 * k + side)) {
+                    return Some(Fate::Leaves(face));
+                }
+            }
+            outlets.iter().position(|r| x.cmpge(r.min).all() && x.cmple(r.max).all()).map(Fate::Outlet)
+        };
+        // Most builds remove nothing: find that out first (in parallel on a pool).
+        let any_goes = match &self.pool {
+            Some(_) => {
+                use rayon::prelude::*;
+                p.position[..n].par_iter().any(|x| fate(x).is_some())
+            }
+            None => p.position[..n].iter().any(|x| fate(x).is_some()),
+        };
+        if !any_goes {
+            return Ok(None);
+        }
+        let mut keep = vec![true; p.len()];
+        let mut tunnelled = None;
+        let (mut lost, mut removed) = ([0; 6], Vec::new());
+        for (i, k) in keep.iter_mut().enumerate().take(n) {
+            let x = p.position[i];
+            match fate(&x) {
+                None => continue,
+                Some(Fate::Leaves(face)) => {
+                    let behind = self.walls.iter().enumerate().find_map(|(w, wall)| {
+                        if !wall.present(self.time) {
+                            return None;
+                        }
+                        let signed = !matches!(wall.shape, WallShape::Rect { .. } | WallShape::Mesh(_));
+                        let dist = if signed { wall.distance(x, self.time, &[]) } else { f64::INFINITY };
+                        (dist < 0.0).then_some((w, -dist))
+                    });
+                    if let (Some((w, depth)), None) = (behind, tunnelled) {
+                        tunnelled = Some((i, w, depth));
+                    }
+                    lost[face] += 1;
+                }
+                Some(Fate::Outlet(o)) => removed.push((o, p.mass[i])),
+            }
+            *k = false;
+        }
+        for (total, l) in self.lost.iter_mut().zip(lost) {
+            *total += l;
+        }
+        for (o, m) in removed {
+            self.removed[o].0 += 1;
+            self.removed[o].1 += m;
+        }
+        if let Some((i, w, depth)) = tunnelled {
+            let reason = format!("it passed through wall {w} (its centre is {depth:.3e} m behind it)");
+            return self.fail(i, reason);
+        }
+        Ok(Some(keep))
+    }
+}

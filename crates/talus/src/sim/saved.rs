@@ -1,0 +1,121 @@
+//! The persistent state of a simulation as a checkpoint holds it, and its restoration.
+
+use crate::particles::Particles;
+
+use super::Simulation;
+
+impl Simulation {
+    /// The persistent state, for a checkpoint.
+    pub(crate) fn saved_state(&self) -> crate::checkpoint::Saved {
+        let p = &self.particles;
+        let (pair_hist, wall_hist) = if self.ready { self.neighbors.histories(p) } else { (Vec::new(), Vec::new()) };
+        crate::checkpoint::Saved {
+            time: self.time,
+            step: self.step,
+            next_id: self.next_id,
+            lost: self.lost,
+            rebuilds: self.neighbors.rebuilds,
+            dt: self.config.dt,
+            gravity: self.config.gravity,
+            particles: (0..self.owned_count()).map(|i| self.particle_state(i)).collect(),
+            skin: self.neighbors.skin,
+            t_build: self.neighbors.t_build,
+            x_ref: if self.ready { self.neighbors.x_ref[..self.owned_count()].to_vec() } else { Vec::new() },
+            pair_hist,
+            wall_hist,
+            pours: self.pours.iter().map(|q| (q.inserted, q.deferred, q.next_batch, q.batches)).collect(),
+            outlets: self.removed.clone(),
+            n_walls: self.walls.len(),
+            n_materials: self.materials.len(),
+        }
+    }
+
+    /// Applies a decoded checkpoint (see [`Simulation::restore`]).
+    pub(crate) fn apply_saved(
+        &mut self,
+        s: crate::checkpoint::Saved,
+    ) -> std::result::Result<(), crate::checkpoint::CheckpointError> {
+        use crate::checkpoint::CheckpointError::Mismatch;
+        // A whole-system state: no ghosts, stepped as a serial simulation again.
+        (self.ghosts, self.partitioned, self.neighbors.owned) = (0, false, None);
+        let counts = [
+            ("materials", s.n_materials, self.materials.len()),
+            ("walls", s.n_walls, self.walls.len()),
+            ("pours", s.pours.len(), self.pours.len()),
+            ("outlets", s.outlets.len(), self.outlets.len()),
+        ];
+        for (what, a, b) in counts {
+            if a != b {
+                return Err(Mismatch(format!("it has {a} {what}, this simulation {b}")));
+            }
+        }
+        if !(s.dt.is_finite() && s.dt > 0.0 && s.gravity.is_finite() && s.skin.is_finite() && s.skin >= 0.0) {
+            return Err(Mismatch("its time step, gravity or skin is not valid".into()));
+        }
+        if (!s.x_ref.is_empty() && s.x_ref.len() != s.particles.len())
+            || !s.x_ref.iter().all(|x| x.is_finite())
+            || !(s.time.is_finite() && s.t_build.is_finite())
+        {
+            return Err(Mismatch("its neighbour schedule does not match its particles".into()));
+        }
+        let mut parts = Particles::default();
+        for q in &s.particles {
+            let m = q.material as usize;
+            let finite = q.x.is_finite()
+                && q.v.is_finite()
+                && q.w.is_finite()
+                && q.f.is_finite()
+                && q.t.is_finite()
+                && q.q.is_finite();
+            if !finite {
+                return Err(Mismatch(format!("particle {} has a non-finite state", q.id)));
+            }
+            if m >= self.materials.len() || !(q.r.is_finite() && q.r > 0.0) {
+                return Err(Mismatch(format!("particle {} has an unknown material or a bad radius", q.id)));
+            }
+            parts.push(q.id, q.x, q.v, q.w, q.r, self.materials[m].density, q.material, q.fixed);
+            let i = parts.len() - 1;
+            parts.orientation[i] = q.q;
+            parts.force[i] = q.f;
+            parts.torque[i] = q.t;
+        }
+        self.ensure_table().map_err(|e| Mismatch(e.to_string()))?;
+        self.particles = parts;
+        self.config.dt = s.dt;
+        self.config.gravity = s.gravity;
+        self.time = s.time;
+        self.step = s.step;
+        self.next_id = s.next_id;
+        self.lost = s.lost;
+        self.removed = s.outlets;
+        for (pour, (inserted, deferred, next, batches)) in self.pours.iter_mut().zip(s.pours) {
+            pour.inserted = inserted;
+            pour.deferred = deferred;
+            pour.next_batch = next;
+            pour.batches = batches;
+        }
+        let r_max = self.pours.iter().map(|p| p.sizes.max_radius()).fold(self.particles.max_radius(), f64::max);
+        self.neighbors.skin = s.skin;
+        let table = self.table.as_ref().expect("table built");
+        self.neighbors.range = table.max_reach(r_max);
+        self.neighbors.set_full_history(table.needs_full_history());
+        self.neighbors.periodic = self.periodic_box(r_max).map_err(|e| Mismatch(e.to_string()))?;
+        let nl = &mut self.neighbors;
+        nl.carry = s.pair_hist.into_iter().collect();
+        nl.wall_carry = s.wall_hist.into_iter().collect();
+        // The list is built from the restored positions with twice the skin: until the next
+        // scheduled rebuild (the saved reference positions and time decide when), a particle
+        // can move up to one skin from where it is now.
+        nl.skin = 2.0 * s.skin;
+        nl.build(&self.particles, &self.walls, s.time);
+        nl.skin = s.skin;
+        if !s.x_ref.is_empty() {
+            nl.x_ref = s.x_ref;
+            nl.t_build = s.t_build;
+        }
+        nl.rebuilds = s.rebuilds;
+        self.ready = !self.neighbors.x_ref.is_empty() || self.particles.is_empty();
+        self.failed = None;
+        Ok(())
+    }
+}

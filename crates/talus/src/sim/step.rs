@@ -1,0 +1,304 @@
+//! The step pipeline: velocity Verlet's opening pass (closing kick, half kick, drift), the
+//! neighbour build when due (removals, reordering), the force stage, the closing half kick,
+//! and the pours due; and a run of steps.
+
+use glam::DVec3;
+use std::time::Instant;
+
+use crate::error::{Result, TalusError};
+use crate::insert::NewParticle;
+use crate::integrate;
+use crate::timestep::SAFETY_FRACTION;
+
+use super::Simulation;
+
+/// Systems of at least this many particles are reordered by cell every [`REORDER_EVERY`]-th
+/// neighbour build (particle indices then change; stable ids never do).
+pub const REORDER_MIN: usize = 1024;
+
+/// See [`REORDER_MIN`].
+pub const REORDER_EVERY: u64 = 16;
+
+impl Simulation {
+    /// Runs the pours whose batch is due now.
+    pub(crate) fn run_due_pours(&mut self) -> Result<()> {
+        if self.pours.is_empty() {
+            return Ok(());
+        }
+        self.run_pours()
+    }
+
+    /// Builds the pair table, checks the time step and evaluates the initial forces. Called
+    /// by the first [`Simulation::step`] (and again after particles or walls are added); call
+    /// it directly to inspect contacts or the time-step check before stepping.
+    pub fn setup(&mut self) -> Result<()> {
+        self.ensure_table()?;
+        if self.ready {
+            return Ok(());
+        }
+        if let Some(c) = self.critical_step()? {
+            let max = SAFETY_FRACTION * c.dt;
+            if self.config.dt > max && !self.config.allow_unstable_dt {
+                return Err(TalusError::UnstableTimestep {
+                    dt: self.config.dt,
+                    critical: c.dt,
+                    fraction: SAFETY_FRACTION,
+                    max,
+                    limiter: c.limiter,
+                });
+            }
+        }
+        // Grains still to pour count for the automatic skin and the cohesion range.
+        let r_max = self.pours.iter().map(|p| p.sizes.max_radius()).fold(self.particles.max_radius(), f64::max);
+        if self.neighbors.skin == 0.0 {
+            // Automatic skin: a quarter of the largest radius.
+            self.neighbors.skin = self.config.skin.unwrap_or(0.25 * r_max);
+        }
+        let table = self.table.as_ref().expect("table built");
+        self.neighbors.range = table.max_reach(r_max);
+        self.neighbors.set_full_history(table.needs_full_history());
+        self.neighbors.periodic = self.periodic_box(r_max)?;
+        self.neighbors.invalidate();
+        self.rebuild_neighbors()?;
+        // Initial forces: like LAMMPS's setup, evaluate without advancing the history.
+        self.compute_forces(false)?;
+        self.ready = true;
+        Ok(())
+    }
+
+    pub(super) fn rebuild_neighbors(&mut self) -> Result<()> {
+        let t0 = Instant::now();
+        let per = self.neighbors.periodic;
+        if per.any() {
+            let wrap = |xs: &mut [DVec3]| xs.iter_mut().for_each(|x| *x = per.wrap(*x));
+            match &self.pool {
+                Some(_) => {
+                    use rayon::prelude::*;
+                    self.particles.position.par_chunks_mut(4096).for_each(wrap);
+                }
+                None => wrap(&mut self.particles.position),
+            }
+        }
+        let keep = if self.config.domain.is_some() || !self.outlets.is_empty() { self.escaped()? } else { None };
+        // Every REORDER_EVERY-th build of a large system sorts the particles by cell, for cache
+        // locality; the schedule depends only on the build count, so it is the same in a
+        // restarted run.
+        let reorder = self.particles.len() >= REORDER_MIN && self.neighbors.rebuilds % REORDER_EVERY == 0;
+        if keep.is_some() || reorder {
+            // Indices change: particle i becomes new_of_old[i] (removed: u32::MAX), and the
+            // histories are renumbered with it.
+            let n_old = self.particles.len();
+            let mut new_of_old: Vec<u32> = (0..n_old as u32).collect();
+            if let Some(keep) = keep {
+                let mut k = 0;
+                for (i, m) in new_of_old.iter_mut().enumerate() {
+                    *m = if keep[i] { k } else { u32::MAX };
+                    k += keep[i] as u32;
+                }
+                self.particles.retain(&keep);
+            }
+            if reorder {
+                let new_of_kept = self.sort_by_cell();
+                for m in new_of_old.iter_mut().filter(|m| **m != u32::MAX) {
+                    *m = new_of_kept[*m as usize];
+                }
+            }
+            self.neighbors.parallel = self.pool.is_some();
+            let (nl, p, w, t) = (&mut self.neighbors, &self.particles, &self.walls, self.time);
+            match &self.pool {
+                Some(pool) => pool.install(|| nl.rebuild_remapped(p, w, t, &new_of_old)),
+                None => nl.rebuild_remapped(p, w, t, &new_of_old),
+            }
+        } else {
+            // Indices unchanged (particles at most appended): carry it over by index.
+            self.neighbors.parallel = self.pool.is_some();
+            let (nl, p, w, t) = (&mut self.neighbors, &self.particles, &self.walls, self.time);
+            match &self.pool {
+                Some(pool) => pool.install(|| nl.rebuild_keeping_indices(p, w, t)),
+                None => nl.rebuild_keeping_indices(p, w, t),
+            }
+        }
+        self.timers.neighbor += t0.elapsed();
+        Ok(())
+    }
+
+    /// Runs the pours whose batch is due; the new particles are felt from the next step on.
+    pub(super) fn run_pours(&mut self) -> Result<()> {
+        let r_max = self.particles.max_radius();
+        let new = self.pour_batches(r_max, |p, lo, hi| {
+            (0..p.len())
+                .filter(|&i| p.position[i].cmpge(lo).all() && p.position[i].cmple(hi).all())
+                .map(|i| NewParticle { position: p.position[i], radius: p.radius[i] })
+                .collect()
+        })?;
+        for q in &new {
+            self.push_state(q, false)?;
+        }
+        if !new.is_empty() {
+            // The next step re-checks the time step and re-evaluates forces (history untouched).
+            self.neighbors.invalidate();
+            self.ready = false;
+        }
+        Ok(())
+    }
+
+    /// Sorts the particles cell by cell for locality (see [`REORDER_EVERY`]) and returns
+    /// where each went: particle i is now `new_of_old[i]`.
+    pub(crate) fn sort_by_cell(&mut self) -> Vec<u32> {
+        let cell = 2.0 * self.particles.max_radius() + self.neighbors.skin + self.neighbors.range;
+        let order = crate::neighbor::spatial_order(&self.particles, cell, &self.neighbors.periodic);
+        let mut new_of_old = vec![0u32; order.len()];
+        for (k, &o) in order.iter().enumerate() {
+            new_of_old[o as usize] = k as u32;
+        }
+        self.particles.permute(&order);
+        new_of_old
+    }
+
+    /// Advances one time step with velocity Verlet.
+    pub fn step(&mut self) -> Result<()> {
+        self.advance(false)
+    }
+
+    /// One step. With `defer`, the closing half kick is left to the opening pass of the next
+    /// step (one pass over the particles instead of two, the same arithmetic): only
+    /// [`Simulation::run`] asks for it, for every step but its last, so that no caller ever
+    /// sees a state with a kick pending; a step that pours closes at once.
+    pub(super) fn advance(&mut self, defer: bool) -> Result<()> {
+        if let Some(e) = &self.failed {
+            return Err(e.clone());
+        }
+        if self.partitioned {
+            return Err(TalusError::Setup(
+                "this simulation is one share of a distributed run: it steps with its driver (talus-mpi)".into(),
+            ));
+        }
+        if self.kick_pending && !self.ready {
+            self.close_step()?;
+        }
+        // A fused opening pass is left only between the steps of one `run`, where nothing
+        // changes the state from outside (a step that pours never fuses).
+        debug_assert!(self.opened.is_none() || self.ready, "an opened step was invalidated");
+        self.setup()?;
+        let rebuild = match self.opened.take() {
+            // The opening pass ran with the last step's forces (fused into them).
+            Some(opened) => self.finish_open(opened)?,
+            None => {
+                let closing = std::mem::take(&mut self.kick_pending);
+                self.open_pass(closing)?
+            }
+        };
+        if rebuild {
+            self.rebuild_neighbors()?;
+        }
+        // When the next step follows at once (no pour due), its opening pass may run inside
+        // this step's force stage; otherwise the closing kick is deferred or done now.
+        let next_follows = defer && !self.pours_due();
+        self.compute_forces_then(true, next_follows)?;
+        if self.opened.is_none() {
+            if next_follows {
+                self.kick_pending = true;
+            } else {
+                self.close_step()?;
+            }
+        }
+        if !self.pours.is_empty() {
+            self.run_pours()?;
+        }
+        Ok(())
+    }
+
+    /// The opening pass of a step over the owned particles (the deferred closing kick when
+    /// `closing`, the half kick, the drift); the clock advances. True when the neighbour list
+    /// must be rebuilt (a particle moved half the skin, or a wall moved).
+    pub(crate) fn open_pass(&mut self, closing: bool) -> Result<bool> {
+        let dt = self.config.dt;
+        let t0 = Instant::now();
+        let half = 0.5 * self.neighbors.skin;
+        let n = self.owned_count();
+        let (bad, moved) = integrate::open_step(
+            &mut self.particles,
+            n,
+            0.5 * dt,
+            dt,
+            closing,
+            &self.neighbors.x_ref,
+            half * half,
+            self.config.orientation,
+            self.pool.as_deref(),
+        );
+        self.timers.integrate += t0.elapsed();
+        self.finish_open((bad, moved))
+    }
+
+    /// After an opening pass that found `(bad, moved)`: fails on a non-finite particle,
+    /// advances the clock, and says whether the neighbour list must be rebuilt.
+    pub(super) fn finish_open(&mut self, (bad, moved): (Option<usize>, bool)) -> Result<bool> {
+        if let Some(i) = bad {
+            return self.fail(i, "position or velocity is not finite".into());
+        }
+        self.time += self.config.dt;
+        self.step += 1;
+        Ok(moved || self.neighbors.needs_rebuild(&self.particles, &self.walls, self.time))
+    }
+
+    /// The closing half kick of the current step.
+    pub(super) fn close_step(&mut self) -> Result<()> {
+        self.kick_pending = false;
+        let t0 = Instant::now();
+        let n = self.owned_count();
+        let bad = integrate::kick(&mut self.particles, n, 0.5 * self.config.dt, self.pool.as_deref());
+        self.timers.integrate += t0.elapsed();
+        match bad {
+            Some(i) => self.fail(i, "velocity is not finite".into()),
+            None => Ok(()),
+        }
+    }
+
+    /// True when some pour has a batch due now (see [`Simulation::run_pours`]).
+    pub(super) fn pours_due(&self) -> bool {
+        self.pours.iter().any(|p| p.is_due(self.time))
+    }
+
+    /// Advances `n` steps, stopping at the first error.
+    pub fn run(&mut self, n: u64) -> Result<()> {
+        self.in_team(|sim| {
+            for s in 0..n {
+                if let Err(e) = sim.advance(s + 1 < n) {
+                    // A failed step never leaves its kick pending (see `advance`).
+                    debug_assert!(!sim.kick_pending);
+                    return Err(e);
+                }
+            }
+            debug_assert!(!sim.kick_pending);
+            Ok(())
+        })
+    }
+
+    /// Runs `f` on one of the simulation's worker threads (directly when serial). A loop of
+    /// steps inside it hands no work between threads at every stage: the thread that runs
+    /// the loop takes its share of each parallel stage at once, the others join as they wake
+    /// (a sleeping core can take a long time to wake on a virtual machine).
+    pub fn in_pool<R: Send>(&mut self, f: impl FnOnce(&mut Simulation) -> R + Send) -> R {
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| f(self)),
+            None => f(self),
+        }
+    }
+
+    /// [`Simulation::in_pool`], with the pool's other threads kept awake for the stages of
+    /// `f` ([`crate::parallel::Team`]): for a run of steps, not for work between them (output,
+    /// a GPU's turn), during which the other threads would spin.
+    pub(super) fn in_team<R: Send>(&mut self, f: impl FnOnce(&mut Simulation) -> R + Send) -> R {
+        match self.pool.clone() {
+            Some(pool) => crate::parallel::Team::lead(&pool, || f(self)),
+            None => f(self),
+        }
+    }
+
+    pub(super) fn fail<T>(&mut self, i: usize, reason: String) -> Result<T> {
+        let e = TalusError::BlowUp { step: self.step, time: self.time, particle_id: self.particles.id[i], reason };
+        self.failed = Some(e.clone());
+        Err(e)
+    }
+}
