@@ -49,6 +49,9 @@ pub(crate) fn kick(p: &mut Particles, n: usize, h: f64, pool: Option<&rayon::Thr
         None => chunk(0, velocity, omega),
         Some(pool) => {
             let pieces = (Chunks::new(velocity, CHUNK), Chunks::new(omega, CHUNK));
+            let first = |a: Option<usize>, b: Option<usize>| {
+                Opened { non_finite: a, moved_far: false }.and(Opened { non_finite: b, moved_far: false }).non_finite
+            };
             crate::parallel::on_pieces(pool, &pieces, |_, c, (vs, ws)| chunk(c * CHUNK, vs, ws), first)
         }
     }
@@ -70,34 +73,69 @@ fn rotation(theta: DVec3) -> DQuat {
     }
 }
 
-/// The opening of a step in one pass over the particles: the previous step's closing half
-/// kick when it was deferred (`closing`), the half kick, the drift x += Δt v and
-/// q ← exp(ω Δt) q (the quaternion only with `rotate`), and whether some particle has moved
-/// more than √`lim2` from `x_ref` (the neighbour list's reference positions; ignored when
-/// their number differs). Per particle the arithmetic is
+/// The parameters of a step's opening pass: half the time step, the time step, whether the
+/// previous step's closing half kick was deferred to it, the squared displacement from the
+/// neighbour list's reference positions beyond which the list must be rebuilt, and whether
+/// orientations turn.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct OpenPass {
+    pub half_dt: f64,
+    pub dt: f64,
+    pub closing: bool,
+    pub max_move2: f64,
+    pub rotate: bool,
+}
+
+/// What an opening pass found.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(crate) struct Opened {
+    /// The first particle whose velocity or position became non-finite.
+    pub non_finite: Option<usize>,
+    /// Whether some particle moved farther than the pass's limit from its reference position.
+    pub moved_far: bool,
+}
+
+impl Opened {
+    /// What two runs of particles found together: the smaller non-finite index, and whether
+    /// either saw a particle move far.
+    pub fn and(self, other: Opened) -> Opened {
+        let non_finite = match (self.non_finite, other.non_finite) {
+            (Some(x), Some(y)) => Some(x.min(y)),
+            (a, b) => a.or(b),
+        };
+        Opened { non_finite, moved_far: self.moved_far | other.moved_far }
+    }
+}
+
+/// A run of particles' positions, orientations, velocities and spins, to advance.
+pub(crate) struct Motion<'a> {
+    pub position: &'a mut [DVec3],
+    pub orientation: &'a mut [DQuat],
+    pub velocity: &'a mut [DVec3],
+    pub omega: &'a mut [DVec3],
+}
+
+/// The opening of a step in one pass over the first `n` particles (the rest are a distributed
+/// run's ghosts): the previous step's closing half kick when it was deferred, the half kick,
+/// the drift x += Δt v and q ← exp(ω Δt) q (the quaternion only with `rotate`), and whether
+/// some particle has moved farther than the limit from `x_ref` (the neighbour list's
+/// reference positions; ignored when their number differs). Per particle the arithmetic is
 /// that of separate passes, in the same order, so deferring the closing kick changes no bit;
-/// one pass instead of three reads and writes the particle arrays once. Returns the index of
-/// the first particle whose velocity or position became non-finite, and the displacement flag.
-/// Only the first `n` particles are integrated (the rest are a distributed run's ghosts).
-#[allow(clippy::too_many_arguments)]
+/// one pass instead of three reads and writes the particle arrays once.
 pub(crate) fn open_step(
     p: &mut Particles,
     n: usize,
-    h: f64,
-    dt: f64,
-    closing: bool,
+    pass: &OpenPass,
     x_ref: &[DVec3],
-    lim2: f64,
-    rotate: bool,
     pool: Option<&rayon::ThreadPool>,
-) -> (Option<usize>, bool) {
+) -> Opened {
     let check = x_ref.len() == p.len();
     let Particles { position, orientation, velocity, omega, force, torque, inv_mass, inv_inertia, fixed, .. } = p;
     let (position, orientation) = (&mut position[..n], &mut orientation[..n]);
     let (velocity, omega) = (&mut velocity[..n], &mut omega[..n]);
-    let chunk = |base: usize, xs: &mut [DVec3], qs: &mut [DQuat], vs: &mut [DVec3], ws: &mut [DVec3]| {
-        let end = base + xs.len();
-        let read = Opening {
+    let chunk = |base: usize, motion: Motion| {
+        let end = base + motion.position.len();
+        let read = OpenReads {
             force: &force[base..end],
             torque: &torque[base..end],
             inv_mass: &inv_mass[base..end],
@@ -105,10 +143,10 @@ pub(crate) fn open_step(
             fixed: &fixed[base..end],
             x_ref: if check { &x_ref[base..end] } else { &[][..] },
         };
-        open_chunk(base, xs, qs, vs, ws, &read, h, dt, closing, lim2, rotate)
+        open_chunk(base, motion, &read, pass)
     };
     match pool {
-        None => chunk(0, position, orientation, velocity, omega),
+        None => chunk(0, Motion { position, orientation, velocity, omega }),
         Some(pool) => {
             let pieces = (
                 (Chunks::new(position, CHUNK), Chunks::new(orientation, CHUNK)),
@@ -117,8 +155,10 @@ pub(crate) fn open_step(
             crate::parallel::on_pieces(
                 pool,
                 &pieces,
-                |_, c, ((xs, qs), (vs, ws))| chunk(c * CHUNK, xs, qs, vs, ws),
-                |a: (Option<usize>, bool), b| (first(a.0, b.0), a.1 | b.1),
+                |_, c, ((position, orientation), (velocity, omega))| {
+                    chunk(c * CHUNK, Motion { position, orientation, velocity, omega })
+                },
+                Opened::and,
             )
         }
     }
@@ -126,7 +166,7 @@ pub(crate) fn open_step(
 
 /// What the opening pass of a run of particles reads: their forces, torques, inverse masses
 /// and inertias, fixed flags, and reference positions (empty: no displacement check).
-pub(crate) struct Opening<'a> {
+pub(crate) struct OpenReads<'a> {
     pub force: &'a [DVec3],
     pub torque: &'a [DVec3],
     pub inv_mass: &'a [f64],
@@ -135,26 +175,14 @@ pub(crate) struct Opening<'a> {
     pub x_ref: &'a [DVec3],
 }
 
-/// [`open_step`] over the particles `base..base + xs.len()`: positions, orientations,
-/// velocities and spins to advance, the rest in `read`. Returns the first particle whose state
-/// became non-finite and whether one moved more than √`lim2`.
+/// [`open_step`] over the particles `base..base + motion.position.len()`: their motion to
+/// advance, the rest in `read`.
 #[inline]
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn open_chunk(
-    base: usize,
-    xs: &mut [DVec3],
-    qs: &mut [DQuat],
-    vs: &mut [DVec3],
-    ws: &mut [DVec3],
-    read: &Opening,
-    h: f64,
-    dt: f64,
-    closing: bool,
-    lim2: f64,
-    rotate: bool,
-) -> (Option<usize>, bool) {
+pub(crate) fn open_chunk(base: usize, motion: Motion, read: &OpenReads, pass: &OpenPass) -> Opened {
     let mut moved = false;
-    let Opening { force: f, torque: t, inv_mass: im, inv_inertia: ii, fixed: fx, x_ref: xr } = *read;
+    let OpenReads { force: f, torque: t, inv_mass: im, inv_inertia: ii, fixed: fx, x_ref: xr } = *read;
+    let Motion { position: xs, orientation: qs, velocity: vs, omega: ws } = motion;
+    let OpenPass { half_dt: h, dt, closing, max_move2: lim2, rotate } = *pass;
     let len = xs.len();
     let check = !xr.is_empty();
     // Equal lengths, stated once, so that the loop below indexes without bounds checks.
@@ -183,20 +211,12 @@ pub(crate) fn open_chunk(
             moved |= (*x - xr[o]).length_squared() > lim2;
         }
     }
-    let bad = if sum != 0.0 {
+    let non_finite = if sum != 0.0 {
         (0..len).find(|&o| !fx[o] && zero(xs[o], vs[o], ws[o]) != 0.0).map(|o| base + o)
     } else {
         None
     };
-    (bad, moved)
-}
-
-/// The smaller of two optional indices.
-pub(crate) fn first(a: Option<usize>, b: Option<usize>) -> Option<usize> {
-    match (a, b) {
-        (Some(x), Some(y)) => Some(x.min(y)),
-        _ => a.or(b),
-    }
+    Opened { non_finite, moved_far: moved }
 }
 
 /// q ← exp(θ) q, the orientation turned by the rotation vector θ = ω Δt.
@@ -241,7 +261,7 @@ mod tests {
         force[3] = DVec3::new(0.0, f64::INFINITY, 0.0);
         force[5] = DVec3::splat(f64::NAN);
         let (inv_mass, inv_inertia) = (vec![1.0; n], vec![1.0; n]);
-        let read = Opening {
+        let read = OpenReads {
             force: &force,
             torque: &torque,
             inv_mass: &inv_mass,
@@ -249,20 +269,19 @@ mod tests {
             fixed: &fixed,
             x_ref: &[],
         };
-        let run = |read: &Opening| {
-            let (mut xs, mut vs, mut ws) = (vec![DVec3::ZERO; n], vec![DVec3::ZERO; n], vec![DVec3::ZERO; n]);
-            open_chunk(100, &mut xs, &mut vec![DQuat::IDENTITY; n], &mut vs, &mut ws, read, 0.5, 1.0, true, 1.0, false)
+        let pass = |max_move2| OpenPass { half_dt: 0.5, dt: 1.0, closing: true, max_move2, rotate: false };
+        let open = |base: usize, read: &OpenReads, max_move2: f64| {
+            let (mut xs, mut vs, mut ws, mut qs) =
+                (vec![DVec3::ZERO; n], vec![DVec3::ZERO; n], vec![DVec3::ZERO; n], vec![DQuat::IDENTITY; n]);
+            let motion = Motion { position: &mut xs, orientation: &mut qs, velocity: &mut vs, omega: &mut ws };
+            open_chunk(base, motion, read, &pass(max_move2))
         };
-        assert_eq!(run(&read), (Some(103), false));
+        assert_eq!(open(100, &read, 1.0), Opened { non_finite: Some(103), moved_far: false });
         let finite = vec![DVec3::X; n];
-        assert_eq!(run(&Opening { force: &finite, ..read }), (None, false));
+        assert_eq!(open(100, &OpenReads { force: &finite, ..read }, 1.0), Opened::default());
         // Displacements past the limit are reported (x = 1 from the reference 0, limit 0.25).
         let x_ref = vec![DVec3::ZERO; n];
-        let (mut xs, mut vs, mut ws) = (vec![DVec3::ZERO; n], vec![DVec3::ZERO; n], vec![DVec3::ZERO; n]);
-        let read = Opening { force: &finite, x_ref: &x_ref, ..read };
-        assert_eq!(
-            open_chunk(0, &mut xs, &mut vec![DQuat::IDENTITY; n], &mut vs, &mut ws, &read, 0.5, 1.0, true, 0.25, false),
-            (None, true)
-        );
+        let read = OpenReads { force: &finite, x_ref: &x_ref, ..read };
+        assert_eq!(open(0, &read, 0.25), Opened { non_finite: None, moved_far: true });
     }
 }

@@ -21,6 +21,7 @@ use crate::boundary::Periodic;
 use crate::contact::History;
 use crate::parallel::Shared;
 use crate::particles::Particles;
+use crate::util::heap_bytes as held;
 use crate::wall::Wall;
 
 /// Most contacts one particle can have with one wall (a mesh corner holds several).
@@ -148,7 +149,6 @@ impl PairHistory {
 
     /// Bytes held (capacities).
     pub fn bytes(&self) -> usize {
-        use crate::util::heap_bytes as held;
         held(&self.live) + held(&self.tangential) + held(&self.extra)
     }
 
@@ -410,9 +410,10 @@ pub(crate) struct NeighborList {
     /// (the other process lists it otherwise), so that every pair is computed exactly once.
     /// `None`: no ghosts.
     pub owned: Option<usize>,
-    /// For the threaded force stage (`sim::pair_forces`): which force blocks read which.
-    /// Emptied by every build, so that it never describes another list than this one.
-    pub blocks: BlockDeps,
+    /// Builds so far in this object's life (never restored from a checkpoint, unlike
+    /// `rebuilds`): what a stage that derives data from the list compares to know the list is
+    /// still the one it derived it from.
+    generation: u64,
     /// The arrays of the list before the last build, kept for the next one (see [`Spare`]).
     pub spare: Spare,
 }
@@ -432,14 +433,42 @@ pub(crate) struct Spare {
     pub hist: PairHistory,
 }
 
-/// Per force block of `size` of the `particles` particles, for the list as it is: the first
-/// block whose rows read particles of the block, and the last block whose particles the rows
-/// of blocks 0..=b read (`sim::block_deps` makes it).
-#[derive(Debug, Clone, Default)]
-pub(crate) struct BlockDeps {
-    pub size: usize,
-    pub particles: usize,
-    pub of: Vec<(u32, u32)>,
+/// The neighbour schedule of a restored state: the skin, the time restored to, and the
+/// reference positions and time of the build the saved run was using (none: rebuild at
+/// once), with its build count.
+pub(crate) struct Schedule {
+    pub skin: f64,
+    pub time: f64,
+    pub t_build: f64,
+    pub x_ref: Vec<DVec3>,
+    pub rebuilds: u64,
+}
+
+/// A saved state's histories keyed by stable ids: pairs (smaller id first), wall contacts.
+pub(crate) type KeyedHistories = (Vec<((u64, u64), History)>, Vec<((u64, u32), WallSlots)>);
+
+/// The list as the pair stage reads it (beside the histories it writes).
+pub(crate) struct ListRead<'a> {
+    /// CSR offsets: the partners of i are `partner[start[i]..start[i+1]]`, all > i.
+    pub start: &'a [u32],
+    pub partner: &'a [u32],
+    /// The row of each listed pair.
+    pub row: &'a [u32],
+    /// Per row: no partner needs a periodic image before the next build.
+    pub direct: &'a [bool],
+    pub periodic: Periodic,
+    /// The particles' positions at the build.
+    pub x_ref: &'a [DVec3],
+    /// Which build this is (the list's count of builds in its life, never restored).
+    pub generation: u64,
+}
+
+/// The particle–wall pairs as the wall stage works through them: the pairs (their histories
+/// to write), the mesh triangles they refer to, the reach beyond contact.
+pub(crate) struct WallPairsMut<'a> {
+    pub pairs: &'a mut [WallPair],
+    pub mesh_cands: &'a [u32],
+    pub range: f64,
 }
 
 /// Cell grid geometry: cells of at least the requested size; along periodic axes they tile
@@ -573,6 +602,71 @@ impl NeighborList {
                 self.hist.push(h);
             }
         }
+    }
+
+    /// The list for a restored state: built from the restored positions with the saved
+    /// histories, then following the saved schedule. Built with twice the skin: until the next
+    /// scheduled rebuild (the saved reference positions and time decide when), a particle can
+    /// move up to one skin from where it is now.
+    pub fn restore(&mut self, p: &Particles, walls: &[Wall], s: Schedule, (pairs, wall_pairs): KeyedHistories) {
+        self.carry = pairs.into_iter().collect();
+        self.wall_carry = wall_pairs.into_iter().collect();
+        self.skin = 2.0 * s.skin;
+        self.build(p, walls, s.time);
+        self.skin = s.skin;
+        if !s.x_ref.is_empty() {
+            self.x_ref = s.x_ref;
+            self.t_build = s.t_build;
+        }
+        self.rebuilds = s.rebuilds;
+    }
+
+    /// The list for the pair stage, and the histories it writes.
+    pub fn for_forces(&mut self) -> (ListRead<'_>, &mut PairHistory) {
+        let list = ListRead {
+            start: &self.start,
+            partner: &self.partner,
+            row: &self.row,
+            direct: &self.direct,
+            periodic: self.periodic,
+            x_ref: &self.x_ref,
+            generation: self.generation,
+        };
+        (list, &mut self.hist)
+    }
+
+    /// The wall pairs for the wall stage.
+    pub fn wall_pairs_mut(&mut self) -> WallPairsMut<'_> {
+        WallPairsMut { pairs: &mut self.wall_pairs, mesh_cands: &self.mesh_cands, range: self.range }
+    }
+
+    /// The particles' positions at the last build (what the integrator measures displacements
+    /// from); empty before the first.
+    pub fn reference_positions(&self) -> &[DVec3] {
+        &self.x_ref
+    }
+
+    /// Bytes held by the list: offsets, partners, rows, reference positions, the cell grid,
+    /// and the spare arrays of the last build.
+    pub fn list_bytes(&self) -> usize {
+        held(&self.start)
+            + held(&self.partner)
+            + held(&self.row)
+            + held(&self.direct)
+            + held(&self.x_ref)
+            + self.grid_bytes()
+            + held(&self.spare.start)
+            + held(&self.spare.partner)
+    }
+
+    /// Bytes held by the pair histories (and the spare's).
+    pub fn history_bytes(&self) -> usize {
+        self.hist.bytes() + self.spare.hist.bytes()
+    }
+
+    /// Bytes held by the particle–wall pairs and the mesh candidates they refer to.
+    pub fn wall_pair_bytes(&self) -> usize {
+        held(&self.wall_pairs) + held(&self.mesh_cands)
     }
 
     /// Bytes held by the cell grid (kept between builds so that a build does not allocate).
@@ -854,7 +948,7 @@ impl NeighborList {
         let n = p.len();
         self.start.clear();
         self.partner.clear();
-        self.blocks.of.clear();
+        self.generation += 1;
         self.hist.clear();
         self.wall_pairs.clear();
         self.mesh_cands.clear();

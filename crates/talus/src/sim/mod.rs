@@ -9,10 +9,9 @@ use crate::error::{positive, Result, TalusError};
 use crate::insert::{Pour, Region};
 use crate::material::{Material, MaterialId, PairOverride, PairTable};
 use crate::neighbor::NeighborList;
-use crate::parallel::Buffers;
 use crate::particles::Particles;
 use crate::timestep::{critical_step, CriticalStep};
-use crate::wall::{Wall, WallContact};
+use crate::wall::Wall;
 
 mod bodies;
 mod forces;
@@ -20,16 +19,19 @@ mod lanes;
 mod observe;
 mod pairs;
 pub mod partition;
+mod phase;
 mod removal;
 mod saved;
+mod scratch;
 mod step;
 mod walls;
 
 pub use observe::{Body, ContactInfo, MemoryUse, StageTimers};
-use pairs::{BlockForces, BlockSched, CrossBuf, Opened};
+use phase::Phase;
+use removal::Removal;
 pub use removal::DOMAIN_FACES;
+use scratch::Scratch;
 pub use step::{REORDER_EVERY, REORDER_MIN};
-use walls::WallOut;
 
 /// Global settings of a simulation.
 #[derive(Debug, Clone, PartialEq)]
@@ -162,61 +164,64 @@ impl ParticleSpec {
 /// ```
 #[derive(Debug, Clone)]
 pub struct Simulation {
+    // What it simulates.
     config: SimConfig,
     materials: Vec<Material>,
     overrides: Vec<((MaterialId, MaterialId), PairOverride)>,
-    particles: Particles,
     walls: Vec<Wall>,
+    pours: Vec<Pour>,
+    // Its state: what a checkpoint holds.
+    particles: Particles,
+    /// The neighbour list, which holds the contact histories.
     neighbors: NeighborList,
-    table: Option<PairTable>,
-    ready: bool,
     time: f64,
     step: u64,
     next_id: u64,
-    wall_force: Vec<DVec3>,
-    wall_torque: Vec<DVec3>,
-    contact_count: usize,
-    pair_contact_count: usize,
-    max_overlap_ratio: f64,
-    timers: StageTimers,
+    removal: Removal,
+    // Where it stands.
+    phase: Phase,
+    /// The error that stopped it: every later step returns it.
     failed: Option<TalusError>,
-    pours: Vec<Pour>,
-    /// Particles removed for leaving the domain, by the face they crossed ([`DOMAIN_FACES`]).
-    lost: [u64; 6],
-    outlets: Vec<Region>,
-    removed: Vec<(u64, f64)>,
+    /// In a distributed run, this process's share (see [`crate::partition`]).
+    share: Share,
+    // What it derives, and how it runs.
+    /// The pair table, built from the materials, walls and laws at setup.
+    table: Option<PairTable>,
+    /// What the last force evaluation found.
+    last: LastForces,
+    timers: StageTimers,
     /// Worker threads (`None`: serial).
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
-    /// Contributions of pairs that cross force blocks, one buffer per block (kept between steps).
-    pair_cross: Buffers<CrossBuf>,
-    /// One force block's forces and torques per thread, for force blocks with the opening pass
-    /// fused (see [`pair_forces`]): kept between steps, so that no step allocates them.
-    block_forces: Buffers<BlockForces>,
-    /// The threaded force stage's flags and results per block (kept between steps).
-    block_sched: BlockSched,
+    scratch: Scratch,
     /// Every pair through the general kernel, never the fast path (for tests).
     general_path: bool,
-    /// Per-wall-pair results of the threaded wall stage.
-    wall_out: Vec<WallOut>,
-    /// The threaded wall stage's worst overlap per chunk of wall pairs, and one contact
-    /// buffer per thread (the serial stage uses the first; kept between steps, so that no
-    /// step allocates them).
-    wall_worst: Vec<(f64, usize)>,
-    wall_bufs: Buffers<Vec<WallContact>>,
-    /// The last step's closing half kick is still to do (only between the steps of one
-    /// [`Simulation::run`]).
-    kick_pending: bool,
-    /// The next step's opening pass already ran inside the force stage (see
-    /// [`Simulation::compute_forces_then`]): the first particle it found non-finite and whether
-    /// one moved half the skin. The clock has not advanced yet.
-    opened: Option<Opened>,
-    /// Trailing particles that are ghosts of a distributed run (see [`crate::partition`]).
-    pub(crate) ghosts: usize,
-    /// Set by [`Simulation::install`]: the particles are one process's share of a distributed
-    /// run, stepped by [`Simulation::begin_step`] and its companions only.
-    pub(crate) partitioned: bool,
-    /// An in-place repartition between its phases (see [`crate::partition`]).
-    pub(crate) repart: Option<partition::Repart>,
+}
+
+/// What the last force evaluation found, besides the forces themselves.
+#[derive(Debug, Clone, Default)]
+struct LastForces {
+    /// The force (N) and torque (N m, about its centre of motion) the particles exert on each
+    /// wall.
+    wall_force: Vec<DVec3>,
+    wall_torque: Vec<DVec3>,
+    /// Particle–particle and particle–wall contacts.
+    contacts: usize,
+    /// Particle–particle contacts.
+    pair_contacts: usize,
+    /// The largest overlap over the smaller radius of its pair.
+    max_overlap_ratio: f64,
+}
+
+/// One process's share of a distributed run (see [`crate::partition`]).
+#[derive(Debug, Clone, Default)]
+struct Share {
+    /// Trailing particles that are ghosts (copies of other processes' particles).
+    ghosts: usize,
+    /// Set by [`Simulation::finish_repartition`]: the particles are one process's share,
+    /// stepped by [`Simulation::begin_step`] and its companions only.
+    partitioned: bool,
+    /// An in-place repartition between its phases.
+    repart: Option<partition::Repart>,
 }
 
 impl Simulation {
@@ -255,38 +260,23 @@ impl Simulation {
             config,
             materials: Vec::new(),
             overrides: Vec::new(),
-            particles: Particles::default(),
             walls: Vec::new(),
+            pours: Vec::new(),
+            particles: Particles::default(),
             neighbors: NeighborList::new(0.0),
-            table: None,
-            ready: false,
             time: 0.0,
             step: 0,
             next_id: 0,
-            wall_force: Vec::new(),
-            wall_torque: Vec::new(),
-            contact_count: 0,
-            pair_contact_count: 0,
-            max_overlap_ratio: 0.0,
-            timers: StageTimers::default(),
+            removal: Removal::default(),
+            phase: Phase::Stale,
             failed: None,
-            pours: Vec::new(),
-            lost: [0; 6],
-            outlets: Vec::new(),
-            removed: Vec::new(),
+            share: Share::default(),
+            table: None,
+            last: LastForces::default(),
+            timers: StageTimers::default(),
             pool,
-            pair_cross: Buffers::default(),
-            block_forces: Buffers::default(),
-            block_sched: BlockSched::default(),
+            scratch: Scratch::default(),
             general_path: false,
-            wall_out: Vec::new(),
-            wall_worst: Vec::new(),
-            wall_bufs: Buffers::default(),
-            kick_pending: false,
-            opened: None,
-            ghosts: 0,
-            partitioned: false,
-            repart: None,
         })
     }
 
@@ -354,7 +344,7 @@ impl Simulation {
         self.next_id += 1;
         // The next step re-checks the time step and re-evaluates forces (history untouched).
         self.neighbors.invalidate();
-        self.ready = false;
+        self.invalidate();
         Ok(id)
     }
 
@@ -362,10 +352,10 @@ impl Simulation {
     pub fn add_wall(&mut self, w: Wall) -> Result<usize> {
         self.check_material("wall", w.material)?;
         self.walls.push(w);
-        self.wall_force.push(DVec3::ZERO);
-        self.wall_torque.push(DVec3::ZERO);
+        self.last.wall_force.push(DVec3::ZERO);
+        self.last.wall_torque.push(DVec3::ZERO);
         self.table = None;
-        self.ready = false;
+        self.invalidate();
         Ok(self.walls.len() - 1)
     }
 
@@ -390,12 +380,12 @@ impl Simulation {
     /// (copies of particles other processes own). Energies, momenta and checkpoints count the
     /// owned particles only.
     pub fn owned_count(&self) -> usize {
-        self.particles.len() - self.ghosts
+        self.particles.len() - self.share.ghosts
     }
 
     /// Ghosts among the particles (0 outside a distributed run).
     pub fn ghost_count(&self) -> usize {
-        self.ghosts
+        self.share.ghosts
     }
     /// The walls.
     pub fn walls(&self) -> &[Wall] {
@@ -449,7 +439,7 @@ impl Simulation {
         if self.table.is_none() {
             let walls: Vec<_> = self.walls.iter().map(|w| (w.material, w.rigid)).collect();
             self.table = Some(PairTable::build(&self.materials, &walls, &self.config.contact_law, &self.overrides)?);
-            self.ready = false;
+            self.invalidate();
         }
         Ok(())
     }
@@ -465,9 +455,10 @@ impl Simulation {
     }
 
     /// Marks the state as changed from outside: the next setup rebuilds the list and
-    /// evaluates the forces.
+    /// evaluates the forces. Never between two steps of one run, which no caller sees.
     pub(crate) fn invalidate(&mut self) {
-        self.ready = false;
+        debug_assert!(matches!(self.phase, Phase::Stale | Phase::Ready), "state changed inside a run");
+        self.phase = Phase::Stale;
     }
 
     /// The critical time step over all particles and laws in use.
@@ -520,7 +511,7 @@ impl Simulation {
     pub fn set_dt(&mut self, dt: f64) -> Result<()> {
         positive("simulation", "dt", dt)?;
         self.config.dt = dt;
-        self.ready = false;
+        self.invalidate();
         Ok(())
     }
 
@@ -542,7 +533,7 @@ impl Simulation {
     pub fn add_pour(&mut self, pour: Pour) -> Result<()> {
         self.check_material("pour", pour.material)?;
         self.pours.push(pour);
-        self.ready = false;
+        self.invalidate();
         Ok(())
     }
 

@@ -8,7 +8,6 @@ use crate::contact::contact_force;
 use crate::contact::elastic_energy;
 use crate::contact::History;
 use crate::contact::RollingModel;
-use crate::util::heap_bytes as held;
 use crate::wall::WallContact;
 
 use super::bodies::pair_input;
@@ -83,27 +82,13 @@ impl Simulation {
     /// Heap memory held by the particle, neighbour, history and scratch arrays (capacities, not
     /// the process's resident size, which adds the allocator's own and the program's).
     pub fn memory(&self) -> MemoryUse {
-        let p = &self.particles;
         let nl = &self.neighbors;
         MemoryUse {
-            particles: p.heap_bytes(),
-            neighbor_list: held(&nl.start)
-                + held(&nl.partner)
-                + held(&nl.row)
-                + held(&nl.direct)
-                + held(&nl.x_ref)
-                + nl.grid_bytes()
-                + (held(&nl.spare.start) + held(&nl.spare.partner)),
-            pair_history: nl.hist.bytes() + nl.spare.hist.bytes(),
-            walls: held(&nl.wall_pairs)
-                + held(&nl.mesh_cands)
-                + held(&self.wall_out)
-                + self.wall_out.iter().map(|o| held(&o.extra)).sum::<usize>()
-                + held(&self.wall_worst)
-                + self.wall_bufs.bytes(held),
-            scratch: self.pair_cross.bytes(|c| held(&c.items))
-                + self.block_forces.bytes(|(f, t)| held(f) + held(t))
-                + self.block_sched.bytes(),
+            particles: self.particles.heap_bytes(),
+            neighbor_list: nl.list_bytes(),
+            pair_history: nl.history_bytes(),
+            walls: nl.wall_pair_bytes() + self.scratch.walls.bytes(),
+            scratch: self.scratch.pairs.bytes(),
         }
     }
 
@@ -147,7 +132,7 @@ impl Simulation {
         let Some(table) = self.table.as_ref() else {
             return 0.0;
         };
-        if !self.ready {
+        if !self.phase.is_set_up() {
             return 0.0;
         }
         let (p, nl) = (&self.particles, &self.neighbors);
@@ -175,7 +160,7 @@ impl Simulation {
         let Some(table) = self.table.as_ref() else {
             return out;
         };
-        if !self.ready {
+        if !self.phase.is_set_up() {
             return out;
         }
         let (p, nl) = (&self.particles, &self.neighbors);
@@ -253,7 +238,7 @@ impl Simulation {
 
     /// Number of particle–particle contacts at the last force evaluation.
     pub fn pair_contact_count(&self) -> usize {
-        self.pair_contact_count
+        self.last.pair_contacts
     }
 
     /// Mean coordination number: particle–particle contacts per free particle, 2C/N.
@@ -262,13 +247,13 @@ impl Simulation {
         if free == 0 {
             0.0
         } else {
-            2.0 * self.pair_contact_count as f64 / free as f64
+            2.0 * self.last.pair_contacts as f64 / free as f64
         }
     }
 
     /// Largest overlap divided by the smaller radius at the last force evaluation.
     pub fn max_overlap_ratio(&self) -> f64 {
-        self.max_overlap_ratio
+        self.last.max_overlap_ratio
     }
 
     /// Time spent per stage.
@@ -278,17 +263,17 @@ impl Simulation {
 
     /// Number of contacts (particle–particle and particle–wall) at the last force evaluation.
     pub fn contact_count(&self) -> usize {
-        self.contact_count
+        self.last.contacts
     }
 
     /// Force exerted by the particles on each wall at the last force evaluation (N).
     pub fn wall_forces(&self) -> &[DVec3] {
-        &self.wall_force
+        &self.last.wall_force
     }
 
     /// Torque exerted by the particles on each wall about its centre of motion at the last
     /// force evaluation (N m).
     pub fn wall_torques(&self) -> &[DVec3] {
-        &self.wall_torque
+        &self.last.wall_torque
     }
 }

@@ -113,7 +113,7 @@ impl Simulation {
             }
         }
         keep[n..].iter_mut().for_each(|k| *k = false);
-        if !out.particles.is_empty() && self.ready {
+        if !out.particles.is_empty() && self.phase.is_set_up() {
             let nl = &self.neighbors;
             let rows = nl.start.len().saturating_sub(1).min(n_all);
             for i in 0..rows {
@@ -147,8 +147,8 @@ impl Simulation {
         }
         let old_ghosts = (0..n_all).filter(|&i| i >= n || leaves[i]).map(|i| (i as u32, p.id[i])).collect();
         self.particles.retain(&keep);
-        self.ghosts = 0;
-        self.repart = Some(Repart { new_of_old, old_ghosts, immigrants: Vec::new() });
+        self.share.ghosts = 0;
+        self.share.repart = Some(Repart { new_of_old, old_ghosts, immigrants: Vec::new() });
         Ok(out)
     }
 
@@ -157,7 +157,7 @@ impl Simulation {
     /// then reads the owned positions (all of [`Simulation::particles`] until the last phase)
     /// to send the ghost layers.
     pub fn settle_owned(&mut self, immigrants: &[SavedParticle], reorder: bool) -> Result<()> {
-        let Some(mut r) = self.repart.take() else {
+        let Some(mut r) = self.share.repart.take() else {
             return Err(TalusError::Setup("settle_owned follows emigrate".into()));
         };
         let first = self.particles.len() as u32;
@@ -171,7 +171,7 @@ impl Simulation {
                 *m = new_of_kept[*m as usize];
             }
         }
-        self.repart = Some(r);
+        self.share.repart = Some(r);
         Ok(())
     }
 
@@ -184,14 +184,14 @@ impl Simulation {
         pairs: Vec<((u64, u64), History)>,
         walls: Vec<((u64, u32), WallSlots)>,
     ) -> Result<()> {
-        let Some(mut r) = self.repart.take() else {
+        let Some(mut r) = self.share.repart.take() else {
             return Err(TalusError::Setup("finish_repartition follows settle_owned".into()));
         };
         let owned = self.particles.len();
         for q in ghosts {
             self.push_state(q, false)?;
         }
-        self.ghosts = ghosts.len();
+        self.share.ghosts = ghosts.len();
         // Ids of the particles that are new here: immigrants and ghosts.
         let p = &self.particles;
         let mut index: rustc_hash::FxHashMap<u64, u32> = rustc_hash::FxHashMap::default();
@@ -236,8 +236,8 @@ impl Simulation {
             None => nl.rebuild_remapped_with(p, w, t, m, extra, extra_walls),
         }
         self.timers.neighbor += t0.elapsed();
-        self.partitioned = true;
-        self.ready = true;
+        self.share.partitioned = true;
+        self.phase = super::phase::Phase::Ready;
         Ok(())
     }
 
@@ -306,7 +306,7 @@ impl Simulation {
         if let Some(e) = &self.failed {
             return Err(e.clone());
         }
-        if !(self.partitioned && self.ready) {
+        if !(self.share.partitioned && self.phase.is_set_up()) {
             return Err(TalusError::Setup("begin_step needs a share set up by finish_repartition".into()));
         }
         self.open_pass(closing)
@@ -315,14 +315,14 @@ impl Simulation {
     /// Evaluates the forces of the step opened by [`Simulation::begin_step`], advancing the
     /// contact histories (the ghosts' positions and velocities must be current).
     pub fn evaluate_forces(&mut self) -> Result<()> {
-        self.compute_forces(true)
+        self.force_stage(true, false).map(|_| ())
     }
 
     /// Evaluates the forces again without advancing the histories, as a serial run does
     /// after particles were added (the next step's half kick then uses them, gravity
     /// included); the driver returns the ghosts' part as after [`Simulation::evaluate_forces`].
     pub fn reevaluate_forces(&mut self) -> Result<()> {
-        self.compute_forces(false)
+        self.force_stage(false, false).map(|_| ())
     }
 
     /// Closes the step: the second half kick of the owned particles (their forces complete,
@@ -391,8 +391,8 @@ impl Simulation {
     /// Forgets the lost-particle and outlet counts (a share that restored a whole-system
     /// checkpoint keeps them on one process only, so that their sum over processes is right).
     pub fn clear_counters(&mut self) {
-        self.lost = [0; 6];
-        for r in &mut self.removed {
+        self.removal.by_face = [0; 6];
+        for r in &mut self.removal.by_outlet {
             *r = (0, 0.0);
         }
     }

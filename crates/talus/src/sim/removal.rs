@@ -12,6 +12,16 @@ use super::Simulation;
 /// The faces of the domain, in the order of [`Simulation::lost_by_face`].
 pub const DOMAIN_FACES: [&str; 6] = ["x min", "x max", "y min", "y max", "z min", "z max"];
 
+/// The outlets, and what has left through them and through the domain's faces.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Removal {
+    pub outlets: Vec<Region>,
+    /// Particles and mass (kg) removed by each outlet.
+    pub by_outlet: Vec<(u64, f64)>,
+    /// Particles removed for leaving the domain, by the face they crossed ([`DOMAIN_FACES`]).
+    pub by_face: [u64; 6],
+}
+
 /// Where a particle that leaves goes: out of the domain through a face, or into an outlet.
 pub(super) enum Fate {
     /// Through this face of the domain ([`DOMAIN_FACES`]).
@@ -23,32 +33,32 @@ pub(super) enum Fate {
 impl Simulation {
     /// Particles removed so far for leaving the domain.
     pub fn lost_particles(&self) -> u64 {
-        self.lost.iter().sum()
+        self.removal.by_face.iter().sum()
     }
 
     /// Particles removed so far for leaving the domain, by the face they crossed (in the
     /// order of [`DOMAIN_FACES`]; a particle past two faces at once counts at the first).
     pub fn lost_by_face(&self) -> [u64; 6] {
-        self.lost
+        self.removal.by_face
     }
 
     /// Adds an outlet: particles whose centre enters `region` are removed (at the next
     /// neighbour-list build) and their mass counted. Returns its index.
     pub fn add_outlet(&mut self, region: Region) -> Result<usize> {
         region.validate("outlet")?;
-        self.outlets.push(region);
-        self.removed.push((0, 0.0));
-        Ok(self.outlets.len() - 1)
+        self.removal.outlets.push(region);
+        self.removal.by_outlet.push((0, 0.0));
+        Ok(self.removal.outlets.len() - 1)
     }
 
     /// Particles and mass (kg) removed by each outlet so far.
     pub fn outlet_removed(&self) -> &[(u64, f64)] {
-        &self.removed
+        &self.removal.by_outlet
     }
 
     /// The outlet regions.
     pub fn outlets(&self) -> &[Region] {
-        &self.outlets
+        &self.removal.outlets
     }
 
     /// Which particles stay: `None` when all do; otherwise those that left the domain (along
@@ -62,7 +72,7 @@ impl Simulation {
         // Ghosts of a distributed run are their owners' to judge.
         let n = self.owned_count();
         let p = &self.particles;
-        let (domain, outlets) = (&self.config.domain, &self.outlets);
+        let (domain, outlets) = (&self.config.domain, &self.removal.outlets);
         // Where a centre x goes: `None` stays, `Some(Fate::Leaves(face))` leaves the domain
         // through that face, `Some(Fate::Outlet(o))` falls into outlet o.
         let fate = |x: &DVec3| -> Option<Fate> {
@@ -93,14 +103,7 @@ impl Simulation {
             match fate(&x) {
                 None => continue,
                 Some(Fate::Leaves(face)) => {
-                    let behind = self.walls.iter().enumerate().find_map(|(w, wall)| {
-                        if !wall.present(self.time) {
-                            return None;
-                        }
-                        let signed = !matches!(wall.shape, WallShape::Rect { .. } | WallShape::Mesh(_));
-                        let dist = if signed { wall.distance(x, self.time, &[]) } else { f64::INFINITY };
-                        (dist < 0.0).then_some((w, -dist))
-                    });
+                    let behind = self.wall_behind(x);
                     if let (Some((w, depth)), None) = (behind, tunnelled) {
                         tunnelled = Some((i, w, depth));
                     }
@@ -110,17 +113,31 @@ impl Simulation {
             }
             *k = false;
         }
-        for (total, l) in self.lost.iter_mut().zip(lost) {
+        for (total, l) in self.removal.by_face.iter_mut().zip(lost) {
             *total += l;
         }
         for (o, m) in removed {
-            self.removed[o].0 += 1;
-            self.removed[o].1 += m;
+            self.removal.by_outlet[o].0 += 1;
+            self.removal.by_outlet[o].1 += m;
         }
         if let Some((i, w, depth)) = tunnelled {
             let reason = format!("it passed through wall {w} (its centre is {depth:.3e} m behind it)");
             return self.fail(i, reason);
         }
         Ok(Some(keep))
+    }
+
+    /// The first wall present whose inside the centre `x` left (behind a plane, outside a
+    /// closed cylinder or cone), and how far behind it the centre is; rectangles and meshes
+    /// have no inside.
+    fn wall_behind(&self, x: DVec3) -> Option<(usize, f64)> {
+        self.walls.iter().enumerate().find_map(|(w, wall)| {
+            if !wall.present(self.time) {
+                return None;
+            }
+            let signed = !matches!(wall.shape, WallShape::Rect { .. } | WallShape::Mesh(_));
+            let dist = if signed { wall.distance(x, self.time, &[]) } else { f64::INFINITY };
+            (dist < 0.0).then_some((w, -dist))
+        })
     }
 }

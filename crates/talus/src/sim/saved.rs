@@ -1,48 +1,85 @@
 //! The persistent state of a simulation as a checkpoint holds it, and its restoration.
 
+use crate::checkpoint::{CheckpointError, CheckpointError::Mismatch, Saved};
+use crate::neighbor::Schedule;
 use crate::particles::Particles;
 
+use super::phase::Phase;
 use super::Simulation;
 
 impl Simulation {
     /// The persistent state, for a checkpoint.
-    pub(crate) fn saved_state(&self) -> crate::checkpoint::Saved {
+    pub(crate) fn saved_state(&self) -> Saved {
         let p = &self.particles;
-        let (pair_hist, wall_hist) = if self.ready { self.neighbors.histories(p) } else { (Vec::new(), Vec::new()) };
-        crate::checkpoint::Saved {
+        let set_up = self.phase.is_set_up();
+        let (pair_hist, wall_hist) = if set_up { self.neighbors.histories(p) } else { (Vec::new(), Vec::new()) };
+        let x_ref = self.neighbors.reference_positions();
+        Saved {
             time: self.time,
             step: self.step,
             next_id: self.next_id,
-            lost: self.lost,
+            lost: self.removal.by_face,
             rebuilds: self.neighbors.rebuilds,
             dt: self.config.dt,
             gravity: self.config.gravity,
             particles: (0..self.owned_count()).map(|i| self.particle_state(i)).collect(),
             skin: self.neighbors.skin,
             t_build: self.neighbors.t_build,
-            x_ref: if self.ready { self.neighbors.x_ref[..self.owned_count()].to_vec() } else { Vec::new() },
+            x_ref: if set_up { x_ref[..self.owned_count()].to_vec() } else { Vec::new() },
             pair_hist,
             wall_hist,
             pours: self.pours.iter().map(|q| (q.inserted, q.deferred, q.next_batch, q.batches)).collect(),
-            outlets: self.removed.clone(),
+            outlets: self.removal.by_outlet.clone(),
             n_walls: self.walls.len(),
             n_materials: self.materials.len(),
         }
     }
 
     /// Applies a decoded checkpoint (see [`Simulation::restore`]).
-    pub(crate) fn apply_saved(
-        &mut self,
-        s: crate::checkpoint::Saved,
-    ) -> std::result::Result<(), crate::checkpoint::CheckpointError> {
-        use crate::checkpoint::CheckpointError::Mismatch;
+    pub(crate) fn apply_saved(&mut self, s: Saved) -> Result<(), CheckpointError> {
         // A whole-system state: no ghosts, stepped as a serial simulation again.
-        (self.ghosts, self.partitioned, self.neighbors.owned) = (0, false, None);
+        (self.share.ghosts, self.share.partitioned) = (0, false);
+        self.neighbors.owned = None;
+        self.check_fits(&s)?;
+        let particles = self.particles_of(&s)?;
+        self.ensure_table().map_err(|e| Mismatch(e.to_string()))?;
+        self.particles = particles;
+        self.config.dt = s.dt;
+        self.config.gravity = s.gravity;
+        self.time = s.time;
+        self.step = s.step;
+        self.next_id = s.next_id;
+        self.removal.by_face = s.lost;
+        self.removal.by_outlet = s.outlets;
+        for (pour, (inserted, deferred, next, batches)) in self.pours.iter_mut().zip(s.pours) {
+            pour.inserted = inserted;
+            pour.deferred = deferred;
+            pour.next_batch = next;
+            pour.batches = batches;
+        }
+        let r_max = self.pours.iter().map(|p| p.sizes.max_radius()).fold(self.particles.max_radius(), f64::max);
+        self.neighbors.skin = s.skin;
+        let table = self.table.as_ref().expect("table built");
+        self.neighbors.range = table.max_reach(r_max);
+        self.neighbors.set_full_history(table.needs_full_history());
+        self.neighbors.periodic = self.periodic_box(r_max).map_err(|e| Mismatch(e.to_string()))?;
+        let schedule =
+            Schedule { skin: s.skin, time: s.time, t_build: s.t_build, x_ref: s.x_ref, rebuilds: s.rebuilds };
+        self.neighbors.restore(&self.particles, &self.walls, schedule, (s.pair_hist, s.wall_hist));
+        let set_up = !self.neighbors.reference_positions().is_empty() || self.particles.is_empty();
+        self.phase = if set_up { Phase::Ready } else { Phase::Stale };
+        self.failed = None;
+        Ok(())
+    }
+
+    /// Refuses a state saved from a simulation built otherwise, or one whose settings or
+    /// neighbour schedule no simulation can have.
+    fn check_fits(&self, s: &Saved) -> Result<(), CheckpointError> {
         let counts = [
             ("materials", s.n_materials, self.materials.len()),
             ("walls", s.n_walls, self.walls.len()),
             ("pours", s.pours.len(), self.pours.len()),
-            ("outlets", s.outlets.len(), self.outlets.len()),
+            ("outlets", s.outlets.len(), self.removal.outlets.len()),
         ];
         for (what, a, b) in counts {
             if a != b {
@@ -58,6 +95,11 @@ impl Simulation {
         {
             return Err(Mismatch("its neighbour schedule does not match its particles".into()));
         }
+        Ok(())
+    }
+
+    /// The saved particles, checked (finite state, a known material, a positive radius).
+    fn particles_of(&self, s: &Saved) -> Result<Particles, CheckpointError> {
         let mut parts = Particles::default();
         for q in &s.particles {
             let m = q.material as usize;
@@ -79,43 +121,6 @@ impl Simulation {
             parts.force[i] = q.f;
             parts.torque[i] = q.t;
         }
-        self.ensure_table().map_err(|e| Mismatch(e.to_string()))?;
-        self.particles = parts;
-        self.config.dt = s.dt;
-        self.config.gravity = s.gravity;
-        self.time = s.time;
-        self.step = s.step;
-        self.next_id = s.next_id;
-        self.lost = s.lost;
-        self.removed = s.outlets;
-        for (pour, (inserted, deferred, next, batches)) in self.pours.iter_mut().zip(s.pours) {
-            pour.inserted = inserted;
-            pour.deferred = deferred;
-            pour.next_batch = next;
-            pour.batches = batches;
-        }
-        let r_max = self.pours.iter().map(|p| p.sizes.max_radius()).fold(self.particles.max_radius(), f64::max);
-        self.neighbors.skin = s.skin;
-        let table = self.table.as_ref().expect("table built");
-        self.neighbors.range = table.max_reach(r_max);
-        self.neighbors.set_full_history(table.needs_full_history());
-        self.neighbors.periodic = self.periodic_box(r_max).map_err(|e| Mismatch(e.to_string()))?;
-        let nl = &mut self.neighbors;
-        nl.carry = s.pair_hist.into_iter().collect();
-        nl.wall_carry = s.wall_hist.into_iter().collect();
-        // The list is built from the restored positions with twice the skin: until the next
-        // scheduled rebuild (the saved reference positions and time decide when), a particle
-        // can move up to one skin from where it is now.
-        nl.skin = 2.0 * s.skin;
-        nl.build(&self.particles, &self.walls, s.time);
-        nl.skin = s.skin;
-        if !s.x_ref.is_empty() {
-            nl.x_ref = s.x_ref;
-            nl.t_build = s.t_build;
-        }
-        nl.rebuilds = s.rebuilds;
-        self.ready = !self.neighbors.x_ref.is_empty() || self.particles.is_empty();
-        self.failed = None;
-        Ok(())
+        Ok(parts)
     }
 }

@@ -1,15 +1,16 @@
-//! The step pipeline: velocity Verlet's opening pass (closing kick, half kick, drift), the
-//! neighbour build when due (removals, reordering), the force stage, the closing half kick,
-//! and the pours due; and a run of steps.
+//! The step pipeline ([`Simulation::advance`]): velocity Verlet's opening pass (closing kick,
+//! half kick, drift), the neighbour build when due (removals, reordering), the force stage,
+//! the closing half kick, the pours due; and a run of steps.
 
 use glam::DVec3;
 use std::time::Instant;
 
 use crate::error::{Result, TalusError};
 use crate::insert::NewParticle;
-use crate::integrate;
+use crate::integrate::{self, OpenPass, Opened};
 use crate::timestep::SAFETY_FRACTION;
 
+use super::phase::Phase;
 use super::Simulation;
 
 /// Systems of at least this many particles are reordered by cell every [`REORDER_EVERY`]-th
@@ -20,34 +21,15 @@ pub const REORDER_MIN: usize = 1024;
 pub const REORDER_EVERY: u64 = 16;
 
 impl Simulation {
-    /// Runs the pours whose batch is due now.
-    pub(crate) fn run_due_pours(&mut self) -> Result<()> {
-        if self.pours.is_empty() {
-            return Ok(());
-        }
-        self.run_pours()
-    }
-
     /// Builds the pair table, checks the time step and evaluates the initial forces. Called
     /// by the first [`Simulation::step`] (and again after particles or walls are added); call
     /// it directly to inspect contacts or the time-step check before stepping.
     pub fn setup(&mut self) -> Result<()> {
         self.ensure_table()?;
-        if self.ready {
+        if self.phase.is_set_up() {
             return Ok(());
         }
-        if let Some(c) = self.critical_step()? {
-            let max = SAFETY_FRACTION * c.dt;
-            if self.config.dt > max && !self.config.allow_unstable_dt {
-                return Err(TalusError::UnstableTimestep {
-                    dt: self.config.dt,
-                    critical: c.dt,
-                    fraction: SAFETY_FRACTION,
-                    max,
-                    limiter: c.limiter,
-                });
-            }
-        }
+        self.check_time_step()?;
         // Grains still to pour count for the automatic skin and the cohesion range.
         let r_max = self.pours.iter().map(|p| p.sizes.max_radius()).fold(self.particles.max_radius(), f64::max);
         if self.neighbors.skin == 0.0 {
@@ -61,13 +43,165 @@ impl Simulation {
         self.neighbors.invalidate();
         self.rebuild_neighbors()?;
         // Initial forces: like LAMMPS's setup, evaluate without advancing the history.
-        self.compute_forces(false)?;
-        self.ready = true;
+        self.force_stage(false, false)?;
+        self.phase = Phase::Ready;
         Ok(())
     }
 
+    /// Refuses a time step above [`SAFETY_FRACTION`] of the critical one (unless allowed).
+    fn check_time_step(&mut self) -> Result<()> {
+        if let Some(c) = self.critical_step()? {
+            let max = SAFETY_FRACTION * c.dt;
+            if self.config.dt > max && !self.config.allow_unstable_dt {
+                return Err(TalusError::UnstableTimestep {
+                    dt: self.config.dt,
+                    critical: c.dt,
+                    fraction: SAFETY_FRACTION,
+                    max,
+                    limiter: c.limiter,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Advances one time step with velocity Verlet.
+    pub fn step(&mut self) -> Result<()> {
+        self.advance(false)
+    }
+
+    /// Advances `n` steps, stopping at the first error.
+    pub fn run(&mut self, n: u64) -> Result<()> {
+        self.in_team(|sim| {
+            for s in 0..n {
+                sim.advance(s + 1 < n)?;
+            }
+            debug_assert_eq!(sim.phase, Phase::Ready, "a run ends with its last step closed");
+            Ok(())
+        })
+    }
+
+    /// One step. With `defer` (every step of a [`Simulation::run`] but its last), what is
+    /// left of the step after its forces may be left to the next one ([`Phase`]): the closing
+    /// half kick, or the next step's whole opening pass, fused into the force stage. A step
+    /// that pours closes at once.
+    pub(super) fn advance(&mut self, defer: bool) -> Result<()> {
+        if let Some(e) = &self.failed {
+            return Err(e.clone());
+        }
+        if self.share.partitioned {
+            return Err(TalusError::Setup(
+                "this simulation is one share of a distributed run: it steps with its driver (talus-mpi)".into(),
+            ));
+        }
+        self.setup()?;
+        // 1. Open: closing kick (when deferred), half kick, drift; the clock advances.
+        let rebuild = match std::mem::replace(&mut self.phase, Phase::Ready) {
+            Phase::Opened(found) => self.finish_open(found)?,
+            Phase::KickPending => self.open_pass(true)?,
+            Phase::Ready | Phase::Stale => self.open_pass(false)?,
+        };
+        // 2. The neighbour list, when a particle or a wall moved far enough.
+        if rebuild {
+            self.rebuild_neighbors()?;
+        }
+        // 3. Forces, fused with the next step's opening when it follows at once (no pour due).
+        let next_follows = defer && !self.pours_due();
+        let opened = self.force_stage(true, next_follows)?;
+        // 4. Close: the half kick now, or left to the next step.
+        self.phase = match opened {
+            Some(found) => Phase::Opened(found),
+            None if next_follows => Phase::KickPending,
+            None => {
+                self.close_step()?;
+                Phase::Ready
+            }
+        };
+        // 5. Pours, felt from the next step on.
+        if !self.pours.is_empty() {
+            self.run_pours()?;
+        }
+        Ok(())
+    }
+
+    /// The opening pass of a step over the owned particles (the deferred closing kick when
+    /// `closing`, the half kick, the drift); the clock advances. True when the neighbour list
+    /// must be rebuilt (a particle moved half the skin, or a wall moved).
+    pub(crate) fn open_pass(&mut self, closing: bool) -> Result<bool> {
+        let dt = self.config.dt;
+        let t0 = Instant::now();
+        let half_skin = 0.5 * self.neighbors.skin;
+        let pass = OpenPass {
+            half_dt: 0.5 * dt,
+            dt,
+            closing,
+            max_move2: half_skin * half_skin,
+            rotate: self.config.orientation,
+        };
+        let n = self.owned_count();
+        let found = integrate::open_step(&mut self.particles, n, &pass, &self.neighbors.x_ref, self.pool.as_deref());
+        self.timers.integrate += t0.elapsed();
+        self.finish_open(found)
+    }
+
+    /// After an opening pass: fails on a non-finite particle, advances the clock, and says
+    /// whether the neighbour list must be rebuilt.
+    fn finish_open(&mut self, found: Opened) -> Result<bool> {
+        if let Some(i) = found.non_finite {
+            return self.fail(i, "position or velocity is not finite".into());
+        }
+        self.time += self.config.dt;
+        self.step += 1;
+        Ok(found.moved_far || self.neighbors.needs_rebuild(&self.particles, &self.walls, self.time))
+    }
+
+    /// The closing half kick of the current step.
+    pub(super) fn close_step(&mut self) -> Result<()> {
+        let t0 = Instant::now();
+        let n = self.owned_count();
+        let bad = integrate::kick(&mut self.particles, n, 0.5 * self.config.dt, self.pool.as_deref());
+        self.timers.integrate += t0.elapsed();
+        match bad {
+            Some(i) => self.fail(i, "velocity is not finite".into()),
+            None => Ok(()),
+        }
+    }
+
+    /// Rebuilds the neighbour list: positions wrapped into a periodic box, the particles that
+    /// left removed, a large system reordered every [`REORDER_EVERY`]-th build, the histories
+    /// carried over.
     pub(super) fn rebuild_neighbors(&mut self) -> Result<()> {
         let t0 = Instant::now();
+        self.wrap_periodic();
+        let keep =
+            if self.config.domain.is_some() || !self.removal.outlets.is_empty() { self.escaped()? } else { None };
+        // The schedule of reorders depends only on the build count, so it is the same in a
+        // restarted run.
+        let reorder = self.particles.len() >= REORDER_MIN && self.neighbors.rebuilds % REORDER_EVERY == 0;
+        self.neighbors.parallel = self.pool.is_some();
+        if keep.is_some() || reorder {
+            // Indices change: particle i becomes new_of_old[i] (removed: u32::MAX), and the
+            // histories are renumbered with it.
+            let new_of_old = self.renumber(keep, reorder);
+            let (nl, p, w, t) = (&mut self.neighbors, &self.particles, &self.walls, self.time);
+            match &self.pool {
+                Some(pool) => pool.install(|| nl.rebuild_remapped(p, w, t, &new_of_old)),
+                None => nl.rebuild_remapped(p, w, t, &new_of_old),
+            }
+        } else {
+            // Indices unchanged (particles at most appended): carry it over by index.
+            let (nl, p, w, t) = (&mut self.neighbors, &self.particles, &self.walls, self.time);
+            match &self.pool {
+                Some(pool) => pool.install(|| nl.rebuild_keeping_indices(p, w, t)),
+                None => nl.rebuild_keeping_indices(p, w, t),
+            }
+        }
+        self.timers.neighbor += t0.elapsed();
+        Ok(())
+    }
+
+    /// Every position into the periodic box (positions wrap only at builds).
+    fn wrap_periodic(&mut self) {
         let per = self.neighbors.periodic;
         if per.any() {
             let wrap = |xs: &mut [DVec3]| xs.iter_mut().for_each(|x| *x = per.wrap(*x));
@@ -79,67 +213,27 @@ impl Simulation {
                 None => wrap(&mut self.particles.position),
             }
         }
-        let keep = if self.config.domain.is_some() || !self.outlets.is_empty() { self.escaped()? } else { None };
-        // Every REORDER_EVERY-th build of a large system sorts the particles by cell, for cache
-        // locality; the schedule depends only on the build count, so it is the same in a
-        // restarted run.
-        let reorder = self.particles.len() >= REORDER_MIN && self.neighbors.rebuilds % REORDER_EVERY == 0;
-        if keep.is_some() || reorder {
-            // Indices change: particle i becomes new_of_old[i] (removed: u32::MAX), and the
-            // histories are renumbered with it.
-            let n_old = self.particles.len();
-            let mut new_of_old: Vec<u32> = (0..n_old as u32).collect();
-            if let Some(keep) = keep {
-                let mut k = 0;
-                for (i, m) in new_of_old.iter_mut().enumerate() {
-                    *m = if keep[i] { k } else { u32::MAX };
-                    k += keep[i] as u32;
-                }
-                self.particles.retain(&keep);
-            }
-            if reorder {
-                let new_of_kept = self.sort_by_cell();
-                for m in new_of_old.iter_mut().filter(|m| **m != u32::MAX) {
-                    *m = new_of_kept[*m as usize];
-                }
-            }
-            self.neighbors.parallel = self.pool.is_some();
-            let (nl, p, w, t) = (&mut self.neighbors, &self.particles, &self.walls, self.time);
-            match &self.pool {
-                Some(pool) => pool.install(|| nl.rebuild_remapped(p, w, t, &new_of_old)),
-                None => nl.rebuild_remapped(p, w, t, &new_of_old),
-            }
-        } else {
-            // Indices unchanged (particles at most appended): carry it over by index.
-            self.neighbors.parallel = self.pool.is_some();
-            let (nl, p, w, t) = (&mut self.neighbors, &self.particles, &self.walls, self.time);
-            match &self.pool {
-                Some(pool) => pool.install(|| nl.rebuild_keeping_indices(p, w, t)),
-                None => nl.rebuild_keeping_indices(p, w, t),
-            }
-        }
-        self.timers.neighbor += t0.elapsed();
-        Ok(())
     }
 
-    /// Runs the pours whose batch is due; the new particles are felt from the next step on.
-    pub(super) fn run_pours(&mut self) -> Result<()> {
-        let r_max = self.particles.max_radius();
-        let new = self.pour_batches(r_max, |p, lo, hi| {
-            (0..p.len())
-                .filter(|&i| p.position[i].cmpge(lo).all() && p.position[i].cmple(hi).all())
-                .map(|i| NewParticle { position: p.position[i], radius: p.radius[i] })
-                .collect()
-        })?;
-        for q in &new {
-            self.push_state(q, false)?;
+    /// Removes the particles not in `keep` and, with `reorder`, sorts the rest by cell;
+    /// returns where each particle went (`u32::MAX`: removed).
+    fn renumber(&mut self, keep: Option<Vec<bool>>, reorder: bool) -> Vec<u32> {
+        let mut new_of_old: Vec<u32> = (0..self.particles.len() as u32).collect();
+        if let Some(keep) = keep {
+            let mut k = 0;
+            for (i, m) in new_of_old.iter_mut().enumerate() {
+                *m = if keep[i] { k } else { u32::MAX };
+                k += keep[i] as u32;
+            }
+            self.particles.retain(&keep);
         }
-        if !new.is_empty() {
-            // The next step re-checks the time step and re-evaluates forces (history untouched).
-            self.neighbors.invalidate();
-            self.ready = false;
+        if reorder {
+            let new_of_kept = self.sort_by_cell();
+            for m in new_of_old.iter_mut().filter(|m| **m != u32::MAX) {
+                *m = new_of_kept[*m as usize];
+            }
         }
-        Ok(())
+        new_of_old
     }
 
     /// Sorts the particles cell by cell for locality (see [`REORDER_EVERY`]) and returns
@@ -155,124 +249,37 @@ impl Simulation {
         new_of_old
     }
 
-    /// Advances one time step with velocity Verlet.
-    pub fn step(&mut self) -> Result<()> {
-        self.advance(false)
+    /// Runs the pours whose batch is due now.
+    pub(crate) fn run_due_pours(&mut self) -> Result<()> {
+        if self.pours.is_empty() {
+            return Ok(());
+        }
+        self.run_pours()
     }
 
-    /// One step. With `defer`, the closing half kick is left to the opening pass of the next
-    /// step (one pass over the particles instead of two, the same arithmetic): only
-    /// [`Simulation::run`] asks for it, for every step but its last, so that no caller ever
-    /// sees a state with a kick pending; a step that pours closes at once.
-    pub(super) fn advance(&mut self, defer: bool) -> Result<()> {
-        if let Some(e) = &self.failed {
-            return Err(e.clone());
+    /// Runs the pours whose batch is due; the new particles are felt from the next step on.
+    fn run_pours(&mut self) -> Result<()> {
+        let r_max = self.particles.max_radius();
+        let new = self.pour_batches(r_max, |p, lo, hi| {
+            (0..p.len())
+                .filter(|&i| p.position[i].cmpge(lo).all() && p.position[i].cmple(hi).all())
+                .map(|i| NewParticle { position: p.position[i], radius: p.radius[i] })
+                .collect()
+        })?;
+        for q in &new {
+            self.push_state(q, false)?;
         }
-        if self.partitioned {
-            return Err(TalusError::Setup(
-                "this simulation is one share of a distributed run: it steps with its driver (talus-mpi)".into(),
-            ));
-        }
-        if self.kick_pending && !self.ready {
-            self.close_step()?;
-        }
-        // A fused opening pass is left only between the steps of one `run`, where nothing
-        // changes the state from outside (a step that pours never fuses).
-        debug_assert!(self.opened.is_none() || self.ready, "an opened step was invalidated");
-        self.setup()?;
-        let rebuild = match self.opened.take() {
-            // The opening pass ran with the last step's forces (fused into them).
-            Some(opened) => self.finish_open(opened)?,
-            None => {
-                let closing = std::mem::take(&mut self.kick_pending);
-                self.open_pass(closing)?
-            }
-        };
-        if rebuild {
-            self.rebuild_neighbors()?;
-        }
-        // When the next step follows at once (no pour due), its opening pass may run inside
-        // this step's force stage; otherwise the closing kick is deferred or done now.
-        let next_follows = defer && !self.pours_due();
-        self.compute_forces_then(true, next_follows)?;
-        if self.opened.is_none() {
-            if next_follows {
-                self.kick_pending = true;
-            } else {
-                self.close_step()?;
-            }
-        }
-        if !self.pours.is_empty() {
-            self.run_pours()?;
+        if !new.is_empty() {
+            // The next step re-checks the time step and re-evaluates forces (history untouched).
+            self.neighbors.invalidate();
+            self.invalidate();
         }
         Ok(())
     }
 
-    /// The opening pass of a step over the owned particles (the deferred closing kick when
-    /// `closing`, the half kick, the drift); the clock advances. True when the neighbour list
-    /// must be rebuilt (a particle moved half the skin, or a wall moved).
-    pub(crate) fn open_pass(&mut self, closing: bool) -> Result<bool> {
-        let dt = self.config.dt;
-        let t0 = Instant::now();
-        let half = 0.5 * self.neighbors.skin;
-        let n = self.owned_count();
-        let (bad, moved) = integrate::open_step(
-            &mut self.particles,
-            n,
-            0.5 * dt,
-            dt,
-            closing,
-            &self.neighbors.x_ref,
-            half * half,
-            self.config.orientation,
-            self.pool.as_deref(),
-        );
-        self.timers.integrate += t0.elapsed();
-        self.finish_open((bad, moved))
-    }
-
-    /// After an opening pass that found `(bad, moved)`: fails on a non-finite particle,
-    /// advances the clock, and says whether the neighbour list must be rebuilt.
-    pub(super) fn finish_open(&mut self, (bad, moved): (Option<usize>, bool)) -> Result<bool> {
-        if let Some(i) = bad {
-            return self.fail(i, "position or velocity is not finite".into());
-        }
-        self.time += self.config.dt;
-        self.step += 1;
-        Ok(moved || self.neighbors.needs_rebuild(&self.particles, &self.walls, self.time))
-    }
-
-    /// The closing half kick of the current step.
-    pub(super) fn close_step(&mut self) -> Result<()> {
-        self.kick_pending = false;
-        let t0 = Instant::now();
-        let n = self.owned_count();
-        let bad = integrate::kick(&mut self.particles, n, 0.5 * self.config.dt, self.pool.as_deref());
-        self.timers.integrate += t0.elapsed();
-        match bad {
-            Some(i) => self.fail(i, "velocity is not finite".into()),
-            None => Ok(()),
-        }
-    }
-
     /// True when some pour has a batch due now (see [`Simulation::run_pours`]).
-    pub(super) fn pours_due(&self) -> bool {
+    fn pours_due(&self) -> bool {
         self.pours.iter().any(|p| p.is_due(self.time))
-    }
-
-    /// Advances `n` steps, stopping at the first error.
-    pub fn run(&mut self, n: u64) -> Result<()> {
-        self.in_team(|sim| {
-            for s in 0..n {
-                if let Err(e) = sim.advance(s + 1 < n) {
-                    // A failed step never leaves its kick pending (see `advance`).
-                    debug_assert!(!sim.kick_pending);
-                    return Err(e);
-                }
-            }
-            debug_assert!(!sim.kick_pending);
-            Ok(())
-        })
     }
 
     /// Runs `f` on one of the simulation's worker threads (directly when serial). A loop of
@@ -289,13 +296,14 @@ impl Simulation {
     /// [`Simulation::in_pool`], with the pool's other threads kept awake for the stages of
     /// `f` ([`crate::parallel::Team`]): for a run of steps, not for work between them (output,
     /// a GPU's turn), during which the other threads would spin.
-    pub(super) fn in_team<R: Send>(&mut self, f: impl FnOnce(&mut Simulation) -> R + Send) -> R {
+    fn in_team<R: Send>(&mut self, f: impl FnOnce(&mut Simulation) -> R + Send) -> R {
         match self.pool.clone() {
             Some(pool) => crate::parallel::Team::lead(&pool, || f(self)),
             None => f(self),
         }
     }
 
+    /// Stops the simulation for good: particle `i` (by index) broke it for `reason`.
     pub(super) fn fail<T>(&mut self, i: usize, reason: String) -> Result<T> {
         let e = TalusError::BlowUp { step: self.step, time: self.time, particle_id: self.particles.id[i], reason };
         self.failed = Some(e.clone());
