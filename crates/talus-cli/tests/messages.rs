@@ -264,6 +264,40 @@ fn scenario_mistakes_name_their_field() {
     assert!(e.contains("field `analysis.intruder.every_periods`: needs the shaking's `period` (s)"), "{e}");
 }
 
+/// JKR and DMT are normal laws: `normal = "jkr"` and the older spelling `cohesion = "jkr"` on
+/// the Hertz law give the same law; on a linear spring, twice, or beside another cohesion
+/// model they are refused, naming the field.
+#[test]
+fn adhesive_normal_laws_are_named_once() {
+    let contact = |fields: &str| TINY.replacen("[run]", &format!("[contact]\n{fields}\n[run]"), 1);
+    let law_line = |fields: &str| {
+        let dir = tempfile::tempdir().unwrap();
+        let scn = write(dir.path(), "s.toml", &contact(fields));
+        let o = talus().arg("check").arg(&scn).output().unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+        line_starting(&lines(&o), "  m-m: ").to_string()
+    };
+    let as_normal = law_line("normal = \"jkr\"\nwork_of_adhesion = 0.05");
+    assert!(
+        as_normal.starts_with("  m-m: normal JKR, work of adhesion 0.05 J/m2, damping from restitution; "),
+        "{as_normal}"
+    );
+    assert_eq!(law_line("cohesion = \"jkr\"\nwork_of_adhesion = 0.05"), as_normal);
+    assert!(law_line("cohesion = \"dmt\"\nwork_of_adhesion = 0.05").starts_with("  m-m: normal DMT, "));
+    let e = check_error(&contact(
+        "normal = \"linear\"\nnormal_stiffness = 1e4\ncohesion = \"jkr\"\nwork_of_adhesion = 0.05",
+    ));
+    assert!(e.contains("field `contact.cohesion`: JKR and DMT adhesion are built on the Hertz law"), "{e}");
+    let e = check_error(&contact("normal = \"dmt\"\ncohesion = \"jkr\"\nwork_of_adhesion = 0.05"));
+    assert!(e.contains("field `contact.cohesion`: the normal law is adhesive already"), "{e}");
+    let e = check_error(&contact(
+        "normal = \"jkr\"\ncohesion = \"sjkr\"\nwork_of_adhesion = 0.05\ncohesion_energy_density = 1e5",
+    ));
+    assert!(e.contains("the JKR normal law holds the bodies together itself: it takes no cohesion model"), "{e}");
+    let e = check_error(&contact("normal = \"jkr\""));
+    assert!(e.contains("field `contact.normal`: an adhesive normal law needs `work_of_adhesion` (J/m2)"), "{e}");
+}
+
 /// What a scenario may say but probably does not mean is run, with a warning from `check`
 /// and from `run`.
 #[test]

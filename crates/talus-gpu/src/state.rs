@@ -6,7 +6,9 @@ use bytemuck::{Pod, Zeroable};
 use glam::DVec3;
 use talus::backend::{DeviceSetup, DeviceState};
 use talus::checkpoint::SavedParticle;
-use talus::contact::{CohesionModel, Damping, History, NormalModel, PairProps, RollingModel, TangentialModel};
+use talus::contact::{
+    CohesionModel, Damping, History, NormalModel, PairProps, RollingModel, TangentialModel, TwistingModel,
+};
 use talus::{Simulation, WallShape};
 use wgpu::util::DeviceExt;
 
@@ -248,7 +250,11 @@ fn law(p: &PairProps, what: &str) -> Result<Law, GpuError> {
         beta: p.damping_ratio as f32,
         mu: p.friction as f32,
         mu_r: p.rolling_friction as f32,
-        twisting: l.twisting as u32,
+        twisting: match l.twisting {
+            TwistingModel::None => 0,
+            TwistingModel::Marshall => 1,
+            other => return Err(GpuError::Unsupported(format!("{other} twisting resistance ({what})"))),
+        },
         clip: l.clip_attractive as u32,
         ..Default::default()
     };
@@ -262,6 +268,7 @@ fn law(p: &PairProps, what: &str) -> Result<Law, GpuError> {
             out.normal = 1;
             (out.n_damp, out.gn) = damp(damping);
         }
+        other => return Err(GpuError::Unsupported(format!("the {} normal law ({what})", other.name()))),
     }
     match l.tangential {
         TangentialModel::Frictionless => out.tang = 0,
@@ -274,6 +281,7 @@ fn law(p: &PairProps, what: &str) -> Result<Law, GpuError> {
             out.tang = 2;
             (out.t_damp, out.gt) = damp(damping);
         }
+        other => return Err(GpuError::Unsupported(format!("the {other} tangential law ({what})"))),
     }
     match l.rolling {
         RollingModel::None => out.rolling = 0,
@@ -282,13 +290,13 @@ fn law(p: &PairProps, what: &str) -> Result<Law, GpuError> {
             out.rolling = 2;
             out.eta_r = damping_ratio as f32;
         }
+        other => return Err(GpuError::Unsupported(format!("{other} rolling resistance ({what})"))),
     }
     match l.cohesion {
         CohesionModel::None => {}
         CohesionModel::Sjkr { energy_density } => out.sjkr = energy_density as f32,
-        CohesionModel::Jkr { .. } => return Err(GpuError::Unsupported(format!("JKR cohesion ({what})"))),
-        CohesionModel::Dmt { .. } => return Err(GpuError::Unsupported(format!("DMT cohesion ({what})"))),
         CohesionModel::Capillary { .. } => return Err(GpuError::Unsupported(format!("liquid bridges ({what})"))),
+        other => return Err(GpuError::Unsupported(format!("{other} cohesion ({what})"))),
     }
     Ok(out)
 }

@@ -110,6 +110,11 @@ impl std::fmt::Display for ParamValue {
 /// Result alias used throughout the engine.
 pub type Result<T> = std::result::Result<T, TalusError>;
 
+/// The error for `field` of `object` holding `value`, which `problem` explains.
+pub(crate) fn invalid(object: &str, field: &'static str, value: f64, problem: &str) -> TalusError {
+    TalusError::InvalidParameter { object: object.into(), field, value: value.into(), problem: problem.into() }
+}
+
 /// Checks that `value` is finite and strictly positive.
 pub(crate) fn positive(object: &str, field: &'static str, value: f64) -> Result<()> {
     if value.is_finite() && value > 0.0 {

@@ -9,7 +9,7 @@
 //!   coefficients), unless the pair is given explicit values with
 //!   [`crate::Simulation::set_pair`].
 
-use crate::contact::{calibrate_damping_ratio, CohesionModel, ContactLaw, PairProps, RollingModel};
+use crate::contact::{calibrate_damping_ratio, ContactLaw, PairProps};
 use crate::error::{in_closed, non_negative, positive, Result, TalusError};
 
 /// Index of a material in a simulation.
@@ -188,12 +188,7 @@ impl PairTable {
     /// step: a rolling spring (EPSD), a twist angle, or a bond across a gap (JKR, liquid
     /// bridges). Otherwise the neighbour list stores only the tangential part.
     pub(crate) fn needs_full_history(&self) -> bool {
-        self.particle.iter().any(|p| {
-            let l = &p.law;
-            matches!(l.rolling, RollingModel::Epsd { .. })
-                || l.twisting
-                || matches!(l.cohesion, CohesionModel::Jkr { .. } | CohesionModel::Capillary { .. })
-        })
+        self.particle.iter().any(|p| p.law.needs().full_history)
     }
 
     /// The largest distance beyond contact at which any pair can still interact, for

@@ -12,7 +12,6 @@
 //! (LIGGGHTS `check/timestep/gran` warns above it); for a linear spring it leaves Δt well
 //! inside velocity Verlet's stability limit 2√(m*/k) ≈ 0.45 π√(m/k).
 
-use crate::contact::{NormalModel, TangentialModel};
 use crate::material::{Material, PairTable};
 
 /// Largest admissible fraction of the critical step.
@@ -58,19 +57,16 @@ pub(crate) fn critical_step(
             .map(|b| table.particle(a as u32, b as u32))
             .chain((0..n_walls).map(|w| table.wall(w, a as u32)));
         for props in partners {
-            match props.law.normal {
-                NormalModel::Hertz { .. } => consider(
+            match props.law.normal.linear_stiffness() {
+                None => consider(
                     rayleigh_time(r_min[a], &materials[a]),
                     format!(
                         "the Rayleigh time of the smallest particle (radius {:.4e} m) of material '{}'",
                         r_min[a], materials[a].name
                     ),
                 ),
-                NormalModel::Linear { stiffness, .. } => {
-                    let k = match props.law.tangential {
-                        TangentialModel::Linear { stiffness: kt, .. } => stiffness.max(kt),
-                        _ => stiffness,
-                    };
+                Some(stiffness) => {
+                    let k = props.law.tangential.linear_stiffness().map_or(stiffness, |kt| stiffness.max(kt));
                     consider(
                         std::f64::consts::PI * (m_min[a] / k).sqrt(),
                         format!(

@@ -4,8 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use talus::contact::{CohesionModel, RollingModel};
-use talus::{ContactLaw, Damping, MaterialId, NormalModel, Simulation, TangentialModel};
+use talus::{MaterialId, Simulation};
 
 use super::read_scenario;
 use crate::scenario::{self, Built, Placement, BYTES_PER_PARTICLE};
@@ -16,50 +15,6 @@ use crate::sweep;
 pub struct Args {
     /// Scenario file (TOML); omit it to check the built-in default
     scenario: Option<PathBuf>,
-}
-
-fn damping_name(d: Damping) -> String {
-    match d {
-        Damping::None => "undamped".into(),
-        Damping::Restitution => "damping from restitution".into(),
-        Damping::PerMass(g) => format!("damping {g} 1/s per unit mass"),
-    }
-}
-
-fn describe(law: &ContactLaw) -> String {
-    let n = match law.normal {
-        NormalModel::Hertz { damping } => format!("Hertz, {}", damping_name(damping)),
-        NormalModel::Linear { stiffness, damping } => {
-            format!("linear kn = {stiffness:.4e} N/m, {}", damping_name(damping))
-        }
-    };
-    let t = match law.tangential {
-        TangentialModel::Frictionless => "frictionless".to_string(),
-        TangentialModel::Mindlin { damping } => format!("Mindlin, {}", damping_name(damping)),
-        TangentialModel::Linear { stiffness, damping } => {
-            format!("linear kt = {stiffness:.4e} N/m, {}", damping_name(damping))
-        }
-    };
-    let r = match law.rolling {
-        RollingModel::None => String::new(),
-        RollingModel::ConstantTorque => "; rolling: constant torque".into(),
-        RollingModel::Epsd { damping_ratio } => format!("; rolling: EPSD (damping ratio {damping_ratio})"),
-    };
-    let c = match law.cohesion {
-        CohesionModel::None => String::new(),
-        CohesionModel::Sjkr { energy_density } => format!("; cohesion: SJKR {energy_density:.3e} J/m3"),
-        CohesionModel::Jkr { work_of_adhesion } => format!("; cohesion: JKR {work_of_adhesion} J/m2"),
-        CohesionModel::Dmt { work_of_adhesion } => format!("; cohesion: DMT {work_of_adhesion} J/m2"),
-        CohesionModel::Capillary { surface_tension, contact_angle, volume } => format!(
-            "; cohesion: liquid bridge gamma {surface_tension} N/m, angle {:.1} deg, volume {volume:.3e} m3",
-            contact_angle.to_degrees()
-        ),
-    };
-    format!(
-        "normal {n}; tangential {t}{r}{}{c}{}",
-        if law.twisting { "; twisting resistance" } else { "" },
-        if law.clip_attractive { "; attractive force clipped" } else { "" }
-    )
 }
 
 /// Above this many particles to place, `check` counts them from the regions instead of
@@ -160,7 +115,7 @@ fn print_materials(sim: &mut Simulation) -> Result<(), String> {
                 "  {}-{}: {}; e = {:.3}, mu = {:.3}, mu_r = {:.3}, E* = {:.3e} Pa, G* = {:.3e} Pa",
                 sim.materials()[a].name,
                 sim.materials()[b].name,
-                describe(&p.law),
+                p.law,
                 p.restitution,
                 p.friction,
                 p.rolling_friction,
@@ -206,9 +161,9 @@ fn print_walls(sim: &mut Simulation) -> Result<(), String> {
         );
         for m in 0..sim.materials().len() {
             let p = sim.wall_props(k, MaterialId(m as u32)).map_err(|e| e.to_string())?;
-            let stiffness = match p.law.normal {
-                NormalModel::Linear { stiffness, .. } => format!("kn = {stiffness:.3e} N/m"),
-                NormalModel::Hertz { .. } => format!("Hertz, E* = {:.3e} Pa (kn = 2 E* sqrt(R delta))", p.e_star),
+            let stiffness = match p.law.normal.linear_stiffness() {
+                Some(stiffness) => format!("kn = {stiffness:.3e} N/m"),
+                None => format!("{}, E* = {:.3e} Pa (kn = 2 E* sqrt(R delta))", p.law.normal.name(), p.e_star),
             };
             println!(
                 "    with '{}': {stiffness}, G* = {:.3e} Pa, e = {:.3}, mu = {:.3}",

@@ -1,7 +1,7 @@
 //! `[contact]` and `[[contact.pair]]`: the default contact law and the laws, restitutions and
 //! frictions of material pairs.
 
-use talus::contact::{CohesionModel, RollingModel};
+use talus::contact::{CohesionModel, RollingModel, TwistingModel};
 use talus::{ContactLaw, Damping, NormalModel, PairOverride, Simulation, TangentialModel};
 
 use super::error::{ScenarioError, Source};
@@ -158,17 +158,23 @@ struct LawFields {
 
 /// The contact law described by `f`, found at `path` in the file.
 fn law(src: &Source, path: &str, f: LawFields) -> Result<ContactLaw, ScenarioError> {
-    let LawFields { normal, kn, nd, tangential, kt, td, clip, .. } = f;
+    let LawFields { kn, nd, tangential, kt, td, clip, .. } = f;
+    let (normal, cohesion) = adhesion_as_normal(src, path, f.normal, f.cohesion)?;
+    let work_of_adhesion = || {
+        f.work_of_adhesion.ok_or_else(|| {
+            src.error(&format!("{path}.normal"), "an adhesive normal law needs `work_of_adhesion` (J/m2)")
+        })
+    };
+    if kn.is_some() && normal != NormalKind::Linear {
+        return Err(src.error(
+            &format!("{path}.normal_stiffness"),
+            "only the linear normal law takes a stiffness (Hertz, JKR and DMT use the materials' moduli)",
+        ));
+    }
     let normal = match normal {
-        NormalKind::Hertz => {
-            if kn.is_some() {
-                return Err(src.error(
-                    &format!("{path}.normal_stiffness"),
-                    "only the linear normal law takes a stiffness (Hertz uses the materials' moduli)",
-                ));
-            }
-            NormalModel::Hertz { damping: damping(nd) }
-        }
+        NormalKind::Hertz => NormalModel::Hertz { damping: damping(nd) },
+        NormalKind::Jkr => NormalModel::Jkr { damping: damping(nd), work_of_adhesion: work_of_adhesion()? },
+        NormalKind::Dmt => NormalModel::Dmt { damping: damping(nd), work_of_adhesion: work_of_adhesion()? },
         NormalKind::Linear => {
             let k = kn.ok_or_else(|| {
                 src.error(&format!("{path}.normal"), "the linear normal law needs `normal_stiffness` (N/m)")
@@ -216,24 +222,48 @@ fn law(src: &Source, path: &str, f: LawFields) -> Result<ContactLaw, ScenarioErr
     let need = |field: &str, v: Option<f64>, unit: &str| {
         v.ok_or_else(|| src.error(&format!("{path}.cohesion"), format!("this cohesion model needs `{field}` ({unit})")))
     };
-    let cohesion = match f.cohesion {
+    let cohesion = match cohesion {
         CohesionKind::None => CohesionModel::None,
         CohesionKind::Sjkr => {
             CohesionModel::Sjkr { energy_density: need("cohesion_energy_density", f.cohesion_energy_density, "J/m3")? }
         }
-        CohesionKind::Jkr => {
-            CohesionModel::Jkr { work_of_adhesion: need("work_of_adhesion", f.work_of_adhesion, "J/m2")? }
-        }
-        CohesionKind::Dmt => {
-            CohesionModel::Dmt { work_of_adhesion: need("work_of_adhesion", f.work_of_adhesion, "J/m2")? }
-        }
+        // Read as the normal law by `adhesion_as_normal`.
+        CohesionKind::Jkr | CohesionKind::Dmt => CohesionModel::None,
         CohesionKind::Capillary => CohesionModel::Capillary {
             surface_tension: need("surface_tension", f.surface_tension, "N/m")?,
             contact_angle: need("contact_angle_deg", f.contact_angle_deg, "degrees")?.to_radians(),
             volume: need("liquid_volume", f.liquid_volume, "m3")?,
         },
     };
-    let law = ContactLaw { normal, tangential, rolling, twisting: f.twisting, cohesion, clip_attractive: clip };
+    let law =
+        ContactLaw { normal, tangential, rolling, twisting: TwistingModel::None, cohesion, clip_attractive: clip }
+            .with_twisting(f.twisting);
     law.validate(path).map_err(|e| src.engine(path, e))?;
     Ok(law)
+}
+
+/// JKR and DMT adhesion change the elastic law: `cohesion = "jkr"` (or `"dmt"`) on the Hertz
+/// law is read as `normal = "jkr"` (or `"dmt"`) without cohesion.
+fn adhesion_as_normal(
+    src: &Source,
+    path: &str,
+    normal: NormalKind,
+    cohesion: CohesionKind,
+) -> Result<(NormalKind, CohesionKind), ScenarioError> {
+    let as_normal = match cohesion {
+        CohesionKind::Jkr => NormalKind::Jkr,
+        CohesionKind::Dmt => NormalKind::Dmt,
+        _ => return Ok((normal, cohesion)),
+    };
+    match normal {
+        NormalKind::Hertz => Ok((as_normal, CohesionKind::None)),
+        NormalKind::Linear => Err(src.error(
+            &format!("{path}.cohesion"),
+            "JKR and DMT adhesion are built on the Hertz law: they need normal = \"hertz\" (or normal = \"jkr\" / \"dmt\")",
+        )),
+        NormalKind::Jkr | NormalKind::Dmt => Err(src.error(
+            &format!("{path}.cohesion"),
+            "the normal law is adhesive already: name the adhesion once (normal = \"jkr\" or \"dmt\", no cohesion)",
+        )),
+    }
 }

@@ -93,6 +93,10 @@ pub enum NormalKind {
     Hertz,
     /// Linear spring.
     Linear,
+    /// JKR adhesion on the Hertz law.
+    Jkr,
+    /// DMT adhesion on the Hertz law.
+    Dmt,
 }
 
 /// Tangential law names.
@@ -129,9 +133,9 @@ pub enum CohesionKind {
     None,
     /// Simplified JKR.
     Sjkr,
-    /// JKR.
+    /// JKR: the same law as `normal = "jkr"`.
     Jkr,
-    /// DMT.
+    /// DMT: the same law as `normal = "dmt"`.
     Dmt,
     /// Capillary bridge.
     Capillary,

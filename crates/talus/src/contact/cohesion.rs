@@ -1,7 +1,120 @@
-//! Cohesion: adhesive and liquid-bridge forces, as pure functions of the contact geometry.
-//! Forces are magnitudes; the caller subtracts attractive ones from the normal force.
+//! Cohesion added to a normal law: the simplified JKR attraction and liquid bridges. Forces
+//! are magnitudes; the contact law subtracts them from the normal force. (JKR and DMT
+//! adhesion, which change the elastic law itself, are normal models.)
 
 use std::f64::consts::PI;
+use std::fmt;
+
+use super::{ContactInput, Needs};
+use crate::error::{invalid, positive, Result};
+
+/// Cohesion between the bodies.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum CohesionModel {
+    /// None.
+    None,
+    /// Simplified JKR of LIGGGHTS `cohesion sjkr`: an attraction k·A while in contact, A the
+    /// area of the overlap's intersection circle ([`intersection_area`]).
+    Sjkr {
+        /// Cohesion energy density k (J/m³).
+        energy_density: f64,
+    },
+    /// Capillary liquid bridge (Willett et al., Langmuir 16 (2000) 9396): formed at contact,
+    /// acting across the gap until the rupture distance (1 + θ/2) V^(1/3) (Lian et al. 1993).
+    Capillary {
+        /// Surface tension γ (N/m).
+        surface_tension: f64,
+        /// Contact angle θ (rad).
+        contact_angle: f64,
+        /// Liquid volume of one bridge V (m³).
+        volume: f64,
+    },
+}
+
+/// What a cohesion model does at one contact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Attraction {
+    /// Nothing: the normal law acts alone.
+    Nothing,
+    /// An attraction (N) along the normal, which also adds to the load that limits friction.
+    Pull(f64),
+    /// A bridge stretched beyond its rupture distance broke.
+    Broken,
+}
+
+impl CohesionModel {
+    /// The attraction at contact `c`.
+    #[inline(always)]
+    pub(crate) fn attraction(&self, c: &ContactInput) -> Attraction {
+        match *self {
+            CohesionModel::None => Attraction::Nothing,
+            CohesionModel::Sjkr { energy_density } => {
+                Attraction::Pull(energy_density * intersection_area(c.r1, c.r2, c.overlap))
+            }
+            CohesionModel::Capillary { surface_tension, contact_angle, volume } => {
+                let gap = (-c.overlap).max(0.0);
+                if gap > capillary_rupture_distance(contact_angle, volume) {
+                    return Attraction::Broken;
+                }
+                Attraction::Pull(capillary_force(gap, c.r_eff, surface_tension, contact_angle, volume))
+            }
+        }
+    }
+
+    /// What the model asks of the engine: the full path; a bridge also holds across a gap.
+    pub fn needs(&self) -> Needs {
+        match self {
+            CohesionModel::None => Needs::NOTHING,
+            CohesionModel::Sjkr { .. } => Needs::FULL_PATH,
+            CohesionModel::Capillary { .. } => Needs::BOND,
+        }
+    }
+
+    /// How far beyond contact (m, a positive gap) a bond still holds: a bridge's rupture
+    /// distance, zero for the others.
+    pub fn reach(&self) -> f64 {
+        match *self {
+            CohesionModel::Capillary { contact_angle, volume, .. } => capillary_rupture_distance(contact_angle, volume),
+            _ => 0.0,
+        }
+    }
+
+    /// Checks the model's constants.
+    pub(crate) fn validate(&self, object: &str) -> Result<()> {
+        match *self {
+            CohesionModel::None => Ok(()),
+            CohesionModel::Sjkr { energy_density } => positive(object, "cohesion_energy_density", energy_density),
+            CohesionModel::Capillary { surface_tension, contact_angle, volume } => {
+                positive(object, "surface_tension", surface_tension)?;
+                positive(object, "liquid_volume", volume)?;
+                if !(contact_angle.is_finite() && (0.0..std::f64::consts::FRAC_PI_2).contains(&contact_angle)) {
+                    return Err(invalid(
+                        object,
+                        "contact_angle_deg",
+                        contact_angle.to_degrees(),
+                        "must be in [0, 90) degrees (a wetting liquid)",
+                    ));
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+impl fmt::Display for CohesionModel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            CohesionModel::None => write!(f, "none"),
+            CohesionModel::Sjkr { energy_density } => write!(f, "SJKR {energy_density:.3e} J/m3"),
+            CohesionModel::Capillary { surface_tension, contact_angle, volume } => write!(
+                f,
+                "liquid bridge gamma {surface_tension} N/m, angle {:.1} deg, volume {volume:.3e} m3",
+                contact_angle.to_degrees()
+            ),
+        }
+    }
+}
 
 /// Area of the circle where two spheres of radii `r1`, `r2` overlapping by `overlap`
 /// intersect (π a², with a² = (d² − (r₁−r₂)²)((r₁+r₂)² − d²)/(4d²), d = r₁ + r₂ − δ), the
@@ -17,58 +130,6 @@ pub fn intersection_area(r1: f64, r2: f64, overlap: f64) -> f64 {
     let s = r1 + r2;
     let dr = r1 - r2;
     (PI * (d * d - dr * dr) * (s * s - d * d) / (4.0 * d * d)).max(0.0)
-}
-
-/// JKR pull-off force (3/2) π Γ R* under load control (Johnson, Kendall & Roberts, Proc. R.
-/// Soc. Lond. A 324 (1971) 301), Γ the work of adhesion (J/m²).
-pub fn jkr_pull_off_force(r_eff: f64, work_of_adhesion: f64) -> f64 {
-    1.5 * PI * work_of_adhesion * r_eff
-}
-
-/// Overlap at which a JKR contact separates when pulled apart: δ_c = −(3/4)(π²Γ²R*/E*²)^(1/3),
-/// where dδ/da = 0 on the JKR curve (Johnson, Contact Mechanics 1985, §5.5; displacement control).
-pub fn jkr_separation_overlap(r_eff: f64, e_star: f64, work_of_adhesion: f64) -> f64 {
-    -0.75 * (PI * PI * work_of_adhesion * work_of_adhesion * r_eff / (e_star * e_star)).cbrt()
-}
-
-/// Contact radius a of a JKR contact at overlap δ on the stable branch, from
-/// δ = a²/R* − √(2πΓa/E*) (JKR 1971; Johnson 1985 §5.5); `None` below the separation
-/// overlap. Newton's method on x = √a from an upper bound (the curve is convex in x), so the
-/// iteration converges monotonically onto the stable root.
-pub fn jkr_contact_radius(overlap: f64, r_eff: f64, e_star: f64, work_of_adhesion: f64) -> Option<f64> {
-    if overlap < jkr_separation_overlap(r_eff, e_star, work_of_adhesion) {
-        return None;
-    }
-    let c = (2.0 * PI * work_of_adhesion / e_star).sqrt();
-    // g(x) = x⁴/R − c x − δ; x₀ = (R max(δ,0))^¼ + (R c)^⅓ ≥ root (see docs/physics.md).
-    let mut x = (r_eff * overlap.max(0.0)).sqrt().sqrt() + (r_eff * c).cbrt();
-    for _ in 0..60 {
-        let x3 = x * x * x;
-        let g = x3 * x / r_eff - c * x - overlap;
-        let dg = 4.0 * x3 / r_eff - c;
-        if dg <= 0.0 {
-            break;
-        }
-        let step = g / dg;
-        x -= step;
-        if step.abs() <= 1e-15 * x {
-            break;
-        }
-    }
-    Some(x * x)
-}
-
-/// JKR normal force at contact radius a (positive repulsive):
-/// F = 4E*a³/(3R*) − √(8πΓE*a³) (JKR 1971; Johnson 1985 §5.5).
-pub fn jkr_force(a: f64, r_eff: f64, e_star: f64, work_of_adhesion: f64) -> f64 {
-    let a3 = a * a * a;
-    4.0 * e_star * a3 / (3.0 * r_eff) - (8.0 * PI * work_of_adhesion * e_star * a3).sqrt()
-}
-
-/// DMT adhesion 2πΓR*, constant while in contact; also the pull-off force (Derjaguin, Muller &
-/// Toporov, J. Colloid Interface Sci. 53 (1975) 314).
-pub fn dmt_adhesion(r_eff: f64, work_of_adhesion: f64) -> f64 {
-    2.0 * PI * work_of_adhesion * r_eff
 }
 
 /// Capillary bridge force at separation S ≥ 0 (gap between the surfaces), Willett, Adams,
@@ -91,27 +152,6 @@ pub fn capillary_rupture_distance(contact_angle: f64, volume: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn jkr_curve_has_the_classic_points() {
-        let (r, e, w) = (1e-3, 1e7, 0.05);
-        let a0 = (9.0 * PI * w * r * r / (2.0 * e)).cbrt(); // zero-load radius
-        let d0 = a0 * a0 / r - (2.0 * PI * w * a0 / e).sqrt();
-        let a = jkr_contact_radius(d0, r, e, w).unwrap();
-        assert!((a / a0 - 1.0).abs() < 1e-12, "{a} {a0}");
-        assert!(jkr_force(a, r, e, w).abs() < 1e-12 * jkr_pull_off_force(r, w));
-        // The minimum of F over the stable branch is the pull-off force.
-        let ds = jkr_separation_overlap(r, e, w);
-        let fmin = (0..=20000)
-            .map(|k| ds + (d0 - ds) * k as f64 / 20000.0)
-            .filter_map(|d| jkr_contact_radius(d, r, e, w).map(|a| jkr_force(a, r, e, w)))
-            .fold(f64::INFINITY, f64::min);
-        assert!((-fmin / jkr_pull_off_force(r, w) - 1.0).abs() < 1e-6, "{fmin}");
-        assert!(jkr_contact_radius(ds * 1.0001, r, e, w).is_none());
-        // At zero overlap the force is −8/9 of the pull-off force.
-        let a_zero = jkr_contact_radius(0.0, r, e, w).unwrap();
-        assert!((jkr_force(a_zero, r, e, w) / jkr_pull_off_force(r, w) + 8.0 / 9.0).abs() < 1e-9);
-    }
 
     #[test]
     fn intersection_area_limits() {

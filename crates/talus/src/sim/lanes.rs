@@ -83,7 +83,7 @@ impl Plain {
         if !law.is_plain() {
             return None;
         }
-        // The dashpot coefficient's prefactor, as `contact::dashpot` computes it.
+        // The dashpot coefficient's prefactor, as `Damping::coefficient` computes it.
         let dash = |d: Damping, factor: f64| match d {
             Damping::None => (false, 0.0),
             Damping::PerMass(g) => (false, g),

@@ -7,8 +7,8 @@ use std::f64::consts::PI;
 use glam::DVec3;
 
 use super::{sphere_mass, Check, Tolerance};
-use crate::contact::cohesion;
-use crate::contact::{CohesionModel, ContactLaw, TangentialModel};
+use crate::contact::{adhesion as formulas, cohesion};
+use crate::contact::{CohesionModel, ContactLaw, Damping, NormalModel, TangentialModel};
 use crate::error::Result;
 use crate::material::Material;
 use crate::sim::{ParticleSpec, SimConfig, Simulation};
@@ -45,10 +45,10 @@ fn detach_gravity(law: ContactLaw, overlap: f64, g_max: f64, ramp: f64) -> Resul
 
 /// Restitution of a head-on collision of two spheres at relative speed `v` (0 when they stay
 /// together); no dashpot, so any loss is the adhesion hysteresis.
-fn collision_restitution(cohesion: CohesionModel, v: f64) -> Result<(f64, bool)> {
+fn collision_restitution(normal: NormalModel, v: f64) -> Result<(f64, bool)> {
     let mut mat = sticky();
     mat.restitution = 1.0;
-    let law = ContactLaw::hertz_mindlin().with_tangential(TangentialModel::Frictionless).with_cohesion(cohesion);
+    let law = ContactLaw::hertz_mindlin().with_tangential(TangentialModel::Frictionless).with_normal(normal);
     let mut sim = Simulation::new(SimConfig::new(5e-7).contact_law(law))?;
     let m = sim.add_material(mat)?;
     let gap = 1e-6;
@@ -78,22 +78,23 @@ pub(super) fn adhesion() -> Result<Vec<Check>> {
     // JKR: start at the zero-load overlap, ramp the weight through the pull-off force.
     let a0 = (9.0 * PI * w * r_eff * r_eff / (2.0 * e_star)).cbrt();
     let d0 = a0 * a0 / r_eff - (2.0 * PI * w * a0 / e_star).sqrt();
-    let jkr = ContactLaw::hertz_mindlin().with_cohesion(CohesionModel::Jkr { work_of_adhesion: w });
-    let f_jkr = cohesion::jkr_pull_off_force(r_eff, w);
+    let jkr_normal = NormalModel::Jkr { damping: Damping::Restitution, work_of_adhesion: w };
+    let jkr = ContactLaw::hertz_mindlin().with_normal(jkr_normal);
+    let f_jkr = formulas::jkr_pull_off_force(r_eff, w);
     let g = detach_gravity(jkr, d0, 1.2 * f_jkr / mass, 2.0)?;
     checks.push(Check::new("adhesion / JKR", "pull-off force (N)", f_jkr, mass * g, Tolerance::Relative(0.01)));
 
     // DMT: start where Hertz balances the adhesion.
-    let f_dmt = cohesion::dmt_adhesion(r_eff, w);
+    let f_dmt = formulas::dmt_adhesion(r_eff, w);
     let d_dmt = (f_dmt / (4.0 / 3.0 * e_star * r_eff.sqrt())).powf(2.0 / 3.0);
-    let dmt = ContactLaw::hertz_mindlin().with_cohesion(CohesionModel::Dmt { work_of_adhesion: w });
+    let dmt = ContactLaw::hertz_mindlin()
+        .with_normal(NormalModel::Dmt { damping: Damping::Restitution, work_of_adhesion: w });
     let g = detach_gravity(dmt, d_dmt, 1.2 * f_dmt / mass, 2.0)?;
     checks.push(Check::new("adhesion / DMT", "pull-off force (N)", f_dmt, mass * g, Tolerance::Relative(0.01)));
 
     // JKR hysteresis: slow collisions stick, fast ones rebound with e < 1, while the same
     // elastic spheres without adhesion rebound with e = 1.
-    let jkr_c = CohesionModel::Jkr { work_of_adhesion: w };
-    let (_, stuck) = collision_restitution(jkr_c, 0.002)?;
+    let (_, stuck) = collision_restitution(jkr_normal, 0.002)?;
     checks.push(Check::new(
         "adhesion / JKR hysteresis",
         "slow impact (2 mm/s) sticks (1 = yes)",
@@ -101,8 +102,8 @@ pub(super) fn adhesion() -> Result<Vec<Check>> {
         stuck as u8 as f64,
         Tolerance::Absolute(0.0),
     ));
-    let (e_fast, _) = collision_restitution(jkr_c, 0.05)?;
-    let (e_plain, _) = collision_restitution(CohesionModel::None, 0.05)?;
+    let (e_fast, _) = collision_restitution(jkr_normal, 0.05)?;
+    let (e_plain, _) = collision_restitution(NormalModel::Hertz { damping: Damping::Restitution }, 0.05)?;
     checks.push(Check::new(
         "adhesion / JKR hysteresis",
         "restitution at 5 cm/s, no adhesion",
