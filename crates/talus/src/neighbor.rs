@@ -319,8 +319,8 @@ impl<'a> HistMut<'a> {
 
     /// Sets pair k's tangential spring, keeping the rest of its history: what
     /// `set(k, History { tangential: xi, ..self.get(k) })` does, without building a
-    /// [`History`] for the store that holds only springs (through `set`, the fast path's pair
-    /// stage took 2–3 ns per particle-step more on the chute deck).
+    /// [`History`] for the store that holds only springs (the fast path writes one spring per
+    /// contact, and a whole history built and split again costs it measurably).
     #[inline(always)]
     pub fn set_tangential(&mut self, k: usize, xi: DVec3) {
         if self.full {
@@ -370,62 +370,61 @@ pub(crate) struct WallPair {
 /// The neighbour list and its contact history.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct NeighborList {
-    pub skin: f64,
+    skin: f64,
     /// CSR offsets: the partners of i are `partner[start[i]..start[i+1]]`, all > i.
-    pub start: Vec<u32>,
-    pub partner: Vec<u32>,
+    start: Vec<u32>,
+    partner: Vec<u32>,
     /// History of each listed pair, oriented as body i relative to body j.
-    pub hist: PairHistory,
+    hist: PairHistory,
     /// Extra reach beyond contact (m): cohesion that acts across a gap (JKR, liquid bridges).
-    pub range: f64,
-    pub wall_pairs: Vec<WallPair>,
+    range: f64,
+    wall_pairs: Vec<WallPair>,
     /// Candidate triangles of mesh walls, referred to by [`WallPair::cands`].
-    pub mesh_cands: Vec<u32>,
+    mesh_cands: Vec<u32>,
     /// Simulated time of the last build (s), for moving walls.
-    pub t_build: f64,
+    t_build: f64,
     /// Periodic axes of the domain.
-    pub periodic: Periodic,
+    periodic: Periodic,
     /// Number of builds so far.
-    pub rebuilds: u64,
+    rebuilds: u64,
     /// Per row i: no partner of i needs a periodic image, now or before the next build (every
     /// separation along a periodic axis is below half the box less the skin at the build, and
     /// positions wrap only at builds), so the force loop may skip the minimum image.
-    pub direct: Vec<bool>,
+    direct: Vec<bool>,
     /// The row of each listed pair (`row[k] = i` for k in `start[i]..start[i + 1]`): the
     /// force loop walks the pairs in one flat loop, with no row loop whose varying length the
     /// processor mispredicts at every row.
-    pub row: Vec<u32>,
-    pub x_ref: Vec<DVec3>,
+    row: Vec<u32>,
+    x_ref: Vec<DVec3>,
     valid: bool,
     cell_start: Vec<u32>,
     cell_items: Vec<u32>,
     cell_of: Vec<u32>,
-    pub carry: HashMap<(u64, u64), History>,
-    pub wall_carry: HashMap<(u64, u32), WallSlots>,
+    carry: HashMap<(u64, u64), History>,
+    wall_carry: HashMap<(u64, u32), WallSlots>,
     /// Build the pair list on the current rayon pool.
-    pub parallel: bool,
+    parallel: bool,
     /// In a distributed run, the particles from this index on are ghosts (copies of
     /// particles another process owns): a ghost lists no partners and no walls, and the pair
     /// of an owned particle and a ghost is listed only when the owned one has the smaller id
     /// (the other process lists it otherwise), so that every pair is computed exactly once.
     /// `None`: no ghosts.
-    pub owned: Option<usize>,
+    owned: Option<usize>,
     /// Builds so far in this object's life (never restored from a checkpoint, unlike
     /// `rebuilds`): what a stage that derives data from the list compares to know the list is
     /// still the one it derived it from.
     generation: u64,
     /// The arrays of the list before the last build, kept for the next one (see [`Spare`]).
-    pub spare: Spare,
+    spare: Spare,
 }
 
 /// The offsets, partners and histories of the list before the last build, emptied but with
 /// their capacity: a build merges the histories of the old list into the new one, so both
 /// exist during a build, and the next build fills these instead of allocating (some 30 bytes
-/// per listed pair). Freshly allocated, each build's arrays came from the kernel again, page
-/// by page: under huge pages ([`crate::pages`]) on this project's virtual machine the chute
-/// tiled 8 × 4 (1.02×10⁶ spheres) spent some 0.3 s a build zeroing them (builds 10.6–11.9
-/// against 7.8–9.3 ns per particle-step before huge pages; with the spare 8.4–8.6). The peak
-/// is the same either way; what stays resident between builds is the list twice.
+/// per listed pair). Freshly allocated, each build's arrays would come from the kernel again,
+/// page by page, and at 10⁶ spheres under huge pages ([`crate::pages`]) zeroing them is a
+/// large part of a build (docs/benchmarks.md). The peak is the same either way; what stays
+/// resident between builds is the list twice.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Spare {
     pub start: Vec<u32>,
@@ -644,6 +643,91 @@ impl NeighborList {
     /// from); empty before the first.
     pub fn reference_positions(&self) -> &[DVec3] {
         &self.x_ref
+    }
+
+    /// Sets what the list reaches and stores: the Verlet `skin` (m), the `range` beyond
+    /// contact of bonded pairs (m), the periodic axes, and whether the whole history is kept
+    /// (see [`NeighborList::set_full_history`]). The next build uses them.
+    pub fn configure(&mut self, skin: f64, range: f64, periodic: Periodic, full_history: bool) {
+        (self.skin, self.range, self.periodic) = (skin, range, periodic);
+        self.set_full_history(full_history);
+    }
+
+    /// The Verlet skin (m); zero until set.
+    pub fn skin(&self) -> f64 {
+        self.skin
+    }
+
+    /// The reach beyond contact of bonded pairs (m).
+    pub fn range(&self) -> f64 {
+        self.range
+    }
+
+    /// The periodic axes.
+    pub fn periodic(&self) -> &Periodic {
+        &self.periodic
+    }
+
+    /// Builds so far in the run (restored with a checkpoint).
+    pub fn rebuilds(&self) -> u64 {
+        self.rebuilds
+    }
+
+    /// Simulated time of the last build (s).
+    pub fn build_time(&self) -> f64 {
+        self.t_build
+    }
+
+    /// Builds on the current rayon pool (`true`) or on the calling thread.
+    pub fn set_parallel(&mut self, parallel: bool) {
+        self.parallel = parallel;
+    }
+
+    /// In a distributed run, the particles from `owned` on are ghosts (see the field's
+    /// comment); `None`: no ghosts.
+    pub fn set_owned(&mut self, owned: Option<usize>) {
+        self.owned = owned;
+    }
+
+    /// Rows of the list (particles at the build, plus one offset).
+    pub fn rows(&self) -> usize {
+        self.start.len().saturating_sub(1)
+    }
+
+    /// The listed pairs of row `i`: (index of the pair in the list, partner j > i).
+    pub fn pairs_of(&self, i: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let ks = self.start[i] as usize..self.start[i + 1] as usize;
+        ks.map(|k| (k, self.partner[k] as usize))
+    }
+
+    /// Listed particle pairs.
+    pub fn pair_count(&self) -> usize {
+        self.partner.len()
+    }
+
+    /// The stored history of listed pair `k`, oriented as body i relative to body j.
+    pub fn history(&self, k: usize) -> History {
+        self.hist.get(k)
+    }
+
+    /// True when listed pair `k` holds a history (a contact now or at the last step).
+    pub fn has_history(&self, k: usize) -> bool {
+        self.hist.live[k]
+    }
+
+    /// True when listed pair `k` is bonded (holds across a gap).
+    pub fn is_bonded(&self, k: usize) -> bool {
+        self.hist.view().bonded(k)
+    }
+
+    /// The particle–wall pairs.
+    pub fn wall_pairs(&self) -> &[WallPair] {
+        &self.wall_pairs
+    }
+
+    /// The candidate mesh triangles of wall pair `wp`.
+    pub fn mesh_candidates(&self, wp: &WallPair) -> &[u32] {
+        &self.mesh_cands[wp.cands.0 as usize..wp.cands.1 as usize]
     }
 
     /// Bytes held by the list: offsets, partners, rows, reference positions, the cell grid,

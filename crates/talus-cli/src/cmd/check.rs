@@ -281,8 +281,8 @@ struct Trial {
 const DENSE_LISTED: f64 = 4.0;
 
 /// The cost of a particle-step besides its listed pairs (integration, neighbour builds), in
-/// units of the cost of one listed pair: in `talus bench bed` 28 ns against 30 ns per listed
-/// pair (Hertz–Mindlin with history), in `talus bench chute` 20 against 14 (linear).
+/// units of the cost of one listed pair: of the same order in `talus bench bed` (Hertz–Mindlin
+/// with history) and `talus bench chute` (linear), where the stage timers give both.
 const PARTICLE_COST_IN_PAIRS: f64 = 1.0;
 
 impl Trial {

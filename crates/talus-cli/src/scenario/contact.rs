@@ -1,14 +1,91 @@
 //! `[contact]` and `[[contact.pair]]`: the default contact law and the laws, restitutions and
 //! frictions of material pairs.
 
+use serde::Deserialize;
 use talus::contact::{CohesionModel, RollingModel, TwistingModel};
 use talus::{ContactLaw, Damping, NormalModel, PairOverride, Simulation, TangentialModel};
 
 use super::error::{ScenarioError, Source};
 use super::materials::Materials;
-use super::schema::{
-    CohesionKind, ContactDef, DampingDef, DampingName, NormalKind, RollingKind, Scenario, TangentialKind,
-};
+use super::schema::{ContactDef, Scenario};
+
+// The names a scenario gives the sub-models (the schema's `[contact]` fields take them).
+
+/// Normal law names.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum NormalKind {
+    /// Hertz.
+    Hertz,
+    /// Linear spring.
+    Linear,
+    /// JKR adhesion on the Hertz law.
+    Jkr,
+    /// DMT adhesion on the Hertz law.
+    Dmt,
+}
+
+/// Tangential law names.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum TangentialKind {
+    /// Mindlin spring.
+    Mindlin,
+    /// Linear spring.
+    Linear,
+    /// No tangential force.
+    None,
+}
+
+/// Rolling resistance names.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum RollingKind {
+    /// None.
+    #[default]
+    None,
+    /// Constant directional torque.
+    ConstantTorque,
+    /// Elastic–plastic spring–dashpot.
+    Epsd,
+}
+
+/// Cohesion names.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum CohesionKind {
+    /// None.
+    #[default]
+    None,
+    /// Simplified JKR.
+    Sjkr,
+    /// JKR: the same law as `normal = "jkr"`.
+    Jkr,
+    /// DMT: the same law as `normal = "dmt"`.
+    Dmt,
+    /// Capillary bridge.
+    Capillary,
+}
+
+/// A damping choice: `"restitution"`, `"none"`, or a number γ (1/s, force m*γv).
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(untagged, expecting = "\"restitution\", \"none\", or a damping rate in 1/s")]
+pub enum DampingDef {
+    /// By name.
+    Named(DampingName),
+    /// Per unit effective mass (1/s).
+    PerMass(f64),
+}
+
+/// Damping names.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub enum DampingName {
+    /// From the restitution.
+    Restitution,
+    /// None.
+    None,
+}
 
 /// The default law of `[contact]`.
 pub fn default_law(src: &Source, c: &ContactDef) -> Result<ContactLaw, ScenarioError> {

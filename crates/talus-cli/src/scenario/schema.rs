@@ -7,6 +7,8 @@ use serde::Deserialize;
 use talus::glam::DVec3;
 use talus::insert::{Region, SizeDistribution};
 
+pub use super::contact::{CohesionKind, DampingDef, DampingName, NormalKind, RollingKind, TangentialKind};
+
 /// A scenario file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -83,82 +85,6 @@ pub struct MaterialDef {
     /// Rolling friction coefficient μ_r (default 0).
     #[serde(default)]
     pub rolling_friction: f64,
-}
-
-/// Normal law names.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(rename_all = "kebab-case")]
-pub enum NormalKind {
-    /// Hertz.
-    Hertz,
-    /// Linear spring.
-    Linear,
-    /// JKR adhesion on the Hertz law.
-    Jkr,
-    /// DMT adhesion on the Hertz law.
-    Dmt,
-}
-
-/// Tangential law names.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(rename_all = "kebab-case")]
-pub enum TangentialKind {
-    /// Mindlin spring.
-    Mindlin,
-    /// Linear spring.
-    Linear,
-    /// No tangential force.
-    None,
-}
-
-/// Rolling resistance names.
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
-#[serde(rename_all = "kebab-case")]
-pub enum RollingKind {
-    /// None.
-    #[default]
-    None,
-    /// Constant directional torque.
-    ConstantTorque,
-    /// Elastic–plastic spring–dashpot.
-    Epsd,
-}
-
-/// Cohesion names.
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
-#[serde(rename_all = "kebab-case")]
-pub enum CohesionKind {
-    /// None.
-    #[default]
-    None,
-    /// Simplified JKR.
-    Sjkr,
-    /// JKR: the same law as `normal = "jkr"`.
-    Jkr,
-    /// DMT: the same law as `normal = "dmt"`.
-    Dmt,
-    /// Capillary bridge.
-    Capillary,
-}
-
-/// A damping choice: `"restitution"`, `"none"`, or a number γ (1/s, force m*γv).
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(untagged, expecting = "\"restitution\", \"none\", or a damping rate in 1/s")]
-pub enum DampingDef {
-    /// By name.
-    Named(DampingName),
-    /// Per unit effective mass (1/s).
-    PerMass(f64),
-}
-
-/// Damping names.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(rename_all = "kebab-case")]
-pub enum DampingName {
-    /// From the restitution.
-    Restitution,
-    /// None.
-    None,
 }
 
 /// `[contact]`: the default law.

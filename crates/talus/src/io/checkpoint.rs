@@ -20,7 +20,6 @@ use glam::{DQuat, DVec3};
 
 use crate::contact::History;
 use crate::neighbor::{WallSlots, MAX_WALL_CONTACTS};
-use crate::sim::Simulation;
 
 /// First bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"TALUSCKP";
@@ -325,8 +324,8 @@ impl Reader<'_> {
 
 /// The persistent state of a simulation (what a checkpoint holds), by stable id.
 ///
-/// [`Simulation::state`] gives it, [`encode`] writes it, [`decode`] reads it and
-/// [`Simulation::restore`] applies it. A distributed run writes one for the whole system by
+/// `Simulation::state` gives it, [`encode`] writes it, [`decode`] reads it and
+/// `Simulation::restore` applies it. A distributed run writes one for the whole system by
 /// merging its processes' shares.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Saved {
@@ -465,7 +464,7 @@ pub fn decode(bytes: &[u8], provenance: &Provenance) -> Result<Saved, Checkpoint
     Ok(saved)
 }
 
-/// Reads one process's share of a distributed run's state, as [`Simulation::state`] wrote it
+/// Reads one process's share of a distributed run's state, as `Simulation::state` wrote it
 /// with [`encode`] (checked for damage only: a share's histories name the particles of other
 /// shares).
 pub fn decode_share(bytes: &[u8]) -> Result<Saved, CheckpointError> {
@@ -605,32 +604,6 @@ fn validate(s: &Saved) -> Result<(), CheckpointError> {
         }
     }
     Ok(())
-}
-
-impl Simulation {
-    /// The complete persistent state as checkpoint bytes, written for the inputs `provenance`
-    /// (what built the simulation: the CLI lists the scenario text and the files it reads).
-    pub fn checkpoint(&self, provenance: &Provenance) -> Vec<u8> {
-        encode(&self.saved_state(), provenance)
-    }
-
-    /// Replaces the state of this simulation, built the same way as the one that wrote the
-    /// checkpoint (same materials, walls, pours, outlets and settings), by the checkpoint's.
-    pub fn restore(&mut self, bytes: &[u8], provenance: &Provenance) -> Result<(), CheckpointError> {
-        let saved = decode(bytes, provenance)?;
-        self.apply_saved(saved)
-    }
-
-    /// The persistent state (in a distributed run, this share's: its owned particles and the
-    /// histories it keeps).
-    pub fn state(&self) -> Saved {
-        self.saved_state()
-    }
-
-    /// Replaces the state by `s` (see [`Simulation::restore`]).
-    pub fn apply_state(&mut self, s: Saved) -> Result<(), CheckpointError> {
-        self.apply_saved(s)
-    }
 }
 
 #[cfg(test)]

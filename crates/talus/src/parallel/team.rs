@@ -87,10 +87,10 @@ impl Runs {
 
 /// A pool's threads kept awake through a run of steps, waiting for its parallel stages.
 ///
-/// A rayon thread with nothing to do sleeps after some thirty yields, and on a virtual machine a
-/// sleeping core takes tens of microseconds to wake: at every stage, the other threads of a
-/// pool joined the 32,000-sphere chute's force stage 40 µs after it began (of 840 µs), and the
-/// stages of a bed of 10⁴ spheres 20 µs late (of 200 µs). A team leader (the thread that runs
+/// A rayon thread with nothing to do sleeps after some thirty yields, and a sleeping core can
+/// take tens of microseconds to wake (on virtual machines especially): a noticeable part of a
+/// stage that lasts a few hundred microseconds, as a step's stages do for systems of 10⁴ to
+/// 10⁵ spheres (docs/benchmarks.md). A team leader (the thread that runs
 /// the steps, [`Team::lead`]) instead posts each stage ([`Team::stage`]) to members that spin
 /// between stages, running any rayon work of the pool meanwhile (the neighbour build's parallel
 /// loops): what OpenMP runtimes call an active wait policy. Members join a stage while it is

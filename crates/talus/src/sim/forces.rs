@@ -23,8 +23,8 @@ impl Simulation {
     /// returned.
     pub(super) fn force_stage(&mut self, update_history: bool, open_next: bool) -> Result<Option<Opened>> {
         let t0 = Instant::now();
-        let half_skin = 0.5 * self.neighbors.skin;
-        let fuse = open_next && self.neighbors.wall_pairs.is_empty();
+        let half_skin = 0.5 * self.neighbors.skin();
+        let fuse = open_next && self.neighbors.wall_pairs().is_empty();
         let open = fuse.then_some(OpenPass {
             half_dt: 0.5 * self.config.dt,
             dt: self.config.dt,

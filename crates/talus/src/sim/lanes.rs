@@ -219,8 +219,8 @@ impl Batch {
             // (read by `gather`) on their way from memory. A row's partners lie up to a slab
             // of cells ahead, where the particles are touched first in a step; at 10⁶ spheres
             // those lines come from memory, and the processor's own prefetchers, following
-            // a dozen arrays at the rows and at the partners' front, miss them (the chute tiled
-            // 8×4: 1.26 → 1.45 ×10⁷ particle-steps/s; the deck of 32,000 unchanged).
+            // a dozen arrays at the rows and at the partners' front, miss them (docs/benchmarks.md:
+            // the chute tiled to 10⁶ spheres gains, the deck of 32,000 is unchanged).
             if let Some(&a) = partner.get(k + PREFETCH) {
                 let a = a as usize;
                 prefetch(pos, a);
@@ -243,8 +243,9 @@ impl Batch {
     /// Takes in what the pairs need: separation (`sep(i, j)`, the minimum image of
     /// xᵢ − xⱼ as the candidate loop found it), radii, masses, fixed flags, velocities, spins,
     /// and the tangential spring (`hist(k)`, zero for a pair without history). The separation
-    /// is computed again for the kept lanes: stored by [`Batch::fill`] for every listed pair
-    /// instead, the chute's pair stage took 37.4 ns per particle-step against 35.8.
+    /// is computed again for the kept lanes: storing it in [`Batch::fill`] for every listed
+    /// pair instead writes three numbers for each of the many pairs that do not touch, and
+    /// measured slower.
     #[inline(always)]
     pub(crate) fn gather(&mut self, p: &PairState, sep: impl Fn(usize, usize) -> DVec3, hist: impl Fn(usize) -> DVec3) {
         let len = self.len.min(LANES);

@@ -409,11 +409,11 @@ impl Simulation {
     }
     /// Neighbour-list builds so far.
     pub fn neighbor_rebuilds(&self) -> u64 {
-        self.neighbors.rebuilds
+        self.neighbors.rebuilds()
     }
     /// The Verlet skin in use (m), once the first step has fixed it.
     pub fn skin(&self) -> f64 {
-        self.neighbors.skin
+        self.neighbors.skin()
     }
 
     /// The pair properties of two materials as the engine uses them.
@@ -451,7 +451,7 @@ impl Simulation {
 
     /// The reach of the longest-range pair beyond contact (m), known after setup.
     pub fn neighbor_range(&self) -> f64 {
-        self.neighbors.range
+        self.neighbors.range()
     }
 
     /// Marks the state as changed from outside: the next setup rebuilds the list and
@@ -483,15 +483,16 @@ impl Simulation {
     }
 
     /// The periodic box, checked: each periodic length must exceed twice the interaction
-    /// cut-off so that the nearest image is the only one that can touch.
-    fn periodic_box(&self, r_max: f64) -> Result<Periodic> {
+    /// cut-off (largest radius `r_max`, Verlet `skin`, bonded `range`) so that the nearest
+    /// image is the only one that can touch.
+    fn periodic_box(&self, r_max: f64, skin: f64, range: f64) -> Result<Periodic> {
         let axes = self.config.periodic;
         if !axes.iter().any(|a| *a) {
             return Ok(Periodic::default());
         }
         let d = self.config.domain.ok_or_else(|| TalusError::Setup("periodic boundaries need a domain".into()))?;
         let len = d.max - d.min;
-        let cut = 2.0 * r_max + self.neighbors.skin + self.neighbors.range;
+        let cut = 2.0 * r_max + skin + range;
         for k in 0..3 {
             if axes[k] && len[k] <= 2.0 * cut {
                 return Err(TalusError::InvalidParameter {

@@ -138,12 +138,11 @@ impl Simulation {
         let (p, nl) = (&self.particles, &self.neighbors);
         let mut e = 0.0;
         for i in 0..p.len() {
-            for k in nl.start[i] as usize..nl.start[i + 1] as usize {
-                let j = nl.partner[k] as usize;
+            for (k, j) in nl.pairs_of(i) {
                 let (ri, rj) = (p.radius[i], p.radius[j]);
-                let overlap = ri + rj - nl.periodic.image(p.position[i] - p.position[j]).length();
+                let overlap = ri + rj - nl.periodic().image(p.position[i] - p.position[j]).length();
                 let props = table.particle(p.material[i], p.material[j]);
-                e += elastic_energy(props, overlap, ri * rj / (ri + rj), &nl.hist.get(k));
+                e += elastic_energy(props, overlap, ri * rj / (ri + rj), &nl.history(k));
             }
         }
         self.for_each_wall_contact(|i, w, wc, h| {
@@ -165,18 +164,17 @@ impl Simulation {
         }
         let (p, nl) = (&self.particles, &self.neighbors);
         for i in 0..p.len() {
-            for k in nl.start[i] as usize..nl.start[i + 1] as usize {
-                let j = nl.partner[k] as usize;
-                let d = nl.periodic.image(p.position[i] - p.position[j]);
+            for (k, j) in nl.pairs_of(i) {
+                let d = nl.periodic().image(p.position[i] - p.position[j]);
                 let dist = d.length();
                 let overlap = p.radius[i] + p.radius[j] - dist;
-                if overlap <= 0.0 && !nl.hist.view().bonded(k) {
+                if overlap <= 0.0 && !nl.is_bonded(k) {
                     continue;
                 }
                 let n = if dist > 0.0 { d / dist } else { DVec3::X };
                 let props = table.particle(p.material[i], p.material[j]);
                 let (c, ai, _) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
-                let mut h = nl.hist.get(k);
+                let mut h = nl.history(k);
                 let cf = contact_force(props, &c, &mut h, 0.0);
                 if !cf.broken {
                     out.push(ContactInfo {
@@ -216,12 +214,12 @@ impl Simulation {
     pub(super) fn for_each_wall_contact(&self, mut f: impl FnMut(usize, usize, &WallContact, &History)) {
         let (p, nl) = (&self.particles, &self.neighbors);
         let mut buf = Vec::new();
-        for wp in &nl.wall_pairs {
+        for wp in nl.wall_pairs() {
             let i = wp.particle as usize;
             let w = wp.wall as usize;
             buf.clear();
-            let cands = &nl.mesh_cands[wp.cands.0 as usize..wp.cands.1 as usize];
-            self.walls[w].contacts(p.position[i], self.time, p.radius[i] + nl.range, cands, &mut buf);
+            let cands = nl.mesh_candidates(wp);
+            self.walls[w].contacts(p.position[i], self.time, p.radius[i] + nl.range(), cands, &mut buf);
             for wc in &buf {
                 let h = wp.slots.matching(wc.normal);
                 if p.radius[i] - wc.distance > 0.0 || h.bonded {
@@ -233,7 +231,7 @@ impl Simulation {
 
     /// Number of particle pairs in the neighbour list (within contact range plus the skin).
     pub fn listed_pair_count(&self) -> usize {
-        self.neighbors.partner.len()
+        self.neighbors.pair_count()
     }
 
     /// Number of particle–particle contacts at the last force evaluation.

@@ -96,7 +96,7 @@ impl Simulation {
             Some(k) => k,
             None => vec![true; n_all],
         };
-        let per = self.neighbors.periodic;
+        let per = *self.neighbors.periodic();
         if per.any() {
             for x in &mut self.particles.position[..n] {
                 *x = per.wrap(*x);
@@ -115,13 +115,11 @@ impl Simulation {
         keep[n..].iter_mut().for_each(|k| *k = false);
         if !out.particles.is_empty() && self.phase.is_set_up() {
             let nl = &self.neighbors;
-            let rows = nl.start.len().saturating_sub(1).min(n_all);
-            for i in 0..rows {
-                for k in nl.start[i] as usize..nl.start[i + 1] as usize {
-                    let j = nl.partner[k] as usize;
+            for i in 0..nl.rows().min(n_all) {
+                for (k, j) in nl.pairs_of(i) {
                     let lo = if p.id[i] < p.id[j] { i } else { j };
-                    if leaves[lo] && nl.hist.live[k] {
-                        let h = nl.hist.get(k);
+                    if leaves[lo] && nl.has_history(k) {
+                        let h = nl.history(k);
                         out.pair_hist.push(if lo == i {
                             ((p.id[i], p.id[j]), h)
                         } else {
@@ -130,7 +128,7 @@ impl Simulation {
                     }
                 }
             }
-            for wp in &nl.wall_pairs {
+            for wp in nl.wall_pairs() {
                 if leaves[wp.particle as usize] && !wp.slots.is_empty() {
                     out.wall_hist.push(((p.id[wp.particle as usize], wp.wall), wp.slots));
                 }
@@ -227,8 +225,8 @@ impl Simulation {
         }
         let t0 = std::time::Instant::now();
         let nl = &mut self.neighbors;
-        nl.owned = Some(owned);
-        nl.parallel = self.pool.is_some();
+        nl.set_owned(Some(owned));
+        nl.set_parallel(self.pool.is_some());
         let (p, w, t) = (&self.particles, &self.walls, self.time);
         let m = &r.new_of_old;
         match &self.pool {

@@ -68,7 +68,7 @@ impl Simulation {
     /// plane, or outside a closed cylinder or cone it belongs in) is not lost quietly: that
     /// is a blow-up, reported with its id.
     pub(super) fn escaped(&mut self) -> Result<Option<Vec<bool>>> {
-        let per = self.neighbors.periodic.axes;
+        let per = self.neighbors.periodic().axes;
         // Ghosts of a distributed run are their owners' to judge.
         let n = self.owned_count();
         let p = &self.particles;

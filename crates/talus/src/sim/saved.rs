@@ -1,6 +1,6 @@
 //! The persistent state of a simulation as a checkpoint holds it, and its restoration.
 
-use crate::checkpoint::{CheckpointError, CheckpointError::Mismatch, Saved};
+use crate::checkpoint::{self, CheckpointError, CheckpointError::Mismatch, Provenance, Saved};
 use crate::neighbor::Schedule;
 use crate::particles::Particles;
 
@@ -19,12 +19,12 @@ impl Simulation {
             step: self.step,
             next_id: self.next_id,
             lost: self.removal.by_face,
-            rebuilds: self.neighbors.rebuilds,
+            rebuilds: self.neighbors.rebuilds(),
             dt: self.config.dt,
             gravity: self.config.gravity,
             particles: (0..self.owned_count()).map(|i| self.particle_state(i)).collect(),
-            skin: self.neighbors.skin,
-            t_build: self.neighbors.t_build,
+            skin: self.neighbors.skin(),
+            t_build: self.neighbors.build_time(),
             x_ref: if set_up { x_ref[..self.owned_count()].to_vec() } else { Vec::new() },
             pair_hist,
             wall_hist,
@@ -39,7 +39,7 @@ impl Simulation {
     pub(crate) fn apply_saved(&mut self, s: Saved) -> Result<(), CheckpointError> {
         // A whole-system state: no ghosts, stepped as a serial simulation again.
         (self.share.ghosts, self.share.partitioned) = (0, false);
-        self.neighbors.owned = None;
+        self.neighbors.set_owned(None);
         self.check_fits(&s)?;
         let particles = self.particles_of(&s)?;
         self.ensure_table().map_err(|e| Mismatch(e.to_string()))?;
@@ -58,11 +58,10 @@ impl Simulation {
             pour.batches = batches;
         }
         let r_max = self.pours.iter().map(|p| p.sizes.max_radius()).fold(self.particles.max_radius(), f64::max);
-        self.neighbors.skin = s.skin;
         let table = self.table.as_ref().expect("table built");
-        self.neighbors.range = table.max_reach(r_max);
-        self.neighbors.set_full_history(table.needs_full_history());
-        self.neighbors.periodic = self.periodic_box(r_max).map_err(|e| Mismatch(e.to_string()))?;
+        let (range, full_history) = (table.max_reach(r_max), table.needs_full_history());
+        let periodic = self.periodic_box(r_max, s.skin, range).map_err(|e| Mismatch(e.to_string()))?;
+        self.neighbors.configure(s.skin, range, periodic, full_history);
         let schedule =
             Schedule { skin: s.skin, time: s.time, t_build: s.t_build, x_ref: s.x_ref, rebuilds: s.rebuilds };
         self.neighbors.restore(&self.particles, &self.walls, schedule, (s.pair_hist, s.wall_hist));
@@ -122,5 +121,31 @@ impl Simulation {
             parts.torque[i] = q.t;
         }
         Ok(parts)
+    }
+}
+
+impl Simulation {
+    /// The complete persistent state as checkpoint bytes, written for the inputs `provenance`
+    /// (what built the simulation: the CLI lists the scenario text and the files it reads).
+    pub fn checkpoint(&self, provenance: &Provenance) -> Vec<u8> {
+        checkpoint::encode(&self.saved_state(), provenance)
+    }
+
+    /// Replaces the state of this simulation, built the same way as the one that wrote the
+    /// checkpoint (same materials, walls, pours, outlets and settings), by the checkpoint's.
+    pub fn restore(&mut self, bytes: &[u8], provenance: &Provenance) -> Result<(), CheckpointError> {
+        let saved = checkpoint::decode(bytes, provenance)?;
+        self.apply_saved(saved)
+    }
+
+    /// The persistent state (in a distributed run, this share's: its owned particles and the
+    /// histories it keeps).
+    pub fn state(&self) -> Saved {
+        self.saved_state()
+    }
+
+    /// Replaces the state by `s` (see [`Simulation::restore`]).
+    pub fn apply_state(&mut self, s: Saved) -> Result<(), CheckpointError> {
+        self.apply_saved(s)
     }
 }

@@ -32,14 +32,15 @@ impl Simulation {
         self.check_time_step()?;
         // Grains still to pour count for the automatic skin and the cohesion range.
         let r_max = self.pours.iter().map(|p| p.sizes.max_radius()).fold(self.particles.max_radius(), f64::max);
-        if self.neighbors.skin == 0.0 {
+        let skin = match self.neighbors.skin() {
             // Automatic skin: a quarter of the largest radius.
-            self.neighbors.skin = self.config.skin.unwrap_or(0.25 * r_max);
-        }
+            0.0 => self.config.skin.unwrap_or(0.25 * r_max),
+            skin => skin,
+        };
         let table = self.table.as_ref().expect("table built");
-        self.neighbors.range = table.max_reach(r_max);
-        self.neighbors.set_full_history(table.needs_full_history());
-        self.neighbors.periodic = self.periodic_box(r_max)?;
+        let (range, full_history) = (table.max_reach(r_max), table.needs_full_history());
+        let periodic = self.periodic_box(r_max, skin, range)?;
+        self.neighbors.configure(skin, range, periodic, full_history);
         self.neighbors.invalidate();
         self.rebuild_neighbors()?;
         // Initial forces: like LAMMPS's setup, evaluate without advancing the history.
@@ -130,7 +131,7 @@ impl Simulation {
     pub(crate) fn open_pass(&mut self, closing: bool) -> Result<bool> {
         let dt = self.config.dt;
         let t0 = Instant::now();
-        let half_skin = 0.5 * self.neighbors.skin;
+        let half_skin = 0.5 * self.neighbors.skin();
         let pass = OpenPass {
             half_dt: 0.5 * dt,
             dt,
@@ -139,7 +140,13 @@ impl Simulation {
             rotate: self.config.orientation,
         };
         let n = self.owned_count();
-        let found = integrate::open_step(&mut self.particles, n, &pass, &self.neighbors.x_ref, self.pool.as_deref());
+        let found = integrate::open_step(
+            &mut self.particles,
+            n,
+            &pass,
+            self.neighbors.reference_positions(),
+            self.pool.as_deref(),
+        );
         self.timers.integrate += t0.elapsed();
         self.finish_open(found)
     }
@@ -177,8 +184,8 @@ impl Simulation {
             if self.config.domain.is_some() || !self.removal.outlets.is_empty() { self.escaped()? } else { None };
         // The schedule of reorders depends only on the build count, so it is the same in a
         // restarted run.
-        let reorder = self.particles.len() >= REORDER_MIN && self.neighbors.rebuilds % REORDER_EVERY == 0;
-        self.neighbors.parallel = self.pool.is_some();
+        let reorder = self.particles.len() >= REORDER_MIN && self.neighbors.rebuilds() % REORDER_EVERY == 0;
+        self.neighbors.set_parallel(self.pool.is_some());
         if keep.is_some() || reorder {
             // Indices change: particle i becomes new_of_old[i] (removed: u32::MAX), and the
             // histories are renumbered with it.
@@ -202,7 +209,7 @@ impl Simulation {
 
     /// Every position into the periodic box (positions wrap only at builds).
     fn wrap_periodic(&mut self) {
-        let per = self.neighbors.periodic;
+        let per = *self.neighbors.periodic();
         if per.any() {
             let wrap = |xs: &mut [DVec3]| xs.iter_mut().for_each(|x| *x = per.wrap(*x));
             match &self.pool {
@@ -239,8 +246,8 @@ impl Simulation {
     /// Sorts the particles cell by cell for locality (see [`REORDER_EVERY`]) and returns
     /// where each went: particle i is now `new_of_old[i]`.
     pub(crate) fn sort_by_cell(&mut self) -> Vec<u32> {
-        let cell = 2.0 * self.particles.max_radius() + self.neighbors.skin + self.neighbors.range;
-        let order = crate::neighbor::spatial_order(&self.particles, cell, &self.neighbors.periodic);
+        let cell = 2.0 * self.particles.max_radius() + self.neighbors.skin() + self.neighbors.range();
+        let order = crate::neighbor::spatial_order(&self.particles, cell, self.neighbors.periodic());
         let mut new_of_old = vec![0u32; order.len()];
         for (k, &o) in order.iter().enumerate() {
             new_of_old[o as usize] = k as u32;
