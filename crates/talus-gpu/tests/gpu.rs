@@ -457,3 +457,122 @@ fn a_vibrating_floor_moves_on_the_device_as_on_the_cpu() {
     let span = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - zs.iter().cloned().fold(f64::INFINITY, f64::min);
     assert!(span > 5e-4, "the sphere should ride the floor up and down ({span} m)");
 }
+
+/// Every contact law the device supports, one sub-model choice at a time on top of a base law
+/// and in a few combinations: each normal law with each damping, each tangential law, each
+/// rolling model, twisting, SJKR cohesion, clipping.
+fn device_laws() -> Vec<(String, ContactLaw)> {
+    use talus::contact::{CohesionModel, Damping, NormalModel, RollingModel, TangentialModel};
+    let dampings = [Damping::None, Damping::Restitution, Damping::PerMass(2000.0)];
+    let mut laws = Vec::new();
+    for d in dampings {
+        laws.push((format!("Hertz, {d}"), ContactLaw::hertz_mindlin().with_normal(NormalModel::Hertz { damping: d })));
+        let linear =
+            ContactLaw::linear(1e3, 2.0 / 7.0 * 1e3).with_normal(NormalModel::Linear { stiffness: 1e3, damping: d });
+        laws.push((format!("linear, {d}"), linear));
+    }
+    let base = ContactLaw::hertz_mindlin();
+    let linear = ContactLaw::linear(1e3, 2.0 / 7.0 * 1e3);
+    let sjkr = CohesionModel::Sjkr { energy_density: 3e5 };
+    let tangentials = [
+        ("frictionless", TangentialModel::Frictionless),
+        (
+            "linear tangential, restitution damping",
+            TangentialModel::Linear { stiffness: 300.0, damping: Damping::Restitution },
+        ),
+        (
+            "linear tangential, per-mass damping",
+            TangentialModel::Linear { stiffness: 300.0, damping: Damping::PerMass(500.0) },
+        ),
+        ("Mindlin, undamped", TangentialModel::Mindlin { damping: Damping::None }),
+    ];
+    for (name, t) in tangentials {
+        laws.push((format!("Hertz + {name}"), base.with_tangential(t)));
+    }
+    for (name, r) in
+        [("constant torque", RollingModel::ConstantTorque), ("EPSD", RollingModel::Epsd { damping_ratio: 0.3 })]
+    {
+        laws.push((format!("Hertz-Mindlin + rolling {name}"), base.with_rolling(r)));
+        laws.push((format!("linear + rolling {name}"), linear.with_rolling(r)));
+    }
+    laws.push(("Hertz-Mindlin + twisting".into(), base.with_twisting(true)));
+    laws.push(("linear + twisting".into(), linear.with_twisting(true)));
+    laws.push(("Hertz-Mindlin + SJKR".into(), base.with_cohesion(sjkr)));
+    laws.push(("Hertz-Mindlin, clipped".into(), base.with_clipping(true)));
+    laws.push(("linear, clipped".into(), linear.with_clipping(true)));
+    laws.push((
+        "everything: EPSD, twisting, SJKR, clipped".into(),
+        base.with_rolling(RollingModel::Epsd { damping_ratio: 0.3 })
+            .with_twisting(true)
+            .with_cohesion(sjkr)
+            .with_clipping(true),
+    ));
+    laws
+}
+
+/// A spinning sphere landing obliquely on a plane and two spinning spheres colliding off
+/// centre, under gravity: every part of a law (normal, damping, tangential spring, rolling,
+/// twisting, cohesion) acts, at a wall and between particles.
+fn law_scene(law: ContactLaw) -> Simulation {
+    let cfg = SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law);
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("bead", 1e7, 0.3, 2500.0, 0.5, 0.4).with_rolling_friction(0.1)).unwrap();
+    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap()).unwrap();
+    let r = 1e-3;
+    let falling = ParticleSpec::new(DVec3::new(0.0, 0.0, r + 1e-5), r, m)
+        .velocity(DVec3::new(0.05, 0.0, -0.1))
+        .angular_velocity(DVec3::new(0.0, 30.0, 20.0));
+    sim.add_particle(falling).unwrap();
+    let a = ParticleSpec::new(DVec3::new(0.01 - r - 1e-5, 0.0, 0.01), r, m)
+        .velocity(DVec3::new(0.1, 0.0, 0.0))
+        .angular_velocity(DVec3::new(10.0, 0.0, 25.0));
+    let b = ParticleSpec::new(DVec3::new(0.01 + r + 1e-5, 0.4 * r, 0.01), r, m)
+        .velocity(DVec3::new(-0.1, 0.0, 0.0))
+        .angular_velocity(DVec3::new(0.0, -15.0, 0.0));
+    sim.add_particle(a).unwrap();
+    sim.add_particle(b).unwrap();
+    sim
+}
+
+/// The WGSL copy of the contact law cannot drift from the CPU's: every law the device runs
+/// gives, in the same scene, the CPU engine's velocities and spins within f32 round-off
+/// (1 % of the scene's speed and spin scales; a wrong factor in any sub-model moves them more).
+#[test]
+fn every_contact_law_runs_on_the_gpu_as_on_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let steps = 1500;
+    let (v_scale, w_scale) = (0.1, 30.0);
+    let mut worst = (0.0f64, String::new());
+    for (name, law) in device_laws() {
+        let mut cpu = law_scene(law);
+        cpu.run(steps).unwrap();
+        let mut sim = law_scene(law);
+        let mut dev = GpuSim::new(&g, &mut sim, &GpuOptions::default()).unwrap();
+        dev.run(steps, 0).unwrap();
+        let m = dev.motion().unwrap();
+        let p = cpu.particles();
+        // Every particle touched something: its velocity is not free flight's.
+        let t = cpu.time();
+        for (k, v0) in
+            [DVec3::new(0.05, 0.0, -0.1), DVec3::new(0.1, 0.0, 0.0), DVec3::new(-0.1, 0.0, 0.0)].iter().enumerate()
+        {
+            let free = *v0 + DVec3::new(0.0, 0.0, -9.81 * t);
+            assert!((p.velocities()[k] - free).length() > 0.1 * v_scale, "{name}: particle {k} touched nothing");
+        }
+        for (k, (_, v, w)) in m.iter().enumerate() {
+            let dv = (*v - p.velocities()[k]).length() / v_scale;
+            let dw = (*w - p.angular_velocities()[k]).length() / w_scale;
+            let d = dv.max(dw);
+            if d > worst.0 {
+                worst = (d, format!("{name}, particle {k}"));
+            }
+            assert!(
+                d < 0.01,
+                "{name}, particle {k}: GPU v {v:?} w {w:?}, CPU v {:?} w {:?}",
+                p.velocities()[k],
+                p.angular_velocities()[k]
+            );
+        }
+    }
+    eprintln!("largest difference, relative to the scene's scales: {:.1e} ({})", worst.0, worst.1);
+}
