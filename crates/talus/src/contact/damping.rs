@@ -1,5 +1,7 @@
 //! Dashpots: how a spring's viscous damping coefficient is chosen.
 
+use super::real::Real;
+
 /// √(5/6), the factor of the restitution-based damping of Hertz contacts
 /// (Tsuji et al., Powder Technol. 71 (1992) 239; in the β form of LIGGGHTS and EDEM).
 pub const SQRT_5_6: f64 = 0.912_870_929_175_276_9;
@@ -30,7 +32,7 @@ impl Damping {
     pub fn coefficient(self, beta: f64, m_eff: f64, k: f64, factor: f64) -> f64 {
         match self {
             Damping::None => 0.0,
-            Damping::Restitution => 2.0 * factor * beta * (m_eff * k).sqrt(),
+            Damping::Restitution => restitution_dashpot(2.0 * factor * beta, m_eff, k),
             Damping::PerMass(g) => m_eff * g,
         }
     }
@@ -44,6 +46,13 @@ impl Damping {
         }
         Ok(())
     }
+}
+
+/// The restitution dashpot c = `prefactor` √(m* k), the prefactor 2·factor·β' (see
+/// [`Damping::Restitution`]); over any [`Real`], for the scalar contact and the lanes alike.
+#[inline(always)]
+pub(crate) fn restitution_dashpot<T: Real>(prefactor: T, m_eff: T, k: T) -> T {
+    prefactor * (m_eff * k).sqrt()
 }
 
 impl std::fmt::Display for Damping {

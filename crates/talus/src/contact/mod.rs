@@ -30,6 +30,7 @@ pub mod cohesion;
 pub mod damping;
 mod law;
 pub mod normal;
+pub(crate) mod real;
 pub mod restitution;
 pub mod rolling;
 pub mod tangential;

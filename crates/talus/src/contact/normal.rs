@@ -3,6 +3,7 @@
 
 use std::fmt;
 
+use super::real::Real;
 use super::{adhesion, ContactInput, Damping, Needs, PairProps, SQRT_5_6};
 use crate::error::{positive, Result};
 
@@ -41,6 +42,21 @@ pub enum NormalModel {
         /// Work of adhesion Γ (J/m²).
         work_of_adhesion: f64,
     },
+}
+
+/// The Hertz force (4/3)E* √(R*δ) δ (Johnson 1985, eq. 4.22: F = (4/3) E* R*^½ δ^(3/2)), from
+/// `four_thirds_e_star` = (4/3)E* and `length` = √(R*δ); over any [`Real`], for the scalar
+/// contact and the lanes alike.
+#[inline(always)]
+pub(crate) fn hertz_force<T: Real>(four_thirds_e_star: T, length: T, overlap: T) -> T {
+    four_thirds_e_star * length * overlap
+}
+
+/// The Hertz normal stiffness dF/dδ = 2E*√(R*δ), on which the dashpot acts, from `two_e_star`
+/// = 2E* and `length` = √(R*δ).
+#[inline(always)]
+pub(crate) fn hertz_stiffness<T: Real>(two_e_star: T, length: T) -> T {
+    two_e_star * length
 }
 
 /// The normal law's part of one contact.
@@ -84,8 +100,7 @@ impl NormalModel {
         let touching = overlap > 0.0;
         let hertz = || {
             let s = if touching { (c.r_eff * overlap).sqrt() } else { 0.0 };
-            // Johnson (1985) eq. 4.22: F = 4/3 E* R*^½ δ^(3/2) = 4/3 E* √(R*δ) δ.
-            Normal::elastic(if touching { (4.0 / 3.0) * p.e_star * s * overlap } else { 0.0 }, s, touching)
+            Normal::elastic(if touching { hertz_force((4.0 / 3.0) * p.e_star, s, overlap) } else { 0.0 }, s, touching)
         };
         Some(match *self {
             NormalModel::Linear { stiffness, .. } => {
@@ -119,7 +134,7 @@ impl NormalModel {
         match *self {
             NormalModel::Linear { stiffness, damping } => damping.coefficient(p.damping_ratio, m_eff, stiffness, 1.0),
             NormalModel::Hertz { damping } | NormalModel::Jkr { damping, .. } | NormalModel::Dmt { damping, .. } => {
-                damping.coefficient(p.damping_ratio, m_eff, 2.0 * p.e_star * length, SQRT_5_6)
+                damping.coefficient(p.damping_ratio, m_eff, hertz_stiffness(2.0 * p.e_star, length), SQRT_5_6)
             }
         }
     }

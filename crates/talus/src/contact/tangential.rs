@@ -5,6 +5,7 @@ use std::fmt;
 
 use glam::DVec3;
 
+use super::real::{Real, Vec3};
 use super::{ContactInput, Damping, Needs, PairProps, SQRT_5_6};
 use crate::error::{positive, Result};
 
@@ -50,7 +51,7 @@ impl TangentialModel {
             }
             TangentialModel::Mindlin { damping } => {
                 let s = if length == 0.0 { (c.r_eff * c.overlap).sqrt() } else { length };
-                let kt = 8.0 * p.g_star * s;
+                let kt = mindlin_stiffness(8.0 * p.g_star, s);
                 Spring { stiffness: kt, damping: damping.coefficient(p.damping_ratio, c.m_eff, kt, SQRT_5_6) }
             }
         }
@@ -61,7 +62,7 @@ impl TangentialModel {
         match *self {
             TangentialModel::Frictionless => 0.0,
             TangentialModel::Linear { stiffness, .. } => stiffness,
-            TangentialModel::Mindlin { .. } => 8.0 * p.g_star * sqrt_rd,
+            TangentialModel::Mindlin { .. } => mindlin_stiffness(8.0 * p.g_star, sqrt_rd),
         }
     }
 
@@ -98,7 +99,10 @@ impl Spring {
     #[inline(always)]
     pub fn force(self, xi: &mut DVec3, n: DVec3, vt: DVec3, f_max: f64, dt: f64) -> DVec3 {
         if self.stiffness > 0.0 {
-            coulomb_spring(xi, n, vt, self.stiffness, self.damping, f_max, dt)
+            let (k, c) = (self.stiffness, self.damping);
+            let (ft, x) = coulomb_spring((*xi).into(), n.into(), vt.into(), k, c, 1.0 / k, f_max, dt);
+            *xi = x.into();
+            ft.into()
         } else {
             *xi = DVec3::ZERO;
             DVec3::ZERO
@@ -106,39 +110,57 @@ impl Spring {
     }
 }
 
+/// The Mindlin stiffness kₜ = 8G*√(R*δ) (Di Renzo & Di Maio 2004, eq. 6), from `eight_g_star`
+/// = 8G* and `length` = √(R*δ); over any [`Real`].
+#[inline(always)]
+pub(crate) fn mindlin_stiffness<T: Real>(eight_g_star: T, length: T) -> T {
+    eight_g_star * length
+}
+
 /// Drops the normal part of `h` and restores its length: a first-order rotation into the
 /// plane normal to `n` (as LAMMPS `gran/*/history` and LIGGGHTS `tangential_history`).
 #[inline]
 pub(crate) fn rotate_into_plane(h: DVec3, n: DVec3) -> DVec3 {
+    rotated_into_plane(h.into(), n.into()).into()
+}
+
+/// [`rotate_into_plane`] over any [`Real`]: `h` unchanged when it lies in the plane already,
+/// zero when it is normal to it.
+#[inline(always)]
+pub(crate) fn rotated_into_plane<T: Real>(h: Vec3<T>, n: Vec3<T>) -> Vec3<T> {
+    let zero = T::splat(0.0);
     let hn = h.dot(n);
-    if hn == 0.0 {
-        return h;
-    }
-    let mag2 = h.length_squared();
-    let proj = h - hn * n;
-    let pl2 = proj.length_squared();
-    if pl2 > 0.0 {
-        proj * (mag2 / pl2).sqrt()
-    } else {
-        DVec3::ZERO
-    }
+    let mag2 = h.dot(h);
+    let proj = h - n.scale(hn);
+    let pl2 = proj.dot(proj);
+    let kept = Vec3::select(pl2.gt(zero), proj.scale((mag2 / pl2).sqrt()), Vec3::zero());
+    Vec3::select(hn.eq(zero), h, kept)
 }
 
 /// Spring with history, Coulomb-limited: ξ rotated into the tangent plane, ξ += vₜΔt,
 /// Fₜ = −kₜξ − cₜvₜ; beyond |Fₜ| > `f_max` the force is scaled back to the limit and the
-/// spring trimmed to ξ = −(Fₜ + cₜvₜ)/kₜ, so that it stays consistent (Coulomb sliding).
-#[inline]
-fn coulomb_spring(xi: &mut DVec3, n: DVec3, vt: DVec3, kt: f64, ct: f64, f_max: f64, dt: f64) -> DVec3 {
-    let mut x = rotate_into_plane(*xi, n) + vt * dt;
-    let mut ft = -kt * x - ct * vt;
-    let ft2 = ft.length_squared();
-    if ft2 > f_max * f_max {
-        ft *= f_max / ft2.sqrt();
-        // One division for the three components.
-        x = -(ft + ct * vt) * (1.0 / kt);
-    }
-    *xi = x;
-    ft
+/// spring trimmed to ξ = −(Fₜ + cₜvₜ)/kₜ (`inv_kt` = 1/kₜ), so that it stays consistent
+/// (Coulomb sliding). Returns the force and the spring after the step. Written over any
+/// [`Real`], every branch a select: the scalar contact and the pair stage's lanes share it.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the spring's state and constants, as the law holds them
+pub(crate) fn coulomb_spring<T: Real>(
+    xi: Vec3<T>,
+    n: Vec3<T>,
+    vt: Vec3<T>,
+    kt: T,
+    ct: T,
+    inv_kt: T,
+    f_max: T,
+    dt: T,
+) -> (Vec3<T>, Vec3<T>) {
+    let stuck = rotated_into_plane(xi, n) + vt.scale(dt);
+    let ft = stuck.scale(-kt) - vt.scale(ct);
+    let ft2 = ft.dot(ft);
+    let slide = ft2.gt(f_max * f_max);
+    let ft_slid = ft.scale(f_max / ft2.sqrt());
+    let slid = (-(ft_slid + vt.scale(ct))).scale(inv_kt);
+    (Vec3::select(slide, ft_slid, ft), Vec3::select(slide, slid, stuck))
 }
 
 impl fmt::Display for TangentialModel {

@@ -9,15 +9,24 @@
 //! processor has it, chosen at run time). The contributions are then applied one pair after
 //! another in list order, exactly as the general path does, so the sums keep their order.
 //!
-//! The arithmetic is the general path's ([`crate::contact::contact_force`] with the
-//! `pair_kernel` and `pair_input` of `sim.rs`), operation for operation in the same order:
-//! IEEE addition, multiplication, division and square root round the same in a SIMD lane as
-//! in a scalar register, and Rust never fuses a multiply and an add on its own, so the fast
-//! path gives the same bits (test `fast_path_is_the_general_path_to_the_bit` in
-//! `tests/engine.rs`). Formulas and their sources: [`crate::contact`].
+//! The law's arithmetic is the general path's own: the Hertz force and stiffnesses, the
+//! restitution dashpot and the Coulomb-limited tangential spring are functions of `contact`
+//! written over [`Real`] (`hertz_force`, `hertz_stiffness`, `mindlin_stiffness`,
+//! `restitution_dashpot`, `coulomb_spring`), which [`crate::contact::contact_force`] calls with
+//! `f64` and this kernel with lanes; what is left here (the separation, the contact's inputs
+//! as `pair_kernel` and `pair_input` form them, the selects of `contact_force`'s early returns)
+//! keeps their operations in the same order. IEEE addition, multiplication, division and
+//! square root round the same in a SIMD lane as in a scalar register, and Rust never fuses a
+//! multiply and an add on its own, so the fast path gives the same bits (test
+//! `fast_path_is_the_general_path_to_the_bit` in `tests/engine.rs`). Formulas and their
+//! sources: [`crate::contact`].
 
 use glam::DVec3;
 
+use crate::contact::damping::restitution_dashpot;
+use crate::contact::normal::{hertz_force, hertz_stiffness};
+use crate::contact::real::{Real, Vec3};
+use crate::contact::tangential::{coulomb_spring, mindlin_stiffness};
 use crate::contact::{ContactLaw, Damping, NormalModel, PairProps, TangentialModel, SQRT_5_6};
 use crate::parallel::Shared;
 
@@ -367,52 +376,37 @@ impl Batch {
             // contact_force: normal.
             let touching = overlap.gt(zero);
             let s = if HERTZ { (ri * rj / (ri + rj) * overlap).sqrt() } else { zero };
-            let f_el = if HERTZ { kn * s * overlap } else { kn * overlap };
+            let f_el = if HERTZ { hertz_force(kn, s, overlap) } else { kn * overlap };
             let vn = v_rel.dot(n);
             let vt = v_rel - n.scale(vn);
             let c_n = if RN {
-                let k = if HERTZ { e2 * s } else { kn };
-                dn * (m_eff * k).sqrt()
+                restitution_dashpot(dn, m_eff, if HERTZ { hertz_stiffness(e2, s) } else { kn })
             } else {
                 m_eff * dn
             };
             let normal = f_el - c_n * vn;
             let load = normal.abs();
             // Tangential spring, rotated into the tangent plane keeping its length.
-            let kt = if HERTZ { ktl * s } else { ktl };
-            let ct = if RT { dtl * (m_eff * kt).sqrt() } else { m_eff * dtl };
+            let kt = if HERTZ { mindlin_stiffness(ktl, s) } else { ktl };
+            let ct = if RT { restitution_dashpot(dtl, m_eff, kt) } else { m_eff * dtl };
             let h = ld3(&self.h);
-            let hn = h.dot(n);
-            let mag2 = h.dot(h);
-            let proj = h - n.scale(hn);
-            let pl2 = proj.dot(proj);
-            let keep = hn.eq(zero);
-            let flat = pl2.gt(zero);
-            let rotated = V3::select(keep, h, V3::select(flat, proj.scale((mag2 / pl2).sqrt()), zero3));
-            let xi0 = rotated + vt.scale(dt);
-            let ft0 = xi0.scale(-kt) - vt.scale(ct);
-            let ft2 = ft0.dot(ft0);
-            let f_max = mu * load;
-            // Coulomb: scaled back to the limit, the spring trimmed to match.
-            let slide = ft2.gt(f_max * f_max);
-            let ft_s = ft0.scale(f_max / ft2.sqrt());
             let inv_kt = if HERTZ { splat(1.0) / kt } else { inv_ktl };
-            let xi_s = (-(ft_s + vt.scale(ct))).scale(inv_kt);
+            let (ft_c, xi_c) = coulomb_spring(h, n, vt, kt, ct, inv_kt, mu * load, dt);
             // A spring of no stiffness (Mindlin at a vanishing overlap) holds nothing; neither
             // does a pair that does not touch (δ ≤ 0 at dist² < rs² by rounding).
             let acts = mask(|q| kt.0[q] > 0.0 && touching[q]);
-            let ft = V3::select(acts, V3::select(slide, ft_s, ft0), zero3);
-            let xi = V3::select(acts, V3::select(slide, xi_s, xi0), zero3);
+            let ft = V3::select(acts, ft_c, zero3);
+            let xi = V3::select(acts, xi_c, zero3);
             let force = V3::select(touching, n.scale(normal) + ft, zero3);
             let nxt = n.cross(ft);
             let ti = zero3 - nxt.scale(ai);
             let tj = zero3 + nxt.scale(aj);
             self.inside[c] = inside;
             self.overlap[c] = overlap.0;
-            force.store(&mut self.f, c);
-            ti.store(&mut self.ti, c);
-            tj.store(&mut self.tj, c);
-            xi.store(&mut self.xi, c);
+            store(force, &mut self.f, c);
+            store(ti, &mut self.ti, c);
+            store(tj, &mut self.tj, c);
+            store(xi, &mut self.xi, c);
         }
     }
 }
@@ -465,16 +459,24 @@ impl std::ops::Neg for V {
 
 impl V {
     #[inline(always)]
-    fn sqrt(self) -> V {
-        lanewise(|q| self.0[q].sqrt())
-    }
-    #[inline(always)]
     fn abs(self) -> V {
         lanewise(|q| self.0[q].abs())
     }
     #[inline(always)]
     fn lt(self, o: V) -> [bool; W] {
         mask(|q| self.0[q] < o.0[q])
+    }
+}
+
+impl Real for V {
+    type Mask = [bool; W];
+    #[inline(always)]
+    fn splat(x: f64) -> V {
+        V([x; W])
+    }
+    #[inline(always)]
+    fn sqrt(self) -> V {
+        lanewise(|q| self.0[q].sqrt())
     }
     #[inline(always)]
     fn gt(self, o: V) -> [bool; W] {
@@ -490,61 +492,14 @@ impl V {
     }
 }
 
-/// A vector per lane, in glam's operation order (`dot`, `cross`), so that every lane rounds as
-/// [`DVec3`] does.
-#[derive(Clone, Copy)]
-struct V3 {
-    x: V,
-    y: V,
-    z: V,
-}
+/// A vector per lane ([`Vec3`] keeps glam's operation order, so every lane rounds as
+/// [`DVec3`] does).
+type V3 = Vec3<V>;
 
-impl V3 {
-    #[inline(always)]
-    fn dot(self, o: V3) -> V {
-        (self.x * o.x) + (self.y * o.y) + (self.z * o.z)
-    }
-    #[inline(always)]
-    fn cross(self, o: V3) -> V3 {
-        V3 { x: self.y * o.z - o.y * self.z, y: self.z * o.x - o.z * self.x, z: self.x * o.y - o.x * self.y }
-    }
-    /// `s * self` (glam's `f64 * DVec3`, lane by lane).
-    #[inline(always)]
-    fn scale(self, s: V) -> V3 {
-        V3 { x: s * self.x, y: s * self.y, z: s * self.z }
-    }
-    #[inline(always)]
-    fn select(m: [bool; W], a: V3, b: V3) -> V3 {
-        V3 { x: V::select(m, a.x, b.x), y: V::select(m, a.y, b.y), z: V::select(m, a.z, b.z) }
-    }
-    #[inline(always)]
-    fn store(self, a: &mut [Lanes; 3], c: usize) {
-        (a[0][c], a[1][c], a[2][c]) = (self.x.0, self.y.0, self.z.0);
-    }
-}
-
-impl std::ops::Add for V3 {
-    type Output = V3;
-    #[inline(always)]
-    fn add(self, o: V3) -> V3 {
-        V3 { x: self.x + o.x, y: self.y + o.y, z: self.z + o.z }
-    }
-}
-
-impl std::ops::Sub for V3 {
-    type Output = V3;
-    #[inline(always)]
-    fn sub(self, o: V3) -> V3 {
-        V3 { x: self.x - o.x, y: self.y - o.y, z: self.z - o.z }
-    }
-}
-
-impl std::ops::Neg for V3 {
-    type Output = V3;
-    #[inline(always)]
-    fn neg(self) -> V3 {
-        V3 { x: -self.x, y: -self.y, z: -self.z }
-    }
+/// Writes the lanes of chunk `c` of `v` into `a`.
+#[inline(always)]
+fn store(v: V3, a: &mut [Lanes; 3], c: usize) {
+    (a[0][c], a[1][c], a[2][c]) = (v.x.0, v.y.0, v.z.0);
 }
 
 /// Whether the processor has AVX (asked once). `TALUS_SIMD=sse2` in the environment keeps to
