@@ -94,7 +94,8 @@ impl Series {
                 "{}: byte {} is not text (UTF-8); resuming would lose the rows after it: move the file away to \
                  start the series anew",
                 path.display(),
-                e.valid_up_to()
+                // Counted from 1, as `cmp` does.
+                e.valid_up_to() + 1
             )
         })?;
         // Only whole lines: the last one is torn when it has no line end.
@@ -223,7 +224,7 @@ mod tests {
         assert_eq!(Series::kept_rows(&dir.path().join("none.csv"), 1.0).unwrap(), None);
         std::fs::write(&p, b"time,step\n0.0,0\n0.1,\xff0\n0.2,20\n").unwrap();
         let e = Series::kept_rows(&p, 1.0).unwrap_err();
-        assert!(e.contains("byte 22 is not text") && e.contains("move the file away"), "{e}");
+        assert!(e.contains("byte 21 is not text") && e.contains("move the file away"), "{e}");
         std::fs::write(&p, "time,step\n0.0,0\ngarbage\n0.2,20\n").unwrap();
         assert!(Series::kept_rows(&p, 1.0).unwrap_err().contains("series.csv:3: not a row"));
     }

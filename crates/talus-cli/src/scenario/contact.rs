@@ -1,5 +1,6 @@
 //! `[contact]` and `[[contact.pair]]`: the default contact law and the laws, restitutions and
-//! frictions of material pairs.
+//! frictions of material pairs: their schema (the names of the sub-models, the fields) and
+//! how they become the engine's laws.
 
 use serde::Deserialize;
 use talus::contact::{CohesionModel, RollingModel, TwistingModel};
@@ -7,9 +8,7 @@ use talus::{ContactLaw, Damping, NormalModel, PairOverride, Simulation, Tangenti
 
 use super::error::{ScenarioError, Source};
 use super::materials::Materials;
-use super::schema::{ContactDef, Scenario};
-
-// The names a scenario gives the sub-models (the schema's `[contact]` fields take them).
+use super::schema::Scenario;
 
 /// Normal law names.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
@@ -85,6 +84,162 @@ pub enum DampingName {
     Restitution,
     /// None.
     None,
+}
+
+/// `[contact]`: the default law.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactDef {
+    /// Normal law.
+    #[serde(default = "default_normal")]
+    pub normal: NormalKind,
+    /// kₙ for the linear law (N/m).
+    #[serde(default)]
+    pub normal_stiffness: Option<f64>,
+    /// Normal damping.
+    #[serde(default = "default_damping")]
+    pub normal_damping: DampingDef,
+    /// Tangential law.
+    #[serde(default = "default_tangential")]
+    pub tangential: TangentialKind,
+    /// kₜ for the linear tangential law (N/m).
+    #[serde(default)]
+    pub tangential_stiffness: Option<f64>,
+    /// Tangential damping.
+    #[serde(default = "default_damping")]
+    pub tangential_damping: DampingDef,
+    /// Clip attractive normal forces.
+    #[serde(default)]
+    pub clip_attractive: bool,
+    /// Rolling resistance model.
+    #[serde(default)]
+    pub rolling: RollingKind,
+    /// EPSD rolling damping ratio η_r (default 0.3).
+    #[serde(default)]
+    pub rolling_damping: Option<f64>,
+    /// Twisting resistance (Marshall 2009).
+    #[serde(default)]
+    pub twisting: bool,
+    /// Cohesion model.
+    #[serde(default)]
+    pub cohesion: CohesionKind,
+    /// SJKR cohesion energy density (J/m³).
+    #[serde(default)]
+    pub cohesion_energy_density: Option<f64>,
+    /// JKR / DMT work of adhesion (J/m²).
+    #[serde(default)]
+    pub work_of_adhesion: Option<f64>,
+    /// Capillary surface tension (N/m).
+    #[serde(default)]
+    pub surface_tension: Option<f64>,
+    /// Capillary contact angle (degrees).
+    #[serde(default)]
+    pub contact_angle_deg: Option<f64>,
+    /// Capillary liquid volume per bridge (m³).
+    #[serde(default)]
+    pub liquid_volume: Option<f64>,
+    /// Per-pair overrides.
+    #[serde(default, rename = "pair")]
+    pub pairs: Vec<PairDef>,
+}
+
+impl Default for ContactDef {
+    fn default() -> Self {
+        ContactDef {
+            normal: default_normal(),
+            normal_stiffness: None,
+            normal_damping: default_damping(),
+            tangential: default_tangential(),
+            tangential_stiffness: None,
+            tangential_damping: default_damping(),
+            clip_attractive: false,
+            rolling: RollingKind::None,
+            rolling_damping: None,
+            twisting: false,
+            cohesion: CohesionKind::None,
+            cohesion_energy_density: None,
+            work_of_adhesion: None,
+            surface_tension: None,
+            contact_angle_deg: None,
+            liquid_volume: None,
+            pairs: Vec::new(),
+        }
+    }
+}
+
+fn default_normal() -> NormalKind {
+    NormalKind::Hertz
+}
+fn default_tangential() -> TangentialKind {
+    TangentialKind::Mindlin
+}
+fn default_damping() -> DampingDef {
+    DampingDef::Named(DampingName::Restitution)
+}
+
+/// `[[contact.pair]]`: values for one material pair.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PairDef {
+    /// The two material names.
+    pub materials: Vec<String>,
+    /// Restitution of the pair.
+    #[serde(default)]
+    pub restitution: Option<f64>,
+    /// Friction of the pair.
+    #[serde(default)]
+    pub friction: Option<f64>,
+    /// Rolling friction of the pair.
+    #[serde(default)]
+    pub rolling_friction: Option<f64>,
+    /// Rolling model of the pair.
+    #[serde(default)]
+    pub rolling: Option<RollingKind>,
+    /// EPSD damping ratio.
+    #[serde(default)]
+    pub rolling_damping: Option<f64>,
+    /// Twisting resistance.
+    #[serde(default)]
+    pub twisting: Option<bool>,
+    /// Cohesion model of the pair.
+    #[serde(default)]
+    pub cohesion: Option<CohesionKind>,
+    /// SJKR cohesion energy density (J/m³).
+    #[serde(default)]
+    pub cohesion_energy_density: Option<f64>,
+    /// Work of adhesion (J/m²).
+    #[serde(default)]
+    pub work_of_adhesion: Option<f64>,
+    /// Surface tension (N/m).
+    #[serde(default)]
+    pub surface_tension: Option<f64>,
+    /// Contact angle (degrees).
+    #[serde(default)]
+    pub contact_angle_deg: Option<f64>,
+    /// Liquid volume per bridge (m³).
+    #[serde(default)]
+    pub liquid_volume: Option<f64>,
+    /// Normal law of the pair (the other law fields then default as in `[contact]`).
+    #[serde(default)]
+    pub normal: Option<NormalKind>,
+    /// kₙ (N/m).
+    #[serde(default)]
+    pub normal_stiffness: Option<f64>,
+    /// Normal damping.
+    #[serde(default)]
+    pub normal_damping: Option<DampingDef>,
+    /// Tangential law.
+    #[serde(default)]
+    pub tangential: Option<TangentialKind>,
+    /// kₜ (N/m).
+    #[serde(default)]
+    pub tangential_stiffness: Option<f64>,
+    /// Tangential damping.
+    #[serde(default)]
+    pub tangential_damping: Option<DampingDef>,
+    /// Clip attractive normal forces.
+    #[serde(default)]
+    pub clip_attractive: Option<bool>,
 }
 
 /// The default law of `[contact]`.

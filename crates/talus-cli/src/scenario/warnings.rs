@@ -3,7 +3,8 @@
 
 use talus::Simulation;
 
-use super::schema::{InsertDef, RollingKind, Scenario};
+use super::contact::RollingKind;
+use super::schema::{InsertDef, Scenario};
 
 /// The warnings of a built scenario that runs `steps` steps of `dt`.
 pub fn warnings(scn: &Scenario, sim: &Simulation, steps: u64, dt: f64) -> Vec<String> {

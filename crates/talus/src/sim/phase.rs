@@ -8,7 +8,8 @@ use crate::integrate::Opened;
 ///
 /// `Stale` → (setup) → `Ready` → (a step) → `Ready`; within one [`super::Simulation::run`], a
 /// step may leave `KickPending` or `Opened` to the next step instead, which takes it up: the
-/// last step of a run always ends `Ready`, so no caller ever sees the other two. Anything that
+/// last step of a run always closes (`Ready`, or `Stale` when its pours added particles), so
+/// no caller ever sees the other two. Anything that
 /// changes the state from outside (particles or walls added, a new time step, a restored
 /// checkpoint) makes it `Stale`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -31,5 +32,11 @@ impl Phase {
     /// True when the forces belong to the state (any phase but `Stale`).
     pub fn is_set_up(self) -> bool {
         self != Phase::Stale
+    }
+
+    /// True when part of a step is left to the next one (`KickPending`, `Opened`): only
+    /// between the steps of one run.
+    pub fn is_mid_run(self) -> bool {
+        matches!(self, Phase::KickPending | Phase::Opened(_))
     }
 }

@@ -77,7 +77,8 @@ impl Simulation {
             for s in 0..n {
                 sim.advance(s + 1 < n)?;
             }
-            debug_assert_eq!(sim.phase, Phase::Ready, "a run ends with its last step closed");
+            // Ready, or Stale where the last step's pours added particles (or no step ran).
+            debug_assert!(!sim.phase.is_mid_run(), "a run ends with its last step closed: {:?}", sim.phase);
             Ok(())
         })
     }
