@@ -179,10 +179,27 @@ pub(crate) struct OpenReads<'a> {
 /// advance, the rest in `read`.
 #[inline]
 pub(crate) fn open_chunk(base: usize, motion: Motion, read: &OpenReads, pass: &OpenPass) -> Opened {
+    match (pass.closing, pass.rotate) {
+        (true, false) => open_run::<true, false>(base, motion, read, pass),
+        (true, true) => open_run::<true, true>(base, motion, read, pass),
+        (false, false) => open_run::<false, false>(base, motion, read, pass),
+        (false, true) => open_run::<false, true>(base, motion, read, pass),
+    }
+}
+
+/// [`open_chunk`] compiled for one choice of the closing kick and of turning orientations,
+/// so that the loop carries no test of them.
+#[inline(always)]
+fn open_run<const CLOSING: bool, const ROTATE: bool>(
+    base: usize,
+    motion: Motion,
+    read: &OpenReads,
+    pass: &OpenPass,
+) -> Opened {
     let mut moved = false;
     let OpenReads { force: f, torque: t, inv_mass: im, inv_inertia: ii, fixed: fx, x_ref: xr } = *read;
     let Motion { position: xs, orientation: qs, velocity: vs, omega: ws } = motion;
-    let OpenPass { half_dt: h, dt, closing, max_move2: lim2, rotate } = *pass;
+    let OpenPass { half_dt: h, dt, max_move2: lim2, .. } = *pass;
     let len = xs.len();
     let check = !xr.is_empty();
     // Equal lengths, stated once, so that the loop below indexes without bounds checks.
@@ -198,12 +215,12 @@ pub(crate) fn open_chunk(base: usize, motion: Motion, read: &OpenReads, pass: &O
         }
         let (v, w, x) = (&mut vs[o], &mut ws[o], &mut xs[o]);
         let (hm, hi) = (h * im[o], h * ii[o]);
-        if closing {
+        if CLOSING {
             kick_unchecked(v, w, f[o], t[o], hm, hi);
         }
         kick_unchecked(v, w, f[o], t[o], hm, hi);
         *x += *v * dt;
-        if rotate && *w != DVec3::ZERO {
+        if ROTATE && *w != DVec3::ZERO {
             qs[o] = rotate_by(qs[o], *w * dt);
         }
         sum += zero(*x, *v, *w);
