@@ -9,7 +9,7 @@
 //! polydisperse system; the cost is that small grains in a wide size distribution see more
 //! candidates per cell (about (2r_max/(2r_min))³ times more for size ratio r_max/r_min).
 //!
-//! The cell grid is [`grid`]'s; the histories' storage is [`history`]'s. Contact history lives
+//! The cell grid is `grid`'s; the histories' storage is `history`'s. Contact history lives
 //! beside the list (one entry per listed pair, see `PairHistory`) and is carried over at each
 //! rebuild, by merging the old and new partner lists while indices are
 //! unchanged, or through a map keyed by the pair of stable ids when they change.
@@ -152,7 +152,7 @@ impl NeighborList {
 
     /// Stores every part of the pair histories (`full`), or the tangential spring alone; the
     /// histories already held are kept (parts the laws no longer use are dropped).
-    pub fn set_full_history(&mut self, full: bool) {
+    fn set_full_history(&mut self, full: bool) {
         if self.hist.full != full {
             let all: Vec<History> = (0..self.hist.len()).map(|k| self.hist.get(k)).collect();
             self.hist = PairHistory { full, ..Default::default() };

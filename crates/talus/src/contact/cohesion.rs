@@ -63,6 +63,7 @@ impl CohesionModel {
     }
 
     /// What the model asks of the engine: the full path; a bridge also holds across a gap.
+    #[inline]
     pub fn needs(&self) -> Needs {
         match self {
             CohesionModel::None => Needs::NOTHING,

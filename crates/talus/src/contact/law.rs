@@ -51,6 +51,7 @@ impl Needs {
     pub const BOND: Needs = Needs { bond: true, ..Needs::FULL_HISTORY };
 
     /// What `self` and `other` need together.
+    #[inline]
     pub fn and(self, other: Needs) -> Needs {
         Needs {
             full_path: self.full_path || other.full_path,
@@ -149,6 +150,7 @@ impl ContactLaw {
     }
 
     /// What the law asks of the engine: what its sub-models ask, and the full path to clip.
+    #[inline]
     pub fn needs(&self) -> Needs {
         let clip = if self.clip_attractive { Needs::FULL_PATH } else { Needs::NOTHING };
         self.normal

@@ -192,9 +192,9 @@ fn broken(hist: &mut History) -> ContactForce {
     ContactForce { broken: true, ..Default::default() }
 }
 
-/// Elastic energy stored in one contact: the normal spring's (see
-/// [`NormalModel::elastic_energy`]) plus the tangential spring's ½kₜ|ξ|². Cohesion energy is
-/// not included.
+/// Elastic energy stored in one contact: the normal spring's (linear ½kₙδ², Hertzian
+/// (8/15)E*√R* δ^(5/2), the integral of Johnson 1985 eq. 4.22) plus the tangential spring's
+/// ½kₜ|ξ|². Cohesion energy is not included.
 pub fn elastic_energy(p: &PairProps, overlap: f64, r_eff: f64, hist: &History) -> f64 {
     if overlap <= 0.0 {
         return 0.0;

@@ -52,8 +52,8 @@ pub(crate) fn hertz_force<T: Real>(four_thirds_e_star: T, length: T, overlap: T)
     four_thirds_e_star * length * overlap
 }
 
-/// The Hertz normal stiffness dF/dδ = 2E*√(R*δ), on which the dashpot acts, from `two_e_star`
-/// = 2E* and `length` = √(R*δ).
+/// The Hertz normal stiffness dF/dδ = 2E*√(R*δ) (the derivative of Johnson 1985, eq. 4.22), on
+/// which the dashpot acts (Tsuji et al. 1992), from `two_e_star` = 2E* and `length` = √(R*δ).
 #[inline(always)]
 pub(crate) fn hertz_stiffness<T: Real>(two_e_star: T, length: T) -> T {
     two_e_star * length
@@ -189,6 +189,7 @@ impl NormalModel {
 
     /// What the law asks of the engine: the adhesive laws need the full contact path, JKR
     /// also a bond that holds across a gap.
+    #[inline]
     pub fn needs(&self) -> Needs {
         match self {
             NormalModel::Linear { .. } | NormalModel::Hertz { .. } => Needs::NOTHING,

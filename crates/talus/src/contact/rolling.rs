@@ -42,6 +42,9 @@ impl RollingModel {
         spring: &mut DVec3,
         dt: f64,
     ) -> DVec3 {
+        if *self == RollingModel::None {
+            return DVec3::ZERO;
+        }
         let n = c.n;
         let w_roll = c.w_rel - c.w_rel.dot(n) * n;
         let m_max = p.rolling_friction * c.r_eff * load;
@@ -73,6 +76,7 @@ impl RollingModel {
     }
 
     /// What the model asks of the engine: the full path; EPSD also keeps its spring.
+    #[inline]
     pub fn needs(&self) -> Needs {
         match self {
             RollingModel::None => Needs::NOTHING,

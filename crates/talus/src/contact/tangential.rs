@@ -75,6 +75,7 @@ impl TangentialModel {
     }
 
     /// What the law asks of the engine: the tangential spring is the history every law keeps.
+    #[inline]
     pub fn needs(&self) -> Needs {
         Needs::NOTHING
     }

@@ -51,6 +51,7 @@ impl TwistingModel {
     }
 
     /// What the model asks of the engine: Marshall's keeps the twist angle.
+    #[inline]
     pub fn needs(&self) -> Needs {
         match self {
             TwistingModel::None => Needs::NOTHING,
