@@ -179,18 +179,26 @@ pub(crate) struct OpenReads<'a> {
 /// advance, the rest in `read`.
 #[inline]
 pub(crate) fn open_chunk(base: usize, motion: Motion, read: &OpenReads, pass: &OpenPass) -> Opened {
-    match (pass.closing, pass.rotate) {
-        (true, false) => open_run::<true, false>(base, motion, read, pass),
-        (true, true) => open_run::<true, true>(base, motion, read, pass),
-        (false, false) => open_run::<false, false>(base, motion, read, pass),
-        (false, true) => open_run::<false, true>(base, motion, read, pass),
+    let check = !read.x_ref.is_empty();
+    match (pass.closing, pass.rotate, check) {
+        (true, false, true) => open_run::<true, false, true>(base, motion, read, pass),
+        (true, false, false) => open_run::<true, false, false>(base, motion, read, pass),
+        (true, true, true) => open_run::<true, true, true>(base, motion, read, pass),
+        (true, true, false) => open_run::<true, true, false>(base, motion, read, pass),
+        (false, false, true) => open_run::<false, false, true>(base, motion, read, pass),
+        (false, false, false) => open_run::<false, false, false>(base, motion, read, pass),
+        (false, true, true) => open_run::<false, true, true>(base, motion, read, pass),
+        (false, true, false) => open_run::<false, true, false>(base, motion, read, pass),
     }
 }
 
-/// [`open_chunk`] compiled for one choice of the closing kick and of turning orientations,
-/// so that the loop carries no test of them.
+/// [`open_chunk`] compiled for one choice of the closing kick, of turning orientations and
+/// of checking displacements, so that the loop carries no test of them. Each particle's
+/// motion is read once into locals and written back once: the two kicks and the drift then
+/// stay in registers (through the slices, the compiler stores and reloads the velocity
+/// between them).
 #[inline(always)]
-fn open_run<const CLOSING: bool, const ROTATE: bool>(
+fn open_run<const CLOSING: bool, const ROTATE: bool, const CHECK: bool>(
     base: usize,
     motion: Motion,
     read: &OpenReads,
@@ -201,39 +209,46 @@ fn open_run<const CLOSING: bool, const ROTATE: bool>(
     let Motion { position: xs, orientation: qs, velocity: vs, omega: ws } = motion;
     let OpenPass { half_dt: h, dt, max_move2: lim2, .. } = *pass;
     let len = xs.len();
-    let check = !xr.is_empty();
     // Equal lengths, stated once, so that the loop below indexes without bounds checks.
-    assert!(qs.len() == len && vs.len() == len && ws.len() == len && (!check || xr.len() == len));
+    assert!(qs.len() == len && vs.len() == len && ws.len() == len && (!CHECK || xr.len() == len));
     assert!(f.len() == len && t.len() == len && im.len() == len && ii.len() == len && fx.len() == len);
-    // One test for nine numbers: 0·a is 0 for every finite a and NaN otherwise; summed over
-    // the chunk (NaN stays NaN), looked up particle by particle only when the sum is not 0.
-    let zero = |x: DVec3, v: DVec3, w: DVec3| (x * 0.0 + v * 0.0 + w * 0.0).element_sum();
     let mut sum = 0.0;
     for o in 0..len {
         if fx[o] {
             continue;
         }
-        let (v, w, x) = (&mut vs[o], &mut ws[o], &mut xs[o]);
+        let (mut v, mut w, mut x) = (vs[o], ws[o], xs[o]);
         let (hm, hi) = (h * im[o], h * ii[o]);
         if CLOSING {
-            kick_unchecked(v, w, f[o], t[o], hm, hi);
+            kick_unchecked(&mut v, &mut w, f[o], t[o], hm, hi);
         }
-        kick_unchecked(v, w, f[o], t[o], hm, hi);
-        *x += *v * dt;
-        if ROTATE && *w != DVec3::ZERO {
-            qs[o] = rotate_by(qs[o], *w * dt);
+        kick_unchecked(&mut v, &mut w, f[o], t[o], hm, hi);
+        x += v * dt;
+        if ROTATE && w != DVec3::ZERO {
+            qs[o] = rotate_by(qs[o], w * dt);
         }
-        sum += zero(*x, *v, *w);
-        if check {
-            moved |= (*x - xr[o]).length_squared() > lim2;
+        (vs[o], ws[o], xs[o]) = (v, w, x);
+        sum += not_finite_test(x, w);
+        if CHECK {
+            moved |= (x - xr[o]).length_squared() > lim2;
         }
     }
     let non_finite = if sum != 0.0 {
-        (0..len).find(|&o| !fx[o] && zero(xs[o], vs[o], ws[o]) != 0.0).map(|o| base + o)
+        (0..len).find(|&o| !fx[o] && not_finite_test(xs[o], ws[o]) != 0.0).map(|o| base + o)
     } else {
         None
     };
     Opened { non_finite, moved_far: moved }
+}
+
+/// 0 when the drifted position `x` and the spin `w` are finite, NaN otherwise: 0·a is 0 for
+/// every finite a and NaN for ±∞ and NaN, so one sum over a run tests six numbers a
+/// particle, and the run is searched particle by particle only when it is not 0. The
+/// velocity needs no test of its own: x + Δt·v is not finite whenever v is not (∞·Δt is ±∞,
+/// or NaN for Δt = 0, and NaN stays NaN).
+#[inline(always)]
+fn not_finite_test(x: DVec3, w: DVec3) -> f64 {
+    (x * 0.0 + w * 0.0).element_sum()
 }
 
 /// q ← exp(θ) q, the orientation turned by the rotation vector θ = ω Δt.
