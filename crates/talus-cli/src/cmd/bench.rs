@@ -68,116 +68,63 @@ fn chute_deck(source: &DeckSource, nx: usize, ny: usize) -> Result<talus::lammps
     Ok(talus::benchmarks::replicate(&deck, nx, ny))
 }
 
+/// Why `talus bench` stopped: a bad argument (exit code 2), or the engine or the device
+/// (exit code 1: a blow-up while settling, a device error).
+enum Failure {
+    Usage(String),
+    Engine(String),
+}
+
+type Outcome = Result<(), Failure>;
+
 /// Runs `talus bench`.
 pub fn main(args: Args) -> ExitCode {
-    let Args { name, model, steps, data, write_data, replicate, particles, threads, backend, settle: settle_gpu } =
-        args;
-    let source = &DeckSource { data, write: write_data };
-    let (name, model, replicate, threads) = (name.as_str(), model.as_str(), replicate.as_str(), threads.as_str());
-    use talus::benchmarks::{chute, gas, resident_memory, settled_bed, ChuteModel};
-    let fail = |e: String| {
-        eprintln!("error: {e}");
-        ExitCode::from(2)
-    };
+    match bench(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::Usage(e)) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Engine(e)) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// A deck ready to time: the simulation, the steps it settled for, and its label.
+type Deck = (talus::Simulation, u64, String);
+
+fn bench(args: Args) -> Outcome {
+    let Args { name, model, steps, data, write_data, replicate, particles, threads, backend, settle } = args;
+    let source = DeckSource { data, write: write_data };
     let counts: Option<Vec<usize>> =
         threads.split(',').map(|t| t.trim().parse::<usize>().ok().filter(|&t| t > 0)).collect();
     let Some(counts) = counts else {
-        return fail(format!("--threads {threads}: write a number of threads (1 or more) or a list such as 1,2"));
+        return usage(format!("--threads {threads}: write a number of threads (1 or more) or a list such as 1,2"));
     };
     let most = counts.iter().copied().max().unwrap_or(1);
     if name != "chute" && (source.data.is_some() || source.write.is_some()) {
-        return fail(format!("--data and --write-data are the chute deck's; the {name} deck is built in"));
+        return usage(format!("--data and --write-data are the chute deck's; the {name} deck is built in"));
     }
-    let mem0 = resident_memory();
-    let built = match name {
-        "chute" => {
-            let model = match model {
-                "hooke" => ChuteModel::Hooke,
-                "hertz" => ChuteModel::HertzMindlin,
-                other => return fail(format!("--model {other}: use hooke or hertz")),
-            };
-            let Some((nx, ny)) = replicate.split_once('x').and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)))
-            else {
-                return fail(format!("--replicate {replicate}: write it as NXxNY, e.g. 4x2"));
-            };
-            if nx == 0 || ny == 0 || nx * ny > 1024 {
-                return fail(format!(
-                    "--replicate {replicate}: each factor must be 1 or more, the product at most 1024"
-                ));
-            }
-            let deck = match chute_deck(source, nx, ny) {
-                Ok(d) => d,
-                Err(e) => return fail(e),
-            };
-            if let Some(path) = &source.write {
-                let title = format!("LAMMPS chute deck ({} atoms) written by talus bench chute", deck.atoms.len());
-                return match std::fs::write(path, talus::lammps::write(&deck, &title)) {
-                    Ok(()) => {
-                        println!("Wrote the chute deck, {} atoms, to {}", deck.atoms.len(), path.display());
-                        ExitCode::SUCCESS
-                    }
-                    Err(e) => fail(format!("{}: cannot write: {e}", path.display())),
-                };
-            }
-            chute(&deck, model).map(|s| (s, 0, format!("chute {model:?} {replicate}")))
+    let mem0 = talus::benchmarks::resident_memory();
+    let deck = match name.as_str() {
+        "chute" => match chute_sim(&source, &model, &replicate)? {
+            Some(deck) => deck,
+            None => return Ok(()),
+        },
+        "bed" | "gas" if !(1000..=200_000_000).contains(&particles) => {
+            return usage(format!("--particles {particles}: use 1000 to 200,000,000"))
         }
-        "bed" | "gas" => {
-            if !(1000..=200_000_000).contains(&particles) {
-                return fail(format!("--particles {particles}: use 1000 to 200,000,000"));
-            }
-            if name == "bed" && backend == scenario::Backend::Gpu {
-                #[cfg(feature = "gpu")]
-                {
-                    // Built straight into the device, without a host copy of the bed.
-                    let label = "bed (polydisperse Hertz-Mindlin, size ratio 2, from a loose lattice)";
-                    let (mut small, grains) = match talus::benchmarks::lattice_bed_parts(particles, 1) {
-                        Ok(x) => x,
-                        Err(e) => return fail(e.to_string()),
-                    };
-                    let make = move |gpu: &talus_gpu::Gpu| {
-                        let setup = small.device_setup()?;
-                        let state = talus::backend::DeviceState { particles: grains, ..Default::default() };
-                        talus_gpu::GpuSim::from_parts(gpu, &setup, state, 0.0, &Default::default())
-                    };
-                    return bench_gpu(make, label, settle_gpu, steps, mem0);
-                }
-                #[cfg(not(feature = "gpu"))]
-                {
-                    let _ = settle_gpu;
-                    return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
-                }
-            } else if name == "bed" {
-                // Settling is a run: its failure (a blow-up) is an engine error, exit code 1.
-                let (s, b) = match settled_bed(particles, 1, most) {
-                    Ok(settled) => settled,
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        return ExitCode::from(1);
-                    }
-                };
-                let label = if b.tiles == 1 {
-                    "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()
-                } else {
-                    format!(
-                        "bed (polydisperse Hertz-Mindlin, size ratio 2; {} copies of a settled bed of {}, \
-                         relaxed together for {} steps)",
-                        b.tiles, b.base, b.relax_steps
-                    )
-                };
-                Ok((s, b.settle_steps, label))
-            } else {
-                gas(particles, 1).map(|s| (s, 0, "gas (5 % solid fraction, periodic)".to_string()))
-            }
-        }
-        other => return fail(format!("no benchmark '{other}'; available: chute, bed, gas")),
+        "bed" if backend == scenario::Backend::Gpu => return gpu_bed(particles, settle, steps, mem0),
+        "bed" => settled_bed(particles, most)?,
+        "gas" => talus::benchmarks::gas(particles, 1)
+            .map(|s| (s, 0, "gas (5 % solid fraction, periodic)".to_string()))
+            .map_err(|e| Failure::Usage(e.to_string()))?,
+        other => return usage(format!("no benchmark '{other}'; available: chute, bed, gas")),
     };
-    let (mut sim, settle, label) = match built {
-        Ok(x) => x,
-        Err(e) => return fail(e.to_string()),
-    };
-    if let Err(e) = sim.set_threads(most) {
-        return fail(format!("--threads: {e}"));
-    }
+    let (mut sim, settled, label) = deck;
+    sim.set_threads(most).map_err(|e| Failure::Usage(format!("--threads: {e}")))?;
     if backend == scenario::Backend::Gpu {
         #[cfg(feature = "gpu")]
         return bench_gpu(
@@ -188,83 +135,160 @@ pub fn main(args: Args) -> ExitCode {
             mem0,
         );
         #[cfg(not(feature = "gpu"))]
-        return fail("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
+        return usage("this build of talus has no GPU backend (built without the 'gpu' feature)".into());
     }
-    if let Err(e) = sim.setup() {
-        eprintln!("error: {e}");
-        return ExitCode::from(1);
-    }
+    sim.setup().map_err(|e| Failure::Engine(e.to_string()))?;
     for (round, &threads) in counts.iter().enumerate() {
-        if let Err(e) = sim.set_threads(threads) {
-            return fail(format!("--threads: {e}"));
-        }
-        let (t0, r0) = sim.kinetic_energy();
-        let before = *sim.timers();
-        let builds0 = sim.neighbor_rebuilds();
-        let start = Instant::now();
-        if let Err(e) = sim.run(steps) {
-            eprintln!("error: {e}");
-            return ExitCode::from(1);
-        }
-        let secs = start.elapsed().as_secs_f64();
-        let (t1, r1) = sim.kinetic_energy();
-        let after = *sim.timers();
-        let n = sim.particles().len();
-        println!(
-            "{label}: {n} spheres, {steps} steps timed{} in {secs:.2} s on {threads} thread{}",
-            if round > 0 {
-                " after the runs above".to_string()
-            } else if settle > 0 {
-                format!(" after {settle} settling steps")
-            } else {
-                String::new()
-            },
-            if threads == 1 { "" } else { "s" }
-        );
-        println!("  {:.3e} particle-steps/s", n as f64 * steps as f64 / secs);
-        // Each stage's time per particle-step and its share of the whole.
-        let share = |a: std::time::Duration, b: std::time::Duration| {
-            let s = (a - b).as_secs_f64();
-            format!("{:.1} ns ({:.0} %)", 1e9 * s / (n as f64 * steps as f64).max(1.0), 100.0 * s / secs)
+        sim.set_threads(threads).map_err(|e| Failure::Usage(format!("--threads: {e}")))?;
+        let what_ran = if round > 0 {
+            " after the runs above".to_string()
+        } else if settled > 0 {
+            format!(" after {settled} settling steps")
+        } else {
+            String::new()
         };
-        println!(
-            "  per particle-step: pair forces {}, integration {}, neighbour builds {} ({} builds), walls {}; contacts {}, \
-             listed pairs {:.2} per sphere",
-            share(after.pair_forces, before.pair_forces),
-            share(after.integrate, before.integrate),
-            share(after.neighbor, before.neighbor),
-            sim.neighbor_rebuilds() - builds0,
-            share(after.wall_forces, before.wall_forces),
-            sim.contact_count(),
-            sim.listed_pair_count() as f64 / n.max(1) as f64
-        );
-        let m = sim.memory();
-        let per = |b: usize| b as f64 / n.max(1) as f64;
-        println!(
-            "  engine arrays {:.0} B per sphere: particles {:.0}, neighbour list {:.0}, pair history {:.0}, walls {:.0}, scratch {:.0}",
-            per(m.total()),
-            per(m.particles),
-            per(m.neighbor_list),
-            per(m.pair_history),
-            per(m.walls),
-            per(m.scratch)
-        );
-        let rss = resident_memory();
-        talus::benchmarks::release_free_memory();
-        if let (Some((rss0, _)), Some((rss, _)), Some((kept, peak))) = (mem0, rss, resident_memory()) {
-            println!(
-                "  resident memory {:.1} MB ({:.0} B per sphere above the empty process), {:.1} MB ({:.0} B per sphere) \
-                 once the allocator returns what it keeps from freed blocks, peak {:.1} MB",
-                rss as f64 / 1e6,
-                rss.saturating_sub(rss0) as f64 / n as f64,
-                kept as f64 / 1e6,
-                kept.saturating_sub(rss0) as f64 / n as f64,
-                peak as f64 / 1e6
-            );
-        }
-        println!("  kinetic energy: translational {t0:.6e} -> {t1:.6e}, rotational {r0:.6e} -> {r1:.6e}");
+        time_round(&mut sim, (steps, threads), &label, &what_ran, mem0)?;
     }
-    ExitCode::SUCCESS
+    Ok(())
+}
+
+fn usage(e: String) -> Outcome {
+    Err(Failure::Usage(e))
+}
+
+/// The chute deck of `--model` and `--replicate`, read or generated (None: it was written
+/// to `--write-data` instead).
+fn chute_sim(source: &DeckSource, model: &str, replicate: &str) -> Result<Option<Deck>, Failure> {
+    use talus::benchmarks::ChuteModel;
+    let model = match model {
+        "hooke" => ChuteModel::Hooke,
+        "hertz" => ChuteModel::HertzMindlin,
+        other => return Err(Failure::Usage(format!("--model {other}: use hooke or hertz"))),
+    };
+    let Some((nx, ny)) = replicate.split_once('x').and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?))) else {
+        return Err(Failure::Usage(format!("--replicate {replicate}: write it as NXxNY, e.g. 4x2")));
+    };
+    if nx == 0 || ny == 0 || nx * ny > 1024 {
+        let e = format!("--replicate {replicate}: each factor must be 1 or more, the product at most 1024");
+        return Err(Failure::Usage(e));
+    }
+    let deck = chute_deck(source, nx, ny).map_err(Failure::Usage)?;
+    if let Some(path) = &source.write {
+        let title = format!("LAMMPS chute deck ({} atoms) written by talus bench chute", deck.atoms.len());
+        std::fs::write(path, talus::lammps::write(&deck, &title))
+            .map_err(|e| Failure::Usage(format!("{}: cannot write: {e}", path.display())))?;
+        println!("Wrote the chute deck, {} atoms, to {}", deck.atoms.len(), path.display());
+        return Ok(None);
+    }
+    let sim = talus::benchmarks::chute(&deck, model).map_err(|e| Failure::Usage(e.to_string()))?;
+    Ok(Some((sim, 0, format!("chute {model:?} {replicate}"))))
+}
+
+/// The settled bed of `particles` (settling is a run: a blow-up is an engine error).
+fn settled_bed(particles: usize, threads: usize) -> Result<Deck, Failure> {
+    let (sim, b) = talus::benchmarks::settled_bed(particles, 1, threads).map_err(|e| Failure::Engine(e.to_string()))?;
+    let label = if b.tiles == 1 {
+        "bed (polydisperse Hertz-Mindlin, size ratio 2)".to_string()
+    } else {
+        format!(
+            "bed (polydisperse Hertz-Mindlin, size ratio 2; {} copies of a settled bed of {}, relaxed together for {} \
+             steps)",
+            b.tiles, b.base, b.relax_steps
+        )
+    };
+    Ok((sim, b.settle_steps, label))
+}
+
+/// The bed built straight into the device, without a host copy, settled there and timed.
+#[cfg(feature = "gpu")]
+fn gpu_bed(particles: usize, settle: u64, steps: u64, mem0: Option<(u64, u64)>) -> Outcome {
+    let label = "bed (polydisperse Hertz-Mindlin, size ratio 2, from a loose lattice)";
+    let (mut small, grains) =
+        talus::benchmarks::lattice_bed_parts(particles, 1).map_err(|e| Failure::Usage(e.to_string()))?;
+    let make = move |gpu: &talus_gpu::Gpu| {
+        let setup = small.device_setup()?;
+        let state = talus::backend::DeviceState { particles: grains, ..Default::default() };
+        talus_gpu::GpuSim::from_parts(gpu, &setup, state, 0.0, &Default::default())
+    };
+    bench_gpu(make, label, settle, steps, mem0)
+}
+
+#[cfg(not(feature = "gpu"))]
+fn gpu_bed(_: usize, _: u64, _: u64, _: Option<(u64, u64)>) -> Outcome {
+    usage("this build of talus has no GPU backend (built without the 'gpu' feature)".into())
+}
+
+/// Times `steps` steps of `sim` on its `threads` and prints the rate, each stage's share, the
+/// memory and the kinetic energy before and after, under the deck's `label` (`what_ran`:
+/// what ran before, for the first line).
+fn time_round(
+    sim: &mut talus::Simulation,
+    (steps, threads): (u64, usize),
+    label: &str,
+    what_ran: &str,
+    mem0: Option<(u64, u64)>,
+) -> Outcome {
+    let (t0, r0) = sim.kinetic_energy();
+    let before = *sim.timers();
+    let builds0 = sim.neighbor_rebuilds();
+    let start = Instant::now();
+    sim.run(steps).map_err(|e| Failure::Engine(e.to_string()))?;
+    let secs = start.elapsed().as_secs_f64();
+    let (t1, r1) = sim.kinetic_energy();
+    let after = *sim.timers();
+    let n = sim.particles().len();
+    let plural = if threads == 1 { "" } else { "s" };
+    println!("{label}: {n} spheres, {steps} steps timed{what_ran} in {secs:.2} s on {threads} thread{plural}");
+    println!("  {:.3e} particle-steps/s", n as f64 * steps as f64 / secs);
+    // Each stage's time per particle-step and its share of the whole.
+    let share = |a: std::time::Duration, b: std::time::Duration| {
+        let s = (a - b).as_secs_f64();
+        format!("{:.1} ns ({:.0} %)", 1e9 * s / (n as f64 * steps as f64).max(1.0), 100.0 * s / secs)
+    };
+    println!(
+        "  per particle-step: pair forces {}, integration {}, neighbour builds {} ({} builds), walls {}; contacts {}, \
+         listed pairs {:.2} per sphere",
+        share(after.pair_forces, before.pair_forces),
+        share(after.integrate, before.integrate),
+        share(after.neighbor, before.neighbor),
+        sim.neighbor_rebuilds() - builds0,
+        share(after.wall_forces, before.wall_forces),
+        sim.contact_count(),
+        sim.listed_pair_count() as f64 / n.max(1) as f64
+    );
+    print_memory(sim, mem0);
+    println!("  kinetic energy: translational {t0:.6e} -> {t1:.6e}, rotational {r0:.6e} -> {r1:.6e}");
+    Ok(())
+}
+
+/// The engine's arrays per sphere, and the process's resident memory above `mem0` (the
+/// empty process's).
+fn print_memory(sim: &talus::Simulation, mem0: Option<(u64, u64)>) {
+    let n = sim.particles().len();
+    let m = sim.memory();
+    let per = |b: usize| b as f64 / n.max(1) as f64;
+    println!(
+        "  engine arrays {:.0} B per sphere: particles {:.0}, neighbour list {:.0}, pair history {:.0}, walls {:.0}, scratch {:.0}",
+        per(m.total()),
+        per(m.particles),
+        per(m.neighbor_list),
+        per(m.pair_history),
+        per(m.walls),
+        per(m.scratch)
+    );
+    let rss = talus::benchmarks::resident_memory();
+    talus::benchmarks::release_free_memory();
+    if let (Some((rss0, _)), Some((rss, _)), Some((kept, peak))) = (mem0, rss, talus::benchmarks::resident_memory()) {
+        println!(
+            "  resident memory {:.1} MB ({:.0} B per sphere above the empty process), {:.1} MB ({:.0} B per sphere) \
+             once the allocator returns what it keeps from freed blocks, peak {:.1} MB",
+            rss as f64 / 1e6,
+            rss.saturating_sub(rss0) as f64 / n as f64,
+            kept as f64 / 1e6,
+            kept.saturating_sub(rss0) as f64 / n as f64,
+            peak as f64 / 1e6
+        );
+    }
 }
 
 /// `talus bench NAME --backend gpu`: settles (beds) and times the deck on the device, with
@@ -276,31 +300,18 @@ fn bench_gpu(
     settle: u64,
     steps: u64,
     mem0: Option<(u64, u64)>,
-) -> ExitCode {
-    let fail = |e: String| {
-        eprintln!("error: {e}");
-        ExitCode::from(1)
-    };
-    let gpu = match talus_gpu::Gpu::new() {
-        Ok(g) => g,
-        Err(e) => return fail(e.to_string()),
-    };
+) -> Outcome {
+    let fail = |e: talus_gpu::GpuError| Failure::Engine(e.to_string());
+    let gpu = talus_gpu::Gpu::new().map_err(fail)?;
     let t_up = Instant::now();
-    let mut dev = match make(&gpu) {
-        Ok(d) => d,
-        Err(e) => return fail(e.to_string()),
-    };
+    let mut dev = make(&gpu).map_err(fail)?;
     let upload = t_up.elapsed().as_secs_f64();
     let n = dev.len();
     let t_settle = Instant::now();
-    if let Err(e) = dev.run(settle, 0) {
-        return fail(e.to_string());
-    }
+    dev.run(settle, 0).map_err(fail)?;
     let settle_s = t_settle.elapsed().as_secs_f64();
     let start = Instant::now();
-    if let Err(e) = dev.run(steps, settle) {
-        return fail(e.to_string());
-    }
+    dev.run(steps, settle).map_err(fail)?;
     let secs = start.elapsed().as_secs_f64();
     let (rebuilds, nmax, smax) = dev.counters();
     println!("{label}: {n} spheres on {}", gpu.describe());
@@ -310,19 +321,12 @@ fn bench_gpu(
     println!("  {:.3e} particle-steps/s, {rebuilds} neighbour builds in all, most neighbours {nmax}, most history slots {smax}", n as f64 * steps as f64 / secs);
     let reps = 5;
     let _ = dev.request_rebuild();
-    match dev.profile(reps) {
-        Ok(times) => {
-            println!("  time per kernel launch (a rebuild forced; each kernel {reps} times on its own):");
-            for (name, t) in times {
-                println!("    {name:<14} {:10.1} us", t * 1e6);
-            }
-        }
-        Err(e) => return fail(e.to_string()),
+    println!("  time per kernel launch (a rebuild forced; each kernel {reps} times on its own):");
+    for (name, t) in dev.profile(reps).map_err(fail)? {
+        println!("    {name:<14} {:10.1} us", t * 1e6);
     }
-    match dev.kinetic_energy() {
-        Ok((t, r)) => println!("  kinetic energy at the end: translational {t:.6e} J, rotational {r:.6e} J"),
-        Err(e) => return fail(e.to_string()),
-    }
+    let (t, r) = dev.kinetic_energy().map_err(fail)?;
+    println!("  kinetic energy at the end: translational {t:.6e} J, rotational {r:.6e} J");
     if let (Some((rss0, _)), Some((rss, _))) = (mem0, talus::benchmarks::resident_memory()) {
         println!(
             "  host resident memory {:.1} MB; device memory about {:.1} MB ({} B per sphere)",
@@ -333,5 +337,5 @@ fn bench_gpu(
             talus_gpu::layout::bytes_per_particle(16, 48)
         );
     }
-    ExitCode::SUCCESS
+    Ok(())
 }

@@ -135,11 +135,6 @@ impl Series {
         Ok(Series { out, walls, outlets })
     }
 
-    /// Appends the current state.
-    pub fn row(&mut self, sim: &Simulation) -> io::Result<()> {
-        self.write_row(&Row::of(sim))
-    }
-
     /// Appends one row.
     pub fn write_row(&mut self, r: &Row) -> io::Result<()> {
         write!(

@@ -1,0 +1,221 @@
+//! A run's files in its output folder while it steps: VTK frames, `series.csv` and
+//! `checkpoint.bin`, when each is due, and what the last good state leaves at the end. The
+//! same for a serial run and a distributed one ([`RunState`]).
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use talus::checkpoint::Provenance;
+use talus::Simulation;
+
+use crate::output::series::Row;
+use crate::output::{write_atomic, FrameOptions, FrameWriter, Series};
+use crate::scenario::Every;
+
+/// What a run's outputs are written from: one simulation, or a distributed one, whose calls
+/// are collective (every rank makes each in the same order; rank 0 writes the shared files).
+pub(crate) trait RunState {
+    /// The state the frames are written from (in a distributed run, this rank's share).
+    fn local(&self) -> &Simulation;
+    /// The series row of the whole system now.
+    fn row(&self) -> Row;
+    /// The whole system's checkpoint, on the rank that writes it (None on the others).
+    fn checkpoint(&self, provenance: &Provenance) -> Option<Vec<u8>>;
+}
+
+impl RunState for Simulation {
+    fn local(&self) -> &Simulation {
+        self
+    }
+
+    fn row(&self) -> Row {
+        Row::of(self)
+    }
+
+    fn checkpoint(&self, provenance: &Provenance) -> Option<Vec<u8>> {
+        Some(Simulation::checkpoint(self, provenance))
+    }
+}
+
+/// When the outputs are due: steps between series rows and between checkpoints, the VTK
+/// frames' schedule (None: no frames), and the wall-clock seconds after which a checkpoint
+/// is written whatever the step (infinite: never).
+#[derive(Clone, Copy)]
+pub(crate) struct Schedule {
+    pub series_every: u64,
+    pub checkpoint_every: u64,
+    pub frames: Option<Every>,
+    pub checkpoint_wall_seconds: f64,
+}
+
+impl Schedule {
+    /// Steps from `step` to the next output due by step count.
+    pub fn steps_to_next(&self, step: u64) -> u64 {
+        let n = super::to_next(step, self.series_every).min(super::to_next(step, self.checkpoint_every));
+        self.frames.map_or(n, |every| n.min(every.steps_to_next(step)))
+    }
+}
+
+/// The output files of a run being stepped, and the time spent writing them.
+pub(crate) struct Outputs<'p> {
+    frames: FrameWriter,
+    /// None on the ranks that do not write the shared files.
+    series: Option<Series>,
+    checkpoint_path: PathBuf,
+    provenance: &'p Provenance,
+    schedule: Schedule,
+    /// Step and time of the last checkpoint written.
+    last_checkpoint: (u64, f64),
+    wall_checkpoint: Instant,
+    /// Time spent writing.
+    time: Duration,
+}
+
+/// How a run's outputs start: afresh, or continuing a resumed run's files up to its time.
+pub(crate) struct Start<'a> {
+    pub out: &'a Path,
+    pub frames: FrameOptions,
+    /// This rank and the number of ranks, in a distributed run.
+    pub piece: Option<(usize, usize)>,
+    /// Whether this process writes `series.csv`.
+    pub writes_series: bool,
+    /// Some: resumed at this time, with the rows of `series.csv` the resume keeps.
+    pub resumed: Option<(f64, Option<&'a str>)>,
+    /// Walls and outlets, the series's columns.
+    pub columns: (usize, usize),
+}
+
+impl<'p> Outputs<'p> {
+    /// Opens the frames' collections and `series.csv` in `start.out` (which exists), for the
+    /// state `now`; a fresh run writes its first frame, row and checkpoint at once.
+    pub fn open(start: Start, schedule: Schedule, provenance: &'p Provenance, now: &impl RunState) -> Result<Self> {
+        let Start { out, frames, piece, writes_series, resumed, columns: (walls, outlets) } = start;
+        let mut frames = match resumed {
+            // Outputs later than the checkpoint (written before the stop) are dropped.
+            Some((t, _)) => FrameWriter::resume(out, frames, t).context("cannot resume the VTK collections")?,
+            None => FrameWriter::new(out, frames),
+        };
+        if let Some((rank, ranks)) = piece {
+            frames = frames.pieces(rank, ranks);
+        }
+        let path = out.join("series.csv");
+        let series = match (writes_series, resumed) {
+            (false, _) => None,
+            (true, Some((_, kept))) => {
+                Some(Series::resume(&path, kept, walls, outlets).context("cannot resume series.csv")?)
+            }
+            (true, None) => Some(Series::create(&path, walls, outlets).context("cannot create series.csv")?),
+        };
+        let sim = now.local();
+        let mut outputs = Outputs {
+            frames,
+            series,
+            checkpoint_path: out.join("checkpoint.bin"),
+            provenance,
+            schedule,
+            last_checkpoint: (sim.step_count(), sim.time()),
+            wall_checkpoint: Instant::now(),
+            time: Duration::ZERO,
+        };
+        if resumed.is_none() {
+            outputs.write_frame(now, "cannot write a VTK frame")?;
+            outputs.write_row(now)?;
+            outputs.write_checkpoint(now)?;
+        }
+        Ok(outputs)
+    }
+
+    /// Steps from `step` to the next output due by step count.
+    pub fn steps_to_next(&self, step: u64) -> u64 {
+        self.schedule.steps_to_next(step)
+    }
+
+    /// Writes the outputs due at the state's step (a checkpoint also once its wall-clock
+    /// interval has passed).
+    pub fn write_due(&mut self, now: &impl RunState) -> Result<()> {
+        let t0 = Instant::now();
+        let step = now.local().step_count();
+        let s = self.schedule;
+        if step % s.series_every == 0 {
+            self.write_row(now)?;
+        }
+        if s.frames.is_some_and(|every| every.due(step)) {
+            self.write_frame(now, "cannot write a VTK frame")?;
+        }
+        if step % s.checkpoint_every == 0 || self.wall_checkpoint.elapsed().as_secs_f64() >= s.checkpoint_wall_seconds {
+            self.write_checkpoint(now)?;
+        }
+        self.time += t0.elapsed();
+        Ok(())
+    }
+
+    /// The last good state to the disk: the frame, row and checkpoint of the state's step,
+    /// where they were not written already.
+    pub fn write_last(&mut self, now: &impl RunState) -> Result<()> {
+        let t0 = Instant::now();
+        let sim = now.local();
+        if self.frames.last_time() != Some(sim.time()) {
+            self.write_frame(now, "cannot write the last VTK frame")?;
+        }
+        if sim.step_count() % self.schedule.series_every != 0 {
+            self.write_row(now)?;
+        }
+        if self.last_checkpoint.0 != sim.step_count() {
+            self.write_checkpoint(now)?;
+        }
+        self.time += t0.elapsed();
+        Ok(())
+    }
+
+    /// Writes `bytes` into the folder as `name`, counting the time as output's.
+    pub fn write_file(&mut self, name: &str, bytes: &[u8]) -> Result<()> {
+        let t0 = Instant::now();
+        let dir = self.checkpoint_path.parent().unwrap_or(Path::new("."));
+        write_atomic(&dir.join(name), bytes).with_context(|| format!("cannot write {name}"))?;
+        self.time += t0.elapsed();
+        Ok(())
+    }
+
+    /// VTK frames written by this invocation, and the time of the last one.
+    pub fn frames(&self) -> (usize, Option<f64>) {
+        (self.frames.frames(), self.frames.last_time())
+    }
+
+    /// Step and time of the last checkpoint written.
+    pub fn last_checkpoint(&self) -> (u64, f64) {
+        self.last_checkpoint
+    }
+
+    /// Time spent writing.
+    pub fn time(&self) -> Duration {
+        self.time
+    }
+
+    fn write_frame(&mut self, now: &impl RunState, failed: &'static str) -> Result<()> {
+        if self.schedule.frames.is_some() {
+            self.frames.write(now.local()).context(failed)?;
+        }
+        Ok(())
+    }
+
+    fn write_row(&mut self, now: &impl RunState) -> Result<()> {
+        // Collective in a distributed run: every rank sums, rank 0 writes.
+        let row = now.row();
+        if let Some(series) = self.series.as_mut() {
+            series.write_row(&row).context("cannot write series.csv")?;
+        }
+        Ok(())
+    }
+
+    fn write_checkpoint(&mut self, now: &impl RunState) -> Result<()> {
+        if let Some(bytes) = now.checkpoint(self.provenance) {
+            write_atomic(&self.checkpoint_path, &bytes)
+                .with_context(|| format!("cannot write {}", self.checkpoint_path.display()))?;
+        }
+        let sim = now.local();
+        self.last_checkpoint = (sim.step_count(), sim.time());
+        self.wall_checkpoint = Instant::now();
+        Ok(())
+    }
+}
