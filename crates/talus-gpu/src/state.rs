@@ -402,6 +402,316 @@ pub struct GpuSim {
     steps_per_submit: u32,
 }
 
+/// Refuses particles the device cannot hold: an unknown material, a bad radius or position,
+/// an id that is a wall's key.
+fn check_particles(setup: &DeviceSetup, particles: &[SavedParticle]) -> Result<(), GpuError> {
+    for p in particles {
+        if p.material as usize >= setup.densities.len() || !(p.r.is_finite() && p.r > 0.0) || !p.x.is_finite() {
+            return Err(GpuError::Device(format!(
+                "particle {} has an unknown material, a bad radius or position",
+                p.id
+            )));
+        }
+    }
+    if particles.iter().any(|p| p.id >= WALL_KEY as u64) {
+        return Err(GpuError::Unsupported(format!("particle ids of {WALL_KEY} and above")));
+    }
+    Ok(())
+}
+
+/// The laws of every material pair, then of every wall against every material.
+fn laws_of(setup: &DeviceSetup) -> Result<Vec<Law>, GpuError> {
+    let nm = setup.materials;
+    let mut laws = Vec::with_capacity(setup.particle_pairs.len() + setup.wall_pairs.len());
+    for (k, p) in setup.particle_pairs.iter().enumerate() {
+        laws.push(law(p, &format!("material pair {}-{}", k / nm, k % nm))?);
+    }
+    for (k, p) in setup.wall_pairs.iter().enumerate() {
+        laws.push(law(p, &format!("wall {} against material {}", k / nm, k % nm))?);
+    }
+    Ok(laws)
+}
+
+/// The walls as the device holds them (each pointing at its row of laws), at most 255.
+fn walls_of(setup: &DeviceSetup, grid: &Grid) -> Result<Vec<WallG>, GpuError> {
+    let nm = setup.materials;
+    let walls: Vec<WallG> = setup
+        .walls
+        .iter()
+        .enumerate()
+        .map(|(k, w)| wall(w, k, (nm * nm + k * nm) as u32, grid))
+        .collect::<Result<_, _>>()?;
+    if walls.len() > 255 {
+        return Err(GpuError::Unsupported("more than 255 walls".into()));
+    }
+    Ok(walls)
+}
+
+/// How `n` particles' arrays split into pieces that each fit one storage binding, refused
+/// when the force kernel would need more bindings than the device has.
+fn shape_for(gpu: &Gpu, opts: &GpuOptions, n: usize, grid: &Grid) -> Result<Shape, GpuError> {
+    let max_binding =
+        opts.max_binding.unwrap_or(gpu.limits.max_storage_buffer_binding_size).min(gpu.limits.max_buffer_size);
+    let ppp = layout::particles_per_piece(max_binding, opts.slots, opts.max_neighbors);
+    let pieces = (n as u64).div_ceil(ppp as u64).max(1) as u32;
+    let max_bindings = gpu.limits.max_storage_buffers_per_shader_stage;
+    // The force kernel binds the most storage buffers: seven split arrays (body, frc, trq,
+    // nbr, nbrn, skey, shist) of `pieces` each, and ctrl, laws, walls.
+    if 7 * pieces + 3 > max_bindings {
+        let need = crate::device_memory(n as u64, grid.cells(), opts) >> 20;
+        let per_particle = crate::layout::bytes_per_particle(opts.slots, opts.max_neighbors);
+        let have = ((max_bindings.saturating_sub(3) / 7) as u64 * ppp as u64 * per_particle) >> 20;
+        return Err(GpuError::TooLarge { need, have });
+    }
+    Ok(Shape { slots: opts.slots, max_nbr: opts.max_neighbors, ppp, pieces })
+}
+
+/// The particles packed for the device: their bodies, forces and torques, and their
+/// histories as (slot index, key, values), in slot order; the slot arrays themselves are
+/// built one piece at a time ([`upload_split`]), so that the host never holds all of them.
+struct Packed {
+    bodies: Vec<Body>,
+    frc: Vec<[f32; 4]>,
+    trq: Vec<[f32; 4]>,
+    hist: Vec<(usize, u32, [f32; 8])>,
+}
+
+impl Packed {
+    fn of(setup: &DeviceSetup, state: &DeviceState, grid: &Grid, slots: u32) -> Result<Packed, GpuError> {
+        let n = state.particles.len();
+        let by_body = crate::histories_by_body(state);
+        let mut packed = Packed {
+            bodies: Vec::with_capacity(n),
+            frc: Vec::with_capacity(n),
+            trq: Vec::with_capacity(n),
+            hist: vec![],
+        };
+        for (i, p) in state.particles.iter().enumerate() {
+            packed.bodies.push(body(setup, grid, p));
+            packed.frc.push([p.f.x as f32, p.f.y as f32, p.f.z as f32, 0.0]);
+            packed.trq.push([p.t.x as f32, p.t.y as f32, p.t.z as f32, 0.0]);
+            let Some(list) = by_body.get(&p.id) else { continue };
+            if list.len() > slots as usize {
+                return Err(GpuError::SlotOverflow { id: p.id, slots });
+            }
+            for (k, (key, h)) in list.iter().enumerate() {
+                let (t, r) = (h.tangential, h.rolling);
+                let v = [t.x as f32, t.y as f32, t.z as f32, r.x as f32, r.y as f32, r.z as f32, h.twist as f32, 0.0];
+                packed.hist.push((i * slots as usize + k, *key, v));
+            }
+        }
+        Ok(packed)
+    }
+}
+
+/// One particle's body on the device: its position wrapped into a periodic box and split
+/// into its grid cell and the offset in it, its mass and inertia as the host computes them.
+fn body(setup: &DeviceSetup, grid: &Grid, p: &SavedParticle) -> Body {
+    let mut x = p.x;
+    if let Some(d) = setup.domain {
+        for k in 0..3 {
+            if setup.periodic[k] {
+                let l = d.max[k] - d.min[k];
+                x[k] = d.min[k] + (x[k] - d.min[k]).rem_euclid(l);
+            }
+        }
+    }
+    let (c, o) = grid.split(x);
+    // The host's mass, computed as `Particles::push` does.
+    let m = setup.densities[p.material as usize] * 4.0 / 3.0 * std::f64::consts::PI * p.r * p.r * p.r;
+    let inertia = talus::particles::SPHERE_INERTIA_FACTOR * m * p.r * p.r;
+    Body {
+        o,
+        r: p.r as f32,
+        c,
+        mat: p.material,
+        v: f3(p.v),
+        m: m as f32,
+        w: f3(p.w),
+        inv_i: (1.0 / inertia) as f32,
+        inv_m: if p.fixed { 0.0 } else { (1.0 / m) as f32 },
+        fixed: p.fixed as u32,
+        id: p.id as u32,
+        pad: 0,
+    }
+}
+
+/// The particles' arrays on the device, each in `shape.pieces` buffers: bodies, forces,
+/// torques and histories uploaded, the rest (the neighbour lists) left to the kernels.
+fn upload_split(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    shape: &Shape,
+    n: usize,
+    packed: &Packed,
+) -> HashMap<&'static str, Vec<wgpu::Buffer>> {
+    let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
+    let ppp = shape.ppp as u64;
+    let mut split = HashMap::new();
+    for a in &layout::SPLIT {
+        let stride = layout::stride(a.name, shape.slots, shape.max_nbr) as u64;
+        let bytes: Option<&[u8]> = match a.name {
+            "body" => Some(bytemuck::cast_slice(&packed.bodies)),
+            "frc" => Some(bytemuck::cast_slice(&packed.frc)),
+            "trq" => Some(bytemuck::cast_slice(&packed.trq)),
+            _ => None,
+        };
+        let mut buffers = Vec::new();
+        for k in 0..shape.pieces as u64 {
+            let first = k * ppp;
+            let count = (n as u64).saturating_sub(first).min(ppp).max(1);
+            let size = count * stride * a.elem;
+            let buf = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(a.name),
+                size,
+                usage,
+                mapped_at_creation: false,
+            });
+            if let Some(b) = bytes {
+                let from = (first * stride * a.elem) as usize;
+                let to = (from + size as usize).min(b.len());
+                if from < to {
+                    queue.write_buffer(&buf, 0, &b[from..to]);
+                }
+            }
+            let slots = (first * stride) as usize..((first + count) * stride) as usize;
+            match a.name {
+                "skey" => queue.write_buffer(&buf, 0, bytemuck::cast_slice(&slot_keys(&packed.hist, slots))),
+                "shist" => {
+                    if let Some(vals) = slot_values(&packed.hist, slots) {
+                        queue.write_buffer(&buf, 0, bytemuck::cast_slice(&vals));
+                    }
+                }
+                _ => {}
+            }
+            buffers.push(buf);
+        }
+        split.insert(a.name, buffers);
+    }
+    split
+}
+
+/// The keys of the history slots `slots`: every one empty but the uploaded histories'.
+fn slot_keys(hist: &[(usize, u32, [f32; 8])], slots: std::ops::Range<usize>) -> Vec<u32> {
+    let (lo, hi) = (hist.partition_point(|e| e.0 < slots.start), hist.partition_point(|e| e.0 < slots.end));
+    let mut keys = vec![EMPTY; slots.len()];
+    for e in &hist[lo..hi] {
+        keys[e.0 - slots.start] = e.1;
+    }
+    keys
+}
+
+/// The values of the history slots `slots`, or None when none of them holds one (the
+/// buffer's zeros stand).
+fn slot_values(hist: &[(usize, u32, [f32; 8])], slots: std::ops::Range<usize>) -> Option<Vec<[f32; 8]>> {
+    let (lo, hi) = (hist.partition_point(|e| e.0 < slots.start), hist.partition_point(|e| e.0 < slots.end));
+    if hi == lo {
+        return None;
+    }
+    let mut vals = vec![[0f32; 8]; slots.len()];
+    for e in &hist[lo..hi] {
+        vals[e.0 - slots.start] = e.2;
+    }
+    Some(vals)
+}
+
+/// The kernels' uniform parameters for `n` particles and `n_walls` walls at `time`.
+fn params_of(setup: &DeviceSetup, grid: &Grid, n: usize, n_walls: usize, time: f64) -> Result<Params, GpuError> {
+    let cells = grid.cells();
+    if cells > u32::MAX as u64 / 2 {
+        return Err(GpuError::Unsupported(format!("a grid of {cells} cells")));
+    }
+    let per = setup.periodic;
+    Ok(Params {
+        n: n as u32,
+        n_cells: cells as u32,
+        n_walls: n_walls as u32,
+        n_mat: setup.materials as u32,
+        dims: grid.dims,
+        per_mask: (per[0] as u32) | (per[1] as u32) << 1 | (per[2] as u32) << 2,
+        h: f3(grid.h),
+        dt: setup.dt as f32,
+        g: f3(setup.gravity),
+        half_skin2: (0.25 * setup.skin * setup.skin) as f32,
+        cut_extra: (setup.skin + setup.range) as f32,
+        t0: time as f32,
+        max_overlap: setup.max_overlap_fraction.min(f32::MAX as f64) as f32,
+        row: GROUPS_X * WG,
+    })
+}
+
+/// The buffers not split into pieces: the parameters, the control words (a rebuild asked
+/// for, no particle named), the laws, the walls at `time`, and the grid's counts and starts.
+fn whole_buffers(
+    device: &wgpu::Device,
+    params: &Params,
+    laws: &[Law],
+    walls: &[WallG],
+    setup: &DeviceSetup,
+    time: f64,
+    cells: u64,
+) -> HashMap<&'static str, wgpu::Buffer> {
+    use wgpu::BufferUsages as U;
+    let usage = U::STORAGE | U::COPY_SRC | U::COPY_DST;
+    let init = |label: &str, contents: &[u8], usage: U| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+    };
+    let mut whole = HashMap::new();
+    whole.insert("params", init("params", bytemuck::bytes_of(params), U::UNIFORM | U::COPY_DST));
+    let mut ctrl = [0u32; 16];
+    ctrl[C_REBUILD] = 1;
+    for k in [C_NBR_ID, C_SLOT_ID, C_BAD_ID, C_DEEP_ID] {
+        ctrl[k] = u32::MAX;
+    }
+    whole.insert("ctrl", init("ctrl", bytemuck::cast_slice(&ctrl), usage));
+    whole.insert("laws", init("laws", bytemuck::cast_slice(laws), U::STORAGE));
+    let walls_now: Vec<WallG> = if walls.is_empty() {
+        vec![WallG::default()]
+    } else {
+        walls.iter().zip(&setup.walls).map(|(g, w)| g.at(w, time)).collect()
+    };
+    whole.insert("walls", init("walls", bytemuck::cast_slice(&walls_now), U::STORAGE | U::COPY_DST));
+    let cell_buf = |label| {
+        device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: cells * 4,
+            usage,
+            mapped_at_creation: false,
+        })
+    };
+    whole.insert("gcount", cell_buf("gcount"));
+    whole.insert("gstart", cell_buf("gstart"));
+    whole
+}
+
+/// The prefix sum's levels over `cells` counts, until one block holds everything.
+fn scan_levels(device: &wgpu::Device, cells: u64) -> Vec<Level> {
+    let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
+    let buffer = |label, size| {
+        device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+    };
+    let mut levels = Vec::new();
+    let mut m = cells;
+    loop {
+        let blocks = m.div_ceil(SCAN_BLOCK as u64).max(1);
+        let g = groups(blocks * WG_SCAN as u64, WG_SCAN);
+        let sp = ScanP { m: m as u32, blocks: blocks as u32, groups_x: g.0, pad: 0 };
+        let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("scan"),
+            contents: bytemuck::bytes_of(&sp),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let sums = buffer("sums", blocks * 4);
+        let dst = (!levels.is_empty()).then(|| buffer("scanned", m * 4));
+        levels.push(Level { groups: g, uniform, sums, dst });
+        if blocks == 1 {
+            break;
+        }
+        m = blocks;
+    }
+    levels
+}
+
 fn groups(count: u64, wg: u32) -> (u32, u32) {
     let g = count.div_ceil(wg as u64).max(1);
     if g <= GROUPS_X as u64 {
@@ -434,247 +744,19 @@ impl GpuSim {
             return Err(GpuError::Unsupported(format!("{} history slots (1 to 32)", opts.slots)));
         }
         let setup = setup.clone();
-        for p in &state.particles {
-            if p.material as usize >= setup.densities.len() || !(p.r.is_finite() && p.r > 0.0) || !p.x.is_finite() {
-                return Err(GpuError::Device(format!(
-                    "particle {} has an unknown material, a bad radius or position",
-                    p.id
-                )));
-            }
-        }
+        check_particles(&setup, &state.particles)?;
         let grid = grid_for(&setup, &state.particles);
-        let nm = setup.materials;
-        let mut laws = Vec::with_capacity(setup.particle_pairs.len() + setup.wall_pairs.len());
-        for (k, p) in setup.particle_pairs.iter().enumerate() {
-            laws.push(law(p, &format!("material pair {}-{}", k / nm, k % nm))?);
-        }
-        for (k, p) in setup.wall_pairs.iter().enumerate() {
-            laws.push(law(p, &format!("wall {} against material {}", k / nm, k % nm))?);
-        }
-        let walls: Vec<WallG> = setup
-            .walls
-            .iter()
-            .enumerate()
-            .map(|(k, w)| wall(w, k, (nm * nm + k * nm) as u32, &grid))
-            .collect::<Result<_, _>>()?;
-        if walls.len() > 255 {
-            return Err(GpuError::Unsupported("more than 255 walls".into()));
-        }
+        let laws = laws_of(&setup)?;
+        let walls = walls_of(&setup, &grid)?;
         let n = state.particles.len();
-        if state.particles.iter().any(|p| p.id >= WALL_KEY as u64) {
-            return Err(GpuError::Unsupported(format!("particle ids of {WALL_KEY} and above")));
-        }
-        let max_binding =
-            opts.max_binding.unwrap_or(gpu.limits.max_storage_buffer_binding_size).min(gpu.limits.max_buffer_size);
-        let ppp = layout::particles_per_piece(max_binding, opts.slots, opts.max_neighbors);
-        let pieces = (n as u64).div_ceil(ppp as u64).max(1) as u32;
-        let max_bindings = gpu.limits.max_storage_buffers_per_shader_stage;
-        // The force kernel binds the most storage buffers: seven split arrays (body, frc,
-        // trq, nbr, nbrn, skey, shist) of `pieces` each, and ctrl, laws, walls.
-        if 7 * pieces + 3 > max_bindings {
-            let need = crate::device_memory(n as u64, grid.cells(), opts) >> 20;
-            return Err(GpuError::TooLarge {
-                need,
-                have: ((max_bindings.saturating_sub(3) / 7) as u64
-                    * ppp as u64
-                    * crate::layout::bytes_per_particle(opts.slots, opts.max_neighbors))
-                    >> 20,
-            });
-        }
-        let shape = Shape { slots: opts.slots, max_nbr: opts.max_neighbors, ppp, pieces };
-
-        // Bodies and histories.
-        let by_body = crate::histories_by_body(&state);
-        let mut bodies = Vec::with_capacity(n);
-        let mut frc = Vec::with_capacity(n);
-        let mut trq = Vec::with_capacity(n);
-        // Histories as (slot index, key, values); the slot arrays themselves are built one
-        // piece at a time below, so that the host never holds all of them at once.
-        let mut hist_entries: Vec<(usize, u32, [f32; 8])> = Vec::new();
-        let per = setup.periodic;
-        for (i, p) in state.particles.iter().enumerate() {
-            let mut x = p.x;
-            if let Some(d) = setup.domain {
-                for k in 0..3 {
-                    if per[k] {
-                        let l = d.max[k] - d.min[k];
-                        x[k] = d.min[k] + (x[k] - d.min[k]).rem_euclid(l);
-                    }
-                }
-            }
-            let (c, o) = grid.split(x);
-            // The host's mass, computed as `Particles::push` does.
-            let m = setup.densities[p.material as usize] * 4.0 / 3.0 * std::f64::consts::PI * p.r * p.r * p.r;
-            let inertia = talus::particles::SPHERE_INERTIA_FACTOR * m * p.r * p.r;
-            bodies.push(Body {
-                o,
-                r: p.r as f32,
-                c,
-                mat: p.material,
-                v: f3(p.v),
-                m: m as f32,
-                w: f3(p.w),
-                inv_i: (1.0 / inertia) as f32,
-                inv_m: if p.fixed { 0.0 } else { (1.0 / m) as f32 },
-                fixed: p.fixed as u32,
-                id: p.id as u32,
-                pad: 0,
-            });
-            frc.push([p.f.x as f32, p.f.y as f32, p.f.z as f32, 0.0]);
-            trq.push([p.t.x as f32, p.t.y as f32, p.t.z as f32, 0.0]);
-            if let Some(list) = by_body.get(&p.id) {
-                if list.len() > opts.slots as usize {
-                    return Err(GpuError::SlotOverflow { id: p.id, slots: opts.slots });
-                }
-                for (k, (key, h)) in list.iter().enumerate() {
-                    let (t, r) = (h.tangential, h.rolling);
-                    let v =
-                        [t.x as f32, t.y as f32, t.z as f32, r.x as f32, r.y as f32, r.z as f32, h.twist as f32, 0.0];
-                    hist_entries.push((i * opts.slots as usize + k, *key, v));
-                }
-            }
-        }
-
-        let device = gpu.device.clone();
-        let queue = gpu.queue.clone();
-        let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
-        let mut split = HashMap::new();
-        for a in &layout::SPLIT {
-            let stride = layout::stride(a.name, opts.slots, opts.max_neighbors) as u64;
-            let bytes: Option<&[u8]> = match a.name {
-                "body" => Some(bytemuck::cast_slice(&bodies)),
-                "frc" => Some(bytemuck::cast_slice(&frc)),
-                "trq" => Some(bytemuck::cast_slice(&trq)),
-                _ => None,
-            };
-            let mut pieces_v = Vec::new();
-            for k in 0..pieces as u64 {
-                let first = k * ppp as u64;
-                let count = (n as u64).saturating_sub(first).min(ppp as u64).max(1);
-                let size = count * stride * a.elem;
-                let buf = device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some(a.name),
-                    size,
-                    usage,
-                    mapped_at_creation: false,
-                });
-                if let Some(b) = bytes {
-                    let from = (first * stride * a.elem) as usize;
-                    let to = (from + size as usize).min(b.len());
-                    if from < to {
-                        queue.write_buffer(&buf, 0, &b[from..to]);
-                    }
-                }
-                if a.name == "skey" || a.name == "shist" {
-                    // This piece's slots: every key empty but the uploaded histories'.
-                    let (from, to) = ((first * stride) as usize, ((first + count) * stride) as usize);
-                    let lo = hist_entries.partition_point(|e| e.0 < from);
-                    let hi = hist_entries.partition_point(|e| e.0 < to);
-                    if a.name == "skey" {
-                        let mut keys = vec![EMPTY; to - from];
-                        for e in &hist_entries[lo..hi] {
-                            keys[e.0 - from] = e.1;
-                        }
-                        queue.write_buffer(&buf, 0, bytemuck::cast_slice(&keys));
-                    } else if hi > lo {
-                        let mut vals = vec![[0f32; 8]; to - from];
-                        for e in &hist_entries[lo..hi] {
-                            vals[e.0 - from] = e.2;
-                        }
-                        queue.write_buffer(&buf, 0, bytemuck::cast_slice(&vals));
-                    }
-                }
-                pieces_v.push(buf);
-            }
-            split.insert(a.name, pieces_v);
-        }
-
-        let cells = grid.cells();
-        if cells > u32::MAX as u64 / 2 {
-            return Err(GpuError::Unsupported(format!("a grid of {cells} cells")));
-        }
-        let mask = (per[0] as u32) | (per[1] as u32) << 1 | (per[2] as u32) << 2;
-        let params = Params {
-            n: n as u32,
-            n_cells: cells as u32,
-            n_walls: walls.len() as u32,
-            n_mat: nm as u32,
-            dims: grid.dims,
-            per_mask: mask,
-            h: f3(grid.h),
-            dt: setup.dt as f32,
-            g: f3(setup.gravity),
-            half_skin2: (0.25 * setup.skin * setup.skin) as f32,
-            cut_extra: (setup.skin + setup.range) as f32,
-            t0: time as f32,
-            max_overlap: setup.max_overlap_fraction.min(f32::MAX as f64) as f32,
-            row: GROUPS_X * WG,
-        };
-        let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
-            device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
-        };
-        let mut whole = HashMap::new();
-        whole.insert(
-            "params",
-            init("params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST),
-        );
-        let mut ctrl = [0u32; 16];
-        ctrl[C_REBUILD] = 1;
-        for k in [C_NBR_ID, C_SLOT_ID, C_BAD_ID, C_DEEP_ID] {
-            ctrl[k] = u32::MAX;
-        }
-        whole.insert("ctrl", init("ctrl", bytemuck::cast_slice(&ctrl), usage));
-        whole.insert("laws", init("laws", bytemuck::cast_slice(&laws), wgpu::BufferUsages::STORAGE));
-        let walls_g = walls.clone();
-        let walls_b: Vec<WallG> = if walls.is_empty() {
-            vec![WallG::default()]
-        } else {
-            walls.iter().zip(&setup.walls).map(|(g, w)| g.at(w, time)).collect()
-        };
-        whole.insert(
-            "walls",
-            init("walls", bytemuck::cast_slice(&walls_b), wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST),
-        );
-        let cell_buf = |label| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: cells * 4,
-                usage,
-                mapped_at_creation: false,
-            })
-        };
-        whole.insert("gcount", cell_buf("gcount"));
-        whole.insert("gstart", cell_buf("gstart"));
-
-        // Prefix-sum levels until one block holds everything.
-        let mut levels = Vec::new();
-        let mut m = cells;
-        loop {
-            let blocks = m.div_ceil(SCAN_BLOCK as u64).max(1);
-            let g = groups(blocks * WG_SCAN as u64, WG_SCAN);
-            let sp = ScanP { m: m as u32, blocks: blocks as u32, groups_x: g.0, pad: 0 };
-            let uniform = init("scan", bytemuck::bytes_of(&sp), wgpu::BufferUsages::UNIFORM);
-            let sums = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("sums"),
-                size: blocks * 4,
-                usage,
-                mapped_at_creation: false,
-            });
-            let dst = (!levels.is_empty()).then(|| {
-                device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("scanned"),
-                    size: m * 4,
-                    usage,
-                    mapped_at_creation: false,
-                })
-            });
-            levels.push(Level { groups: g, uniform, sums, dst });
-            if blocks == 1 {
-                break;
-            }
-            m = blocks;
-        }
-
+        let shape = shape_for(gpu, opts, n, &grid)?;
+        let packed = Packed::of(&setup, &state, &grid, opts.slots)?;
+        let (device, queue) = (gpu.device.clone(), gpu.queue.clone());
+        let split = upload_split(&device, &queue, &shape, n, &packed);
+        drop(packed);
+        let params = params_of(&setup, &grid, n, walls.len(), time)?;
+        let whole = whole_buffers(&device, &params, &laws, &walls, &setup, time, grid.cells());
+        let levels = scan_levels(&device, grid.cells());
         let mut sim_gpu = GpuSim {
             device,
             queue,
@@ -690,7 +772,7 @@ impl GpuSim {
             ids: state.particles.iter().map(|p| p.id).collect(),
             host: state.particles,
             walls_host: setup.walls.clone(),
-            walls_g,
+            walls_g: walls,
             steps_per_submit: opts.steps_per_submit.max(1),
         };
         sim_gpu.build_passes(gpu)?;
