@@ -71,6 +71,11 @@ impl Simulation {
     /// a backend mirrors.
     pub fn device_setup(&mut self) -> Result<DeviceSetup> {
         self.setup()?;
+        if !self.clumps().is_empty() {
+            return Err(crate::TalusError::Setup(
+                "clumps cannot yet run on the GPU: run them with the CPU backend".into(),
+            ));
+        }
         let nm = self.materials().len();
         let table = self.table_ref();
         let particle_pairs = (0..nm as u32)

@@ -22,7 +22,7 @@
 //! ```
 //!
 //! Module map: [`particles`] (storage), [`material`] (materials, pair table), [`contact`]
-//! (laws), [`wall`], [`insert`] (lattices, random packs, pouring, size distributions), [`neighbor`] (broad phase, history carry-over), [`integrate`],
+//! (laws), [`clump`] (multi-sphere templates and rigid-body rotation), [`wall`], [`insert`] (lattices, random packs, pouring, size distributions), [`neighbor`] (broad phase, history carry-over), [`integrate`],
 //! [`timestep`], [`sim`] (the step loop), [`validation`] (published benchmark cases).
 #![warn(missing_docs)]
 
@@ -30,6 +30,7 @@ pub mod analysis;
 pub mod backend;
 pub mod benchmarks;
 pub mod boundary;
+pub mod clump;
 pub mod contact;
 pub mod error;
 pub mod insert;

@@ -772,9 +772,10 @@ impl NeighborList {
         let ri = p.radius[i];
         let fixed_i = p.fixed[i];
         let id_i = p.id[i];
+        let body_i = p.body_of(i);
         // Pairs of two fixed particles are not listed, nor a pair with a ghost of smaller id
-        // (the ghost's own process lists it).
-        let screen = fixed_i || owned != usize::MAX;
+        // (the ghost's own process lists it), nor two members of one clump.
+        let screen = fixed_i || owned != usize::MAX || body_i.is_some();
         let c = grid.coords(xi);
         // Away from the periodic faces by a cell (at least the cut-off), no partner is an image.
         let direct = (0..3).all(|k| !grid.periodic[k] || (c[k] >= 1 && c[k] + 2 <= grid.dims[k]));
@@ -809,7 +810,8 @@ impl NeighborList {
                         let d = if direct { d } else { per.of(d) };
                         let mut keep = d.length_squared() < cut * cut;
                         if screen {
-                            keep &= !((fixed_i && p.fixed[ju]) || (ju >= owned && p.id[ju] < id_i));
+                            let same_body = body_i.is_some() && p.body_of(ju) == body_i;
+                            keep &= !((fixed_i && p.fixed[ju]) || (ju >= owned && p.id[ju] < id_i) || same_body);
                         }
                         partner[len] = j;
                         len += keep as usize;

@@ -24,7 +24,13 @@ pub struct Particles {
     pub(crate) inv_inertia: Vec<f64>,
     pub(crate) material: Vec<u32>,
     pub(crate) fixed: Vec<bool>,
+    /// The clump each particle belongs to ([`FREE`]: none); empty while there are no clumps,
+    /// so that a run of spheres carries nothing of it.
+    pub(crate) body: Vec<u32>,
 }
+
+/// The body index of a particle that belongs to no clump.
+pub const FREE: u32 = u32::MAX;
 
 impl Particles {
     /// Number of particles.
@@ -81,6 +87,26 @@ impl Particles {
     pub fn fixed(&self) -> &[bool] {
         &self.fixed
     }
+    /// The clump particle `i` is a member of, if any.
+    pub fn body_of(&self, i: usize) -> Option<u32> {
+        self.body.get(i).copied().filter(|&b| b != FREE)
+    }
+
+    /// Makes particle `i` a member of clump `body`: it carries the body's `mass` in its
+    /// contacts (the effective mass of their damping, and (2/5)·mass·r² the inertia of their
+    /// rolling damping), and its velocity is the body's to set (inverse mass zero: the
+    /// spheres' kicks add nothing to it; whatever the spheres' pass does to its position,
+    /// spin and orientation, the body places it again before they are read).
+    pub(crate) fn set_member(&mut self, i: usize, body: u32, mass: f64) {
+        if self.body.len() < self.len() {
+            self.body.resize(self.len(), FREE);
+        }
+        self.body[i] = body;
+        self.mass[i] = mass;
+        self.inv_mass[i] = 0.0;
+        self.inv_inertia[i] = 1.0 / (SPHERE_INERTIA_FACTOR * mass * self.radius[i] * self.radius[i]);
+    }
+
     /// Index of the particle with stable id `id` (linear search).
     pub fn index_of(&self, id: u64) -> Option<usize> {
         self.id.iter().position(|&x| x == id)
@@ -112,6 +138,9 @@ impl Particles {
         self.inv_inertia.push(1.0 / (SPHERE_INERTIA_FACTOR * mass * r * r));
         self.material.push(material);
         self.fixed.push(fixed);
+        if !self.body.is_empty() {
+            self.body.push(FREE);
+        }
     }
 
     /// Reorders the particles: the new particle k is the old particle `order[k]`.
@@ -136,6 +165,9 @@ impl Particles {
         apply(&mut self.inv_inertia, order);
         apply(&mut self.material, order);
         apply(&mut self.fixed, order);
+        if !self.body.is_empty() {
+            apply(&mut self.body, order);
+        }
     }
 
     /// Keeps the particles for which `keep(i)` is true, in their order; returns how many went.
@@ -164,6 +196,9 @@ impl Particles {
         compact(&mut self.inv_inertia, keep);
         compact(&mut self.material, keep);
         compact(&mut self.fixed, keep);
+        if !self.body.is_empty() {
+            compact(&mut self.body, keep);
+        }
         before - self.len()
     }
 
@@ -183,6 +218,7 @@ impl Particles {
             + held(&self.inv_inertia)
             + held(&self.material)
             + held(&self.fixed)
+            + held(&self.body)
     }
 
     /// Largest radius, 0 when empty.

@@ -96,3 +96,13 @@ fn liquid_bridge_force_and_rupture() {
 fn rolling_and_cohesion_steepen_a_pile() {
     run_case("pile-steepness");
 }
+
+#[test]
+fn torque_free_clump_conserves_and_flips_on_time() {
+    run_case("torque-free-rotor");
+}
+
+#[test]
+fn clumps_hit_a_plane_as_spheres_and_rigid_bodies_do() {
+    run_case("clump-impact");
+}

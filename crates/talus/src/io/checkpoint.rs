@@ -24,7 +24,7 @@ use crate::neighbor::{WallSlots, MAX_WALL_CONTACTS};
 /// First bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"TALUSCKP";
 /// The format version this build writes and reads.
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
 
 /// Why a checkpoint was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -149,6 +149,9 @@ pub struct Writer(pub Vec<u8>);
 /// Bytes of one particle in the format.
 pub const PARTICLE_BYTES: usize = 8 + 8 * 20 + 4 + 1;
 
+/// Bytes of a clump's state without its members' ids.
+const BODY_BYTES: usize = 4 + 8 * 23 + 8;
+
 impl Writer {
     /// A byte.
     pub fn u8(&mut self, v: u8) {
@@ -194,6 +197,25 @@ impl Writer {
         self.u32(p.material);
         self.u8(p.fixed as u8);
     }
+    /// A clump's state.
+    pub fn body(&mut self, b: &SavedBody) {
+        self.u32(b.template);
+        self.vec3(b.x);
+        self.vec3(b.v);
+        for c in b.q.to_array() {
+            self.f64(c);
+        }
+        for v in [b.momentum, b.inertia] {
+            self.vec3(v);
+        }
+        self.f64(b.mass);
+        self.vec3(b.force);
+        self.vec3(b.torque);
+        self.u64(b.members.len() as u64);
+        for &id in &b.members {
+            self.u64(id);
+        }
+    }
     /// A pair history with its key (ids, smaller first).
     pub fn pair(&mut self, key: (u64, u64), h: &History) {
         self.u64(key.0);
@@ -237,6 +259,18 @@ impl<'a> Reader<'a> {
         let material = self.u32()?;
         let fixed = self.u8()? != 0;
         Ok(SavedParticle { id, x, v, w, q, f, t, r, material, fixed })
+    }
+    /// A clump's state.
+    pub fn body(&mut self) -> Result<SavedBody, CheckpointError> {
+        let template = self.u32()?;
+        let (x, v) = (self.vec3()?, self.vec3()?);
+        let q = DQuat::from_array([self.f64()?, self.f64()?, self.f64()?, self.f64()?]);
+        let (momentum, inertia) = (self.vec3()?, self.vec3()?);
+        let mass = self.f64()?;
+        let (force, torque) = (self.vec3()?, self.vec3()?);
+        let n = self.count(8)?;
+        let members = (0..n).map(|_| self.u64()).collect::<Result<_, _>>()?;
+        Ok(SavedBody { template, x, v, q, momentum, inertia, mass, force, torque, members })
     }
     /// A keyed pair history.
     pub fn pair(&mut self) -> Result<((u64, u64), History), CheckpointError> {
@@ -363,6 +397,35 @@ pub struct Saved {
     pub n_walls: usize,
     /// Materials of the simulation that wrote it.
     pub n_materials: usize,
+    /// Clump templates of the simulation that wrote it.
+    pub n_templates: usize,
+    /// Every clump.
+    pub bodies: Vec<SavedBody>,
+}
+
+/// One clump's persistent state (its members are particles, saved with them).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SavedBody {
+    /// Index of its template.
+    pub template: u32,
+    /// Centre of mass (m).
+    pub x: DVec3,
+    /// Velocity (m/s).
+    pub v: DVec3,
+    /// Orientation (body to space).
+    pub q: DQuat,
+    /// Angular momentum in the body frame (kg m²/s).
+    pub momentum: DVec3,
+    /// Principal moments of inertia (kg m²).
+    pub inertia: DVec3,
+    /// Mass (kg).
+    pub mass: f64,
+    /// Force of the last evaluation (N).
+    pub force: DVec3,
+    /// Torque about the centre of mass of the last evaluation (N m).
+    pub torque: DVec3,
+    /// Its members' ids, in the template's order.
+    pub members: Vec<u64>,
 }
 
 /// One particle's persistent state (checkpoints, and the exchange with a device backend).
@@ -433,6 +496,11 @@ pub fn encode(s: &Saved, provenance: &Provenance) -> Vec<u8> {
     for (n, kg) in &s.outlets {
         w.u64(*n);
         w.f64(*kg);
+    }
+    w.u64(s.n_templates as u64);
+    w.u64(s.bodies.len() as u64);
+    for b in &s.bodies {
+        w.body(b);
     }
     w.u64(provenance.inputs.len() as u64);
     for (what, h) in &provenance.inputs {
@@ -526,6 +594,9 @@ fn parse(bytes: &[u8]) -> Result<(Saved, u64, Provenance), CheckpointError> {
     for _ in 0..nout {
         outlets.push((r.u64()?, r.f64()?));
     }
+    let n_templates = r.u64()? as usize;
+    let nb = r.count(BODY_BYTES)?;
+    let bodies = (0..nb).map(|_| r.body()).collect::<Result<Vec<_>, _>>()?;
     let written_for = r.provenance()?;
     if r.at != r.b.len() {
         return Err(CheckpointError::Malformed(format!("{} bytes after the end of the state", r.b.len() - r.at)));
@@ -548,6 +619,8 @@ fn parse(bytes: &[u8]) -> Result<(Saved, u64, Provenance), CheckpointError> {
         outlets,
         n_walls,
         n_materials,
+        n_templates,
+        bodies,
     };
     Ok((saved, found, written_for))
 }
@@ -601,6 +674,31 @@ fn validate(s: &Saved) -> Result<(), CheckpointError> {
     for ((id, w), _) in &s.wall_hist {
         if !ids.contains(id) || *w as usize >= s.n_walls {
             return bad(format!("a wall history of particle {id} and wall {w}, which do not exist"));
+        }
+    }
+    validate_bodies(s, &ids)
+}
+
+/// Refuses clumps no simulation can have: an unknown template, no members or members that
+/// do not exist or belong to two clumps, a non-finite state, a mass or moment that is not
+/// positive, an orientation that is not a unit quaternion.
+fn validate_bodies(s: &Saved, ids: &std::collections::HashSet<u64>) -> Result<(), CheckpointError> {
+    let bad = |what: String| Err(CheckpointError::Invalid(what));
+    let mut members = std::collections::HashSet::new();
+    for (k, b) in s.bodies.iter().enumerate() {
+        if b.template as usize >= s.n_templates {
+            return bad(format!("clump {k} has template {} of {}", b.template, s.n_templates));
+        }
+        if b.members.is_empty() || !b.members.iter().all(|id| ids.contains(id) && members.insert(*id)) {
+            return bad(format!("clump {k}'s members are none, missing or another clump's"));
+        }
+        let finite = [b.x, b.v, b.momentum, b.force, b.torque].iter().all(|v| v.is_finite()) && b.q.is_finite();
+        let positive = b.mass > 0.0 && b.mass.is_finite() && b.inertia.min_element() > 0.0 && b.inertia.is_finite();
+        if !(finite && positive) {
+            return bad(format!("clump {k} has a non-finite state, or a mass or moment that is not > 0"));
+        }
+        if (b.q.length() - 1.0).abs() > 1e-6 {
+            return bad(format!("clump {k}'s orientation is not a unit quaternion (length {})", b.q.length()));
         }
     }
     Ok(())

@@ -4,6 +4,7 @@
 use glam::DVec3;
 
 use crate::boundary::Periodic;
+use crate::clump::Clumps;
 use crate::contact::{ContactLaw, PairProps};
 use crate::error::{positive, Result, TalusError};
 use crate::insert::{Pour, Region};
@@ -14,6 +15,7 @@ use crate::timestep::{critical_step, CriticalStep};
 use crate::wall::Wall;
 
 mod bodies;
+mod clumps;
 mod forces;
 mod lanes;
 mod observe;
@@ -193,6 +195,8 @@ pub struct Simulation {
     /// Worker threads (`None`: serial).
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
     scratch: Scratch,
+    /// Rigid clumps of spheres: their templates and bodies (members are particles).
+    clumps: Clumps,
     /// Every pair through the general kernel, never the fast path (for tests).
     general_path: bool,
 }
@@ -276,6 +280,7 @@ impl Simulation {
             timers: StageTimers::default(),
             pool,
             scratch: Scratch::default(),
+            clumps: Clumps::default(),
             general_path: false,
         })
     }
@@ -470,7 +475,9 @@ impl Simulation {
         for i in 0..p.len() {
             let m = p.material[i] as usize;
             r_min[m] = r_min[m].min(p.radius[i]);
-            m_min[m] = m_min[m].min(p.mass[i]);
+            // A member's contact moves less than its body's mass (the body turns).
+            let mass = p.body_of(i).map_or(p.mass[i], |b| self.clumps.contact_mass_bound(b as usize));
+            m_min[m] = m_min[m].min(mass);
         }
         for pour in &self.pours {
             let m = pour.material.0 as usize;

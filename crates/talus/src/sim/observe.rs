@@ -97,34 +97,45 @@ impl Simulation {
         let p = &self.particles;
         let mut t = 0.0;
         let mut r = 0.0;
-        for i in 0..self.owned_count() {
+        for i in self.free_spheres() {
             t += 0.5 * p.mass[i] * p.velocity[i].length_squared();
             r += 0.5 * p.omega[i].length_squared() / p.inv_inertia[i];
         }
-        (t, r)
+        let (tc, rc) = self.clumps.kinetic_energy();
+        (t + tc, r + rc)
+    }
+
+    /// The owned particles that are no clump's members (a clump counts as its body).
+    fn free_spheres(&self) -> impl Iterator<Item = usize> + '_ {
+        let p = &self.particles;
+        (0..self.owned_count()).filter(move |&i| p.body_of(i).is_none())
     }
 
     /// Gravitational potential energy −Σ m g·x (J), zero at the origin.
     pub fn gravitational_energy(&self) -> f64 {
         let p = &self.particles;
-        (0..self.owned_count())
+        let spheres: f64 = self
+            .free_spheres()
             .filter(|&i| !p.fixed[i])
             .map(|i| -p.mass[i] * self.config.gravity.dot(p.position[i]))
-            .sum()
+            .sum();
+        spheres + self.clumps.gravitational_energy(self.config.gravity)
     }
 
     /// Linear momentum Σ m v (kg m/s).
     pub fn momentum(&self) -> DVec3 {
         let p = &self.particles;
-        (0..self.owned_count()).map(|i| p.mass[i] * p.velocity[i]).sum()
+        self.free_spheres().map(|i| p.mass[i] * p.velocity[i]).sum::<DVec3>() + self.clumps.momentum()
     }
 
     /// Angular momentum about the origin Σ (x × m v + I ω) (kg m²/s).
     pub fn angular_momentum(&self) -> DVec3 {
         let p = &self.particles;
-        (0..self.owned_count())
+        let spheres: DVec3 = self
+            .free_spheres()
             .map(|i| p.mass[i] * p.position[i].cross(p.velocity[i]) + p.omega[i] / p.inv_inertia[i])
-            .sum()
+            .sum();
+        spheres + self.clumps.angular_momentum()
     }
 
     /// Elastic energy stored in all contacts (normal and tangential springs, J).

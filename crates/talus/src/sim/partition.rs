@@ -90,6 +90,12 @@ impl Simulation {
         if let Some(e) = &self.failed {
             return Err(e.clone());
         }
+        if !self.clumps.is_empty() {
+            // A body's members would be owned one by one; clumps migrate whole or not at all.
+            return Err(TalusError::Setup(
+                "clumps cannot yet run distributed (mpirun): run them on one process".into(),
+            ));
+        }
         let n_all = self.particles.len();
         let n = self.owned_count();
         let mut keep = match self.escaped()? {

@@ -1,6 +1,7 @@
 //! The persistent state of a simulation as a checkpoint holds it, and its restoration.
 
-use crate::checkpoint::{self, CheckpointError, CheckpointError::Mismatch, Provenance, Saved};
+use crate::checkpoint::{self, CheckpointError, CheckpointError::Mismatch, Provenance, Saved, SavedBody};
+use crate::clump::{ClumpBody, ClumpTemplate, Rotor};
 use crate::neighbor::Schedule;
 use crate::particles::Particles;
 
@@ -32,6 +33,8 @@ impl Simulation {
             outlets: self.removal.by_outlet.clone(),
             n_walls: self.walls.len(),
             n_materials: self.materials.len(),
+            n_templates: self.clumps.templates.len(),
+            bodies: self.clumps.bodies.iter().map(|b| saved_body(b, p)).collect(),
         }
     }
 
@@ -41,9 +44,11 @@ impl Simulation {
         (self.share.ghosts, self.share.partitioned) = (0, false);
         self.neighbors.set_owned(None);
         self.check_fits(&s)?;
-        let particles = self.particles_of(&s)?;
+        let mut particles = self.particles_of(&s)?;
+        let bodies = bodies_of(&s.bodies, &self.clumps.templates, &mut particles)?;
         self.ensure_table().map_err(|e| Mismatch(e.to_string()))?;
         self.particles = particles;
+        self.clumps.bodies = bodies;
         self.config.dt = s.dt;
         self.config.gravity = s.gravity;
         self.time = s.time;
@@ -79,6 +84,7 @@ impl Simulation {
             ("walls", s.n_walls, self.walls.len()),
             ("pours", s.pours.len(), self.pours.len()),
             ("outlets", s.outlets.len(), self.removal.outlets.len()),
+            ("clump templates", s.n_templates, self.clumps.templates.len()),
         ];
         for (what, a, b) in counts {
             if a != b {
@@ -122,6 +128,59 @@ impl Simulation {
         }
         Ok(parts)
     }
+}
+
+/// A clump as a checkpoint holds it, its members by id.
+fn saved_body(b: &ClumpBody, p: &Particles) -> SavedBody {
+    SavedBody {
+        template: b.template,
+        x: b.position,
+        v: b.velocity,
+        q: b.rotor.orientation,
+        momentum: b.rotor.momentum,
+        inertia: b.rotor.inertia,
+        mass: b.mass,
+        force: b.force,
+        torque: b.torque,
+        members: b.members.iter().map(|&i| p.id[i as usize]).collect(),
+    }
+}
+
+/// The saved clumps of `templates`, their members found among `parts` by id and made
+/// members again.
+fn bodies_of(
+    saved: &[SavedBody],
+    templates: &[ClumpTemplate],
+    parts: &mut Particles,
+) -> Result<Vec<ClumpBody>, CheckpointError> {
+    let index: std::collections::HashMap<u64, u32> =
+        parts.id.iter().enumerate().map(|(i, &id)| (id, i as u32)).collect();
+    let mut bodies = Vec::with_capacity(saved.len());
+    for (k, b) in saved.iter().enumerate() {
+        let members = b
+            .members
+            .iter()
+            .map(|id| index.get(id).copied().ok_or_else(|| Mismatch(format!("clump {k} has no member {id}"))))
+            .collect::<Result<Vec<u32>, _>>()?;
+        if members.len() != templates[b.template as usize].components.len() {
+            return Err(Mismatch(format!("clump {k} has {} members, its template other spheres", members.len())));
+        }
+        for &i in &members {
+            parts.set_member(i as usize, k as u32, b.mass);
+        }
+        let rotor = Rotor { orientation: b.q, momentum: b.momentum, inertia: b.inertia };
+        bodies.push(ClumpBody {
+            template: b.template,
+            position: b.x,
+            velocity: b.v,
+            rotor,
+            mass: b.mass,
+            force: b.force,
+            torque: b.torque,
+            members,
+        });
+    }
+    Ok(bodies)
 }
 
 impl Simulation {

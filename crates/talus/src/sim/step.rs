@@ -30,6 +30,7 @@ impl Simulation {
             return Ok(());
         }
         self.check_time_step()?;
+        self.check_clumps_supported()?;
         // Grains still to pour count for the automatic skin and the cohesion range.
         let r_max = self.pours.iter().map(|p| p.sizes.max_radius()).fold(self.particles.max_radius(), f64::max);
         let skin = match self.neighbors.skin() {
@@ -45,6 +46,7 @@ impl Simulation {
         self.rebuild_neighbors()?;
         // Initial forces: like LAMMPS's setup, evaluate without advancing the history.
         self.force_stage(false, false)?;
+        self.close_clumps(false)?;
         self.phase = Phase::Ready;
         Ok(())
     }
@@ -103,14 +105,17 @@ impl Simulation {
             Phase::KickPending => self.open_pass(true)?,
             Phase::Ready | Phase::Stale => self.open_pass(false)?,
         };
+        // The clumps' opening: their members, which the spheres' pass left alone, placed.
+        let rebuild = self.open_clumps()? || rebuild;
         // 2. The neighbour list, when a particle or a wall moved far enough.
         if rebuild {
             self.rebuild_neighbors()?;
         }
-        // 3. Forces, fused with the next step's opening when it follows at once (no pour due).
+        // 3. Forces, fused with the next step's opening when it follows at once (no pour due,
+        // no clump: the bodies read their members' forces from the particles' arrays).
         let next_follows = defer && !self.pours_due();
-        let opened = self.force_stage(true, next_follows)?;
-        // 4. Close: the half kick now, or left to the next step.
+        let opened = self.force_stage(true, next_follows && self.clumps.is_empty())?;
+        // 4. Close: the half kick now, or left to the next step; the clumps' now.
         self.phase = match opened {
             Some(found) => Phase::Opened(found),
             None if next_follows => Phase::KickPending,
@@ -119,6 +124,7 @@ impl Simulation {
                 Phase::Ready
             }
         };
+        self.close_clumps(true)?;
         // 5. Pours, felt from the next step on.
         if !self.pours.is_empty() {
             self.run_pours()?;
@@ -241,6 +247,7 @@ impl Simulation {
                 *m = new_of_kept[*m as usize];
             }
         }
+        self.clumps.renumber(&new_of_old);
         new_of_old
     }
 

@@ -8,6 +8,7 @@
 
 mod cohesion;
 mod piles;
+mod rigid;
 mod rolling;
 
 use glam::DVec3;
@@ -150,6 +151,16 @@ pub fn cases() -> Vec<Case> {
             name: "pile-steepness",
             description: "A collapsing column of 300 grains: rolling resistance and cohesion both steepen the heap",
             run: piles::pile_steepness,
+        },
+        Case {
+            name: "torque-free-rotor",
+            description: "A torque-free asymmetric clump: M and E conserved; intermediate-axis flips at the Landau-Lifshitz period",
+            run: rigid::torque_free_rotor,
+        },
+        Case {
+            name: "clump-impact",
+            description: "A one-sphere clump moves as its sphere (Chung & Ooi test 4); an elastic dumbbell bounces as the impulse solution",
+            run: rigid::clump_impacts,
         },
     ]
 }

@@ -1,0 +1,222 @@
+//! The clumps of a simulation: each body's state and its member spheres.
+//!
+//! Members are ordinary particles for the neighbour list, the contact laws and the walls, so
+//! every law works on clumps unchanged; two members of one body are never listed as a pair.
+//! Each member carries its body's mass, which is the effective mass its contacts' damping
+//! sees (as LIGGGHTS's `fix multisphere` does); its inverse mass is zero, so the spheres'
+//! kicks leave its velocity alone, and the body places it after the spheres' pass. The body integrates as a rigid body:
+//! velocity Verlet for its centre of mass, [`Rotor`] for its rotation. After a force
+//! evaluation the members' forces become the body's force and torque about its centre
+//! ([`Clumps::gather`]); after each drift the members are placed rigidly and given the
+//! body's velocity field v + ω × r ([`Clumps::place`]).
+//!
+//! Several contacts between two bodies (members of each touching members of the other) act
+//! in parallel: their forces add, so the bodies' effective normal stiffness is the sum of
+//! the contacts' (Kodam et al., Chem. Eng. Sci. 65 (2010) 5852; Höhner et al., Powder
+//! Technol. 208 (2011) 643 discuss the resulting dependence on the overlap of the members).
+
+use glam::{DQuat, DVec3};
+
+use super::{ClumpTemplate, Rotor};
+use crate::particles::Particles;
+
+/// One rigid clump in a simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClumpBody {
+    /// Index of its template.
+    pub template: u32,
+    /// Centre of mass (m).
+    pub position: DVec3,
+    /// Velocity of the centre of mass (m/s).
+    pub velocity: DVec3,
+    /// Orientation, angular momentum and principal moments.
+    pub rotor: Rotor,
+    /// Mass (kg).
+    pub mass: f64,
+    /// Force of the last evaluation, gravity included (N).
+    pub force: DVec3,
+    /// Torque about the centre of mass of the last evaluation (N m).
+    pub torque: DVec3,
+    /// Its members' particle indices, in the template's order.
+    pub members: Vec<u32>,
+}
+
+/// The templates and bodies of a simulation's clumps.
+#[derive(Debug, Clone, Default)]
+pub struct Clumps {
+    pub(crate) templates: Vec<ClumpTemplate>,
+    pub(crate) bodies: Vec<ClumpBody>,
+}
+
+impl Clumps {
+    /// True when the simulation holds no clump.
+    pub fn is_empty(&self) -> bool {
+        self.bodies.is_empty()
+    }
+
+    /// The bodies.
+    pub fn bodies(&self) -> &[ClumpBody] {
+        &self.bodies
+    }
+
+    /// The templates.
+    pub fn templates(&self) -> &[ClumpTemplate] {
+        &self.templates
+    }
+
+    /// A half kick of every body by its last force and torque: v += h F/m, L += h T.
+    pub(crate) fn kick(&mut self, h: f64) {
+        for b in &mut self.bodies {
+            b.velocity += b.force * (h / b.mass);
+            b.rotor.kick(b.torque, h);
+        }
+    }
+
+    /// The drift of every body over `dt`: its centre at its velocity, its rotation free.
+    pub(crate) fn drift(&mut self, dt: f64) {
+        for b in &mut self.bodies {
+            b.position += b.velocity * dt;
+            b.rotor.drift(dt);
+        }
+    }
+
+    /// Puts every member where its body holds it, x = X + q·c, moving with the body's
+    /// velocity field, v = V + ω × (x − X), spinning at ω and turned as the body.
+    pub(crate) fn place(&self, p: &mut Particles) {
+        for b in &self.bodies {
+            let (q, omega) = (b.rotor.orientation, b.rotor.omega());
+            let template = &self.templates[b.template as usize];
+            for (c, &i) in template.components.iter().zip(&b.members) {
+                let (i, r) = (i as usize, q * c.centre);
+                p.position[i] = b.position + r;
+                p.velocity[i] = b.velocity + omega.cross(r);
+                p.omega[i] = omega;
+                p.orientation[i] = q;
+            }
+        }
+    }
+
+    /// The members' forces and torques of the last evaluation as each body's force and its
+    /// torque about its centre of mass. The pair stage starts every free particle at m·g and
+    /// a member carries its whole body's mass, so each member's m·g is taken back and the
+    /// body's own M·g, acting at its centre, added once.
+    pub(crate) fn gather(&mut self, p: &Particles, gravity: DVec3) {
+        for b in &mut self.bodies {
+            let (mut f, mut t) = (DVec3::ZERO, DVec3::ZERO);
+            for &i in &b.members {
+                let i = i as usize;
+                let contact = p.force[i] - p.mass[i] * gravity;
+                f += contact;
+                t += (p.position[i] - b.position).cross(contact) + p.torque[i];
+            }
+            (b.force, b.torque) = (f + b.mass * gravity, t);
+        }
+    }
+
+    /// The first body (and one of its members) whose state is not finite.
+    pub(crate) fn first_not_finite(&self) -> Option<(usize, u32)> {
+        self.bodies.iter().enumerate().find_map(|(k, b)| {
+            let finite = b.position.is_finite() && b.velocity.is_finite() && b.rotor.momentum.is_finite();
+            (!finite).then(|| (k, b.members[0]))
+        })
+    }
+
+    /// Whether a member has moved farther than √`lim2` from its reference position `x_ref`
+    /// (the neighbour list's; none when their number differs from the particles').
+    pub(crate) fn moved_far(&self, p: &Particles, x_ref: &[DVec3], lim2: f64) -> bool {
+        x_ref.len() == p.len()
+            && self.bodies.iter().flat_map(|b| &b.members).any(|&i| {
+                let i = i as usize;
+                (p.position[i] - x_ref[i]).length_squared() > lim2
+            })
+    }
+
+    /// Follows a renumbering of the particles: particle i is now `new_of_old[i]`. Members
+    /// never leave (clumps are refused where particles are removed).
+    pub(crate) fn renumber(&mut self, new_of_old: &[u32]) {
+        for m in self.bodies.iter_mut().flat_map(|b| &mut b.members) {
+            *m = new_of_old[*m as usize];
+        }
+    }
+
+    /// A lower bound of the effective mass at any contact of body `b`, for the critical time
+    /// step: 1/m_eff = 1/M + (r×n)·I⁻¹(r×n) (Goldsmith, Impact, 1960, ch. 2) with |r×n| at
+    /// most the bounding radius R and I⁻¹ at most 1/I_min, so m_eff ≥ 1/(1/M + R²/I_min).
+    pub(crate) fn contact_mass_bound(&self, b: usize) -> f64 {
+        let body = &self.bodies[b];
+        let reach = self.templates[body.template as usize].bounding_radius();
+        1.0 / (1.0 / body.mass + reach * reach / body.rotor.inertia.min_element())
+    }
+
+    /// Kinetic energy of the bodies, translational and rotational (J).
+    pub(crate) fn kinetic_energy(&self) -> (f64, f64) {
+        let t = self.bodies.iter().map(|b| 0.5 * b.mass * b.velocity.length_squared()).sum();
+        let r = self.bodies.iter().map(|b| b.rotor.energy()).sum();
+        (t, r)
+    }
+
+    /// Linear momentum of the bodies (kg m/s).
+    pub(crate) fn momentum(&self) -> DVec3 {
+        self.bodies.iter().map(|b| b.mass * b.velocity).sum()
+    }
+
+    /// Angular momentum of the bodies about the origin (kg m²/s).
+    pub(crate) fn angular_momentum(&self) -> DVec3 {
+        self.bodies.iter().map(|b| b.mass * b.position.cross(b.velocity) + b.rotor.space_momentum()).sum()
+    }
+
+    /// Gravitational energy of the bodies, −Σ M g·X (J).
+    pub(crate) fn gravitational_energy(&self, gravity: DVec3) -> f64 {
+        self.bodies.iter().map(|b| -b.mass * gravity.dot(b.position)).sum()
+    }
+}
+
+/// A new clump: a template, its material, and its initial centre of mass, orientation
+/// (template frame to space), velocity and angular velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClumpSpec {
+    /// Index of the template ([`crate::Simulation::add_clump_template`]).
+    pub template: usize,
+    /// Material of every member.
+    pub material: crate::material::MaterialId,
+    /// Centre of mass (m).
+    pub position: DVec3,
+    /// Template frame to space.
+    pub orientation: DQuat,
+    /// Velocity (m/s).
+    pub velocity: DVec3,
+    /// Angular velocity in space (rad/s).
+    pub angular_velocity: DVec3,
+}
+
+impl ClumpSpec {
+    /// A clump of `template` at rest at `position`, unturned.
+    pub fn new(template: usize, position: DVec3, material: crate::material::MaterialId) -> Self {
+        ClumpSpec {
+            template,
+            material,
+            position,
+            orientation: DQuat::IDENTITY,
+            velocity: DVec3::ZERO,
+            angular_velocity: DVec3::ZERO,
+        }
+    }
+
+    /// With the orientation `q`.
+    pub fn orientation(mut self, q: DQuat) -> Self {
+        self.orientation = q;
+        self
+    }
+
+    /// With the velocity `v`.
+    pub fn velocity(mut self, v: DVec3) -> Self {
+        self.velocity = v;
+        self
+    }
+
+    /// With the angular velocity `w` (in space).
+    pub fn angular_velocity(mut self, w: DVec3) -> Self {
+        self.angular_velocity = w;
+        self
+    }
+}

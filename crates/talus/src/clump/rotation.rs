@@ -1,0 +1,151 @@
+//! The rotation of a rigid body with a full (diagonal in its principal frame) inertia
+//! tensor: the symplectic splitting of Dullweber, Leimkuhler & McLachlan, "Symplectic
+//! splitting methods for rigid body molecular dynamics", J. Chem. Phys. 107 (1997)
+//! 5840–5851 (their eq. 4.6, the quaternion form being the NO_SQUISH scheme of Miller et al.,
+//! J. Chem. Phys. 116 (2002) 8649).
+//!
+//! The state is the orientation q (body to space: a body vector b is q·b in space) and the
+//! angular momentum L in the body frame. The free rotor's Hamiltonian
+//! H = Σₖ Lₖ²/(2Iₖ) is split into its three terms; the flow of each is exact: about
+//! principal axis k with the constant rate φ̇ = Lₖ/Iₖ, q turns by q ← q·exp(φ eₖ/2) and L
+//! turns the other way, L ← Rₖ(−φ) L (Euler's equations dL/dt = L × ω in the body frame,
+//! Landau & Lifshitz, Mechanics, §36). Composed symmetrically, 1(h/2) 2(h/2) 3(h) 2(h/2)
+//! 1(h/2), the step is second order, time-reversible and symplectic: the angular momentum
+//! in space is conserved to round-off (every sub-step conserves it exactly) and the energy
+//! error stays bounded, O((ωh)²), without drift. Torques enter as half kicks of L in space,
+//! as the translation's velocity Verlet does (Allen & Tildesley, Computer Simulation of
+//! Liquids, 2nd ed. 2017, §3.3).
+
+use glam::{DQuat, DVec3};
+
+/// A rigid body's rotational state: its orientation (body to space) and its angular
+/// momentum in the body frame (kg m²/s), with its principal moments of inertia (kg m²).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rotor {
+    /// Body to space.
+    pub orientation: DQuat,
+    /// Angular momentum in the body frame.
+    pub momentum: DVec3,
+    /// Principal moments of inertia.
+    pub inertia: DVec3,
+}
+
+impl Rotor {
+    /// A body at `orientation` spinning with the angular velocity `omega` given in space.
+    pub fn new(orientation: DQuat, inertia: DVec3, omega: DVec3) -> Self {
+        let body_omega = orientation.inverse() * omega;
+        Rotor { orientation, momentum: inertia * body_omega, inertia }
+    }
+
+    /// The angular velocity in space (rad/s): q·(L/I).
+    pub fn omega(&self) -> DVec3 {
+        self.orientation * (self.momentum / self.inertia)
+    }
+
+    /// The angular momentum in space (kg m²/s).
+    pub fn space_momentum(&self) -> DVec3 {
+        self.orientation * self.momentum
+    }
+
+    /// The rotational kinetic energy Σ Lₖ²/(2Iₖ) (J).
+    pub fn energy(&self) -> f64 {
+        0.5 * (self.momentum * self.momentum / self.inertia).element_sum()
+    }
+
+    /// A half kick by the torque `torque` given in space: L ← L + h·q⁻¹·T.
+    pub fn kick(&mut self, torque: DVec3, h: f64) {
+        self.momentum += h * (self.orientation.inverse() * torque);
+    }
+
+    /// The free rotation over `dt`: 1(dt/2) 2(dt/2) 3(dt) 2(dt/2) 1(dt/2).
+    pub fn drift(&mut self, dt: f64) {
+        let h = 0.5 * dt;
+        self.turn_about(0, h);
+        self.turn_about(1, h);
+        self.turn_about(2, dt);
+        self.turn_about(1, h);
+        self.turn_about(0, h);
+        // Products of unit quaternions stay unit to round-off; renormalise once it drifts.
+        let n2 = self.orientation.length_squared();
+        if (n2 - 1.0).abs() > 1e-12 {
+            self.orientation /= n2.sqrt();
+        }
+    }
+
+    /// The exact flow of Lₖ²/(2Iₖ) over `t`: the body turns by φ = t·Lₖ/Iₖ about its axis
+    /// k, and its angular momentum by −φ about the same axis.
+    fn turn_about(&mut self, k: usize, t: f64) {
+        let phi = t * self.momentum[k] / self.inertia[k];
+        if phi == 0.0 {
+            return;
+        }
+        let (s, c) = phi.sin_cos();
+        let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+        let (li, lj) = (self.momentum[i], self.momentum[j]);
+        // Rₖ(−φ) on the components (i, j) that follow k cyclically.
+        self.momentum[i] = c * li + s * lj;
+        self.momentum[j] = -s * li + c * lj;
+        let (sh, ch) = (0.5 * phi).sin_cos();
+        let mut v = DVec3::ZERO;
+        v[k] = sh;
+        self.orientation *= DQuat::from_xyzw(v.x, v.y, v.z, ch);
+    }
+}
+
+/// The complete elliptic integral of the first kind K(m), parameter m = k² < 1, by the
+/// arithmetic–geometric mean: K = π / (2·AGM(1, √(1 − m))) (Abramowitz & Stegun 1964,
+/// 17.6.1), converging quadratically.
+pub fn elliptic_k(m: f64) -> f64 {
+    let (mut a, mut b) = (1.0f64, (1.0 - m).sqrt());
+    for _ in 0..60 {
+        if (a - b).abs() <= 1e-16 * a {
+            break;
+        }
+        (a, b) = (0.5 * (a + b), (a * b).sqrt());
+    }
+    std::f64::consts::PI / (2.0 * a)
+}
+
+/// The time between two reversals of the spin about the intermediate axis of a torque-free
+/// body with principal moments I₁ < I₂ < I₃, angular momentum `m2` = M² and energy `e`,
+/// when M² > 2E·I₂ (Landau & Lifshitz, Mechanics, §37, eqs. 37.10–37.12): the intermediate
+/// component goes as sn(τ, k) with τ = t·√((I₃ − I₂)(M² − 2EI₁)/(I₁I₂I₃)) and
+/// k² = (I₂ − I₁)(2EI₃ − M²)/((I₃ − I₂)(M² − 2EI₁)); sn changes sign every 2K(k).
+pub fn intermediate_axis_flip_time(inertia: DVec3, m2: f64, e: f64) -> f64 {
+    let [i1, i2, i3] = inertia.to_array();
+    let rate = ((i3 - i2) * (m2 - 2.0 * e * i1) / (i1 * i2 * i3)).sqrt();
+    let k2 = (i2 - i1) * (2.0 * e * i3 - m2) / ((i3 - i2) * (m2 - 2.0 * e * i1));
+    2.0 * elliptic_k(k2) / rate
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_symmetric_spin_about_a_principal_axis_is_steady() {
+        let mut r = Rotor::new(DQuat::IDENTITY, DVec3::new(1.0, 2.0, 3.0), DVec3::new(0.0, 0.0, 2.0));
+        for _ in 0..1000 {
+            r.drift(1e-3);
+        }
+        // Turned by 2 rad about z, spin unchanged.
+        let expected = DQuat::from_rotation_z(2.0);
+        assert!(r.orientation.abs_diff_eq(expected, 1e-12), "{:?}", r.orientation);
+        assert!((r.omega() - DVec3::new(0.0, 0.0, 2.0)).length() < 1e-12);
+    }
+
+    #[test]
+    fn kicks_add_the_torque_impulse_in_space() {
+        let q = DQuat::from_rotation_y(0.7);
+        let mut r = Rotor::new(q, DVec3::new(1.0, 2.0, 3.0), DVec3::ZERO);
+        r.kick(DVec3::new(0.0, 0.0, 4.0), 0.5);
+        assert!((r.space_momentum() - DVec3::new(0.0, 0.0, 2.0)).length() < 1e-15);
+    }
+
+    #[test]
+    fn the_elliptic_integral_has_its_known_values() {
+        assert!((elliptic_k(0.0) - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
+        // K(1/2) = Γ(1/4)² / (4√π) (Abramowitz & Stegun 17.3.11 with Table 17.1).
+        assert!((elliptic_k(0.5) - 1.854_074_677_301_372).abs() < 1e-14);
+    }
+}

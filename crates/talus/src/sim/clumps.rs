@@ -1,0 +1,138 @@
+//! Rigid clumps in the simulation: adding templates and bodies, and the clump stage of the
+//! step (a half kick, the drift and the members' placement after the spheres' opening; the
+//! members' forces gathered and the closing half kick after the force stage). See
+//! [`crate::clump::bodies`].
+
+use glam::DVec3;
+
+use crate::clump::{ClumpBody, ClumpSpec, ClumpTemplate, Clumps, Rotor};
+use crate::error::{positive, Result, TalusError};
+
+use super::Simulation;
+
+impl Simulation {
+    /// Adds a clump template (its components in its principal frame, as
+    /// [`ClumpTemplate::new`] makes it) and returns its index.
+    pub fn add_clump_template(&mut self, template: ClumpTemplate) -> usize {
+        self.clumps.templates.push(template);
+        self.clumps.templates.len() - 1
+    }
+
+    /// Adds a clump: one particle per component sphere, placed rigidly, and the body that
+    /// moves them. Returns the body's index.
+    pub fn add_clump(&mut self, s: ClumpSpec) -> Result<usize> {
+        let obj = format!("clump {}", self.clumps.bodies.len());
+        self.check_material(&obj, s.material)?;
+        let Some(template) = self.clumps.templates.get(s.template).cloned() else {
+            return Err(TalusError::Setup(format!(
+                "{obj}: no template {} (the simulation has {})",
+                s.template,
+                self.clumps.templates.len()
+            )));
+        };
+        let state = [("position", s.position), ("velocity", s.velocity), ("angular_velocity", s.angular_velocity)];
+        for (field, v) in state {
+            if !v.is_finite() {
+                return Err(TalusError::InvalidParameter {
+                    object: obj,
+                    field,
+                    value: v.into(),
+                    problem: "every component must be a finite number".into(),
+                });
+            }
+        }
+        positive(&obj, "orientation length", s.orientation.length())?;
+        let density = self.materials[s.material.0 as usize].density;
+        let mass = density * template.volume;
+        let q = s.orientation.normalize();
+        let body = self.clumps.bodies.len() as u32;
+        let mut members = Vec::with_capacity(template.components.len());
+        for c in &template.components {
+            let x = s.position + q * c.centre;
+            self.particles.push(self.next_id, x, DVec3::ZERO, DVec3::ZERO, c.radius, density, s.material.0, false);
+            self.next_id += 1;
+            let i = self.particles.len() - 1;
+            self.particles.set_member(i, body, mass);
+            members.push(i as u32);
+        }
+        let rotor = Rotor::new(q, density * template.principal, s.angular_velocity);
+        let b = ClumpBody {
+            template: s.template as u32,
+            position: s.position,
+            velocity: s.velocity,
+            rotor,
+            mass,
+            force: DVec3::ZERO,
+            torque: DVec3::ZERO,
+            members,
+        };
+        self.clumps.bodies.push(b);
+        self.clumps.place(&mut self.particles);
+        self.neighbors.invalidate();
+        self.invalidate();
+        Ok(body as usize)
+    }
+
+    /// The clumps: templates and bodies.
+    pub fn clumps(&self) -> &Clumps {
+        &self.clumps
+    }
+
+    /// What clumps cannot do yet, refused before a step: periodic boundaries (a body's
+    /// members would wrap one by one), outlets and the domain's removal (a body must leave
+    /// whole).
+    pub(super) fn check_clumps_supported(&self) -> Result<()> {
+        if self.clumps.is_empty() {
+            return Ok(());
+        }
+        let refuse = |what: &str| Err(TalusError::Setup(format!("clumps cannot yet be used with {what}")));
+        if self.config.periodic.iter().any(|&p| p) {
+            return refuse("periodic boundaries");
+        }
+        if self.config.domain.is_some() {
+            return refuse("a domain that removes the particles leaving it");
+        }
+        if !self.removal.outlets.is_empty() {
+            return refuse("outlets");
+        }
+        Ok(())
+    }
+
+    /// The clumps' part of a step's opening: a half kick by the last forces, the drift, the
+    /// members placed. True when a member moved far enough for a neighbour build.
+    pub(super) fn open_clumps(&mut self) -> Result<bool> {
+        if self.clumps.is_empty() {
+            return Ok(false);
+        }
+        let dt = self.config.dt;
+        self.clumps.kick(0.5 * dt);
+        self.clumps.drift(dt);
+        self.check_clumps_finite()?;
+        self.clumps.place(&mut self.particles);
+        let half_skin = 0.5 * self.neighbors.skin();
+        let x_ref = self.neighbors.reference_positions();
+        Ok(self.clumps.moved_far(&self.particles, x_ref, half_skin * half_skin))
+    }
+
+    /// The clumps' part of a step's close: the members' forces gathered, the closing half
+    /// kick (`kick`: false for the setup's first evaluation), the members' velocities.
+    pub(super) fn close_clumps(&mut self, kick: bool) -> Result<()> {
+        if self.clumps.is_empty() {
+            return Ok(());
+        }
+        self.clumps.gather(&self.particles, self.config.gravity);
+        if kick {
+            self.clumps.kick(0.5 * self.config.dt);
+            self.check_clumps_finite()?;
+        }
+        self.clumps.place(&mut self.particles);
+        Ok(())
+    }
+
+    fn check_clumps_finite(&mut self) -> Result<()> {
+        match self.clumps.first_not_finite() {
+            Some((k, member)) => self.fail(member as usize, format!("clump {k}'s motion is not finite")),
+            None => Ok(()),
+        }
+    }
+}

@@ -1,0 +1,237 @@
+//! Rigid clumps in the step (the impacts against theory are validation cases,
+//! `clump-impact`): colliding clumps conserve momentum with the same bits on any number of
+//! threads, members of one clump never touch, every law acts on clumps, a restored run
+//! continues bitwise, and what clumps cannot do yet is refused.
+
+use glam::{DQuat, DVec3};
+use talus::clump::{ClumpSpec, ClumpTemplate, Component};
+use talus::contact::{ContactLaw, Damping, NormalModel, TangentialModel};
+use talus::{Material, ParticleSpec, SimConfig, Simulation, Wall};
+
+/// A cloud of dimers, bent trimers and spheres, frictional and damped, colliding in free
+/// space: one set of bits on 1 and 2 threads; momentum and angular momentum conserved.
+#[test]
+fn colliding_clumps_conserve_momentum_on_any_number_of_threads() {
+    let run = |threads: usize| {
+        let mut sim =
+            Simulation::new(SimConfig::new(1e-6).contact_law(ContactLaw::hertz_mindlin()).threads(threads)).unwrap();
+        let m = sim.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.6, 0.4)).unwrap();
+        let r = 1e-3;
+        let dimer =
+            ClumpTemplate::new(&[Component::new(DVec3::ZERO, r), Component::new(1.2 * r * DVec3::X, r)]).unwrap();
+        let trimer = ClumpTemplate::new(&[
+            Component::new(DVec3::ZERO, r),
+            Component::new(DVec3::new(1.4 * r, 0.0, 0.0), r),
+            Component::new(DVec3::new(1.4 * r, 1.2 * r, 0.2 * r), 0.8 * r),
+        ])
+        .unwrap();
+        let (td, tt) = (sim.add_clump_template(dimer), sim.add_clump_template(trimer));
+        let mut k = 0u32;
+        for ix in 0..4 {
+            for iy in 0..4 {
+                for iz in 0..4 {
+                    k += 1;
+                    let x = 4.2 * r * DVec3::new(ix as f64, iy as f64, iz as f64);
+                    // Velocities towards the cloud's centre, spins of every direction.
+                    let v = (DVec3::splat(6.3 * r) - x) * 40.0;
+                    let w = DVec3::new((k % 3) as f64, (k % 5) as f64 - 2.0, (k % 7) as f64 - 3.0) * 50.0;
+                    let q = DQuat::from_euler(glam::EulerRot::ZYX, 0.3 * k as f64, 0.7 * k as f64, 1.1 * k as f64);
+                    match k % 3 {
+                        0 => sim.add_particle(ParticleSpec::new(x, r, m).velocity(v).angular_velocity(w)).map(|_| ()),
+                        1 => sim
+                            .add_clump(ClumpSpec::new(td, x, m).orientation(q).velocity(v).angular_velocity(w))
+                            .map(|_| ()),
+                        _ => sim
+                            .add_clump(ClumpSpec::new(tt, x, m).orientation(q).velocity(v).angular_velocity(w))
+                            .map(|_| ()),
+                    }
+                    .unwrap();
+                }
+            }
+        }
+        sim.setup().unwrap();
+        let (p0, l0) = (sim.momentum(), sim.angular_momentum());
+        let mut contacts = 0;
+        for _ in 0..20 {
+            sim.run(1000).unwrap();
+            contacts = contacts.max(sim.contact_count());
+        }
+        let bits: Vec<[u64; 3]> = sim.particles().positions().iter().map(|x| x.to_array().map(f64::to_bits)).collect();
+        (bits, p0, l0, sim.momentum(), sim.angular_momentum(), contacts)
+    };
+    let one = run(1);
+    let two = run(2);
+    assert!(one.5 > 10, "only {} contacts at most: no collisions", one.5);
+    assert_eq!(one.0, two.0, "1 and 2 threads differ");
+    let (p0, l0, p1, l1) = (one.1, one.2, one.3, one.4);
+    let scale_p: f64 = 64.0 * 2500.0 * 4e-9 * 0.25;
+    assert!((p1 - p0).length() < 1e-12 * scale_p.max(p0.length()), "dP = {}", p1 - p0);
+    assert!((l1 - l0).length() < 1e-9 * l0.length(), "dL = {} of {}", (l1 - l0).length(), l0.length());
+}
+
+/// Two members of one clump overlap but are no contact; the clump rests on a floor on its
+/// two members' contacts.
+#[test]
+fn members_of_one_clump_never_touch() {
+    let cfg = SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.3, 0.5)).unwrap();
+    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().rigid()).unwrap();
+    let r = 1e-3;
+    let t = sim.add_clump_template(
+        ClumpTemplate::new(&[Component::new(DVec3::ZERO, r), Component::new(1.5 * r * DVec3::X, r)]).unwrap(),
+    );
+    let axis = sim.clumps().templates()[t].to_given * DVec3::X;
+    let q = DQuat::from_rotation_arc(axis, DVec3::X);
+    sim.add_clump(ClumpSpec::new(t, DVec3::new(0.0, 0.0, 1.05 * r), m).orientation(q)).unwrap();
+    sim.setup().unwrap();
+    assert_eq!(sim.pair_contact_count(), 0);
+    sim.run(30_000).unwrap();
+    // At rest on the floor: both members touch it, the body's weight carried (the wall's
+    // force is the grains' push on it, downwards).
+    assert_eq!(sim.pair_contact_count(), 0);
+    assert_eq!(sim.contact_count(), 2);
+    let b = &sim.clumps().bodies()[0];
+    assert!(b.velocity.length() < 1e-3, "still moving at {}", b.velocity);
+    let weight = b.mass * 9.81;
+    let push = -sim.wall_forces()[0].z;
+    assert!((push - weight).abs() < 0.01 * weight, "floor carries {push} of {weight}");
+}
+
+/// A run of clumps on a floor, checkpointed half-way and restored into a fresh simulation
+/// built the same way, continues with the same bits as the run that never stopped.
+#[test]
+fn a_restored_clump_run_continues_bitwise() {
+    use talus::checkpoint::Provenance;
+    let build = || {
+        let cfg = SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
+        let mut sim = Simulation::new(cfg).unwrap();
+        let m = sim.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.5, 0.5)).unwrap();
+        sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().rigid()).unwrap();
+        let r = 1e-3;
+        let t = sim.add_clump_template(
+            ClumpTemplate::new(&[Component::new(DVec3::ZERO, r), Component::new(1.3 * r * DVec3::X, r)]).unwrap(),
+        );
+        for k in 0..6 {
+            let x = DVec3::new(0.4 * r * k as f64, 0.0, 1.5 * r + 2.4 * r * k as f64);
+            let q = DQuat::from_rotation_z(0.9 * k as f64) * DQuat::from_rotation_y(0.3);
+            let (v, w) = (DVec3::new(0.0, 0.0, -0.4), DVec3::new(0.0, 20.0, 5.0));
+            sim.add_clump(ClumpSpec::new(t, x, m).orientation(q).velocity(v).angular_velocity(w)).unwrap();
+        }
+        sim
+    };
+    let bits = |sim: &Simulation| -> Vec<u64> {
+        let p = sim.particles();
+        p.positions().iter().chain(p.velocities()).flat_map(|x| x.to_array().map(f64::to_bits)).collect()
+    };
+    let mut whole = build();
+    whole.run(6000).unwrap();
+    let mut first = build();
+    first.run(3000).unwrap();
+    let provenance = Provenance::hash_only(7);
+    let bytes = first.checkpoint(&provenance);
+    let mut second = build();
+    second.restore(&bytes, &provenance).unwrap();
+    second.run(3000).unwrap();
+    assert!(whole.contact_count() > 0, "the clumps never landed");
+    assert_eq!(bits(&whole), bits(&second));
+    assert_eq!(whole.clumps().bodies(), second.clumps().bodies());
+}
+
+/// Every kind of law (each normal model, dampings, frictionless, both rolling models,
+/// twisting, SJKR, JKR and DMT adhesion, clipping) acts between clumps and with a floor: two
+/// dimers, one spinning, land and collide; the run stays finite, the clumps touch the floor
+/// and each other and stay on the floor.
+#[test]
+fn every_contact_law_acts_on_clumps() {
+    use talus::contact::{CohesionModel, RollingModel};
+    let hertz = ContactLaw::hertz_mindlin();
+    let linear = ContactLaw::linear(1e3, 2.0 / 7.0 * 1e3);
+    let laws = [
+        ("Hertz-Mindlin", hertz),
+        ("linear", linear),
+        ("Hertz, undamped", hertz.with_normal(NormalModel::Hertz { damping: Damping::None })),
+        (
+            "linear, per-mass damping",
+            linear.with_normal(NormalModel::Linear { stiffness: 1e3, damping: Damping::PerMass(2000.0) }),
+        ),
+        ("frictionless", hertz.with_tangential(TangentialModel::Frictionless)),
+        ("rolling constant torque", hertz.with_rolling(RollingModel::ConstantTorque)),
+        ("rolling EPSD", hertz.with_rolling(RollingModel::Epsd { damping_ratio: 0.3 })),
+        ("twisting", hertz.with_twisting(true)),
+        ("SJKR", hertz.with_cohesion(CohesionModel::Sjkr { energy_density: 3e5 })),
+        ("JKR", hertz.with_normal(NormalModel::Jkr { damping: Damping::Restitution, work_of_adhesion: 0.05 })),
+        ("DMT", hertz.with_normal(NormalModel::Dmt { damping: Damping::Restitution, work_of_adhesion: 0.05 })),
+        ("clipped", hertz.with_clipping(true)),
+    ];
+    for (name, law) in laws {
+        let cfg = SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(law);
+        let mut sim = Simulation::new(cfg).unwrap();
+        let bead = Material::new("bead", 1e7, 0.3, 2500.0, 0.5, 0.4).with_rolling_friction(0.1);
+        let m = sim.add_material(bead).unwrap();
+        sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap()).unwrap();
+        let r = 1e-3;
+        let t = sim.add_clump_template(
+            ClumpTemplate::new(&[Component::new(DVec3::ZERO, r), Component::new(1.4 * r * DVec3::X, r)]).unwrap(),
+        );
+        let spin = DVec3::new(3.0, -40.0, 10.0);
+        sim.add_clump(
+            ClumpSpec::new(t, DVec3::new(0.0, 0.0, 1.2e-3), m)
+                .velocity(DVec3::new(0.1, 0.0, -0.1))
+                .angular_velocity(spin),
+        )
+        .unwrap();
+        let q = DQuat::from_rotation_z(1.0);
+        sim.add_clump(
+            ClumpSpec::new(t, DVec3::new(3.2e-3, 0.3e-3, 1.2e-3), m)
+                .orientation(q)
+                .velocity(DVec3::new(-0.1, 0.0, -0.1)),
+        )
+        .unwrap();
+        let (mut wall, mut pair) = (0, 0);
+        for _ in 0..40 {
+            sim.run(500).unwrap_or_else(|e| panic!("{name}: {e}"));
+            pair = pair.max(sim.pair_contact_count());
+            wall = wall.max(sim.contact_count() - sim.pair_contact_count());
+        }
+        let (kt, kr) = sim.kinetic_energy();
+        assert!(kt.is_finite() && kr.is_finite(), "{name}: energy {kt}, {kr}");
+        assert!(pair > 0 && wall > 0, "{name}: {pair} pair and {wall} wall contacts at most");
+        for b in sim.clumps().bodies() {
+            assert!(b.position.z > 0.0 && b.position.z < 3e-3, "{name}: a clump at {}", b.position);
+        }
+    }
+}
+
+/// What clumps cannot do yet is refused before the first step, saying what: periodic
+/// boundaries, outlets, the GPU and a distributed run.
+#[test]
+fn what_clumps_cannot_do_yet_is_refused() {
+    use talus::Region;
+    let make = |cfg: SimConfig| {
+        let mut sim = Simulation::new(cfg.contact_law(ContactLaw::hertz_mindlin())).unwrap();
+        let m = sim.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.5, 0.5)).unwrap();
+        let t = sim.add_clump_template(
+            ClumpTemplate::new(&[Component::new(DVec3::ZERO, 1e-3), Component::new(1e-3 * DVec3::X, 1e-3)]).unwrap(),
+        );
+        sim.add_clump(ClumpSpec::new(t, DVec3::splat(5e-3), m)).unwrap();
+        sim
+    };
+    let domain = Region { min: DVec3::ZERO, max: DVec3::splat(1e-2) };
+    let mut periodic = SimConfig::new(1e-6);
+    (periodic.domain, periodic.periodic) = (Some(domain), [true, false, false]);
+    let e = make(periodic).setup().unwrap_err().to_string();
+    assert!(e.contains("clumps cannot yet be used with periodic boundaries"), "{e}");
+    let mut bounded = SimConfig::new(1e-6);
+    bounded.domain = Some(domain);
+    let e = make(bounded).setup().unwrap_err().to_string();
+    assert!(e.contains("a domain that removes"), "{e}");
+    let mut drained = make(SimConfig::new(1e-6));
+    drained.add_outlet(domain).unwrap();
+    let e = drained.setup().unwrap_err().to_string();
+    assert!(e.contains("clumps cannot yet be used with outlets"), "{e}");
+    let e = make(SimConfig::new(1e-6)).device_setup().unwrap_err().to_string();
+    assert!(e.contains("clumps cannot yet run on the GPU"), "{e}");
+    let e = make(SimConfig::new(1e-6)).emigrate(0, |_| 0).map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("clumps cannot yet run distributed"), "{e}");
+}
