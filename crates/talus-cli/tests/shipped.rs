@@ -253,3 +253,21 @@ fn every_shipped_scenario_is_run_here() {
         }
     }
 }
+
+#[test]
+fn clumps_settle_into_a_bed_with_spheres() {
+    let r = run("clumps", None, 100_000);
+    assert!(r.last("contacts") > 100.0, "the clumps and spheres have landed: {}", r.last("contacts"));
+    // Every grain in the box, none lost; the members of a clump are its rows.
+    assert_eq!(r.last("particles"), 416.0);
+    let z = r.each("z");
+    assert!(z.iter().all(|&z| z > 0.0 && z < 0.04), "a grain outside the box");
+    // Settling: the kinetic energy falls from its peak by two orders.
+    let kt = &r.series["kinetic_translational"];
+    let peak = kt.iter().cloned().fold(0.0, f64::max);
+    assert!(
+        r.last("kinetic_translational") < 0.01 * peak,
+        "still moving: {} of a peak {peak}",
+        r.last("kinetic_translational")
+    );
+}

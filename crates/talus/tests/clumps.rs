@@ -204,7 +204,7 @@ fn every_contact_law_acts_on_clumps() {
 }
 
 /// What clumps cannot do yet is refused before the first step, saying what: periodic
-/// boundaries, outlets, the GPU and a distributed run.
+/// boundaries, the GPU and a distributed run.
 #[test]
 fn what_clumps_cannot_do_yet_is_refused() {
     use talus::Region;
@@ -222,16 +222,46 @@ fn what_clumps_cannot_do_yet_is_refused() {
     (periodic.domain, periodic.periodic) = (Some(domain), [true, false, false]);
     let e = make(periodic).setup().unwrap_err().to_string();
     assert!(e.contains("clumps cannot yet be used with periodic boundaries"), "{e}");
-    let mut bounded = SimConfig::new(1e-6);
-    bounded.domain = Some(domain);
-    let e = make(bounded).setup().unwrap_err().to_string();
-    assert!(e.contains("a domain that removes"), "{e}");
-    let mut drained = make(SimConfig::new(1e-6));
-    drained.add_outlet(domain).unwrap();
-    let e = drained.setup().unwrap_err().to_string();
-    assert!(e.contains("clumps cannot yet be used with outlets"), "{e}");
     let e = make(SimConfig::new(1e-6)).device_setup().unwrap_err().to_string();
     assert!(e.contains("clumps cannot yet run on the GPU"), "{e}");
     let e = make(SimConfig::new(1e-6)).emigrate(0, |_| 0).map(|_| ()).unwrap_err().to_string();
     assert!(e.contains("clumps cannot yet run distributed"), "{e}");
+}
+
+/// Clumps falling out of the domain's open floor and into an outlet leave whole: every
+/// member of a body goes at the build after its centre of mass left, the others stay with
+/// their bodies renumbered; the outlet counts the bodies' mass once.
+#[test]
+fn clumps_leave_whole() {
+    use talus::Region;
+    let mut cfg = SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
+    cfg.domain = Some(Region { min: DVec3::new(-0.01, -0.01, 0.0), max: DVec3::new(0.03, 0.01, 0.02) });
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.5, 0.5)).unwrap();
+    let outlet =
+        sim.add_outlet(Region { min: DVec3::new(0.015, -0.01, 0.0), max: DVec3::new(0.03, 0.01, 0.004) }).unwrap();
+    let r = 1e-3;
+    let t = sim.add_clump_template(
+        ClumpTemplate::new(&[Component::new(DVec3::ZERO, r), Component::new(1.5 * r * DVec3::X, r)]).unwrap(),
+    );
+    // Three dimers fall: one out of the open floor, one into the outlet; one rests on a
+    // plate that holds it inside the domain.
+    sim.add_wall(Wall::rect(DVec3::new(-0.005, 0.0, 0.008), DVec3::Z, DVec3::X, [0.004, 0.004], m).unwrap()).unwrap();
+    for x in [0.0, 0.02, -0.005] {
+        let z = if x < 0.0 { 0.0095 } else { 0.006 };
+        sim.add_clump(ClumpSpec::new(t, DVec3::new(x, 0.0, z), m)).unwrap();
+    }
+    let mass = sim.clumps().bodies()[0].mass;
+    sim.run(60_000).unwrap();
+    assert_eq!(sim.clumps().bodies().len(), 1, "two clumps should have left");
+    assert_eq!(sim.particles().len(), 2);
+    let kept = &sim.clumps().bodies()[0];
+    assert!((kept.position.x + 0.005).abs() < 2e-3, "the clump on the plate is at {}", kept.position);
+    for &i in &kept.members {
+        assert_eq!(sim.particles().body_of(i as usize), Some(0));
+    }
+    let (n, kg) = sim.outlet_removed()[outlet];
+    assert_eq!(n, 2, "both members of one dimer into the outlet");
+    assert!((kg - mass).abs() < 1e-12 * mass, "the outlet counts {kg} kg, the dimer is {mass}");
+    assert_eq!(sim.lost_by_face()[4], 2, "both members of one dimer through the floor");
 }

@@ -58,6 +58,7 @@ fn check(path: Option<&Path>) -> Result<(), String> {
         let names: Vec<&str> = vars.iter().map(|x| x.name.as_str()).collect();
         println!("Sweep: {} variants, each checked: {}", vars.len(), names.join(", "));
     }
+    print_clumps(&built);
     print_materials(&mut built.sim)?;
     print_walls(&mut built.sim)?;
     print_schedule(&built);
@@ -81,6 +82,40 @@ fn placement_for(name: &str, text: &str) -> Result<Placement, String> {
         .map(|i| scenario::expected_count(&scn, i).1)
         .sum();
     Ok(if to_place > PLACE_AT_MOST { Placement::Estimate } else { Placement::Place })
+}
+
+/// The shapes: each template's spheres, volume and principal moments per unit density (the
+/// mass and inertia of each clump are these times its material's density, its size scaled),
+/// and the clumps placed.
+fn print_clumps(built: &Built) {
+    let shapes = &built.scenario.shapes;
+    if shapes.is_empty() {
+        return;
+    }
+    let clumps = built.sim.clumps();
+    println!(
+        "Clumps: {} placed, {} templates (one per shape and size drawn)",
+        clumps.bodies().len(),
+        clumps.templates().len()
+    );
+    for def in shapes {
+        let name = def.name();
+        let Some(t) = built.shapes.iter().find(|(n, _)| n == name).map(|(_, t)| t) else { continue };
+        let i = t.principal;
+        println!(
+            "  shape {name}: {} spheres, bounding radius {:.4e} m, volume {:.4e} m3, principal moments / density {:.4e} {:.4e} {:.4e} m5 ({})",
+            t.components.len(),
+            t.bounding_radius(),
+            t.volume,
+            i.x,
+            i.y,
+            i.z,
+            match t.integration {
+                talus::clump::template::Integration::Exact => "exact".to_string(),
+                talus::clump::template::Integration::Lines(n) => format!("by {n}x{n} lines"),
+            }
+        );
+    }
 }
 
 fn print_particles(built: &Built) {

@@ -27,6 +27,10 @@ pub fn particle_grid(sim: &Simulation) -> Grid {
         Array::vec3s("force", p.forces()[..n].iter()),
         Array::vec3s("torque", p.torques()[..n].iter()),
     ];
+    if !sim.clumps().is_empty() {
+        // Which clump each sphere belongs to (−1: none); a member's mass is its body's.
+        g.point_data.push(Array::i32s("body", (0..n).map(|i| p.body_of(i).map_or(-1, |b| b as i32))));
+    }
     g.field_data = material_names(sim);
     g
 }

@@ -8,6 +8,7 @@ use super::error::{ScenarioError, Source};
 use super::materials::Materials;
 use super::placement::{self, Origin, Origins};
 use super::schema::{InsertDef, Scenario};
+use super::shapes::Shapes;
 use super::{finite3, BYTES_PER_PARTICLE};
 
 /// How many particles an insertion will hold (lattices and packs) or pour, from its region,
@@ -81,7 +82,7 @@ pub enum Placement {
 pub fn add(
     src: &Source,
     scn: &Scenario,
-    materials: &Materials,
+    (materials, shapes): (&Materials, &Shapes),
     sim: &mut Simulation,
     placement: Placement,
 ) -> Result<(u64, Origins), ScenarioError> {
@@ -94,10 +95,16 @@ pub fn add(
     for (k, ins) in scn.inserts.iter().enumerate() {
         let path = format!("insert[{k}]");
         let object = path.as_str();
-        let (m, radius, region, velocity) = match ins {
-            InsertDef::Lattice { material: m, radius, region, velocity, .. }
-            | InsertDef::Random { material: m, radius, region, velocity, .. }
-            | InsertDef::Pour { material: m, radius, region, velocity, .. } => (m, radius, region, velocity),
+        let (m, radius, region, velocity, shape) = match ins {
+            InsertDef::Lattice { material: m, radius, region, velocity, shape, .. }
+            | InsertDef::Random { material: m, radius, region, velocity, shape, .. }
+            | InsertDef::Pour { material: m, radius, region, velocity, shape, .. } => {
+                (m, radius, region, velocity, shape)
+            }
+        };
+        let shape = match shape {
+            Some(name) => Some(clump_shape(src, &path, ins, shapes, name)?),
+            None => None,
         };
         let mid = materials.id(&format!("{path}.material"), m)?;
         let sizes = radius.distribution();
@@ -160,6 +167,15 @@ pub fn add(
         .map_err(|e| src.engine(&path, e))?;
         let fixed = matches!(ins, InsertDef::Lattice { fixed: true, .. } | InsertDef::Random { fixed: true, .. });
         let mut first = None;
+        if let Some(template) = shape {
+            let first = add_clumps(sim, template, &new, (mid, v), &mut rng).map_err(|e| src.engine(&path, e))?;
+            let members = new.len() as u64 * template.components.len() as u64;
+            if let Some(first) = first {
+                origins.0.push(Origin { insert: k, first, count: members });
+            }
+            placed.extend(new);
+            continue;
+        }
         for (k, p) in new.iter().enumerate() {
             if k % 65_536 == 65_535 && stop() {
                 return Err(src.engine(&path, talus::TalusError::Stopped(path.clone())));
@@ -177,6 +193,53 @@ pub fn add(
         placement::check_walls(src, sim, &origins)?;
     }
     Ok((pending_pour, origins))
+}
+
+/// The template of an insert's `shape`, refused where clumps cannot go yet (pours, frozen
+/// grains).
+fn clump_shape<'a>(
+    src: &Source,
+    path: &str,
+    ins: &InsertDef,
+    shapes: &'a Shapes,
+    name: &str,
+) -> Result<&'a talus::clump::ClumpTemplate, ScenarioError> {
+    let field = format!("{path}.shape");
+    match ins {
+        InsertDef::Pour { .. } => {
+            Err(src.error(&field, "clumps cannot be poured yet: place them with a lattice or random insert"))
+        }
+        InsertDef::Lattice { fixed: true, .. } | InsertDef::Random { fixed: true, .. } => {
+            Err(src.error(&field, "clumps cannot be frozen (fixed) yet"))
+        }
+        _ => shapes.get(src, &field, name),
+    }
+}
+
+/// A clump of `template` in each placeholder sphere of `new` (the template scaled so that
+/// its bounding radius is the sphere's: clumps overlap no more than the spheres did), of
+/// material and velocity `(mid, v)`, turned uniformly at random. One template per size
+/// drawn. The id of the first member.
+fn add_clumps(
+    sim: &mut Simulation,
+    template: &talus::clump::ClumpTemplate,
+    new: &[insert::NewParticle],
+    (mid, v): (talus::MaterialId, DVec3),
+    rng: &mut insert::InsertRng,
+) -> Result<Option<u64>, talus::TalusError> {
+    use talus::clump::{shapes, ClumpSpec};
+    let mut by_size: std::collections::HashMap<u64, usize> = std::collections::HashMap::new();
+    let mut first = None;
+    for p in new {
+        let t = *by_size
+            .entry(p.radius.to_bits())
+            .or_insert_with(|| sim.add_clump_template(shapes::scaled(template, p.radius)));
+        let q = shapes::random_orientation(rng);
+        let body = sim.add_clump(ClumpSpec::new(t, p.position, mid).orientation(q).velocity(v))?;
+        let member = sim.clumps().bodies()[body].members[0] as usize;
+        first.get_or_insert(sim.particles().ids()[member]);
+    }
+    Ok(first)
 }
 
 /// A particle of the smallest and one of the largest radius of `sizes`, at the region's

@@ -13,6 +13,7 @@ mod materials;
 mod placement;
 mod schedule;
 pub mod schema;
+mod shapes;
 mod walls;
 mod warnings;
 
@@ -57,6 +58,8 @@ pub struct Built {
     /// When the lattices and packs were only counted ([`Placement::Estimate`]): how many
     /// particles they will place.
     pub estimated: Option<u64>,
+    /// The `[[shape]]` templates by name, as defined (unscaled).
+    pub shapes: Vec<(String, talus::clump::ClumpTemplate)>,
     /// What the scenario says but probably does not mean (printed, not refused).
     pub warnings: Vec<String>,
 }
@@ -129,8 +132,9 @@ pub fn build_with(
     contact::add_pairs(&src, &scn, &materials, &mut sim)?;
     let mut provenance = talus::checkpoint::Provenance::default().with("the scenario text", text.as_bytes());
     walls::add(&src, &scn, base_dir, &materials, &mut sim, &mut provenance)?;
+    let shapes = shapes::templates(&src, &scn, base_dir, &mut provenance)?;
     let to_place = inserts::check_memory(&src, &scn)?;
-    let (pending_pour, origins) = inserts::add(&src, &scn, &materials, &mut sim, placement)?;
+    let (pending_pour, origins) = inserts::add(&src, &scn, (&materials, &shapes), &mut sim, placement)?;
     if let Some(a) = &scn.analysis {
         analysis::check(&src, a, scn.outlets.len())?;
     }
@@ -154,6 +158,7 @@ pub fn build_with(
         checkpoint_wall_seconds: s.checkpoint_wall_seconds,
         provenance,
         estimated: (placement == Placement::Estimate).then_some(to_place.round() as u64),
+        shapes: shapes.0,
         warnings,
     })
 }

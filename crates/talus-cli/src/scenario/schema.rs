@@ -30,6 +30,9 @@ pub struct Scenario {
     /// Walls.
     #[serde(default, rename = "wall")]
     pub walls: Vec<WallDef>,
+    /// Clump templates (multi-sphere grains), by name.
+    #[serde(default, rename = "shape")]
+    pub shapes: Vec<ShapeDef>,
     /// Insertion commands, applied in order.
     #[serde(default, rename = "insert")]
     pub inserts: Vec<InsertDef>,
@@ -377,6 +380,69 @@ impl RadiusDef {
     }
 }
 
+/// `[[shape]]`: a clump template, its spheres given or generated (lengths in metres).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ShapeDef {
+    /// Spheres listed as `[x, y, z, r]`.
+    Spheres {
+        /// The name inserts use.
+        name: String,
+        /// Centres and radii.
+        spheres: Vec<[f64; 4]>,
+    },
+    /// A CSV file of spheres, one `x,y,z,r` a line (a header line and `#` comments allowed),
+    /// its path relative to the scenario file.
+    File {
+        /// The name inserts use.
+        name: String,
+        /// The file.
+        path: String,
+    },
+    /// `spheres` equal spheres in a line, the whole rod `aspect_ratio` times as long as wide.
+    Rod {
+        /// The name inserts use.
+        name: String,
+        /// Spheres in the rod (2 or more).
+        spheres: usize,
+        /// Their radius.
+        radius: f64,
+        /// Length over width (above 1).
+        aspect_ratio: f64,
+    },
+    /// Four equal spheres at the corners of a regular tetrahedron of edge `edge`.
+    Tetrahedron {
+        /// The name inserts use.
+        name: String,
+        /// Their radius.
+        radius: f64,
+        /// Distance between neighbouring centres.
+        edge: f64,
+    },
+    /// Eight equal spheres at the corners of a cube of edge `edge`.
+    Cube {
+        /// The name inserts use.
+        name: String,
+        /// Their radius.
+        radius: f64,
+        /// Distance between neighbouring centres.
+        edge: f64,
+    },
+}
+
+impl ShapeDef {
+    /// The name inserts use.
+    pub fn name(&self) -> &str {
+        match self {
+            ShapeDef::Spheres { name, .. }
+            | ShapeDef::File { name, .. }
+            | ShapeDef::Rod { name, .. }
+            | ShapeDef::Tetrahedron { name, .. }
+            | ShapeDef::Cube { name, .. } => name,
+        }
+    }
+}
+
 /// `[[insert]]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -405,6 +471,10 @@ pub enum InsertDef {
         /// Initial velocity (m/s).
         #[serde(default)]
         velocity: Option<[f64; 3]>,
+        /// Clumps of this `[[shape]]` instead of spheres, each turned at random and scaled so
+        /// that its bounding radius is the drawn `radius`.
+        #[serde(default)]
+        shape: Option<String>,
     },
     /// A random non-overlapping pack.
     Random {
@@ -426,6 +496,10 @@ pub enum InsertDef {
         /// Initial velocity (m/s).
         #[serde(default)]
         velocity: Option<[f64; 3]>,
+        /// Clumps of this `[[shape]]` instead of spheres, each turned at random and scaled so
+        /// that its bounding radius is the drawn `radius`.
+        #[serde(default)]
+        shape: Option<String>,
     },
     /// Pouring over a time window.
     Pour {
@@ -452,6 +526,9 @@ pub enum InsertDef {
         /// Time between batches (s).
         #[serde(default)]
         interval: Option<f64>,
+        /// Clumps cannot be poured yet: refused with a message.
+        #[serde(default)]
+        shape: Option<String>,
     },
 }
 

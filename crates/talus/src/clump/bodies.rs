@@ -131,11 +131,50 @@ impl Clumps {
             })
     }
 
-    /// Follows a renumbering of the particles: particle i is now `new_of_old[i]`. Members
-    /// never leave (clumps are refused where particles are removed).
-    pub(crate) fn renumber(&mut self, new_of_old: &[u32]) {
+    /// Follows a renumbering of the particles `p` (already renumbered): particle i is now
+    /// `new_of_old[i]`, `u32::MAX` when removed. A body whose members went (they go together,
+    /// [`Clumps::judged_positions`]) goes with them, and the members of the others are told
+    /// their bodies' new indices.
+    pub(crate) fn renumber(&mut self, new_of_old: &[u32], p: &mut Particles) {
+        if self.bodies.is_empty() {
+            return;
+        }
         for m in self.bodies.iter_mut().flat_map(|b| &mut b.members) {
             *m = new_of_old[*m as usize];
+        }
+        self.bodies.retain(|b| b.members.iter().all(|&m| m != u32::MAX));
+        for (k, b) in self.bodies.iter().enumerate() {
+            for &i in &b.members {
+                p.body[i as usize] = k as u32;
+            }
+        }
+    }
+
+    /// Where the removal judges each particle: a member at its body's centre of mass, so that
+    /// a body leaves the domain or enters an outlet whole (None: no clumps, every particle at
+    /// its own centre).
+    pub(crate) fn judged_positions(&self, p: &Particles) -> Option<Vec<DVec3>> {
+        if self.bodies.is_empty() {
+            return None;
+        }
+        let mut at = p.position.clone();
+        for b in &self.bodies {
+            for &i in &b.members {
+                at[i as usize] = b.position;
+            }
+        }
+        Some(at)
+    }
+
+    /// Particle `i`'s own mass: a member's share of its body's (it carries the whole body's
+    /// for its contacts), a sphere's own.
+    pub(crate) fn own_mass(&self, p: &Particles, i: usize) -> f64 {
+        match p.body_of(i) {
+            Some(b) => {
+                let b = &self.bodies[b as usize];
+                b.mass / b.members.len() as f64
+            }
+            None => p.mass[i],
         }
     }
 

@@ -5,6 +5,7 @@
 
 pub mod bodies;
 pub mod rotation;
+pub mod shapes;
 mod symmetric;
 pub mod template;
 

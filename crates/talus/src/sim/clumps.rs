@@ -79,21 +79,10 @@ impl Simulation {
     }
 
     /// What clumps cannot do yet, refused before a step: periodic boundaries (a body's
-    /// members would wrap one by one), outlets and the domain's removal (a body must leave
-    /// whole).
+    /// members would wrap one by one).
     pub(super) fn check_clumps_supported(&self) -> Result<()> {
-        if self.clumps.is_empty() {
-            return Ok(());
-        }
-        let refuse = |what: &str| Err(TalusError::Setup(format!("clumps cannot yet be used with {what}")));
-        if self.config.periodic.iter().any(|&p| p) {
-            return refuse("periodic boundaries");
-        }
-        if self.config.domain.is_some() {
-            return refuse("a domain that removes the particles leaving it");
-        }
-        if !self.removal.outlets.is_empty() {
-            return refuse("outlets");
+        if !self.clumps.is_empty() && self.config.periodic.iter().any(|&p| p) {
+            return Err(TalusError::Setup("clumps cannot yet be used with periodic boundaries".into()));
         }
         Ok(())
     }

@@ -84,13 +84,16 @@ impl Simulation {
             }
             outlets.iter().position(|r| x.cmpge(r.min).all() && x.cmple(r.max).all()).map(Fate::Outlet)
         };
+        // A clump's members go where its centre of mass goes: a body leaves whole.
+        let judged = self.clumps.judged_positions(p);
+        let at: &[DVec3] = judged.as_deref().unwrap_or(&p.position);
         // Most builds remove nothing: find that out first (in parallel on a pool).
         let any_goes = match &self.pool {
             Some(_) => {
                 use rayon::prelude::*;
-                p.position[..n].par_iter().any(|x| fate(x).is_some())
+                at[..n].par_iter().any(|x| fate(x).is_some())
             }
-            None => p.position[..n].iter().any(|x| fate(x).is_some()),
+            None => at[..n].iter().any(|x| fate(x).is_some()),
         };
         if !any_goes {
             return Ok(None);
@@ -99,7 +102,7 @@ impl Simulation {
         let mut tunnelled = None;
         let (mut lost, mut removed) = ([0; 6], Vec::new());
         for (i, k) in keep.iter_mut().enumerate().take(n) {
-            let x = p.position[i];
+            let x = at[i];
             match fate(&x) {
                 None => continue,
                 Some(Fate::Leaves(face)) => {
@@ -109,7 +112,8 @@ impl Simulation {
                     }
                     lost[face] += 1;
                 }
-                Some(Fate::Outlet(o)) => removed.push((o, p.mass[i])),
+                // A member carries its body's mass: each counts its share.
+                Some(Fate::Outlet(o)) => removed.push((o, self.clumps.own_mass(p, i))),
             }
             *k = false;
         }

@@ -247,7 +247,7 @@ impl Simulation {
                 *m = new_of_kept[*m as usize];
             }
         }
-        self.clumps.renumber(&new_of_old);
+        self.clumps.renumber(&new_of_old, &mut self.particles);
         new_of_old
     }
 

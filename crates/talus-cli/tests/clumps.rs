@@ -1,0 +1,95 @@
+//! Clumps in scenario files: `[[shape]]` templates checked and reported, clumps inserted
+//! by lattices and packs, the same bits on one and two threads and across a resume, their
+//! members marked in the frames; a bad shape refused with its line and field.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn talus() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_talus"))
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+/// The shipped clump scenario, cut to `steps`, into `out` on `threads`, maybe resumed.
+fn run(out: &Path, steps: u64, threads: u32, resume: Option<&Path>) {
+    let mut c = talus();
+    c.arg("run").arg(repo().join("scenarios/clumps.toml")).arg("--out").arg(out).arg("--quiet");
+    c.args(["--steps", &steps.to_string(), "--threads", &threads.to_string()]);
+    if let Some(ck) = resume {
+        c.arg("--resume").arg(ck);
+    }
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+}
+
+#[test]
+fn clumps_run_with_the_same_bits_on_any_threads_and_across_a_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    let (one, two, split) = (dir.path().join("one"), dir.path().join("two"), dir.path().join("split"));
+    run(&one, 3000, 1, None);
+    run(&two, 3000, 2, None);
+    run(&split, 1500, 1, None);
+    let ck = split.join("checkpoint.bin");
+    run(&split, 1500, 2, Some(&ck));
+    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert_eq!(read(&one, "final_state.csv"), read(&two, "final_state.csv"), "1 and 2 threads differ");
+    assert_eq!(read(&one, "checkpoint.bin"), read(&split, "checkpoint.bin"), "the resumed run differs");
+    // The frames mark each sphere's clump (−1: a plain sphere).
+    let frame = String::from_utf8_lossy(&read(&one, "particles_00000.vtu")).to_string();
+    assert!(frame.contains("Name=\"body\""), "no body array in the frame");
+}
+
+#[test]
+fn check_reports_the_shapes_and_their_clumps() {
+    let o = talus().arg("check").arg(repo().join("scenarios/clumps.toml")).output().unwrap();
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("Clumps: 148 placed"), "{t}");
+    assert!(t.contains("shape dimer: 2 spheres") && t.contains("(exact)"), "{t}");
+    assert!(t.contains("shape tetra: 4 spheres") && t.contains("by 512x512 lines"), "{t}");
+    assert!(t.contains("GPU backend: not available for this scenario: clumps cannot yet run on the GPU"), "{t}");
+}
+
+#[test]
+fn a_bad_shape_is_refused_with_its_line_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(repo().join("scenarios/clumps.toml")).unwrap();
+    let cases = [
+        (
+            "shape = \"dimer\"",
+            "shape = \"trimer\"",
+            "insert[0].shape",
+            "no [[shape]] named 'trimer' (shapes: dimer, tetra)",
+        ),
+        ("aspect_ratio = 1.5", "aspect_ratio = 0.5", "shape[0].aspect_ratio", "a rod is longer than wide"),
+        ("edge = 0.0012", "edge = -1.0", "shape[1].edge", "edge -1: must be > 0"),
+        ("name = \"tetra\"", "name = \"dimer\"", "shape[1].name", "a second shape named 'dimer'"),
+    ];
+    for (from, to, field, says) in cases {
+        assert!(base.contains(from), "{from}");
+        let p = dir.path().join("bad.toml");
+        std::fs::write(&p, base.replacen(from, to, 1)).unwrap();
+        let o = talus().arg("check").arg(&p).output().unwrap();
+        let t = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{to}: {t}");
+        assert!(t.contains(field) && t.contains(says) && t.contains("bad.toml:"), "{to}: {t}");
+    }
+    // Pours of clumps are not there yet, and say so.
+    let pour = base.replacen(
+        "kind = \"random\"\nshape = \"tetra\"",
+        "kind = \"pour\"\nshape = \"tetra\"\nrate = 100.0\nend = 0.1",
+        1,
+    );
+    let pour = pour.replacen("count = 40\n", "", 1);
+    let p = dir.path().join("pour.toml");
+    std::fs::write(&p, pour).unwrap();
+    let t = text(&talus().arg("check").arg(&p).output().unwrap());
+    assert!(t.contains("insert[1].shape") && t.contains("clumps cannot be poured yet"), "{t}");
+}
