@@ -81,7 +81,7 @@ fn a_bad_shape_is_refused_with_its_line_and_field() {
         assert_eq!(o.status.code(), Some(2), "{to}: {t}");
         assert!(t.contains(field) && t.contains(says) && t.contains("bad.toml:"), "{to}: {t}");
     }
-    // Pours of clumps are not there yet, and say so.
+    // A pour of clumps takes one size: a distribution is refused at the radius.
     let pour = base.replacen(
         "kind = \"random\"\nshape = \"tetra\"",
         "kind = \"pour\"\nshape = \"tetra\"\nrate = 100.0\nend = 0.1",
@@ -91,5 +91,40 @@ fn a_bad_shape_is_refused_with_its_line_and_field() {
     let p = dir.path().join("pour.toml");
     std::fs::write(&p, pour).unwrap();
     let t = text(&talus().arg("check").arg(&p).output().unwrap());
-    assert!(t.contains("insert[1].shape") && t.contains("clumps cannot be poured yet"), "{t}");
+    assert!(t.contains("insert[1].radius") && t.contains("a pour of clumps takes one radius"), "{t}");
+}
+
+#[test]
+fn a_pour_of_clumps_pours_whole_clumps_and_resumes_bitwise() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(repo().join("scenarios/clumps.toml")).unwrap();
+    // The tetrahedra poured at one size instead of packed at several.
+    let pour = base
+        .replacen(
+            "kind = \"random\"\nshape = \"tetra\"",
+            "kind = \"pour\"\nshape = \"tetra\"\nrate = 2000.0\nend = 0.01",
+            1,
+        )
+        .replacen("radius = { dist = \"uniform\", min = 0.001, max = 0.0014 }\ncount = 40\n", "radius = 0.0014\n", 1);
+    let scn = dir.path().join("pour.toml");
+    std::fs::write(&scn, pour).unwrap();
+    let go = |out: &Path, steps: u64, resume: Option<&Path>| {
+        let mut c = talus();
+        c.arg("run").arg(&scn).arg("--out").arg(out).args(["--quiet", "--steps", &steps.to_string()]);
+        if let Some(ck) = resume {
+            c.arg("--resume").arg(ck);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+    };
+    let (whole, split) = (dir.path().join("whole"), dir.path().join("split"));
+    go(&whole, 6000, None);
+    go(&split, 2500, None);
+    go(&split, 3500, Some(&split.join("checkpoint.bin")));
+    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert_eq!(read(&whole, "checkpoint.bin"), read(&split, "checkpoint.bin"), "the resumed pour differs");
+    // 20 tetrahedra poured (2000/s for 0.01 s), 4 spheres each, with the lattice's 108 dimers and
+    // the spheres.
+    let rows = String::from_utf8_lossy(&read(&whole, "final_state.csv")).lines().count() - 1;
+    assert_eq!(rows, 108 * 2 + 20 * 4 + 40, "final_state.csv rows");
 }

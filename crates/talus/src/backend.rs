@@ -71,7 +71,7 @@ impl Simulation {
     /// a backend mirrors.
     pub fn device_setup(&mut self) -> Result<DeviceSetup> {
         self.setup()?;
-        if !self.clumps().is_empty() {
+        if !self.clumps().is_empty() || self.pours().iter().any(|p| p.shape.is_some()) {
             return Err(crate::TalusError::Setup(
                 "clumps cannot yet run on the GPU: run them with the CPU backend".into(),
             ));

@@ -577,6 +577,9 @@ pub struct Pour {
     /// Seed; batch k draws from a generator seeded with (seed, k), so the pour's whole
     /// random state is `batches` (what a checkpoint stores).
     pub seed: u64,
+    /// Clumps of this template instead of spheres (each in a placed sphere of the template's
+    /// bounding radius, turned at random; see [`Pour::with_shape`]).
+    pub shape: Option<usize>,
 }
 
 impl Pour {
@@ -649,7 +652,16 @@ impl Pour {
             next_batch: start,
             batches: 0,
             seed,
+            shape: None,
         })
+    }
+
+    /// Pours clumps of the simulation's template `template` instead of spheres: each is
+    /// placed as a sphere of the pour's radius would be, which must be one radius, the
+    /// template's bounding radius (so that clumps overlap nothing a sphere would not).
+    pub fn with_shape(mut self, template: usize) -> Self {
+        self.shape = Some(template);
+        self
     }
 
     /// Total number of particles this pour will insert.

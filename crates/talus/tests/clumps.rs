@@ -226,6 +226,22 @@ fn what_clumps_cannot_do_yet_is_refused() {
     assert!(e.contains("clumps cannot yet run on the GPU"), "{e}");
     let e = make(SimConfig::new(1e-6)).emigrate(0, |_| 0).map(|_| ()).unwrap_err().to_string();
     assert!(e.contains("clumps cannot yet run distributed"), "{e}");
+    // A pour of clumps counts before its first clump has come: refused as well.
+    let mut poured = Simulation::new(SimConfig::new(1e-6).contact_law(ContactLaw::hertz_mindlin())).unwrap();
+    let m = poured.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.5, 0.5)).unwrap();
+    let template =
+        ClumpTemplate::new(&[Component::new(DVec3::ZERO, 1e-3), Component::new(1e-3 * DVec3::X, 1e-3)]).unwrap();
+    let bound = template.bounding_radius();
+    let t = poured.add_clump_template(template);
+    let region = Region { min: DVec3::ZERO, max: DVec3::splat(1e-2) };
+    let sizes = talus::SizeDistribution::Constant(bound);
+    let pour = |sizes| talus::Pour::new(region, sizes, m, 100.0, 0.0, 0.1, DVec3::ZERO, None, 1, "pour").unwrap();
+    // A pour of another size than the template's bounding radius is refused.
+    let e = poured.add_pour(pour(talus::SizeDistribution::Constant(2.0 * bound)).with_shape(t)).unwrap_err();
+    assert!(e.to_string().contains("clumps are poured at one size"), "{e}");
+    poured.add_pour(pour(sizes).with_shape(t)).unwrap();
+    let e = poured.device_setup().unwrap_err().to_string();
+    assert!(e.contains("clumps cannot yet run on the GPU"), "{e}");
 }
 
 /// Clumps falling out of the domain's open floor and into an outlet leave whole: every

@@ -157,8 +157,12 @@ pub fn add(
                         ))
                     }
                 };
-                let pour = Pour::new(region, sizes, mid, rate, *start, *end, v, *interval, seed, object)
+                let mut pour = Pour::new(region, sizes, mid, rate, *start, *end, v, *interval, seed, object)
                     .map_err(|e| src.engine(&path, e))?;
+                if let Some(template) = shape {
+                    let bound = pour.sizes.max_radius();
+                    pour = pour.with_shape(sim.add_clump_template(talus::clump::shapes::scaled(template, bound)));
+                }
                 pending_pour += pour.total();
                 sim.add_pour(pour).map_err(|e| src.engine(&path, e))?;
                 continue;
@@ -195,8 +199,8 @@ pub fn add(
     Ok((pending_pour, origins))
 }
 
-/// The template of an insert's `shape`, refused where clumps cannot go yet (pours, frozen
-/// grains).
+/// The template of an insert's `shape`, refused where clumps cannot go yet (frozen grains,
+/// pours of several sizes).
 fn clump_shape<'a>(
     src: &Source,
     path: &str,
@@ -206,9 +210,10 @@ fn clump_shape<'a>(
 ) -> Result<&'a talus::clump::ClumpTemplate, ScenarioError> {
     let field = format!("{path}.shape");
     match ins {
-        InsertDef::Pour { .. } => {
-            Err(src.error(&field, "clumps cannot be poured yet: place them with a lattice or random insert"))
-        }
+        InsertDef::Pour { radius: super::schema::RadiusDef::Dist(_), .. } => Err(src.error(
+            &format!("{path}.radius"),
+            "a pour of clumps takes one radius (their bounding radius), not a distribution",
+        )),
         InsertDef::Lattice { fixed: true, .. } | InsertDef::Random { fixed: true, .. } => {
             Err(src.error(&field, "clumps cannot be frozen (fixed) yet"))
         }

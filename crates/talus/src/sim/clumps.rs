@@ -73,6 +73,31 @@ impl Simulation {
         Ok(body as usize)
     }
 
+    /// A poured clump of template `t` in the place a pour drew for the sphere `q` (its
+    /// velocity and material), turned at random: the draw seeded by the sphere's id, which a
+    /// restarted run draws again.
+    pub(super) fn pour_clump(&mut self, t: usize, q: &crate::checkpoint::SavedParticle) -> Result<()> {
+        let mut rng = crate::insert::rng(q.id.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xC1A5_C1A5);
+        let turn = crate::clump::shapes::random_orientation(&mut rng);
+        let spec = ClumpSpec::new(t, q.x, crate::material::MaterialId(q.material)).orientation(turn).velocity(q.v);
+        self.add_clump(spec).map(|_| ())
+    }
+
+    /// Refuses a pour of clumps of template `t` whose sizes are not one radius, the
+    /// template's bounding radius (a pour's template is not scaled as it pours).
+    pub(super) fn check_poured_shape(&self, t: usize, sizes: &crate::insert::SizeDistribution) -> Result<()> {
+        let Some(template) = self.clumps.templates.get(t) else {
+            return Err(TalusError::Setup(format!("pour: no clump template {t}")));
+        };
+        let bound = template.bounding_radius();
+        match sizes {
+            crate::insert::SizeDistribution::Constant(r) if (r - bound).abs() <= 1e-12 * bound => Ok(()),
+            _ => Err(TalusError::Setup(format!(
+                "pour: clumps are poured at one size, their template's bounding radius {bound:.6e} m"
+            ))),
+        }
+    }
+
     /// The clumps: templates and bodies.
     pub fn clumps(&self) -> &Clumps {
         &self.clumps

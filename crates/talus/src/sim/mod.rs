@@ -540,6 +540,9 @@ impl Simulation {
     /// Adds a pour, run by [`Simulation::step`] on its schedule.
     pub fn add_pour(&mut self, pour: Pour) -> Result<()> {
         self.check_material("pour", pour.material)?;
+        if let Some(t) = pour.shape {
+            self.check_poured_shape(t, &pour.sizes)?;
+        }
         self.pours.push(pour);
         self.invalidate();
         Ok(())
@@ -550,8 +553,6 @@ impl Simulation {
         &self.pours
     }
 }
-
-impl Simulation {}
 
 /// A rayon pool of `n` threads, or `None` for 1 (the serial loops).
 fn thread_pool(n: usize) -> Result<Option<std::sync::Arc<rayon::ThreadPool>>> {

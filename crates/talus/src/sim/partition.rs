@@ -90,7 +90,7 @@ impl Simulation {
         if let Some(e) = &self.failed {
             return Err(e.clone());
         }
-        if !self.clumps.is_empty() {
+        if !self.clumps.is_empty() || self.pours.iter().any(|p| p.shape.is_some()) {
             // A body's members would be owned one by one; clumps migrate whole or not at all.
             return Err(TalusError::Setup(
                 "clumps cannot yet run distributed (mpirun): run them on one process".into(),
@@ -346,9 +346,19 @@ impl Simulation {
     pub fn pour_batches(
         &mut self,
         r_max: f64,
-        mut nearby: impl FnMut(&Particles, DVec3, DVec3) -> Vec<NewParticle>,
+        nearby: impl FnMut(&Particles, DVec3, DVec3) -> Vec<NewParticle>,
     ) -> Result<Vec<SavedParticle>> {
-        let mut out: Vec<SavedParticle> = Vec::new();
+        Ok(self.shaped_pour_batches(r_max, nearby)?.into_iter().map(|(_, q)| q).collect())
+    }
+
+    /// [`Simulation::pour_batches`], each new particle with the clump template its pour
+    /// makes of it (None: a sphere).
+    pub(crate) fn shaped_pour_batches(
+        &mut self,
+        r_max: f64,
+        mut nearby: impl FnMut(&Particles, DVec3, DVec3) -> Vec<NewParticle>,
+    ) -> Result<Vec<(Option<usize>, SavedParticle)>> {
+        let mut out: Vec<(Option<usize>, SavedParticle)> = Vec::new();
         for k in 0..self.pours.len() {
             if !self.pours[k].is_due(self.time) {
                 continue;
@@ -358,24 +368,28 @@ impl Simulation {
             let mut near = nearby(&self.particles, lo, hi);
             near.extend(
                 out.iter()
+                    .map(|(_, q)| q)
                     .filter(|q| q.x.cmpge(lo).all() && q.x.cmple(hi).all())
                     .map(|q| NewParticle { position: q.x, radius: q.r }),
             );
             let batch = self.pours[k].batch(self.time, &near);
-            let (material, velocity) = (self.pours[k].material, self.pours[k].velocity);
+            let (material, velocity, shape) = (self.pours[k].material, self.pours[k].velocity, self.pours[k].shape);
             for np in batch {
-                out.push(SavedParticle {
-                    id: self.next_id,
-                    x: np.position,
-                    v: velocity,
-                    w: DVec3::ZERO,
-                    q: DQuat::IDENTITY,
-                    f: DVec3::ZERO,
-                    t: DVec3::ZERO,
-                    r: np.radius,
-                    material: material.0,
-                    fixed: false,
-                });
+                out.push((
+                    shape,
+                    SavedParticle {
+                        id: self.next_id,
+                        x: np.position,
+                        v: velocity,
+                        w: DVec3::ZERO,
+                        q: DQuat::IDENTITY,
+                        f: DVec3::ZERO,
+                        t: DVec3::ZERO,
+                        r: np.radius,
+                        material: material.0,
+                        fixed: false,
+                    },
+                ));
                 self.next_id += 1;
             }
         }
