@@ -44,6 +44,14 @@ fn clumps_run_with_the_same_bits_on_any_threads_and_across_a_resume() {
     // The frames mark each sphere's clump (−1: a plain sphere).
     let frame = String::from_utf8_lossy(&read(&one, "particles_00000.vtu")).to_string();
     assert!(frame.contains("Name=\"body\""), "no body array in the frame");
+    // And the bodies have their own collection, a point per clump.
+    let bodies = String::from_utf8_lossy(&read(&one, "bodies_00000.vtu")).to_string();
+    assert!(
+        bodies.contains("NumberOfPoints=\"148\"") && bodies.contains("Name=\"axis_1\""),
+        "{}",
+        &bodies[..400.min(bodies.len())]
+    );
+    assert!(String::from_utf8_lossy(&read(&one, "bodies.pvd")).contains("bodies_00000.vtu"));
 }
 
 #[test]

@@ -8,7 +8,7 @@ use std::io;
 use std::path::{Path, PathBuf};
 
 /// Files a run writes under fixed names.
-const NAMES: [&str; 22] = [
+const NAMES: [&str; 23] = [
     "scenario.toml",
     "series.csv",
     "series_units.csv",
@@ -18,6 +18,7 @@ const NAMES: [&str; 22] = [
     "particles.pvd",
     "contacts.pvd",
     "walls.pvd",
+    "bodies.pvd",
     "walls_static.vtu",
     "analysis.json",
     "report.md",
@@ -48,7 +49,7 @@ pub fn owned(name: &str) -> bool {
     if ext != "vtu" && ext != "pvtu" {
         return false;
     }
-    ["particles_", "contacts_", "walls_"].iter().any(|kind| {
+    ["particles_", "contacts_", "walls_", "bodies_"].iter().any(|kind| {
         stem.strip_prefix(kind).is_some_and(|rest| {
             let mut parts = rest.split('_');
             let frame = parts.next().unwrap_or("");
@@ -94,6 +95,7 @@ mod tests {
             "contacts_00012_3.vtu",
             "particles_00012.pvtu",
             "walls_00003.vtu",
+            "bodies_00004.vtu",
             "walls_static.vtu",
             "checkpoint.bin.tmp",
             "beverloo.png",

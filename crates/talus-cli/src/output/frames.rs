@@ -35,6 +35,32 @@ pub fn particle_grid(sim: &Simulation) -> Grid {
     g
 }
 
+/// The clumps as bodies: one point per clump at its centre of mass, with its index (the
+/// particles' `body`), template, mass, velocity, angular velocity, orientation as a
+/// quaternion (x, y, z, w: body to space) and as its three principal axes in space.
+pub fn body_grid(sim: &Simulation) -> Grid {
+    let bodies = sim.clumps().bodies();
+    let mut g = Grid { points: bodies.iter().flat_map(|b| b.position.to_array()).collect(), ..Default::default() };
+    g.vertices();
+    let q = |b: &talus::clump::ClumpBody| b.rotor.orientation;
+    let axis = |a: talus::glam::DVec3| bodies.iter().map(move |b| q(b) * a).collect::<Vec<_>>();
+    let (ax, ay, az) = (axis(talus::glam::DVec3::X), axis(talus::glam::DVec3::Y), axis(talus::glam::DVec3::Z));
+    let omega: Vec<_> = bodies.iter().map(|b| b.rotor.omega()).collect();
+    let velocity: Vec<_> = bodies.iter().map(|b| b.velocity).collect();
+    g.point_data = vec![
+        Array::i32s("body", 0..bodies.len() as i32),
+        Array::i32s("template", bodies.iter().map(|b| b.template as i32)),
+        Array::f64s("mass", 1, bodies.iter().map(|b| b.mass)),
+        Array::vec3s("velocity", velocity.iter()),
+        Array::vec3s("angular_velocity", omega.iter()),
+        Array::f64s("orientation", 4, bodies.iter().flat_map(|b| q(b).to_array())),
+        Array::vec3s("axis_1", ax.iter()),
+        Array::vec3s("axis_2", ay.iter()),
+        Array::vec3s("axis_3", az.iter()),
+    ];
+    g
+}
+
 /// `material NAME` = index, for every material.
 fn material_names(sim: &Simulation) -> Vec<FieldValue> {
     sim.materials()
@@ -140,6 +166,7 @@ pub struct FrameWriter {
     particle_frames: Vec<Entry>,
     contact_frames: Vec<Entry>,
     wall_frames: Vec<Entry>,
+    body_frames: Vec<Entry>,
 }
 
 /// Name of the file of the walls that never change, written once.
@@ -155,6 +182,7 @@ impl FrameWriter {
             particle_frames: Vec::new(),
             contact_frames: Vec::new(),
             wall_frames: Vec::new(),
+            body_frames: Vec::new(),
         }
     }
 
@@ -175,6 +203,7 @@ impl FrameWriter {
         if opts.walls {
             w.wall_frames = keep("walls.pvd")?;
         }
+        w.body_frames = keep("bodies.pvd")?;
         Ok(w)
     }
 
@@ -195,6 +224,12 @@ impl FrameWriter {
         }
         if self.opts.walls && self.piece.is_none_or(|(rank, _)| rank == 0) {
             self.walls(sim, k)?;
+        }
+        if !sim.clumps().is_empty() && self.piece.is_none() {
+            let file = format!("bodies_{k:05}.vtu");
+            write_atomic(&self.dir.join(&file), &body_grid(sim).vtu(self.opts.compress))?;
+            self.body_frames.push(Entry { time: t, part: 0, file });
+            write_atomic(&self.dir.join("bodies.pvd"), &pvd(&self.body_frames))?;
         }
         Ok(())
     }
