@@ -19,6 +19,8 @@ struct Run {
     summary: serde_json::Value,
     /// final_state.csv, a map of column to value per particle.
     particles: Vec<HashMap<String, f64>>,
+    /// analysis.json, for a scenario with analyses.
+    analysis: Option<serde_json::Value>,
 }
 
 impl Run {
@@ -65,8 +67,9 @@ fn run(name: &str, variant: Option<&str>, steps: u64) -> Run {
     let particles = rows
         .map(|r| cols.iter().zip(r.split(',')).filter_map(|(c, v)| Some((c.clone(), v.parse().ok()?))).collect())
         .collect();
+    let analysis = std::fs::read_to_string(out.join("analysis.json")).ok().map(|t| serde_json::from_str(&t).unwrap());
     let _ = std::fs::remove_dir_all(&dir);
-    Run { series, summary, particles }
+    Run { series, summary, particles, analysis }
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -270,4 +273,10 @@ fn clumps_settle_into_a_bed_with_spheres() {
         "still moving: {} of a peak {peak}",
         r.last("kinetic_translational")
     );
+    // Elongated grains settle lying down: the dimers' long axes are nearer the horizontal than
+    // axes spread over all directions (mean |cos θ| to the vertical 1/2, ± 0.03 for 108).
+    let o = &r.analysis.as_ref().expect("the scenario's analyses ran")["orientation"];
+    assert_eq!(o["clumps"], 108, "{o}");
+    let mean_cos = o["mean_cos"].as_f64().unwrap();
+    assert!(mean_cos < 0.4, "the dimers stand: mean |cos θ| {mean_cos}");
 }

@@ -13,7 +13,8 @@ use crate::scenario;
 pub struct Args {
     /// The deck: `chute` (LAMMPS's bench/in.chute, 32,000 spheres), `bed` (a settled
     /// polydisperse Hertz-Mindlin bed; above 28,000 spheres, copies of one settled bed of
-    /// at most 28,000 side by side), `gas` (a dilute granular gas)
+    /// at most 28,000 side by side), `gas` (a dilute granular gas), `clumps` (a settled bed of
+    /// dimers and tetrahedral clumps; --particles counts clumps)
     name: String,
     /// Chute contact model: `hooke` (the LAMMPS deck) or `hertz` (Hertz-Mindlin variant)
     #[arg(long, default_value = "hooke")]
@@ -32,7 +33,7 @@ pub struct Args {
     /// Chute: tile the deck NXxNY times in x and y (4x2: 256,000 spheres)
     #[arg(long, default_value = "1x1")]
     replicate: String,
-    /// Bed and gas: number of spheres
+    /// Bed and gas: number of spheres; clumps: number of clumps
     #[arg(long, default_value_t = 100_000)]
     particles: usize,
     /// Threads (results are bitwise the same for any number), or a list such as 1,2,1,2:
@@ -121,7 +122,11 @@ fn bench(args: Args) -> Outcome {
         "gas" => talus::benchmarks::gas(particles, 1)
             .map(|s| (s, 0, "gas (5 % solid fraction, periodic)".to_string()))
             .map_err(|e| Failure::Usage(e.to_string()))?,
-        other => return usage(format!("no benchmark '{other}'; available: chute, bed, gas")),
+        "clumps" if !(100..=1_000_000).contains(&particles) => {
+            return usage(format!("--particles {particles}: the clumps deck takes 100 to 1,000,000 clumps"))
+        }
+        "clumps" => clump_bed(particles, most)?,
+        other => return usage(format!("no benchmark '{other}'; available: chute, bed, gas, clumps")),
     };
     let (mut sim, settled, label) = deck;
     sim.set_threads(most).map_err(|e| Failure::Usage(format!("--threads: {e}")))?;
@@ -197,6 +202,14 @@ fn settled_bed(particles: usize, threads: usize) -> Result<Deck, Failure> {
         )
     };
     Ok((sim, b.settle_steps, label))
+}
+
+/// The settled bed of `clumps` dimers and tetrahedral clumps (settling is a run: a blow-up
+/// is an engine error).
+fn clump_bed(clumps: usize, threads: usize) -> Result<Deck, Failure> {
+    let sim = talus::benchmarks::clump_bed(clumps, 1, threads).map_err(|e| Failure::Engine(e.to_string()))?;
+    let label = format!("clumps ({clumps} settled: half dimers of aspect ratio 1.5, half tetrahedral clumps)");
+    Ok((sim, 0, label))
 }
 
 /// The bed built straight into the device, without a host copy, settled there and timed.

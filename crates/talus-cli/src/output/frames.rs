@@ -51,6 +51,9 @@ pub fn body_grid(sim: &Simulation) -> Grid {
         Array::i32s("body", 0..bodies.len() as i32),
         Array::i32s("template", bodies.iter().map(|b| b.template as i32)),
         Array::f64s("mass", 1, bodies.iter().map(|b| b.mass)),
+        // 1 − I₁/I₃: 0 for a clump with no long axis (a tetrahedron, a cube), whose axis_1 is
+        // then arbitrary.
+        Array::f64s("anisotropy", 1, bodies.iter().map(|b| 1.0 - b.rotor.inertia.x / b.rotor.inertia.z)),
         Array::vec3s("velocity", velocity.iter()),
         Array::vec3s("angular_velocity", omega.iter()),
         Array::f64s("orientation", 4, bodies.iter().flat_map(|b| q(b).to_array())),

@@ -46,8 +46,28 @@ pub struct Report {
     pub discharge: Option<DischargeOut>,
     /// Bulk.
     pub bulk: Option<bulk::Bulk>,
+    /// How the clumps lie.
+    pub orientation: Option<OrientationOut>,
     /// Pictures and other files written into the run folder.
     pub files: Vec<String>,
+}
+
+/// How the clumps lie in the analysed frame (its `bodies_NNNNN.vtu`).
+#[derive(Debug, Clone, Serialize)]
+pub struct OrientationOut {
+    /// Clumps counted.
+    pub clumps: usize,
+    /// Nematic order parameter S of their long axes (the principal axis of the smallest
+    /// moment).
+    pub order: f64,
+    /// The director (sign arbitrary).
+    pub director: [f64; 3],
+    /// The direction the angles are measured from.
+    pub direction: [f64; 3],
+    /// Fractions of the clumps by |cos θ| to it, in equal bins of [0, 1].
+    pub cos_distribution: Vec<f64>,
+    /// The mean of |cos θ| (0.5 for axes spread uniformly over directions).
+    pub mean_cos: f64,
 }
 
 /// Force statistics, with the layer normalisation used.
@@ -228,6 +248,9 @@ pub fn render(dir: &Path, choice: FrameChoice) -> Result<Report> {
     if let Some(bd) = &d.def.bulk {
         sections::bulk_section(&d, bd, cont.as_ref(), &mut rep)?;
     }
+    if let Some(od) = &d.def.orientation {
+        sections::orientation_section(&d, od, &mut rep)?;
+    }
     crate::output::write_atomic(&dir.join("analysis.json"), serde_json::to_string_pretty(&rep)?.as_bytes())
         .with_context(|| format!("cannot write {}", dir.join("analysis.json").display()))?;
     crate::output::write_atomic(&dir.join("report.md"), text(&rep).as_bytes())
@@ -334,6 +357,14 @@ pub fn text(r: &Report) -> String {
                 let _ = writeln!(s, "- Discharge: no steady flow found.");
             }
         }
+    }
+    if let Some(o) = &r.orientation {
+        let n = o.director;
+        let _ = writeln!(
+            s,
+            "- Orientation: nematic order S = {:.3} of {} elongated clumps' long axes, director ({:.3}, {:.3}, {:.3}); mean |cos θ| to ({}, {}, {}) {:.3} (uniform: 0.5).",
+            o.order, o.clumps, n[0], n[1], n[2], o.direction[0], o.direction[1], o.direction[2], o.mean_cos
+        );
     }
     if let Some(b) = &r.bulk {
         let _ = writeln!(

@@ -1,18 +1,19 @@
 //! The analyses of a report, one function each: force statistics and the network, the angle
-//! of repose, the intruder and segregation tracks, the discharge rate, the bulk.
+//! of repose, the intruder and segregation tracks, the discharge rate, the bulk, how clumps
+//! lie.
 
 use std::collections::HashMap;
 
 use anyhow::{bail, Context, Result};
-use talus::analysis::{bulk, discharge, forces, repose, segregation};
+use talus::analysis::{bulk, discharge, forces, orientation, repose, segregation};
 use talus::glam::DVec3;
 
-use super::run_data::{grains, inside, region_box, series, Contacts, RunData};
-use super::{DischargeOut, ForcesOut, IntruderOut, Report, SegregationOut};
+use super::run_data::{frames, grains, inside, region_box, series, Contacts, RunData};
+use super::{DischargeOut, ForcesOut, IntruderOut, OrientationOut, Report, SegregationOut};
 use crate::render::plot::{Plot, Series, Style};
 use crate::render::raster::{self, Chain, Scene};
 use crate::render::FORCE;
-use crate::scenario::{BulkDef, DischargeDef, ForcesDef, ReposeDef};
+use crate::scenario::{BulkDef, DischargeDef, ForcesDef, OrientationDef, ReposeDef};
 
 /// Contact-force statistics, the network picture and the strong network.
 pub(super) fn forces_section(d: &RunData, fdef: &ForcesDef, c: &Contacts, rep: &mut Report) -> Result<()> {
@@ -338,9 +339,67 @@ pub(super) fn bulk_section(d: &RunData, bd: &BulkDef, cont: Option<&Contacts>, r
     };
     let b = bulk::bulk(&g.x, &g.r, &pairs, &region_box(&bd.region), 80);
     rep.bulk = Some(b);
+    if d.dir.join("bodies.pvd").exists() {
+        rep.notes.push(
+            "with clumps, the bulk coordination counts contacts per sphere (each member of a clump its own), \
+             not per clump; the solid fraction counts a clump's overlapping spheres once"
+                .into(),
+        );
+    }
     Ok(())
 }
 
 fn zip(t: &[f64], v: &[f64], s: f64) -> Vec<(f64, f64)> {
     t.iter().zip(v).map(|(&a, &b)| (a, b * s)).collect()
+}
+
+/// The least anisotropy (1 − I₁/I₃) of a clump with a long axis: well above the quadrature's
+/// error in the moments of an isotropic one (about 10⁻⁵).
+const ELONGATED: f64 = 1e-3;
+
+/// The elongated clumps' nematic order and the distribution of their long axes' angle to a direction,
+/// with its plot against the uniform distribution.
+pub(super) fn orientation_section(d: &RunData, od: &OrientationDef, rep: &mut Report) -> Result<()> {
+    let frames = frames(&d.dir, "bodies.pvd")
+        .context("analysis.orientation: the run wrote no clumps (bodies.pvd), nothing to orient")?;
+    let Some((_, file)) = frames.iter().find(|(t, _)| (t - d.t).abs() <= 1e-9 * d.t.abs().max(1e-12)) else {
+        bail!("analysis.orientation: no bodies frame at t = {} s", d.t);
+    };
+    let fr = crate::vtk::read::read(file)?;
+    // Only clumps with a long axis: a tetrahedron's or a cube's axis_1 is arbitrary.
+    let anisotropy = fr.scalar("anisotropy", file)?.to_vec();
+    let axes: Vec<DVec3> = fr
+        .vector("axis_1", file)?
+        .into_iter()
+        .zip(&anisotropy)
+        .filter(|(_, &a)| a > ELONGATED)
+        .map(|(u, _)| DVec3::from_array(u))
+        .collect();
+    let direction = DVec3::from_array(od.direction.unwrap_or([0.0, 0.0, 1.0]));
+    if !(direction.is_finite() && direction.length() > 0.0) {
+        bail!("analysis.orientation.direction: {direction} is not a direction");
+    }
+    let direction = direction.normalize();
+    let bins = od.bins.unwrap_or(10).clamp(1, 1000);
+    let Some(order) = orientation::nematic_order(&axes) else {
+        bail!("analysis.orientation: no elongated clumps in the frame (every one is as wide as it is long)");
+    };
+    let hist = orientation::cos_histogram(&axes, direction, bins);
+    let mean_cos = axes.iter().map(|u| u.dot(direction).abs()).sum::<f64>() / axes.len() as f64;
+    let width = 1.0 / bins as f64;
+    let mut p = Plot::new("Long axes of the clumps", "|cos θ| to the direction", "fraction of clumps");
+    let bars = hist.iter().enumerate().map(|(k, &f)| ((k as f64 + 0.5) * width, f)).collect();
+    p.series.push(Series::new(format!("{} clumps, S = {:.3}", axes.len(), order.order), bars, Style::Line));
+    p.series.push(Series::new("uniform over directions", vec![(0.0, width), (1.0, width)], Style::Line));
+    p.save(&d.dir.join("orientation.png"))?;
+    rep.files.push("orientation.png".into());
+    rep.orientation = Some(OrientationOut {
+        clumps: axes.len(),
+        order: order.order,
+        director: order.director.to_array(),
+        direction: direction.to_array(),
+        cos_distribution: hist,
+        mean_cos,
+    });
+    Ok(())
 }

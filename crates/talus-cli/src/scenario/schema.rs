@@ -746,6 +746,9 @@ pub struct AnalysisDef {
     /// Solid fraction and coordination in a region.
     #[serde(default)]
     pub bulk: Option<BulkDef>,
+    /// How the clumps lie: nematic order and the distribution of their long axes.
+    #[serde(default)]
+    pub orientation: Option<OrientationDef>,
     /// The snapshot picture.
     #[serde(default)]
     pub picture: PictureDef,
@@ -856,6 +859,18 @@ pub struct DischargeDef {
 pub struct BulkDef {
     /// Sampling box, away from the walls.
     pub region: crate::scenario::RegionDef,
+}
+
+/// `orientation = { ... }`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrientationDef {
+    /// The direction the long axes' angle is measured from; default vertical, [0, 0, 1].
+    #[serde(default)]
+    pub direction: Option<[f64; 3]>,
+    /// Bins of |cos θ| in the distribution; default 10.
+    #[serde(default)]
+    pub bins: Option<usize>,
 }
 
 /// `picture = { ... }`.

@@ -244,6 +244,40 @@ fn tiled_bed(small: &Simulation, k: usize, n: usize) -> Result<Simulation> {
     Ok(sim)
 }
 
+/// A bed of `n` clumps, half of them dimers (two spheres, aspect ratio 1.5) and half
+/// tetrahedral clumps (four overlapping spheres, edge 1.2 r), bounding radii uniform in
+/// [0.5, 1] mm, in the [`bed`]'s box and glass under gravity: placed at the sites of a
+/// random loose pack of spheres of those radii, each turned at random, and settled by
+/// [`settle`]. Its spheres number 3n.
+pub fn clump_bed(n: usize, seed: u64, threads: usize) -> Result<Simulation> {
+    use crate::clump::{shapes, ClumpSpec, ClumpTemplate};
+    use crate::insert::{random_pack, rng, PackTarget, SizeDistribution};
+    let sizes = SizeDistribution::Uniform { min: 0.5e-3, max: 1e-3 };
+    let volume = n as f64 * sizes.mean_volume();
+    let width = (volume / 0.6).cbrt();
+    let height = volume / 0.33 / (width * width);
+    let region = Region { min: DVec3::ZERO, max: DVec3::new(width, width, height) };
+    let mut g = rng(seed);
+    let sites = random_pack(&region, &sizes, PackTarget::Count(n), &[], &mut g, "clump bed")?;
+    let (mut sim, m) = bed_sim(width, height)?;
+    let to_template = |spheres: std::result::Result<Vec<_>, String>| {
+        spheres.and_then(|s| ClumpTemplate::new(&s)).map_err(crate::TalusError::Setup)
+    };
+    let dimer = to_template(shapes::rod(2, 1.0, 1.5))?;
+    let tetra = to_template(shapes::tetrahedron(1.0, 1.2))?;
+    for (k, site) in sites.iter().enumerate() {
+        let shape = if k % 2 == 0 { &dimer } else { &tetra };
+        let t = sim.add_clump_template(shapes::scaled(shape, site.radius));
+        let q = shapes::random_orientation(&mut g);
+        sim.add_clump(ClumpSpec::new(t, site.position, m).orientation(q))?;
+    }
+    let c = sim.critical_step()?.expect("clumps present");
+    sim.set_dt(0.1 * c.dt)?;
+    sim.set_threads(threads)?;
+    settle(&mut sim)?;
+    Ok(sim)
+}
+
 /// A dilute granular gas: `n` equal spheres (radius 1 mm, Hertz–Mindlin, E = 5×10⁷ Pa,
 /// e = 0.9, μ = 0.3) at a solid fraction of 5 % in a periodic cube, no gravity, random
 /// velocities of 0.5 m/s rms per component.

@@ -96,6 +96,19 @@ impl Clumps {
         }
     }
 
+    /// The members' velocities and spins from their bodies' (after a kick, which moves
+    /// nothing): v = V + ω × (x − X), ω.
+    pub(crate) fn set_velocities(&self, p: &mut Particles) {
+        for b in &self.bodies {
+            let omega = b.rotor.omega();
+            for &i in &b.members {
+                let i = i as usize;
+                p.velocity[i] = b.velocity + omega.cross(p.position[i] - b.position);
+                p.omega[i] = omega;
+            }
+        }
+    }
+
     /// The members' forces and torques of the last evaluation as each body's force and its
     /// torque about its centre of mass. The pair stage starts every free particle at m·g and
     /// a member carries its whole body's mass, so each member's m·g is taken back and the

@@ -6,7 +6,7 @@
 pub mod bodies;
 pub mod rotation;
 pub mod shapes;
-mod symmetric;
+pub(crate) mod symmetric;
 pub mod template;
 
 pub use bodies::{ClumpBody, ClumpSpec, Clumps};

@@ -79,16 +79,40 @@ impl Rotor {
         if phi == 0.0 {
             return;
         }
-        let (s, c) = phi.sin_cos();
+        let (s, c) = sin_cos(phi);
         let (i, j) = ((k + 1) % 3, (k + 2) % 3);
         let (li, lj) = (self.momentum[i], self.momentum[j]);
         // Rₖ(−φ) on the components (i, j) that follow k cyclically.
         self.momentum[i] = c * li + s * lj;
         self.momentum[j] = -s * li + c * lj;
-        let (sh, ch) = (0.5 * phi).sin_cos();
-        let mut v = DVec3::ZERO;
-        v[k] = sh;
-        self.orientation *= DQuat::from_xyzw(v.x, v.y, v.z, ch);
+        let (sh, ch) = sin_cos(0.5 * phi);
+        self.orientation = turned_about_axis(self.orientation, k, sh, ch);
+    }
+}
+
+/// q·r for the rotation r = (sh eₖ, ch) about body axis k: the Hamilton product with two of
+/// r's components zero, (ch q_w − sh q_k, ch q_v + sh q_w eₖ + sh q_v × eₖ).
+#[inline]
+fn turned_about_axis(q: DQuat, k: usize, sh: f64, ch: f64) -> DQuat {
+    let (v, w) = (DVec3::new(q.x, q.y, q.z), q.w);
+    let mut e = DVec3::ZERO;
+    e[k] = 1.0;
+    let out = ch * v + (sh * w) * e + sh * v.cross(e);
+    DQuat::from_xyzw(out.x, out.y, out.z, ch * w - sh * v[k])
+}
+
+/// sin x and cos x; for the small angles of a time step (|x| < 10⁻²) their Taylor series to
+/// x⁸, whose error is below 10⁻²² (the next terms, x⁹/9! and x¹⁰/10!), which spares the
+/// library calls a sub-rotation would otherwise make.
+#[inline]
+fn sin_cos(x: f64) -> (f64, f64) {
+    let x2 = x * x;
+    if x2 < 1e-4 {
+        let s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0)));
+        let c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)));
+        (s, c)
+    } else {
+        x.sin_cos()
     }
 }
 
@@ -140,6 +164,26 @@ mod tests {
         let mut r = Rotor::new(q, DVec3::new(1.0, 2.0, 3.0), DVec3::ZERO);
         r.kick(DVec3::new(0.0, 0.0, 4.0), 0.5);
         assert!((r.space_momentum() - DVec3::new(0.0, 0.0, 2.0)).length() < 1e-15);
+    }
+
+    #[test]
+    fn a_turn_about_an_axis_is_the_quaternion_product() {
+        let q = DQuat::from_euler(glam::EulerRot::ZYX, 0.4, -1.2, 2.5);
+        for k in 0..3 {
+            let (sh, ch) = (0.3f64.sin(), 0.3f64.cos());
+            let mut v = DVec3::ZERO;
+            v[k] = sh;
+            let r = q * DQuat::from_xyzw(v.x, v.y, v.z, ch);
+            assert!(turned_about_axis(q, k, sh, ch).abs_diff_eq(r, 1e-15), "axis {k}");
+        }
+    }
+
+    #[test]
+    fn the_small_angle_sine_and_cosine_match_the_library() {
+        for x in [1e-6, -3e-4, 2e-3, 9.9e-3, 0.5] {
+            let ((s, c), (s0, c0)) = (sin_cos(x), f64::sin_cos(x));
+            assert!((s - s0).abs() <= 1e-16 * s0.abs().max(1e-300) + 1e-300 && (c - c0).abs() <= 2e-16, "{x}");
+        }
     }
 
     #[test]

@@ -1,5 +1,5 @@
 //! Rigid clumps in the simulation: adding templates and bodies, and the clump stage of the
-//! step (a half kick, the drift and the members' placement after the spheres' opening; the
+//! step (timed as integration) (a half kick, the drift and the members' placement after the spheres' opening; the
 //! members' forces gathered and the closing half kick after the force stage). See
 //! [`crate::clump::bodies`].
 
@@ -118,6 +118,7 @@ impl Simulation {
         if self.clumps.is_empty() {
             return Ok(false);
         }
+        let t0 = std::time::Instant::now();
         let dt = self.config.dt;
         self.clumps.kick(0.5 * dt);
         self.clumps.drift(dt);
@@ -125,7 +126,9 @@ impl Simulation {
         self.clumps.place(&mut self.particles);
         let half_skin = 0.5 * self.neighbors.skin();
         let x_ref = self.neighbors.reference_positions();
-        Ok(self.clumps.moved_far(&self.particles, x_ref, half_skin * half_skin))
+        let far = self.clumps.moved_far(&self.particles, x_ref, half_skin * half_skin);
+        self.timers.integrate += t0.elapsed();
+        Ok(far)
     }
 
     /// The clumps' part of a step's close: the members' forces gathered, the closing half
@@ -134,12 +137,14 @@ impl Simulation {
         if self.clumps.is_empty() {
             return Ok(());
         }
+        let t0 = std::time::Instant::now();
         self.clumps.gather(&self.particles, self.config.gravity);
         if kick {
             self.clumps.kick(0.5 * self.config.dt);
             self.check_clumps_finite()?;
         }
-        self.clumps.place(&mut self.particles);
+        self.clumps.set_velocities(&mut self.particles);
+        self.timers.integrate += t0.elapsed();
         Ok(())
     }
 
