@@ -60,39 +60,43 @@ impl Rotor {
     /// The free rotation over `dt`: 1(dt/2) 2(dt/2) 3(dt) 2(dt/2) 1(dt/2).
     pub fn drift(&mut self, dt: f64) {
         let h = 0.5 * dt;
-        self.turn_about(0, h);
-        self.turn_about(1, h);
-        self.turn_about(2, dt);
-        self.turn_about(1, h);
-        self.turn_about(0, h);
+        let rate = self.inertia.recip();
+        let (mut q, mut l) = (self.orientation, self.momentum.to_array());
+        turn_about::<0>(&mut q, &mut l, h * rate.x);
+        turn_about::<1>(&mut q, &mut l, h * rate.y);
+        turn_about::<2>(&mut q, &mut l, dt * rate.z);
+        turn_about::<1>(&mut q, &mut l, h * rate.y);
+        turn_about::<0>(&mut q, &mut l, h * rate.x);
         // Products of unit quaternions stay unit to round-off; renormalise once it drifts.
-        let n2 = self.orientation.length_squared();
+        let n2 = q.length_squared();
         if (n2 - 1.0).abs() > 1e-12 {
-            self.orientation /= n2.sqrt();
+            q /= n2.sqrt();
         }
+        (self.orientation, self.momentum) = (q, DVec3::from_array(l));
     }
+}
 
-    /// The exact flow of Lₖ²/(2Iₖ) over `t`: the body turns by φ = t·Lₖ/Iₖ about its axis
-    /// k, and its angular momentum by −φ about the same axis.
-    fn turn_about(&mut self, k: usize, t: f64) {
-        let phi = t * self.momentum[k] / self.inertia[k];
-        if phi == 0.0 {
-            return;
-        }
-        let (s, c) = sin_cos(phi);
-        let (i, j) = ((k + 1) % 3, (k + 2) % 3);
-        let (li, lj) = (self.momentum[i], self.momentum[j]);
-        // Rₖ(−φ) on the components (i, j) that follow k cyclically.
-        self.momentum[i] = c * li + s * lj;
-        self.momentum[j] = -s * li + c * lj;
-        let (sh, ch) = sin_cos(0.5 * phi);
-        self.orientation = turned_about_axis(self.orientation, k, sh, ch);
+/// The exact flow of L_K²/(2I_K) over the time whose `t_over_i` is t/I_K: the body turns by
+/// φ = t·L_K/I_K about its axis K, and its angular momentum by −φ about the same axis.
+#[inline(always)]
+fn turn_about<const K: usize>(q: &mut DQuat, l: &mut [f64; 3], t_over_i: f64) {
+    let phi = t_over_i * l[K];
+    if phi == 0.0 {
+        return;
     }
+    let (s, c) = sin_cos(phi);
+    let (i, j) = ((K + 1) % 3, (K + 2) % 3);
+    let (li, lj) = (l[i], l[j]);
+    // R_K(−φ) on the components (i, j) that follow K cyclically.
+    l[i] = c * li + s * lj;
+    l[j] = -s * li + c * lj;
+    let (sh, ch) = sin_cos(0.5 * phi);
+    *q = turned_about_axis(*q, K, sh, ch);
 }
 
 /// q·r for the rotation r = (sh eₖ, ch) about body axis k: the Hamilton product with two of
 /// r's components zero, (ch q_w − sh q_k, ch q_v + sh q_w eₖ + sh q_v × eₖ).
-#[inline]
+#[inline(always)]
 fn turned_about_axis(q: DQuat, k: usize, sh: f64, ch: f64) -> DQuat {
     let (v, w) = (DVec3::new(q.x, q.y, q.z), q.w);
     let mut e = DVec3::ZERO;
@@ -108,8 +112,10 @@ fn turned_about_axis(q: DQuat, k: usize, sh: f64, ch: f64) -> DQuat {
 fn sin_cos(x: f64) -> (f64, f64) {
     let x2 = x * x;
     if x2 < 1e-4 {
-        let s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0)));
-        let c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)));
+        // Multiplications by the reciprocals (constants), not divisions: a division costs
+        // several multiplications' time.
+        let s = x * (1.0 - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0))));
+        let c = 1.0 - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0))));
         (s, c)
     } else {
         x.sin_cos()
