@@ -289,6 +289,9 @@ fn print_memory(sim: &talus::Simulation, mem0: Option<(u64, u64)>) {
         per(m.walls),
         per(m.scratch)
     );
+    if m.clumps > 0 {
+        println!("  clumps {:.0} B per sphere (bodies, their members, templates)", per(m.clumps));
+    }
     let rss = talus::benchmarks::resident_memory();
     talus::benchmarks::release_free_memory();
     if let (Some((rss0, _)), Some((rss, _)), Some((kept, peak))) = (mem0, rss, talus::benchmarks::resident_memory()) {

@@ -64,6 +64,16 @@ impl Clumps {
         &self.templates
     }
 
+    /// Heap bytes held (capacities): the bodies with their members lists, the templates
+    /// with their components.
+    pub(crate) fn heap_bytes(&self) -> usize {
+        use crate::util::heap_bytes as held;
+        held(&self.bodies)
+            + self.bodies.iter().map(|b| held(&b.members)).sum::<usize>()
+            + held(&self.templates)
+            + self.templates.iter().map(|t| held(&t.components)).sum::<usize>()
+    }
+
     /// A half kick of every body by its last force and torque: v += h F/m, L += h T.
     pub(crate) fn kick(&mut self, h: f64) {
         for b in &mut self.bodies {

@@ -69,12 +69,14 @@ pub struct MemoryUse {
     pub walls: usize,
     /// Scratch of the force stage (contributions that cross force blocks).
     pub scratch: usize,
+    /// The clumps: bodies with their members lists, and templates.
+    pub clumps: usize,
 }
 
 impl MemoryUse {
     /// Everything.
     pub fn total(&self) -> usize {
-        self.particles + self.neighbor_list + self.pair_history + self.walls + self.scratch
+        self.particles + self.neighbor_list + self.pair_history + self.walls + self.scratch + self.clumps
     }
 }
 
@@ -89,6 +91,7 @@ impl Simulation {
             pair_history: nl.history_bytes(),
             walls: nl.wall_pair_bytes() + self.scratch.walls.bytes(),
             scratch: self.scratch.pairs.bytes(),
+            clumps: self.clumps.heap_bytes(),
         }
     }
 
