@@ -44,6 +44,12 @@ fn clumps_run_with_the_same_bits_on_any_threads_and_across_a_resume() {
     // The frames mark each sphere's clump (−1: a plain sphere).
     let frame = String::from_utf8_lossy(&read(&one, "particles_00000.vtu")).to_string();
     assert!(frame.contains("Name=\"body\""), "no body array in the frame");
+    // final_state.csv names each sphere's clump: 148 clumps, 40 plain spheres.
+    let finals = String::from_utf8_lossy(&read(&one, "final_state.csv")).to_string();
+    assert!(finals.lines().next().unwrap().ends_with(",body"));
+    let bodies: std::collections::HashSet<&str> =
+        finals.lines().skip(1).map(|l| l.rsplit(',').next().unwrap()).collect();
+    assert_eq!(bodies.len(), 149, "148 clumps and -1");
     // And the bodies have their own collection, a point per clump.
     let bodies = String::from_utf8_lossy(&read(&one, "bodies_00000.vtu")).to_string();
     assert!(

@@ -13,11 +13,14 @@ fn csv_field(s: &str) -> String {
 }
 
 /// The final state of every particle as CSV: id, radius (m), material index and name, mass
-/// (kg), position (m), velocity (m/s), angular velocity (rad/s).
+/// (kg), position (m), velocity (m/s), angular velocity (rad/s); with clumps, the clump of
+/// each sphere too (−1: none; a member's mass is its clump's).
 pub fn final_state_csv(sim: &Simulation) -> Vec<u8> {
     let p = sim.particles();
     let names: Vec<String> = sim.materials().iter().map(|m| csv_field(&m.name)).collect();
-    let mut s = String::from("id,radius,material,material_name,mass,x,y,z,vx,vy,vz,wx,wy,wz\n");
+    let clumps = !sim.clumps().is_empty();
+    let mut s = String::from("id,radius,material,material_name,mass,x,y,z,vx,vy,vz,wx,wy,wz");
+    s.push_str(if clumps { ",body\n" } else { "\n" });
     // By id: large systems are reordered in memory for locality.
     let mut by_id: Vec<usize> = (0..p.len()).collect();
     by_id.sort_by_key(|&i| p.ids()[i]);
@@ -41,6 +44,10 @@ pub fn final_state_csv(sim: &Simulation) -> Vec<u8> {
             w.y,
             w.z
         ));
+        if clumps {
+            s.pop();
+            s.push_str(&format!(",{}\n", p.body_of(i).map_or(-1, |b| b as i64)));
+        }
     }
     s.into_bytes()
 }
