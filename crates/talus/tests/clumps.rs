@@ -281,3 +281,48 @@ fn clumps_leave_whole() {
     assert!((kg - mass).abs() < 1e-12 * mass, "the outlet counts {kg} kg, the dimer is {mass}");
     assert_eq!(sim.lost_by_face()[4], 2, "both members of one dimer through the floor");
 }
+
+/// Enough clumps for the clump stage to split among threads (more than a task's 256 bodies):
+/// 640 dimers in layers that collide in pairs, over a floor, give the same bits on 1 and 2
+/// threads.
+#[test]
+fn many_clumps_give_the_same_bits_on_one_and_two_threads() {
+    let run = |threads: usize| {
+        let cfg = SimConfig::new(1e-6)
+            .gravity(DVec3::new(0.0, 0.0, -9.81))
+            .contact_law(ContactLaw::hertz_mindlin())
+            .threads(threads);
+        let mut sim = Simulation::new(cfg).unwrap();
+        let m = sim.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.5, 0.5)).unwrap();
+        sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap()).unwrap();
+        let r = 5e-4;
+        let t = sim.add_clump_template(
+            ClumpTemplate::new(&[Component::new(DVec3::ZERO, r), Component::new(1.5 * r * DVec3::X, r)]).unwrap(),
+        );
+        let mut k = 0;
+        for ix in 0..8 {
+            for iy in 0..8 {
+                for iz in 0..10 {
+                    k += 1;
+                    let x = 2.6e-3 * DVec3::new(ix as f64, iy as f64, iz as f64) + DVec3::new(0.0, 0.0, 1.3e-3);
+                    let q = DQuat::from_euler(glam::EulerRot::ZYX, 0.7 * k as f64, 0.3 * k as f64, 1.3 * k as f64);
+                    // Layers moving towards each other in pairs.
+                    let v = DVec3::new(0.0, 0.0, if iz % 2 == 0 { 0.5 } else { -0.5 });
+                    sim.add_clump(ClumpSpec::new(t, x, m).orientation(q).velocity(v)).unwrap();
+                }
+            }
+        }
+        let mut most = 0;
+        for _ in 0..30 {
+            sim.run(100).unwrap();
+            most = most.max(sim.pair_contact_count());
+        }
+        let p = sim.particles();
+        let bits: Vec<u64> =
+            p.positions().iter().chain(p.velocities()).flat_map(|x| x.to_array().map(f64::to_bits)).collect();
+        (bits, most)
+    };
+    let (one, two) = (run(1), run(2));
+    assert!(one.1 > 50, "only {} pair contacts at most", one.1);
+    assert!(one.0 == two.0, "1 and 2 threads differ");
+}

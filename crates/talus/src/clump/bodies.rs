@@ -5,10 +5,10 @@
 //! Each member carries its body's mass, which is the effective mass its contacts' damping
 //! sees (as LIGGGHTS's `fix multisphere` does); its inverse mass is zero, so the spheres'
 //! kicks leave its velocity alone, and the body places it after the spheres' pass. The body integrates as a rigid body:
-//! velocity Verlet for its centre of mass, [`Rotor`] for its rotation. After a force
-//! evaluation the members' forces become the body's force and torque about its centre
-//! ([`Clumps::gather`]); after each drift the members are placed rigidly and given the
-//! body's velocity field v + ω × r ([`Clumps::place`]).
+//! velocity Verlet for its centre of mass, [`Rotor`] for its rotation. After each drift the
+//! members are placed rigidly and given the body's velocity field v + ω × r
+//! ([`Clumps::open`]); after a force evaluation the members' forces become the body's force
+//! and torque about its centre ([`Clumps::close`]).
 //!
 //! Several contacts between two bodies (members of each touching members of the other) act
 //! in parallel: their forces add, so the bodies' effective normal stiffness is the sum of
@@ -18,6 +18,7 @@
 use glam::{DQuat, DVec3};
 
 use super::{ClumpTemplate, Rotor};
+use crate::parallel::{on_pieces, Chunks, Shared};
 use crate::particles::Particles;
 
 /// One rigid clump in a simulation.
@@ -74,68 +75,48 @@ impl Clumps {
             + self.templates.iter().map(|t| held(&t.components)).sum::<usize>()
     }
 
-    /// A half kick of every body by its last force and torque: v += h F/m, L += h T.
-    pub(crate) fn kick(&mut self, h: f64) {
-        for b in &mut self.bodies {
-            b.velocity += b.force * (h / b.mass);
-            b.rotor.kick(b.torque, h);
-        }
-    }
-
-    /// The drift of every body over `dt`: its centre at its velocity, its rotation free.
-    pub(crate) fn drift(&mut self, dt: f64) {
-        for b in &mut self.bodies {
+    /// The opening of a step for every body: the half kick by its last force and torque, the
+    /// drift over `dt` (its centre at its velocity, its rotation free), its members placed
+    /// ([`place_members`]). On the pool when there is one, a chunk of bodies per task: each
+    /// body writes its own members only, so the bits are the same on any number of threads.
+    pub(crate) fn open(&mut self, p: &mut Particles, dt: f64, pool: Option<&rayon::ThreadPool>) {
+        let templates = &self.templates;
+        let at = Motion::cells(p);
+        on_bodies(&mut self.bodies, pool, |b| {
+            kick_body(b, 0.5 * dt);
             b.position += b.velocity * dt;
             b.rotor.drift(dt);
-        }
+            // SAFETY: no two bodies share a member, and nothing else touches the members'
+            // motion during the stage.
+            unsafe { place_members(b, &templates[b.template as usize], &at) };
+        });
     }
 
-    /// Puts every member where its body holds it, x = X + q·c, moving with the body's
-    /// velocity field, v = V + ω × (x − X), spinning at ω and turned as the body.
+    /// Puts every member where its body holds it (serially: after adding a clump).
     pub(crate) fn place(&self, p: &mut Particles) {
+        let at = Motion::cells(p);
         for b in &self.bodies {
-            let (q, omega) = (b.rotor.orientation, b.rotor.omega());
-            let template = &self.templates[b.template as usize];
-            for (c, &i) in template.components.iter().zip(&b.members) {
-                let (i, r) = (i as usize, q * c.centre);
-                p.position[i] = b.position + r;
-                p.velocity[i] = b.velocity + omega.cross(r);
-                p.omega[i] = omega;
-                p.orientation[i] = q;
-            }
+            // SAFETY: one thread, and no two bodies share a member.
+            unsafe { place_members(b, &self.templates[b.template as usize], &at) };
         }
     }
 
-    /// The members' velocities and spins from their bodies' (after a kick, which moves
-    /// nothing): v = V + ω × (x − X), ω.
-    pub(crate) fn set_velocities(&self, p: &mut Particles) {
-        for b in &self.bodies {
-            let omega = b.rotor.omega();
-            for &i in &b.members {
-                let i = i as usize;
-                p.velocity[i] = b.velocity + omega.cross(p.position[i] - b.position);
-                p.omega[i] = omega;
+    /// The close of a step for every body: its members' forces and torques of the last
+    /// evaluation gathered into its force and its torque about its centre of mass
+    /// ([`gather_body`]), the half kick `h` (none when 0: the setup's first evaluation), its
+    /// members' velocities and spins set from its own. On the pool as [`Clumps::open`].
+    pub(crate) fn close(&mut self, p: &mut Particles, gravity: DVec3, h: f64, pool: Option<&rayon::ThreadPool>) {
+        let (force, torque, mass) = (&p.force, &p.torque, &p.mass);
+        let at = Motion::cells_of(&mut p.position, &mut p.velocity, &mut p.omega, &mut p.orientation);
+        on_bodies(&mut self.bodies, pool, |b| {
+            gather_body(b, (force, torque, mass), &at, gravity);
+            if h != 0.0 {
+                kick_body(b, h);
             }
-        }
+            // SAFETY: as in `open`.
+            unsafe { set_member_velocities(b, &at) };
+        });
     }
-
-    /// The members' forces and torques of the last evaluation as each body's force and its
-    /// torque about its centre of mass. The pair stage starts every free particle at m·g and
-    /// a member carries its whole body's mass, so each member's m·g is taken back and the
-    /// body's own M·g, acting at its centre, added once.
-    pub(crate) fn gather(&mut self, p: &Particles, gravity: DVec3) {
-        for b in &mut self.bodies {
-            let (mut f, mut t) = (DVec3::ZERO, DVec3::ZERO);
-            for &i in &b.members {
-                let i = i as usize;
-                let contact = p.force[i] - p.mass[i] * gravity;
-                f += contact;
-                t += (p.position[i] - b.position).cross(contact) + p.torque[i];
-            }
-            (b.force, b.torque) = (f + b.mass * gravity, t);
-        }
-    }
-
     /// The first body (and one of its members) whose state is not finite.
     pub(crate) fn first_not_finite(&self) -> Option<(usize, u32)> {
         self.bodies.iter().enumerate().find_map(|(k, b)| {
@@ -231,6 +212,116 @@ impl Clumps {
     pub(crate) fn gravitational_energy(&self, gravity: DVec3) -> f64 {
         self.bodies.iter().map(|b| -b.mass * gravity.dot(b.position)).sum()
     }
+}
+
+/// Bodies per task on a pool.
+const BODIES_PER_TASK: usize = 256;
+
+/// `f` on every body, on the pool in chunks of [`BODIES_PER_TASK`] when there is one and more
+/// than one chunk.
+fn on_bodies(bodies: &mut [ClumpBody], pool: Option<&rayon::ThreadPool>, f: impl Fn(&mut ClumpBody) + Sync) {
+    match pool {
+        Some(pool) if bodies.len() > BODIES_PER_TASK => {
+            let chunks = Chunks::new(bodies, BODIES_PER_TASK);
+            on_pieces(pool, &chunks, |_, _, chunk| chunk.iter_mut().for_each(&f), |_, _| ());
+        }
+        _ => bodies.iter_mut().for_each(f),
+    }
+}
+
+/// v += h F/m, L += h T.
+fn kick_body(b: &mut ClumpBody, h: f64) {
+    b.velocity += b.force * (h / b.mass);
+    b.rotor.kick(b.torque, h);
+}
+
+/// The particles' motion as cells, which the clump stage writes member by member.
+struct Motion<'a> {
+    position: &'a [Shared<DVec3>],
+    velocity: &'a [Shared<DVec3>],
+    omega: &'a [Shared<DVec3>],
+    orientation: &'a [Shared<DQuat>],
+}
+
+impl<'a> Motion<'a> {
+    fn cells(p: &'a mut Particles) -> Self {
+        Self::cells_of(&mut p.position, &mut p.velocity, &mut p.omega, &mut p.orientation)
+    }
+
+    fn cells_of(
+        position: &'a mut [DVec3],
+        velocity: &'a mut [DVec3],
+        omega: &'a mut [DVec3],
+        orientation: &'a mut [DQuat],
+    ) -> Self {
+        Motion {
+            position: Shared::cells(position),
+            velocity: Shared::cells(velocity),
+            omega: Shared::cells(omega),
+            orientation: Shared::cells(orientation),
+        }
+    }
+}
+
+/// One cell's value set.
+///
+/// # Safety
+/// Nothing else reads or writes element `i` of `cells` meanwhile.
+unsafe fn set<T>(cells: &[Shared<T>], i: usize, v: T) {
+    // SAFETY: the caller's promise.
+    unsafe { Shared::slice_mut(cells, i..i + 1)[0] = v };
+}
+
+/// Body `b`'s members where it holds them, x = X + q·c, moving with its velocity field,
+/// v = V + ω × (x − X), spinning at ω and turned as the body.
+///
+/// # Safety
+/// Nothing else reads or writes the motion of `b`'s members meanwhile.
+unsafe fn place_members(b: &ClumpBody, template: &ClumpTemplate, at: &Motion) {
+    let (q, omega) = (b.rotor.orientation, b.rotor.omega());
+    for (c, &i) in template.components.iter().zip(&b.members) {
+        let (i, r) = (i as usize, q * c.centre);
+        // SAFETY: the caller's promise.
+        unsafe {
+            set(at.position, i, b.position + r);
+            set(at.velocity, i, b.velocity + omega.cross(r));
+            set(at.omega, i, omega);
+            set(at.orientation, i, q);
+        }
+    }
+}
+
+/// Body `b`'s members' velocities and spins from its own (after a kick, which moves
+/// nothing): v = V + ω × (x − X), ω.
+///
+/// # Safety
+/// As [`place_members`].
+unsafe fn set_member_velocities(b: &ClumpBody, at: &Motion) {
+    let omega = b.rotor.omega();
+    for &i in &b.members {
+        let i = i as usize;
+        let v = b.velocity + omega.cross(at.position[i].get() - b.position);
+        // SAFETY: the caller's promise.
+        unsafe {
+            set(at.velocity, i, v);
+            set(at.omega, i, omega);
+        }
+    }
+}
+
+/// Body `b`'s members' forces and torques of the last evaluation as its force and its torque
+/// about its centre of mass. The pair stage starts every free particle at m·g and a member
+/// carries its whole body's mass, so each member's m·g is taken back and the body's own
+/// M·g, acting at its centre, added once.
+fn gather_body(b: &mut ClumpBody, (force, torque, mass): (&[DVec3], &[DVec3], &[f64]), at: &Motion, gravity: DVec3) {
+    let (mut f, mut t) = (DVec3::ZERO, DVec3::ZERO);
+    for &i in &b.members {
+        let i = i as usize;
+        let contact = force[i] - mass[i] * gravity;
+        f += contact;
+        t += (at.position[i].get() - b.position).cross(contact) + torque[i];
+    }
+    (b.force, b.torque) = (f + b.mass * gravity, t);
 }
 
 /// A new clump: a template, its material, and its initial centre of mass, orientation

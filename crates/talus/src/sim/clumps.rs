@@ -119,11 +119,8 @@ impl Simulation {
             return Ok(false);
         }
         let t0 = std::time::Instant::now();
-        let dt = self.config.dt;
-        self.clumps.kick(0.5 * dt);
-        self.clumps.drift(dt);
+        self.clumps.open(&mut self.particles, self.config.dt, self.pool.as_deref());
         self.check_clumps_finite()?;
-        self.clumps.place(&mut self.particles);
         let half_skin = 0.5 * self.neighbors.skin();
         let x_ref = self.neighbors.reference_positions();
         let far = self.clumps.moved_far(&self.particles, x_ref, half_skin * half_skin);
@@ -138,12 +135,9 @@ impl Simulation {
             return Ok(());
         }
         let t0 = std::time::Instant::now();
-        self.clumps.gather(&self.particles, self.config.gravity);
-        if kick {
-            self.clumps.kick(0.5 * self.config.dt);
-            self.check_clumps_finite()?;
-        }
-        self.clumps.set_velocities(&mut self.particles);
+        let h = if kick { 0.5 * self.config.dt } else { 0.0 };
+        self.clumps.close(&mut self.particles, self.config.gravity, h, self.pool.as_deref());
+        self.check_clumps_finite()?;
         self.timers.integrate += t0.elapsed();
         Ok(())
     }
