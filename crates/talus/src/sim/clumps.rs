@@ -31,16 +31,7 @@ impl Simulation {
             )));
         };
         let state = [("position", s.position), ("velocity", s.velocity), ("angular_velocity", s.angular_velocity)];
-        for (field, v) in state {
-            if !v.is_finite() {
-                return Err(TalusError::InvalidParameter {
-                    object: obj,
-                    field,
-                    value: v.into(),
-                    problem: "every component must be a finite number".into(),
-                });
-            }
-        }
+        super::finite_state(&obj, state)?;
         positive(&obj, "orientation length", s.orientation.length())?;
         let density = self.materials[s.material.0 as usize].density;
         let mass = density * template.volume;

@@ -332,17 +332,10 @@ impl Simulation {
         let obj = format!("particle {id}");
         self.check_material(&obj, s.material)?;
         positive(&obj, "radius", s.radius)?;
-        for (field, v) in [("position", s.position), ("velocity", s.velocity), ("angular_velocity", s.angular_velocity)]
-        {
-            if !v.is_finite() {
-                return Err(TalusError::InvalidParameter {
-                    object: obj,
-                    field,
-                    value: v.into(),
-                    problem: "every component must be a finite number".into(),
-                });
-            }
-        }
+        finite_state(
+            &obj,
+            [("position", s.position), ("velocity", s.velocity), ("angular_velocity", s.angular_velocity)],
+        )?;
         let density = self.materials[s.material.0 as usize].density;
         let (v, w) = if s.fixed { (DVec3::ZERO, DVec3::ZERO) } else { (s.velocity, s.angular_velocity) };
         self.particles.push(id, s.position, v, w, s.radius, density, s.material.0, s.fixed);
@@ -551,6 +544,20 @@ impl Simulation {
     /// The pours.
     pub fn pours(&self) -> &[Pour] {
         &self.pours
+    }
+}
+
+/// Refuses a new particle's or clump's `state` (field, vector) with a component that is not
+/// a finite number.
+pub(super) fn finite_state(obj: &str, state: [(&'static str, DVec3); 3]) -> Result<()> {
+    match state.into_iter().find(|(_, v)| !v.is_finite()) {
+        Some((field, v)) => Err(TalusError::InvalidParameter {
+            object: obj.to_string(),
+            field,
+            value: v.into(),
+            problem: "every component must be a finite number".into(),
+        }),
+        None => Ok(()),
     }
 }
 
