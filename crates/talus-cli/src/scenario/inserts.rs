@@ -140,23 +140,7 @@ pub fn add(
             }
             InsertDef::Pour { rate, mass_rate, start, end, interval, .. } => {
                 let density = scn.materials[mid.0 as usize].density;
-                let rate = match (rate, mass_rate) {
-                    (Some(r), None) => *r,
-                    (None, Some(q)) => {
-                        if !(q.is_finite() && *q > 0.0) {
-                            return Err(
-                                src.error(&format!("{path}.mass_rate"), format!("{q} is invalid: must be > 0 (kg/s)"))
-                            );
-                        }
-                        q / (density * sizes.mean_volume())
-                    }
-                    _ => {
-                        return Err(src.error(
-                            &format!("{path}.rate"),
-                            "give exactly one of `rate` (particles/s) and `mass_rate` (kg/s)",
-                        ))
-                    }
-                };
+                let rate = pour_rate(src, &path, (*rate, *mass_rate), density * sizes.mean_volume())?;
                 let mut pour = Pour::new(region, sizes, mid, rate, *start, *end, v, *interval, seed, object)
                     .map_err(|e| src.engine(&path, e))?;
                 if let Some(template) = shape {
@@ -197,6 +181,22 @@ pub fn add(
         placement::check_walls(src, sim, &origins)?;
     }
     Ok((pending_pour, origins))
+}
+
+/// A pour's rate in particles per second: its `rate`, or its `mass_rate` over the mean
+/// particle's mass; exactly one of them.
+fn pour_rate(
+    src: &Source,
+    path: &str,
+    given: (Option<f64>, Option<f64>),
+    mean_mass: f64,
+) -> Result<f64, ScenarioError> {
+    match given {
+        (Some(r), None) => Ok(r),
+        (None, Some(q)) if q.is_finite() && q > 0.0 => Ok(q / mean_mass),
+        (None, Some(q)) => Err(src.error(&format!("{path}.mass_rate"), format!("{q} is invalid: must be > 0 (kg/s)"))),
+        _ => Err(src.error(&format!("{path}.rate"), "give exactly one of `rate` (particles/s) and `mass_rate` (kg/s)")),
+    }
 }
 
 /// The template of an insert's `shape`, refused where clumps cannot go yet (frozen grains,
