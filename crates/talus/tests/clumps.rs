@@ -203,8 +203,8 @@ fn every_contact_law_acts_on_clumps() {
     }
 }
 
-/// What clumps cannot do yet is refused before the first step, saying what: periodic
-/// boundaries, the GPU and a distributed run.
+/// What clumps cannot do yet is refused before the first step, saying what: the GPU and a
+/// distributed run.
 #[test]
 fn what_clumps_cannot_do_yet_is_refused() {
     use talus::Region;
@@ -217,11 +217,6 @@ fn what_clumps_cannot_do_yet_is_refused() {
         sim.add_clump(ClumpSpec::new(t, DVec3::splat(5e-3), m)).unwrap();
         sim
     };
-    let domain = Region { min: DVec3::ZERO, max: DVec3::splat(1e-2) };
-    let mut periodic = SimConfig::new(1e-6);
-    (periodic.domain, periodic.periodic) = (Some(domain), [true, false, false]);
-    let e = make(periodic).setup().unwrap_err().to_string();
-    assert!(e.contains("clumps cannot yet be used with periodic boundaries"), "{e}");
     let e = make(SimConfig::new(1e-6)).device_setup().unwrap_err().to_string();
     assert!(e.contains("clumps cannot yet run on the GPU"), "{e}");
     let e = make(SimConfig::new(1e-6)).emigrate(0, |_| 0).map(|_| ()).unwrap_err().to_string();
@@ -325,4 +320,111 @@ fn many_clumps_give_the_same_bits_on_one_and_two_threads() {
     let (one, two) = (run(1), run(2));
     assert!(one.1 > 50, "only {} pair contacts at most", one.1);
     assert!(one.0 == two.0, "1 and 2 threads differ");
+}
+
+/// A spinning dimer drifting through the periodic faces of a box, corner first, keeps its
+/// shape (its members, kept inside the box, stand the template's distance apart across the
+/// face) and moves as the same dimer in an open box: the same velocity and spin to the bit, the
+/// same position but for whole box lengths. Two dimers colliding across a face conserve
+/// momentum.
+#[test]
+fn clumps_cross_periodic_faces_whole() {
+    use talus::Region;
+    let r = 1e-3;
+    let template =
+        ClumpTemplate::new(&[Component::new(DVec3::ZERO, r), Component::new(1.6 * r * DVec3::X, r)]).unwrap();
+    let sim = |periodic: bool| {
+        let mut cfg = SimConfig::new(1e-6).contact_law(ContactLaw::hertz_mindlin());
+        if periodic {
+            cfg.domain = Some(Region { min: DVec3::ZERO, max: DVec3::splat(0.01) });
+            cfg.periodic = [true, true, true];
+        }
+        let mut sim = Simulation::new(cfg).unwrap();
+        let m = sim.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.5, 0.5)).unwrap();
+        let t = sim.add_clump_template(template.clone());
+        (sim, m, t)
+    };
+    let (mut open, m, t) = sim(false);
+    let (mut boxed, _, _) = sim(true);
+    let spec = ClumpSpec::new(t, DVec3::splat(0.008), m)
+        .velocity(DVec3::new(2.0, 1.5, -1.0))
+        .angular_velocity(DVec3::new(300.0, -200.0, 500.0));
+    open.add_clump(spec).unwrap();
+    boxed.add_clump(spec).unwrap();
+    let gap = template.components[1].centre - template.components[0].centre;
+    for _ in 0..20 {
+        open.run(500).unwrap();
+        boxed.run(500).unwrap();
+        let (a, b) = (&open.clumps().bodies()[0], &boxed.clumps().bodies()[0]);
+        assert_eq!(a.velocity, b.velocity);
+        assert_eq!(a.rotor.orientation, b.rotor.orientation);
+        let across = (a.position - b.position) / 0.01;
+        assert!((across - across.round()).abs().max_element() < 1e-9, "positions differ by {across}");
+        // The members stand apart as the template's, by the minimum image.
+        let x = boxed.particles().positions();
+        let mut d = x[1] - x[0];
+        d -= 0.01 * (d / 0.01).round();
+        assert!((d.length() - gap.length()).abs() < 1e-12, "members {} apart", d.length());
+        assert!(x.iter().all(|x| x.min_element() > -0.01 && x.max_element() < 0.02));
+    }
+    // It crossed faces: the open box's dimer has left the periodic box's volume.
+    assert!(open.clumps().bodies()[0].position.max_element() > 0.01);
+
+    // Two dimers collide across the x face.
+    let (mut pair, m, t) = sim(true);
+    let q = DQuat::from_rotation_arc(template.to_given * DVec3::X, DVec3::X);
+    pair.add_clump(ClumpSpec::new(t, DVec3::new(0.0075, 0.005, 0.005), m).orientation(q).velocity(DVec3::X)).unwrap();
+    pair.add_clump(ClumpSpec::new(t, DVec3::new(0.0025, 0.005, 0.005), m).orientation(q).velocity(-DVec3::X)).unwrap();
+    pair.setup().unwrap();
+    let p0 = pair.momentum();
+    let mut touched = false;
+    for _ in 0..40 {
+        pair.run(100).unwrap();
+        touched |= pair.pair_contact_count() > 0;
+    }
+    assert!(touched, "the dimers never met across the face");
+    assert!((pair.momentum() - p0).length() < 1e-12 * p0.length().max(1e-9));
+}
+
+/// Clumps in a periodic box, checkpointed while some straddle a face and restored into a
+/// fresh simulation, continue with the same bits (the members' images are saved).
+#[test]
+fn a_restored_periodic_clump_run_continues_bitwise() {
+    use talus::checkpoint::Provenance;
+    use talus::Region;
+    let build = || {
+        let mut cfg = SimConfig::new(1e-6).contact_law(ContactLaw::hertz_mindlin());
+        cfg.domain = Some(Region { min: DVec3::ZERO, max: DVec3::splat(0.008) });
+        cfg.periodic = [true, true, true];
+        let mut sim = Simulation::new(cfg).unwrap();
+        let m = sim.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.5, 0.5)).unwrap();
+        let r = 7e-4;
+        let t = sim.add_clump_template(
+            ClumpTemplate::new(&[Component::new(DVec3::ZERO, r), Component::new(1.4 * r * DVec3::X, r)]).unwrap(),
+        );
+        for k in 0..27 {
+            let x = 0.0026 * DVec3::new((k % 3) as f64, ((k / 3) % 3) as f64, (k / 9) as f64) + DVec3::splat(0.0013);
+            let q = DQuat::from_euler(glam::EulerRot::ZYX, 0.9 * k as f64, 0.4 * k as f64, 1.7 * k as f64);
+            let v = DVec3::new((k % 5) as f64 - 2.0, (k % 7) as f64 - 3.0, (k % 3) as f64 - 1.0) * 0.5;
+            sim.add_clump(ClumpSpec::new(t, x, m).orientation(q).velocity(v).angular_velocity(v * 300.0)).unwrap();
+        }
+        sim
+    };
+    let bits = |sim: &Simulation| -> Vec<u64> {
+        let p = sim.particles();
+        p.positions().iter().chain(p.velocities()).flat_map(|x| x.to_array().map(f64::to_bits)).collect()
+    };
+    let mut whole = build();
+    whole.run(4000).unwrap();
+    let mut first = build();
+    first.run(2000).unwrap();
+    let straddling = first.clumps().bodies().iter().filter(|b| b.images.iter().any(|i| *i != [0; 3])).count();
+    let provenance = Provenance::hash_only(9);
+    let bytes = first.checkpoint(&provenance);
+    let mut second = build();
+    second.restore(&bytes, &provenance).unwrap();
+    second.run(2000).unwrap();
+    assert!(straddling > 0, "no clump straddled a face at the checkpoint");
+    assert_eq!(bits(&whole), bits(&second));
+    assert_eq!(whole.clumps().bodies(), second.clumps().bodies());
 }

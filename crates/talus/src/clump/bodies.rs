@@ -40,6 +40,10 @@ pub struct ClumpBody {
     pub torque: DVec3,
     /// Its members' particle indices, in the template's order.
     pub members: Vec<u32>,
+    /// Per member, the periodic image it is kept at, in box lengths along each axis: a member
+    /// stands at X + q·c + image·L, inside the box after every neighbour build although its
+    /// body's centre may be across a periodic face ([`Clumps::wrap`]).
+    pub images: Vec<[i32; 3]>,
 }
 
 /// The templates and bodies of a simulation's clumps.
@@ -79,7 +83,8 @@ impl Clumps {
     /// drift over `dt` (its centre at its velocity, its rotation free), its members placed
     /// ([`place_members`]). On the pool when there is one, a chunk of bodies per task: each
     /// body writes its own members only, so the bits are the same on any number of threads.
-    pub(crate) fn open(&mut self, p: &mut Particles, dt: f64, pool: Option<&rayon::ThreadPool>) {
+    /// `len`: the periodic box's lengths (where members have images).
+    pub(crate) fn open(&mut self, p: &mut Particles, dt: f64, len: DVec3, pool: Option<&rayon::ThreadPool>) {
         let templates = &self.templates;
         let at = Motion::cells(p);
         on_bodies(&mut self.bodies, pool, |b| {
@@ -88,17 +93,39 @@ impl Clumps {
             b.rotor.drift(dt);
             // SAFETY: no two bodies share a member, and nothing else touches the members'
             // motion during the stage.
-            unsafe { place_members(b, &templates[b.template as usize], &at) };
+            unsafe { place_members(b, &templates[b.template as usize], &at, len) };
         });
     }
 
     /// Puts every member where its body holds it (serially: after adding a clump).
-    pub(crate) fn place(&self, p: &mut Particles) {
+    pub(crate) fn place(&self, p: &mut Particles, len: DVec3) {
         let at = Motion::cells(p);
         for b in &self.bodies {
             // SAFETY: one thread, and no two bodies share a member.
-            unsafe { place_members(b, &self.templates[b.template as usize], &at) };
+            unsafe { place_members(b, &self.templates[b.template as usize], &at, len) };
         }
+    }
+
+    /// At a neighbour build, with periodic axes: every body's centre moved into the box, and
+    /// each member given the image that puts it inside the box too (a body across a face has
+    /// members on both sides), then placed there. Between builds the images hold, so members
+    /// move as their bodies do, without jumps.
+    pub(crate) fn wrap(&mut self, per: &crate::boundary::Periodic, p: &mut Particles) {
+        for b in &mut self.bodies {
+            b.position = per.wrap(b.position);
+            let template = &self.templates[b.template as usize];
+            for (k, c) in template.components.iter().enumerate() {
+                let u = b.position + b.rotor.orientation * c.centre;
+                let mut image = [0i32; 3];
+                for (a, im) in image.iter_mut().enumerate() {
+                    if per.axes[a] {
+                        *im = -((u[a] - per.min[a]) / per.len[a]).floor() as i32;
+                    }
+                }
+                b.images[k] = image;
+            }
+        }
+        self.place(p, per.len);
     }
 
     /// The close of a step for every body: its members' forces and torques of the last
@@ -108,13 +135,15 @@ impl Clumps {
     pub(crate) fn close(&mut self, p: &mut Particles, gravity: DVec3, h: f64, pool: Option<&rayon::ThreadPool>) {
         let (force, torque, mass) = (&p.force, &p.torque, &p.mass);
         let at = Motion::cells_of(&mut p.position, &mut p.velocity, &mut p.omega, &mut p.orientation);
+        let templates = &self.templates;
         on_bodies(&mut self.bodies, pool, |b| {
-            gather_body(b, (force, torque, mass), &at, gravity);
+            let template = &templates[b.template as usize];
+            gather_body(b, template, (force, torque, mass), gravity);
             if h != 0.0 {
                 kick_body(b, h);
             }
             // SAFETY: as in `open`.
-            unsafe { set_member_velocities(b, &at) };
+            unsafe { set_member_velocities(b, template, &at) };
         });
     }
     /// The first body (and one of its members) whose state is not finite.
@@ -263,6 +292,13 @@ impl<'a> Motion<'a> {
     }
 }
 
+/// The shift of a periodic `image` in a box of lengths `len` (no shift along an axis whose
+/// image is 0, whatever its length).
+fn image_shift(image: &[i32; 3], len: DVec3) -> DVec3 {
+    let along = |k: usize| if image[k] == 0 { 0.0 } else { image[k] as f64 * len[k] };
+    DVec3::new(along(0), along(1), along(2))
+}
+
 /// One cell's value set.
 ///
 /// # Safety
@@ -272,18 +308,19 @@ unsafe fn set<T>(cells: &[Shared<T>], i: usize, v: T) {
     unsafe { Shared::slice_mut(cells, i..i + 1)[0] = v };
 }
 
-/// Body `b`'s members where it holds them, x = X + q·c, moving with its velocity field,
+/// Body `b`'s members where it holds them, x = X + q·c (+ their images' shifts), moving with
+/// its velocity field,
 /// v = V + ω × (x − X), spinning at ω and turned as the body.
 ///
 /// # Safety
 /// Nothing else reads or writes the motion of `b`'s members meanwhile.
-unsafe fn place_members(b: &ClumpBody, template: &ClumpTemplate, at: &Motion) {
+unsafe fn place_members(b: &ClumpBody, template: &ClumpTemplate, at: &Motion, len: DVec3) {
     let (q, omega) = (b.rotor.orientation, b.rotor.omega());
-    for (c, &i) in template.components.iter().zip(&b.members) {
+    for ((c, &i), image) in template.components.iter().zip(&b.members).zip(&b.images) {
         let (i, r) = (i as usize, q * c.centre);
         // SAFETY: the caller's promise.
         unsafe {
-            set(at.position, i, b.position + r);
+            set(at.position, i, b.position + r + image_shift(image, len));
             set(at.velocity, i, b.velocity + omega.cross(r));
             set(at.omega, i, omega);
             set(at.orientation, i, q);
@@ -292,15 +329,15 @@ unsafe fn place_members(b: &ClumpBody, template: &ClumpTemplate, at: &Motion) {
 }
 
 /// Body `b`'s members' velocities and spins from its own (after a kick, which moves
-/// nothing): v = V + ω × (x − X), ω.
+/// nothing): v = V + ω × q·c, ω.
 ///
 /// # Safety
 /// As [`place_members`].
-unsafe fn set_member_velocities(b: &ClumpBody, at: &Motion) {
-    let omega = b.rotor.omega();
-    for &i in &b.members {
+unsafe fn set_member_velocities(b: &ClumpBody, template: &ClumpTemplate, at: &Motion) {
+    let (q, omega) = (b.rotor.orientation, b.rotor.omega());
+    for (c, &i) in template.components.iter().zip(&b.members) {
         let i = i as usize;
-        let v = b.velocity + omega.cross(at.position[i].get() - b.position);
+        let v = b.velocity + omega.cross(q * c.centre);
         // SAFETY: the caller's promise.
         unsafe {
             set(at.velocity, i, v);
@@ -310,16 +347,23 @@ unsafe fn set_member_velocities(b: &ClumpBody, at: &Motion) {
 }
 
 /// Body `b`'s members' forces and torques of the last evaluation as its force and its torque
-/// about its centre of mass. The pair stage starts every free particle at m·g and a member
+/// about its centre of mass (lever arms q·c). The pair stage starts every free particle at m·g and a member
 /// carries its whole body's mass, so each member's m·g is taken back and the body's own
 /// M·g, acting at its centre, added once.
-fn gather_body(b: &mut ClumpBody, (force, torque, mass): (&[DVec3], &[DVec3], &[f64]), at: &Motion, gravity: DVec3) {
+fn gather_body(
+    b: &mut ClumpBody,
+    template: &ClumpTemplate,
+    (force, torque, mass): (&[DVec3], &[DVec3], &[f64]),
+    gravity: DVec3,
+) {
     let (mut f, mut t) = (DVec3::ZERO, DVec3::ZERO);
-    for &i in &b.members {
+    let q = b.rotor.orientation;
+    for (c, &i) in template.components.iter().zip(&b.members) {
         let i = i as usize;
         let contact = force[i] - mass[i] * gravity;
         f += contact;
-        t += (at.position[i].get() - b.position).cross(contact) + torque[i];
+        // The lever arm q·c, whichever image the member stands at.
+        t += (q * c.centre).cross(contact) + torque[i];
     }
     (b.force, b.torque) = (f + b.mass * gravity, t);
 }

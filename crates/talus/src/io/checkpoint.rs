@@ -212,8 +212,11 @@ impl Writer {
         self.vec3(b.force);
         self.vec3(b.torque);
         self.u64(b.members.len() as u64);
-        for &id in &b.members {
+        for (&id, image) in b.members.iter().zip(&b.images) {
             self.u64(id);
+            for &k in image {
+                self.u32(k as u32);
+            }
         }
     }
     /// A pair history with its key (ids, smaller first).
@@ -268,9 +271,13 @@ impl<'a> Reader<'a> {
         let (momentum, inertia) = (self.vec3()?, self.vec3()?);
         let mass = self.f64()?;
         let (force, torque) = (self.vec3()?, self.vec3()?);
-        let n = self.count(8)?;
-        let members = (0..n).map(|_| self.u64()).collect::<Result<_, _>>()?;
-        Ok(SavedBody { template, x, v, q, momentum, inertia, mass, force, torque, members })
+        let n = self.count(8 + 12)?;
+        let (mut members, mut images) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for _ in 0..n {
+            members.push(self.u64()?);
+            images.push([self.u32()? as i32, self.u32()? as i32, self.u32()? as i32]);
+        }
+        Ok(SavedBody { template, x, v, q, momentum, inertia, mass, force, torque, members, images })
     }
     /// A keyed pair history.
     pub fn pair(&mut self) -> Result<((u64, u64), History), CheckpointError> {
@@ -426,6 +433,8 @@ pub struct SavedBody {
     pub torque: DVec3,
     /// Its members' ids, in the template's order.
     pub members: Vec<u64>,
+    /// Per member, its periodic image in box lengths (see `ClumpBody::images`).
+    pub images: Vec<[i32; 3]>,
 }
 
 /// One particle's persistent state (checkpoints, and the exchange with a device backend).

@@ -55,10 +55,11 @@ impl Simulation {
             mass,
             force: DVec3::ZERO,
             torque: DVec3::ZERO,
+            images: vec![[0; 3]; members.len()],
             members,
         };
         self.clumps.bodies.push(b);
-        self.clumps.place(&mut self.particles);
+        self.clumps.place(&mut self.particles, DVec3::ZERO);
         self.neighbors.invalidate();
         self.invalidate();
         Ok(body as usize)
@@ -94,15 +95,6 @@ impl Simulation {
         &self.clumps
     }
 
-    /// What clumps cannot do yet, refused before a step: periodic boundaries (a body's
-    /// members would wrap one by one).
-    pub(super) fn check_clumps_supported(&self) -> Result<()> {
-        if !self.clumps.is_empty() && self.config.periodic.iter().any(|&p| p) {
-            return Err(TalusError::Setup("clumps cannot yet be used with periodic boundaries".into()));
-        }
-        Ok(())
-    }
-
     /// The clumps' part of a step's opening: a half kick by the last forces, the drift, the
     /// members placed. True when a member moved far enough for a neighbour build.
     pub(super) fn open_clumps(&mut self) -> Result<bool> {
@@ -110,7 +102,8 @@ impl Simulation {
             return Ok(false);
         }
         let t0 = std::time::Instant::now();
-        self.clumps.open(&mut self.particles, self.config.dt, self.pool.as_deref());
+        let len = self.neighbors.periodic().len;
+        self.clumps.open(&mut self.particles, self.config.dt, len, self.pool.as_deref());
         self.check_clumps_finite()?;
         let half_skin = 0.5 * self.neighbors.skin();
         let x_ref = self.neighbors.reference_positions();

@@ -143,6 +143,7 @@ fn saved_body(b: &ClumpBody, p: &Particles) -> SavedBody {
         force: b.force,
         torque: b.torque,
         members: b.members.iter().map(|&i| p.id[i as usize]).collect(),
+        images: b.images.clone(),
     }
 }
 
@@ -177,6 +178,7 @@ fn bodies_of(
             mass: b.mass,
             force: b.force,
             torque: b.torque,
+            images: b.images.clone(),
             members,
         });
     }

@@ -30,7 +30,6 @@ impl Simulation {
             return Ok(());
         }
         self.check_time_step()?;
-        self.check_clumps_supported()?;
         // Grains still to pour count for the automatic skin and the cohesion range.
         let r_max = self.pours.iter().map(|p| p.sizes.max_radius()).fold(self.particles.max_radius(), f64::max);
         let skin = match self.neighbors.skin() {
@@ -226,6 +225,11 @@ impl Simulation {
                 }
                 None => wrap(&mut self.particles.position),
             }
+        }
+        // A clump's members keep to its shape: the body's centre wrapped, each member at the
+        // image that keeps it in the box.
+        if per.any() && !self.clumps.is_empty() {
+            self.clumps.wrap(&per, &mut self.particles);
         }
     }
 
