@@ -18,6 +18,7 @@
 use glam::{DQuat, DVec3};
 
 use super::{ClumpTemplate, Rotor};
+use crate::integrate::Opened;
 use crate::parallel::{on_pieces, Chunks, Shared};
 use crate::particles::Particles;
 
@@ -69,6 +70,11 @@ impl Clumps {
         &self.templates
     }
 
+    /// The largest bounding radius of a body's template (m), 0 without clumps.
+    pub(crate) fn max_bounding_radius(&self) -> f64 {
+        self.bodies.iter().map(|b| self.templates[b.template as usize].bounding_radius()).fold(0.0, f64::max)
+    }
+
     /// Heap bytes held (capacities): the bodies with their members lists, the templates
     /// with their components.
     pub(crate) fn heap_bytes(&self) -> usize {
@@ -81,11 +87,21 @@ impl Clumps {
 
     /// The opening of a step for every body: the half kick by its last force and torque, the
     /// drift over `dt` (its centre at its velocity, its rotation free), its members placed
-    /// ([`place_members`]). On the pool when there is one, a chunk of bodies per task: each
-    /// body writes its own members only, so the bits are the same on any number of threads.
+    /// ([`place_members`]); what it found: the first member of a body whose motion is not
+    /// finite, and whether a member moved farther than √`lim2` from its reference position
+    /// in `x_ref` (the neighbour list's; none checked when their number differs from the
+    /// particles'). On the pool when there is one, a chunk of bodies per task: each body
+    /// writes its own members only, so the bits are the same on any number of threads.
     /// `len`: the periodic box's lengths (where members have images).
-    pub(crate) fn open(&mut self, p: &mut Particles, dt: f64, len: DVec3, pool: Option<&rayon::ThreadPool>) {
+    pub(crate) fn open(
+        &mut self,
+        p: &mut Particles,
+        (dt, len): (f64, DVec3),
+        (x_ref, lim2): (&[DVec3], f64),
+        pool: Option<&rayon::ThreadPool>,
+    ) -> Opened {
         let templates = &self.templates;
+        let check = x_ref.len() == p.len();
         let at = Motion::cells(p);
         on_bodies(&mut self.bodies, pool, |b| {
             kick_body(b, 0.5 * dt);
@@ -94,15 +110,20 @@ impl Clumps {
             // SAFETY: no two bodies share a member, and nothing else touches the members'
             // motion during the stage.
             unsafe { place_members(b, &templates[b.template as usize], &at, len) };
-        });
+            let moved_far = check
+                && b.members
+                    .iter()
+                    .any(|&i| (at.position[i as usize].get() - x_ref[i as usize]).length_squared() > lim2);
+            Opened { non_finite: not_finite(b), moved_far }
+        })
     }
 
-    /// Puts every member where its body holds it (serially: after adding a clump).
-    pub(crate) fn place(&self, p: &mut Particles, len: DVec3) {
+    /// Puts the members of the body added last where it holds them (at no periodic image).
+    pub(crate) fn place_last(&self, p: &mut Particles) {
         let at = Motion::cells(p);
-        for b in &self.bodies {
+        if let Some(b) = self.bodies.last() {
             // SAFETY: one thread, and no two bodies share a member.
-            unsafe { place_members(b, &self.templates[b.template as usize], &at, len) };
+            unsafe { place_members(b, &self.templates[b.template as usize], &at, DVec3::ZERO) };
         }
     }
 
@@ -125,14 +146,25 @@ impl Clumps {
                 b.images[k] = image;
             }
         }
-        self.place(p, per.len);
+        let at = Motion::cells(p);
+        for b in &self.bodies {
+            // SAFETY: one thread, and no two bodies share a member.
+            unsafe { place_members(b, &self.templates[b.template as usize], &at, per.len) };
+        }
     }
 
     /// The close of a step for every body: its members' forces and torques of the last
     /// evaluation gathered into its force and its torque about its centre of mass
     /// ([`gather_body`]), the half kick `h` (none when 0: the setup's first evaluation), its
     /// members' velocities and spins set from its own. On the pool as [`Clumps::open`].
-    pub(crate) fn close(&mut self, p: &mut Particles, gravity: DVec3, h: f64, pool: Option<&rayon::ThreadPool>) {
+    /// What it found: the first member of a body whose motion is not finite.
+    pub(crate) fn close(
+        &mut self,
+        p: &mut Particles,
+        gravity: DVec3,
+        h: f64,
+        pool: Option<&rayon::ThreadPool>,
+    ) -> Opened {
         let (force, torque, mass) = (&p.force, &p.torque, &p.mass);
         let at = Motion::cells_of(&mut p.position, &mut p.velocity, &mut p.omega, &mut p.orientation);
         let templates = &self.templates;
@@ -144,29 +176,12 @@ impl Clumps {
             }
             // SAFETY: as in `open`.
             unsafe { set_member_velocities(b, template, &at) };
-        });
-    }
-    /// The first body (and one of its members) whose state is not finite.
-    pub(crate) fn first_not_finite(&self) -> Option<(usize, u32)> {
-        self.bodies.iter().enumerate().find_map(|(k, b)| {
-            let finite = b.position.is_finite() && b.velocity.is_finite() && b.rotor.momentum.is_finite();
-            (!finite).then(|| (k, b.members[0]))
+            Opened { non_finite: not_finite(b), moved_far: false }
         })
     }
-
-    /// Whether a member has moved farther than √`lim2` from its reference position `x_ref`
-    /// (the neighbour list's; none when their number differs from the particles').
-    pub(crate) fn moved_far(&self, p: &Particles, x_ref: &[DVec3], lim2: f64) -> bool {
-        x_ref.len() == p.len()
-            && self.bodies.iter().flat_map(|b| &b.members).any(|&i| {
-                let i = i as usize;
-                (p.position[i] - x_ref[i]).length_squared() > lim2
-            })
-    }
-
     /// Follows a renumbering of the particles `p` (already renumbered): particle i is now
     /// `new_of_old[i]`, `u32::MAX` when removed. A body whose members went (they go together,
-    /// [`Clumps::judged_positions`]) goes with them, and the members of the others are told
+    /// [`Clumps::judged_position`]) goes with them, and the members of the others are told
     /// their bodies' new indices.
     pub(crate) fn renumber(&mut self, new_of_old: &[u32], p: &mut Particles) {
         if self.bodies.is_empty() {
@@ -183,20 +198,10 @@ impl Clumps {
         }
     }
 
-    /// Where the removal judges each particle: a member at its body's centre of mass, so that
-    /// a body leaves the domain or enters an outlet whole (None: no clumps, every particle at
-    /// its own centre).
-    pub(crate) fn judged_positions(&self, p: &Particles) -> Option<Vec<DVec3>> {
-        if self.bodies.is_empty() {
-            return None;
-        }
-        let mut at = p.position.clone();
-        for b in &self.bodies {
-            for &i in &b.members {
-                at[i as usize] = b.position;
-            }
-        }
-        Some(at)
+    /// Where the removal judges particle `i`: a member at its body's centre of mass, so that a
+    /// body leaves the domain or enters an outlet whole; any other particle at its own centre.
+    pub(crate) fn judged_position(&self, p: &Particles, i: usize) -> DVec3 {
+        p.body_of(i).map_or(p.position[i], |b| self.bodies[b as usize].position)
     }
 
     /// Particle `i`'s own mass: a member's share of its body's (it carries the whole body's
@@ -247,15 +252,27 @@ impl Clumps {
 const BODIES_PER_TASK: usize = 256;
 
 /// `f` on every body, on the pool in chunks of [`BODIES_PER_TASK`] when there is one and more
-/// than one chunk.
-fn on_bodies(bodies: &mut [ClumpBody], pool: Option<&rayon::ThreadPool>, f: impl Fn(&mut ClumpBody) + Sync) {
+/// than one chunk; what the bodies found, merged by [`Opened::and`] (whose result does not
+/// depend on the order).
+fn on_bodies(
+    bodies: &mut [ClumpBody],
+    pool: Option<&rayon::ThreadPool>,
+    f: impl Fn(&mut ClumpBody) -> Opened + Sync,
+) -> Opened {
     match pool {
         Some(pool) if bodies.len() > BODIES_PER_TASK => {
             let chunks = Chunks::new(bodies, BODIES_PER_TASK);
-            on_pieces(pool, &chunks, |_, _, chunk| chunk.iter_mut().for_each(&f), |_, _| ());
+            let chunk = |_, _, c: &mut [ClumpBody]| c.iter_mut().map(&f).fold(Opened::default(), Opened::and);
+            on_pieces(pool, &chunks, chunk, Opened::and)
         }
-        _ => bodies.iter_mut().for_each(f),
+        _ => bodies.iter_mut().map(f).fold(Opened::default(), Opened::and),
     }
+}
+
+/// Body `b`'s first member when its motion is not finite.
+fn not_finite(b: &ClumpBody) -> Option<usize> {
+    let finite = b.position.is_finite() && b.velocity.is_finite() && b.rotor.momentum.is_finite();
+    (!finite).then(|| b.members[0] as usize)
 }
 
 /// v += h F/m, L += h T.

@@ -59,7 +59,7 @@ impl Simulation {
             members,
         };
         self.clumps.bodies.push(b);
-        self.clumps.place(&mut self.particles, DVec3::ZERO);
+        self.clumps.place_last(&mut self.particles);
         self.neighbors.invalidate();
         self.invalidate();
         Ok(body as usize)
@@ -102,14 +102,13 @@ impl Simulation {
             return Ok(false);
         }
         let t0 = std::time::Instant::now();
-        let len = self.neighbors.periodic().len;
-        self.clumps.open(&mut self.particles, self.config.dt, len, self.pool.as_deref());
-        self.check_clumps_finite()?;
-        let half_skin = 0.5 * self.neighbors.skin();
+        let (len, half_skin) = (self.neighbors.periodic().len, 0.5 * self.neighbors.skin());
         let x_ref = self.neighbors.reference_positions();
-        let far = self.clumps.moved_far(&self.particles, x_ref, half_skin * half_skin);
+        let step = (self.config.dt, len);
+        let found = self.clumps.open(&mut self.particles, step, (x_ref, half_skin * half_skin), self.pool.as_deref());
         self.timers.integrate += t0.elapsed();
-        Ok(far)
+        self.check_clumps_finite(found)?;
+        Ok(found.moved_far)
     }
 
     /// The clumps' part of a step's close: the members' forces gathered, the closing half
@@ -120,15 +119,15 @@ impl Simulation {
         }
         let t0 = std::time::Instant::now();
         let h = if kick { 0.5 * self.config.dt } else { 0.0 };
-        self.clumps.close(&mut self.particles, self.config.gravity, h, self.pool.as_deref());
-        self.check_clumps_finite()?;
+        let found = self.clumps.close(&mut self.particles, self.config.gravity, h, self.pool.as_deref());
         self.timers.integrate += t0.elapsed();
-        Ok(())
+        self.check_clumps_finite(found)
     }
 
-    fn check_clumps_finite(&mut self) -> Result<()> {
-        match self.clumps.first_not_finite() {
-            Some((k, member)) => self.fail(member as usize, format!("clump {k}'s motion is not finite")),
+    /// Fails on a clump whose motion the stage found not finite (naming its first member).
+    fn check_clumps_finite(&mut self, found: crate::integrate::Opened) -> Result<()> {
+        match found.non_finite {
+            Some(member) => self.fail(member, "its clump's motion is not finite".into()),
             None => Ok(()),
         }
     }

@@ -85,15 +85,15 @@ impl Simulation {
             outlets.iter().position(|r| x.cmpge(r.min).all() && x.cmple(r.max).all()).map(Fate::Outlet)
         };
         // A clump's members go where its centre of mass goes: a body leaves whole.
-        let judged = self.clumps.judged_positions(p);
-        let at: &[DVec3] = judged.as_deref().unwrap_or(&p.position);
+        let clumps = &self.clumps;
+        let at = |i: usize| if clumps.is_empty() { p.position[i] } else { clumps.judged_position(p, i) };
         // Most builds remove nothing: find that out first (in parallel on a pool).
         let any_goes = match &self.pool {
             Some(_) => {
                 use rayon::prelude::*;
-                at[..n].par_iter().any(|x| fate(x).is_some())
+                (0..n).into_par_iter().any(|i| fate(&at(i)).is_some())
             }
-            None => at[..n].iter().any(|x| fate(x).is_some()),
+            None => (0..n).any(|i| fate(&at(i)).is_some()),
         };
         if !any_goes {
             return Ok(None);
@@ -102,7 +102,7 @@ impl Simulation {
         let mut tunnelled = None;
         let (mut lost, mut removed) = ([0; 6], Vec::new());
         for (i, k) in keep.iter_mut().enumerate().take(n) {
-            let x = at[i];
+            let x = at(i);
             match fate(&x) {
                 None => continue,
                 Some(Fate::Leaves(face)) => {
