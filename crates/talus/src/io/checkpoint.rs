@@ -690,7 +690,7 @@ fn validate(s: &Saved) -> Result<(), CheckpointError> {
 
 /// Refuses clumps no simulation can have: an unknown template, no members or members that
 /// do not exist or belong to two clumps, a non-finite state, a mass or moment that is not
-/// positive, an orientation that is not a unit quaternion.
+/// positive, an orientation that is not a unit quaternion, periodic images beyond the next box.
 fn validate_bodies(s: &Saved, ids: &std::collections::HashSet<u64>) -> Result<(), CheckpointError> {
     let bad = |what: String| Err(CheckpointError::Invalid(what));
     let mut members = std::collections::HashSet::new();
@@ -708,6 +708,10 @@ fn validate_bodies(s: &Saved, ids: &std::collections::HashSet<u64>) -> Result<()
         }
         if (b.q.length() - 1.0).abs() > 1e-6 {
             return bad(format!("clump {k}'s orientation is not a unit quaternion (length {})", b.q.length()));
+        }
+        // A member is kept at most one box length from its body's centre, which is in the box.
+        if b.images.len() != b.members.len() || b.images.iter().flatten().any(|k| k.abs() > 1) {
+            return bad(format!("clump {k}'s members stand at periodic images no clump can have"));
         }
     }
     Ok(())

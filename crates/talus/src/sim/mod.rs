@@ -484,7 +484,7 @@ impl Simulation {
 
     /// The periodic box, checked: each periodic length must exceed twice the interaction
     /// cut-off (largest radius `r_max`, Verlet `skin`, bonded `range`) so that the nearest
-    /// image is the only one that can touch.
+    /// image is the only one that can touch, and twice the widest clump.
     fn periodic_box(&self, r_max: f64, skin: f64, range: f64) -> Result<Periodic> {
         let axes = self.config.periodic;
         if !axes.iter().any(|a| *a) {
@@ -493,14 +493,18 @@ impl Simulation {
         let d = self.config.domain.ok_or_else(|| TalusError::Setup("periodic boundaries need a domain".into()))?;
         let len = d.max - d.min;
         let cut = 2.0 * r_max + skin + range;
+        // A clump spans twice its bounding radius: a box shorter than twice that would hold a
+        // clump beside its own image, and members more than one box length from its centre.
+        let span = 2.0 * self.clumps.max_bounding_radius();
         for k in 0..3 {
-            if axes[k] && len[k] <= 2.0 * cut {
+            if axes[k] && len[k] <= 2.0 * cut.max(span) {
                 return Err(TalusError::InvalidParameter {
                     object: "domain".into(),
                     field: "periodic",
                     value: len[k].into(),
                     problem: format!(
-                        "a periodic length must exceed twice the interaction cut-off (2 r_max + skin + range = {cut:.4e} m)"
+                        "a periodic length must exceed twice the interaction cut-off (2 r_max + skin + range = {cut:.4e} m) \
+                         and twice the widest clump ({span:.4e} m)"
                     ),
                 });
             }
