@@ -62,6 +62,8 @@ pub(crate) struct Outputs<'p> {
     frames: FrameWriter,
     /// None on the ranks that do not write the shared files.
     series: Option<Series>,
+    /// The output folder.
+    dir: PathBuf,
     checkpoint_path: PathBuf,
     provenance: &'p Provenance,
     schedule: Schedule,
@@ -111,6 +113,7 @@ impl<'p> Outputs<'p> {
         let mut outputs = Outputs {
             frames,
             series,
+            dir: out.to_path_buf(),
             checkpoint_path: out.join("checkpoint.bin"),
             provenance,
             schedule,
@@ -171,8 +174,7 @@ impl<'p> Outputs<'p> {
     /// Writes `bytes` into the folder as `name`, counting the time as output's.
     pub fn write_file(&mut self, name: &str, bytes: &[u8]) -> Result<()> {
         let t0 = Instant::now();
-        let dir = self.checkpoint_path.parent().unwrap_or(Path::new("."));
-        write_atomic(&dir.join(name), bytes).with_context(|| format!("cannot write {name}"))?;
+        write_atomic(&self.dir.join(name), bytes).with_context(|| format!("cannot write {name}"))?;
         self.time += t0.elapsed();
         Ok(())
     }

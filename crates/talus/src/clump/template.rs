@@ -134,7 +134,8 @@ fn common_axis(s: &[Component]) -> Option<(DVec3, DVec3)> {
 /// piece between the breakpoints of the parabolas' envelope.
 fn collinear(spheres: &[Component], origin: DVec3, axis: DVec3) -> UnionGeometry {
     let pos: Vec<(f64, f64)> = spheres.iter().map(|c| ((c.centre - origin).dot(axis), c.radius)).collect();
-    let rho2 = |s: f64| pos.iter().map(|&(si, r)| r * r - (s - si) * (s - si)).fold(0.0, f64::max);
+    // Sphere (sᵢ, rᵢ)'s parabola rᵢ² − (s − sᵢ)² at s.
+    let parabola = |&(si, r): &(f64, f64), s: f64| r * r - (s - si) * (s - si);
     let mut cuts: Vec<f64> = pos.iter().flat_map(|&(si, r)| [si - r, si + r]).collect();
     for (i, &(si, ri)) in pos.iter().enumerate() {
         for &(sj, rj) in &pos[i + 1..] {
@@ -154,19 +155,14 @@ fn collinear(spheres: &[Component], origin: DVec3, axis: DVec3) -> UnionGeometry
     for w in cuts.windows(2) {
         let (a, b) = (w[0], w[1]);
         let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
-        // Which parabola is the envelope on this piece (none: a gap between spheres).
-        let Some(&(sk, rk)) = pos.iter().max_by(|x, y| {
-            let f = |&(si, r): &(f64, f64)| r * r - (mid - si) * (mid - si);
-            f(x).total_cmp(&f(y))
-        }) else {
+        // The parabola that is the envelope on this piece; none above 0: a gap between spheres.
+        let top = pos.iter().max_by(|x, y| parabola(x, mid).total_cmp(&parabola(y, mid)));
+        let Some(top) = top.filter(|t| parabola(t, mid) > 0.0) else {
             continue;
         };
-        if rho2(mid) <= 0.0 {
-            continue;
-        }
         for (x, wt) in nodes.iter().zip(weights) {
             let s = mid + half * x;
-            let r2 = rk * rk - (s - sk) * (s - sk);
+            let r2 = parabola(top, s);
             let f = [r2, r2 * s, r2 * s * s, r2 * r2];
             for k in 0..4 {
                 m[k] += wt * half * f[k];
