@@ -118,6 +118,52 @@ fn mpirun_runs_the_scenario_unchanged_with_the_serial_results() {
     }
 }
 
+/// The clumps scenario (dimers, tetrahedral clumps and spheres settling) on 2 and 4
+/// processes: the serial series, the same final state with every sphere in the same clump,
+/// and the bodies written in pieces, every clump once.
+#[test]
+fn clumps_run_distributed_with_the_serial_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenarios/clumps.toml");
+    let sc = scenario.to_str().unwrap();
+    let out = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    talus(0, &["run", sc, "--steps", "3000", "-q", "--out", &out("serial")]);
+    let serial = dir.path().join("serial");
+    let reference = series(&serial);
+    // id and body of each sphere, by id.
+    let members = |d: &Path| -> Vec<(String, String)> {
+        let t = std::fs::read_to_string(d.join("final_state.csv")).unwrap();
+        t.lines().skip(1).map(|l| (l.split(',').next().unwrap().into(), l.rsplit(',').next().unwrap().into())).collect()
+    };
+    let bodies = members(&serial)
+        .iter()
+        .filter(|(_, b)| b != "-1")
+        .map(|(_, b)| b.clone())
+        .collect::<std::collections::BTreeSet<_>>();
+    assert!(bodies.len() > 100, "{} clumps", bodies.len());
+    for np in [2, 4] {
+        let name = format!("np{np}");
+        talus(np, &["run", sc, "--steps", "3000", "-q", "--out", &out(&name)]);
+        let run = dir.path().join(&name);
+        assert_same_series(&reference, &series(&run), &header(&run), &name);
+        assert_eq!(members(&run), members(&serial), "{name}: final_state ids and bodies");
+        let pvd = std::fs::read_to_string(run.join("bodies.pvd")).unwrap();
+        let last = pvd.lines().filter_map(|l| l.split("file=\"").nth(1)?.split('"').next()).next_back().unwrap();
+        let pvtu = std::fs::read_to_string(run.join(last)).unwrap();
+        assert_eq!(pvtu.matches("<Piece Source=").count(), np, "{name}: {last}");
+        let script = format!(
+            "import meshio, re, os\nd = {:?}\nt = open(os.path.join(d, {:?})).read()\nids = []\n\
+             for s in re.findall(r'Source=\"([^\"]+)\"', t):\n    m = meshio.read(os.path.join(d, s))\n    \
+             ids += [int(i) for i in m.point_data['body'].ravel()]\nprint(len(ids), len(set(ids)))",
+            run.to_str().unwrap(),
+            last
+        );
+        if let Some(r) = meshio(&script) {
+            assert_eq!(r, format!("{0} {0}", bodies.len()), "{name}: bodies read by meshio");
+        }
+    }
+}
+
 /// Grains poured in batches fall through an outlet: on 2 and 4 processes every grain is
 /// inserted once (by one process, with the serial run's id) and removed once, and the series,
 /// outlet counts included, is the serial one.

@@ -9,9 +9,10 @@ use mpi::collective::SystemOperation;
 use mpi::datatype::{Partition, PartitionMut};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
-use talus::checkpoint::{Provenance, Reader, Saved, SavedParticle, Writer, PARTICLE_BYTES};
+use talus::checkpoint::{Provenance, Reader, Saved, Writer, PARTICLE_BYTES};
 use talus::contact::History;
 use talus::neighbor::WallSlots;
+use talus::sim::{Ghost, Grains};
 use talus::{NewParticle, Simulation, TalusError};
 
 use crate::decomp::Decomposition;
@@ -135,6 +136,9 @@ pub struct Distributed {
 /// What another rank of this same program packed: reading it fails only on a bug.
 const OWN: &str = "a buffer packed by another rank of this program";
 
+/// Bytes per ghost at a rebuild: its state and the mass its contacts see.
+const GHOST_BYTES: usize = PARTICLE_BYTES + 8;
+
 /// Values per ghost sent forward (x, v, ω) and back (F, T).
 const FORWARD: usize = 9;
 const REVERSE: usize = 6;
@@ -183,7 +187,10 @@ impl Distributed {
         Self::agree(&world, rank, setup.err())?;
         let pour_r = sim.pours().iter().map(|p| p.sizes.max_radius()).fold(0.0, f64::max);
         let r_max = sim.particles().max_radius().max(pour_r);
-        let rc = 2.0 * r_max + sim.skin() + sim.neighbor_range();
+        // A clump's members stand up to its reach from its centre, which is in its owner's
+        // sub-domain: a pair of members is then within 2 r_max + skin + range of the owner's
+        // sub-domain plus that reach.
+        let rc = 2.0 * r_max + sim.skin() + sim.neighbor_range() + sim.clump_reach();
         // Bounds: the periodic box along periodic axes, elsewhere the particles and pour
         // regions (the end sub-domains of open axes reach beyond them anyway).
         let cfg = sim.config();
@@ -242,14 +249,12 @@ impl Distributed {
             // The counters of a restored run are the whole system's: one rank keeps them.
             d.sim.clear_counters();
         }
-        let settled = d.sim.settle_owned(&[], true);
+        let settled = d.sim.settle_owned(&Grains::default(), true);
         Self::agree_ok(&d.world, rank, settled)?;
         d.send_ghosts(Vec::new(), Vec::new())?;
         // The forces of the whole system's setup again, now share by share: the same values
         // (summed in another order), and each share's contact counts and wall forces its own.
-        let r = d.sim.reevaluate_forces();
-        d.reverse();
-        Self::agree(&d.world, rank, r.err())?;
+        d.reevaluate()?;
         Ok(d)
     }
 
@@ -376,7 +381,7 @@ impl Distributed {
     /// rebuilds the ghost layers and the neighbour list (the histories of particles that stay
     /// are carried by index, as in a serial rebuild). `extra` are new particles (a pour) that
     /// every rank has: each keeps its own. Collective.
-    fn rebuild(&mut self, extra: Vec<SavedParticle>) -> talus::Result<()> {
+    fn rebuild(&mut self, extra: Grains) -> talus::Result<()> {
         let t0 = Instant::now();
         let me = self.rank;
         if let Some(b) = self.balance {
@@ -393,24 +398,31 @@ impl Distributed {
         let dec = &self.dec;
         let out = self.sim.emigrate(me, |x| dec.owner(x));
         let h = Self::agree_ok(&self.world, me, out)?;
-        // Each emigrant to its owner, each history to the owner of its smaller id.
-        let dest: HashMap<u64, usize> = h.particles.iter().map(|p| (p.id, self.dec.owner(p.x))).collect();
+        // Each emigrant to its owner (a clump's members to its body's), each history to the
+        // owner of its smaller id.
+        let dest = self.owners(&h.grains);
         let mut out: Vec<Writer> = (0..self.size).map(|_| Writer::default()).collect();
-        let mut counts = vec![[0u64; 3]; self.size];
-        for p in &h.particles {
+        let mut counts = vec![[0u64; 4]; self.size];
+        for p in &h.grains.particles {
             counts[dest[&p.id]][0] += 1;
         }
+        for b in &h.grains.bodies {
+            counts[dest[&b.members[0]]][1] += 1;
+        }
         for (k, _) in &h.pair_hist {
-            counts[dest[&k.0]][1] += 1;
+            counts[dest[&k.0]][2] += 1;
         }
         for (k, _) in &h.wall_hist {
-            counts[dest[&k.0]][2] += 1;
+            counts[dest[&k.0]][3] += 1;
         }
         for (r, w) in out.iter_mut().enumerate() {
             counts[r].iter().for_each(|&c| w.u64(c));
         }
-        for p in &h.particles {
+        for p in &h.grains.particles {
             out[dest[&p.id]].particle(p);
+        }
+        for b in &h.grains.bodies {
+            out[dest[&b.members[0]]].body(b);
         }
         for (k, hist) in &h.pair_hist {
             out[dest[&k.0]].pair(*k, hist);
@@ -418,16 +430,16 @@ impl Distributed {
         for (k, s) in &h.wall_hist {
             out[dest[&k.0]].wall(*k, s);
         }
-        self.stats.migrated += h.particles.len() as u64;
+        self.stats.migrated += h.grains.particles.len() as u64;
         drop(h);
         let got = self.exchange_bytes(out.into_iter().map(|w| w.0).collect());
-        let dec = &self.dec;
-        let mut arrived: Vec<SavedParticle> = extra.into_iter().filter(|p| dec.owner(p.x) == me).collect();
+        let mut arrived = self.own_share(extra);
         let (mut pairs, mut walls) = (Vec::new(), Vec::new());
         let mut rd = Reader::new(&got);
         while !rd.done() {
-            let [np, nh, nw] = [0; 3].map(|_| rd.u64().expect(OWN));
-            (0..np).for_each(|_| arrived.push(rd.particle().expect(OWN)));
+            let [np, nb, nh, nw] = [0; 4].map(|_| rd.u64().expect(OWN));
+            (0..np).for_each(|_| arrived.particles.push(rd.particle().expect(OWN)));
+            (0..nb).for_each(|_| arrived.bodies.push(rd.body().expect(OWN)));
             (0..nh).for_each(|_| pairs.push(rd.pair().expect(OWN)));
             (0..nw).for_each(|_| walls.push(rd.wall().expect(OWN)));
         }
@@ -441,6 +453,27 @@ impl Distributed {
         r
     }
 
+    /// The rank that owns each particle of `g`, by id: a sphere's the one holding its centre,
+    /// a clump member's the one holding its body's centre of mass.
+    fn owners(&self, g: &Grains) -> HashMap<u64, usize> {
+        let mut dest: HashMap<u64, usize> = g.particles.iter().map(|p| (p.id, self.dec.owner(p.x))).collect();
+        for b in &g.bodies {
+            let owner = self.dec.owner(b.x);
+            b.members.iter().for_each(|id| _ = dest.insert(*id, owner));
+        }
+        dest
+    }
+
+    /// The part of `g` (grains every rank has) that this rank owns.
+    fn own_share(&self, g: Grains) -> Grains {
+        let dest = self.owners(&g);
+        let mine = |id: &u64| dest[id] == self.rank;
+        Grains {
+            bodies: g.bodies.into_iter().filter(|b| mine(&b.members[0])).collect(),
+            particles: g.particles.into_iter().filter(|p| mine(&p.id)).collect(),
+        }
+    }
+
     /// Sends the ghost layers of the owned particles (this share's particles, after
     /// [`Simulation::settle_owned`]) and finishes the repartition with them. Collective.
     fn send_ghosts(
@@ -448,7 +481,7 @@ impl Distributed {
         pairs: Vec<((u64, u64), History)>,
         walls: Vec<((u64, u32), WallSlots)>,
     ) -> talus::Result<()> {
-        let ghosts = self.exchange_ghosts(self.sim.particles().positions().to_vec(), |d, i| d.sim.particle_state(i));
+        let ghosts = self.exchange_ghosts(self.sim.particles().positions().to_vec(), |d, i| d.sim.ghost(i));
         let r = self.sim.finish_repartition(&ghosts, pairs, walls);
         Self::agree(&self.world, self.rank, r.err())
     }
@@ -456,11 +489,7 @@ impl Distributed {
     /// Sends every particle at `xs[i]` (state from `state(self, i)`) to each rank whose
     /// widened sub-domain holds it, remembers the send lists and counts for the per-step
     /// exchanges, and returns the ghosts received (in rank order). Collective.
-    fn exchange_ghosts(
-        &mut self,
-        xs: Vec<DVec3>,
-        state: impl Fn(&Distributed, usize) -> SavedParticle,
-    ) -> Vec<SavedParticle> {
+    fn exchange_ghosts(&mut self, xs: Vec<DVec3>, state: impl Fn(&Distributed, usize) -> Ghost) -> Vec<Ghost> {
         let mut targets: Vec<Vec<u32>> = vec![Vec::new(); self.size];
         let (mut ranks, mut scratch) = (Vec::new(), Default::default());
         for (i, x) in xs.iter().enumerate() {
@@ -472,8 +501,12 @@ impl Distributed {
         }
         let mut out: Vec<Vec<u8>> = Vec::with_capacity(self.size);
         for t in &targets {
-            let mut w = Writer(Vec::with_capacity(t.len() * PARTICLE_BYTES));
-            t.iter().for_each(|&i| w.particle(&state(self, i as usize)));
+            let mut w = Writer(Vec::with_capacity(t.len() * GHOST_BYTES));
+            for &i in t {
+                let g = state(self, i as usize);
+                w.particle(&g.state);
+                w.f64(g.contact_mass);
+            }
             out.push(w.0);
         }
         let send_n: Vec<i32> = targets.iter().map(|t| t.len() as i32).collect();
@@ -481,9 +514,10 @@ impl Distributed {
         self.send_idx = targets.concat();
         let got = self.exchange_bytes(out);
         let mut rd = Reader::new(&got);
-        let mut ghosts = Vec::with_capacity(got.len() / PARTICLE_BYTES);
+        let mut ghosts = Vec::with_capacity(got.len() / GHOST_BYTES);
         while !rd.done() {
-            ghosts.push(rd.particle().expect(OWN));
+            let state = rd.particle().expect(OWN);
+            ghosts.push(Ghost { state, contact_mass: rd.f64().expect(OWN) });
         }
         // How many ghosts came from each rank (ranks sent in rank order).
         let mut recv_n = vec![0i32; self.size];
@@ -583,7 +617,7 @@ impl Distributed {
             return Err(opened.err().unwrap_or_else(|| stopped_elsewhere(self.rank)));
         }
         if flags[0] != 0 {
-            self.rebuild(Vec::new())?;
+            self.rebuild(Grains::default())?;
         } else {
             self.forward();
         }
@@ -596,6 +630,7 @@ impl Distributed {
         } else {
             let _ = self.sim.end_step();
         }
+        let _ = self.sim.close_bodies(true);
         if pour {
             self.pour()?;
         }
@@ -607,7 +642,7 @@ impl Distributed {
     fn pour(&mut self) -> talus::Result<()> {
         let (world, sim) = (&self.world, &mut self.sim);
         let owned = sim.owned_count();
-        let batch = sim.pour_batches(self.r_max, |p, lo, hi| {
+        let batch = sim.pour_grains(self.r_max, |p, lo, hi| {
             let mut local = Vec::new();
             for (x, r) in p.positions()[..owned].iter().zip(p.radii()) {
                 if x.cmpge(lo).all() && x.cmple(hi).all() {
@@ -622,9 +657,17 @@ impl Distributed {
         // forces again with the histories held, as a serial run does after adding particles
         // (the new ones then feel gravity in their first half kick).
         self.rebuild(batch)?;
-        let _ = self.sim.reevaluate_forces();
+        self.reevaluate()
+    }
+
+    /// The forces evaluated again without advancing the histories (after a repartition that
+    /// added particles), the ghosts' part returned, and the clumps' forces gathered from
+    /// their members without a kick. Collective.
+    fn reevaluate(&mut self) -> talus::Result<()> {
+        let r = self.sim.reevaluate_forces();
         self.reverse();
-        Ok(())
+        let r = r.and_then(|_| self.sim.close_bodies(false));
+        Self::agree(&self.world, self.rank, r.err())
     }
 
     /// Runs `n` steps; stops every rank at the first error on any. Collective.
@@ -718,6 +761,7 @@ impl Distributed {
                 None => merged = Some(s),
                 Some(m) => {
                     m.particles.extend(s.particles);
+                    m.bodies.extend(s.bodies);
                     m.x_ref.extend(s.x_ref);
                     m.pair_hist.extend(s.pair_hist);
                     m.wall_hist.extend(s.wall_hist);
@@ -736,6 +780,8 @@ impl Distributed {
         let with_ref = m.x_ref.len() == m.particles.len();
         m.x_ref = if with_ref { order.iter().map(|&i| m.x_ref[i]).collect() } else { Vec::new() };
         m.particles = order.iter().map(|&i| m.particles[i]).collect();
+        // Bodies in their members' order, as a serial run keeps them.
+        m.bodies.sort_by_key(|b| b.members.iter().copied().min());
         m.pair_hist.sort_by_key(|(k, _)| *k);
         m.wall_hist.sort_by_key(|(k, _)| *k);
         Some(m)

@@ -66,7 +66,7 @@ fn balanced_pour_agrees_and_spreads_the_particles() {
 fn periodic_gas_agrees_and_conserves_momentum() {
     mpirun(4, &["compare", "gas", "1000"]);
     for np in [1, 2, 4] {
-        mpirun(np, &["momentum", "3000"]);
+        mpirun(np, &["momentum", "gas", "3000"]);
     }
 }
 
@@ -81,11 +81,38 @@ fn distributed_runs_are_bitwise_reproducible_whatever_the_threads() {
     }
 }
 
+/// The shaken pour, of spheres and of dimers: a checkpoint gathered from 2 ranks restarts on 4.
 #[test]
 fn checkpoint_from_2_ranks_restarts_on_4() {
-    let file = std::env::temp_dir().join(format!("talus-mpi-restart-{}.bin", std::process::id()));
-    let f = file.to_str().unwrap();
-    mpirun(2, &["restart-write", f, "6000"]);
-    mpirun(4, &["restart-read", f, "6000", "1000"]);
-    let _ = std::fs::remove_file(&file);
+    for case in ["pour", "clump-pour"] {
+        let file = std::env::temp_dir().join(format!("talus-mpi-restart-{case}-{}.bin", std::process::id()));
+        let f = file.to_str().unwrap();
+        mpirun(2, &["restart-write", case, f, "6000"]);
+        mpirun(4, &["restart-read", case, f, "6000", "1000"]);
+        let _ = std::fs::remove_file(&file);
+    }
+}
+
+/// Clumps: bodies migrate whole with their histories and ghosts carry their members; the
+/// strict contract while contacts are few (the falling deck, the gas of clumps across
+/// periodic faces, the pour of dimers until 7000 steps), then the pour's bed within 1 % of
+/// the serial height, on balanced cuts too.
+#[test]
+fn clumps_agree_with_the_serial_run() {
+    for np in [1, 2, 4] {
+        mpirun(np, &["compare", "clump-pour", "5000,7000", "30000", "0.01"]);
+    }
+    mpirun(4, &["compare", "clump-pour+balance", "5000,7000", "30000", "0.01"]);
+    mpirun(4, &["compare", "clumps", "100,6000"]);
+    mpirun(4, &["compare", "clump-gas", "200,1000"]);
+}
+
+/// The gas of clumps conserves momentum across ranks, and a clump run is bitwise the same
+/// every time and on 1 or 2 threads per rank.
+#[test]
+fn clump_runs_conserve_momentum_and_repeat_bitwise() {
+    for np in [2, 4] {
+        mpirun(np, &["momentum", "clump-gas", "2000"]);
+        mpirun(np, &["determinism", "clump-pour", "8000"]);
+    }
 }

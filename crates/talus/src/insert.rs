@@ -657,8 +657,8 @@ impl Pour {
     }
 
     /// Pours clumps of the simulation's template `template` instead of spheres: each is
-    /// placed as a sphere of the pour's radius would be, which must be one radius, the
-    /// template's bounding radius (so that clumps overlap nothing a sphere would not).
+    /// placed as a sphere of the radius drawn would be, scaled so that its bounding radius is
+    /// that radius (so that clumps overlap nothing a sphere would not).
     pub fn with_shape(mut self, template: usize) -> Self {
         self.shape = Some(template);
         self

@@ -102,8 +102,15 @@ impl Particles {
             self.body.resize(self.len(), FREE);
         }
         self.body[i] = body;
-        self.mass[i] = mass;
+        self.carry_mass(i, mass);
         self.inv_mass[i] = 0.0;
+    }
+
+    /// Gives particle `i` the `mass` its contacts see (a clump member's is its body's): the
+    /// effective mass of their damping and (2/5)·mass·r² the inertia of their rolling
+    /// damping. For a sphere's own mass this changes nothing.
+    pub(crate) fn carry_mass(&mut self, i: usize, mass: f64) {
+        self.mass[i] = mass;
         self.inv_inertia[i] = 1.0 / (SPHERE_INERTIA_FACTOR * mass * self.radius[i] * self.radius[i]);
     }
 

@@ -215,8 +215,7 @@ fn every_contact_law_acts_on_clumps() {
     }
 }
 
-/// What clumps cannot do yet is refused before the first step, saying what: the GPU and a
-/// distributed run.
+/// What clumps cannot do yet is refused before the first step, saying what: the GPU.
 #[test]
 fn what_clumps_cannot_do_yet_is_refused() {
     use talus::Region;
@@ -231,8 +230,6 @@ fn what_clumps_cannot_do_yet_is_refused() {
     };
     let e = make(SimConfig::new(1e-6)).device_setup().unwrap_err().to_string();
     assert!(e.contains("clumps cannot yet run on the GPU"), "{e}");
-    let e = make(SimConfig::new(1e-6)).emigrate(0, |_| 0).map(|_| ()).unwrap_err().to_string();
-    assert!(e.contains("clumps cannot yet run distributed"), "{e}");
     // A pour of clumps counts before its first clump has come: refused as well.
     let mut poured = Simulation::new(SimConfig::new(1e-6).contact_law(ContactLaw::hertz_mindlin())).unwrap();
     let m = poured.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.5, 0.5)).unwrap();

@@ -1,5 +1,6 @@
 //! The VTK frames of a run, each series with its ParaView collection: particles
-//! (`particles.pvd`), the contact network (`contacts.pvd`) and the walls (`walls.pvd`).
+//! (`particles.pvd`), the contact network (`contacts.pvd`), the walls (`walls.pvd`) and the
+//! clumps' bodies (`bodies.pvd`).
 
 use std::io;
 use std::path::{Path, PathBuf};
@@ -234,17 +235,16 @@ impl FrameWriter {
         if self.opts.walls && self.piece.is_none_or(|(rank, _)| rank == 0) {
             self.walls(sim, k)?;
         }
-        if !sim.clumps().is_empty() && self.piece.is_none() {
-            let file = format!("bodies_{k:05}.vtu");
-            write_atomic(&self.dir.join(&file), &body_grid(sim).vtu(self.opts.compress))?;
-            self.body_frames.push(Entry { time: t, part: 0, file });
-            write_atomic(&self.dir.join("bodies.pvd"), &pvd(&self.body_frames))?;
+        // A scenario with clump templates writes the bodies' series from its first frame (a
+        // pour's clumps may come later; in a distributed run, every rank writes its piece).
+        if !sim.clumps().templates().is_empty() {
+            self.series("bodies", k, t, &body_grid(sim))?;
         }
         Ok(())
     }
 
-    /// Frame `k` of the series `kind` (particles or contacts): a file, or a piece per rank
-    /// joined by a `.pvtu`; then its collection.
+    /// Frame `k` of the series `kind` (particles, contacts or bodies): a file, or a piece per
+    /// rank joined by a `.pvtu`; then its collection.
     fn series(&mut self, kind: &str, k: usize, t: f64, grid: &Grid) -> io::Result<()> {
         let base = format!("{kind}_{k:05}");
         let (file, rank) = match self.piece {
@@ -262,7 +262,11 @@ impl FrameWriter {
                 (file, 0)
             }
         };
-        let frames = if kind == "particles" { &mut self.particle_frames } else { &mut self.contact_frames };
+        let frames = match kind {
+            "particles" => &mut self.particle_frames,
+            "contacts" => &mut self.contact_frames,
+            _ => &mut self.body_frames,
+        };
         frames.push(Entry { time: t, part: 0, file });
         if rank == 0 {
             write_atomic(&self.dir.join(format!("{kind}.pvd")), &pvd(frames))?;

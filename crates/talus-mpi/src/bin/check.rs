@@ -4,11 +4,11 @@
 //! bound is broken.
 //!
 //! ```text
-//! talus-mpi-check compare chute|hertz|pour|gas STRICT_STEPS[,...] [LOOSE_STEPS[,...] MEAN_Z_BOUND]
-//! talus-mpi-check momentum STEPS
+//! talus-mpi-check compare CASE STRICT_STEPS[,...] [LOOSE_STEPS[,...] MEAN_Z_BOUND]
+//! talus-mpi-check momentum gas|clump-gas STEPS
 //! talus-mpi-check determinism CASE STEPS
-//! talus-mpi-check restart-write FILE STEPS     (then, on another number of ranks)
-//! talus-mpi-check restart-read FILE STEPS MORE
+//! talus-mpi-check restart-write CASE FILE STEPS     (then, on another number of ranks)
+//! talus-mpi-check restart-read CASE FILE STEPS MORE
 //! ```
 
 use std::collections::HashMap;
@@ -39,6 +39,12 @@ fn build(case: &str) -> Simulation {
         "pour" => talus::benchmarks::shaken_pour().unwrap(),
         // A periodic gas without gravity: momentum is conserved by the pair forces alone.
         "gas" => talus::benchmarks::gas(3000, 7).unwrap(),
+        // Dimers and tetrahedral clumps falling into a box and settling.
+        "clumps" => talus::benchmarks::clump_deck(800, 5, talus::benchmarks::ClumpLaw::HertzMindlin).unwrap(),
+        // The shaken pour of dimers: clumps poured on every rank, kept by their centre's owner.
+        "clump-pour" => talus::benchmarks::shaken_dimer_pour().unwrap(),
+        // Clumps across periodic faces between ranks.
+        "clump-gas" => talus::benchmarks::clump_gas(1500, 3).unwrap(),
         other => panic!("unknown case {other}"),
     }
 }
@@ -97,6 +103,14 @@ fn compare_states(d: &talus::checkpoint::Saved, s: &Simulation, dc: &HashMap<(u6
     let ss = s.state();
     let by_id: HashMap<u64, usize> = ss.particles.iter().enumerate().map(|(i, p)| (p.id, i)).collect();
     let same_ids = d.particles.len() == ss.particles.len() && d.particles.iter().all(|p| by_id.contains_key(&p.id));
+    // The same clumps, of the same members (the gathered ones in id order, the serial run's
+    // in its particles' order).
+    let shapes = |bodies: &[talus::checkpoint::SavedBody]| {
+        let mut v: Vec<(Vec<u64>, u32)> = bodies.iter().map(|b| (b.members.clone(), b.template)).collect();
+        v.sort_unstable();
+        v
+    };
+    let same_bodies = shapes(&d.bodies) == shapes(&ss.bodies);
     let per = s.config().periodic;
     let boxlen = s.config().domain.map(|r| r.max - r.min).unwrap_or(DVec3::ZERO);
     let (mut dx, mut dv, mut dw) = (0.0f64, 0.0f64, 0.0f64);
@@ -150,7 +164,7 @@ fn compare_states(d: &talus::checkpoint::Saved, s: &Simulation, dc: &HashMap<(u6
         }
     }
     Diff {
-        same_ids,
+        same_ids: same_ids && same_bodies,
         dx,
         dv,
         dw,
@@ -261,13 +275,16 @@ fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64],
 
 /// The gas without gravity in a periodic box: the particle count stays and the momentum
 /// changes by round-off only (every pair force is applied equal and opposite, on one rank).
-fn momentum(world: mpi::topology::SimpleCommunicator, steps: u64) -> bool {
-    let mut d = Distributed::new(world, build("gas"), None).expect("distributed start");
+fn momentum(world: mpi::topology::SimpleCommunicator, case: &str, steps: u64) -> bool {
+    let mut d = Distributed::new(world, build(case), None).expect("distributed start");
     let t0 = d.totals();
-    // Σ m |v|: the scale of the momentum's round-off.
+    // Σ m |v| of spheres and bodies: the scale of the momentum's round-off.
     let s = d.share();
     let n = s.owned_count();
-    let local: f64 = (0..n).map(|i| s.particles().masses()[i] * s.particles().velocities()[i].length()).sum();
+    let p = s.particles();
+    let spheres = (0..n).filter(|&i| p.body_of(i).is_none());
+    let local: f64 = spheres.map(|i| p.masses()[i] * p.velocities()[i].length()).sum::<f64>()
+        + s.clumps().bodies().iter().map(|b| b.mass * b.velocity.length()).sum::<f64>();
     let scale: f64 = all_gather_f64(d.world(), &[local]).iter().sum();
     d.run(steps).expect("distributed run");
     let t1 = d.totals();
@@ -278,7 +295,7 @@ fn momentum(world: mpi::topology::SimpleCommunicator, steps: u64) -> bool {
     let ok = t1.particles == t0.particles && drift < 1e-13 && (d.size() == 1 || migrated > 0.0);
     if d.rank() == 0 {
         println!(
-            "RESULT case=gas ranks={} steps={steps} particles={} -> {} momentum_drift_rel={drift:.3e} contacts={} \
+            "RESULT case={case} ranks={} steps={steps} particles={} -> {} momentum_drift_rel={drift:.3e} contacts={} \
              rebuilds={rebuilds} migrated={migrated}",
             d.size(),
             t0.particles,
@@ -316,9 +333,9 @@ fn determinism(world: mpi::topology::SimpleCommunicator, case: &str, steps: u64)
 
 const HASH: u64 = 0x5eed;
 
-/// Runs the pour case `steps` steps distributed and writes its checkpoint (rank 0).
-fn restart_write(world: mpi::topology::SimpleCommunicator, file: &str, steps: u64) -> bool {
-    let mut d = Distributed::new(world, build("pour"), None).expect("distributed start");
+/// Runs `case` `steps` steps distributed and writes its checkpoint (rank 0).
+fn restart_write(world: mpi::topology::SimpleCommunicator, case: &str, file: &str, steps: u64) -> bool {
+    let mut d = Distributed::new(world, build(case), None).expect("distributed start");
     d.run(steps).expect("distributed run");
     if let Some(bytes) = d.checkpoint(&talus::checkpoint::Provenance::hash_only(HASH)) {
         std::fs::write(file, bytes).expect("checkpoint written");
@@ -327,12 +344,12 @@ fn restart_write(world: mpi::topology::SimpleCommunicator, file: &str, steps: u6
     true
 }
 
-/// Restores that checkpoint on this number of ranks, runs `more` steps and compares with a
-/// serial run of `steps + more` (the strict contract).
-fn restart_read(world: mpi::topology::SimpleCommunicator, file: &str, steps: u64, more: u64) -> bool {
+/// Restores that checkpoint of `case` on this number of ranks, runs `more` steps and
+/// compares with a serial run of `steps + more` (the strict contract).
+fn restart_read(world: mpi::topology::SimpleCommunicator, case: &str, file: &str, steps: u64, more: u64) -> bool {
     let rank = world.rank();
     let bytes = std::fs::read(file).expect("the checkpoint");
-    let mut sim = build("pour");
+    let mut sim = build(case);
     sim.restore(&bytes, &talus::checkpoint::Provenance::hash_only(HASH)).expect("restores");
     assert_eq!(sim.step_count(), steps);
     let mut d = Distributed::new(world, sim, None).expect("distributed start");
@@ -343,7 +360,7 @@ fn restart_read(world: mpi::topology::SimpleCommunicator, file: &str, steps: u64
         return true;
     }
     let g = g.expect("rank 0 gathers");
-    let mut s = build("pour");
+    let mut s = build(case);
     s.run(steps + more).expect("serial run");
     s.setup().expect("serial setup");
     let diff = compare_states(&g, &s, &dc);
@@ -384,10 +401,11 @@ fn main() {
             compare(world, &args[2], &steps(&args[3]), &loose, z)
         }
         Some("determinism") => determinism(world, &args[2], args[3].parse().expect("steps")),
-        Some("momentum") => momentum(world, args[2].parse().expect("steps")),
-        Some("restart-write") => restart_write(world, &args[2], args[3].parse().expect("steps")),
+        Some("momentum") => momentum(world, &args[2], args[3].parse().expect("steps")),
+        Some("restart-write") => restart_write(world, &args[2], &args[3], args[4].parse().expect("steps")),
         Some("restart-read") => {
-            restart_read(world, &args[2], args[3].parse().expect("steps"), args[4].parse().expect("steps"))
+            let (steps, more) = (args[4].parse().expect("steps"), args[5].parse().expect("steps"));
+            restart_read(world, &args[2], &args[3], steps, more)
         }
         other => {
             eprintln!("unknown check {other:?}");

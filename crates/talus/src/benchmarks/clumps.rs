@@ -92,6 +92,44 @@ pub fn clump_deck(n: usize, seed: u64, law: ClumpLaw) -> Result<Simulation> {
     Ok(sim)
 }
 
+/// A gas of `n` clumps without gravity in a box periodic on every axis, half dimers and half
+/// tetrahedral clumps of bounding radius 1 mm at a solid fraction of about 0.1 (of their
+/// bounding spheres), moving and spinning at random: bodies cross periodic faces, with
+/// members on both sides of one. The distributed-run tests' periodic clumps.
+pub fn clump_gas(n: usize, seed: u64) -> Result<Simulation> {
+    use rand_distr::{Distribution, Normal};
+    let r = 1e-3;
+    let l = (n as f64 * 4.0 / 3.0 * std::f64::consts::PI * r * r * r / 0.1).cbrt();
+    let region = Region { min: DVec3::ZERO, max: DVec3::splat(l) };
+    let mut g = rng(seed);
+    let sizes = SizeDistribution::Constant(r);
+    let sites = random_pack(&region, &sizes, PackTarget::Count(n), &[], &mut g, "clump gas")?;
+    let mut cfg = SimConfig::new(1.0);
+    cfg.domain = Some(region);
+    cfg.periodic = [true, true, true];
+    let mut sim = Simulation::new(cfg)?;
+    let m = sim.add_material(crate::material::Material::new("glass", 5e7, 0.3, 2500.0, 0.9, 0.3))?;
+    let templates = [shapes::rod(2, 1.0, 1.5), shapes::tetrahedron(1.0, 1.2)]
+        .map(|t| t.and_then(|s| ClumpTemplate::new(&s)).map_err(crate::TalusError::Setup));
+    let mut kinds = Vec::new();
+    for t in templates {
+        let t = t?;
+        let scale = r / t.bounding_radius();
+        kinds.push((sim.add_clump_template(t), scale));
+    }
+    let speed = Normal::new(0.0, 0.5).expect("valid");
+    let draw = |g: &mut crate::insert::InsertRng| DVec3::new(speed.sample(g), speed.sample(g), speed.sample(g));
+    for (k, site) in sites.iter().enumerate() {
+        let (t, scale) = kinds[k % 2];
+        let (q, v, w) = (shapes::random_orientation(&mut g), draw(&mut g), draw(&mut g) / r);
+        let spec = ClumpSpec::new(t, site.position, m).scale(scale).orientation(q);
+        sim.add_clump(spec.velocity(v).angular_velocity(w))?;
+    }
+    let c = sim.critical_step()?.expect("clumps present");
+    sim.set_dt(0.1 * c.dt)?;
+    Ok(sim)
+}
+
 /// The [`clump_deck`] on `threads`, settled by [`settle`].
 pub fn clump_bed(n: usize, seed: u64, threads: usize, law: ClumpLaw) -> Result<Simulation> {
     let mut sim = clump_deck(n, seed, law)?;

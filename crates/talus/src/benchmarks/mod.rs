@@ -12,7 +12,7 @@ use crate::sim::{ParticleSpec, SimConfig, Simulation};
 mod chute;
 mod clumps;
 pub use chute::{chute, chute_deck, replicate, ChuteModel, CHUTE_ATOMS, CHUTE_BASE_ATOMS};
-pub use clumps::{clump_bed, clump_deck, clump_lammps_data, ClumpLaw, CLUMP_HOOKE};
+pub use clumps::{clump_bed, clump_deck, clump_gas, clump_lammps_data, ClumpLaw, CLUMP_HOOKE};
 
 /// A bed of `n` polydisperse glass-like spheres (radii uniform in [0.5, 1] mm: size ratio 2),
 /// Hertz–Mindlin with Coulomb friction 0.5 and restitution 0.5 (E = 10⁷ Pa, ν = 0.3,
@@ -283,6 +283,18 @@ pub fn gas(n: usize, seed: u64) -> Result<Simulation> {
 /// and a moving wall at once. 600 grains poured over 0.15 s at Δt = 10⁻⁵ s. The restart and
 /// the distributed-run tests use it.
 pub fn shaken_pour() -> Result<Simulation> {
+    shaken_pour_of(None)
+}
+
+/// [`shaken_pour`] of dimers (two spheres, aspect ratio 1.5) of the grains' sizes as
+/// bounding radii: the distributed-run tests' pour of clumps.
+pub fn shaken_dimer_pour() -> Result<Simulation> {
+    let dimer = crate::clump::shapes::rod(2, 1.0, 1.5).and_then(|s| crate::clump::ClumpTemplate::new(&s));
+    shaken_pour_of(Some(dimer.map_err(crate::TalusError::Setup)?))
+}
+
+/// The shaken pour, of clumps of `shape` when there is one.
+fn shaken_pour_of(shape: Option<crate::clump::ClumpTemplate>) -> Result<Simulation> {
     use crate::contact::RollingModel;
     use crate::insert::{Pour, SizeDistribution};
     use crate::wall::{Wall, WallMotion};
@@ -303,7 +315,14 @@ pub fn shaken_pour() -> Result<Simulation> {
     }
     let region = Region { min: DVec3::new(0.002, 0.002, 0.02), max: DVec3::new(0.028, 0.028, 0.05) };
     let sizes = SizeDistribution::Uniform { min: 1.4e-3, max: 1.6e-3 };
-    sim.add_pour(Pour::new(region, sizes, m, 4000.0, 0.0, 0.15, DVec3::new(0.0, 0.0, -0.3), None, 9, "pour")?)?;
+    let pour = Pour::new(region, sizes, m, 4000.0, 0.0, 0.15, DVec3::new(0.0, 0.0, -0.3), None, 9, "pour")?;
+    match shape {
+        None => sim.add_pour(pour)?,
+        Some(t) => {
+            let t = sim.add_clump_template(t);
+            sim.add_pour(pour.with_shape(t))?
+        }
+    };
     Ok(sim)
 }
 

@@ -132,15 +132,6 @@ impl Clumps {
         })
     }
 
-    /// Puts the members of the body added last where it holds them (at no periodic image).
-    pub(crate) fn place_last(&self, p: &mut Particles) {
-        let at = Motion::cells(p);
-        if let Some(b) = self.bodies.last() {
-            // SAFETY: one thread, and no two bodies share a member.
-            unsafe { place_members(b, &self.templates[b.template as usize], &at, DVec3::ZERO) };
-        }
-    }
-
     /// At a neighbour build, with periodic axes: every body's centre moved into the box, and
     /// each member given the image that puts it inside the box too (a body across a face has
     /// members on both sides), then placed there. Between builds the images hold, so members
@@ -391,17 +382,33 @@ unsafe fn set<T>(cells: &[Shared<T>], i: usize, v: T) {
 /// # Safety
 /// Nothing else reads or writes the motion of `b`'s members meanwhile.
 unsafe fn place_members(b: &ClumpBody, template: &ClumpTemplate, at: &Motion, len: DVec3) {
-    let (q, (arm, omega)) = (b.rotor.orientation, frame(b));
+    let (q, frame) = (b.rotor.orientation, frame(b));
     for ((c, &i), image) in template.components.iter().zip(&b.members).zip(&b.images) {
-        let (i, r) = (i as usize, arm * c.centre);
+        let (x, v) = member_at(b, frame, c.centre, image_shift(image, len));
+        let i = i as usize;
         // SAFETY: the caller's promise.
         unsafe {
-            set(at.position, i, b.position + r + image_shift(image, len));
-            set(at.velocity, i, b.velocity + omega.cross(r));
-            set(at.omega, i, omega);
+            set(at.position, i, x);
+            set(at.velocity, i, v);
+            set(at.omega, i, frame.1);
             set(at.orientation, i, q);
         }
     }
+}
+
+/// The centre and velocity of the member at template centre `c` of body `b` (its `frame`),
+/// shifted by `shift`: x = X + r + shift, v = V + ω × r with r = s q·c.
+fn member_at(b: &ClumpBody, (arm, omega): (DMat3, DVec3), c: DVec3, shift: DVec3) -> (DVec3, DVec3) {
+    let r = arm * c;
+    (b.position + r + shift, b.velocity + omega.cross(r))
+}
+
+/// Body `b`'s members as [`place_members`] puts them at no periodic image, in the template's
+/// order: centre, velocity, spin and orientation each.
+pub(crate) fn member_motions(b: &ClumpBody, template: &ClumpTemplate) -> Vec<(DVec3, DVec3, DVec3, DQuat)> {
+    let frame = frame(b);
+    let at = |c: DVec3| member_at(b, frame, c, DVec3::ZERO);
+    template.components.iter().map(|c| at(c.centre)).map(|(x, v)| (x, v, frame.1, b.rotor.orientation)).collect()
 }
 
 /// Body `b`'s members' velocities and spins from its own (after a kick, which moves

@@ -5,10 +5,13 @@
 
 use glam::DVec3;
 
+use crate::checkpoint::{SavedBody, SavedParticle};
+use crate::clump::bodies::member_motions;
 use crate::clump::{ClumpBody, ClumpSpec, ClumpTemplate, Clumps, Rotor};
 use crate::error::{positive, Result, TalusError};
 
-use super::Simulation;
+use super::saved::{body_of, IdIndex};
+use super::{Grains, Simulation};
 
 impl Simulation {
     /// Adds a clump template (its components in its principal frame, as
@@ -21,9 +24,18 @@ impl Simulation {
     /// Adds a clump: one particle per component sphere, placed rigidly, and the body that
     /// moves them. Returns the body's index.
     pub fn add_clump(&mut self, s: ClumpSpec) -> Result<usize> {
+        let (body, members) = self.make_clump(s)?;
+        let grains = Grains { particles: members, bodies: vec![body] };
+        self.add_grains(&grains)?;
+        Ok(self.clumps.bodies.len() - 1)
+    }
+
+    /// The clump `s` as the states of its body and its members (ids from the next free ones;
+    /// the members placed rigidly, moving with the body), not yet added.
+    pub(super) fn make_clump(&mut self, s: ClumpSpec) -> Result<(SavedBody, Vec<SavedParticle>)> {
         let obj = format!("clump {}", self.clumps.bodies.len());
         self.check_material(&obj, s.material)?;
-        let Some(template) = self.clumps.templates.get(s.template).cloned() else {
+        let Some(template) = self.clumps.templates.get(s.template) else {
             return Err(TalusError::Setup(format!(
                 "{obj}: no template {} (the simulation has {})",
                 s.template,
@@ -36,48 +48,82 @@ impl Simulation {
         positive(&obj, "scale", s.scale)?;
         let k = s.scale;
         let density = self.materials[s.material.0 as usize].density;
-        let mass = density * template.volume * k.powi(3);
         let q = s.orientation.normalize();
-        let body = self.clumps.bodies.len() as u32;
-        let mut members = Vec::with_capacity(template.components.len());
-        for c in &template.components {
-            let x = s.position + q * (k * c.centre);
-            let r = k * c.radius;
-            self.particles.push(self.next_id, x, DVec3::ZERO, DVec3::ZERO, r, density, s.material.0, false);
-            self.next_id += 1;
-            let i = self.particles.len() - 1;
-            self.particles.set_member(i, body, mass);
-            members.push(i as u32);
-        }
-        let rotor = Rotor::new(q, density * template.principal * k.powi(5), s.angular_velocity);
-        let b = ClumpBody {
+        let body = ClumpBody {
             template: s.template as u32,
             scale: k,
             position: s.position,
             velocity: s.velocity,
-            rotor,
-            mass,
+            rotor: Rotor::new(q, density * template.principal * k.powi(5), s.angular_velocity),
+            mass: density * template.volume * k.powi(3),
             force: DVec3::ZERO,
             torque: DVec3::ZERO,
-            images: vec![[0; 3]; members.len()],
-            members,
+            images: vec![[0; 3]; template.components.len()],
+            members: Vec::new(),
         };
-        self.clumps.bodies.push(b);
-        self.clumps.place_last(&mut self.particles);
-        self.neighbors.invalidate();
-        self.invalidate();
-        Ok(body as usize)
+        let motions = member_motions(&body, template);
+        let first = self.next_id;
+        let members = template
+            .components
+            .iter()
+            .zip(motions)
+            .zip(first..)
+            .map(|((c, (x, v, w, q)), id)| SavedParticle {
+                id,
+                x,
+                v,
+                w,
+                q,
+                f: DVec3::ZERO,
+                t: DVec3::ZERO,
+                r: k * c.radius,
+                material: s.material.0,
+                fixed: false,
+            })
+            .collect::<Vec<_>>();
+        self.next_id += members.len() as u64;
+        let ids = members.iter().map(|m| m.id).collect();
+        Ok((super::saved::to_saved(&body, ids), members))
     }
 
-    /// A poured clump of template `t` in the place a pour drew for the sphere `q` (its
-    /// velocity and material), scaled to its radius (the clump's bounding radius) and turned
-    /// at random: the draw seeded by the sphere's id, which a restarted run draws again.
-    pub(super) fn pour_clump(&mut self, t: usize, q: &crate::checkpoint::SavedParticle) -> Result<()> {
+    /// Adds `grains`: their particles, then their clumps' bodies over those members.
+    pub(super) fn add_grains(&mut self, grains: &Grains) -> Result<()> {
+        let first = self.particles.len();
+        for q in &grains.particles {
+            self.push_state(q, false)?;
+        }
+        self.attach_bodies(&grains.bodies, first)?;
+        self.neighbors.invalidate();
+        self.invalidate();
+        Ok(())
+    }
+
+    /// Makes clumps of the `saved` bodies, whose members are among the particles from index
+    /// `first` on (found by id).
+    pub(super) fn attach_bodies(&mut self, saved: &[SavedBody], first: usize) -> Result<()> {
+        if saved.is_empty() {
+            return Ok(());
+        }
+        let p = &self.particles;
+        let index: IdIndex = (first..p.len()).map(|i| (p.id[i], i as u32)).collect();
+        for b in saved {
+            let k = self.clumps.bodies.len();
+            let body = body_of(b, k, &self.clumps.templates, &mut self.particles, &index)
+                .map_err(|e| TalusError::Setup(format!("clump {k}: {e}")))?;
+            self.clumps.bodies.push(body);
+        }
+        Ok(())
+    }
+
+    /// The clump a pour makes of the sphere `q` it drew (its place, velocity and material),
+    /// of template `t`, scaled to its radius (the clump's bounding radius) and turned at
+    /// random: the draw seeded by the sphere's id, which a restarted run draws again.
+    pub(super) fn poured_clump(&mut self, t: usize, q: &SavedParticle) -> Result<(SavedBody, Vec<SavedParticle>)> {
         let mut rng = crate::insert::rng(q.id.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xC1A5_C1A5);
         let turn = crate::clump::shapes::random_orientation(&mut rng);
         let scale = q.r / self.clumps.templates[t].bounding_radius();
         let spec = ClumpSpec::new(t, q.x, crate::material::MaterialId(q.material)).scale(scale);
-        self.add_clump(spec.orientation(turn).velocity(q.v)).map(|_| ())
+        self.make_clump(spec.orientation(turn).velocity(q.v))
     }
 
     /// Refuses a pour of clumps of a template `t` the simulation does not have.

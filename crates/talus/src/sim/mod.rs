@@ -29,6 +29,7 @@ mod step;
 mod walls;
 
 pub use observe::{Body, ContactInfo, MemoryUse, StageTimers};
+pub use partition::{Ghost, Grains};
 use phase::Phase;
 use removal::Removal;
 pub use removal::DOMAIN_FACES;

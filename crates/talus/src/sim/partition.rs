@@ -26,18 +26,39 @@
 use glam::{DQuat, DVec3};
 
 use super::Simulation;
-use crate::checkpoint::SavedParticle;
+use crate::checkpoint::{SavedBody, SavedParticle};
 use crate::contact::History;
 use crate::error::{Result, TalusError};
 use crate::insert::NewParticle;
 use crate::neighbor::WallSlots;
 use crate::particles::Particles;
 
+/// Grains as states: particles (spheres and clumps' members), and the bodies of the clumps
+/// among them, members by id.
+#[derive(Debug, Clone, Default)]
+pub struct Grains {
+    /// The particles' states.
+    pub particles: Vec<SavedParticle>,
+    /// The clumps' bodies.
+    pub bodies: Vec<SavedBody>,
+}
+
+/// A ghost as its owner sends it: its state and the mass its contacts see (a clump member's
+/// is its body's).
+#[derive(Debug, Clone, Copy)]
+pub struct Ghost {
+    /// Its state.
+    pub state: SavedParticle,
+    /// The mass its contacts see (kg).
+    pub contact_mass: f64,
+}
+
 /// Particles leaving a share, with the histories that go with them.
 #[derive(Debug, Clone, Default)]
 pub struct Handover {
-    /// The particles' states (positions wrapped into a periodic box).
-    pub particles: Vec<SavedParticle>,
+    /// The particles' states (positions wrapped into a periodic box) and the bodies of the
+    /// clumps among them, which leave whole.
+    pub grains: Grains,
     /// Pair histories keyed by ids (smaller first, oriented as the smaller relative to the
     /// larger), each held by the process that owns its smaller id.
     pub pair_hist: Vec<((u64, u64), History)>,
@@ -90,12 +111,6 @@ impl Simulation {
         if let Some(e) = &self.failed {
             return Err(e.clone());
         }
-        if !self.clumps.is_empty() || self.pours.iter().any(|p| p.shape.is_some()) {
-            // A body's members would be owned one by one; clumps migrate whole or not at all.
-            return Err(TalusError::Setup(
-                "clumps cannot yet run distributed (mpirun): run them on one process".into(),
-            ));
-        }
         let n_all = self.particles.len();
         let n = self.owned_count();
         let mut keep = match self.escaped()? {
@@ -107,19 +122,25 @@ impl Simulation {
             for x in &mut self.particles.position[..n] {
                 *x = per.wrap(*x);
             }
+            if !self.clumps.is_empty() {
+                self.clumps.wrap(&per, &mut self.particles);
+            }
         }
         let p = &self.particles;
         let mut out = Handover::default();
         let mut leaves = vec![false; n_all];
         for i in 0..n {
-            if keep[i] && owner(p.position[i]) != me {
+            // A clump's members go where its centre of mass goes: a body moves whole.
+            if keep[i] && owner(self.clumps.judged_position(p, i)) != me {
                 leaves[i] = true;
                 keep[i] = false;
-                out.particles.push(self.particle_state(i));
+                out.grains.particles.push(self.particle_state(i));
             }
         }
+        let leaving = self.clumps.bodies().iter().filter(|b| leaves[b.members[0] as usize]);
+        out.grains.bodies = leaving.map(|b| super::saved::saved_body(b, p)).collect();
         keep[n..].iter_mut().for_each(|k| *k = false);
-        if !out.particles.is_empty() && self.phase.is_set_up() {
+        if !out.grains.particles.is_empty() && self.phase.is_set_up() {
             let nl = &self.neighbors;
             for i in 0..nl.rows().min(n_all) {
                 for (k, j) in nl.pairs_of(i) {
@@ -151,30 +172,34 @@ impl Simulation {
         }
         let old_ghosts = (0..n_all).filter(|&i| i >= n || leaves[i]).map(|i| (i as u32, p.id[i])).collect();
         self.particles.retain(&keep);
+        self.clumps.renumber(&new_of_old, &mut self.particles);
         self.share.ghosts = 0;
         self.share.repart = Some(Repart { new_of_old, old_ghosts, immigrants: Vec::new() });
         Ok(out)
     }
 
-    /// Second phase: the owned particles become the survivors and then `immigrants`, sorted by
-    /// cell for locality when `reorder` (as a serial run does every few builds). The driver
-    /// then reads the owned positions (all of [`Simulation::particles`] until the last phase)
-    /// to send the ghost layers.
-    pub fn settle_owned(&mut self, immigrants: &[SavedParticle], reorder: bool) -> Result<()> {
+    /// Second phase: the owned particles become the survivors and then the `immigrants`
+    /// (with their clumps), sorted by cell for locality when `reorder` (as a serial run does
+    /// every few builds). The driver then reads the owned positions (all of
+    /// [`Simulation::particles`] until the last phase) to send the ghost layers.
+    pub fn settle_owned(&mut self, immigrants: &Grains, reorder: bool) -> Result<()> {
         let Some(mut r) = self.share.repart.take() else {
             return Err(TalusError::Setup("settle_owned follows emigrate".into()));
         };
-        let first = self.particles.len() as u32;
-        for q in immigrants {
+        let first = self.particles.len();
+        for q in &immigrants.particles {
             self.push_state(q, true)?;
         }
-        r.immigrants = (first..self.particles.len() as u32).collect();
+        self.attach_bodies(&immigrants.bodies, first)?;
+        r.immigrants = (first as u32..self.particles.len() as u32).collect();
+        let new_of_kept = if reorder { self.sort_by_cell() } else { (0..self.particles.len() as u32).collect() };
         if reorder {
-            let new_of_kept = self.sort_by_cell();
             for m in r.new_of_old.iter_mut().chain(&mut r.immigrants).filter(|m| **m != u32::MAX) {
                 *m = new_of_kept[*m as usize];
             }
         }
+        // The bodies in their members' order again (arrivals' members follow the survivors').
+        self.clumps.renumber(&new_of_kept, &mut self.particles);
         self.share.repart = Some(r);
         Ok(())
     }
@@ -184,7 +209,7 @@ impl Simulation {
     /// `walls`, keyed by id) and those with old ghosts that are still here, by id.
     pub fn finish_repartition(
         &mut self,
-        ghosts: &[SavedParticle],
+        ghosts: &[Ghost],
         pairs: Vec<((u64, u64), History)>,
         walls: Vec<((u64, u32), WallSlots)>,
     ) -> Result<()> {
@@ -192,8 +217,9 @@ impl Simulation {
             return Err(TalusError::Setup("finish_repartition follows settle_owned".into()));
         };
         let owned = self.particles.len();
-        for q in ghosts {
-            self.push_state(q, false)?;
+        for g in ghosts {
+            self.push_state(&g.state, false)?;
+            self.particles.carry_mass(self.particles.len() - 1, g.contact_mass);
         }
         self.share.ghosts = ghosts.len();
         // Ids of the particles that are new here: immigrants and ghosts.
@@ -262,6 +288,11 @@ impl Simulation {
         }
     }
 
+    /// Particle `i` as a ghost of it (see [`Ghost`]).
+    pub fn ghost(&self, i: usize) -> Ghost {
+        Ghost { state: self.particle_state(i), contact_mass: self.particles.mass[i] }
+    }
+
     /// Appends a particle from its state (with its force and torque when `with_forces`).
     pub(crate) fn push_state(&mut self, q: &SavedParticle, with_forces: bool) -> Result<()> {
         let m = q.material as usize;
@@ -313,7 +344,9 @@ impl Simulation {
         if !(self.share.partitioned && self.phase.is_set_up()) {
             return Err(TalusError::Setup("begin_step needs a share set up by finish_repartition".into()));
         }
-        self.open_pass(closing)
+        let moved_far = self.open_pass(closing)?;
+        // The clumps' opening: their members, which the spheres' pass left alone, placed.
+        Ok(self.open_clumps()? || moved_far)
     }
 
     /// Evaluates the forces of the step opened by [`Simulation::begin_step`], advancing the
@@ -330,30 +363,57 @@ impl Simulation {
     }
 
     /// Closes the step: the second half kick of the owned particles (their forces complete,
-    /// the ghosts' contributions added by the driver).
+    /// the ghosts' contributions added by the driver). A driver that leaves it to the next
+    /// [`Simulation::begin_step_closing`] still closes the clumps now.
     pub fn end_step(&mut self) -> Result<()> {
         self.close_step()
     }
 
+    /// The clumps' close of a step, once their members' forces are complete (the ghosts'
+    /// contributions added by the driver): each body's force and torque gathered from its
+    /// members, its closing half kick (none when `kick` is false: after
+    /// [`Simulation::reevaluate_forces`]), its members' velocities. Every step calls it.
+    pub fn close_bodies(&mut self, kick: bool) -> Result<()> {
+        self.close_clumps(kick)
+    }
+
+    /// The farthest a clump's sphere reaches from its body's centre of mass (m): its
+    /// bounding radius, over the bodies and the clumps still to pour; 0 without clumps.
+    pub fn clump_reach(&self) -> f64 {
+        let poured = self.pours.iter().filter(|p| p.shape.is_some()).map(|p| p.sizes.max_radius());
+        poured.fold(self.clumps.max_bounding_radius(), f64::max)
+    }
+
     /// Runs every pour whose batch is due, as [`Simulation::step`] does after a step, but
-    /// returns the new particles instead of adding them: ids are assigned in the same order
-    /// as in a serial run, so every share, calling this with the same `nearby`, gets the same
-    /// list and keeps the particles of its own sub-domain (a serial run adds them all).
-    /// `nearby(particles, lo, hi)` must return every particle of the whole system inside that
-    /// box (in any order; `particles` are this simulation's) and is called once per due pour,
-    /// in pour order; the particles of earlier pours of the same call count as nearby too.
-    /// `r_max` is the largest radius of the whole system.
-    pub fn pour_batches(
+    /// returns the new grains instead of adding them: ids are assigned in the same order as
+    /// in a serial run, so every share, calling this with the same `nearby`, gets the same
+    /// grains and keeps those of its own sub-domain (a clump where its centre of mass is; a
+    /// serial run adds them all). `nearby(particles, lo, hi)` must return every particle of
+    /// the whole system inside that box (in any order; `particles` are this simulation's)
+    /// and is called once per due pour, in pour order; the particles of earlier pours of the
+    /// same call count as nearby too. `r_max` is the largest radius of the whole system.
+    pub fn pour_grains(
         &mut self,
         r_max: f64,
         nearby: impl FnMut(&Particles, DVec3, DVec3) -> Vec<NewParticle>,
-    ) -> Result<Vec<SavedParticle>> {
-        Ok(self.shaped_pour_batches(r_max, nearby)?.into_iter().map(|(_, q)| q).collect())
+    ) -> Result<Grains> {
+        let mut grains = Grains::default();
+        for (shape, q) in self.shaped_pour_batches(r_max, nearby)? {
+            match shape {
+                None => grains.particles.push(q),
+                Some(t) => {
+                    let (body, members) = self.poured_clump(t, &q)?;
+                    grains.particles.extend(members);
+                    grains.bodies.push(body);
+                }
+            }
+        }
+        Ok(grains)
     }
 
-    /// [`Simulation::pour_batches`], each new particle with the clump template its pour
-    /// makes of it (None: a sphere).
-    pub(crate) fn shaped_pour_batches(
+    /// The spheres the due pours draw, each with the clump template its pour makes of it
+    /// (None: a sphere).
+    fn shaped_pour_batches(
         &mut self,
         r_max: f64,
         mut nearby: impl FnMut(&Particles, DVec3, DVec3) -> Vec<NewParticle>,

@@ -131,7 +131,12 @@ impl Simulation {
 }
 
 /// A clump as a checkpoint holds it, its members by id.
-fn saved_body(b: &ClumpBody, p: &Particles) -> SavedBody {
+pub(super) fn saved_body(b: &ClumpBody, p: &Particles) -> SavedBody {
+    to_saved(b, b.members.iter().map(|&i| p.id[i as usize]).collect())
+}
+
+/// Clump `b` as a checkpoint holds it, its members the particles of ids `members`.
+pub(super) fn to_saved(b: &ClumpBody, members: Vec<u64>) -> SavedBody {
     SavedBody {
         template: b.template,
         scale: b.scale,
@@ -143,7 +148,7 @@ fn saved_body(b: &ClumpBody, p: &Particles) -> SavedBody {
         mass: b.mass,
         force: b.force,
         torque: b.torque,
-        members: b.members.iter().map(|&i| p.id[i as usize]).collect(),
+        members,
         images: b.images.clone(),
     }
 }
@@ -155,36 +160,49 @@ fn bodies_of(
     templates: &[ClumpTemplate],
     parts: &mut Particles,
 ) -> Result<Vec<ClumpBody>, CheckpointError> {
-    let index: std::collections::HashMap<u64, u32> =
-        parts.id.iter().enumerate().map(|(i, &id)| (id, i as u32)).collect();
-    let mut bodies = Vec::with_capacity(saved.len());
-    for (k, b) in saved.iter().enumerate() {
-        let members = b
-            .members
-            .iter()
-            .map(|id| index.get(id).copied().ok_or_else(|| Mismatch(format!("clump {k} has no member {id}"))))
-            .collect::<Result<Vec<u32>, _>>()?;
-        if members.len() != templates[b.template as usize].components.len() {
-            return Err(Mismatch(format!("clump {k} has {} members, its template other spheres", members.len())));
-        }
-        for &i in &members {
-            parts.set_member(i as usize, k as u32, b.mass);
-        }
-        let rotor = Rotor { orientation: b.q, momentum: b.momentum, inertia: b.inertia };
-        bodies.push(ClumpBody {
-            template: b.template,
-            scale: b.scale,
-            position: b.x,
-            velocity: b.v,
-            rotor,
-            mass: b.mass,
-            force: b.force,
-            torque: b.torque,
-            images: b.images.clone(),
-            members,
-        });
+    let index: IdIndex = parts.id.iter().enumerate().map(|(i, &id)| (id, i as u32)).collect();
+    saved.iter().enumerate().map(|(k, b)| body_of(b, k, templates, parts, &index)).collect()
+}
+
+/// Particle indices by stable id.
+pub(super) type IdIndex = rustc_hash::FxHashMap<u64, u32>;
+
+/// The saved clump `b`, body `k` of the simulation: its members found among `parts` by id
+/// (`index`) and made members of it.
+pub(super) fn body_of(
+    b: &SavedBody,
+    k: usize,
+    templates: &[ClumpTemplate],
+    parts: &mut Particles,
+    index: &IdIndex,
+) -> Result<ClumpBody, CheckpointError> {
+    let members = b
+        .members
+        .iter()
+        .map(|id| index.get(id).copied().ok_or_else(|| Mismatch(format!("clump {k} has no member {id}"))))
+        .collect::<Result<Vec<u32>, _>>()?;
+    let Some(template) = templates.get(b.template as usize) else {
+        return Err(Mismatch(format!("clump {k} has no template {}", b.template)));
+    };
+    if members.len() != template.components.len() || b.images.len() != members.len() {
+        return Err(Mismatch(format!("clump {k} has {} members, its template other spheres", members.len())));
     }
-    Ok(bodies)
+    for &i in &members {
+        parts.set_member(i as usize, k as u32, b.mass);
+    }
+    let rotor = Rotor { orientation: b.q, momentum: b.momentum, inertia: b.inertia };
+    Ok(ClumpBody {
+        template: b.template,
+        scale: b.scale,
+        position: b.x,
+        velocity: b.v,
+        rotor,
+        mass: b.mass,
+        force: b.force,
+        torque: b.torque,
+        images: b.images.clone(),
+        members,
+    })
 }
 
 impl Simulation {

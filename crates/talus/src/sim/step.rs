@@ -279,22 +279,15 @@ impl Simulation {
     /// Runs the pours whose batch is due; the new particles are felt from the next step on.
     fn run_pours(&mut self) -> Result<()> {
         let r_max = self.particles.max_radius();
-        let new = self.shaped_pour_batches(r_max, |p, lo, hi| {
+        let new = self.pour_grains(r_max, |p, lo, hi| {
             (0..p.len())
                 .filter(|&i| p.position[i].cmpge(lo).all() && p.position[i].cmple(hi).all())
                 .map(|i| NewParticle { position: p.position[i], radius: p.radius[i] })
                 .collect()
         })?;
-        for (shape, q) in &new {
-            match shape {
-                None => self.push_state(q, false)?,
-                Some(t) => self.pour_clump(*t, q)?,
-            }
-        }
-        if !new.is_empty() {
+        if !new.particles.is_empty() {
             // The next step re-checks the time step and re-evaluates forces (history untouched).
-            self.neighbors.invalidate();
-            self.invalidate();
+            self.add_grains(&new)?;
         }
         Ok(())
     }
