@@ -102,6 +102,9 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     if !quiet {
         let span = (first, last, steps);
         println!("{}", crate::driver::running_line(&opts.scenario_name, d.share(), total, pending_pour, span));
+        if let Some(note) = crate::driver::past_end_note(opts, first, steps) {
+            println!("{note}");
+        }
     }
     let (stages_before, rebuilds_before) = (*d.share().timers(), d.stats.rebuilds);
     let started = Instant::now();

@@ -319,6 +319,54 @@ fn resume_continues_exactly_where_the_run_stopped() {
     assert!(!o.status.success() && text(&o).contains("another scenario"), "{}", text(&o));
 }
 
+/// A finished run goes on when its scenario's duration is raised: resumed from its last
+/// checkpoint, it ends in the state of the longer run, bit for bit, and keeps its series. A
+/// resume at the end says how to go further, `--steps` past the end says where the run stops,
+/// and a resume under other physics is refused naming the part that changed.
+#[test]
+fn a_finished_run_is_extended_by_raising_its_duration() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(repo().join("scenarios/default.toml")).unwrap();
+    let with = |old: &str, new: &str, name: &str| {
+        assert!(base.contains(old), "{old}");
+        let path = dir.path().join(name);
+        std::fs::write(&path, base.replace(old, new)).unwrap();
+        path
+    };
+    let short = with("duration = 0.8 ", "duration = 0.02", "short.toml");
+    let long = with("duration = 0.8 ", "duration = 0.04", "long.toml");
+    let run = |scn: &Path, out: &Path, more: &[&str]| {
+        let o = talus().arg("run").arg(scn).arg("--out").arg(out).args(more).output().unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+        text(&o)
+    };
+    let (whole, split) = (dir.path().join("whole"), dir.path().join("split"));
+    run(&long, &whole, &["-q"]);
+    let t = run(&short, &split, &["--steps", "100000"]);
+    assert!(t.contains("would go") && t.contains("past the scenario's end"), "{t}");
+    let ck = split.join("checkpoint.bin");
+    let ck_arg = ck.to_str().unwrap();
+    let t = run(&short, &split, &["--resume", ck_arg]);
+    assert!(t.contains("the run is complete") && t.contains("raise [run] duration"), "{t}");
+    run(&long, &split, &["-q", "--resume", ck_arg]);
+    for file in ["checkpoint.bin", "final_state.csv"] {
+        assert!(std::fs::read(whole.join(file)).unwrap() == std::fs::read(split.join(file)).unwrap(), "{file}");
+    }
+    // Every row of the longer run's series, and the row the short run wrote at its end when
+    // that was not a sampled step.
+    let (a, b) = (
+        std::fs::read_to_string(whole.join("series.csv")).unwrap(),
+        std::fs::read_to_string(split.join("series.csv")).unwrap(),
+    );
+    assert!(a.lines().all(|l| b.lines().any(|m| m == l)));
+    assert!(b.lines().count() <= a.lines().count() + 1);
+    let heavier = with("gravity = [0.0, 0.0, -9.81]", "gravity = [0.0, 0.0, -5.0]", "heavier.toml");
+    let o = talus().arg("run").arg(&heavier).args(["--resume", ck_arg, "--out"]).arg(&split).output().unwrap();
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("written for another scenario: the scenario's [run] changed"), "{}", text(&o));
+    assert!(text(&o).contains("not the physics"), "{}", text(&o));
+}
+
 #[test]
 fn sigkill_leaves_every_written_frame_and_row_readable() {
     let dir = tempfile::tempdir().unwrap();

@@ -183,7 +183,7 @@ fn a_refused_resume_writes_nothing() {
     let ck = out.join("checkpoint.bin");
     let o = run(&[other.as_os_str(), "--resume".as_ref(), ck.as_os_str(), "--out".as_ref(), out.as_os_str()]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(text(&o).contains("written for another scenario: the scenario text changed"), "{}", text(&o));
+    assert!(text(&o).contains("written for another scenario: the scenario's [[material]] changed"), "{}", text(&o));
     let after: Vec<(PathBuf, Vec<u8>)> = {
         let mut v: Vec<_> = std::fs::read_dir(&out)
             .unwrap()

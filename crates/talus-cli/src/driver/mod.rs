@@ -104,13 +104,24 @@ pub(crate) fn resume_point(
     let Some(ck) = &opts.resume else { return Ok(Some(None)) };
     let limit = crate::input::available_memory() as u64;
     let bytes = crate::input::read(ck, "checkpoint", limit).map_err(anyhow::Error::msg)?;
-    sim.restore(&bytes, provenance).map_err(|e| anyhow::anyhow!("{}: refused: {e}", ck.display()))?;
+    sim.restore(&bytes, provenance).map_err(|e| {
+        let hint = match e {
+            talus::checkpoint::CheckpointError::OtherScenario { .. } => {
+                "; a resume may change the run's duration or steps, its outputs, analyses, GPU settings, backend \
+                 and title, not the physics"
+            }
+            _ => "",
+        };
+        anyhow::anyhow!("{}: refused: {e}{hint}", ck.display())
+    })?;
     if sim.step_count() >= steps {
         if opts.quiet {
             return Ok(None);
         }
         println!(
-            "{}: the run is complete, at step {} of {} (t = {:.6} s); nothing to do, and nothing was changed.",
+            "{}: the run is complete, at step {} of {} (t = {:.6} s); nothing to do, and nothing was changed. \
+             To go further, raise [run] duration (or steps) in the scenario and resume again: a resume accepts \
+             another run length, outputs and analyses, not other physics.",
             ck.display(),
             sim.step_count(),
             steps,
@@ -151,6 +162,20 @@ pub(crate) fn schedule_of(built: &Built, wall_clock: bool) -> Schedule {
     }
 }
 
+/// What `--steps` asked beyond the scenario's end, in words (`None` when it asked nothing
+/// past the end): the run stops at its end.
+pub(crate) fn past_end_note(opts: &RunOptions, first: u64, steps: u64) -> Option<String> {
+    let asked = first.saturating_add(opts.max_steps?);
+    (asked > steps).then(|| {
+        format!(
+            "--steps {} would go {} steps past the scenario's end (step {steps}): the run stops there; \
+             to go further, raise [run] duration (or steps) and resume from the checkpoint.",
+            opts.max_steps.unwrap_or(0),
+            asked - steps
+        )
+    })
+}
+
 /// The last step this invocation runs to: the scenario's `steps`, or `max_steps` past the
 /// `first`.
 pub(crate) fn last_step(opts: &RunOptions, first: u64, steps: u64) -> u64 {
@@ -178,6 +203,9 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
     if !opts.quiet {
         let n = sim.particles().len() as u64;
         println!("{}", running_line(&opts.scenario_name, &sim, n, pending_pour, (first, last, steps)));
+        if let Some(note) = past_end_note(opts, first, steps) {
+            println!("{note}");
+        }
     }
     // What this invocation does is measured from here: the start-up's outputs and force
     // evaluation are not its steps.

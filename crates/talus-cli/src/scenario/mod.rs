@@ -11,6 +11,7 @@ pub mod error;
 mod inserts;
 mod materials;
 mod placement;
+mod provenance;
 mod schedule;
 pub mod schema;
 mod shapes;
@@ -130,7 +131,7 @@ pub fn build_with(
     let mut sim = simulation(&src, &scn)?;
     let materials = materials::add(&src, &scn, &mut sim)?;
     contact::add_pairs(&src, &scn, &materials, &mut sim)?;
-    let mut provenance = talus::checkpoint::Provenance::default().with("the scenario text", text.as_bytes());
+    let mut provenance = provenance::of_scenario(text);
     walls::add(&src, &scn, base_dir, &materials, &mut sim, &mut provenance)?;
     let shapes = shapes::templates(&src, &scn, base_dir, &mut provenance)?;
     let to_place = inserts::check_memory(&src, &scn)?;
