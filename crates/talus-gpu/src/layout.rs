@@ -114,6 +114,8 @@ fn whole_decl(kernel: &str, name: &str) -> String {
         "gcount" if atomic_count => "var<storage, read_write> gcount: array<atomic<u32>>;".into(),
         "laws" => "var<storage, read> laws: array<Law>;".into(),
         "walls" => "var<storage, read> walls: array<Wall>;".into(),
+        "cbody" => "var<storage, read_write> cbody: array<CBody>;".into(),
+        "cmem" => "var<storage, read> cmem: array<CMem>;".into(),
         other => format!("var<storage, read_write> {other}: array<u32>;"),
     }
 }
@@ -190,6 +192,23 @@ mod tests {
         }
         // 16 slots of 32 bytes are the widest: 512 B per particle.
         assert_eq!(ppp, (128 << 20) / 512);
+    }
+
+    /// Validation is not all: naga's SPIR-V writer (the path to Vulkan, lavapipe's and every
+    /// Linux driver's) has rejected valid WGSL (vector components written through a function
+    /// pointer): every kernel must also translate.
+    #[test]
+    fn every_kernel_translates_to_spir_v() {
+        use wgpu::naga::valid::{Capabilities, ValidationFlags, Validator};
+        for pieces in [1, 3] {
+            let shape = Shape { slots: 16, max_nbr: 48, ppp: 1000, pieces };
+            for k in kernels(&shape) {
+                let module = wgpu::naga::front::wgsl::parse_str(&k.source).expect("parses");
+                let info = Validator::new(ValidationFlags::all(), Capabilities::default()).validate(&module).unwrap();
+                let spv = wgpu::naga::back::spv::write_vec(&module, &info, &Default::default(), None);
+                assert!(spv.is_ok_and(|words| !words.is_empty()), "kernel {} ({pieces} pieces)", k.name);
+            }
+        }
     }
 
     #[test]

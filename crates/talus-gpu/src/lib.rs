@@ -18,6 +18,7 @@
 //!   id, carried across rebuilds untouched; a body that needs more slots stops the run with
 //!   [`GpuError::SlotOverflow`] naming it, never silently.
 
+mod clumps;
 pub mod layout;
 mod state;
 

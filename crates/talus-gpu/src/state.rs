@@ -12,6 +12,7 @@ use talus::contact::{
 use talus::{Simulation, WallShape};
 use wgpu::util::DeviceExt;
 
+use crate::clumps::{CBody, PackedClumps};
 use crate::layout::{self, Binding, Shape, GROUPS_X, SCAN_BLOCK, WG, WG_SCAN};
 use crate::{Gpu, GpuError, GpuOptions};
 
@@ -51,6 +52,8 @@ struct Params {
     t0: f32,
     max_overlap: f32,
     row: u32,
+    n_clumps: u32,
+    pad: [u32; 3],
 }
 
 #[repr(C)]
@@ -67,7 +70,7 @@ struct Body {
     inv_m: f32,
     fixed: u32,
     id: u32,
-    pad: u32,
+    clump: u32,
 }
 
 #[repr(C)]
@@ -163,7 +166,7 @@ impl Grid {
     }
 
     /// Cell and offset of a position.
-    fn split(&self, x: DVec3) -> ([i32; 3], [f32; 3]) {
+    pub(crate) fn split(&self, x: DVec3) -> ([i32; 3], [f32; 3]) {
         let r = x - self.origin;
         let mut c = [0i32; 3];
         let mut o = [0f32; 3];
@@ -175,7 +178,7 @@ impl Grid {
         (c, o)
     }
 
-    fn join(&self, c: [i32; 3], o: [f32; 3]) -> DVec3 {
+    pub(crate) fn join(&self, c: [i32; 3], o: [f32; 3]) -> DVec3 {
         let mut x = self.origin;
         for k in 0..3 {
             x[k] += c[k] as f64 * self.h[k] + o[k] as f64;
@@ -301,7 +304,7 @@ fn law(p: &PairProps, what: &str) -> Result<Law, GpuError> {
     Ok(out)
 }
 
-fn f3(v: DVec3) -> [f32; 3] {
+pub(crate) fn f3(v: DVec3) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
@@ -397,9 +400,23 @@ pub struct GpuSim {
     names: Vec<String>,
     ids: Vec<u64>,
     host: Vec<SavedParticle>,
+    /// The clumps as uploaded (what the device does not change of them).
+    host_bodies: Vec<talus::checkpoint::SavedBody>,
     walls_host: Vec<talus::Wall>,
     walls_g: Vec<WallG>,
     steps_per_submit: u32,
+}
+
+/// Refuses more clumps or members than one binding holds (their arrays are not split).
+fn check_clumps(gpu: &Gpu, c: &PackedClumps) -> Result<(), GpuError> {
+    let max = gpu.limits.max_storage_buffer_binding_size.min(gpu.limits.max_buffer_size);
+    let bytes = (c.bodies.len() * std::mem::size_of::<CBody>()) as u64;
+    if bytes > max || (c.members.len() * std::mem::size_of::<crate::clumps::CMem>()) as u64 > max {
+        let what =
+            format!("{} clumps of {} spheres (more than one storage binding holds)", c.bodies.len(), c.members.len());
+        return Err(GpuError::Unsupported(what));
+    }
+    Ok(())
 }
 
 /// Refuses particles the device cannot hold: an unknown material, a bad radius or position,
@@ -474,20 +491,23 @@ struct Packed {
     frc: Vec<[f32; 4]>,
     trq: Vec<[f32; 4]>,
     hist: Vec<(usize, u32, [f32; 8])>,
+    clumps: PackedClumps,
 }
 
 impl Packed {
     fn of(setup: &DeviceSetup, state: &DeviceState, grid: &Grid, slots: u32) -> Result<Packed, GpuError> {
         let n = state.particles.len();
         let by_body = crate::histories_by_body(state);
+        let ids: Vec<u64> = state.particles.iter().map(|p| p.id).collect();
         let mut packed = Packed {
             bodies: Vec::with_capacity(n),
             frc: Vec::with_capacity(n),
             trq: Vec::with_capacity(n),
             hist: vec![],
+            clumps: crate::clumps::pack(setup, grid, &state.bodies, &ids),
         };
         for (i, p) in state.particles.iter().enumerate() {
-            packed.bodies.push(body(setup, grid, p));
+            packed.bodies.push(body(setup, grid, p, packed.clumps.member_of.get(&p.id).copied()));
             packed.frc.push([p.f.x as f32, p.f.y as f32, p.f.z as f32, 0.0]);
             packed.trq.push([p.t.x as f32, p.t.y as f32, p.t.z as f32, 0.0]);
             let Some(list) = by_body.get(&p.id) else { continue };
@@ -504,10 +524,8 @@ impl Packed {
     }
 }
 
-/// One particle's body on the device: its position wrapped into a periodic box and split
-/// into its grid cell and the offset in it, its mass and inertia as the host computes them.
-fn body(setup: &DeviceSetup, grid: &Grid, p: &SavedParticle) -> Body {
-    let mut x = p.x;
+/// `x` wrapped into the periodic box along its periodic axes.
+pub(crate) fn wrapped(setup: &DeviceSetup, mut x: DVec3) -> DVec3 {
     if let Some(d) = setup.domain {
         for k in 0..3 {
             if setup.periodic[k] {
@@ -516,9 +534,19 @@ fn body(setup: &DeviceSetup, grid: &Grid, p: &SavedParticle) -> Body {
             }
         }
     }
-    let (c, o) = grid.split(x);
+    x
+}
+
+/// One particle's body on the device: its position wrapped into a periodic box and split
+/// into its grid cell and the offset in it, its mass and inertia as the host computes them.
+/// A clump's member (`member`: 1 + its clump's index, and the clump's mass) carries its
+/// clump's mass, as on the host (`Particles::set_member`), and no inverse mass: its clump
+/// moves it.
+fn body(setup: &DeviceSetup, grid: &Grid, p: &SavedParticle, member: Option<(u32, f64)>) -> Body {
+    let (c, o) = grid.split(wrapped(setup, p.x));
     // The host's mass, computed as `Particles::push` does.
-    let m = setup.densities[p.material as usize] * 4.0 / 3.0 * std::f64::consts::PI * p.r * p.r * p.r;
+    let own = setup.densities[p.material as usize] * 4.0 / 3.0 * std::f64::consts::PI * p.r * p.r * p.r;
+    let m = member.map_or(own, |(_, mass)| mass);
     let inertia = talus::particles::SPHERE_INERTIA_FACTOR * m * p.r * p.r;
     Body {
         o,
@@ -529,10 +557,10 @@ fn body(setup: &DeviceSetup, grid: &Grid, p: &SavedParticle) -> Body {
         m: m as f32,
         w: f3(p.w),
         inv_i: (1.0 / inertia) as f32,
-        inv_m: if p.fixed { 0.0 } else { (1.0 / m) as f32 },
+        inv_m: if p.fixed || member.is_some() { 0.0 } else { (1.0 / m) as f32 },
         fixed: p.fixed as u32,
         id: p.id as u32,
-        pad: 0,
+        clump: member.map_or(0, |(k, _)| k),
     }
 }
 
@@ -616,7 +644,13 @@ fn slot_values(hist: &[(usize, u32, [f32; 8])], slots: std::ops::Range<usize>) -
 }
 
 /// The kernels' uniform parameters for `n` particles and `n_walls` walls at `time`.
-fn params_of(setup: &DeviceSetup, grid: &Grid, n: usize, n_walls: usize, time: f64) -> Result<Params, GpuError> {
+fn params_of(
+    setup: &DeviceSetup,
+    grid: &Grid,
+    (n, n_clumps): (usize, usize),
+    n_walls: usize,
+    time: f64,
+) -> Result<Params, GpuError> {
     let cells = grid.cells();
     if cells > u32::MAX as u64 / 2 {
         return Err(GpuError::Unsupported(format!("a grid of {cells} cells")));
@@ -637,6 +671,8 @@ fn params_of(setup: &DeviceSetup, grid: &Grid, n: usize, n_walls: usize, time: f
         t0: time as f32,
         max_overlap: setup.max_overlap_fraction.min(f32::MAX as f64) as f32,
         row: GROUPS_X * WG,
+        n_clumps: n_clumps as u32,
+        pad: [0; 3],
     })
 }
 
@@ -645,8 +681,7 @@ fn params_of(setup: &DeviceSetup, grid: &Grid, n: usize, n_walls: usize, time: f
 fn whole_buffers(
     device: &wgpu::Device,
     params: &Params,
-    laws: &[Law],
-    walls: &[WallG],
+    (laws, walls, clumps): (&[Law], &[WallG], &PackedClumps),
     setup: &DeviceSetup,
     time: f64,
     cells: u64,
@@ -671,6 +706,13 @@ fn whole_buffers(
         walls.iter().zip(&setup.walls).map(|(g, w)| g.at(w, time)).collect()
     };
     whole.insert("walls", init("walls", bytemuck::cast_slice(&walls_now), U::STORAGE | U::COPY_DST));
+    // Without clumps, one empty element each: the clump kernels are then never dispatched.
+    let one_body = [CBody::default()];
+    let bodies = if clumps.bodies.is_empty() { &one_body[..] } else { &clumps.bodies[..] };
+    whole.insert("cbody", init("cbody", bytemuck::cast_slice(bodies), usage));
+    let one_member = [crate::clumps::CMem::default()];
+    let members = if clumps.members.is_empty() { &one_member[..] } else { &clumps.members[..] };
+    whole.insert("cmem", init("cmem", bytemuck::cast_slice(members), U::STORAGE));
     let cell_buf = |label| {
         device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(label),
@@ -753,9 +795,11 @@ impl GpuSim {
         let packed = Packed::of(&setup, &state, &grid, opts.slots)?;
         let (device, queue) = (gpu.device.clone(), gpu.queue.clone());
         let split = upload_split(&device, &queue, &shape, n, &packed);
+        let n_clumps = packed.clumps.bodies.len();
+        check_clumps(gpu, &packed.clumps)?;
+        let params = params_of(&setup, &grid, (n, n_clumps), walls.len(), time)?;
+        let whole = whole_buffers(&device, &params, (&laws, &walls, &packed.clumps), &setup, time, grid.cells());
         drop(packed);
-        let params = params_of(&setup, &grid, n, walls.len(), time)?;
-        let whole = whole_buffers(&device, &params, &laws, &walls, &setup, time, grid.cells());
         let levels = scan_levels(&device, grid.cells());
         let mut sim_gpu = GpuSim {
             device,
@@ -771,6 +815,7 @@ impl GpuSim {
             names: Vec::new(),
             ids: state.particles.iter().map(|p| p.id).collect(),
             host: state.particles,
+            host_bodies: state.bodies,
             walls_host: setup.walls.clone(),
             walls_g: walls,
             steps_per_submit: opts.steps_per_submit.max(1),
@@ -841,8 +886,13 @@ impl GpuSim {
             passes.push((p.clone(), bg, g));
             names.push(name.to_string());
         };
+        let clumps = self.params.n_clumps > 0;
+        let per_clump = groups(self.params.n_clumps as u64, WG);
         add(self, "clock", &[], one);
         add(self, "first_half", &[], per_particle);
+        if clumps {
+            add(self, "clump_open", &[], per_clump);
+        }
         add(self, "grid_clear", &[], per_cell);
         add(self, "grid_count", &[], per_particle);
         for (l, level) in self.levels.iter().enumerate() {
@@ -866,6 +916,9 @@ impl GpuSim {
         add(self, "rebuild_done", &[], one);
         add(self, "forces", &[], per_particle);
         add(self, "second_half", &[], per_particle);
+        if clumps {
+            add(self, "clump_close", &[], per_clump);
+        }
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Device(e.to_string()));
         }
@@ -1091,7 +1144,19 @@ impl GpuSim {
         }
         out.pair_hist.sort_by_key(|(k, _)| *k);
         out.wall_hist.sort_by_key(|(k, _)| *k);
+        if self.params.n_clumps > 0 {
+            out.bodies = crate::clumps::unpack(&self.grid, &self.read_whole("cbody")?, &self.host_bodies);
+            // A member turns with its clump.
+            let index: HashMap<u64, usize> = self.ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+            for b in &out.bodies {
+                b.members.iter().for_each(|id| out.particles[index[id]].q = b.q);
+            }
+        }
         Ok(out)
+    }
+
+    fn read_whole<T: Pod>(&self, name: &str) -> Result<Vec<T>, GpuError> {
+        Ok(bytemuck::cast_slice::<u8, T>(&self.read(&self.whole[name])?).to_vec())
     }
 
     /// Positions, velocities and angular velocities on the device (reads one array).
@@ -1101,11 +1166,15 @@ impl GpuSim {
         Ok(bodies.iter().take(self.n as usize).map(|b| (self.grid.join(b.c, b.o), v3(b.v), v3(b.w))).collect())
     }
 
-    /// Translational and rotational kinetic energy on the device (J), summed in f64.
+    /// Translational and rotational kinetic energy on the device (J), summed in f64: the
+    /// spheres', then the clumps' as bodies.
     pub fn kinetic_energy(&self) -> Result<(f64, f64), GpuError> {
         let bodies: Vec<Body> = self.read_split("body")?;
-        let (mut t, mut r) = (0.0, 0.0);
-        for b in bodies.iter().take(self.n as usize).filter(|b| b.fixed == 0) {
+        let (mut t, mut r) = match self.params.n_clumps {
+            0 => (0.0, 0.0),
+            _ => crate::clumps::kinetic_energy(&self.read_whole("cbody")?),
+        };
+        for b in bodies.iter().take(self.n as usize).filter(|b| b.fixed == 0 && b.clump == 0) {
             let v2 = b.v.iter().map(|x| (*x as f64).powi(2)).sum::<f64>();
             let w2 = b.w.iter().map(|x| (*x as f64).powi(2)).sum::<f64>();
             t += 0.5 * b.m as f64 * v2;

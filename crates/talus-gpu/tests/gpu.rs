@@ -576,3 +576,108 @@ fn every_contact_law_runs_on_the_gpu_as_on_the_cpu() {
     }
     eprintln!("largest difference, relative to the scene's scales: {:.1e} ({})", worst.0, worst.1);
 }
+
+/// A box of dimers (two spheres, aspect ratio 1.5; bounding radii 0.9–1.2 mm) on a jittered
+/// lattice, turned at random, falling onto the floor and settling: the GPU's clumps test.
+fn dimer_box(n_side: usize, layers: usize) -> Simulation {
+    use talus::clump::{shapes, ClumpSpec, ClumpTemplate};
+    let cfg = SimConfig::new(1.4e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("glass", 5e6, 0.3, 2500.0, 0.5, 0.5)).unwrap();
+    let pitch = 2.6e-3;
+    let w = n_side as f64 * pitch;
+    for (p, n) in [(DVec3::ZERO, DVec3::Z), (DVec3::ZERO, DVec3::X), (DVec3::ZERO, DVec3::Y)] {
+        sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
+    }
+    for (p, n) in [(DVec3::new(w, 0.0, 0.0), -DVec3::X), (DVec3::new(0.0, w, 0.0), -DVec3::Y)] {
+        sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
+    }
+    let dimer = ClumpTemplate::new(&shapes::rod(2, 1.0, 1.5).unwrap()).unwrap();
+    let bound = dimer.bounding_radius();
+    let t = sim.add_clump_template(dimer);
+    let mut rng = talus::insert::rng(11);
+    use rand::RngExt;
+    for k in 0..layers {
+        for j in 0..n_side {
+            for i in 0..n_side {
+                let r = rng.random_range(0.9e-3..1.2e-3);
+                let x = DVec3::new((i as f64 + 0.5) * pitch, (j as f64 + 0.5) * pitch, (k as f64 + 0.5) * pitch + 1e-3);
+                let v = DVec3::new(rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05), 0.0);
+                let q = shapes::random_orientation(&mut rng);
+                let spec = ClumpSpec::new(t, x, m).scale(r / bound).orientation(q).velocity(v);
+                sim.add_clump(spec).unwrap();
+            }
+        }
+    }
+    sim
+}
+
+/// Bed height (twice the clumps' mean centre height) and solid fraction of a bed of clumps.
+fn clump_bed(sim: &Simulation, area: f64) -> (f64, f64) {
+    let bodies = sim.clumps().bodies();
+    let h = 2.0 * bodies.iter().map(|b| b.position.z).sum::<f64>() / bodies.len() as f64;
+    let vol: f64 = bodies.iter().map(|b| b.mass / 2500.0).sum();
+    (h, vol / (area * h))
+}
+
+/// 3200 dimers fall and settle on the device as on the CPU: the same bed height and solid
+/// fraction within 1 % (f32 against f64: two trajectories of one chaotic flow), kinetic
+/// energy within a factor of two throughout, and the GPU run bitwise the same run to run.
+#[test]
+fn a_settling_bed_of_dimers_matches_the_cpu_and_repeats_bitwise() {
+    let Some(g) = gpu() else { return };
+    let (n_side, layers) = (20, 8);
+    let area = (n_side as f64 * 2.6e-3).powi(2);
+    let (chunk, chunks) = (1000, 10);
+    let mut cpu = dimer_box(n_side, layers);
+    let mut gsim = dimer_box(n_side, layers);
+    let opts = GpuOptions::default();
+    let (mut dev, mut stats) = (None, talus_gpu::DriveStats::default());
+    let mut ke = Vec::new();
+    for _ in 0..chunks {
+        cpu.run(chunk).unwrap();
+        talus_gpu::drive(&g, &mut dev, &mut gsim, chunk, &opts, &mut stats).unwrap();
+        let (a, b) = (cpu.kinetic_energy(), gsim.kinetic_energy());
+        ke.push((cpu.time(), a.0 + a.1, b.0 + b.1));
+    }
+    let (h_c, phi_c) = clump_bed(&cpu, area);
+    let (h_g, phi_g) = clump_bed(&gsim, area);
+    eprintln!(
+        "dimers: bed height CPU {:.3} mm GPU {:.3} mm; solid fraction {phi_c:.4} / {phi_g:.4}",
+        h_c * 1e3,
+        h_g * 1e3
+    );
+    for (t, a, b) in &ke {
+        eprintln!("t = {t:.3} s: KE CPU {a:.3e} J, GPU {b:.3e} J");
+    }
+    // The factor-two band through the fall and the collapse of the bed; once both are below
+    // a thousandth of the peak what is left is the rattling of a settled bed, a different
+    // few grains' in each trajectory (measured ratios 0.9 to 1.1 in the band, up to 3 after).
+    let peak = ke.iter().map(|k| k.1.max(k.2)).fold(0.0, f64::max);
+    for (t, a, b) in ke.iter().filter(|k| k.1.max(k.2) > 1e-3 * peak) {
+        assert!(b / a < 2.0 && a / b < 2.0, "t = {t}: kinetic energy {b} on the GPU, {a} on the CPU");
+    }
+    let last = ke.last().unwrap();
+    assert!(last.1 < 1e-3 * peak && last.2 < 1e-3 * peak, "not settled: {last:?}, peak {peak}");
+    assert_eq!(gsim.clumps().bodies().len(), cpu.clumps().bodies().len());
+    assert!((h_g - h_c).abs() / h_c < 0.01, "bed height {h_g} vs CPU {h_c}");
+    assert!((phi_g - phi_c).abs() / phi_c < 0.01, "solid fraction {phi_g} vs CPU {phi_c}");
+    // Every clump still whole: its members where its body holds them.
+    for b in gsim.clumps().bodies() {
+        let t = &gsim.clumps().templates()[b.template as usize];
+        for (c, &i) in t.components.iter().zip(&b.members) {
+            let x = b.position + b.rotor.orientation * (b.scale * c.centre);
+            let d = (x - gsim.particles().positions()[i as usize]).length();
+            assert!(d < 1e-6 * b.scale, "a member {d} m from its place");
+        }
+    }
+    // Run to run, bit for bit: the same 1500 steps of the fall twice.
+    let fall = || {
+        let mut sim = dimer_box(n_side, 2);
+        let mut dev = GpuSim::new(&g, &mut sim, &opts).unwrap();
+        dev.run(1500, 0).unwrap();
+        dev.download().unwrap()
+    };
+    let (a, b) = (fall(), fall());
+    assert!(!a.bodies.is_empty() && a == b, "two runs of the same clumps differ");
+}

@@ -11,7 +11,7 @@
 
 use glam::DVec3;
 
-use crate::checkpoint::SavedParticle;
+use crate::checkpoint::{SavedBody, SavedParticle};
 use crate::contact::{History, PairProps};
 use crate::error::{Result, TalusError};
 use crate::insert::Region;
@@ -50,6 +50,8 @@ pub struct DeviceSetup {
     pub walls: Vec<Wall>,
     /// Overlap fraction reported as a blow-up.
     pub max_overlap_fraction: f64,
+    /// Per clump template, its components' centres in its principal frame (m, at scale 1).
+    pub clump_templates: Vec<Vec<DVec3>>,
     /// Regions that remove particles (outlets), checked by [`Simulation::host_events`].
     pub outlets: Vec<Region>,
 }
@@ -64,6 +66,8 @@ pub struct DeviceState {
     pub pair_hist: Vec<((u64, u64), History)>,
     /// One history per (particle id, analytic wall).
     pub wall_hist: Vec<((u64, u32), History)>,
+    /// The clumps, their members among the particles by id.
+    pub bodies: Vec<SavedBody>,
 }
 
 impl Simulation {
@@ -71,11 +75,6 @@ impl Simulation {
     /// a backend mirrors.
     pub fn device_setup(&mut self) -> Result<DeviceSetup> {
         self.setup()?;
-        if !self.clumps().is_empty() || self.pours().iter().any(|p| p.shape.is_some()) {
-            return Err(crate::TalusError::Setup(
-                "clumps cannot yet run on the GPU: run them with the CPU backend".into(),
-            ));
-        }
         let nm = self.materials().len();
         let table = self.table_ref();
         let particle_pairs = (0..nm as u32)
@@ -102,6 +101,12 @@ impl Simulation {
             wall_pairs,
             walls: self.walls().to_vec(),
             max_overlap_fraction: cfg.max_overlap_fraction,
+            clump_templates: self
+                .clumps()
+                .templates()
+                .iter()
+                .map(|t| t.components.iter().map(|c| c.centre).collect())
+                .collect(),
             outlets: self.outlets().to_vec(),
         })
     }
@@ -112,7 +117,7 @@ impl Simulation {
         let s = self.saved_state();
         let wall_hist =
             s.wall_hist.into_iter().filter(|(_, slots)| slots.n > 0).map(|(k, slots)| (k, slots.hist[0])).collect();
-        Ok(DeviceState { particles: s.particles, pair_hist: s.pair_hist, wall_hist })
+        Ok(DeviceState { particles: s.particles, pair_hist: s.pair_hist, wall_hist, bodies: s.bodies })
     }
 
     /// Takes the state a backend computed after advancing `steps` steps. Time and step count
@@ -127,6 +132,7 @@ impl Simulation {
         s.step += steps;
         s.particles = state.particles;
         s.pair_hist = state.pair_hist;
+        s.bodies = state.bodies;
         let walls = self.walls().to_vec();
         let index: std::collections::HashMap<u64, usize> =
             s.particles.iter().enumerate().map(|(i, p)| (p.id, i)).collect();

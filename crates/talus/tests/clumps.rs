@@ -215,36 +215,6 @@ fn every_contact_law_acts_on_clumps() {
     }
 }
 
-/// What clumps cannot do yet is refused before the first step, saying what: the GPU.
-#[test]
-fn what_clumps_cannot_do_yet_is_refused() {
-    use talus::Region;
-    let make = |cfg: SimConfig| {
-        let mut sim = Simulation::new(cfg.contact_law(ContactLaw::hertz_mindlin())).unwrap();
-        let m = sim.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.5, 0.5)).unwrap();
-        let t = sim.add_clump_template(
-            ClumpTemplate::new(&[Component::new(DVec3::ZERO, 1e-3), Component::new(1e-3 * DVec3::X, 1e-3)]).unwrap(),
-        );
-        sim.add_clump(ClumpSpec::new(t, DVec3::splat(5e-3), m)).unwrap();
-        sim
-    };
-    let e = make(SimConfig::new(1e-6)).device_setup().unwrap_err().to_string();
-    assert!(e.contains("clumps cannot yet run on the GPU"), "{e}");
-    // A pour of clumps counts before its first clump has come: refused as well.
-    let mut poured = Simulation::new(SimConfig::new(1e-6).contact_law(ContactLaw::hertz_mindlin())).unwrap();
-    let m = poured.add_material(Material::new("glass", 1e8, 0.25, 2500.0, 0.5, 0.5)).unwrap();
-    let template =
-        ClumpTemplate::new(&[Component::new(DVec3::ZERO, 1e-3), Component::new(1e-3 * DVec3::X, 1e-3)]).unwrap();
-    let bound = template.bounding_radius();
-    let t = poured.add_clump_template(template);
-    let region = Region { min: DVec3::ZERO, max: DVec3::splat(1e-2) };
-    let sizes = talus::SizeDistribution::Constant(bound);
-    let pour = |sizes| talus::Pour::new(region, sizes, m, 100.0, 0.0, 0.1, DVec3::ZERO, None, 1, "pour").unwrap();
-    poured.add_pour(pour(sizes).with_shape(t)).unwrap();
-    let e = poured.device_setup().unwrap_err().to_string();
-    assert!(e.contains("clumps cannot yet run on the GPU"), "{e}");
-}
-
 /// Clumps falling out of the domain's open floor and into an outlet leave whole: every
 /// member of a body goes at the build after its centre of mass left, the others stay with
 /// their bodies renumbered; the outlet counts the bodies' mass once.

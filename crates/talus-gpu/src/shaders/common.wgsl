@@ -18,6 +18,10 @@ struct Params {
     t0: f32,         // the host's time at the clock's start (information; kernels use relative time)
     max_overlap: f32,
     row: u32,
+    n_clumps: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
 struct Body {
@@ -32,7 +36,36 @@ struct Body {
     inv_m: f32,
     fixed: u32,
     id: u32,
-    pad: u32,
+    clump: u32,      // 1 + the index of the clump it is a member of; 0: a sphere of its own
+}
+
+// A rigid clump (crates/talus/src/clump/bodies.rs): its centre of mass as cell c and offset o,
+// velocity v, mass m, orientation q (x, y, z, w; body to space), angular momentum l in the
+// body frame, principal moments, the force and torque of the last evaluation; its members
+// are cmem[first .. first + nm].
+struct CBody {
+    c: vec3<i32>,
+    nm: u32,
+    o: vec3<f32>,
+    m: f32,
+    v: vec3<f32>,
+    first: u32,
+    q: vec4<f32>,
+    l: vec3<f32>,
+    pad0: u32,
+    inertia: vec3<f32>,
+    pad1: u32,
+    f: vec3<f32>,
+    pad2: u32,
+    t: vec3<f32>,
+    pad3: u32,
+}
+
+// A clump's member: its centre in the body frame (the template's, times the clump's scale)
+// and its particle index.
+struct CMem {
+    arm: vec3<f32>,
+    i: u32,
 }
 
 // History of one contact: tangential spring (t.xyz), rolling spring (t.w, r.x, r.y), twist (r.z).
@@ -288,6 +321,113 @@ fn contact(L: Law, overlap: f32, n: vec3<f32>, r1: f32, r2: f32, r_eff: f32, m_e
 }
 
 // Half kick v += h F/m, w += h T/I (velocity Verlet, Allen & Tildesley 2017 eq. 3.13, 3.15).
+// A position as a grid cell and the offset in it.
+struct CellPos {
+    c: vec3<i32>,
+    o: vec3<f32>,
+}
+
+// The cell `c` and offset `o` of a position whose offset left its cell, carried back into
+// one (and the cell wrapped along periodic axes).
+fn carried(p: Params, c: vec3<i32>, o: vec3<f32>) -> CellPos {
+    var cc = c;
+    var oo = o;
+    for (var k = 0u; k < 3u; k++) {
+        let s = floor(oo[k] / p.h[k]);
+        if (s != 0.0) {
+            oo[k] -= s * p.h[k];
+            cc[k] += i32(s);
+        }
+        if (is_periodic(p, k)) {
+            let n = p.dims[k];
+            cc[k] = ((cc[k] % n) + n) % n;
+        }
+    }
+    return CellPos(cc, oo);
+}
+
+// q·v for the unit quaternion q = (u, w): v + 2w (u × v) + 2 u × (u × v).
+fn rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
+    let t = 2.0 * cross(q.xyz, v);
+    return v + q.w * t + cross(q.xyz, t);
+}
+
+// q⁻¹·v.
+fn rotate_back(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
+    return rotate(vec4<f32>(-q.xyz, q.w), v);
+}
+
+// sin x and cos x: for the small angles of a time step (|x| < 0.1) their Taylor series to x⁷
+// and x⁸ (the first term left out below 3e-16), which every device evaluates alike; the
+// builtins otherwise.
+fn sin_cos(x: f32) -> vec2<f32> {
+    let x2 = x * x;
+    if (x2 < 0.01) {
+        let s = x * (1.0 - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0))));
+        let c = 1.0 - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0))));
+        return vec2<f32>(s, c);
+    }
+    return vec2<f32>(sin(x), cos(x));
+}
+
+// A clump's orientation and angular momentum in the body frame.
+struct Spin {
+    q: vec4<f32>,
+    l: vec3<f32>,
+}
+
+// The exact flow of L_k²/(2 I_k) over the time whose `t_over_i` is t/I_k: the body turns by
+// φ = t L_k / I_k about its axis k, its angular momentum by −φ (Dullweber, Leimkuhler &
+// McLachlan, J. Chem. Phys. 107 (1997) 5840, eq. 4.6; the CPU's clump::rotation).
+fn turned_about(s0: Spin, k: u32, t_over_i: f32) -> Spin {
+    var l = s0.l;
+    let phi = t_over_i * l[k];
+    let half = sin_cos(0.5 * phi);
+    let sh = half.x;
+    let ch = half.y;
+    let s = 2.0 * sh * ch;
+    let c = 1.0 - 2.0 * sh * sh;
+    let i = (k + 1u) % 3u;
+    let j = (k + 2u) % 3u;
+    let li = l[i];
+    let lj = l[j];
+    l[i] = c * li + s * lj;
+    l[j] = -s * li + c * lj;
+    // q·(sh e_k, ch).
+    var v = s0.q.xyz;
+    let w = s0.q.w;
+    let vi = v[i];
+    let vj = v[j];
+    let vk = v[k];
+    v[i] = ch * vi + sh * vj;
+    v[j] = ch * vj - sh * vi;
+    v[k] = ch * vk + sh * w;
+    return Spin(vec4<f32>(v, ch * w - sh * vk), l);
+}
+
+// The free rotation over dt: 1(dt/2) 2(dt/2) 3(dt) 2(dt/2) 1(dt/2), renormalised.
+fn free_rotation(s0: Spin, inertia: vec3<f32>, dt: f32) -> Spin {
+    let rate = 1.0 / inertia;
+    let h = 0.5 * dt;
+    var s = turned_about(s0, 0u, h * rate.x);
+    s = turned_about(s, 1u, h * rate.y);
+    s = turned_about(s, 2u, dt * rate.z);
+    s = turned_about(s, 1u, h * rate.y);
+    s = turned_about(s, 0u, h * rate.x);
+    return Spin(s.q * inverseSqrt(dot(s.q, s.q)), s.l);
+}
+
+// The angular velocity in space of a clump, q·(L/I).
+fn clump_omega(b: CBody) -> vec3<f32> {
+    return rotate(b.q, b.l / b.inertia);
+}
+
+// True when a component of `v` is not finite (its exponent all ones).
+fn not_finite(v: vec3<f32>) -> bool {
+    let e = vec3<u32>(bitcast<u32>(v.x), bitcast<u32>(v.y), bitcast<u32>(v.z)) & vec3<u32>(0x7f800000u);
+    return any(e == vec3<u32>(0x7f800000u));
+}
+
 fn half_kick(b: ptr<function, Body>, f: vec3<f32>, t: vec3<f32>, h: f32) {
     (*b).v += f * (h * (*b).inv_m);
     (*b).w += t * (h * (*b).inv_i);

@@ -15,24 +15,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x + gid.y * params.row;
     if (i >= params.n) { return; }
     var b = body_get(i);
-    if (b.fixed != 0u) { return; }
+    // A clump's member moves with its clump (clump_open).
+    if (b.fixed != 0u || b.clump != 0u) { return; }
     half_kick(&b, frc_get(i).xyz, trq_get(i).xyz, 0.5 * params.dt);
     let dx = b.v * params.dt;
-    b.o += dx;
-    for (var k = 0u; k < 3u; k++) {
-        let s = floor(b.o[k] / params.h[k]);
-        if (s != 0.0) {
-            b.o[k] -= s * params.h[k];
-            b.c[k] += i32(s);
-        }
-        if (is_periodic(params, k)) {
-            let n = params.dims[k];
-            b.c[k] = ((b.c[k] % n) + n) % n;
-        }
-    }
-    let e = vec3<u32>(bitcast<u32>(b.v.x), bitcast<u32>(b.v.y), bitcast<u32>(b.v.z)) & vec3<u32>(0x7f800000u);
-    let f = vec3<u32>(bitcast<u32>(b.w.x), bitcast<u32>(b.w.y), bitcast<u32>(b.w.z)) & vec3<u32>(0x7f800000u);
-    if (any(e == vec3<u32>(0x7f800000u)) || any(f == vec3<u32>(0x7f800000u))) {
+    let at = carried(params, b.c, b.o + dx);
+    b.c = at.c;
+    b.o = at.o;
+    if (not_finite(b.v) || not_finite(b.w)) {
         atomicAdd(&ctrl[C_BAD], 1u);
         atomicMin(&ctrl[C_BAD_ID], b.id);
     }
@@ -45,6 +35,53 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     body_set(i, b);
 }
 
+//! kernel clump_open uses params ctrl cbody cmem body disp
+// The clumps' opening, one thread per clump (crates/talus/src/clump/bodies.rs): the half
+// kick of its velocity and of its angular momentum in the body frame, L += (dt/2) q⁻¹·T; the
+// drift of its centre; its free rotation (free_rotation); then its members placed rigidly,
+// x = X + q·a, moving with it, v = V + ω × q·a, spinning at ω, each member's displacement
+// since the last build deciding the rebuild as a sphere's does. Only this thread writes its
+// members, so the order of the threads changes nothing.
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let k = gid.x + gid.y * params.row;
+    if (k >= params.n_clumps) { return; }
+    var b = cbody[k];
+    let h = 0.5 * params.dt;
+    b.v += b.f * (h / b.m);
+    b.l += h * rotate_back(b.q, b.t);
+    let at = carried(params, b.c, b.o + b.v * params.dt);
+    b.c = at.c;
+    b.o = at.o;
+    let spin = free_rotation(Spin(b.q, b.l), b.inertia, params.dt);
+    b.q = spin.q;
+    b.l = spin.l;
+    let omega = clump_omega(b);
+    for (var m = 0u; m < b.nm; m++) {
+        let cm = cmem[b.first + m];
+        var p = body_get(cm.i);
+        let r = rotate(b.q, cm.arm);
+        let to = carried(params, b.c, b.o + r);
+        let dx = rel(params, to.c, to.o, p.c, p.o);
+        p.c = to.c;
+        p.o = to.o;
+        p.v = b.v + cross(omega, r);
+        p.w = omega;
+        if (not_finite(p.v) || not_finite(p.w) || not_finite(p.o)) {
+            atomicAdd(&ctrl[C_BAD], 1u);
+            atomicMin(&ctrl[C_BAD_ID], p.id);
+        }
+        var d = disp_get(cm.i);
+        d = vec4<f32>(d.xyz + dx, 0.0);
+        disp_set(cm.i, d);
+        if (dot(d.xyz, d.xyz) > params.half_skin2) {
+            atomicMax(&ctrl[C_REBUILD], 1u);
+        }
+        body_set(cm.i, p);
+    }
+    cbody[k] = b;
+}
+
 //! kernel second_half uses params body frc trq
 // The second half kick with the new forces.
 @compute @workgroup_size(WG)
@@ -52,9 +89,43 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x + gid.y * params.row;
     if (i >= params.n) { return; }
     var b = body_get(i);
-    if (b.fixed != 0u) { return; }
+    if (b.fixed != 0u || b.clump != 0u) { return; }
     half_kick(&b, frc_get(i).xyz, trq_get(i).xyz, 0.5 * params.dt);
     body_set(i, b);
+}
+
+//! kernel clump_close uses params cbody cmem body frc trq
+// The clumps' close, one thread per clump: its members' forces and torques gathered into its
+// force and its torque about its centre of mass, T = Σ (q·a) × F_m + T_m (each member's
+// m g taken back, since a member carries its clump's mass, and the clump's M g added once);
+// the closing half kick; its members' velocities and spins from its own.
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let k = gid.x + gid.y * params.row;
+    if (k >= params.n_clumps) { return; }
+    var b = cbody[k];
+    var f = vec3<f32>(0.0);
+    var t = vec3<f32>(0.0);
+    for (var m = 0u; m < b.nm; m++) {
+        let cm = cmem[b.first + m];
+        let contact = frc_get(cm.i).xyz - body_get(cm.i).m * params.g;
+        f += contact;
+        t += cross(rotate(b.q, cm.arm), contact) + trq_get(cm.i).xyz;
+    }
+    b.f = f + b.m * params.g;
+    b.t = t;
+    let h = 0.5 * params.dt;
+    b.v += b.f * (h / b.m);
+    b.l += h * rotate_back(b.q, b.t);
+    let omega = clump_omega(b);
+    for (var m = 0u; m < b.nm; m++) {
+        let cm = cmem[b.first + m];
+        var p = body_get(cm.i);
+        p.v = b.v + cross(omega, rotate(b.q, cm.arm));
+        p.w = omega;
+        body_set(cm.i, p);
+    }
+    cbody[k] = b;
 }
 
 //! kernel grid_clear uses params ctrl gcount
@@ -181,6 +252,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                     let j = sorted_get(s);
                     if (j == i) { continue; }
                     let bj = body_get(j);
+                    // Two members of one clump never touch.
+                    if (bi.clump != 0u && bj.clump == bi.clump) { continue; }
                     let d = rel(params, bi.c, bi.o, bj.c, bj.o);
                     let cut = bi.r + bj.r + params.cut_extra;
                     if (dot(d, d) < cut * cut) {
