@@ -94,9 +94,11 @@ impl Clumps {
             + self.templates.iter().map(|t| held(&t.components)).sum::<usize>()
     }
 
-    /// The opening of a step for every body: the half kick by its last force and torque, the
-    /// drift over `dt` (its centre at its velocity, its rotation free), its members placed
-    /// ([`place_members`]); what it found: the first member of a body whose motion is not
+    /// The opening of a step for every body: with `closing` (gravity), first the last step's
+    /// close left to it (the members' forces gathered, the closing half kick: as
+    /// [`Clumps::close`], whose members' velocities the placing below makes anew); the half
+    /// kick by its last force and torque, the drift over `dt` (its centre at its velocity,
+    /// its rotation free), its members placed ([`place_members`]); what it found: the first member of a body whose motion is not
     /// finite, and whether a member moved farther than √`lim2` from its reference position
     /// in `x_ref` (the neighbour list's; none checked when their number differs from the
     /// particles'). On the pool when there is one, a chunk of bodies per task: each body
@@ -106,12 +108,14 @@ impl Clumps {
         &mut self,
         p: &mut Particles,
         (dt, len): (f64, DVec3),
+        closing: Option<DVec3>,
         (x_ref, lim2): (&[DVec3], f64),
         pool: Option<&rayon::ThreadPool>,
     ) -> Opened {
         let templates = &self.templates;
         let check = x_ref.len() == p.len();
-        let at = Motion::cells(p);
+        let (force, torque, mass) = (&p.force, &p.torque, &p.mass);
+        let at = Motion::cells_of(&mut p.position, &mut p.velocity, &mut p.omega, &mut p.orientation);
         let place = |b: &ClumpBody| {
             // SAFETY: no two bodies share a member, and nothing else touches the members'
             // motion during the stage.
@@ -123,6 +127,16 @@ impl Clumps {
             Opened { non_finite: not_finite(b), moved_far }
         };
         on_body_runs(&mut self.bodies, pool, |run| {
+            if let Some(gravity) = closing {
+                // The last step's close, as `close` does it but for the members' velocities,
+                // which `place_members` sets below.
+                for b in run.iter_mut() {
+                    let template = &templates[b.template as usize];
+                    let arm = DMat3::from_quat(b.rotor.orientation) * b.scale;
+                    gather_body(b, template, arm, (force, torque, mass), gravity);
+                    kick_body(b, 0.5 * dt);
+                }
+            }
             for b in run.iter_mut() {
                 kick_body(b, 0.5 * dt);
                 b.position += b.velocity * dt;
@@ -375,14 +389,13 @@ unsafe fn set<T>(cells: &[Shared<T>], i: usize, v: T) {
 }
 
 /// Body `b`'s members where it holds them, x = X + s q·c (its scale s; plus their images'
-/// shifts), moving with
-/// its velocity field,
-/// v = V + ω × (x − X), spinning at ω and turned as the body.
+/// shifts), moving with its velocity field, v = V + ω × (x − X), spinning at ω. Their
+/// orientation, which no force reads, is the body's from its close ([`set_member_velocities`]).
 ///
 /// # Safety
 /// Nothing else reads or writes the motion of `b`'s members meanwhile.
 unsafe fn place_members(b: &ClumpBody, template: &ClumpTemplate, at: &Motion, len: DVec3) {
-    let (q, frame) = (b.rotor.orientation, frame(b));
+    let frame = frame(b);
     for ((c, &i), image) in template.components.iter().zip(&b.members).zip(&b.images) {
         let (x, v) = member_at(b, frame, c.centre, image_shift(image, len));
         let i = i as usize;
@@ -391,7 +404,6 @@ unsafe fn place_members(b: &ClumpBody, template: &ClumpTemplate, at: &Motion, le
             set(at.position, i, x);
             set(at.velocity, i, v);
             set(at.omega, i, frame.1);
-            set(at.orientation, i, q);
         }
     }
 }
@@ -412,7 +424,9 @@ pub(crate) fn member_motions(b: &ClumpBody, template: &ClumpTemplate) -> Vec<(DV
 }
 
 /// Body `b`'s members' velocities and spins from its own (after a kick, which moves
-/// nothing): v = V + ω × q·c, ω.
+/// nothing): v = V + ω × q·c, ω; and their orientation, the body's. A step whose close is
+/// left to the next opening skips this: the members' velocities are placed anew there, and
+/// their orientation is read by no force, only by what looks at the state after a run.
 ///
 /// # Safety
 /// As [`place_members`].
@@ -425,6 +439,7 @@ unsafe fn set_member_velocities(b: &ClumpBody, template: &ClumpTemplate, turn: D
         unsafe {
             set(at.velocity, i, v);
             set(at.omega, i, omega);
+            set(at.orientation, i, b.rotor.orientation);
         }
     }
 }

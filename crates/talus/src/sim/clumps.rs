@@ -140,8 +140,10 @@ impl Simulation {
     }
 
     /// The clumps' part of a step's opening: a half kick by the last forces, the drift, the
-    /// members placed. True when a member moved far enough for a neighbour build.
-    pub(super) fn open_clumps(&mut self) -> Result<bool> {
+    /// members placed; first, when `closing`, the last step's close left to it (the members'
+    /// forces gathered and the closing half kick; their velocities are placed anew). True
+    /// when a member moved far enough for a neighbour build.
+    pub(super) fn open_clumps(&mut self, closing: bool) -> Result<bool> {
         if self.clumps.is_empty() {
             return Ok(false);
         }
@@ -149,7 +151,9 @@ impl Simulation {
         let (len, half_skin) = (self.neighbors.periodic().len, 0.5 * self.neighbors.skin());
         let x_ref = self.neighbors.reference_positions();
         let step = (self.config.dt, len);
-        let found = self.clumps.open(&mut self.particles, step, (x_ref, half_skin * half_skin), self.pool.as_deref());
+        let close = closing.then_some(self.config.gravity);
+        let pool = self.pool.as_deref();
+        let found = self.clumps.open(&mut self.particles, step, close, (x_ref, half_skin * half_skin), pool);
         self.timers.integrate += t0.elapsed();
         self.check_clumps_finite(found)?;
         Ok(found.moved_far)

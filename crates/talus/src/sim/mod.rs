@@ -183,6 +183,10 @@ pub struct Simulation {
     removal: Removal,
     // Where it stands.
     phase: Phase,
+    /// Within one run, the clumps' close of the last step is left to this step's clump
+    /// opening (one pass over the bodies instead of two, the same arithmetic): never seen
+    /// by a caller, as [`Phase::KickPending`].
+    clumps_close_pending: bool,
     /// The error that stopped it: every later step returns it.
     failed: Option<TalusError>,
     /// In a distributed run, this process's share (see [`crate::partition`]).
@@ -274,6 +278,7 @@ impl Simulation {
             next_id: 0,
             removal: Removal::default(),
             phase: Phase::Stale,
+            clumps_close_pending: false,
             failed: None,
             share: Share::default(),
             table: None,

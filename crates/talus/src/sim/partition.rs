@@ -346,7 +346,7 @@ impl Simulation {
         }
         let moved_far = self.open_pass(closing)?;
         // The clumps' opening: their members, which the spheres' pass left alone, placed.
-        Ok(self.open_clumps()? || moved_far)
+        Ok(self.open_clumps(false)? || moved_far)
     }
 
     /// Evaluates the forces of the step opened by [`Simulation::begin_step`], advancing the

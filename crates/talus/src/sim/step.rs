@@ -80,6 +80,7 @@ impl Simulation {
             }
             // Ready, or Stale where the last step's pours added particles (or no step ran).
             debug_assert!(!sim.phase.is_mid_run(), "a run ends with its last step closed: {:?}", sim.phase);
+            debug_assert!(!sim.clumps_close_pending, "a run ends with its clumps closed");
             Ok(())
         })
     }
@@ -104,8 +105,10 @@ impl Simulation {
             Phase::KickPending => self.open_pass(true)?,
             Phase::Ready | Phase::Stale => self.open_pass(false)?,
         };
-        // The clumps' opening: their members, which the spheres' pass left alone, placed.
-        let rebuild = self.open_clumps()? || rebuild;
+        // The clumps' opening (after the last step's close when that was left to it): their
+        // members, which the spheres' pass left alone, placed.
+        let closing = std::mem::take(&mut self.clumps_close_pending);
+        let rebuild = self.open_clumps(closing)? || rebuild;
         // 2. The neighbour list, when a particle or a wall moved far enough.
         if rebuild {
             self.rebuild_neighbors()?;
@@ -114,7 +117,7 @@ impl Simulation {
         // no clump: the bodies read their members' forces from the particles' arrays).
         let next_follows = defer && !self.pours_due();
         let opened = self.force_stage(true, next_follows && self.clumps.is_empty())?;
-        // 4. Close: the half kick now, or left to the next step; the clumps' now.
+        // 4. Close: the half kick now, or left to the next step; the clumps' likewise.
         self.phase = match opened {
             Some(found) => Phase::Opened(found),
             None if next_follows => Phase::KickPending,
@@ -123,7 +126,11 @@ impl Simulation {
                 Phase::Ready
             }
         };
-        self.close_clumps(true)?;
+        if next_follows && !self.clumps.is_empty() {
+            self.clumps_close_pending = true;
+        } else {
+            self.close_clumps(true)?;
+        }
         // 5. Pours, felt from the next step on.
         if !self.pours.is_empty() {
             self.run_pours()?;
