@@ -95,34 +95,76 @@ fn chung_ooi_hertz_impacts_match_theory_in_f32() {
     }
 }
 
-/// A box of 10⁴ polydisperse Hertz–Mindlin spheres on a jittered lattice, falling onto the
-/// floor and settling.
-fn settle_box(n_side: usize, layers: usize) -> Simulation {
-    let dt = 2e-5;
+/// The settling tests' box: a glass floor and four side walls around `n_side` × `n_side`
+/// lattice columns of pitch [`PITCH`], under gravity, Hertz–Mindlin at `dt`.
+fn glass_box(dt: f64, n_side: usize) -> (Simulation, talus::MaterialId) {
     let cfg = SimConfig::new(dt).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
     let mut sim = Simulation::new(cfg).unwrap();
     let m = sim.add_material(Material::new("glass", 5e6, 0.3, 2500.0, 0.5, 0.5)).unwrap();
-    let pitch = 2.6e-3;
-    let w = n_side as f64 * pitch;
+    let w = n_side as f64 * PITCH;
     for (p, n) in [(DVec3::ZERO, DVec3::Z), (DVec3::ZERO, DVec3::X), (DVec3::ZERO, DVec3::Y)] {
         sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
     }
     for (p, n) in [(DVec3::new(w, 0.0, 0.0), -DVec3::X), (DVec3::new(0.0, w, 0.0), -DVec3::Y)] {
         sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
     }
-    let mut rng = talus::insert::rng(7);
+    (sim, m)
+}
+
+/// The lattice pitch of the settling tests (m).
+const PITCH: f64 = 2.6e-3;
+
+/// The grains of `layers` lattice layers in a [`glass_box`]: each site's centre, a radius drawn
+/// in 0.9–1.2 mm and a small sideways velocity, from `rng`.
+fn lattice_sites(n_side: usize, layers: usize, rng: &mut talus::insert::InsertRng) -> Vec<(DVec3, f64, DVec3)> {
     use rand::RngExt;
+    let mut sites = Vec::with_capacity(n_side * n_side * layers);
     for k in 0..layers {
         for j in 0..n_side {
             for i in 0..n_side {
                 let r = rng.random_range(0.9e-3..1.2e-3);
-                let x = DVec3::new((i as f64 + 0.5) * pitch, (j as f64 + 0.5) * pitch, (k as f64 + 0.5) * pitch + 1e-3);
+                let x = DVec3::new((i as f64 + 0.5) * PITCH, (j as f64 + 0.5) * PITCH, (k as f64 + 0.5) * PITCH + 1e-3);
                 let v = DVec3::new(rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05), 0.0);
-                sim.add_particle(ParticleSpec::new(x, r, m).velocity(v)).unwrap();
+                sites.push((x, r, v));
             }
         }
     }
+    sites
+}
+
+/// A box of 10⁴ polydisperse Hertz–Mindlin spheres on a jittered lattice, falling onto the
+/// floor and settling.
+fn settle_box(n_side: usize, layers: usize) -> Simulation {
+    let (mut sim, m) = glass_box(2e-5, n_side);
+    for (x, r, v) in lattice_sites(n_side, layers, &mut talus::insert::rng(7)) {
+        sim.add_particle(ParticleSpec::new(x, r, m).velocity(v)).unwrap();
+    }
     sim
+}
+
+/// `chunks` runs of `chunk` steps, on the CPU for `cpu` and through [`talus_gpu::drive`] for
+/// `gsim`: after each, the time and both kinetic energies; the seconds of each side and what
+/// the device did.
+fn side_by_side(
+    g: &Gpu,
+    (cpu, gsim): (&mut Simulation, &mut Simulation),
+    (chunk, chunks): (u64, usize),
+) -> (Vec<(f64, f64, f64)>, (f64, f64), talus_gpu::DriveStats) {
+    let opts = GpuOptions::default();
+    let (mut dev, mut stats) = (None, talus_gpu::DriveStats::default());
+    let (mut t_cpu, mut t_gpu) = (0.0, 0.0);
+    let mut ke = Vec::new();
+    for _ in 0..chunks {
+        let t0 = std::time::Instant::now();
+        cpu.run(chunk).unwrap();
+        t_cpu += t0.elapsed().as_secs_f64();
+        let t0 = std::time::Instant::now();
+        talus_gpu::drive(g, &mut dev, gsim, chunk, &opts, &mut stats).unwrap();
+        t_gpu += t0.elapsed().as_secs_f64();
+        let (a, b) = (cpu.kinetic_energy(), gsim.kinetic_energy());
+        ke.push((cpu.time(), a.0 + a.1, b.0 + b.1));
+    }
+    (ke, (t_cpu, t_gpu), stats)
 }
 
 /// Bed height (twice the mean centre height: exact for a uniform bed) and solid fraction.
@@ -141,24 +183,10 @@ fn pour_and_settle_of_10k_spheres_matches_the_cpu() {
     let (chunk, chunks) = (1000, 8);
     let mut cpu = settle_box(n_side, layers);
     let mut gsim = settle_box(n_side, layers);
-    let opts = GpuOptions::default();
-    let mut dev = None;
-    let mut stats = talus_gpu::DriveStats::default();
-    let (mut t_cpu, mut t_gpu) = (0.0, 0.0);
-    let mut ke = Vec::new();
-    for _ in 0..chunks {
-        let t0 = std::time::Instant::now();
-        cpu.run(chunk).unwrap();
-        t_cpu += t0.elapsed().as_secs_f64();
-        let t0 = std::time::Instant::now();
-        talus_gpu::drive(&g, &mut dev, &mut gsim, chunk, &opts, &mut stats).unwrap();
-        t_gpu += t0.elapsed().as_secs_f64();
-        let (a, b) = (cpu.kinetic_energy(), gsim.kinetic_energy());
-        ke.push((cpu.time(), a.0 + a.1, b.0 + b.1));
-    }
+    let (ke, (t_cpu, t_gpu), stats) = side_by_side(&g, (&mut cpu, &mut gsim), (chunk, chunks));
     let (h_c, phi_c) = bed(&cpu, area);
     let (h_g, phi_g) = bed(&gsim, area);
-    let n = cpu.particles().len() as f64 * (chunk * chunks) as f64;
+    let n = cpu.particles().len() as f64 * (chunk * chunks as u64) as f64;
     eprintln!(
         "settle: CPU {:.1} s ({:.2e} p-steps/s), GPU {:.1} s ({:.2e}); {} rebuilds, max {} neighbours, {} slots",
         t_cpu,
@@ -581,33 +609,14 @@ fn every_contact_law_runs_on_the_gpu_as_on_the_cpu() {
 /// lattice, turned at random, falling onto the floor and settling: the GPU's clumps test.
 fn dimer_box(n_side: usize, layers: usize) -> Simulation {
     use talus::clump::{shapes, ClumpSpec, ClumpTemplate};
-    let cfg = SimConfig::new(1.4e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
-    let mut sim = Simulation::new(cfg).unwrap();
-    let m = sim.add_material(Material::new("glass", 5e6, 0.3, 2500.0, 0.5, 0.5)).unwrap();
-    let pitch = 2.6e-3;
-    let w = n_side as f64 * pitch;
-    for (p, n) in [(DVec3::ZERO, DVec3::Z), (DVec3::ZERO, DVec3::X), (DVec3::ZERO, DVec3::Y)] {
-        sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
-    }
-    for (p, n) in [(DVec3::new(w, 0.0, 0.0), -DVec3::X), (DVec3::new(0.0, w, 0.0), -DVec3::Y)] {
-        sim.add_wall(Wall::plane(p, n, m).unwrap()).unwrap();
-    }
+    let (mut sim, m) = glass_box(1.4e-5, n_side);
     let dimer = ClumpTemplate::new(&shapes::rod(2, 1.0, 1.5).unwrap()).unwrap();
     let bound = dimer.bounding_radius();
     let t = sim.add_clump_template(dimer);
     let mut rng = talus::insert::rng(11);
-    use rand::RngExt;
-    for k in 0..layers {
-        for j in 0..n_side {
-            for i in 0..n_side {
-                let r = rng.random_range(0.9e-3..1.2e-3);
-                let x = DVec3::new((i as f64 + 0.5) * pitch, (j as f64 + 0.5) * pitch, (k as f64 + 0.5) * pitch + 1e-3);
-                let v = DVec3::new(rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05), 0.0);
-                let q = shapes::random_orientation(&mut rng);
-                let spec = ClumpSpec::new(t, x, m).scale(r / bound).orientation(q).velocity(v);
-                sim.add_clump(spec).unwrap();
-            }
-        }
+    for (x, r, v) in lattice_sites(n_side, layers, &mut rng) {
+        let q = shapes::random_orientation(&mut rng);
+        sim.add_clump(ClumpSpec::new(t, x, m).scale(r / bound).orientation(q).velocity(v)).unwrap();
     }
     sim
 }
@@ -631,15 +640,7 @@ fn a_settling_bed_of_dimers_matches_the_cpu_and_repeats_bitwise() {
     let (chunk, chunks) = (1000, 10);
     let mut cpu = dimer_box(n_side, layers);
     let mut gsim = dimer_box(n_side, layers);
-    let opts = GpuOptions::default();
-    let (mut dev, mut stats) = (None, talus_gpu::DriveStats::default());
-    let mut ke = Vec::new();
-    for _ in 0..chunks {
-        cpu.run(chunk).unwrap();
-        talus_gpu::drive(&g, &mut dev, &mut gsim, chunk, &opts, &mut stats).unwrap();
-        let (a, b) = (cpu.kinetic_energy(), gsim.kinetic_energy());
-        ke.push((cpu.time(), a.0 + a.1, b.0 + b.1));
-    }
+    let (ke, _, _) = side_by_side(&g, (&mut cpu, &mut gsim), (chunk, chunks));
     let (h_c, phi_c) = clump_bed(&cpu, area);
     let (h_g, phi_g) = clump_bed(&gsim, area);
     eprintln!(
@@ -674,7 +675,7 @@ fn a_settling_bed_of_dimers_matches_the_cpu_and_repeats_bitwise() {
     // Run to run, bit for bit: the same 1500 steps of the fall twice.
     let fall = || {
         let mut sim = dimer_box(n_side, 2);
-        let mut dev = GpuSim::new(&g, &mut sim, &opts).unwrap();
+        let mut dev = GpuSim::new(&g, &mut sim, &GpuOptions::default()).unwrap();
         dev.run(1500, 0).unwrap();
         dev.download().unwrap()
     };

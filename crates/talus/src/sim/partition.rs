@@ -192,14 +192,17 @@ impl Simulation {
         }
         self.attach_bodies(&immigrants.bodies, first)?;
         r.immigrants = (first as u32..self.particles.len() as u32).collect();
-        let new_of_kept = if reorder { self.sort_by_cell() } else { (0..self.particles.len() as u32).collect() };
         if reorder {
+            let new_of_kept = self.sort_by_cell();
             for m in r.new_of_old.iter_mut().chain(&mut r.immigrants).filter(|m| **m != u32::MAX) {
                 *m = new_of_kept[*m as usize];
             }
+            self.clumps.renumber(&new_of_kept, &mut self.particles);
+        } else if !immigrants.bodies.is_empty() {
+            // The bodies in their members' order again (arrivals' follow the survivors').
+            let same: Vec<u32> = (0..self.particles.len() as u32).collect();
+            self.clumps.renumber(&same, &mut self.particles);
         }
-        // The bodies in their members' order again (arrivals' members follow the survivors').
-        self.clumps.renumber(&new_of_kept, &mut self.particles);
         self.share.repart = Some(r);
         Ok(())
     }
