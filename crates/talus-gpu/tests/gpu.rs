@@ -142,14 +142,19 @@ fn settle_box(n_side: usize, layers: usize) -> Simulation {
     sim
 }
 
+/// What [`side_by_side`] measured.
+struct SideBySide {
+    /// After each chunk: the time, the CPU's kinetic energy, the GPU's.
+    ke: Vec<(f64, f64, f64)>,
+    /// Seconds on the CPU and through the device.
+    seconds: (f64, f64),
+    /// What the device did.
+    stats: talus_gpu::DriveStats,
+}
+
 /// `chunks` runs of `chunk` steps, on the CPU for `cpu` and through [`talus_gpu::drive`] for
-/// `gsim`: after each, the time and both kinetic energies; the seconds of each side and what
-/// the device did.
-fn side_by_side(
-    g: &Gpu,
-    (cpu, gsim): (&mut Simulation, &mut Simulation),
-    (chunk, chunks): (u64, usize),
-) -> (Vec<(f64, f64, f64)>, (f64, f64), talus_gpu::DriveStats) {
+/// `gsim`.
+fn side_by_side(g: &Gpu, (cpu, gsim): (&mut Simulation, &mut Simulation), (chunk, chunks): (u64, usize)) -> SideBySide {
     let opts = GpuOptions::default();
     let (mut dev, mut stats) = (None, talus_gpu::DriveStats::default());
     let (mut t_cpu, mut t_gpu) = (0.0, 0.0);
@@ -164,7 +169,7 @@ fn side_by_side(
         let (a, b) = (cpu.kinetic_energy(), gsim.kinetic_energy());
         ke.push((cpu.time(), a.0 + a.1, b.0 + b.1));
     }
-    (ke, (t_cpu, t_gpu), stats)
+    SideBySide { ke, seconds: (t_cpu, t_gpu), stats }
 }
 
 /// Bed height (twice the mean centre height: exact for a uniform bed) and solid fraction.
@@ -183,7 +188,7 @@ fn pour_and_settle_of_10k_spheres_matches_the_cpu() {
     let (chunk, chunks) = (1000, 8);
     let mut cpu = settle_box(n_side, layers);
     let mut gsim = settle_box(n_side, layers);
-    let (ke, (t_cpu, t_gpu), stats) = side_by_side(&g, (&mut cpu, &mut gsim), (chunk, chunks));
+    let SideBySide { ke, seconds: (t_cpu, t_gpu), stats } = side_by_side(&g, (&mut cpu, &mut gsim), (chunk, chunks));
     let (h_c, phi_c) = bed(&cpu, area);
     let (h_g, phi_g) = bed(&gsim, area);
     let n = cpu.particles().len() as f64 * (chunk * chunks as u64) as f64;
@@ -640,7 +645,7 @@ fn a_settling_bed_of_dimers_matches_the_cpu_and_repeats_bitwise() {
     let (chunk, chunks) = (1000, 10);
     let mut cpu = dimer_box(n_side, layers);
     let mut gsim = dimer_box(n_side, layers);
-    let (ke, _, _) = side_by_side(&g, (&mut cpu, &mut gsim), (chunk, chunks));
+    let ke = side_by_side(&g, (&mut cpu, &mut gsim), (chunk, chunks)).ke;
     let (h_c, phi_c) = clump_bed(&cpu, area);
     let (h_g, phi_g) = clump_bed(&gsim, area);
     eprintln!(
