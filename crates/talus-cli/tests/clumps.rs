@@ -68,7 +68,7 @@ fn check_reports_the_shapes_and_their_clumps() {
     assert!(t.contains("Clumps: 148 placed"), "{t}");
     assert!(t.contains("shape dimer: 2 spheres") && t.contains("(exact)"), "{t}");
     assert!(t.contains("shape tetra: 4 spheres") && t.contains("by 512x512 lines"), "{t}");
-    assert!(t.contains("GPU backend: not available for this scenario: clumps cannot yet run on the GPU"), "{t}");
+    assert!(t.contains("GPU backend: supported") && t.contains("B per clump"), "{t}");
 }
 
 #[test]

@@ -34,6 +34,11 @@ pub(crate) struct CBody {
 }
 
 /// A member as the kernels hold it (`CMem`): its centre in the body frame and its index.
+const _: () = assert!(
+    std::mem::size_of::<CBody>() as u64 == crate::CLUMP_BYTES.0
+        && std::mem::size_of::<CMem>() as u64 == crate::CLUMP_BYTES.1
+);
+
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
 pub(crate) struct CMem {

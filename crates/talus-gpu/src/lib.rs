@@ -143,6 +143,10 @@ impl Gpu {
     }
 }
 
+/// Device bytes per clump and per clump member (`CBody`, `CMem` of `shaders/common.wgsl`),
+/// besides the members' own per-particle arrays.
+pub const CLUMP_BYTES: (u64, u64) = (128, 16);
+
 /// Estimated device memory (bytes) of a system of `particles` bodies in `cells` grid cells.
 pub fn device_memory(particles: u64, cells: u64, opts: &GpuOptions) -> u64 {
     particles * layout::bytes_per_particle(opts.slots, opts.max_neighbors) + cells * 8 + cells / 256 + 4096

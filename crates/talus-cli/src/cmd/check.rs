@@ -401,9 +401,17 @@ fn print_gpu(built: &mut Built) -> Result<(), String> {
         Ok(()) => {
             // The grid has at most about four cells per particle (or 10^5).
             let cells = (4 * total).max(100_000);
-            let bytes = talus_gpu::device_memory(total, cells, &opts);
+            let clumps = built.sim.clumps().bodies().len() as u64;
+            let (per_clump, per_member) = talus_gpu::CLUMP_BYTES;
+            let members: u64 = built.sim.clumps().bodies().iter().map(|b| b.members.len() as u64).sum();
+            let bytes = talus_gpu::device_memory(total, cells, &opts) + clumps * per_clump + members * per_member;
+            let with_clumps = if clumps > 0 {
+                format!(", and {per_clump} B per clump and {per_member} B per member")
+            } else {
+                String::new()
+            };
             println!(
-                "GPU backend{}: supported; about {:.1} MB of device memory ({} B per particle with {} history slots and {} neighbours)",
+                "GPU backend{}: supported; about {:.1} MB of device memory ({} B per particle with {} history slots and {} neighbours{with_clumps})",
                 if chosen { " (chosen in [run])" } else { "" },
                 bytes as f64 / 1e6,
                 talus_gpu::layout::bytes_per_particle(opts.slots, opts.max_neighbors),
