@@ -158,6 +158,12 @@ fn bad_values_read_plainly() {
         e.contains("field `wall[0].normal`: [0, NaN, 1] is invalid: every component must be a finite number"),
         "{e}"
     );
+    let belt = "normal = [0.0, 0.0, 1.0]\nsurface_velocity = [inf, 0.0, 0.0]";
+    let e = check_error(&TINY.replace("normal = [0.0, 0.0, 1.0]", belt));
+    assert!(
+        e.contains("field `wall[0].surface_velocity`: [inf, 0, 0] is invalid: every component must be a finite number"),
+        "{e}"
+    );
 }
 
 /// A grain placed behind a wall names the insertion and the wall; grains of two insertions

@@ -152,6 +152,17 @@ fn silo_discharge_holds_behind_its_gate() {
 }
 
 #[test]
+fn conveyor_belt_carries_what_lands_on_it() {
+    let r = run("conveyor", None, 40_000);
+    // The beads lying on the belt (centres within their largest radius of it) move with it:
+    // faster on average than a lone sphere's rolling speed on it, (2/7) v_b = 0.086 m/s.
+    let lying: Vec<f64> = r.particles.iter().filter(|p| p["z"] > 0.0 && p["z"] < 2.5e-3).map(|p| p["vx"]).collect();
+    assert!(lying.len() > 100, "{} beads on the belt", lying.len());
+    assert!(mean(&lying) > 2.0 / 7.0 * 0.3, "the beads on the belt move at {} m/s", mean(&lying));
+    assert_eq!(r.last("outlet0_count"), 0.0, "none has reached the belt's end yet");
+}
+
+#[test]
 fn lattice_drops_onto_its_linear_springs() {
     let r = run("lattice-drop", None, 15_000);
     assert!(r.last("contacts") > 0.0, "the lattice has landed");

@@ -125,6 +125,8 @@ struct WallG {
     pad4: u32,
     s0: [f32; 3],
     pad5: u32,
+    belt: [f32; 3],
+    pad6: u32,
 }
 
 impl WallG {
@@ -328,6 +330,9 @@ fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuEr
         if !on_axis {
             return Err(what("a wall rotating about anything but its own normal or axis"));
         }
+        if w.conveyor != DVec3::ZERO {
+            return Err(what("a conveyor surface on a rotating wall"));
+        }
     }
     // The reference point in grid terms: cell mc and offset a, so that a particle's position
     // relative to it is (c − mc) h + (o − a) without large f32 numbers.
@@ -351,6 +356,8 @@ fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuEr
         omega_t: (2.0 * std::f64::consts::PI * m.frequency) as f32,
         omega: f3(m.angular_velocity),
         center: f3(m.center - reference),
+        // A translating wall does not turn: its conveyor's velocity is the same in space.
+        belt: f3(w.conveyor),
         ..Default::default()
     })
 }

@@ -687,3 +687,24 @@ fn a_settling_bed_of_dimers_matches_the_cpu_and_repeats_bitwise() {
     let (a, b) = (fall(), fall());
     assert!(!a.bodies.is_empty() && a == b, "two runs of the same clumps differ");
 }
+
+/// A sphere set at rest on a conveyor belt (a rigid plane whose surface slides at v_b) is
+/// dragged until it rolls without slip with its centre at (2/7) v_b, on the device as in
+/// the CPU's validation case `conveyor`: within 1 % in f32.
+#[test]
+fn a_sphere_on_a_conveyor_belt_rolls_at_two_sevenths_of_its_speed() {
+    let Some(g) = gpu() else { return };
+    let (vb, mu, r) = (0.5, 0.3, 5e-3);
+    let cfg = SimConfig::new(1e-5).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("soft", 1e7, 0.3, 2500.0, 0.3, mu)).unwrap();
+    let belt = Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().rigid().with_conveyor(vb * DVec3::X).unwrap();
+    sim.add_wall(belt).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, 0.999 * r), r, m)).unwrap();
+    let mut dev = GpuSim::new(&g, &mut sim, &GpuOptions::default()).unwrap();
+    dev.run(15_000, 0).unwrap();
+    let (_, v, w) = dev.motion().unwrap()[0];
+    eprintln!("on the belt: v = {v}, w = {w}");
+    assert!((v.x - 2.0 / 7.0 * vb).abs() < 0.01 * 2.0 / 7.0 * vb, "rolling at {} m/s", v.x);
+    assert!((v.x - r * w.y - vb).abs() < 1e-3 * vb, "still slipping: {}", v.x - r * w.y - vb);
+}

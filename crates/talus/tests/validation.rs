@@ -54,6 +54,11 @@ fn sliding_sphere_starts_rolling() {
 }
 
 #[test]
+fn sphere_on_a_conveyor_belt_starts_rolling() {
+    run_case("conveyor");
+}
+
+#[test]
 fn sphere_on_incline() {
     run_case("incline");
 }

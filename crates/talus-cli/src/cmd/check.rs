@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
+use talus::glam::DVec3;
 use talus::{MaterialId, Simulation};
 
 use super::read_scenario;
@@ -184,13 +185,19 @@ fn print_walls(sim: &mut Simulation) -> Result<(), String> {
         let w = &sim.walls()[k];
         let moving = if w.motion.is_static() { "" } else { ", moving" };
         let until = w.until.map_or(String::new(), |t| format!(", removed at t = {t} s"));
+        let c = w.conveyor;
+        let belt = if c == DVec3::ZERO {
+            String::new()
+        } else {
+            format!(", a conveyor sliding at ({}, {}, {}) m/s", c.x, c.y, c.z)
+        };
         let rigid = if w.rigid {
             "rigid (contacts take E* and G* from the grain alone)"
         } else {
             "not rigid (its own modulus enters E*)"
         };
         println!(
-            "  wall[{k}]: {}, material '{}'{moving}{until}; {rigid}",
+            "  wall[{k}]: {}, material '{}'{moving}{belt}{until}; {rigid}",
             wall_kind(w),
             sim.materials()[w.material.0 as usize].name
         );

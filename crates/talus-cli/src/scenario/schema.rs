@@ -111,6 +111,10 @@ pub enum WallDef {
         /// Time (s) at which the wall is removed (a gate or orifice opening).
         #[serde(default)]
         until: Option<f64>,
+        /// A conveyor: the velocity its surface slides at while it stays in place (m/s; its
+        /// part tangent to the surface at each contact counts).
+        #[serde(default)]
+        surface_velocity: Option<[f64; 3]>,
     },
     /// A rectangle.
     Rect {
@@ -133,6 +137,10 @@ pub enum WallDef {
         /// Time (s) at which the wall is removed (a gate or orifice opening).
         #[serde(default)]
         until: Option<f64>,
+        /// A conveyor: the velocity its surface slides at while it stays in place (m/s; its
+        /// part tangent to the surface at each contact counts).
+        #[serde(default)]
+        surface_velocity: Option<[f64; 3]>,
     },
     /// A cylinder.
     Cylinder {
@@ -159,6 +167,10 @@ pub enum WallDef {
         /// Time (s) at which the wall is removed (a gate or orifice opening).
         #[serde(default)]
         until: Option<f64>,
+        /// A conveyor: the velocity its surface slides at while it stays in place (m/s; its
+        /// part tangent to the surface at each contact counts).
+        #[serde(default)]
+        surface_velocity: Option<[f64; 3]>,
     },
     /// A cone section.
     Cone {
@@ -184,6 +196,10 @@ pub enum WallDef {
         /// Time (s) at which the wall is removed (a gate or orifice opening).
         #[serde(default)]
         until: Option<f64>,
+        /// A conveyor: the velocity its surface slides at while it stays in place (m/s; its
+        /// part tangent to the surface at each contact counts).
+        #[serde(default)]
+        surface_velocity: Option<[f64; 3]>,
     },
     /// A triangle mesh from an STL file.
     Mesh {
@@ -206,6 +222,10 @@ pub enum WallDef {
         /// Time (s) at which the wall is removed (a gate or orifice opening).
         #[serde(default)]
         until: Option<f64>,
+        /// A conveyor: the velocity its surface slides at while it stays in place (m/s; its
+        /// part tangent to the surface at each contact counts).
+        #[serde(default)]
+        surface_velocity: Option<[f64; 3]>,
     },
 }
 

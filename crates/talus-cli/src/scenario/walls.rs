@@ -23,12 +23,14 @@ pub fn add(
     for (k, w) in scn.walls.iter().enumerate() {
         let path = format!("wall[{k}]");
         let p = |f: &str| format!("{path}.{f}");
-        let (m, rigid, motion, until) = match w {
-            WallDef::Plane { material, rigid, motion, until, .. }
-            | WallDef::Rect { material, rigid, motion, until, .. }
-            | WallDef::Cylinder { material, rigid, motion, until, .. }
-            | WallDef::Cone { material, rigid, motion, until, .. }
-            | WallDef::Mesh { material, rigid, motion, until, .. } => (material, *rigid, motion, *until),
+        let (m, rigid, motion, until, belt) = match w {
+            WallDef::Plane { material, rigid, motion, until, surface_velocity, .. }
+            | WallDef::Rect { material, rigid, motion, until, surface_velocity, .. }
+            | WallDef::Cylinder { material, rigid, motion, until, surface_velocity, .. }
+            | WallDef::Cone { material, rigid, motion, until, surface_velocity, .. }
+            | WallDef::Mesh { material, rigid, motion, until, surface_velocity, .. } => {
+                (material, *rigid, motion, *until, *surface_velocity)
+            }
         };
         let mid = materials.id(&p("material"), m)?;
         let mut wall = match w {
@@ -74,6 +76,10 @@ pub fn add(
         }
         .map_err(|e| src.engine(&path, e))?;
         wall.rigid = rigid;
+        if let Some(v) = belt {
+            let v = finite3(src, &p("surface_velocity"), v)?;
+            wall = wall.with_conveyor(v).map_err(|e| src.engine(&p("surface_velocity"), e))?;
+        }
         if let Some(t) = until {
             if t <= 0.0 {
                 return Err(src.error(

@@ -123,6 +123,8 @@ struct Wall {
     pad4: u32,
     s0: vec3<f32>,   // translation velocity x time at the clock's start
     pad5: u32,
+    belt: vec3<f32>, // a conveyor's surface velocity (its tangential part counts)
+    pad6: u32,
 }
 
 struct Hist {

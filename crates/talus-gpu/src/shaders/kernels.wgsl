@@ -450,7 +450,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         worst = max(worst, overlap / bi.r);
         let L = laws[W.row + bi.mat];
         let n = hit.n;
-        let vs = wall_shift_velocity(W, t) + cross(W.omega, hit.point - W.center);
+        var vs = wall_shift_velocity(W, t) + cross(W.omega, hit.point - W.center);
+        if (any(W.belt != vec3<f32>(0.0))) { vs += W.belt - dot(W.belt, n) * n; }
         let ai = bi.r - 0.5 * overlap;
         let v_rel = bi.v - cross(ai * bi.w, n) - vs;
         var i_r = 0.0;

@@ -116,6 +116,11 @@ pub fn cases() -> Vec<Case> {
             run: sliding_to_rolling,
         },
         Case {
+            name: "conveyor",
+            description: "Sphere set on a moving belt: slips until 2v_b/(7 mu g), then rolls with its centre at 2v_b/7",
+            run: conveyor,
+        },
+        Case {
             name: "incline",
             description: "Sphere on an incline: rolls at 5/7 g sin(theta) or slides at g(sin - mu cos)",
             run: incline,
@@ -415,11 +420,16 @@ fn resting_sphere(mu: f64, g_vec: DVec3, dt: f64) -> Result<Simulation> {
 /// A sphere of radius 5 mm of `mat` resting on a rigid floor of the same material under `law`,
 /// placed at its Hertz static overlap.
 fn resting_sphere_with(law: ContactLaw, mat: Material, g_vec: DVec3, dt: f64) -> Result<Simulation> {
+    resting_sphere_on(law, mat, (g_vec, dt), DVec3::ZERO)
+}
+
+/// [`resting_sphere_with`] on a floor that is a conveyor belt sliding at `belt`.
+fn resting_sphere_on(law: ContactLaw, mat: Material, (g_vec, dt): (DVec3, f64), belt: DVec3) -> Result<Simulation> {
     let r = 5e-3;
     let (rho, e_mod, nu) = (mat.density, mat.youngs_modulus, mat.poisson);
     let mut sim = Simulation::new(SimConfig::new(dt).gravity(g_vec).contact_law(law))?;
     let m = sim.add_material(mat)?;
-    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m)?.rigid())?;
+    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m)?.rigid().with_conveyor(belt)?)?;
     let e_star = e_mod / (1.0 - nu * nu);
     let weight = sphere_mass(rho, r) * (-g_vec.z);
     let delta = (weight / (4.0 / 3.0 * e_star * r.sqrt())).powf(2.0 / 3.0);
@@ -450,6 +460,39 @@ fn sliding_to_rolling() -> Result<Vec<Check>> {
             case,
             "rolling speed (m/s)",
             5.0 / 7.0 * v0,
+            sim.particles().velocities()[0].x,
+            Tolerance::Relative(0.005),
+        ),
+    ])
+}
+
+/// A sphere set at rest on a belt sliding at v_b: friction μmg drives it and spins it back
+/// until its contact point moves with the belt, at t = 2v_b/(7μg) (the slip v − rω − v_b
+/// closes at (1 + mr²/I) μg = 7μg/2), and it then rolls without slip with its centre at
+/// (2/7) v_b (Coulomb friction on a solid sphere; the case above, seen from the belt).
+fn conveyor() -> Result<Vec<Check>> {
+    let (vb, mu, g) = (0.5, 0.3, 9.81);
+    let mat = Material::new("soft", 1e7, 0.3, 2500.0, 0.3, mu);
+    let mut sim = resting_sphere_on(ContactLaw::hertz_mindlin(), mat, (DVec3::new(0.0, 0.0, -g), 1e-5), vb * DVec3::X)?;
+    let r = sim.particles().radii()[0];
+    let slip = |s: &Simulation| s.particles().velocities()[0].x - r * s.particles().angular_velocities()[0].y - vb;
+    let mut prev = (0.0, slip(&sim));
+    let mut t_stop = f64::NAN;
+    while sim.time() < 0.15 {
+        sim.step()?;
+        let s = slip(&sim);
+        if t_stop.is_nan() && s >= 0.0 {
+            t_stop = prev.0 + (sim.time() - prev.0) * prev.1 / (prev.1 - s);
+        }
+        prev = (sim.time(), s);
+    }
+    let case = "conveyor belt";
+    Ok(vec![
+        Check::new(case, "slip end time (s)", 2.0 * vb / (7.0 * mu * g), t_stop, Tolerance::Relative(0.01)),
+        Check::new(
+            case,
+            "rolling speed (m/s)",
+            2.0 / 7.0 * vb,
             sim.particles().velocities()[0].x,
             Tolerance::Relative(0.005),
         ),

@@ -158,6 +158,10 @@ pub struct Wall {
     /// Time (s) from which the wall is gone (a gate opened, a silo orifice uncovered); `None`:
     /// always there.
     pub until: Option<f64>,
+    /// A conveyor: the velocity its surface slides at while its geometry stays (a belt), in
+    /// its body frame (m/s). At each contact its part tangent to the surface joins the
+    /// surface's velocity (LIGGGHTS's `surface_vel`, EDEM's conveyors); zero for none.
+    pub conveyor: DVec3,
 }
 
 fn invalid(object: &str, field: &'static str, value: impl Into<ParamValue>, problem: &str) -> TalusError {
@@ -185,7 +189,7 @@ fn finite(object: &str, field: &'static str, v: DVec3) -> Result<DVec3> {
 
 impl Wall {
     fn new(shape: WallShape, material: MaterialId) -> Self {
-        Wall { shape, motion: WallMotion::default(), material, rigid: false, until: None }
+        Wall { shape, motion: WallMotion::default(), material, rigid: false, until: None, conveyor: DVec3::ZERO }
     }
 
     /// An infinite plane; `normal` need not be unit length but must not be zero.
@@ -388,6 +392,13 @@ impl Wall {
         m.shift_velocity(t) + m.angular_velocity.cross(point - m.center - m.shift(t))
     }
 
+    /// With a conveyor surface sliding at `velocity` (m/s, in the wall's body frame; only its
+    /// part tangent to the surface at a contact counts): see [`Wall::conveyor`].
+    pub fn with_conveyor(mut self, velocity: DVec3) -> Result<Self> {
+        self.conveyor = finite("wall", "conveyor velocity", velocity)?;
+        Ok(self)
+    }
+
     /// Angular velocity of the wall (rad/s).
     pub fn angular_velocity(&self) -> DVec3 {
         self.motion.angular_velocity
@@ -476,6 +487,12 @@ impl Wall {
                 c.velocity = self.surface_velocity(c.point, t);
             }
         }
+        if self.conveyor != DVec3::ZERO {
+            let belt = q * self.conveyor;
+            for c in &mut out[start..] {
+                c.velocity += belt - belt.dot(c.normal) * c.normal;
+            }
+        }
     }
 
     /// Mesh triangles that may come within `reach` of `x` at time `t` (empty for other shapes).
@@ -546,6 +563,21 @@ mod tests {
         let n = DVec3::new(-1.0, 0.0, 1.0).normalize();
         let k = one(&w, DVec3::new(0.2, 0.0, 0.5), 0.0);
         assert!((k.normal - n).length() < 1e-12, "{k:?}");
+    }
+
+    #[test]
+    fn a_conveyor_slides_its_surface_tangentially_and_stays_in_place() {
+        let m = MaterialId(0);
+        let belt = Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().with_conveyor(DVec3::new(0.3, 0.0, 0.2)).unwrap();
+        let k = one(&belt, DVec3::new(0.5, 0.1, 0.1), 7.0);
+        // The part along the normal does not count; the geometry has not moved.
+        assert_eq!((k.velocity, k.distance), (DVec3::new(0.3, 0.0, 0.0), 0.1));
+        // On a cylinder along z, a belt along its axis slides along it wherever it is touched.
+        let c = Wall::cylinder(DVec3::ZERO, DVec3::Z, 1.0, [f64::NEG_INFINITY, f64::INFINITY], true, m).unwrap();
+        let c = c.with_conveyor(DVec3::new(0.0, 0.0, 2.0)).unwrap();
+        let k = one(&c, DVec3::new(0.0, 0.8, 0.0), 0.0);
+        assert!((k.velocity - DVec3::new(0.0, 0.0, 2.0)).length() < 1e-15, "{}", k.velocity);
+        assert!(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().with_conveyor(DVec3::splat(f64::NAN)).is_err());
     }
 
     #[test]
