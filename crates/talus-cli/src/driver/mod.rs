@@ -105,7 +105,14 @@ pub(crate) fn resume_point(
     let limit = crate::input::available_memory() as u64;
     let bytes = crate::input::read(ck, "checkpoint", limit).map_err(anyhow::Error::msg)?;
     sim.restore(&bytes, provenance).map_err(|e| {
-        let hint = match e {
+        let hint = match &e {
+            // Before checkpoints were bound to the scenario's parts, they were bound to its text.
+            talus::checkpoint::CheckpointError::OtherScenario { changed, .. }
+                if changed.contains("the scenario text is gone") =>
+            {
+                "; it was written by an earlier version of talus, which bound a checkpoint to the whole scenario \
+                 text: resume it with that version"
+            }
             talus::checkpoint::CheckpointError::OtherScenario { .. } => {
                 "; a resume may change the run's duration or steps, its outputs, analyses, GPU settings, backend \
                  and title, not the physics"
