@@ -437,22 +437,29 @@ fn resting_sphere_on(law: ContactLaw, mat: Material, (g_vec, dt): (DVec3, f64), 
     Ok(sim)
 }
 
+/// Steps `sim` until `t_max` and returns when `slip` first reached zero (or changed sign),
+/// interpolated linearly within its step; NaN when it never did.
+fn slip_end_time(sim: &mut Simulation, slip: impl Fn(&Simulation) -> f64, t_max: f64) -> Result<f64> {
+    let mut prev = (sim.time(), slip(sim));
+    let mut t_stop = f64::NAN;
+    while sim.time() < t_max {
+        sim.step()?;
+        let s = slip(sim);
+        if t_stop.is_nan() && s * prev.1.signum() <= 0.0 {
+            t_stop = prev.0 + (sim.time() - prev.0) * prev.1 / (prev.1 - s);
+        }
+        prev = (sim.time(), s);
+    }
+    Ok(t_stop)
+}
+
 fn sliding_to_rolling() -> Result<Vec<Check>> {
     let (v0, mu, g) = (1.0, 0.3, 9.81);
     let mut sim = resting_sphere(mu, DVec3::new(0.0, 0.0, -g), 1e-5)?;
     sim.set_velocity(0, DVec3::new(v0, 0.0, 0.0));
     let r = sim.particles().radii()[0];
     let slip = |s: &Simulation| s.particles().velocities()[0].x - r * s.particles().angular_velocities()[0].y;
-    let mut prev = (0.0, slip(&sim));
-    let mut t_stop = f64::NAN;
-    while sim.time() < 0.25 {
-        sim.step()?;
-        let s = slip(&sim);
-        if t_stop.is_nan() && s <= 0.0 {
-            t_stop = prev.0 + (sim.time() - prev.0) * prev.1 / (prev.1 - s);
-        }
-        prev = (sim.time(), s);
-    }
+    let t_stop = slip_end_time(&mut sim, slip, 0.25)?;
     let case = "sliding to rolling";
     Ok(vec![
         Check::new(case, "slip end time (s)", 2.0 * v0 / (7.0 * mu * g), t_stop, Tolerance::Relative(0.01)),
@@ -476,16 +483,7 @@ fn conveyor() -> Result<Vec<Check>> {
     let mut sim = resting_sphere_on(ContactLaw::hertz_mindlin(), mat, (DVec3::new(0.0, 0.0, -g), 1e-5), vb * DVec3::X)?;
     let r = sim.particles().radii()[0];
     let slip = |s: &Simulation| s.particles().velocities()[0].x - r * s.particles().angular_velocities()[0].y - vb;
-    let mut prev = (0.0, slip(&sim));
-    let mut t_stop = f64::NAN;
-    while sim.time() < 0.15 {
-        sim.step()?;
-        let s = slip(&sim);
-        if t_stop.is_nan() && s >= 0.0 {
-            t_stop = prev.0 + (sim.time() - prev.0) * prev.1 / (prev.1 - s);
-        }
-        prev = (sim.time(), s);
-    }
+    let t_stop = slip_end_time(&mut sim, slip, 0.15)?;
     let case = "conveyor belt";
     Ok(vec![
         Check::new(case, "slip end time (s)", 2.0 * vb / (7.0 * mu * g), t_stop, Tolerance::Relative(0.01)),
