@@ -19,8 +19,10 @@
 //!   [`GpuError::SlotOverflow`] naming it, never silently.
 
 mod clumps;
+mod laws;
 pub mod layout;
 mod state;
+mod walls;
 
 use std::collections::HashMap;
 

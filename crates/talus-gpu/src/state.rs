@@ -6,14 +6,14 @@ use bytemuck::{Pod, Zeroable};
 use glam::DVec3;
 use talus::backend::{DeviceSetup, DeviceState};
 use talus::checkpoint::SavedParticle;
-use talus::contact::{
-    CohesionModel, Damping, History, NormalModel, PairProps, RollingModel, TangentialModel, TwistingModel,
-};
-use talus::{Simulation, WallShape};
+use talus::contact::History;
+use talus::Simulation;
 use wgpu::util::DeviceExt;
 
 use crate::clumps::{CBody, PackedClumps};
+use crate::laws::{laws_of, Law};
 use crate::layout::{self, Binding, Shape, GROUPS_X, SCAN_BLOCK, WG, WG_SCAN};
+use crate::walls::{walls_of, WallG};
 use crate::{Gpu, GpuError, GpuOptions};
 
 /// Slot key of wall w: `WALL_KEY + w`.
@@ -71,75 +71,6 @@ struct Body {
     fixed: u32,
     id: u32,
     clump: u32,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
-struct Law {
-    normal: u32,
-    n_damp: u32,
-    tang: u32,
-    t_damp: u32,
-    kn: f32,
-    gn: f32,
-    kt: f32,
-    gt: f32,
-    e_star: f32,
-    g_star: f32,
-    beta: f32,
-    mu: f32,
-    mu_r: f32,
-    rolling: u32,
-    eta_r: f32,
-    twisting: u32,
-    sjkr: f32,
-    clip: u32,
-    pad0: u32,
-    pad1: u32,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
-struct WallG {
-    kind: u32,
-    inside: u32,
-    until: f32,
-    row: u32,
-    mc: [i32; 3],
-    pad0: u32,
-    a: [f32; 3],
-    pad1: u32,
-    nrm: [f32; 3],
-    pad2: u32,
-    r0: f32,
-    h0: f32,
-    r1: f32,
-    h1: f32,
-    vel: [f32; 3],
-    amp: f32,
-    dir: [f32; 3],
-    omega_t: f32,
-    omega: [f32; 3],
-    phase0: f32,
-    center: [f32; 3],
-    pad4: u32,
-    s0: [f32; 3],
-    pad5: u32,
-    belt: [f32; 3],
-    pad6: u32,
-}
-
-impl WallG {
-    /// Sets the parts of the motion that depend on the host's time `t` (f64): the device
-    /// then counts time from `t`.
-    fn at(mut self, w: &talus::Wall, t: f64) -> WallG {
-        let m = &w.motion;
-        let omega = 2.0 * std::f64::consts::PI * m.frequency;
-        self.phase0 = (omega * t).rem_euclid(2.0 * std::f64::consts::PI) as f32;
-        self.s0 = f3(m.velocity * t);
-        self.until = w.until.map_or(f32::MAX, |u| (u - t) as f32);
-        self
-    }
 }
 
 #[repr(C)]
@@ -242,141 +173,16 @@ fn grid_for(setup: &DeviceSetup, particles: &[SavedParticle]) -> Grid {
     Grid { origin: lo, h, dims }
 }
 
-fn law(p: &PairProps, what: &str) -> Result<Law, GpuError> {
-    let damp = |d: Damping| match d {
-        Damping::None => (0u32, 0.0f32),
-        Damping::Restitution => (1, 0.0),
-        Damping::PerMass(g) => (2, g as f32),
-    };
-    let l = &p.law;
-    let mut out = Law {
-        e_star: p.e_star as f32,
-        g_star: p.g_star as f32,
-        beta: p.damping_ratio as f32,
-        mu: p.friction as f32,
-        mu_r: p.rolling_friction as f32,
-        twisting: match l.twisting {
-            TwistingModel::None => 0,
-            TwistingModel::Marshall => 1,
-            other => return Err(GpuError::Unsupported(format!("{other} twisting resistance ({what})"))),
-        },
-        clip: l.clip_attractive as u32,
-        ..Default::default()
-    };
-    match l.normal {
-        NormalModel::Linear { stiffness, damping } => {
-            out.normal = 0;
-            out.kn = stiffness as f32;
-            (out.n_damp, out.gn) = damp(damping);
-        }
-        NormalModel::Hertz { damping } => {
-            out.normal = 1;
-            (out.n_damp, out.gn) = damp(damping);
-        }
-        other => return Err(GpuError::Unsupported(format!("the {} normal law ({what})", other.name()))),
-    }
-    match l.tangential {
-        TangentialModel::Frictionless => out.tang = 0,
-        TangentialModel::Linear { stiffness, damping } => {
-            out.tang = 1;
-            out.kt = stiffness as f32;
-            (out.t_damp, out.gt) = damp(damping);
-        }
-        TangentialModel::Mindlin { damping } => {
-            out.tang = 2;
-            (out.t_damp, out.gt) = damp(damping);
-        }
-        other => return Err(GpuError::Unsupported(format!("the {other} tangential law ({what})"))),
-    }
-    match l.rolling {
-        RollingModel::None => out.rolling = 0,
-        RollingModel::ConstantTorque => out.rolling = 1,
-        RollingModel::Epsd { damping_ratio } => {
-            out.rolling = 2;
-            out.eta_r = damping_ratio as f32;
-        }
-        other => return Err(GpuError::Unsupported(format!("{other} rolling resistance ({what})"))),
-    }
-    match l.cohesion {
-        CohesionModel::None => {}
-        CohesionModel::Sjkr { energy_density } => out.sjkr = energy_density as f32,
-        CohesionModel::Capillary { .. } => return Err(GpuError::Unsupported(format!("liquid bridges ({what})"))),
-        other => return Err(GpuError::Unsupported(format!("{other} cohesion ({what})"))),
-    }
-    Ok(out)
-}
-
 pub(crate) fn f3(v: DVec3) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
-}
-
-fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuError> {
-    let what = |s: &str| GpuError::Unsupported(format!("{s} (wall {k})"));
-    let m = &w.motion;
-    let (kind, reference, nrm, dims, inside) = match &w.shape {
-        WallShape::Plane { point, normal } => (0u32, *point, *normal, [0.0; 4], false),
-        WallShape::Revolution { base, axis, r0, h0, r1, h1, inside } => {
-            (1, *base, *axis, [*r0, *h0, *r1, *h1], *inside)
-        }
-        WallShape::Rect { .. } => return Err(what("rectangular walls")),
-        WallShape::Mesh(_) => return Err(what("triangle-mesh walls")),
-    };
-    if m.angular_velocity != DVec3::ZERO {
-        // Only a rotation that leaves the shape in place: about the plane's normal, or about
-        // the axis of a surface of revolution through that axis.
-        let w_dir = m.angular_velocity.normalize();
-        let on_axis =
-            w_dir.cross(nrm).length() < 1e-9 && (kind == 0 || (m.center - reference).cross(nrm).length() < 1e-9);
-        if !on_axis {
-            return Err(what("a wall rotating about anything but its own normal or axis"));
-        }
-        if w.conveyor != DVec3::ZERO {
-            return Err(what("a conveyor surface on a rotating wall"));
-        }
-    }
-    // The reference point in grid terms: cell mc and offset a, so that a particle's position
-    // relative to it is (c − mc) h + (o − a) without large f32 numbers.
-    let (mc, a) = grid.split(reference);
-    let big = |x: f64| if x.is_finite() { x as f32 } else { x.signum() as f32 * f32::MAX };
-    Ok(WallG {
-        kind,
-        inside: inside as u32,
-        until: f32::MAX,
-        row,
-        mc,
-        a,
-        nrm: f3(nrm),
-        r0: dims[0] as f32,
-        h0: big(dims[1]),
-        r1: dims[2] as f32,
-        h1: big(dims[3]),
-        vel: f3(m.velocity),
-        amp: m.amplitude as f32,
-        dir: f3(m.direction),
-        omega_t: (2.0 * std::f64::consts::PI * m.frequency) as f32,
-        omega: f3(m.angular_velocity),
-        center: f3(m.center - reference),
-        // A translating wall does not turn: its conveyor's velocity is the same in space.
-        belt: f3(w.conveyor),
-        ..Default::default()
-    })
 }
 
 /// Whether the GPU backend can run a setup: every contact law and wall must be one it has
 /// (JKR, DMT and liquid bridges, rectangles and meshes, and walls rotating about anything
 /// but their own axis are CPU-only for now).
 pub fn check_supported(setup: &DeviceSetup) -> Result<(), GpuError> {
-    let nm = setup.materials.max(1);
-    for (k, p) in setup.particle_pairs.iter().enumerate() {
-        law(p, &format!("material pair {}-{}", k / nm, k % nm))?;
-    }
-    for (k, p) in setup.wall_pairs.iter().enumerate() {
-        law(p, &format!("wall {} against material {}", k / nm, k % nm))?;
-    }
-    let grid = Grid { origin: DVec3::ZERO, h: DVec3::ONE, dims: [1; 3] };
-    for (k, w) in setup.walls.iter().enumerate() {
-        wall(w, k, 0, &grid)?;
-    }
+    laws_of(setup)?;
+    walls_of(setup, &Grid { origin: DVec3::ZERO, h: DVec3::ONE, dims: [1; 3] })?;
     Ok(())
 }
 
@@ -441,34 +247,6 @@ fn check_particles(setup: &DeviceSetup, particles: &[SavedParticle]) -> Result<(
         return Err(GpuError::Unsupported(format!("particle ids of {WALL_KEY} and above")));
     }
     Ok(())
-}
-
-/// The laws of every material pair, then of every wall against every material.
-fn laws_of(setup: &DeviceSetup) -> Result<Vec<Law>, GpuError> {
-    let nm = setup.materials;
-    let mut laws = Vec::with_capacity(setup.particle_pairs.len() + setup.wall_pairs.len());
-    for (k, p) in setup.particle_pairs.iter().enumerate() {
-        laws.push(law(p, &format!("material pair {}-{}", k / nm, k % nm))?);
-    }
-    for (k, p) in setup.wall_pairs.iter().enumerate() {
-        laws.push(law(p, &format!("wall {} against material {}", k / nm, k % nm))?);
-    }
-    Ok(laws)
-}
-
-/// The walls as the device holds them (each pointing at its row of laws), at most 255.
-fn walls_of(setup: &DeviceSetup, grid: &Grid) -> Result<Vec<WallG>, GpuError> {
-    let nm = setup.materials;
-    let walls: Vec<WallG> = setup
-        .walls
-        .iter()
-        .enumerate()
-        .map(|(k, w)| wall(w, k, (nm * nm + k * nm) as u32, grid))
-        .collect::<Result<_, _>>()?;
-    if walls.len() > 255 {
-        return Err(GpuError::Unsupported("more than 255 walls".into()));
-    }
-    Ok(walls)
 }
 
 /// How `n` particles' arrays split into pieces that each fit one storage binding, refused

@@ -1,0 +1,125 @@
+//! The host's walls as the kernels read them (`Wall` of `shaders/common.wgsl`): planes and
+//! surfaces of revolution, their motions at the device clock's start, their rows of laws; a
+//! wall the device does not have is refused naming it.
+
+use bytemuck::{Pod, Zeroable};
+use glam::DVec3;
+use talus::backend::DeviceSetup;
+use talus::WallShape;
+
+use crate::state::{f3, Grid};
+use crate::GpuError;
+
+/// One wall as the kernels hold it; the parts of its motion that depend on time are set for
+/// the device clock's start ([`WallG::at`]).
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
+pub(crate) struct WallG {
+    kind: u32,
+    inside: u32,
+    until: f32,
+    row: u32,
+    mc: [i32; 3],
+    pad0: u32,
+    a: [f32; 3],
+    pad1: u32,
+    nrm: [f32; 3],
+    pad2: u32,
+    r0: f32,
+    h0: f32,
+    r1: f32,
+    h1: f32,
+    vel: [f32; 3],
+    amp: f32,
+    dir: [f32; 3],
+    omega_t: f32,
+    omega: [f32; 3],
+    phase0: f32,
+    center: [f32; 3],
+    pad4: u32,
+    s0: [f32; 3],
+    pad5: u32,
+    belt: [f32; 3],
+    pad6: u32,
+}
+
+impl WallG {
+    /// Sets the parts of the motion that depend on the host's time `t` (f64): the device
+    /// then counts time from `t`.
+    pub(crate) fn at(mut self, w: &talus::Wall, t: f64) -> WallG {
+        let m = &w.motion;
+        let omega = 2.0 * std::f64::consts::PI * m.frequency;
+        self.phase0 = (omega * t).rem_euclid(2.0 * std::f64::consts::PI) as f32;
+        self.s0 = f3(m.velocity * t);
+        self.until = w.until.map_or(f32::MAX, |u| (u - t) as f32);
+        self
+    }
+}
+
+/// Wall `k` (its laws from row `row` on), its reference point in `grid`'s cells.
+fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuError> {
+    let what = |s: &str| GpuError::Unsupported(format!("{s} (wall {k})"));
+    let m = &w.motion;
+    let (kind, reference, nrm, dims, inside) = match &w.shape {
+        WallShape::Plane { point, normal } => (0u32, *point, *normal, [0.0; 4], false),
+        WallShape::Revolution { base, axis, r0, h0, r1, h1, inside } => {
+            (1, *base, *axis, [*r0, *h0, *r1, *h1], *inside)
+        }
+        WallShape::Rect { .. } => return Err(what("rectangular walls")),
+        WallShape::Mesh(_) => return Err(what("triangle-mesh walls")),
+    };
+    if m.angular_velocity != DVec3::ZERO {
+        // Only a rotation that leaves the shape in place: about the plane's normal, or about
+        // the axis of a surface of revolution through that axis.
+        let w_dir = m.angular_velocity.normalize();
+        let on_axis =
+            w_dir.cross(nrm).length() < 1e-9 && (kind == 0 || (m.center - reference).cross(nrm).length() < 1e-9);
+        if !on_axis {
+            return Err(what("a wall rotating about anything but its own normal or axis"));
+        }
+        if w.conveyor != DVec3::ZERO {
+            return Err(what("a conveyor surface on a rotating wall"));
+        }
+    }
+    // The reference point in grid terms: cell mc and offset a, so that a particle's position
+    // relative to it is (c − mc) h + (o − a) without large f32 numbers.
+    let (mc, a) = grid.split(reference);
+    let big = |x: f64| if x.is_finite() { x as f32 } else { x.signum() as f32 * f32::MAX };
+    Ok(WallG {
+        kind,
+        inside: inside as u32,
+        until: f32::MAX,
+        row,
+        mc,
+        a,
+        nrm: f3(nrm),
+        r0: dims[0] as f32,
+        h0: big(dims[1]),
+        r1: dims[2] as f32,
+        h1: big(dims[3]),
+        vel: f3(m.velocity),
+        amp: m.amplitude as f32,
+        dir: f3(m.direction),
+        omega_t: (2.0 * std::f64::consts::PI * m.frequency) as f32,
+        omega: f3(m.angular_velocity),
+        center: f3(m.center - reference),
+        // A translating wall does not turn: its conveyor's velocity is the same in space.
+        belt: f3(w.conveyor),
+        ..Default::default()
+    })
+}
+
+/// The walls as the device holds them (each pointing at its row of laws), at most 255.
+pub(crate) fn walls_of(setup: &DeviceSetup, grid: &Grid) -> Result<Vec<WallG>, GpuError> {
+    let nm = setup.materials;
+    let walls: Vec<WallG> = setup
+        .walls
+        .iter()
+        .enumerate()
+        .map(|(k, w)| wall(w, k, (nm * nm + k * nm) as u32, grid))
+        .collect::<Result<_, _>>()?;
+    if walls.len() > 255 {
+        return Err(GpuError::Unsupported("more than 255 walls".into()));
+    }
+    Ok(walls)
+}
