@@ -61,6 +61,28 @@ fn assert_same_series(a: &[Vec<f64>], b: &[Vec<f64>], header: &str, what: &str) 
     }
 }
 
+/// The last frame the collection `pvd` of `run` lists, and the number of pieces its `.pvtu` joins.
+fn last_frame(run: &Path, pvd: &str) -> (String, usize) {
+    let pvd = std::fs::read_to_string(run.join(pvd)).unwrap();
+    let last = pvd.lines().filter_map(|l| l.split("file=\"").nth(1)?.split('"').next()).next_back().unwrap();
+    let pvtu = std::fs::read_to_string(run.join(last)).unwrap();
+    (last.to_string(), pvtu.matches("<Piece Source=").count())
+}
+
+/// "N M": the values of the point array `field` across every piece of the frame `pvtu` of
+/// `run` as an independent reader (meshio) reads them, N in all, M of them distinct; `None`
+/// without meshio.
+fn values_in_pieces(run: &Path, pvtu: &str, field: &str) -> Option<String> {
+    let script = format!(
+        "import meshio, re, os\nd = {:?}\nt = open(os.path.join(d, {:?})).read()\nids = []\n\
+         for s in re.findall(r'Source=\"([^\"]+)\"', t):\n    m = meshio.read(os.path.join(d, s))\n    \
+         ids += [int(i) for i in m.point_data[{field:?}].ravel()]\nprint(len(ids), len(set(ids)))",
+        run.to_str().unwrap(),
+        pvtu
+    );
+    meshio(&script)
+}
+
 fn header(dir: &Path) -> String {
     std::fs::read_to_string(dir.join("series.csv")).unwrap().lines().next().unwrap().to_string()
 }
@@ -82,11 +104,9 @@ fn mpirun_runs_the_scenario_unchanged_with_the_serial_results() {
         let run = dir.path().join(&name);
         assert_same_series(&reference, &series(&run), &header(&run), &name);
         // One piece per process in every frame, joined by a .pvtu the .pvd lists.
-        let pvd = std::fs::read_to_string(run.join("particles.pvd")).unwrap();
-        let last = pvd.lines().filter_map(|l| l.split("file=\"").nth(1)?.split('"').next()).next_back().unwrap();
+        let (last, pieces) = last_frame(&run, "particles.pvd");
         assert!(last.ends_with(".pvtu"), "{last}");
-        let pvtu = std::fs::read_to_string(run.join(last)).unwrap();
-        assert_eq!(pvtu.matches("<Piece Source=").count(), np);
+        assert_eq!(pieces, np);
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
         assert_eq!(summary["mpi"]["ranks"], np);
@@ -104,14 +124,7 @@ fn mpirun_runs_the_scenario_unchanged_with_the_serial_results() {
         };
         assert_eq!(ids(&run), ids(&dir.path().join("serial")), "{name}: final_state ids");
         // An independent reader (meshio) sees every particle once across the pieces.
-        let script = format!(
-            "import meshio, re, os\nd = {:?}\nt = open(os.path.join(d, {:?})).read()\nids = []\n\
-             for s in re.findall(r'Source=\"([^\"]+)\"', t):\n    m = meshio.read(os.path.join(d, s))\n    \
-             ids += [int(i) for i in m.point_data['id'].ravel()]\nprint(len(ids), len(set(ids)))",
-            run.to_str().unwrap(),
-            last
-        );
-        if let Some(r) = meshio(&script) {
+        if let Some(r) = values_in_pieces(&run, &last, "id") {
             let n = reference.last().unwrap()[2] as u64;
             assert_eq!(r, format!("{n} {n}"), "{name}: pieces read by meshio");
         }
@@ -147,18 +160,9 @@ fn clumps_run_distributed_with_the_serial_results() {
         let run = dir.path().join(&name);
         assert_same_series(&reference, &series(&run), &header(&run), &name);
         assert_eq!(members(&run), members(&serial), "{name}: final_state ids and bodies");
-        let pvd = std::fs::read_to_string(run.join("bodies.pvd")).unwrap();
-        let last = pvd.lines().filter_map(|l| l.split("file=\"").nth(1)?.split('"').next()).next_back().unwrap();
-        let pvtu = std::fs::read_to_string(run.join(last)).unwrap();
-        assert_eq!(pvtu.matches("<Piece Source=").count(), np, "{name}: {last}");
-        let script = format!(
-            "import meshio, re, os\nd = {:?}\nt = open(os.path.join(d, {:?})).read()\nids = []\n\
-             for s in re.findall(r'Source=\"([^\"]+)\"', t):\n    m = meshio.read(os.path.join(d, s))\n    \
-             ids += [int(i) for i in m.point_data['body'].ravel()]\nprint(len(ids), len(set(ids)))",
-            run.to_str().unwrap(),
-            last
-        );
-        if let Some(r) = meshio(&script) {
+        let (last, pieces) = last_frame(&run, "bodies.pvd");
+        assert_eq!(pieces, np, "{name}: {last}");
+        if let Some(r) = values_in_pieces(&run, &last, "body") {
             assert_eq!(r, format!("{0} {0}", bodies.len()), "{name}: bodies read by meshio");
         }
     }

@@ -202,23 +202,33 @@ fn pour_and_settle_of_10k_spheres_matches_the_cpu() {
         stats.max_neighbors,
         stats.max_slots
     );
-    eprintln!("bed height CPU {:.3} mm GPU {:.3} mm; solid fraction {phi_c:.4} / {phi_g:.4}", h_c * 1e3, h_g * 1e3);
-    for (t, a, b) in &ke {
+    assert_eq!(gsim.particles().len(), cpu.particles().len());
+    // The measured kinetic-energy ratio stays within 0.9 to 1.3 at every sample.
+    assert_settled_alike("spheres", &ke, [(h_c, phi_c), (h_g, phi_g)], 0.0);
+}
+
+/// A bed settled on the CPU and on the GPU: both ran different trajectories of a chaotic flow
+/// (f32 against f64), so their kinetic energies (`ke`: time, CPU, GPU) agree within a factor
+/// of two at every sample above `band_from` of the peak, and both end below a thousandth of
+/// it; then the beds' heights and solid fractions (`beds`: CPU's, GPU's) within 1 %.
+fn assert_settled_alike(what: &str, ke: &[(f64, f64, f64)], beds: [(f64, f64); 2], band_from: f64) {
+    let [(h_c, phi_c), (h_g, phi_g)] = beds;
+    eprintln!(
+        "{what}: bed height CPU {:.3} mm GPU {:.3} mm; solid fraction {phi_c:.4} / {phi_g:.4}",
+        h_c * 1e3,
+        h_g * 1e3
+    );
+    for (t, a, b) in ke {
         eprintln!("t = {t:.3} s: KE CPU {a:.3e} J, GPU {b:.3e} J");
     }
-    // Kinetic-energy decay: the two runs are different trajectories of a chaotic flow (f32
-    // against f64), so the band is a factor of two at every sample of the fall and the
-    // settling (the measured ratio stays within 0.9 to 1.3), and both end below a thousandth
-    // of their peak.
     let peak = ke.iter().map(|k| k.1.max(k.2)).fold(0.0, f64::max);
-    for (t, a, b) in &ke {
-        assert!(b / a < 2.0 && a / b < 2.0, "t = {t}: kinetic energy {b} on the GPU, {a} on the CPU");
+    for (t, a, b) in ke.iter().filter(|k| k.1.max(k.2) >= band_from * peak) {
+        assert!(b / a < 2.0 && a / b < 2.0, "{what}, t = {t}: kinetic energy {b} on the GPU, {a} on the CPU");
     }
     let last = ke.last().unwrap();
-    assert!(last.1 < 1e-3 * peak && last.2 < 1e-3 * peak, "not settled: {last:?}, peak {peak}");
-    assert_eq!(gsim.particles().len(), cpu.particles().len());
-    assert!((h_g - h_c).abs() / h_c < 0.01, "bed height {h_g} vs CPU {h_c}");
-    assert!((phi_g - phi_c).abs() / phi_c < 0.01, "solid fraction {phi_g} vs CPU {phi_c}");
+    assert!(last.1 < 1e-3 * peak && last.2 < 1e-3 * peak, "{what}: not settled: {last:?}, peak {peak}");
+    assert!((h_g - h_c).abs() / h_c < 0.01, "{what}: bed height {h_g} vs CPU {h_c}");
+    assert!((phi_g - phi_c).abs() / phi_c < 0.01, "{what}: solid fraction {phi_g} vs CPU {phi_c}");
 }
 
 /// A small frictional system: a frozen rough floor of spheres and a few free spheres resting
@@ -648,26 +658,11 @@ fn a_settling_bed_of_dimers_matches_the_cpu_and_repeats_bitwise() {
     let ke = side_by_side(&g, (&mut cpu, &mut gsim), (chunk, chunks)).ke;
     let (h_c, phi_c) = clump_bed(&cpu, area);
     let (h_g, phi_g) = clump_bed(&gsim, area);
-    eprintln!(
-        "dimers: bed height CPU {:.3} mm GPU {:.3} mm; solid fraction {phi_c:.4} / {phi_g:.4}",
-        h_c * 1e3,
-        h_g * 1e3
-    );
-    for (t, a, b) in &ke {
-        eprintln!("t = {t:.3} s: KE CPU {a:.3e} J, GPU {b:.3e} J");
-    }
-    // The factor-two band through the fall and the collapse of the bed; once both are below
-    // a thousandth of the peak what is left is the rattling of a settled bed, a different
-    // few grains' in each trajectory (measured ratios 0.9 to 1.1 in the band, up to 3 after).
-    let peak = ke.iter().map(|k| k.1.max(k.2)).fold(0.0, f64::max);
-    for (t, a, b) in ke.iter().filter(|k| k.1.max(k.2) > 1e-3 * peak) {
-        assert!(b / a < 2.0 && a / b < 2.0, "t = {t}: kinetic energy {b} on the GPU, {a} on the CPU");
-    }
-    let last = ke.last().unwrap();
-    assert!(last.1 < 1e-3 * peak && last.2 < 1e-3 * peak, "not settled: {last:?}, peak {peak}");
     assert_eq!(gsim.clumps().bodies().len(), cpu.clumps().bodies().len());
-    assert!((h_g - h_c).abs() / h_c < 0.01, "bed height {h_g} vs CPU {h_c}");
-    assert!((phi_g - phi_c).abs() / phi_c < 0.01, "solid fraction {phi_g} vs CPU {phi_c}");
+    // The factor-two band through the fall and the collapse of the bed (measured ratios 0.9
+    // to 1.1); below a thousandth of the peak what is left is the rattling of a settled bed, a
+    // different few grains' in each trajectory (ratios up to 3).
+    assert_settled_alike("dimers", &ke, [(h_c, phi_c), (h_g, phi_g)], 1e-3);
     // Every clump still whole: its members where its body holds them.
     for b in gsim.clumps().bodies() {
         let t = &gsim.clumps().templates()[b.template as usize];

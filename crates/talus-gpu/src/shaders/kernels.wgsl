@@ -104,15 +104,17 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let k = gid.x + gid.y * params.row;
     if (k >= params.n_clumps) { return; }
     var b = cbody[k];
+    // Each member carries the clump's mass, the one the forces kernel started it at.
+    let weight = b.m * params.g;
     var f = vec3<f32>(0.0);
     var t = vec3<f32>(0.0);
     for (var m = 0u; m < b.nm; m++) {
         let cm = cmem[b.first + m];
-        let contact = frc_get(cm.i).xyz - body_get(cm.i).m * params.g;
+        let contact = frc_get(cm.i).xyz - weight;
         f += contact;
         t += cross(rotate(b.q, cm.arm), contact) + trq_get(cm.i).xyz;
     }
-    b.f = f + b.m * params.g;
+    b.f = f + weight;
     b.t = t;
     let h = 0.5 * params.dt;
     b.v += b.f * (h / b.m);

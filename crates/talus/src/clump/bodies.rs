@@ -95,10 +95,10 @@ impl Clumps {
     }
 
     /// The opening of a step for every body: with `closing` (gravity), first the last step's
-    /// close left to it (the members' forces gathered, the closing half kick: as
-    /// [`Clumps::close`], whose members' velocities the placing below makes anew); the half
-    /// kick by its last force and torque, the drift over `dt` (its centre at its velocity,
-    /// its rotation free), its members placed ([`place_members`]); what it found: the first member of a body whose motion is not
+    /// close left to it ([`close_body`]: the members' velocities that [`Clumps::close`] also
+    /// sets are placed anew below); the half kick by its last force and torque, the drift
+    /// over `dt` (its centre at its velocity, its rotation free), its members placed
+    /// ([`place_members`]); what it found: the first member of a body whose motion is not
     /// finite, and whether a member moved farther than √`lim2` from its reference position
     /// in `x_ref` (the neighbour list's; none checked when their number differs from the
     /// particles'). On the pool when there is one, a chunk of bodies per task: each body
@@ -114,7 +114,7 @@ impl Clumps {
     ) -> Opened {
         let templates = &self.templates;
         let check = x_ref.len() == p.len();
-        let (force, torque, mass) = (&p.force, &p.torque, &p.mass);
+        let (force, torque) = (&p.force, &p.torque);
         let at = Motion::cells_of(&mut p.position, &mut p.velocity, &mut p.omega, &mut p.orientation);
         let place = |b: &ClumpBody| {
             // SAFETY: no two bodies share a member, and nothing else touches the members'
@@ -128,13 +128,8 @@ impl Clumps {
         };
         on_body_runs(&mut self.bodies, pool, |run| {
             if let Some(gravity) = closing {
-                // The last step's close, as `close` does it but for the members' velocities,
-                // which `place_members` sets below.
                 for b in run.iter_mut() {
-                    let template = &templates[b.template as usize];
-                    let arm = DMat3::from_quat(b.rotor.orientation) * b.scale;
-                    gather_body(b, template, arm, (force, torque, mass), gravity);
-                    kick_body(b, 0.5 * dt);
+                    close_body(b, &templates[b.template as usize], (force, torque), (gravity, 0.5 * dt));
                 }
             }
             for b in run.iter_mut() {
@@ -186,16 +181,12 @@ impl Clumps {
         h: f64,
         pool: Option<&rayon::ThreadPool>,
     ) -> Opened {
-        let (force, torque, mass) = (&p.force, &p.torque, &p.mass);
+        let (force, torque) = (&p.force, &p.torque);
         let at = Motion::cells_of(&mut p.position, &mut p.velocity, &mut p.omega, &mut p.orientation);
         let templates = &self.templates;
         on_bodies(&mut self.bodies, pool, |b| {
             let template = &templates[b.template as usize];
-            let turn = DMat3::from_quat(b.rotor.orientation);
-            gather_body(b, template, turn * b.scale, (force, torque, mass), gravity);
-            if h != 0.0 {
-                kick_body(b, h);
-            }
+            let turn = close_body(b, template, (force, torque), (gravity, h));
             // SAFETY: as in `open`.
             unsafe { set_member_velocities(b, template, turn, &at) };
             Opened { non_finite: not_finite(b), moved_far: false }
@@ -330,6 +321,23 @@ fn not_finite(b: &ClumpBody) -> Option<usize> {
     (!finite).then(|| b.members[0] as usize)
 }
 
+/// The close of body `b`'s step but for its members' velocities: their forces of the last
+/// evaluation gathered ([`gather_body`]) and the half kick `h` (none when 0); its rotation
+/// matrix, which the members' velocities take.
+fn close_body(
+    b: &mut ClumpBody,
+    template: &ClumpTemplate,
+    arrays: (&[DVec3], &[DVec3]),
+    (gravity, h): (DVec3, f64),
+) -> DMat3 {
+    let turn = DMat3::from_quat(b.rotor.orientation);
+    gather_body(b, template, turn * b.scale, arrays, gravity);
+    if h != 0.0 {
+        kick_body(b, h);
+    }
+    turn
+}
+
 /// v += h F/m, L += h T.
 fn kick_body(b: &mut ClumpBody, h: f64) {
     b.velocity += b.force * (h / b.mass);
@@ -447,24 +455,25 @@ unsafe fn set_member_velocities(b: &ClumpBody, template: &ClumpTemplate, turn: D
 /// Body `b`'s members' forces and torques of the last evaluation as its force and its torque
 /// about its centre of mass (lever arms `arm`·c: the body's rotation matrix times its scale,
 /// on the template's centres). The pair stage starts every free particle at m·g and a member
-/// carries its whole body's mass, so each member's m·g is taken back and the body's own
-/// M·g, acting at its centre, added once.
+/// carries its whole body's mass M ([`Particles::set_member`]), so each member's M·g is taken
+/// back and the body's own, acting at its centre, added once.
 fn gather_body(
     b: &mut ClumpBody,
     template: &ClumpTemplate,
     arm: DMat3,
-    (force, torque, mass): (&[DVec3], &[DVec3], &[f64]),
+    (force, torque): (&[DVec3], &[DVec3]),
     gravity: DVec3,
 ) {
+    let weight = b.mass * gravity;
     let (mut f, mut t) = (DVec3::ZERO, DVec3::ZERO);
     for (c, &i) in template.components.iter().zip(&b.members) {
         let i = i as usize;
-        let contact = force[i] - mass[i] * gravity;
+        let contact = force[i] - weight;
         f += contact;
         // The lever arm, whichever image the member stands at.
         t += (arm * c.centre).cross(contact) + torque[i];
     }
-    (b.force, b.torque) = (f + b.mass * gravity, t);
+    (b.force, b.torque) = (f + weight, t);
 }
 
 /// A new clump: a template and its scale, its material, and its initial centre of mass,
