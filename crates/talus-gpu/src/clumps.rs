@@ -5,12 +5,12 @@
 //! (`Body::clump`) and mass, and the neighbour build never lists two members of one clump.
 
 use bytemuck::{Pod, Zeroable};
-use glam::{DQuat, DVec3};
+use glam::DQuat;
 use std::collections::HashMap;
 use talus::backend::DeviceSetup;
 use talus::checkpoint::SavedBody;
 
-use crate::state::{f3, wrapped, Grid};
+use crate::state::{d3, f3, wrapped, Grid};
 
 /// A clump as the kernels hold it (`CBody` of common.wgsl).
 #[repr(C)]
@@ -87,17 +87,16 @@ pub(crate) fn pack(setup: &DeviceSetup, grid: &Grid, bodies: &[SavedBody], ids: 
 /// (template, scale, mass, moments, members, images), the device the motion and the forces.
 /// The orientation is renormalised in f64.
 pub(crate) fn unpack(grid: &Grid, device: &[CBody], host: &[SavedBody]) -> Vec<SavedBody> {
-    let v3 = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
     device
         .iter()
         .zip(host)
         .map(|(d, h)| SavedBody {
             x: grid.join(d.c, d.o),
-            v: v3(d.v),
+            v: d3(d.v),
             q: DQuat::from_array(d.q.map(|x| x as f64)).normalize(),
-            momentum: v3(d.l),
-            force: v3(d.f),
-            torque: v3(d.t),
+            momentum: d3(d.l),
+            force: d3(d.f),
+            torque: d3(d.t),
             ..h.clone()
         })
         .collect()
@@ -105,8 +104,7 @@ pub(crate) fn unpack(grid: &Grid, device: &[CBody], host: &[SavedBody]) -> Vec<S
 
 /// Translational and rotational kinetic energy of the device's clumps (J), in f64.
 pub(crate) fn kinetic_energy(device: &[CBody]) -> (f64, f64) {
-    let v3 = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
-    let t = device.iter().map(|b| 0.5 * b.m as f64 * v3(b.v).length_squared()).sum();
-    let r = device.iter().map(|b| 0.5 * (v3(b.l) * v3(b.l) / v3(b.inertia)).element_sum()).sum();
+    let t = device.iter().map(|b| 0.5 * b.m as f64 * d3(b.v).length_squared()).sum();
+    let r = device.iter().map(|b| 0.5 * (d3(b.l) * d3(b.l) / d3(b.inertia)).element_sum()).sum();
     (t, r)
 }

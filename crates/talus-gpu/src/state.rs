@@ -177,6 +177,11 @@ pub(crate) fn f3(v: DVec3) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
+/// A device vector back in f64.
+pub(crate) fn d3(a: [f32; 3]) -> DVec3 {
+    DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64)
+}
+
 /// Whether the GPU backend can run a setup: every contact law and wall must be one it has
 /// (JKR, DMT and liquid bridges, rectangles and meshes, and walls rotating about anything
 /// but their own axis are CPU-only for now).
@@ -887,15 +892,14 @@ impl GpuSim {
         for i in 0..n {
             let b = &bodies[i];
             let h = &self.host[i];
-            let v3 = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
             out.particles.push(SavedParticle {
                 id: self.ids[i],
                 x: self.grid.join(b.c, b.o),
-                v: v3(b.v),
-                w: v3(b.w),
+                v: d3(b.v),
+                w: d3(b.w),
                 q: h.q,
-                f: v3([frc[i][0], frc[i][1], frc[i][2]]),
-                t: v3([trq[i][0], trq[i][1], trq[i][2]]),
+                f: d3([frc[i][0], frc[i][1], frc[i][2]]),
+                t: d3([trq[i][0], trq[i][1], trq[i][2]]),
                 r: h.r,
                 material: h.material,
                 fixed: h.fixed,
@@ -947,8 +951,7 @@ impl GpuSim {
     /// Positions, velocities and angular velocities on the device (reads one array).
     pub fn motion(&self) -> Result<Vec<(DVec3, DVec3, DVec3)>, GpuError> {
         let bodies: Vec<Body> = self.read_split("body")?;
-        let v3 = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
-        Ok(bodies.iter().take(self.n as usize).map(|b| (self.grid.join(b.c, b.o), v3(b.v), v3(b.w))).collect())
+        Ok(bodies.iter().take(self.n as usize).map(|b| (self.grid.join(b.c, b.o), d3(b.v), d3(b.w))).collect())
     }
 
     /// Translational and rotational kinetic energy on the device (J), summed in f64: the

@@ -348,7 +348,8 @@ fn carried(p: Params, c: vec3<i32>, o: vec3<f32>) -> CellPos {
     return CellPos(cc, oo);
 }
 
-// q·v for the unit quaternion q = (u, w): v + 2w (u × v) + 2 u × (u × v).
+// q·v for the unit quaternion q = (u, w): q v q* expanded, v + 2w (u × v) + 2 u × (u × v)
+// (Kuipers, Quaternions and Rotation Sequences, 1999, ch. 5).
 fn rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
     let t = 2.0 * cross(q.xyz, v);
     return v + q.w * t + cross(q.xyz, t);
