@@ -35,6 +35,8 @@ fn row(t: &Totals, time: f64, step: u64) -> Row {
         coordination: t.coordination(),
         max_overlap_ratio: t.max_overlap_ratio,
         lost: t.lost,
+        // A distributed run refuses Lees–Edwards shear before it starts.
+        shear: None,
         wall_forces: t.wall_forces.clone(),
         wall_torques: t.wall_torques.clone(),
         servo_offsets: Vec::new(),

@@ -270,6 +270,60 @@ fn scenario_mistakes_name_their_field() {
     assert!(e.contains("field `analysis.intruder.every_periods`: needs the shaking's `period` (s)"), "{e}");
 }
 
+/// Every field of `[domain.shear]` is checked, and refused naming the field.
+#[test]
+fn shear_mistakes_name_their_field() {
+    let sheared = |shear: &str| {
+        TINY.replace(
+            "max = [0.01, 0.01, 0.02]",
+            &format!("max = [0.01, 0.01, 0.02]\nperiodic = [true, true, true]\n{shear}"),
+        )
+        .replace(
+            "[[wall]]\nkind = \"plane\"\npoint = [0.0, 0.0, 0.0]\nnormal = [0.0, 0.0, 1.0]\nmaterial = \"m\"\n",
+            "",
+        )
+    };
+    let cases = [
+        (
+            r#"shear = { rate = 10.0, flow = "x", gradient = "w" }"#,
+            "field `domain.shear.gradient`: \"w\" is invalid: one of \"x\", \"y\", \"z\"",
+        ),
+        (
+            r#"shear = { rate = 10.0, flow = "x", gradient = "x" }"#,
+            "field `domain.shear.gradient`: the gradient axis must differ from the flow axis",
+        ),
+        (
+            r#"shear = { rate = nan, flow = "x", gradient = "z" }"#,
+            "field `domain.shear.rate`: NaN is invalid: must be a finite rate (1/s)",
+        ),
+        (
+            r#"shear = { rate = 10.0, flow = "x", gradient = "z", pressure = 100.0 }"#,
+            "field `domain.shear.pressure`: a shear pressure needs `max_speed` (m/s)",
+        ),
+        (
+            r#"shear = { rate = 10.0, flow = "x", gradient = "z", pressure = -1.0, max_speed = 0.1 }"#,
+            "field `domain.shear.pressure`: -1 is invalid: must be a finite pressure > 0 (Pa)",
+        ),
+        (
+            r#"shear = { rate = 10.0, flow = "x", gradient = "z", pressure = 100.0, max_speed = 0.0 }"#,
+            "field `domain.shear.max_speed`: 0 is invalid: must be a finite number > 0",
+        ),
+        (
+            r#"shear = { rate = 10.0, flow = "x", gradient = "z", gain = 1.0 }"#,
+            "field `domain.shear.gain`: only a shear with a `pressure` has a servo to set",
+        ),
+        (r#"shear = { rate = 10.0, flow = "x", gradient = "z", speed = 1.0 }"#, "unknown field `speed`"),
+    ];
+    for (shear, message) in cases {
+        let e = check_error(&sheared(shear));
+        assert!(e.contains(message), "{shear}: {e}");
+    }
+    let e = check_error(&TINY.replace("max = [0.01, 0.01, 0.02]", "max = [0.01, 0.01, 0.02]\nperiodic = [true, false, true]\nshear = { rate = 1.0, flow = \"y\", gradient = \"z\" }"));
+    assert!(e.contains("field `domain.shear.flow`: Lees-Edwards shear needs the flow axis (y) periodic"), "{e}");
+    let e = check_error(&TINY.replace("[analysis]", "[analysis]\nshear = { from = 0.1 }"));
+    assert!(e.contains("field `analysis.shear`: the shear analysis needs a sheared domain ([domain.shear])"), "{e}");
+}
+
 /// JKR and DMT are normal laws: `normal = "jkr"` and the older spelling `cohesion = "jkr"` on
 /// the Hertz law give the same law; on a linear spring, twice, or beside another cohesion
 /// model they are refused, naming the field.

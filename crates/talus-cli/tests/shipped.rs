@@ -333,6 +333,32 @@ fn triaxial_sample_is_consolidated_then_sheared() {
     assert!(t["peak"][0].as_f64().unwrap() > 5.0, "{t}");
 }
 
+/// simple-shear.toml in a smaller box (8 × 8 × 12 mm, some 400 grains) with a faster servo,
+/// sheared at 20 /s for 0.4 s: the servo closes the gas to a dense flow that holds the normal
+/// stress, whose friction is that of a dense granular flow.
+#[test]
+fn simple_shear_holds_its_pressure_and_flows_densely() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let to = copy_scenario(d, "simple-shear");
+    let text = std::fs::read_to_string(&to).unwrap();
+    let small = text
+        .replace("max = [0.012, 0.010, 0.020]", "max = [0.008, 0.008, 0.012]")
+        .replace("max_speed = 0.02 }", "max_speed = 0.05 }")
+        .replace("shear = { from = 0.7 }", "shear = { from = 0.2 }");
+    assert_eq!(small.matches("0.008, 0.008, 0.012").count(), 2, "the domain and the insertion region both shrink");
+    std::fs::write(&to, small).unwrap();
+    let args = ["run", "scenarios/simple-shear.toml", "--out", "out/shear", "-q", "--variant", "rate-20"];
+    talus_ok(d, &[&args[..], &["--steps", "163000"]].concat());
+    let a: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/shear/rate-20/analysis.json")).unwrap()).unwrap();
+    let st = &a["shear"]["steady"];
+    let get = |k: &str| st[k][0].as_f64().unwrap();
+    assert!((get("normal_stress") - 1000.0).abs() < 0.1 * 1000.0, "{st}");
+    assert!(get("solid_fraction") > 0.5 && (0.25..0.6).contains(&get("friction")), "{st}");
+    assert!(d.join("out/shear/rate-20/shear.png").exists());
+}
+
 #[test]
 fn adhesive_beads_stick_together() {
     let r = run("adhesive-piston", None, 20_000);

@@ -186,6 +186,11 @@ pub(crate) fn d3(a: [f32; 3]) -> DVec3 {
 /// (JKR, DMT and liquid bridges, rectangles and meshes, and walls rotating about anything
 /// but their own axis are CPU-only for now).
 pub fn check_supported(setup: &DeviceSetup) -> Result<(), GpuError> {
+    if setup.shear.is_some() {
+        return Err(GpuError::Unsupported(
+            "Lees-Edwards shear of the periodic box (run it on the CPU, threaded)".into(),
+        ));
+    }
     laws_of(setup)?;
     walls_of(setup, &Grid { origin: DVec3::ZERO, h: DVec3::ONE, dims: [1; 3] })?;
     Ok(())
@@ -576,6 +581,7 @@ impl GpuSim {
             return Err(GpuError::Unsupported(format!("{} history slots (1 to 32)", opts.slots)));
         }
         let setup = setup.clone();
+        check_supported(&setup)?;
         check_particles(&setup, &state.particles)?;
         let grid = grid_for(&setup, &state.particles);
         let laws = laws_of(&setup)?;

@@ -732,6 +732,21 @@ fn a_saved_state_continues_on_the_device_with_the_forces_it_brought() {
     assert!((v - expected).abs() < 1e-3 * expected.abs(), "v = {v}, expected {expected} m/s");
 }
 
+/// A box sheared by Lees–Edwards images is refused before anything runs, naming the shear.
+#[test]
+fn lees_edwards_shear_is_refused_naming_it() {
+    let Some(g) = gpu() else { return };
+    let mut cfg = SimConfig::new(1e-5);
+    cfg.domain = Some(talus::Region { min: DVec3::ZERO, max: DVec3::splat(0.01) });
+    cfg.periodic = [true, true, true];
+    cfg.shear = Some(talus::boundary::Shear { flow: 0, gradient: 2, rate: 10.0 });
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("grain", 5e6, 0.3, 2500.0, 0.1, 0.5)).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::splat(0.005), 1e-3, m)).unwrap();
+    let e = GpuSim::new(&g, &mut sim, &GpuOptions::default()).err().expect("refused");
+    assert!(matches!(&e, GpuError::Unsupported(s) if s.contains("Lees-Edwards shear")), "{e}");
+}
+
 /// A servo wall is refused before anything runs, naming it and where it does run.
 #[test]
 fn a_servo_wall_is_refused_naming_it() {

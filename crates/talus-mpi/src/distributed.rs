@@ -183,6 +183,12 @@ impl Distributed {
     /// or restored from a checkpoint), over the ranks of `world`. Collective.
     pub fn new(world: SimpleCommunicator, mut sim: Simulation, balance: Option<Balance>) -> talus::Result<Distributed> {
         let (rank, size) = (world.rank() as usize, world.size() as usize);
+        if sim.config().shear.is_some() {
+            // Ghosts across sliding faces would go to ranks that change as the images slide.
+            return Err(TalusError::Setup(
+                "Lees-Edwards shear is not distributed yet: run it threaded (talus run --threads N)".into(),
+            ));
+        }
         let setup = sim.setup();
         Self::agree(&world, rank, setup.err())?;
         let pour_r = sim.pours().iter().map(|p| p.sizes.max_radius()).fold(0.0, f64::max);

@@ -36,6 +36,8 @@ pub struct DeviceSetup {
     pub domain: Option<Region>,
     /// Periodic axes.
     pub periodic: [bool; 3],
+    /// Lees–Edwards shear of the periodic box, when its images slide.
+    pub shear: Option<crate::boundary::Shear>,
     /// Number of materials.
     pub materials: usize,
     /// Density of each material (kg/m³).
@@ -94,6 +96,7 @@ impl Simulation {
             max_radius: self.pours().iter().map(|p| p.sizes.max_radius()).fold(self.particles().max_radius(), f64::max),
             domain: cfg.domain,
             periodic: cfg.periodic,
+            shear: cfg.shear,
             materials: nm,
             densities: self.materials().iter().map(|m| m.density).collect(),
             pour_regions: self.pours().iter().map(|p| p.region).collect(),

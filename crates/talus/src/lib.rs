@@ -57,8 +57,8 @@ pub use material::{Material, MaterialId, PairOverride};
 pub use particles::Particles;
 pub use sim::partition;
 pub use sim::{
-    AddedState, Body, ContactInfo, MemoryUse, ParticleSpec, SimConfig, Simulation, StageTimers, StateInsert,
-    DOMAIN_FACES,
+    AddedState, Body, BoxStress, ContactInfo, MemoryUse, ParticleSpec, ShearFlow, SimConfig, Simulation, StageTimers,
+    StateInsert, DOMAIN_FACES,
 };
 pub use timestep::CriticalStep;
 pub use wall::{Wall, WallShape};

@@ -18,7 +18,7 @@ use rustc_hash::FxHashMap as HashMap;
 
 use glam::DVec3;
 
-use crate::boundary::Periodic;
+use crate::boundary::{BoxMotion, Image, Periodic, Shear};
 use crate::contact::History;
 use crate::particles::Particles;
 use crate::util::heap_bytes as held;
@@ -61,6 +61,8 @@ pub(crate) struct NeighborList {
     /// Each wall's servo displacement at the last build (m; zero without a servo): a servo
     /// moves as the loads steer it, which no function of time says beforehand.
     servo_at_build: Vec<f64>,
+    /// Where a sheared box's images stood at the build ([`Periodic::mark`]).
+    slide_mark: [f64; 2],
     /// Periodic axes of the domain.
     periodic: Periodic,
     /// Number of builds so far.
@@ -112,13 +114,14 @@ pub(crate) struct Spare {
 
 /// The neighbour schedule of a restored state: the skin, the time restored to, and the
 /// reference positions and time of the build the saved run was using (none: rebuild at
-/// once), with its build count.
+/// once), with its build count, and where a sheared box's images stood at that build.
 pub(crate) struct Schedule {
     pub skin: f64,
     pub time: f64,
     pub t_build: f64,
     pub x_ref: Vec<DVec3>,
     pub rebuilds: u64,
+    pub slide_mark: Option<[f64; 2]>,
 }
 
 /// A saved state's histories keyed by stable ids: pairs (smaller id first), wall contacts.
@@ -133,7 +136,8 @@ pub(crate) struct ListRead<'a> {
     pub row: &'a [u32],
     /// Per row: no partner needs a periodic image before the next build.
     pub direct: &'a [bool],
-    pub periodic: Periodic,
+    /// The minimum image at the time of the positions the stage reads.
+    pub image: Image,
     /// The particles' positions at the build.
     pub x_ref: &'a [DVec3],
     /// Which build this is (the list's count of builds in its life, never restored).
@@ -178,18 +182,19 @@ impl NeighborList {
         if !s.x_ref.is_empty() {
             self.x_ref = s.x_ref;
             self.t_build = s.t_build;
+            self.slide_mark = s.slide_mark.unwrap_or(self.slide_mark);
         }
         self.rebuilds = s.rebuilds;
     }
 
-    /// The list for the pair stage, and the histories it writes.
-    pub fn for_forces(&mut self) -> (ListRead<'_>, &mut PairHistory) {
+    /// The list for the pair stage at time `t`, and the histories it writes.
+    pub fn for_forces(&mut self, t: f64) -> (ListRead<'_>, &mut PairHistory) {
         let list = ListRead {
             start: &self.start,
             partner: &self.partner,
             row: &self.row,
             direct: &self.direct,
-            periodic: self.periodic,
+            image: self.periodic.at(t),
             x_ref: &self.x_ref,
             generation: self.generation,
         };
@@ -211,8 +216,33 @@ impl NeighborList {
     /// contact of bonded pairs (m), the periodic axes, and whether the whole history is kept
     /// (see [`NeighborList::set_full_history`]). The next build uses them.
     pub fn configure(&mut self, skin: f64, range: f64, periodic: Periodic, full_history: bool) {
-        (self.skin, self.range, self.periodic) = (skin, range, periodic);
+        // A sheared box keeps how far its images slid and its gradient length (the set-up
+        // runs again whenever particles or walls are added).
+        let same_box = |p: &Periodic| (p.min, p.axes, p.shear) == (periodic.min, periodic.axes, periodic.shear);
+        if periodic.shear.is_none() || !same_box(&self.periodic) {
+            self.periodic = periodic;
+        }
+        (self.skin, self.range) = (skin, range);
         self.set_full_history(full_history);
+    }
+
+    /// A sheared box's gradient length changes at `growth` (m/s) from time `t` on.
+    pub(crate) fn steer_box(&mut self, t: f64, growth: f64) {
+        self.periodic = self.periodic.rebased(t, growth);
+    }
+
+    /// A sheared box as a checkpoint left it: its gradient length and motion (before the
+    /// restore's build, which uses them).
+    pub(crate) fn restore_box(&mut self, length: f64, motion: BoxMotion) {
+        if let Some(s) = self.periodic.shear {
+            self.periodic.len[s.gradient] = length;
+            self.periodic.motion = motion;
+        }
+    }
+
+    /// Where a sheared box's images stood at the last build ([`Periodic::mark`]).
+    pub fn slide_mark(&self) -> [f64; 2] {
+        self.slide_mark
     }
 
     /// The Verlet skin (m); zero until set.
@@ -338,6 +368,9 @@ impl NeighborList {
             Some(s) => (s.offset_at(t) - self.servo_at_build.get(k).copied().unwrap_or(f64::INFINITY)).abs(),
             None => 0.0,
         };
+        if self.periodic.slid(self.slide_mark, t) > half {
+            return true;
+        }
         walls.iter().enumerate().any(|(k, w)| {
             w.displacement_bound(self.t_build, t) + servo_moved(k, w) > half || w.present(self.t_build) != w.present(t)
         })
@@ -606,7 +639,7 @@ impl NeighborList {
         self.mesh_cands.clear();
         self.start.push(0);
         if n > 0 {
-            self.build_pairs(p);
+            self.build_pairs(p, t);
         }
         for (w, wall) in walls.iter().enumerate() {
             if !wall.present(t) {
@@ -647,15 +680,17 @@ impl NeighborList {
             self.partner.shrink_to(self.partner.len() + self.partner.len() / 8);
         }
         self.t_build = t;
+        self.slide_mark = self.periodic.mark(t);
         self.servo_at_build.clear();
         self.servo_at_build.extend(walls.iter().map(|w| w.servo.as_ref().map_or(0.0, |s| s.offset_at(t))));
         self.valid = true;
         self.rebuilds += 1;
     }
 
-    fn build_pairs(&mut self, p: &Particles) {
+    fn build_pairs(&mut self, p: &Particles, t: f64) {
         let n = p.len();
-        let grid = Grid::new(p, 2.0 * p.max_radius() + self.skin + self.range, &self.periodic);
+        let grid = Grid::new(p, 2.0 * p.max_radius() + self.skin + self.range, &self.periodic.as_of(t));
+        let image = self.periodic.at(t);
         let ncell = grid.dims[0] * grid.dims[1] * grid.dims[2];
         // Counting sort of particle indices by cell.
         self.cell_of.clear();
@@ -681,7 +716,7 @@ impl NeighborList {
                     let mut hist = with_carry.then(|| this.hist.with_capacity_like(0));
                     for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
                         let from = partner.len();
-                        this.partners_of(p, &grid, i, &mut partner, hist.as_mut());
+                        this.partners_of(p, (&grid, &image), i, &mut partner, hist.as_mut());
                         count.push((partner.len() - from) as u32);
                     }
                     (partner, hist, count)
@@ -723,7 +758,7 @@ impl NeighborList {
         } else {
             let (mut partner, mut hist) = (std::mem::take(&mut self.partner), std::mem::take(&mut self.hist));
             for i in 0..n {
-                self.partners_of(p, &grid, i, &mut partner, with_carry.then_some(&mut hist));
+                self.partners_of(p, (&grid, &image), i, &mut partner, with_carry.then_some(&mut hist));
                 self.start.push(partner.len() as u32);
             }
             if !with_carry {
@@ -736,13 +771,13 @@ impl NeighborList {
                 self.row.extend(std::iter::repeat_n(i as u32, len));
             }
         }
-        self.index_rows(p);
+        self.index_rows(p, t);
     }
 
     /// Fills [`NeighborList::direct`] (the build has filled [`NeighborList::row`]).
-    fn index_rows(&mut self, p: &Particles) {
+    fn index_rows(&mut self, p: &Particles, t: f64) {
         let n = self.start.len() - 1;
-        let lim = self.periodic.imager().half() - DVec3::splat(self.skin);
+        let lim = self.periodic.at(t).half() - DVec3::splat(self.skin);
         let (start, partner, x) = (&self.start, &self.partner, &p.position);
         let row = |i: usize| {
             partner[start[i] as usize..start[i + 1] as usize]
@@ -766,68 +801,38 @@ impl NeighborList {
     fn partners_of(
         &self,
         p: &Particles,
-        grid: &Grid,
+        (grid, per): (&Grid, &Image),
         i: usize,
         partner: &mut Vec<u32>,
         mut hist: Option<&mut PairHistory>,
     ) {
-        let skin = self.skin + self.range;
         let with_carry = !self.carry.is_empty();
-        let per = self.periodic.imager();
         let from = partner.len();
         let owned = self.owned.unwrap_or(usize::MAX);
         if i >= owned {
             return;
         }
-        let xi = p.position[i];
-        let ri = p.radius[i];
-        let fixed_i = p.fixed[i];
-        let id_i = p.id[i];
-        let body_i = p.body_of(i);
-        // Pairs of two fixed particles are not listed, nor a pair with a ghost of smaller id
-        // (the ghost's own process lists it), nor two members of one clump.
-        let screen = fixed_i || owned != usize::MAX || body_i.is_some();
-        let c = grid.coords(xi);
-        // Away from the periodic faces by a cell (at least the cut-off), no partner is an image.
-        let direct = (0..3).all(|k| !grid.periodic[k] || (c[k] >= 1 && c[k] + 2 <= grid.dims[k]));
-        // The cells around, as offsets of their index along each axis, visited in the order of
-        // their index (the slowest axis outermost).
-        let offsets = |k: usize| {
-            let (cs, n) = grid.around(c[k], k);
-            (cs.map(|v| v * grid.stride[k]), n)
-        };
-        let [fast, mid, slow] = grid.order;
-        let ((os, ns), (ob, nb), (oa, na)) = (offsets(slow), offsets(mid), offsets(fast));
-        for &cs in &os[..ns] {
-            for &cb in &ob[..nb] {
-                for &ca in &oa[..na] {
-                    let cell = cs + cb + ca;
-                    let (a, b) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
-                    // A cell's items ascend: skip the cell when its last one is not above i
-                    // (about half the cells once the particles are sorted by cell).
-                    if a == b || self.cell_items[b - 1] as usize <= i {
-                        continue;
-                    }
-                    // The items above i, each written to the next slot, kept when within the
-                    // cut-off (no branch on the distance to mispredict).
-                    let items = &self.cell_items[a..b];
-                    let items = &items[items.partition_point(|&j| j as usize <= i)..];
-                    let mut len = partner.len();
-                    partner.resize(len + items.len(), 0);
-                    for &j in items {
-                        let ju = j as usize;
-                        let cut = ri + p.radius[ju] + skin;
-                        let d = xi - p.position[ju];
-                        let d = if direct { d } else { per.of(d) };
-                        let mut keep = d.length_squared() < cut * cut;
-                        if screen {
-                            let same_body = body_i.is_some() && p.body_of(ju) == body_i;
-                            keep &= !((fixed_i && p.fixed[ju]) || (ju >= owned && p.id[ju] < id_i) || same_body);
+        let c = grid.coords(p.position[i]);
+        let sheared = self.periodic.shear.filter(|s| c[s.gradient] == 0 || c[s.gradient] + 1 == grid.dims[s.gradient]);
+        match sheared {
+            Some(shear) => self.sheared_partners(p, (grid, per), shear, i, partner),
+            None => {
+                // Away from the periodic faces by a cell (at least the cut-off), no partner is an image.
+                let direct = (0..3).all(|k| !grid.periodic[k] || (c[k] >= 1 && c[k] + 2 <= grid.dims[k]));
+                // The cells around, as offsets of their index along each axis, visited in the
+                // order of their index (the slowest axis outermost).
+                let offsets = |k: usize| {
+                    let (cs, n) = grid.around(c[k], k);
+                    (cs.map(|v| v * grid.stride[k]), n)
+                };
+                let [fast, mid, slow] = grid.order;
+                let ((os, ns), (ob, nb), (oa, na)) = (offsets(slow), offsets(mid), offsets(fast));
+                for &cs in &os[..ns] {
+                    for &cb in &ob[..nb] {
+                        for &ca in &oa[..na] {
+                            self.cell_partners(p, (per, direct), i, cs + cb + ca, partner);
                         }
-                        partner[len] = j;
-                        len += keep as usize;
                     }
-                    partner.truncate(len);
                 }
             }
         }
@@ -849,6 +854,106 @@ impl NeighborList {
             }
         }
         sort_segment(partner, hist, from);
+    }
+
+    /// The partners j > i of a particle in a cell at the sheared faces: the cells of the
+    /// layer beyond a face are those around the point the sliding image brings beside it
+    /// (xᵢ less the images' offset along the flow above the top face, plus it below the
+    /// bottom one). A box of one or two cells across the gradient visits a layer both
+    /// directly and through the face, so the partners are sorted and each kept once.
+    fn sheared_partners(
+        &self,
+        p: &Particles,
+        (grid, per): (&Grid, &Image),
+        shear: Shear,
+        i: usize,
+        partner: &mut Vec<u32>,
+    ) {
+        let from = partner.len();
+        let (f, g) = (shear.flow, shear.gradient);
+        let v = 3 - f - g;
+        let xi = p.position[i];
+        let c = grid.coords(xi);
+        let dims = grid.dims[g] as isize;
+        let (vs, nv) = grid.around(c[v], v);
+        for step in [-1isize, 0, 1] {
+            let layer = c[g] as isize + step;
+            // Across the top face (layer past the last), the image above slides by +δ: the
+            // grains there stand beside xᵢ − δ; across the bottom face, beside xᵢ + δ.
+            let across = if layer >= dims {
+                1.0
+            } else if layer < 0 {
+                -1.0
+            } else {
+                0.0
+            };
+            let layer = layer.rem_euclid(dims) as usize;
+            let mut x = xi;
+            x[f] -= across * per.offset();
+            let x = self.periodic.wrap(x);
+            let (fs, nf) = grid.around(grid.coords(x)[f], f);
+            for &cv in &vs[..nv] {
+                for &cf in &fs[..nf] {
+                    let mut cell = [0; 3];
+                    (cell[f], cell[g], cell[v]) = (cf, layer, cv);
+                    self.cell_partners(p, (per, false), i, grid.linear(cell), partner);
+                }
+            }
+        }
+        partner[from..].sort_unstable();
+        let mut kept = from;
+        for k in from..partner.len() {
+            if k == from || partner[k] != partner[kept - 1] {
+                partner[kept] = partner[k];
+                kept += 1;
+            }
+        }
+        partner.truncate(kept);
+    }
+
+    /// Appends the particles j > i of `cell` within the cut-off of particle i (through the
+    /// minimum image unless `direct`).
+    #[inline(always)]
+    fn cell_partners(
+        &self,
+        p: &Particles,
+        (per, direct): (&Image, bool),
+        i: usize,
+        cell: usize,
+        partner: &mut Vec<u32>,
+    ) {
+        let (a, b) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
+        // A cell's items ascend: skip the cell when its last one is not above i (about half
+        // the cells once the particles are sorted by cell).
+        if a == b || self.cell_items[b - 1] as usize <= i {
+            return;
+        }
+        let skin = self.skin + self.range;
+        let owned = self.owned.unwrap_or(usize::MAX);
+        let (xi, ri, fixed_i, id_i, body_i) = (p.position[i], p.radius[i], p.fixed[i], p.id[i], p.body_of(i));
+        // Pairs of two fixed particles are not listed, nor a pair with a ghost of smaller id
+        // (the ghost's own process lists it), nor two members of one clump.
+        let screen = fixed_i || owned != usize::MAX || body_i.is_some();
+        // The items above i, each written to the next slot, kept when within the cut-off (no
+        // branch on the distance to mispredict).
+        let items = &self.cell_items[a..b];
+        let items = &items[items.partition_point(|&j| j as usize <= i)..];
+        let mut len = partner.len();
+        partner.resize(len + items.len(), 0);
+        for &j in items {
+            let ju = j as usize;
+            let cut = ri + p.radius[ju] + skin;
+            let d = xi - p.position[ju];
+            let d = if direct { d } else { per.of(d) };
+            let mut keep = d.length_squared() < cut * cut;
+            if screen {
+                let same_body = body_i.is_some() && p.body_of(ju) == body_i;
+                keep &= !((fixed_i && p.fixed[ju]) || (ju >= owned && p.id[ju] < id_i) || same_body);
+            }
+            partner[len] = j;
+            len += keep as usize;
+        }
+        partner.truncate(len);
     }
 }
 
@@ -901,7 +1006,7 @@ mod tests {
         let mut fresh = NeighborList { carry: nl.carry.clone(), skin: 0.5, ..Default::default() };
         fresh.hist.full = true;
         fresh.start.push(0);
-        fresh.build_pairs(&q);
+        fresh.build_pairs(&q, 0.0);
         assert_eq!((fresh.hist.len(), fresh.hist.get(0)), (1, h.reversed()));
         assert_eq!(nl.rebuilds, 2);
     }

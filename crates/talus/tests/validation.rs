@@ -64,6 +64,11 @@ fn a_servo_lid_holds_its_load_on_a_bed() {
 }
 
 #[test]
+fn a_sheared_gas_takes_the_imposed_profile() {
+    run_case("lees-edwards-gas");
+}
+
+#[test]
 fn sphere_on_incline() {
     run_case("incline");
 }

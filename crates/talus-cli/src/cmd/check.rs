@@ -62,6 +62,7 @@ fn check(path: Option<&Path>) -> Result<(), String> {
     print_clumps(&built);
     print_materials(&mut built.sim)?;
     print_walls(&mut built.sim)?;
+    print_shear(&built.sim);
     print_schedule(&built);
     print_cost(&built, vars.len());
     #[cfg(feature = "gpu")]
@@ -164,6 +165,26 @@ fn print_materials(sim: &mut Simulation) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// A box sheared by Lees–Edwards images: its rate and axes, and the pressure it holds.
+fn print_shear(sim: &Simulation) {
+    let Some(s) = sim.config().shear else { return };
+    let axis = |k: usize| ["x", "y", "z"][k];
+    let held = sim.box_servo().map_or(" at constant volume".to_string(), |servo| {
+        format!(
+            ", its top face a servo holding {:.4e} N (gain {:.3e} m/(N s), at most {} m/s)",
+            servo.target,
+            servo.gain_now(),
+            servo.max_speed
+        )
+    });
+    println!(
+        "Lees-Edwards shear: rate {} 1/s, flow along {} varying across {}{held}",
+        s.rate,
+        axis(s.flow),
+        axis(s.gradient)
+    );
 }
 
 /// What a wall is, in words.

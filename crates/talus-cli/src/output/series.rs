@@ -9,8 +9,8 @@ use talus::Simulation;
 
 use super::write_atomic;
 
-/// The columns every series has, with their units and meaning (then six per wall, one more
-/// per servo wall, and two per outlet, see [`columns`]).
+/// The columns every series has, with their units and meaning (then six of a sheared box's
+/// flow, six per wall, one more per servo wall, and two per outlet, see [`columns`]).
 const COLUMNS: [(&str, &str, &str); 11] = [
     ("time", "s", "simulated time"),
     ("step", "1", "steps taken"),
@@ -25,10 +25,22 @@ const COLUMNS: [(&str, &str, &str); 11] = [
     ("lost", "1", "particles removed so far for leaving the domain"),
 ];
 
-/// What a series has columns for beyond [`COLUMNS`]: its walls (a servo wall also its
-/// displacement) and its outlets.
+/// The columns of a box sheared by Lees–Edwards images ([`talus::ShearFlow`]).
+const SHEAR_COLUMNS: [(&str, &str, &str); 6] = [
+    ("shear_stress", "Pa", "shear stress the flow carries on the shear plane, -(s_fg + s_gf)/2 of the box's mean stress for a positive rate"),
+    ("normal_stress", "Pa", "normal stress on the shear plane, s_gg of the box's mean stress (compression positive)"),
+    ("friction", "1", "effective friction mu = shear_stress / normal_stress"),
+    ("inertial_number", "1", "inertial number I = shear rate x mean diameter / sqrt(normal_stress / grain density)"),
+    ("solid_fraction", "1", "the grains' volume over the sheared box's"),
+    ("gradient_length", "m", "the sheared box's length across the flow (a shear pressure servo changes it)"),
+];
+
+/// What a series has columns for beyond [`COLUMNS`]: a sheared box's flow, its walls (a servo
+/// wall also its displacement) and its outlets.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Columns {
+    /// The box is sheared by Lees–Edwards images.
+    pub sheared: bool,
     pub walls: usize,
     /// The walls with a servo.
     pub servos: Vec<usize>,
@@ -39,7 +51,8 @@ impl Columns {
     /// The columns of `sim`'s series.
     pub fn of(sim: &Simulation) -> Columns {
         let servos = (0..sim.walls().len()).filter(|&w| sim.walls()[w].servo.is_some()).collect();
-        Columns { walls: sim.walls().len(), servos, outlets: sim.outlet_removed().len() }
+        let sheared = sim.config().shear.is_some();
+        Columns { sheared, walls: sim.walls().len(), servos, outlets: sim.outlet_removed().len() }
     }
 }
 
@@ -52,6 +65,9 @@ pub fn servo_offsets(sim: &Simulation) -> Vec<f64> {
 pub fn columns(of: &Columns) -> Vec<(String, &'static str, String)> {
     let mut c: Vec<(String, &'static str, String)> =
         COLUMNS.iter().map(|(n, u, d)| (n.to_string(), *u, d.to_string())).collect();
+    if of.sheared {
+        c.extend(SHEAR_COLUMNS.iter().map(|(n, u, d)| (n.to_string(), *u, d.to_string())));
+    }
     for w in 0..of.walls {
         for axis in ["x", "y", "z"] {
             c.push((format!("wall{w}_f{axis}"), "N", format!("force of the particles on wall[{w}], {axis} component")));
@@ -177,6 +193,13 @@ impl Series {
             r.max_overlap_ratio,
             r.lost
         )?;
+        if self.columns.sheared {
+            let nan = f64::NAN;
+            let f = r.shear.map_or([nan; 6], |f| {
+                [f.shear_stress, f.normal_stress, f.friction, f.inertial_number, f.solid_fraction, f.gradient_length]
+            });
+            f.iter().try_for_each(|x| write!(self.out, ",{x:.9e}"))?;
+        }
         let mut servo = r.servo_offsets.iter();
         for w in 0..self.columns.walls {
             let (f, t) = (r.wall_forces[w], r.wall_torques[w]);
@@ -208,6 +231,8 @@ pub struct Row {
     pub coordination: f64,
     pub max_overlap_ratio: f64,
     pub lost: u64,
+    /// A sheared box's flow.
+    pub shear: Option<talus::ShearFlow>,
     pub wall_forces: Vec<talus::glam::DVec3>,
     pub wall_torques: Vec<talus::glam::DVec3>,
     /// Each servo wall's displacement (m; see [`servo_offsets`]).
@@ -229,6 +254,7 @@ impl Row {
             coordination: sim.coordination_number(),
             max_overlap_ratio: sim.max_overlap_ratio(),
             lost: sim.lost_particles(),
+            shear: sim.shear_flow(),
             wall_forces: sim.wall_forces().to_vec(),
             wall_torques: sim.wall_torques().to_vec(),
             servo_offsets: servo_offsets(sim),

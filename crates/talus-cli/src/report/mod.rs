@@ -13,6 +13,7 @@ use talus::analysis::{bulk, forces, repose};
 pub(crate) mod oedometer;
 mod run_data;
 mod sections;
+pub(crate) mod shear;
 mod snapshot;
 pub(crate) mod triaxial;
 
@@ -56,6 +57,8 @@ pub struct Report {
     pub oedometer: Option<oedometer::OedometerOut>,
     /// Triaxial compression.
     pub triaxial: Option<triaxial::TriaxialOut>,
+    /// Steady simple shear.
+    pub shear: Option<shear::ShearOut>,
     /// Pictures and other files written into the run folder.
     pub files: Vec<String>,
 }
@@ -265,6 +268,9 @@ pub fn render(dir: &Path, choice: FrameChoice) -> Result<Report> {
     if let Some(td) = &d.def.triaxial {
         triaxial::section(&d, td, &mut rep)?;
     }
+    if let Some(sd) = &d.def.shear {
+        shear::section(&d, sd, &mut rep)?;
+    }
     crate::output::write_atomic(&dir.join("analysis.json"), serde_json::to_string_pretty(&rep)?.as_bytes())
         .with_context(|| format!("cannot write {}", dir.join("analysis.json").display()))?;
     crate::output::write_atomic(&dir.join("report.md"), text(&rep).as_bytes())
@@ -357,6 +363,9 @@ pub fn text(r: &Report) -> String {
     }
     if let Some(t) = &r.triaxial {
         let _ = writeln!(s, "{}", triaxial::line(t));
+    }
+    if let Some(o) = &r.shear {
+        let _ = writeln!(s, "{}", shear::line(o));
     }
     if let Some(d) = &r.discharge {
         match (d.rate, d.window, d.max_deviation) {

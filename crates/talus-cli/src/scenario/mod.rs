@@ -15,6 +15,7 @@ mod provenance;
 mod schedule;
 pub mod schema;
 mod shapes;
+mod shear;
 mod states;
 mod walls;
 mod warnings;
@@ -150,6 +151,9 @@ pub fn build_with(
         if let Some(td) = &a.triaxial {
             crate::report::triaxial::cuboid(&scn.walls, td).map_err(|e| src.error("analysis.triaxial", e))?;
         }
+        if let Some(sd) = &a.shear {
+            shear::check_analysis(&src, &scn.domain, sd)?;
+        }
     }
     let step = schedule::time_step(&src, &scn, &mut sim)?;
     if placement == Placement::Place {
@@ -191,6 +195,7 @@ fn simulation(src: &Source, scn: &Scenario) -> Result<Simulation, ScenarioError>
     let mut cfg = SimConfig::new(1.0).gravity(gravity).contact_law(default_law);
     cfg.domain = Some(domain);
     cfg.periodic = scn.domain.periodic;
+    cfg.shear = shear::of(src, &scn.domain)?;
     cfg.allow_unstable_dt = scn.run.allow_unstable_dt;
     cfg.orientation = scn.run.orientation;
     if let Some(s) = scn.run.skin {
@@ -205,7 +210,8 @@ fn simulation(src: &Source, scn: &Scenario) -> Result<Simulation, ScenarioError>
         }
         cfg.max_overlap_fraction = f;
     }
-    let sim = Simulation::new(cfg).map_err(|e| src.engine("run", e))?;
+    let mut sim = Simulation::new(cfg).map_err(|e| src.engine("run", e))?;
+    shear::hold_pressure(src, &scn.domain, &mut sim)?;
     if !(1..=32).contains(&scn.gpu.slots) {
         return Err(src
             .error("gpu.slots", format!("{} is invalid: between 1 and 32 history slots per particle", scn.gpu.slots)));

@@ -65,6 +65,7 @@ pub fn start(src: &Source, sim: &mut Simulation, origins: &Origins) -> Result<()
     let Err(e) = sim.setup() else { return Ok(()) };
     Err(match &e {
         TalusError::InvalidParameter { object, .. } if object == "domain" => src.engine("domain", e),
+        TalusError::InvalidParameter { object, .. } if object == "shear" => src.engine("domain.shear", e),
         // The first force evaluation found overlaps beyond the blow-up limit: an input error.
         TalusError::BlowUp { particle_id, reason, .. } => placement::overlap_error(src, sim, origins, *particle_id)
             .unwrap_or_else(|| {

@@ -67,6 +67,31 @@ pub struct DomainDef {
     /// Periodic along x, y, z.
     #[serde(default)]
     pub periodic: [bool; 3],
+    /// Lees–Edwards shear across two periodic axes.
+    #[serde(default)]
+    pub shear: Option<ShearDef>,
+}
+
+/// `[domain.shear]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShearDef {
+    /// Shear rate γ̇ = ∂v_flow/∂x_gradient (1/s).
+    pub rate: f64,
+    /// The axis the flow runs along: "x", "y" or "z".
+    pub flow: String,
+    /// The axis the flow varies across.
+    pub gradient: String,
+    /// Holds the normal stress on the shear plane at this pressure (Pa) by a servo on the
+    /// gradient length.
+    pub pressure: Option<f64>,
+    /// The servo's speed limit (m/s), required with `pressure`.
+    pub max_speed: Option<f64>,
+    /// The servo's gain (m/(N s)); default: `max_speed` over the target load.
+    pub gain: Option<f64>,
+    /// The target rises from zero over this time (s).
+    #[serde(default)]
+    pub ramp: f64,
 }
 
 /// `[[material]]`.
@@ -849,6 +874,9 @@ pub struct AnalysisDef {
     /// Triaxial compression of a cuboid: q and ε_v against ε_a, friction angles.
     #[serde(default)]
     pub triaxial: Option<TriaxialDef>,
+    /// Steady simple shear of a Lees–Edwards box: μ, I and the solid fraction.
+    #[serde(default)]
+    pub shear: Option<ShearAnalysisDef>,
     /// The snapshot picture.
     #[serde(default)]
     pub picture: PictureDef,
@@ -885,6 +913,14 @@ pub struct TriaxialDef {
     pub sides: [usize; 4],
     /// When shearing begins (s): the strains count from then.
     #[serde(default)]
+    pub from: f64,
+}
+
+/// `shear = { ... }`: the steady part of a sheared box's series.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShearAnalysisDef {
+    /// When the flow is steady (s): the means count from then.
     pub from: f64,
 }
 

@@ -1,6 +1,6 @@
 //! Analyses that turn a run into the numbers granular physics talks about (`docs/analysis.md`):
 //! the angle of repose of a heap, contact-force statistics, segregation, discharge rates and
-//! bulk measures, oedometric and triaxial compression, and how elongated grains lie. Each works on plain arrays (positions, radii, forces, time series), so it
+//! bulk measures, oedometric and triaxial compression, steady simple shear (μ(I)), and how elongated grains lie. Each works on plain arrays (positions, radii, forces, time series), so it
 //! applies to a live [`crate::Simulation`] as well as to frames read back from disk.
 
 pub mod bulk;
@@ -10,6 +10,7 @@ pub mod oedometer;
 pub mod orientation;
 pub mod repose;
 pub mod segregation;
+pub mod shear;
 pub mod triaxial;
 
 /// A straight line `y = intercept + slope · x` fitted by (weighted) least squares, with the

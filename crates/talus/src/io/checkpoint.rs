@@ -26,7 +26,7 @@ use crate::neighbor::{WallSlots, MAX_WALL_CONTACTS};
 /// First bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"TALUSCKP";
 /// The format version this build writes.
-pub const VERSION: u32 = 5;
+pub const VERSION: u32 = 6;
 
 /// The earliest format version this build reads: version 4 lacks the materials' names and
 /// the walls' fingerprints (a state started from one maps materials by index, and keeps no
@@ -492,6 +492,23 @@ pub struct Saved {
     /// The servo walls' states: wall, then its displacement (m), speed (m/s), the time its
     /// speed was set (s) and the load it measured (N) (none from a version-4 checkpoint).
     pub wall_servos: Vec<(u32, [f64; 4])>,
+    /// A sheared box's state (none before version 6, or without Lees–Edwards shear).
+    pub shear_box: Option<SavedShearBox>,
+}
+
+/// A box sheared by Lees–Edwards images as a checkpoint holds it: what the images' offset
+/// and the gradient length are a function of, and where they stood at the last build.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SavedShearBox {
+    /// The gradient length at `motion.since` (m).
+    pub length: f64,
+    /// The images' travel and the length's rate of change since then.
+    pub motion: crate::boundary::BoxMotion,
+    /// The travel and the length at the last neighbour build ([`crate::boundary::Periodic::mark`]).
+    pub mark: [f64; 2],
+    /// The servo holding the normal stress, when there is one: its displacement (m), speed
+    /// (m/s), the time its speed was set (s) and the load it measured (N).
+    pub servo: Option<[f64; 4]>,
 }
 
 /// One clump's persistent state (its members are particles, saved with them).
@@ -614,6 +631,13 @@ pub fn encode(s: &Saved, provenance: &Provenance) -> Vec<u8> {
         w.u32(*wall);
         state.iter().for_each(|x| w.f64(*x));
     }
+    w.u8(s.shear_box.is_some() as u8);
+    if let Some(b) = &s.shear_box {
+        let m = b.motion;
+        [b.length, m.travel, m.since, m.growth, b.mark[0], b.mark[1]].iter().for_each(|x| w.f64(*x));
+        w.u8(b.servo.is_some() as u8);
+        b.servo.iter().flatten().for_each(|x| w.f64(*x));
+    }
     w.u64(provenance.inputs.len() as u64);
     for (what, h) in &provenance.inputs {
         w.text(what);
@@ -716,8 +740,8 @@ fn parse(bytes: &[u8]) -> Result<(Saved, u64, Provenance), CheckpointError> {
     let n_templates = r.u64()? as usize;
     let nb = r.count(BODY_BYTES)?;
     let bodies = (0..nb).map(|_| r.body()).collect::<Result<Vec<_>, _>>()?;
-    let (mut templates, mut material_names, mut wall_prints, mut wall_servos) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut templates, mut material_names, mut wall_prints, mut wall_servos, mut shear_box) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), None);
     if version >= 5 {
         let n = r.count(8)?;
         templates = (0..n).map(|_| r.template()).collect::<Result<_, _>>()?;
@@ -729,6 +753,13 @@ fn parse(bytes: &[u8]) -> Result<(Saved, u64, Provenance), CheckpointError> {
         for _ in 0..n {
             wall_servos.push((r.u32()?, [r.f64()?, r.f64()?, r.f64()?, r.f64()?]));
         }
+    }
+    if version >= 6 && r.u8()? == 1 {
+        let length = r.f64()?;
+        let motion = crate::boundary::BoxMotion { travel: r.f64()?, since: r.f64()?, growth: r.f64()? };
+        let mark = [r.f64()?, r.f64()?];
+        let servo = if r.u8()? == 1 { Some([r.f64()?, r.f64()?, r.f64()?, r.f64()?]) } else { None };
+        shear_box = Some(SavedShearBox { length, motion, mark, servo });
     }
     let written_for = r.provenance()?;
     if r.at != r.b.len() {
@@ -758,6 +789,7 @@ fn parse(bytes: &[u8]) -> Result<(Saved, u64, Provenance), CheckpointError> {
         material_names,
         wall_prints,
         wall_servos,
+        shear_box,
     };
     Ok((saved, found, written_for))
 }
@@ -824,6 +856,13 @@ fn validate(s: &Saved) -> Result<(), CheckpointError> {
     for (w, state) in &s.wall_servos {
         if *w as usize >= s.n_walls || !state.iter().all(|x| x.is_finite()) {
             return bad(format!("a servo state of wall {w}, which does not exist or is not finite"));
+        }
+    }
+    if let Some(b) = &s.shear_box {
+        let m = b.motion;
+        let numbers = [b.length, m.travel, m.since, m.growth, b.mark[0], b.mark[1]];
+        if !(numbers.iter().chain(b.servo.iter().flatten()).all(|x| x.is_finite()) && b.length > 0.0) {
+            return bad("its sheared box has a length that is not positive or a state that is not finite".into());
         }
     }
     validate_bodies(s, &ids)

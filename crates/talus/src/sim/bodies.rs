@@ -8,7 +8,8 @@ use crate::particles::Particles;
 use crate::wall::WallContact;
 
 /// The contact input of pair (i, j) with unit normal `n` (from j to i) and `overlap`, and the
-/// lever arms aᵢ, aⱼ. Both forces act at one point, the middle of the overlap (or gap), at −aᵢn
+/// lever arms aᵢ, aⱼ; j's image moves `image_velocity` faster than j (zero but across sheared
+/// periodic faces, [`crate::boundary::Image::of_moving`]). Both forces act at one point, the middle of the overlap (or gap), at −aᵢn
 /// from i and +aⱼn from j, so that the torques conserve angular momentum exactly.
 #[inline(always)]
 pub(super) fn pair_input<B: Bodies>(
@@ -18,6 +19,7 @@ pub(super) fn pair_input<B: Bodies>(
     n: DVec3,
     overlap: f64,
     rolling: bool,
+    image_velocity: DVec3,
 ) -> (ContactInput, f64, f64) {
     let (ri, rj) = (p.radius(i), p.radius(j));
     let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
@@ -29,7 +31,7 @@ pub(super) fn pair_input<B: Bodies>(
         r2: rj,
         r_eff: ri * rj / (ri + rj),
         m_eff: effective_mass(p.mass(i), p.fixed(i), p.mass(j), p.fixed(j)),
-        v_rel: p.velocity(i) - p.velocity(j) - (ai * wi + aj * wj).cross(n),
+        v_rel: p.velocity(i) - p.velocity(j) - image_velocity - (ai * wi + aj * wj).cross(n),
         w_rel: wi - wj,
         rolling_inertia: if rolling { rolling_inertia(p, i, Some(j)) } else { 0.0 },
     };

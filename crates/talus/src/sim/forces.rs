@@ -23,13 +23,13 @@ impl Simulation {
     /// returned.
     pub(super) fn force_stage(&mut self, update_history: bool, open_next: bool) -> Result<Option<Opened>> {
         let t0 = Instant::now();
-        let half_skin = 0.5 * self.neighbors.skin();
+        let limit = self.move_limit();
         let fuse = open_next && self.neighbors.wall_pairs().is_empty();
         let open = fuse.then_some(OpenPass {
             half_dt: 0.5 * self.config.dt,
             dt: self.config.dt,
             closing: true,
-            max_move2: half_skin * half_skin,
+            max_move2: limit * limit,
             rotate: self.config.orientation,
         });
         let dt_hist = if update_history { self.config.dt } else { 0.0 };
@@ -46,7 +46,7 @@ impl Simulation {
         let pool = self.pool.as_deref();
         let pairs = pair_forces(
             &mut self.particles,
-            self.neighbors.for_forces(),
+            self.neighbors.for_forces(self.time),
             &settings,
             &mut self.scratch.pairs,
             open,

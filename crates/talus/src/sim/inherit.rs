@@ -246,8 +246,14 @@ impl Simulation {
     pub(super) fn set_up_inherited(&mut self, h: Inherited) -> Result<()> {
         let continues = h.forces && h.count == self.particles.len();
         let t = self.time;
-        let schedule =
-            Schedule { skin: self.neighbors.skin(), time: t, t_build: t, x_ref: Vec::new(), rebuilds: h.rebuilds };
+        let schedule = Schedule {
+            skin: self.neighbors.skin(),
+            time: t,
+            t_build: t,
+            x_ref: Vec::new(),
+            rebuilds: h.rebuilds,
+            slide_mark: None,
+        };
         self.neighbors.restore(&self.particles, &self.walls, schedule, (h.pairs, h.walls));
         let saved = continues.then(|| self.forces_by_id());
         // The contacts at the start as this scenario sees them (its counts and wall forces).

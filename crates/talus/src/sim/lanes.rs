@@ -256,7 +256,12 @@ impl Batch {
     /// pair instead writes three numbers for each of the many pairs that do not touch, and
     /// measured slower.
     #[inline(always)]
-    pub(crate) fn gather(&mut self, p: &PairState, sep: impl Fn(usize, usize) -> DVec3, hist: impl Fn(usize) -> DVec3) {
+    pub(crate) fn gather(
+        &mut self,
+        p: &PairState,
+        sep: impl Fn(usize, usize) -> (DVec3, DVec3),
+        hist: impl Fn(usize) -> DVec3,
+    ) {
         let len = self.len.min(LANES);
         // The springs first, in a loop of their own: their loads (most miss the cache) are
         // then all under way together.
@@ -268,7 +273,7 @@ impl Batch {
         for l in 0..len {
             let (i, j) = (self.i[l] as usize, self.j[l] as usize);
             let (c, q) = (l / W, l % W);
-            let d = sep(i, j);
+            let (d, w) = sep(i, j);
             (self.d[0][c][q], self.d[1][c][q], self.d[2][c][q]) = (d.x, d.y, d.z);
             self.ri[c][q] = p.props.radius[i];
             self.rj[c][q] = p.props.radius[j];
@@ -276,7 +281,12 @@ impl Batch {
             self.mj[c][q] = p.props.mass[j];
             self.fi[c][q] = p.props.fixed[i];
             self.fj[c][q] = p.props.fixed[j];
-            let (vi, vj, wi, wj) = (p.velocity[i].get(), p.velocity[j].get(), p.omega[i].get(), p.omega[j].get());
+            let (vi, mut vj, wi, wj) = (p.velocity[i].get(), p.velocity[j].get(), p.omega[i].get(), p.omega[j].get());
+            // j's sliding image across sheared faces (a test, not an addition of zero, which
+            // would turn −0 into +0).
+            if w != DVec3::ZERO {
+                vj += w;
+            }
             let v = &mut self.v;
             (v[0][c][q], v[1][c][q], v[2][c][q]) = (vi.x, vi.y, vi.z);
             (v[3][c][q], v[4][c][q], v[5][c][q]) = (vj.x, vj.y, vj.z);

@@ -3,7 +3,7 @@
 
 use glam::DVec3;
 
-use crate::boundary::Periodic;
+use crate::boundary::{Periodic, Shear};
 use crate::clump::Clumps;
 use crate::contact::{ContactLaw, PairProps};
 use crate::error::{positive, Result, TalusError};
@@ -28,6 +28,7 @@ mod saved;
 mod scratch;
 mod servos;
 mod step;
+mod stress;
 mod walls;
 
 pub use inherit::{AddedState, StateInsert};
@@ -38,6 +39,7 @@ use removal::Removal;
 pub use removal::DOMAIN_FACES;
 use scratch::Scratch;
 pub use step::{REORDER_EVERY, REORDER_MIN};
+pub use stress::{BoxStress, ShearFlow};
 
 /// Global settings of a simulation.
 #[derive(Debug, Clone, PartialEq)]
@@ -58,6 +60,9 @@ pub struct SimConfig {
     /// Periodic axes (x, y, z) of the domain, which is then required: positions wrap around
     /// and particles interact across the faces.
     pub periodic: [bool; 3],
+    /// Lees–Edwards shear across two periodic axes ([`Shear`]): the images beyond the gradient
+    /// faces slide along the flow axis.
+    pub shear: Option<Shear>,
     /// An overlap above this fraction of the smaller radius is reported as a blow-up
     /// (`f64::INFINITY` switches the check off).
     pub max_overlap_fraction: f64,
@@ -85,6 +90,7 @@ impl SimConfig {
             threads: 1,
             domain: None,
             periodic: [false; 3],
+            shear: None,
             orientation: true,
         }
     }
@@ -212,6 +218,9 @@ pub struct Simulation {
     /// The forces a continued state brought, until the first step (see
     /// [`Simulation::keep_inherited_forces`]).
     inherited_forces: Option<inherit::SavedForces>,
+    /// The servo on a sheared box's gradient length that holds the normal stress on the
+    /// shear plane (its target the stress times the plane's area, N).
+    box_servo: Option<crate::wall::Servo>,
 }
 
 /// What the last force evaluation found, besides the forces themselves.
@@ -298,6 +307,7 @@ impl Simulation {
             general_path: false,
             inherited: None,
             inherited_forces: None,
+            box_servo: None,
         })
     }
 
@@ -539,7 +549,38 @@ impl Simulation {
                 });
             }
         }
-        Ok(Periodic { min: d.min, len, axes })
+        let shear = self.config.shear;
+        if let Some(s) = shear {
+            self.check_shear(&s, axes)?;
+        }
+        Ok(Periodic { min: d.min, len, axes, shear, motion: Default::default() })
+    }
+
+    /// Lees–Edwards shear needs its flow and gradient axes periodic and distinct, a finite
+    /// rate, and no clumps (a clump across the sliding faces would need members at moving
+    /// images).
+    fn check_shear(&self, s: &Shear, axes: [bool; 3]) -> Result<()> {
+        let bad = |field: &'static str, value: f64, problem: &str| {
+            Err(TalusError::InvalidParameter {
+                object: "shear".into(),
+                field,
+                value: value.into(),
+                problem: problem.into(),
+            })
+        };
+        if s.flow > 2 || s.gradient > 2 || s.flow == s.gradient {
+            return bad("gradient", s.gradient as f64, "the flow and gradient axes must be two different axes");
+        }
+        if !axes[s.flow] || !axes[s.gradient] {
+            return bad("flow", s.flow as f64, "Lees–Edwards shear needs the flow and gradient axes periodic");
+        }
+        if !s.rate.is_finite() {
+            return bad("rate", s.rate, "must be finite");
+        }
+        if !self.clumps.is_empty() {
+            return bad("rate", s.rate, "Lees–Edwards shear of clumps is not supported yet (spheres only)");
+        }
+        Ok(())
     }
 
     /// Changes the time step (s); checked against the critical step at the next step.

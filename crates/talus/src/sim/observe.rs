@@ -4,10 +4,10 @@
 use glam::DVec3;
 use std::time::Duration;
 
-use crate::contact::contact_force;
 use crate::contact::elastic_energy;
 use crate::contact::History;
 use crate::contact::RollingModel;
+use crate::contact::{contact_force, ContactForce};
 use crate::wall::WallContact;
 
 use super::bodies::pair_input;
@@ -40,6 +40,19 @@ pub struct ContactInfo {
     pub normal_force: f64,
     /// Tangential force on `a` (N).
     pub tangential_force: DVec3,
+}
+
+/// A particle–particle contact as [`Simulation::for_each_pair_contact`] finds it: particles
+/// i and j (indices), xᵢ − xⱼ (minimum image), the unit normal from j to i, the overlap, the
+/// lever arm from i to the contact point, and the force on i.
+pub(super) struct PairContact {
+    pub i: usize,
+    pub j: usize,
+    pub separation: DVec3,
+    pub normal: DVec3,
+    pub overlap: f64,
+    pub lever: f64,
+    pub force: ContactForce,
 }
 
 /// Wall-clock time spent in each stage of the step since the simulation was built.
@@ -154,7 +167,7 @@ impl Simulation {
         for i in 0..p.len() {
             for (k, j) in nl.pairs_of(i) {
                 let (ri, rj) = (p.radius[i], p.radius[j]);
-                let overlap = ri + rj - nl.periodic().image(p.position[i] - p.position[j]).length();
+                let overlap = ri + rj - nl.periodic().image(p.position[i] - p.position[j], self.time).length();
                 let props = table.particle(p.material[i], p.material[j]);
                 e += elastic_energy(props, overlap, ri * rj / (ri + rj), &nl.history(k));
             }
@@ -176,33 +189,18 @@ impl Simulation {
         if !self.phase.is_set_up() {
             return out;
         }
-        let (p, nl) = (&self.particles, &self.neighbors);
-        for i in 0..p.len() {
-            for (k, j) in nl.pairs_of(i) {
-                let d = nl.periodic().image(p.position[i] - p.position[j]);
-                let dist = d.length();
-                let overlap = p.radius[i] + p.radius[j] - dist;
-                if overlap <= 0.0 && !nl.is_bonded(k) {
-                    continue;
-                }
-                let n = if dist > 0.0 { d / dist } else { DVec3::X };
-                let props = table.particle(p.material[i], p.material[j]);
-                let (c, ai, _) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
-                let mut h = nl.history(k);
-                let cf = contact_force(props, &c, &mut h, 0.0);
-                if !cf.broken {
-                    out.push(ContactInfo {
-                        a: p.id[i],
-                        b: Body::Particle(p.id[j]),
-                        point: p.position[i] - ai * c.n,
-                        normal: c.n,
-                        overlap,
-                        normal_force: cf.normal,
-                        tangential_force: cf.tangential,
-                    });
-                }
-            }
-        }
+        let p = &self.particles;
+        self.for_each_pair_contact(|pc| {
+            out.push(ContactInfo {
+                a: p.id[pc.i],
+                b: Body::Particle(p.id[pc.j]),
+                point: p.position[pc.i] - pc.lever * pc.normal,
+                normal: pc.normal,
+                overlap: pc.overlap,
+                normal_force: pc.force.normal,
+                tangential_force: pc.force.tangential,
+            })
+        });
         self.for_each_wall_contact(|i, w, wc, h| {
             let overlap = p.radius[i] - wc.distance;
             let (c, ai) = wall_input(p, i, wc, self.walls[w].angular_velocity(), overlap);
@@ -221,6 +219,35 @@ impl Simulation {
             }
         });
         out
+    }
+
+    /// Calls `f` for every current particle–particle contact (touching, or bonded across a
+    /// gap, and not broken), evaluated from the present state with its stored history; nothing
+    /// is advanced. The simulation is set up.
+    pub(super) fn for_each_pair_contact(&self, mut f: impl FnMut(PairContact)) {
+        let Some(table) = self.table.as_ref() else {
+            return;
+        };
+        let (p, nl) = (&self.particles, &self.neighbors);
+        let image = nl.periodic().at(self.time);
+        for i in 0..p.len() {
+            for (k, j) in nl.pairs_of(i) {
+                let (d, w) = image.of_moving(p.position[i] - p.position[j]);
+                let dist = d.length();
+                let overlap = p.radius[i] + p.radius[j] - dist;
+                if overlap <= 0.0 && !nl.is_bonded(k) {
+                    continue;
+                }
+                let n = if dist > 0.0 { d / dist } else { DVec3::X };
+                let props = table.particle(p.material[i], p.material[j]);
+                let (c, ai, _) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None, w);
+                let mut h = nl.history(k);
+                let cf = contact_force(props, &c, &mut h, 0.0);
+                if !cf.broken {
+                    f(PairContact { i, j, separation: d, normal: n, overlap, lever: ai, force: cf });
+                }
+            }
+        }
     }
 
     /// Calls `f(particle index, wall index, contact, history)` for every current wall contact

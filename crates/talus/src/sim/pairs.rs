@@ -256,7 +256,7 @@ pub(super) fn pair_forces(
         partner: list.partner,
         row: list.row,
         direct: list.direct,
-        image: list.periodic.imager(),
+        image: list.image,
         table: settings.table,
         plain: settings.plain.as_ref(),
         gravity: settings.gravity,

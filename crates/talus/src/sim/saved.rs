@@ -1,6 +1,8 @@
 //! The persistent state of a simulation as a checkpoint holds it, and its restoration.
 
-use crate::checkpoint::{self, CheckpointError, CheckpointError::Mismatch, Provenance, Saved, SavedBody};
+use crate::checkpoint::{
+    self, CheckpointError, CheckpointError::Mismatch, Provenance, Saved, SavedBody, SavedShearBox,
+};
 use crate::clump::{ClumpBody, ClumpTemplate, Rotor};
 use crate::neighbor::Schedule;
 use crate::particles::Particles;
@@ -46,6 +48,7 @@ impl Simulation {
             wall_servos: (self.walls.iter().enumerate())
                 .filter_map(|(k, w)| w.servo.as_ref().map(|s| (k as u32, [s.offset, s.speed, s.since, s.load])))
                 .collect(),
+            shear_box: self.saved_shear_box(),
         }
     }
 
@@ -60,6 +63,7 @@ impl Simulation {
         let bodies = bodies_of(&s.bodies, &self.clumps.templates, &mut particles)?;
         self.ensure_table().map_err(|e| Mismatch(e.to_string()))?;
         self.restore_servos(&s.wall_servos)?;
+        self.check_shear_box(s.shear_box.as_ref())?;
         self.particles = particles;
         self.clumps.bodies = bodies;
         self.config.dt = s.dt;
@@ -83,12 +87,52 @@ impl Simulation {
         // Saved set up (with the schedule of its last build), or saved where the next step
         // sets up first (a pour had just added particles): restored the same.
         let set_up = !s.x_ref.is_empty() || self.particles.is_empty();
-        let schedule =
-            Schedule { skin: s.skin, time: s.time, t_build: s.t_build, x_ref: s.x_ref, rebuilds: s.rebuilds };
+        self.restore_shear_box(s.shear_box);
+        let schedule = Schedule {
+            skin: s.skin,
+            time: s.time,
+            t_build: s.t_build,
+            x_ref: s.x_ref,
+            rebuilds: s.rebuilds,
+            slide_mark: s.shear_box.map(|b| b.mark),
+        };
         self.neighbors.restore(&self.particles, &self.walls, schedule, (s.pair_hist, s.wall_hist));
         self.phase = if set_up { Phase::Ready } else { Phase::Stale };
         self.failed = None;
         Ok(())
+    }
+
+    /// A sheared box's state for a checkpoint; `None` without shear.
+    fn saved_shear_box(&self) -> Option<SavedShearBox> {
+        let per = self.neighbors.periodic();
+        let s = per.shear?;
+        Some(SavedShearBox {
+            length: per.len[s.gradient],
+            motion: per.motion,
+            mark: self.neighbors.slide_mark(),
+            servo: self.box_servo.as_ref().map(|s| [s.offset, s.speed, s.since, s.load]),
+        })
+    }
+
+    /// Refuses a sheared box's state that does not fit this simulation: sheared or not, with
+    /// a pressure servo or not.
+    fn check_shear_box(&self, saved: Option<&SavedShearBox>) -> Result<(), CheckpointError> {
+        let fits = |what: &str, saved: bool, here: bool| match (saved, here) {
+            (true, false) => Err(Mismatch(format!("it has {what}, this simulation has none"))),
+            (false, true) => Err(Mismatch(format!("it has no {what}, this simulation has one"))),
+            _ => Ok(()),
+        };
+        fits("Lees-Edwards shear", saved.is_some(), self.config.shear.is_some())?;
+        fits("shear pressure servo", saved.is_some_and(|b| b.servo.is_some()), self.box_servo.is_some())
+    }
+
+    /// Puts a sheared box back as it was saved (checked): its images, its length, its servo.
+    fn restore_shear_box(&mut self, saved: Option<SavedShearBox>) {
+        let Some(b) = saved else { return };
+        self.neighbors.restore_box(b.length, b.motion);
+        if let (Some([offset, speed, since, load]), Some(servo)) = (b.servo, self.box_servo.as_mut()) {
+            (servo.offset, servo.speed, servo.since, servo.load) = (offset, speed, since, load);
+        }
     }
 
     /// Refuses a state saved from a simulation built otherwise, or one whose settings or

@@ -1,7 +1,10 @@
 //! The servo walls' steering ([`crate::wall::servo`]): after each step's force evaluation,
-//! every servo wall sets its speed from the load the grains put on it.
+//! every servo wall sets its speed from the load the grains put on it; and a sheared box's
+//! servo on its gradient length, which holds the normal stress on the shear plane.
 
 use super::Simulation;
+use crate::error::{Result, TalusError};
+use crate::wall::Servo;
 
 impl Simulation {
     /// The normal load on each wall from this simulation's particles (N; zero for a wall
@@ -49,5 +52,46 @@ impl Simulation {
             let loads = self.servo_loads();
             self.steer_servos(&loads);
         }
+        self.steer_box();
+    }
+
+    /// Holds the normal stress on a sheared box's shear plane at `pressure` (Pa) by moving
+    /// its top face (the gradient length changes; the grains are not remapped): a servo of
+    /// the walls' control law ([`crate::wall::servo`]) on the load σ_gg A over the plane's
+    /// area A = L_f L_v, with speed limit `max_speed` (m/s), `gain` (m/(N s); `None`: v_max
+    /// over the target load) and `ramp` (s). The box's stress is measured after every force
+    /// evaluation, which costs a second pass over the contacts.
+    pub fn hold_shear_pressure(&mut self, pressure: f64, max_speed: f64, gain: Option<f64>, ramp: f64) -> Result<()> {
+        let (Some(s), Some(d)) = (self.config.shear, self.config.domain) else {
+            return Err(TalusError::Setup("a shear pressure needs a box sheared by Lees-Edwards images".into()));
+        };
+        let len = d.max - d.min;
+        let area = len.element_product() / len[s.gradient];
+        let mut servo = Servo::new(pressure * area, max_speed)?.ramp(ramp)?;
+        if let Some(g) = gain {
+            servo = servo.with_gain(g)?;
+        }
+        self.box_servo = Some(servo);
+        Ok(())
+    }
+
+    /// The servo on a sheared box's gradient length, if it has one (its offset: how far the
+    /// top face moved down, m).
+    pub fn box_servo(&self) -> Option<&Servo> {
+        self.box_servo.as_ref()
+    }
+
+    /// Steers a sheared box's gradient length by the normal stress on its shear plane.
+    fn steer_box(&mut self) {
+        let (Some(shear), Some(flow)) = (self.config.shear, self.box_servo.as_ref().and(self.shear_flow())) else {
+            return;
+        };
+        let t = self.time;
+        let len = self.neighbors.periodic().as_of(t).len;
+        let area = len.element_product() / len[shear.gradient];
+        let servo = self.box_servo.as_mut().expect("checked above");
+        servo.steer(flow.normal_stress * area, t);
+        // Towards the grains is down: the length shrinks at the servo's speed.
+        self.neighbors.steer_box(t, -servo.speed);
     }
 }

@@ -120,7 +120,9 @@ impl Simulation {
         // 3. Forces, fused with the next step's opening when it follows at once (no pour due,
         // no clump: the bodies read their members' forces from the particles' arrays).
         let next_follows = defer && !self.pours_due();
-        let opened = self.force_stage(true, next_follows && self.clumps.is_empty())?;
+        // A box servo measures the stress of the positions the forces were evaluated at.
+        let fuse = next_follows && self.clumps.is_empty() && self.box_servo.is_none();
+        let opened = self.force_stage(true, fuse)?;
         self.steer_own_servos();
         // 4. Close: the half kick now, or left to the next step; the clumps' likewise.
         self.phase = match opened {
@@ -149,14 +151,9 @@ impl Simulation {
     pub(crate) fn open_pass(&mut self, closing: bool) -> Result<bool> {
         let dt = self.config.dt;
         let t0 = Instant::now();
-        let half_skin = 0.5 * self.neighbors.skin();
-        let pass = OpenPass {
-            half_dt: 0.5 * dt,
-            dt,
-            closing,
-            max_move2: half_skin * half_skin,
-            rotate: self.config.orientation,
-        };
+        let limit = self.move_limit();
+        let pass =
+            OpenPass { half_dt: 0.5 * dt, dt, closing, max_move2: limit * limit, rotate: self.config.orientation };
         let n = self.owned_count();
         let found = integrate::open_step(
             &mut self.particles,
@@ -167,6 +164,17 @@ impl Simulation {
         );
         self.timers.integrate += t0.elapsed();
         self.finish_open(found)
+    }
+
+    /// How far a particle may move from its place at the last build before the list is rebuilt,
+    /// for the positions one step on: half the skin, less half what the sliding images of a
+    /// sheared box moved by then (a pair across the faces moves apart by both grains'
+    /// displacements and the slide; [`NeighborList::needs_rebuild`] rebuilds before the slide
+    /// reaches half the skin).
+    pub(super) fn move_limit(&self) -> f64 {
+        let nl = &self.neighbors;
+        let slid = nl.periodic().slid(nl.slide_mark(), self.time + self.config.dt);
+        (0.5 * (nl.skin() - slid)).max(0.0)
     }
 
     /// After an opening pass: fails on a non-finite particle, advances the clock, and says
@@ -228,7 +236,14 @@ impl Simulation {
     /// Every position into the periodic box (positions wrap only at builds).
     fn wrap_periodic(&mut self) {
         let per = *self.neighbors.periodic();
-        if per.any() {
+        if per.shear.is_some() {
+            // Across sheared faces a grain becomes its sliding image: velocity too.
+            let t = self.time;
+            let p = &mut self.particles;
+            for (x, v) in p.position.iter_mut().zip(&mut p.velocity) {
+                (*x, *v) = per.wrap_moving(*x, *v, t);
+            }
+        } else if per.any() {
             let wrap = |xs: &mut [DVec3]| xs.iter_mut().for_each(|x| *x = per.wrap(*x));
             match &self.pool {
                 Some(_) => {

@@ -11,6 +11,7 @@ mod piles;
 mod rigid;
 mod rolling;
 mod servo;
+mod shear;
 
 use glam::DVec3;
 
@@ -125,6 +126,11 @@ pub fn cases() -> Vec<Case> {
             name: "servo-lid",
             description: "A bed pressed by a servo lid: the lid holds its load (1 %), the floor carries it plus the bed's weight",
             run: servo::servo_lid,
+        },
+        Case {
+            name: "lees-edwards-gas",
+            description: "A granular gas sheared by Lees-Edwards images: linear profile at the imposed rate (2 %), no jump at the faces",
+            run: shear::lees_edwards_gas,
         },
         Case {
             name: "incline",

@@ -140,7 +140,7 @@ fn flush(
     found: &mut Found,
 ) {
     let (pos, direct, per) = (pr.position, inp.direct, &inp.image);
-    bt.gather(pr, |i, j| separation(pos, direct, per, i, j), |k| hist.tangential(k - base));
+    bt.gather(pr, |i, j| moving_separation(pos, direct, per, i, j), |k| hist.tangential(k - base));
     bt.run(law, inp.dt_hist);
     for l in 0..bt.len {
         let (i, j, k) = (bt.i[l] as usize, bt.j[l], bt.k[l] as usize - base);
@@ -174,7 +174,7 @@ fn general_rows(inp: &PassInputs, pr: &PairState, lo: usize, hi: usize, hist: &m
     let (pos, rad) = (pr.position, pr.props.radius);
     let base = start[lo] as usize;
     let mut found = Found::default();
-    let mut cand = [(0u32, DVec3::ZERO); CAND];
+    let mut cand = [(0u32, DVec3::ZERO, DVec3::ZERO); CAND];
     for i in lo..hi {
         let (a, b) = (start[i] as usize, start[i + 1] as usize);
         let ri = rad[i];
@@ -186,16 +186,16 @@ fn general_rows(inp: &PassInputs, pr: &PairState, lo: usize, hi: usize, hist: &m
             while next < b && m < CAND {
                 let j = partner[next] as usize;
                 let rs = ri + rad[j];
-                let d = separation(pos, direct, per, i, j);
+                let (d, w) = moving_separation(pos, direct, per, i, j);
                 if d.length_squared() < rs * rs || hist.live(next - base) {
-                    cand[m] = (next as u32, d);
+                    cand[m] = (next as u32, d, w);
                     m += 1;
                 }
                 next += 1;
             }
-            for &(k, d) in &cand[..m] {
+            for &(k, d, w) in &cand[..m] {
                 let (k, j) = (k as usize, partner[k as usize]);
-                let pair = PairAt { i, j: j as usize, d, k: k - base };
+                let pair = PairAt { i, j: j as usize, d, w, k: k - base };
                 if let Some(q) = pair_kernel(pr, inp, pair, hist, &mut found.worst) {
                     found.contacts += 1;
                     sc.add(i, j, q.force, q.ti, q.tj);
@@ -206,13 +206,14 @@ fn general_rows(inp: &PassInputs, pr: &PairState, lo: usize, hi: usize, hist: &m
     found
 }
 
-/// A listed pair (i, j) at separation `d` (the minimum image of xᵢ − xⱼ), its history at
-/// index `k` of the block's history.
+/// A listed pair (i, j) at separation `d` (the minimum image of xᵢ − xⱼ, whose image of j
+/// moves `w` faster than j), its history at index `k` of the block's history.
 #[derive(Clone, Copy)]
 pub(super) struct PairAt {
     pub i: usize,
     pub j: usize,
     pub d: DVec3,
+    pub w: DVec3,
     pub k: usize,
 }
 
@@ -226,7 +227,7 @@ pub(super) fn pair_kernel<B: Bodies>(
     hist: &mut HistMut,
     worst: &mut Worst,
 ) -> Option<PairOut> {
-    let PairAt { i, j, d, k } = pair;
+    let PairAt { i, j, d, w, k } = pair;
     let (r_i, r_j) = (p.radius(i), p.radius(j));
     let rs = r_i + r_j;
     let dist2 = d.length_squared();
@@ -246,7 +247,7 @@ pub(super) fn pair_kernel<B: Bodies>(
     let n = if dist > 0.0 { d * (1.0 / dist) } else { DVec3::X };
     worst.note(overlap, r_i, r_j, i, j);
     let props = inp.table.particle(p.material(i), p.material(j));
-    let (c, ai, aj) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None);
+    let (c, ai, aj) = pair_input(p, i, j, n, overlap, props.law.rolling != RollingModel::None, w);
     let mut h = hist.get(k);
     let cf = contact_force(props, &c, &mut h, inp.dt_hist);
     if inp.update_history || cf.broken {
@@ -300,6 +301,24 @@ pub(in crate::sim) fn separation(pos: &[Shared<DVec3>], direct: &[bool], per: &I
         d
     } else {
         per.of(d)
+    }
+}
+
+/// xᵢ − xⱼ as [`separation`] finds it, and how much faster than j the image of j it reaches
+/// moves (zero but across sheared faces).
+#[inline(always)]
+pub(in crate::sim) fn moving_separation(
+    pos: &[Shared<DVec3>],
+    direct: &[bool],
+    per: &Image,
+    i: usize,
+    j: usize,
+) -> (DVec3, DVec3) {
+    let d = pos[i].get() - pos[j].get();
+    if direct[i] {
+        (d, DVec3::ZERO)
+    } else {
+        per.of_moving(d)
     }
 }
 
