@@ -188,3 +188,20 @@ fn the_box_stress_is_the_contact_virial_beside_the_fluctuations() {
     }
     assert!(s.pressure() > 0.0, "a pressed pair: compression is positive");
 }
+
+/// A servo asked for more than the grains can give closes the box until it is too thin for
+/// the minimum image, and stops the run there, saying why.
+#[test]
+fn a_servo_that_closes_the_box_too_far_stops_the_run() {
+    let mut cfg = SimConfig::new(DT);
+    cfg.domain = Some(Region { min: DVec3::ZERO, max: DVec3::new(L, L, 0.02) });
+    cfg.periodic = [true, true, true];
+    cfg.shear = Some(Shear { flow: 0, gradient: 2, rate: RATE });
+    let mut sim = Simulation::new(cfg).unwrap();
+    let m = sim.add_material(Material::new("grain", 1e7, 0.3, 2500.0, 0.5, 0.5)).unwrap();
+    sim.add_particle(ParticleSpec::new(DVec3::splat(0.005), R, m)).unwrap();
+    sim.hold_shear_pressure(100.0, 50.0, None, 0.0).unwrap();
+    let e = sim.run(2000).unwrap_err().to_string();
+    assert!(e.contains("within twice the interaction cut-off"), "{e}");
+    assert_eq!(sim.step().unwrap_err().to_string(), e);
+}

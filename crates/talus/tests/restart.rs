@@ -222,28 +222,30 @@ fn a_checkpoint_written_as_a_pour_adds_grains_resumes_bitwise() {
     assert_eq!(whole.neighbor_rebuilds(), resumed.neighbor_rebuilds());
 }
 
-/// A checkpoint of format version 4 (which lists no templates, material names, wall
-/// fingerprints or servo states) still resumes bitwise.
+/// Checkpoints of format versions 4 (which lists no templates, material names, wall
+/// fingerprints, servo states or sheared box) and 5 (no sheared box) still resume bitwise.
 #[test]
-fn a_checkpoint_of_the_previous_format_resumes() {
+fn a_checkpoint_of_the_previous_formats_resumes() {
     let mut sim = build();
     sim.run(1500).unwrap();
     let mut s = sim.state();
     (s.templates, s.material_names, s.wall_prints, s.wall_servos) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let v5 = talus::checkpoint::encode(&s, &Provenance::hash_only(HASH));
-    let payload = &v5[28..v5.len() - 8];
-    // The four empty lists (a zero count each) stand before the inputs, which end it.
+    let v6 = talus::checkpoint::encode(&s, &Provenance::hash_only(HASH));
+    let payload = &v6[28..v6.len() - 8];
+    // The four empty lists (a zero count each) and the sheared box's absence (a zero byte)
+    // stand before the inputs, which end it.
     let inputs = 8 + 8 + "the inputs".len() + 8;
     let cut = payload.len() - inputs;
-    assert_eq!(payload[cut - 32..cut], [0u8; 32]);
-    let v4 = sealed_as(4, &[&payload[..cut - 32], &payload[cut..]].concat());
-    let mut resumed = build();
-    resumed.restore(&v4, &Provenance::hash_only(HASH)).unwrap();
-    assert_same(&sim, &resumed);
-
-    resumed.run(500).unwrap();
+    assert_eq!(payload[cut - 33..cut], [0u8; 33]);
+    let v5 = sealed_as(5, &[&payload[..cut - 1], &payload[cut..]].concat());
+    let v4 = sealed_as(4, &[&payload[..cut - 33], &payload[cut..]].concat());
     sim.run(500).unwrap();
-    assert_same(&sim, &resumed);
+    for old in [v4, v5] {
+        let mut resumed = build();
+        resumed.restore(&old, &Provenance::hash_only(HASH)).unwrap();
+        resumed.run(500).unwrap();
+        assert_same(&sim, &resumed);
+    }
 }
 
 /// Checkpoint bytes in a sound envelope (magic, version, length, hash and checksum all right)

@@ -47,12 +47,12 @@ impl Simulation {
     }
 
     /// A serial step's steering: by this simulation's own loads.
-    pub(super) fn steer_own_servos(&mut self) {
+    pub(super) fn steer_own_servos(&mut self) -> Result<()> {
         if self.has_servos() {
             let loads = self.servo_loads();
             self.steer_servos(&loads);
         }
-        self.steer_box();
+        self.steer_box()
     }
 
     /// Holds the normal stress on a sheared box's shear plane at `pressure` (Pa) by moving
@@ -81,17 +81,32 @@ impl Simulation {
         self.box_servo.as_ref()
     }
 
-    /// Steers a sheared box's gradient length by the normal stress on its shear plane.
-    fn steer_box(&mut self) {
+    /// Steers a sheared box's gradient length by the normal stress on its shear plane; fails
+    /// when the length has fallen to twice the interaction cut-off, where a grain would
+    /// touch two images of another (as the set-up refuses such a box).
+    fn steer_box(&mut self) -> Result<()> {
         let (Some(shear), Some(flow)) = (self.config.shear, self.box_servo.as_ref().and(self.shear_flow())) else {
-            return;
+            return Ok(());
         };
         let t = self.time;
         let len = self.neighbors.periodic().as_of(t).len;
+        let cut = 2.0 * self.particles.max_radius() + self.neighbors.skin() + self.neighbors.range();
+        if len[shear.gradient] <= 2.0 * cut {
+            let reason = format!(
+                "the sheared box's servo closed its gradient length to {:.4e} m, within twice the interaction cut-off \
+                 ({cut:.4e} m): hold a lower pressure or shear more grains",
+                len[shear.gradient]
+            );
+            // The run cannot go on: later steps refuse as this one does.
+            let e = TalusError::Setup(reason);
+            self.failed = Some(e.clone());
+            return Err(e);
+        }
         let area = len.element_product() / len[shear.gradient];
         let servo = self.box_servo.as_mut().expect("checked above");
         servo.steer(flow.normal_stress * area, t);
         // Towards the grains is down: the length shrinks at the servo's speed.
         self.neighbors.steer_box(t, -servo.speed);
+        Ok(())
     }
 }

@@ -123,7 +123,7 @@ impl Simulation {
         // A box servo measures the stress of the positions the forces were evaluated at.
         let fuse = next_follows && self.clumps.is_empty() && self.box_servo.is_none();
         let opened = self.force_stage(true, fuse)?;
-        self.steer_own_servos();
+        self.steer_own_servos()?;
         // 4. Close: the half kick now, or left to the next step; the clumps' likewise.
         self.phase = match opened {
             Some(found) => Phase::Opened(found),
