@@ -127,7 +127,7 @@ fn a_sheared_box_holds_its_normal_stress() {
 
 /// A pressed, sheared box saved and restored continues bitwise as the run that never stopped
 /// (the images' travel, the box's length and its servo come back with the grains), and on two
-/// threads runs as on one.
+/// threads, or through the general contact kernel instead of the lanes, runs as on one.
 #[test]
 fn a_pressed_sheared_box_restarts_bitwise() {
     let mut whole = pressed_shear();
@@ -135,6 +135,9 @@ fn a_pressed_sheared_box_restarts_bitwise() {
     let mut threaded = pressed_shear();
     threaded.set_threads(2).unwrap();
     threaded.run(30_000).unwrap();
+    let mut general = pressed_shear();
+    general.use_general_path(true);
+    general.run(30_000).unwrap();
     let mut first = pressed_shear();
     first.run(20_000).unwrap();
     let bytes = first.checkpoint(&talus::checkpoint::Provenance::hash_only(1));
@@ -142,7 +145,7 @@ fn a_pressed_sheared_box_restarts_bitwise() {
     second.restore(&bytes, &talus::checkpoint::Provenance::hash_only(1)).unwrap();
     second.run(10_000).unwrap();
     let bits = |v: DVec3| v.to_array().map(f64::to_bits);
-    for other in [&second, &threaded] {
+    for other in [&second, &threaded, &general] {
         let (a, b) = (whole.particles(), other.particles());
         assert_eq!(a.ids(), b.ids());
         for i in 0..a.len() {

@@ -24,6 +24,9 @@ pub(super) fn pair_input<B: Bodies>(
     let (ri, rj) = (p.radius(i), p.radius(j));
     let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
     let (wi, wj) = (p.omega(i), p.omega(j));
+    // The image's velocity only where it differs from j's, as the lanes take it (adding a
+    // zero would turn −0 into +0).
+    let vj = if image_velocity != DVec3::ZERO { p.velocity(j) + image_velocity } else { p.velocity(j) };
     let c = ContactInput {
         n,
         overlap,
@@ -31,7 +34,7 @@ pub(super) fn pair_input<B: Bodies>(
         r2: rj,
         r_eff: ri * rj / (ri + rj),
         m_eff: effective_mass(p.mass(i), p.fixed(i), p.mass(j), p.fixed(j)),
-        v_rel: p.velocity(i) - p.velocity(j) - image_velocity - (ai * wi + aj * wj).cross(n),
+        v_rel: p.velocity(i) - vj - (ai * wi + aj * wj).cross(n),
         w_rel: wi - wj,
         rolling_inertia: if rolling { rolling_inertia(p, i, Some(j)) } else { 0.0 },
     };

@@ -10,13 +10,13 @@ use super::Simulation;
 ///
 /// σ = (1/V) [Σ_c f_c ⊗ d_c + Σ_i m_i v′_i ⊗ v′_i]
 ///
-/// over the particle–particle contacts c (f_c the force on i, d_c = xᵢ − xⱼ the branch
-/// vector through the minimum image; Christoffersen, Mehrabadi & Nemat-Nasser, J. Appl. Mech.
-/// 48 (1981) 339, eq. 13, signs turned so that compression is positive) and the grains i (v′
-/// the velocity less the mean flow: the mean velocity, plus γ̇ (x_g − ⟨x_g⟩) along the flow
-/// in a sheared box; Campbell, Annu. Rev. Fluid Mech. 22 (1990) 57, §3). V is the domain's
-/// volume (a sheared box's as its servo has made it): exact for a box periodic along every
-/// axis; with walls, their contacts are left out.
+/// over the particle–particle contacts c (f_c the force on i, d_c = xᵢ − xⱼ the branch vector
+/// through the minimum image: the average stress of Christoffersen, Mehrabadi & Nemat-Nasser,
+/// J. Appl. Mech. 48 (1981) 339, signs turned so that compression is positive) and the grains
+/// i (v′ the velocity less the mean flow: the mean velocity, plus γ̇ (x_g − ⟨x_g⟩) along the
+/// flow in a sheared box; the streaming stress of Campbell, Annu. Rev. Fluid Mech. 22 (1990)
+/// 57). V is the domain's volume (a sheared box's as its servo has made it): exact for a box
+/// periodic along every axis; with walls, their contacts are left out.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoxStress {
     /// The contacts' part (Pa); `col(b)[a]` is σ_ab (force along a, branch along b).

@@ -57,7 +57,8 @@ fn fit(points: &[(f64, f64)]) -> (f64, f64) {
 }
 
 /// The gas sheared for 1.5 s (75 strains from no mean flow), then
-/// its mean flow velocity in each of [`LAYERS`] layers across z over the next 1.5 s: the
+/// its mean flow velocity in each of [`LAYERS`] layers across z over the next 4 s (the slope of
+/// a shorter average scatters by 1.5 % from one seed to another, of this one by 0.3 %): the
 /// slope against γ̇ (2 %), and the jump across the faces, v(top face) − v(floor) − γ̇ L_z from
 /// lines through the three layers at each face, against 0 (2 % of γ̇ L_z).
 pub fn lees_edwards_gas() -> Result<Vec<Check>> {
@@ -65,7 +66,7 @@ pub fn lees_edwards_gas() -> Result<Vec<Check>> {
     sim.run((1.5 / DT) as u64)?;
     let (mut sum, mut count) = ([0.0; LAYERS], [0.0; LAYERS]);
     let h = BOX.z / LAYERS as f64;
-    for _ in 0..1500 {
+    for _ in 0..4000 {
         sim.run(200)?;
         let p = sim.particles();
         for (x, v) in p.positions().iter().zip(p.velocities()) {
