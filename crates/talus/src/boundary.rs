@@ -54,14 +54,6 @@ impl Periodic {
         self.axes[0] || self.axes[1] || self.axes[2]
     }
 
-    /// The shortest image of the separation `d` at time `t`, for |d| < 1.5 L along periodic
-    /// axes. Positions are wrapped at every neighbour build and move less than a skin between
-    /// builds, so one shift by L suffices (no call to `round`).
-    #[inline]
-    pub fn image(&self, d: DVec3, t: f64) -> DVec3 {
-        self.at(t).of(d)
-    }
-
     /// The box at time `t`: its lengths and the images' offset along the flow then (rebased:
     /// `motion.since` = `t`, the same growth).
     pub fn as_of(&self, t: f64) -> Periodic {
@@ -115,8 +107,9 @@ impl Periodic {
         (travel - mark[0]).abs() + (length - mark[1]).abs()
     }
 
-    /// The minimum image at time `t` in a form for inner loops ([`Periodic::image`] builds one
-    /// per call): [`Image::of`] shifts without testing which axes are periodic.
+    /// The minimum image at time `t`, for inner loops: [`Image::of`] shifts without testing
+    /// which axes are periodic. Positions are wrapped at every neighbour build and move less
+    /// than a skin between builds, so one shift by L suffices (no call to `round`).
     #[inline]
     pub fn at(&self, t: f64) -> Image {
         let now = self.as_of(t);
@@ -285,10 +278,10 @@ mod tests {
     #[test]
     fn image_and_wrap() {
         let p = Periodic { len: DVec3::new(10.0, 10.0, 10.0), axes: [true, false, true], ..Default::default() };
-        assert_eq!(p.image(DVec3::new(9.0, 9.0, -6.0), 0.0), DVec3::new(-1.0, 9.0, 4.0));
-        assert_eq!(p.image(DVec3::new(-12.0, 0.0, 14.0), 0.0), DVec3::new(-2.0, 0.0, 4.0));
+        assert_eq!(p.at(0.0).of(DVec3::new(9.0, 9.0, -6.0)), DVec3::new(-1.0, 9.0, 4.0));
+        assert_eq!(p.at(0.0).of(DVec3::new(-12.0, 0.0, 14.0)), DVec3::new(-2.0, 0.0, 4.0));
         assert_eq!(p.wrap(DVec3::new(10.5, 12.0, -0.5)), DVec3::new(0.5, 12.0, 9.5));
-        assert_eq!(p.image(DVec3::new(4.9, -99.0, -5.1), 0.0), DVec3::new(4.9, -99.0, 4.9));
+        assert_eq!(p.at(0.0).of(DVec3::new(4.9, -99.0, -5.1)), DVec3::new(4.9, -99.0, 4.9));
     }
 
     /// A box 10 long along x and z, sheared at 0.3/s along x across z: at t = 2 s the image

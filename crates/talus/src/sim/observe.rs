@@ -163,11 +163,12 @@ impl Simulation {
             return 0.0;
         }
         let (p, nl) = (&self.particles, &self.neighbors);
+        let image = nl.periodic().at(self.time);
         let mut e = 0.0;
         for i in 0..p.len() {
             for (k, j) in nl.pairs_of(i) {
                 let (ri, rj) = (p.radius[i], p.radius[j]);
-                let overlap = ri + rj - nl.periodic().image(p.position[i] - p.position[j], self.time).length();
+                let overlap = ri + rj - image.of(p.position[i] - p.position[j]).length();
                 let props = table.particle(p.material[i], p.material[j]);
                 e += elastic_energy(props, overlap, ri * rj / (ri + rj), &nl.history(k));
             }
