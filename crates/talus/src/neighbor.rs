@@ -900,15 +900,7 @@ impl NeighborList {
                 }
             }
         }
-        partner[from..].sort_unstable();
-        let mut kept = from;
-        for k in from..partner.len() {
-            if k == from || partner[k] != partner[kept - 1] {
-                partner[kept] = partner[k];
-                kept += 1;
-            }
-        }
-        partner.truncate(kept);
+        crate::util::sort_dedup_tail(partner, from);
     }
 
     /// Appends the particles j > i of `cell` within the cut-off of particle i (through the

@@ -197,15 +197,7 @@ impl TriMesh {
                 }
             }
         }
-        out[start..].sort_unstable();
-        let mut k = start;
-        for i in start..out.len() {
-            if k == start || out[i] != out[k - 1] {
-                out[k] = out[i];
-                k += 1;
-            }
-        }
-        out.truncate(k);
+        crate::util::sort_dedup_tail(out, start);
     }
 
     /// The contacts of a sphere centred at `x` with the triangles `cands`, closer than
