@@ -144,16 +144,15 @@ impl Periodic {
         x
     }
 
-    /// A grain at `x` moving at `v` brought into the box at time `t`: across sheared faces it
-    /// becomes its sliding image (shifted along the flow by the images' offset, its velocity
-    /// by their speed and the face's growth), then every periodic axis wraps as in
-    /// [`Periodic::wrap`].
+    /// A grain at `x` moving at `v` brought into the box at the time of `now` (this box's
+    /// [`Periodic::at`] then, built once for all the grains): across sheared faces it becomes
+    /// its sliding image (shifted along the flow by the images' offset, its velocity by their
+    /// speed and the face's growth), then every periodic axis wraps as in [`Periodic::wrap`].
     #[inline]
-    pub fn wrap_moving(&self, x: DVec3, v: DVec3, t: f64) -> (DVec3, DVec3) {
+    pub fn wrap_moving(&self, x: DVec3, v: DVec3, now: &Image) -> (DVec3, DVec3) {
         let Some(s) = self.shear else {
             return (self.wrap(x), v);
         };
-        let now = self.at(t);
         let (f, g) = (s.flow, s.gradient);
         let (mut x, mut v) = (x, v);
         // The number of lengths the wrap moves it by, from the wrap itself: a grain a rounding
@@ -300,7 +299,7 @@ mod tests {
         assert!((d - DVec3::new(4.5, 0.0, 1.0)).length() < 1e-12, "{d}");
         assert!((w - DVec3::new(-3.0, 0.0, 0.0)).length() < 1e-12, "{w}");
         // A grain through the floor comes back at the top, slid and slower.
-        let (x, v) = p.wrap_moving(DVec3::new(1.0, 2.0, -0.5), DVec3::new(0.1, 0.0, -1.0), 2.0);
+        let (x, v) = p.wrap_moving(DVec3::new(1.0, 2.0, -0.5), DVec3::new(0.1, 0.0, -1.0), &p.at(2.0));
         assert!((x - DVec3::new(7.0, 2.0, 9.5)).length() < 1e-12, "{x}");
         assert!((v - DVec3::new(3.1, 0.0, -1.0)).length() < 1e-12, "{v}");
         // A growing box: the length, the travel (γ̇ ∫ L dt) and what a pair across moved.

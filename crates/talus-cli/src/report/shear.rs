@@ -6,8 +6,7 @@ use anyhow::{bail, Result};
 use serde::Serialize;
 use talus::analysis::shear::{self, ShearSeries, SteadyShear};
 
-use super::oedometer::WallSeries;
-use super::run_data::RunData;
+use super::run_data::{series, RunData};
 use super::Report;
 use crate::render::plot::{Plot, Series, Style};
 use crate::scenario::ShearAnalysisDef;
@@ -25,10 +24,11 @@ pub struct ShearOut {
 
 /// The section.
 pub(super) fn section(d: &RunData, def: &ShearAnalysisDef, rep: &mut Report) -> Result<()> {
-    let s = WallSeries::read(d)?;
+    let s = series(&d.dir)?;
     let column = |name: &str| {
-        s.column(name)
-            .map_err(|_| anyhow::anyhow!("analysis.shear: series.csv has no `{name}` (is [domain.shear] set?)"))
+        s.get(name)
+            .cloned()
+            .ok_or_else(|| anyhow::anyhow!("analysis.shear: series.csv has no `{name}` (is [domain.shear] set?)"))
     };
     let (time, mu, i, phi, p) = (
         column("time")?,

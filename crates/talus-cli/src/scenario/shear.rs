@@ -68,12 +68,7 @@ pub(super) fn hold_pressure(src: &Source, domain: &DomainDef, sim: &mut Simulati
             src.error("domain.shear.pressure", format!("{pressure} is invalid: must be a finite pressure > 0 (Pa)"))
         );
     }
-    sim.hold_shear_pressure(pressure, max_speed, def.gain, def.ramp).map_err(|e| match e {
-        talus::TalusError::InvalidParameter { field, value, problem, .. } => {
-            src.error(&format!("domain.shear.{field}"), format!("{value} is invalid: {problem}"))
-        }
-        other => src.error("domain.shear", other.to_string()),
-    })
+    sim.hold_shear_pressure(pressure, max_speed, def.gain, def.ramp).map_err(|e| src.engine("domain.shear", e))
 }
 
 /// `[analysis] shear` needs a sheared domain and a finite start time ≥ 0.

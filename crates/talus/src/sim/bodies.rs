@@ -24,9 +24,7 @@ pub(super) fn pair_input<B: Bodies>(
     let (ri, rj) = (p.radius(i), p.radius(j));
     let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
     let (wi, wj) = (p.omega(i), p.omega(j));
-    // The image's velocity only where it differs from j's, as the lanes take it (adding a
-    // zero would turn −0 into +0).
-    let vj = if image_velocity != DVec3::ZERO { p.velocity(j) + image_velocity } else { p.velocity(j) };
+    let vj = image_velocity_of(p.velocity(j), image_velocity);
     let c = ContactInput {
         n,
         overlap,
@@ -39,6 +37,18 @@ pub(super) fn pair_input<B: Bodies>(
         rolling_inertia: if rolling { rolling_inertia(p, i, Some(j)) } else { 0.0 },
     };
     (c, ai, aj)
+}
+
+/// The velocity of a partner moving at `v` as its periodic image that moves `w` faster sees
+/// it; `v` itself where `w` is zero (adding a zero would turn −0 into +0, and the same pair
+/// would differ in its last bit between the lanes and the general kernel, which both call this).
+#[inline(always)]
+pub(super) fn image_velocity_of(v: DVec3, w: DVec3) -> DVec3 {
+    if w != DVec3::ZERO {
+        v + w
+    } else {
+        v
+    }
 }
 
 /// The contact input of particle i against the wall contact `wc` (a wall spinning at

@@ -281,12 +281,9 @@ impl Batch {
             self.mj[c][q] = p.props.mass[j];
             self.fi[c][q] = p.props.fixed[i];
             self.fj[c][q] = p.props.fixed[j];
-            let (vi, mut vj, wi, wj) = (p.velocity[i].get(), p.velocity[j].get(), p.omega[i].get(), p.omega[j].get());
-            // j's sliding image across sheared faces (a test, not an addition of zero, which
-            // would turn −0 into +0).
-            if w != DVec3::ZERO {
-                vj += w;
-            }
+            let (vi, wi, wj) = (p.velocity[i].get(), p.omega[i].get(), p.omega[j].get());
+            // j's sliding image across sheared faces.
+            let vj = super::bodies::image_velocity_of(p.velocity[j].get(), w);
             let v = &mut self.v;
             (v[0][c][q], v[1][c][q], v[2][c][q]) = (vi.x, vi.y, vi.z);
             (v[3][c][q], v[4][c][q], v[5][c][q]) = (vj.x, vj.y, vj.z);

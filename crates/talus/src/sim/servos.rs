@@ -62,11 +62,9 @@ impl Simulation {
     /// over the target load) and `ramp` (s). The box's stress is measured after every force
     /// evaluation, which costs a second pass over the contacts.
     pub fn hold_shear_pressure(&mut self, pressure: f64, max_speed: f64, gain: Option<f64>, ramp: f64) -> Result<()> {
-        let (Some(s), Some(d)) = (self.config.shear, self.config.domain) else {
+        let Some(area) = self.shear_plane_area() else {
             return Err(TalusError::Setup("a shear pressure needs a box sheared by Lees-Edwards images".into()));
         };
-        let len = d.max - d.min;
-        let area = len.element_product() / len[s.gradient];
         let mut servo = Servo::new(pressure * area, max_speed)?.ramp(ramp)?;
         if let Some(g) = gain {
             servo = servo.with_gain(g)?;
@@ -81,30 +79,40 @@ impl Simulation {
         self.box_servo.as_ref()
     }
 
+    /// The area of a sheared box's shear plane, L_f L_v (m²; the gradient length does not
+    /// enter it, so a servo on that length leaves it as it is); `None` without shear.
+    fn shear_plane_area(&self) -> Option<f64> {
+        let (s, d) = (self.config.shear?, self.config.domain?);
+        let len = d.max - d.min;
+        Some(len[s.flow] * len[3 - s.flow - s.gradient])
+    }
+
     /// Steers a sheared box's gradient length by the normal stress on its shear plane; fails
     /// when the length has fallen to twice the interaction cut-off, where a grain would
     /// touch two images of another (as the set-up refuses such a box).
     fn steer_box(&mut self) -> Result<()> {
-        let (Some(shear), Some(flow)) = (self.config.shear, self.box_servo.as_ref().and(self.shear_flow())) else {
+        let (Some(shear), Some(area)) = (self.config.shear, self.shear_plane_area()) else {
+            return Ok(());
+        };
+        // Only a box with a servo pays for the pass over the contacts.
+        let Some(stress) = self.box_servo.as_ref().and_then(|_| self.box_stress()) else {
             return Ok(());
         };
         let t = self.time;
-        let len = self.neighbors.periodic().as_of(t).len;
+        let length = self.neighbors.periodic().mark(t)[1];
         let cut = 2.0 * self.particles.max_radius() + self.neighbors.skin() + self.neighbors.range();
-        if len[shear.gradient] <= 2.0 * cut {
+        if length <= 2.0 * cut {
             let reason = format!(
-                "the sheared box's servo closed its gradient length to {:.4e} m, within twice the interaction cut-off \
-                 ({cut:.4e} m): hold a lower pressure or shear more grains",
-                len[shear.gradient]
+                "the sheared box's servo closed its gradient length to {length:.4e} m, within twice the interaction \
+                 cut-off ({cut:.4e} m): hold a lower pressure or shear more grains"
             );
             // The run cannot go on: later steps refuse as this one does.
             let e = TalusError::Setup(reason);
             self.failed = Some(e.clone());
             return Err(e);
         }
-        let area = len.element_product() / len[shear.gradient];
         let servo = self.box_servo.as_mut().expect("checked above");
-        servo.steer(flow.normal_stress * area, t);
+        servo.steer(stress.component(shear.gradient, shear.gradient) * area, t);
         // Towards the grains is down: the length shrinks at the servo's speed.
         self.neighbors.steer_box(t, -servo.speed);
         Ok(())

@@ -238,10 +238,15 @@ impl Simulation {
         let per = *self.neighbors.periodic();
         if per.shear.is_some() {
             // Across sheared faces a grain becomes its sliding image: velocity too.
-            let t = self.time;
+            let now = per.at(self.time);
             let p = &mut self.particles;
-            for (x, v) in p.position.iter_mut().zip(&mut p.velocity) {
-                (*x, *v) = per.wrap_moving(*x, *v, t);
+            let wrap = |(x, v): (&mut DVec3, &mut DVec3)| (*x, *v) = per.wrap_moving(*x, *v, &now);
+            match &self.pool {
+                Some(_) => {
+                    use rayon::prelude::*;
+                    p.position.par_iter_mut().zip(p.velocity.par_iter_mut()).with_min_len(4096).for_each(wrap);
+                }
+                None => p.position.iter_mut().zip(&mut p.velocity).for_each(wrap),
             }
         } else if per.any() {
             let wrap = |xs: &mut [DVec3]| xs.iter_mut().for_each(|x| *x = per.wrap(*x));
