@@ -561,6 +561,11 @@ fn groups(count: u64, wg: u32) -> (u32, u32) {
 impl GpuSim {
     /// Uploads the state of `sim` (set up first) to the device.
     pub fn new(gpu: &Gpu, sim: &mut Simulation, opts: &GpuOptions) -> Result<GpuSim, GpuError> {
+        if sim.particles().external().is_some() {
+            // Set by a driver between steps of the host's engine (a coupled solver), which
+            // the device's step loop does not call back.
+            return Err(GpuError::Unsupported("external forces (run the coupling on the CPU, threaded)".into()));
+        }
         let setup = sim.device_setup()?;
         let state = sim.device_state()?;
         Self::from_parts(gpu, &setup, state, sim.time(), opts)

@@ -129,6 +129,9 @@ pub struct Distributed {
     /// The last step's closing half kick is still to do (only between the steps of one
     /// [`Distributed::run`]).
     kick_pending: bool,
+    /// The external forces and torques by particle id ([`Distributed::set_external_forces`]),
+    /// held again on the owned particles after every migration.
+    external: HashMap<u64, (DVec3, DVec3)>,
     /// Statistics of the communication.
     pub stats: CommStats,
 }
@@ -239,8 +242,14 @@ impl Distributed {
             buf_out: Vec::new(),
             buf_in: Vec::new(),
             kick_pending: false,
+            external: HashMap::default(),
             stats: CommStats::default(),
         };
+        // A restored state's external forces, which every rank holds whole.
+        if let Some((f, t)) = d.sim.particles().external() {
+            let ids = d.sim.particles().ids();
+            d.external = ids.iter().zip(f.iter().zip(t)).map(|(&id, (&f, &t))| (id, (f, t))).collect();
+        }
         // Every rank holds the whole system and keeps its share through the phases of a
         // rebuild: the particles other ranks own are dropped (each owner has them too, with the
         // histories it keeps), the pairs with those that become ghosts here keep theirs by id.
@@ -456,6 +465,10 @@ impl Distributed {
         let reorder = (self.stats.rebuilds + 1) % talus::sim::REORDER_EVERY == 0;
         let settled = self.sim.settle_owned(&arrived, reorder);
         Self::agree_ok(&self.world, me, settled)?;
+        if !self.external.is_empty() {
+            let table = &self.external;
+            self.sim.hold_external_forces(false, |id| table.get(&id).copied());
+        }
         let r = self.send_ghosts(pairs, walls);
         self.stats.rebuild_time += t0.elapsed();
         r
@@ -763,6 +776,32 @@ impl Distributed {
         }
     }
 
+    /// Holds these external forces (N) and torques (N m) on the particles with these stable
+    /// ids, all others none, from now until they are set again (the hook of a coupled solver,
+    /// [`Simulation::set_external_forces`] of a serial run). Each rank may list any ids, its
+    /// own or all of them; a particle keeps its force when it migrates. Collective: every rank
+    /// calls it between the same steps, with the same list.
+    pub fn set_external_forces(&mut self, by_id: &[(u64, DVec3, DVec3)]) -> talus::Result<()> {
+        if !self.sim.clumps().is_empty() {
+            return Err(TalusError::Setup(
+                "external forces on clumps are not distributed yet: run the coupling threaded".into(),
+            ));
+        }
+        let external: HashMap<u64, (DVec3, DVec3)> = by_id.iter().map(|&(id, f, t)| (id, (f, t))).collect();
+        let n = self.sim.owned_count();
+        let owned = &self.sim.particles().ids()[..n];
+        let (f, t): (Vec<DVec3>, Vec<DVec3>) =
+            owned.iter().map(|id| external.get(id).copied().unwrap_or_default()).unzip();
+        let set = if external.is_empty() {
+            self.sim.clear_external_forces();
+            Ok(())
+        } else {
+            self.sim.set_external_forces(&f, Some(&t))
+        };
+        self.external = external;
+        Self::agree(&self.world, self.rank, set.err())
+    }
+
     /// The whole system's state, merged on rank 0 (`None` elsewhere): particles by id,
     /// histories by key, counters summed. What a serial run of the same scenario would
     /// checkpoint, so it restarts on any number of ranks, or serially. Collective.
@@ -775,6 +814,12 @@ impl Distributed {
             match merged.as_mut() {
                 None => merged = Some(s),
                 Some(m) => {
+                    if !(m.external.is_empty() && s.external.is_empty()) {
+                        // A share without external forces holds zero ones.
+                        let none = (DVec3::ZERO, DVec3::ZERO);
+                        m.external.resize(m.particles.len(), none);
+                        m.external.extend(s.external.iter().copied().chain(std::iter::repeat(none)).take(s.particles.len()));
+                    }
                     m.particles.extend(s.particles);
                     m.bodies.extend(s.bodies);
                     m.x_ref.extend(s.x_ref);
@@ -795,6 +840,9 @@ impl Distributed {
         let with_ref = m.x_ref.len() == m.particles.len();
         m.x_ref = if with_ref { order.iter().map(|&i| m.x_ref[i]).collect() } else { Vec::new() };
         m.particles = order.iter().map(|&i| m.particles[i]).collect();
+        if !m.external.is_empty() {
+            m.external = order.iter().map(|&i| m.external[i]).collect();
+        }
         // Bodies in their members' order, as a serial run keeps them.
         m.bodies.sort_by_key(|b| b.members.iter().copied().min());
         m.pair_hist.sort_by_key(|(k, _)| *k);

@@ -70,6 +70,16 @@ fn periodic_gas_agrees_and_conserves_momentum() {
     }
 }
 
+/// External forces (a coupled solver's) set by id on the ranks follow their particles across
+/// sub-domains: the gas pushed grain by grain agrees with the serial run pushed by index, and
+/// the gathered state holds every force as it was set.
+#[test]
+fn external_forces_follow_their_particles_across_ranks() {
+    for np in [2, 4] {
+        mpirun(np, &["compare", "gas+external", "1000"]);
+    }
+}
+
 /// For a given number of ranks, bitwise the same trajectory every time and with 1 or 2
 /// threads per rank (hybrid runs): the pour (walls, insertion) and the chute (32,000 spheres,
 /// enough for the threaded force blocks and neighbour build to engage).

@@ -129,6 +129,20 @@ pub(crate) fn positive(object: &str, field: &'static str, value: f64) -> Result<
     }
 }
 
+/// Checks that every component of `v` is finite.
+pub(crate) fn finite_vector(object: &str, field: &'static str, v: glam::DVec3) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(TalusError::InvalidParameter {
+            object: object.to_string(),
+            field,
+            value: v.into(),
+            problem: "every component must be a finite number".into(),
+        })
+    }
+}
+
 /// Checks that `value` is finite and in the closed interval `[lo, hi]`.
 pub(crate) fn in_closed(object: &str, field: &'static str, value: f64, lo: f64, hi: f64) -> Result<()> {
     if value.is_finite() && value >= lo && value <= hi {

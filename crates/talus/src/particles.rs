@@ -27,6 +27,11 @@ pub struct Particles {
     /// The clump each particle belongs to ([`FREE`]: none); empty while there are no clumps,
     /// so that a run of spheres carries nothing of it.
     pub(crate) body: Vec<u32>,
+    /// Forces (N) and torques (N m) set from outside the engine (a fluid's drag in a coupled
+    /// run: [`crate::Simulation::set_external_forces`]), added to every force evaluation;
+    /// empty while none were set, so that a run without them carries nothing of them.
+    pub(crate) external_force: Vec<DVec3>,
+    pub(crate) external_torque: Vec<DVec3>,
 }
 
 /// The body index of a particle that belongs to no clump.
@@ -87,6 +92,12 @@ impl Particles {
     pub fn fixed(&self) -> &[bool] {
         &self.fixed
     }
+    /// The external forces (N) and torques (N m) held on the particles, when any were set
+    /// (see [`crate::Simulation::set_external_forces`]).
+    pub fn external(&self) -> Option<(&[DVec3], &[DVec3])> {
+        (!self.external_force.is_empty()).then_some((&self.external_force, &self.external_torque))
+    }
+
     /// The clump particle `i` is a member of, if any.
     pub fn body_of(&self, i: usize) -> Option<u32> {
         self.body.get(i).copied().filter(|&b| b != FREE)
@@ -148,6 +159,10 @@ impl Particles {
         if !self.body.is_empty() {
             self.body.push(FREE);
         }
+        if !self.external_force.is_empty() {
+            self.external_force.push(DVec3::ZERO);
+            self.external_torque.push(DVec3::ZERO);
+        }
     }
 
     /// Reorders the particles: the new particle k is the old particle `order[k]`.
@@ -174,6 +189,10 @@ impl Particles {
         apply(&mut self.fixed, order);
         if !self.body.is_empty() {
             apply(&mut self.body, order);
+        }
+        if !self.external_force.is_empty() {
+            apply(&mut self.external_force, order);
+            apply(&mut self.external_torque, order);
         }
     }
 
@@ -206,6 +225,10 @@ impl Particles {
         if !self.body.is_empty() {
             compact(&mut self.body, keep);
         }
+        if !self.external_force.is_empty() {
+            compact(&mut self.external_force, keep);
+            compact(&mut self.external_torque, keep);
+        }
         before - self.len()
     }
 
@@ -226,6 +249,8 @@ impl Particles {
             + held(&self.material)
             + held(&self.fixed)
             + held(&self.body)
+            + held(&self.external_force)
+            + held(&self.external_torque)
     }
 
     /// Largest radius, 0 when empty.

@@ -192,12 +192,23 @@ fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64],
     // are not neighbours and sub-domains narrow.
     let balance = case.ends_with("+balance").then_some(talus_mpi::Balance { threshold: 1.1, every: 500 });
     let case = case.trim_end_matches("+balance");
+    // `CASE+external`: a force and torque on every particle from outside, set by id on the
+    // ranks and by index serially, followed through migrations.
+    let external = case.ends_with("+external").then(|| external_field(&build(case.trim_end_matches("+external"))));
+    let case = case.trim_end_matches("+external");
     let mut serial = serial.map(|_| {
         let mut s = build(case);
         s.setup().unwrap();
+        if let Some(field) = &external {
+            let (f, t): (Vec<DVec3>, Vec<DVec3>) = s.particles().ids().iter().map(|id| field_of(field, *id)).unzip();
+            s.set_external_forces(&f, Some(&t)).expect("serial external forces");
+        }
         s
     });
     let mut d = Distributed::new(world, build(case), balance).expect("distributed start");
+    if let Some(field) = &external {
+        d.set_external_forces(field).expect("distributed external forces");
+    }
     let mut ok = true;
     let mut done = 0;
     let plan: Vec<(u64, bool)> = strict.iter().map(|&k| (k, true)).chain(loose.iter().map(|&k| (k, false))).collect();
@@ -216,6 +227,11 @@ fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64],
         let gathered = d.gather_state();
         let (Some(s), Some(g)) = (serial.as_ref(), gathered) else { continue };
         let diff = compare_states(&g, s, &dc);
+        // The gathered state holds each particle's external force as it was set.
+        let external_kept = external.as_ref().is_none_or(|field| {
+            g.external.len() == g.particles.len()
+                && g.particles.iter().zip(&g.external).all(|(p, e)| *e == field_of(field, p.id))
+        });
         let size = counts.len();
         let mut keys: Vec<(u64, u64)> = g.pair_hist.iter().map(|(k, _)| *k).collect();
         keys.sort_unstable();
@@ -228,11 +244,12 @@ fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64],
             - ss.particles.iter().map(|p| p.x.z).fold(f64::INFINITY, f64::min);
         let dz = (zd - zs).abs() / height.max(1e-300);
         println!(
-            "RESULT case={case}{} ranks={size} step={k} {} particles={} same_ids={} dx={:.3e} dv={:.3e} dw={:.3e} \
+            "RESULT case={case}{}{} ranks={size} step={k} {} particles={} same_ids={} dx={:.3e} dv={:.3e} dw={:.3e} \
              ekin_rel={:.3e} erot_rel={:.3e} dhist={:.3e} hist_missing={} contacts={} only_serial={} only_dist={} \
              marginal={} duplicates={dups} history_duplicates={hist_dups} mean_z_rel={dz:.3e} per_rank={counts:?} \
              balances={balances}",
             if balance.is_some() { "+balance" } else { "" },
+            if external.is_some() { "+external" } else { "" },
             if is_strict { "strict" } else { "loose" },
             g.particles.len(),
             diff.same_ids,
@@ -249,7 +266,7 @@ fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64],
             diff.marginal,
         );
         let bound_x = 1e-9 * scale;
-        let common = diff.same_ids && dups == 0 && hist_dups == 0;
+        let common = diff.same_ids && dups == 0 && hist_dups == 0 && external_kept;
         let good = if is_strict {
             common
                 && diff.contacts_only_serial == 0
@@ -271,6 +288,25 @@ fn compare(world: mpi::topology::SimpleCommunicator, case: &str, strict: &[u64],
         ok &= good;
     }
     ok
+}
+
+/// A force and torque for every particle of `s`, by id: each grain pushed by a tenth of its
+/// weight on Earth along a direction that differs from grain to grain, and spun.
+fn external_field(s: &Simulation) -> Vec<(u64, DVec3, DVec3)> {
+    let p = s.particles();
+    (0..p.len())
+        .map(|i| {
+            let id = p.ids()[i] as f64;
+            let dir = DVec3::new(id.sin(), (1.7 * id).cos(), (0.3 * id).sin());
+            let (m, r) = (p.masses()[i], p.radii()[i]);
+            (p.ids()[i], 0.981 * m * dir, 0.981 * m * r * dir.cross(DVec3::Z))
+        })
+        .collect()
+}
+
+/// The force and torque of `field` on particle `id`.
+fn field_of(field: &[(u64, DVec3, DVec3)], id: u64) -> (DVec3, DVec3) {
+    field.iter().find(|e| e.0 == id).map_or((DVec3::ZERO, DVec3::ZERO), |e| (e.1, e.2))
 }
 
 /// The gas without gravity in a periodic box: the particle count stays and the momentum

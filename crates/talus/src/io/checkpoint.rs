@@ -26,7 +26,7 @@ use crate::neighbor::{WallSlots, MAX_WALL_CONTACTS};
 /// First bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"TALUSCKP";
 /// The format version this build writes.
-pub const VERSION: u32 = 6;
+pub const VERSION: u32 = 7;
 
 /// The earliest format version this build reads: version 4 lacks the materials' names and
 /// the walls' fingerprints (a state started from one maps materials by index, and keeps no
@@ -494,6 +494,9 @@ pub struct Saved {
     pub wall_servos: Vec<(u32, [f64; 4])>,
     /// A sheared box's state (none before version 6, or without Lees–Edwards shear).
     pub shear_box: Option<SavedShearBox>,
+    /// The external forces (N) and torques (N m) held on the particles, one pair per particle
+    /// in the order of `particles` (empty: none; always before version 7).
+    pub external: Vec<(DVec3, DVec3)>,
 }
 
 /// A box sheared by Lees–Edwards images as a checkpoint holds it: what the images' offset
@@ -638,6 +641,11 @@ pub fn encode(s: &Saved, provenance: &Provenance) -> Vec<u8> {
         w.u8(b.servo.is_some() as u8);
         b.servo.iter().flatten().for_each(|x| w.f64(*x));
     }
+    w.u64(s.external.len() as u64);
+    for (f, t) in &s.external {
+        w.vec3(*f);
+        w.vec3(*t);
+    }
     w.u64(provenance.inputs.len() as u64);
     for (what, h) in &provenance.inputs {
         w.text(what);
@@ -761,6 +769,11 @@ fn parse(bytes: &[u8]) -> Result<(Saved, u64, Provenance), CheckpointError> {
         let servo = if r.u8()? == 1 { Some([r.f64()?, r.f64()?, r.f64()?, r.f64()?]) } else { None };
         shear_box = Some(SavedShearBox { length, motion, mark, servo });
     }
+    let mut external = Vec::new();
+    if version >= 7 {
+        let n = r.count(48)?;
+        external = (0..n).map(|_| Ok((r.vec3()?, r.vec3()?))).collect::<Result<_, CheckpointError>>()?;
+    }
     let written_for = r.provenance()?;
     if r.at != r.b.len() {
         return Err(CheckpointError::Malformed(format!("{} bytes after the end of the state", r.b.len() - r.at)));
@@ -790,6 +803,7 @@ fn parse(bytes: &[u8]) -> Result<(Saved, u64, Provenance), CheckpointError> {
         wall_prints,
         wall_servos,
         shear_box,
+        external,
     };
     Ok((saved, found, written_for))
 }
@@ -812,6 +826,12 @@ fn validate(s: &Saved) -> Result<(), CheckpointError> {
     }
     if !s.x_ref.is_empty() && s.x_ref.len() != s.particles.len() {
         return bad(format!("{} reference positions for {} particles", s.x_ref.len(), s.particles.len()));
+    }
+    if !s.external.is_empty() && s.external.len() != s.particles.len() {
+        return bad(format!("{} external forces for {} particles", s.external.len(), s.particles.len()));
+    }
+    if s.external.iter().any(|(f, t)| !(f.is_finite() && t.is_finite())) {
+        return bad("an external force or torque is not finite".into());
     }
     let mut ids = std::collections::HashSet::with_capacity(s.particles.len());
     for p in &s.particles {

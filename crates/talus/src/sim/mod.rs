@@ -16,6 +16,8 @@ use crate::wall::Wall;
 
 mod bodies;
 mod clumps;
+mod edit;
+mod external;
 mod forces;
 mod inherit;
 mod lanes;

@@ -251,6 +251,8 @@ pub(super) fn pair_forces(
             }
         }
     }
+    // Taken out for the stage (only read) and put back, as the forces are.
+    let external = (std::mem::take(&mut p.external_force), std::mem::take(&mut p.external_torque));
     let inp = PassInputs {
         start: list.start,
         partner: list.partner,
@@ -261,6 +263,7 @@ pub(super) fn pair_forces(
         plain: settings.plain.as_ref(),
         gravity: settings.gravity,
         owned: settings.owned,
+        external: (!external.0.is_empty()).then_some((&external.0[..], &external.1[..])),
         dt_hist: settings.dt_hist,
         update_history: settings.update_history,
     };
@@ -297,6 +300,7 @@ pub(super) fn pair_forces(
         }
     };
     (p.force, p.torque) = (force, torque);
+    (p.external_force, p.external_torque) = external;
     out
 }
 

@@ -207,6 +207,19 @@ impl Simulation {
         Ok(())
     }
 
+    /// Holds the external force and torque `of(id)` on each particle (zero where `None`; none
+    /// at all when `none`), the forces of the current state left as they are: a distributed
+    /// driver's, after its particles migrated (they travel without theirs) and before their
+    /// forces are evaluated.
+    pub fn hold_external_forces(&mut self, none: bool, of: impl Fn(u64) -> Option<(DVec3, DVec3)>) {
+        let p = &mut self.particles;
+        if none {
+            (p.external_force, p.external_torque) = (Vec::new(), Vec::new());
+        } else {
+            (p.external_force, p.external_torque) = p.id.iter().map(|&id| of(id).unwrap_or_default()).unzip();
+        }
+    }
+
     /// Last phase: appends the `ghosts` and builds the neighbour list, carrying every history:
     /// the survivors' by index (a merge, no map), those the immigrants brought (`pairs`,
     /// `walls`, keyed by id) and those with old ghosts that are still here, by id.

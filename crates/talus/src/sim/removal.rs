@@ -20,6 +20,21 @@ pub(super) struct Removal {
     pub by_outlet: Vec<(u64, f64)>,
     /// Particles removed for leaving the domain, by the face they crossed ([`DOMAIN_FACES`]).
     pub by_face: [u64; 6],
+    /// The particles a driver asked to remove ([`Simulation::remove_particles`]), false by
+    /// index, taken out at the next build.
+    pub requested: Option<Vec<bool>>,
+}
+
+/// The particles both masks keep (`None`: all), over `n` particles; a mask shorter than
+/// that keeps those it does not reach (particles added after it was made).
+pub(super) fn kept_by_both(a: Option<Vec<bool>>, b: Option<Vec<bool>>, n: usize) -> Option<Vec<bool>> {
+    match (a, b) {
+        (None, None) => None,
+        (a, b) => {
+            let keeps = |m: &Option<Vec<bool>>, i: usize| m.as_ref().map_or(true, |m| m.get(i).copied().unwrap_or(true));
+            Some((0..n).map(|i| keeps(&a, i) && keeps(&b, i)).collect())
+        }
+    }
 }
 
 /// Where a particle that leaves goes: out of the domain through a face, or into an outlet.

@@ -49,6 +49,10 @@ impl Simulation {
                 .filter_map(|(k, w)| w.servo.as_ref().map(|s| (k as u32, [s.offset, s.speed, s.since, s.load])))
                 .collect(),
             shear_box: self.saved_shear_box(),
+            external: match p.external() {
+                Some((f, t)) => f.iter().zip(t).take(self.owned_count()).map(|(f, t)| (*f, *t)).collect(),
+                None => Vec::new(),
+            },
         }
     }
 
@@ -200,6 +204,9 @@ impl Simulation {
             parts.orientation[i] = q.q;
             parts.force[i] = q.f;
             parts.torque[i] = q.t;
+        }
+        if !s.external.is_empty() {
+            (parts.external_force, parts.external_torque) = s.external.iter().copied().unzip();
         }
         Ok(parts)
     }

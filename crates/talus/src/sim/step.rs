@@ -206,8 +206,9 @@ impl Simulation {
     pub(super) fn rebuild_neighbors(&mut self) -> Result<()> {
         let t0 = Instant::now();
         self.wrap_periodic();
-        let keep =
+        let escaped =
             if self.config.domain.is_some() || !self.removal.outlets.is_empty() { self.escaped()? } else { None };
+        let keep = super::removal::kept_by_both(escaped, self.removal.requested.take(), self.particles.len());
         // The schedule of reorders depends only on the build count, so it is the same in a
         // restarted run.
         let reorder = self.particles.len() >= REORDER_MIN && self.neighbors.rebuilds() % REORDER_EVERY == 0;

@@ -160,6 +160,15 @@ impl TriMesh {
         s / (3.0 * self.triangles.len() as f64)
     }
 
+    /// The same mesh moved by `d` (m), its grid rebuilt with the same cells.
+    pub fn translated(&self, d: DVec3) -> TriMesh {
+        let triangles: Vec<[DVec3; 3]> = self.triangles.iter().map(|t| t.map(|v| v + d)).collect();
+        let bounding_radius = triangles.iter().flatten().map(|v| v.length()).fold(0.0, f64::max);
+        let mut mesh = TriMesh { triangles, normals: self.normals.clone(), cell: 0.0, grid: HashMap::new(), bounding_radius };
+        mesh.build_grid(self.cell);
+        mesh
+    }
+
     /// Rebuilds the triangle grid with cells of size `cell` (m).
     pub fn build_grid(&mut self, cell: f64) {
         self.cell = cell.max(1e-12);

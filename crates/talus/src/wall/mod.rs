@@ -339,6 +339,18 @@ impl Wall {
         fnv1a_more(shape, format!("{:?}{}", self.motion, self.servo.is_some()).as_bytes())
     }
 
+    /// Moves the wall's shape (and its centre of rotation) by `d` (m): the same wall standing
+    /// elsewhere at every time.
+    pub fn translate(&mut self, d: DVec3) {
+        match &mut self.shape {
+            WallShape::Plane { point, .. } => *point += d,
+            WallShape::Rect { center, .. } => *center += d,
+            WallShape::Revolution { base, .. } => *base += d,
+            WallShape::Mesh(mesh) => *mesh = Arc::new(mesh.translated(d)),
+        }
+        self.motion.center += d;
+    }
+
     /// The same wall with a motion. An infinite plane may only rotate about its normal, and
     /// an infinite cylinder only about its own axis (their shapes would sweep all space).
     pub fn with_motion(mut self, m: WallMotion) -> Result<Self> {

@@ -30,6 +30,9 @@ pub(super) struct PassInputs<'a> {
     pub gravity: DVec3,
     /// Particles from this index on are ghosts of a distributed run (no gravity).
     pub owned: usize,
+    /// The forces and torques set from outside, per particle (see
+    /// [`crate::Simulation::set_external_forces`]), when any are.
+    pub external: Option<(&'a [DVec3], &'a [DVec3])>,
     /// The time step the histories advance by (0: evaluate without advancing).
     pub dt_hist: f64,
     pub update_history: bool,
@@ -60,6 +63,9 @@ pub(super) fn first_pass(inp: &PassInputs, pr: &PairState, blk: Block) -> Found 
     let Block { lo, hi, mut hist, force, torque, cross } = blk;
     start_at_gravity(inp, pr, lo, hi, force);
     torque.fill(DVec3::ZERO);
+    if let Some(external) = inp.external {
+        add_external(inp, pr, external, lo, hi, (force, torque));
+    }
     cross.items.clear();
     (cross.j_min, cross.j_max) = (u32::MAX, 0);
     let CrossBuf { items, j_min, j_max, batch } = cross;
@@ -83,6 +89,24 @@ fn start_at_gravity(inp: &PassInputs, pr: &PairState, lo: usize, hi: usize, f: &
         for i in lo..hi {
             // A ghost collects only its contacts' forces, for its owner.
             f[i - lo] = if pr.fixed(i) || i >= inp.owned { DVec3::ZERO } else { pr.mass(i) * g };
+        }
+    }
+}
+
+/// The external forces and torques on the block's free owned particles (fixed ones and
+/// ghosts feel none), added to gravity before any contact.
+fn add_external(
+    inp: &PassInputs,
+    pr: &PairState,
+    (ext_f, ext_t): (&[DVec3], &[DVec3]),
+    lo: usize,
+    hi: usize,
+    (f, t): (&mut [DVec3], &mut [DVec3]),
+) {
+    for i in lo..hi.min(inp.owned) {
+        if !pr.fixed(i) {
+            f[i - lo] += ext_f[i];
+            t[i - lo] = ext_t[i];
         }
     }
 }
