@@ -6,6 +6,7 @@
 #   lavapipe           the GPU backend's tests on a CPU Vulkan device                    apt
 #   meshio             reads Talus's VTK files back, independently                       PyPI
 #   LAMMPS             runs the chute deck beside Talus and compares the energies        PyPI
+#   pytest, talus      the Python package, built from this checkout, and its tests       PyPI, maturin
 #
 # The Python tools go into target/test-venv (a virtual environment of this checkout; nothing
 # is installed into the system's Python). Debian packages need root or sudo; with
@@ -34,18 +35,26 @@ install_debs() {
 }
 
 have_python_tools() {
-    [ -x "$VENV/bin/lmp" ] && "$VENV/bin/python" -c "import meshio" 2>/dev/null
+    [ -x "$VENV/bin/lmp" ] && "$VENV/bin/python" -c "import meshio, pytest" 2>/dev/null
 }
 
 install_python_tools() {
-    echo "test.sh: installing meshio and LAMMPS into $VENV (pip)"
+    echo "test.sh: installing meshio, LAMMPS and pytest into $VENV (pip)"
     python3 -m venv "$VENV"
-    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check meshio lammps==2025.7.22.4.0 mpich
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check meshio lammps==2025.7.22.4.0 mpich pytest numpy
+}
+
+# The Python package of this very checkout, rebuilt every time (maturin builds only what
+# changed, in crates/talus-py/target).
+install_python_package() {
+    echo "test.sh: building and installing the Python package (pip install ./crates/talus-py)"
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps ./crates/talus-py
 }
 
 if [ "${TALUS_TEST_NO_INSTALL:-0}" != 1 ]; then
     have_debs || install_debs
     have_python_tools || install_python_tools
+    install_python_package
     export TALUS_REQUIRE_TOOLS=1
 fi
 if [ -x "$VENV/bin/python" ]; then

@@ -194,15 +194,68 @@ pub fn main(args: Args, quiet: bool) -> ExitCode {
         Ok(x) => x,
         Err(e) => return usage(e),
     };
-    let text = match seed {
-        Some(s) => match with_seed(&name, &text, s) {
+    let stem = path.and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
+    let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
+    let base_dir = path.and_then(|p| p.parent()).unwrap_or(Path::new("")).to_path_buf();
+    let request = Request {
+        name,
+        text,
+        path: scenario.clone(),
+        base_dir,
+        out,
+        steps,
+        resume,
+        variant,
+        jobs: jobs as usize,
+        threads: threads.unwrap_or(1),
+        backend,
+        seed,
+        quiet,
+    };
+    run(&request)
+}
+
+/// One `talus run`, from wherever its scenario text came (a file, or a front end's string).
+pub struct Request {
+    /// The scenario's name in messages (its file's path).
+    pub name: String,
+    /// The scenario text.
+    pub text: String,
+    /// The scenario file, when there is one (for the command that continues the run).
+    pub path: Option<PathBuf>,
+    /// The folder its relative paths (meshes, saved states) are read from.
+    pub base_dir: PathBuf,
+    /// The output folder (a sweep's variants go into its subfolders).
+    pub out: PathBuf,
+    /// `--steps`: stop after this many.
+    pub steps: Option<u64>,
+    /// `--resume`: continue from this checkpoint.
+    pub resume: Option<PathBuf>,
+    /// `--variant`: of a sweep, only this one.
+    pub variant: Option<String>,
+    /// `--jobs`: a sweep's variants at once.
+    pub jobs: usize,
+    /// `--threads` of one run.
+    pub threads: usize,
+    /// `--backend`.
+    pub backend: Option<scenario::Backend>,
+    /// `--seed`.
+    pub seed: Option<u64>,
+    /// `--quiet`.
+    pub quiet: bool,
+}
+
+/// Runs a scenario (or every chosen variant of a sweep) as `talus run` does, and returns its
+/// exit code: 0 done, 1 failed (the error printed), 2 refused input, 130 stopped.
+pub fn run(r: &Request) -> ExitCode {
+    let text = match r.seed {
+        Some(s) => match with_seed(&r.name, &r.text, s) {
             Ok(t) => t,
             Err(e) => return usage(e),
         },
-        None => text,
+        None => r.text.clone(),
     };
-    let stem = path.and_then(|p| p.file_stem()).map_or("default".into(), |s| s.to_string_lossy().to_string());
-    let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
+    let (name, out, variant) = (r.name.clone(), r.out.clone(), r.variant.clone());
     if mpi_size() > 1 && !cfg!(feature = "mpi") {
         return usage(format!(
             "started by mpirun on {} processes, but this build of talus has no MPI support: \
@@ -214,16 +267,23 @@ pub fn main(args: Args, quiet: bool) -> ExitCode {
         Ok(v) => v,
         Err(e) => return usage(e.to_string()),
     };
-    let base_dir = path.and_then(|p| p.parent()).unwrap_or(Path::new(""));
-    let threads = threads.unwrap_or(1);
-    let inv = Invocation { path, base_dir, steps, resume, threads, backend, seed, quiet };
+    let inv = Invocation {
+        path: r.path.as_deref(),
+        base_dir: &r.base_dir,
+        steps: r.steps,
+        resume: r.resume.clone(),
+        threads: r.threads.max(1),
+        backend: r.backend,
+        seed: r.seed,
+        quiet: r.quiet,
+    };
     if vars.is_empty() {
         if let Some(v) = variant {
             return usage(format!("{name} has no [[variant]] tables, so --variant {v} means nothing"));
         }
         return run_one(&inv, Job { label: name, text, out, variant: None }).0;
     }
-    if mpi_size() > 1 && (variant.is_none() || jobs > 1) {
+    if mpi_size() > 1 && (variant.is_none() || r.jobs > 1) {
         return usage("under mpirun a sweep runs one variant at a time: name it with --variant".into());
     }
     let chosen: Vec<sweep::Variant> = match &variant {
@@ -245,7 +305,7 @@ pub fn main(args: Args, quiet: bool) -> ExitCode {
             return usage(e.to_string());
         }
     }
-    run_sweep(&inv, &name, &text, &out, &chosen, jobs as usize)
+    run_sweep(&inv, &name, &text, &out, &chosen, r.jobs.max(1))
 }
 
 /// The scenario text with its top-level `seed` set to `seed`, the rest as written.

@@ -33,6 +33,18 @@ pub fn stop_requested() -> bool {
     STOP.load(Ordering::SeqCst)
 }
 
+/// Asks every run of the process to stop after its current step, as Ctrl-C does (a front end
+/// that keeps its own signal handling: Python's KeyboardInterrupt).
+pub fn request_stop() {
+    STOP.store(true, Ordering::SeqCst);
+}
+
+/// Forgets a stop request, for a front end that starts another run in the same process
+/// after a stopped one (the command never does: once asked, it stops everything).
+pub fn clear_stop() {
+    STOP.store(false, Ordering::SeqCst);
+}
+
 /// What `talus run` was asked to do.
 #[derive(Clone)]
 pub struct RunOptions {
