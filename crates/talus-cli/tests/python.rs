@@ -16,7 +16,11 @@ fn the_python_package_passes_its_tests() {
         Command::new(&python).args(["-c", &format!("import {module}")]).output().is_ok_and(|o| o.status.success())
     };
     if !(has("talus") && has("pytest")) {
-        tools::skipped("the Python package's tests", "the talus package and pytest", "pip install ./crates/talus-py pytest");
+        tools::skipped(
+            "the Python package's tests",
+            "the talus package and pytest",
+            "pip install ./crates/talus-py pytest",
+        );
         return;
     }
     let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");

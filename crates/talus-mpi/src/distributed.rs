@@ -818,7 +818,8 @@ impl Distributed {
                         // A share without external forces holds zero ones.
                         let none = (DVec3::ZERO, DVec3::ZERO);
                         m.external.resize(m.particles.len(), none);
-                        m.external.extend(s.external.iter().copied().chain(std::iter::repeat(none)).take(s.particles.len()));
+                        m.external
+                            .extend(s.external.iter().copied().chain(std::iter::repeat(none)).take(s.particles.len()));
                     }
                     m.particles.extend(s.particles);
                     m.bodies.extend(s.bodies);

@@ -30,9 +30,8 @@ pub fn quaternions<'py>(py: Python<'py>, q: &[DQuat]) -> Bound<'py, PyArray2<f64
 
 /// An `(n, 3)` float64 array as vectors, or a ValueError naming `what`.
 pub fn vectors_in(a: &Bound<'_, PyAny>, n: usize, what: &str) -> PyResult<Vec<DVec3>> {
-    let a: PyReadonlyArray2<f64> = a
-        .extract()
-        .map_err(|_| PyValueError::new_err(format!("{what} must be a float64 array of shape ({n}, 3)")))?;
+    let a: PyReadonlyArray2<f64> =
+        a.extract().map_err(|_| PyValueError::new_err(format!("{what} must be a float64 array of shape ({n}, 3)")))?;
     if a.shape() != [n, 3] {
         return Err(PyValueError::new_err(format!("{what} must have shape ({n}, 3), not {:?}", a.shape())));
     }

@@ -27,9 +27,8 @@ pub fn toml_of(scenario: &Bound<'_, PyDict>) -> PyResult<String> {
 fn table_of(d: &Bound<'_, PyDict>, path: &str) -> PyResult<toml::Table> {
     let mut t = toml::Table::new();
     for (k, v) in d.iter() {
-        let key: String = k
-            .extract()
-            .map_err(|_| PyTypeError::new_err(format!("scenario keys are strings; {path}{k:?} is not")))?;
+        let key: String =
+            k.extract().map_err(|_| PyTypeError::new_err(format!("scenario keys are strings; {path}{k:?} is not")))?;
         let here = format!("{path}{key}");
         t.insert(key, value_of(&v, &here)?);
     }
@@ -43,7 +42,9 @@ fn value_of(v: &Bound<'_, PyAny>, path: &str) -> PyResult<toml::Value> {
         return Ok(Value::Boolean(v.extract()?));
     }
     if v.is_instance_of::<PyInt>() {
-        return Ok(Value::Integer(v.extract().map_err(|_| PyValueError::new_err(format!("{path}: {v} is too large")))?));
+        return Ok(Value::Integer(
+            v.extract().map_err(|_| PyValueError::new_err(format!("{path}: {v} is too large")))?,
+        ));
     }
     if v.is_instance_of::<PyFloat>() {
         return Ok(Value::Float(v.extract()?));

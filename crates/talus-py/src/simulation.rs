@@ -314,48 +314,16 @@ impl Simulation {
         self.sim.setup().map_err(engine_error)?;
         Ok(self.sim.coordination_number())
     }
-    /// Analyses of the state now, as JSON text (`talus.Simulation` turns it into a dict).
-    #[pyo3(signature = (what, options))]
+    /// An analysis of the state now (`repose`, `forces` or `bulk`, with its options), as the
+    /// JSON of `analysis.json` (`talus.Simulation` turns it into a dict); `None` where there
+    /// is nothing to fit.
     fn analyse(&mut self, what: &str, options: &Bound<'_, PyDict>) -> PyResult<Option<String>> {
         self.sim.setup().map_err(engine_error)?;
         let json = |v: serde_json::Result<String>| v.map_err(|e| PyValueError::new_err(e.to_string()));
-        let p = self.sim.particles();
         match what {
-            "repose" => {
-                let mut o = talus::analysis::repose::HeapOptions::default();
-                o.center = options.get_item("center")?.map(|c| c.extract()).transpose()?;
-                o.base = options.get_item("base")?.map(|c| c.extract()).transpose()?;
-                if let Some(s) = options.get_item("sectors")? {
-                    o.sectors = s.extract()?;
-                }
-                let fit = talus::analysis::repose::heap_angle(p.positions(), p.radii(), &o);
-                fit.map(|f| json(serde_json::to_string(&f))).transpose()
-            }
-            "forces" => {
-                let f: Vec<f64> = self.pair_contacts().iter().map(|c| c.normal_force).collect();
-                let mut o = talus::analysis::forces::ForceOptions::default();
-                if let Some(b) = options.get_item("bin")? {
-                    o.bin = b.extract()?;
-                }
-                let stats = talus::analysis::forces::force_statistics(&f, None, &o);
-                stats.map(|s| json(serde_json::to_string(&s))).transpose()
-            }
-            "bulk" => {
-                let lo: V3 = options.get_item("min")?.map(|c| c.extract()).transpose()?.unwrap_or([f64::MIN; 3]);
-                let hi: V3 = options.get_item("max")?.map(|c| c.extract()).transpose()?.unwrap_or([f64::MAX; 3]);
-                let points: usize = options.get_item("points")?.map(|c| c.extract()).transpose()?.unwrap_or(60);
-                let index: std::collections::HashMap<u64, usize> =
-                    p.ids().iter().enumerate().map(|(i, &id)| (id, i)).collect();
-                let pairs: Vec<(usize, usize)> = (self.pair_contacts().iter())
-                    .filter_map(|c| match c.b {
-                        Body::Particle(j) => Some((index[&c.a], index[&j])),
-                        Body::Wall(_) => None,
-                    })
-                    .collect();
-                let sample = talus::analysis::bulk::Sample { min: vector_in(lo), max: vector_in(hi) };
-                let b = talus::analysis::bulk::bulk(p.positions(), p.radii(), Some(&pairs), &sample, points);
-                Ok(Some(json(serde_json::to_string(&b))?))
-            }
+            "repose" => self.repose(options)?.map(|f| json(serde_json::to_string(&f))).transpose(),
+            "forces" => self.force_statistics(options)?.map(|f| json(serde_json::to_string(&f))).transpose(),
+            "bulk" => Ok(Some(json(serde_json::to_string(&self.bulk(options)?))?)),
             other => Err(PyValueError::new_err(format!("no analysis '{other}': repose, forces or bulk"))),
         }
     }
@@ -425,10 +393,54 @@ impl Simulation {
         }
     }
 
+    /// The heap's angle of repose (options `center`, `base`, `sectors`).
+    fn repose(&self, options: &Bound<'_, PyDict>) -> PyResult<Option<talus::analysis::repose::HeapFit>> {
+        let defaults = talus::analysis::repose::HeapOptions::default();
+        let o = talus::analysis::repose::HeapOptions {
+            center: option(options, "center")?,
+            base: option(options, "base")?,
+            sectors: option(options, "sectors")?.unwrap_or(defaults.sectors),
+            ..defaults
+        };
+        let p = self.sim.particles();
+        Ok(talus::analysis::repose::heap_angle(p.positions(), p.radii(), &o))
+    }
+
+    /// The statistics of the normal contact forces (option `bin`).
+    fn force_statistics(&self, options: &Bound<'_, PyDict>) -> PyResult<Option<talus::analysis::forces::ForceStats>> {
+        let f: Vec<f64> = self.pair_contacts().iter().map(|c| c.normal_force).collect();
+        let defaults = talus::analysis::forces::ForceOptions::default();
+        let o =
+            talus::analysis::forces::ForceOptions { bin: option(options, "bin")?.unwrap_or(defaults.bin), ..defaults };
+        Ok(talus::analysis::forces::force_statistics(&f, None, &o))
+    }
+
+    /// Solid fraction and coordination in a box (options `min`, `max`, `points`).
+    fn bulk(&self, options: &Bound<'_, PyDict>) -> PyResult<talus::analysis::bulk::Bulk> {
+        let lo: V3 = option(options, "min")?.unwrap_or([f64::MIN; 3]);
+        let hi: V3 = option(options, "max")?.unwrap_or([f64::MAX; 3]);
+        let points: usize = option(options, "points")?.unwrap_or(60);
+        let p = self.sim.particles();
+        let index: std::collections::HashMap<u64, usize> = p.ids().iter().enumerate().map(|(i, &id)| (id, i)).collect();
+        let pairs: Vec<(usize, usize)> = (self.pair_contacts().iter())
+            .filter_map(|c| match c.b {
+                Body::Particle(j) => Some((index[&c.a], index[&j])),
+                Body::Wall(_) => None,
+            })
+            .collect();
+        let sample = talus::analysis::bulk::Sample { min: vector_in(lo), max: vector_in(hi) };
+        Ok(talus::analysis::bulk::bulk(p.positions(), p.radii(), Some(&pairs), &sample, points))
+    }
+
     /// The particle–particle contacts now.
     fn pair_contacts(&self) -> Vec<talus::ContactInfo> {
         self.sim.contacts().into_iter().filter(|c| matches!(c.b, Body::Particle(_))).collect()
     }
+}
+
+/// Option `key` of an analysis, when given.
+fn option<'py, T: FromPyObjectOwned<'py>>(options: &Bound<'py, PyDict>, key: &str) -> PyResult<Option<T>> {
+    options.get_item(key)?.map(|v| v.extract().map_err(Into::into)).transpose()
 }
 
 fn wall_error(e: talus::TalusError) -> PyErr {

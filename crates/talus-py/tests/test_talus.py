@@ -347,3 +347,31 @@ def test_run_durations_and_times(drop):
         sim.run(duration=1.0, steps=3)
     with pytest.raises(ValueError, match="finite time"):
         sim.run(duration=-1.0)
+
+
+def test_the_remaining_calls(tmp_path, drop):
+    path = tmp_path / "drop.toml"
+    path.write_text(talus.Scenario(drop).text)
+    assert talus.Scenario.from_file(path).name == str(path)
+    assert talus.Scenario.from_dict(drop, name="d").name == "d"
+    sim = talus.Simulation(talus.Scenario.from_file(path))
+    sim.set_gravity([0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(sim.gravity, [0.0, 0.0, 0.0])
+    sim.step(10)
+    # The forces of the state it was changed in keep the old gravity for the first half kick.
+    np.testing.assert_allclose(sim.velocities[:, 2], -9.81 * sim.dt / 2, rtol=1e-12)
+    v = sim.velocities
+    sim.step(10)
+    np.testing.assert_array_equal(sim.velocities, v)
+    with pytest.raises(ValueError, match="three numbers"):
+        sim.set_gravity([0.0, 1.0])
+    with pytest.raises(IndexError, match="no material 3"):
+        sim.add_particle([0.01, 0.01, 0.03], 1e-3, 3)
+    with pytest.raises(ValueError, match="not a particle id"):
+        sim.remove_particles([-4])
+    sim.write_frame(tmp_path / "f")
+    frame = talus.read_frame(tmp_path / "f" / "particles_00000.vtu")
+    assert frame["points"].shape == (300, 3) and frame["velocity"].shape == (300, 3)
+    assert repr(sim).startswith("Simulation(") and repr(talus.Run(tmp_path / "f")).startswith("Run(")
+    with pytest.raises(TypeError, match="not a int"):
+        talus.Scenario(5)

@@ -204,7 +204,8 @@ class Simulation:
         return np.array(self._sim.gravity)
 
     def set_gravity(self, g: Sequence[float]) -> None:
-        """Changes gravity (m/s²) from the next step on."""
+        """Changes gravity (m/s²) from the next force evaluation on (the half kick that opens
+        the next step still uses the forces of the state as it is)."""
         self._sim.set_gravity(_vector(g, "gravity"))
 
     def __len__(self) -> int:

@@ -35,7 +35,9 @@ impl Simulation {
                 return Err(TalusError::Setup(format!("there is no particle with id {id} to remove")));
             };
             if self.particles.body_of(i).is_some() {
-                return Err(TalusError::Setup(format!("particle {id} is a member of a clump: it cannot be removed alone")));
+                return Err(TalusError::Setup(format!(
+                    "particle {id} is a member of a clump: it cannot be removed alone"
+                )));
             }
             keep[i] = false;
         }
@@ -79,10 +81,9 @@ impl Simulation {
     fn editable(&self, i: usize) -> Result<u64> {
         match self.particles.ids()[..self.owned_count()].get(i) {
             Some(&id) => Ok(id),
-            None => Err(TalusError::Setup(format!(
-                "there is no particle at index {i} (there are {})",
-                self.owned_count()
-            ))),
+            None => {
+                Err(TalusError::Setup(format!("there is no particle at index {i} (there are {})", self.owned_count())))
+            }
         }
     }
 

@@ -31,7 +31,7 @@ pub(super) fn kept_by_both(a: Option<Vec<bool>>, b: Option<Vec<bool>>, n: usize)
     match (a, b) {
         (None, None) => None,
         (a, b) => {
-            let keeps = |m: &Option<Vec<bool>>, i: usize| m.as_ref().map_or(true, |m| m.get(i).copied().unwrap_or(true));
+            let keeps = |m: &Option<Vec<bool>>, i: usize| m.as_ref().is_none_or(|m| m.get(i).copied().unwrap_or(true));
             Some((0..n).map(|i| keeps(&a, i) && keeps(&b, i)).collect())
         }
     }

@@ -164,7 +164,8 @@ impl TriMesh {
     pub fn translated(&self, d: DVec3) -> TriMesh {
         let triangles: Vec<[DVec3; 3]> = self.triangles.iter().map(|t| t.map(|v| v + d)).collect();
         let bounding_radius = triangles.iter().flatten().map(|v| v.length()).fold(0.0, f64::max);
-        let mut mesh = TriMesh { triangles, normals: self.normals.clone(), cell: 0.0, grid: HashMap::new(), bounding_radius };
+        let mut mesh =
+            TriMesh { triangles, normals: self.normals.clone(), cell: 0.0, grid: HashMap::new(), bounding_radius };
         mesh.build_grid(self.cell);
         mesh
     }
