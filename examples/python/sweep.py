@@ -34,7 +34,8 @@ def heap(friction: float, grains: int, seed: int = 11) -> talus.Scenario:
     })
 
 
-def angle(friction: float, grains: int) -> float:
+def angle(friction: float, grains: int):
+    """The fitted angle of repose and its uncertainty (degrees)."""
     sim = talus.Simulation(heap(friction, grains), threads=2)
     sim.run()  # the scenario's duration: the pour and the time to come to rest
     fit = sim.angle_of_repose(center=(0.0, 0.0), base=0.002)

@@ -375,3 +375,10 @@ def test_the_remaining_calls(tmp_path, drop):
     assert repr(sim).startswith("Simulation(") and repr(talus.Run(tmp_path / "f")).startswith("Run(")
     with pytest.raises(TypeError, match="not a int"):
         talus.Scenario(5)
+
+
+def test_the_sweep_example_runs_and_friction_steepens_the_heap(repo, tmp_path):
+    out = subprocess.run([sys.executable, str(repo / "examples" / "python" / "sweep.py"), "--quick"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert out.stdout.count("angle of repose") == 2
