@@ -467,7 +467,7 @@ impl Distributed {
         Self::agree_ok(&self.world, me, settled)?;
         if !self.external.is_empty() {
             let table = &self.external;
-            self.sim.hold_external_forces(false, |id| table.get(&id).copied());
+            self.sim.hold_external_forces(|id| table.get(&id).copied());
         }
         let r = self.send_ghosts(pairs, walls);
         self.stats.rebuild_time += t0.elapsed();

@@ -382,3 +382,17 @@ def test_the_sweep_example_runs_and_friction_steepens_the_heap(repo, tmp_path):
                          capture_output=True, text=True, cwd=tmp_path)
     assert out.returncode == 0, out.stdout + out.stderr
     assert out.stdout.count("angle of repose") == 2
+
+
+@pytest.mark.skipif(not hasattr(signal, "pthread_kill"), reason="needs POSIX signals")
+def test_ctrl_c_stops_talus_run_with_its_outputs_written(tmp_path):
+    timer = threading.Timer(1.0, lambda: signal.pthread_kill(threading.main_thread().ident, signal.SIGINT))
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        talus.run(None, tmp_path / "stopped")
+    timer.join()
+    run = talus.Run(tmp_path / "stopped")
+    assert (run.dir / "checkpoint.bin").exists() and len(run.series["time"]) > 1
+    # Stopped early: a later run in the same process is not stopped by the old request.
+    assert run.series["time"][-1] < 0.8
+    talus.run(None, tmp_path / "after", steps=10)

@@ -43,25 +43,6 @@ pub struct Args {
     seed: Option<u64>,
 }
 
-/// What every run of one `talus run` shares.
-struct Invocation<'a> {
-    /// The scenario file as given (`None`: the built-in default).
-    path: Option<&'a Path>,
-    /// The folder its relative paths (meshes) are read from.
-    base_dir: &'a Path,
-    /// `--steps`.
-    steps: Option<u64>,
-    /// `--resume`.
-    resume: Option<PathBuf>,
-    /// Threads of the CPU engine.
-    threads: usize,
-    /// `--backend`.
-    backend: Option<scenario::Backend>,
-    /// `--seed`.
-    seed: Option<u64>,
-    quiet: bool,
-}
-
 /// One run: a scenario text into a folder.
 struct Job {
     /// The scenario's name in messages.
@@ -78,10 +59,10 @@ type Outcome = (ExitCode, Option<report::Report>);
 
 /// The command that continues `job` from the checkpoint in its folder, as a user would
 /// paste it: absolute paths for the checkpoint and the folder.
-fn continue_command(inv: &Invocation, job: &Job) -> String {
+fn continue_command(inv: &Request, job: &Job) -> String {
     let out = std::path::absolute(&job.out).unwrap_or_else(|_| job.out.clone());
     let mut words = vec![talus_command(), "run".to_string()];
-    words.extend(inv.path.map(|p| shell_word(&p.display().to_string())));
+    words.extend(inv.path.as_ref().map(|p| shell_word(&p.display().to_string())));
     if let Some(v) = &job.variant {
         words.push(format!("--variant {}", shell_word(v)));
     }
@@ -97,8 +78,8 @@ fn continue_command(inv: &Invocation, job: &Job) -> String {
 }
 
 /// Runs one scenario text into its folder.
-fn run_one(inv: &Invocation, job: Job) -> Outcome {
-    let mut built = match scenario::build_in(&job.label, inv.base_dir, &job.text) {
+fn run_one(inv: &Request, job: Job) -> Outcome {
+    let mut built = match scenario::build_in(&job.label, &inv.base_dir, &job.text) {
         Ok(b) => b,
         Err(_) if driver::stop_requested() => {
             eprintln!("Stopped during the start-up of {} (placing its particles): nothing was written.", job.label);
@@ -117,7 +98,7 @@ fn run_one(inv: &Invocation, job: Job) -> Outcome {
             eprintln!("warning: {w}");
         }
     }
-    if let Err(e) = built.sim.set_threads(inv.threads) {
+    if let Err(e) = built.sim.set_threads(inv.threads.max(1)) {
         eprintln!("error: --threads: {e}");
         return (ExitCode::from(2), None);
     }
@@ -216,6 +197,7 @@ pub fn main(args: Args, quiet: bool) -> ExitCode {
 }
 
 /// One `talus run`, from wherever its scenario text came (a file, or a front end's string).
+#[derive(Clone)]
 pub struct Request {
     /// The scenario's name in messages (its file's path).
     pub name: String,
@@ -267,21 +249,11 @@ pub fn run(r: &Request) -> ExitCode {
         Ok(v) => v,
         Err(e) => return usage(e.to_string()),
     };
-    let inv = Invocation {
-        path: r.path.as_deref(),
-        base_dir: &r.base_dir,
-        steps: r.steps,
-        resume: r.resume.clone(),
-        threads: r.threads.max(1),
-        backend: r.backend,
-        seed: r.seed,
-        quiet: r.quiet,
-    };
     if vars.is_empty() {
         if let Some(v) = variant {
             return usage(format!("{name} has no [[variant]] tables, so --variant {v} means nothing"));
         }
-        return run_one(&inv, Job { label: name, text, out, variant: None }).0;
+        return run_one(r, Job { label: name, text, out, variant: None }).0;
     }
     if mpi_size() > 1 && (variant.is_none() || r.jobs > 1) {
         return usage("under mpirun a sweep runs one variant at a time: name it with --variant".into());
@@ -296,7 +268,7 @@ pub fn run(r: &Request) -> ExitCode {
         },
         None => vars,
     };
-    if inv.resume.is_some() && chosen.len() != 1 {
+    if r.resume.is_some() && chosen.len() != 1 {
         return usage("--resume continues one run: name it with --variant".into());
     }
     // Every variant is checked before any runs.
@@ -305,7 +277,7 @@ pub fn run(r: &Request) -> ExitCode {
             return usage(e.to_string());
         }
     }
-    run_sweep(&inv, &name, &text, &out, &chosen, r.jobs.max(1))
+    run_sweep(r, &name, &text, &out, &chosen, r.jobs.max(1))
 }
 
 /// The scenario text with its top-level `seed` set to `seed`, the rest as written.
@@ -323,7 +295,7 @@ fn variant_label(scenario: &str, variant: &str) -> String {
 /// Runs the chosen variants of a sweep, `jobs` at a time, each into `out/<variant>`, then
 /// compares them (`sweep.md`, `sweep.json`). A stop request (Ctrl-C, SIGTERM) stops the
 /// variants running and starts no other.
-fn run_sweep(inv: &Invocation, name: &str, text: &str, out: &Path, chosen: &[sweep::Variant], jobs: usize) -> ExitCode {
+fn run_sweep(inv: &Request, name: &str, text: &str, out: &Path, chosen: &[sweep::Variant], jobs: usize) -> ExitCode {
     if !inv.quiet {
         println!("Sweep of {} variants from {name} into {}.", chosen.len(), out.display());
     }
@@ -369,7 +341,7 @@ fn run_sweep(inv: &Invocation, name: &str, text: &str, out: &Path, chosen: &[swe
 /// Runs the variants on `jobs` threads; `None` for a variant a stop request kept from
 /// starting.
 fn run_variants(
-    inv: &Invocation,
+    inv: &Request,
     name: &str,
     out: &Path,
     chosen: &[sweep::Variant],
@@ -378,7 +350,7 @@ fn run_variants(
     let next = std::sync::atomic::AtomicUsize::new(0);
     let slots: Vec<std::sync::Mutex<Option<Outcome>>> = chosen.iter().map(|_| std::sync::Mutex::new(None)).collect();
     let loud = jobs > 1 && !inv.quiet;
-    let inv = Invocation { quiet: inv.quiet || jobs > 1, resume: inv.resume.clone(), ..*inv };
+    let inv = Request { quiet: inv.quiet || jobs > 1, ..inv.clone() };
     std::thread::scope(|s| {
         for _ in 0..jobs.min(chosen.len()) {
             s.spawn(|| loop {

@@ -207,17 +207,12 @@ impl Simulation {
         Ok(())
     }
 
-    /// Holds the external force and torque `of(id)` on each particle (zero where `None`; none
-    /// at all when `none`), the forces of the current state left as they are: a distributed
-    /// driver's, after its particles migrated (they travel without theirs) and before their
-    /// forces are evaluated.
-    pub fn hold_external_forces(&mut self, none: bool, of: impl Fn(u64) -> Option<(DVec3, DVec3)>) {
+    /// Holds the external force and torque `of(id)` on each particle (zero where `None`), the
+    /// forces of the current state left as they are: a distributed driver's, after its
+    /// particles migrated (they travel without theirs) and before their forces are evaluated.
+    pub fn hold_external_forces(&mut self, of: impl Fn(u64) -> Option<(DVec3, DVec3)>) {
         let p = &mut self.particles;
-        if none {
-            (p.external_force, p.external_torque) = (Vec::new(), Vec::new());
-        } else {
-            (p.external_force, p.external_torque) = p.id.iter().map(|&id| of(id).unwrap_or_default()).unzip();
-        }
+        (p.external_force, p.external_torque) = p.id.iter().map(|&id| of(id).unwrap_or_default()).unzip();
     }
 
     /// Last phase: appends the `ghosts` and builds the neighbour list, carrying every history:
