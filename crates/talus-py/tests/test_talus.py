@@ -319,16 +319,32 @@ def test_stepping_releases_the_gil(drop):
     assert sim.steps == 3000 and len(ticks) > 20
 
 
-@pytest.mark.skipif(not hasattr(signal, "pthread_kill"), reason="needs POSIX signals")
-def test_ctrl_c_stops_between_steps_and_leaves_a_valid_state(drop):
-    sim = talus.Simulation(drop)
-    timer = threading.Timer(0.3, lambda: signal.pthread_kill(threading.main_thread().ident, signal.SIGINT))
+@pytest.fixture
+def sigint_raises():
+    """Python's own SIGINT handler, whatever the test runner inherited: a process started in
+    the background of a non-interactive shell (CI) has SIGINT ignored, and Python then leaves
+    it so."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def interrupt_in(seconds: float) -> threading.Timer:
+    """Ctrl-C to the main thread in `seconds`."""
+    timer = threading.Timer(seconds, lambda: signal.pthread_kill(threading.main_thread().ident, signal.SIGINT))
     timer.start()
+    return timer
+
+
+@pytest.mark.skipif(not hasattr(signal, "pthread_kill"), reason="needs POSIX signals")
+def test_ctrl_c_stops_between_steps_and_leaves_a_valid_state(drop, sigint_raises):
+    sim = talus.Simulation(drop)
+    timer = interrupt_in(0.3)
     with pytest.raises(KeyboardInterrupt):
-        sim.step(10 ** 9)
+        sim.step(10 ** 6)  # about a minute, were it not stopped
     timer.join()
     done = sim.steps
-    assert 0 < done < 10 ** 9
+    assert 0 < done < 10 ** 6
     sim.step(10)
     assert sim.steps == done + 10 and np.isfinite(sim.positions).all()
 
@@ -385,9 +401,8 @@ def test_the_sweep_example_runs_and_friction_steepens_the_heap(repo, tmp_path):
 
 
 @pytest.mark.skipif(not hasattr(signal, "pthread_kill"), reason="needs POSIX signals")
-def test_ctrl_c_stops_talus_run_with_its_outputs_written(tmp_path):
-    timer = threading.Timer(1.0, lambda: signal.pthread_kill(threading.main_thread().ident, signal.SIGINT))
-    timer.start()
+def test_ctrl_c_stops_talus_run_with_its_outputs_written(tmp_path, sigint_raises):
+    timer = interrupt_in(1.0)
     with pytest.raises(KeyboardInterrupt):
         talus.run(None, tmp_path / "stopped")
     timer.join()
