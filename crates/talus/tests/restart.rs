@@ -223,24 +223,26 @@ fn a_checkpoint_written_as_a_pour_adds_grains_resumes_bitwise() {
 }
 
 /// Checkpoints of format versions 4 (which lists no templates, material names, wall
-/// fingerprints, servo states or sheared box) and 5 (no sheared box) still resume bitwise.
+/// fingerprints, servo states, sheared box or external forces), 5 (no sheared box nor external
+/// forces) and 6 (no external forces) still resume bitwise.
 #[test]
 fn a_checkpoint_of_the_previous_formats_resumes() {
     let mut sim = build();
     sim.run(1500).unwrap();
     let mut s = sim.state();
     (s.templates, s.material_names, s.wall_prints, s.wall_servos) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let v6 = talus::checkpoint::encode(&s, &Provenance::hash_only(HASH));
-    let payload = &v6[28..v6.len() - 8];
-    // The four empty lists (a zero count each) and the sheared box's absence (a zero byte)
-    // stand before the inputs, which end it.
+    let v7 = talus::checkpoint::encode(&s, &Provenance::hash_only(HASH));
+    let payload = &v7[28..v7.len() - 8];
+    // The four empty lists (a zero count each), the sheared box's absence (a zero byte) and
+    // the external forces' absence (a zero count) stand before the inputs, which end it.
     let inputs = 8 + 8 + "the inputs".len() + 8;
     let cut = payload.len() - inputs;
-    assert_eq!(payload[cut - 33..cut], [0u8; 33]);
-    let v5 = sealed_as(5, &[&payload[..cut - 1], &payload[cut..]].concat());
-    let v4 = sealed_as(4, &[&payload[..cut - 33], &payload[cut..]].concat());
+    assert_eq!(payload[cut - 41..cut], [0u8; 41]);
+    let v6 = sealed_as(6, &[&payload[..cut - 8], &payload[cut..]].concat());
+    let v5 = sealed_as(5, &[&payload[..cut - 9], &payload[cut..]].concat());
+    let v4 = sealed_as(4, &[&payload[..cut - 41], &payload[cut..]].concat());
     sim.run(500).unwrap();
-    for old in [v4, v5] {
+    for old in [v4, v5, v6] {
         let mut resumed = build();
         resumed.restore(&old, &Provenance::hash_only(HASH)).unwrap();
         resumed.run(500).unwrap();

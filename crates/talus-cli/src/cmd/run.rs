@@ -340,13 +340,7 @@ fn run_sweep(inv: &Request, name: &str, text: &str, out: &Path, chosen: &[sweep:
 
 /// Runs the variants on `jobs` threads; `None` for a variant a stop request kept from
 /// starting.
-fn run_variants(
-    inv: &Request,
-    name: &str,
-    out: &Path,
-    chosen: &[sweep::Variant],
-    jobs: usize,
-) -> Vec<Option<Outcome>> {
+fn run_variants(inv: &Request, name: &str, out: &Path, chosen: &[sweep::Variant], jobs: usize) -> Vec<Option<Outcome>> {
     let next = std::sync::atomic::AtomicUsize::new(0);
     let slots: Vec<std::sync::Mutex<Option<Outcome>>> = chosen.iter().map(|_| std::sync::Mutex::new(None)).collect();
     let loud = jobs > 1 && !inv.quiet;
