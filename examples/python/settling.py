@@ -1,8 +1,8 @@
 """Spheres settling in a quiescent viscous fluid, the drag applied from Python every step.
 
 Each sphere (diameter d, density rho_p) in a fluid of viscosity eta and density rho_f feels
-gravity, buoyancy and the Stokes drag F = -3 pi eta d v (Stokes 1851; Batchelor, An
-Introduction to Fluid Dynamics, 1967, eq. 4.9.24), so that
+gravity, buoyancy and the Stokes drag F = -3 pi eta d v (Stokes, Trans. Camb. Phil. Soc. 9
+(1851) 8; Batchelor, An Introduction to Fluid Dynamics, 1967, §4.9), so that
 
     m dv/dt = (m - rho_f V) g - 3 pi eta d v,
 

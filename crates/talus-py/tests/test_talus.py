@@ -302,7 +302,12 @@ def test_analyses_of_a_live_simulation(drop):
     assert 0.3 < b["solid_fraction"] < 0.75 and b["contacts"]["coordination"] > 2
     f = sim.force_statistics()
     assert f["contacts"] > 100 and f["mean"] > 0
-    assert sim.angle_of_repose() is None or "angle_deg" in sim.angle_of_repose()
+    # The mean normal force of the bed's pairs, as the contacts list them.
+    c = sim.contacts()
+    pairs = c["j"] >= 0
+    assert f["contacts"] == pairs.sum()
+    assert f["mean"] == pytest.approx(np.linalg.norm(c["normal_force"][pairs], axis=1).mean(), rel=1e-12)
+    # (The angle of repose is measured on heaps: the sweep example's test.)
 
 
 # Threads and signals.
@@ -310,13 +315,13 @@ def test_analyses_of_a_live_simulation(drop):
 def test_stepping_releases_the_gil(drop):
     sim = talus.Simulation(drop)
     ticks = []
-    worker = threading.Thread(target=sim.step, args=(3000,))
+    worker = threading.Thread(target=sim.step, args=(10000,))
     worker.start()
     while worker.is_alive():
         ticks.append(time.perf_counter())
         time.sleep(0.001)
     worker.join()
-    assert sim.steps == 3000 and len(ticks) > 20
+    assert sim.steps == 10000 and len(ticks) > 20
 
 
 @pytest.fixture

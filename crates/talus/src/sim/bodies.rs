@@ -9,8 +9,9 @@ use crate::wall::WallContact;
 
 /// The contact input of pair (i, j) with unit normal `n` (from j to i) and `overlap`, and the
 /// lever arms aᵢ, aⱼ; j's image moves `image_velocity` faster than j (zero but across sheared
-/// periodic faces, [`crate::boundary::Image::of_moving`]). Both forces act at one point, the middle of the overlap (or gap), at −aᵢn
-/// from i and +aⱼn from j, so that the torques conserve angular momentum exactly.
+/// periodic faces, [`crate::boundary::Image::of_moving`]). Both forces act at one point, the
+/// middle of the overlap (or gap), at −aᵢn from i and +aⱼn from j, so that the torques
+/// conserve angular momentum exactly.
 #[inline(always)]
 pub(super) fn pair_input<B: Bodies>(
     p: &B,

@@ -45,7 +45,8 @@ impl Simulation {
         if gone == 0 {
             return Ok(0);
         }
-        // Taken out at the next neighbour build, which renumbers the histories with them.
+        // Taken out by a neighbour build, which renumbers the histories with them: the one
+        // of the setup below, so that the arrays no longer hold them when this returns.
         let len = self.particles.len();
         self.removal.requested = super::removal::kept_by_both(self.removal.requested.take(), Some(keep), len);
         self.neighbors.invalidate();

@@ -23,8 +23,11 @@ impl Simulation {
         if let Some(t) = torques {
             check_external("torques", t, n, self.particles.ids())?;
         }
-        let zero = vec![DVec3::ZERO; n];
-        self.replace_external(forces, torques.unwrap_or(&zero));
+        self.make_external_room();
+        for (i, f) in forces.iter().enumerate() {
+            self.hold_external(i, *f, torques.map_or(DVec3::ZERO, |t| t[i]));
+        }
+        self.external_changed();
         Ok(())
     }
 
@@ -37,45 +40,46 @@ impl Simulation {
         let Some(i) = self.particles.ids()[..self.owned_count()].iter().position(|&x| x == id) else {
             return Ok(false);
         };
-        let (mut f, mut t) = self.external_or_zero();
-        (f[i], t[i]) = (force, torque);
-        self.replace_external(&f, &t);
+        self.make_external_room();
+        self.hold_external(i, force, torque);
+        self.external_changed();
         Ok(true)
     }
 
     /// Removes every external force and torque.
     pub fn clear_external_forces(&mut self) {
         if self.particles.external().is_some() {
-            let zero = vec![DVec3::ZERO; self.owned_count()];
-            self.replace_external(&zero, &zero);
+            for i in 0..self.owned_count() {
+                self.hold_external(i, DVec3::ZERO, DVec3::ZERO);
+            }
             self.particles.external_force = Vec::new();
             self.particles.external_torque = Vec::new();
+            self.external_changed();
         }
     }
 
-    /// The external forces and torques held now (zero where none), over the owned particles.
-    fn external_or_zero(&self) -> (Vec<DVec3>, Vec<DVec3>) {
-        let n = self.owned_count();
-        match self.particles.external() {
-            Some((f, t)) => (f[..n].to_vec(), t[..n].to_vec()),
-            None => (vec![DVec3::ZERO; n], vec![DVec3::ZERO; n]),
-        }
-    }
-
-    /// Holds `forces` and `torques` (checked, one per owned particle) and moves the forces of
-    /// the current state by the change. A clump's body gathers its members' forces only when
-    /// it closes a step: with clumps, the next step evaluates the forces anew instead.
-    fn replace_external(&mut self, forces: &[DVec3], torques: &[DVec3]) {
-        let (n, len) = (self.owned_count(), self.particles.len());
-        let (old_f, old_t) = self.external_or_zero();
+    /// An external force and torque for every particle (zero where none was set; ghosts, the
+    /// trailing particles of a distributed share, keep zero).
+    fn make_external_room(&mut self) {
         let p = &mut self.particles;
-        for i in (0..n).filter(|&i| !p.fixed[i]) {
-            p.force[i] += forces[i] - old_f[i];
-            p.torque[i] += torques[i] - old_t[i];
+        p.external_force.resize(p.id.len(), DVec3::ZERO);
+        p.external_torque.resize(p.id.len(), DVec3::ZERO);
+    }
+
+    /// Holds force `f` and torque `t` on particle `i`, and moves the forces of the current
+    /// state by the change (fixed particles feel none).
+    fn hold_external(&mut self, i: usize, f: DVec3, t: DVec3) {
+        let p = &mut self.particles;
+        if !p.fixed[i] {
+            p.force[i] += f - p.external_force[i];
+            p.torque[i] += t - p.external_torque[i];
         }
-        // Ghosts (the trailing particles of a distributed share) hold none.
-        p.external_force = forces.iter().copied().chain(std::iter::repeat_n(DVec3::ZERO, len - n)).collect();
-        p.external_torque = torques.iter().copied().chain(std::iter::repeat_n(DVec3::ZERO, len - n)).collect();
+        (p.external_force[i], p.external_torque[i]) = (f, t);
+    }
+
+    /// A clump's body gathers its members' forces only when it closes a step: with clumps,
+    /// the next step evaluates the forces anew.
+    fn external_changed(&mut self) {
         if !self.clumps.is_empty() && self.phase.is_set_up() {
             self.invalidate();
         }
