@@ -576,16 +576,70 @@ fn gpu_backend_runs_a_scenario_file_unchanged_and_agrees_with_the_cpu() {
         assert!((c.1 - g.1).abs() < 1e-5, "particle {}: z {} on the CPU, {} on the GPU", c.0, c.1, g.1);
     }
     // A scenario feature the device lacks is refused before the first step, naming it.
-    let mesh = repo().join("scenarios/mesh-box.toml");
+    let servo = repo().join("scenarios/oedometer.toml");
     let o = talus()
         .args(["run", "--quiet", "--backend", "gpu"])
-        .arg(&mesh)
+        .arg(&servo)
         .arg("-o")
         .arg(dir.path().join("m"))
         .output()
         .unwrap();
     let t = text(&o);
-    assert!(!o.status.success() && t.contains("triangle-mesh walls") && !t.contains("panicked"), "{t}");
+    assert!(!o.status.success() && t.contains("a servo wall") && !t.contains("panicked"), "{t}");
+}
+
+/// The columns `names` of every row of a run's `final_state.csv`.
+fn final_columns(out: &Path, names: &[&str]) -> Vec<Vec<f64>> {
+    let csv = std::fs::read_to_string(out.join("final_state.csv")).unwrap();
+    let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let at: Vec<usize> = names.iter().map(|n| head.iter().position(|h| h == n).unwrap()).collect();
+    csv.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            at.iter().map(|&k| f[k].parse().unwrap()).collect()
+        })
+        .collect()
+}
+
+#[test]
+fn the_mesh_box_scenario_pours_on_the_device_as_on_the_cpu() {
+    let dir = tempfile::tempdir().unwrap();
+    if !gpu_available(dir.path()) {
+        return;
+    }
+    // The shipped STL box, its first 0.15 s (760 grains poured, the first ones landed and
+    // bouncing on the mesh floor): the same grains on both backends, their mean height within
+    // 0.5 % and mean squared speed within 3 % (measured: 0.03 % and 0.3 %), every grain inside
+    // the box on the device.
+    let scenario = std::fs::read_to_string(repo().join("scenarios/mesh-box.toml")).unwrap();
+    let stl = repo().join("scenarios/meshes/box.stl");
+    let short = scenario
+        .replace("duration = 0.5", "duration = 0.15")
+        .replace("\"meshes/box.stl\"", &format!("{:?}", stl.display().to_string()));
+    let path = dir.path().join("mesh-box.toml");
+    std::fs::write(&path, short).unwrap();
+    let mut stats = Vec::new();
+    for backend in ["cpu", "gpu"] {
+        let out = dir.path().join(backend);
+        let o = talus().args(["run", "--quiet", "--backend", backend]).arg(&path).arg("-o").arg(&out).output().unwrap();
+        assert!(o.status.success(), "{backend}: {}", text(&o));
+        let rows = final_columns(&out, &["x", "y", "z", "vx", "vy", "vz"]);
+        let n = rows.len() as f64;
+        let height = rows.iter().map(|r| r[2]).sum::<f64>() / n;
+        let speed2 = rows.iter().map(|r| r[3] * r[3] + r[4] * r[4] + r[5] * r[5]).sum::<f64>() / n;
+        let landed = rows.iter().filter(|r| r[2] < 3e-3).count();
+        if backend == "gpu" {
+            let inside = |r: &Vec<f64>| (0.0..0.06).contains(&r[0]) && (0.0..0.06).contains(&r[1]) && r[2] > 0.0;
+            assert!(rows.iter().all(inside), "a grain left the mesh box on the device");
+        }
+        eprintln!("{backend}: {} grains, mean height {height:.6} m, mean v² {speed2:.5}, {landed} landed", rows.len());
+        stats.push((rows.len(), height, speed2, landed));
+    }
+    let (cpu, gpu) = (stats[0], stats[1]);
+    assert_eq!(cpu.0, gpu.0, "grains poured");
+    assert!(gpu.3 >= 20 && cpu.3 >= 20, "grains on the floor: {cpu:?} {gpu:?}");
+    assert!((gpu.1 / cpu.1 - 1.0).abs() < 0.005 && (gpu.2 / cpu.2 - 1.0).abs() < 0.03, "CPU {cpu:?}, GPU {gpu:?}");
 }
 
 /// 60 grains poured in batches fall through an outlet (also run under mpirun by mpi_cli.rs).

@@ -10,7 +10,7 @@
 //! binding; the accessors pick the piece with one division by a constant. The widest array
 //! sets `ppp`: the histories, 32 B × 16 slots = 512 B per sphere, so 4.2×10⁶ spheres per piece
 //! under a 2 GiB limit, and 10⁸ spheres take 24 pieces of each array: 7 × 24 + 3 = 171
-//! bindings for the force kernel. A device with fewer (Metal allows 31) refuses such a system
+//! bindings for the force kernel (three more with mesh walls). A device with fewer (Metal allows 31) refuses such a system
 //! before the run ([`crate::GpuError::TooLarge`]).
 
 /// Threads per workgroup of the per-particle and per-cell kernels.
@@ -104,6 +104,18 @@ pub struct Shape {
     pub ppp: u32,
     /// Pieces of every split array.
     pub pieces: u32,
+    /// Whether mesh walls are bound (without, the kernels see empty stand-ins and the force
+    /// kernel binds three buffers fewer).
+    pub meshes: bool,
+}
+
+/// The arrays of mesh walls, bound only where some wall is a mesh.
+const MESH_ARRAYS: [&str; 3] = ["mtri", "mbucket", "midx"];
+
+/// Storage bindings of the force kernel besides the split arrays: ctrl, laws and walls, and
+/// the mesh arrays with `meshes`.
+pub fn whole_bindings(meshes: bool) -> u32 {
+    3 + if meshes { MESH_ARRAYS.len() as u32 } else { 0 }
 }
 
 fn split(name: &str) -> Option<&'static SplitArray> {
@@ -121,6 +133,9 @@ fn whole_decl(kernel: &str, name: &str) -> String {
         "walls" => "var<storage, read> walls: array<Wall>;".into(),
         "cbody" => "var<storage, read_write> cbody: array<CBody>;".into(),
         "cmem" => "var<storage, read> cmem: array<CMem>;".into(),
+        "mtri" => "var<storage, read> mtri: array<Tri>;".into(),
+        "mbucket" => "var<storage, read> mbucket: array<vec2<u32>>;".into(),
+        "midx" => "var<storage, read> midx: array<u32>;".into(),
         other => format!("var<storage, read_write> {other}: array<u32>;"),
     }
 }
@@ -172,6 +187,13 @@ pub fn kernels(shape: &Shape) -> Vec<Kernel> {
                     }
                     acc.push_str(&accessors(a, stride(u, shape.slots, shape.max_nbr), shape));
                 }
+                None if MESH_ARRAYS.contains(&u) && !shape.meshes => {
+                    // Never read without a mesh wall: an empty stand-in, no binding.
+                    src.push_str(
+                        &whole_decl(name, u).replace("var<storage, read>", "var<private>").replace(">;", ", 1>;"),
+                    );
+                    src.push('\n');
+                }
                 None => {
                     src.push_str(&format!("@group(0) @binding({}) {}\n", bindings.len(), whole_decl(name, u)));
                     bindings.push(Binding::Whole(u));
@@ -206,7 +228,7 @@ mod tests {
     fn every_kernel_translates_to_spir_v() {
         use wgpu::naga::valid::{Capabilities, ValidationFlags, Validator};
         for pieces in [1, 3] {
-            let shape = Shape { slots: 16, max_nbr: 48, ppp: 1000, pieces };
+            let shape = Shape { slots: 16, max_nbr: 48, ppp: 1000, pieces, meshes: pieces > 1 };
             for k in kernels(&shape) {
                 let module = wgpu::naga::front::wgsl::parse_str(&k.source).expect("parses");
                 let info = Validator::new(ValidationFlags::all(), Capabilities::default()).validate(&module).unwrap();
@@ -219,7 +241,7 @@ mod tests {
     #[test]
     fn every_kernel_parses_and_validates_with_naga() {
         for pieces in [1, 3] {
-            let shape = Shape { slots: 16, max_nbr: 48, ppp: 1000, pieces };
+            let shape = Shape { slots: 16, max_nbr: 48, ppp: 1000, pieces, meshes: pieces > 1 };
             for k in kernels(&shape) {
                 let module = match wgpu::naga::front::wgsl::parse_str(&k.source) {
                     Ok(m) => m,

@@ -21,6 +21,8 @@
 mod clumps;
 mod laws;
 pub mod layout;
+mod meshes;
+mod slots;
 mod state;
 mod walls;
 
@@ -168,6 +170,16 @@ pub fn device_memory(particles: u64, cells: u64, opts: &GpuOptions) -> u64 {
     particles * layout::bytes_per_particle(opts.slots, opts.max_neighbors) + cells * 8 + cells / 256 + 4096
 }
 
+/// The triangles of a setup's mesh walls and the device memory they take with their hash
+/// (bytes; `src/meshes.rs`).
+pub fn mesh_memory(setup: &talus::backend::DeviceSetup) -> (u64, u64) {
+    let grid = Grid { origin: glam::DVec3::ZERO, h: glam::DVec3::ONE, dims: [1; 3] };
+    let mut walls = walls::walls_of(setup, &grid).unwrap_or_default();
+    walls.resize(setup.walls.len(), Default::default());
+    let meshes = walls::meshes_of(setup, &grid, &mut walls);
+    (meshes.tris.len() as u64, meshes.bytes().iter().sum())
+}
+
 /// What a [`drive`] did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct DriveStats {
@@ -249,22 +261,23 @@ pub fn drive(
     Ok(())
 }
 
-/// Contact histories of a state, per body, as the device stores them: (key, history).
-pub(crate) fn histories_by_body(
-    state: &talus::backend::DeviceState,
-) -> HashMap<u64, Vec<(u32, talus::contact::History)>> {
+/// Contact histories of a state, per body, as the device stores them: (key, the slot's
+/// words), a wall's with its contact's normal.
+pub(crate) fn histories_by_body(state: &talus::backend::DeviceState) -> HashMap<u64, Vec<(u32, [f32; 8])>> {
     let fixed: HashMap<u64, bool> = state.particles.iter().map(|p| (p.id, p.fixed)).collect();
-    let mut out: HashMap<u64, Vec<(u32, talus::contact::History)>> = HashMap::new();
+    let mut out: HashMap<u64, Vec<(u32, [f32; 8])>> = HashMap::new();
     for ((a, b), h) in &state.pair_hist {
         if !fixed.get(a).copied().unwrap_or(true) {
-            out.entry(*a).or_default().push((*b as u32, *h));
+            out.entry(*a).or_default().push((*b as u32, slots::words(h, None)));
         }
         if !fixed.get(b).copied().unwrap_or(true) {
-            out.entry(*b).or_default().push((*a as u32, h.reversed()));
+            out.entry(*b).or_default().push((*a as u32, slots::words(&h.reversed(), None)));
         }
     }
-    for ((id, w), h) in &state.wall_hist {
-        out.entry(*id).or_default().push((state::WALL_KEY + *w, *h));
+    for ((id, w), s) in &state.wall_hist {
+        for k in 0..s.n as usize {
+            out.entry(*id).or_default().push((state::WALL_KEY + *w, slots::words(&s.hist[k], Some(s.normal[k]))));
+        }
     }
     out
 }

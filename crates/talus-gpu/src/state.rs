@@ -6,14 +6,15 @@ use bytemuck::{Pod, Zeroable};
 use glam::{DQuat, DVec3};
 use talus::backend::{DeviceSetup, DeviceState};
 use talus::checkpoint::SavedParticle;
-use talus::contact::History;
+use talus::neighbor::WallSlots;
 use talus::Simulation;
 use wgpu::util::DeviceExt;
 
 use crate::clumps::{CBody, PackedClumps};
 use crate::laws::{laws_of, Law};
 use crate::layout::{self, Binding, Shape, GROUPS_X, SCAN_BLOCK, WG, WG_SCAN};
-use crate::walls::{walls_of, WallG};
+use crate::meshes::{DeviceMeshes, TriG};
+use crate::walls::{meshes_of, walls_of, WallG};
 use crate::{Gpu, GpuError, GpuOptions};
 
 /// Slot key of wall w: `WALL_KEY + w`.
@@ -57,7 +58,9 @@ struct Params {
     turn: u32,
     /// 1 when some law holds a contact across a gap (JKR, liquid bridges).
     gap_laws: u32,
-    pad: u32,
+    /// The farthest reach of a contact beyond touching (m): how far past a sphere's radius a
+    /// mesh is searched.
+    range: f32,
 }
 
 #[repr(C)]
@@ -187,8 +190,7 @@ pub(crate) fn d3(a: [f32; 3]) -> DVec3 {
 }
 
 /// Whether the GPU backend can run a setup: every contact law and wall must be one it has
-/// (JKR, DMT and liquid bridges, rectangles and meshes, and walls rotating about anything
-/// but their own axis are CPU-only for now).
+/// (servo walls and Lees–Edwards shear are CPU-only for now).
 pub fn check_supported(setup: &DeviceSetup) -> Result<(), GpuError> {
     if setup.shear.is_some() {
         return Err(GpuError::Unsupported(
@@ -340,26 +342,29 @@ pub struct Bindings {
 
 /// How `n` particles' arrays split into pieces that each fit one storage binding of `gpu`,
 /// and the storage bindings the force kernel then needs: seven split arrays (body, frc, trq,
-/// nbr, nbrn, skey, shist) of `pieces` each, and ctrl, laws, walls.
-pub fn bindings_for(gpu: &Gpu, opts: &GpuOptions, n: u64) -> Bindings {
+/// nbr, nbrn, skey, shist) of `pieces` each, ctrl, laws, walls, and with mesh walls
+/// (`meshes`) their triangles, buckets and bucket contents.
+pub fn bindings_for(gpu: &Gpu, opts: &GpuOptions, n: u64, meshes: bool) -> Bindings {
     let max_binding =
         opts.max_binding.unwrap_or(gpu.limits.max_storage_buffer_binding_size).min(gpu.limits.max_buffer_size);
     let per_piece = layout::particles_per_piece(max_binding, opts.slots, opts.max_neighbors);
     let pieces = n.div_ceil(per_piece as u64).max(1) as u32;
-    Bindings { per_piece, pieces, needed: 7 * pieces + 3, allowed: gpu.limits.max_storage_buffers_per_shader_stage }
+    let needed = 7 * pieces + layout::whole_bindings(meshes);
+    Bindings { per_piece, pieces, needed, allowed: gpu.limits.max_storage_buffers_per_shader_stage }
 }
 
 /// The pieces of `n` particles' arrays, refused when the force kernel would need more
 /// bindings than the device has.
-fn shape_for(gpu: &Gpu, opts: &GpuOptions, n: usize, grid: &Grid) -> Result<Shape, GpuError> {
-    let b = bindings_for(gpu, opts, n as u64);
+fn shape_for(gpu: &Gpu, opts: &GpuOptions, n: usize, grid: &Grid, meshes: bool) -> Result<Shape, GpuError> {
+    let b = bindings_for(gpu, opts, n as u64, meshes);
     if b.needed > b.allowed {
         let need = crate::device_memory(n as u64, grid.cells(), opts) >> 20;
         let per_particle = crate::layout::bytes_per_particle(opts.slots, opts.max_neighbors);
-        let have = ((b.allowed.saturating_sub(3) / 7) as u64 * b.per_piece as u64 * per_particle) >> 20;
+        let pieces = b.allowed.saturating_sub(layout::whole_bindings(meshes)) / 7;
+        let have = (pieces as u64 * b.per_piece as u64 * per_particle) >> 20;
         return Err(GpuError::TooLarge { need, have });
     }
-    Ok(Shape { slots: opts.slots, max_nbr: opts.max_neighbors, ppp: b.per_piece, pieces: b.pieces })
+    Ok(Shape { slots: opts.slots, max_nbr: opts.max_neighbors, ppp: b.per_piece, pieces: b.pieces, meshes })
 }
 
 /// The particles packed for the device: their bodies, forces and torques, and their
@@ -397,12 +402,8 @@ impl Packed {
             if list.len() > slots as usize {
                 return Err(GpuError::SlotOverflow { id: p.id, slots });
             }
-            for (k, (key, h)) in list.iter().enumerate() {
-                let (t, r) = (h.tangential, h.rolling);
-                let bonded = if h.bonded { 1.0 } else { 0.0 };
-                let v =
-                    [t.x as f32, t.y as f32, t.z as f32, r.x as f32, r.y as f32, r.z as f32, h.twist as f32, bonded];
-                packed.hist.push((i * slots as usize + k, *key, v));
+            for (k, (key, words)) in list.iter().enumerate() {
+                packed.hist.push((i * slots as usize + k, *key, *words));
             }
         }
         Ok(packed)
@@ -560,7 +561,7 @@ fn params_of(
         n_clumps: n_clumps as u32,
         turn: setup.orientation as u32,
         gap_laws: setup.particle_pairs.iter().chain(&setup.wall_pairs).any(|p| p.law.needs().bond) as u32,
-        pad: 0,
+        range: setup.range as f32,
     })
 }
 
@@ -612,6 +613,39 @@ fn whole_buffers(
     whole.insert("gcount", cell_buf("gcount"));
     whole.insert("gstart", cell_buf("gstart"));
     whole
+}
+
+/// The mesh walls' triangles, hash buckets and bucket contents (one empty element each
+/// without meshes).
+fn mesh_buffers(device: &wgpu::Device, meshes: &DeviceMeshes) -> [(&'static str, wgpu::Buffer); 3] {
+    let init = |label: &'static str, contents: &[u8]| {
+        let usage = wgpu::BufferUsages::STORAGE;
+        (label, device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage }))
+    };
+    let one_tri = [TriG::default()];
+    let tris = if meshes.tris.is_empty() { &one_tri[..] } else { &meshes.tris[..] };
+    let (one_bucket, one_entry) = ([[0u32; 2]], [0u32]);
+    let buckets = if meshes.buckets.is_empty() { &one_bucket[..] } else { &meshes.buckets[..] };
+    let entries = if meshes.entries.is_empty() { &one_entry[..] } else { &meshes.entries[..] };
+    [
+        init("mtri", bytemuck::cast_slice(tris)),
+        init("mbucket", bytemuck::cast_slice(buckets)),
+        init("midx", bytemuck::cast_slice(entries)),
+    ]
+}
+
+/// Refuses meshes whose arrays exceed one binding of the adapter (about 2×10⁶ triangles under
+/// lavapipe's 128 MiB, 3×10⁷ under 2 GiB), saying how large they are.
+fn check_meshes(gpu: &Gpu, opts: &GpuOptions, meshes: &DeviceMeshes) -> Result<(), GpuError> {
+    let limit = opts.max_binding.unwrap_or(gpu.limits.max_storage_buffer_binding_size).min(gpu.limits.max_buffer_size);
+    let widest = meshes.bytes().into_iter().max().unwrap_or(0);
+    if widest > limit {
+        return Err(GpuError::Unsupported(format!(
+            "meshes of {} triangles in all: an array of {widest} bytes, more than the {limit} bytes one binding of this adapter holds",
+            meshes.tris.len()
+        )));
+    }
+    Ok(())
 }
 
 /// The prefix sum's levels over `cells` counts, until one block holds everything.
@@ -683,16 +717,20 @@ impl GpuSim {
         check_particles(&setup, &state.particles)?;
         let grid = grid_for(&setup, &state.particles);
         let laws = laws_of(&setup)?;
-        let walls = walls_of(&setup, &grid)?;
+        let mut walls = walls_of(&setup, &grid)?;
+        let meshes = meshes_of(&setup, &grid, &mut walls);
+        check_meshes(gpu, opts, &meshes)?;
         let n = state.particles.len();
-        let shape = shape_for(gpu, opts, n, &grid)?;
+        let shape = shape_for(gpu, opts, n, &grid, !meshes.tris.is_empty())?;
         let packed = Packed::of(&setup, &state, &grid, opts.slots)?;
         let (device, queue) = (gpu.device.clone(), gpu.queue.clone());
         let split = upload_split(&device, &queue, &shape, n, &packed);
         let n_clumps = packed.clumps.bodies.len();
         check_clumps(gpu, &packed.clumps)?;
         let params = params_of(&setup, &grid, (n, n_clumps), walls.len(), time)?;
-        let whole = whole_buffers(&device, &params, (&laws, &walls, &packed.clumps), &setup, time, grid.cells());
+        let mut whole = whole_buffers(&device, &params, (&laws, &walls, &packed.clumps), &setup, time, grid.cells());
+        whole.extend(mesh_buffers(&device, &meshes));
+        drop(meshes);
         drop(packed);
         let levels = scan_levels(&device, grid.cells());
         let mut sim_gpu = GpuSim {
@@ -1062,21 +1100,25 @@ impl GpuSim {
                 material: h.material,
                 fixed: h.fixed,
             });
+            let first_wall = out.wall_hist.len();
             for k in 0..s {
                 let key = skey[i * s + k];
                 if key == EMPTY {
                     continue;
                 }
-                let a = shist[i * s + k];
-                let hist = History {
-                    tangential: DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64),
-                    rolling: DVec3::new(a[3] as f64, a[4] as f64, a[5] as f64),
-                    twist: a[6] as f64,
-                    bonded: a[7] != 0.0,
-                };
+                let (hist, normal) = crate::slots::history(shist[i * s + k]);
                 let id = self.ids[i];
                 if key >= WALL_KEY {
-                    out.wall_hist.push(((id, key - WALL_KEY), hist));
+                    // A body's slots of one wall go into one entry, in slot order.
+                    let wall = (id, key - WALL_KEY);
+                    match out.wall_hist[first_wall..].iter_mut().find(|(k, _)| *k == wall) {
+                        Some((_, slots)) => slots.push(normal, hist),
+                        None => {
+                            let mut slots = WallSlots::default();
+                            slots.push(normal, hist);
+                            out.wall_hist.push((wall, slots));
+                        }
+                    }
                 } else {
                     let other = key as u64;
                     // Each pair once: from the lower id, or from the higher when the lower is

@@ -1,12 +1,14 @@
 //! The host's walls as the kernels read them (`Wall` of `shaders/common.wgsl`): planes,
-//! rectangles and surfaces of revolution, their motions at the device clock's start, their rows of laws; a
-//! wall the device does not have is refused naming it.
+//! rectangles, surfaces of revolution and triangle meshes (their triangles in `meshes`), their
+//! motions at the device clock's start, their rows of laws; a wall the device does not have
+//! is refused naming it.
 
 use bytemuck::{Pod, Zeroable};
 use glam::DVec3;
 use talus::backend::DeviceSetup;
 use talus::WallShape;
 
+use crate::meshes::DeviceMeshes;
 use crate::state::{f3, Grid};
 use crate::GpuError;
 
@@ -26,7 +28,8 @@ pub(crate) struct WallG {
     /// The rotation's angle |ω| t at the device clock's start, reduced to [0, 4π).
     spin0: f32,
     nrm: [f32; 3],
-    pad2: u32,
+    /// A mesh's first bucket of the mesh hash.
+    bucket0: u32,
     r0: f32,
     h0: f32,
     r1: f32,
@@ -38,7 +41,8 @@ pub(crate) struct WallG {
     omega: [f32; 3],
     phase0: f32,
     center: [f32; 3],
-    pad4: u32,
+    /// A mesh's buckets less one (a power of two less one).
+    mask: u32,
     s0: [f32; 3],
     pad5: u32,
     belt: [f32; 3],
@@ -79,7 +83,7 @@ fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuEr
             u = *side;
             (2, *center, *normal, [half[0], half[1], 0.0, 0.0], false)
         }
-        WallShape::Mesh(_) => return Err(what("triangle-mesh walls")),
+        WallShape::Mesh(mesh) => (3, crate::meshes::reference_of(mesh), DVec3::ZERO, [0.0; 4], false),
     };
     let mut turn = false;
     if m.angular_velocity != DVec3::ZERO {
@@ -87,7 +91,7 @@ fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuEr
         // revolution about its own axis) moves only its surface; any other turns the shape,
         // and the kernels then take each position into the wall's body frame.
         let w_dir = m.angular_velocity.normalize();
-        let on_axis = kind != 2
+        let on_axis = kind < 2
             && w_dir.cross(nrm).length() < 1e-9
             && (kind == 0 || (m.center - reference).cross(nrm).length() < 1e-9);
         turn = !on_axis;
@@ -123,6 +127,22 @@ fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuEr
         u: f3(u),
         ..Default::default()
     })
+}
+
+/// The meshes of `setup`'s walls in device memory, each mesh wall `walls[k]` pointed at its
+/// buckets and given its hash grid's cell (in `r0`).
+pub(crate) fn meshes_of(setup: &DeviceSetup, grid: &Grid, walls: &mut [WallG]) -> DeviceMeshes {
+    let mut meshes = DeviceMeshes::default();
+    let reach = setup.max_radius + setup.range;
+    for (w, g) in setup.walls.iter().zip(walls.iter_mut()) {
+        if let WallShape::Mesh(mesh) = &w.shape {
+            let place = meshes.add(mesh, grid, reach);
+            g.r0 = place.cell as f32;
+            g.bucket0 = place.first_bucket;
+            g.mask = place.mask;
+        }
+    }
+    meshes
 }
 
 /// The walls as the device holds them (each pointing at its row of laws), at most 255.

@@ -517,6 +517,130 @@ fn rectangles_catch_spheres_on_faces_and_edges_as_on_the_cpu() {
     assert!(p.velocities()[1].x > 0.01, "the edge pushes its sphere outwards: {:?}", p.velocities()[1]);
 }
 
+/// A rectangle of 2n² triangles in the plane through `center` spanned by `u` and `v`, their
+/// normals along u × v.
+fn mesh_rect(center: DVec3, (u, v): (DVec3, DVec3), half: [f64; 2], n: usize) -> talus::wall::TriMesh {
+    let at = |i: usize, j: usize| {
+        center + u * half[0] * (2.0 * i as f64 / n as f64 - 1.0) + v * half[1] * (2.0 * j as f64 / n as f64 - 1.0)
+    };
+    let mut tris = Vec::with_capacity(2 * n * n);
+    for i in 0..n {
+        for j in 0..n {
+            tris.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+            tris.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+        }
+    }
+    talus::wall::TriMesh::new(tris).unwrap()
+}
+
+/// How many contacts each sphere has with each wall, from a state's wall histories.
+fn wall_contacts(state: &talus::backend::DeviceState) -> Vec<((u64, u32), u8)> {
+    state.wall_hist.iter().map(|(k, s)| (*k, s.n)).collect()
+}
+
+/// A mesh floor of 2 mm triangles with a mesh wall rising from one edge, and a translating
+/// mesh ceiling: spheres that land on a face, on an edge between triangles, on a vertex, into
+/// the concave corner (two contacts, one per face), over the floor's open edge (one, on the
+/// edge), that slide across triangles (their history following the patch by its normal) and
+/// that are hit from above. After 40 µs every sphere has as many contacts with each mesh as on
+/// the CPU; after 2 ms each one's velocity and spin are the CPU's within 1 % of the scene's
+/// scales.
+#[test]
+fn meshes_catch_spheres_on_faces_edges_and_vertices_as_on_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let r = 1e-3;
+    let make = || {
+        let cfg = SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
+        let mut sim = Simulation::new(cfg).unwrap();
+        let m = sim.add_material(Material::new("bead", 1e7, 0.3, 2500.0, 0.5, 0.4)).unwrap();
+        let mut tris = mesh_rect(DVec3::ZERO, (DVec3::X, DVec3::Y), [6e-3, 6e-3], 6).triangles;
+        let side = mesh_rect(DVec3::new(-6e-3, 0.0, 3e-3), (DVec3::Y, DVec3::Z), [6e-3, 3e-3], 3);
+        tris.extend(side.triangles);
+        sim.add_wall(Wall::mesh(talus::wall::TriMesh::new(tris).unwrap(), m)).unwrap();
+        let lid = mesh_rect(DVec3::new(0.0, 0.0, 5e-3), (DVec3::X, DVec3::Y), [1.5e-3, 1.5e-3], 2);
+        let slide = talus::wall::WallMotion { velocity: DVec3::new(0.0, 0.0, -0.1), ..Default::default() };
+        sim.add_wall(Wall::mesh(lid, m).with_motion(slide).unwrap()).unwrap();
+        // Every sphere slides a little, so that each contact has a tangential spring (the CPU
+        // keeps no history that is all zeros).
+        let down = DVec3::new(0.01, -0.02, -0.2);
+        let rest = DVec3::new(-0.01, 0.02, 0.0);
+        for (x, v) in [
+            (DVec3::new(1.3e-3, 3.7e-3, r + 1e-6), down),
+            (DVec3::new(4e-3, 3e-3, r + 1e-6), down),
+            (DVec3::new(2e-3, -2e-3, r + 1e-6), down),
+            (DVec3::new(-6e-3 + 0.97 * r, -3e-3, 0.97 * r), rest),
+            (DVec3::new(3e-3, 6.3e-3, 0.93e-3), rest),
+            (DVec3::new(-2.5e-3, -4.5e-3, 0.999 * r), DVec3::new(0.3, 0.1, 0.0)),
+            (DVec3::new(0.0, 0.0, 5e-3 - r - 1e-6), rest),
+        ] {
+            sim.add_particle(ParticleSpec::new(x, r, m).velocity(v)).unwrap();
+        }
+        sim
+    };
+    let (mut cpu, mut sim) = (make(), make());
+    cpu.run(40).unwrap();
+    let mut dev = GpuSim::new(&g, &mut sim, &GpuOptions::default()).unwrap();
+    dev.run(40, 0).unwrap();
+    let counted = wall_contacts(&cpu.device_state().unwrap());
+    assert_eq!(wall_contacts(&dev.download().unwrap()), counted, "contacts per sphere and wall: CPU {counted:?}");
+    let corner = counted.iter().find(|(k, _)| *k == (3, 0)).map(|c| c.1);
+    assert!(counted.len() == 7 && corner == Some(2), "one contact each, two in the corner: {counted:?}");
+    cpu.run(1960).unwrap();
+    dev.run(1960, 40).unwrap();
+    let (p, m) = (cpu.particles(), dev.motion().unwrap());
+    let (v_scale, w_scale) = (0.2, 100.0);
+    for (k, (_, v, w)) in m.iter().enumerate() {
+        let (vc, wc) = (p.velocities()[k], p.angular_velocities()[k]);
+        eprintln!("sphere {k}: GPU v {v:.5?} w {w:.3?}; CPU v {vc:.5?} w {wc:.3?}");
+        assert!((*v - vc).length() < 0.01 * v_scale && (*w - wc).length() < 0.01 * w_scale, "sphere {k}");
+    }
+    // Face, edge and vertex threw theirs back up, the corner pushed its sphere out along +x,
+    // the open edge its own outwards, the lid sent the last down.
+    let v = p.velocities();
+    assert!(v[0].z > 0.0 && v[1].z > 0.0 && v[2].z > 0.0, "{v:?}");
+    assert!(v[3].x > 0.0 && v[4].y > 0.0 && v[6].z < -0.1, "{v:?}");
+}
+
+/// A flat floor of 10⁶ triangles (0.28 mm edges, 1 mm spheres) acts as the plane it is: 36
+/// spheres dropped on it bounce on the device as on the CPU's analytic plane, each touching
+/// it once however many triangles lie under it (velocities within 1 % of the impact speed).
+#[test]
+fn a_floor_of_a_million_triangles_acts_as_its_plane() {
+    let Some(g) = gpu() else { return };
+    let r = 1e-3;
+    let make = |floor: Wall| {
+        let cfg = SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
+        let mut sim = Simulation::new(cfg).unwrap();
+        let m = sim.add_material(Material::new("bead", 1e7, 0.3, 2500.0, 0.5, 0.4)).unwrap();
+        sim.add_wall(floor).unwrap();
+        for k in 0..36 {
+            // Spread over the floor so that they land on faces, edges and vertices alike.
+            let x = DVec3::new(-0.05 + 0.0173 * (k % 6) as f64, -0.05 + 0.0191 * (k / 6) as f64, r + 1e-6);
+            let v = DVec3::new(0.05 * ((k % 3) as f64 - 1.0), 0.0, -0.2);
+            sim.add_particle(ParticleSpec::new(x, r, m).velocity(v)).unwrap();
+        }
+        sim
+    };
+    let m = talus::MaterialId(0);
+    let mut plane = make(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap());
+    plane.run(800).unwrap();
+    let floor = mesh_rect(DVec3::ZERO, (DVec3::X, DVec3::Y), [0.1, 0.1], 708);
+    assert!(floor.triangles.len() > 1_000_000);
+    let mut sim = make(Wall::mesh(floor, m));
+    let mut dev = GpuSim::new(&g, &mut sim, &GpuOptions::default()).unwrap();
+    dev.run(100, 0).unwrap();
+    let touching = wall_contacts(&dev.download().unwrap());
+    assert!(touching.len() == 36 && touching.iter().all(|c| c.1 == 1), "{touching:?}");
+    dev.run(700, 100).unwrap();
+    for (k, (_, v, w)) in dev.motion().unwrap().iter().enumerate() {
+        let (vc, wc) = (plane.particles().velocities()[k], plane.particles().angular_velocities()[k]);
+        assert!(
+            (*v - vc).length() < 0.01 * 0.2 && (*w - wc).length() < 0.01 * 100.0,
+            "sphere {k}: {v} {w}; plane {vc} {wc}"
+        );
+    }
+}
+
 /// Walls whose rotation turns their shape: a rectangular paddle spinning about its long side
 /// flicks a sphere resting on it, and a rectangular floor tilting about a horizontal axis off
 /// its centre carries one and lets it roll; each sphere's position, velocity and spin against the CPU's
@@ -554,6 +678,43 @@ fn walls_turning_about_any_axis_move_spheres_as_on_the_cpu() {
     }
     // The paddle's face rose under its sphere (at 20 rad/s × 1.5 mm) and threw it; the
     // floor's far side rose by 10 rad/s × 10 mm, carrying its sphere up.
+    assert!(p.velocities()[0].z > 0.02 && p.positions()[1].z > 0.999 * r + 1e-4, "{:?}", p.velocities());
+}
+
+/// The turning walls of `walls_turning_about_any_axis_move_spheres_as_on_the_cpu` as meshes
+/// (a paddle of 32 triangles spinning about its long side, a floor of 72 tilting about an axis
+/// off its centre): the same spheres, the same bound against the CPU.
+#[test]
+fn meshes_turning_about_any_axis_move_spheres_as_on_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let r = 1e-3;
+    let make = || {
+        let cfg = SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
+        let mut sim = Simulation::new(cfg).unwrap();
+        let m = sim.add_material(Material::new("bead", 1e7, 0.3, 2500.0, 0.5, 0.4)).unwrap();
+        let paddle = mesh_rect(DVec3::ZERO, (DVec3::X, DVec3::Y), [5e-3, 3e-3], 4);
+        let spin = talus::wall::WallMotion { angular_velocity: DVec3::new(20.0, 0.0, 0.0), ..Default::default() };
+        sim.add_wall(Wall::mesh(paddle, m).with_motion(spin).unwrap()).unwrap();
+        let floor = mesh_rect(DVec3::new(0.05, 0.0, 0.0), (DVec3::X, DVec3::Y), [0.015, 5e-3], 6);
+        let tilt = talus::wall::WallMotion {
+            angular_velocity: DVec3::new(0.0, -10.0, 0.0),
+            center: DVec3::new(0.04, 0.0, 0.0),
+            ..Default::default()
+        };
+        sim.add_wall(Wall::mesh(floor, m).with_motion(tilt).unwrap()).unwrap();
+        sim.add_particle(ParticleSpec::new(DVec3::new(1e-3, 1.5e-3, 0.999 * r), r, m)).unwrap();
+        sim.add_particle(ParticleSpec::new(DVec3::new(0.05, 0.0, 0.999 * r), r, m)).unwrap();
+        sim
+    };
+    let (cpu, m) = on_both(&g, make, 20_000);
+    let p = cpu.particles();
+    let (x_scale, v_scale, w_scale) = (1e-3, 0.1, 50.0);
+    for (k, (x, v, w)) in m.iter().enumerate() {
+        let (xc, vc, wc) = (p.positions()[k], p.velocities()[k], p.angular_velocities()[k]);
+        eprintln!("sphere {k}: GPU x {x:.6?} v {v:.5?} w {w:.3?}; CPU x {xc:.6?} v {vc:.5?} w {wc:.3?}");
+        assert!((*x - xc).length() < 0.01 * x_scale, "sphere {k}: at {x:?}, the CPU's at {xc:?}");
+        assert!((*v - vc).length() < 0.01 * v_scale && (*w - wc).length() < 0.01 * w_scale, "sphere {k}");
+    }
     assert!(p.velocities()[0].z > 0.02 && p.positions()[1].z > 0.999 * r + 1e-4, "{:?}", p.velocities());
 }
 

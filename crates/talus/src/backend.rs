@@ -68,8 +68,9 @@ pub struct DeviceState {
     /// Pair histories keyed by (lower id, higher id), oriented as the lower id relative to
     /// the higher one.
     pub pair_hist: Vec<((u64, u64), History)>,
-    /// One history per (particle id, analytic wall).
-    pub wall_hist: Vec<((u64, u32), History)>,
+    /// The histories of each (particle id, wall) in contact, each with its contact's normal
+    /// (one for an analytic wall, one per touching surface patch of a mesh).
+    pub wall_hist: Vec<((u64, u32), WallSlots)>,
     /// The clumps, their members among the particles by id.
     pub bodies: Vec<SavedBody>,
 }
@@ -121,8 +122,7 @@ impl Simulation {
     pub fn device_state(&mut self) -> Result<DeviceState> {
         self.setup()?;
         let s = self.saved_state();
-        let wall_hist =
-            s.wall_hist.into_iter().filter(|(_, slots)| slots.n > 0).map(|(k, slots)| (k, slots.hist[0])).collect();
+        let wall_hist = s.wall_hist.into_iter().filter(|(_, slots)| slots.n > 0).collect();
         Ok(DeviceState { particles: s.particles, pair_hist: s.pair_hist, wall_hist, bodies: s.bodies })
     }
 
@@ -139,21 +139,7 @@ impl Simulation {
         s.particles = state.particles;
         s.pair_hist = state.pair_hist;
         s.bodies = state.bodies;
-        let walls = self.walls().to_vec();
-        let index: std::collections::HashMap<u64, usize> =
-            s.particles.iter().enumerate().map(|(i, p)| (p.id, i)).collect();
-        s.wall_hist = state
-            .wall_hist
-            .into_iter()
-            .filter_map(|((id, w), h)| {
-                let p = &s.particles[*index.get(&id)?];
-                let mut out = Vec::new();
-                walls.get(w as usize)?.contacts(p.x, s.time, f64::INFINITY, &[], &mut out);
-                let mut slots = WallSlots::default();
-                slots.push(out.first()?.normal, h);
-                Some(((id, w), slots))
-            })
-            .collect();
+        s.wall_hist = state.wall_hist;
         s.x_ref = Vec::new();
         self.apply_saved(s).map_err(|e| TalusError::Setup(format!("state from the device: {e}")))?;
         // Contact counts, wall forces and the f64 forces are evaluated afresh at the next setup.

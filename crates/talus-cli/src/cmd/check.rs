@@ -467,7 +467,7 @@ fn trial(built: &Built) -> Option<Trial> {
 /// arrays split into pieces, the force kernel's bindings against the adapter's), and the
 /// memory needed beside the largest buffer it allows (wgpu reports no total memory).
 #[cfg(feature = "gpu")]
-fn print_device_fit(particles: u64, bytes: u64, opts: &talus_gpu::GpuOptions) {
+fn print_device_fit(particles: u64, bytes: u64, opts: &talus_gpu::GpuOptions, meshes: bool) {
     let gpu = match talus_gpu::Gpu::new() {
         Ok(g) => g,
         Err(e) => {
@@ -475,7 +475,7 @@ fn print_device_fit(particles: u64, bytes: u64, opts: &talus_gpu::GpuOptions) {
             return;
         }
     };
-    let b = talus_gpu::bindings_for(&gpu, opts, particles);
+    let b = talus_gpu::bindings_for(&gpu, opts, particles, meshes);
     let verdict = if b.needed <= b.allowed { "fits" } else { "does NOT fit (fewer particles, or another device)" };
     println!(
         "  on {}: {verdict} its binding limits ({} piece(s) of up to {} particles per array, {} storage bindings of its {}); \
@@ -500,19 +500,25 @@ fn print_gpu(built: &mut Built) -> Result<(), String> {
     let g = &built.scenario.gpu;
     let opts = talus_gpu::GpuOptions { slots: g.slots, max_neighbors: g.max_neighbors, ..Default::default() };
     let chosen = built.scenario.run.backend == scenario::Backend::Gpu;
-    match built.sim.device_setup().map_err(talus_gpu::GpuError::from).and_then(|s| talus_gpu::check_supported(&s)) {
-        Ok(()) => {
+    let setup = built.sim.device_setup().map_err(talus_gpu::GpuError::from);
+    match setup.and_then(|s| talus_gpu::check_supported(&s).map(|()| s)) {
+        Ok(setup) => {
             // The grid has at most about four cells per particle (or 10^5).
             let cells = (4 * total).max(100_000);
             let clumps = built.sim.clumps().bodies().len() as u64;
             let (per_clump, per_member) = talus_gpu::CLUMP_BYTES;
             let members: u64 = built.sim.clumps().bodies().iter().map(|b| b.members.len() as u64).sum();
-            let bytes = talus_gpu::device_memory(total, cells, &opts) + clumps * per_clump + members * per_member;
-            let with_clumps = if clumps > 0 {
+            let (triangles, mesh_bytes) = talus_gpu::mesh_memory(&setup);
+            let bytes =
+                talus_gpu::device_memory(total, cells, &opts) + clumps * per_clump + members * per_member + mesh_bytes;
+            let mut with_clumps = if clumps > 0 {
                 format!(", and {per_clump} B per clump and {per_member} B per member")
             } else {
                 String::new()
             };
+            if triangles > 0 {
+                with_clumps += &format!(", and {:.1} kB for {triangles} mesh triangles", mesh_bytes as f64 / 1e3);
+            }
             println!(
                 "GPU backend{}: supported; about {:.1} MB of device memory ({} B per particle with {} history slots and {} neighbours{with_clumps})",
                 if chosen { " (chosen in [run])" } else { "" },
@@ -522,7 +528,7 @@ fn print_gpu(built: &mut Built) -> Result<(), String> {
                 opts.max_neighbors
             );
             if chosen {
-                print_device_fit(total, bytes, &opts);
+                print_device_fit(total, bytes, &opts, triangles > 0);
             }
             Ok(())
         }

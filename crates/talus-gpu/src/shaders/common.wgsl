@@ -21,7 +21,7 @@ struct Params {
     n_clumps: u32,
     turn: u32,       // 1 when the spheres' orientations turn
     gap_laws: u32,   // 1 when some law holds a contact across a gap (holds_across_gap)
-    pad2: u32,
+    range: f32,      // the farthest reach of a contact beyond touching (m)
 }
 
 struct Body {
@@ -68,10 +68,25 @@ struct CMem {
     i: u32,
 }
 
-// History of one contact: tangential spring (t.xyz), rolling spring (t.w, r.x, r.y), twist (r.z).
+// History of one contact: tangential spring (t.xyz), rolling spring (t.w, r.x, r.y), twist
+// (r.z), and in r.w the integer bonded + 2 × (a wall contact's normal as `octahedral_code`, 0
+// for a grain pair), below 2²⁴ and so exact in f32 (src/slots.rs).
 struct SlotH {
     t: vec4<f32>,
     r: vec4<f32>,
+}
+
+// One triangle of a mesh wall (src/meshes.rs): its first vertex as cell c and offset o of the
+// particles' grid, its edges b − a and c − a, its unit face normal (nx, ny, nz).
+struct Tri {
+    c: vec3<i32>,
+    nx: f32,
+    o: vec3<f32>,
+    ny: f32,
+    ab: vec3<f32>,
+    nz: f32,
+    ac: vec3<f32>,
+    pad: u32,
 }
 
 // One material pair (or wall-material pair): the sub-models as codes, their constants.
@@ -109,7 +124,7 @@ fn holds_across_gap(L: Law) -> bool {
 }
 
 struct Wall {
-    kind: u32,       // 0 plane, 1 surface of revolution, 2 rectangle
+    kind: u32,       // 0 plane, 1 surface of revolution, 2 rectangle, 3 triangle mesh
     inside: u32,
     until: f32,      // removal time (s) after the device clock's start, a huge value for never
     row: u32,        // first row of this wall in the wall law table
@@ -118,8 +133,8 @@ struct Wall {
     a: vec3<f32>,
     spin0: f32,      // the rotation's angle |ω| t at the device clock's start, in [0, 4π)
     nrm: vec3<f32>,  // plane normal or revolution axis
-    pad2: u32,
-    r0: f32,         // a rectangle's half-sides along u and along nrm × u in r0, h0
+    bucket0: u32,    // a mesh's first bucket of the mesh hash
+    r0: f32,         // a rectangle's half-sides along u and along nrm × u in r0, h0; a mesh's hash cell
     h0: f32,
     r1: f32,
     h1: f32,
@@ -130,7 +145,7 @@ struct Wall {
     omega: vec3<f32>,
     phase0: f32,     // 2 pi f t at the device clock's start, reduced to [0, 2 pi)
     center: vec3<f32>, // rotation centre relative to the reference point
-    pad4: u32,
+    mask: u32,       // a mesh's buckets less one (their count is a power of two)
     s0: vec3<f32>,   // translation velocity x time at the clock's start
     pad5: u32,
     belt: vec3<f32>, // a conveyor's surface velocity (its tangential part counts)
@@ -648,6 +663,65 @@ fn wall_hit(W: Wall, x: vec3<f32>) -> WallHit {
     hit.n = n2r * e_r + n2h * axis;
     hit.point = sa * axis + cr * e_r;
     return hit;
+}
+
+// The closest point to p of the triangle (0, ab, ac), by the Voronoi region of p among its
+// vertices, edges and face (Ericson, Real-Time Collision Detection, 2005, §5.1.5; the CPU's
+// `closest_point_on_triangle` with the first vertex at the origin).
+fn triangle_closest(p: vec3<f32>, ab: vec3<f32>, ac: vec3<f32>) -> vec3<f32> {
+    let d1 = dot(ab, p);
+    let d2 = dot(ac, p);
+    if (d1 <= 0.0 && d2 <= 0.0) { return vec3<f32>(0.0); }
+    let bp = p - ab;
+    let d3 = dot(ab, bp);
+    let d4 = dot(ac, bp);
+    if (d3 >= 0.0 && d4 <= d3) { return ab; }
+    let vc = d1 * d4 - d3 * d2;
+    if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) { return (d1 / (d1 - d3)) * ab; }
+    let cp = p - ac;
+    let d5 = dot(ab, cp);
+    let d6 = dot(ac, cp);
+    if (d6 >= 0.0 && d5 <= d6) { return ac; }
+    let vb = d5 * d2 - d1 * d6;
+    if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) { return (d2 / (d2 - d6)) * ac; }
+    let va = d3 * d6 - d5 * d4;
+    if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return ab + w * (ac - ab);
+    }
+    let denom = 1.0 / (va + vb + vc);
+    return ab * (vb * denom) + ac * (vc * denom);
+}
+
+// The bucket of a mesh's hash cell k before masking (Teschner et al., VMV 2003: the cell's
+// coordinates times three large primes, exclusive-ored; src/meshes.rs `cell_hash`).
+fn cell_hash(k: vec3<i32>) -> u32 {
+    let u = bitcast<vec3<u32>>(k);
+    return (u.x * 73856093u) ^ (u.y * 19349663u) ^ (u.z * 83492791u);
+}
+
+// sign(v) with +1 at zero, per component.
+fn sign_not_zero(v: vec2<f32>) -> vec2<f32> {
+    return select(vec2<f32>(-1.0), vec2<f32>(1.0), v >= vec2<f32>(0.0));
+}
+
+// A unit vector in octahedral form at 11 bits per coordinate, plus one (Cigolle et al., JCGT
+// 3(2) 2014, §3.1; src/slots.rs `normal_code`, which the host decodes).
+fn octahedral_code(n: vec3<f32>) -> u32 {
+    var p = n.xy / (abs(n.x) + abs(n.y) + abs(n.z));
+    if (n.z < 0.0) { p = (1.0 - abs(p.yx)) * sign_not_zero(p); }
+    let q = round((clamp(p, vec2<f32>(-1.0), vec2<f32>(1.0)) * 0.5 + 0.5) * 2047.0);
+    return 1u + u32(q.x) * 2048u + u32(q.y);
+}
+
+// The unit vector of an `octahedral_code`.
+fn octahedral_normal(code: u32) -> vec3<f32> {
+    let c = code - 1u;
+    let p = vec2<f32>(f32(c / 2048u), f32(c % 2048u)) * (2.0 / 2047.0) - 1.0;
+    let z = 1.0 - abs(p.x) - abs(p.y);
+    var xy = p;
+    if (z < 0.0) { xy = (1.0 - abs(p.yx)) * sign_not_zero(p); }
+    return normalize(vec3<f32>(xy, z));
 }
 
 // The wall's rotation `t` after the device clock's start, the unit quaternion of the angle

@@ -323,27 +323,33 @@ fn main() {
     }
 }
 
-//! kernel forces uses params ctrl body frc trq nbr nbrn skey shist laws walls
+//! kernel forces uses params ctrl body frc trq nbr nbrn skey shist laws walls mtri mbucket midx
 // Forces and torques on every free body, gathered over its own list in list order (one
 // thread per body, no float atomics: each pair is evaluated once from each side, and the
 // sum has a fixed order, so a run is the same run to run). The contact history lives in
-// SLOTS slots per body keyed by the partner's stable id (walls: WALL_KEY + wall index); a
-// slot whose contact ended is freed at the end of the step; a new contact takes a free slot
-// at once, or, when none is free yet, waits (at most PENDING per step) for one freed in the
-// same step; a body that still finds none is counted and reported.
+// SLOTS slots per body keyed by the partner's stable id (walls: WALL_KEY + wall index, one
+// slot per contact, told apart by the normal it keeps); a slot whose contact ended is freed
+// at the end of the step; a new contact takes a free slot at once, or, when none is free
+// yet, waits (at most PENDING per step) for one freed in the same step; a body that still
+// finds none is counted and reported.
 
 // One body's slots during its force loop.
 struct Slots {
     keys: array<u32, SLOTS>,
     touched: u32,
     pend_key: array<u32, PENDING>,
-    pend: array<Hist, PENDING>,
+    pend: array<SlotH, PENDING>,
     np: u32,
     lost: u32,
 }
 
-fn pack(h: Hist) -> SlotH {
-    return SlotH(vec4<f32>(h.t, h.r.x), vec4<f32>(h.r.y, h.r.z, h.tw, h.bonded));
+// A history in a slot's words, with its normal's code (0 for a grain pair).
+fn pack(h: Hist, code: u32) -> SlotH {
+    return SlotH(vec4<f32>(h.t, h.r.x), vec4<f32>(h.r.y, h.r.z, h.tw, h.bonded + 2.0 * f32(code)));
+}
+
+fn unpack(s: SlotH) -> Hist {
+    return Hist(s.t.xyz, vec3<f32>(s.t.w, s.r.x, s.r.y), s.r.z, f32(u32(s.r.w) & 1u));
 }
 
 // The slot of `key` (SLOTS when none) and its history (zero when none).
@@ -353,15 +359,34 @@ fn slot_find(i: u32, st: ptr<function, Slots>, key: u32, h: ptr<function, Hist>)
         if ((*st).keys[q] == key) { sk = q; }
     }
     *h = Hist(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, 0.0);
-    if (sk < SLOTS) {
-        let s = shist_get(i, sk);
-        *h = Hist(s.t.xyz, vec3<f32>(s.t.w, s.r.x, s.r.y), s.r.z, s.r.w);
-    }
+    if (sk < SLOTS) { *h = unpack(shist_get(i, sk)); }
     return sk;
 }
 
-// Stores the updated history of a contact found (sk < SLOTS) or new (sk = SLOTS).
-fn slot_store(i: u32, st: ptr<function, Slots>, key: u32, found: u32, h: Hist) {
+// The slot of a contact with wall `key` whose normal is closest to n within 45° (SLOTS when
+// none) and its history: the CPU's `WallSlots::matching`, so that a history follows its
+// surface patch from triangle to triangle of a mesh.
+fn wall_slot_find(i: u32, st: ptr<function, Slots>, key: u32, n: vec3<f32>, h: ptr<function, Hist>) -> u32 {
+    var sk = SLOTS;
+    var best = 0.7071067811865476;
+    for (var q = 0u; q < SLOTS; q++) {
+        if ((*st).keys[q] != key) { continue; }
+        let code = u32(shist_get(i, q).r.w) >> 1u;
+        var c = 1.0;
+        if (code != 0u) { c = dot(octahedral_normal(code), n); }
+        if (c > best) {
+            best = c;
+            sk = q;
+        }
+    }
+    *h = Hist(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, 0.0);
+    if (sk < SLOTS) { *h = unpack(shist_get(i, sk)); }
+    return sk;
+}
+
+// Stores the updated history of a contact found (sk < SLOTS) or new (sk = SLOTS), with its
+// normal's code for a wall's.
+fn slot_store(i: u32, st: ptr<function, Slots>, key: u32, found: u32, h: Hist, code: u32) {
     var sk = found;
     if (sk == SLOTS) {
         // A new contact: the first free slot, if any is free now.
@@ -374,11 +399,11 @@ fn slot_store(i: u32, st: ptr<function, Slots>, key: u32, found: u32, h: Hist) {
         }
     }
     if (sk < SLOTS) {
-        shist_set(i, sk, pack(h));
+        shist_set(i, sk, pack(h, code));
         (*st).touched |= 1u << sk;
     } else if ((*st).np < PENDING) {
         (*st).pend_key[(*st).np] = key;
-        (*st).pend[(*st).np] = h;
+        (*st).pend[(*st).np] = pack(h, code);
         (*st).np++;
     } else {
         (*st).lost++;
@@ -399,7 +424,7 @@ fn slot_finish(i: u32, st: ptr<function, Slots>) -> u32 {
         if ((*st).keys[q] == EMPTY) {
             (*st).keys[q] = (*st).pend_key[p];
             skey_set(i, q, (*st).pend_key[p]);
-            shist_set(i, q, pack((*st).pend[p]));
+            shist_set(i, q, (*st).pend[p]);
             p++;
         }
     }
@@ -409,6 +434,124 @@ fn slot_finish(i: u32, st: ptr<function, Slots>) -> u32 {
         if ((*st).keys[q] != EMPTY) { used++; }
     }
     return used + (*st).lost;
+}
+
+// The contacts of one body with one wall: one for an analytic wall, up to the CPU's
+// MAX_WALL_CONTACTS for a mesh.
+const WALL_HITS: u32 = 4u;
+struct WallHits {
+    n: u32,
+    hit: array<WallHit, WALL_HITS>,
+}
+
+// A sphere centre's nearest point on one triangle: the offset from that point to the centre,
+// its length, the contact normal, and the scale of the round-off in the offset.
+struct Near {
+    gap: vec3<f32>,
+    dist: f32,
+    n: vec3<f32>,
+    scale: f32,
+}
+
+// The nearest point of triangle T to the centre of body `bi`, whose position in the mesh's
+// frame is xb (relative to the reference point) and whose wall has moved by `shift`. A mesh
+// that does not turn measures the centre from the triangle's own anchor, cell and offset, as
+// exactly as one sphere from another; a turning one from xb.
+fn mesh_near(W: Wall, T: Tri, bi: Body, xb: vec3<f32>, shift: vec3<f32>) -> Near {
+    var ap: vec3<f32>;
+    var scale = 0.0;
+    if (W.turn != 0u) {
+        ap = xb - (vec3<f32>(T.c - W.mc) * params.h + (T.o - W.a));
+        scale = length(xb);
+    } else {
+        ap = vec3<f32>(bi.c - T.c) * params.h + (bi.o - T.o) - shift;
+    }
+    let gap = ap - triangle_closest(ap, T.ab, T.ac);
+    let d = length(gap);
+    let face = vec3<f32>(T.nx, T.ny, T.nz);
+    var n = select(-face, face, dot(face, ap) >= 0.0);
+    if (d > 1e-30) { n = gap / d; }
+    return Near(gap, d, n, scale + length(ap) + length(T.ab) + length(T.ac));
+}
+
+// How far from contact k's tangent plane the nearest point of candidate c may lie and still
+// count as in it: the CPU's 1e-9 × reach, the round-off of the two offsets (a few ε₃₂ of their
+// scale), and the tilt of k's normal that f32 cannot resolve. Two points whose distances agree
+// to a few ulps (4ε₃₂ d) may lie √(8ε₃₂) ≈ 10⁻³ rad apart as seen from the centre, so a face
+// point and an edge point beside it can tie and the edge's normal be kept; points of the same
+// plane then seem off it by up to 10⁻³ of their distance apart. A fold flatter than that
+// (0.1°) is taken for flat, where the CPU keeps one contact per face.
+fn plane_tolerance(c: Near, k: Near, apart: vec3<f32>, reach: f32) -> f32 {
+    return 1e-9 * reach + 1e-6 * (c.scale + k.scale) + 2e-3 * length(apart);
+}
+
+// The contacts of body `bi` (at x: relative to the reference point, the wall's translation
+// taken off) with mesh wall W closer than `reach`, at most one per touching surface patch:
+// the CPU's `TriMesh::contacts`, which takes the triangles' nearest points nearest first
+// (ties by triangle) and keeps one unless it lies in the tangent plane of one kept. Here each
+// round picks the nearest not yet taken that lies in no kept contact's plane, which keeps the
+// same ones without a list of candidates. The triangles are those of the hash buckets of the
+// cells around xb.
+fn mesh_hits(W: Wall, bi: Body, x: vec3<f32>, t: f32, reach: f32) -> WallHits {
+    var out: WallHits;
+    out.n = 0u;
+    var q = vec4<f32>(0.0, 0.0, 0.0, 1.0);
+    var xb = x;
+    if (W.turn != 0u) {
+        q = wall_turn(W, t);
+        xb = W.center + rotate_back(q, x - W.center);
+    }
+    let shift = wall_shift(W, t);
+    // The box of cells around xb, widened against round-off.
+    let pad = 1.0001 * reach + 1e-6 * length(xb);
+    let lo = vec3<i32>(floor((xb - pad) / W.r0));
+    let hi = vec3<i32>(floor((xb + pad) / W.r0));
+    var kept: array<Near, WALL_HITS>;
+    var last_d = -1.0;
+    var last_k = 0u;
+    for (var pick = 0u; pick < WALL_HITS; pick++) {
+        var best: Near;
+        var best_d = reach;
+        var best_k = EMPTY;
+        for (var kz = lo.z; kz <= hi.z; kz++) {
+            for (var ky = lo.y; ky <= hi.y; ky++) {
+                for (var kx = lo.x; kx <= hi.x; kx++) {
+                    let b = mbucket[W.bucket0 + (cell_hash(vec3<i32>(kx, ky, kz)) & W.mask)];
+                    for (var s = b.x; s < b.x + b.y; s++) {
+                        let k = midx[s];
+                        let c = mesh_near(W, mtri[k], bi, xb, shift);
+                        // Taken already, or not nearer than the best of this round.
+                        if (c.dist < last_d || (c.dist == last_d && k <= last_k)) { continue; }
+                        if (c.dist > best_d || (c.dist == best_d && k >= best_k)) { continue; }
+                        var in_plane = false;
+                        for (var m = 0u; m < out.n; m++) {
+                            let apart = kept[m].gap - c.gap;
+                            in_plane = in_plane || abs(dot(apart, kept[m].n)) <= plane_tolerance(c, kept[m], apart, reach);
+                        }
+                        if (in_plane) { continue; }
+                        best = c;
+                        best_d = c.dist;
+                        best_k = k;
+                    }
+                }
+            }
+        }
+        if (best_k == EMPTY) { break; }
+        kept[out.n] = best;
+        var hit: WallHit;
+        hit.dist = best.dist;
+        hit.n = best.n;
+        hit.point = xb - best.gap;
+        if (W.turn != 0u) {
+            hit.n = rotate(q, hit.n);
+            hit.point = W.center + rotate(q, hit.point - W.center);
+        }
+        out.hit[out.n] = hit;
+        out.n++;
+        last_d = best_d;
+        last_k = best_k;
+    }
+    return out;
 }
 
 @compute @workgroup_size(WG)
@@ -466,33 +609,55 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (o.broken) { continue; }
         force += o.force;
         torque += o.torque - ai * cross(n, o.ft);
-        slot_store(i, &st, bj.id, sk, h);
+        slot_store(i, &st, bj.id, sk, h, 0u);
     }
     for (var w = 0u; w < params.n_walls; w++) {
         let W = walls[w];
         if (t >= W.until) { continue; }
         let x = vec3<f32>(bi.c - W.mc) * params.h + (bi.o - W.a) - wall_shift(W, t);
-        let hit = wall_hit_at(W, x, t);
-        let overlap = bi.r - hit.dist;
-        if (overlap <= 0.0 && params.gap_laws == 0u) { continue; }
+        var hits: WallHits;
+        if (W.kind == 3u) {
+            hits = mesh_hits(W, bi, x, t, bi.r + params.range);
+        } else {
+            let hit = wall_hit_at(W, x, t);
+            if (hit.dist >= bi.r && params.gap_laws == 0u) { continue; }
+            hits.n = 1u;
+            hits.hit[0] = hit;
+        }
         let L = laws[W.row + bi.mat];
-        if (overlap <= 0.0 && !holds_across_gap(L)) { continue; }
-        var h: Hist;
-        let sk = slot_find(i, &st, WALL_KEY + w, &h);
-        if (overlap <= 0.0 && h.bonded == 0.0) { continue; }
-        worst = max(worst, overlap / bi.r);
-        let n = hit.n;
-        var vs = wall_shift_velocity(W, t) + cross(W.omega, hit.point - W.center);
-        if (any(W.belt != vec3<f32>(0.0))) { vs += W.belt - dot(W.belt, n) * n; }
-        let ai = bi.r - 0.5 * overlap;
-        let v_rel = bi.v - cross(ai * bi.w, n) - vs;
-        var i_r = 0.0;
-        if (L.rolling != 0u) { i_r = 1.0 / roll_inv(bi); }
-        let o = contact(L, overlap, n, bi.r, -1.0, bi.r, bi.m, v_rel, bi.w - W.omega, i_r, &h, dt);
-        if (o.broken) { continue; }
-        force += o.force;
-        torque += o.torque - ai * cross(n, o.ft);
-        slot_store(i, &st, WALL_KEY + w, sk, h);
+        let key = WALL_KEY + w;
+        // Every contact's history is read before any is stored: two contacts may continue
+        // one history (as the CPU's `matching` may give both the same).
+        var hist: array<Hist, WALL_HITS>;
+        var found: array<u32, WALL_HITS>;
+        for (var c = 0u; c < hits.n; c++) {
+            var h: Hist;
+            found[c] = wall_slot_find(i, &st, key, hits.hit[c].n, &h);
+            hist[c] = h;
+        }
+        for (var c = 0u; c < hits.n; c++) {
+            let hit = hits.hit[c];
+            let overlap = bi.r - hit.dist;
+            var h = hist[c];
+            // Across a gap only a contact that holds across one and has touched acts.
+            if (overlap <= 0.0 && (!holds_across_gap(L) || h.bonded == 0.0)) { continue; }
+            worst = max(worst, overlap / bi.r);
+            let n = hit.n;
+            var vs = wall_shift_velocity(W, t) + cross(W.omega, hit.point - W.center);
+            if (any(W.belt != vec3<f32>(0.0))) { vs += W.belt - dot(W.belt, n) * n; }
+            let ai = bi.r - 0.5 * overlap;
+            let v_rel = bi.v - cross(ai * bi.w, n) - vs;
+            var i_r = 0.0;
+            if (L.rolling != 0u) { i_r = 1.0 / roll_inv(bi); }
+            let o = contact(L, overlap, n, bi.r, -1.0, bi.r, bi.m, v_rel, bi.w - W.omega, i_r, &h, dt);
+            if (o.broken) { continue; }
+            force += o.force;
+            torque += o.torque - ai * cross(n, o.ft);
+            // A slot another contact of this wall already continued: this one takes its own.
+            var sk = found[c];
+            if (sk < SLOTS && (st.touched & (1u << sk)) != 0u) { sk = SLOTS; }
+            slot_store(i, &st, key, sk, h, octahedral_code(n));
+        }
     }
     let used = slot_finish(i, &st);
     if (used > atomicLoad(&ctrl[C_SLOT_MAX])) { atomicMax(&ctrl[C_SLOT_MAX], used); }
