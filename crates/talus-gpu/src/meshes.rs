@@ -68,12 +68,12 @@ pub(crate) fn cell_hash(k: [i32; 3]) -> u32 {
         ^ (k[2] as u32).wrapping_mul(83_492_791)
 }
 
-/// A mesh's reference point on the device: the centre of its bounding box, so that positions
-/// relative to it stay as small as the mesh.
-pub(crate) fn reference_of(mesh: &TriMesh) -> DVec3 {
+/// A mesh's reference point on the device, the centre of its bounding box (so that positions
+/// relative to it stay as small as the mesh), and the box's half-extent.
+pub(crate) fn bounds_of(mesh: &TriMesh) -> (DVec3, DVec3) {
     let lo = mesh.triangles.iter().flatten().fold(DVec3::INFINITY, |a, v| a.min(*v));
     let hi = mesh.triangles.iter().flatten().fold(DVec3::NEG_INFINITY, |a, v| a.max(*v));
-    0.5 * (lo + hi)
+    (0.5 * (lo + hi), 0.5 * (hi - lo))
 }
 
 /// The mean edge length of a mesh (m).
@@ -107,7 +107,7 @@ impl DeviceMeshes {
     /// centre acts: its radius and any reach beyond contact), so that a sphere's box of cells
     /// is at most two cells wide along each axis.
     pub fn add(&mut self, mesh: &TriMesh, grid: &Grid, reach: f64) -> MeshPlace {
-        let reference = reference_of(mesh);
+        let (reference, _) = bounds_of(mesh);
         let cell = mean_edge(mesh).max(2.0 * reach).max(1e-9);
         let first = self.tris.len() as u32;
         let mut cells: HashMap<[i32; 3], Vec<u32>> = HashMap::new();

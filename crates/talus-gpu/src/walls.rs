@@ -83,7 +83,12 @@ fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuEr
             u = *side;
             (2, *center, *normal, [half[0], half[1], 0.0, 0.0], false)
         }
-        WallShape::Mesh(mesh) => (3, crate::meshes::reference_of(mesh), DVec3::ZERO, [0.0; 4], false),
+        WallShape::Mesh(mesh) => {
+            // A mesh's `nrm` is its bounding box's half-extent about the reference point, so
+            // that a sphere far from it looks into no bucket.
+            let (reference, half) = crate::meshes::bounds_of(mesh);
+            (3, reference, half, [0.0; 4], false)
+        }
     };
     let mut turn = false;
     if m.angular_velocity != DVec3::ZERO {

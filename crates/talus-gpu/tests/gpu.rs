@@ -585,6 +585,19 @@ fn meshes_catch_spheres_on_faces_edges_and_vertices_as_on_the_cpu() {
     assert_eq!(wall_contacts(&dev.download().unwrap()), counted, "contacts per sphere and wall: CPU {counted:?}");
     let corner = counted.iter().find(|(k, _)| *k == (3, 0)).map(|c| c.1);
     assert!(counted.len() == 7 && corner == Some(2), "one contact each, two in the corner: {counted:?}");
+    // Through the host and back (a return for an output, a checkpoint), each mesh contact
+    // keeps its history and its normal (to the slot's 2×10⁻³ rad).
+    let mut host = make();
+    let before = dev.download().unwrap();
+    host.set_device_state(before.clone(), 40).unwrap();
+    let again = GpuSim::new(&g, &mut host, &GpuOptions::default()).unwrap().download().unwrap();
+    assert_eq!(wall_contacts(&again), counted);
+    for ((k, a), (_, b)) in before.wall_hist.iter().zip(&again.wall_hist) {
+        for c in 0..a.n as usize {
+            let m = (0..b.n as usize).find(|&d| b.normal[d].angle_between(a.normal[c]) < 2e-3).expect("its normal");
+            assert_eq!(a.hist[c], b.hist[m], "sphere {} wall {}: the history came back changed", k.0, k.1);
+        }
+    }
     cpu.run(1960).unwrap();
     dev.run(1960, 40).unwrap();
     let (p, m) = (cpu.particles(), dev.motion().unwrap());

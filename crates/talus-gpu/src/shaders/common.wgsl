@@ -132,7 +132,7 @@ struct Wall {
     turn: u32,       // 1: its rotation turns its shape (positions go into its body frame)
     a: vec3<f32>,
     spin0: f32,      // the rotation's angle |ω| t at the device clock's start, in [0, 4π)
-    nrm: vec3<f32>,  // plane normal or revolution axis
+    nrm: vec3<f32>,  // plane normal or revolution axis; a mesh's half-extent about its reference
     bucket0: u32,    // a mesh's first bucket of the mesh hash
     r0: f32,         // a rectangle's half-sides along u and along nrm × u in r0, h0; a mesh's hash cell
     h0: f32,

@@ -501,9 +501,10 @@ fn mesh_hits(W: Wall, bi: Body, x: vec3<f32>, t: f32, reach: f32) -> WallHits {
         q = wall_turn(W, t);
         xb = W.center + rotate_back(q, x - W.center);
     }
-    let shift = wall_shift(W, t);
-    // The box of cells around xb, widened against round-off.
+    // The box of cells around xb, widened against round-off; none beyond the mesh's box.
     let pad = 1.0001 * reach + 1e-6 * length(xb);
+    if (any(abs(xb) > W.nrm + pad)) { return out; }
+    let shift = wall_shift(W, t);
     let lo = vec3<i32>(floor((xb - pad) / W.r0));
     let hi = vec3<i32>(floor((xb + pad) / W.r0));
     var kept: array<Near, WALL_HITS>;
