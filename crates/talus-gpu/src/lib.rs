@@ -173,10 +173,9 @@ pub fn device_memory(particles: u64, cells: u64, opts: &GpuOptions) -> u64 {
 /// The triangles of a setup's mesh walls and the device memory they take with their hash
 /// (bytes; `src/meshes.rs`).
 pub fn mesh_memory(setup: &talus::backend::DeviceSetup) -> (u64, u64) {
+    // The anchors' grid changes nothing of the sizes.
     let grid = Grid { origin: glam::DVec3::ZERO, h: glam::DVec3::ONE, dims: [1; 3] };
-    let mut walls = walls::walls_of(setup, &grid).unwrap_or_default();
-    walls.resize(setup.walls.len(), Default::default());
-    let meshes = walls::meshes_of(setup, &grid, &mut walls);
+    let (meshes, _) = walls::meshes_of(setup, &grid);
     (meshes.tris.len() as u64, meshes.bytes().iter().sum())
 }
 

@@ -718,7 +718,8 @@ impl GpuSim {
         let grid = grid_for(&setup, &state.particles);
         let laws = laws_of(&setup)?;
         let mut walls = walls_of(&setup, &grid)?;
-        let meshes = meshes_of(&setup, &grid, &mut walls);
+        let (meshes, places) = meshes_of(&setup, &grid);
+        places.iter().for_each(|(k, place)| walls[*k].place_mesh(place));
         check_meshes(gpu, opts, &meshes)?;
         let n = state.particles.len();
         let shape = shape_for(gpu, opts, n, &grid, !meshes.tris.is_empty())?;

@@ -8,7 +8,7 @@ use glam::DVec3;
 use talus::backend::DeviceSetup;
 use talus::WallShape;
 
-use crate::meshes::DeviceMeshes;
+use crate::meshes::{DeviceMeshes, MeshPlace};
 use crate::state::{f3, Grid};
 use crate::GpuError;
 
@@ -134,20 +134,27 @@ fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuEr
     })
 }
 
-/// The meshes of `setup`'s walls in device memory, each mesh wall `walls[k]` pointed at its
-/// buckets and given its hash grid's cell (in `r0`).
-pub(crate) fn meshes_of(setup: &DeviceSetup, grid: &Grid, walls: &mut [WallG]) -> DeviceMeshes {
+/// The meshes of `setup`'s walls in device memory, and where each mesh wall (by index) lies in
+/// them.
+pub(crate) fn meshes_of(setup: &DeviceSetup, grid: &Grid) -> (DeviceMeshes, Vec<(usize, MeshPlace)>) {
     let mut meshes = DeviceMeshes::default();
     let reach = setup.max_radius + setup.range;
-    for (w, g) in setup.walls.iter().zip(walls.iter_mut()) {
+    let mut places = Vec::new();
+    for (k, w) in setup.walls.iter().enumerate() {
         if let WallShape::Mesh(mesh) = &w.shape {
-            let place = meshes.add(mesh, grid, reach);
-            g.r0 = place.cell as f32;
-            g.bucket0 = place.first_bucket;
-            g.mask = place.mask;
+            places.push((k, meshes.add(mesh, grid, reach)));
         }
     }
-    meshes
+    (meshes, places)
+}
+
+impl WallG {
+    /// Points a mesh wall at its buckets, its hash grid's cell in `r0`.
+    pub(crate) fn place_mesh(&mut self, place: &MeshPlace) {
+        self.r0 = place.cell as f32;
+        self.bucket0 = place.first_bucket;
+        self.mask = place.mask;
+    }
 }
 
 /// The walls as the device holds them (each pointing at its row of laws), at most 255.

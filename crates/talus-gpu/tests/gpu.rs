@@ -654,22 +654,21 @@ fn a_floor_of_a_million_triangles_acts_as_its_plane() {
     }
 }
 
-/// Walls whose rotation turns their shape: a rectangular paddle spinning about its long side
-/// flicks a sphere resting on it, and a rectangular floor tilting about a horizontal axis off
-/// its centre carries one and lets it roll; each sphere's position, velocity and spin against the CPU's
-/// over 20 ms (0.4 and 0.2 rad of turn), within 1 % of the scene's scales.
-#[test]
-fn walls_turning_about_any_axis_move_spheres_as_on_the_cpu() {
-    let Some(g) = gpu() else { return };
+/// Walls whose rotation turns their shape: a paddle (10 × 6 mm at the origin, facing +z)
+/// spinning about its long side flicks a sphere resting on it, and a floor (30 × 10 mm centred
+/// at x = 5 cm) tilting about a horizontal axis off its centre carries one and lets it roll;
+/// each sphere's position, velocity and spin against the CPU's over 20 ms (0.4 and 0.2 rad of
+/// turn), within 1 % of the scene's scales. `shapes` makes the paddle and the floor of a
+/// material.
+fn turning_walls_move_spheres_as_on_the_cpu(g: &Gpu, shapes: impl Fn(talus::MaterialId) -> (Wall, Wall)) {
     let r = 1e-3;
     let make = || {
         let cfg = SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
         let mut sim = Simulation::new(cfg).unwrap();
         let m = sim.add_material(Material::new("bead", 1e7, 0.3, 2500.0, 0.5, 0.4)).unwrap();
-        let paddle = Wall::rect(DVec3::ZERO, DVec3::Z, DVec3::X, [5e-3, 3e-3], m).unwrap();
+        let (paddle, floor) = shapes(m);
         let spin = talus::wall::WallMotion { angular_velocity: DVec3::new(20.0, 0.0, 0.0), ..Default::default() };
         sim.add_wall(paddle.with_motion(spin).unwrap()).unwrap();
-        let floor = Wall::rect(DVec3::new(0.05, 0.0, 0.0), DVec3::Z, DVec3::X, [0.015, 5e-3], m).unwrap();
         let tilt = talus::wall::WallMotion {
             angular_velocity: DVec3::new(0.0, -10.0, 0.0),
             center: DVec3::new(0.04, 0.0, 0.0),
@@ -680,7 +679,7 @@ fn walls_turning_about_any_axis_move_spheres_as_on_the_cpu() {
         sim.add_particle(ParticleSpec::new(DVec3::new(0.05, 0.0, 0.999 * r), r, m)).unwrap();
         sim
     };
-    let (cpu, m) = on_both(&g, make, 20_000);
+    let (cpu, m) = on_both(g, make, 20_000);
     let p = cpu.particles();
     let (x_scale, v_scale, w_scale) = (1e-3, 0.1, 50.0);
     for (k, (x, v, w)) in m.iter().enumerate() {
@@ -694,41 +693,24 @@ fn walls_turning_about_any_axis_move_spheres_as_on_the_cpu() {
     assert!(p.velocities()[0].z > 0.02 && p.positions()[1].z > 0.999 * r + 1e-4, "{:?}", p.velocities());
 }
 
-/// The turning walls of `walls_turning_about_any_axis_move_spheres_as_on_the_cpu` as meshes
-/// (a paddle of 32 triangles spinning about its long side, a floor of 72 tilting about an axis
-/// off its centre): the same spheres, the same bound against the CPU.
+#[test]
+fn walls_turning_about_any_axis_move_spheres_as_on_the_cpu() {
+    let Some(g) = gpu() else { return };
+    turning_walls_move_spheres_as_on_the_cpu(&g, |m| {
+        let paddle = Wall::rect(DVec3::ZERO, DVec3::Z, DVec3::X, [5e-3, 3e-3], m).unwrap();
+        (paddle, Wall::rect(DVec3::new(0.05, 0.0, 0.0), DVec3::Z, DVec3::X, [0.015, 5e-3], m).unwrap())
+    });
+}
+
+/// The same as meshes: a paddle of 32 triangles, a floor of 72.
 #[test]
 fn meshes_turning_about_any_axis_move_spheres_as_on_the_cpu() {
     let Some(g) = gpu() else { return };
-    let r = 1e-3;
-    let make = || {
-        let cfg = SimConfig::new(1e-6).gravity(DVec3::new(0.0, 0.0, -9.81)).contact_law(ContactLaw::hertz_mindlin());
-        let mut sim = Simulation::new(cfg).unwrap();
-        let m = sim.add_material(Material::new("bead", 1e7, 0.3, 2500.0, 0.5, 0.4)).unwrap();
+    turning_walls_move_spheres_as_on_the_cpu(&g, |m| {
         let paddle = mesh_rect(DVec3::ZERO, (DVec3::X, DVec3::Y), [5e-3, 3e-3], 4);
-        let spin = talus::wall::WallMotion { angular_velocity: DVec3::new(20.0, 0.0, 0.0), ..Default::default() };
-        sim.add_wall(Wall::mesh(paddle, m).with_motion(spin).unwrap()).unwrap();
         let floor = mesh_rect(DVec3::new(0.05, 0.0, 0.0), (DVec3::X, DVec3::Y), [0.015, 5e-3], 6);
-        let tilt = talus::wall::WallMotion {
-            angular_velocity: DVec3::new(0.0, -10.0, 0.0),
-            center: DVec3::new(0.04, 0.0, 0.0),
-            ..Default::default()
-        };
-        sim.add_wall(Wall::mesh(floor, m).with_motion(tilt).unwrap()).unwrap();
-        sim.add_particle(ParticleSpec::new(DVec3::new(1e-3, 1.5e-3, 0.999 * r), r, m)).unwrap();
-        sim.add_particle(ParticleSpec::new(DVec3::new(0.05, 0.0, 0.999 * r), r, m)).unwrap();
-        sim
-    };
-    let (cpu, m) = on_both(&g, make, 20_000);
-    let p = cpu.particles();
-    let (x_scale, v_scale, w_scale) = (1e-3, 0.1, 50.0);
-    for (k, (x, v, w)) in m.iter().enumerate() {
-        let (xc, vc, wc) = (p.positions()[k], p.velocities()[k], p.angular_velocities()[k]);
-        eprintln!("sphere {k}: GPU x {x:.6?} v {v:.5?} w {w:.3?}; CPU x {xc:.6?} v {vc:.5?} w {wc:.3?}");
-        assert!((*x - xc).length() < 0.01 * x_scale, "sphere {k}: at {x:?}, the CPU's at {xc:?}");
-        assert!((*v - vc).length() < 0.01 * v_scale && (*w - wc).length() < 0.01 * w_scale, "sphere {k}");
-    }
-    assert!(p.velocities()[0].z > 0.02 && p.positions()[1].z > 0.999 * r + 1e-4, "{:?}", p.velocities());
+        (Wall::mesh(paddle, m), Wall::mesh(floor, m))
+    });
 }
 
 #[test]

@@ -625,6 +625,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             hits.n = 1u;
             hits.hit[0] = hit;
         }
+        if (hits.n == 0u) { continue; }
         let L = laws[W.row + bi.mat];
         let key = WALL_KEY + w;
         // Every contact's history is read before any is stored: two contacts may continue
