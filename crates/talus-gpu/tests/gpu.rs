@@ -986,14 +986,20 @@ const DT_HANG: f64 = 5e-6;
 /// stretched near its pull-off force) that is a few of those steps (measured 1.4·10⁻⁹ m).
 const F32_REST: f64 = 4e-9;
 
-/// A sphere hanging under a ceiling and one under a fixed sphere, held by adhesion against a
-/// gravity that pulls them off: (the hanging spheres' heights, their speeds).
-fn hanging(law: ContactLaw, g: f64, steps: u64, on_gpu: Option<&Gpu>) -> ([f64; 2], [f64; 2]) {
+/// A sphere hanging under a ceiling (a plane, or with `mesh` a mesh of 32 triangles with the
+/// sphere under the vertex that eight of them share) and one under a fixed sphere, held by
+/// adhesion against a gravity that pulls them off: (the hanging spheres' heights, their speeds).
+fn hanging(law: ContactLaw, g: f64, steps: u64, on_gpu: Option<&Gpu>, mesh: bool) -> ([f64; 2], [f64; 2]) {
     let cfg = SimConfig::new(DT_HANG).gravity(DVec3::new(0.0, 0.0, -g)).contact_law(law);
     let mut sim = Simulation::new(cfg).unwrap();
     let m = sim.add_material(Material::new("bead", 1e7, 0.3, 2500.0, 0.5, 0.4)).unwrap();
     let r = 1e-3;
-    sim.add_wall(Wall::plane(DVec3::ZERO, -DVec3::Z, m).unwrap()).unwrap();
+    let ceiling = if mesh {
+        Wall::mesh(mesh_rect(DVec3::ZERO, (DVec3::Y, DVec3::X), [5e-3, 5e-3], 4), m)
+    } else {
+        Wall::plane(DVec3::ZERO, -DVec3::Z, m).unwrap()
+    };
+    sim.add_wall(ceiling).unwrap();
     sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, -(r - 1e-7)), r, m)).unwrap();
     let top = DVec3::new(0.01, 0.0, -r - 1e-3);
     sim.add_particle(ParticleSpec::new(top, r, m).fixed()).unwrap();
@@ -1014,8 +1020,9 @@ fn hanging(law: ContactLaw, g: f64, steps: u64, on_gpu: Option<&Gpu>) -> ([f64; 
 }
 
 /// JKR, DMT and liquid bridges on the device as on the CPU: spheres hanging by adhesion (the
-/// JKR pair stretched across a gap, at 92 % of its pull-off force, the others at 40 %) come to
-/// rest at the CPU's heights (within 1 % of the contact's deformation and [`F32_REST`]), and
+/// JKR pair stretched across a gap, at 92 % of its pull-off force, the others at 40 %), under a
+/// plane and under a mesh, come to rest at the CPU's heights (within 1 % of the contact's
+/// deformation and [`F32_REST`]), and
 /// spheres twice as heavy as the stronger bond (the wall's) tear off, through the gap, and
 /// fall as on the CPU.
 #[test]
@@ -1038,23 +1045,28 @@ fn adhesive_contacts_hold_and_tear_off_on_the_device_as_on_the_cpu() {
     let steps = 10_000;
     for (name, law, pull, share) in cases {
         let g = share * pull / mass;
-        let (cpu, _) = hanging(law, g, steps, None);
-        let (dev, speeds) = hanging(law, g, steps, Some(&gpu));
         // The deformation of each contact: how far each sphere hangs from its touching height.
         let touching = [-r, -r - 1e-3 - 2.0 * r];
-        for k in 0..2 {
-            let (d_cpu, d_dev) = (cpu[k] - touching[k], dev[k] - touching[k]);
-            eprintln!("{name}, sphere {k}: displaced {d_cpu:.4e} m on the CPU, {d_dev:.4e} on the GPU");
-            assert!(speeds[k] < 1e-3, "{name}, sphere {k}: still moving at {} m/s", speeds[k]);
-            assert!(
-                (d_dev - d_cpu).abs() < 0.01 * d_cpu.abs() + F32_REST,
-                "{name}, sphere {k}: {d_dev} against {d_cpu}"
-            );
+        for mesh in [false, true] {
+            let (cpu, _) = hanging(law, g, steps, None, mesh);
+            let (dev, speeds) = hanging(law, g, steps, Some(&gpu), mesh);
+            let under = if mesh { "mesh" } else { "plane" };
+            for k in 0..2 {
+                let (d_cpu, d_dev) = (cpu[k] - touching[k], dev[k] - touching[k]);
+                eprintln!(
+                    "{name} under a {under}, sphere {k}: displaced {d_cpu:.4e} m on the CPU, {d_dev:.4e} on the GPU"
+                );
+                assert!(speeds[k] < 1e-3, "{name}, {under}, sphere {k}: still moving at {} m/s", speeds[k]);
+                assert!(
+                    (d_dev - d_cpu).abs() < 0.01 * d_cpu.abs() + F32_REST,
+                    "{name}, {under}, sphere {k}: {d_dev} against {d_cpu}"
+                );
+            }
         }
         // Twice the wall's pull-off (twice the pair's): both tear off and fall freely.
         let heavy = 4.0 * pull / mass;
-        let (cpu, _) = hanging(law, heavy, steps, None);
-        let (dev, _) = hanging(law, heavy, steps, Some(&gpu));
+        let (cpu, _) = hanging(law, heavy, steps, None, false);
+        let (dev, _) = hanging(law, heavy, steps, Some(&gpu), false);
         let free_fall = 0.5 * heavy * (steps as f64 * DT_HANG).powi(2);
         for k in 0..2 {
             let fell = touching[k] - dev[k];
