@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # GPU figures for docs/benchmarks.md and docs/gpu.md, prepared for a lent device machine (16
 # cores, one NVIDIA H100 or H200): one run inside the 10-minute limit of one command (every
-# step has its own time limit; on an H100 they add up to 9 minutes; the H200's 10^8 bed adds 4;
+# step has its own time limit; on an H100 they add up to 9.5 minutes; the H200's 10^8 bed adds 4;
 # --small allows more, as it shares a CPU with the rest of the suite).
 #
 #   bash bench/gpu-device.sh --prepare     here: builds the release binary and the GPU crate's
@@ -77,5 +77,19 @@ step bed-1e7 "$(size 180 120)" "$BIN" bench bed --backend gpu --threads "$(size 
 if [ "$mem_mib" -gt 120000 ]; then
     step bed-1e8 240 "$BIN" bench bed --backend gpu --threads 16 --particles 100000000 --settle 100 --steps 100
 fi
+# The shipped STL box on the device (a mesh wall; pours, so the host inserts each batch and the
+# state goes back up): a scenario file as a user runs it, its rate from the run's summary.
+scenario_rate() { # binary, scenario, steps, run folder
+    "$1" run --quiet --backend gpu --steps "$3" -o "$4" "$2" || return 1
+    python3 - "$4/summary.json" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+b = s["backend"]
+print(f'{s["particle_steps_per_second"]:.3e} particle-steps/s over {s["steps"]} steps, {s["particles"]} grains '
+      f'at the end; {b["uploads"]} uploads, {b["device_seconds"]:.1f} s on the device')
+PY
+}
+export -f scenario_rate
+step mesh-box "$(size 30 120)" bash -c 'scenario_rate "$@"' _ "$BIN" scenarios/mesh-box.toml "$(size 20000 6000)" "$OUT/mesh-box"
 # The CPU engine on the same machine, for the ratio (one thread: the bitwise-deterministic path).
 step cpu-bed-1e6 "$(size 40 120)" "$BIN" bench bed --particles "$(size 1000000 2000)" --steps "$(size 100 20)"

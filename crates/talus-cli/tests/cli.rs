@@ -693,7 +693,7 @@ fn the_gpu_device_script_runs_at_small_sizes() {
         .unwrap();
     let t = text(&o);
     assert!(o.status.success(), "{t}");
-    for name in ["chute", "chute-4x2", "bed-1e6", "bed-1e7", "cpu-bed-1e6"] {
+    for name in ["chute", "chute-4x2", "bed-1e6", "bed-1e7", "mesh-box", "cpu-bed-1e6"] {
         let figures = std::fs::read_to_string(out.join(format!("{name}.txt"))).unwrap();
         assert!(figures.contains("particle-steps/s") && !figures.contains("panicked"), "{name}: {figures}");
     }
