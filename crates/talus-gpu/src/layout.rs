@@ -109,6 +109,9 @@ pub struct Shape {
     pub meshes: bool,
 }
 
+/// Contacts one body may have with one mesh wall (the CPU's `MAX_WALL_CONTACTS`).
+pub const MESH_CONTACTS: u32 = talus::neighbor::MAX_WALL_CONTACTS as u32;
+
 /// The arrays of mesh walls, bound only where some wall is a mesh.
 const MESH_ARRAYS: [&str; 3] = ["mtri", "mbucket", "midx"];
 
@@ -159,10 +162,14 @@ fn accessors(a: &SplitArray, stride: u32, shape: &Shape) -> String {
 
 /// Every kernel of the step, generated for `shape`.
 pub fn kernels(shape: &Shape) -> Vec<Kernel> {
+    // Without meshes the force kernel's mesh branch folds away and a body holds one wall
+    // contact's arrays instead of four (fewer registers in the hottest kernel).
+    let wall_hits = if shape.meshes { MESH_CONTACTS } else { 1 };
     let header = format!(
         "const WG: u32 = {WG}u;\nconst WG_SCAN: u32 = {WG_SCAN}u;\nconst MAX_NBR: u32 = {}u;\nconst SLOTS: u32 = {}u;\n\
-         const PENDING: u32 = {PENDING}u;\nconst PPP: u32 = {}u;\nstruct ScanP {{ m: u32, blocks: u32, groups_x: u32, pad: u32 }}\n",
-        shape.max_nbr, shape.slots, shape.ppp
+         const PENDING: u32 = {PENDING}u;\nconst PPP: u32 = {}u;\nconst MESHES: bool = {};\nconst WALL_HITS: u32 = {wall_hits}u;\n\
+         struct ScanP {{ m: u32, blocks: u32, groups_x: u32, pad: u32 }}\n",
+        shape.max_nbr, shape.slots, shape.ppp, shape.meshes
     );
     let mut out = Vec::new();
     for chunk in KERNELS.split("//! kernel ").skip(1) {

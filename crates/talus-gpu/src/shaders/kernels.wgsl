@@ -436,9 +436,8 @@ fn slot_finish(i: u32, st: ptr<function, Slots>) -> u32 {
     return used + (*st).lost;
 }
 
-// The contacts of one body with one wall: one for an analytic wall, up to the CPU's
-// MAX_WALL_CONTACTS for a mesh.
-const WALL_HITS: u32 = 4u;
+// The contacts of one body with one wall: one for an analytic wall, up to WALL_HITS (the
+// CPU's MAX_WALL_CONTACTS where some wall is a mesh, else one) for a mesh.
 struct WallHits {
     n: u32,
     hit: array<WallHit, WALL_HITS>,
@@ -617,7 +616,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (t >= W.until) { continue; }
         let x = vec3<f32>(bi.c - W.mc) * params.h + (bi.o - W.a) - wall_shift(W, t);
         var hits: WallHits;
-        if (W.kind == 3u) {
+        if (MESHES && W.kind == 3u) {
             hits = mesh_hits(W, bi, x, t, bi.r + params.range);
         } else {
             let hit = wall_hit_at(W, x, t);
