@@ -610,7 +610,7 @@ fn the_mesh_box_scenario_pours_on_the_device_as_on_the_cpu() {
     }
     // The shipped STL box, its first 0.15 s (760 grains poured, the first ones landed and
     // bouncing on the mesh floor): the same grains on both backends, their mean height within
-    // 0.5 % and mean squared speed within 3 % (measured: 0.03 % and 0.3 %), every grain inside
+    // 0.5 % and mean squared speed within 3 % (measured: 0.03 % and 0.2 %), every grain inside
     // the box on the device.
     let scenario = std::fs::read_to_string(repo().join("scenarios/mesh-box.toml")).unwrap();
     let stl = repo().join("scenarios/meshes/box.stl");

@@ -170,8 +170,8 @@ pub fn device_memory(particles: u64, cells: u64, opts: &GpuOptions) -> u64 {
     particles * layout::bytes_per_particle(opts.slots, opts.max_neighbors) + cells * 8 + cells / 256 + 4096
 }
 
-/// The triangles of a setup's mesh walls and the device memory they take with their hash
-/// (bytes; `src/meshes.rs`).
+/// The triangles of a setup's mesh walls on the device (long ones cut into pieces) and the
+/// device memory they take with their hash (bytes; `src/meshes.rs`).
 pub fn mesh_memory(setup: &talus::backend::DeviceSetup) -> (u64, u64) {
     // The anchors' grid changes nothing of the sizes.
     let grid = Grid { origin: glam::DVec3::ZERO, h: glam::DVec3::ONE, dims: [1; 3] };

@@ -76,11 +76,38 @@ pub(crate) fn bounds_of(mesh: &TriMesh) -> (DVec3, DVec3) {
     (0.5 * (lo + hi), 0.5 * (hi - lo))
 }
 
-/// The mean edge length of a mesh (m).
-fn mean_edge(mesh: &TriMesh) -> f64 {
+/// The mean edge length of triangles (m).
+fn mean_edge(tris: &[([DVec3; 3], DVec3)]) -> f64 {
     let sum: f64 =
-        mesh.triangles.iter().map(|t| (t[1] - t[0]).length() + (t[2] - t[1]).length() + (t[0] - t[2]).length()).sum();
-    sum / (3.0 * mesh.triangles.len() as f64)
+        tris.iter().map(|(t, _)| (t[1] - t[0]).length() + (t[2] - t[1]).length() + (t[0] - t[2]).length()).sum();
+    sum / (3.0 * tris.len().max(1) as f64)
+}
+
+/// Pieces no edge of which is longer than this many reaches: a sphere's offset from a
+/// triangle is taken from the triangle's first vertex, in f32, so its round-off is ε₃₂ times
+/// their distance apart, at most about the longest edge. Halving the long triangles of an STL
+/// wall (a hopper's metre-wide faces) keeps that near ε₃₂ × 16 reaches (10⁻⁹ m for 1 mm grains)
+/// instead of ε₃₂ × a metre, a few per cent of a stiff grain's overlap.
+const LONGEST_EDGE_IN_REACHES: f64 = 16.0;
+
+/// Triangle `t` with normal `n` in pieces of the same surface no edge of which is longer than
+/// `longest`: each halved across its longest edge until none is (their orientation, and so
+/// their normals, those of `t`). Pieces of one plane share edges, and a sphere over one gets
+/// one contact as over any flat part of a mesh.
+fn pieces(t: [DVec3; 3], n: DVec3, longest: f64, out: &mut Vec<([DVec3; 3], DVec3)>) {
+    let mut todo = vec![t];
+    while let Some(t) = todo.pop() {
+        let edge = |k: usize| (t[(k + 1) % 3] - t[k]).length();
+        let k = (0..3).max_by(|&a, &b| edge(a).total_cmp(&edge(b))).unwrap_or(0);
+        if edge(k) <= longest {
+            out.push((t, n));
+            continue;
+        }
+        let (i, j, l) = (k, (k + 1) % 3, (k + 2) % 3);
+        let m = 0.5 * (t[i] + t[j]);
+        todo.push([m, t[j], t[l]]);
+        todo.push([t[i], m, t[l]]);
+    }
 }
 
 /// The cells of edge `cell` that triangle `t` (relative to the grid's origin) may cross: those
@@ -102,17 +129,23 @@ fn cells_crossed(t: &[DVec3; 3], cell: f64, out: &mut Vec<[i32; 3]>) {
 }
 
 impl DeviceMeshes {
-    /// Adds `mesh` (in space at the device clock's zero), its triangles anchored in `grid`,
-    /// with hash cells of at least the mean edge and twice `reach` (the farthest a sphere's
-    /// centre acts: its radius and any reach beyond contact), so that a sphere's box of cells
-    /// is at most two cells wide along each axis.
+    /// Adds `mesh` (in space at the device clock's zero), its triangles cut into pieces of at
+    /// most [`LONGEST_EDGE_IN_REACHES`] × `reach` (the farthest a sphere's centre acts: its
+    /// radius and any reach beyond contact) and anchored in `grid`, with hash cells of at least
+    /// their mean edge and twice `reach`, so that a sphere's box of cells is at most two cells
+    /// wide along each axis.
     pub fn add(&mut self, mesh: &TriMesh, grid: &Grid, reach: f64) -> MeshPlace {
         let (reference, _) = bounds_of(mesh);
-        let cell = mean_edge(mesh).max(2.0 * reach).max(1e-9);
+        let mut tris = Vec::with_capacity(mesh.triangles.len());
+        let longest = LONGEST_EDGE_IN_REACHES * reach.max(1e-9);
+        for (t, n) in mesh.triangles.iter().zip(&mesh.normals) {
+            pieces(*t, *n, longest, &mut tris);
+        }
+        let cell = mean_edge(&tris).max(2.0 * reach).max(1e-9);
         let first = self.tris.len() as u32;
         let mut cells: HashMap<[i32; 3], Vec<u32>> = HashMap::new();
         let mut crossed = Vec::new();
-        for (k, (t, n)) in mesh.triangles.iter().zip(&mesh.normals).enumerate() {
+        for (k, (t, n)) in tris.iter().enumerate() {
             let (c, o) = grid.split(t[0]);
             let [ab, ac] = [f3(t[1] - t[0]), f3(t[2] - t[0])];
             self.tris.push(TriG { c, nx: n.x as f32, o, ny: n.y as f32, ab, nz: n.z as f32, ac, pad: 0 });
@@ -184,6 +217,25 @@ mod tests {
         }
         // Buckets follow the surface: a few per triangle, not the bounding box's volume.
         assert!(m.buckets.len() <= 8 * mesh.triangles.len(), "{} buckets", m.buckets.len());
+    }
+
+    #[test]
+    fn a_long_triangle_is_cut_into_pieces_of_the_same_surface() {
+        let t = [DVec3::ZERO, DVec3::new(1.0, 0.1, 0.3), DVec3::new(0.2, 0.9, -0.4)];
+        let n = (t[1] - t[0]).cross(t[2] - t[0]);
+        let area = |t: &[DVec3; 3]| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
+        let mut out = Vec::new();
+        pieces(t, n.normalize(), 0.05, &mut out);
+        assert!(out.len() > 400, "{} pieces", out.len());
+        let total: f64 = out.iter().map(|(p, _)| area(p)).sum();
+        assert!((total / area(&t) - 1.0).abs() < 1e-12, "area {total} against {}", area(&t));
+        for (p, pn) in &out {
+            assert!((0..3).all(|k| (p[(k + 1) % 3] - p[k]).length() <= 0.05));
+            // Each piece turns the same way as the whole, in its plane.
+            let own = (p[1] - p[0]).cross(p[2] - p[0]);
+            assert!(own.normalize().dot(n.normalize()) > 1.0 - 1e-9 && *pn == n.normalize());
+            assert!(p.iter().all(|v| (*v - t[0]).dot(n).abs() < 1e-12));
+        }
     }
 
     #[test]

@@ -654,6 +654,45 @@ fn a_floor_of_a_million_triangles_acts_as_its_plane() {
     }
 }
 
+/// A mesh of two triangles 1 m across, tilted 20° about x, pushes spheres pressed 1 µm into
+/// it up to half a metre from its vertices as the CPU's analytic plane does: each normal force
+/// within 1 % of the plane's (measured 0.2 %; Hertz: 1.5 times the overlap's error). Measured
+/// from vertices half a metre away in f32, the first sphere's was 1.6 % off; the device cuts
+/// such triangles into pieces (`meshes.rs`).
+#[test]
+fn a_large_tilted_mesh_triangle_presses_spheres_as_its_plane() {
+    let Some(g) = gpu() else { return };
+    let (r, tilt) = (1e-3, 20f64.to_radians());
+    let normal = DVec3::new(0.0, -tilt.sin(), tilt.cos());
+    let along = normal.cross(DVec3::X);
+    let make = |mesh: bool| {
+        let cfg = SimConfig::new(1e-7).contact_law(ContactLaw::hertz_mindlin());
+        let mut sim = Simulation::new(cfg).unwrap();
+        let m = sim.add_material(Material::new("bead", 1e7, 0.3, 2500.0, 0.2, 0.8)).unwrap();
+        let wall = if mesh {
+            Wall::mesh(mesh_rect(DVec3::ZERO, (DVec3::X, along), [0.5, 0.5], 1), m)
+        } else {
+            Wall::plane(DVec3::ZERO, normal, m).unwrap()
+        };
+        sim.add_wall(wall).unwrap();
+        for (u, v) in [(0.02, 0.01), (-0.13, 0.21), (0.31, -0.07), (-0.45, -0.43), (0.44, 0.47)] {
+            let x = DVec3::X * u + along * v + normal * (r - 1e-6);
+            sim.add_particle(ParticleSpec::new(x, r, m)).unwrap();
+        }
+        sim
+    };
+    let mut plane = make(false);
+    plane.run(1).unwrap();
+    let mut sim = make(true);
+    let mut dev = GpuSim::new(&g, &mut sim, &GpuOptions::default()).unwrap();
+    dev.run(1, 0).unwrap();
+    for (k, f) in dev.forces().unwrap().iter().enumerate() {
+        let (on_mesh, on_plane) = (f.dot(normal), plane.particles().forces()[k].dot(normal));
+        eprintln!("sphere {k}: {on_mesh:.6e} N from the mesh (GPU), {on_plane:.6e} N from the plane (CPU)");
+        assert!(on_plane > 0.0 && (on_mesh / on_plane - 1.0).abs() < 0.01, "sphere {k}: {on_mesh} against {on_plane}");
+    }
+}
+
 /// Walls whose rotation turns their shape: a paddle (10 × 6 mm at the origin, facing +z)
 /// spinning about its long side flicks a sphere resting on it, and a floor (30 × 10 mm centred
 /// at x = 5 cm) tilting about a horizontal axis off its centre carries one and lets it roll;

@@ -517,7 +517,8 @@ fn print_gpu(built: &mut Built) -> Result<(), String> {
                 String::new()
             };
             if triangles > 0 {
-                with_clumps += &format!(", and {:.1} kB for {triangles} mesh triangles", mesh_bytes as f64 / 1e3);
+                let kb = mesh_bytes as f64 / 1e3;
+                with_clumps += &format!(", and {kb:.1} kB for the mesh walls, {triangles} triangles on the device");
             }
             println!(
                 "GPU backend{}: supported; about {:.1} MB of device memory ({} B per particle with {} history slots and {} neighbours{with_clumps})",
