@@ -86,9 +86,22 @@ fn mean_edge(tris: &[([DVec3; 3], DVec3)]) -> f64 {
 /// Pieces no edge of which is longer than this many reaches: a sphere's offset from a
 /// triangle is taken from the triangle's first vertex, in f32, so its round-off is ε₃₂ times
 /// their distance apart, at most about the longest edge. Halving the long triangles of an STL
-/// wall (a hopper's metre-wide faces) keeps that near ε₃₂ × 16 reaches (10⁻⁹ m for 1 mm grains)
-/// instead of ε₃₂ × a metre, a few per cent of a stiff grain's overlap.
+/// wall (a hopper's metre-wide faces) keeps that near ε₃₂ × 16 reaches (2×10⁻⁹ m for 1 mm
+/// grains) instead of ε₃₂ × a metre, a few per cent of a stiff grain's overlap.
 const LONGEST_EDGE_IN_REACHES: f64 = 16.0;
+
+/// The most pieces the cut may make of a mesh (beyond its own triangles): a surface huge
+/// against its grains (a metre of mesh, micrometre grains) gets longer pieces instead.
+const MOST_PIECES: f64 = 1e6;
+
+/// The longest edge the pieces of `mesh` may have: 16 reaches, or longer where that would
+/// cut it into more than [`MOST_PIECES`] (a piece halved until its longest edge is at most L
+/// keeps an area of at least about L²/8).
+fn longest_piece_edge(mesh: &TriMesh, reach: f64) -> f64 {
+    let area: f64 = mesh.triangles.iter().map(|t| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length()).sum();
+    let budget = MOST_PIECES.max(2.0 * mesh.triangles.len() as f64);
+    (LONGEST_EDGE_IN_REACHES * reach).max((8.0 * area / budget).sqrt()).max(1e-9)
+}
 
 /// Triangle `t` with normal `n` in pieces of the same surface no edge of which is longer than
 /// `longest`: each halved across its longest edge until none is (their orientation, and so
@@ -131,13 +144,13 @@ fn cells_crossed(t: &[DVec3; 3], cell: f64, out: &mut Vec<[i32; 3]>) {
 impl DeviceMeshes {
     /// Adds `mesh` (in space at the device clock's zero), its triangles cut into pieces of at
     /// most [`LONGEST_EDGE_IN_REACHES`] × `reach` (the farthest a sphere's centre acts: its
-    /// radius and any reach beyond contact) and anchored in `grid`, with hash cells of at least
+    /// radius and any reach beyond contact; see [`longest_piece_edge`]) and anchored in `grid`, with hash cells of at least
     /// their mean edge and twice `reach`, so that a sphere's box of cells is at most two cells
     /// wide along each axis.
     pub fn add(&mut self, mesh: &TriMesh, grid: &Grid, reach: f64) -> MeshPlace {
         let (reference, _) = bounds_of(mesh);
         let mut tris = Vec::with_capacity(mesh.triangles.len());
-        let longest = LONGEST_EDGE_IN_REACHES * reach.max(1e-9);
+        let longest = longest_piece_edge(mesh, reach);
         for (t, n) in mesh.triangles.iter().zip(&mesh.normals) {
             pieces(*t, *n, longest, &mut tris);
         }
@@ -236,6 +249,16 @@ mod tests {
             assert!(own.normalize().dot(n.normalize()) > 1.0 - 1e-9 && *pn == n.normalize());
             assert!(p.iter().all(|v| (*v - t[0]).dot(n).abs() < 1e-12));
         }
+    }
+
+    #[test]
+    fn a_mesh_huge_against_its_grains_is_cut_into_at_most_a_million_pieces() {
+        let plate = TriMesh::flat_square(DVec3::ZERO, 1.0, 1).unwrap();
+        let grid = Grid { origin: DVec3::splat(-1.0), h: DVec3::splat(1e-2), dims: [200; 3] };
+        let mut m = DeviceMeshes::default();
+        // 1 µm grains would ask for pieces of 16 µm: 10¹⁰ of them.
+        m.add(&plate, &grid, 1e-6);
+        assert!((1e5..=MOST_PIECES).contains(&(m.tris.len() as f64)), "{} pieces", m.tris.len());
     }
 
     #[test]
