@@ -10,7 +10,8 @@ use std::collections::HashMap;
 use talus::backend::DeviceSetup;
 use talus::checkpoint::SavedBody;
 
-use crate::state::{d3, f3, wrapped, Grid};
+use crate::grid::Grid;
+use crate::state::{d3, f3, wrapped};
 
 /// A clump as the kernels hold it (`CBody` of common.wgsl).
 #[repr(C)]

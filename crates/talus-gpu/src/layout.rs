@@ -115,6 +115,15 @@ pub const MESH_CONTACTS: u32 = talus::neighbor::MAX_WALL_CONTACTS as u32;
 /// The arrays of mesh walls, bound only where some wall is a mesh.
 const MESH_ARRAYS: [&str; 3] = ["mtri", "mbucket", "midx"];
 
+/// The WGSL element type of a mesh array.
+fn mesh_element(name: &str) -> &'static str {
+    match name {
+        "mtri" => "Tri",
+        "mbucket" => "vec2<u32>",
+        _ => "u32",
+    }
+}
+
 /// Storage bindings of the force kernel besides the split arrays: ctrl, laws and walls, and
 /// the mesh arrays with `meshes`.
 pub fn whole_bindings(meshes: bool) -> u32 {
@@ -136,9 +145,7 @@ fn whole_decl(kernel: &str, name: &str) -> String {
         "walls" => "var<storage, read> walls: array<Wall>;".into(),
         "cbody" => "var<storage, read_write> cbody: array<CBody>;".into(),
         "cmem" => "var<storage, read> cmem: array<CMem>;".into(),
-        "mtri" => "var<storage, read> mtri: array<Tri>;".into(),
-        "mbucket" => "var<storage, read> mbucket: array<vec2<u32>>;".into(),
-        "midx" => "var<storage, read> midx: array<u32>;".into(),
+        mesh if MESH_ARRAYS.contains(&mesh) => format!("var<storage, read> {mesh}: array<{}>;", mesh_element(mesh)),
         other => format!("var<storage, read_write> {other}: array<u32>;"),
     }
 }
@@ -195,11 +202,8 @@ pub fn kernels(shape: &Shape) -> Vec<Kernel> {
                     acc.push_str(&accessors(a, stride(u, shape.slots, shape.max_nbr), shape));
                 }
                 None if MESH_ARRAYS.contains(&u) && !shape.meshes => {
-                    // Never read without a mesh wall: an empty stand-in, no binding.
-                    src.push_str(
-                        &whole_decl(name, u).replace("var<storage, read>", "var<private>").replace(">;", ", 1>;"),
-                    );
-                    src.push('\n');
+                    // Never read without a mesh wall: a one-element stand-in, no binding.
+                    src.push_str(&format!("var<private> {u}: array<{}, 1>;\n", mesh_element(u)));
                 }
                 None => {
                     src.push_str(&format!("@group(0) @binding({}) {}\n", bindings.len(), whole_decl(name, u)));

@@ -19,6 +19,7 @@
 //!   [`GpuError::SlotOverflow`] naming it, never silently.
 
 mod clumps;
+mod grid;
 mod laws;
 pub mod layout;
 mod meshes;
@@ -28,7 +29,8 @@ mod walls;
 
 use std::collections::HashMap;
 
-pub use state::{bindings_for, check_supported, Bindings, GpuSim, Grid, KernelTime, PairCounts};
+pub use grid::Grid;
+pub use state::{bindings_for, check_supported, Bindings, GpuSim, KernelTime, PairCounts};
 
 /// Why the GPU backend cannot run, or stopped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -17,12 +17,13 @@ use glam::DVec3;
 use talus::wall::mesh::closest_point_on_triangle;
 use talus::wall::TriMesh;
 
-use crate::state::{f3, Grid};
+use crate::grid::Grid;
+use crate::state::f3;
 
 /// One triangle as the kernels read it (`Tri` of `shaders/common.wgsl`): its first vertex as
 /// the grid cell `c` and the offset `o` in it (so that a sphere's position relative to it is
 /// as exact as the position relative to another sphere), its edges b − a and c − a, its unit
-/// face normal (nx, ny, nz).
+/// face normal (nx, ny, nz), and |b − a| + |c − a| (the scale of its round-off).
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
 pub(crate) struct TriG {
@@ -33,15 +34,13 @@ pub(crate) struct TriG {
     ab: [f32; 3],
     nz: f32,
     ac: [f32; 3],
-    pad: u32,
+    span: f32,
 }
 
 /// Where one mesh lies in [`DeviceMeshes`] and in its own grid.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct MeshPlace {
-    /// The mesh's reference point (the centre of its bounding box; m).
-    pub reference: DVec3,
-    /// The edge of its hash grid's cells (m), relative to the reference point.
+    /// The edge of its hash grid's cells (m), from its reference point (`bounds_of`).
     pub cell: f64,
     /// Its first bucket.
     pub first_bucket: u32,
@@ -161,7 +160,8 @@ impl DeviceMeshes {
         for (k, (t, n)) in tris.iter().enumerate() {
             let (c, o) = grid.split(t[0]);
             let [ab, ac] = [f3(t[1] - t[0]), f3(t[2] - t[0])];
-            self.tris.push(TriG { c, nx: n.x as f32, o, ny: n.y as f32, ab, nz: n.z as f32, ac, pad: 0 });
+            let span = ((t[1] - t[0]).length() + (t[2] - t[0]).length()) as f32;
+            self.tris.push(TriG { c, nx: n.x as f32, o, ny: n.y as f32, ab, nz: n.z as f32, ac, span });
             crossed.clear();
             cells_crossed(&t.map(|v| v - reference), cell, &mut crossed);
             for key in &crossed {
@@ -180,12 +180,17 @@ impl DeviceMeshes {
             self.buckets.push([self.entries.len() as u32, tris.len() as u32]);
             self.entries.extend_from_slice(&tris);
         }
-        MeshPlace { reference, cell, first_bucket, mask: n_buckets as u32 - 1 }
+        MeshPlace { cell, first_bucket, mask: n_buckets as u32 - 1 }
     }
 
     /// Device bytes of the three arrays.
     pub fn bytes(&self) -> [u64; 3] {
-        [64 * self.tris.len() as u64, 8 * self.buckets.len() as u64, 4 * self.entries.len() as u64]
+        let bytes = |n: usize, each: usize| (n * each) as u64;
+        [
+            bytes(self.tris.len(), size_of::<TriG>()),
+            bytes(self.buckets.len(), size_of::<[u32; 2]>()),
+            bytes(self.entries.len(), size_of::<u32>()),
+        ]
     }
 }
 
@@ -211,7 +216,7 @@ mod tests {
             // Points spread over the sheet's box by an additive recurrence (Roberts' R3).
             let u = (DVec3::new(0.8191725134, 0.6710436067, 0.5497004779) * k as f64).fract();
             let x = DVec3::new(1.2 * u.x - 0.1, 1.2 * u.y - 0.1, 0.8 * u.z - 0.4);
-            let xb = x - place.reference;
+            let xb = x - bounds_of(&mesh).0;
             let (lo, hi) = ((xb - reach) / place.cell, (xb + reach) / place.cell);
             let mut found = Vec::new();
             for z in lo.z.floor() as i32..=hi.z.floor() as i32 {

@@ -96,8 +96,11 @@ mod tests {
         let (back, normal) = history(words(&h, Some(n)));
         assert!(back.bonded && back.tangential.z == -2e-6f32 as f64);
         assert_eq!(normal, code_normal(normal_code(n)));
-        // The largest code and a bond stay below 2²⁴: exact in f32.
-        assert!((1 + 2 * normal_code(-DVec3::X).max(normal_code(DVec3::Y))) < 1 << 24);
+        // Every code with a bond stays below 2²⁴, exact in f32: the largest is that of the
+        // octahedral square's corner (1, 1), where −z lands.
+        let corner = normal_code(-DVec3::Z);
+        assert_eq!(corner, 1 + 2047 * 2048 + 2047);
+        assert!(1 + 2 * corner < 1 << 24);
         let (pair, none) = history(words(&History::default(), None));
         assert!(!pair.bonded && none == DVec3::ZERO);
     }

@@ -8,8 +8,9 @@ use glam::DVec3;
 use talus::backend::DeviceSetup;
 use talus::WallShape;
 
+use crate::grid::Grid;
 use crate::meshes::{DeviceMeshes, MeshPlace};
-use crate::state::{f3, Grid};
+use crate::state::f3;
 use crate::GpuError;
 
 /// One wall as the kernels hold it; the parts of its motion that depend on time are set for

@@ -77,7 +77,8 @@ struct SlotH {
 }
 
 // One triangle of a mesh wall (src/meshes.rs): its first vertex as cell c and offset o of the
-// particles' grid, its edges b − a and c − a, its unit face normal (nx, ny, nz).
+// particles' grid, its edges b − a and c − a, its unit face normal (nx, ny, nz), and
+// |b − a| + |c − a|.
 struct Tri {
     c: vec3<i32>,
     nx: f32,
@@ -86,7 +87,7 @@ struct Tri {
     ab: vec3<f32>,
     nz: f32,
     ac: vec3<f32>,
-    pad: u32,
+    span: f32,
 }
 
 // One material pair (or wall-material pair): the sub-models as codes, their constants.

@@ -470,7 +470,7 @@ fn mesh_near(W: Wall, T: Tri, bi: Body, xb: vec3<f32>, shift: vec3<f32>) -> Near
     let face = vec3<f32>(T.nx, T.ny, T.nz);
     var n = select(-face, face, dot(face, ap) >= 0.0);
     if (d > 1e-30) { n = gap / d; }
-    return Near(gap, d, n, scale + length(ap) + length(T.ab) + length(T.ac));
+    return Near(gap, d, n, scale + length(ap) + T.span);
 }
 
 // How far from contact k's tangent plane the nearest point of candidate c may lie and still
