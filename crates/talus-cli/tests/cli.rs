@@ -642,6 +642,65 @@ fn the_mesh_box_scenario_pours_on_the_device_as_on_the_cpu() {
     assert!((gpu.1 / cpu.1 - 1.0).abs() < 0.005 && (gpu.2 / cpu.2 - 1.0).abs() < 0.03, "CPU {cpu:?}, GPU {gpu:?}");
 }
 
+/// The rows of an output folder's `series.csv`, by column name.
+fn series_rows(out: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(out.join("series.csv")).unwrap();
+    let mut lines = text.lines();
+    let names = lines.next().unwrap().split(',').map(str::to_string).collect();
+    (names, lines.map(|l| l.split(',').map(str::to_string).collect()).collect())
+}
+
+#[test]
+fn series_rows_observed_on_the_device_are_the_rows_of_its_state() {
+    let dir = tempfile::tempdir().unwrap();
+    if !gpu_available(dir.path()) {
+        return;
+    }
+    // The shipped lattice drop, 3000 steps (the beads falling and the lower layers landing), a
+    // row every 200 steps: with frames every 1000 steps the rows between frames are observed on
+    // the device (the state stays there), with a frame at every row each row is the host's
+    // of the state the device gave back. The device steps the same trajectory either way, so
+    // the rows agree as two sums of one state do: steps, times, particles exactly, energies
+    // within 10⁻⁴, contacts within 1 % + 2.
+    let scenario = std::fs::read_to_string(repo().join("scenarios/lattice-drop.toml")).unwrap();
+    let mut rows = Vec::new();
+    for frames in [1000, 200] {
+        let output = format!("[output]\nevery_steps = {frames}\nseries_every_steps = 200\ncontacts = false");
+        let changed = scenario.replace("[output]\nevery = 0.01", &output);
+        assert_ne!(changed, scenario, "the scenario's [output] changed");
+        let path = dir.path().join(format!("drop-{frames}.toml"));
+        std::fs::write(&path, changed).unwrap();
+        let out = dir.path().join(format!("out-{frames}"));
+        let mut run = talus();
+        let o = run.args(["run", "--quiet", "--backend", "gpu", "--steps", "3000"]).arg(&path).arg("-o").arg(&out);
+        let o = o.output().unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        let observed = summary["backend"]["rows_observed_on_device"].as_u64().unwrap();
+        // Rows at 200 … 2800 but those at the frames of 1000 and 2000 (3000 is the run's end,
+        // its state written).
+        assert_eq!(observed, if frames == 1000 { 12 } else { 0 }, "{summary}");
+        rows.push(series_rows(&out));
+    }
+    let ((names, seen), (_, host)) = (&rows[0], &rows[1]);
+    assert_eq!(seen.len(), 16, "rows 0 to 3000");
+    let col = |name: &str| names.iter().position(|n| n == name).unwrap();
+    for (a, b) in seen.iter().zip(host) {
+        for exact in ["time", "step", "particles", "lost"] {
+            assert_eq!(a[col(exact)], b[col(exact)], "{exact}");
+        }
+        for energy in ["kinetic_translational", "potential_gravity", "elastic"] {
+            let (x, y): (f64, f64) = (a[col(energy)].parse().unwrap(), b[col(energy)].parse().unwrap());
+            assert!((x - y).abs() <= 1e-4 * y.abs().max(1e-12), "step {}: {energy} {x} against {y}", a[col("step")]);
+        }
+        let (x, y): (u64, u64) = (a[col("contacts")].parse().unwrap(), b[col("contacts")].parse().unwrap());
+        assert!(x.abs_diff(y) <= 2 + y / 100, "step {}: contacts {x} against {y}", a[col("step")]);
+    }
+    let landed: u64 = seen.last().unwrap()[col("contacts")].parse().unwrap();
+    assert!(landed > 50, "the beads reached the floor: {landed} contacts");
+}
+
 /// 60 grains poured in batches fall through an outlet (also run under mpirun by mpi_cli.rs).
 const POUR_OUTLET: &str = include_str!("fixtures/pour-outlet.toml");
 

@@ -24,6 +24,8 @@ pub const PENDING: u32 = 4;
 /// Workgroups along x of every dispatch; larger dispatches use y too.
 pub const GROUPS_X: u32 = 65535;
 
+use std::collections::HashMap;
+
 const COMMON: &str = include_str!("shaders/common.wgsl");
 const KERNELS: &str = include_str!("shaders/kernels.wgsl");
 
@@ -139,6 +141,9 @@ fn whole_decl(kernel: &str, name: &str) -> String {
     match name {
         "params" => "var<uniform> params: Params;".into(),
         "scan" => "var<uniform> scan: ScanP;".into(),
+        "oparams" => "var<uniform> oparams: OParams;".into(),
+        "tally" => "var<storage, read_write> tally: array<atomic<u32>, 4>;".into(),
+        "obs" | "obs_sum" => format!("var<storage, read_write> {name}: array<f32>;"),
         "ctrl" => "var<storage, read_write> ctrl: array<atomic<u32>, 16>;".into(),
         "gcount" if atomic_count => "var<storage, read_write> gcount: array<atomic<u32>>;".into(),
         "laws" => "var<storage, read> laws: array<Law>;".into(),
@@ -167,6 +172,37 @@ fn accessors(a: &SplitArray, stride: u32, shape: &Shape) -> String {
     )
 }
 
+/// The kernels of a step whose end is observed for a series row (compiled on the first
+/// observation): `forces_observed` in place of `forces`, then the sums.
+pub const OBSERVING: [&str; 3] = ["forces_observed", "observe_bodies", "observe_sum"];
+
+/// Workgroup records that one thread of `observe_sum` adds up.
+pub const OBS_BLOCK: u32 = 1024;
+
+/// The sections of `shaders/kernels.wgsl`: each kernel's header line and text, with the text
+/// of the parts its `with …` names put first; the parts themselves are no kernels.
+fn sections() -> Vec<(&'static str, String)> {
+    let mut parts: HashMap<&str, &str> = HashMap::new();
+    let mut kernels = Vec::new();
+    let text = KERNELS.strip_prefix("//! ").expect("kernels.wgsl opens with a section");
+    for chunk in text.split("\n//! ") {
+        let (first, body) = chunk.split_once('\n').expect("a section's header line");
+        match first.strip_prefix("part ") {
+            Some(name) => {
+                parts.insert(name.trim(), body);
+            }
+            None => kernels.push((first.strip_prefix("kernel ").expect("'kernel …' or 'part …'"), body)),
+        }
+    }
+    kernels
+        .into_iter()
+        .map(|(first, body)| match first.split_once(" with ") {
+            Some((head, part)) => (head, format!("{}\n{body}", parts[part.trim()])),
+            None => (first, body.to_string()),
+        })
+        .collect()
+}
+
 /// Every kernel of the step, generated for `shape`.
 pub fn kernels(shape: &Shape) -> Vec<Kernel> {
     // Without meshes the force kernel's mesh branch folds away and a body holds one wall
@@ -175,12 +211,12 @@ pub fn kernels(shape: &Shape) -> Vec<Kernel> {
     let header = format!(
         "const WG: u32 = {WG}u;\nconst WG_SCAN: u32 = {WG_SCAN}u;\nconst MAX_NBR: u32 = {}u;\nconst SLOTS: u32 = {}u;\n\
          const PENDING: u32 = {PENDING}u;\nconst PPP: u32 = {}u;\nconst MESHES: bool = {};\nconst WALL_HITS: u32 = {wall_hits}u;\n\
+         const OBS_BLOCK: u32 = {OBS_BLOCK}u;\n\
          struct ScanP {{ m: u32, blocks: u32, groups_x: u32, pad: u32 }}\n",
         shape.max_nbr, shape.slots, shape.ppp, shape.meshes
     );
     let mut out = Vec::new();
-    for chunk in KERNELS.split("//! kernel ").skip(1) {
-        let (first, body) = chunk.split_once('\n').expect("a kernel header line");
+    for (first, body) in sections() {
         let (name, uses) = first.split_once(" uses ").expect("'NAME uses A B C'");
         let name = name.trim();
         let mut src = header.clone();
@@ -212,7 +248,7 @@ pub fn kernels(shape: &Shape) -> Vec<Kernel> {
             }
         }
         src.push_str(&acc);
-        src.push_str(body);
+        src.push_str(&body);
         out.push(Kernel { name, source: src, bindings });
     }
     out

@@ -19,6 +19,7 @@
 //!   [`GpuError::SlotOverflow`] naming it, never silently.
 
 mod clumps;
+mod drive;
 mod grid;
 mod laws;
 pub mod layout;
@@ -29,8 +30,9 @@ mod walls;
 
 use std::collections::HashMap;
 
+pub use drive::{drive, DeviceRun, DriveStats};
 pub use grid::Grid;
-pub use state::{bindings_for, check_supported, Bindings, GpuSim, KernelTime, PairCounts};
+pub use state::{bindings_for, check_supported, Bindings, GpuSim, KernelTime, Observation, PairCounts};
 
 /// Why the GPU backend cannot run, or stopped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -127,8 +129,9 @@ pub struct Gpu {
     pub info: wgpu::AdapterInfo,
     /// Limits granted (the adapter's own).
     pub limits: wgpu::Limits,
-    /// Compiled kernels by shape, shared by every upload.
-    pub(crate) pipelines: std::sync::Mutex<HashMap<layout::Shape, state::Pipelines>>,
+    /// Compiled kernels by shape (and whether they observe a step's end), shared by every
+    /// upload.
+    pub(crate) pipelines: std::sync::Mutex<HashMap<(layout::Shape, bool), state::Pipelines>>,
 }
 
 impl Gpu {
@@ -179,87 +182,6 @@ pub fn mesh_memory(setup: &talus::backend::DeviceSetup) -> (u64, u64) {
     let grid = Grid { origin: glam::DVec3::ZERO, h: glam::DVec3::ONE, dims: [1; 3] };
     let (meshes, _) = walls::meshes_of(setup, &grid);
     (meshes.tris.len() as u64, meshes.bytes().iter().sum())
-}
-
-/// What a [`drive`] did.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct DriveStats {
-    /// Steps advanced on the device.
-    pub steps: u64,
-    /// Uploads of the state (first one, and after every host change).
-    pub uploads: u64,
-    /// Neighbour-list builds on the device.
-    pub rebuilds: u64,
-    /// Most neighbours one body had.
-    pub max_neighbors: u32,
-    /// Most history slots one body used.
-    pub max_slots: u32,
-    /// Seconds spent on device steps (including submission and the flag read-backs).
-    pub device_seconds: f64,
-    /// Seconds spent moving the state between host and device and on host events.
-    pub host_seconds: f64,
-}
-
-/// Advances `sim` by `steps` steps on the GPU: uploads its state, runs on the device until
-/// the next host event (a pour batch, or every `sync_every` steps for outlets and domain
-/// losses), brings the state back, runs the host's events, and uploads again if they changed
-/// the particles. The state is in `sim` when it returns.
-pub fn drive(
-    gpu: &Gpu,
-    dev: &mut Option<GpuSim>,
-    sim: &mut talus::Simulation,
-    steps: u64,
-    opts: &GpuOptions,
-    stats: &mut DriveStats,
-) -> Result<(), GpuError> {
-    let setup = sim.device_setup()?;
-    // Outlets remove particles on the host: every 100 steps. Particles that leave the domain
-    // are removed at the next return to the host (an output, a pour batch or an outlet check).
-    let sync_every: u64 = if setup.outlets.is_empty() { u64::MAX } else { 100 };
-    let mut done = 0;
-    while done < steps {
-        if dev.is_none() {
-            let t0 = std::time::Instant::now();
-            *dev = Some(GpuSim::new(gpu, sim, opts)?);
-            stats.uploads += 1;
-            stats.host_seconds += t0.elapsed().as_secs_f64();
-        }
-        let g = dev.as_mut().expect("uploaded");
-        // Steps until the next pour batch is due (the CPU engine inserts at the end of the
-        // step whose time first reaches it).
-        let mut n = (steps - done).min(sync_every);
-        if let Some(t) = sim.next_pour_time() {
-            let mut time = sim.time();
-            let mut k = 0;
-            while k < n {
-                time += setup.dt;
-                k += 1;
-                if time + 1e-12 >= t {
-                    break;
-                }
-            }
-            n = k.max(1);
-        }
-        let t0 = std::time::Instant::now();
-        g.run(n, sim.step_count())?;
-        stats.device_seconds += t0.elapsed().as_secs_f64();
-        done += n;
-        stats.steps += n;
-        let t0 = std::time::Instant::now();
-        let (rebuilds, nmax, smax) = g.counters();
-        stats.rebuilds += rebuilds;
-        stats.max_neighbors = stats.max_neighbors.max(nmax);
-        stats.max_slots = stats.max_slots.max(smax);
-        let state = g.download()?;
-        sim.set_device_state(state, n)?;
-        if sim.host_events()? {
-            *dev = None;
-        } else {
-            g.reset_counters(sim);
-        }
-        stats.host_seconds += t0.elapsed().as_secs_f64();
-    }
-    Ok(())
 }
 
 /// Contact histories of a state, per body, as the device stores them: (key, the slot's

@@ -18,6 +18,9 @@ use crate::meshes::{DeviceMeshes, TriG};
 use crate::walls::{meshes_of, walls_of, WallG};
 use crate::{Gpu, GpuError, GpuOptions};
 
+mod observe;
+pub use observe::Observation;
+
 /// Slot key of wall w: `WALL_KEY + w`.
 pub(crate) const WALL_KEY: u32 = 0xffff_ff00;
 const EMPTY: u32 = u32::MAX;
@@ -183,6 +186,9 @@ fn launch(
     }
 }
 
+/// A kernel launch of the step: its pipeline, its bound buffers and how it is launched.
+type Pass = (wgpu::ComputePipeline, wgpu::BindGroup, Launch);
+
 /// A simulation state on the device, and the step.
 pub struct GpuSim {
     device: wgpu::Device,
@@ -194,8 +200,12 @@ pub struct GpuSim {
     split: HashMap<&'static str, Vec<wgpu::Buffer>>,
     whole: HashMap<&'static str, wgpu::Buffer>,
     levels: Vec<Level>,
-    passes: Vec<(wgpu::ComputePipeline, wgpu::BindGroup, Launch)>,
+    passes: Vec<Pass>,
     names: Vec<String>,
+    /// The frame a series row's figures are taken in (domain, gravity, the grid's origin).
+    frame: observe::Frame,
+    /// The kernels and buffers of an observed step, made at the first observation.
+    observer: Option<observe::Observer>,
     ids: Vec<u64>,
     host: Vec<SavedParticle>,
     /// The clumps as uploaded (what the device does not change of them).
@@ -656,6 +666,8 @@ impl GpuSim {
             levels,
             passes: Vec::new(),
             names: Vec::new(),
+            frame: observe::Frame::of(&setup, &grid),
+            observer: None,
             ids: state.particles.iter().map(|p| p.id).collect(),
             host: state.particles,
             host_bodies: state.bodies,
@@ -668,36 +680,69 @@ impl GpuSim {
         Ok(sim_gpu)
     }
 
-    fn build_passes(&mut self, gpu: &Gpu) -> Result<(), GpuError> {
-        let cached = gpu.pipelines.lock().expect("pipeline cache").get(&self.shape).cloned();
-        let pipelines = match cached {
-            Some(p) => p,
-            None => {
-                let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-                let mut map = HashMap::new();
-                for k in layout::kernels(&self.shape) {
-                    let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                        label: Some(k.name),
-                        source: wgpu::ShaderSource::Wgsl(k.source.as_str().into()),
-                    });
-                    let p = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                        label: Some(k.name),
-                        layout: None,
-                        module: &module,
-                        entry_point: Some("main"),
-                        compilation_options: Default::default(),
-                        cache: None,
-                    });
-                    map.insert(k.name, (p, k.bindings));
-                }
-                if let Some(e) = pollster::block_on(scope.pop()) {
-                    return Err(GpuError::Device(e.to_string()));
-                }
-                let p = std::sync::Arc::new(map);
-                gpu.pipelines.lock().expect("pipeline cache").insert(self.shape, p.clone());
-                p
+    /// The compiled kernels of the step (`observing`: those of an observed step's end,
+    /// [`layout::OBSERVING`]), from the device's cache or compiled now.
+    fn pipelines(&self, gpu: &Gpu, observing: bool) -> Result<Pipelines, GpuError> {
+        let key = (self.shape, observing);
+        if let Some(p) = gpu.pipelines.lock().expect("pipeline cache").get(&key) {
+            return Ok(p.clone());
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let mut map = HashMap::new();
+        for k in layout::kernels(&self.shape) {
+            if layout::OBSERVING.contains(&k.name) != observing {
+                continue;
             }
-        };
+            let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(k.name),
+                source: wgpu::ShaderSource::Wgsl(k.source.as_str().into()),
+            });
+            let p = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(k.name),
+                layout: None,
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            map.insert(k.name, (p, k.bindings));
+        }
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device(e.to_string()));
+        }
+        let p = std::sync::Arc::new(map);
+        gpu.pipelines.lock().expect("pipeline cache").insert(key, p.clone());
+        Ok(p)
+    }
+
+    /// Kernel `name` of `pipelines` with its buffers bound: each split array's pieces, each
+    /// whole buffer by name, or the one `extra` gives in its place.
+    fn bind(&self, pipelines: &Pipelines, name: &str, extra: &[(&str, &wgpu::Buffer)]) -> (wgpu::ComputePipeline, wgpu::BindGroup) {
+        let (p, bindings) = &pipelines[name];
+        let entries: Vec<wgpu::BindGroupEntry> = bindings
+            .iter()
+            .enumerate()
+            .map(|(b, binding)| {
+                let buf = match binding {
+                    Binding::Piece(a, piece) => &self.split[a][*piece as usize],
+                    Binding::Whole(w) => match extra.iter().find(|(e, _)| e == w) {
+                        Some((_, b)) => *b,
+                        None => &self.whole[w],
+                    },
+                };
+                wgpu::BindGroupEntry { binding: b as u32, resource: buf.as_entire_binding() }
+            })
+            .collect();
+        let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(name),
+            layout: &p.get_bind_group_layout(0),
+            entries: &entries,
+        });
+        (p.clone(), bg)
+    }
+
+    fn build_passes(&mut self, gpu: &Gpu) -> Result<(), GpuError> {
+        let pipelines = self.pipelines(gpu, false)?;
         // The neighbour build's dispatches: grid_clear, grid_count, a scan_block per level, a
         // scan_add per level but the top, grid_scatter, build_nbrs; launched indirectly.
         let indirect = 2 * self.levels.len() as u64 + 3;
@@ -724,33 +769,14 @@ impl GpuSim {
         let mut names = Vec::new();
         let mut build_groups: Vec<[u32; 4]> = Vec::new();
         let mut add = |this: &GpuSim, name: &str, extra: &[(&str, &wgpu::Buffer)], g: (u32, u32)| {
-            let (p, bindings) = &pipelines[name];
-            let entries: Vec<wgpu::BindGroupEntry> = bindings
-                .iter()
-                .enumerate()
-                .map(|(b, binding)| {
-                    let buf = match binding {
-                        Binding::Piece(a, piece) => &this.split[a][*piece as usize],
-                        Binding::Whole(w) => match extra.iter().find(|(e, _)| e == w) {
-                            Some((_, b)) => *b,
-                            None => &this.whole[w],
-                        },
-                    };
-                    wgpu::BindGroupEntry { binding: b as u32, resource: buf.as_entire_binding() }
-                })
-                .collect();
-            let bg = this.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some(name),
-                layout: &p.get_bind_group_layout(0),
-                entries: &entries,
-            });
+            let (p, bg) = this.bind(&pipelines, name, extra);
             let l = if NEIGHBOUR_BUILD.contains(&name) {
                 build_groups.push([g.0, g.1, 1, 0]);
                 Launch::Indirect(12 * (build_groups.len() as u64 - 1))
             } else {
                 Launch::Direct(g.0, g.1)
             };
-            passes.push((p.clone(), bg, l));
+            passes.push((p, bg, l));
             names.push(name.to_string());
         };
         let clumps = self.params.n_clumps > 0;
@@ -956,10 +982,16 @@ impl GpuSim {
     /// After the host took the state without changing it: the device's clock restarts at
     /// the host's time and step.
     pub fn reset_counters(&mut self, sim: &Simulation) {
-        self.params.t0 = sim.time() as f32;
+        self.restart_clock(sim.time());
+    }
+
+    /// The device's clock restarted at `t` (s), the host's time now, and its counters
+    /// cleared: the walls' phases and positions at `t` computed in f64, so that the kernels'
+    /// f32 time stays small.
+    pub fn restart_clock(&mut self, t: f64) {
+        self.params.t0 = t as f32;
         self.queue.write_buffer(&self.whole["params"], 0, bytemuck::bytes_of(&self.params));
         if !self.walls_g.is_empty() {
-            let t = sim.time();
             let w: Vec<WallG> = self.walls_g.iter().zip(&self.walls_host).map(|(g, w)| g.at(w, t)).collect();
             self.queue.write_buffer(&self.whole["walls"], 0, bytemuck::cast_slice(&w));
         }

@@ -430,6 +430,9 @@ fn oblique_frictional_impact_matches_the_cpu() {
 mod meshes;
 use meshes::mesh_rect;
 
+#[path = "gpu/observe.rs"]
+mod observe;
+
 #[path = "../../talus/tests/support/chute_data.rs"]
 mod chute_data;
 #[path = "../../talus/tests/support/lammps.rs"]

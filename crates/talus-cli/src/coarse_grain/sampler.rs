@@ -39,6 +39,11 @@ impl Sampler {
         self.averagers.iter().map(|a| a.plan.every.steps_to_next(step)).min().unwrap_or(u64::MAX)
     }
 
+    /// Whether some sample is due at `step`.
+    pub fn due_at(&self, step: u64) -> bool {
+        self.averagers.iter().any(|a| a.plan.every.due(step))
+    }
+
     /// Takes the samples due at the state's step (the grains and contacts gathered once for
     /// every plan that takes one).
     pub fn sample_due(&mut self, sim: &Simulation) -> Result<()> {

@@ -294,7 +294,10 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
 }
 
 /// Steps `sim` to step `last`, or to a stop request, in stretches up to the next output due,
-/// writing each as it falls due. The engine error that stopped it, if one did.
+/// writing each as it falls due; a stretch that ends in a series row alone (not the run's
+/// last) leaves the state where the backend steps it when the backend can give the row (the
+/// GPU's observation), and the state comes back to `sim` at the end. The engine error that
+/// stopped it, if one did.
 fn step_to(
     sim: &mut talus::Simulation,
     last: u64,
@@ -302,17 +305,32 @@ fn step_to(
     outputs: &mut Outputs,
     meter: &mut Meter,
 ) -> Result<Option<talus::TalusError>> {
-    while sim.step_count() < last && !stop_requested() {
-        let before = sim.step_count();
+    loop {
+        let before = sim.step_count() + stepper.ahead();
+        if before >= last || stop_requested() {
+            break;
+        }
         let particles = sim.particles().len() as u64;
         let n = (last - before).min(outputs.steps_to_next(before));
-        if let Err(e) = stepper.advance(sim, n) {
-            return Ok(Some(e));
+        let end = before + n;
+        let stepped = if end < last && outputs.only_row_due(end) {
+            stepper.advance_to_row(sim, n)
+        } else {
+            stepper.advance(sim, n).map(|()| None)
+        };
+        match stepped {
+            Err(e) => return Ok(Some(e)),
+            Ok(Some(row)) => {
+                meter.record((row.step, row.time), before, particles);
+                outputs.write_given_row(&row)?;
+            }
+            Ok(None) => {
+                meter.record((sim.step_count(), sim.time()), before, particles);
+                outputs.write_due(sim)?;
+            }
         }
-        meter.record(sim, before, particles);
-        outputs.write_due(sim)?;
     }
-    Ok(None)
+    Ok(stepper.catch_up(sim).err())
 }
 
 /// "Running …": what is about to run, its particles and its steps.

@@ -161,6 +161,28 @@ impl<'p> Outputs<'p> {
         self.coarse_grain.as_ref().map_or(n, |s| n.min(s.steps_to_next(step)))
     }
 
+    /// Whether a series row is all that falls due at `step`: no frame, coarse-grained
+    /// sample or checkpoint (by step, or by the wall clock now), so that a backend that can
+    /// observe its state where it steps may give the row without the state.
+    pub fn only_row_due(&self, step: u64) -> bool {
+        let s = self.schedule;
+        step % s.series_every == 0
+            && !s.frames.is_some_and(|every| every.due(step))
+            && !self.coarse_grain.as_ref().is_some_and(|cg| cg.due_at(step))
+            && step % s.checkpoint_every != 0
+            && self.wall_checkpoint.elapsed().as_secs_f64() < s.checkpoint_wall_seconds
+    }
+
+    /// Writes a series row given by the backend (see [`Outputs::only_row_due`]).
+    pub fn write_given_row(&mut self, row: &Row) -> Result<()> {
+        let t0 = Instant::now();
+        if let Some(series) = self.series.as_mut() {
+            series.write_row(row).context("cannot write series.csv")?;
+        }
+        self.time += t0.elapsed();
+        Ok(())
+    }
+
     /// Writes the outputs due at the state's step (a checkpoint also once its wall-clock
     /// interval has passed).
     pub fn write_due(&mut self, now: &impl RunState) -> Result<()> {

@@ -69,17 +69,16 @@ impl Meter {
         Meter { progress: Progress::new(last - first, quiet), started: Instant::now(), particle_steps: 0, first, last }
     }
 
-    /// Counts a stretch of steps from `before` to `sim`'s step, over `particles` (those at
-    /// its start: a pour inside it adds from its batch on), and shows the progress.
-    pub fn record(&mut self, sim: &talus::Simulation, before: u64, particles: u64) {
-        let step = sim.step_count();
+    /// Counts a stretch of steps from `before` to `step` (at `time`), over `particles` (those
+    /// at its start: a pour inside it adds from its batch on), and shows the progress.
+    pub fn record(&mut self, (step, time): (u64, f64), before: u64, particles: u64) {
         self.particle_steps += particles * (step - before);
         let done = step - self.first;
         if done % 64 == 0 || step - before > 1 {
             let elapsed = self.started.elapsed().as_secs_f64();
             let rate = self.particle_steps as f64 / elapsed.max(1e-9);
             let eta = Duration::from_secs_f64(elapsed / done as f64 * (self.last - step) as f64);
-            self.progress.update(done, self.last - self.first, sim.time(), rate, eta);
+            self.progress.update(done, self.last - self.first, time, rate, eta);
         }
     }
 

@@ -5,6 +5,7 @@
 use anyhow::Context;
 use anyhow::Result;
 
+use crate::output::series::Row;
 use crate::scenario::{Backend, GpuDef};
 
 /// The longest run of CPU steps between two looks at outputs, progress and stop requests.
@@ -52,6 +53,39 @@ impl Stepper {
         }
     }
 
+    /// Advances up to `n` steps as [`Stepper::advance`] does, or, on the device when nothing
+    /// of the host's falls due in them, all `n` with the last one's series row observed
+    /// there: the row comes back and the state stays on the device ([`Stepper::ahead`]).
+    pub fn advance_to_row(
+        &mut self,
+        sim: &mut talus::Simulation,
+        n: u64,
+    ) -> std::result::Result<Option<Row>, talus::TalusError> {
+        match self {
+            #[cfg(feature = "gpu")]
+            Stepper::Gpu(g) => g.advance_to_row(sim, n),
+            _ => self.advance(sim, n).map(|()| None),
+        }
+    }
+
+    /// Steps the backend has taken beyond `sim`'s state.
+    pub fn ahead(&self) -> u64 {
+        match self {
+            Stepper::Cpu => 0,
+            #[cfg(feature = "gpu")]
+            Stepper::Gpu(g) => g.run.ahead(),
+        }
+    }
+
+    /// Brings the backend's state into `sim`, where it was ahead.
+    pub fn catch_up(&mut self, sim: &mut talus::Simulation) -> std::result::Result<(), talus::TalusError> {
+        match self {
+            Stepper::Cpu => Ok(()),
+            #[cfg(feature = "gpu")]
+            Stepper::Gpu(g) => g.catch_up(sim),
+        }
+    }
+
     /// The backend's part of `summary.json`.
     pub fn summary(&self) -> serde_json::Value {
         match self {
@@ -62,13 +96,11 @@ impl Stepper {
     }
 }
 
-/// The GPU side of a run: the device, its copy of the state, and what it did.
+/// The GPU side of a run: the device, and its run of the state.
 #[cfg(feature = "gpu")]
 pub(crate) struct GpuRun {
     gpu: talus_gpu::Gpu,
-    dev: Option<talus_gpu::GpuSim>,
-    opts: talus_gpu::GpuOptions,
-    stats: talus_gpu::DriveStats,
+    run: talus_gpu::DeviceRun,
 }
 
 #[cfg(feature = "gpu")]
@@ -78,35 +110,85 @@ impl GpuRun {
         let setup = sim.device_setup().context("the simulation cannot start")?;
         talus_gpu::check_supported(&setup)?;
         let opts = talus_gpu::GpuOptions { slots: def.slots, max_neighbors: def.max_neighbors, ..Default::default() };
-        Ok(GpuRun { gpu, dev: None, opts, stats: Default::default() })
+        Ok(GpuRun { gpu, run: talus_gpu::DeviceRun::new(opts) })
     }
 
-    /// Advances `n` steps on the device; an engine-style error when it stops.
+    /// Advances `n` steps on the device, the state then on the host.
     fn advance(&mut self, sim: &mut talus::Simulation, n: u64) -> std::result::Result<(), talus::TalusError> {
-        talus_gpu::drive(&self.gpu, &mut self.dev, sim, n, &self.opts, &mut self.stats).map_err(|e| match e {
+        let done = self.run.advance(&self.gpu, sim, n);
+        done.map_err(|e| self.engine_error(sim, e))
+    }
+
+    /// Advances `n` steps on the device and observes the last one's row there when the host
+    /// has nothing to do in them (None: the state came back instead).
+    fn advance_to_row(&mut self, sim: &mut talus::Simulation, n: u64) -> std::result::Result<Option<Row>, talus::TalusError> {
+        let seen = self.run.advance_observed(&self.gpu, sim, n).map_err(|e| self.engine_error(sim, e))?;
+        Ok(seen.map(|o| self.row_of(sim, &o)))
+    }
+
+    fn catch_up(&mut self, sim: &mut talus::Simulation) -> std::result::Result<(), talus::TalusError> {
+        let done = self.run.catch_up(&self.gpu, sim);
+        done.map_err(|e| self.engine_error(sim, e))
+    }
+
+    /// The series row of the device's state at the end of an observed stretch, from what the
+    /// device summed and what the host keeps (particles removed, outlets' counts); the
+    /// particles that left the domain since the host last took the state are counted lost,
+    /// as the host counts them when it takes it.
+    fn row_of(&self, sim: &talus::Simulation, seen: &talus_gpu::Observation) -> Row {
+        let step = sim.step_count() + self.run.ahead();
+        let owned = sim.owned_count() as u64;
+        let fixed = sim.particles().fixed()[..sim.owned_count()].iter().filter(|f| **f).count() as u64;
+        let free = owned.saturating_sub(fixed + seen.left);
+        Row {
+            time: self.run.time_at(sim, step),
+            step,
+            particles: owned.saturating_sub(seen.left),
+            kinetic: seen.kinetic,
+            potential: seen.potential,
+            elastic: seen.elastic,
+            contacts: seen.contacts,
+            coordination: if free == 0 { 0.0 } else { 2.0 * seen.pair_contacts as f64 / free as f64 },
+            max_overlap_ratio: seen.max_overlap_ratio,
+            lost: sim.lost_particles() + seen.left,
+            // Servo walls and sheared boxes do not run on the device.
+            shear: None,
+            wall_forces: seen.wall_forces.clone(),
+            wall_torques: seen.wall_torques.clone(),
+            servo_offsets: Vec::new(),
+            outlets: sim.outlet_removed().to_vec(),
+        }
+    }
+
+    /// The engine's error for a device's: a blow-up at its step and time.
+    fn engine_error(&self, sim: &talus::Simulation, e: talus_gpu::GpuError) -> talus::TalusError {
+        match e {
             talus_gpu::GpuError::Host(e) => e,
             talus_gpu::GpuError::BlowUp { step, id, reason } => talus::TalusError::BlowUp {
                 step,
-                time: sim.time(),
+                time: self.run.time_at(sim, step),
                 particle_id: id,
                 reason: format!("{reason} (on the GPU)"),
             },
             other => talus::TalusError::Setup(other.to_string()),
-        })
+        }
     }
 
     fn summary(&self) -> serde_json::Value {
+        let stats = &self.run.stats;
         serde_json::json!({
             "kind": "gpu",
             "device": self.gpu.describe(),
-            "device_steps": self.stats.steps,
-            "uploads": self.stats.uploads,
-            "device_rebuilds": self.stats.rebuilds,
-            "max_neighbors": self.stats.max_neighbors,
-            "max_slots_used": self.stats.max_slots,
-            "slots": self.opts.slots,
-            "device_seconds": self.stats.device_seconds,
-            "host_sync_seconds": self.stats.host_seconds,
+            "device_steps": stats.steps,
+            "uploads": stats.uploads,
+            "host_returns": stats.returns,
+            "rows_observed_on_device": stats.observed,
+            "device_rebuilds": stats.rebuilds,
+            "max_neighbors": stats.max_neighbors,
+            "max_slots_used": stats.max_slots,
+            "slots": self.run.opts().slots,
+            "device_seconds": stats.device_seconds,
+            "host_sync_seconds": stats.host_seconds,
         })
     }
 }

@@ -184,6 +184,33 @@ const C_DEEP_ID: u32 = 10u;
 const C_NBR_MAX: u32 = 11u;
 const C_SLOT_MAX: u32 = 12u;
 
+// The observation of a step's end (the kernels observe_*): per workgroup a record of f32
+// fields, translational and rotational kinetic energy, potential energy about the grid's
+// origin, mass, elastic energy, then per wall its force and torque; integer tallies beside.
+const O_ELASTIC: u32 = 4u;
+const O_WALLS: u32 = 5u;
+const T_CONTACTS: u32 = 0u;
+const T_PAIRS: u32 = 1u;
+const T_WORST: u32 = 2u;
+const T_LOST: u32 = 3u;
+
+fn obs_fields(n_walls: u32) -> u32 {
+    return O_WALLS + 6u * n_walls;
+}
+
+// The observation's own parameters: the domain relative to the grid's origin (domain 0: none),
+// the records of a step's observation and their fields.
+struct OParams {
+    lo: vec3<f32>,
+    domain: u32,
+    hi: vec3<f32>,
+    records: u32,
+    fields: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+}
+
 const EMPTY: u32 = 0xffffffffu;
 const WALL_KEY: u32 = 0xffffff00u;
 const SQRT_5_6: f32 = 0.9128709291752769;

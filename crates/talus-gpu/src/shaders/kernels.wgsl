@@ -323,15 +323,16 @@ fn main() {
     }
 }
 
-//! kernel forces uses params ctrl body frc trq nbr nbrn skey shist laws walls mtri mbucket midx
-// Forces and torques on every free body, gathered over its own list in list order (one
-// thread per body, no float atomics: each pair is evaluated once from each side, and the
-// sum has a fixed order, so a run is the same run to run). The contact history lives in
-// SLOTS slots per body keyed by the partner's stable id (walls: WALL_KEY + wall index, one
-// slot per contact, told apart by the normal it keeps); a slot whose contact ended is freed
-// at the end of the step; a new contact takes a free slot at once, or, when none is free
-// yet, waits (at most PENDING per step) for one freed in the same step; a body that still
-// finds none is counted and reported.
+//! part force_parts
+// What the force kernels share: one free body's forces and torques, gathered over its own
+// list in list order, then its walls (one thread per body, no float atomics: each pair is
+// evaluated once from each side, and the sum has a fixed order, so a run is the same run to
+// run). The contact history lives in SLOTS slots per body keyed by the partner's stable id
+// (walls: WALL_KEY + wall index, one slot per contact, told apart by the normal it keeps); a
+// slot whose contact ended is freed at the end of the step; a new contact takes a free slot
+// at once, or, when none is free yet, waits (at most PENDING per step) for one freed in the
+// same step; a body that still finds none is counted and reported. A kernel that includes
+// these parts declares OBSERVE: with it, the sums also take what a series row reports.
 
 // One body's slots during its force loop.
 struct Slots {
@@ -554,27 +555,57 @@ fn mesh_hits(W: Wall, bi: Body, x: vec3<f32>, t: f32, reach: f32) -> WallHits {
     return out;
 }
 
-@compute @workgroup_size(WG)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x + gid.y * params.row;
-    if (i >= params.n) { return; }
-    let bi = body_get(i);
-    if (bi.fixed != 0u) {
-        frc_set(i, vec4<f32>(0.0));
-        trq_set(i, vec4<f32>(0.0));
-        return;
+// One body's sums over its contacts in a force pass; with OBSERVE also the elastic energy of
+// the contacts it counts and their number.
+struct Sums {
+    force: vec3<f32>,
+    torque: vec3<f32>,
+    worst: f32,
+    elastic: f32,
+    contacts: u32,
+    pairs: u32,
+}
+
+// What one body's contacts with one wall do to the wall: force, and torque about the wall's
+// centre of motion (N, N m).
+struct Load {
+    force: vec3<f32>,
+    torque: vec3<f32>,
+}
+
+// Elastic energy stored in one contact (the CPU's `contact::elastic_energy`): the normal
+// spring's ½ kₙ δ² (linear) or (8/15) E* √(R* δ) δ² (Hertzian, the integral of Johnson 1985
+// eq. 4.22 over the overlap), plus the tangential spring's ½ kₜ |ξ|² (kₜ = 8 G* √(R* δ) for
+// Mindlin, Mindlin 1949); the energy of cohesion is not included.
+fn elastic_energy(L: Law, overlap: f32, r_eff: f32, h: Hist) -> f32 {
+    if (overlap <= 0.0) { return 0.0; }
+    let s = sqrt(r_eff * overlap);
+    var e = 0.5 * L.kn * overlap * overlap;
+    if (L.normal >= 1u) { e = (8.0 / 15.0) * L.e_star * s * overlap * overlap; }
+    var kt = 0.0;
+    if (L.tang == 1u) {
+        kt = L.kt;
+    } else if (L.tang == 2u) {
+        kt = 8.0 * L.g_star * s;
     }
-    let dt = params.dt;
-    // Time since the device clock's start (the host restarts it at every return).
-    let t = f32(atomicLoad(&ctrl[C_STEP])) * dt;
+    return e + 0.5 * kt * dot(h.t, h.t);
+}
+
+// The slots of body i as the step begins.
+fn slots_of(i: u32) -> Slots {
     var st: Slots;
     for (var k = 0u; k < SLOTS; k++) { st.keys[k] = skey_get(i, k); }
     st.touched = 0u;
     st.np = 0u;
     st.lost = 0u;
-    var worst = 0.0;
-    var force = bi.m * params.g;
-    var torque = vec3<f32>(0.0);
+    return st;
+}
+
+// Body i's contacts with the bodies of its list, added to its sums. A pair of free bodies is
+// counted (OBSERVE) from the side of the lower id, a pair with a fixed body from the free one,
+// so that each counts once.
+fn pair_sums(i: u32, bi: Body, st: ptr<function, Slots>, sums: ptr<function, Sums>) {
+    let dt = params.dt;
     let nn = nbrn_get(i);
     for (var k = 0u; k < nn; k++) {
         let j = nbr_get(i, k);
@@ -588,7 +619,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let L = laws[bi.mat * params.n_mat + bj.mat];
         if (!touching && !holds_across_gap(L)) { continue; }
         var h: Hist;
-        let sk = slot_find(i, &st, bj.id, &h);
+        let sk = slot_find(i, st, bj.id, &h);
         // Across a gap only a contact that has touched acts; the slot of one that has not
         // stays free.
         if (!touching && h.bonded == 0.0) { continue; }
@@ -596,7 +627,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let overlap = rs - dist;
         var n = vec3<f32>(1.0, 0.0, 0.0);
         if (dist > 0.0) { n = d * (1.0 / dist); }
-        worst = max(worst, overlap / min(bi.r, bj.r));
+        (*sums).worst = max((*sums).worst, overlap / min(bi.r, bj.r));
         let ai = bi.r - 0.5 * overlap;
         let aj = bj.r - 0.5 * overlap;
         var m_eff = bi.m * bj.m / (bi.m + bj.m);
@@ -604,72 +635,296 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let v_rel = bi.v - bj.v - cross(sum_by_id(ai * bi.w, aj * bj.w, bi.id, bj.id), n);
         var i_r = 0.0;
         if (L.rolling != 0u) { i_r = 1.0 / (roll_inv(bi) + roll_inv(bj)); }
-        let o = contact(L, overlap, n, bi.r, bj.r, bi.r * bj.r / (bi.r + bj.r), m_eff, v_rel, bi.w - bj.w, i_r, &h, dt);
+        let r_eff = bi.r * bj.r / (bi.r + bj.r);
+        let o = contact(L, overlap, n, bi.r, bj.r, r_eff, m_eff, v_rel, bi.w - bj.w, i_r, &h, dt);
         // A contact that separated keeps no slot (it is left untouched, so freed).
         if (o.broken) { continue; }
-        force += o.force;
-        torque += o.torque - ai * cross(n, o.ft);
-        slot_store(i, &st, bj.id, sk, h, 0u);
-    }
-    for (var w = 0u; w < params.n_walls; w++) {
-        let W = walls[w];
-        if (t >= W.until) { continue; }
-        let x = vec3<f32>(bi.c - W.mc) * params.h + (bi.o - W.a) - wall_shift(W, t);
-        var hits: WallHits;
-        if (MESHES && W.kind == 3u) {
-            hits = mesh_hits(W, bi, x, t, bi.r + params.range);
-        } else {
-            let hit = wall_hit_at(W, x, t);
-            if (hit.dist >= bi.r && params.gap_laws == 0u) { continue; }
-            hits.n = 1u;
-            hits.hit[0] = hit;
-        }
-        if (hits.n == 0u) { continue; }
-        let L = laws[W.row + bi.mat];
-        let key = WALL_KEY + w;
-        // Every contact's history is read before any is stored: two contacts may continue
-        // one history (as the CPU's `matching` may give both the same).
-        var hist: array<Hist, WALL_HITS>;
-        var found: array<u32, WALL_HITS>;
-        for (var c = 0u; c < hits.n; c++) {
-            var h: Hist;
-            found[c] = wall_slot_find(i, &st, key, hits.hit[c].n, &h);
-            hist[c] = h;
-        }
-        for (var c = 0u; c < hits.n; c++) {
-            let hit = hits.hit[c];
-            let overlap = bi.r - hit.dist;
-            var h = hist[c];
-            // Across a gap only a contact that holds across one and has touched acts.
-            if (overlap <= 0.0 && (!holds_across_gap(L) || h.bonded == 0.0)) { continue; }
-            worst = max(worst, overlap / bi.r);
-            let n = hit.n;
-            var vs = wall_shift_velocity(W, t) + cross(W.omega, hit.point - W.center);
-            if (any(W.belt != vec3<f32>(0.0))) { vs += W.belt - dot(W.belt, n) * n; }
-            let ai = bi.r - 0.5 * overlap;
-            let v_rel = bi.v - cross(ai * bi.w, n) - vs;
-            var i_r = 0.0;
-            if (L.rolling != 0u) { i_r = 1.0 / roll_inv(bi); }
-            let o = contact(L, overlap, n, bi.r, -1.0, bi.r, bi.m, v_rel, bi.w - W.omega, i_r, &h, dt);
-            if (o.broken) { continue; }
-            force += o.force;
-            torque += o.torque - ai * cross(n, o.ft);
-            // A slot another contact of this wall already continued: this one takes its own.
-            var sk = found[c];
-            if (sk < SLOTS && (st.touched & (1u << sk)) != 0u) { sk = SLOTS; }
-            slot_store(i, &st, key, sk, h, octahedral_code(n));
+        (*sums).force += o.force;
+        (*sums).torque += o.torque - ai * cross(n, o.ft);
+        slot_store(i, st, bj.id, sk, h, 0u);
+        if (OBSERVE && (bj.fixed != 0u || bi.id < bj.id)) {
+            (*sums).pairs++;
+            (*sums).elastic += elastic_energy(L, overlap, r_eff, h);
         }
     }
-    let used = slot_finish(i, &st);
+}
+
+// Body i's contacts with wall w at time t (since the device clock's start), added to its
+// sums; what they do to the wall (the opposite force, and its torque about the wall's
+// centre of motion, as the CPU's `wall_forces`).
+fn wall_sums(i: u32, bi: Body, w: u32, t: f32, st: ptr<function, Slots>, sums: ptr<function, Sums>) -> Load {
+    var load = Load(vec3<f32>(0.0), vec3<f32>(0.0));
+    let W = walls[w];
+    if (t >= W.until) { return load; }
+    let x = vec3<f32>(bi.c - W.mc) * params.h + (bi.o - W.a) - wall_shift(W, t);
+    var hits: WallHits;
+    if (MESHES && W.kind == 3u) {
+        hits = mesh_hits(W, bi, x, t, bi.r + params.range);
+    } else {
+        let hit = wall_hit_at(W, x, t);
+        if (hit.dist >= bi.r && params.gap_laws == 0u) { return load; }
+        hits.n = 1u;
+        hits.hit[0] = hit;
+    }
+    if (hits.n == 0u) { return load; }
+    let L = laws[W.row + bi.mat];
+    let key = WALL_KEY + w;
+    // Every contact's history is read before any is stored: two contacts may continue
+    // one history (as the CPU's `matching` may give both the same).
+    var hist: array<Hist, WALL_HITS>;
+    var found: array<u32, WALL_HITS>;
+    for (var c = 0u; c < hits.n; c++) {
+        var h: Hist;
+        found[c] = wall_slot_find(i, st, key, hits.hit[c].n, &h);
+        hist[c] = h;
+    }
+    for (var c = 0u; c < hits.n; c++) {
+        let hit = hits.hit[c];
+        let overlap = bi.r - hit.dist;
+        var h = hist[c];
+        // Across a gap only a contact that holds across one and has touched acts.
+        if (overlap <= 0.0 && (!holds_across_gap(L) || h.bonded == 0.0)) { continue; }
+        (*sums).worst = max((*sums).worst, overlap / bi.r);
+        let n = hit.n;
+        var vs = wall_shift_velocity(W, t) + cross(W.omega, hit.point - W.center);
+        if (any(W.belt != vec3<f32>(0.0))) { vs += W.belt - dot(W.belt, n) * n; }
+        let ai = bi.r - 0.5 * overlap;
+        let v_rel = bi.v - cross(ai * bi.w, n) - vs;
+        var i_r = 0.0;
+        if (L.rolling != 0u) { i_r = 1.0 / roll_inv(bi); }
+        let o = contact(L, overlap, n, bi.r, -1.0, bi.r, bi.m, v_rel, bi.w - W.omega, i_r, &h, params.dt);
+        if (o.broken) { continue; }
+        (*sums).force += o.force;
+        (*sums).torque += o.torque - ai * cross(n, o.ft);
+        // A slot another contact of this wall already continued: this one takes its own.
+        var sk = found[c];
+        if (sk < SLOTS && ((*st).touched & (1u << sk)) != 0u) { sk = SLOTS; }
+        slot_store(i, st, key, sk, h, octahedral_code(n));
+        if (OBSERVE) {
+            (*sums).contacts++;
+            (*sums).elastic += elastic_energy(L, overlap, bi.r, h);
+            load.force -= o.force;
+            load.torque -= cross(hit.point - W.center, o.force) + o.torque;
+        }
+    }
+    return load;
+}
+
+// The end of body i's force pass: its slots settled, its flags raised, its force and torque
+// stored.
+fn finish_body(i: u32, bi: Body, st: ptr<function, Slots>, sums: Sums) {
+    let used = slot_finish(i, st);
     if (used > atomicLoad(&ctrl[C_SLOT_MAX])) { atomicMax(&ctrl[C_SLOT_MAX], used); }
-    if (st.lost > 0u) {
+    if ((*st).lost > 0u) {
         atomicAdd(&ctrl[C_SLOT_OVER], 1u);
         atomicMin(&ctrl[C_SLOT_ID], bi.id);
     }
-    if (worst > params.max_overlap) {
+    if (sums.worst > params.max_overlap) {
         atomicAdd(&ctrl[C_DEEP], 1u);
         atomicMin(&ctrl[C_DEEP_ID], bi.id);
     }
-    frc_set(i, vec4<f32>(force, 0.0));
-    trq_set(i, vec4<f32>(torque, 0.0));
+    frc_set(i, vec4<f32>(sums.force, 0.0));
+    trq_set(i, vec4<f32>(sums.torque, 0.0));
+}
+
+// A body's sums before its contacts: its weight.
+fn opening_sums(bi: Body) -> Sums {
+    return Sums(bi.m * params.g, vec3<f32>(0.0), 0.0, 0.0, 0u, 0u);
+}
+
+//! kernel forces uses params ctrl body frc trq nbr nbrn skey shist laws walls mtri mbucket midx with force_parts
+// The forces of a step.
+const OBSERVE: bool = false;
+
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x + gid.y * params.row;
+    if (i >= params.n) { return; }
+    let bi = body_get(i);
+    if (bi.fixed != 0u) {
+        frc_set(i, vec4<f32>(0.0));
+        trq_set(i, vec4<f32>(0.0));
+        return;
+    }
+    // Time since the device clock's start (the host restarts it at every return).
+    let t = f32(atomicLoad(&ctrl[C_STEP])) * params.dt;
+    var st = slots_of(i);
+    var sums = opening_sums(bi);
+    pair_sums(i, bi, &st, &sums);
+    for (var w = 0u; w < params.n_walls; w++) {
+        wall_sums(i, bi, w, t, &st, &sums);
+    }
+    finish_body(i, bi, &st, sums);
+}
+
+//! kernel forces_observed uses params ctrl body frc trq nbr nbrn skey shist laws walls mtri mbucket midx obs tally with force_parts
+// The forces of a step whose end a series row reports, the same arithmetic as `forces`
+// (OBSERVE only adds sums beside it): each workgroup also sums its bodies' elastic energy
+// and, wall by wall, what they do to the wall, in a fixed tree (so the same bits every run),
+// into its record of `obs` (fields from O_ELASTIC on; `observe_bodies` writes the first
+// ones); contacts, grain pairs and the largest overlap go into `tally` (integers, exact in
+// any order).
+const OBSERVE: bool = true;
+
+var<workgroup> red_a: array<vec4<f32>, WG>;
+var<workgroup> red_b: array<vec4<f32>, WG>;
+
+// The workgroup's sums of a and b, in thread 0 (every thread calls it).
+fn group_sum(li: u32, a: vec4<f32>, b: vec4<f32>) -> array<vec4<f32>, 2> {
+    red_a[li] = a;
+    red_b[li] = b;
+    for (var s = WG / 2u; s > 0u; s >>= 1u) {
+        workgroupBarrier();
+        if (li < s) {
+            red_a[li] += red_a[li + s];
+            red_b[li] += red_b[li + s];
+        }
+    }
+    // No thread writes again before thread 0 has added the last pair.
+    workgroupBarrier();
+    var out = array<vec4<f32>, 2>(vec4<f32>(0.0), vec4<f32>(0.0));
+    if (li == 0u) { out = array<vec4<f32>, 2>(red_a[0], red_b[0]); }
+    return out;
+}
+
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) li: u32) {
+    let i = gid.x + gid.y * params.row;
+    let record = (i / WG) * obs_fields(params.n_walls);
+    var live = false;
+    var bi: Body;
+    if (i < params.n) {
+        bi = body_get(i);
+        live = bi.fixed == 0u;
+        if (!live) {
+            frc_set(i, vec4<f32>(0.0));
+            trq_set(i, vec4<f32>(0.0));
+        }
+    }
+    let t = f32(atomicLoad(&ctrl[C_STEP])) * params.dt;
+    var st: Slots;
+    var sums = Sums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, 0.0, 0u, 0u);
+    if (live) {
+        st = slots_of(i);
+        sums = opening_sums(bi);
+        pair_sums(i, bi, &st, &sums);
+    }
+    for (var w = 0u; w < params.n_walls; w++) {
+        var load = Load(vec3<f32>(0.0), vec3<f32>(0.0));
+        if (live) { load = wall_sums(i, bi, w, t, &st, &sums); }
+        let s = group_sum(li, vec4<f32>(load.force, 0.0), vec4<f32>(load.torque, 0.0));
+        if (li == 0u) {
+            let f = record + O_WALLS + 6u * w;
+            obs[f] = s[0].x;
+            obs[f + 1u] = s[0].y;
+            obs[f + 2u] = s[0].z;
+            obs[f + 3u] = s[1].x;
+            obs[f + 4u] = s[1].y;
+            obs[f + 5u] = s[1].z;
+        }
+    }
+    if (live) { finish_body(i, bi, &st, sums); }
+    let counts = vec4<f32>(f32(sums.contacts + sums.pairs), f32(sums.pairs), 0.0, 0.0);
+    let s = group_sum(li, vec4<f32>(sums.elastic, 0.0, 0.0, 0.0), counts);
+    if (li == 0u) {
+        obs[record + O_ELASTIC] = s[0].x;
+        // At most WG bodies' contacts: exact in f32, then exact in the integer tally.
+        atomicAdd(&tally[T_CONTACTS], u32(s[1].x));
+        atomicAdd(&tally[T_PAIRS], u32(s[1].y));
+    }
+    // Overlaps are positive or zero here (the worst starts at 0): their bits order as numbers.
+    if (live && sums.worst > 0.0) { atomicMax(&tally[T_WORST], bitcast<u32>(sums.worst)); }
+}
+
+//! kernel observe_bodies uses params oparams body cbody obs tally
+// A series row's figures of the bodies at the step's end (after the second half kick): each
+// workgroup sums its bodies' kinetic energy ½ m v², ½ ω²/I⁻¹ (a clump's ½ M V² and ½ Σ Lₖ²/Iₖ
+// in its principal frame, Goldstein 1980 eq. 5.40, counted once by the thread of its own
+// index), their potential energy −m g·(x − origin) and their mass, in a fixed tree, into
+// fields 0 to 3 of its record. A body whose centre (a member: its clump's centre) left the
+// domain along a non-periodic axis is counted in `tally` as lost and left out, as the host
+// removes it at its next return (the CPU's `escaped`).
+var<workgroup> red_c: array<vec4<f32>, WG>;
+
+// Whether a centre at x (relative to the grid's origin) is outside the domain.
+fn outside(x: vec3<f32>) -> bool {
+    if (oparams.domain == 0u) { return false; }
+    for (var k = 0u; k < 3u; k++) {
+        if ((params.per_mask & (1u << k)) == 0u && (x[k] < oparams.lo[k] || x[k] > oparams.hi[k])) { return true; }
+    }
+    return false;
+}
+
+fn position(c: vec3<i32>, o: vec3<f32>) -> vec3<f32> {
+    return vec3<f32>(c) * params.h + o;
+}
+
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) li: u32) {
+    let i = gid.x + gid.y * params.row;
+    var e = vec4<f32>(0.0);
+    if (i < params.n) {
+        let b = body_get(i);
+        if (b.clump != 0u) {
+            let k = b.clump - 1u;
+            if (outside(position(cbody[k].c, cbody[k].o))) { atomicAdd(&tally[T_LOST], 1u); }
+        } else {
+            let x = position(b.c, b.o);
+            if (outside(x)) {
+                atomicAdd(&tally[T_LOST], 1u);
+            } else {
+                e.x = 0.5 * b.m * dot(b.v, b.v);
+                if (b.inv_i > 0.0) { e.y = 0.5 * dot(b.w, b.w) / b.inv_i; }
+                if (b.fixed == 0u) {
+                    e.z = -b.m * dot(params.g, x);
+                    e.w = b.m;
+                }
+            }
+        }
+    }
+    if (i < params.n_clumps) {
+        let c = cbody[i];
+        let x = position(c.c, c.o);
+        if (!outside(x)) {
+            e.x += 0.5 * c.m * dot(c.v, c.v);
+            e.y += 0.5 * dot(c.l * c.l, 1.0 / c.inertia);
+            e.z -= c.m * dot(params.g, x);
+            e.w += c.m;
+        }
+    }
+    red_c[li] = e;
+    for (var s = WG / 2u; s > 0u; s >>= 1u) {
+        workgroupBarrier();
+        if (li < s) { red_c[li] += red_c[li + s]; }
+    }
+    if (li == 0u) {
+        let record = (i / WG) * obs_fields(params.n_walls);
+        obs[record] = red_c[0].x;
+        obs[record + 1u] = red_c[0].y;
+        obs[record + 2u] = red_c[0].z;
+        obs[record + 3u] = red_c[0].w;
+    }
+}
+
+//! kernel observe_sum uses oparams obs obs_sum
+// The records of OBS_BLOCK workgroups summed field by field (one thread per block and field,
+// Kahan's compensated sum, Higham 2002 §4.3, in record order: the same bits every run), for
+// the host to download and add up in f64.
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let fields = oparams.fields;
+    let blocks = (oparams.records + OBS_BLOCK - 1u) / OBS_BLOCK;
+    if (gid.x >= blocks * fields) { return; }
+    let b = gid.x / fields;
+    let f = gid.x % fields;
+    let end = min(oparams.records, (b + 1u) * OBS_BLOCK);
+    var sum = 0.0;
+    var lost = 0.0;
+    for (var r = b * OBS_BLOCK; r < end; r++) {
+        let y = obs[r * fields + f] - lost;
+        let t = sum + y;
+        lost = (t - sum) - y;
+        sum = t;
+    }
+    obs_sum[gid.x] = sum;
 }

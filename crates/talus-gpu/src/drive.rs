@@ -1,0 +1,205 @@
+//! The loop between the host's [`talus::Simulation`] and the device: uploads, stretches of
+//! device steps, the state's return to the host for what only the host does (pours, outlets,
+//! outputs written from its state), and stretches that end in an observation of the device's
+//! state for a series row instead of a return ([`DeviceRun::advance_observed`]).
+
+use crate::{Gpu, GpuError, GpuOptions, GpuSim, Observation};
+
+/// What a [`drive`] or a [`DeviceRun`] did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DriveStats {
+    /// Steps advanced on the device.
+    pub steps: u64,
+    /// Uploads of the state (first one, and after every host change).
+    pub uploads: u64,
+    /// Returns of the state to the host.
+    pub returns: u64,
+    /// Steps whose end was observed on the device for a series row, without a return.
+    pub observed: u64,
+    /// Neighbour-list builds on the device.
+    pub rebuilds: u64,
+    /// Most neighbours one body had.
+    pub max_neighbors: u32,
+    /// Most history slots one body used.
+    pub max_slots: u32,
+    /// Seconds spent on device steps (including submission and the flag read-backs, and the
+    /// observations' sums and downloads).
+    pub device_seconds: f64,
+    /// Seconds spent moving the state between host and device and on host events.
+    pub host_seconds: f64,
+}
+
+/// Advances `sim` by `steps` steps on the GPU: uploads its state, runs on the device until
+/// the next host event (a pour batch, or every `sync_every` steps for outlets and domain
+/// losses), brings the state back, runs the host's events, and uploads again if they changed
+/// the particles. The state is in `sim` when it returns.
+pub fn drive(
+    gpu: &Gpu,
+    dev: &mut Option<GpuSim>,
+    sim: &mut talus::Simulation,
+    steps: u64,
+    opts: &GpuOptions,
+    stats: &mut DriveStats,
+) -> Result<(), GpuError> {
+    advance(gpu, dev, sim, (0, steps), opts, stats)
+}
+
+/// A run on the device for a host simulation: the device's copy of the state, the steps the
+/// device has taken beyond the host's state (stretches that ended in an observation), and
+/// what it did.
+pub struct DeviceRun {
+    dev: Option<GpuSim>,
+    ahead: u64,
+    opts: GpuOptions,
+    /// What it did so far.
+    pub stats: DriveStats,
+}
+
+impl DeviceRun {
+    /// A run with the device's settings `opts`; nothing is uploaded yet.
+    pub fn new(opts: GpuOptions) -> DeviceRun {
+        DeviceRun { dev: None, ahead: 0, opts, stats: DriveStats::default() }
+    }
+
+    /// The settings it runs with.
+    pub fn opts(&self) -> &GpuOptions {
+        &self.opts
+    }
+
+    /// Steps the device's state is ahead of the host's.
+    pub fn ahead(&self) -> u64 {
+        self.ahead
+    }
+
+    /// The time (s) at `step`, counted as the host counts it (a sum of time steps) from its
+    /// own step and time.
+    pub fn time_at(&self, sim: &talus::Simulation, step: u64) -> f64 {
+        time_after(sim.time(), sim.config().dt, step.saturating_sub(sim.step_count()))
+    }
+
+    /// Advances `steps` steps as [`drive`] does; the state is in `sim` when it returns (with
+    /// the steps the device was ahead).
+    pub fn advance(&mut self, gpu: &Gpu, sim: &mut talus::Simulation, steps: u64) -> Result<(), GpuError> {
+        let ahead = std::mem::take(&mut self.ahead);
+        advance(gpu, &mut self.dev, sim, (ahead, steps), &self.opts, &mut self.stats)
+    }
+
+    /// The host's state brought up to the device's.
+    pub fn catch_up(&mut self, gpu: &Gpu, sim: &mut talus::Simulation) -> Result<(), GpuError> {
+        self.advance(gpu, sim, 0)
+    }
+
+    /// Advances `steps` steps (at least one) and observes the last one's end on the device,
+    /// when nothing the host does falls due within them (no pour batch, no outlets): the
+    /// figures of that step come back, the state stays on the device, and the host's falls
+    /// `steps` further behind. Otherwise the steps run as [`DeviceRun::advance`] runs them
+    /// and None comes back, the state in `sim`.
+    pub fn advance_observed(
+        &mut self,
+        gpu: &Gpu,
+        sim: &mut talus::Simulation,
+        steps: u64,
+    ) -> Result<Option<Observation>, GpuError> {
+        let setup = sim.device_setup()?;
+        let pour_due = steps_to_pour(sim, self.ahead, steps).is_some();
+        if steps == 0 || pour_due || !setup.outlets.is_empty() {
+            self.advance(gpu, sim, steps)?;
+            return Ok(None);
+        }
+        let g = upload(gpu, &mut self.dev, sim, &self.opts, &mut self.stats)?;
+        let t0 = std::time::Instant::now();
+        let seen = g.run_observed(gpu, steps, sim.step_count() + self.ahead)?;
+        self.ahead += steps;
+        self.stats.steps += steps;
+        self.stats.observed += 1;
+        take_counters(g, &mut self.stats);
+        g.restart_clock(time_after(sim.time(), setup.dt, self.ahead));
+        self.stats.device_seconds += t0.elapsed().as_secs_f64();
+        Ok(Some(seen))
+    }
+}
+
+/// The time `steps` steps of `dt` after `t`, summed step by step as the host's clock is.
+fn time_after(t: f64, dt: f64, steps: u64) -> f64 {
+    (0..steps).fold(t, |t, _| t + dt)
+}
+
+/// Within `most` steps after the host's state and the `ahead` steps the device is beyond it,
+/// the step at whose end the next pour batch is due (the CPU engine inserts at the end of the
+/// step whose time first reaches it), counted from the device's state; None if none is.
+fn steps_to_pour(sim: &talus::Simulation, ahead: u64, most: u64) -> Option<u64> {
+    let t = sim.next_pour_time()?;
+    let dt = sim.config().dt;
+    let mut time = time_after(sim.time(), dt, ahead);
+    for k in 1..=most {
+        time += dt;
+        if time + 1e-12 >= t {
+            return Some(k);
+        }
+    }
+    None
+}
+
+/// The device's state, uploaded from `sim` if there is none.
+fn upload<'a>(
+    gpu: &Gpu,
+    dev: &'a mut Option<GpuSim>,
+    sim: &mut talus::Simulation,
+    opts: &GpuOptions,
+    stats: &mut DriveStats,
+) -> Result<&'a mut GpuSim, GpuError> {
+    if dev.is_none() {
+        let t0 = std::time::Instant::now();
+        *dev = Some(GpuSim::new(gpu, sim, opts)?);
+        stats.uploads += 1;
+        stats.host_seconds += t0.elapsed().as_secs_f64();
+    }
+    Ok(dev.as_mut().expect("uploaded"))
+}
+
+/// The device's counters since its clock's last restart, into `stats`.
+fn take_counters(g: &GpuSim, stats: &mut DriveStats) {
+    let (rebuilds, nmax, smax) = g.counters();
+    stats.rebuilds += rebuilds;
+    stats.max_neighbors = stats.max_neighbors.max(nmax);
+    stats.max_slots = stats.max_slots.max(smax);
+}
+
+/// [`drive`] for a device `ahead` steps beyond the host's state: `steps` more, then the
+/// state in `sim` (with none, only the return).
+fn advance(
+    gpu: &Gpu,
+    dev: &mut Option<GpuSim>,
+    sim: &mut talus::Simulation,
+    (mut ahead, steps): (u64, u64),
+    opts: &GpuOptions,
+    stats: &mut DriveStats,
+) -> Result<(), GpuError> {
+    let setup = sim.device_setup()?;
+    // Outlets remove particles on the host: every 100 steps. Particles that leave the domain
+    // are removed at the next return to the host (an output, a pour batch or an outlet check).
+    let sync_every: u64 = if setup.outlets.is_empty() { u64::MAX } else { 100 };
+    let mut done = 0;
+    while done < steps || ahead > 0 {
+        let g = upload(gpu, dev, sim, opts, stats)?;
+        let most = (steps - done).min(sync_every);
+        let n = steps_to_pour(sim, ahead, most).unwrap_or(most);
+        let t0 = std::time::Instant::now();
+        g.run(n, sim.step_count() + ahead)?;
+        stats.device_seconds += t0.elapsed().as_secs_f64();
+        done += n;
+        stats.steps += n;
+        let t0 = std::time::Instant::now();
+        take_counters(g, stats);
+        let state = g.download()?;
+        sim.set_device_state(state, std::mem::take(&mut ahead) + n)?;
+        stats.returns += 1;
+        if sim.host_events()? {
+            *dev = None;
+        } else {
+            g.reset_counters(sim);
+        }
+        stats.host_seconds += t0.elapsed().as_secs_f64();
+    }
+    Ok(())
+}

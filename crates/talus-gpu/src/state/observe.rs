@@ -1,0 +1,182 @@
+//! A series row's figures taken on the device at the end of a step, without the state's
+//! return to the host: kinetic, potential and elastic energy, contacts, the largest overlap,
+//! the particles that left the domain, and each wall's force and torque. The kernels
+//! `forces_observed`, `observe_bodies` and `observe_sum` (`shaders/kernels.wgsl`) sum them per
+//! workgroup in a fixed tree, then per block of [`OBS_BLOCK`] workgroups; the host downloads
+//! the blocks (a few kilobytes at 10⁷ spheres, instead of the state's gigabytes) and adds them
+//! up in f64. Every sum has a fixed order: the same bits every run.
+
+use super::*;
+use crate::layout::OBS_BLOCK;
+
+/// What the device saw at the end of an observed step: the figures of a series row that
+/// the host's `Simulation` would give after taking the state back (its `kinetic_energy`,
+/// `gravitational_energy`, `elastic_energy`, `contact_count`, `pair_contact_count`,
+/// `max_overlap_ratio`, `wall_forces`, `wall_torques`), summed in f32 per workgroup.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Observation {
+    /// Translational and rotational kinetic energy (J).
+    pub kinetic: (f64, f64),
+    /// Gravitational potential energy −Σ m g·x (J).
+    pub potential: f64,
+    /// Elastic energy stored in the contacts (J).
+    pub elastic: f64,
+    /// Contacts, particle–particle and particle–wall.
+    pub contacts: u64,
+    /// Particle–particle contacts.
+    pub pair_contacts: u64,
+    /// Largest overlap over the smaller radius.
+    pub max_overlap_ratio: f64,
+    /// Particles whose centre (a clump member: its clump's) has left the domain along a
+    /// non-periodic axis since the state was uploaded; the host removes them at its next
+    /// return, and the figures above leave them out.
+    pub left: u64,
+    /// Force of the particles on each wall (N).
+    pub wall_forces: Vec<DVec3>,
+    /// Torque of the particles on each wall about its centre of motion (N m).
+    pub wall_torques: Vec<DVec3>,
+}
+
+/// The observation's uniform parameters (`OParams` of common.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
+struct OParams {
+    lo: [f32; 3],
+    domain: u32,
+    hi: [f32; 3],
+    records: u32,
+    fields: u32,
+    pad: [u32; 3],
+}
+
+/// Fields of a workgroup's record before the walls' (`O_WALLS` of common.wgsl).
+const O_WALLS: usize = 5;
+/// The integer tallies (`T_*` of common.wgsl): contacts, grain pairs, the largest overlap's
+/// bits, particles out of the domain.
+const TALLIES: usize = 4;
+
+/// What the figures are measured against: the domain (removal), gravity, and the grid's
+/// origin, about which the device takes positions.
+pub(super) struct Frame {
+    domain: Option<talus::Region>,
+    gravity: DVec3,
+    origin: DVec3,
+}
+
+impl Frame {
+    pub(super) fn of(setup: &DeviceSetup, grid: &Grid) -> Frame {
+        Frame { domain: setup.domain, gravity: setup.gravity, origin: grid.origin }
+    }
+}
+
+/// The observed step's kernels, bound, and the buffers its sums go to.
+pub(super) struct Observer {
+    passes: Vec<Pass>,
+    tally: wgpu::Buffer,
+    sums: wgpu::Buffer,
+    fields: usize,
+}
+
+impl GpuSim {
+    /// Advances `steps` (at least one) steps as [`GpuSim::run`] does and observes the end of
+    /// the last: its figures come back, the state stays on the device. `host_step` is the
+    /// host's step count before them (for the error messages).
+    pub fn run_observed(&mut self, gpu: &Gpu, steps: u64, host_step: u64) -> Result<Observation, GpuError> {
+        assert!(steps > 0, "an observed stretch has a step to observe");
+        self.run(steps - 1, host_step)?;
+        if self.observer.is_none() {
+            self.observer = Some(self.observer(gpu)?);
+        }
+        let o = self.observer.as_ref().expect("made above");
+        self.queue.write_buffer(&o.tally, 0, bytemuck::cast_slice(&[0u32; TALLIES]));
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("observed") });
+        {
+            let mut pass =
+                enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("observed"), timestamp_writes: None });
+            for (p, bg, l) in &o.passes {
+                launch(&mut pass, p, bg, *l, &self.whole["nbargs"]);
+            }
+        }
+        self.queue.submit([enc.finish()]);
+        let ctrl = self.ctrl()?;
+        self.check(&ctrl, host_step + steps)?;
+        let sums: Vec<f32> = bytemuck::cast_slice(&self.read(&o.sums)?).to_vec();
+        let tally: Vec<u32> = bytemuck::cast_slice(&self.read(&o.tally)?).to_vec();
+        Ok(self.frame.observation(&sums, &tally, o.fields))
+    }
+
+    /// The observed step: the step's launches with `forces_observed` in place of `forces`,
+    /// then `observe_bodies` and `observe_sum`, and their buffers.
+    fn observer(&self, gpu: &Gpu) -> Result<Observer, GpuError> {
+        let pipelines = self.pipelines(gpu, true)?;
+        let fields = O_WALLS + 6 * self.params.n_walls as usize;
+        let (gx, gy) = groups(self.n as u64, WG);
+        let records = gx as u64 * gy as u64;
+        let blocks = records.div_ceil(OBS_BLOCK as u64);
+        let buffer = |label: &str, size: u64, usage: wgpu::BufferUsages| {
+            self.device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+        };
+        use wgpu::BufferUsages as U;
+        let obs = buffer("obs", 4 * records * fields as u64, U::STORAGE);
+        let sums = buffer("obs_sum", 4 * blocks * fields as u64, U::STORAGE | U::COPY_SRC);
+        let tally = buffer("tally", 4 * TALLIES as u64, U::STORAGE | U::COPY_SRC | U::COPY_DST);
+        let oparams = self.frame.params(records as u32, fields as u32);
+        let oparams = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("oparams"),
+            contents: bytemuck::bytes_of(&oparams),
+            usage: U::UNIFORM,
+        });
+        let extra = [("obs", &obs), ("obs_sum", &sums), ("tally", &tally), ("oparams", &oparams)];
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let mut passes = self.passes.clone();
+        let at = self.names.iter().position(|n| n == "forces").expect("every step has its forces");
+        let (p, bg) = self.bind(&pipelines, "forces_observed", &extra);
+        passes[at] = (p, bg, passes[at].2);
+        let (p, bg) = self.bind(&pipelines, "observe_bodies", &extra);
+        passes.push((p, bg, Launch::Direct(gx, gy)));
+        let (p, bg) = self.bind(&pipelines, "observe_sum", &extra);
+        passes.push((p, bg, Launch::Direct((blocks * fields as u64).div_ceil(64) as u32, 1)));
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device(e.to_string()));
+        }
+        Ok(Observer { passes, tally, sums, fields })
+    }
+}
+
+impl Frame {
+    /// The kernels' parameters: the domain relative to the grid's origin.
+    fn params(&self, records: u32, fields: u32) -> OParams {
+        let mut p = OParams { records, fields, ..Default::default() };
+        if let Some(d) = &self.domain {
+            p.domain = 1;
+            p.lo = f3(d.min - self.origin);
+            p.hi = f3(d.max - self.origin);
+        }
+        p
+    }
+
+    /// The figures from the blocks' sums (`fields` each) and the tallies, added in f64 in
+    /// block order; the potential energy taken back from the grid's origin to the world's.
+    fn observation(&self, sums: &[f32], tally: &[u32], fields: usize) -> Observation {
+        let mut total = vec![0.0f64; fields];
+        for block in sums.chunks_exact(fields) {
+            for (t, v) in total.iter_mut().zip(block) {
+                *t += *v as f64;
+            }
+        }
+        let v3 = |k: usize| DVec3::new(total[k], total[k + 1], total[k + 2]);
+        let walls = (fields - O_WALLS) / 6;
+        Observation {
+            kinetic: (total[0], total[1]),
+            // −Σ m g·x = −Σ m g·(x − origin) − (Σ m) g·origin.
+            potential: total[2] - total[3] * self.gravity.dot(self.origin),
+            elastic: total[4],
+            contacts: tally[0] as u64,
+            pair_contacts: tally[1] as u64,
+            max_overlap_ratio: f32::from_bits(tally[2]) as f64,
+            left: tally[3] as u64,
+            wall_forces: (0..walls).map(|w| v3(O_WALLS + 6 * w)).collect(),
+            wall_torques: (0..walls).map(|w| v3(O_WALLS + 6 * w + 3)).collect(),
+        }
+    }
+}
