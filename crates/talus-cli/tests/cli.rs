@@ -576,16 +576,16 @@ fn gpu_backend_runs_a_scenario_file_unchanged_and_agrees_with_the_cpu() {
         assert!((c.1 - g.1).abs() < 1e-5, "particle {}: z {} on the CPU, {} on the GPU", c.0, c.1, g.1);
     }
     // A scenario feature the device lacks is refused before the first step, naming it.
-    let servo = repo().join("scenarios/oedometer.toml");
+    let sheared = repo().join("scenarios/simple-shear.toml");
     let o = talus()
         .args(["run", "--quiet", "--backend", "gpu"])
-        .arg(&servo)
+        .arg(&sheared)
         .arg("-o")
         .arg(dir.path().join("m"))
         .output()
         .unwrap();
     let t = text(&o);
-    assert!(!o.status.success() && t.contains("a servo wall") && !t.contains("panicked"), "{t}");
+    assert!(!o.status.success() && t.contains("Lees-Edwards shear") && !t.contains("panicked"), "{t}");
 }
 
 /// The columns `names` of every row of a run's `final_state.csv`.
@@ -699,6 +699,44 @@ fn series_rows_observed_on_the_device_are_the_rows_of_its_state() {
     }
     let landed: u64 = seen.last().unwrap()[col("contacts")].parse().unwrap();
     assert!(landed > 50, "the beads reached the floor: {landed} contacts");
+}
+
+#[test]
+fn servo_walls_steer_on_the_device_as_on_the_cpu() {
+    let dir = tempfile::tempdir().unwrap();
+    if !gpu_available(dir.path()) {
+        return;
+    }
+    // The shipped triaxial preparation's first 1500 steps: five servo walls, each holding a
+    // pressure over the face between two pairs of facing walls, their targets ramping up as
+    // they close in on the sample. Each wall's offset on the device follows the CPU's within
+    // 10⁻⁴ of it (f32 against f64; measured 2×10⁻⁶ after 3000 steps).
+    let scenario = repo().join("scenarios/triaxial-prep.toml");
+    let mut offsets = Vec::new();
+    for backend in ["cpu", "gpu"] {
+        let out = dir.path().join(backend);
+        let mut run = talus();
+        let args = ["run", "--quiet", "--backend", backend, "--variant", "dense", "--steps", "1500"];
+        let o = run.args(args).arg(&scenario).arg("-o").arg(&out).output().unwrap();
+        assert!(o.status.success(), "{backend}: {}", text(&o));
+        // A variant's files go into its own folder.
+        let (names, rows) = series_rows(&out.join("dense"));
+        let servos: Vec<usize> = (0..names.len()).filter(|&k| names[k].ends_with("_servo")).collect();
+        assert_eq!(servos.len(), 5, "{names:?}");
+        offsets.push(
+            rows.iter()
+                .map(|r| servos.iter().map(|&k| r[k].parse::<f64>().unwrap()).collect::<Vec<_>>())
+                .collect::<Vec<_>>(),
+        );
+    }
+    assert_eq!(offsets[0].len(), offsets[1].len());
+    let last = offsets[0].last().unwrap();
+    assert!(last.iter().all(|o| *o > 5e-7), "the walls close in: {last:?}");
+    for (c, g) in offsets[0].iter().zip(&offsets[1]) {
+        for (a, b) in c.iter().zip(g) {
+            assert!((a - b).abs() <= 1e-4 * a.abs() + 1e-12, "servo offset: CPU {a}, GPU {b}");
+        }
+    }
 }
 
 /// 60 grains poured in batches fall through an outlet (also run under mpirun by mpi_cli.rs).

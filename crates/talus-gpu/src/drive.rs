@@ -113,7 +113,7 @@ impl DeviceRun {
         self.stats.steps += steps;
         self.stats.observed += 1;
         take_counters(g, &mut self.stats);
-        g.restart_clock(time_after(sim.time(), setup.dt, self.ahead));
+        g.restart_clock(time_after(sim.time(), setup.dt, self.ahead))?;
         self.stats.device_seconds += t0.elapsed().as_secs_f64();
         Ok(Some(seen))
     }
@@ -197,7 +197,7 @@ fn advance(
         if sim.host_events()? {
             *dev = None;
         } else {
-            g.reset_counters(sim);
+            g.reset_counters(sim)?;
         }
         stats.host_seconds += t0.elapsed().as_secs_f64();
     }

@@ -147,7 +147,9 @@ fn whole_decl(kernel: &str, name: &str) -> String {
         "ctrl" => "var<storage, read_write> ctrl: array<atomic<u32>, 16>;".into(),
         "gcount" if atomic_count => "var<storage, read_write> gcount: array<atomic<u32>>;".into(),
         "laws" => "var<storage, read> laws: array<Law>;".into(),
+        "walls" if kernel == "servo_steer" => "var<storage, read_write> walls: array<Wall>;".into(),
         "walls" => "var<storage, read> walls: array<Wall>;".into(),
+        "servo" => "var<storage, read_write> servo: array<Servo>;".into(),
         "cbody" => "var<storage, read_write> cbody: array<CBody>;".into(),
         "cmem" => "var<storage, read> cmem: array<CMem>;".into(),
         mesh if MESH_ARRAYS.contains(&mesh) => format!("var<storage, read> {mesh}: array<{}>;", mesh_element(mesh)),
@@ -173,8 +175,9 @@ fn accessors(a: &SplitArray, stride: u32, shape: &Shape) -> String {
 }
 
 /// The kernels of a step whose end is observed for a series row (compiled on the first
-/// observation): `forces_observed` in place of `forces`, then the sums.
-pub const OBSERVING: [&str; 3] = ["forces_observed", "observe_bodies", "observe_sum"];
+/// observation): `forces_observed` in place of `forces`, then the sums; with servo walls
+/// every step observes its walls' loads and steers them.
+pub const OBSERVING: [&str; 4] = ["forces_observed", "observe_bodies", "observe_sum", "servo_steer"];
 
 /// Workgroup records that one thread of `observe_sum` adds up.
 pub const OBS_BLOCK: u32 = 1024;

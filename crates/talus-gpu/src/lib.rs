@@ -24,6 +24,7 @@ mod grid;
 mod laws;
 pub mod layout;
 mod meshes;
+mod servos;
 mod slots;
 mod state;
 mod walls;

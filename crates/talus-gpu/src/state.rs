@@ -103,7 +103,7 @@ pub(crate) fn d3(a: [f32; 3]) -> DVec3 {
 }
 
 /// Whether the GPU backend can run a setup: every contact law and wall must be one it has
-/// (servo walls and Lees–Edwards shear are CPU-only for now).
+/// (Lees–Edwards shear is CPU-only for now).
 pub fn check_supported(setup: &DeviceSetup) -> Result<(), GpuError> {
     if setup.shear.is_some() {
         return Err(GpuError::Unsupported(
@@ -204,8 +204,13 @@ pub struct GpuSim {
     names: Vec<String>,
     /// The frame a series row's figures are taken in (domain, gravity, the grid's origin).
     frame: observe::Frame,
-    /// The kernels and buffers of an observed step, made at the first observation.
+    /// The kernels of an observed step, made at the first observation.
     observer: Option<observe::Observer>,
+    /// The buffers of the observations' sums: made at the first observation, or at the upload
+    /// where servo walls observe their loads at every step.
+    sums: Option<observe::Sums>,
+    /// Each servo's speed flips before the device clock's last start.
+    servo_flips: Vec<u64>,
     ids: Vec<u64>,
     host: Vec<SavedParticle>,
     /// The clumps as uploaded (what the device does not change of them).
@@ -514,7 +519,7 @@ fn whole_buffers(
     } else {
         walls.iter().zip(&setup.walls).map(|(g, w)| g.at(w, time)).collect()
     };
-    whole.insert("walls", init("walls", bytemuck::cast_slice(&walls_now), U::STORAGE | U::COPY_DST));
+    whole.insert("walls", init("walls", bytemuck::cast_slice(&walls_now), usage));
     // Without clumps, one empty element each: the clump kernels are then never dispatched.
     let one_body = [CBody::default()];
     let bodies = if clumps.bodies.is_empty() { &one_body[..] } else { &clumps.bodies[..] };
@@ -651,6 +656,15 @@ impl GpuSim {
         let params = params_of(&setup, &grid, (n, n_clumps), walls.len(), time)?;
         let mut whole = whole_buffers(&device, &params, (&laws, &walls, &packed.clumps), &setup, time, grid.cells());
         whole.extend(mesh_buffers(&device, &meshes));
+        let servos = crate::servos::servos_of(&setup.walls, time);
+        if !servos.is_empty() {
+            let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
+            let contents = bytemuck::cast_slice(&servos);
+            whole.insert(
+                "servo",
+                device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("servo"), contents, usage }),
+            );
+        }
         drop(meshes);
         drop(packed);
         let levels = scan_levels(&device, grid.cells());
@@ -668,6 +682,8 @@ impl GpuSim {
             names: Vec::new(),
             frame: observe::Frame::of(&setup, &grid),
             observer: None,
+            sums: None,
+            servo_flips: setup.walls.iter().filter_map(|w| w.servo.as_ref().map(|s| s.flips)).collect(),
             ids: state.particles.iter().map(|p| p.id).collect(),
             host: state.particles,
             host_bodies: state.bodies,
@@ -717,7 +733,12 @@ impl GpuSim {
 
     /// Kernel `name` of `pipelines` with its buffers bound: each split array's pieces, each
     /// whole buffer by name, or the one `extra` gives in its place.
-    fn bind(&self, pipelines: &Pipelines, name: &str, extra: &[(&str, &wgpu::Buffer)]) -> (wgpu::ComputePipeline, wgpu::BindGroup) {
+    fn bind(
+        &self,
+        pipelines: &Pipelines,
+        name: &str,
+        extra: &[(&str, &wgpu::Buffer)],
+    ) -> (wgpu::ComputePipeline, wgpu::BindGroup) {
         let (p, bindings) = &pipelines[name];
         let entries: Vec<wgpu::BindGroupEntry> = bindings
             .iter()
@@ -768,32 +789,34 @@ impl GpuSim {
         let mut passes = Vec::new();
         let mut names = Vec::new();
         let mut build_groups: Vec<[u32; 4]> = Vec::new();
-        let mut add = |this: &GpuSim, name: &str, extra: &[(&str, &wgpu::Buffer)], g: (u32, u32)| {
-            let (p, bg) = this.bind(&pipelines, name, extra);
-            let l = if NEIGHBOUR_BUILD.contains(&name) {
-                build_groups.push([g.0, g.1, 1, 0]);
-                Launch::Indirect(12 * (build_groups.len() as u64 - 1))
-            } else {
-                Launch::Direct(g.0, g.1)
+        let mut add =
+            |this: &GpuSim, pipelines: &Pipelines, name: &str, extra: &[(&str, &wgpu::Buffer)], g: (u32, u32)| {
+                let (p, bg) = this.bind(pipelines, name, extra);
+                let l = if NEIGHBOUR_BUILD.contains(&name) {
+                    build_groups.push([g.0, g.1, 1, 0]);
+                    Launch::Indirect(12 * (build_groups.len() as u64 - 1))
+                } else {
+                    Launch::Direct(g.0, g.1)
+                };
+                passes.push((p, bg, l));
+                names.push(name.to_string());
             };
-            passes.push((p, bg, l));
-            names.push(name.to_string());
-        };
         let clumps = self.params.n_clumps > 0;
         let per_clump = groups(self.params.n_clumps as u64, WG);
-        add(self, "clock", &[], one);
-        add(self, "first_half", &[], per_particle);
+        add(self, &pipelines, "clock", &[], one);
+        add(self, &pipelines, "first_half", &[], per_particle);
         if clumps {
-            add(self, "clump_open", &[], per_clump);
+            add(self, &pipelines, "clump_open", &[], per_clump);
         }
-        add(self, "rebuild_args", &[], one);
-        add(self, "grid_clear", &[], per_cell);
-        add(self, "grid_count", &[], per_particle);
+        add(self, &pipelines, "rebuild_args", &[], one);
+        add(self, &pipelines, "grid_clear", &[], per_cell);
+        add(self, &pipelines, "grid_count", &[], per_particle);
         for (l, level) in self.levels.iter().enumerate() {
             let src = if l == 0 { &self.whole["gcount"] } else { &self.levels[l - 1].sums };
             let dst = level.dst.as_ref().unwrap_or(&self.whole["gstart"]);
             add(
                 self,
+                &pipelines,
                 "scan_block",
                 &[("scan", &level.uniform), ("src", src), ("dst", dst), ("sums", &level.sums)],
                 level.groups,
@@ -803,15 +826,34 @@ impl GpuSim {
             let level = &self.levels[l];
             let dst = level.dst.as_ref().unwrap_or(&self.whole["gstart"]);
             let scanned = self.levels[l + 1].dst.as_ref().expect("upper levels have outputs");
-            add(self, "scan_add", &[("scan", &level.uniform), ("dst", dst), ("sums", scanned)], level.groups);
+            add(
+                self,
+                &pipelines,
+                "scan_add",
+                &[("scan", &level.uniform), ("dst", dst), ("sums", scanned)],
+                level.groups,
+            );
         }
-        add(self, "grid_scatter", &[], per_particle);
-        add(self, "build_nbrs", &[], per_particle);
-        add(self, "rebuild_done", &[], one);
-        add(self, "forces", &[], per_particle);
-        add(self, "second_half", &[], per_particle);
+        add(self, &pipelines, "grid_scatter", &[], per_particle);
+        add(self, &pipelines, "build_nbrs", &[], per_particle);
+        add(self, &pipelines, "rebuild_done", &[], one);
+        if self.servo_flips.is_empty() {
+            add(self, &pipelines, "forces", &[], per_particle);
+        } else {
+            // Servo walls steer by the loads of every step's force evaluation.
+            let observing = self.pipelines(gpu, true)?;
+            if self.sums.is_none() {
+                self.sums = Some(self.make_sums());
+            }
+            let sums = self.sums.as_ref().expect("made above");
+            let named = sums.named();
+            add(self, &observing, "forces_observed", &named, per_particle);
+            add(self, &observing, "observe_sum", &named, sums.sum_groups());
+            add(self, &observing, "servo_steer", &named, one);
+        }
+        add(self, &pipelines, "second_half", &[], per_particle);
         if clumps {
-            add(self, "clump_close", &[], per_clump);
+            add(self, &pipelines, "clump_close", &[], per_clump);
         }
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Device(e.to_string()));
@@ -981,24 +1023,32 @@ impl GpuSim {
 
     /// After the host took the state without changing it: the device's clock restarts at
     /// the host's time and step.
-    pub fn reset_counters(&mut self, sim: &Simulation) {
-        self.restart_clock(sim.time());
+    pub fn reset_counters(&mut self, sim: &Simulation) -> Result<(), GpuError> {
+        self.restart_clock(sim.time())
     }
 
     /// The device's clock restarted at `t` (s), the host's time now, and its counters
     /// cleared: the walls' phases and positions at `t` computed in f64, so that the kernels'
     /// f32 time stays small.
-    pub fn restart_clock(&mut self, t: f64) {
+    pub fn restart_clock(&mut self, t: f64) -> Result<(), GpuError> {
         self.params.t0 = t as f32;
         self.queue.write_buffer(&self.whole["params"], 0, bytemuck::bytes_of(&self.params));
+        if !self.servo_flips.is_empty() {
+            // The servos' states carried over into the walls' description at `t`.
+            let states = self.servo_states()?;
+            for d in &states {
+                let servo = self.walls_host[d.wall as usize].servo.as_mut().expect("a servo wall");
+                (servo.offset, servo.speed, servo.since, servo.load) = (d.offset, d.speed, t, d.load);
+            }
+            self.servo_flips = states.iter().map(|d| d.flips).collect();
+            let servos = crate::servos::servos_of(&self.walls_host, t);
+            self.queue.write_buffer(&self.whole["servo"], 0, bytemuck::cast_slice(&servos));
+        }
         if !self.walls_g.is_empty() {
             let w: Vec<WallG> = self.walls_g.iter().zip(&self.walls_host).map(|(g, w)| g.at(w, t)).collect();
             self.queue.write_buffer(&self.whole["walls"], 0, bytemuck::cast_slice(&w));
         }
-        let c = match self.ctrl() {
-            Ok(c) => c,
-            Err(_) => return,
-        };
+        let c = self.ctrl()?;
         let mut fresh = [0u32; 16];
         fresh[C_REBUILD] = c[C_REBUILD];
         for k in [C_NBR_ID, C_SLOT_ID, C_BAD_ID, C_DEEP_ID] {
@@ -1006,6 +1056,20 @@ impl GpuSim {
         }
         fresh[C_STEP] = 0;
         self.queue.write_buffer(&self.whole["ctrl"], 0, bytemuck::cast_slice(&fresh));
+        Ok(())
+    }
+
+    /// Each servo wall's state now: where its servo has moved it, its speed, its load, its
+    /// flips in all.
+    pub(crate) fn servo_states(&self) -> Result<Vec<talus::backend::DeviceServo>, GpuError> {
+        if self.servo_flips.is_empty() {
+            return Ok(Vec::new());
+        }
+        let servos: Vec<crate::servos::ServoG> = self.read_whole("servo")?;
+        let walls: Vec<WallG> = self.read_whole("walls")?;
+        let t = self.ctrl()?[C_STEP] as f32 * self.params.dt;
+        let offsets: Vec<f64> = servos.iter().map(|s| walls[s.wall()].offset_along_normal(t)).collect();
+        Ok(crate::servos::states(&servos, &offsets, &self.servo_flips))
     }
 
     /// The state on the device, in the host's terms (f64, histories keyed by ids; each sphere
@@ -1084,6 +1148,7 @@ impl GpuSim {
                 b.members.iter().for_each(|id| out.particles[index[id]].q = b.q);
             }
         }
+        out.servos = self.servo_states()?;
         Ok(out)
     }
 

@@ -60,19 +60,28 @@ impl WallG {
         let omega = 2.0 * std::f64::consts::PI * m.frequency;
         self.phase0 = (omega * t).rem_euclid(2.0 * std::f64::consts::PI) as f32;
         self.spin0 = (m.angular_velocity.length() * t).rem_euclid(4.0 * std::f64::consts::PI) as f32;
-        self.s0 = f3(m.velocity * t);
+        // A servo wall (otherwise still) moves along its normal at its servo's speed, which
+        // the kernel `servo_steer` sets at every step.
+        let servo_velocity = w.servo.as_ref().zip(w.flat_normal()).map_or(DVec3::ZERO, |(s, n)| s.speed * n);
+        self.s0 = f3(m.velocity * t + w.servo_shift(t));
+        self.vel = f3(m.velocity + servo_velocity);
         self.until = w.until.map_or(f32::MAX, |u| (u - t) as f32);
         self
+    }
+}
+
+impl WallG {
+    /// How far it has moved along its normal by `t` (s since the device clock's start): a
+    /// servo wall's offset.
+    pub(crate) fn offset_along_normal(&self, t: f32) -> f64 {
+        let n = glam::Vec3::from(self.nrm);
+        n.dot(glam::Vec3::from(self.s0) + glam::Vec3::from(self.vel) * t) as f64
     }
 }
 
 /// Wall `k` (its laws from row `row` on), its reference point in `grid`'s cells.
 fn wall(w: &talus::Wall, k: usize, row: u32, grid: &Grid) -> Result<WallG, GpuError> {
     let what = |s: &str| GpuError::Unsupported(format!("{s} (wall {k})"));
-    if w.servo.is_some() {
-        // Its position follows the loads step by step, which the device does not return.
-        return Err(what("a servo wall (run it on the CPU, threaded or distributed)"));
-    }
     let m = &w.motion;
     let mut u = DVec3::ZERO;
     let (kind, reference, nrm, dims, inside) = match &w.shape {

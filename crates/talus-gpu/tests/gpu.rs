@@ -1033,17 +1033,47 @@ fn lees_edwards_shear_is_refused_naming_it() {
     assert!(matches!(&e, GpuError::Unsupported(s) if s.contains("Lees-Edwards shear")), "{e}");
 }
 
-/// A servo wall is refused before anything runs, naming it and where it does run.
+/// A box of 108 spheres falling under a servo lid that comes down at up to 5 cm/s to hold
+/// 0.1 N (about nine times the bed's weight), 0.3 s: on the device (the lid steered at every
+/// step by the loads summed there) the lid comes down onto the bed, in 0.1 s, and holds the
+/// load from 0.2 s on, as on the CPU (measured: offsets 6.1665 and 6.1579 mm, 0.14 % apart,
+/// loads 0.10000 and 0.09999 N); a row observed on the device gives the lid's offset that
+/// the state then brings back.
 #[test]
-fn a_servo_wall_is_refused_naming_it() {
+fn a_servo_lid_holds_its_load_on_the_device_as_on_the_cpu() {
     let Some(g) = gpu() else { return };
-    let mut sim = Simulation::new(SimConfig::new(1e-5)).unwrap();
-    let m = sim.add_material(Material::new("grain", 5e6, 0.3, 2500.0, 0.1, 0.5)).unwrap();
-    let servo = talus::wall::Servo::new(1.0, 0.01).unwrap();
-    sim.add_wall(Wall::plane(DVec3::ZERO, DVec3::Z, m).unwrap().with_servo(servo).unwrap()).unwrap();
-    sim.add_particle(ParticleSpec::new(DVec3::new(0.0, 0.0, 2e-3), 1e-3, m)).unwrap();
-    let e = GpuSim::new(&g, &mut sim, &GpuOptions::default()).err().expect("refused");
-    assert!(matches!(&e, GpuError::Unsupported(s) if s.contains("a servo wall") && s.contains("(wall 0)")), "{e}");
+    let (target, steps, chunk) = (0.1, 15000, 500);
+    let make = || {
+        let (mut sim, m) = glass_box(2e-5, 6);
+        for (x, r, v) in lattice_sites(6, 3, &mut talus::insert::rng(7)) {
+            sim.add_particle(ParticleSpec::new(x, r, m).velocity(v)).unwrap();
+        }
+        let servo = talus::wall::Servo::new(target, 0.05).unwrap();
+        let lid = Wall::plane(DVec3::new(0.0, 0.0, 0.011), -DVec3::Z, m).unwrap().with_servo(servo).unwrap();
+        sim.add_wall(lid).unwrap();
+        sim
+    };
+    let lid = |sim: &Simulation| sim.walls()[5].servo.clone().unwrap();
+    let mut cpu = make();
+    let mut gsim = make();
+    let mut run = talus_gpu::DeviceRun::new(GpuOptions::default());
+    let mut seen = None;
+    cpu.run(steps).unwrap();
+    for _ in 0..steps / chunk {
+        seen = run.advance_observed(&g, &mut gsim, chunk).unwrap();
+    }
+    let observed = seen.expect("no host event: every stretch observed").servo_offsets[0];
+    run.catch_up(&g, &mut gsim).unwrap();
+    let (c, d) = (lid(&cpu), lid(&gsim));
+    let (oc, od) = (c.offset_at(cpu.time()), d.offset_at(gsim.time()));
+    eprintln!("lid offset: CPU {oc:.6e} m, device {od:.6e} m (observed {observed:.6e}); load CPU {:.5} N, device {:.5} N; flips {} {}", c.load, d.load, c.flips, d.flips);
+    assert!((observed - od).abs() < 1e-9, "the observed offset {observed} against the state's {od}");
+    // The lid travels some 6 mm; where it stops is the bed's height under the load, a bulk
+    // figure of two trajectories of one chaotic fall.
+    assert!(oc > 5e-3 && (od - oc).abs() < 0.01 * oc, "lid offset: CPU {oc}, device {od}");
+    for load in [c.load, d.load] {
+        assert!((load / target - 1.0).abs() < 0.01, "the lid holds {load} N of {target}");
+    }
 }
 
 /// Each pair is evaluated from both of its sides; the two forces must be exact negatives (the

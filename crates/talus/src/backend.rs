@@ -73,6 +73,24 @@ pub struct DeviceState {
     pub wall_hist: Vec<((u64, u32), WallSlots)>,
     /// The clumps, their members among the particles by id.
     pub bodies: Vec<SavedBody>,
+    /// The servo walls as the backend moved them (none: the host's servos stay as they are).
+    pub servos: Vec<DeviceServo>,
+}
+
+/// A servo wall's state as a backend returns it ([`crate::wall::Servo`]): where its servo has
+/// moved it and how it moves now.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DeviceServo {
+    /// The wall's index.
+    pub wall: u32,
+    /// Its displacement along its normal, towards the grains, now (m).
+    pub offset: f64,
+    /// Its speed towards the grains (m/s).
+    pub speed: f64,
+    /// The load it last measured (N).
+    pub load: f64,
+    /// Its speed's flips between the limits in all (the diagnosis of a gain too high).
+    pub flips: u64,
 }
 
 impl Simulation {
@@ -123,7 +141,13 @@ impl Simulation {
         self.setup()?;
         let s = self.saved_state();
         let wall_hist = s.wall_hist.into_iter().filter(|(_, slots)| slots.n > 0).collect();
-        Ok(DeviceState { particles: s.particles, pair_hist: s.pair_hist, wall_hist, bodies: s.bodies })
+        Ok(DeviceState {
+            particles: s.particles,
+            pair_hist: s.pair_hist,
+            wall_hist,
+            bodies: s.bodies,
+            servos: Vec::new(),
+        })
     }
 
     /// Takes the state a backend computed after advancing `steps` steps. Time and step count
@@ -142,6 +166,7 @@ impl Simulation {
         s.wall_hist = state.wall_hist;
         s.x_ref = Vec::new();
         self.apply_saved(s).map_err(|e| TalusError::Setup(format!("state from the device: {e}")))?;
+        self.place_device_servos(&state.servos)?;
         // Contact counts, wall forces and the f64 forces are evaluated afresh at the next setup.
         self.invalidate();
         Ok(())

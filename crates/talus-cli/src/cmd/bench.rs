@@ -382,8 +382,42 @@ fn print_memory(sim: &talus::Simulation, mem0: Option<(u64, u64)>) {
     }
 }
 
+/// What an output costs on the device against `step` (s, a step's time in the timed run): a
+/// series row observed there (one step with its sums and their download, against one step
+/// without, each submitted and waited for alone; the least of three), and the state brought
+/// back to the host instead (its download, before the host's own evaluation of it).
+#[cfg(feature = "gpu")]
+fn output_costs(gpu: &talus_gpu::Gpu, dev: &mut talus_gpu::GpuSim, step: f64) -> Result<(), talus_gpu::GpuError> {
+    // The observing kernels compile at the first observation.
+    dev.run_observed(gpu, 1, 0)?;
+    let (mut plain, mut seen) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..3 {
+        let t0 = Instant::now();
+        dev.run(1, 0)?;
+        plain = plain.min(t0.elapsed().as_secs_f64());
+        let t0 = Instant::now();
+        dev.run_observed(gpu, 1, 0)?;
+        seen = seen.min(t0.elapsed().as_secs_f64());
+    }
+    let t0 = Instant::now();
+    dev.download()?;
+    let back = t0.elapsed().as_secs_f64();
+    let row = (seen - plain).max(0.0);
+    println!(
+        "  a series row observed on the device: {:.2} ms (a step alone {:.2} ms, with the row {:.2} ms), {:.2} steps' worth; \
+         the state brought back instead: {:.3} s, {:.0} steps' worth",
+        row * 1e3,
+        plain * 1e3,
+        seen * 1e3,
+        row / step,
+        back,
+        back / step
+    );
+    Ok(())
+}
+
 /// `talus bench NAME --backend gpu`: settles (beds) and times the deck on the device, with
-/// the time of every kernel.
+/// the time of every kernel and what an output costs.
 #[cfg(feature = "gpu")]
 fn bench_gpu(
     make: impl FnOnce(&talus_gpu::Gpu) -> Result<talus_gpu::GpuSim, talus_gpu::GpuError>,
@@ -432,6 +466,7 @@ fn bench_gpu(
     for k in &kernels {
         println!("    {:<14} {:12.1} {:12.1}", k.name, k.rebuild * 1e6, k.idle * 1e6);
     }
+    output_costs(&gpu, &mut dev, secs / steps.max(1) as f64).map_err(fail)?;
     let (t, r) = dev.kinetic_energy().map_err(fail)?;
     println!("  kinetic energy at the end: translational {t:.6e} J, rotational {r:.6e} J");
     if let (Some((rss0, _)), Some((rss, _))) = (mem0, talus::benchmarks::resident_memory()) {

@@ -121,7 +121,11 @@ impl GpuRun {
 
     /// Advances `n` steps on the device and observes the last one's row there when the host
     /// has nothing to do in them (None: the state came back instead).
-    fn advance_to_row(&mut self, sim: &mut talus::Simulation, n: u64) -> std::result::Result<Option<Row>, talus::TalusError> {
+    fn advance_to_row(
+        &mut self,
+        sim: &mut talus::Simulation,
+        n: u64,
+    ) -> std::result::Result<Option<Row>, talus::TalusError> {
         let seen = self.run.advance_observed(&self.gpu, sim, n).map_err(|e| self.engine_error(sim, e))?;
         Ok(seen.map(|o| self.row_of(sim, &o)))
     }
@@ -151,11 +155,11 @@ impl GpuRun {
             coordination: if free == 0 { 0.0 } else { 2.0 * seen.pair_contacts as f64 / free as f64 },
             max_overlap_ratio: seen.max_overlap_ratio,
             lost: sim.lost_particles() + seen.left,
-            // Servo walls and sheared boxes do not run on the device.
+            // Sheared boxes do not run on the device.
             shear: None,
             wall_forces: seen.wall_forces.clone(),
             wall_torques: seen.wall_torques.clone(),
-            servo_offsets: Vec::new(),
+            servo_offsets: seen.servo_offsets.clone(),
             outlets: sim.outlet_removed().to_vec(),
         }
     }

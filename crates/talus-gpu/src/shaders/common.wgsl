@@ -211,6 +211,28 @@ struct OParams {
     pad2: u32,
 }
 
+// A servo wall's settings and state (`src/servos.rs`): times relative to the device clock's
+// start, but `start`, the host's time then.
+struct Servo {
+    wall: u32,
+    face: u32,       // 1: the goal is `pressure` times the face between the walls `pairs`
+    flips: u32,      // speed flips between the limits since the clock's start
+    drive: u32,      // 1: a drive takes over at drive_at
+    pairs: vec4<u32>,
+    goal: f32,       // the load to hold (N)
+    ramp: f32,
+    gain: f32,       // 0: the speed limit over the goal
+    max_speed: f32,
+    pressure: f32,
+    start: f32,
+    drive_at: f32,
+    drive_speed: f32,
+    speed: f32,
+    load: f32,
+    pad0: f32,
+    pad1: f32,
+}
+
 const EMPTY: u32 = 0xffffffffu;
 const WALL_KEY: u32 = 0xffffff00u;
 const SQRT_5_6: f32 = 0.9128709291752769;

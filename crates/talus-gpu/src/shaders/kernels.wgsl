@@ -928,3 +928,67 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     obs_sum[gid.x] = sum;
 }
+
+//! kernel servo_steer uses params ctrl walls servo oparams obs_sum
+// The servo walls steered after the step's force evaluation (one thread, the servos in wall
+// order; the CPU's `Simulation::steer_servos` and `Servo::steer`, in f32): each wall's load
+// along its normal, −F·n, from the walls' sums of `observe_sum` added over the blocks in
+// block order; a pressure servo's goal from the face between its two pairs of facing walls,
+// every face measured before any wall is steered; the speed v = clamp(G (F_target(t) − F),
+// −v_max, v_max), or the drive's once it has begun; the wall's shift kept continuous at this
+// step's time, s(t) = s0 + v t with its velocity the new speed along its normal.
+// The spacing of facing walls a and b at time t: (x_b − x_a)·n_a.
+fn spacing(a: u32, b: u32, t: f32) -> f32 {
+    let A = walls[a];
+    let B = walls[b];
+    let d = vec3<f32>(B.mc - A.mc) * params.h + (B.a - A.a) + wall_shift(B, t) - wall_shift(A, t);
+    return dot(d, A.nrm);
+}
+
+// The load the servo holds at the host's time `at`: risen linearly over its ramp.
+fn goal_at(s: Servo, at: f32) -> f32 {
+    if (s.ramp > 0.0 && at < s.ramp) { return s.goal * max(at / s.ramp, 0.0); }
+    return s.goal;
+}
+
+@compute @workgroup_size(1)
+fn main() {
+    let t = f32(atomicLoad(&ctrl[C_STEP])) * params.dt;
+    let n = arrayLength(&servo);
+    let fields = oparams.fields;
+    let blocks = (oparams.records + OBS_BLOCK - 1u) / OBS_BLOCK;
+    for (var k = 0u; k < n; k++) {
+        if (servo[k].face != 0u) {
+            let p = servo[k].pairs;
+            servo[k].goal = servo[k].pressure * spacing(p.x, p.y, t) * spacing(p.z, p.w, t);
+        }
+    }
+    for (var k = 0u; k < n; k++) {
+        var s = servo[k];
+        var W = walls[s.wall];
+        var f = vec3<f32>(0.0);
+        for (var b = 0u; b < blocks; b++) {
+            let at = b * fields + O_WALLS + 6u * s.wall;
+            f += vec3<f32>(obs_sum[at], obs_sum[at + 1u], obs_sum[at + 2u]);
+        }
+        let load = -dot(f, W.nrm);
+        let shift = wall_shift(W, t);
+        let before = s.speed;
+        if (s.drive != 0u && t >= s.drive_at) {
+            s.speed = s.drive_speed;
+        } else {
+            var gain = s.gain;
+            if (gain == 0.0) { gain = s.max_speed / s.goal; }
+            let v = gain * (goal_at(s, s.start + t) - load);
+            // A speed that is not finite (NaN fails every comparison) stops the wall.
+            s.speed = 0.0;
+            if (abs(v) <= 3.4e38) { s.speed = clamp(v, -s.max_speed, s.max_speed); }
+            if (abs(s.speed) == s.max_speed && before == -s.speed) { s.flips++; }
+        }
+        s.load = load;
+        W.vel = s.speed * W.nrm;
+        W.s0 = shift - W.vel * t;
+        walls[s.wall] = W;
+        servo[k] = s;
+    }
+}

@@ -35,6 +35,8 @@ pub struct Observation {
     pub wall_forces: Vec<DVec3>,
     /// Torque of the particles on each wall about its centre of motion (N m).
     pub wall_torques: Vec<DVec3>,
+    /// How far each servo wall's servo has moved it along its normal, in wall order (m).
+    pub servo_offsets: Vec<f64>,
 }
 
 /// The observation's uniform parameters (`OParams` of common.wgsl).
@@ -69,12 +71,33 @@ impl Frame {
     }
 }
 
-/// The observed step's kernels, bound, and the buffers its sums go to.
+/// The buffers an observation's sums go to: each workgroup's record, each block's sums,
+/// the tallies, and the observation's parameters; and the launch of `observe_sum` over them.
+pub(super) struct Sums {
+    obs: wgpu::Buffer,
+    sums: wgpu::Buffer,
+    tally: wgpu::Buffer,
+    oparams: wgpu::Buffer,
+    fields: usize,
+    /// Workgroups of `observe_sum`.
+    sum_groups: u32,
+}
+
+impl Sums {
+    /// The buffers, by their names in the kernels, for [`GpuSim::bind`].
+    pub(super) fn named(&self) -> [(&'static str, &wgpu::Buffer); 4] {
+        [("obs", &self.obs), ("obs_sum", &self.sums), ("tally", &self.tally), ("oparams", &self.oparams)]
+    }
+
+    /// The workgroups of `observe_sum`.
+    pub(super) fn sum_groups(&self) -> (u32, u32) {
+        (self.sum_groups, 1)
+    }
+}
+
+/// The observed step's kernels, bound.
 pub(super) struct Observer {
     passes: Vec<Pass>,
-    tally: wgpu::Buffer,
-    sums: wgpu::Buffer,
-    fields: usize,
 }
 
 impl GpuSim {
@@ -88,11 +111,12 @@ impl GpuSim {
             self.observer = Some(self.observer(gpu)?);
         }
         let o = self.observer.as_ref().expect("made above");
-        self.queue.write_buffer(&o.tally, 0, bytemuck::cast_slice(&[0u32; TALLIES]));
+        let sums = self.sums.as_ref().expect("made with the observer");
+        self.queue.write_buffer(&sums.tally, 0, bytemuck::cast_slice(&[0u32; TALLIES]));
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("observed") });
         {
-            let mut pass =
-                enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("observed"), timestamp_writes: None });
+            let mut pass = enc
+                .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("observed"), timestamp_writes: None });
             for (p, bg, l) in &o.passes {
                 launch(&mut pass, p, bg, *l, &self.whole["nbargs"]);
             }
@@ -100,46 +124,69 @@ impl GpuSim {
         self.queue.submit([enc.finish()]);
         let ctrl = self.ctrl()?;
         self.check(&ctrl, host_step + steps)?;
-        let sums: Vec<f32> = bytemuck::cast_slice(&self.read(&o.sums)?).to_vec();
-        let tally: Vec<u32> = bytemuck::cast_slice(&self.read(&o.tally)?).to_vec();
-        Ok(self.frame.observation(&sums, &tally, o.fields))
+        let block_sums: Vec<f32> = bytemuck::cast_slice(&self.read(&sums.sums)?).to_vec();
+        let tally: Vec<u32> = bytemuck::cast_slice(&self.read(&sums.tally)?).to_vec();
+        let mut seen = self.frame.observation(&block_sums, &tally, sums.fields);
+        seen.servo_offsets = self.servo_states()?.iter().map(|s| s.offset).collect();
+        Ok(seen)
     }
 
-    /// The observed step: the step's launches with `forces_observed` in place of `forces`,
-    /// then `observe_bodies` and `observe_sum`, and their buffers.
-    fn observer(&self, gpu: &Gpu) -> Result<Observer, GpuError> {
-        let pipelines = self.pipelines(gpu, true)?;
+    /// The buffers of the observation's sums.
+    pub(super) fn make_sums(&self) -> Sums {
         let fields = O_WALLS + 6 * self.params.n_walls as usize;
         let (gx, gy) = groups(self.n as u64, WG);
         let records = gx as u64 * gy as u64;
         let blocks = records.div_ceil(OBS_BLOCK as u64);
         let buffer = |label: &str, size: u64, usage: wgpu::BufferUsages| {
-            self.device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+            self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage,
+                mapped_at_creation: false,
+            })
         };
         use wgpu::BufferUsages as U;
-        let obs = buffer("obs", 4 * records * fields as u64, U::STORAGE);
-        let sums = buffer("obs_sum", 4 * blocks * fields as u64, U::STORAGE | U::COPY_SRC);
-        let tally = buffer("tally", 4 * TALLIES as u64, U::STORAGE | U::COPY_SRC | U::COPY_DST);
         let oparams = self.frame.params(records as u32, fields as u32);
-        let oparams = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("oparams"),
-            contents: bytemuck::bytes_of(&oparams),
-            usage: U::UNIFORM,
-        });
-        let extra = [("obs", &obs), ("obs_sum", &sums), ("tally", &tally), ("oparams", &oparams)];
+        Sums {
+            obs: buffer("obs", 4 * records * fields as u64, U::STORAGE),
+            sums: buffer("obs_sum", 4 * blocks * fields as u64, U::STORAGE | U::COPY_SRC),
+            tally: buffer("tally", 4 * TALLIES as u64, U::STORAGE | U::COPY_SRC | U::COPY_DST),
+            oparams: self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("oparams"),
+                contents: bytemuck::bytes_of(&oparams),
+                usage: U::UNIFORM,
+            }),
+            fields,
+            sum_groups: (blocks * fields as u64).div_ceil(64) as u32,
+        }
+    }
+
+    /// The observed step: the step's launches with `forces_observed` in place of `forces`
+    /// (where the step has not observed its forces already, for servo walls), then
+    /// `observe_bodies` and `observe_sum`.
+    fn observer(&mut self, gpu: &Gpu) -> Result<Observer, GpuError> {
+        let pipelines = self.pipelines(gpu, true)?;
+        if self.sums.is_none() {
+            self.sums = Some(self.make_sums());
+        }
+        let sums = self.sums.as_ref().expect("made above");
+        let extra = sums.named();
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut passes = self.passes.clone();
-        let at = self.names.iter().position(|n| n == "forces").expect("every step has its forces");
-        let (p, bg) = self.bind(&pipelines, "forces_observed", &extra);
-        passes[at] = (p, bg, passes[at].2);
+        if let Some(at) = self.names.iter().position(|n| n == "forces") {
+            let (p, bg) = self.bind(&pipelines, "forces_observed", &extra);
+            passes[at] = (p, bg, passes[at].2);
+        }
+        let (gx, gy) = groups(self.n as u64, WG);
         let (p, bg) = self.bind(&pipelines, "observe_bodies", &extra);
         passes.push((p, bg, Launch::Direct(gx, gy)));
         let (p, bg) = self.bind(&pipelines, "observe_sum", &extra);
-        passes.push((p, bg, Launch::Direct((blocks * fields as u64).div_ceil(64) as u32, 1)));
+        let (x, y) = sums.sum_groups();
+        passes.push((p, bg, Launch::Direct(x, y)));
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Device(e.to_string()));
         }
-        Ok(Observer { passes, tally, sums, fields })
+        Ok(Observer { passes })
     }
 }
 
@@ -177,6 +224,7 @@ impl Frame {
             left: tally[3] as u64,
             wall_forces: (0..walls).map(|w| v3(O_WALLS + 6 * w)).collect(),
             wall_torques: (0..walls).map(|w| v3(O_WALLS + 6 * w + 3)).collect(),
+            servo_offsets: Vec::new(),
         }
     }
 }

@@ -20,6 +20,7 @@ fn host_figures(sim: &Simulation, left: u64) -> Observation {
         left,
         wall_forces: sim.wall_forces().to_vec(),
         wall_torques: sim.wall_torques().to_vec(),
+        servo_offsets: sim.walls().iter().filter_map(|w| w.servo.as_ref().map(|s| s.offset_at(sim.time()))).collect(),
     }
 }
 

@@ -41,6 +41,20 @@ impl Simulation {
         Some(spacing(pairs[0])? * spacing(pairs[1])?)
     }
 
+    /// Each servo wall where a backend moved it, at the current time.
+    pub(crate) fn place_device_servos(&mut self, servos: &[crate::backend::DeviceServo]) -> Result<()> {
+        let now = self.time;
+        for d in servos {
+            let servo = self.walls.get_mut(d.wall as usize).and_then(|w| w.servo.as_mut());
+            let Some(servo) = servo else {
+                return Err(TalusError::Setup(format!("state from the device: wall {} has no servo", d.wall)));
+            };
+            (servo.offset, servo.speed, servo.since, servo.load, servo.flips) =
+                (d.offset, d.speed, now, d.load, d.flips);
+        }
+        Ok(())
+    }
+
     /// True when some wall has a servo.
     pub fn has_servos(&self) -> bool {
         self.walls.iter().any(|w| w.servo.is_some())
