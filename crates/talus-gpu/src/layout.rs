@@ -9,9 +9,9 @@
 //! each is cut into pieces of `ppp` particles (the same for every array), each piece its own
 //! binding; the accessors pick the piece with one division by a constant. The widest array
 //! sets `ppp`: the histories, 32 B × 16 slots = 512 B per sphere, so 4.2×10⁶ spheres per piece
-//! under a 2 GiB limit, and 10⁸ spheres take 24 pieces of each array: 7 × 24 + 3 = 171
-//! bindings for the force kernel (three more with mesh walls). A device with fewer (Metal allows 31) refuses such a system
-//! before the run ([`crate::GpuError::TooLarge`]).
+//! under a 2 GiB limit, and 10⁸ spheres take 24 pieces of each array: 7 × 24 + 4 = 172
+//! bindings for the observing force kernel (three more with mesh walls). A device with fewer
+//! (Metal allows 31) refuses such a system before the run ([`crate::GpuError::TooLarge`]).
 
 /// Threads per workgroup of the per-particle and per-cell kernels.
 pub const WG: u32 = 128;
@@ -126,10 +126,11 @@ fn mesh_element(name: &str) -> &'static str {
     }
 }
 
-/// Storage bindings of the force kernel besides the split arrays: ctrl, laws and walls, and
-/// the mesh arrays with `meshes`.
+/// Storage bindings of the force kernel besides the split arrays, in its observing twin
+/// (`forces_observed`, the most of any kernel): ctrl, laws, walls and the workgroups'
+/// records, and the mesh arrays with `meshes`.
 pub fn whole_bindings(meshes: bool) -> u32 {
-    3 + if meshes { MESH_ARRAYS.len() as u32 } else { 0 }
+    4 + if meshes { MESH_ARRAYS.len() as u32 } else { 0 }
 }
 
 fn split(name: &str) -> Option<&'static SplitArray> {
@@ -142,9 +143,8 @@ fn whole_decl(kernel: &str, name: &str) -> String {
         "params" => "var<uniform> params: Params;".into(),
         "scan" => "var<uniform> scan: ScanP;".into(),
         "oparams" => "var<uniform> oparams: OParams;".into(),
-        "tally" => "var<storage, read_write> tally: array<atomic<u32>, 4>;".into(),
         "obs" | "obs_sum" => format!("var<storage, read_write> {name}: array<f32>;"),
-        "ctrl" => "var<storage, read_write> ctrl: array<atomic<u32>, 16>;".into(),
+        "ctrl" => "var<storage, read_write> ctrl: array<atomic<u32>, 32>;".into(),
         "gcount" if atomic_count => "var<storage, read_write> gcount: array<atomic<u32>>;".into(),
         "laws" => "var<storage, read> laws: array<Law>;".into(),
         "walls" if kernel == "servo_steer" => "var<storage, read_write> walls: array<Wall>;".into(),

@@ -39,6 +39,11 @@ const C_DEEP: usize = 9;
 const C_DEEP_ID: usize = 10;
 const C_NBR_MAX: usize = 11;
 const C_SLOT_MAX: usize = 12;
+/// Words of the control block: the control words, then an observation's tallies
+/// (`T_*` of common.wgsl).
+const CTRL_WORDS: usize = 32;
+/// The first tally's word.
+const TALLY_AT: usize = 16;
 
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable, Debug, Default)]
@@ -266,9 +271,10 @@ pub struct Bindings {
 }
 
 /// How `n` particles' arrays split into pieces that each fit one storage binding of `gpu`,
-/// and the storage bindings the force kernel then needs: seven split arrays (body, frc, trq,
-/// nbr, nbrn, skey, shist) of `pieces` each, ctrl, laws, walls, and with mesh walls
-/// (`meshes`) their triangles, buckets and bucket contents.
+/// and the storage bindings the observing force kernel then needs: seven split arrays (body,
+/// frc, trq, nbr, nbrn, skey, shist) of `pieces` each, ctrl, laws, walls, the observation's
+/// records, and with mesh walls (`meshes`) their triangles, buckets and bucket
+/// contents.
 pub fn bindings_for(gpu: &Gpu, opts: &GpuOptions, n: u64, meshes: bool) -> Bindings {
     let max_binding =
         opts.max_binding.unwrap_or(gpu.limits.max_storage_buffer_binding_size).min(gpu.limits.max_buffer_size);
@@ -507,7 +513,7 @@ fn whole_buffers(
     };
     let mut whole = HashMap::new();
     whole.insert("params", init("params", bytemuck::bytes_of(params), U::UNIFORM | U::COPY_DST));
-    let mut ctrl = [0u32; 16];
+    let mut ctrl = [0u32; CTRL_WORDS];
     ctrl[C_REBUILD] = 1;
     for k in [C_NBR_ID, C_SLOT_ID, C_BAD_ID, C_DEEP_ID] {
         ctrl[k] = u32::MAX;
@@ -987,10 +993,11 @@ impl GpuSim {
         Ok(out)
     }
 
+    /// The control words (the tallies after them are [`GpuSim::tallies`]').
     fn ctrl(&self) -> Result<[u32; 16], GpuError> {
         let b = self.read(&self.whole["ctrl"])?;
         let mut c = [0u32; 16];
-        c.copy_from_slice(bytemuck::cast_slice(&b));
+        c.copy_from_slice(&bytemuck::cast_slice(&b)[..16]);
         Ok(c)
     }
 

@@ -343,14 +343,16 @@ fn arrays_split_across_bindings_give_the_same_bits_and_runs_repeat() {
         let mut sim = settle_box(6, 4);
         let opts = GpuOptions { max_binding, ..Default::default() };
         let mut dev = GpuSim::new(&g, &mut sim, &opts).unwrap();
-        dev.run(1500, 0).unwrap();
-        (dev.pieces(), dev.motion().unwrap())
+        // The last step observed, as for a series row (its force kernel binds the most).
+        let seen = dev.run_observed(&g, 1500, 0).unwrap();
+        (dev.pieces(), dev.motion().unwrap(), seen)
     };
-    let (p1, a) = run(None);
-    let (p1b, a2) = run(None);
+    let (p1, a, seen1) = run(None);
+    let (p1b, a2, _) = run(None);
     // 40 particles per piece: the 144 bodies need four pieces of every array.
-    let (p4, b) = run(Some(40 * 512));
+    let (p4, b, seen4) = run(Some(40 * 512));
     assert_eq!((p1, p1b, p4), (1, 1, 4));
+    assert_eq!(seen1, seen4, "splitting the arrays changed the row");
     let bits = |m: &[(DVec3, DVec3, DVec3)]| {
         m.iter().flat_map(|(x, v, w)| [*x, *v, *w]).flat_map(|v| v.to_array()).map(f64::to_bits).collect::<Vec<_>>()
     };

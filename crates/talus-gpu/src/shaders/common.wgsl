@@ -186,13 +186,15 @@ const C_SLOT_MAX: u32 = 12u;
 
 // The observation of a step's end (the kernels observe_*): per workgroup a record of f32
 // fields, translational and rotational kinetic energy, potential energy about the grid's
-// origin, mass, elastic energy, then per wall its force and torque; integer tallies beside.
+// origin, mass, elastic energy, then per wall its force and torque; integer tallies in the
+// control block after its control words (no binding more: the observing force kernel binds
+// as many buffers as lavapipe allows with its arrays in four pieces).
 const O_ELASTIC: u32 = 4u;
 const O_WALLS: u32 = 5u;
-const T_CONTACTS: u32 = 0u;
-const T_PAIRS: u32 = 1u;
-const T_WORST: u32 = 2u;
-const T_LOST: u32 = 3u;
+const T_CONTACTS: u32 = 16u;
+const T_PAIRS: u32 = 17u;
+const T_WORST: u32 = 18u;
+const T_LOST: u32 = 19u;
 
 fn obs_fields(n_walls: u32) -> u32 {
     return O_WALLS + 6u * n_walls;

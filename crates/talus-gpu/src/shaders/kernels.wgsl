@@ -757,13 +757,13 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     finish_body(i, bi, &st, sums);
 }
 
-//! kernel forces_observed uses params ctrl body frc trq nbr nbrn skey shist laws walls mtri mbucket midx obs tally with force_parts
+//! kernel forces_observed uses params ctrl body frc trq nbr nbrn skey shist laws walls mtri mbucket midx obs with force_parts
 // The forces of a step whose end a series row reports, the same arithmetic as `forces`
 // (OBSERVE only adds sums beside it): each workgroup also sums its bodies' elastic energy
 // and, wall by wall, what they do to the wall, in a fixed tree (so the same bits every run),
 // into its record of `obs` (fields from O_ELASTIC on; `observe_bodies` writes the first
-// ones); contacts, grain pairs and the largest overlap go into `tally` (integers, exact in
-// any order).
+// ones); contacts, grain pairs and the largest overlap go into the control block's tallies
+// (integers, exact in any order).
 const OBSERVE: bool = true;
 
 var<workgroup> red_a: array<vec4<f32>, WG>;
@@ -829,20 +829,20 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
     if (li == 0u) {
         obs[record + O_ELASTIC] = s[0].x;
         // At most WG bodies' contacts: exact in f32, then exact in the integer tally.
-        atomicAdd(&tally[T_CONTACTS], u32(s[1].x));
-        atomicAdd(&tally[T_PAIRS], u32(s[1].y));
+        atomicAdd(&ctrl[T_CONTACTS], u32(s[1].x));
+        atomicAdd(&ctrl[T_PAIRS], u32(s[1].y));
     }
     // Overlaps are positive or zero here (the worst starts at 0): their bits order as numbers.
-    if (live && sums.worst > 0.0) { atomicMax(&tally[T_WORST], bitcast<u32>(sums.worst)); }
+    if (live && sums.worst > 0.0) { atomicMax(&ctrl[T_WORST], bitcast<u32>(sums.worst)); }
 }
 
-//! kernel observe_bodies uses params oparams body cbody obs tally
+//! kernel observe_bodies uses params ctrl oparams body cbody obs
 // A series row's figures of the bodies at the step's end (after the second half kick): each
 // workgroup sums its bodies' kinetic energy ½ m v², ½ ω²/I⁻¹ (a clump's ½ M V² and ½ Σ Lₖ²/Iₖ
 // in its principal frame, Goldstein 1980 eq. 5.40, counted once by the thread of its own
 // index), their potential energy −m g·(x − origin) and their mass, in a fixed tree, into
 // fields 0 to 3 of its record. A body whose centre (a member: its clump's centre) left the
-// domain along a non-periodic axis is counted in `tally` as lost and left out, as the host
+// domain along a non-periodic axis is counted in the tallies as lost and left out, as the host
 // removes it at its next return (the CPU's `escaped`).
 var<workgroup> red_c: array<vec4<f32>, WG>;
 
@@ -867,11 +867,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
         let b = body_get(i);
         if (b.clump != 0u) {
             let k = b.clump - 1u;
-            if (outside(position(cbody[k].c, cbody[k].o))) { atomicAdd(&tally[T_LOST], 1u); }
+            if (outside(position(cbody[k].c, cbody[k].o))) { atomicAdd(&ctrl[T_LOST], 1u); }
         } else {
             let x = position(b.c, b.o);
             if (outside(x)) {
-                atomicAdd(&tally[T_LOST], 1u);
+                atomicAdd(&ctrl[T_LOST], 1u);
             } else {
                 e.x = 0.5 * b.m * dot(b.v, b.v);
                 if (b.inv_i > 0.0) { e.y = 0.5 * dot(b.w, b.w) / b.inv_i; }

@@ -71,12 +71,12 @@ impl Frame {
     }
 }
 
-/// The buffers an observation's sums go to: each workgroup's record, each block's sums,
-/// the tallies, and the observation's parameters; and the launch of `observe_sum` over them.
+/// The buffers an observation's sums go to: each workgroup's record, each block's sums and
+/// the observation's parameters (the tallies are in the control block); and the launch of
+/// `observe_sum` over them.
 pub(super) struct Sums {
     obs: wgpu::Buffer,
     sums: wgpu::Buffer,
-    tally: wgpu::Buffer,
     oparams: wgpu::Buffer,
     fields: usize,
     /// Workgroups of `observe_sum`.
@@ -85,8 +85,8 @@ pub(super) struct Sums {
 
 impl Sums {
     /// The buffers, by their names in the kernels, for [`GpuSim::bind`].
-    pub(super) fn named(&self) -> [(&'static str, &wgpu::Buffer); 4] {
-        [("obs", &self.obs), ("obs_sum", &self.sums), ("tally", &self.tally), ("oparams", &self.oparams)]
+    pub(super) fn named(&self) -> [(&'static str, &wgpu::Buffer); 3] {
+        [("obs", &self.obs), ("obs_sum", &self.sums), ("oparams", &self.oparams)]
     }
 
     /// The workgroups of `observe_sum`.
@@ -112,7 +112,7 @@ impl GpuSim {
         }
         let o = self.observer.as_ref().expect("made above");
         let sums = self.sums.as_ref().expect("made with the observer");
-        self.queue.write_buffer(&sums.tally, 0, bytemuck::cast_slice(&[0u32; TALLIES]));
+        self.queue.write_buffer(&self.whole["ctrl"], 4 * TALLY_AT as u64, bytemuck::cast_slice(&[0u32; TALLIES]));
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("observed") });
         {
             let mut pass = enc
@@ -125,8 +125,9 @@ impl GpuSim {
         let ctrl = self.ctrl()?;
         self.check(&ctrl, host_step + steps)?;
         let block_sums: Vec<f32> = bytemuck::cast_slice(&self.read(&sums.sums)?).to_vec();
-        let tally: Vec<u32> = bytemuck::cast_slice(&self.read(&sums.tally)?).to_vec();
-        let mut seen = self.frame.observation(&block_sums, &tally, sums.fields);
+        let words: Vec<u32> = bytemuck::cast_slice(&self.read(&self.whole["ctrl"])?).to_vec();
+        let tally = &words[TALLY_AT..TALLY_AT + TALLIES];
+        let mut seen = self.frame.observation(&block_sums, tally, sums.fields);
         seen.servo_offsets = self.servo_states()?.iter().map(|s| s.offset).collect();
         Ok(seen)
     }
@@ -150,7 +151,6 @@ impl GpuSim {
         Sums {
             obs: buffer("obs", 4 * records * fields as u64, U::STORAGE),
             sums: buffer("obs_sum", 4 * blocks * fields as u64, U::STORAGE | U::COPY_SRC),
-            tally: buffer("tally", 4 * TALLIES as u64, U::STORAGE | U::COPY_SRC | U::COPY_DST),
             oparams: self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("oparams"),
                 contents: bytemuck::bytes_of(&oparams),
