@@ -41,7 +41,7 @@ pub fn drive(
     opts: &GpuOptions,
     stats: &mut DriveStats,
 ) -> Result<(), GpuError> {
-    advance(gpu, dev, sim, (0, steps), opts, stats)
+    advance(gpu, dev, sim, (0, sim.time()), steps, opts, stats)
 }
 
 /// A run on the device for a host simulation: the device's copy of the state, the steps the
@@ -50,6 +50,8 @@ pub fn drive(
 pub struct DeviceRun {
     dev: Option<GpuSim>,
     ahead: u64,
+    /// The time after the steps ahead, summed step by step as the host's clock is (s).
+    ahead_time: f64,
     opts: GpuOptions,
     /// What it did so far.
     pub stats: DriveStats,
@@ -58,7 +60,7 @@ pub struct DeviceRun {
 impl DeviceRun {
     /// A run with the device's settings `opts`; nothing is uploaded yet.
     pub fn new(opts: GpuOptions) -> DeviceRun {
-        DeviceRun { dev: None, ahead: 0, opts, stats: DriveStats::default() }
+        DeviceRun { dev: None, ahead: 0, ahead_time: 0.0, opts, stats: DriveStats::default() }
     }
 
     /// The settings it runs with.
@@ -71,17 +73,26 @@ impl DeviceRun {
         self.ahead
     }
 
-    /// The time (s) at `step`, counted as the host counts it (a sum of time steps) from its
-    /// own step and time.
+    /// The time (s) of the device's state, summed step by step as the host's clock is.
+    fn device_time(&self, sim: &talus::Simulation) -> f64 {
+        if self.ahead == 0 {
+            sim.time()
+        } else {
+            self.ahead_time
+        }
+    }
+
+    /// The time (s) at `step` (at or after the device's), counted as the host counts it.
     pub fn time_at(&self, sim: &talus::Simulation, step: u64) -> f64 {
-        time_after(sim.time(), sim.config().dt, step.saturating_sub(sim.step_count()))
+        let from = sim.step_count() + self.ahead;
+        time_after(self.device_time(sim), sim.config().dt, step.saturating_sub(from))
     }
 
     /// Advances `steps` steps as [`drive`] does; the state is in `sim` when it returns (with
     /// the steps the device was ahead).
     pub fn advance(&mut self, gpu: &Gpu, sim: &mut talus::Simulation, steps: u64) -> Result<(), GpuError> {
         let ahead = std::mem::take(&mut self.ahead);
-        advance(gpu, &mut self.dev, sim, (ahead, steps), &self.opts, &mut self.stats)
+        advance(gpu, &mut self.dev, sim, (ahead, self.ahead_time), steps, &self.opts, &mut self.stats)
     }
 
     /// The host's state brought up to the device's.
@@ -101,19 +112,21 @@ impl DeviceRun {
         steps: u64,
     ) -> Result<Option<Observation>, GpuError> {
         let setup = sim.device_setup()?;
-        let pour_due = steps_to_pour(sim, self.ahead, steps).is_some();
+        let pour_due = steps_to_pour(sim, self.device_time(sim), steps).is_some();
         if steps == 0 || pour_due || !setup.outlets.is_empty() {
             self.advance(gpu, sim, steps)?;
             return Ok(None);
         }
+        let end_time = time_after(self.device_time(sim), setup.dt, steps);
         let g = upload(gpu, &mut self.dev, sim, &self.opts, &mut self.stats)?;
         let t0 = std::time::Instant::now();
         let seen = g.run_observed(gpu, steps, sim.step_count() + self.ahead)?;
         self.ahead += steps;
+        self.ahead_time = end_time;
         self.stats.steps += steps;
         self.stats.observed += 1;
         take_counters(g, &mut self.stats);
-        g.restart_clock(time_after(sim.time(), setup.dt, self.ahead))?;
+        g.restart_clock(end_time)?;
         self.stats.device_seconds += t0.elapsed().as_secs_f64();
         Ok(Some(seen))
     }
@@ -124,13 +137,12 @@ fn time_after(t: f64, dt: f64, steps: u64) -> f64 {
     (0..steps).fold(t, |t, _| t + dt)
 }
 
-/// Within `most` steps after the host's state and the `ahead` steps the device is beyond it,
-/// the step at whose end the next pour batch is due (the CPU engine inserts at the end of the
-/// step whose time first reaches it), counted from the device's state; None if none is.
-fn steps_to_pour(sim: &talus::Simulation, ahead: u64, most: u64) -> Option<u64> {
+/// Within `most` steps after the device's state (at `time`), the step at whose end the next
+/// pour batch is due (the CPU engine inserts at the end of the step whose time first reaches
+/// it); None if none is.
+fn steps_to_pour(sim: &talus::Simulation, mut time: f64, most: u64) -> Option<u64> {
     let t = sim.next_pour_time()?;
     let dt = sim.config().dt;
-    let mut time = time_after(sim.time(), dt, ahead);
     for k in 1..=most {
         time += dt;
         if time + 1e-12 >= t {
@@ -165,13 +177,14 @@ fn take_counters(g: &GpuSim, stats: &mut DriveStats) {
     stats.max_slots = stats.max_slots.max(smax);
 }
 
-/// [`drive`] for a device `ahead` steps beyond the host's state: `steps` more, then the
-/// state in `sim` (with none, only the return).
+/// [`drive`] for a device `ahead` steps beyond the host's state, at `time`: `steps` more,
+/// then the state in `sim` (with none, only the return).
 fn advance(
     gpu: &Gpu,
     dev: &mut Option<GpuSim>,
     sim: &mut talus::Simulation,
-    (mut ahead, steps): (u64, u64),
+    (mut ahead, time): (u64, f64),
+    steps: u64,
     opts: &GpuOptions,
     stats: &mut DriveStats,
 ) -> Result<(), GpuError> {
@@ -183,7 +196,8 @@ fn advance(
     while done < steps || ahead > 0 {
         let g = upload(gpu, dev, sim, opts, stats)?;
         let most = (steps - done).min(sync_every);
-        let n = steps_to_pour(sim, ahead, most).unwrap_or(most);
+        let now = if ahead > 0 { time } else { sim.time() };
+        let n = steps_to_pour(sim, now, most).unwrap_or(most);
         let t0 = std::time::Instant::now();
         g.run(n, sim.step_count() + ahead)?;
         stats.device_seconds += t0.elapsed().as_secs_f64();
