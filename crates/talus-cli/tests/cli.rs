@@ -632,6 +632,12 @@ fn the_mesh_box_scenario_pours_on_the_device_as_on_the_cpu() {
         if backend == "gpu" {
             let inside = |r: &Vec<f64>| (0.0..0.06).contains(&r[0]) && (0.0..0.06).contains(&r[1]) && r[2] > 0.0;
             assert!(rows.iter().all(inside), "a grain left the mesh box on the device");
+            // The device counts its own stretches' particle-steps, each batch poured in one.
+            let summary: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+            let work = summary["particle_steps"].as_u64().unwrap();
+            let steps = summary["backend"]["device_steps"].as_u64().unwrap();
+            assert!(work > steps && work < 760 * steps, "{work} particle-steps in {steps} steps");
         }
         eprintln!("{backend}: {} grains, mean height {height:.6} m, mean v² {speed2:.5}, {landed} landed", rows.len());
         stats.push((rows.len(), height, speed2, landed));

@@ -10,6 +10,8 @@ use crate::{Gpu, GpuError, GpuOptions, GpuSim, Observation};
 pub struct DriveStats {
     /// Steps advanced on the device.
     pub steps: u64,
+    /// Particle-steps advanced on the device: each stretch's steps times its particles.
+    pub particle_steps: u64,
     /// Uploads of the state (first one, and after every host change).
     pub uploads: u64,
     /// Returns of the state to the host.
@@ -124,6 +126,7 @@ impl DeviceRun {
         self.ahead += steps;
         self.ahead_time = end_time;
         self.stats.steps += steps;
+        self.stats.particle_steps += steps * g.len() as u64;
         self.stats.observed += 1;
         take_counters(g, &mut self.stats);
         g.restart_clock(end_time)?;
@@ -203,6 +206,7 @@ fn advance(
         stats.device_seconds += t0.elapsed().as_secs_f64();
         done += n;
         stats.steps += n;
+        stats.particle_steps += n * g.len() as u64;
         let t0 = std::time::Instant::now();
         take_counters(g, stats);
         let state = g.download()?;

@@ -310,7 +310,13 @@ fn step_to(
         if before >= last || stop_requested() {
             break;
         }
-        let particles = sim.particles().len() as u64;
+        // Particle-steps: the device counts its own (pours inside a stretch included); on the
+        // CPU a stretch counts the particles at its start.
+        let (particles, work_before) = (sim.particles().len() as u64, stepper.device_work());
+        let work = |stepper: &Stepper, step: u64| match stepper.device_work() {
+            Some(w) => w - work_before.unwrap_or(0),
+            None => particles * (step - before),
+        };
         let n = (last - before).min(outputs.steps_to_next(before));
         let end = before + n;
         let stepped = if end < last && outputs.only_row_due(end) {
@@ -321,11 +327,11 @@ fn step_to(
         match stepped {
             Err(e) => return Ok(Some(e)),
             Ok(Some(row)) => {
-                meter.record((row.step, row.time), before, particles);
+                meter.record((row.step, row.time), before, work(stepper, row.step));
                 outputs.write_given_row(&row)?;
             }
             Ok(None) => {
-                meter.record((sim.step_count(), sim.time()), before, particles);
+                meter.record((sim.step_count(), sim.time()), before, work(stepper, sim.step_count()));
                 outputs.write_due(sim)?;
             }
         }

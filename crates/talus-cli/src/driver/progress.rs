@@ -69,10 +69,10 @@ impl Meter {
         Meter { progress: Progress::new(last - first, quiet), started: Instant::now(), particle_steps: 0, first, last }
     }
 
-    /// Counts a stretch of steps from `before` to `step` (at `time`), over `particles` (those
-    /// at its start: a pour inside it adds from its batch on), and shows the progress.
-    pub fn record(&mut self, (step, time): (u64, f64), before: u64, particles: u64) {
-        self.particle_steps += particles * (step - before);
+    /// Counts a stretch of steps from `before` to `step` (at `time`) that took `work`
+    /// particle-steps, and shows the progress.
+    pub fn record(&mut self, (step, time): (u64, f64), before: u64, work: u64) {
+        self.particle_steps += work;
         let done = step - self.first;
         if done % 64 == 0 || step - before > 1 {
             let elapsed = self.started.elapsed().as_secs_f64();

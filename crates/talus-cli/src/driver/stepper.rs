@@ -68,6 +68,15 @@ impl Stepper {
         }
     }
 
+    /// Particle-steps the device has run so far (None on the CPU).
+    pub fn device_work(&self) -> Option<u64> {
+        match self {
+            Stepper::Cpu => None,
+            #[cfg(feature = "gpu")]
+            Stepper::Gpu(g) => Some(g.run.stats.particle_steps),
+        }
+    }
+
     /// Steps the backend has taken beyond `sim`'s state.
     pub fn ahead(&self) -> u64 {
         match self {
