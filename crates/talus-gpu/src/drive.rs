@@ -113,13 +113,13 @@ impl DeviceRun {
         sim: &mut talus::Simulation,
         steps: u64,
     ) -> Result<Option<Observation>, GpuError> {
-        let setup = sim.device_setup()?;
+        // Nothing of the setup is cloned here (a mesh's triangles would be, at every row).
         let pour_due = steps_to_pour(sim, self.device_time(sim), steps).is_some();
-        if steps == 0 || pour_due || !setup.outlets.is_empty() {
+        if steps == 0 || pour_due || !sim.outlets().is_empty() {
             self.advance(gpu, sim, steps)?;
             return Ok(None);
         }
-        let end_time = time_after(self.device_time(sim), setup.dt, steps);
+        let end_time = time_after(self.device_time(sim), sim.config().dt, steps);
         let g = upload(gpu, &mut self.dev, sim, &self.opts, &mut self.stats)?;
         let t0 = std::time::Instant::now();
         let seen = g.run_observed(gpu, steps, sim.step_count() + self.ahead)?;

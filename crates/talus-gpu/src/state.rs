@@ -101,6 +101,11 @@ struct ScanP {
     pad: u32,
 }
 
+/// A buffer of `size` bytes on `device`, its contents to be written.
+pub(crate) fn new_buffer(device: &wgpu::Device, label: &str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+}
+
 pub(crate) fn f3(v: DVec3) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
@@ -492,14 +497,7 @@ fn whole_buffers(
     let one_member = [crate::clumps::CMem::default()];
     let members = if clumps.members.is_empty() { &one_member[..] } else { &clumps.members[..] };
     whole.insert("cmem", init("cmem", bytemuck::cast_slice(members), U::STORAGE));
-    let cell_buf = |label| {
-        device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size: cells * 4,
-            usage,
-            mapped_at_creation: false,
-        })
-    };
+    let cell_buf = |label| new_buffer(device, label, cells * 4, usage);
     whole.insert("gcount", cell_buf("gcount"));
     whole.insert("gstart", cell_buf("gstart"));
     whole
@@ -717,12 +715,8 @@ impl GpuSim {
 
     fn read(&self, buf: &wgpu::Buffer) -> Result<Vec<u8>, GpuError> {
         let size = buf.size();
-        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let staging =
+            new_buffer(&self.device, "readback", size, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST);
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read") });
         enc.copy_buffer_to_buffer(buf, 0, &staging, 0, size);
         self.queue.submit([enc.finish()]);

@@ -138,14 +138,7 @@ impl GpuSim {
         let (gx, gy) = groups(self.n as u64, WG);
         let records = gx as u64 * gy as u64;
         let blocks = records.div_ceil(OBS_BLOCK as u64);
-        let buffer = |label: &str, size: u64, usage: wgpu::BufferUsages| {
-            self.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage,
-                mapped_at_creation: false,
-            })
-        };
+        let buffer = |label: &str, size: u64, usage: wgpu::BufferUsages| new_buffer(&self.device, label, size, usage);
         use wgpu::BufferUsages as U;
         let oparams = self.frame.params(records as u32, fields as u32);
         Sums {

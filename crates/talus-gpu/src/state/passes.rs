@@ -51,9 +51,7 @@ pub(super) type Pass = (wgpu::ComputePipeline, wgpu::BindGroup, Launch);
 /// The prefix sum's levels over `cells` counts, until one block holds everything.
 pub(super) fn scan_levels(device: &wgpu::Device, cells: u64) -> Vec<Level> {
     let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
-    let buffer = |label, size| {
-        device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
-    };
+    let buffer = |label, size| new_buffer(device, label, size, usage);
     let mut levels = Vec::new();
     let mut m = cells;
     loop {
@@ -157,14 +155,7 @@ impl GpuSim {
         // The neighbour build's dispatches: grid_clear, grid_count, a scan_block per level, a
         // scan_add per level but the top, grid_scatter, build_nbrs; launched indirectly.
         let indirect = 2 * self.levels.len() as u64 + 3;
-        let buffer = |label: &str, size: u64, usage: wgpu::BufferUsages| {
-            self.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage,
-                mapped_at_creation: false,
-            })
-        };
+        let buffer = |label: &str, size: u64, usage: wgpu::BufferUsages| new_buffer(&self.device, label, size, usage);
         let (u, nbargs, nbgroups) = (wgpu::BufferUsages::STORAGE, "nbargs", "nbgroups");
         let args = buffer(nbargs, 12 * indirect, u | wgpu::BufferUsages::INDIRECT);
         let counts = buffer(nbgroups, 16 * indirect, u | wgpu::BufferUsages::COPY_DST);
