@@ -176,9 +176,7 @@ impl<'p> Outputs<'p> {
     /// Writes a series row given by the backend (see [`Outputs::only_row_due`]).
     pub fn write_given_row(&mut self, row: &Row) -> Result<()> {
         let t0 = Instant::now();
-        if let Some(series) = self.series.as_mut() {
-            series.write_row(row).context("cannot write series.csv")?;
-        }
+        self.append_row(row)?;
         self.time += t0.elapsed();
         Ok(())
     }
@@ -255,9 +253,13 @@ impl<'p> Outputs<'p> {
 
     fn write_row(&mut self, now: &impl RunState) -> Result<()> {
         // Collective in a distributed run: every rank sums, rank 0 writes.
-        let row = now.row();
+        self.append_row(&now.row())
+    }
+
+    /// Appends `row` to `series.csv`, on the process that writes it.
+    fn append_row(&mut self, row: &Row) -> Result<()> {
         if let Some(series) = self.series.as_mut() {
-            series.write_row(&row).context("cannot write series.csv")?;
+            series.write_row(row).context("cannot write series.csv")?;
         }
         Ok(())
     }

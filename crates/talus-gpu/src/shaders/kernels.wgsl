@@ -839,8 +839,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
 //! kernel observe_bodies uses params ctrl oparams body cbody obs
 // A series row's figures of the bodies at the step's end (after the second half kick): each
 // workgroup sums its bodies' kinetic energy ½ m v², ½ ω²/I⁻¹ (a clump's ½ M V² and ½ Σ Lₖ²/Iₖ
-// in its principal frame, Goldstein 1980 eq. 5.40, counted once by the thread of its own
-// index), their potential energy −m g·(x − origin) and their mass, in a fixed tree, into
+// in its principal frame, Goldstein, Classical Mechanics, 3rd ed. 2002, §5.3, as the CPU's
+// `Rotor::energy`; counted once, by the thread of the clump's own index), their potential
+// energy −m g·(x − origin) and their mass, in a fixed tree, into
 // fields 0 to 3 of its record. A body whose centre (a member: its clump's centre) left the
 // domain along a non-periodic axis is counted in the tallies as lost and left out, as the host
 // removes it at its next return (the CPU's `escaped`).
