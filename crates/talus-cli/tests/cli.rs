@@ -663,15 +663,17 @@ fn series_rows_observed_on_the_device_are_the_rows_of_its_state() {
         return;
     }
     // The shipped lattice drop, 3000 steps (the beads falling and the lower layers landing), a
-    // row every 200 steps: with frames every 1000 steps the rows between frames are observed on
-    // the device (the state stays there), with a frame at every row each row is the host's
+    // row every 200 steps: with frames of the particles every 1000 steps the rows are observed
+    // on the device (the state stays there, the frames written from its snapshot), with frames
+    // of the contact network (which only the host lists) at every row each row is the host's
     // of the state the device gave back. The device steps the same trajectory either way, so
     // the rows agree as two sums of one state do: steps, times, particles exactly, energies
     // within 10⁻⁴, contacts within 1 % + 2.
     let scenario = std::fs::read_to_string(repo().join("scenarios/lattice-drop.toml")).unwrap();
     let mut rows = Vec::new();
     for frames in [1000, 200] {
-        let output = format!("[output]\nevery_steps = {frames}\nseries_every_steps = 200\ncontacts = false");
+        let contacts = frames == 200;
+        let output = format!("[output]\nevery_steps = {frames}\nseries_every_steps = 200\ncontacts = {contacts}");
         let changed = scenario.replace("[output]\nevery = 0.01", &output);
         assert_ne!(changed, scenario, "the scenario's [output] changed");
         let path = dir.path().join(format!("drop-{frames}.toml"));
@@ -684,9 +686,8 @@ fn series_rows_observed_on_the_device_are_the_rows_of_its_state() {
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
         let observed = summary["backend"]["rows_observed_on_device"].as_u64().unwrap();
-        // Rows at 200 … 2800 but those at the frames of 1000 and 2000 (3000 is the run's end,
-        // its state written).
-        assert_eq!(observed, if frames == 1000 { 12 } else { 0 }, "{summary}");
+        // Rows at 200 … 2800 (3000 is the run's end, its state written).
+        assert_eq!(observed, if contacts { 0 } else { 14 }, "{summary}");
         rows.push(series_rows(&out));
     }
     let ((names, seen), (_, host)) = (&rows[0], &rows[1]);
@@ -705,6 +706,141 @@ fn series_rows_observed_on_the_device_are_the_rows_of_its_state() {
     }
     let landed: u64 = seen.last().unwrap()[col("contacts")].parse().unwrap();
     assert!(landed > 50, "the beads reached the floor: {landed} contacts");
+}
+
+/// The particles of each VTK frame in `out`, by id: position, velocity, angular velocity,
+/// force, torque, then radius, mass and material.
+fn frames_by_id(out: &Path) -> Vec<std::collections::BTreeMap<u64, [f64; 18]>> {
+    let mut frames = Vec::new();
+    for k in 0.. {
+        let path = out.join(format!("particles_{k:05}.vtu"));
+        if !path.exists() {
+            break;
+        }
+        let f = talus_cli::vtk::read::read(&path).unwrap();
+        let v = |name: &str| f.vector(name, &path).unwrap();
+        let s = |name: &str| f.scalar(name, &path).unwrap().to_vec();
+        let (vel, w, force, torque) = (v("velocity"), v("angular_velocity"), v("force"), v("torque"));
+        let (ids, r, m, mat) = (s("id"), s("radius"), s("mass"), s("material"));
+        let by_id = (0..ids.len()).map(|i| {
+            let mut row = [0.0; 18];
+            for (c, x) in [f.points[i], vel[i], w[i], force[i], torque[i]].iter().enumerate() {
+                row[3 * c..3 * c + 3].copy_from_slice(x);
+            }
+            row[15..].copy_from_slice(&[r[i], m[i], mat[i]]);
+            (ids[i] as u64, row)
+        });
+        frames.push(by_id.collect());
+    }
+    frames
+}
+
+#[test]
+fn vtk_frames_written_on_the_device_show_its_state() {
+    let dir = tempfile::tempdir().unwrap();
+    if !gpu_available(dir.path()) {
+        return;
+    }
+    // Frames of the particles, walls and clumps are written from the device's snapshot (the
+    // state stays there); frames that also show the contact network (which only the host
+    // lists) take the state back to the host at each. The device steps one trajectory either
+    // way: each frame shows the same particles with the same positions, velocities and
+    // angular velocities, radii, masses and materials, the same clumps, the walls where the
+    // servos stand, all to the bit; its forces and torques are the device's (f32) in the
+    // one, the host's f64 evaluation of the state in the other: within 10⁻³ of the frame's
+    // largest (f32 resolves the floor's overlaps of about 0.4 µm at grain-sized offsets to
+    // some 10⁻⁴ of them; measured 1.5×10⁻⁴). Undamped contacts (restitution 1): the host's
+    // evaluation of a returned state sees the velocities at the step's end, where the step's
+    // own evaluation (the device's, and a CPU run's) saw those of its middle.
+    //
+    // The shipped oedometer's first 1500 steps, a frame every 500: a bed settling under its
+    // servo lid.
+    let output = "[output]\nevery = 0.05\nseries_every = 0.002\ncontacts = false";
+    let runs = frames_on_device_and_host(dir.path(), "oedometer", (output, "restitution = 0.3"));
+    let (device, host) = (frames_by_id(&runs[0]), frames_by_id(&runs[1]));
+    same_frames(&device, &host);
+    for k in 0..device.len() {
+        assert_eq!(walls_of(&runs[0], k), walls_of(&runs[1], k), "frame {k}: the walls");
+    }
+    // The servo walls are drawn where they stand in each frame, not once where they started.
+    assert_ne!(walls_of(&runs[0], 0), walls_of(&runs[0], 3), "the servos moved the walls");
+    // The shipped clumps (rods and tetrahedra) falling and landing: their members and the
+    // bodies of the clumps.
+    let runs = frames_on_device_and_host(dir.path(), "clumps", ("[output]\nevery = 0.02", "restitution = 0.5"));
+    same_frames(&frames_by_id(&runs[0]), &frames_by_id(&runs[1]));
+    for k in 0..4 {
+        let bodies = |out: &Path| talus_cli::vtk::read::read(&out.join(format!("bodies_{k:05}.vtu"))).unwrap();
+        let (d, h) = (bodies(&runs[0]), bodies(&runs[1]));
+        assert!(d.points.len() > 10, "frame {k} shows the clumps");
+        assert_eq!(d.points, h.points, "frame {k}: the clumps' centres");
+        for name in ["body", "template", "mass", "velocity", "angular_velocity", "orientation", "axis_1"] {
+            assert_eq!(d.fields[name].values, h.fields[name].values, "frame {k}: the clumps' {name}");
+        }
+    }
+}
+
+/// Runs the shipped scenario `name` on the device for 1500 steps with a frame every 500,
+/// its `[output]` (`output`, the text replaced) without the contact network and with it, and
+/// its contacts undamped (`restitution`, replaced by 1): the two output folders; frames at
+/// steps 0, 500, 1000 and 1500, those at 500 and 1000 written from the device's snapshot in
+/// the first (its state returned to the host once, at the end), from the host's state in
+/// the second (returned at each).
+fn frames_on_device_and_host(dir: &Path, name: &str, (output, restitution): (&str, &str)) -> Vec<PathBuf> {
+    let scenario = std::fs::read_to_string(repo().join(format!("scenarios/{name}.toml"))).unwrap();
+    let mut runs = Vec::new();
+    for contacts in [false, true] {
+        let frames = format!("[output]\nevery_steps = 500\ncontacts = {contacts}");
+        let kept = output.lines().skip(2).filter(|l| l.starts_with("series")).collect::<Vec<_>>().join("\n");
+        let changed = scenario.replace(output, &format!("{frames}\n{kept}")).replace(restitution, "restitution = 1.0");
+        assert!(!changed.contains(output) && !changed.contains(restitution), "{name}: the scenario changed");
+        let path = dir.join(format!("{name}-{contacts}.toml"));
+        std::fs::write(&path, changed).unwrap();
+        let out = dir.join(format!("{name}-out-{contacts}"));
+        let args = ["run", "--quiet", "--backend", "gpu", "--steps", "1500"];
+        let o = talus().args(args).arg(&path).arg("-o").arg(&out).output().unwrap();
+        assert!(o.status.success(), "{name}: {}", text(&o));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        let returns = summary["backend"]["host_returns"].as_u64().unwrap();
+        assert_eq!(returns, if contacts { 3 } else { 1 }, "{name}: {summary}");
+        runs.push(out);
+    }
+    runs
+}
+
+/// Asserts that the frames of one trajectory, written from the device and from the host,
+/// show the same particles ([`vtk_frames_written_on_the_device_show_its_state`]).
+fn same_frames(
+    device: &[std::collections::BTreeMap<u64, [f64; 18]>],
+    host: &[std::collections::BTreeMap<u64, [f64; 18]>],
+) {
+    assert_eq!(device.len(), 4, "frames at steps 0, 500, 1000, 1500");
+    assert_eq!(device.len(), host.len());
+    for (k, (d, h)) in device.iter().zip(host).enumerate() {
+        assert!(d.len() > 100, "frame {k} shows the grains: {}", d.len());
+        assert_eq!(d.keys().collect::<Vec<_>>(), h.keys().collect::<Vec<_>>(), "frame {k}: the same particles");
+        let largest = |c: usize| h.values().flat_map(|r| r[c..c + 3].to_vec()).fold(0.0, |m, x| x.abs().max(m));
+        let (f_max, t_max) = (largest(9), largest(12));
+        for (id, (a, b)) in d.keys().map(|id| (id, (&d[id], &h[id]))) {
+            for c in (0..9).chain(15..18) {
+                // Equal values (a clump member's still spin is 0 on the one, −0 on the other).
+                assert_eq!(a[c], b[c], "frame {k}, particle {id}, column {c}");
+            }
+            for c in 9..15 {
+                let scale = if c < 12 { f_max } else { t_max };
+                let (x, y) = (a[c], b[c]);
+                assert!(
+                    (x - y).abs() <= 1e-3 * scale,
+                    "frame {k}, particle {id}, column {c}: {x} against {y} (largest {scale})"
+                );
+            }
+        }
+    }
+}
+
+/// The points of the moving walls' frame `k` in `out`.
+fn walls_of(out: &Path, k: usize) -> Vec<[f64; 3]> {
+    talus_cli::vtk::read::read(&out.join(format!("walls_{k:05}.vtu"))).unwrap().points
 }
 
 #[test]

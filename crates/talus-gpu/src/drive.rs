@@ -1,7 +1,8 @@
 //! The loop between the host's [`talus::Simulation`] and the device: uploads, stretches of
 //! device steps, the state's return to the host for what only the host does (pours, outlets,
-//! outputs written from its state), and stretches that end in an observation of the device's
-//! state for a series row instead of a return ([`DeviceRun::advance_observed`]).
+//! outputs written from its state), and stretches that keep the state on the device: ended
+//! in an observation for a series row ([`DeviceRun::advance_observed`]), or shown by a
+//! snapshot for a VTK frame ([`DeviceRun::snapshot`]), instead of a return.
 
 use crate::{Gpu, GpuError, GpuOptions, GpuSim, Observation};
 
@@ -113,26 +114,66 @@ impl DeviceRun {
         sim: &mut talus::Simulation,
         steps: u64,
     ) -> Result<Option<Observation>, GpuError> {
+        Ok(match self.keep_ahead(gpu, sim, steps, true)? {
+            Stretch::Kept(seen) => seen,
+            Stretch::Returned => None,
+        })
+    }
+
+    /// Advances `steps` steps (at least one) keeping the state on the device, as
+    /// [`DeviceRun::advance_observed`] does, without observing them: true when it stayed
+    /// there ([`DeviceRun::snapshot`] shows it), false when the steps ran as
+    /// [`DeviceRun::advance`] runs them, the state in `sim`.
+    pub fn advance_kept(&mut self, gpu: &Gpu, sim: &mut talus::Simulation, steps: u64) -> Result<bool, GpuError> {
+        Ok(matches!(self.keep_ahead(gpu, sim, steps, false)?, Stretch::Kept(_)))
+    }
+
+    /// The particles, clumps and servos on the device now, without the contacts' histories
+    /// ([`GpuSim::snapshot`]), in the device's order; None before the first upload.
+    pub fn snapshot(&self) -> Result<Option<talus::backend::DeviceState>, GpuError> {
+        self.dev.as_ref().map(GpuSim::snapshot).transpose()
+    }
+
+    /// `steps` steps on the device that keep the state there when nothing of the host's
+    /// falls due in them, the last one observed when `observe`.
+    fn keep_ahead(
+        &mut self,
+        gpu: &Gpu,
+        sim: &mut talus::Simulation,
+        steps: u64,
+        observe: bool,
+    ) -> Result<Stretch, GpuError> {
         // Nothing of the setup is cloned here (a mesh's triangles would be, at every row).
         let pour_due = steps_to_pour(sim, self.device_time(sim), steps).is_some();
         if steps == 0 || pour_due || !sim.outlets().is_empty() {
             self.advance(gpu, sim, steps)?;
-            return Ok(None);
+            return Ok(Stretch::Returned);
         }
         let end_time = time_after(self.device_time(sim), sim.config().dt, steps);
         let g = upload(gpu, &mut self.dev, sim, &self.opts, &mut self.stats)?;
         let t0 = std::time::Instant::now();
-        let seen = g.run_observed(gpu, steps, sim.step_count() + self.ahead)?;
+        let host_step = sim.step_count() + self.ahead;
+        let seen = match observe {
+            true => Some(g.run_observed(gpu, steps, host_step)?),
+            false => g.run(steps, host_step).map(|()| None)?,
+        };
         self.ahead += steps;
         self.ahead_time = end_time;
         self.stats.steps += steps;
         self.stats.particle_steps += steps * g.len() as u64;
-        self.stats.observed += 1;
+        self.stats.observed += observe as u64;
         take_counters(g, &mut self.stats);
         g.restart_clock(end_time)?;
         self.stats.device_seconds += t0.elapsed().as_secs_f64();
-        Ok(Some(seen))
+        Ok(Stretch::Kept(seen))
     }
+}
+
+/// How a stretch of device steps ended: with the state back in the host's simulation, or
+/// kept on the device (with the last step's observation, when asked).
+enum Stretch {
+    Returned,
+    Kept(Option<Observation>),
 }
 
 /// The time `steps` steps of `dt` after `t`, summed step by step as the host's clock is.

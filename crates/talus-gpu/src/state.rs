@@ -326,7 +326,7 @@ pub(crate) fn wrapped(setup: &DeviceSetup, mut x: DVec3) -> DVec3 {
 fn body(setup: &DeviceSetup, grid: &Grid, p: &SavedParticle, member: Option<(u32, f64)>) -> Body {
     let (c, o) = grid.split(wrapped(setup, p.x));
     // The host's mass, computed as `Particles::push` does.
-    let own = setup.densities[p.material as usize] * 4.0 / 3.0 * std::f64::consts::PI * p.r * p.r * p.r;
+    let own = talus::particles::sphere_mass(setup.densities[p.material as usize], p.r);
     let m = member.map_or(own, |(_, mass)| mass);
     let inertia = talus::particles::SPHERE_INERTIA_FACTOR * m * p.r * p.r;
     Body {
@@ -830,15 +830,22 @@ impl GpuSim {
     /// the device turns with its orientation renormalised in f64, as the host keeps them
     /// unit).
     pub fn download(&self) -> Result<DeviceState, GpuError> {
+        let mut out = self.snapshot()?;
+        self.histories_into(&mut out)?;
+        Ok(out)
+    }
+
+    /// The state on the device as [`GpuSim::download`] gives it, without the contacts'
+    /// histories: what a VTK frame shows (the particles in the device's order, the clumps,
+    /// the servos). Reads the bodies, forces, torques, orientations where the device turns
+    /// them, and the clumps.
+    pub fn snapshot(&self) -> Result<DeviceState, GpuError> {
         let n = self.n as usize;
         let bodies: Vec<Body> = self.read_split("body")?;
-        let quat: Vec<[f32; 4]> = self.read_split("quat")?;
+        let turns = self.params.turn != 0;
+        let quat: Vec<[f32; 4]> = if turns { self.read_split("quat")? } else { Vec::new() };
         let frc: Vec<[f32; 4]> = self.read_split("frc")?;
         let trq: Vec<[f32; 4]> = self.read_split("trq")?;
-        let skey: Vec<u32> = self.read_split("skey")?;
-        let shist: Vec<[f32; 8]> = self.read_split("shist")?;
-        let s = self.shape.slots as usize;
-        let fixed: HashMap<u64, bool> = self.host.iter().map(|p| (p.id, p.fixed)).collect();
         let mut out = DeviceState::default();
         for i in 0..n {
             let b = &bodies[i];
@@ -848,7 +855,7 @@ impl GpuSim {
                 x: self.grid.join(b.c, b.o),
                 v: d3(b.v),
                 w: d3(b.w),
-                q: if self.params.turn != 0 && b.fixed == 0 && b.clump == 0 {
+                q: if turns && b.fixed == 0 && b.clump == 0 {
                     let [x, y, z, w] = quat[i].map(f64::from);
                     DQuat::from_xyzw(x, y, z, w).normalize()
                 } else {
@@ -861,6 +868,27 @@ impl GpuSim {
                 material: h.material,
                 fixed: h.fixed,
             });
+        }
+        if self.params.n_clumps > 0 {
+            out.bodies = crate::clumps::unpack(&self.grid, &self.read_whole("cbody")?, &self.host_bodies);
+            // A member turns with its clump.
+            let index: HashMap<u64, usize> = self.ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+            for b in &out.bodies {
+                b.members.iter().for_each(|id| out.particles[index[id]].q = b.q);
+            }
+        }
+        out.servos = self.servo_states()?;
+        Ok(out)
+    }
+
+    /// The contacts' histories on the device, into `out` (keyed by ids, each pair once, in
+    /// key order).
+    fn histories_into(&self, out: &mut DeviceState) -> Result<(), GpuError> {
+        let skey: Vec<u32> = self.read_split("skey")?;
+        let shist: Vec<[f32; 8]> = self.read_split("shist")?;
+        let s = self.shape.slots as usize;
+        let fixed: HashMap<u64, bool> = self.host.iter().map(|p| (p.id, p.fixed)).collect();
+        for (i, &id) in self.ids.iter().enumerate().take(self.n as usize) {
             let first_wall = out.wall_hist.len();
             for k in 0..s {
                 let key = skey[i * s + k];
@@ -868,7 +896,6 @@ impl GpuSim {
                     continue;
                 }
                 let (hist, normal) = crate::slots::history(shist[i * s + k]);
-                let id = self.ids[i];
                 if key >= WALL_KEY {
                     // A body's slots of one wall go into one entry, in slot order.
                     let wall = (id, key - WALL_KEY);
@@ -894,16 +921,7 @@ impl GpuSim {
         }
         out.pair_hist.sort_by_key(|(k, _)| *k);
         out.wall_hist.sort_by_key(|(k, _)| *k);
-        if self.params.n_clumps > 0 {
-            out.bodies = crate::clumps::unpack(&self.grid, &self.read_whole("cbody")?, &self.host_bodies);
-            // A member turns with its clump.
-            let index: HashMap<u64, usize> = self.ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();
-            for b in &out.bodies {
-                b.members.iter().for_each(|id| out.particles[index[id]].q = b.q);
-            }
-        }
-        out.servos = self.servo_states()?;
-        Ok(out)
+        Ok(())
     }
 
     fn read_whole<T: Pod>(&self, name: &str) -> Result<Vec<T>, GpuError> {

@@ -142,7 +142,7 @@ impl Particles {
         material: u32,
         fixed: bool,
     ) {
-        let mass = density * 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+        let mass = sphere_mass(density, r);
         self.id.push(id);
         self.position.push(x);
         self.velocity.push(v);
@@ -257,6 +257,13 @@ impl Particles {
     pub fn max_radius(&self) -> f64 {
         self.radius.iter().copied().fold(0.0, f64::max)
     }
+}
+
+/// The mass of a sphere of `density` (kg/m³) and radius `r` (m): ρ 4/3 π r³, in the one order
+/// of operations every backend and output uses, so that a particle's mass has the same bits
+/// wherever it is computed.
+pub fn sphere_mass(density: f64, r: f64) -> f64 {
+    density * 4.0 / 3.0 * std::f64::consts::PI * r * r * r
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@ use anyhow::{Context, Result};
 use crate::output::{final_state_csv, write_atomic, Series};
 use crate::scenario::{Backend, Built};
 use crate::summary::{stages_since, RunSummary};
-pub(crate) use outputs::{Outputs, Schedule, Start};
+pub(crate) use outputs::{Due, Given, Outputs, Schedule, Start};
 use progress::Meter;
 use stepper::Stepper;
 
@@ -294,9 +294,10 @@ pub fn run(built: Built, opts: &RunOptions) -> Result<Outcome> {
 }
 
 /// Steps `sim` to step `last`, or to a stop request, in stretches up to the next output due,
-/// writing each as it falls due; a stretch that ends in a series row alone (not the run's
-/// last) leaves the state where the backend steps it when the backend can give the row (the
-/// GPU's observation), and the state comes back to `sim` at the end. The engine error that
+/// writing each as it falls due; a stretch that ends in a series row or a frame alone (not the
+/// run's last, and nothing of it the host's) leaves the state where the backend steps it when
+/// the backend can give them (the GPU's observation and snapshot), and the state comes back
+/// to `sim` at the end. The engine error that
 /// stopped it, if one did.
 fn step_to(
     sim: &mut talus::Simulation,
@@ -319,16 +320,17 @@ fn step_to(
         };
         let n = (last - before).min(outputs.steps_to_next(before));
         let end = before + n;
-        let stepped = if end < last && outputs.only_row_due(end) {
-            stepper.advance_to_row(sim, n)
+        let due = outputs.due_at(end);
+        let stepped = if end < last && !due.host {
+            stepper.advance_to_outputs(sim, n, due)
         } else {
             stepper.advance(sim, n).map(|()| None)
         };
         match stepped {
             Err(e) => return Ok(Some(e)),
-            Ok(Some(row)) => {
-                meter.record((row.step, row.time), before, work(stepper, row.step));
-                outputs.write_given_row(&row)?;
+            Ok(Some(given)) => {
+                meter.record((given.step, given.time), before, work(stepper, given.step));
+                outputs.write_given(sim, &given)?;
             }
             Ok(None) => {
                 meter.record((sim.step_count(), sim.time()), before, work(stepper, sim.step_count()));

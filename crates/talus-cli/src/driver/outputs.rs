@@ -10,7 +10,7 @@ use talus::checkpoint::Provenance;
 use talus::Simulation;
 
 use crate::output::series::{Columns, Row};
-use crate::output::{write_atomic, FrameOptions, FrameWriter, Series};
+use crate::output::{write_atomic, FrameOptions, FrameWriter, Series, Shown};
 use crate::scenario::Every;
 
 /// What a run's outputs are written from: one simulation, or a distributed one, whose calls
@@ -55,6 +55,26 @@ impl Schedule {
         let n = super::to_next(step, self.series_every).min(super::to_next(step, self.checkpoint_every));
         self.frames.map_or(n, |every| n.min(every.steps_to_next(step)))
     }
+}
+
+/// What falls due at a step: a series row, a VTK frame, and whether something of it needs
+/// the host's state (a checkpoint, a coarse-grained sample, a frame's contact network). A
+/// backend that keeps its state where it steps (the GPU) can give the row and the frame's
+/// state without it, the rest only the host's simulation gives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Due {
+    pub row: bool,
+    pub frame: bool,
+    pub host: bool,
+}
+
+/// What a backend gave at the end of a stretch it kept its state through: the step and time
+/// it reached, its series row and its state for a frame, when they were due.
+pub(crate) struct Given {
+    pub step: u64,
+    pub time: f64,
+    pub row: Option<Row>,
+    pub frame: Option<talus::backend::DeviceState>,
 }
 
 /// The output files of a run being stepped, and the time spent writing them.
@@ -161,22 +181,33 @@ impl<'p> Outputs<'p> {
         self.coarse_grain.as_ref().map_or(n, |s| n.min(s.steps_to_next(step)))
     }
 
-    /// Whether a series row is all that falls due at `step`: no frame, coarse-grained
-    /// sample or checkpoint (by step, or by the wall clock now), so that a backend that can
-    /// observe its state where it steps may give the row without the state.
-    pub fn only_row_due(&self, step: u64) -> bool {
+    /// What falls due at `step`, for a backend that can give a series row or a frame's state
+    /// without returning the state to the host (see [`Due`]).
+    pub fn due_at(&self, step: u64) -> Due {
         let s = self.schedule;
-        step % s.series_every == 0
-            && !s.frames.is_some_and(|every| every.due(step))
-            && !self.coarse_grain.as_ref().is_some_and(|cg| cg.due_at(step))
-            && step % s.checkpoint_every != 0
-            && self.wall_checkpoint.elapsed().as_secs_f64() < s.checkpoint_wall_seconds
+        let frame = s.frames.is_some_and(|every| every.due(step));
+        Due {
+            row: step % s.series_every == 0,
+            frame,
+            host: frame && self.frames.needs_host()
+                || self.coarse_grain.as_ref().is_some_and(|cg| cg.due_at(step))
+                || step % s.checkpoint_every == 0
+                || self.wall_checkpoint.elapsed().as_secs_f64() >= s.checkpoint_wall_seconds,
+        }
     }
 
-    /// Writes a series row given by the backend (see [`Outputs::only_row_due`]).
-    pub fn write_given_row(&mut self, row: &Row) -> Result<()> {
+    /// Writes what a backend gave at the end of a stretch that kept the state where it steps
+    /// (see [`Outputs::due_at`]): the series row, and the frame of its state; `sim` is the
+    /// host's simulation, behind it, for what it keeps (materials, walls).
+    pub fn write_given(&mut self, sim: &Simulation, given: &Given) -> Result<()> {
         let t0 = Instant::now();
-        self.append_row(row)?;
+        if let Some(row) = &given.row {
+            self.append_row(row)?;
+        }
+        if let Some(state) = &given.frame {
+            let shown = Shown::device(sim, state, given.time);
+            self.frames.write_shown(&shown).context("cannot write a VTK frame")?;
+        }
         self.time += t0.elapsed();
         Ok(())
     }

@@ -5,6 +5,8 @@
 use anyhow::Context;
 use anyhow::Result;
 
+use super::{Due, Given};
+#[cfg(feature = "gpu")]
 use crate::output::series::Row;
 use crate::scenario::{Backend, GpuDef};
 
@@ -54,17 +56,22 @@ impl Stepper {
     }
 
     /// Advances up to `n` steps as [`Stepper::advance`] does, or, on the device when nothing
-    /// of the host's falls due in them, all `n` with the last one's series row observed
-    /// there: the row comes back and the state stays on the device ([`Stepper::ahead`]).
-    pub fn advance_to_row(
+    /// of the host's falls due in them, all `n` with what `due` asks of the last one given
+    /// there (its series row observed, its state for a frame): they come back and the state
+    /// stays on the device ([`Stepper::ahead`]).
+    pub fn advance_to_outputs(
         &mut self,
         sim: &mut talus::Simulation,
         n: u64,
-    ) -> std::result::Result<Option<Row>, talus::TalusError> {
+        due: Due,
+    ) -> std::result::Result<Option<Given>, talus::TalusError> {
         match self {
             #[cfg(feature = "gpu")]
-            Stepper::Gpu(g) => g.advance_to_row(sim, n),
-            _ => self.advance(sim, n).map(|()| None),
+            Stepper::Gpu(g) => g.advance_to_outputs(sim, n, due),
+            _ => {
+                let _ = due;
+                self.advance(sim, n).map(|()| None)
+            }
         }
     }
 
@@ -128,15 +135,32 @@ impl GpuRun {
         done.map_err(|e| self.engine_error(sim, e))
     }
 
-    /// Advances `n` steps on the device and observes the last one's row there when the host
-    /// has nothing to do in them (None: the state came back instead).
-    fn advance_to_row(
+    /// Advances `n` steps on the device and gives what `due` asks of the last one, when the
+    /// host has nothing to do in them: its row observed there, its state for a frame (None:
+    /// the state came back instead).
+    fn advance_to_outputs(
         &mut self,
         sim: &mut talus::Simulation,
         n: u64,
-    ) -> std::result::Result<Option<Row>, talus::TalusError> {
-        let seen = self.run.advance_observed(&self.gpu, sim, n).map_err(|e| self.engine_error(sim, e))?;
-        Ok(seen.map(|o| self.row_of(sim, &o)))
+        due: Due,
+    ) -> std::result::Result<Option<Given>, talus::TalusError> {
+        let seen = match due.row {
+            true => match self.run.advance_observed(&self.gpu, sim, n).map_err(|e| self.engine_error(sim, e))? {
+                Some(seen) => Some(seen),
+                None => return Ok(None),
+            },
+            false => match self.run.advance_kept(&self.gpu, sim, n).map_err(|e| self.engine_error(sim, e))? {
+                true => None,
+                false => return Ok(None),
+            },
+        };
+        let step = sim.step_count() + self.run.ahead();
+        let frame = match due.frame {
+            true => self.run.snapshot().map_err(|e| self.engine_error(sim, e))?,
+            false => None,
+        };
+        let row = seen.map(|o| self.row_of(sim, &o));
+        Ok(Some(Given { step, time: self.run.time_at(sim, step), row, frame }))
     }
 
     fn catch_up(&mut self, sim: &mut talus::Simulation) -> std::result::Result<(), talus::TalusError> {

@@ -2,42 +2,191 @@
 //! (`particles.pvd`), the contact network (`contacts.pvd`), the walls (`walls.pvd`) and the
 //! clumps' bodies (`bodies.pvd`).
 
+use std::borrow::Cow;
+use std::collections::HashMap;
 use std::io;
 use std::path::{Path, PathBuf};
 
+use talus::checkpoint::SavedParticle;
+use talus::glam::{DQuat, DVec3};
 use talus::{Body, Simulation};
 
 use super::write_atomic;
 use crate::vtk::{pvd, pvtu, read_pvd, Array, Entry, FieldValue, Grid, VTK_LINE, VTK_TRIANGLE};
 
+/// What a frame shows: a simulation's particles, clumps and walls at a time, taken from the
+/// host's state ([`Shown::of`]) or from a device's snapshot ([`Shown::device`], without the
+/// state's return to the host).
+pub struct Shown<'a> {
+    sim: &'a Simulation,
+    time: f64,
+    particles: Columns<'a>,
+    bodies: Vec<BodyRow>,
+    /// The servo walls' offsets along their normals (wall, m) where they are not the host's
+    /// walls' own (a device's, which steers them).
+    servos: Vec<(usize, f64)>,
+    /// Whether it is the host's state (whose contacts the host lists).
+    host: bool,
+}
+
+/// The particles' columns of a frame.
+struct Columns<'a> {
+    ids: Cow<'a, [u64]>,
+    radii: Cow<'a, [f64]>,
+    materials: Cow<'a, [u32]>,
+    masses: Cow<'a, [f64]>,
+    positions: Cow<'a, [DVec3]>,
+    velocities: Cow<'a, [DVec3]>,
+    angular_velocities: Cow<'a, [DVec3]>,
+    forces: Cow<'a, [DVec3]>,
+    torques: Cow<'a, [DVec3]>,
+    /// Which clump each particle belongs to, by the clump's id (−1: none); None where there
+    /// are no clumps.
+    bodies: Option<Vec<i64>>,
+}
+
+/// A clump as a frame shows it.
+struct BodyRow {
+    /// Its id: its first member's.
+    id: u64,
+    template: u32,
+    scale: f64,
+    mass: f64,
+    position: DVec3,
+    velocity: DVec3,
+    /// Orientation, body to space.
+    orientation: DQuat,
+    /// Angular momentum in the body frame (kg m²/s) and principal moments (kg m²).
+    momentum: DVec3,
+    inertia: DVec3,
+}
+
+impl BodyRow {
+    /// Angular velocity in space (rad/s), as `Rotor::omega` computes it.
+    fn omega(&self) -> DVec3 {
+        self.orientation * (self.momentum / self.inertia)
+    }
+}
+
+impl<'a> Shown<'a> {
+    /// The host's state of `sim` (in a distributed run, this rank's owned particles).
+    pub fn of(sim: &'a Simulation) -> Self {
+        let p = sim.particles();
+        let n = sim.owned_count();
+        let clumps = sim.clumps();
+        let bodies = (!clumps.is_empty())
+            .then(|| (0..n).map(|i| p.body_of(i).map_or(-1, |b| clumps.body_id(p, b as usize) as i64)).collect());
+        let particles = Columns {
+            ids: Cow::Borrowed(&p.ids()[..n]),
+            radii: Cow::Borrowed(&p.radii()[..n]),
+            materials: Cow::Borrowed(&p.materials()[..n]),
+            masses: Cow::Borrowed(&p.masses()[..n]),
+            positions: Cow::Borrowed(&p.positions()[..n]),
+            velocities: Cow::Borrowed(&p.velocities()[..n]),
+            angular_velocities: Cow::Borrowed(&p.angular_velocities()[..n]),
+            forces: Cow::Borrowed(&p.forces()[..n]),
+            torques: Cow::Borrowed(&p.torques()[..n]),
+            bodies,
+        };
+        let bodies = (clumps.bodies().iter().enumerate())
+            .map(|(k, b)| BodyRow {
+                id: clumps.body_id(p, k),
+                template: b.template,
+                scale: b.scale,
+                mass: b.mass,
+                position: b.position,
+                velocity: b.velocity,
+                orientation: b.rotor.orientation,
+                momentum: b.rotor.momentum,
+                inertia: b.rotor.inertia,
+            })
+            .collect();
+        Shown { sim, time: sim.time(), particles, bodies, servos: Vec::new(), host: true }
+    }
+
+    /// A device's state of `sim` at `time` (its snapshot, `talus_gpu::DeviceRun::snapshot`):
+    /// the particles and clumps in the device's order, less those whose centre (a member:
+    /// its clump's) has left the domain, which the host removes when it takes the state
+    /// back; masses as the host computes them; the servo walls where the device has moved
+    /// them.
+    pub fn device(sim: &'a Simulation, state: &talus::backend::DeviceState, time: f64) -> Self {
+        let body_of: HashMap<u64, usize> =
+            state.bodies.iter().enumerate().flat_map(|(b, body)| body.members.iter().map(move |&id| (id, b))).collect();
+        let stays = |x: DVec3| sim.face_crossed(x).is_none();
+        let clumps = !state.bodies.is_empty();
+        let kept: Vec<_> = (state.particles.iter())
+            .map(|p| (p, if clumps { body_of.get(&p.id).copied() } else { None }))
+            .filter(|(p, b)| b.map_or(stays(p.x), |b| stays(state.bodies[b].x)))
+            .collect();
+        let column = |f: &dyn Fn(&SavedParticle) -> DVec3| Cow::Owned(kept.iter().map(|(p, _)| f(p)).collect());
+        let mass = |p: &SavedParticle, b: Option<usize>| match b {
+            Some(b) => state.bodies[b].mass,
+            None => talus::particles::sphere_mass(sim.materials()[p.material as usize].density, p.r),
+        };
+        let particles = Columns {
+            ids: Cow::Owned(kept.iter().map(|(p, _)| p.id).collect()),
+            radii: Cow::Owned(kept.iter().map(|(p, _)| p.r).collect()),
+            materials: Cow::Owned(kept.iter().map(|(p, _)| p.material).collect()),
+            masses: Cow::Owned(kept.iter().map(|(p, b)| mass(p, *b)).collect()),
+            positions: column(&|p| p.x),
+            velocities: column(&|p| p.v),
+            angular_velocities: column(&|p| p.w),
+            forces: column(&|p| p.f),
+            torques: column(&|p| p.t),
+            bodies: clumps
+                .then(|| kept.iter().map(|(_, b)| b.map_or(-1, |b| state.bodies[b].members[0] as i64)).collect()),
+        };
+        let bodies = (state.bodies.iter().filter(|b| stays(b.x)))
+            .map(|b| BodyRow {
+                id: b.members[0],
+                template: b.template,
+                scale: b.scale,
+                mass: b.mass,
+                position: b.x,
+                velocity: b.v,
+                orientation: b.q,
+                momentum: b.momentum,
+                inertia: b.inertia,
+            })
+            .collect();
+        let servos = state.servos.iter().map(|s| (s.wall as usize, s.offset)).collect();
+        Shown { sim, time, particles, bodies, servos, host: false }
+    }
+
+    /// The time it shows (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+}
+
 /// The particles: a vertex cell each, with id, radius, material, mass, velocity, angular
 /// velocity, force and torque; the material names as field data (`material NAME` = its
 /// index). In a distributed run, this rank's owned particles (its piece).
 pub fn particle_grid(sim: &Simulation) -> Grid {
-    let p = sim.particles();
-    let n = sim.owned_count();
-    let mut g = Grid { points: p.positions()[..n].iter().flat_map(|x| x.to_array()).collect(), ..Default::default() };
+    shown_particles(&Shown::of(sim))
+}
+
+/// The particles of a frame ([`particle_grid`]).
+fn shown_particles(shown: &Shown) -> Grid {
+    let p = &shown.particles;
+    let mut g = Grid { points: p.positions.iter().flat_map(|x| x.to_array()).collect(), ..Default::default() };
     g.vertices();
     g.point_data = vec![
-        Array::u64s("id", p.ids()[..n].iter().copied()),
-        Array::f64s("radius", 1, p.radii()[..n].iter().copied()),
-        Array::i32s("material", p.materials()[..n].iter().map(|&m| m as i32)),
-        Array::f64s("mass", 1, p.masses()[..n].iter().copied()),
-        Array::vec3s("velocity", p.velocities()[..n].iter()),
-        Array::vec3s("angular_velocity", p.angular_velocities()[..n].iter()),
-        Array::vec3s("force", p.forces()[..n].iter()),
-        Array::vec3s("torque", p.torques()[..n].iter()),
+        Array::u64s("id", p.ids.iter().copied()),
+        Array::f64s("radius", 1, p.radii.iter().copied()),
+        Array::i32s("material", p.materials.iter().map(|&m| m as i32)),
+        Array::f64s("mass", 1, p.masses.iter().copied()),
+        Array::vec3s("velocity", p.velocities.iter()),
+        Array::vec3s("angular_velocity", p.angular_velocities.iter()),
+        Array::vec3s("force", p.forces.iter()),
+        Array::vec3s("torque", p.torques.iter()),
     ];
-    if !sim.clumps().is_empty() {
+    if let Some(bodies) = &p.bodies {
         // Which clump each sphere belongs to, by the clump's id (−1: none); a member's mass is
         // its body's.
-        let clumps = sim.clumps();
-        g.point_data.push(Array::i64s(
-            "body",
-            (0..n).map(|i| p.body_of(i).map_or(-1, |b| clumps.body_id(p, b as usize) as i64)),
-        ));
+        g.point_data.push(Array::i64s("body", bodies.iter().copied()));
     }
-    g.field_data = material_names(sim);
+    g.field_data = material_names(shown.sim);
     g
 }
 
@@ -45,25 +194,29 @@ pub fn particle_grid(sim: &Simulation) -> Grid {
 /// particles' `body`), template and its scale, mass, velocity, angular velocity, orientation as a
 /// quaternion (x, y, z, w: body to space) and as its three principal axes in space.
 pub fn body_grid(sim: &Simulation) -> Grid {
-    let bodies = sim.clumps().bodies();
+    shown_bodies(&Shown::of(sim))
+}
+
+/// The clumps of a frame ([`body_grid`]).
+fn shown_bodies(shown: &Shown) -> Grid {
+    let bodies = &shown.bodies;
     let mut g = Grid { points: bodies.iter().flat_map(|b| b.position.to_array()).collect(), ..Default::default() };
     g.vertices();
-    let q = |b: &talus::clump::ClumpBody| b.rotor.orientation;
-    let axis = |a: talus::glam::DVec3| bodies.iter().map(move |b| q(b) * a).collect::<Vec<_>>();
-    let (ax, ay, az) = (axis(talus::glam::DVec3::X), axis(talus::glam::DVec3::Y), axis(talus::glam::DVec3::Z));
-    let omega: Vec<_> = bodies.iter().map(|b| b.rotor.omega()).collect();
+    let axis = |a: DVec3| bodies.iter().map(move |b| b.orientation * a).collect::<Vec<_>>();
+    let (ax, ay, az) = (axis(DVec3::X), axis(DVec3::Y), axis(DVec3::Z));
+    let omega: Vec<_> = bodies.iter().map(BodyRow::omega).collect();
     let velocity: Vec<_> = bodies.iter().map(|b| b.velocity).collect();
     g.point_data = vec![
-        Array::i64s("body", (0..bodies.len()).map(|b| sim.clumps().body_id(sim.particles(), b) as i64)),
+        Array::i64s("body", bodies.iter().map(|b| b.id as i64)),
         Array::i32s("template", bodies.iter().map(|b| b.template as i32)),
         Array::f64s("scale", 1, bodies.iter().map(|b| b.scale)),
         Array::f64s("mass", 1, bodies.iter().map(|b| b.mass)),
         // 1 − I₁/I₃: 0 for a clump with no long axis (a tetrahedron, a cube), whose axis_1 is
         // then arbitrary.
-        Array::f64s("anisotropy", 1, bodies.iter().map(|b| 1.0 - b.rotor.inertia.x / b.rotor.inertia.z)),
+        Array::f64s("anisotropy", 1, bodies.iter().map(|b| 1.0 - b.inertia.x / b.inertia.z)),
         Array::vec3s("velocity", velocity.iter()),
         Array::vec3s("angular_velocity", omega.iter()),
-        Array::f64s("orientation", 4, bodies.iter().flat_map(|b| q(b).to_array())),
+        Array::f64s("orientation", 4, bodies.iter().flat_map(|b| b.orientation.to_array())),
         Array::vec3s("axis_1", ax.iter()),
         Array::vec3s("axis_2", ay.iter()),
         Array::vec3s("axis_3", az.iter()),
@@ -120,11 +273,20 @@ pub fn contact_grid(sim: &Simulation) -> Grid {
 /// Walls as triangles at the time of `sim`, infinite ones cut to the domain, with the wall
 /// index as cell data: the walls `pick` selects.
 pub fn wall_grid(sim: &Simulation, pick: impl Fn(&talus::Wall) -> bool) -> Grid {
+    shown_walls(&Shown::of(sim), pick)
+}
+
+/// The walls of a frame ([`wall_grid`]) at its time, a servo wall where its servo stands.
+fn shown_walls(shown: &Shown, pick: impl Fn(&talus::Wall) -> bool) -> Grid {
+    let (sim, t) = (shown.sim, shown.time);
     let mut g = Grid::default();
     let Some(bounds) = sim.config().domain else { return g };
     let mut wall_of = Vec::new();
     for (w, wall) in sim.walls().iter().enumerate().filter(|(_, w)| pick(w)) {
-        let s = wall.surface(sim.time(), &bounds);
+        let s = match shown.servos.iter().find(|(k, _)| *k == w) {
+            Some(&(_, offset)) => at_offset(wall, offset, t).surface(t, &bounds),
+            None => wall.surface(t, &bounds),
+        };
         let first = (g.points.len() / 3) as i64;
         g.points.extend(s.vertices.iter().flat_map(|x| x.to_array()));
         for t in &s.triangles {
@@ -136,9 +298,20 @@ pub fn wall_grid(sim: &Simulation, pick: impl Fn(&talus::Wall) -> bool) -> Grid 
     g
 }
 
-/// A wall that looks the same in every frame: still, and never removed.
+/// A servo wall (a plane or rectangle, light to copy) standing at `offset` along its normal
+/// at time `t`.
+fn at_offset(wall: &talus::Wall, offset: f64, t: f64) -> talus::Wall {
+    let mut w = wall.clone();
+    if let Some(servo) = w.servo.as_mut() {
+        (servo.offset, servo.since) = (offset, t);
+    }
+    w
+}
+
+/// A wall that looks the same in every frame: still, not steered by a servo, and never
+/// removed.
 fn constant(w: &talus::Wall) -> bool {
-    w.motion.is_static() && w.until.is_none()
+    w.motion.is_static() && w.servo.is_none() && w.until.is_none()
 }
 
 /// Lines as a `.vtu` (one line cell each) with one scalar per line: the strong force network
@@ -224,21 +397,36 @@ impl FrameWriter {
         self
     }
 
-    /// Writes one frame and rewrites the collections.
+    /// Writes one frame of the host's state of `sim` and rewrites the collections.
     pub fn write(&mut self, sim: &Simulation) -> io::Result<()> {
-        let k = self.particle_frames.len();
-        let t = sim.time();
-        self.series("particles", k, t, &particle_grid(sim))?;
+        self.write_shown(&Shown::of(sim))
+    }
+
+    /// Whether a frame needs the host's state: the contact network is the host's (a frame
+    /// of a device's state cannot show it).
+    pub fn needs_host(&self) -> bool {
+        self.opts.contacts
+    }
+
+    /// Writes one frame of what `shown` shows and rewrites the collections; the contact
+    /// network (the host's) only with the host's state.
+    pub fn write_shown(&mut self, shown: &Shown) -> io::Result<()> {
+        if self.needs_host() && !shown.host {
+            let why = "the contact network of a frame is the host's: a device's state cannot show it";
+            return Err(io::Error::new(io::ErrorKind::InvalidInput, why));
+        }
+        let (sim, k, t) = (shown.sim, self.particle_frames.len(), shown.time);
+        self.series("particles", k, t, &shown_particles(shown))?;
         if self.opts.contacts {
             self.series("contacts", k, t, &contact_grid(sim))?;
         }
         if self.opts.walls && self.piece.is_none_or(|(rank, _)| rank == 0) {
-            self.walls(sim, k)?;
+            self.walls(shown, k)?;
         }
         // A scenario with clump templates writes the bodies' series from its first frame (a
         // pour's clumps may come later; in a distributed run, every rank writes its piece).
         if !sim.clumps().templates().is_empty() {
-            self.series("bodies", k, t, &body_grid(sim))?;
+            self.series("bodies", k, t, &shown_bodies(shown))?;
         }
         Ok(())
     }
@@ -276,17 +464,17 @@ impl FrameWriter {
 
     /// The walls of frame `k`: those that never change in one file written once (part 0 of
     /// every time), the others (moving, or removed at some time) in a file per frame (part 1).
-    fn walls(&mut self, sim: &Simulation, k: usize) -> io::Result<()> {
-        let t = sim.time();
+    fn walls(&mut self, shown: &Shown, k: usize) -> io::Result<()> {
+        let (sim, t) = (shown.sim, shown.time);
         if sim.walls().iter().any(constant) {
             if self.wall_frames.is_empty() || !self.dir.join(STATIC_WALLS).exists() {
-                write_atomic(&self.dir.join(STATIC_WALLS), &wall_grid(sim, constant).vtu(self.opts.compress))?;
+                write_atomic(&self.dir.join(STATIC_WALLS), &shown_walls(shown, constant).vtu(self.opts.compress))?;
             }
             self.wall_frames.push(Entry { time: t, part: 0, file: STATIC_WALLS.into() });
         }
         if sim.walls().iter().any(|w| !constant(w)) {
             let file = format!("walls_{k:05}.vtu");
-            write_atomic(&self.dir.join(&file), &wall_grid(sim, |w| !constant(w)).vtu(self.opts.compress))?;
+            write_atomic(&self.dir.join(&file), &shown_walls(shown, |w| !constant(w)).vtu(self.opts.compress))?;
             self.wall_frames.push(Entry { time: t, part: 1, file });
         }
         if !self.wall_frames.is_empty() {

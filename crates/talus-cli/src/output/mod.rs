@@ -15,7 +15,7 @@ use std::fs::{self, File};
 use std::io::{self, Write};
 use std::path::Path;
 
-pub use frames::{FrameOptions, FrameWriter};
+pub use frames::{FrameOptions, FrameWriter, Shown};
 pub use series::Series;
 pub use state::final_state_csv;
 

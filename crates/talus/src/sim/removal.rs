@@ -76,6 +76,16 @@ impl Simulation {
         &self.removal.outlets
     }
 
+    /// The face of the domain ([`DOMAIN_FACES`]) that a centre at `x` is past, along the
+    /// domain's non-periodic axes (the first, when past two): a particle there is removed at
+    /// the next neighbour build. `None` inside, or without a domain.
+    pub fn face_crossed(&self, x: DVec3) -> Option<usize> {
+        let d = self.config.domain.as_ref()?;
+        let per = self.neighbors.periodic().axes;
+        let past = |k: usize| (!per[k]).then(|| [x[k] < d.min[k], x[k] > d.max[k]]);
+        (0..3).find_map(|k| past(k)?.iter().position(|&p| p).map(|side| 2 * k + side))
+    }
+
     /// Which particles stay: `None` when all do; otherwise those that left the domain (along
     /// its non-periodic axes) or entered an outlet are marked, and counted.
     ///
@@ -83,19 +93,15 @@ impl Simulation {
     /// plane, or outside a closed cylinder or cone it belongs in) is not lost quietly: that
     /// is a blow-up, reported with its id.
     pub(super) fn escaped(&mut self) -> Result<Option<Vec<bool>>> {
-        let per = self.neighbors.periodic().axes;
         // Ghosts of a distributed run are their owners' to judge.
         let n = self.owned_count();
         let p = &self.particles;
-        let (domain, outlets) = (&self.config.domain, &self.removal.outlets);
+        let outlets = &self.removal.outlets;
         // Where a centre x goes: `None` stays, `Some(Fate::Leaves(face))` leaves the domain
         // through that face, `Some(Fate::Outlet(o))` falls into outlet o.
         let fate = |x: &DVec3| -> Option<Fate> {
-            if let Some(d) = domain {
-                let past = |k: usize| (!per[k]).then(|| [x[k] < d.min[k], x[k] > d.max[k]]);
-                if let Some(face) = (0..3).find_map(|k| past(k)?.iter().position(|&p| p).map(|side| 2 * k + side)) {
-                    return Some(Fate::Leaves(face));
-                }
+            if let Some(face) = self.face_crossed(*x) {
+                return Some(Fate::Leaves(face));
             }
             outlets.iter().position(|r| x.cmpge(r.min).all() && x.cmple(r.max).all()).map(Fate::Outlet)
         };
