@@ -663,22 +663,21 @@ fn series_rows_observed_on_the_device_are_the_rows_of_its_state() {
         return;
     }
     // The shipped lattice drop, 3000 steps (the beads falling and the lower layers landing), a
-    // row every 200 steps: with frames of the particles every 1000 steps the rows are observed
-    // on the device (the state stays there, the frames written from its snapshot), with frames
-    // of the contact network (which only the host lists) at every row each row is the host's
-    // of the state the device gave back. The device steps the same trajectory either way, so
-    // the rows agree as two sums of one state do: steps, times, particles exactly, energies
-    // within 10⁻⁴, contacts within 1 % + 2.
+    // row and a frame every 200 steps: the rows are observed on the device (the state stays
+    // there, the frames written from its snapshot and recorded contacts), or, with a checkpoint
+    // at every row, each row is the host's of the state the device gave back. The device steps
+    // the same trajectory either way, so the rows agree as two sums of one state do: steps,
+    // times, particles exactly, energies within 10⁻⁴, contacts within 1 % + 2.
     let scenario = std::fs::read_to_string(repo().join("scenarios/lattice-drop.toml")).unwrap();
-    let mut rows = Vec::new();
-    for frames in [1000, 200] {
-        let contacts = frames == 200;
-        let output = format!("[output]\nevery_steps = {frames}\nseries_every_steps = 200\ncontacts = {contacts}");
+    let (mut rows, mut outs) = (Vec::new(), Vec::new());
+    for host in [false, true] {
+        let checkpoints = if host { "\ncheckpoint_every_steps = 200" } else { "" };
+        let output = format!("[output]\nevery_steps = 200\nseries_every_steps = 200{checkpoints}");
         let changed = scenario.replace("[output]\nevery = 0.01", &output);
         assert_ne!(changed, scenario, "the scenario's [output] changed");
-        let path = dir.path().join(format!("drop-{frames}.toml"));
+        let path = dir.path().join(format!("drop-{host}.toml"));
         std::fs::write(&path, changed).unwrap();
-        let out = dir.path().join(format!("out-{frames}"));
+        let out = dir.path().join(format!("out-{host}"));
         let mut run = talus();
         let o = run.args(["run", "--quiet", "--backend", "gpu", "--steps", "3000"]).arg(&path).arg("-o").arg(&out);
         let o = o.output().unwrap();
@@ -686,10 +685,16 @@ fn series_rows_observed_on_the_device_are_the_rows_of_its_state() {
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
         let observed = summary["backend"]["rows_observed_on_device"].as_u64().unwrap();
-        // Rows at 200 … 2800 (3000 is the run's end, its state written).
-        assert_eq!(observed, if contacts { 0 } else { 14 }, "{summary}");
+        let recorded = summary["backend"]["contact_networks_recorded_on_device"].as_u64().unwrap();
+        // Rows and frames at 200 … 2800 (3000 is the run's end, its state written).
+        assert_eq!((observed, recorded), if host { (0, 0) } else { (14, 14) }, "{summary}");
         rows.push(series_rows(&out));
+        outs.push(out);
     }
+    // Each frame's contacts recorded on the device are those the host lists from the state
+    // (their forces differ by the dashpots' half step: `vtk_frames_written_on_the_device_show_its_state`).
+    let shown = same_contacts(&outs, 16, false);
+    assert!(shown > 50, "the frames show the beads on the floor: {shown} contacts");
     let ((names, seen), (_, host)) = (&rows[0], &rows[1]);
     assert_eq!(seen.len(), 16, "rows 0 to 3000");
     let col = |name: &str| names.iter().position(|n| n == name).unwrap();
@@ -741,24 +746,27 @@ fn vtk_frames_written_on_the_device_show_its_state() {
     if !gpu_available(dir.path()) {
         return;
     }
-    // Frames of the particles, walls and clumps are written from the device's snapshot (the
-    // state stays there); frames that also show the contact network (which only the host
-    // lists) take the state back to the host at each. The device steps one trajectory either
-    // way: each frame shows the same particles with the same positions, velocities and
-    // angular velocities, radii, masses and materials, the same clumps, the walls where the
-    // servos stand, all to the bit; its forces and torques are the device's (f32) in the
-    // one, the host's f64 evaluation of the state in the other: within 10⁻³ of the frame's
-    // largest (f32 resolves the floor's overlaps of about 0.4 µm at grain-sized offsets to
-    // some 10⁻⁴ of them; measured 1.5×10⁻⁴). Undamped contacts (restitution 1): the host's
-    // evaluation of a returned state sees the velocities at the step's end, where the step's
-    // own evaluation (the device's, and a CPU run's) saw those of its middle.
+    // Frames are written from the device's snapshot and the contacts it recorded (the state
+    // stays there), or, with a checkpoint at each frame, from the state taken back to the
+    // host. The device steps one trajectory either way: each frame shows the same particles
+    // with the same positions, velocities and angular velocities, radii, masses and
+    // materials, the same clumps, the walls where the servos stand, all to the bit; its
+    // forces, torques and contacts are the device's (f32) in the one, the host's f64
+    // evaluation of the state in the other: forces within 10⁻³ of the frame's largest (f32
+    // resolves the floor's overlaps of about 0.4 µm at grain-sized offsets to some 10⁻⁴ of
+    // them; measured 1.5×10⁻⁴), the same contacts (but one in a hundred at the threshold of
+    // touching), their overlaps within 2×10⁻³ + 1 nm. Undamped contacts (restitution 1): the
+    // host's evaluation of a returned state sees the velocities at the step's end, where the
+    // step's own evaluation (the device's, and a CPU run's) saw those of its middle.
     //
     // The shipped oedometer's first 1500 steps, a frame every 500: a bed settling under its
     // servo lid.
     let output = "[output]\nevery = 0.05\nseries_every = 0.002\ncontacts = false";
-    let runs = frames_on_device_and_host(dir.path(), "oedometer", (output, "restitution = 0.3"));
+    let runs = frames_on_device_and_host(dir.path(), "oedometer", (output, "restitution = 0.3"), 1000);
     let (device, host) = (frames_by_id(&runs[0]), frames_by_id(&runs[1]));
     same_frames(&device, &host);
+    // A frame without contacts holds one placeholder cell.
+    assert!(same_contacts(&runs, 4, true) > 10, "the grains touch");
     for k in 0..device.len() {
         assert_eq!(walls_of(&runs[0], k), walls_of(&runs[1], k), "frame {k}: the walls");
     }
@@ -766,8 +774,9 @@ fn vtk_frames_written_on_the_device_show_its_state() {
     assert_ne!(walls_of(&runs[0], 0), walls_of(&runs[0], 3), "the servos moved the walls");
     // The shipped clumps (rods and tetrahedra) falling and landing: their members and the
     // bodies of the clumps.
-    let runs = frames_on_device_and_host(dir.path(), "clumps", ("[output]\nevery = 0.02", "restitution = 0.5"));
+    let runs = frames_on_device_and_host(dir.path(), "clumps", ("[output]\nevery = 0.02", "restitution = 0.5"), 500);
     same_frames(&frames_by_id(&runs[0]), &frames_by_id(&runs[1]));
+    same_contacts(&runs, 4, true);
     for k in 0..4 {
         let bodies = |out: &Path| talus_cli::vtk::read::read(&out.join(format!("bodies_{k:05}.vtu"))).unwrap();
         let (d, h) = (bodies(&runs[0]), bodies(&runs[1]));
@@ -779,33 +788,82 @@ fn vtk_frames_written_on_the_device_show_its_state() {
     }
 }
 
-/// Runs the shipped scenario `name` on the device for 1500 steps with a frame every 500,
-/// its `[output]` (`output`, the text replaced) without the contact network and with it, and
-/// its contacts undamped (`restitution`, replaced by 1): the two output folders; frames at
-/// steps 0, 500, 1000 and 1500, those at 500 and 1000 written from the device's snapshot in
-/// the first (its state returned to the host once, at the end), from the host's state in
-/// the second (returned at each).
-fn frames_on_device_and_host(dir: &Path, name: &str, (output, restitution): (&str, &str)) -> Vec<PathBuf> {
+/// Runs the shipped scenario `name` on the device for 1500 steps with a frame (contacts
+/// included) every 500, its `[output]` (`output`, the text replaced) without checkpoints
+/// between and with one at each frame, and its contacts undamped (`restitution`, replaced by
+/// 1): the two output folders; frames at steps 0, 500, 1000 and 1500, those at 500 and 1000
+/// written from the device in the first (its state returned to the host once, at the end),
+/// from the host's state in the second (returned at each).
+fn frames_on_device_and_host(dir: &Path, name: &str, (output, restitution): (&str, &str), every: u64) -> Vec<PathBuf> {
     let scenario = std::fs::read_to_string(repo().join(format!("scenarios/{name}.toml"))).unwrap();
     let mut runs = Vec::new();
-    for contacts in [false, true] {
-        let frames = format!("[output]\nevery_steps = 500\ncontacts = {contacts}");
+    for host in [false, true] {
+        let checkpoints = if host { format!("\ncheckpoint_every_steps = {every}") } else { String::new() };
+        let frames = format!("[output]\nevery_steps = {every}\ncontacts = true{checkpoints}");
         let kept = output.lines().skip(2).filter(|l| l.starts_with("series")).collect::<Vec<_>>().join("\n");
         let changed = scenario.replace(output, &format!("{frames}\n{kept}")).replace(restitution, "restitution = 1.0");
         assert!(!changed.contains(output) && !changed.contains(restitution), "{name}: the scenario changed");
-        let path = dir.join(format!("{name}-{contacts}.toml"));
+        let path = dir.join(format!("{name}-{host}.toml"));
         std::fs::write(&path, changed).unwrap();
-        let out = dir.join(format!("{name}-out-{contacts}"));
-        let args = ["run", "--quiet", "--backend", "gpu", "--steps", "1500"];
+        let out = dir.join(format!("{name}-out-{host}"));
+        let steps = (3 * every).to_string();
+        let args = ["run", "--quiet", "--backend", "gpu", "--steps", &steps];
         let o = talus().args(args).arg(&path).arg("-o").arg(&out).output().unwrap();
         assert!(o.status.success(), "{name}: {}", text(&o));
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-        let returns = summary["backend"]["host_returns"].as_u64().unwrap();
-        assert_eq!(returns, if contacts { 3 } else { 1 }, "{name}: {summary}");
+        let backend = &summary["backend"];
+        let (returns, recorded) =
+            (backend["host_returns"].as_u64(), backend["contact_networks_recorded_on_device"].as_u64());
+        assert_eq!(
+            (returns, recorded),
+            if host { (Some(3), Some(0)) } else { (Some(1), Some(2)) },
+            "{name}: {summary}"
+        );
         runs.push(out);
     }
     runs
+}
+
+/// The contacts of frame `k` in `out` by their pair (particle ids, the lower first; or the
+/// particle and −1 − the wall): overlap, normal force, tangential force's magnitude.
+fn contacts_of(out: &Path, k: usize) -> std::collections::BTreeMap<(u64, i64), [f64; 3]> {
+    let path = out.join(format!("contacts_{k:05}.vtu"));
+    let f = talus_cli::vtk::read::read(&path).unwrap();
+    let s = |name: &str| f.scalar(name, &path).unwrap().to_vec();
+    let (a, b, wall, overlap, fnm) = (s("a"), s("b"), s("wall"), s("overlap"), s("normal_force_magnitude"));
+    let ft = s("tangential_force_magnitude");
+    let key = |i: usize| match wall[i] as i64 {
+        -1 => ((a[i] as u64).min(b[i] as u64), a[i].max(b[i]) as i64),
+        w => (a[i] as u64, -1 - w),
+    };
+    let shown: std::collections::BTreeMap<_, _> = (0..a.len()).map(|i| (key(i), [overlap[i], fnm[i], ft[i]])).collect();
+    assert_eq!(shown.len(), a.len(), "{}: each contact once", path.display());
+    shown
+}
+
+/// Asserts that the contact networks of the `frames` frames of one trajectory, written from
+/// the device and from the host, are the same ([`vtk_frames_written_on_the_device_show_its_state`]);
+/// their forces too where `forces` (contacts without dashpots). The number of contacts of the
+/// last frame but one (the last is the host's in both).
+fn same_contacts(runs: &[PathBuf], frames: usize, forces: bool) -> usize {
+    assert!(!runs[0].join(format!("contacts_{frames:05}.vtu")).exists(), "{frames} frames");
+    for k in 0..frames {
+        let (d, h) = (contacts_of(&runs[0], k), contacts_of(&runs[1], k));
+        let one_side =
+            d.keys().filter(|c| !h.contains_key(c)).count() + h.keys().filter(|c| !d.contains_key(c)).count();
+        assert!(one_side <= 2 + h.len() / 100, "frame {k}: {one_side} of {} contacts on one side only", h.len());
+        let largest = h.values().map(|c| c[1]).fold(0.0, f64::max);
+        for (c, (x, y)) in d.iter().filter_map(|(c, x)| Some((c, (x, h.get(c)?)))) {
+            let (dx, dy) = (x[0], y[0]);
+            assert!((dx - dy).abs() <= 2e-3 * dy + 1e-9, "frame {k}, contact {c:?}: overlap {dx} against {dy}");
+            for m in (1..3).filter(|_| forces) {
+                let (fx, fy) = (x[m], y[m]);
+                assert!((fx - fy).abs() <= 1e-3 * largest, "frame {k}, contact {c:?}: force {fx} against {fy}");
+            }
+        }
+    }
+    contacts_of(&runs[1], frames - 2).len()
 }
 
 /// Asserts that the frames of one trajectory, written from the device and from the host,

@@ -1,10 +1,11 @@
 //! The loop between the host's [`talus::Simulation`] and the device: uploads, stretches of
 //! device steps, the state's return to the host for what only the host does (pours, outlets,
-//! outputs written from its state), and stretches that keep the state on the device: ended
-//! in an observation for a series row ([`DeviceRun::advance_observed`]), or shown by a
-//! snapshot for a VTK frame ([`DeviceRun::snapshot`]), instead of a return.
+//! outputs written from its state), and stretches that keep the state on the device instead
+//! of a return: ended in an observation for a series row, a record of the contacts for a
+//! frame's network ([`DeviceRun::advance_ahead`]), shown by a snapshot for a VTK frame
+//! ([`DeviceRun::snapshot`]).
 
-use crate::{Gpu, GpuError, GpuOptions, GpuSim, Observation};
+use crate::{ContactRecord, Gpu, GpuError, GpuOptions, GpuSim, Observation};
 
 /// What a [`drive`] or a [`DeviceRun`] did.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -19,6 +20,8 @@ pub struct DriveStats {
     pub returns: u64,
     /// Steps whose end was observed on the device for a series row, without a return.
     pub observed: u64,
+    /// Steps whose contacts were recorded on the device for a frame's contact network.
+    pub recorded: u64,
     /// Neighbour-list builds on the device.
     pub rebuilds: u64,
     /// Most neighbours one body had.
@@ -114,18 +117,53 @@ impl DeviceRun {
         sim: &mut talus::Simulation,
         steps: u64,
     ) -> Result<Option<Observation>, GpuError> {
-        Ok(match self.keep_ahead(gpu, sim, steps, true)? {
-            Stretch::Kept(seen) => seen,
-            Stretch::Returned => None,
-        })
+        let look = Look { row: true, contacts: false };
+        Ok(self.advance_ahead(gpu, sim, steps, look)?.and_then(|a| a.seen))
     }
 
-    /// Advances `steps` steps (at least one) keeping the state on the device, as
-    /// [`DeviceRun::advance_observed`] does, without observing them: true when it stayed
-    /// there ([`DeviceRun::snapshot`] shows it), false when the steps ran as
+    /// Advances `steps` steps (at least one) keeping the state on the device, when nothing
+    /// the host does falls due within them, with what `look` asks of the last step: its
+    /// observation for a series row, its contacts for a frame's network (the device's
+    /// particles then as [`DeviceRun::snapshot`] shows them). None when the steps ran as
     /// [`DeviceRun::advance`] runs them, the state in `sim`.
-    pub fn advance_kept(&mut self, gpu: &Gpu, sim: &mut talus::Simulation, steps: u64) -> Result<bool, GpuError> {
-        Ok(matches!(self.keep_ahead(gpu, sim, steps, false)?, Stretch::Kept(_)))
+    pub fn advance_ahead(
+        &mut self,
+        gpu: &Gpu,
+        sim: &mut talus::Simulation,
+        steps: u64,
+        look: Look,
+    ) -> Result<Option<Ahead>, GpuError> {
+        // Nothing of the setup is cloned here (a mesh's triangles would be, at every row).
+        let pour_due = steps_to_pour(sim, self.device_time(sim), steps).is_some();
+        if steps == 0 || pour_due || !sim.outlets().is_empty() {
+            self.advance(gpu, sim, steps)?;
+            return Ok(None);
+        }
+        let end_time = time_after(self.device_time(sim), sim.config().dt, steps);
+        let g = upload(gpu, &mut self.dev, sim, &self.opts, &mut self.stats)?;
+        let t0 = std::time::Instant::now();
+        let host_step = sim.step_count() + self.ahead;
+        let ahead = match look {
+            Look { contacts: true, .. } if g.can_record(gpu) => {
+                let (seen, contacts) = g.run_recorded(gpu, steps, host_step)?;
+                Ahead { seen: Some(seen), contacts }
+            }
+            // A device that cannot bind the recording kernel gives no contacts.
+            Look { row: true, .. } | Look { contacts: true, .. } => {
+                Ahead { seen: Some(g.run_observed(gpu, steps, host_step)?), contacts: None }
+            }
+            _ => g.run(steps, host_step).map(|()| Ahead { seen: None, contacts: None })?,
+        };
+        self.ahead += steps;
+        self.ahead_time = end_time;
+        self.stats.steps += steps;
+        self.stats.particle_steps += steps * g.len() as u64;
+        self.stats.observed += look.row as u64;
+        self.stats.recorded += ahead.contacts.is_some() as u64;
+        take_counters(g, &mut self.stats);
+        g.restart_clock(end_time)?;
+        self.stats.device_seconds += t0.elapsed().as_secs_f64();
+        Ok(Some(ahead))
     }
 
     /// The particles, clumps and servos on the device now, without the contacts' histories
@@ -133,47 +171,25 @@ impl DeviceRun {
     pub fn snapshot(&self) -> Result<Option<talus::backend::DeviceState>, GpuError> {
         self.dev.as_ref().map(GpuSim::snapshot).transpose()
     }
-
-    /// `steps` steps on the device that keep the state there when nothing of the host's
-    /// falls due in them, the last one observed when `observe`.
-    fn keep_ahead(
-        &mut self,
-        gpu: &Gpu,
-        sim: &mut talus::Simulation,
-        steps: u64,
-        observe: bool,
-    ) -> Result<Stretch, GpuError> {
-        // Nothing of the setup is cloned here (a mesh's triangles would be, at every row).
-        let pour_due = steps_to_pour(sim, self.device_time(sim), steps).is_some();
-        if steps == 0 || pour_due || !sim.outlets().is_empty() {
-            self.advance(gpu, sim, steps)?;
-            return Ok(Stretch::Returned);
-        }
-        let end_time = time_after(self.device_time(sim), sim.config().dt, steps);
-        let g = upload(gpu, &mut self.dev, sim, &self.opts, &mut self.stats)?;
-        let t0 = std::time::Instant::now();
-        let host_step = sim.step_count() + self.ahead;
-        let seen = match observe {
-            true => Some(g.run_observed(gpu, steps, host_step)?),
-            false => g.run(steps, host_step).map(|()| None)?,
-        };
-        self.ahead += steps;
-        self.ahead_time = end_time;
-        self.stats.steps += steps;
-        self.stats.particle_steps += steps * g.len() as u64;
-        self.stats.observed += observe as u64;
-        take_counters(g, &mut self.stats);
-        g.restart_clock(end_time)?;
-        self.stats.device_seconds += t0.elapsed().as_secs_f64();
-        Ok(Stretch::Kept(seen))
-    }
 }
 
-/// How a stretch of device steps ended: with the state back in the host's simulation, or
-/// kept on the device (with the last step's observation, when asked).
-enum Stretch {
-    Returned,
-    Kept(Option<Observation>),
+/// What a stretch that keeps the state on the device gives of its last step
+/// ([`DeviceRun::advance_ahead`]): its observation for a series row, its contacts for a
+/// frame's network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Look {
+    pub row: bool,
+    pub contacts: bool,
+}
+
+/// What a stretch kept on the device gave: the last step's observation (with a row or the
+/// contacts asked), and its contacts (when asked; None when there were more than the
+/// device's buffer held, or the device cannot bind the recording kernel: the host then takes
+/// the state to list them).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ahead {
+    pub seen: Option<Observation>,
+    pub contacts: Option<Vec<ContactRecord>>,
 }
 
 /// The time `steps` steps of `dt` after `t`, summed step by step as the host's clock is.

@@ -144,6 +144,7 @@ fn whole_decl(kernel: &str, name: &str) -> String {
         "scan" => "var<uniform> scan: ScanP;".into(),
         "oparams" => "var<uniform> oparams: OParams;".into(),
         "obs" | "obs_sum" => format!("var<storage, read_write> {name}: array<f32>;"),
+        "crec" => "var<storage, read_write> crec: array<CRec>;".into(),
         "ctrl" => "var<storage, read_write> ctrl: array<atomic<u32>, 32>;".into(),
         "gcount" if atomic_count => "var<storage, read_write> gcount: array<atomic<u32>>;".into(),
         "laws" => "var<storage, read> laws: array<Law>;".into(),
@@ -179,11 +180,16 @@ fn accessors(a: &SplitArray, stride: u32, shape: &Shape) -> String {
 /// every step observes its walls' loads and steers them.
 pub const OBSERVING: [&str; 4] = ["forces_observed", "observe_bodies", "observe_sum", "servo_steer"];
 
+/// The kernel of a step whose end a frame with the contact network shows (compiled at the
+/// first such frame): `forces_observed` with each contact recorded.
+pub const RECORDING: [&str; 1] = ["forces_recorded"];
+
 /// Workgroup records that one thread of `observe_sum` adds up.
 pub const OBS_BLOCK: u32 = 1024;
 
-/// The sections of `shaders/kernels.wgsl`: each kernel's header line and text, with the text
-/// of the parts its `with …` names put first; the parts themselves are no kernels.
+/// The sections of `shaders/kernels.wgsl`: each kernel's header line and text, with the texts
+/// of the parts its `with …` names put first, in that order; the parts themselves are no
+/// kernels.
 fn sections() -> Vec<(&'static str, String)> {
     let mut parts: HashMap<&str, &str> = HashMap::new();
     let mut kernels = Vec::new();
@@ -200,7 +206,10 @@ fn sections() -> Vec<(&'static str, String)> {
     kernels
         .into_iter()
         .map(|(first, body)| match first.split_once(" with ") {
-            Some((head, part)) => (head, format!("{}\n{body}", parts[part.trim()])),
+            Some((head, names)) => {
+                let shared: Vec<&str> = names.split_whitespace().map(|name| parts[name]).collect();
+                (head, format!("{}\n{body}", shared.join("\n")))
+            }
             None => (first, body.to_string()),
         })
         .collect()

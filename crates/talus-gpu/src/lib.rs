@@ -31,9 +31,12 @@ mod walls;
 
 use std::collections::HashMap;
 
-pub use drive::{drive, DeviceRun, DriveStats};
+pub use drive::{drive, Ahead, DeviceRun, DriveStats, Look};
 pub use grid::Grid;
-pub use state::{bindings_for, check_supported, Bindings, GpuSim, KernelTime, Observation, PairCounts};
+pub use state::{
+    bindings_for, check_supported, contact_network, Bindings, ContactRecord, GpuSim, KernelTime, Observation,
+    PairCounts,
+};
 
 /// Why the GPU backend cannot run, or stopped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -132,7 +135,7 @@ pub struct Gpu {
     pub limits: wgpu::Limits,
     /// Compiled kernels by shape (and whether they observe a step's end), shared by every
     /// upload.
-    pub(crate) pipelines: std::sync::Mutex<HashMap<(layout::Shape, bool), state::Pipelines>>,
+    pub(crate) pipelines: std::sync::Mutex<HashMap<(layout::Shape, state::KernelSet), state::Pipelines>>,
 }
 
 impl Gpu {

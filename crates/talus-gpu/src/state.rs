@@ -20,9 +20,11 @@ use crate::{Gpu, GpuError, GpuOptions};
 
 mod observe;
 mod passes;
+mod record;
 pub use observe::Observation;
-pub(crate) use passes::Pipelines;
 use passes::{groups, launch, scan_levels, Launch, Level, Pass};
+pub(crate) use passes::{KernelSet, Pipelines};
+pub use record::{contact_network, ContactRecord};
 
 /// Slot key of wall w: `WALL_KEY + w`.
 pub(crate) const WALL_KEY: u32 = 0xffff_ff00;
@@ -175,6 +177,9 @@ pub struct GpuSim {
     frame: observe::Frame,
     /// The kernels of an observed step, made at the first observation.
     observer: Option<observe::Observer>,
+    /// The kernels of a step whose contacts a frame shows, and their records' buffer: made at
+    /// the first such frame, again when the contacts outgrow it.
+    recorder: Option<record::Recorder>,
     /// The buffers of the observations' sums: made at the first observation, or at the upload
     /// where servo walls observe their loads at every step.
     sums: Option<observe::Sums>,
@@ -608,6 +613,7 @@ impl GpuSim {
             names: Vec::new(),
             frame: observe::Frame::of(&setup, &grid),
             observer: None,
+            recorder: None,
             sums: None,
             servo_flips: setup.walls.iter().filter_map(|w| w.servo.as_ref().map(|s| s.flips)).collect(),
             ids: state.particles.iter().map(|p| p.id).collect(),
@@ -714,7 +720,14 @@ impl GpuSim {
     }
 
     fn read(&self, buf: &wgpu::Buffer) -> Result<Vec<u8>, GpuError> {
-        let size = buf.size();
+        self.read_prefix(buf, buf.size())
+    }
+
+    /// The first `size` bytes of `buf` (a multiple of 4; none when zero).
+    fn read_prefix(&self, buf: &wgpu::Buffer, size: u64) -> Result<Vec<u8>, GpuError> {
+        if size == 0 {
+            return Ok(Vec::new());
+        }
         let staging =
             new_buffer(&self.device, "readback", size, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST);
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read") });

@@ -408,7 +408,7 @@ fn output_costs(gpu: &talus_gpu::Gpu, dev: &mut talus_gpu::GpuSim, step: f64) ->
     let row = (seen - plain).max(0.0);
     println!(
         "  a series row observed on the device: {:.2} ms (a step alone {:.2} ms, with the row {:.2} ms), {:.2} steps' worth; \
-         a VTK frame's state from the device (before its file is written): {:.3} s, {:.0} steps' worth; \
+         a VTK frame's state from the device (before its file is written): {:.3} s, {:.1} steps' worth; \
          the whole state brought back instead: {:.3} s, {:.0} steps' worth (before the host's neighbour build and forces)",
         row * 1e3,
         plain * 1e3,

@@ -330,7 +330,7 @@ fn step_to(
             Err(e) => return Ok(Some(e)),
             Ok(Some(given)) => {
                 meter.record((given.step, given.time), before, work(stepper, given.step));
-                outputs.write_given(sim, &given)?;
+                outputs.write_given(sim, given)?;
             }
             Ok(None) => {
                 meter.record((sim.step_count(), sim.time()), before, work(stepper, sim.step_count()));

@@ -57,24 +57,28 @@ impl Schedule {
     }
 }
 
-/// What falls due at a step: a series row, a VTK frame, and whether something of it needs
-/// the host's state (a checkpoint, a coarse-grained sample, a frame's contact network). A
+/// What falls due at a step: a series row, a VTK frame (with the contact network or not), and
+/// whether something needs the host's state (a checkpoint, a coarse-grained sample). A
 /// backend that keeps its state where it steps (the GPU) can give the row and the frame's
-/// state without it, the rest only the host's simulation gives.
+/// state and contacts without it, the rest only the host's simulation gives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct Due {
     pub row: bool,
     pub frame: bool,
+    /// The frame shows the contact network.
+    pub contacts: bool,
     pub host: bool,
 }
 
 /// What a backend gave at the end of a stretch it kept its state through: the step and time
-/// it reached, its series row and its state for a frame, when they were due.
+/// it reached, its series row, its state for a frame and the frame's contact network, when
+/// they were due.
 pub(crate) struct Given {
     pub step: u64,
     pub time: f64,
     pub row: Option<Row>,
     pub frame: Option<talus::backend::DeviceState>,
+    pub contacts: Option<Vec<talus::ContactInfo>>,
 }
 
 /// The output files of a run being stepped, and the time spent writing them.
@@ -189,8 +193,8 @@ impl<'p> Outputs<'p> {
         Due {
             row: step % s.series_every == 0,
             frame,
-            host: frame && self.frames.needs_host()
-                || self.coarse_grain.as_ref().is_some_and(|cg| cg.due_at(step))
+            contacts: frame && self.frames.shows_contacts(),
+            host: self.coarse_grain.as_ref().is_some_and(|cg| cg.due_at(step))
                 || step % s.checkpoint_every == 0
                 || self.wall_checkpoint.elapsed().as_secs_f64() >= s.checkpoint_wall_seconds,
         }
@@ -199,13 +203,13 @@ impl<'p> Outputs<'p> {
     /// Writes what a backend gave at the end of a stretch that kept the state where it steps
     /// (see [`Outputs::due_at`]): the series row, and the frame of its state; `sim` is the
     /// host's simulation, behind it, for what it keeps (materials, walls).
-    pub fn write_given(&mut self, sim: &Simulation, given: &Given) -> Result<()> {
+    pub fn write_given(&mut self, sim: &Simulation, given: Given) -> Result<()> {
         let t0 = Instant::now();
         if let Some(row) = &given.row {
             self.append_row(row)?;
         }
         if let Some(state) = &given.frame {
-            let shown = Shown::device(sim, state, given.time);
+            let shown = Shown::device(sim, state, given.contacts, given.time);
             self.frames.write_shown(&shown).context("cannot write a VTK frame")?;
         }
         self.time += t0.elapsed();

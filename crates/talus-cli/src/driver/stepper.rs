@@ -136,31 +136,35 @@ impl GpuRun {
     }
 
     /// Advances `n` steps on the device and gives what `due` asks of the last one, when the
-    /// host has nothing to do in them: its row observed there, its state for a frame (None:
-    /// the state came back instead).
+    /// host has nothing to do in them: its row observed there, its state for a frame and the
+    /// frame's contact network recorded there (None: the state came back instead, or, where
+    /// the device could not record the contacts, comes back after the steps).
     fn advance_to_outputs(
         &mut self,
         sim: &mut talus::Simulation,
         n: u64,
         due: Due,
     ) -> std::result::Result<Option<Given>, talus::TalusError> {
-        let seen = match due.row {
-            true => match self.run.advance_observed(&self.gpu, sim, n).map_err(|e| self.engine_error(sim, e))? {
-                Some(seen) => Some(seen),
-                None => return Ok(None),
-            },
-            false => match self.run.advance_kept(&self.gpu, sim, n).map_err(|e| self.engine_error(sim, e))? {
-                true => None,
-                false => return Ok(None),
-            },
-        };
+        let look = talus_gpu::Look { row: due.row, contacts: due.contacts };
+        let ahead = self.run.advance_ahead(&self.gpu, sim, n, look).map_err(|e| self.engine_error(sim, e))?;
+        let Some(ahead) = ahead else { return Ok(None) };
+        if due.contacts && ahead.contacts.is_none() {
+            // More contacts than the device's buffer held (it holds them next time), or a
+            // device that cannot bind the recording kernel: the host lists them.
+            self.catch_up(sim)?;
+            return Ok(None);
+        }
         let step = sim.step_count() + self.run.ahead();
         let frame = match due.frame {
             true => self.run.snapshot().map_err(|e| self.engine_error(sim, e))?,
             false => None,
         };
-        let row = seen.map(|o| self.row_of(sim, &o));
-        Ok(Some(Given { step, time: self.run.time_at(sim, step), row, frame }))
+        let contacts = match (&frame, &ahead.contacts) {
+            (Some(state), Some(records)) => Some(talus_gpu::contact_network(records, state)),
+            _ => None,
+        };
+        let row = ahead.seen.filter(|_| due.row).map(|o| self.row_of(sim, &o));
+        Ok(Some(Given { step, time: self.run.time_at(sim, step), row, frame, contacts }))
     }
 
     fn catch_up(&mut self, sim: &mut talus::Simulation) -> std::result::Result<(), talus::TalusError> {
@@ -220,6 +224,7 @@ impl GpuRun {
             "uploads": stats.uploads,
             "host_returns": stats.returns,
             "rows_observed_on_device": stats.observed,
+            "contact_networks_recorded_on_device": stats.recorded,
             "device_rebuilds": stats.rebuilds,
             "max_neighbors": stats.max_neighbors,
             "max_slots_used": stats.max_slots,

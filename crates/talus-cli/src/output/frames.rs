@@ -25,8 +25,16 @@ pub struct Shown<'a> {
     /// The servo walls' offsets along their normals (wall, m) where they are not the host's
     /// walls' own (a device's, which steers them).
     servos: Vec<(usize, f64)>,
-    /// Whether it is the host's state (whose contacts the host lists).
-    host: bool,
+    /// Where its contact network comes from.
+    network: Network,
+}
+
+/// The contact network a frame shows: the host's, listed from its state when a frame shows
+/// it; one a device recorded; or none (a device's state without its contacts).
+enum Network {
+    Host,
+    Recorded(Vec<talus::ContactInfo>),
+    Unknown,
 }
 
 /// The particles' columns of a frame.
@@ -101,15 +109,20 @@ impl<'a> Shown<'a> {
                 inertia: b.rotor.inertia,
             })
             .collect();
-        Shown { sim, time: sim.time(), particles, bodies, servos: Vec::new(), host: true }
+        Shown { sim, time: sim.time(), particles, bodies, servos: Vec::new(), network: Network::Host }
     }
 
-    /// A device's state of `sim` at `time` (its snapshot, `talus_gpu::DeviceRun::snapshot`):
-    /// the particles and clumps in the device's order, less those whose centre (a member:
-    /// its clump's) has left the domain, which the host removes when it takes the state
-    /// back; masses as the host computes them; the servo walls where the device has moved
-    /// them.
-    pub fn device(sim: &'a Simulation, state: &talus::backend::DeviceState, time: f64) -> Self {
+    /// A device's state of `sim` at `time` (its snapshot, `talus_gpu::DeviceRun::snapshot`)
+    /// and its contact network at that step, if recorded: the particles and clumps in the
+    /// device's order, less those whose centre (a member: its clump's) has left the domain,
+    /// which the host removes when it takes the state back (and their contacts); masses as
+    /// the host computes them; the servo walls where the device has moved them.
+    pub fn device(
+        sim: &'a Simulation,
+        state: &talus::backend::DeviceState,
+        contacts: Option<Vec<talus::ContactInfo>>,
+        time: f64,
+    ) -> Self {
         let body_of: HashMap<u64, usize> =
             state.bodies.iter().enumerate().flat_map(|(b, body)| body.members.iter().map(move |&id| (id, b))).collect();
         let stays = |x: DVec3| sim.face_crossed(x).is_none();
@@ -150,7 +163,8 @@ impl<'a> Shown<'a> {
             })
             .collect();
         let servos = state.servos.iter().map(|s| (s.wall as usize, s.offset)).collect();
-        Shown { sim, time, particles, bodies, servos, host: false }
+        let network = contacts.map_or(Network::Unknown, Network::Recorded);
+        Shown { sim, time, particles, bodies, servos, network }
     }
 
     /// The time it shows (s).
@@ -238,16 +252,28 @@ fn material_names(sim: &Simulation) -> Vec<FieldValue> {
 /// pairs), the normal force on `a` as a vector and its signed magnitude (positive when
 /// repulsive), the tangential force and its magnitude, and the overlap.
 pub fn contact_grid(sim: &Simulation) -> Grid {
-    let p = sim.particles();
-    let contacts = sim.contacts();
-    let index_of: std::collections::HashMap<u64, usize> = p.ids().iter().enumerate().map(|(i, id)| (*id, i)).collect();
+    let shown = Shown::of(sim);
+    shown_contacts(&shown, &sim.contacts())
+}
+
+/// The network of `contacts` between the particles `shown` shows ([`contact_grid`]); a
+/// contact of a particle it leaves out is left out.
+fn shown_contacts(shown: &Shown, contacts: &[talus::ContactInfo]) -> Grid {
+    let p = &shown.particles;
+    let index_of: HashMap<u64, usize> = p.ids.iter().enumerate().map(|(i, id)| (*id, i)).collect();
+    let other = |c: &talus::ContactInfo| match c.b {
+        Body::Particle(id) => index_of.get(&id).map(Some),
+        Body::Wall(_) => Some(None),
+    };
+    let contacts: Vec<_> = contacts.iter().filter(|c| index_of.contains_key(&c.a) && other(c).is_some()).collect();
     let mut g = Grid::default();
     for (k, c) in contacts.iter().enumerate() {
-        let a = p.positions()[index_of[&c.a]];
+        let i = index_of[&c.a];
+        let a = p.positions[i];
         // The other centre as seen from `a` (its nearest periodic image).
-        let b = match c.b {
-            Body::Particle(id) => a - c.normal * (p.radii()[index_of[&c.a]] + p.radii()[index_of[&id]] - c.overlap),
-            Body::Wall(_) => c.point,
+        let b = match other(c).flatten() {
+            Some(&j) => a - c.normal * (p.radii[i] + p.radii[j] - c.overlap),
+            None => c.point,
         };
         g.points.extend_from_slice(&a.to_array());
         g.points.extend_from_slice(&b.to_array());
@@ -402,23 +428,27 @@ impl FrameWriter {
         self.write_shown(&Shown::of(sim))
     }
 
-    /// Whether a frame needs the host's state: the contact network is the host's (a frame
-    /// of a device's state cannot show it).
-    pub fn needs_host(&self) -> bool {
+    /// Whether the frames show the contact network.
+    pub fn shows_contacts(&self) -> bool {
         self.opts.contacts
     }
 
-    /// Writes one frame of what `shown` shows and rewrites the collections; the contact
-    /// network (the host's) only with the host's state.
+    /// Writes one frame of what `shown` shows and rewrites the collections: the contact
+    /// network it holds (a device's), or the host's, listed from its state.
     pub fn write_shown(&mut self, shown: &Shown) -> io::Result<()> {
-        if self.needs_host() && !shown.host {
-            let why = "the contact network of a frame is the host's: a device's state cannot show it";
-            return Err(io::Error::new(io::ErrorKind::InvalidInput, why));
-        }
         let (sim, k, t) = (shown.sim, self.particle_frames.len(), shown.time);
+        let network = match (&shown.network, self.opts.contacts) {
+            (_, false) => None,
+            (Network::Host, true) => Some(contact_grid(sim)),
+            (Network::Recorded(contacts), true) => Some(shown_contacts(shown, contacts)),
+            (Network::Unknown, true) => {
+                let why = "a frame of a device's state shows the contacts the device recorded: none were given";
+                return Err(io::Error::new(io::ErrorKind::InvalidInput, why));
+            }
+        };
         self.series("particles", k, t, &shown_particles(shown))?;
-        if self.opts.contacts {
-            self.series("contacts", k, t, &contact_grid(sim))?;
+        if let Some(network) = network {
+            self.series("contacts", k, t, &network)?;
         }
         if self.opts.walls && self.piece.is_none_or(|(rank, _)| rank == 0) {
             self.walls(shown, k)?;

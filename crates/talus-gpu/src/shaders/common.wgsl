@@ -195,6 +195,25 @@ const T_CONTACTS: u32 = 16u;
 const T_PAIRS: u32 = 17u;
 const T_WORST: u32 = 18u;
 const T_LOST: u32 = 19u;
+// Contacts recorded for a frame's contact network (`forces_recorded`), records beyond the
+// buffer's length counted but not written.
+const T_RECS: u32 = 20u;
+
+// One contact of a frame's contact network, recorded by the body that counts it (a pair from
+// the lower id's side, or the free body's; every wall contact): the unit normal from the
+// other body to this one, the normal force on this one (positive repulsive), the tangential
+// force on it, the overlap, the body's index, the other's key (its id, or WALL_KEY + the
+// wall's index) and the contact's rank among the body's records (their order in its pass).
+struct CRec {
+    n: vec3<f32>,
+    fn_: f32,
+    ft: vec3<f32>,
+    overlap: f32,
+    i: u32,
+    key: u32,
+    seq: u32,
+    pad: u32,
+}
 
 fn obs_fields(n_walls: u32) -> u32 {
     return O_WALLS + 6u * n_walls;

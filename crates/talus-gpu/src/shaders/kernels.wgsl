@@ -332,7 +332,9 @@ fn main() {
 // slot whose contact ended is freed at the end of the step; a new contact takes a free slot
 // at once, or, when none is free yet, waits (at most PENDING per step) for one freed in the
 // same step; a body that still finds none is counted and reported. A kernel that includes
-// these parts declares OBSERVE: with it, the sums also take what a series row reports.
+// these parts declares OBSERVE: with it, the sums also take what a series row reports, and
+// `record`, which each counted contact is given to (for a frame's contact network:
+// `forces_recorded`; elsewhere it does nothing).
 
 // One body's slots during its force loop.
 struct Slots {
@@ -643,6 +645,7 @@ fn pair_sums(i: u32, bi: Body, st: ptr<function, Slots>, sums: ptr<function, Sum
         (*sums).torque += o.torque - ai * cross(n, o.ft);
         slot_store(i, st, bj.id, sk, h, 0u);
         if (OBSERVE && (bj.fixed != 0u || bi.id < bj.id)) {
+            record(i, bj.id, n, o.force, o.ft, overlap, (*sums).contacts + (*sums).pairs);
             (*sums).pairs++;
             (*sums).elastic += elastic_energy(L, overlap, r_eff, h);
         }
@@ -701,6 +704,7 @@ fn wall_sums(i: u32, bi: Body, w: u32, t: f32, st: ptr<function, Slots>, sums: p
         if (sk < SLOTS && ((*st).touched & (1u << sk)) != 0u) { sk = SLOTS; }
         slot_store(i, st, key, sk, h, octahedral_code(n));
         if (OBSERVE) {
+            record(i, key, n, o.force, o.ft, overlap, (*sums).contacts + (*sums).pairs);
             (*sums).contacts++;
             (*sums).elastic += elastic_energy(L, overlap, bi.r, h);
             load.force -= o.force;
@@ -736,6 +740,8 @@ fn opening_sums(bi: Body) -> Sums {
 // The forces of a step.
 const OBSERVE: bool = false;
 
+fn record(i: u32, key: u32, n: vec3<f32>, f: vec3<f32>, ft: vec3<f32>, overlap: f32, seq: u32) {}
+
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x + gid.y * params.row;
@@ -757,14 +763,31 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     finish_body(i, bi, &st, sums);
 }
 
-//! kernel forces_observed uses params ctrl body frc trq nbr nbrn skey shist laws walls mtri mbucket midx obs with force_parts
-// The forces of a step whose end a series row reports, the same arithmetic as `forces`
-// (OBSERVE only adds sums beside it): each workgroup also sums its bodies' elastic energy
-// and, wall by wall, what they do to the wall, in a fixed tree (so the same bits every run),
-// into its record of `obs` (fields from O_ELASTIC on; `observe_bodies` writes the first
-// ones); contacts, grain pairs and the largest overlap go into the control block's tallies
-// (integers, exact in any order).
+//! kernel forces_observed uses params ctrl body frc trq nbr nbrn skey shist laws walls mtri mbucket midx obs with force_parts observed_force_pass
+// The forces of a step whose end a series row reports (`observed_force_pass`).
 const OBSERVE: bool = true;
+
+fn record(i: u32, key: u32, n: vec3<f32>, f: vec3<f32>, ft: vec3<f32>, overlap: f32, seq: u32) {}
+
+//! kernel forces_recorded uses params ctrl body frc trq nbr nbrn skey shist laws walls mtri mbucket midx obs crec with force_parts observed_force_pass
+// The forces of a step whose end a frame with the contact network shows, observed as for a
+// series row: each counted contact is also recorded into `crec`, at the place a tally gives
+// it (in no fixed order: the host sorts the records by body and rank).
+const OBSERVE: bool = true;
+
+fn record(i: u32, key: u32, n: vec3<f32>, f: vec3<f32>, ft: vec3<f32>, overlap: f32, seq: u32) {
+    let at = atomicAdd(&ctrl[T_RECS], 1u);
+    if (at < arrayLength(&crec)) {
+        crec[at] = CRec(n, dot(f - ft, n), ft, overlap, i, key, seq, 0u);
+    }
+}
+
+//! part observed_force_pass
+// The observed force pass, the same arithmetic as `forces` (OBSERVE only adds sums beside
+// it): each workgroup also sums its bodies' elastic energy and, wall by wall, what they do to
+// the wall, in a fixed tree (so the same bits every run), into its record of `obs` (fields
+// from O_ELASTIC on; `observe_bodies` writes the first ones); contacts, grain pairs and the
+// largest overlap go into the control block's tallies (integers, exact in any order).
 
 var<workgroup> red_a: array<vec4<f32>, WG>;
 var<workgroup> red_b: array<vec4<f32>, WG>;

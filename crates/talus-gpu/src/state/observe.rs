@@ -53,9 +53,9 @@ struct OParams {
 
 /// Fields of a workgroup's record before the walls' (`O_WALLS` of common.wgsl).
 const O_WALLS: usize = 5;
-/// The integer tallies (`T_*` of common.wgsl): contacts, grain pairs, the largest overlap's
-/// bits, particles out of the domain.
-const TALLIES: usize = 4;
+/// The integer tallies of an observation (`T_*` of common.wgsl): contacts, grain pairs, the
+/// largest overlap's bits, particles out of the domain; the contacts recorded follow them.
+pub(super) const TALLIES: usize = 4;
 
 /// What the figures are measured against: the domain (removal), gravity, and the grid's
 /// origin, about which the device takes positions.
@@ -108,28 +108,41 @@ impl GpuSim {
         assert!(steps > 0, "an observed stretch has a step to observe");
         self.run(steps - 1, host_step)?;
         if self.observer.is_none() {
-            self.observer = Some(self.observer(gpu)?);
+            self.observer = Some(Observer { passes: self.observed_passes(gpu, None)? });
         }
         let o = self.observer.as_ref().expect("made above");
-        let sums = self.sums.as_ref().expect("made with the observer");
-        self.queue.write_buffer(&self.whole["ctrl"], 4 * TALLY_AT as u64, bytemuck::cast_slice(&[0u32; TALLIES]));
+        self.observed_step(&o.passes, host_step + steps)
+    }
+
+    /// Runs the observed step `passes` (the last of a stretch ending at the host's step
+    /// `step`) and takes its figures; the tallies, the contacts recorded among them, start
+    /// from zero.
+    pub(super) fn observed_step(&self, passes: &[Pass], step: u64) -> Result<Observation, GpuError> {
+        let sums = self.sums.as_ref().expect("made with the observed step's launches");
+        self.queue.write_buffer(&self.whole["ctrl"], 4 * TALLY_AT as u64, bytemuck::cast_slice(&[0u32; TALLIES + 1]));
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("observed") });
         {
             let mut pass = enc
                 .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("observed"), timestamp_writes: None });
-            for (p, bg, l) in &o.passes {
+            for (p, bg, l) in passes {
                 launch(&mut pass, p, bg, *l, &self.whole["nbargs"]);
             }
         }
         self.queue.submit([enc.finish()]);
         let ctrl = self.ctrl()?;
-        self.check(&ctrl, host_step + steps)?;
+        self.check(&ctrl, step)?;
         let block_sums: Vec<f32> = bytemuck::cast_slice(&self.read(&sums.sums)?).to_vec();
-        let words: Vec<u32> = bytemuck::cast_slice(&self.read(&self.whole["ctrl"])?).to_vec();
-        let tally = &words[TALLY_AT..TALLY_AT + TALLIES];
+        let tally = &self.tallies()?[..TALLIES];
         let mut seen = self.frame.observation(&block_sums, tally, sums.fields);
         seen.servo_offsets = self.servo_states()?.iter().map(|s| s.offset).collect();
         Ok(seen)
+    }
+
+    /// The control block's tallies: the observation's ([`TALLIES`]), then the contacts
+    /// recorded.
+    pub(super) fn tallies(&self) -> Result<Vec<u32>, GpuError> {
+        let words: Vec<u32> = bytemuck::cast_slice(&self.read(&self.whole["ctrl"])?).to_vec();
+        Ok(words[TALLY_AT..TALLY_AT + TALLIES + 1].to_vec())
     }
 
     /// The buffers of the observation's sums.
@@ -156,18 +169,28 @@ impl GpuSim {
 
     /// The observed step: the step's launches with `forces_observed` in place of `forces`
     /// (where the step has not observed its forces already, for servo walls), then
-    /// `observe_bodies` and `observe_sum`.
-    fn observer(&mut self, gpu: &Gpu) -> Result<Observer, GpuError> {
-        let pipelines = self.pipelines(gpu, true)?;
+    /// `observe_bodies` and `observe_sum`; with `records` (the buffer the contacts are
+    /// recorded into), `forces_recorded` in place of either.
+    pub(super) fn observed_passes(&mut self, gpu: &Gpu, records: Option<&wgpu::Buffer>) -> Result<Vec<Pass>, GpuError> {
+        let pipelines = self.pipelines(gpu, KernelSet::Observing)?;
         if self.sums.is_none() {
             self.sums = Some(self.make_sums());
         }
         let sums = self.sums.as_ref().expect("made above");
-        let extra = sums.named();
+        let mut extra = sums.named().to_vec();
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut passes = self.passes.clone();
-        if let Some(at) = self.names.iter().position(|n| n == "forces") {
-            let (p, bg) = self.bind(&pipelines, "forces_observed", &extra);
+        let force_pass = |name: &str| self.names.iter().position(|n| n == name);
+        let forces = match records {
+            None => force_pass("forces").map(|at| (at, pipelines.clone(), "forces_observed")),
+            Some(crec) => {
+                extra.push(("crec", crec));
+                let at = force_pass("forces").or(force_pass("forces_observed")).expect("a step has a force pass");
+                Some((at, self.pipelines(gpu, KernelSet::Recording)?, "forces_recorded"))
+            }
+        };
+        if let Some((at, kernels, name)) = forces {
+            let (p, bg) = self.bind(&kernels, name, &extra);
             passes[at] = (p, bg, passes[at].2);
         }
         let (gx, gy) = groups(self.n as u64, WG);
@@ -179,7 +202,7 @@ impl GpuSim {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Device(e.to_string()));
         }
-        Ok(Observer { passes })
+        Ok(passes)
     }
 }
 

@@ -4,6 +4,26 @@
 
 use super::*;
 
+/// The kernels a pipeline set compiles: those of a step, those an observed step adds
+/// ([`layout::OBSERVING`]), or the recording force kernel ([`layout::RECORDING`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub(crate) enum KernelSet {
+    Step,
+    Observing,
+    Recording,
+}
+
+impl KernelSet {
+    fn holds(self, kernel: &str) -> bool {
+        let (observing, recording) = (layout::OBSERVING.contains(&kernel), layout::RECORDING.contains(&kernel));
+        match self {
+            KernelSet::Step => !observing && !recording,
+            KernelSet::Observing => observing,
+            KernelSet::Recording => recording,
+        }
+    }
+}
+
 /// Compiled kernels of one shape, by name.
 pub(crate) type Pipelines = std::sync::Arc<HashMap<&'static str, (wgpu::ComputePipeline, Vec<Binding>)>>;
 
@@ -84,17 +104,16 @@ pub(super) fn groups(count: u64, wg: u32) -> (u32, u32) {
 }
 
 impl GpuSim {
-    /// The compiled kernels of the step (`observing`: those of an observed step's end,
-    /// [`layout::OBSERVING`]), from the device's cache or compiled now.
-    pub(super) fn pipelines(&self, gpu: &Gpu, observing: bool) -> Result<Pipelines, GpuError> {
-        let key = (self.shape, observing);
+    /// The compiled kernels of `set`, from the device's cache or compiled now.
+    pub(super) fn pipelines(&self, gpu: &Gpu, set: KernelSet) -> Result<Pipelines, GpuError> {
+        let key = (self.shape, set);
         if let Some(p) = gpu.pipelines.lock().expect("pipeline cache").get(&key) {
             return Ok(p.clone());
         }
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut map = HashMap::new();
         for k in layout::kernels(&self.shape) {
-            if layout::OBSERVING.contains(&k.name) != observing {
+            if !set.holds(k.name) {
                 continue;
             }
             let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -151,7 +170,7 @@ impl GpuSim {
     }
 
     pub(super) fn build_passes(&mut self, gpu: &Gpu) -> Result<(), GpuError> {
-        let pipelines = self.pipelines(gpu, false)?;
+        let pipelines = self.pipelines(gpu, KernelSet::Step)?;
         // The neighbour build's dispatches: grid_clear, grid_count, a scan_block per level, a
         // scan_add per level but the top, grid_scatter, build_nbrs; launched indirectly.
         let indirect = 2 * self.levels.len() as u64 + 3;
@@ -222,7 +241,7 @@ impl GpuSim {
             add(self, &pipelines, "forces", &[], per_particle);
         } else {
             // Servo walls steer by the loads of every step's force evaluation.
-            let observing = self.pipelines(gpu, true)?;
+            let observing = self.pipelines(gpu, KernelSet::Observing)?;
             if self.sums.is_none() {
                 self.sums = Some(self.make_sums());
             }

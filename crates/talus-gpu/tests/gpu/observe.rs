@@ -128,3 +128,64 @@ fn particles_that_left_the_domain_are_left_out_of_the_row() {
     assert!(dev.left > 0 && dev.left < 8, "some, not all, left: {dev:?}");
     assert_alike(&dev, &host, (8.0 * 2500.0 * 4.19e-9 * 9.81, 0.02), false);
 }
+
+/// A contact as a frame shows it, by its unordered pair (or particle and wall): the overlap,
+/// the normal force and the tangential force's magnitude.
+type Shown = std::collections::BTreeMap<(u64, i64), (f64, f64, f64)>;
+
+/// Contacts by their pair, each once (a pair listed from either side).
+fn by_pair(contacts: &[talus::ContactInfo]) -> Shown {
+    let key = |c: &talus::ContactInfo| match c.b {
+        talus::Body::Particle(id) => (c.a.min(id), c.a.max(id) as i64),
+        talus::Body::Wall(w) => (c.a, -1 - w as i64),
+    };
+    let shown: Shown =
+        contacts.iter().map(|c| (key(c), (c.overlap, c.normal_force, c.tangential_force.length()))).collect();
+    assert_eq!(shown.len(), contacts.len(), "each contact once");
+    shown
+}
+
+/// The settled box's contact network recorded on the device, without the state's return,
+/// against the host's list of the same state once it has come back: the same contacts (but
+/// one at the threshold of touching), their overlaps, normal forces and tangential forces
+/// within f32's round-off of the host's (the bed at rest, its dashpots idle), their points
+/// midway through the overlaps; twice the same records.
+#[test]
+fn a_frames_contacts_recorded_on_the_device_are_the_hosts_of_the_same_state() {
+    let Some(g) = gpu() else { return };
+    let record = |sim: &mut Simulation| {
+        let mut run = DeviceRun::new(GpuOptions::default());
+        run.advance(&g, sim, 8000).unwrap();
+        let look = talus_gpu::Look { row: false, contacts: true };
+        let ahead = run.advance_ahead(&g, sim, 200, look).unwrap().expect("nothing of the host's is due");
+        let records = ahead.contacts.expect("the records' buffer holds a settled bed's contacts");
+        let state = run.snapshot().unwrap().expect("uploaded");
+        assert_eq!(run.stats.recorded, 1);
+        run.catch_up(&g, sim).unwrap();
+        let network = talus_gpu::contact_network(&records, &state);
+        (records, network, state)
+    };
+    let mut sim = settle_box(6, 4);
+    let (records, network, state) = record(&mut sim);
+    let (again, _, _) = record(&mut settle_box(6, 4));
+    assert_eq!(records, again, "two recordings of the same run differ");
+    let (dev, host) = (by_pair(&network), by_pair(&sim.contacts()));
+    assert!(host.len() > 200, "a bed in contact: {}", host.len());
+    let largest = host.values().map(|c| c.1).fold(0.0, f64::max);
+    let missing =
+        host.keys().filter(|k| !dev.contains_key(k)).count() + dev.keys().filter(|k| !host.contains_key(k)).count();
+    assert!(missing <= 2, "{missing} contacts on one side only");
+    for (k, d) in dev.iter().filter_map(|(k, d)| Some((k, (d, host.get(k)?)))) {
+        let (d, h) = d;
+        // f32 offsets resolve the distance of two millimetre grains to some 10⁻¹⁰ m.
+        near(&format!("{k:?} overlap"), d.0, h.0, 1.0, 2e-3 * h.0 + 1e-9);
+        near(&format!("{k:?} normal force"), d.1, h.1, 2e-3, largest);
+        near(&format!("{k:?} tangential force"), d.2, h.2, 2e-3, largest);
+    }
+    // Each contact's point midway through its overlap, from the snapshot's positions (along
+    // a normal of f32's unit length).
+    for c in &network {
+        let p = state.particles.iter().find(|p| p.id == c.a).unwrap();
+        assert!(((p.x - c.point).length() - (p.r - 0.5 * c.overlap)).abs() < 1e-6 * p.r, "{c:?}");
+    }
+}
