@@ -388,9 +388,11 @@ fn print_memory(sim: &talus::Simulation, mem0: Option<(u64, u64)>) {
 /// back to the host instead (its download, before the host's own evaluation of it).
 #[cfg(feature = "gpu")]
 fn output_costs(gpu: &talus_gpu::Gpu, dev: &mut talus_gpu::GpuSim, step: f64) -> Result<(), talus_gpu::GpuError> {
-    // The observing kernels compile at the first observation.
+    // The observing and recording kernels compile at their first use.
     dev.run_observed(gpu, 1, 0)?;
-    let (mut plain, mut seen) = (f64::INFINITY, f64::INFINITY);
+    dev.run_recorded(gpu, 1, 0)?;
+    let (mut plain, mut seen, mut recorded) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+    let mut contacts = 0;
     for _ in 0..3 {
         let t0 = Instant::now();
         dev.run(1, 0)?;
@@ -398,6 +400,9 @@ fn output_costs(gpu: &talus_gpu::Gpu, dev: &mut talus_gpu::GpuSim, step: f64) ->
         let t0 = Instant::now();
         dev.run_observed(gpu, 1, 0)?;
         seen = seen.min(t0.elapsed().as_secs_f64());
+        let t0 = Instant::now();
+        contacts = dev.run_recorded(gpu, 1, 0)?.1.map_or(0, |c| c.len());
+        recorded = recorded.min(t0.elapsed().as_secs_f64());
     }
     let t0 = Instant::now();
     dev.snapshot()?;
@@ -405,15 +410,18 @@ fn output_costs(gpu: &talus_gpu::Gpu, dev: &mut talus_gpu::GpuSim, step: f64) ->
     let t0 = Instant::now();
     dev.download()?;
     let back = t0.elapsed().as_secs_f64();
-    let row = (seen - plain).max(0.0);
+    let (row, network) = ((seen - plain).max(0.0), (recorded - plain).max(0.0));
     println!(
         "  a series row observed on the device: {:.2} ms (a step alone {:.2} ms, with the row {:.2} ms), {:.2} steps' worth; \
-         a VTK frame's state from the device (before its file is written): {:.3} s, {:.1} steps' worth; \
+         a VTK frame's contact network recorded there ({contacts} contacts, the row's figures with them): {:.2} ms, {:.2} steps' worth; \
+         its particles' state from the device (before its file is written): {:.3} s, {:.1} steps' worth; \
          the whole state brought back instead: {:.3} s, {:.0} steps' worth (before the host's neighbour build and forces)",
         row * 1e3,
         plain * 1e3,
         seen * 1e3,
         row / step,
+        network * 1e3,
+        network / step,
         shown,
         shown / step,
         back,
