@@ -112,6 +112,10 @@ impl RunSummary<'_> {
             "interrupted": self.interrupted,
             "error": self.error,
             "backend": backend,
+            "host_memory": self.host_memory().map(|(peak, per)| serde_json::json!({
+                "peak_bytes": peak,
+                "peak_bytes_per_particle": per,
+            })),
         });
         if let (Some((key, value)), Some(map)) = (extra, v.as_object_mut()) {
             map.insert(key.to_string(), value);
@@ -132,7 +136,18 @@ impl RunSummary<'_> {
         if done > 0 {
             println!("{}", self.time_line());
         }
+        if let Some((peak, per)) = self.host_memory() {
+            println!("Host memory: {:.1} MB at its peak, {per:.0} B per particle.", peak as f64 / 1e6);
+        }
         self.print_files();
+    }
+
+    /// This process's peak resident memory (bytes) and that over the particles now: the
+    /// host's share of a run (on a CPU Vulkan device, the device's buffers too); None where
+    /// the system does not say.
+    fn host_memory(&self) -> Option<(u64, f64)> {
+        let (_, peak) = talus::benchmarks::resident_memory()?;
+        Some((peak, peak as f64 / self.particles.max(1) as f64))
     }
 
     /// "Ran N steps …": this invocation's steps and the simulated time they covered.

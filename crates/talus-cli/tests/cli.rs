@@ -113,6 +113,10 @@ fn a_run_writes_files_an_independent_reader_opens() {
     assert_eq!(summary["particles"], 27);
     assert_eq!(summary["steps"], 3000);
     assert!(summary["particle_steps_per_second"].as_f64().unwrap() > 0.0);
+    // The host's memory: the process's peak, over the particles (Linux says it).
+    let (peak, per) = (&summary["host_memory"]["peak_bytes"], &summary["host_memory"]["peak_bytes_per_particle"]);
+    assert!(peak.as_u64().unwrap() > 1 << 20 && (per.as_f64().unwrap() - peak.as_f64().unwrap() / 27.0).abs() < 1e-6);
+    assert!(text(&o).contains("Host memory: "), "{}", text(&o));
     let series = std::fs::read_to_string(out.join("series.csv")).unwrap();
     assert!(series.lines().next().unwrap().starts_with("time,step,particles,kinetic_translational"));
     assert!(series.lines().count() > 10);
