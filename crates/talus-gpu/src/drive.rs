@@ -56,6 +56,10 @@ pub fn drive(
 pub struct DeviceRun {
     dev: Option<GpuSim>,
     ahead: u64,
+    /// An observation counted particles out of the domain: the next stretch returns the state
+    /// so that the host removes them (kept, they would crowd the grid's border cells, where
+    /// every body out of the grid is binned).
+    removal_due: bool,
     /// The time after the steps ahead, summed step by step as the host's clock is (s).
     ahead_time: f64,
     opts: GpuOptions,
@@ -66,7 +70,7 @@ pub struct DeviceRun {
 impl DeviceRun {
     /// A run with the device's settings `opts`; nothing is uploaded yet.
     pub fn new(opts: GpuOptions) -> DeviceRun {
-        DeviceRun { dev: None, ahead: 0, ahead_time: 0.0, opts, stats: DriveStats::default() }
+        DeviceRun { dev: None, ahead: 0, removal_due: false, ahead_time: 0.0, opts, stats: DriveStats::default() }
     }
 
     /// The settings it runs with.
@@ -98,6 +102,7 @@ impl DeviceRun {
     /// the steps the device was ahead).
     pub fn advance(&mut self, gpu: &Gpu, sim: &mut talus::Simulation, steps: u64) -> Result<(), GpuError> {
         let ahead = std::mem::take(&mut self.ahead);
+        self.removal_due = false;
         advance(gpu, &mut self.dev, sim, (ahead, self.ahead_time), steps, &self.opts, &mut self.stats)
     }
 
@@ -125,7 +130,8 @@ impl DeviceRun {
     /// the host does falls due within them, with what `look` asks of the last step: its
     /// observation for a series row, its contacts for a frame's network (the device's
     /// particles then as [`DeviceRun::snapshot`] shows them). None when the steps ran as
-    /// [`DeviceRun::advance`] runs them, the state in `sim`.
+    /// [`DeviceRun::advance`] runs them, the state in `sim`: with a pour batch or outlets
+    /// due, and after an observation that counted particles out of the domain.
     pub fn advance_ahead(
         &mut self,
         gpu: &Gpu,
@@ -135,7 +141,7 @@ impl DeviceRun {
     ) -> Result<Option<Ahead>, GpuError> {
         // Nothing of the setup is cloned here (a mesh's triangles would be, at every row).
         let pour_due = steps_to_pour(sim, self.device_time(sim), steps).is_some();
-        if steps == 0 || pour_due || !sim.outlets().is_empty() {
+        if steps == 0 || pour_due || !sim.outlets().is_empty() || self.removal_due {
             self.advance(gpu, sim, steps)?;
             return Ok(None);
         }
@@ -159,6 +165,7 @@ impl DeviceRun {
         self.stats.steps += steps;
         self.stats.particle_steps += steps * g.len() as u64;
         self.stats.observed += look.row as u64;
+        self.removal_due = ahead.seen.as_ref().is_some_and(|seen| seen.left > 0);
         self.stats.recorded += ahead.contacts.is_some() as u64;
         take_counters(g, &mut self.stats);
         g.restart_clock(end_time)?;

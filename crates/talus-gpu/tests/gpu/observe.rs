@@ -127,6 +127,16 @@ fn particles_that_left_the_domain_are_left_out_of_the_row() {
     let Some((dev, host)) = observed_and_host(make, 1000, 2000) else { return };
     assert!(dev.left > 0 && dev.left < 8, "some, not all, left: {dev:?}");
     assert_alike(&dev, &host, (8.0 * 2500.0 * 4.19e-9 * 9.81, 0.02), false);
+    // Once an observation has counted them, the next stretch brings the state back and the
+    // host removes them (they would crowd the grid's border cells on the device).
+    let (Some(g), mut sim) = (gpu(), make()) else { return };
+    let mut run = DeviceRun::new(GpuOptions::default());
+    run.advance(&g, &mut sim, 1000).unwrap();
+    let seen = run.advance_observed(&g, &mut sim, 2000).unwrap().expect("nothing of the host's is due");
+    assert_eq!(seen.left, dev.left);
+    let next = run.advance_observed(&g, &mut sim, 10).unwrap();
+    assert!(next.is_none() && run.ahead() == 0, "the state came back");
+    assert_eq!((sim.lost_particles(), sim.particles().len() as u64), (dev.left, 8 - dev.left));
 }
 
 /// A contact as a frame shows it, by its unordered pair (or particle and wall): the overlap,
