@@ -166,11 +166,6 @@ impl<'a> Shown<'a> {
         let network = contacts.map_or(Network::Unknown, Network::Recorded);
         Shown { sim, time, particles, bodies, servos, network }
     }
-
-    /// The time it shows (s).
-    pub fn time(&self) -> f64 {
-        self.time
-    }
 }
 
 /// The particles: a vertex cell each, with id, radius, material, mass, velocity, angular
@@ -252,33 +247,38 @@ fn material_names(sim: &Simulation) -> Vec<FieldValue> {
 /// pairs), the normal force on `a` as a vector and its signed magnitude (positive when
 /// repulsive), the tangential force and its magnitude, and the overlap.
 pub fn contact_grid(sim: &Simulation) -> Grid {
-    let shown = Shown::of(sim);
-    shown_contacts(&shown, &sim.contacts())
+    // All the particles, a distributed run's ghosts too: a contact across a cut ends at one.
+    let p = sim.particles();
+    network(&sim.contacts(), (p.ids(), p.positions(), p.radii()))
 }
 
-/// The network of `contacts` between the particles `shown` shows ([`contact_grid`]); a
-/// contact of a particle it leaves out is left out.
-fn shown_contacts(shown: &Shown, contacts: &[talus::ContactInfo]) -> Grid {
-    let p = &shown.particles;
-    let index_of: HashMap<u64, usize> = p.ids.iter().enumerate().map(|(i, id)| (*id, i)).collect();
-    let other = |c: &talus::ContactInfo| match c.b {
-        Body::Particle(id) => index_of.get(&id).map(Some),
-        Body::Wall(_) => Some(None),
-    };
-    let contacts: Vec<_> = contacts.iter().filter(|c| index_of.contains_key(&c.a) && other(c).is_some()).collect();
+/// The network of `contacts` between particles of these ids, positions and radii
+/// ([`contact_grid`]); a contact of a particle not among them is left out.
+fn network(contacts: &[talus::ContactInfo], (ids, positions, radii): (&[u64], &[DVec3], &[f64])) -> Grid {
+    let index_of: HashMap<u64, usize> = ids.iter().enumerate().map(|(i, id)| (*id, i)).collect();
+    // Each contact among them with its particle's index and the other's (None: a wall).
+    let among: Vec<(&talus::ContactInfo, usize, Option<usize>)> = (contacts.iter())
+        .filter_map(|c| {
+            let j = match c.b {
+                Body::Particle(id) => Some(*index_of.get(&id)?),
+                Body::Wall(_) => None,
+            };
+            Some((c, *index_of.get(&c.a)?, j))
+        })
+        .collect();
     let mut g = Grid::default();
-    for (k, c) in contacts.iter().enumerate() {
-        let i = index_of[&c.a];
-        let a = p.positions[i];
+    for (k, &(c, i, j)) in among.iter().enumerate() {
+        let a = positions[i];
         // The other centre as seen from `a` (its nearest periodic image).
-        let b = match other(c).flatten() {
-            Some(&j) => a - c.normal * (p.radii[i] + p.radii[j] - c.overlap),
+        let b = match j {
+            Some(j) => a - c.normal * (radii[i] + radii[j] - c.overlap),
             None => c.point,
         };
         g.points.extend_from_slice(&a.to_array());
         g.points.extend_from_slice(&b.to_array());
         g.cell(VTK_LINE, &[2 * k as i64, 2 * k as i64 + 1]);
     }
+    let contacts: Vec<_> = among.iter().map(|(c, _, _)| *c).collect();
     let other = |c: &talus::ContactInfo| match c.b {
         Body::Particle(id) => (id as i64, -1),
         Body::Wall(w) => (-1, w as i32),
@@ -440,7 +440,10 @@ impl FrameWriter {
         let network = match (&shown.network, self.opts.contacts) {
             (_, false) => None,
             (Network::Host, true) => Some(contact_grid(sim)),
-            (Network::Recorded(contacts), true) => Some(shown_contacts(shown, contacts)),
+            (Network::Recorded(contacts), true) => {
+                let p = &shown.particles;
+                Some(network(contacts, (&p.ids, &p.positions, &p.radii)))
+            }
             (Network::Unknown, true) => {
                 let why = "a frame of a device's state shows the contacts the device recorded: none were given";
                 return Err(io::Error::new(io::ErrorKind::InvalidInput, why));

@@ -75,9 +75,8 @@ impl GpuSim {
     ) -> Result<(Observation, Option<Vec<ContactRecord>>), GpuError> {
         assert!(steps > 0, "a recorded stretch has a step to record");
         self.run(steps - 1, host_step)?;
-        let wanted = self.recorder.as_ref().map_or(FIRST_RECORDS_PER_BODY * self.n as u64, |r| r.capacity);
-        if self.recorder.as_ref().is_none_or(|r| r.capacity < wanted) {
-            self.recorder = Some(self.recorder(gpu, wanted)?);
+        if self.recorder.is_none() {
+            self.recorder = Some(self.recorder(gpu, FIRST_RECORDS_PER_BODY * self.n as u64)?);
         }
         let r = self.recorder.as_ref().expect("made above");
         let seen = self.observed_step(&r.passes, host_step + steps)?;
