@@ -186,7 +186,8 @@ pub struct GpuSim {
     /// Each servo's speed flips before the device clock's last start.
     servo_flips: Vec<u64>,
     ids: Vec<u64>,
-    host: Vec<SavedParticle>,
+    /// What the host keeps of each particle, in the device's order.
+    host: Vec<Kept>,
     /// The clumps as uploaded (what the device does not change of them).
     host_bodies: Vec<talus::checkpoint::SavedBody>,
     walls_host: Vec<talus::Wall>,
@@ -194,6 +195,21 @@ pub struct GpuSim {
     steps_per_submit: u32,
     /// Steps of the next submission, sized by the last one's time ([`crate::next_submission`]).
     submit_steps: u32,
+}
+
+/// What the host keeps of a particle on the device: what the device holds in f32 only (the
+/// radius; the orientation of a sphere it does not turn, given back to the bit) or not at all.
+struct Kept {
+    r: f64,
+    q: DQuat,
+    material: u32,
+    fixed: bool,
+}
+
+impl Kept {
+    fn of(p: &SavedParticle) -> Kept {
+        Kept { r: p.r, q: p.q, material: p.material, fixed: p.fixed }
+    }
 }
 
 /// Refuses more clumps or members than one binding holds (their arrays are not split).
@@ -617,7 +633,7 @@ impl GpuSim {
             sums: None,
             servo_flips: setup.walls.iter().filter_map(|w| w.servo.as_ref().map(|s| s.flips)).collect(),
             ids: state.particles.iter().map(|p| p.id).collect(),
-            host: state.particles,
+            host: state.particles.iter().map(Kept::of).collect(),
             host_bodies: state.bodies,
             walls_host: setup.walls.clone(),
             walls_g: walls,
@@ -900,7 +916,7 @@ impl GpuSim {
         let skey: Vec<u32> = self.read_split("skey")?;
         let shist: Vec<[f32; 8]> = self.read_split("shist")?;
         let s = self.shape.slots as usize;
-        let fixed: HashMap<u64, bool> = self.host.iter().map(|p| (p.id, p.fixed)).collect();
+        let fixed: HashMap<u64, bool> = self.ids.iter().zip(&self.host).map(|(&id, p)| (id, p.fixed)).collect();
         for (i, &id) in self.ids.iter().enumerate().take(self.n as usize) {
             let first_wall = out.wall_hist.len();
             for k in 0..s {
