@@ -779,8 +779,9 @@ fn vtk_frames_written_on_the_device_show_its_state() {
     // The shipped clumps (rods and tetrahedra) falling and landing: their members and the
     // bodies of the clumps.
     let runs = frames_on_device_and_host(dir.path(), "clumps", ("[output]\nevery = 0.02", "restitution = 0.5"), 500);
+    // (Its clumps are still falling apart from each other in these steps: their frames hold
+    // no contacts to compare.)
     same_frames(&frames_by_id(&runs[0]), &frames_by_id(&runs[1]));
-    same_contacts(&runs, 4, true);
     for k in 0..4 {
         let bodies = |out: &Path| talus_cli::vtk::read::read(&out.join(format!("bodies_{k:05}.vtu"))).unwrap();
         let (d, h) = (bodies(&runs[0]), bodies(&runs[1]));

@@ -131,7 +131,10 @@ impl DeviceRun {
     /// observation for a series row, its contacts for a frame's network (the device's
     /// particles then as [`DeviceRun::snapshot`] shows them). None when the steps ran as
     /// [`DeviceRun::advance`] runs them, the state in `sim`: with a pour batch or outlets
-    /// due, and after an observation that counted particles out of the domain.
+    /// due, after an observation that counted particles out of the domain, and where the
+    /// contacts asked could not be recorded (a device that cannot bind the recording kernel,
+    /// or more contacts than its buffer held, which the next recording's holds): the host
+    /// then lists them from its state.
     pub fn advance_ahead(
         &mut self,
         gpu: &Gpu,
@@ -146,18 +149,20 @@ impl DeviceRun {
             return Ok(None);
         }
         let end_time = time_after(self.device_time(sim), sim.config().dt, steps);
-        let g = upload(gpu, &mut self.dev, sim, &self.opts, &mut self.stats)?;
+        let recordable = upload(gpu, &mut self.dev, sim, &self.opts, &mut self.stats)?.can_record(gpu);
+        if look.contacts && !recordable {
+            self.advance(gpu, sim, steps)?;
+            return Ok(None);
+        }
+        let g = self.dev.as_mut().expect("uploaded above");
         let t0 = std::time::Instant::now();
         let host_step = sim.step_count() + self.ahead;
         let ahead = match look {
-            Look { contacts: true, .. } if g.can_record(gpu) => {
+            Look { contacts: true, .. } => {
                 let (seen, contacts) = g.run_recorded(gpu, steps, host_step)?;
                 Ahead { seen: Some(seen), contacts }
             }
-            // A device that cannot bind the recording kernel gives no contacts.
-            Look { row: true, .. } | Look { contacts: true, .. } => {
-                Ahead { seen: Some(g.run_observed(gpu, steps, host_step)?), contacts: None }
-            }
+            Look { row: true, .. } => Ahead { seen: Some(g.run_observed(gpu, steps, host_step)?), contacts: None },
             _ => g.run(steps, host_step).map(|()| Ahead { seen: None, contacts: None })?,
         };
         self.ahead += steps;
@@ -170,6 +175,10 @@ impl DeviceRun {
         take_counters(g, &mut self.stats);
         g.restart_clock(end_time)?;
         self.stats.device_seconds += t0.elapsed().as_secs_f64();
+        if look.contacts && ahead.contacts.is_none() {
+            self.catch_up(gpu, sim)?;
+            return Ok(None);
+        }
         Ok(Some(ahead))
     }
 
@@ -190,9 +199,7 @@ pub struct Look {
 }
 
 /// What a stretch kept on the device gave: the last step's observation (with a row or the
-/// contacts asked), and its contacts (when asked; None when there were more than the
-/// device's buffer held, or the device cannot bind the recording kernel: the host then takes
-/// the state to list them).
+/// contacts asked), and its contacts (when asked).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Ahead {
     pub seen: Option<Observation>,

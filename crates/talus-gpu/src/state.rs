@@ -769,7 +769,7 @@ impl GpuSim {
         Ok(out)
     }
 
-    /// The control words (the tallies after them are [`GpuSim::tallies`]').
+    /// The control words (the observation's tallies follow them: [`GpuSim::observed_step`]).
     fn ctrl(&self) -> Result<[u32; 16], GpuError> {
         let b = self.read(&self.whole["ctrl"])?;
         let mut c = [0u32; 16];

@@ -137,8 +137,7 @@ impl GpuRun {
 
     /// Advances `n` steps on the device and gives what `due` asks of the last one, when the
     /// host has nothing to do in them: its row observed there, its state for a frame and the
-    /// frame's contact network recorded there (None: the state came back instead, or, where
-    /// the device could not record the contacts, comes back after the steps).
+    /// frame's contact network recorded there (None: the state came back instead).
     fn advance_to_outputs(
         &mut self,
         sim: &mut talus::Simulation,
@@ -148,12 +147,6 @@ impl GpuRun {
         let look = talus_gpu::Look { row: due.row, contacts: due.contacts };
         let ahead = self.run.advance_ahead(&self.gpu, sim, n, look).map_err(|e| self.engine_error(sim, e))?;
         let Some(ahead) = ahead else { return Ok(None) };
-        if due.contacts && ahead.contacts.is_none() {
-            // More contacts than the device's buffer held (it holds them next time), or a
-            // device that cannot bind the recording kernel: the host lists them.
-            self.catch_up(sim)?;
-            return Ok(None);
-        }
         let step = sim.step_count() + self.run.ahead();
         let frame = match due.frame {
             true => self.run.snapshot().map_err(|e| self.engine_error(sim, e))?,

@@ -55,7 +55,7 @@ struct OParams {
 const O_WALLS: usize = 5;
 /// The integer tallies of an observation (`T_*` of common.wgsl): contacts, grain pairs, the
 /// largest overlap's bits, particles out of the domain; the contacts recorded follow them.
-pub(super) const TALLIES: usize = 4;
+const TALLIES: usize = 4;
 
 /// What the figures are measured against: the domain (removal), gravity, and the grid's
 /// origin, about which the device takes positions.
@@ -111,13 +111,14 @@ impl GpuSim {
             self.observer = Some(Observer { passes: self.observed_passes(gpu, None)? });
         }
         let o = self.observer.as_ref().expect("made above");
-        self.observed_step(&o.passes, host_step + steps)
+        Ok(self.observed_step(&o.passes, host_step + steps)?.0)
     }
 
     /// Runs the observed step `passes` (the last of a stretch ending at the host's step
-    /// `step`) and takes its figures; the tallies, the contacts recorded among them, start
-    /// from zero.
-    pub(super) fn observed_step(&self, passes: &[Pass], step: u64) -> Result<Observation, GpuError> {
+    /// `step`) and takes its figures, and the number of contacts it recorded (none but in a
+    /// recording step); the tallies start from zero. The control block is read once, for its
+    /// flags and its tallies.
+    pub(super) fn observed_step(&self, passes: &[Pass], step: u64) -> Result<(Observation, u64), GpuError> {
         let sums = self.sums.as_ref().expect("made with the observed step's launches");
         self.queue.write_buffer(&self.whole["ctrl"], 4 * TALLY_AT as u64, bytemuck::cast_slice(&[0u32; TALLIES + 1]));
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("observed") });
@@ -129,20 +130,13 @@ impl GpuSim {
             }
         }
         self.queue.submit([enc.finish()]);
-        let ctrl = self.ctrl()?;
-        self.check(&ctrl, step)?;
+        let words: Vec<u32> = bytemuck::pod_collect_to_vec(&self.read(&self.whole["ctrl"])?);
+        self.check(words[..16].try_into().expect("the control words"), step)?;
         let block_sums: Vec<f32> = bytemuck::cast_slice(&self.read(&sums.sums)?).to_vec();
-        let tally = &self.tallies()?[..TALLIES];
+        let tally = &words[TALLY_AT..TALLY_AT + TALLIES];
         let mut seen = self.frame.observation(&block_sums, tally, sums.fields);
         seen.servo_offsets = self.servo_states()?.iter().map(|s| s.offset).collect();
-        Ok(seen)
-    }
-
-    /// The control block's tallies: the observation's ([`TALLIES`]), then the contacts
-    /// recorded.
-    pub(super) fn tallies(&self) -> Result<Vec<u32>, GpuError> {
-        let words: Vec<u32> = bytemuck::cast_slice(&self.read(&self.whole["ctrl"])?).to_vec();
-        Ok(words[TALLY_AT..TALLY_AT + TALLIES + 1].to_vec())
+        Ok((seen, words[TALLY_AT + TALLIES] as u64))
     }
 
     /// The buffers of the observation's sums.

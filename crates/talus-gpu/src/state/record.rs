@@ -7,7 +7,6 @@
 //! order the threads took their places in), and turns them into the host's `ContactInfo`s
 //! with the positions of the snapshot taken at the same step ([`contact_network`]).
 
-use super::observe::TALLIES;
 use super::*;
 use talus::ContactInfo;
 
@@ -79,8 +78,7 @@ impl GpuSim {
             self.recorder = Some(self.recorder(gpu, FIRST_RECORDS_PER_BODY * self.n as u64)?);
         }
         let r = self.recorder.as_ref().expect("made above");
-        let seen = self.observed_step(&r.passes, host_step + steps)?;
-        let recorded = self.tallies()?[TALLIES] as u64;
+        let (seen, recorded) = self.observed_step(&r.passes, host_step + steps)?;
         if recorded > r.capacity {
             // Room for a quarter more next time, up to what one binding holds.
             let most = gpu.limits.max_storage_buffer_binding_size.min(gpu.limits.max_buffer_size) / RECORD_BYTES;
